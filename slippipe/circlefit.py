@@ -1,0 +1,707 @@
+"""Circle fits of the centre-of-pressure path in the ankle frame (rollover shape).
+
+The paper's foot is a circle rolling on the floor (``docs/model.md`` §1.3,
+paper Fig. 4(a): R = 0.22 m, centre (0.015, 0.096) m in the ankle frame). For
+a rigid circle that rolls without slip, the contact point expressed in the
+foot frame is a point of that circle, so the circle is identified from the
+COP path in the ankle frame.
+
+The fit has two stages:
+
+1. an algebraic fit as the starting point: Kasa (linear least squares on
+   ``x² + y² + D x + E y + F = 0``; fast but biased towards small radii on
+   short arcs) or Pratt (the same algebraic distance normalised by the
+   gradient, ``B² + C² - 4 A D = 1``, solved as a generalized eigenproblem;
+   nearly unbiased);
+2. a geometric fit: minimise ``sum rho((|p_i - c| - R)²)`` with
+   :func:`scipy.optimize.least_squares` and a robust loss (``"soft_l1"`` by
+   default), so that samples away from the circle (flat-foot phase, heel
+   transient, toe break at push-off, COP noise at low load) weigh less.
+
+``f_scale_m`` (default 5 mm) is the residual size at which the soft-L1 loss
+turns from quadratic to linear: about twice the COP noise of a force plate
+under body-weight load (1-3 mm), so well-behaved samples are treated as in
+ordinary least squares and samples more than ~1 cm off the circle count
+roughly by their distance, not its square.
+
+Confidence intervals come from a bootstrap over steps (whole stances are
+resampled with replacement), because samples within one stance are strongly
+correlated (the COP path is smooth at 1 kHz) and a per-sample bootstrap would
+give intervals that are far too narrow.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from scipy import linalg
+from scipy.optimize import least_squares
+
+from .errors import ShapeError, SlippipeError, SlippipeWarning
+
+__all__ = [
+    "CircleFit",
+    "fit_circle_kasa",
+    "fit_circle_pratt",
+    "fit_circle",
+    "fit_circle_steps",
+    "fit_circle_pooled",
+    "bootstrap_circle_ci",
+    "arc_span",
+    "LOSSES",
+    "STARTS",
+]
+
+#: Loss functions accepted by :func:`fit_circle` (those of scipy's least_squares).
+LOSSES = ("linear", "soft_l1", "huber", "cauchy", "arctan")
+#: Algebraic starting fits.
+STARTS = ("pratt", "kasa")
+
+_NAN2 = (float("nan"), float("nan"))
+
+
+@dataclass(frozen=True)
+class CircleFit:
+    """Result of a circle fit (a fit returns a result object; it does not raise).
+
+    Parameters
+    ----------
+    success : bool
+        True when the geometric fit converged to a finite circle.
+    message : str
+        Solver message, or why the fit could not be done.
+    n_iter : int
+        Number of residual evaluations of the geometric fit (0 if not run).
+    cost : float
+        Final robust cost of the geometric fit, ``0.5 * sum rho(r²)``, in m².
+    radius_m : float
+        Circle radius in m.
+    center_m : ndarray, shape (2,)
+        Circle centre in m, in the frame of the input points (the ankle frame
+        for COP paths: x toward the toes, y up).
+    rms_m : float
+        Root-mean-square geometric residual ``|p - c| - R`` over all fitted
+        samples, in m (outliers included).
+    median_abs_residual_m : float
+        Median absolute geometric residual in m (robust spread).
+    n_samples : int
+        Number of finite samples fitted.
+    arc_span_rad : float
+        Angle subtended at the fitted centre by the inlier samples (those
+        within ``3 * f_scale_m`` of the circle; all samples if fewer than 2),
+        as the smallest arc that contains them, rad.
+    well_conditioned : bool
+        False when the arc is shorter than ``min_arc_rad`` or there are fewer
+        than ``min_samples`` samples; the fit is kept but is unreliable.
+    method : str
+        ``"<start>+geometric(<loss>)"``, e.g. ``"pratt+geometric(soft_l1)"``.
+    loss : str
+        Robust loss of the geometric fit.
+    f_scale_m : float
+        Soft margin of the robust loss, m.
+    start_radius_m : float
+        Radius of the algebraic starting fit, m.
+    start_center_m : ndarray, shape (2,)
+        Centre of the algebraic starting fit, m.
+    n_steps : int, default 0
+        Number of steps (stances) pooled; 0 when fitted from a bare array.
+    radius_ci_m : ndarray, shape (2,), default (nan, nan)
+        Bootstrap confidence interval of the radius (lower, upper), m.
+    center_ci_m : ndarray, shape (2, 2), default nan
+        Bootstrap confidence intervals of the centre: row 0 is x (lower,
+        upper), row 1 is y, m.
+    ci_level : float, default nan
+        Confidence level of the intervals (e.g. 0.95).
+    n_boot : int, default 0
+        Number of bootstrap replicates that produced a successful fit.
+    """
+
+    success: bool
+    message: str
+    n_iter: int
+    cost: float
+    radius_m: float
+    center_m: np.ndarray
+    rms_m: float
+    median_abs_residual_m: float
+    n_samples: int
+    arc_span_rad: float
+    well_conditioned: bool
+    method: str
+    loss: str
+    f_scale_m: float
+    start_radius_m: float
+    start_center_m: np.ndarray
+    n_steps: int = 0
+    radius_ci_m: np.ndarray = field(default_factory=lambda: np.array(_NAN2))
+    center_ci_m: np.ndarray = field(default_factory=lambda: np.full((2, 2), np.nan))
+    ci_level: float = float("nan")
+    n_boot: int = 0
+
+    def to_attrs(self) -> dict:
+        """Attributes for the HDF5 ``circle`` group (numbers, strings, arrays).
+
+        Returns
+        -------
+        dict
+            ``radius_m``, ``center_m`` (2,), ``rms_m``, ``n_samples`` and every
+            other field; booleans are stored as ints (0/1).
+        """
+        return {
+            "success": int(self.success),
+            "message": self.message,
+            "n_iter": int(self.n_iter),
+            "cost": float(self.cost),
+            "radius_m": float(self.radius_m),
+            "center_m": np.asarray(self.center_m, dtype=float),
+            "rms_m": float(self.rms_m),
+            "median_abs_residual_m": float(self.median_abs_residual_m),
+            "n_samples": int(self.n_samples),
+            "arc_span_rad": float(self.arc_span_rad),
+            "well_conditioned": int(self.well_conditioned),
+            "method": self.method,
+            "loss": self.loss,
+            "f_scale_m": float(self.f_scale_m),
+            "start_radius_m": float(self.start_radius_m),
+            "start_center_m": np.asarray(self.start_center_m, dtype=float),
+            "n_steps": int(self.n_steps),
+            "radius_ci_m": np.asarray(self.radius_ci_m, dtype=float),
+            "center_ci_m": np.asarray(self.center_ci_m, dtype=float),
+            "ci_level": float(self.ci_level),
+            "n_boot": int(self.n_boot),
+        }
+
+
+# ---------------------------------------------------------------------------
+# validation helpers
+
+
+def _check_points(points, name: str = "points") -> np.ndarray:
+    """Return the finite rows of an (n, 2) array."""
+    p = np.asarray(points, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 2:
+        raise ShapeError(f"{name} must have shape (n, 2) (x, y in m), got {p.shape}")
+    return p[np.all(np.isfinite(p), axis=1)]
+
+
+def _check_option(name: str, value: str, allowed: Sequence[str]) -> None:
+    if value not in allowed:
+        import difflib
+
+        close = difflib.get_close_matches(str(value), allowed, n=1)
+        hint = f" Did you mean {close[0]!r}?" if close else ""
+        raise SlippipeError(f"{name}={value!r} is not one of {', '.join(map(repr, allowed))}.{hint}")
+
+
+def _check_positive(name: str, value: float) -> float:
+    v = float(value)
+    if not np.isfinite(v) or v <= 0:
+        raise SlippipeError(f"{name} must be a positive number, got {value!r}")
+    return v
+
+
+# ---------------------------------------------------------------------------
+# algebraic fits
+
+
+def _normalise(p: np.ndarray):
+    mean = p.mean(axis=0)
+    q = p - mean
+    scale = float(np.sqrt(np.mean(np.sum(q * q, axis=1))))
+    if not scale > 0:
+        return None
+    return q / scale, mean, scale
+
+
+def fit_circle_kasa(points: np.ndarray) -> tuple[np.ndarray, float]:
+    """Kasa's algebraic circle fit (linear least squares).
+
+    Minimises ``sum (x² + y² + D x + E y + F)²``. Exact on noise-free data;
+    with noise on a short arc it underestimates the radius.
+
+    Parameters
+    ----------
+    points : ndarray, shape (n, 2)
+        Points in m (any 2-D frame); rows with NaN are ignored.
+
+    Returns
+    -------
+    center : ndarray, shape (2,)
+        Centre in m, same frame; NaN if fewer than 3 points or collinear.
+    radius : float
+        Radius in m; NaN if the fit is impossible.
+
+    Raises
+    ------
+    ShapeError
+        If `points` is not (n, 2).
+    """
+    p = _check_points(points)
+    if p.shape[0] < 3:
+        return np.array(_NAN2), float("nan")
+    norm = _normalise(p)
+    if norm is None:
+        return np.array(_NAN2), float("nan")
+    q, mean, scale = norm
+    a = np.column_stack([q[:, 0], q[:, 1], np.ones(len(q))])
+    z = np.sum(q * q, axis=1)
+    sol, *_ = np.linalg.lstsq(a, z, rcond=None)
+    cx, cy = sol[0] / 2.0, sol[1] / 2.0
+    r2 = sol[2] + cx * cx + cy * cy
+    if not (np.isfinite(r2) and r2 > 0) or np.hypot(cx, cy) > 1e6:
+        return np.array(_NAN2), float("nan")
+    return np.array([cx, cy]) * scale + mean, float(np.sqrt(r2) * scale)
+
+
+def fit_circle_pratt(points: np.ndarray) -> tuple[np.ndarray, float]:
+    """Pratt's algebraic circle fit (gradient-weighted algebraic distance).
+
+    Fits ``A (x² + y²) + B x + C y + D = 0`` minimising the algebraic distance
+    under Pratt's constraint ``B² + C² - 4 A D = 1`` (Pratt 1987, "Direct
+    least-squares fitting of algebraic surfaces", SIGGRAPH), solved as the
+    generalized eigenproblem ``M a = eta N a`` on centred and scaled data;
+    the solution is the eigenvector with the smallest non-negative ``eta``.
+
+    Parameters
+    ----------
+    points : ndarray, shape (n, 2)
+        Points in m (any 2-D frame); rows with NaN are ignored.
+
+    Returns
+    -------
+    center : ndarray, shape (2,)
+        Centre in m, same frame; NaN if fewer than 3 points or collinear.
+    radius : float
+        Radius in m; NaN if the fit is impossible.
+
+    Raises
+    ------
+    ShapeError
+        If `points` is not (n, 2).
+    """
+    p = _check_points(points)
+    if p.shape[0] < 3:
+        return np.array(_NAN2), float("nan")
+    norm = _normalise(p)
+    if norm is None:
+        return np.array(_NAN2), float("nan")
+    q, mean, scale = norm
+    z = np.sum(q * q, axis=1)
+    design = np.column_stack([z, q[:, 0], q[:, 1], np.ones(len(q))])
+    m = design.T @ design / len(q)
+    n = np.array([[0.0, 0.0, 0.0, -2.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [-2.0, 0.0, 0.0, 0.0]])
+    _, vecs = linalg.eig(m, n)
+    vecs = np.real(vecs)
+    best, best_eta = None, np.inf
+    for k in range(vecs.shape[1]):
+        a = vecs[:, k]
+        if not np.all(np.isfinite(a)):
+            continue
+        constraint = a @ n @ a
+        if constraint <= 1e-14 * (a @ a):
+            continue
+        eta = (a @ m @ a) / constraint
+        if eta < best_eta:
+            best, best_eta = a, eta
+    if best is None or abs(best[0]) < 1e-9 * np.linalg.norm(best):
+        return np.array(_NAN2), float("nan")
+    a_, b_, c_, d_ = best
+    cx, cy = -b_ / (2.0 * a_), -c_ / (2.0 * a_)
+    r2 = (b_ * b_ + c_ * c_ - 4.0 * a_ * d_) / (4.0 * a_ * a_)
+    if not (np.isfinite(r2) and r2 > 0):
+        return np.array(_NAN2), float("nan")
+    return np.array([cx, cy]) * scale + mean, float(np.sqrt(r2) * scale)
+
+
+# ---------------------------------------------------------------------------
+# geometric fit
+
+
+def arc_span(points: np.ndarray, center: np.ndarray) -> float:
+    """Angle subtended at a centre by a set of points (smallest covering arc).
+
+    Parameters
+    ----------
+    points : ndarray, shape (n, 2)
+        Points in m; rows with NaN are ignored.
+    center : ndarray, shape (2,)
+        Centre in m, same frame.
+
+    Returns
+    -------
+    float
+        Arc span in rad, in [0, 2 pi); NaN with fewer than 2 points or a
+        non-finite centre.
+    """
+    p = _check_points(points)
+    c = np.asarray(center, dtype=float)
+    if p.shape[0] < 2 or not np.all(np.isfinite(c)):
+        return float("nan")
+    ang = np.sort(np.arctan2(p[:, 1] - c[1], p[:, 0] - c[0]))
+    gaps = np.diff(np.concatenate([ang, ang[:1] + 2.0 * np.pi]))
+    return float(2.0 * np.pi - gaps.max())
+
+
+def _residuals(params, x, y):
+    return np.hypot(x - params[0], y - params[1]) - params[2]
+
+
+def _jacobian(params, x, y):
+    dx, dy = x - params[0], y - params[1]
+    d = np.maximum(np.hypot(dx, dy), 1e-12)
+    return np.column_stack([-dx / d, -dy / d, -np.ones_like(x)])
+
+
+def _failed(message: str, n: int, loss: str, f_scale_m: float, start: str, center0=None, radius0=np.nan) -> CircleFit:
+    return CircleFit(
+        success=False,
+        message=message,
+        n_iter=0,
+        cost=float("nan"),
+        radius_m=float("nan"),
+        center_m=np.array(_NAN2),
+        rms_m=float("nan"),
+        median_abs_residual_m=float("nan"),
+        n_samples=int(n),
+        arc_span_rad=float("nan"),
+        well_conditioned=False,
+        method=f"{start}+geometric({loss})",
+        loss=loss,
+        f_scale_m=float(f_scale_m),
+        start_radius_m=float(radius0),
+        start_center_m=np.array(_NAN2) if center0 is None else np.asarray(center0, dtype=float),
+    )
+
+
+def _fit_core(p: np.ndarray, *, loss: str, f_scale_m: float, start: str, max_nfev: int,
+              min_arc_rad: float, min_samples: int, x0=None) -> CircleFit:
+    """Fit finite (n, 2) points; no validation of options, no warnings."""
+    n = p.shape[0]
+    if n < 3:
+        return _failed(f"need at least 3 finite samples for a circle, got {n}", n, loss, f_scale_m, start)
+    center0, radius0 = (fit_circle_pratt if start == "pratt" else fit_circle_kasa)(p)
+    if not np.isfinite(radius0):
+        return _failed("the algebraic fit found no finite circle (samples collinear or coincident)",
+                       n, loss, f_scale_m, start)
+    guess = np.array([center0[0], center0[1], radius0]) if x0 is None else np.asarray(x0, dtype=float)
+    x, y = p[:, 0], p[:, 1]
+    try:
+        sol = least_squares(_residuals, guess, jac=_jacobian, args=(x, y), loss=loss, f_scale=f_scale_m,
+                            method="trf", max_nfev=max_nfev)
+    except (ValueError, np.linalg.LinAlgError) as exc:  # degenerate Jacobian
+        return _failed(f"geometric fit failed: {exc}", n, loss, f_scale_m, start, center0, radius0)
+    cx, cy, r = (float(v) for v in sol.x)
+    center = np.array([cx, cy])
+    res = _residuals(np.array([cx, cy, r]), x, y)
+    ok = bool(sol.success) and bool(np.all(np.isfinite(sol.x))) and r > 0
+    # arc span of the inliers only: one far outlier must not make a short arc look long
+    inlier = np.abs(res) <= 3.0 * f_scale_m
+    span = arc_span(p[inlier] if np.count_nonzero(inlier) >= 2 else p, center)
+    well = bool(ok and n >= min_samples and span >= min_arc_rad)
+    return CircleFit(
+        success=ok,
+        message=str(sol.message),
+        n_iter=int(sol.nfev),
+        cost=float(sol.cost),
+        radius_m=r,
+        center_m=center,
+        rms_m=float(np.sqrt(np.mean(res * res))),
+        median_abs_residual_m=float(np.median(np.abs(res))),
+        n_samples=int(n),
+        arc_span_rad=span,
+        well_conditioned=well,
+        method=f"{start}+geometric({loss})",
+        loss=loss,
+        f_scale_m=float(f_scale_m),
+        start_radius_m=float(radius0),
+        start_center_m=np.asarray(center0, dtype=float),
+    )
+
+
+def _warn_conditioning(fit: CircleFit, min_arc_rad: float, min_samples: int, what: str, stacklevel: int) -> None:
+    if fit.well_conditioned:
+        return
+    if not fit.success:
+        problem = fit.message
+    else:
+        reasons = []
+        if fit.arc_span_rad < min_arc_rad:
+            reasons.append(f"arc span {np.degrees(fit.arc_span_rad):.1f} deg < {np.degrees(min_arc_rad):.0f} deg")
+        if fit.n_samples < min_samples:
+            reasons.append(f"{fit.n_samples} samples < {min_samples}")
+        problem = ", ".join(reasons) + f"; radius {fit.radius_m:.3f} m is unreliable"
+    warnings.warn(
+        f"circle fit{what} poorly conditioned: {problem}. "
+        "Pass warn_poorly_conditioned=False to silence this warning (the result records well_conditioned=False).",
+        SlippipeWarning,
+        stacklevel=stacklevel,
+    )
+
+
+def _check_fit_options(loss, f_scale_m, start, min_arc_rad, min_samples, max_nfev):
+    _check_option("loss", loss, LOSSES)
+    _check_option("start", start, STARTS)
+    f_scale_m = _check_positive("f_scale_m", f_scale_m)
+    min_arc_rad = float(min_arc_rad)
+    if not np.isfinite(min_arc_rad) or min_arc_rad < 0:
+        raise SlippipeError(f"min_arc_rad must be a non-negative angle in rad, got {min_arc_rad!r}")
+    if int(min_samples) < 3:
+        raise SlippipeError(f"min_samples must be >= 3 (a circle has 3 parameters), got {min_samples!r}")
+    if int(max_nfev) < 1:
+        raise SlippipeError(f"max_nfev must be >= 1, got {max_nfev!r}")
+    return f_scale_m, min_arc_rad, int(min_samples), int(max_nfev)
+
+
+def fit_circle(points: np.ndarray, *, loss: str = "soft_l1", f_scale_m: float = 0.005, start: str = "pratt",
+               min_arc_rad: float = np.deg2rad(30.0), min_samples: int = 20, max_nfev: int = 200,
+               warn_poorly_conditioned: bool = True) -> CircleFit:
+    """Robust geometric circle fit of a 2-D point set.
+
+    Parameters
+    ----------
+    points : ndarray, shape (n, 2)
+        Points in m, e.g. the COP in the ankle frame (x toward toes, y up);
+        rows with NaN are ignored.
+    loss : {"soft_l1", "linear", "huber", "cauchy", "arctan"}, default "soft_l1"
+        Robust loss of :func:`scipy.optimize.least_squares`; ``"linear"`` is
+        ordinary geometric least squares.
+    f_scale_m : float, default 0.005
+        Residual (m) where the robust loss turns from quadratic to linear
+        (about twice the force-plate COP noise; see the module docstring).
+    start : {"pratt", "kasa"}, default "pratt"
+        Algebraic fit used as the starting point.
+    min_arc_rad : float, default 30 deg (0.5236 rad)
+        Arcs shorter than this make the fit poorly conditioned.
+    min_samples : int, default 20
+        Fewer samples make the fit poorly conditioned.
+    max_nfev : int, default 200
+        Maximum number of residual evaluations of the geometric fit.
+    warn_poorly_conditioned : bool, default True
+        Emit a :class:`SlippipeWarning` when the fit fails or is poorly
+        conditioned (short arc or few samples).
+
+    Returns
+    -------
+    CircleFit
+        Radius and centre in m, frame of `points`; ``success=False`` (with a
+        message, NaN values) when no circle can be fitted.
+
+    Raises
+    ------
+    ShapeError
+        If `points` is not (n, 2).
+    SlippipeError
+        If an option is invalid.
+
+    Warns
+    -----
+    SlippipeWarning
+        If the fit failed or is poorly conditioned and
+        `warn_poorly_conditioned` is True.
+    """
+    f_scale_m, min_arc_rad, min_samples, max_nfev = _check_fit_options(
+        loss, f_scale_m, start, min_arc_rad, min_samples, max_nfev)
+    p = _check_points(points)
+    fit = _fit_core(p, loss=loss, f_scale_m=f_scale_m, start=start, max_nfev=max_nfev,
+                    min_arc_rad=min_arc_rad, min_samples=min_samples)
+    if warn_poorly_conditioned:
+        _warn_conditioning(fit, min_arc_rad, min_samples, "", stacklevel=3)
+    return fit
+
+
+# ---------------------------------------------------------------------------
+# steps: pooled fits and bootstrap
+
+
+def _check_steps(steps) -> list[np.ndarray]:
+    if isinstance(steps, np.ndarray):
+        raise ShapeError("steps must be a sequence of (n_i, 2) arrays, one per stance, not a single array")
+    out = []
+    for k, s in enumerate(steps):
+        out.append(_check_points(s, name=f"steps[{k}]"))
+    return out
+
+
+def bootstrap_circle_ci(steps: Sequence[np.ndarray], *, n_boot: int = 200, ci_level: float = 0.95, seed: int = 0,
+                        loss: str = "soft_l1", f_scale_m: float = 0.005, start: str = "pratt",
+                        max_nfev: int = 200) -> dict:
+    """Percentile bootstrap confidence intervals of a circle fit, resampling steps.
+
+    Each replicate draws ``len(steps)`` steps with replacement
+    (``np.random.default_rng(seed)``), pools their samples and refits.
+
+    Parameters
+    ----------
+    steps : sequence of ndarray, each shape (n_i, 2)
+        COP path of each stance in m, one frame for all (e.g. ankle frame).
+    n_boot : int, default 200
+        Number of bootstrap replicates.
+    ci_level : float, default 0.95
+        Confidence level, in (0, 1).
+    seed : int, default 0
+        Seed of the random generator.
+    loss, f_scale_m, start, max_nfev
+        As in :func:`fit_circle`.
+
+    Returns
+    -------
+    dict
+        ``radius_ci_m`` (2,), ``center_ci_m`` (2, 2) (rows x, y; columns
+        lower, upper), ``n_boot`` (replicates that converged), ``ci_level``,
+        ``message``. Intervals are NaN with fewer than 2 non-empty steps.
+
+    Raises
+    ------
+    ShapeError
+        If a step is not (n_i, 2).
+    SlippipeError
+        If an option is invalid.
+    """
+    f_scale_m, _, _, max_nfev = _check_fit_options(loss, f_scale_m, start, 0.0, 3, max_nfev)
+    level = float(ci_level)
+    if not 0.0 < level < 1.0:
+        raise SlippipeError(f"ci_level must be in (0, 1), got {ci_level!r}")
+    if int(n_boot) < 1:
+        raise SlippipeError(f"n_boot must be >= 1, got {n_boot!r}")
+    pts = [s for s in _check_steps(steps) if s.shape[0] > 0]
+    out = {"radius_ci_m": np.array(_NAN2), "center_ci_m": np.full((2, 2), np.nan), "n_boot": 0,
+           "ci_level": level, "message": ""}
+    if len(pts) < 2:
+        out["message"] = f"bootstrap over steps needs at least 2 non-empty steps, got {len(pts)}"
+        return out
+    rng = np.random.default_rng(seed)
+    full = _fit_core(np.concatenate(pts), loss=loss, f_scale_m=f_scale_m, start=start, max_nfev=max_nfev,
+                     min_arc_rad=0.0, min_samples=3)
+    x0 = None if not full.success else np.array([*full.center_m, full.radius_m])
+    draws = []
+    for _ in range(int(n_boot)):
+        idx = rng.integers(0, len(pts), size=len(pts))
+        fit = _fit_core(np.concatenate([pts[i] for i in idx]), loss=loss, f_scale_m=f_scale_m, start=start,
+                        max_nfev=max_nfev, min_arc_rad=0.0, min_samples=3, x0=x0)
+        if fit.success:
+            draws.append((fit.radius_m, fit.center_m[0], fit.center_m[1]))
+    if not draws:
+        out["message"] = "no bootstrap replicate converged"
+        return out
+    d = np.asarray(draws)
+    q = 100.0 * np.array([(1.0 - level) / 2.0, (1.0 + level) / 2.0])
+    lo_hi = np.percentile(d, q, axis=0)  # (2, 3)
+    out["radius_ci_m"] = lo_hi[:, 0].copy()
+    out["center_ci_m"] = lo_hi[:, 1:].T.copy()
+    out["n_boot"] = int(d.shape[0])
+    out["message"] = f"percentile bootstrap over {len(pts)} steps, {d.shape[0]}/{int(n_boot)} replicates converged"
+    return out
+
+
+def fit_circle_steps(steps: Sequence[np.ndarray], *, n_boot: int = 200, ci_level: float = 0.95, seed: int = 0,
+                     loss: str = "soft_l1", f_scale_m: float = 0.005, start: str = "pratt",
+                     min_arc_rad: float = np.deg2rad(30.0), min_samples: int = 20, max_nfev: int = 200,
+                     warn_poorly_conditioned: bool = True) -> CircleFit:
+    """Pooled circle fit over several steps, with bootstrap intervals over steps.
+
+    Parameters
+    ----------
+    steps : sequence of ndarray, each shape (n_i, 2)
+        COP path of each stance in m, all in the same frame (the ankle
+        frame); NaN rows are ignored; empty steps are allowed.
+    n_boot : int, default 200
+        Bootstrap replicates (0 skips the bootstrap; intervals stay NaN).
+    ci_level : float, default 0.95
+        Confidence level of the intervals.
+    seed : int, default 0
+        Seed of ``np.random.default_rng``.
+    loss, f_scale_m, start, min_arc_rad, min_samples, max_nfev, warn_poorly_conditioned
+        As in :func:`fit_circle`.
+
+    Returns
+    -------
+    CircleFit
+        The pooled fit, with ``n_steps`` (non-empty steps), ``radius_ci_m``,
+        ``center_ci_m``, ``ci_level`` and ``n_boot``.
+
+    Raises
+    ------
+    ShapeError
+        If a step is not (n_i, 2).
+    SlippipeError
+        If an option is invalid.
+
+    Warns
+    -----
+    SlippipeWarning
+        If the pooled fit failed or is poorly conditioned.
+    """
+    return _fit_steps(steps, n_boot=n_boot, ci_level=ci_level, seed=seed, loss=loss, f_scale_m=f_scale_m,
+                      start=start, min_arc_rad=min_arc_rad, min_samples=min_samples, max_nfev=max_nfev,
+                      warn_poorly_conditioned=warn_poorly_conditioned, stacklevel=4)
+
+
+def _fit_steps(steps, *, n_boot, ci_level, seed, loss, f_scale_m, start, min_arc_rad, min_samples, max_nfev,
+               warn_poorly_conditioned, stacklevel) -> CircleFit:
+    """Implementation of :func:`fit_circle_steps`; `stacklevel` points warnings at the public caller."""
+    if not 0.0 < float(ci_level) < 1.0:
+        raise SlippipeError(f"ci_level must be in (0, 1), got {ci_level!r}")
+    f_scale_m, min_arc_rad, min_samples, max_nfev = _check_fit_options(
+        loss, f_scale_m, start, min_arc_rad, min_samples, max_nfev)
+    if int(n_boot) < 0:
+        raise SlippipeError(f"n_boot must be >= 0, got {n_boot!r}")
+    pts = [s for s in _check_steps(steps) if s.shape[0] > 0]
+    pooled = np.concatenate(pts) if pts else np.empty((0, 2))
+    fit = _fit_core(pooled, loss=loss, f_scale_m=f_scale_m, start=start, max_nfev=max_nfev,
+                    min_arc_rad=min_arc_rad, min_samples=min_samples)
+    fit = replace(fit, n_steps=len(pts), ci_level=float(ci_level))
+    if fit.success and int(n_boot) > 0:
+        ci = bootstrap_circle_ci(pts, n_boot=n_boot, ci_level=ci_level, seed=seed, loss=loss,
+                                 f_scale_m=f_scale_m, start=start, max_nfev=max_nfev)
+        msg = fit.message + ("; " + ci["message"] if ci["message"] else "")
+        fit = replace(fit, radius_ci_m=ci["radius_ci_m"], center_ci_m=ci["center_ci_m"], n_boot=ci["n_boot"],
+                      message=msg)
+    if warn_poorly_conditioned:
+        _warn_conditioning(fit, min_arc_rad, min_samples, f" over {len(pts)} steps", stacklevel=stacklevel)
+    return fit
+
+
+def fit_circle_pooled(groups: Mapping[str, Sequence[np.ndarray]] | Sequence[Sequence[np.ndarray]], *,
+                      n_boot: int = 200, ci_level: float = 0.95, seed: int = 0, loss: str = "soft_l1",
+                      f_scale_m: float = 0.005, start: str = "pratt", min_arc_rad: float = np.deg2rad(30.0),
+                      min_samples: int = 20, max_nfev: int = 200,
+                      warn_poorly_conditioned: bool = True) -> CircleFit:
+    """Circle fit pooled over trials (and feet): the subject's foot geometry.
+
+    All steps of all groups are pooled; the bootstrap resamples steps (not
+    trials), as in :func:`fit_circle_steps`. Left and right COP paths can be
+    pooled because both ankle frames have x toward the toes and y up.
+
+    Parameters
+    ----------
+    groups : mapping of str to sequence of ndarray, or sequence of sequences
+        Per trial (or per trial and foot), the COP path of each stance, each
+        of shape (n_i, 2), m, ankle frame.
+    n_boot, ci_level, seed, loss, f_scale_m, start, min_arc_rad, min_samples, max_nfev, warn_poorly_conditioned
+        As in :func:`fit_circle_steps`.
+
+    Returns
+    -------
+    CircleFit
+        The pooled fit with bootstrap intervals.
+
+    Raises
+    ------
+    ShapeError
+        If a step is not (n_i, 2).
+    SlippipeError
+        If an option is invalid.
+
+    Warns
+    -----
+    SlippipeWarning
+        If the pooled fit failed or is poorly conditioned.
+    """
+    values = groups.values() if isinstance(groups, Mapping) else groups
+    steps = [s for g in values for s in g]
+    return _fit_steps(steps, n_boot=n_boot, ci_level=ci_level, seed=seed, loss=loss, f_scale_m=f_scale_m,
+                      start=start, min_arc_rad=min_arc_rad, min_samples=min_samples, max_nfev=max_nfev,
+                      warn_poorly_conditioned=warn_poorly_conditioned, stacklevel=4)

@@ -1,0 +1,227 @@
+"""Command line: ``slippipe ingest``, ``slippipe info``.
+
+Exit codes: 0 ok; 1 input or data error (a batch: any trial failed);
+2 usage error; 70 internal error (a bug: rerun with ``--debug`` and report it).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+import numpy as np
+
+from . import __version__
+from .errors import SlippipeError
+
+EXIT_OK, EXIT_DATA, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 70
+
+_EXIT_HELP = "Exit status: 0 ok, 1 bad input or a trial failed, 2 usage error, 70 internal error."
+
+
+class _State:
+    debug = False
+    verbose = 0
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100},
+             epilog=_EXIT_HELP)
+@click.version_option(__version__, package_name="slippipe")
+@click.option("-v", "--verbose", count=True, help="More detail on stderr (-v: problems found per trial).")
+@click.option("--debug", is_flag=True, help="Show full tracebacks of internal errors.  [default: off]")
+def cli(verbose: int, debug: bool):
+    """slippipe: gait and slip recordings to validated bipedal-model science.
+
+    \b
+    Typical use:
+      slippipe ingest raw/ -o processed/
+      slippipe info processed/<trial>_desc-slippipe_trial.h5
+    """
+    _State.debug = debug
+    _State.verbose = verbose
+
+
+# ------------------------------------------------------------------------------------------------
+# ingest
+# ------------------------------------------------------------------------------------------------
+
+@cli.command(epilog=_EXIT_HELP)
+@click.argument("paths", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path))
+@click.option("-o", "--output", "out_dir", type=click.Path(file_okay=False, path_type=Path),
+              default=Path("processed"), show_default=True, help="Folder for the HDF5 trial files.")
+@click.option("--force", is_flag=True, help="Replace existing trial files.  [default: keep them, report 'skipped']")
+@click.option("-j", "--jobs", type=click.IntRange(1, 64), default=1, show_default=True,
+              help="Trials processed in parallel (processes).")
+@click.option("--fz-min", "fz_min_n", type=click.FloatRange(min=0.0), default=20.0, show_default=True,
+              help="Force-plate COP is NaN where |vertical force| is below this (N).")
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON on stdout.  [default: table]")
+@click.option("--fail-fast", is_flag=True, help="Stop at the first failed trial.  [default: go on]")
+@click.option("--no-progress", is_flag=True, help="No progress bar on stderr.  [default: bar when stderr is a terminal]")
+def ingest(paths, out_dir, force, jobs, fz_min_n, as_json, fail_fast, no_progress):
+    """Read C3D trials and write one HDF5 file per trial.
+
+    PATHS are C3D files (or .c3d.zip) or folders searched recursively. The
+    output of a trial named with BIDS entities (sub-01_ses-01_task-walk_run-03_...)
+    goes to OUTPUT/sub-01/ses-01/; other trials go to OUTPUT/ named after the
+    file stem (made unique with folder names when two files share a stem).
+    Input files are only read.
+
+    \b
+    Examples:
+      slippipe ingest raw/
+      slippipe ingest ../shared/data/public -o /tmp/out --jobs 2 --json
+    """
+    from .io.paths import find_c3d_files
+    from .pipeline import IngestOptions, ingest_batch
+
+    files = find_c3d_files(list(paths))
+    if not files:
+        raise SlippipeError(f"no C3D files found in {', '.join(str(p) for p in paths)}. "
+                            "Pass .c3d files or folders holding them.")
+    out_dir = Path(out_dir)
+    options = IngestOptions(fz_min_n=fz_min_n, force=force, debug=_State.debug)
+    show_bar = not no_progress
+    results = []
+    with click.progressbar(length=len(files), label=f"ingest {len(files)} trial(s)", file=sys.stderr,
+                           show_pos=True, item_show_func=lambda r: r.trial_id if r else None) as bar:
+        def on_result(r):
+            results.append(r)
+            if show_bar:
+                bar.update(1, r)
+            if fail_fast and r.status == "failed":
+                raise _FailFast(r)
+
+        try:
+            if fail_fast:
+                all_results = []
+                for f in files:
+                    all_results += ingest_batch([f], out_dir, options=options, jobs=1, on_result=on_result)
+            else:
+                all_results = ingest_batch(files, out_dir, options=options, jobs=jobs, on_result=on_result)
+        except _FailFast:
+            all_results = results
+    _write_dataset_description(out_dir)
+    _report_ingest(all_results, as_json)
+    if any(r.internal for r in all_results):
+        for r in all_results:
+            if r.internal and _State.debug:
+                click.echo(r.traceback, err=True)
+        raise SystemExit(EXIT_INTERNAL if all(r.internal for r in all_results if r.status == "failed") else EXIT_DATA)
+    if any(r.status == "failed" for r in all_results):
+        raise SystemExit(EXIT_DATA)
+
+
+class _FailFast(Exception):
+    def __init__(self, result):
+        super().__init__(result.error)
+        self.result = result
+
+
+def _write_dataset_description(out_dir: Path):
+    desc = out_dir / "dataset_description.json"
+    if desc.exists() or not out_dir.exists():
+        return
+    body = {"Name": "slippipe derivatives", "BIDSVersion": "1.9.0", "DatasetType": "derivative",
+            "GeneratedBy": [{"Name": "slippipe", "Version": __version__}]}
+    tmp = desc.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(body, indent=2) + "\n")
+    tmp.replace(desc)
+
+
+def _report_ingest(results, as_json: bool):
+    n_ok = sum(r.status == "ok" for r in results)
+    n_failed = sum(r.status == "failed" for r in results)
+    n_skipped = sum(r.status == "skipped" for r in results)
+    if as_json:
+        click.echo(json.dumps({"n_ok": n_ok, "n_failed": n_failed, "n_skipped": n_skipped,
+                               "trials": [r.to_dict() for r in results]}, indent=2))
+    else:
+        width = max([len(r.trial_id) for r in results] + [5])
+        click.echo(f"{'trial':<{width}}  {'status':<7}  {'frames':>6}  {'Hz':>6}  {'mark':>4}  {'fp':>2}  note")
+        for r in results:
+            if r.status == "ok":
+                note = "no force plates" if r.n_plates == 0 else ""
+                if _State.verbose and r.problems:
+                    note = "; ".join(r.problems)
+                click.echo(f"{r.trial_id:<{width}}  {'ok':<7}  {r.n_frames:>6}  {r.rate_hz:>6.1f}  {r.n_markers:>4}  "
+                           f"{r.n_plates:>2}  {note}")
+            else:
+                click.echo(f"{r.trial_id:<{width}}  {r.status:<7}  {'':>6}  {'':>6}  {'':>4}  {'':>2}  {r.error}")
+        click.echo(f"{n_ok} ok, {n_failed} failed, {n_skipped} skipped")
+    for r in results:
+        if r.status == "failed":
+            click.echo(f"Error: {r.error}", err=True)
+
+
+# ------------------------------------------------------------------------------------------------
+# info
+# ------------------------------------------------------------------------------------------------
+
+@cli.command(epilog=_EXIT_HELP)
+@click.argument("file", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("--json", "as_json", is_flag=True, help="Print JSON on stdout.  [default: text]")
+@click.option("--all-labels", is_flag=True, help="List every marker and analog label.  [default: first 20]")
+def info(file, as_json, all_labels):
+    """Describe a C3D file or a slippipe HDF5 trial file.
+
+    Shows rates, frame count, duration, marker and analog labels, force
+    plates, events, subject data and the problems found while reading.
+
+    \b
+    Examples:
+      slippipe info raw/walk.c3d
+      slippipe info processed/walk_desc-slippipe_trial.h5 --json
+    """
+    from .info import describe
+
+    d = describe(file)
+    if as_json:
+        click.echo(json.dumps(d, indent=2, default=_json_default))
+        return
+    from .info import format_description
+
+    click.echo(format_description(d, all_labels=all_labels))
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    return str(o)
+
+
+# ------------------------------------------------------------------------------------------------
+
+def main(argv=None):
+    """Entry point: run the CLI, turning errors into one line and an exit status."""
+    try:
+        rv = cli.main(args=argv, prog_name="slippipe", standalone_mode=False)
+    except click.exceptions.Abort:
+        click.echo("Aborted.", err=True)
+        return 1
+    except click.UsageError as exc:
+        exc.show()
+        return EXIT_USAGE
+    except click.ClickException as exc:
+        exc.show()
+        return exc.exit_code
+    except SlippipeError as exc:
+        if _State.debug:
+            raise
+        click.echo(f"Error: {exc}", err=True)
+        return EXIT_DATA
+    except SystemExit as exc:
+        return exc.code if isinstance(exc.code, int) else 0
+    except Exception as exc:  # noqa: BLE001
+        if _State.debug:
+            raise
+        click.echo(f"Error: internal error ({type(exc).__name__}: {exc}); rerun with --debug", err=True)
+        return EXIT_INTERNAL
+    return rv if isinstance(rv, int) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

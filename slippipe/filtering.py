@@ -1,0 +1,373 @@
+"""Zero-lag Butterworth low-pass filtering and gap filling of marker data.
+
+Filter order convention
+-----------------------
+``order`` is the order of the whole zero-lag filter, as in Winter (2009,
+*Biomechanics and Motor Control of Human Movement*, 4th ed., §3.4.4): a
+"4th-order zero-lag Butterworth" is a 2nd-order Butterworth run forwards and
+then backwards. So each pass has order ``n = order // 2`` and ``order`` must
+be even. (``scipy.signal.butter(N=4)`` with ``sosfiltfilt`` would be
+``order=8`` here.) The default is ``order=4``, ``cutoff_hz=6``.
+
+Cutoff correction for two passes
+--------------------------------
+One pass of an n-th order digital Butterworth designed (bilinear transform
+with prewarping) for a cutoff ``f_d`` has the squared magnitude response
+``|H|^2 = 1 / (1 + (tan(pi f / fs) / tan(pi f_d / fs))^(2n))``, so its
+-3 dB point is ``f_d``. Running it ``p`` times multiplies the attenuation:
+``|H|^p = 2^(-1/2)`` where ``(tan(pi f / fs) / tan(pi f_d / fs))^(2n) =
+2^(1/p) - 1``. To put the -3 dB point of the whole filter at the requested
+``cutoff_hz`` = f_c, the single pass is designed at
+
+    tan(pi f_d / fs) = tan(pi f_c / fs) / C,    C = (2^(1/p) - 1)^(1 / (2n))
+
+(Winter 2009, Eq. 3.23 uses C = (2^(1/p) - 1)^(1/4) for his n = 2; Robertson
+& Dowling 2003, *J Electromyogr Kinesiol* 13:569-573). For ``p = 2`` and
+``n = 2``, ``C = 0.802``: a 6 Hz zero-lag filter at 100 Hz uses a 7.43 Hz
+single-pass design, and the combined filter is at -3 dB (amplitude
+1/sqrt(2)) exactly at 6 Hz (up to the finite length of the signal).
+
+Gaps
+----
+Gaps are NaN. :func:`fill_gaps` fills interior gaps of at most ``max_gap``
+frames (default 10) of each marker with a cubic spline through all its
+visible frames (:class:`scipy.interpolate.CubicSpline`, not-a-knot ends);
+longer gaps and gaps at the start or end of the recording stay NaN.
+:func:`lowpass` then filters each contiguous run of finite samples
+separately (a filter must not run across a gap). A run too short for the
+filter's edge padding (``<= padlen`` samples, 9 for ``order=4``) cannot be
+filtered: with ``short_runs="nan"`` (default) it is set to NaN, with
+``"keep"`` it is left unfiltered. Both counts are in the gap report.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+from scipy.signal import butter, sosfiltfilt
+
+from .errors import ShapeError, SlippipeError
+from .trial import Table
+
+__all__ = [
+    "FilterParams",
+    "design_cutoff_hz",
+    "lowpass",
+    "fill_gaps",
+    "clean_markers",
+    "valid_runs",
+]
+
+
+class FilterParameterError(SlippipeError, ValueError):
+    """A filter parameter is out of its allowed range."""
+
+
+@dataclass(frozen=True)
+class FilterParams:
+    """Filtering and gap-filling parameters.
+
+    Parameters
+    ----------
+    cutoff_hz : float or None, default 6.0
+        -3 dB frequency of the whole zero-lag filter, Hz; None disables
+        filtering.
+    order : int, default 4
+        Order of the whole zero-lag filter (even; each pass has ``order//2``).
+    n_passes : int, default 2
+        Passes (forward + backward = 2); only 2 is zero-lag and supported.
+    max_gap : int, default 10
+        Longest gap (frames) filled by cubic spline.
+    short_runs : {"nan", "keep"}, default "nan"
+        What to do with runs too short to filter.
+    """
+
+    cutoff_hz: float | None = 6.0
+    order: int = 4
+    n_passes: int = 2
+    max_gap: int = 10
+    short_runs: str = "nan"
+
+    def to_attrs(self, *, fs_hz: float | None = None) -> dict[str, object]:
+        """Parameters as a dict for HDF5 attributes (with the design cutoff)."""
+        out: dict[str, object] = {
+            "filter": "butterworth low-pass, zero-lag (forward-backward, scipy sosfiltfilt)",
+            "cutoff_hz": float("nan") if self.cutoff_hz is None else float(self.cutoff_hz),
+            "order_total": int(self.order),
+            "order_per_pass": int(self.order // 2),
+            "n_passes": int(self.n_passes),
+            "cutoff_correction": "C=(2**(1/n_passes)-1)**(1/(2*order_per_pass)); tan(pi f_d/fs)=tan(pi f_c/fs)/C",
+            "gap_fill": "cubic spline (scipy CubicSpline, not-a-knot) over visible frames",
+            "max_gap_frames": int(self.max_gap),
+            "short_runs": self.short_runs,
+        }
+        if fs_hz is not None and self.cutoff_hz is not None:
+            out["fs_hz"] = float(fs_hz)
+            out["cutoff_design_hz"] = design_cutoff_hz(self.cutoff_hz, fs_hz=fs_hz, order=self.order,
+                                                       n_passes=self.n_passes)
+        return out
+
+
+def _check(cutoff_hz: float, fs_hz: float, order: int, n_passes: int) -> None:
+    if not (isinstance(order, (int, np.integer)) and order >= 2 and order % 2 == 0):
+        raise FilterParameterError(
+            f"order must be an even integer >= 2 (order of the whole zero-lag filter), got {order!r}"
+        )
+    if n_passes != 2:
+        raise FilterParameterError(f"n_passes must be 2 (forward + backward), got {n_passes!r}")
+    if not (fs_hz > 0):
+        raise FilterParameterError(f"fs_hz must be > 0, got {fs_hz!r}")
+    if not (0 < cutoff_hz < fs_hz / 2):
+        raise FilterParameterError(
+            f"cutoff_hz must be in (0, fs_hz/2) = (0, {fs_hz / 2:g}) Hz, got {cutoff_hz!r}"
+        )
+
+
+def design_cutoff_hz(cutoff_hz: float, *, fs_hz: float, order: int = 4, n_passes: int = 2) -> float:
+    """Single-pass design cutoff that puts the zero-lag -3 dB point at ``cutoff_hz``.
+
+    Parameters
+    ----------
+    cutoff_hz : float
+        Wanted -3 dB frequency of the whole (multi-pass) filter, Hz.
+    fs_hz : float
+        Sampling rate, Hz.
+    order : int, default 4
+        Order of the whole zero-lag filter (each pass ``order // 2``).
+    n_passes : int, default 2
+        Number of passes.
+
+    Returns
+    -------
+    float
+        Cutoff (Hz) to give ``scipy.signal.butter`` for one pass; larger than
+        ``cutoff_hz`` and below ``fs_hz / 2``.
+
+    Raises
+    ------
+    FilterParameterError
+        If a parameter is out of range.
+    """
+    _check(cutoff_hz, fs_hz, order, n_passes)
+    n = order // 2
+    c = (2.0 ** (1.0 / n_passes) - 1.0) ** (1.0 / (2.0 * n))
+    return float(fs_hz / np.pi * np.arctan(np.tan(np.pi * cutoff_hz / fs_hz) / c))
+
+
+def _sos(cutoff_hz: float, fs_hz: float, order: int, n_passes: int) -> np.ndarray:
+    fd = design_cutoff_hz(cutoff_hz, fs_hz=fs_hz, order=order, n_passes=n_passes)
+    return butter(order // 2, fd, btype="low", fs=fs_hz, output="sos")
+
+
+def _padlen(sos: np.ndarray) -> int:
+    # scipy.signal.sosfiltfilt's default edge padding
+    return 3 * (2 * len(sos) + 1 - min(int((sos[:, 2] == 0).sum()), int((sos[:, 5] == 0).sum())))
+
+
+def valid_runs(valid: np.ndarray) -> list[tuple[int, int]]:
+    """Contiguous runs of True as ``(start, stop)`` with ``stop`` exclusive.
+
+    Parameters
+    ----------
+    valid : ndarray of bool, shape (n,)
+
+    Returns
+    -------
+    list of tuple of int
+    """
+    v = np.asarray(valid, dtype=bool)
+    d = np.diff(np.concatenate(([0], v.astype(np.int8), [0])))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
+
+
+def lowpass(data: np.ndarray, *, cutoff_hz: float, fs_hz: float, order: int = 4, n_passes: int = 2,
+            short_runs: str = "nan") -> np.ndarray:
+    """Zero-lag Butterworth low-pass along axis 0, run by run between NaN gaps.
+
+    Parameters
+    ----------
+    data : ndarray, shape (n_samples, ...)
+        Signals along axis 0 (any unit; returned in the same unit). Every
+        trailing index (a marker coordinate, a channel) is filtered on its
+        own; NaN marks missing samples.
+    cutoff_hz : float
+        -3 dB frequency of the whole zero-lag filter, Hz (corrected for the
+        two passes, see the module docstring).
+    fs_hz : float
+        Sampling rate, Hz.
+    order : int, default 4
+        Order of the whole zero-lag filter (even; each pass ``order // 2``).
+    n_passes : int, default 2
+        Must be 2.
+    short_runs : {"nan", "keep"}, default "nan"
+        Runs of at most ``padlen`` finite samples cannot be filtered: set them
+        to NaN or keep them unfiltered.
+
+    Returns
+    -------
+    ndarray, same shape as ``data``
+        Filtered signals; NaN where the input is NaN (and in short runs with
+        ``short_runs="nan"``).
+
+    Raises
+    ------
+    FilterParameterError
+        If a parameter is out of range.
+    """
+    if short_runs not in ("nan", "keep"):
+        raise FilterParameterError(f"short_runs must be 'nan' or 'keep', got {short_runs!r}")
+    x = np.asarray(data, dtype=float)
+    sos = _sos(cutoff_hz, fs_hz, order, n_passes)
+    pad = _padlen(sos)
+    flat = x.reshape(x.shape[0], -1)
+    out = np.full_like(flat, np.nan)
+    for j in range(flat.shape[1]):
+        col = flat[:, j]
+        for a, b in valid_runs(np.isfinite(col)):
+            if b - a > pad:
+                out[a:b, j] = sosfiltfilt(sos, col[a:b])
+            elif short_runs == "keep":
+                out[a:b, j] = col[a:b]
+    return out.reshape(x.shape)
+
+
+def _gaps(valid: np.ndarray) -> list[tuple[int, int]]:
+    return valid_runs(~np.asarray(valid, dtype=bool))
+
+
+def fill_gaps(data: np.ndarray, *, max_gap: int = 10, time: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Fill short interior NaN gaps with a cubic spline.
+
+    A sample of a marker is missing when any of its trailing components is
+    NaN (for ``(n, 3)`` data: a marker frame), and a gap is a run of missing
+    samples. Interior gaps of at most ``max_gap`` samples are filled with a
+    cubic spline (not-a-knot) through all visible samples of that signal;
+    longer gaps and gaps touching the first or last sample stay NaN. Signals
+    with fewer than 4 visible samples are not filled.
+
+    Parameters
+    ----------
+    data : ndarray, shape (n_samples, ...) or (n_samples, n_signals, k)
+        Signals along axis 0. With 3 dimensions each ``data[:, i, :]`` is one
+        signal of ``k`` components (a marker).
+    max_gap : int, default 10
+        Longest gap filled, in samples.
+    time : ndarray, shape (n_samples,), optional
+        Sample times (s); default ``arange(n_samples)``.
+
+    Returns
+    -------
+    filled : ndarray, same shape as ``data``
+        Copy with the short gaps filled.
+    filled_mask : ndarray of bool, shape (n_samples, n_signals)
+        True at samples that were filled.
+
+    Raises
+    ------
+    ShapeError
+        If ``time`` does not match ``data``.
+    """
+    x = np.array(data, dtype=float, copy=True)
+    n = x.shape[0]
+    t = np.arange(n, dtype=float) if time is None else np.asarray(time, dtype=float)
+    if t.shape != (n,):
+        raise ShapeError(f"time must be ({n},), got {t.shape}")
+    if max_gap < 0:
+        raise FilterParameterError(f"max_gap must be >= 0, got {max_gap!r}")
+    sig = x.reshape(n, -1, x.shape[-1]) if x.ndim == 3 else x.reshape(n, -1, 1)
+    filled = np.zeros((n, sig.shape[1]), dtype=bool)
+    for i in range(sig.shape[1]):
+        valid = np.all(np.isfinite(sig[:, i, :]), axis=1)
+        if valid.sum() < 4 or valid.all():
+            continue
+        fill_idx = [np.arange(a, b) for a, b in _gaps(valid) if a > 0 and b < n and b - a <= max_gap]
+        if not fill_idx:
+            continue
+        idx = np.concatenate(fill_idx)
+        spline = CubicSpline(t[valid], sig[valid, i, :], axis=0)
+        sig[idx, i, :] = spline(t[idx])
+        filled[idx, i] = True
+    return sig.reshape(x.shape), filled
+
+
+def clean_markers(
+    xyz: np.ndarray,
+    labels: Sequence[str],
+    *,
+    fs_hz: float,
+    params: FilterParams = FilterParams(),
+    time: np.ndarray | None = None,
+) -> tuple[np.ndarray, Table]:
+    """Fill short gaps, then low-pass filter, marker trajectories.
+
+    Parameters
+    ----------
+    xyz : ndarray, shape (n_frames, n_markers, 3)
+        Marker positions in m, lab frame; NaN where not seen.
+    labels : sequence of str
+        One label per marker (for the report).
+    fs_hz : float
+        Frame rate, Hz.
+    params : FilterParams, default FilterParams()
+        Cutoff, order, maximum gap, short-run policy.
+    time : ndarray, shape (n_frames,), optional
+        Frame times (s), for the spline.
+
+    Returns
+    -------
+    xyz_clean : ndarray, shape (n_frames, n_markers, 3)
+        Gap-filled, filtered positions in m, lab frame.
+    report : Table
+        One row per marker: ``marker``, ``n_frames``, ``n_missing`` (before),
+        ``n_gaps``, ``n_gaps_filled``, ``n_frames_filled``,
+        ``n_gaps_unfilled`` (too long or at an edge), ``longest_gap_frames``,
+        ``n_frames_short_run`` (set NaN or kept unfiltered, too short to
+        filter), ``n_missing_after``.
+
+    Raises
+    ------
+    ShapeError
+        If ``xyz`` is not (n_frames, n_markers, 3) with one label per marker.
+    """
+    x = np.asarray(xyz, dtype=float)
+    if x.ndim != 3 or x.shape[2] != 3 or x.shape[1] != len(labels):
+        raise ShapeError(f"xyz must be (n_frames, {len(labels)}, 3), got {x.shape}")
+    n = x.shape[0]
+    valid0 = np.all(np.isfinite(x), axis=2)
+    filled, fmask = fill_gaps(x, max_gap=params.max_gap, time=time)
+    valid1 = np.all(np.isfinite(filled), axis=2)
+    if params.cutoff_hz is not None:
+        out = lowpass(filled, cutoff_hz=params.cutoff_hz, fs_hz=fs_hz, order=params.order,
+                      n_passes=params.n_passes, short_runs=params.short_runs)
+        pad = _padlen(_sos(params.cutoff_hz, fs_hz, params.order, params.n_passes))
+    else:
+        out = filled
+        pad = -1
+    valid2 = np.all(np.isfinite(out), axis=2)
+    cols: dict[str, list] = {k: [] for k in (
+        "marker", "n_frames", "n_missing", "n_gaps", "n_gaps_filled", "n_frames_filled", "n_gaps_unfilled",
+        "longest_gap_frames", "n_frames_short_run", "n_missing_after")}
+    for i, lab in enumerate(labels):
+        gaps = _gaps(valid0[:, i])
+        n_short = sum(b - a for a, b in valid_runs(valid1[:, i]) if b - a <= pad)
+        n_filled_gaps = sum(1 for a, b in gaps if fmask[a, i])
+        cols["marker"].append(str(lab))
+        cols["n_frames"].append(n)
+        cols["n_missing"].append(int((~valid0[:, i]).sum()))
+        cols["n_gaps"].append(len(gaps))
+        cols["n_gaps_filled"].append(n_filled_gaps)
+        cols["n_frames_filled"].append(int(fmask[:, i].sum()))
+        cols["n_gaps_unfilled"].append(len(gaps) - n_filled_gaps)
+        cols["longest_gap_frames"].append(max((b - a for a, b in gaps), default=0))
+        cols["n_frames_short_run"].append(int(n_short))
+        cols["n_missing_after"].append(int((~valid2[:, i]).sum()))
+    table = Table(
+        columns={k: (np.array(v, dtype=str) if k == "marker" else np.array(v, dtype=np.int64))
+                 for k, v in cols.items()},
+        units={k: ("1" if k != "marker" else "") for k in cols},
+        attrs=params.to_attrs(fs_hz=fs_hz),
+    )
+    return out, table

@@ -1,0 +1,214 @@
+"""``slippipe info``: a description of a C3D file or an HDF5 trial file, as a dict and as text."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["describe", "format_description"]
+
+
+def _is_hdf5(path: Path) -> bool:
+    with open(path, "rb") as f:
+        return f.read(8) == b"\x89HDF\r\n\x1a\n"
+
+
+def describe(path: str | Path) -> dict:
+    """Describe a trial file.
+
+    Parameters
+    ----------
+    path : str or Path
+        A C3D file (or ``.c3d.zip``) or a slippipe HDF5 trial file.
+
+    Returns
+    -------
+    dict
+        Keys ``kind``, ``file``, ``points``, ``analog``, ``forceplates``,
+        ``events``, ``subject``, ``problems``; for HDF5 files also
+        ``groups`` and, when present, ``steps``, ``circles`` and ``sync``.
+
+    Raises
+    ------
+    InputFileError
+        If the file cannot be read.
+    """
+    path = Path(path)
+    if path.suffix.lower() in (".h5", ".hdf5") or _is_hdf5(path):
+        return _describe_h5(path)
+    return _describe_c3d(path)
+
+
+def _events_summary(times, kinds, sides, sources) -> list[dict]:
+    return [{"time_s": round(float(t), 4), "kind": str(k), "side": str(s), "source": str(src)}
+            for t, k, s, src in zip(times, kinds, sides, sources)]
+
+
+def _describe_c3d(path: Path) -> dict:
+    from .io.c3d import read_c3d, read_trial
+
+    c = read_c3d(path)
+    trial = read_trial(path)
+    labels = list(trial.marker_labels)
+    outputs = {k: len(v[0]) for k, v in c.outputs.items()}
+    plates = []
+    for fp in trial.forceplates:
+        plates.append({"name": fp.name, "type": fp.plate_type, "peak_vertical_n": float(np.nanmax(fp.force[:, 1])),
+                       "centre_m": np.round(fp.centre, 4).tolist()})
+    ev = trial.events
+    return {
+        "kind": "c3d",
+        "file": str(path),
+        "processor": c.processor,
+        "storage": c.storage,
+        "first_frame": c.first_frame,
+        "points": {"rate_hz": c.point_rate_hz, "n_frames": c.n_frames, "duration_s": c.duration_s,
+                   "n_markers": len(labels), "labels": labels, "model_outputs": outputs,
+                   "orig_unit": c.orig_point_unit,
+                   "valid_fraction": float(np.isfinite(c.points[..., 0]).mean()) if c.points.size else 0.0},
+        "analog": {"rate_hz": c.analog_rate_hz, "n_channels": len(c.analog_labels), "labels": c.analog_labels,
+                   "units": c.analog_units, "n_samples": int(c.analog.shape[0])},
+        "forceplates": plates,
+        "events": _events_summary([e.time for e in ev], [e.kind for e in ev], [e.side for e in ev],
+                                  [e.source for e in ev]),
+        "subject": {"mass_kg": trial.subject.mass_kg, "height_m": trial.subject.height_m, "name": trial.subject.name},
+        "lab_frame": trial.provenance["lab_frame"],
+        "lab_rotation": trial.lab_rotation.tolist(),
+        "problems": trial.provenance["problems"],
+    }
+
+
+def _describe_h5(path: Path) -> dict:
+    import h5py
+
+    from .io.hdf5 import check_format, read_group
+
+    attrs = check_format(path)
+    out: dict = {"kind": "slippipe-trial", "file": str(path),
+                 "format_version": attrs.get("format_version"), "slippipe_version": attrs.get("slippipe_version"),
+                 "created": attrs.get("created"), "trial_id": attrs.get("trial_id"),
+                 "source_files": attrs.get("source_files"),
+                 "subject": {"mass_kg": attrs.get("subject_mass_kg"), "height_m": attrs.get("subject_height_m"),
+                             "name": attrs.get("subject_name", "")},
+                 "lab_frame": attrs.get("lab_frame"), "lab_rotation": attrs.get("lab_rotation"),
+                 "problems": attrs.get("problems", [])}
+    with h5py.File(path, "r") as f:
+        out["groups"] = sorted(f.keys())
+        pts = f["raw/points"]
+        labels = list(pts["labels"].asstr()[()])
+        t = pts["time"][()]
+        out["points"] = {"rate_hz": float(pts.attrs["rate_hz"]), "n_frames": int(t.size),
+                         "duration_s": float(t[-1] - t[0]) if t.size else 0.0, "n_markers": len(labels),
+                         "labels": labels}
+        if "raw/analog" in f:
+            a = f["raw/analog"]
+            out["analog"] = {"rate_hz": float(a.attrs["rate_hz"]), "n_channels": int(a["data"].shape[1]),
+                             "labels": list(a["labels"].asstr()[()]), "units": list(a["units"].asstr()[()]),
+                             "n_samples": int(a["data"].shape[0])}
+        else:
+            out["analog"] = {"rate_hz": 0.0, "n_channels": 0, "labels": [], "units": [], "n_samples": 0}
+        plates = []
+        for name, g in f.get("raw/forceplates", {}).items():
+            plates.append({"name": name, "type": int(g.attrs["plate_type"]),
+                           "peak_vertical_n": float(np.nanmax(g["force"][:, 1])),
+                           "centre_m": np.round(g["centre"][()], 4).tolist()})
+        out["forceplates"] = plates
+        if "events" in f:
+            e = f["events"]
+            out["events"] = _events_summary(e["time"][()], e["kind"].asstr()[()], e["side"].asstr()[()],
+                                            e["source"].asstr()[()] if "source" in e else [""] * e["time"].size)
+        else:
+            out["events"] = []
+        has_steps = "steps" in f
+        has_kinetics = "kinetics" in f
+        has_sync = "sync" in f
+    if has_steps:
+        steps = read_group(path, "steps")
+        out["steps"] = {k: np.asarray(v).tolist() for k, v in steps.columns.items()}
+    if has_kinetics:
+        kin = read_group(path, "kinetics")
+        circles = {}
+        for side, g in kin.items.items():
+            if hasattr(g, "items") and "circle" in g.items:
+                circles[side] = dict(g.items["circle"].attrs)
+        if circles:
+            out["circles"] = circles
+    if has_sync:
+        out["sync"] = dict(read_group(path, "sync").attrs)
+    return out
+
+
+def _fmt_labels(labels, all_labels: bool) -> str:
+    if all_labels or len(labels) <= 20:
+        return ", ".join(labels)
+    return ", ".join(labels[:20]) + f", ... (+{len(labels) - 20}; --all-labels lists them)"
+
+
+def format_description(d: dict, *, all_labels: bool = False) -> str:
+    """Human-readable text of :func:`describe`'s dict."""
+    lines = [f"{d['file']}  ({d['kind']})"]
+    if d["kind"] == "c3d":
+        lines.append(f"  format: {d['processor']} {d['storage']}, first frame {d['first_frame']}")
+    else:
+        lines.append(f"  trial {d.get('trial_id')}, format v{d.get('format_version')}, slippipe "
+                     f"{d.get('slippipe_version')}, created {d.get('created')}")
+        lines.append(f"  groups: {', '.join(d.get('groups', []))}")
+    p = d["points"]
+    lines.append(f"  points: {p['n_markers']} markers, {p['n_frames']} frames at {p['rate_hz']:g} Hz "
+                 f"({p['duration_s']:.2f} s)")
+    if p["labels"]:
+        lines.append(f"    {_fmt_labels(p['labels'], all_labels)}")
+    if p.get("model_outputs"):
+        lines.append("    model outputs: " + ", ".join(f"{k} {n}" for k, n in p["model_outputs"].items()))
+    a = d["analog"]
+    if a["n_channels"]:
+        lines.append(f"  analog: {a['n_channels']} channels at {a['rate_hz']:g} Hz")
+        lines.append(f"    {_fmt_labels(a['labels'], all_labels)}")
+    else:
+        lines.append("  analog: none")
+    if d["forceplates"]:
+        for fp in d["forceplates"]:
+            lines.append(f"  {fp['name']}: type {fp['type']}, peak vertical {fp['peak_vertical_n']:.0f} N, "
+                         f"centre {fp['centre_m']} m (lab)")
+    else:
+        lines.append("  force plates: none")
+    lf = d.get("lab_frame") or {}
+    if lf:
+        lines.append(f"  lab frame: up = C3D {lf.get('vertical_axis')} ({lf.get('vertical_source')}), forward = C3D "
+                     f"{lf.get('forward_axis')} ({lf.get('forward_source')}), travel {lf.get('travel_m', 0):.2f} m")
+    s = d.get("subject") or {}
+    mass, height = s.get("mass_kg"), s.get("height_m")
+    if mass is not None and np.isfinite(mass or np.nan) or height is not None and np.isfinite(height or np.nan):
+        lines.append(f"  subject: {s.get('name') or '-'}, mass {mass} kg, height {height} m")
+    ev = d.get("events", [])
+    lines.append(f"  events: {len(ev)}")
+    for e in ev[:40]:
+        lines.append(f"    {e['time_s']:8.3f} s  {e['kind']:<12} {e['side']:<6} {e['source']}")
+    if "steps" in d:
+        cols = d["steps"]
+        n = len(next(iter(cols.values()), []))
+        lines.append(f"  steps: {n}")
+        keys = list(cols)
+        lines.append("    " + "  ".join(f"{k:>12}" for k in keys))
+        for i in range(n):
+            row = []
+            for k in keys:
+                v = cols[k][i]
+                row.append(f"{v:>12.3f}" if isinstance(v, float) else f"{str(v):>12}")
+            lines.append("    " + "  ".join(row))
+    if "circles" in d:
+        for side, c in d["circles"].items():
+            r = c.get("radius_m")
+            ctr = c.get("center_m")
+            lines.append(f"  rollover circle {side}: R = {r if r is None else round(r, 4)} m, centre {ctr} m (ankle "
+                         f"frame), rms {c.get('rms_m')} m, n = {c.get('n_samples')}")
+    if "sync" in d:
+        sy = d["sync"]
+        lines.append(f"  sync: {sy.get('method')}, offset {sy.get('offset_s')} s, drift {sy.get('drift_ppm')} ppm, "
+                     f"uncertainty {sy.get('offset_uncertainty_s')} s, quality {sy.get('quality')}")
+    probs = d.get("problems") or []
+    lines.append(f"  problems: {len(probs) if probs else 'none'}")
+    for pr in probs:
+        lines.append(f"    - {pr}")
+    return "\n".join(lines)

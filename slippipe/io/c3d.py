@@ -1,0 +1,989 @@
+"""Read C3D files: header and parameters through py-c3d, data blocks with numpy.
+
+py-c3d (``c3d``) decodes the header, the processor format (Intel, DEC,
+SGI/MIPS) and each parameter record. Its ``Reader`` refuses or misreads some
+valid real-world files, so this module drives those pieces itself:
+
+* duplicate parameters (``PiG_Calibration``: two ``BODYMASS``) are kept once,
+  the first record wins, and the duplication is reported;
+* header / parameter disagreements that py-c3d asserts on (``evart``,
+  ``FP1``) are reported as problems, the parameters win where they are
+  consistent with the file size;
+* parameters stored as scalars where an array is expected (files written by
+  ezc3d) and arrays where a scalar is expected are both accepted;
+* a missing ``POINT:LABELS`` or ``ANALOG:RATE`` gets a documented default;
+* the residual word of floating-point files is read as a float: a negative
+  value marks an invalid point; an out-of-range value (Biogesta writes
+  1.7e38) keeps the point valid with an unknown residual — py-c3d casts it
+  to int32 and so marks every point invalid;
+* data blocks are decoded for all frames at once (numpy), which is also much
+  faster than py-c3d's per-frame loop.
+
+Invalid points become NaN (py-c3d zeroes them). Positions are converted to m
+from ``POINT:UNITS``; angle outputs (``POINT:ANGLES``) to rad. Sample i of
+the point stream is at ``t = (first_frame - 1 + i) / rate`` (C3D frame
+numbers are 1-based), the time origin used by Vicon for its events.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import struct
+import warnings
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputFileError
+
+__all__ = ["C3DContents", "read_c3d", "read_trial", "PROCESSORS"]
+
+PROCESSORS = {84: "INTEL", 85: "DEC", 86: "MIPS"}
+
+_LENGTH_TO_M = {"mm": 1e-3, "cm": 1e-2, "m": 1.0, "dm": 0.1, "in": 0.0254, "inch": 0.0254, "ft": 0.3048,
+                "mms": 1e-3, "mmm": 1e-3}
+_ANGLE_TO_RAD = {"deg": np.pi / 180.0, "degree": np.pi / 180.0, "degrees": np.pi / 180.0, "rad": 1.0,
+                 "radian": 1.0, "radians": 1.0}
+
+
+def _import_c3d():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        import c3d  # noqa: PLC0415  (py-c3d, imported lazily: it is slow-ish and warns at import on some numpy)
+    return c3d
+
+
+@dataclass
+class Parameter:
+    """One C3D parameter: raw bytes and their decoding."""
+
+    name: str
+    bytes_per_element: int
+    dimensions: tuple[int, ...]
+    raw: bytes
+    desc: str
+    _param: object  # py-c3d Param, for its DEC/MIPS-aware decoders
+
+    @property
+    def is_string(self) -> bool:
+        """True for character data (bytes per element -1)."""
+        return self.bytes_per_element == -1
+
+    def strings(self) -> list[str]:
+        """Decode as a list of strings (stripped)."""
+        if not self.dimensions:
+            return [self.raw.decode("latin-1").strip()] if self.raw else []
+        if len(self.dimensions) == 1:
+            return [self.raw[: self.dimensions[0]].decode("latin-1").rstrip("\x00 ").strip()]
+        width = self.dimensions[0]
+        count = int(np.prod(self.dimensions[1:]))
+        out = []
+        for i in range(count):
+            chunk = self.raw[i * width:(i + 1) * width]
+            try:
+                text = chunk.decode("utf-8")
+            except UnicodeDecodeError:
+                text = chunk.decode("latin-1")
+            out.append(text.rstrip("\x00 ").strip())
+        return out
+
+    def string(self) -> str:
+        """Decode as one string (all elements joined)."""
+        s = self.strings()
+        return " ".join(x for x in s if x) if len(s) > 1 else (s[0] if s else "")
+
+    def numbers(self, dtypes) -> np.ndarray:
+        """Decode as numbers with the file's processor format, shaped C-order (reverse of C3D dims)."""
+        c3d = _import_c3d()
+        n_el = int(np.prod(self.dimensions)) if self.dimensions else 1
+        bpe = self.bytes_per_element
+        if bpe == -1:
+            raise ValueError("string parameter")
+        need = n_el * abs(bpe)
+        raw = self.raw[:need]
+        if len(raw) < need:
+            raise ValueError(f"{len(raw)} bytes for {n_el} elements of {bpe} bytes")
+        if n_el == 0:
+            return np.zeros(0)
+        if bpe == 4:
+            if dtypes.is_dec:
+                arr = np.asarray(c3d.c3d.DEC_to_IEEE_BYTES(raw), dtype=np.float64)
+            else:
+                arr = np.frombuffer(raw, dtype=dtypes.float32).astype(np.float64)
+        elif bpe == 2:
+            arr = np.frombuffer(raw, dtype=dtypes.int16).astype(np.float64)
+        elif bpe == 1:
+            arr = np.frombuffer(raw, dtype=np.int8).astype(np.float64)
+        else:
+            raise ValueError(f"bytes per element {bpe}")
+        if self.dimensions:
+            arr = arr.reshape(self.dimensions[::-1])
+        return arr
+
+    def uint16(self, dtypes) -> np.ndarray:
+        """Decode 2-byte integers as unsigned (counts, frame numbers, unsigned offsets)."""
+        if self.bytes_per_element != 2:
+            return self.numbers(dtypes)
+        n_el = int(np.prod(self.dimensions)) if self.dimensions else 1
+        return np.frombuffer(self.raw[: 2 * n_el], dtype=dtypes.uint16).astype(np.float64)
+
+
+@dataclass
+class C3DContents:
+    """Everything read from one C3D file, in the file's own frame but SI units.
+
+    Attributes
+    ----------
+    path : Path
+        The file.
+    processor : str
+        ``"INTEL"``, ``"DEC"`` or ``"MIPS"``.
+    storage : str
+        ``"integer"`` or ``"float"``.
+    point_rate_hz, analog_rate_hz : float
+        Sampling rates (analog 0 without analog data).
+    first_frame : int
+        1-based C3D number of the first frame.
+    point_labels : list of str
+        Labels of positional markers (angle and other model outputs excluded).
+    points : ndarray, shape (n_frames, n_markers, 3)
+        Marker positions in m, C3D lab frame; NaN where invalid.
+    residuals : ndarray, shape (n_frames, n_markers)
+        Residuals in m; NaN where invalid or unknown.
+    outputs : dict of str to (labels, array, unit)
+        Non-positional point outputs (``"angles"`` in rad, ``"forces"``,
+        ``"moments"``, ``"powers"``, ``"scalars"`` in the file's units).
+    analog_labels, analog_units : list of str
+        Analog labels and units as stored.
+    analog : ndarray, shape (n_analog_samples, n_channels)
+        Scaled analog values ((raw - offset) * scale * gen_scale), file units.
+    parameters : dict of str to dict of str to Parameter
+        Every parameter, by group and name.
+    events : list of (time_s, label, context)
+        Events from the EVENT group (or the header when the group is absent).
+    problems : list of str
+        Everything that was odd and how it was handled.
+    orig_point_unit : str
+        ``POINT:UNITS`` as stored.
+    """
+
+    path: Path
+    processor: str
+    storage: str
+    point_rate_hz: float
+    analog_rate_hz: float
+    first_frame: int
+    point_labels: list
+    points: np.ndarray
+    residuals: np.ndarray
+    outputs: dict
+    analog_labels: list
+    analog_units: list
+    analog: np.ndarray
+    parameters: dict
+    events: list
+    problems: list = field(default_factory=list)
+    orig_point_unit: str = "mm"
+    dtypes: object = None
+    length_scale: float = 1e-3
+
+    # -- parameter access -------------------------------------------------------------------------
+    def get(self, key: str) -> Parameter | None:
+        """Parameter ``"GROUP:NAME"``, or None."""
+        group, _, name = key.upper().partition(":")
+        return self.parameters.get(group, {}).get(name)
+
+    def get_numbers(self, key: str, default=None) -> np.ndarray | None:
+        """Numeric parameter ``"GROUP:NAME"`` (C-order array), or ``default``."""
+        p = self.get(key)
+        if p is None or p.is_string:
+            return default
+        try:
+            return p.numbers(self.dtypes)
+        except ValueError:
+            self.problems.append(f"{key}: could not decode ({p.bytes_per_element} bytes/element, "
+                                 f"dims {p.dimensions}); ignored")
+            return default
+
+    def get_strings(self, key: str, *, continued: bool = False) -> list[str] | None:
+        """String parameter, with ``KEY2``, ``KEY3``... continuations when ``continued``."""
+        p = self.get(key)
+        if p is None:
+            return None
+        out = p.strings() if p.is_string else [str(v) for v in np.ravel(p.numbers(self.dtypes))]
+        if continued:
+            k = 2
+            while (q := self.get(f"{key}{k}")) is not None:
+                out += q.strings() if q.is_string else []
+                k += 1
+        return out
+
+    @property
+    def n_frames(self) -> int:
+        """Number of point frames."""
+        return int(self.points.shape[0])
+
+    @property
+    def duration_s(self) -> float:
+        """Duration from the first to the last frame, s."""
+        return (self.n_frames - 1) / self.point_rate_hz if self.n_frames and self.point_rate_hz else 0.0
+
+    @property
+    def point_time(self) -> np.ndarray:
+        """Time of each point frame in s (C3D frame 1 is t = 0)."""
+        return (self.first_frame - 1 + np.arange(self.n_frames)) / self.point_rate_hz
+
+    @property
+    def analog_time(self) -> np.ndarray:
+        """Time of each analog sample in s."""
+        n = self.analog.shape[0]
+        if not n or not self.analog_rate_hz:
+            return np.zeros(0)
+        return (self.first_frame - 1) / self.point_rate_hz + np.arange(n) / self.analog_rate_hz
+
+
+def _fail(path, field_, problem, hint=""):
+    raise InputFileError(path, field_, problem, hint)
+
+
+def _read_bytes(path: Path) -> bytes:
+    """File contents; a ``.zip`` must hold exactly one ``.c3d`` member."""
+    try:
+        if path.suffix.lower() == ".zip":
+            try:
+                with zipfile.ZipFile(path) as zf:
+                    members = [n for n in zf.namelist() if n.lower().endswith(".c3d") and not n.startswith("__MACOSX")]
+                    if len(members) != 1:
+                        _fail(path, "zip archive", f"holds {len(members)} .c3d files, expected exactly one.",
+                              "Unzip it and ingest the C3D files themselves.")
+                    return zf.read(members[0])
+            except zipfile.BadZipFile:
+                _fail(path, "zip archive", "is not a valid zip file.", "Re-create the archive or unzip it by hand.")
+        return path.read_bytes()
+    except OSError as exc:
+        _fail(path, "file", f"cannot be read: {exc.strerror or exc}.", "Check the path and permissions.")
+
+
+def _resolve_scale(buf, header, n_points, param_scale, dtypes, problems) -> float:
+    """Integer files whose header and POINT:SCALE disagree: keep the scale giving a human-sized body.
+
+    The C3D standard makes the parameter authoritative, but early Motion Analysis files
+    (c3d.org MACsample.c3d) carry a wrong parameter: with it a shoulder marker sits 0.58 m high.
+    The candidate whose median within-frame marker spread lies in 0.3-3 m wins; a tie keeps the
+    parameter. The choice is reported.
+    """
+    offset = (header.data_block - 1) * 512
+    n = min(200, (len(buf) - offset) // max(1, 8 * n_points + 2 * header.analog_count))
+    if n <= 0 or n_points == 0:
+        return param_scale
+    words = 4 * n_points + header.analog_count
+    raw = np.frombuffer(buf, dtype=dtypes.int16, count=n * words, offset=offset).reshape(n, words)
+    pts = raw[:, : 4 * n_points].reshape(n, n_points, 4).astype(float)
+    valid = raw[:, : 4 * n_points].reshape(n, n_points, 4)[..., 3] >= 0
+    pts = np.where(valid[..., None], pts[..., :3], np.nan)
+    seen = np.isfinite(pts[..., 0]).sum(axis=1) >= 2
+    if not seen.any():
+        return param_scale
+    spread_units = float(np.max(np.median(np.nanmax(pts[seen], axis=1) - np.nanmin(pts[seen], axis=1), axis=0)))
+    def plausible(s):
+        extent = spread_units * abs(s) * 1e-3  # assume mm; the check is about a factor, not the unit
+        return 0.7 <= extent <= 2.5
+    if plausible(header.scale_factor) and not plausible(param_scale):
+        problems.append(f"POINT:SCALE={param_scale:g} but header says {header.scale_factor:g}; the header scale "
+                        f"gives a human-sized marker spread ({spread_units * header.scale_factor * 1e-3:.2f} m vs "
+                        f"{spread_units * param_scale * 1e-3:.2f} m) and is used")
+        return float(header.scale_factor)
+    problems.append(f"POINT:SCALE={param_scale:g} but header says {header.scale_factor:g}; parameter used")
+    return param_scale
+
+
+def _parse_parameters(path, buf: bytes, start: int, n_blocks: int, dtypes, c3d, problems) -> dict:
+    """Parse the parameter section tolerantly (duplicates kept once, first wins)."""
+    groups: dict[int, str] = {}
+    params: dict[int, dict[str, Parameter]] = {}
+    pos = start + 4
+    end = min(len(buf), start + 512 * max(n_blocks, 1))
+    big = dtypes.is_mips
+    seen_dup = []
+    while pos + 2 <= end:
+        chars, gid = struct.unpack("bb", buf[pos:pos + 2])
+        if chars == 0 or gid == 0:
+            break
+        name_end = pos + 2 + abs(chars)
+        if name_end + 2 > len(buf):
+            _fail(path, "parameter section", f"record at byte {pos} runs past the end of the file",
+                  "The file is truncated or corrupt; re-export it.")
+        name = buf[pos + 2:name_end].decode("latin-1").upper().strip()
+        (offset,) = struct.unpack(">h" if big else "<h", buf[name_end:name_end + 2])
+        body_start = name_end + 2
+        if offset == 0:
+            body_end = end
+        elif offset < 0:
+            _fail(path, "parameter section", f"record {name!r} has a negative offset to the next record ({offset})",
+                  "The parameter section is corrupt; re-export the file.")
+        else:
+            body_end = name_end + offset
+        body = buf[body_start:body_end]
+        if gid < 0:
+            groups[-gid] = name
+        else:
+            try:
+                if len(body) < 2:
+                    raise ValueError("record too short")
+                bpe = struct.unpack("b", body[0:1])[0]
+                ndim = body[1]
+                if len(body) < 2 + ndim:
+                    raise ValueError("dimensions cut short")
+                dims = tuple(body[2:2 + ndim])
+                n_el = int(np.prod(dims)) if dims else 1
+                nbytes = n_el * abs(bpe)
+                data_start = 2 + ndim
+                raw = body[data_start:data_start + nbytes]
+                if len(raw) < nbytes:
+                    raise ValueError(f"needs {nbytes} data bytes, record holds {len(raw)}")
+                if data_start + nbytes < len(body):
+                    dsize = body[data_start + nbytes]
+                    desc = body[data_start + nbytes + 1:data_start + nbytes + 1 + dsize].decode("latin-1")
+                else:
+                    desc = ""
+                    if offset != 0:
+                        problems.append(f"parameter {name!r}: description-length byte missing; "
+                                        "empty description assumed")
+            except (ValueError, struct.error, IndexError) as exc:
+                _fail(path, f"parameter {name!r} (group id {gid})", f"cannot be decoded: {exc}.",
+                      "The parameter section is corrupt; re-export the file from the capture software.")
+            group = params.setdefault(gid, {})
+            if name in group:
+                seen_dup.append(name)
+                if offset == 0:
+                    break
+                pos = body_end
+                continue
+            param = c3d.c3d.Param(name, dtypes, bytes_per_element=bpe, dimensions=list(dims), bytes=raw, desc=desc)
+            group[name] = Parameter(name, bpe, dims, raw, desc, param)
+        if offset == 0:
+            break
+        pos = body_end
+    out: dict[str, dict[str, Parameter]] = {}
+    for gid, plist in params.items():
+        gname = groups.get(gid, f"GROUP{gid}")
+        if gname in out:
+            problems.append(f"duplicate group {gname!r}: parameters merged")
+            for k, v in plist.items():
+                out[gname].setdefault(k, v)
+        else:
+            out[gname] = plist
+    for gid, gname in groups.items():
+        out.setdefault(gname, {})
+    for name in seen_dup:
+        problems.append(f"duplicate parameter {name!r}: first record kept")
+    return out
+
+
+def read_c3d(path: str | os.PathLike) -> C3DContents:
+    """Read a C3D file into arrays.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The C3D file. It is only read.
+
+    Returns
+    -------
+    C3DContents
+        Points in m (C3D frame), scaled analog data, parameters, events and
+        the list of problems found.
+
+    Raises
+    ------
+    InputFileError
+        If the file is empty, is not a C3D file, or its parameter section is
+        corrupt. The message names the file and the problem.
+    """
+    path = Path(path)
+    c3d = _import_c3d()
+    buf = _read_bytes(path)
+    problems: list[str] = []
+    if len(buf) == 0:
+        _fail(path, "file", "is empty (0 bytes).", "Re-export the trial; the file holds no data.")
+    if len(buf) < 512:
+        _fail(path, "header", f"file is {len(buf)} bytes, shorter than one 512-byte header block.",
+              "The file is truncated.")
+    if buf[1] != 0x50:
+        _fail(path, "header", f"byte 2 is {buf[1]}, not the C3D key 80.", "This is not a C3D file.")
+    param_block = buf[0]
+    pstart = (param_block - 1) * 512
+    if param_block < 2 or pstart + 4 > len(buf):
+        _fail(path, "header", f"parameter section pointer {param_block} lies outside the file.",
+              "The file has no parameter section; it cannot be interpreted. Re-export it.")
+    n_pblocks, proc_byte = buf[pstart + 2], buf[pstart + 3]
+    if proc_byte not in PROCESSORS:
+        _fail(path, "parameter section", f"processor byte is {proc_byte}, expected 84 (Intel), 85 (DEC) or 86 (SGI/MIPS).",
+              "The parameter section is missing or corrupt.")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        dtypes = c3d.c3d.DataTypes(proc_byte)
+        header = c3d.c3d.Header(io.BytesIO(buf))
+        header._processor_convert(dtypes, io.BytesIO(buf))
+    params = _parse_parameters(path, buf, pstart, n_pblocks, dtypes, c3d, problems)
+    if "POINT" not in params and "ANALOG" not in params:
+        _fail(path, "parameter section", "has neither a POINT nor an ANALOG group.",
+              "The file cannot be interpreted; re-export it.")
+
+    contents = C3DContents(path=path, processor=PROCESSORS[proc_byte], storage="integer", point_rate_hz=0.0,
+                           analog_rate_hz=0.0, first_frame=1, point_labels=[], points=np.zeros((0, 0, 3)),
+                           residuals=np.zeros((0, 0)), outputs={}, analog_labels=[], analog_units=[],
+                           analog=np.zeros((0, 0)), parameters=params, events=[], problems=problems,
+                           dtypes=dtypes)
+
+    def scalar(key, default):
+        arr = contents.get_numbers(key)
+        if arr is None or np.size(arr) == 0:
+            return default
+        return float(np.ravel(arr)[0])
+
+    def uscalar(key, default):
+        p = contents.get(key)
+        if p is None or p.is_string:
+            return default
+        try:
+            arr = p.uint16(dtypes)
+        except ValueError:
+            return default
+        return float(np.ravel(arr)[0]) if np.size(arr) else default
+
+    # --- counts and rates ------------------------------------------------------------------------
+    n_points = int(uscalar("POINT:USED", header.point_count))
+    if n_points != header.point_count:
+        problems.append(f"POINT:USED={n_points} but header says {header.point_count}; parameter used")
+    scale = scalar("POINT:SCALE", header.scale_factor)
+    if (np.isfinite(header.scale_factor) and header.scale_factor != 0 and not np.isclose(scale, header.scale_factor, rtol=1e-6)
+            and not (scale > 0 and header.scale_factor > 0)):
+        problems.append(f"POINT:SCALE={scale:g} but header says {header.scale_factor:g}; parameter used")
+    if scale == 0 or not np.isfinite(scale):
+        scale = header.scale_factor if (header.scale_factor and np.isfinite(header.scale_factor)) else -1.0
+        problems.append(f"POINT:SCALE is 0 or invalid; {scale:g} used")
+    if (np.isfinite(header.scale_factor) and header.scale_factor != 0 and header.scale_factor != scale
+            and (scale > 0) == (header.scale_factor > 0) and scale > 0):
+        scale = _resolve_scale(buf, header, n_points, scale, dtypes, problems)
+    is_float = scale < 0
+    contents.storage = "float" if is_float else "integer"
+    rate = scalar("POINT:RATE", header.frame_rate)
+    if (not np.isfinite(rate) or rate <= 0) and header.frame_rate > 0:
+        rate = header.frame_rate
+        problems.append("POINT:RATE missing or invalid; header frame rate used")
+    if not np.isfinite(rate) or rate <= 0:
+        _fail(path, "POINT:RATE", "is missing or not positive, and the header has no frame rate either.",
+              "Set the frame rate in the capture software and re-export.")
+    contents.point_rate_hz = rate
+
+    n_analog = int(uscalar("ANALOG:USED", 0 if header.analog_per_frame == 0 else
+                           header.analog_count // max(header.analog_per_frame, 1)))
+    analog_rate = scalar("ANALOG:RATE", float("nan"))
+    per_frame_header = header.analog_per_frame
+    if not np.isfinite(analog_rate) or analog_rate <= 0:
+        analog_rate = per_frame_header * rate
+        if n_analog:
+            problems.append(f"ANALOG:RATE missing; {analog_rate:g} Hz taken from the header "
+                            f"({per_frame_header} samples per frame)")
+    per_frame = int(round(analog_rate / rate)) if n_analog else 0
+    if n_analog and per_frame_header and per_frame != per_frame_header:
+        # the header samples-per-frame describes the data layout on disk; trust it if it fits the file size
+        problems.append(f"ANALOG:RATE/POINT:RATE = {analog_rate / rate:g} samples per frame, header says "
+                        f"{per_frame_header}; header layout used")
+        per_frame = per_frame_header
+        analog_rate = per_frame * rate
+    if n_analog and per_frame == 0:
+        problems.append(f"ANALOG:USED={n_analog} but 0 analog samples per frame; analog data ignored")
+        n_analog = 0
+    if n_analog and header.analog_count and header.analog_count != n_analog * per_frame:
+        problems.append(f"header analog count {header.analog_count} != ANALOG:USED {n_analog} x {per_frame} "
+                        f"samples per frame; parameters used")
+    contents.analog_rate_hz = analog_rate if n_analog else 0.0
+
+    # --- frame range (same rules as py-c3d) ------------------------------------------------------
+    first = int(header.first_frame)
+    last = int(header.last_frame)
+    p = contents.get("TRIAL:ACTUAL_START_FIELD")
+    if p is not None and not p.is_string and p.bytes_per_element == 2 and len(p.raw) >= 4:
+        w = p.uint16(dtypes).ravel()
+        first = int(w[0]) + int(w[1]) * 65536
+    for key in ("TRIAL:ACTUAL_END_FIELD", "POINT:LONG_FRAMES", "POINT:FRAMES"):
+        p = contents.get(key)
+        if p is None or p.is_string:
+            continue
+        if key == "TRIAL:ACTUAL_END_FIELD" and p.bytes_per_element == 2 and len(p.raw) >= 4:
+            w = p.uint16(dtypes).ravel()
+            end_frame = int(w[0]) + int(w[1]) * 65536
+        elif p.bytes_per_element == 4:
+            end_frame = int(np.ravel(p.numbers(dtypes))[0])
+        else:
+            end_frame = int(np.ravel(p.uint16(dtypes))[0])
+        if key == "POINT:FRAMES":
+            end_frame = first + end_frame - 1 if end_frame > 0 else last
+        if end_frame >= last:
+            last = end_frame
+            break
+    n_frames = max(last - first + 1, 0)
+    contents.first_frame = first
+
+    # --- data section ----------------------------------------------------------------------------
+    data_start = uscalar("POINT:DATA_START", header.data_block)
+    if int(data_start) != header.data_block:
+        problems.append(f"POINT:DATA_START={int(data_start)} but header says {header.data_block}; header used")
+    offset = (header.data_block - 1) * 512
+    word = 4 if is_float else 2
+    frame_words = 4 * n_points + n_analog * per_frame
+    frame_bytes = frame_words * word
+    available = max(len(buf) - offset, 0)
+    if frame_bytes and n_frames * frame_bytes > available:
+        fit = available // frame_bytes
+        problems.append(f"file holds {fit} complete frames, parameters say {n_frames}; {fit} read")
+        n_frames = fit
+    elif frame_bytes:
+        extra = available - n_frames * frame_bytes
+        if extra >= 512:
+            problems.append(f"{extra} bytes after the last data frame ignored")
+    block = np.frombuffer(buf, dtype=np.uint8, count=n_frames * frame_bytes, offset=offset) if frame_bytes else \
+        np.zeros(0, np.uint8)
+
+    if is_float:
+        if dtypes.is_dec:
+            values = np.asarray(c3d.c3d.DEC_to_IEEE_BYTES(block.tobytes()), dtype=np.float32)
+        else:
+            values = block.view(dtypes.float32)
+        values = values.reshape(n_frames, frame_words) if frame_words else np.zeros((n_frames, 0))
+        pts = values[:, : 4 * n_points].reshape(n_frames, n_points, 4).astype(np.float64)
+        word4 = pts[..., 3]
+        with np.errstate(invalid="ignore"):
+            invalid = ~(word4 >= 0) | ~np.all(np.isfinite(pts[..., :3]), axis=-1)
+            in_range = (word4 >= 0) & (word4 < 65536)
+        res_byte = np.where(in_range, np.floor(np.where(in_range, word4, 0)) % 256, np.nan)
+        n_odd = int(np.count_nonzero((word4 >= 65536) & np.isfinite(word4)))
+        if n_odd:
+            problems.append(f"{n_odd} residual words out of range (e.g. {word4[word4 >= 65536].flat[0]:.3g}); "
+                            "points kept valid with unknown residual")
+        xyz = pts[..., :3]
+        res_scale = abs(scale)
+    else:
+        values = block.view(dtypes.int16).reshape(n_frames, frame_words) if frame_words else np.zeros((n_frames, 0), np.int16)
+        raw_pts = values[:, : 4 * n_points].reshape(n_frames, n_points, 4)
+        xyz = raw_pts[..., :3].astype(np.float64) * abs(scale)
+        word4 = raw_pts[..., 3].astype(np.int32)
+        invalid = word4 < 0
+        res_byte = (word4 & 0xFF).astype(np.float64)
+        res_scale = abs(scale)
+    residual = res_byte * res_scale
+
+    # --- point labels, units, kinds --------------------------------------------------------------
+    labels = contents.get_strings("POINT:LABELS", continued=True)
+    if labels is None:
+        labels = []
+        if n_points:
+            problems.append("POINT:LABELS missing; markers named M001, M002...")
+    labels = [lab if lab else f"M{i + 1:03d}" for i, lab in enumerate(labels[:n_points])]
+    labels += [f"M{i + 1:03d}" for i in range(len(labels), n_points)]
+    unit_raw = (contents.get_strings("POINT:UNITS") or ["mm"])
+    unit = (unit_raw[0] if unit_raw else "mm").strip().lower() or "mm"
+    if unit not in _LENGTH_TO_M:
+        # truncated unit strings occur (Peak Performance writes 'mete' for metres)
+        for prefix, full in (("met", "m"), ("mil", "mm"), ("cen", "cm")):
+            if unit.startswith(prefix):
+                problems.append(f"POINT:UNITS {unit_raw[0]!r} read as {full!r}")
+                unit = full
+                break
+    if unit not in _LENGTH_TO_M:
+        _fail(path, "POINT:UNITS", f"expected a length unit such as 'mm' or 'm', got {unit_raw[0]!r}.",
+              "Re-export the trial with POINT:UNITS set to mm or m.")
+    contents.orig_point_unit = unit
+    length = _LENGTH_TO_M[unit]
+    contents.length_scale = length
+    kinds = {}
+    for kind in ("ANGLES", "FORCES", "MOMENTS", "POWERS", "SCALARS", "REACTIONS"):
+        names = contents.get_strings(f"POINT:{kind}") or []
+        for nm in names:
+            if nm:
+                kinds.setdefault(nm, kind.lower())
+    is_marker = np.array([kinds.get(lab, "markers") == "markers" for lab in labels], dtype=bool)
+    xyz = np.where(invalid[..., None], np.nan, xyz)
+    residual = np.where(invalid, np.nan, residual)
+    contents.points = xyz[:, is_marker, :] * length
+    contents.residuals = residual[:, is_marker] * length
+    contents.point_labels = [lab for lab, m in zip(labels, is_marker) if m]
+    for kind in ("angles", "forces", "moments", "powers", "scalars", "reactions"):
+        idx = [i for i, lab in enumerate(labels) if kinds.get(lab) == kind]
+        if not idx:
+            continue
+        unit_key = {"angles": "ANGLE_UNITS", "forces": "FORCE_UNITS", "moments": "MOMENT_UNITS",
+                    "powers": "POWER_UNITS", "scalars": "SCALAR_UNITS", "reactions": "FORCE_UNITS"}[kind]
+        u = (contents.get_strings(f"POINT:{unit_key}") or [""])
+        u = u[0].strip() if u else ""
+        arr = xyz[:, idx, :]
+        if kind == "angles":
+            factor = _ANGLE_TO_RAD.get(u.lower() or "deg")
+            if factor is None:
+                problems.append(f"POINT:ANGLE_UNITS {u!r} unknown; angle outputs assumed in degrees")
+                factor = np.pi / 180.0
+            arr, u = arr * factor, "rad"
+        contents.outputs[kind] = ([labels[i] for i in idx], arr, u or "unknown")
+
+    # --- analog ------------------------------------------------------------------------------------
+    if n_analog:
+        araw = values[:, 4 * n_points:].reshape(n_frames * per_frame, n_analog)
+        fmt = (contents.get_strings("ANALOG:FORMAT") or ["SIGNED"])
+        unsigned = bool(fmt) and fmt[0].strip().upper() == "UNSIGNED"
+        if not is_float and unsigned:
+            araw = araw.view(dtypes.uint16)
+        araw = araw.astype(np.float64)
+        offsets = np.zeros(n_analog)
+        p = contents.get("ANALOG:OFFSET")
+        off_vals = []
+        k = 1
+        while p is not None:
+            if not p.is_string:
+                off_vals.append(np.ravel(p.uint16(dtypes) if unsigned else p.numbers(dtypes)))
+            k += 1
+            p = contents.get(f"ANALOG:OFFSET{k}")
+        if off_vals:
+            ov = np.concatenate(off_vals)[:n_analog]
+            offsets[: ov.size] = ov
+        scales = np.ones(n_analog)
+        sc_vals = []
+        p = contents.get("ANALOG:SCALE")
+        k = 1
+        while p is not None:
+            if not p.is_string:
+                sc_vals.append(np.ravel(p.numbers(dtypes)))
+            k += 1
+            p = contents.get(f"ANALOG:SCALE{k}")
+        if sc_vals:
+            sv = np.concatenate(sc_vals)[:n_analog]
+            scales[: sv.size] = sv
+        gen = scalar("ANALOG:GEN_SCALE", 1.0)
+        if not unsigned:
+            # An offset of -32768 in a SIGNED file is a wrapped +32768: the samples are offset-binary
+            # (unsigned counts centred on 32768; 16bitanalog.c3d stores them as floats near 32767).
+            # Integer samples of those channels are read as uint16 so that they keep their range.
+            wrapped = offsets == -32768
+            if np.any(wrapped):
+                if not is_float:
+                    u16 = values[:, 4 * n_points:].reshape(n_frames * per_frame, n_analog).view(dtypes.uint16)
+                    araw[:, wrapped] = u16[:, wrapped].astype(np.float64)
+                offsets[wrapped] = 32768.0
+                problems.append(f"ANALOG:OFFSET -32768 on {int(wrapped.sum())} channel(s) of a SIGNED file: "
+                                "read as offset-binary with offset +32768")
+        contents.analog = (araw - offsets) * (scales * gen)
+        alabels = contents.get_strings("ANALOG:LABELS", continued=True) or []
+        alabels = [lab if lab else f"A{i + 1:03d}" for i, lab in enumerate(alabels[:n_analog])]
+        alabels += [f"A{i + 1:03d}" for i in range(len(alabels), n_analog)]
+        contents.analog_labels = alabels
+        aunits = contents.get_strings("ANALOG:UNITS", continued=True) or []
+        aunits = (aunits + [""] * n_analog)[:n_analog]
+        contents.analog_units = aunits
+    else:
+        contents.analog = np.zeros((0, 0))
+
+    contents.events = _read_events(contents, header)
+    return contents
+
+
+def _read_events(contents: C3DContents, header) -> list:
+    """Events from the EVENT group, else from the header event block."""
+    events = []
+    times = contents.get_numbers("EVENT:TIMES")
+    labels = contents.get_strings("EVENT:LABELS")
+    contexts = contents.get_strings("EVENT:CONTEXTS") or []
+    used = contents.get_numbers("EVENT:USED")
+    if times is not None and labels:
+        t = np.asarray(times, dtype=float)
+        if t.ndim == 2 and t.shape[1] == 2:
+            secs = t[:, 0] * 60.0 + t[:, 1]
+        else:
+            secs = np.ravel(t)
+        n = int(np.ravel(used)[0]) if used is not None and np.size(used) else len(labels)
+        n = min(n, len(labels), len(secs))
+        for i in range(n):
+            ctx = contexts[i] if i < len(contexts) else ""
+            events.append((float(secs[i]), labels[i], ctx))
+    else:
+        try:
+            for t, lab in header.events:
+                events.append((float(t), str(lab).strip(), ""))
+        except (ValueError, TypeError):
+            contents.problems.append("header event block unreadable; ignored")
+    return events
+
+
+# ---------------------------------------------------------------------------------------------------
+# Trial assembly: SI units, standard lab frame, force plates
+# ---------------------------------------------------------------------------------------------------
+
+_ANALOG_UNIT_TO_SI = {
+    "n": ("N", 1.0), "nmm": ("N*m", 1e-3), "n.mm": ("N*m", 1e-3), "n*mm": ("N*m", 1e-3), "n-mm": ("N*m", 1e-3),
+    "nm": ("N*m", 1.0), "n.m": ("N*m", 1.0), "n*m": ("N*m", 1.0), "n-m": ("N*m", 1.0),
+    "nt": ("N", 1.0), "ntmm": ("N*m", 1e-3), "ntm": ("N*m", 1.0),
+    "v": ("V", 1.0), "mv": ("V", 1e-3), "uv": ("V", 1e-6), "µv": ("V", 1e-6),
+    "mm": ("m", 1e-3), "m": ("m", 1.0), "deg": ("rad", np.pi / 180), "rad": ("rad", 1.0), "kn": ("N", 1e3),
+}
+
+
+def _moment_factor(unit: str, length_scale: float) -> float:
+    """Factor from a moment channel's unit to N*m; unknown units assume N*(POINT:UNITS)."""
+    u = unit.strip().lower().replace(" ", "")
+    si = _ANALOG_UNIT_TO_SI.get(u)
+    if si and si[0] == "N*m":
+        return si[1]
+    return length_scale
+
+
+def _forceplate_geometry(contents: C3DContents):
+    """Per plate: (type, channel indices 0-based, PlateGeometry in C3D frame) and problems."""
+    from ..forceplates import PlateGeometry, plate_origin
+
+    used = contents.get_numbers("FORCE_PLATFORM:USED")
+    n_used = int(np.ravel(used)[0]) if used is not None and np.size(used) else 0
+    if n_used <= 0:
+        return []
+    path = contents.path
+    types = contents.get_numbers("FORCE_PLATFORM:TYPE")
+    corners = contents.get_numbers("FORCE_PLATFORM:CORNERS")
+    origins = contents.get_numbers("FORCE_PLATFORM:ORIGIN")
+    channel = contents.get_numbers("FORCE_PLATFORM:CHANNEL")
+    cal = contents.get_numbers("FORCE_PLATFORM:CAL_MATRIX")
+    if types is None or corners is None or channel is None:
+        missing = [k for k, v in (("TYPE", types), ("CORNERS", corners), ("CHANNEL", channel)) if v is None]
+        contents.problems.append(f"FORCE_PLATFORM:USED={n_used} but {', '.join(missing)} missing; plates ignored")
+        return []
+    types = np.ravel(types).astype(int)
+    corners = np.asarray(corners, dtype=float).reshape(-1, 4, 3)
+    origins = np.zeros((n_used, 3)) if origins is None else np.asarray(origins, dtype=float).reshape(-1, 3)
+    channel = np.asarray(channel, dtype=float)
+    channel = channel.reshape(channel.shape[0], -1) if channel.ndim > 1 else channel.reshape(1, -1)
+    plates = []
+    n_analog = len(contents.analog_labels)
+    cal_index = 0
+    for k in range(n_used):
+        if k >= len(types) or k >= corners.shape[0] or k >= channel.shape[0]:
+            contents.problems.append(f"FORCE_PLATFORM: plate {k + 1} lacks TYPE/CORNERS/CHANNEL entries; ignored")
+            continue
+        t = int(types[k])
+        n_ch = 8 if t == 3 else 6
+        idx = channel[k, :n_ch].astype(int) - 1
+        if t not in (1, 2, 3, 4):
+            contents.problems.append(f"FORCE_PLATFORM:TYPE {t} of plate {k + 1} not supported (1-4 are); ignored")
+            continue
+        if len(idx) < n_ch or np.any(idx < 0) or np.any(idx >= n_analog):
+            contents.problems.append(f"FORCE_PLATFORM:CHANNEL of plate {k + 1} points outside the {n_analog} analog "
+                                     "channels; plate ignored")
+            continue
+        origin_raw = origins[k] * contents.length_scale if k < origins.shape[0] else np.zeros(3)
+        origin, flipped = plate_origin(origin_raw, t)
+        if flipped:
+            contents.problems.append(f"FORCE_PLATFORM:ORIGIN of plate {k + 1} has z > 0 (Vicon convention); negated "
+                                     "as Visual3D does")
+        cal_matrix = None
+        if t == 4:
+            if cal is None:
+                contents.problems.append(f"plate {k + 1} is type 4 but FORCE_PLATFORM:CAL_MATRIX is missing; ignored")
+                continue
+            cm = np.asarray(cal, dtype=float).reshape(-1, 6, 6)
+            if cal_index >= cm.shape[0]:
+                contents.problems.append(f"FORCE_PLATFORM:CAL_MATRIX has no entry for plate {k + 1}; ignored")
+                continue
+            # C3D stores CAL_MATRIX(6, 6, plates) column-major: numpy's reversed shape gives its transpose
+            cal_matrix = cm[cal_index].T
+            cal_index += 1
+        geometry = PlateGeometry(t, corners[k] * contents.length_scale, origin, cal_matrix)
+        plates.append((k, t, idx, geometry))
+    return plates
+
+
+def read_trial(path: str | os.PathLike, *, fz_min_n: float = 20.0, trial_id: str | None = None):
+    """Read a C3D file as a :class:`~slippipe.trial.Trial` in SI units and the standard lab frame.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        C3D file (or a ``.c3d.zip`` holding one).
+    fz_min_n : float, default 20.0
+        COP is NaN where the vertical plate force is below this, N.
+    trial_id : str, optional
+        Identity; default from the file name (BIDS entities or the stem).
+
+    Returns
+    -------
+    Trial
+        Points in m, lab frame (x forward, y up, z = x × y); analog channels
+        in SI where the unit is known; force plates (GRF on the subject,
+        moment about the plate centre, COP) in the lab frame on the analog
+        time base; the C3D's events; subject mass and height when stored.
+
+    Raises
+    ------
+    InputFileError
+        If the file cannot be read (see :func:`read_c3d`).
+    """
+    from ..forceplates import compute_cop, compute_plate_wrench, plate_axes
+    from ..labframe import detect_lab_frame
+    from ..trial import Channel, Event, ForcePlate, Stream, Subject, Trial
+    from .paths import parse_trial_path
+
+    path = Path(path)
+    c = read_c3d(path)
+    tid = trial_id or parse_trial_path(path).trial_id
+
+    geoms = _forceplate_geometry(c) if c.analog.size else []
+    plate_down = []
+    for _, _, _, g in geoms:
+        rot, _ = plate_axes(g.corners)
+        plate_down.append(rot[:, 2])
+    screen = (c.get_strings("POINT:Y_SCREEN") or [None])[0]
+    lab = detect_lab_frame(c.points, plate_down=plate_down, screen_up=screen)
+    R = lab.rotation
+    problems = list(c.problems) + lab.notes
+
+    xyz = np.einsum("ij,fmj->fmi", R, c.points) if c.points.size else c.points.reshape(c.n_frames, 0, 3)
+    ptime = c.point_time
+    p_channels = {
+        "xyz": Channel(xyz, "m", "lab", ("x", "y", "z"), {"labels": list(c.point_labels), "orig_unit": c.orig_point_unit}),
+        "residual": Channel(c.residuals, "m", None, (), {"labels": list(c.point_labels)}),
+    }
+    for kind, (labels, arr, unit) in c.outputs.items():
+        # model outputs (angles, moments...) are in the model's anatomical frames, not rotated
+        p_channels[kind] = Channel(arr, unit, "c3d_model", ("x", "y", "z"), {"labels": list(labels)})
+    points = Stream(ptime, p_channels, c.point_rate_hz,
+                    {"labels": list(c.point_labels), "first_frame": c.first_frame, "clock": "mocap"})
+
+    analog = None
+    plates = []
+    if c.analog.size:
+        units_si, factors = [], np.ones(len(c.analog_units))
+        for i, u in enumerate(c.analog_units):
+            key = u.strip().lower().replace(" ", "")
+            si = _ANALOG_UNIT_TO_SI.get(key)
+            if si:
+                units_si.append(si[0])
+                factors[i] = si[1]
+            else:
+                units_si.append(u.strip() or "unknown")
+        atime = c.analog_time
+        analog = Stream(atime, {"data": Channel(c.analog * factors, "mixed", None, (),
+                                               {"labels": list(c.analog_labels), "units": units_si,
+                                                "orig_units": list(c.analog_units)})},
+                        c.analog_rate_hz, {"labels": list(c.analog_labels), "units": units_si,
+                                           "first_frame": c.first_frame, "clock": "mocap"})
+        for k, t, idx, g in geoms:
+            ch = c.analog[:, idx]
+            if t == 1:
+                factor = c.length_scale
+            else:
+                factor = _moment_factor(c.analog_units[idx[3]], c.length_scale) if t in (2, 4) else 1.0
+            force_p, moment_p = compute_plate_wrench(ch, g, moment_to_nm=factor)
+            rot_p, centre = plate_axes(g.corners)
+            cop_p, tz = compute_cop(force_p, moment_p, fz_min_n=fz_min_n)
+            if t in (2, 4):
+                factor2 = _check_moment_unit(c, k, ch, g, factor, cop_p, rot_p, fz_min_n, c.analog_units[idx[3]])
+                if factor2 != factor:
+                    force_p, moment_p = compute_plate_wrench(ch, g, moment_to_nm=factor2)
+                    cop_p, tz = compute_cop(force_p, moment_p, fz_min_n=fz_min_n)
+            R_pl = R @ rot_p
+            centre_lab = R @ centre
+            # Plate channels hold the reaction on the subject in plate axes (Fz < 0 while loaded, z down),
+            # as every vendor of the public set writes them; see docs/hdf5.md.
+            force = force_p @ R_pl.T
+            moment = moment_p @ R_pl.T
+            cop = cop_p @ R_pl.T + centre_lab
+            corners_lab = g.corners @ R.T
+            if rot_p[:, 2] @ (R.T @ np.array([0.0, 1.0, 0.0])) > 0:
+                problems.append(f"plate {k + 1}: CORNERS order gives an upward z axis; forces may have flipped signs")
+            fy = force[:, 1]
+            if np.nanmin(fy) < -max(2 * fz_min_n, 0.5 * np.nanmax(fy)):
+                problems.append(f"plate {k + 1}: vertical force reaches {np.nanmin(fy):.0f} N downward "
+                                f"(up to {np.nanmax(fy):.0f} N upward); check its channel polarity or CORNERS")
+            plates.append(ForcePlate(f"fp{k + 1}", t, force, moment, cop, tz, corners_lab, centre_lab, fz_min_n))
+
+    events = []
+    for t_s, label, ctx in c.events:
+        side = {"left": "left", "right": "right"}.get(ctx.strip().lower(), "")
+        kind = {"foot strike": "foot_strike", "foot off": "foot_off"}.get(label.strip().lower(), label.strip())
+        events.append(Event(t_s, kind, side, "c3d"))
+    events.sort(key=lambda e: e.time)
+
+    mass = _first_number(c, ("PROCESSING:BODYMASS", "PROCESSING:MASS", "SUBJECTS:MASS", "SUBJECT:WEIGHT",
+                             "SUBJECT:MASS"))
+    height = _first_number(c, ("PROCESSING:HEIGHT", "SUBJECTS:HEIGHT", "SUBJECT:HEIGHT"))
+    if np.isfinite(height) and height > 300.0:  # Vicon stores height in mm
+        height = height / 1000.0
+    elif np.isfinite(height) and height > 3.0:  # BTS and Biogesta store it in cm
+        height = height / 100.0
+    names = c.get_strings("SUBJECTS:NAMES") or []
+    subject = Subject(mass if np.isfinite(mass) and mass > 0 else float("nan"),
+                      height if np.isfinite(height) and height > 0 else float("nan"),
+                      names[0] if names else "")
+
+    provenance = {
+        "source_file": str(path),
+        "processor": c.processor,
+        "storage": c.storage,
+        "first_frame": c.first_frame,
+        "problems": problems,
+        "lab_frame": {"vertical_axis": lab.vertical_axis, "forward_axis": lab.forward_axis,
+                      "vertical_source": lab.vertical_source, "forward_source": lab.forward_source,
+                      "travel_m": lab.travel_m, "heading_deviation_rad": lab.heading_deviation_rad},
+        "manufacturer": " ".join((c.get_strings("MANUFACTURER:COMPANY") or []) +
+                                 (c.get_strings("MANUFACTURER:SOFTWARE") or [])).strip(),
+    }
+    return Trial(tid, points, analog, tuple(plates), tuple(events), subject, R, provenance)
+
+
+def _inside_fraction(cop_p: np.ndarray, corners_plate: np.ndarray) -> float:
+    ok = np.isfinite(cop_p[:, 0])
+    if not ok.any():
+        return float("nan")
+    lo = corners_plate.min(axis=0)[:2] - 0.01
+    hi = corners_plate.max(axis=0)[:2] + 0.01
+    xy = cop_p[ok, :2]
+    return float(np.mean(np.all((xy >= lo) & (xy <= hi), axis=1)))
+
+
+def _check_moment_unit(c, k, ch, g, factor, cop_p, rot_p, fz_min_n, unit) -> float:
+    """Keep the moment unit if the COP lies on the plate; otherwise try N*m / N*mm / N*um and report.
+
+    ``ANALOG:UNITS`` of moment channels is missing ('V') in old Vicon files and wrong in some ('Nm' on
+    values in N*mm, c3d.org Vicon_analysis.c3d); the COP must lie on the plate, which decides.
+    """
+    from ..forceplates import compute_cop, compute_plate_wrench
+
+    corners_plate = (g.corners - g.corners.mean(axis=0)) @ rot_p
+    frac = _inside_fraction(cop_p, corners_plate)
+    if not np.isfinite(frac) or frac >= 0.9:
+        return factor
+    best, best_frac = factor, frac
+    for cand in (1.0, 1e-3, 1e-6):
+        if cand == factor:
+            continue
+        f2, m2 = compute_plate_wrench(ch, g, moment_to_nm=cand)
+        cp, _ = compute_cop(f2, m2, fz_min_n=fz_min_n)
+        fr = _inside_fraction(cp, corners_plate)
+        if fr > best_frac + 0.2:
+            best, best_frac = cand, fr
+    if best != factor:
+        c.problems.append(f"plate {k + 1}: moment channels labelled {unit!r} put the COP off the plate "
+                          f"({100 * frac:.0f} % on it); read as {best:g} N*m per unit ({100 * best_frac:.0f} % on it)")
+    else:
+        c.problems.append(f"plate {k + 1}: only {100 * frac:.0f} % of loaded COP samples lie on the plate; "
+                          "check FORCE_PLATFORM:CORNERS/ORIGIN")
+    return best
+
+
+def _first_number(c: C3DContents, keys) -> float:
+    for key in keys:
+        arr = c.get_numbers(key)
+        if arr is not None and np.size(arr):
+            v = float(np.ravel(arr)[0])
+            if np.isfinite(v) and v != 0:
+                return v
+    return float("nan")

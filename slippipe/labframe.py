@@ -1,0 +1,191 @@
+"""Detect the vertical axis and the walking direction of a recording.
+
+The standard lab frame has x forward (walking direction), y up, z = x × y.
+Labs differ: Z-up (Vicon default) and Y-up (Motion Analysis, Qualisys
+options) both occur, and subjects walk along ±X or ±Y. The rotation returned
+here is a signed permutation of the C3D axes (lab axes are snapped to the
+nearest C3D axis), so plates and markers keep their alignment and the
+transform is exact.
+
+Evidence, in order of reliability:
+
+1. vertical: the downward normal of the force plates (plate z axis), when
+   the file has plates; otherwise the axis along which markers are spread
+   most within a frame (body height ≫ width and depth), oriented so that the
+   markers lie mostly above the floor; ``POINT:Y_SCREEN`` only as a
+   tie-break;
+2. forward: the horizontal axis with the largest net displacement of the
+   markers over the trial (median over markers). Below ``min_travel_m`` of
+   travel (static trials) the C3D's own horizontal axis is kept and that is
+   reported.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["LabFrameResult", "detect_lab_frame", "rotation_from_axes"]
+
+
+@dataclass(frozen=True)
+class LabFrameResult:
+    """Outcome of :func:`detect_lab_frame`.
+
+    Attributes
+    ----------
+    rotation : ndarray, shape (3, 3)
+        ``x_lab = rotation @ x_c3d``.
+    vertical_axis, forward_axis : str
+        C3D axes chosen, e.g. ``"+Z"`` and ``"-X"``.
+    vertical_source, forward_source : str
+        What decided them (``"forceplates"``, ``"markers"``, ``"screen"``,
+        ``"default"``).
+    travel_m : float
+        Net horizontal displacement used for the walking direction, m.
+    heading_deviation_rad : float
+        Angle between the actual travel and the snapped axis, rad.
+    notes : list of str
+        Human-readable remarks (static trial, turn, disagreement...).
+    """
+
+    rotation: np.ndarray
+    vertical_axis: str
+    forward_axis: str
+    vertical_source: str
+    forward_source: str
+    travel_m: float
+    heading_deviation_rad: float
+    notes: list = field(default_factory=list)
+
+
+_AXES = "XYZ"
+
+
+def _axis_name(i: int, sign: float) -> str:
+    return ("+" if sign > 0 else "-") + _AXES[i]
+
+
+def rotation_from_axes(forward: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """Rotation whose rows are the lab axes (forward, up, forward × up) in C3D coordinates.
+
+    Parameters
+    ----------
+    forward, up : ndarray, shape (3,)
+        Orthogonal unit vectors in the C3D frame.
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+        Proper rotation, ``x_lab = R @ x_c3d``.
+    """
+    f = np.asarray(forward, dtype=float)
+    u = np.asarray(up, dtype=float)
+    return np.vstack([f, u, np.cross(f, u)])
+
+
+def _snap(v: np.ndarray) -> tuple[int, float]:
+    i = int(np.argmax(np.abs(v)))
+    return i, float(np.sign(v[i]) or 1.0)
+
+
+def detect_lab_frame(points: np.ndarray, *, plate_down: list[np.ndarray] | None = None,
+                     screen_up: str | None = None, min_travel_m: float = 0.3) -> LabFrameResult:
+    """Find the rotation from the C3D frame to the standard lab frame.
+
+    Parameters
+    ----------
+    points : ndarray, shape (n_frames, n_markers, 3)
+        Marker positions in m, C3D frame, NaN where missing.
+    plate_down : list of ndarray, shape (3,), optional
+        Each plate's z axis (pointing into the floor) in the C3D frame.
+    screen_up : str, optional
+        ``POINT:Y_SCREEN`` (e.g. ``"+Z"``), used only when markers cannot
+        decide.
+    min_travel_m : float, default 0.3
+        Net displacement below which the walking direction is not detected.
+
+    Returns
+    -------
+    LabFrameResult
+    """
+    notes: list[str] = []
+    pts = np.asarray(points, dtype=float)
+    have_pts = pts.size > 0 and np.isfinite(pts).any()
+
+    # ---- vertical -------------------------------------------------------------------------------
+    v_axis = v_sign = None
+    v_source = "default"
+    marker_vote = None
+    if have_pts:
+        seen = np.isfinite(pts[..., 0]).any(axis=1)
+        spread = np.full(3, np.nan)
+        if seen.any():
+            frames = pts[seen]
+            spread = np.median(np.nanmax(frames, axis=1) - np.nanmin(frames, axis=1), axis=0)
+        if np.all(np.isfinite(spread)) and pts.shape[1] >= 3:
+            i = int(np.argmax(spread))
+            order = np.sort(spread)
+            if order[-1] > 1.5 * order[-2]:
+                med = float(np.nanmedian(pts[..., i]))
+                marker_vote = (i, 1.0 if med >= 0 else -1.0)
+    if plate_down:
+        downs = np.array(plate_down, dtype=float)
+        mean_down = downs.mean(axis=0)
+        i, s = _snap(mean_down)
+        v_axis, v_sign, v_source = i, -s, "forceplates"
+        if marker_vote is not None and marker_vote != (v_axis, v_sign):
+            notes.append(f"markers suggest vertical {_axis_name(*marker_vote)}, plates {_axis_name(v_axis, v_sign)}; "
+                         "plates used")
+    elif marker_vote is not None:
+        v_axis, v_sign = marker_vote
+        v_source = "markers"
+    elif screen_up and len(screen_up.strip()) == 2 and screen_up.strip()[1].upper() in _AXES:
+        s = screen_up.strip().upper()
+        v_axis, v_sign, v_source = _AXES.index(s[1]), (1.0 if s[0] == "+" else -1.0), "screen"
+    else:
+        v_axis, v_sign = 2, 1.0
+        notes.append("vertical axis not detectable (no plates, too few markers); +Z assumed")
+    up = np.zeros(3)
+    up[v_axis] = v_sign
+
+    # ---- forward --------------------------------------------------------------------------------
+    horiz = [k for k in range(3) if k != v_axis]
+    travel = 0.0
+    deviation = 0.0
+    f_source = "default"
+    disp = None
+    if have_pts:
+        valid = np.isfinite(pts[..., 0])
+        n_valid = valid.sum(axis=0)
+        good = np.flatnonzero(n_valid >= max(2, 0.2 * pts.shape[0]))
+        if good.size:
+            first = valid[:, good].argmax(axis=0)
+            last = pts.shape[0] - 1 - valid[::-1, good].argmax(axis=0)
+            d = pts[last, good, :] - pts[first, good, :]
+            d[:, v_axis] = 0.0
+            # markers fixed to the lab or virtual markers travel little: use the markers that moved
+            mag = np.linalg.norm(d, axis=1)
+            moving = mag >= 0.5 * mag.max() if mag.size else mag.astype(bool)
+            disp = np.median(d[moving], axis=0)
+            disp[v_axis] = 0.0
+            travel = float(np.linalg.norm(disp))
+    if disp is not None and travel >= min_travel_m:
+        h = disp.copy()
+        i, s = _snap(h)
+        f_axis, f_sign = i, s
+        f_source = "markers"
+        deviation = float(np.arccos(np.clip(abs(h[i]) / travel, -1, 1)))
+        if deviation > np.radians(25):
+            notes.append(f"walking direction is {np.degrees(deviation):.0f} deg from the nearest C3D axis "
+                         f"(turn or diagonal walk); snapped to {_axis_name(f_axis, f_sign)}")
+    else:
+        f_axis, f_sign = horiz[0], 1.0
+        notes.append(f"net travel {travel:.2f} m < {min_travel_m} m: walking direction not detected, "
+                     f"{_axis_name(f_axis, f_sign)} kept as forward")
+    fwd = np.zeros(3)
+    fwd[f_axis] = f_sign
+    rot = rotation_from_axes(fwd, up)
+    return LabFrameResult(rot, _axis_name(v_axis, v_sign), _axis_name(f_axis, f_sign), v_source, f_source,
+                          travel, deviation, notes)

@@ -1,0 +1,303 @@
+"""The ingest job: raw files in, one HDF5 trial file out, stage by stage.
+
+:func:`ingest_file` reads one C3D file (and its shoe force log, when one is
+paired with it), runs the ingest stages and writes the trial file
+atomically. :func:`ingest_batch` does that for many files, in parallel
+processes, and never stops at a bad trial: each result says ``ok`` or
+``failed`` with the reason.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import time
+import traceback
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .errors import OutputExistsError, SlippipeError
+from .trial import Channel, Group, Trial
+
+__all__ = ["IngestOptions", "IngestResult", "ingest_file", "ingest_batch", "raw_groups", "sha256_file"]
+
+
+@dataclass(frozen=True)
+class IngestOptions:
+    """Options of ``slippipe ingest`` (see ``slippipe ingest --help``).
+
+    Attributes
+    ----------
+    fz_min_n : float, default 20.0
+        COP threshold on the vertical plate force, N.
+    force : bool, default False
+        Replace existing outputs.
+    compress : bool, default True
+        gzip large datasets.
+    debug : bool, default False
+        Keep tracebacks of internal errors in the result.
+    """
+
+    fz_min_n: float = 20.0
+    force: bool = False
+    compress: bool = True
+    debug: bool = False
+
+
+@dataclass
+class IngestResult:
+    """Outcome of one trial.
+
+    Attributes
+    ----------
+    source : str
+        Input file.
+    trial_id : str
+        Identity used for the output.
+    status : str
+        ``"ok"``, ``"failed"`` or ``"skipped"`` (output exists, no ``--force``).
+    output : str
+        Written file ("" when none).
+    error : str
+        One-line reason when not ok.
+    n_frames, n_markers, n_plates : int
+        Sizes of what was read.
+    rate_hz : float
+        Point rate.
+    duration_s : float
+        Trial duration.
+    problems : list of str
+        Things found and handled (reader quirks, lab-frame notes).
+    seconds : float
+        Wall time.
+    """
+
+    source: str
+    trial_id: str
+    status: str = "failed"
+    output: str = ""
+    error: str = ""
+    n_frames: int = 0
+    n_markers: int = 0
+    n_plates: int = 0
+    rate_hz: float = 0.0
+    duration_s: float = 0.0
+    problems: list = field(default_factory=list)
+    seconds: float = 0.0
+    internal: bool = False
+    traceback: str = ""
+
+    def to_dict(self) -> dict:
+        """Plain dict for JSON."""
+        d = asdict(self)
+        if not d["traceback"]:
+            d.pop("traceback")
+        return d
+
+
+def sha256_file(path: str | os.PathLike) -> str:
+    """SHA-256 of a file, hex."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def raw_groups(trial: Trial) -> dict[str, Group]:
+    """The ``/raw`` and ``/events`` groups of a trial (documented in ``docs/hdf5.md``).
+
+    Parameters
+    ----------
+    trial : Trial
+        As read by :func:`slippipe.io.c3d.read_trial`.
+
+    Returns
+    -------
+    dict of str to Group
+    """
+    pts = trial.points
+    p_items: dict = {"time": Channel(pts.time, "s", None, (), {"first_frame": int(pts.attrs.get("first_frame", 1))})}
+    for name, ch in pts.channels.items():
+        p_items[name] = ch
+    p_items["labels"] = Channel(np.asarray(trial.marker_labels, dtype=object), "1")
+    points = Group(p_items, {"rate_hz": pts.rate_hz, "n_frames": pts.n_samples, "clock": "mocap",
+                             "first_frame": int(pts.attrs.get("first_frame", 1))})
+    raw_items: dict = {"points": points}
+    if trial.analog is not None:
+        a = trial.analog
+        data = a.channels["data"]
+        raw_items["analog"] = Group({
+            "time": Channel(a.time, "s"),
+            "data": Channel(data.data, "mixed", None, (), {"units": list(data.attrs["units"]),
+                                                          "orig_units": list(data.attrs["orig_units"])}),
+            "labels": Channel(np.asarray(data.attrs["labels"], dtype=object), "1"),
+            "units": Channel(np.asarray(data.attrs["units"], dtype=object), "1"),
+        }, {"rate_hz": a.rate_hz, "n_samples": a.n_samples, "clock": "mocap"})
+    fps: dict = {}
+    for fp in trial.forceplates:
+        fps[fp.name] = Group({
+            "force": Channel(fp.force, "N", "lab", ("x", "y", "z"), {"quantity": "ground reaction force on the subject"}),
+            "moment": Channel(fp.moment, "N*m", "lab", ("x", "y", "z"),
+                              {"about": "centre of the plate's working surface"}),
+            "cop": Channel(fp.cop, "m", "lab", ("x", "y", "z"), {"fz_min_n": fp.fz_min_n}),
+            "free_moment": Channel(fp.free_moment, "N*m", "lab", (), {"axis": "vertical (+y)"}),
+            "corners": Channel(fp.corners, "m", "lab", ("x", "y", "z")),
+            "centre": Channel(fp.centre, "m", "lab", ("x", "y", "z")),
+        }, {"plate_type": fp.plate_type, "fz_min_n": fp.fz_min_n, "time": "/raw/analog/time"})
+    raw_items["forceplates"] = Group(fps, {"n_plates": len(fps)})
+    raw = Group(raw_items, {"stage_version": 1, "inputs": [], "created_by": "slippipe.io.c3d.read_trial"})
+    ev = trial.events
+    events = Group({
+        "time": Channel(np.array([e.time for e in ev], dtype=float), "s"),
+        "kind": Channel(np.array([e.kind for e in ev], dtype=object), "1"),
+        "side": Channel(np.array([e.side for e in ev], dtype=object), "1"),
+        "source": Channel(np.array([e.source for e in ev], dtype=object), "1"),
+    }, {"stage_version": 1, "clock": "mocap"})
+    return {"raw": raw, "events": events}
+
+
+def _root_attrs(trial: Trial, source: Path, digest: str, entities: dict) -> dict:
+    prov = dict(trial.provenance)
+    attrs = {
+        "trial_id": trial.trial_id,
+        "source_files": [{"path": str(source), "sha256": digest, "bytes": source.stat().st_size, "kind": "c3d"}],
+        "subject_mass_kg": trial.subject.mass_kg,
+        "subject_height_m": trial.subject.height_m,
+        "subject_name": trial.subject.name,
+        "lab_rotation": trial.lab_rotation,
+        "lab_frame": prov.get("lab_frame", {}),
+        "lab_frame_axes": "x forward (walking direction), y up, z = x cross y",
+        "c3d_processor": prov.get("processor", ""),
+        "c3d_storage": prov.get("storage", ""),
+        "c3d_first_frame": int(prov.get("first_frame", 1)),
+        "problems": list(prov.get("problems", [])),
+        "manufacturer": prov.get("manufacturer", ""),
+    }
+    for key in ("sub", "ses", "task", "run", "acq"):
+        if key in entities:
+            attrs[{"sub": "subject", "ses": "session"}.get(key, key)] = entities[key]
+    return attrs
+
+
+def ingest_file(path: str | os.PathLike, out_path: str | os.PathLike, *, trial_id: str,
+                entities: dict | None = None, options: IngestOptions = IngestOptions()) -> IngestResult:
+    """Ingest one trial.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        C3D file (read only).
+    out_path : str or os.PathLike
+        HDF5 file to write.
+    trial_id : str
+        Identity of the trial.
+    entities : dict, optional
+        BIDS entities of the name.
+    options : IngestOptions
+        See :class:`IngestOptions`.
+
+    Returns
+    -------
+    IngestResult
+        Never raises for bad input: the reason is in ``error``.
+    """
+    from .io.c3d import read_trial
+    from .io.hdf5 import write_trial_file
+
+    t0 = time.perf_counter()
+    path, out_path = Path(path), Path(out_path)
+    res = IngestResult(str(path), trial_id)
+    try:
+        if out_path.exists() and not options.force:
+            raise OutputExistsError(f"{out_path}: output exists. Use --force to replace it.")
+        trial = read_trial(path, fz_min_n=options.fz_min_n, trial_id=trial_id)
+        res.n_frames = trial.points.n_samples
+        res.n_markers = len(trial.marker_labels)
+        res.n_plates = len(trial.forceplates)
+        res.rate_hz = float(trial.points.rate_hz)
+        res.duration_s = float(trial.points.time[-1] - trial.points.time[0]) if res.n_frames else 0.0
+        groups = raw_groups(trial)
+        problems = list(trial.provenance.get("problems", []))
+        if not trial.forceplates:
+            problems.append("no force plates in this trial")
+        trial = _with_problems(trial, problems)
+        root = _root_attrs(trial, path, sha256_file(path), entities or {})
+        write_trial_file(out_path, groups, root_attrs=root, force=options.force, compress=options.compress)
+        res.status, res.output, res.problems = "ok", str(out_path), problems
+    except OutputExistsError as exc:
+        res.status, res.error = "skipped", str(exc)
+    except SlippipeError as exc:
+        res.status, res.error = "failed", str(exc)
+    except Exception as exc:  # an internal bug: report it, keep the batch going
+        res.status, res.internal = "failed", True
+        res.error = f"{path}: internal error ({type(exc).__name__}: {exc}); rerun with --debug"
+        res.traceback = traceback.format_exc()
+    res.seconds = time.perf_counter() - t0
+    return res
+
+
+def _with_problems(trial: Trial, problems: list) -> Trial:
+    from dataclasses import replace
+
+    prov = dict(trial.provenance)
+    prov["problems"] = problems
+    return replace(trial, provenance=prov)
+
+
+def _ingest_job(args):
+    path, out, tid, entities, options = args
+    return ingest_file(path, out, trial_id=tid, entities=entities, options=options)
+
+
+def ingest_batch(paths: list[Path], out_dir: Path, *, options: IngestOptions = IngestOptions(), jobs: int = 1,
+                 on_result: Callable[[IngestResult], None] | None = None) -> list[IngestResult]:
+    """Ingest many trials; a bad trial is reported, not fatal.
+
+    Parameters
+    ----------
+    paths : list of Path
+        C3D files.
+    out_dir : Path
+        Output folder (``processed/``).
+    options : IngestOptions
+        Passed to every trial.
+    jobs : int, default 1
+        Worker processes.
+    on_result : callable, optional
+        Called with each result as it arrives (progress bars).
+
+    Returns
+    -------
+    list of IngestResult
+        In the order of ``paths``.
+    """
+    from .io.paths import output_path, unique_trial_ids
+
+    tps = unique_trial_ids(list(paths))
+    tasks = [(tp.source, output_path(out_dir, tp), tp.trial_id, tp.entities, options) for tp in tps]
+    results: list[IngestResult | None] = [None] * len(tasks)
+    if jobs <= 1 or len(tasks) <= 1:
+        for i, task in enumerate(tasks):
+            results[i] = _ingest_job(task)
+            if on_result:
+                on_result(results[i])
+    else:
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            futures = {pool.submit(_ingest_job, task): i for i, task in enumerate(tasks)}
+            from concurrent.futures import as_completed
+
+            for fut in as_completed(futures):
+                i = futures[fut]
+                try:
+                    results[i] = fut.result()
+                except Exception as exc:  # a worker died
+                    results[i] = IngestResult(str(tasks[i][0]), tasks[i][2], "failed",
+                                              error=f"{tasks[i][0]}: worker failed ({exc})", internal=True)
+                if on_result:
+                    on_result(results[i])
+    return [r for r in results if r is not None]
