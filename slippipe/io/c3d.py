@@ -189,6 +189,7 @@ class C3DContents:
     orig_point_unit: str = "mm"
     dtypes: object = None
     length_scale: float = 1e-3
+    all_point_labels: list = field(default_factory=list)
 
     # -- parameter access -------------------------------------------------------------------------
     def get(self, key: str) -> Parameter | None:
@@ -300,12 +301,17 @@ def _resolve_scale(buf, header, n_points, param_scale, dtypes, problems) -> floa
     return param_scale
 
 
-def _parse_parameters(path, buf: bytes, start: int, n_blocks: int, dtypes, c3d, problems) -> dict:
-    """Parse the parameter section tolerantly (duplicates kept once, first wins)."""
+def _parse_parameters(path, buf: bytes, start: int, n_blocks: int, dtypes, c3d, problems, data_block: int = 0) -> dict:
+    """Parse the parameter section tolerantly (duplicates kept once, first wins).
+
+    The section may run past its declared block count (Peak Performance's FP1.C3D declares 3
+    blocks and fills 5); records are followed up to the start of the data section.
+    """
     groups: dict[int, str] = {}
     params: dict[int, dict[str, Parameter]] = {}
     pos = start + 4
-    end = min(len(buf), start + 512 * max(n_blocks, 1))
+    declared_end = start + 512 * max(n_blocks, 1)
+    end = min(len(buf), max(declared_end, (data_block - 1) * 512))
     big = dtypes.is_mips
     seen_dup = []
     while pos + 2 <= end:
@@ -367,6 +373,9 @@ def _parse_parameters(path, buf: bytes, start: int, n_blocks: int, dtypes, c3d, 
         if offset == 0:
             break
         pos = body_end
+    if pos > declared_end:
+        problems.append(f"parameter section runs {pos - declared_end} bytes past its declared {n_blocks} blocks; "
+                        "records read up to the data section")
     out: dict[str, dict[str, Parameter]] = {}
     for gid, plist in params.items():
         gname = groups.get(gid, f"GROUP{gid}")
@@ -428,7 +437,7 @@ def read_c3d(path: str | os.PathLike) -> C3DContents:
         dtypes = c3d.c3d.DataTypes(proc_byte)
         header = c3d.c3d.Header(io.BytesIO(buf))
         header._processor_convert(dtypes, io.BytesIO(buf))
-    params = _parse_parameters(path, buf, pstart, n_pblocks, dtypes, c3d, problems)
+    params = _parse_parameters(path, buf, pstart, n_pblocks, dtypes, c3d, problems, header.data_block)
     if "POINT" not in params and "ANALOG" not in params:
         _fail(path, "parameter section", "has neither a POINT nor an ANALOG group.",
               "The file cannot be interpreted; re-export it.")
@@ -613,6 +622,7 @@ def read_c3d(path: str | os.PathLike) -> C3DContents:
     contents.points = xyz[:, is_marker, :] * length
     contents.residuals = residual[:, is_marker] * length
     contents.point_labels = [lab for lab, m in zip(labels, is_marker) if m]
+    contents.all_point_labels = list(labels)
     for kind in ("angles", "forces", "moments", "powers", "scalars", "reactions"):
         idx = [i for i, lab in enumerate(labels) if kinds.get(lab) == kind]
         if not idx:

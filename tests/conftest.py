@@ -1,0 +1,40 @@
+"""Shared fixtures: the public C3D set in ../shared (skipped when absent) and the bundled samples."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED_PUBLIC = ROOT.parent / "shared" / "data" / "public"
+RAW = ROOT / "raw"
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # tests/c3dwriter.py
+
+
+def public_manifest() -> list[dict]:
+    """Entries of ../shared/data/public/manifest.json with a ``path`` relative to the public folder."""
+    mf = SHARED_PUBLIC / "manifest.json"
+    if not mf.exists():
+        return []
+    out = []
+    for m in json.loads(mf.read_text()):
+        rel = m["file"].split("data/public/", 1)[1]
+        out.append(dict(m, rel=rel))
+    return out
+
+
+@pytest.fixture(scope="session")
+def public_dir() -> Path:
+    if not SHARED_PUBLIC.exists():
+        pytest.skip(f"public C3D set not found at {SHARED_PUBLIC}")
+    return SHARED_PUBLIC
+
+
+def public_file(rel: str) -> Path:
+    p = SHARED_PUBLIC / rel
+    if not p.exists():
+        pytest.skip(f"{p} not available")
+    return p

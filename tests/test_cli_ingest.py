@@ -1,0 +1,168 @@
+"""`slippipe ingest` and `slippipe info` end to end: outputs, errors, overwrite policy, raw/ untouched."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from conftest import RAW, public_file
+from slippipe.cli import cli, main
+from slippipe.io.hdf5 import read_group
+from slippipe.io.c3d import read_trial
+
+BROKEN = ["btkdata/Empty.c3d", "btkdata/badParameterOffset.c3d", "c3dorg/bad_parameter_section.c3d",
+          "c3dorg/phasespace_sample.c3d"]
+
+
+def _run(args):
+    runner = CliRunner()
+    return runner.invoke(cli, args, catch_exceptions=False)
+
+
+def _sha(folder: Path) -> dict:
+    return {p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_ingest_bundled_samples_and_raw_untouched(tmp_path):
+    before = _sha(RAW)
+    mtimes = {p: p.stat().st_mtime_ns for p in RAW.rglob("*") if p.is_file()}
+    out = tmp_path / "processed"
+    r = _run(["ingest", str(RAW), "-o", str(out), "--json", "--no-progress"])
+    assert r.exit_code == 0, r.output
+    summary = json.loads(r.stdout)
+    assert summary["n_ok"] == 3 and summary["n_failed"] == 0
+    files = sorted(out.rglob("*_desc-slippipe_trial.h5"))
+    assert [f.name for f in files] == [
+        "sub-btk01_ses-01_task-walk_run-01_desc-slippipe_trial.h5",
+        "sub-btk02_ses-01_task-walk_run-01_desc-slippipe_trial.h5",
+        "sub-zoo01_ses-01_task-walk_run-01_desc-slippipe_trial.h5"]
+    assert files[0].parent == out / "sub-btk01" / "ses-01"
+    assert _sha(RAW) == before
+    assert {p: p.stat().st_mtime_ns for p in RAW.rglob("*") if p.is_file()} == mtimes
+    assert not any(p.name.endswith(".tmp") for p in out.rglob("*"))
+
+
+def test_hdf5_schema_and_round_trip(tmp_path):
+    src = RAW / "sub-btk01/ses-01/motion/sub-btk01_ses-01_task-walk_run-01_tracksys-vicon_motion.c3d"
+    r = _run(["ingest", str(src), "-o", str(tmp_path), "--no-progress"])
+    assert r.exit_code == 0, r.output
+    h5 = next(tmp_path.rglob("*.h5"))
+    trial = read_trial(src)
+    with h5py.File(h5, "r") as f:
+        assert f.attrs["format"] == "slippipe-trial" and f.attrs["format_version"] == 1
+        assert f.attrs["created"].endswith("Z")
+        sources = json.loads(f.attrs["source_files"])
+        assert sources[0]["sha256"] == hashlib.sha256(src.read_bytes()).hexdigest()
+        assert f.attrs["subject_mass_kg"] == pytest.approx(47.5, abs=0.1)
+        assert np.allclose(f.attrs["lab_rotation"], trial.lab_rotation)
+        xyz = f["raw/points/xyz"]
+        assert xyz.attrs["unit"] == "m" and xyz.attrs["frame"] == "lab"
+        assert np.array_equal(xyz[()], trial.points.channels["xyz"].data, equal_nan=True)
+        assert list(f["raw/points/labels"].asstr()[()]) == list(trial.marker_labels)
+        assert f["raw/points/time"].attrs["unit"] == "s"
+        fp = f["raw/forceplates/fp1"]
+        for name, unit in (("force", "N"), ("moment", "N*m"), ("cop", "m")):
+            assert fp[name].attrs["unit"] == unit and fp[name].attrs["frame"] == "lab"
+        assert np.array_equal(fp["cop"][()], trial.forceplates[0].cop, equal_nan=True)
+        # every dataset carries unit and frame
+        missing = []
+        f.visititems(lambda n, o: missing.append(n) if isinstance(o, h5py.Dataset) and
+                     ("unit" not in o.attrs or "frame" not in o.attrs) else None)
+        assert missing == []
+        ev = f["events"]
+        assert ev["time"].shape[0] == 12 and set(ev["kind"].asstr()[()]) == {"foot_strike", "foot_off"}
+    g = read_group(h5, "raw/forceplates/fp1")
+    assert g.attrs["plate_type"] == 2 and g["force"].unit == "N"
+
+
+def test_existing_output_needs_force(tmp_path):
+    src = RAW / "sub-btk02/ses-01/motion/sub-btk02_ses-01_task-walk_run-01_tracksys-vicon_motion.c3d"
+    assert _run(["ingest", str(src), "-o", str(tmp_path), "--no-progress"]).exit_code == 0
+    h5 = next(tmp_path.rglob("*.h5"))
+    first = h5.read_bytes()
+    r = _run(["ingest", str(src), "-o", str(tmp_path), "--no-progress", "--json"])
+    assert r.exit_code == 0
+    assert json.loads(r.stdout)["trials"][0]["status"] == "skipped"
+    assert h5.read_bytes() == first
+    r = _run(["ingest", str(src), "-o", str(tmp_path), "--no-progress", "--force"])
+    assert r.exit_code == 0
+    with h5py.File(h5, "r") as f:
+        assert f.attrs["format"] == "slippipe-trial"
+
+
+@pytest.mark.parametrize("rel", BROKEN)
+def test_broken_file_one_line_exit_1(rel, tmp_path, capsys):
+    path = public_file(rel)
+    code = main(["ingest", str(path), "-o", str(tmp_path), "--no-progress"])
+    captured = capsys.readouterr()
+    assert code == 1
+    err_lines = [line for line in captured.err.splitlines() if line.startswith("Error:")]
+    assert len(err_lines) == 1 and str(path) in err_lines[0]
+    assert "Traceback" not in captured.err + captured.out
+    assert list(tmp_path.rglob("*.h5")) == []
+
+
+def test_batch_goes_on_past_bad_trials(tmp_path, public_dir):
+    folder = tmp_path / "mixed"
+    folder.mkdir()
+    shutil.copy(public_dir / "btkdata/Empty.c3d", folder / "Empty.c3d")
+    shutil.copy(public_dir / "c3dorg/Walk1.c3d", folder / "Walk1.c3d")
+    shutil.copy(public_dir / "c3dorg/test1.c3d", folder / "test1.c3d")
+    runner = CliRunner()
+    r = runner.invoke(cli, ["ingest", str(folder), "-o", str(tmp_path / "out"), "--json", "--no-progress",
+                            "--jobs", "2"])
+    assert r.exit_code == 1
+    summary = json.loads(r.stdout)
+    status = {t["trial_id"]: t["status"] for t in summary["trials"]}
+    assert status == {"Empty": "failed", "Walk1": "ok", "test1": "ok"}
+    t1 = next(t for t in summary["trials"] if t["trial_id"] == "test1")
+    assert "no force plates in this trial" in t1["problems"]
+
+
+def test_trial_ids_unique_across_folders(tmp_path, public_dir):
+    for sub in ("a", "b"):
+        (tmp_path / sub).mkdir()
+        shutil.copy(public_dir / "c3dorg/Walk1.c3d", tmp_path / sub / "Walk1.c3d")
+    r = _run(["ingest", str(tmp_path / "a"), str(tmp_path / "b"), "-o", str(tmp_path / "out"), "--json",
+              "--no-progress"])
+    ids = [t["trial_id"] for t in json.loads(r.stdout)["trials"]]
+    assert len(set(ids)) == 2 and all(i.endswith("Walk1") for i in ids)
+
+
+def test_info_c3d_and_hdf5(tmp_path):
+    src = RAW / "sub-zoo01/ses-01/motion/sub-zoo01_ses-01_task-walk_run-01_tracksys-vicon_motion.c3d"
+    r = _run(["info", str(src), "--json"])
+    assert r.exit_code == 0
+    d = json.loads(r.stdout)
+    assert d["points"]["rate_hz"] == 100.0 and d["points"]["n_frames"] == 255
+    assert len(d["forceplates"]) == 2 and d["analog"]["n_channels"] == 24
+    _run(["ingest", str(src), "-o", str(tmp_path), "--no-progress"])
+    h5 = next(tmp_path.rglob("*.h5"))
+    r2 = _run(["info", str(h5)])
+    assert r2.exit_code == 0
+    assert "255 frames at 100 Hz" in r2.stdout and "fp2: type 2" in r2.stdout
+    d2 = json.loads(_run(["info", str(h5), "--json"]).stdout)
+    assert d2["points"]["labels"] == d["points"]["labels"]
+
+
+def test_info_broken_file_exit_1(capsys):
+    path = public_file("btkdata/Empty.c3d")
+    assert main(["info", str(path)]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "is empty" in err
+
+
+def test_help_documents_every_option():
+    r = _run(["ingest", "--help"])
+    assert r.exit_code == 0
+    for opt in ("--output", "--force", "--jobs", "--fz-min", "--json", "--fail-fast", "--no-progress"):
+        assert opt in r.output
+    assert "default" in r.output and "Exit status" in r.output
