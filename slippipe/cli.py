@@ -56,10 +56,12 @@ def cli(verbose: int, debug: bool):
               help="Trials processed in parallel (processes).")
 @click.option("--fz-min", "fz_min_n", type=click.FloatRange(min=0.0), default=20.0, show_default=True,
               help="Force-plate COP is NaN where |vertical force| is below this (N).")
+@click.option("--compress", is_flag=True,
+              help="gzip large datasets: about half the size, 3-4x slower writes.  [default: off]")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON on stdout.  [default: table]")
 @click.option("--fail-fast", is_flag=True, help="Stop at the first failed trial.  [default: go on]")
 @click.option("--no-progress", is_flag=True, help="No progress bar on stderr.  [default: bar when stderr is a terminal]")
-def ingest(paths, out_dir, force, jobs, fz_min_n, as_json, fail_fast, no_progress):
+def ingest(paths, out_dir, force, jobs, fz_min_n, compress, as_json, fail_fast, no_progress):
     """Read C3D trials and write one HDF5 file per trial.
 
     PATHS are C3D files (or .c3d.zip) or folders searched recursively. The
@@ -81,7 +83,7 @@ def ingest(paths, out_dir, force, jobs, fz_min_n, as_json, fail_fast, no_progres
         raise SlippipeError(f"no C3D files found in {', '.join(str(p) for p in paths)}. "
                             "Pass .c3d files or folders holding them.")
     out_dir = Path(out_dir)
-    options = IngestOptions(fz_min_n=fz_min_n, force=force, debug=_State.debug)
+    options = IngestOptions(fz_min_n=fz_min_n, force=force, compress=compress, debug=_State.debug)
     show_bar = not no_progress
     results = []
     with click.progressbar(length=len(files), label=f"ingest {len(files)} trial(s)", file=sys.stderr,

@@ -36,15 +36,15 @@ class IngestOptions:
         COP threshold on the vertical plate force, N.
     force : bool, default False
         Replace existing outputs.
-    compress : bool, default True
-        gzip large datasets.
+    compress : bool, default False
+        gzip large datasets (files about 2x smaller, writing 3-4x slower).
     debug : bool, default False
         Keep tracebacks of internal errors in the result.
     """
 
     fz_min_n: float = 20.0
     force: bool = False
-    compress: bool = True
+    compress: bool = False
     debug: bool = False
 
 
@@ -226,7 +226,7 @@ def ingest_file(path: str | os.PathLike, out_path: str | os.PathLike, *, trial_i
         if not trial.forceplates:
             problems.append("no force plates in this trial")
         trial = _with_problems(trial, problems)
-        root = _root_attrs(trial, path, sha256_file(path), entities or {})
+        root = _root_attrs(trial, path, trial.provenance.get("sha256") or sha256_file(path), entities or {})
         write_trial_file(out_path, groups, root_attrs=root, force=options.force, compress=options.compress)
         res.status, res.output, res.problems = "ok", str(out_path), problems
     except OutputExistsError as exc:

@@ -27,6 +27,7 @@ numbers are 1-based), the time origin used by Vicon for its events.
 
 from __future__ import annotations
 
+import hashlib
 import io
 import os
 import struct
@@ -190,6 +191,7 @@ class C3DContents:
     dtypes: object = None
     length_scale: float = 1e-3
     all_point_labels: list = field(default_factory=list)
+    sha256: str = ""
 
     # -- parameter access -------------------------------------------------------------------------
     def get(self, key: str) -> Parameter | None:
@@ -416,6 +418,7 @@ def read_c3d(path: str | os.PathLike) -> C3DContents:
     c3d = _import_c3d()
     buf = _read_bytes(path)
     problems: list[str] = []
+    digest = hashlib.sha256(path.read_bytes() if path.suffix.lower() == ".zip" else buf).hexdigest()
     if len(buf) == 0:
         _fail(path, "file", "is empty (0 bytes).", "Re-export the trial; the file holds no data.")
     if len(buf) < 512:
@@ -446,7 +449,7 @@ def read_c3d(path: str | os.PathLike) -> C3DContents:
                            analog_rate_hz=0.0, first_frame=1, point_labels=[], points=np.zeros((0, 0, 3)),
                            residuals=np.zeros((0, 0)), outputs={}, analog_labels=[], analog_units=[],
                            analog=np.zeros((0, 0)), parameters=params, events=[], problems=problems,
-                           dtypes=dtypes)
+                           dtypes=dtypes, sha256=digest)
 
     def scalar(key, default):
         arr = contents.get_numbers(key)
@@ -647,7 +650,7 @@ def read_c3d(path: str | os.PathLike) -> C3DContents:
         unsigned = bool(fmt) and fmt[0].strip().upper() == "UNSIGNED"
         if not is_float and unsigned:
             araw = araw.view(dtypes.uint16)
-        araw = araw.astype(np.float64)
+        araw = araw.astype(np.float64, order="C")
         offsets = np.zeros(n_analog)
         p = contents.get("ANALOG:OFFSET")
         off_vals = []
@@ -685,7 +688,9 @@ def read_c3d(path: str | os.PathLike) -> C3DContents:
                 offsets[wrapped] = 32768.0
                 problems.append(f"ANALOG:OFFSET -32768 on {int(wrapped.sum())} channel(s) of a SIGNED file: "
                                 "read as offset-binary with offset +32768")
-        contents.analog = (araw - offsets) * (scales * gen)
+        araw -= offsets
+        araw *= scales * gen
+        contents.analog = araw
         alabels = contents.get_strings("ANALOG:LABELS", continued=True) or []
         alabels = [lab if lab else f"A{i + 1:03d}" for i, lab in enumerate(alabels[:n_analog])]
         alabels += [f"A{i + 1:03d}" for i in range(len(alabels), n_analog)]
@@ -880,7 +885,8 @@ def read_trial(path: str | os.PathLike, *, fz_min_n: float = 20.0, trial_id: str
             else:
                 units_si.append(u.strip() or "unknown")
         atime = c.analog_time
-        analog = Stream(atime, {"data": Channel(c.analog * factors, "mixed", None, (),
+        # stored as float32: the samples are 16-bit integers or float32 in the file, so nothing is lost
+        analog = Stream(atime, {"data": Channel((c.analog * factors).astype(np.float32), "mixed", None, (),
                                                {"labels": list(c.analog_labels), "units": units_si,
                                                 "orig_units": list(c.analog_units)})},
                         c.analog_rate_hz, {"labels": list(c.analog_labels), "units": units_si,
@@ -939,6 +945,7 @@ def read_trial(path: str | os.PathLike, *, fz_min_n: float = 20.0, trial_id: str
         "processor": c.processor,
         "storage": c.storage,
         "first_frame": c.first_frame,
+        "sha256": c.sha256,
         "problems": problems,
         "lab_frame": {"vertical_axis": lab.vertical_axis, "forward_axis": lab.forward_axis,
                       "vertical_source": lab.vertical_source, "forward_source": lab.forward_source,
