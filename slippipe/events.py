@@ -37,13 +37,13 @@ is on the ground or the events do not cover the frame.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 import numpy as np
 from scipy.signal import find_peaks
 
-from .errors import ShapeError, SlippipeWarning
-from .markersets import KEYS_EVENTS, KEYS_FEET, MarkerSet, resolve_markers
+from .errors import ShapeError, SlippipeError
+from .markersets import KEYS_FEET, MarkerSet, resolve_markers
 from .trial import SIDES, Channel, Event, Group, Table, Trial
 
 __all__ = [
@@ -60,6 +60,7 @@ __all__ = [
     "compute_phases",
     "stance_side",
     "PHASES",
+    "EventParameterError",
 ]
 
 #: Phase labels of paper Fig. 2, in code order 1..4 (0 = none).
@@ -265,7 +266,8 @@ def assign_plate_contacts(
     not seen are skipped.
 
     The other foot counts as *standing on the plate* at a frame where its
-    heel or toe marker is over the plate (within ``edge_margin_m``), moves
+    heel or toe marker is inside the plate outline (no margin: a heel marker
+    just past the edge of the next plate is not a double contact), moves
     slower than ``standing_speed_m_s`` horizontally and is less than
     ``standing_height_m`` above its lowest height in the trial; a swinging
     foot passing over the plate is fast and does not count.
@@ -283,7 +285,8 @@ def assign_plate_contacts(
     min_gap_s : float, default 0.01
         Shortest unloaded gap between two contacts, s.
     edge_margin_m : float, default 0.03
-        Tolerance (m) of the "marker over the plate" test, outwards.
+        Tolerance (m), outwards, of the tests that the assigned foot's heel
+        is over the plate at the start and its toe at the end.
     cop_tolerance_m : float, default 0.15
         Largest COP distance from the assigned foot's heel-toe segment in a
         clean contact, m (evaluated where the force is at least 20 % of the
@@ -360,7 +363,7 @@ def assign_plate_contacts(
             for m in ("heel", "toe"):
                 p = feet[other][m][k]
                 with np.errstate(invalid="ignore"):
-                    over = _polygon_signed_distance(corners_xz, p[:, [0, 2]]) >= -edge_margin_m
+                    over = _polygon_signed_distance(corners_xz, p[:, [0, 2]]) >= 0.0
                     slow = speeds[other][m][k] < standing_speed_m_s
                     low = p[:, 1] < lowest[other][m] + standing_height_m
                 if np.any(over & slow & low):
@@ -454,3 +457,786 @@ def detect_kinematic_events(
             hits.extend(int(a + p) for p in pk)
         out.append(time[np.array(sorted(hits), dtype=int)] if hits else np.array([], dtype=float))
     return out[0], out[1]
+
+
+# ----------------------------------------------------------------------------------------------
+# Slips
+# ----------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SlipResult:
+    """One detected slip of one foot.
+
+    Parameters
+    ----------
+    side : str
+        ``"left"`` or ``"right"``.
+    strike_time : float
+        Strike (touchdown) of the stance in which the slip happened, s.
+    i_start, i_end : int
+        Motion-frame indices of slip onset and end (``i_end`` inclusive: the
+        first frame at which the heel has stopped again, or the last grounded
+        frame).
+    t_start, t_end : float
+        Their times, s.
+    distance_heel_m : float
+        Forward heel-marker displacement from onset to end, m.
+    distance_xs_m : float
+        Model-consistent slip distance ``x_s(t_end) - x_s(t_strike)``, m
+        (docs/model.md §5); NaN without ankle/foot data.
+    peak_velocity_m_s : float
+        Largest forward heel velocity between onset and end, m/s.
+    """
+
+    side: str
+    strike_time: float
+    i_start: int
+    i_end: int
+    t_start: float
+    t_end: float
+    distance_heel_m: float
+    distance_xs_m: float
+    peak_velocity_m_s: float
+
+
+def slip_coordinate(ankle_x: np.ndarray, phi: np.ndarray, *, phi0: float, radius_m: float = 0.22,
+                    centre_m: tuple[float, float] = (0.015, 0.096)) -> np.ndarray:
+    """Model-consistent slip coordinate of one foot (docs/model.md §1.3, §5).
+
+    ``x_o = ankle_x + (Rot(phi) c)_x`` is the x of the foot circle's centre,
+    and ``x_s = x_o + R (phi - phi0)``. For a foot rolling without slipping
+    on a circle of radius R, ``x_s`` stays constant; a slide moves it.
+
+    Parameters
+    ----------
+    ankle_x : ndarray, shape (n,)
+        Ankle joint centre x in m, sagittal frame (forward).
+    phi : ndarray, shape (n,)
+        Foot angle in rad (counter-clockwise positive, toes up).
+    phi0 : float
+        Foot angle at this foot's touchdown, rad.
+    radius_m : float, default 0.22
+        Foot circle radius R, m (paper).
+    centre_m : tuple of float, default (0.015, 0.096)
+        Circle centre c in the foot frame (x to the toes, y up), m (paper).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        ``x_s`` in m.
+    """
+    cx, cy = centre_m
+    phi = np.asarray(phi, dtype=float)
+    return np.asarray(ankle_x, dtype=float) + np.cos(phi) * cx - np.sin(phi) * cy + radius_m * (phi - phi0)
+
+
+def detect_slips(
+    time: np.ndarray,
+    heel: np.ndarray,
+    strikes: Sequence[float],
+    offs: Sequence[float],
+    *,
+    side: str = "",
+    direction: float = 1.0,
+    x_s: np.ndarray | None = None,
+    heel_lift_m: float = 0.02,
+    stop_velocity_m_s: float = 0.05,
+    slip_velocity_m_s: float = 0.2,
+    min_distance_m: float = 0.03,
+    gap_trim_frames: int = 2,
+) -> list[SlipResult]:
+    """Detect forward heel slides during the stances of one foot.
+
+    For each stance (a strike to the next foot off of this foot, or the next
+    strike / the end of the recording) the heel's forward velocity ``v``
+    (central differences of the heel x, signed by ``direction``) is examined
+    while the heel is on the ground: from its touchdown (the first frame at
+    most ``heel_lift_m`` above the heel's lowest point in that stance at
+    which the heel no longer descends; event detectors such as Zeni's often
+    mark the strike a few frames before it) to the frame where it rises
+    more than ``heel_lift_m`` above that lowest point (heel off).
+
+    * The heel has *stopped* at the first frame with ``v <= stop_velocity``.
+      If it never stops, or has already slid ``min_distance_m`` when it stops,
+      the slip starts at touchdown (the paper's slips "start immediately when
+      the foot touches down").
+    * Otherwise a later slip starts where ``v`` next exceeds
+      ``slip_velocity``, backed up to the last frame at which the heel was
+      at rest (the frame after the preceding minimum of the forward-difference
+      velocity ``(x[k+1] - x[k]) / dt``), and ends at the first frame
+      after it with ``v <= stop_velocity`` again (or at heel off).
+    * A slide counts as a slip when the heel moved at least
+      ``min_distance_m`` forwards between onset and end.
+
+    Defaults: 3 cm separates slips from the sub-3 cm "microslips" of normal
+    walking (Perkins 1978; Leamon & Li 1990; used as the slip criterion by
+    Lockhart et al. 2003, *Ergonomics* 46:1136-1160); slip onset at the heel's
+    forward-velocity minimum after touchdown follows the heel-kinematics
+    definitions of slip start in Lockhart et al. (2003) and Moyer et al.
+    (2006, *Ergonomics* 49:329-343). The 0.05 m/s "stopped" and 0.2 m/s
+    "sliding" velocities are slippipe's choices (above marker noise after
+    a 6 Hz filter, below slip velocities of ~0.5-2 m/s); change them here.
+
+    Parameters
+    ----------
+    time : ndarray, shape (n,)
+        Frame times, s.
+    heel : ndarray, shape (n, 3) or (n, 2)
+        Heel marker (x forward, y up; filtered) in m, sagittal frame.
+    strikes, offs : sequence of float
+        Foot-strike and foot-off times of this foot, s.
+    side : str, default ""
+        Stored in the results.
+    direction : float, default 1.0
+        +1 if walking towards +x, -1 towards -x.
+    x_s : ndarray, shape (n,), optional
+        Slip coordinate of this foot (reset at every strike); gives
+        ``distance_xs_m``.
+    heel_lift_m : float, default 0.02
+        Heel height above its stance minimum that counts as lifted, m.
+    stop_velocity_m_s : float, default 0.05
+        Forward heel velocity at or below which the heel has stopped, m/s.
+    slip_velocity_m_s : float, default 0.2
+        Forward heel velocity above which a stopped heel slides again, m/s.
+    min_distance_m : float, default 0.03
+        Smallest slide reported as a slip, m.
+    gap_trim_frames : int, default 2
+        When the heel data end in a gap (or the recording ends) during the
+        stance, this many frames before it are ignored, and a slide still
+        under way there is not reported (its end is unknown).
+
+    Returns
+    -------
+    list of SlipResult
+        In time order.
+    """
+    time = np.asarray(time, dtype=float)
+    heel = np.asarray(heel, dtype=float)
+    n = time.size
+    if heel.shape[0] != n or heel.ndim != 2 or heel.shape[1] < 2:
+        raise ShapeError(f"heel must be ({n}, 2 or 3), got {heel.shape}")
+    if n < 3:
+        return []
+    x = direction * heel[:, 0]
+    y = heel[:, 1]
+    v = np.gradient(x, time)
+    dt = np.diff(time)
+    vf = np.append(np.diff(x) / dt, np.nan)   # forward difference: velocity after frame k
+    vyf = np.append(np.diff(y) / dt, np.nan)
+    strikes = np.sort(np.asarray(strikes, dtype=float))
+    offs = np.sort(np.asarray(offs, dtype=float))
+    out: list[SlipResult] = []
+    for j, ts in enumerate(strikes):
+        later_offs = offs[offs > ts]
+        te = later_offs[0] if later_offs.size else np.inf
+        if j + 1 < strikes.size:
+            te = min(te, strikes[j + 1])
+        k0 = int(np.searchsorted(time, ts))
+        k1 = int(np.searchsorted(time, te)) if np.isfinite(te) else n
+        if k1 - k0 < 3:
+            continue
+        yw = y[k0:k1]
+        if not np.any(np.isfinite(yw)):
+            continue
+        with np.errstate(invalid="ignore"):
+            ground = yw <= np.nanmin(yw) + heel_lift_m
+            landed = ground & (vyf[k0:k1] >= 0.0)
+        # touchdown of the heel: the first grounded frame where it no longer descends
+        first = int(np.argmax(landed)) if landed.any() else int(np.argmax(ground))
+        run_end = first + int(np.argmax(~ground[first:])) if not ground[first:].all() else ground.size
+        a, b = k0 + first, k0 + run_end  # grounded run [a, b)
+        # a run cut short by a marker gap (or the end of the data) is not trusted up to its end: the last
+        # reconstructed frames before a dropout are often off, and the filter rings there
+        gap_end = b >= n or not np.isfinite(y[b]) or not np.isfinite(x[b])
+        if gap_end:
+            b = max(a, b - gap_trim_frames)
+        seg_v = v[a:b]
+        if b - a < 2 or not np.any(np.isfinite(seg_v)):
+            continue
+        found: list[tuple[int, int]] = []
+        with np.errstate(invalid="ignore"):
+            stopped = np.flatnonzero(seg_v <= stop_velocity_m_s)
+        if stopped.size == 0:
+            if not gap_end:
+                found.append((a, b - 1))
+            k = b
+        else:
+            k_set = a + int(stopped[0])
+            if x[k_set] - x[a] >= min_distance_m:
+                found.append((a, k_set))
+            k = k_set
+        while k < b - 1:
+            with np.errstate(invalid="ignore"):
+                go = np.flatnonzero(v[k + 1:b] > slip_velocity_m_s)
+            if go.size == 0:
+                break
+            k_go = k + 1 + int(go[0])
+            # back up along the rise of the forward-difference velocity to its last minimum: the heel
+            # is last at rest at the frame after it
+            on = min(k_go, b - 2)
+            while on - 1 >= k and vf[on - 1] < vf[on]:
+                on -= 1
+            on = min(on + 1, k_go) if on < k_go else on
+            with np.errstate(invalid="ignore"):
+                stop = np.flatnonzero(v[k_go + 1:b] <= stop_velocity_m_s)
+            if not stop.size and gap_end:
+                break  # the slide runs into a marker gap: its end and distance are unknown
+            end = k_go + 1 + int(stop[0]) if stop.size else b - 1
+            found.append((on, end))
+            k = end
+        for on, end in found:
+            dist = float(x[end] - x[on])
+            if not (dist >= min_distance_m):
+                continue
+            dxs = float(direction * (x_s[end] - x_s[k0])) if x_s is not None else float("nan")
+            vs = v[on:end + 1]
+            peak = float(np.max(vs[np.isfinite(vs)])) if np.any(np.isfinite(vs)) else float("nan")
+            out.append(SlipResult(side, float(ts), int(on), int(end), float(time[on]), float(time[end]), dist,
+                                  dxs, peak))
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# Stance side and phases
+# ----------------------------------------------------------------------------------------------
+def _other(side: str) -> str:
+    return "right" if side == "left" else "left"
+
+
+def _by_kind(events: Sequence[Event]) -> dict[tuple[str, str], np.ndarray]:
+    out: dict[tuple[str, str], list[float]] = {}
+    for e in events:
+        out.setdefault((e.kind, e.side), []).append(float(e.time))
+    return {k: np.sort(np.asarray(v, dtype=float)) for k, v in out.items()}
+
+
+def _contact_mask(time: np.ndarray, strikes: np.ndarray, offs: np.ndarray) -> np.ndarray:
+    """Per-frame contact state of one foot (True/False), NaN-free; unknown without events."""
+    n = time.size
+    ev = sorted([(t, 1) for t in strikes] + [(t, 0) for t in offs])
+    if not ev:
+        return np.zeros(n, dtype=bool)
+    state = np.zeros(n, dtype=bool)
+    current = ev[0][1] == 0  # before a first off the foot was down; before a first strike it was up
+    last = 0
+    for t, kind in ev:
+        k = int(np.searchsorted(time, t))
+        state[last:k] = current
+        current = kind == 1
+        last = k
+    state[last:] = current
+    return state
+
+
+def stance_side(time: np.ndarray, events: Sequence[Event]) -> np.ndarray:
+    """Stance leg of every frame, for q1..q7 (model.md §1.2, §8.2).
+
+    The stance leg changes to a foot at its strike (relabelling at
+    touchdown), except when that foot slips from a touchdown made while the
+    other foot is still down (S4): then the stance stays with the other foot
+    until that foot's next foot off. Before the first strike the stance leg
+    is the other foot than the one that strikes first (alternating gait).
+
+    Parameters
+    ----------
+    time : ndarray, shape (n,)
+        Frame times, s.
+    events : sequence of Event
+        With kinds ``foot_strike``, ``foot_off``, ``slip_start`` and sides
+        ``left``/``right``.
+
+    Returns
+    -------
+    ndarray of str, shape (n,)
+        ``"left"``, ``"right"``, or ``""`` where no strike is known.
+    """
+    time = np.asarray(time, dtype=float)
+    n = time.size
+    kinds = _by_kind(events)
+    changes: list[tuple[float, str]] = []
+    for side in SIDES:
+        for ts in kinds.get(("foot_strike", side), np.array([])):
+            t_change = ts
+            other_offs = kinds.get(("foot_off", _other(side)), np.array([]))
+            next_other_off = other_offs[other_offs > ts]
+            slips = kinds.get(("slip_start", side), np.array([]))
+            own_offs = kinds.get(("foot_off", side), np.array([]))
+            own_next_off = own_offs[own_offs > ts]
+            t_own_off = own_next_off[0] if own_next_off.size else np.inf
+            if next_other_off.size:
+                t_oo = next_other_off[0]
+                slipping = slips[(slips >= ts) & (slips < min(t_oo, t_own_off))]
+                other_strikes = kinds.get(("foot_strike", _other(side)), np.array([]))
+                other_down = not np.any((other_strikes > ts) & (other_strikes < t_oo))
+                if slipping.size and other_down:
+                    t_change = t_oo
+            changes.append((float(t_change), side))
+    out = np.full(n, "", dtype="<U5")
+    if not changes:
+        return out
+    changes.sort()
+    first_t, first_side = changes[0]
+    k_first = int(np.searchsorted(time, first_t))
+    out[:k_first] = _other(first_side)
+    for (t, side), nxt in zip(changes, changes[1:] + [(np.inf, "")]):
+        k0 = int(np.searchsorted(time, t))
+        k1 = n if not np.isfinite(nxt[0]) else int(np.searchsorted(time, nxt[0]))
+        out[k0:k1] = side
+    return out
+
+
+def compute_phases(time: np.ndarray, events: Sequence[Event]) -> tuple[np.ndarray, np.ndarray]:
+    """Gait phase of every frame (paper Fig. 2).
+
+    Parameters
+    ----------
+    time : ndarray, shape (n,)
+        Frame times, s.
+    events : sequence of Event
+        Foot strikes/offs and slip starts/ends with sides.
+
+    Returns
+    -------
+    phase : ndarray of str, shape (n,)
+        ``"S1"`` single stance, ``"S2"`` double stance, ``"S3"`` single
+        stance with the stance foot slipping, ``"S4"`` double stance with a
+        foot slipping, ``""`` no foot down (or no events for a foot).
+    code : ndarray of int8, shape (n,)
+        1..4 for S1..S4, 0 for ``""``.
+    """
+    time = np.asarray(time, dtype=float)
+    n = time.size
+    kinds = _by_kind(events)
+    contact = {}
+    slipping = {}
+    for side in SIDES:
+        st = kinds.get(("foot_strike", side), np.array([]))
+        of = kinds.get(("foot_off", side), np.array([]))
+        contact[side] = _contact_mask(time, st, of)
+        s0 = kinds.get(("slip_start", side), np.array([]))
+        s1 = kinds.get(("slip_end", side), np.array([]))
+        m = np.zeros(n, dtype=bool)
+        for t0 in s0:
+            ends = s1[s1 >= t0]
+            t1 = ends[0] if ends.size else time[-1] if n else t0
+            m |= (time >= t0) & (time <= t1)
+        slipping[side] = m & contact[side]
+    known = {s: bool(kinds.get(("foot_strike", s), np.array([])).size + kinds.get(("foot_off", s), np.array([])).size)
+             for s in SIDES}
+    nc = contact["left"].astype(int) + contact["right"].astype(int)
+    anyslip = slipping["left"] | slipping["right"]
+    code = np.zeros(n, dtype=np.int8)
+    code[(nc == 1) & ~anyslip] = 1
+    code[(nc == 2) & ~anyslip] = 2
+    code[(nc == 1) & anyslip] = 3
+    code[(nc == 2) & anyslip] = 4
+    if not (known["left"] and known["right"]):
+        code[:] = 0
+    phase = np.array(["", *PHASES], dtype="<U2")[code]
+    return phase, code
+
+
+# ----------------------------------------------------------------------------------------------
+# The events stage
+# ----------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class EventParams:
+    """Parameters of :func:`compute_events`.
+
+    Parameters
+    ----------
+    source : {"auto", "force", "kinematic", "c3d"}, default "auto"
+        ``"auto"``: kinematic events, replaced or completed by force events
+        (shoe sensors, clean plate contacts) where available; ``"force"``:
+        force events only; ``"kinematic"``: Zeni only; ``"c3d"``: the
+        file's own foot strike / foot off events.
+    threshold_n : float, default 20.0
+        Vertical force threshold for contacts, N.
+    match_window_s : float, default 0.1
+        A force event replaces a kinematic one of the same foot and kind
+        within this time, s.
+    zeni_min_separation_s : float, default 0.5
+        See :func:`detect_kinematic_events`.
+    zeni_min_prominence_m : float, default 0.05
+        See :func:`detect_kinematic_events`.
+    heel_lift_m, stop_velocity_m_s, slip_velocity_m_s, min_distance_m : float
+        Slip detection, see :func:`detect_slips` (0.02, 0.05, 0.2, 0.03).
+    foot_radius_m : float, default 0.22
+        Foot circle radius R for ``x_s``, m.
+    foot_centre_m : tuple of float, default (0.015, 0.096)
+        Foot circle centre c in the foot frame for ``x_s``, m.
+    """
+
+    source: str = "auto"
+    threshold_n: float = 20.0
+    match_window_s: float = 0.1
+    zeni_min_separation_s: float = 0.5
+    zeni_min_prominence_m: float = 0.05
+    heel_lift_m: float = 0.02
+    stop_velocity_m_s: float = 0.05
+    slip_velocity_m_s: float = 0.2
+    min_distance_m: float = 0.03
+    foot_radius_m: float = 0.22
+    foot_centre_m: tuple[float, float] = (0.015, 0.096)
+
+    def __post_init__(self):
+        allowed = ("auto", "force", "kinematic", "c3d")
+        if self.source not in allowed:
+            close = [a for a in allowed if a[0] == str(self.source)[:1]]
+            hint = f" Did you mean {close[0]!r}?" if close else ""
+            raise EventParameterError(f"source must be one of {allowed}, got {self.source!r}.{hint}")
+        if not self.threshold_n > 0:
+            raise EventParameterError(f"threshold_n must be > 0 N, got {self.threshold_n!r}")
+
+
+class EventParameterError(SlippipeError, ValueError):
+    """An event-detection parameter is out of range."""
+
+
+_C3D_KIND = {
+    "foot strike": "foot_strike", "foot_strike": "foot_strike", "heel strike": "foot_strike", "hs": "foot_strike",
+    "foot off": "foot_off", "foot_off": "foot_off", "toe off": "foot_off", "to": "foot_off",
+}
+_C3D_SIDE = {"left": "left", "right": "right", "l": "left", "r": "right"}
+
+
+def _normalise_c3d_event(e: Event) -> Event | None:
+    kind = _C3D_KIND.get(e.kind.strip().lower())
+    side = _C3D_SIDE.get(e.side.strip().lower(), e.side)
+    if kind is None:
+        lab = e.kind.strip().upper()
+        if lab in ("LHS", "RHS", "LFS", "RFS"):
+            kind, side = "foot_strike", "left" if lab[0] == "L" else "right"
+        elif lab in ("LTO", "RTO", "LFO", "RFO"):
+            kind, side = "foot_off", "left" if lab[0] == "L" else "right"
+    if kind is None or side not in SIDES:
+        return None
+    return Event(float(e.time), kind, side, "c3d")
+
+
+@dataclass(frozen=True)
+class EventsResult:
+    """Output of :func:`compute_events`.
+
+    Parameters
+    ----------
+    events : tuple of Event
+        Foot strikes/offs and slip starts/ends, time-sorted; ``source`` is
+        ``"force"``, ``"shoe"``, ``"kinematic"`` or ``"c3d"``.
+    c3d_events : tuple of Event
+        The file's own events, unchanged.
+    plate_contacts : tuple of PlateContact
+        All plate contacts found.
+    slips : tuple of SlipResult
+        Detected slips.
+    time : ndarray, shape (n,)
+        Motion frame times, s.
+    phase : ndarray of str, shape (n,)
+        Phase per frame (``S1``..``S4`` or ``""``).
+    phase_code : ndarray of int8, shape (n,)
+        1..4, 0 for none.
+    stance : ndarray of str, shape (n,)
+        Stance side per frame.
+    x_s : dict of str to ndarray, shape (n,)
+        Slip coordinate of each foot during its stances, m.
+    steps : Table
+        One row per foot strike.
+    params : EventParams
+        Parameters used.
+    """
+
+    events: tuple[Event, ...]
+    c3d_events: tuple[Event, ...]
+    plate_contacts: tuple[PlateContact, ...]
+    slips: tuple[SlipResult, ...]
+    time: np.ndarray
+    phase: np.ndarray
+    phase_code: np.ndarray
+    stance: np.ndarray
+    x_s: dict[str, np.ndarray]
+    steps: Table
+    params: EventParams
+
+    def params_attrs(self) -> dict[str, object]:
+        """Parameters as a JSON-able dict."""
+        d = asdict(self.params)
+        d["foot_centre_m"] = list(self.params.foot_centre_m)
+        d["zeni"] = "Zeni et al. 2008: strike at max(heel_x - pelvis_x), off at min(toe_x - pelvis_x)"
+        return d
+
+    def to_groups(self) -> dict[str, object]:
+        """The ``/events``, ``/phases`` and ``/steps`` trees."""
+        def ev_items(evs: Sequence[Event]) -> dict[str, Channel]:
+            return {
+                "time": Channel(np.array([e.time for e in evs], dtype=float), "s"),
+                "kind": Channel(np.array([e.kind for e in evs], dtype=str), "1"),
+                "side": Channel(np.array([e.side for e in evs], dtype=str), "1"),
+                "source": Channel(np.array([e.source for e in evs], dtype=str), "1"),
+            }
+        pc = self.plate_contacts
+        contacts = Table(
+            columns={
+                "side": np.array([c.side for c in pc], dtype=str),
+                "plate": np.array([c.plate for c in pc], dtype=str),
+                "i_on": np.array([c.i_on for c in pc], dtype=np.int64),
+                "i_off": np.array([c.i_off for c in pc], dtype=np.int64),
+                "t_on": np.array([c.t_on for c in pc], dtype=float),
+                "t_off": np.array([c.t_off for c in pc], dtype=float),
+                "clean": np.array([c.clean for c in pc], dtype=bool),
+                "note": np.array([c.note for c in pc], dtype=str),
+            },
+            units={"t_on": "s", "t_off": "s"},
+            attrs={"i_on": "first analog sample at or above threshold (inclusive)",
+                   "i_off": "first analog sample below threshold after the contact (exclusive)"},
+        )
+        sl = self.slips
+        slips = Table(
+            columns={
+                "side": np.array([s.side for s in sl], dtype=str),
+                "strike_time": np.array([s.strike_time for s in sl], dtype=float),
+                "t_start": np.array([s.t_start for s in sl], dtype=float),
+                "t_end": np.array([s.t_end for s in sl], dtype=float),
+                "distance_heel": np.array([s.distance_heel_m for s in sl], dtype=float),
+                "distance_xs": np.array([s.distance_xs_m for s in sl], dtype=float),
+                "peak_velocity": np.array([s.peak_velocity_m_s for s in sl], dtype=float),
+            },
+            units={"strike_time": "s", "t_start": "s", "t_end": "s", "distance_heel": "m", "distance_xs": "m",
+                   "peak_velocity": "m/s"},
+        )
+        events_group = Group(
+            {**ev_items(self.events), "c3d": Group(ev_items(self.c3d_events),
+                                                    attrs={"note": "events stored in the C3D file, unchanged"}),
+             "plate_contacts": contacts, "slips": slips},
+            attrs={"stage_version": 1, "params": self.params_attrs(), "inputs": ["raw"],
+                   "kinds": list(("foot_strike", "foot_off", "slip_start", "slip_end"))},
+        )
+        # phase intervals
+        rows = []
+        code = self.phase_code
+        if code.size:
+            change = np.flatnonzero(np.diff(code) != 0) + 1
+            starts = np.concatenate(([0], change))
+            stops = np.concatenate((change, [code.size]))
+            for a, b in zip(starts, stops):
+                if code[a]:
+                    t1 = self.time[b] if b < code.size else self.time[-1]
+                    rows.append((PHASES[code[a] - 1], float(self.time[a]), float(t1)))
+        intervals = Table(
+            columns={"phase": np.array([r[0] for r in rows], dtype=str),
+                     "t_start": np.array([r[1] for r in rows], dtype=float),
+                     "t_end": np.array([r[2] for r in rows], dtype=float)},
+            units={"t_start": "s", "t_end": "s"},
+        )
+        phases_group = Group(
+            {"time": Channel(self.time, "s"), "phase": Channel(self.phase.astype(str), "1"),
+             "code": Channel(self.phase_code, "1"), "stance_side": Channel(self.stance.astype(str), "1"),
+             "intervals": intervals},
+            attrs={"stage_version": 1, "inputs": ["events"],
+                   "definition": "S1 single stance, S2 double stance, S3 single-stance slip, S4 double-stance slip "
+                                 "(paper Fig. 2); '' no foot down or no events"},
+        )
+        return {"events": events_group, "phases": phases_group, "steps": self.steps}
+
+
+def _merge(kin: np.ndarray, force: np.ndarray, window: float) -> list[tuple[float, str]]:
+    """Kinematic times with force times substituted (or added) within ``window``."""
+    out = [(float(t), "kinematic") for t in kin]
+    for tf, src in force:
+        if out:
+            d = np.abs(np.array([t for t, _ in out]) - tf)
+            j = int(np.argmin(d))
+            if d[j] <= window and out[j][1] == "kinematic":
+                out[j] = (float(tf), src)
+                continue
+        out.append((float(tf), src))
+    return sorted(out)
+
+
+def _steps_table(time: np.ndarray, events: Sequence[Event], heel: Mapping[str, np.ndarray],
+                 pelvis_x: np.ndarray, direction: float, slips: Sequence[SlipResult]) -> Table:
+    kinds = _by_kind(events)
+    src = {(e.kind, e.side, float(e.time)): e.source for e in events}
+    strikes = sorted((float(t), s) for s in SIDES for t in kinds.get(("foot_strike", s), []))
+    cols: dict[str, list] = {k: [] for k in (
+        "side", "strike_time", "off_time", "step_length", "step_time", "speed", "double_stance_fraction",
+        "slip", "slip_distance_heel", "slip_distance_xs", "slip_peak_velocity", "slip_start_time", "slip_end_time",
+        "strike_source", "off_source")}
+
+    def at(arr, t):
+        k = int(np.clip(np.searchsorted(time, t), 0, time.size - 1))
+        return arr[k]
+
+    for t, s in strikes:
+        o = _other(s)
+        offs = kinds.get(("foot_off", s), np.array([]))
+        nxt = offs[offs > t]
+        t_off = float(nxt[0]) if nxt.size else np.nan
+        ostr = kinds.get(("foot_strike", o), np.array([]))
+        prev = ostr[ostr < t]
+        t_c = float(prev[-1]) if prev.size else np.nan
+        step_time = t - t_c
+        length = float(direction * (at(heel[s][:, 0], t) - at(heel[o][:, 0], t)))
+        if np.isfinite(t_c):
+            speed = float(direction * (at(pelvis_x, t) - at(pelvis_x, t_c)) / step_time)
+            own_off = offs[(offs > t_c) & (offs < t)]
+            dsf = float((own_off[0] - t_c) / step_time) if own_off.size else np.nan
+        else:
+            speed, dsf = np.nan, np.nan
+        mine = [sl for sl in slips if sl.side == s and sl.strike_time == t]
+        cols["side"].append(s)
+        cols["strike_time"].append(t)
+        cols["off_time"].append(t_off)
+        cols["step_length"].append(length)
+        cols["step_time"].append(step_time)
+        cols["speed"].append(speed)
+        cols["double_stance_fraction"].append(dsf)
+        cols["slip"].append(bool(mine))
+        cols["slip_distance_heel"].append(mine[0].distance_heel_m if mine else 0.0)
+        cols["slip_distance_xs"].append(mine[0].distance_xs_m if mine else np.nan)
+        cols["slip_peak_velocity"].append(mine[0].peak_velocity_m_s if mine else np.nan)
+        cols["slip_start_time"].append(mine[0].t_start if mine else np.nan)
+        cols["slip_end_time"].append(mine[0].t_end if mine else np.nan)
+        cols["strike_source"].append(src.get(("foot_strike", s, t), ""))
+        cols["off_source"].append(src.get(("foot_off", s, t_off), "") if np.isfinite(t_off) else "")
+    arrays = {}
+    for k, v in cols.items():
+        if k in ("side", "strike_source", "off_source"):
+            arrays[k] = np.array(v, dtype=str)
+        elif k == "slip":
+            arrays[k] = np.array(v, dtype=bool)
+        else:
+            arrays[k] = np.array(v, dtype=float)
+    units = {"strike_time": "s", "off_time": "s", "step_length": "m", "step_time": "s", "speed": "m/s",
+             "double_stance_fraction": "1", "slip_distance_heel": "m", "slip_distance_xs": "m",
+             "slip_peak_velocity": "m/s", "slip_start_time": "s", "slip_end_time": "s"}
+    return Table(arrays, units=units, attrs={
+        "definition": "one row per foot strike; step = previous contralateral strike to this strike; "
+                      "step_length = forward heel-to-heel distance at this strike; speed = pelvis-centre forward "
+                      "displacement / step_time; double_stance_fraction = (this foot's off after the contralateral "
+                      "strike - contralateral strike) / step_time; slip columns refer to the stance starting at "
+                      "this strike (slip_distance_heel 0 when no slip)",
+    })
+
+
+def compute_events(
+    trial: Trial,
+    *,
+    sagittal=None,
+    params: EventParams = EventParams(),
+    events: Sequence[Event] | None = None,
+    shoe_forces: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None,
+) -> EventsResult:
+    """Gait events, slips, phases and steps of one trial.
+
+    Parameters
+    ----------
+    trial : Trial
+        Markers (m, lab frame) and force plates.
+    sagittal : Sagittal or None, default None
+        Output of :func:`slippipe.kinematics.compute_sagittal`; computed
+        with default parameters when None.
+    params : EventParams, default EventParams()
+        Detection options.
+    events : sequence of Event or None, default None
+        Use these foot strikes/offs instead of detecting them (slips are still
+        detected unless slip events are given too).
+    shoe_forces : mapping of side to (time, fn), optional
+        In-shoe normal force per foot: time (s, already on the motion clock)
+        and force (N); its events take precedence over plates.
+
+    Returns
+    -------
+    EventsResult
+
+    Raises
+    ------
+    MarkerSetError
+        If markers needed are missing.
+    """
+    from .kinematics import compute_sagittal
+
+    sag = sagittal if sagittal is not None else compute_sagittal(trial)
+    time = sag.time
+    direction = sag.direction
+    heel = {s: sag.points[f"{s}_heel"] @ sag.rotation.T for s in SIDES}
+    toe = {s: sag.points[f"{s}_toe"] @ sag.rotation.T for s in SIDES}
+    ankle = {s: sag.points[f"{s}_ankle"] @ sag.rotation.T for s in SIDES}
+    pelvis = sag.points["pelvis_centre"] @ sag.rotation.T
+    c3d_events = tuple(trial.events)
+    contacts: tuple[PlateContact, ...] = ()
+    if trial.forceplates and trial.analog is not None:
+        contacts = tuple(assign_plate_contacts(trial, threshold_n=params.threshold_n,
+                                               markers=sag.resolved.markerset))
+
+    foot_events: list[Event] = []
+    given_slips = [e for e in (events or ()) if e.kind in ("slip_start", "slip_end")]
+    if events is not None:
+        foot_events = [e for e in events if e.kind in ("foot_strike", "foot_off")]
+    elif params.source == "c3d":
+        # C3D files keep unset events at t = 0 (before the first frame): only events inside the recording
+        t_lo, t_hi = (float(time[0]), float(time[-1])) if time.size else (0.0, 0.0)
+        foot_events = [ne for e in c3d_events if (ne := _normalise_c3d_event(e)) is not None
+                       and t_lo <= ne.time <= t_hi]
+    else:
+        for s in SIDES:
+            fs: list[tuple[float, str]] = []
+            fo: list[tuple[float, str]] = []
+            if shoe_forces and s in shoe_forces:
+                t_sh, f_sh = shoe_forces[s]
+                on, off = detect_force_events(t_sh, f_sh, threshold_n=params.threshold_n)
+                fs += [(t, "shoe") for t in on]
+                fo += [(t, "shoe") for t in off]
+            for c in contacts:
+                if c.side == s and c.clean:
+                    fs.append((c.t_on, "force"))
+                    fo.append((c.t_off, "force"))
+            if params.source == "force":
+                strikes, offs = sorted(fs), sorted(fo)
+            else:
+                ks, ko = detect_kinematic_events(time, heel[s], toe[s], pelvis,
+                                                 min_separation_s=params.zeni_min_separation_s,
+                                                 min_prominence_m=params.zeni_min_prominence_m)
+                if params.source == "kinematic":
+                    fs, fo = [], []
+                strikes = _merge(ks, sorted(fs), params.match_window_s)
+                offs = _merge(ko, sorted(fo), params.match_window_s)
+            foot_events += [Event(t, "foot_strike", s, src) for t, src in strikes]
+            foot_events += [Event(t, "foot_off", s, src) for t, src in offs]
+
+    kinds = _by_kind(foot_events)
+    x_s: dict[str, np.ndarray] = {}
+    for i, s in enumerate(SIDES):
+        xs = np.full(time.size, np.nan)
+        phi = sag.angles[f"{s}_foot"]
+        strikes = kinds.get(("foot_strike", s), np.array([]))
+        offs = kinds.get(("foot_off", s), np.array([]))
+        for j, ts in enumerate(strikes):
+            k0 = int(np.searchsorted(time, ts))
+            later = offs[offs > ts]
+            te = later[0] if later.size else (strikes[j + 1] if j + 1 < strikes.size else np.inf)
+            k1 = int(np.searchsorted(time, te)) if np.isfinite(te) else time.size
+            if k0 >= time.size:
+                continue
+            seg = slice(k0, max(k0 + 1, k1))
+            xs[seg] = slip_coordinate(ankle[s][seg, 0], phi[seg], phi0=float(phi[k0]),
+                                      radius_m=params.foot_radius_m, centre_m=params.foot_centre_m)
+        x_s[s] = xs
+    slips: list[SlipResult] = []
+    if given_slips:
+        slip_events = list(given_slips)
+    else:
+        for s in SIDES:
+            slips += detect_slips(time, heel[s], kinds.get(("foot_strike", s), []), kinds.get(("foot_off", s), []),
+                                  side=s, direction=direction, x_s=x_s[s], heel_lift_m=params.heel_lift_m,
+                                  stop_velocity_m_s=params.stop_velocity_m_s,
+                                  slip_velocity_m_s=params.slip_velocity_m_s, min_distance_m=params.min_distance_m)
+        slip_events = []
+        for sl in slips:
+            slip_events.append(Event(sl.t_start, "slip_start", sl.side, "kinematic"))
+            slip_events.append(Event(sl.t_end, "slip_end", sl.side, "kinematic"))
+    all_events = tuple(sorted(foot_events + slip_events, key=lambda e: (e.time, e.kind, e.side)))
+    phase, code = compute_phases(time, all_events)
+    stance = stance_side(time, all_events)
+    steps = _steps_table(time, all_events, heel, pelvis[:, 0], direction, slips)
+    return EventsResult(events=all_events, c3d_events=c3d_events, plate_contacts=contacts, slips=tuple(slips),
+                        time=time, phase=phase, phase_code=code, stance=stance, x_s=x_s, steps=steps,
+                        params=params)

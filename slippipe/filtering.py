@@ -59,6 +59,7 @@ __all__ = [
     "fill_gaps",
     "clean_markers",
     "valid_runs",
+    "FilterParameterError",
 ]
 
 
@@ -92,7 +93,18 @@ class FilterParams:
     short_runs: str = "nan"
 
     def to_attrs(self, *, fs_hz: float | None = None) -> dict[str, object]:
-        """Parameters as a dict for HDF5 attributes (with the design cutoff)."""
+        """Parameters as a dict for HDF5 attributes.
+
+        Parameters
+        ----------
+        fs_hz : float, optional
+            Sampling rate (Hz); when given, the single-pass design cutoff is
+            included as ``cutoff_design_hz``.
+
+        Returns
+        -------
+        dict
+        """
         out: dict[str, object] = {
             "filter": "butterworth low-pass, zero-lag (forward-backward, scipy sosfiltfilt)",
             "cutoff_hz": float("nan") if self.cutoff_hz is None else float(self.cutoff_hz),

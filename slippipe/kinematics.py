@@ -62,8 +62,9 @@ Joint centres
 * Knee and ankle: the mid-point of the lateral and medial markers when the
   medial marker is there. With only the lateral marker (Plug-in Gait), the
   centre is the lateral marker moved medially by half the joint width plus
-  the marker radius (defaults: knee 0.100 m, ankle 0.070 m, marker 0.014 m
-  diameter; Plug-in Gait's own default geometry), along the pelvis's
+  the marker radius (defaults: knee 0.100 m and ankle 0.070 m, typical adult
+  widths, and Plug-in Gait's 14 mm marker diameter; set the subject's
+  measured widths in :class:`KinematicsParams`), along the pelvis's
   mediolateral axis. This replaces Plug-in Gait's chord function (which
   needs the thigh/tibia wands and the static trial): the offset is
   perpendicular to the sagittal plane up to the pelvis's transverse
@@ -73,15 +74,16 @@ Joint centres
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import ShapeError, SlippipeError, SlippipeWarning
+from .errors import SlippipeError, SlippipeWarning
 from .filtering import FilterParams, clean_markers
 from .markersets import KEYS_KINEMATICS, MarkerSet, ResolvedMarkers, resolve_markers
-from .trial import SIDES, Channel, Event, Group, Table, Trial
+from .trial import SIDES, Channel, Group, Table, Trial
 
 __all__ = [
     "KinematicsParams",
@@ -95,6 +97,8 @@ __all__ = [
     "q_from_segment_angles",
     "compute_sagittal",
     "compute_kinematics",
+    "clinical_flexion",
+    "KinematicsParameterError",
     "SEGMENTS",
     "Q_NAMES",
 ]
@@ -378,7 +382,18 @@ class Sagittal:
     pelvis_size_m: dict[str, float] = field(default_factory=dict)
 
     def sagittal_xy(self, name: str) -> np.ndarray:
-        """A point in the sagittal-plane frame (rotated, x forward), shape (n, 2), m."""
+        """A point in the sagittal-plane frame.
+
+        Parameters
+        ----------
+        name : str
+            Key of :attr:`points`.
+
+        Returns
+        -------
+        ndarray, shape (n, 2)
+            (x forward, y up) in m, in the frame rotated by :attr:`rotation`.
+        """
         p = self.points[name] @ self.rotation.T
         return p[:, :2]
 
@@ -464,8 +479,6 @@ def compute_sagittal(trial: Trial, *, params: KinematicsParams = KinematicsParam
     okp = np.flatnonzero(np.isfinite(pc))
     direction = 1.0 if okp.size < 2 or pc[okp[-1]] >= pc[okp[0]] else -1.0
     if direction < 0:
-        import warnings
-
         warnings.warn(
             f"trial {trial.trial_id!r}: the pelvis moves towards -x; sagittal angles assume walking towards +x. "
             "Use KinematicsParams(plane='progression') or a reader lab frame with x forward.",

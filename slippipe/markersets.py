@@ -10,12 +10,14 @@ A marker set maps *keys* to marker labels. Keys are grouped by segment:
     segment runs from the mid-hip point to it.
 ``<side>.knee_lateral``, ``<side>.knee_medial``, ``<side>.ankle_lateral``,
 ``<side>.ankle_medial``, ``<side>.heel``, ``<side>.toe``
-    Per side (``left``/``right``); medial markers are optional.
+    Per side (``left``/``right``); medial markers are always optional.
 
 Each key lists *alternatives* in order of preference; an alternative is one
 or more labels whose mean position is used (``["LPSI", "RPSI"]`` is the
 mid-PSIS point). The first alternative whose labels are all in the trial is
-taken. Keys named in ``optional`` may be absent.
+taken; with marker data at hand, an alternative whose markers are never
+visible is passed over (a labelled but empty medial marker, PSIS markers
+replaced by SACR). Keys named in ``optional`` may be absent.
 
 The built-in set is Vicon Plug-in Gait (``slippipe/data/markersets/
 plug-in-gait.json``). Other sets come from a JSON or TOML file with the same
@@ -43,7 +45,7 @@ import json
 import os
 import tomllib
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
@@ -62,6 +64,8 @@ __all__ = [
     "load_markerset",
     "find_label",
     "resolve_markers",
+    "markerset_from_mapping",
+    "ALWAYS_OPTIONAL",
 ]
 
 #: Every key a marker set can define, by group.
@@ -73,6 +77,9 @@ SEGMENT_KEYS: dict[str, tuple[str, ...]] = {
 }
 
 _ALL_KEYS = tuple(f"{g}.{k}" for g, ks in SEGMENT_KEYS.items() for k in ks)
+
+#: Keys that are always optional (the joint centre then comes from the lateral marker).
+ALWAYS_OPTIONAL = frozenset(f"{s}.{j}_medial" for s in ("left", "right") for j in ("knee", "ankle"))
 
 #: Keys used by :func:`slippipe.kinematics.compute_kinematics`.
 KEYS_KINEMATICS: tuple[str, ...] = _ALL_KEYS
@@ -145,7 +152,17 @@ class ResolvedMarkers:
     labels: Mapping[str, tuple[str, ...]]
 
     def has(self, key: str) -> bool:
-        """True if ``key`` was found in the trial."""
+        """Whether a key was found in the trial.
+
+        Parameters
+        ----------
+        key : str
+            Marker-set key (``"left.knee_medial"``).
+
+        Returns
+        -------
+        bool
+        """
         return key in self.indices
 
     def position(self, xyz: np.ndarray, key: str) -> np.ndarray:
@@ -335,6 +352,10 @@ def find_label(labels: Sequence[str], name: str, *, xyz: np.ndarray | None = Non
     return None
 
 
+def _visible(xyz: np.ndarray, i: int) -> bool:
+    return bool(np.any(np.all(np.isfinite(xyz[:, i, :]), axis=1)))
+
+
 def resolve_markers(
     labels: Sequence[str],
     markerset: "MarkerSet | str | os.PathLike | Mapping | None" = None,
@@ -355,7 +376,9 @@ def resolve_markers(
         Keys needed. Optional keys of the set that are missing are skipped;
         any other missing key is an error.
     xyz : ndarray, shape (n_frames, n_markers, 3), optional
-        Marker positions, used to choose between duplicate labels.
+        Marker positions, used to choose between duplicate labels and to pass
+        over alternatives that are never visible (an optional key whose only
+        labelled alternative is never visible counts as absent).
     trial_id : str, default ""
         Named in the error message.
 
@@ -383,15 +406,21 @@ def resolve_markers(
             raise MarkerSetError(f"unknown marker-set key {key!r}; keys are {list(_ALL_KEYS)}")
         alts = ms.entries.get(key, ())
         found = None
+        fallback = None
         for alt in alts:
             idx = [find_label(labels, name, xyz=xyz) for name in alt]
             if all(i is not None for i in idx):
-                found = tuple(int(i) for i in idx)
-                break
+                cand = tuple(int(i) for i in idx)
+                if xyz is None or all(_visible(xyz, i) for i in cand):
+                    found = cand
+                    break
+                fallback = fallback or cand
+        if found is None and fallback is not None and key not in ms.optional:
+            found = fallback  # labelled but never visible: resolved, all NaN (reported by the gap report)
         if found is not None:
             indices[key] = found
             used[key] = tuple(labels[i] for i in found)
-        elif key not in ms.optional:
+        elif key not in ms.optional and key not in ALWAYS_OPTIONAL:
             missing.append(key)
     if missing:
         need = "; ".join(f"{k} needs {ms.describe(k)}" for k in missing)
