@@ -18,11 +18,13 @@ The fit has two stages:
    default), so that samples away from the circle (flat-foot phase, heel
    transient, toe break at push-off, COP noise at low load) weigh less.
 
-``f_scale_m`` (default 5 mm) is the residual size at which the soft-L1 loss
+``f_scale_m`` (default 2 mm) is the residual size at which the soft-L1 loss
 turns from quadratic to linear: about twice the COP noise of a force plate
-under body-weight load (1-3 mm), so well-behaved samples are treated as in
-ordinary least squares and samples more than ~1 cm off the circle count
-roughly by their distance, not its square.
+under body-weight load (~1 mm RMS), so well-behaved samples are treated as in
+ordinary least squares and samples more than a few mm off the circle count
+roughly by their distance, not its square. On synthetic 70-degree arcs with
+1 mm noise and 5 % outliers 2-5 cm off the circle, 2 mm gave radius errors
+about 1.5 times smaller than 5 mm (see ``tests/test_circlefit.py``).
 
 Confidence intervals come from a bootstrap over steps (whole stances are
 resampled with replacement), because samples within one stance are strongly
@@ -248,7 +250,9 @@ def fit_circle_kasa(points: np.ndarray) -> tuple[np.ndarray, float]:
     q, mean, scale = norm
     a = np.column_stack([q[:, 0], q[:, 1], np.ones(len(q))])
     z = np.sum(q * q, axis=1)
-    sol, *_ = np.linalg.lstsq(a, z, rcond=None)
+    sol, _, rank, _ = np.linalg.lstsq(a, z, rcond=None)
+    if rank < 3:  # collinear points: no circle
+        return np.array(_NAN2), float("nan")
     cx, cy = sol[0] / 2.0, sol[1] / 2.0
     r2 = sol[2] + cx * cx + cy * cy
     if not (np.isfinite(r2) and r2 > 0) or np.hypot(cx, cy) > 1e6:
@@ -455,7 +459,7 @@ def _check_fit_options(loss, f_scale_m, start, min_arc_rad, min_samples, max_nfe
     return f_scale_m, min_arc_rad, int(min_samples), int(max_nfev)
 
 
-def fit_circle(points: np.ndarray, *, loss: str = "soft_l1", f_scale_m: float = 0.005, start: str = "pratt",
+def fit_circle(points: np.ndarray, *, loss: str = "soft_l1", f_scale_m: float = 0.002, start: str = "pratt",
                min_arc_rad: float = np.deg2rad(30.0), min_samples: int = 20, max_nfev: int = 200,
                warn_poorly_conditioned: bool = True) -> CircleFit:
     """Robust geometric circle fit of a 2-D point set.
@@ -467,8 +471,12 @@ def fit_circle(points: np.ndarray, *, loss: str = "soft_l1", f_scale_m: float = 
         rows with NaN are ignored.
     loss : {"soft_l1", "linear", "huber", "cauchy", "arctan"}, default "soft_l1"
         Robust loss of :func:`scipy.optimize.least_squares`; ``"linear"`` is
-        ordinary geometric least squares.
-    f_scale_m : float, default 0.005
+        ordinary geometric least squares. Soft-L1 bounds the influence of
+        each sample but does not reject it: a few far samples with high
+        leverage (beyond the end of a short arc) still bias the radius;
+        ``"cauchy"`` (redescending) rejects them more strongly but, being
+        non-convex, depends more on the starting fit.
+    f_scale_m : float, default 0.002
         Residual (m) where the robust loss turns from quadratic to linear
         (about twice the force-plate COP noise; see the module docstring).
     start : {"pratt", "kasa"}, default "pratt"
@@ -526,7 +534,7 @@ def _check_steps(steps) -> list[np.ndarray]:
 
 
 def bootstrap_circle_ci(steps: Sequence[np.ndarray], *, n_boot: int = 200, ci_level: float = 0.95, seed: int = 0,
-                        loss: str = "soft_l1", f_scale_m: float = 0.005, start: str = "pratt",
+                        loss: str = "soft_l1", f_scale_m: float = 0.002, start: str = "pratt",
                         max_nfev: int = 200) -> dict:
     """Percentile bootstrap confidence intervals of a circle fit, resampling steps.
 
@@ -543,8 +551,14 @@ def bootstrap_circle_ci(steps: Sequence[np.ndarray], *, n_boot: int = 200, ci_le
         Confidence level, in (0, 1).
     seed : int, default 0
         Seed of the random generator.
-    loss, f_scale_m, start, max_nfev
-        As in :func:`fit_circle`.
+    loss : str, default "soft_l1"
+        Robust loss (see :func:`fit_circle`).
+    f_scale_m : float, default 0.002
+        Soft margin of the robust loss, m.
+    start : {"pratt", "kasa"}, default "pratt"
+        Algebraic starting fit.
+    max_nfev : int, default 200
+        Maximum number of residual evaluations per fit.
 
     Returns
     -------
@@ -597,7 +611,7 @@ def bootstrap_circle_ci(steps: Sequence[np.ndarray], *, n_boot: int = 200, ci_le
 
 
 def fit_circle_steps(steps: Sequence[np.ndarray], *, n_boot: int = 200, ci_level: float = 0.95, seed: int = 0,
-                     loss: str = "soft_l1", f_scale_m: float = 0.005, start: str = "pratt",
+                     loss: str = "soft_l1", f_scale_m: float = 0.002, start: str = "pratt",
                      min_arc_rad: float = np.deg2rad(30.0), min_samples: int = 20, max_nfev: int = 200,
                      warn_poorly_conditioned: bool = True) -> CircleFit:
     """Pooled circle fit over several steps, with bootstrap intervals over steps.
@@ -613,8 +627,20 @@ def fit_circle_steps(steps: Sequence[np.ndarray], *, n_boot: int = 200, ci_level
         Confidence level of the intervals.
     seed : int, default 0
         Seed of ``np.random.default_rng``.
-    loss, f_scale_m, start, min_arc_rad, min_samples, max_nfev, warn_poorly_conditioned
-        As in :func:`fit_circle`.
+    loss : str, default "soft_l1"
+        Robust loss (see :func:`fit_circle`).
+    f_scale_m : float, default 0.002
+        Soft margin of the robust loss, m.
+    start : {"pratt", "kasa"}, default "pratt"
+        Algebraic starting fit.
+    min_arc_rad : float, default 30 deg (0.5236 rad)
+        Shortest well-conditioned arc, rad.
+    min_samples : int, default 20
+        Fewest samples of a well-conditioned fit.
+    max_nfev : int, default 200
+        Maximum number of residual evaluations per fit.
+    warn_poorly_conditioned : bool, default True
+        Warn when the pooled fit fails or is poorly conditioned.
 
     Returns
     -------
@@ -666,7 +692,7 @@ def _fit_steps(steps, *, n_boot, ci_level, seed, loss, f_scale_m, start, min_arc
 
 def fit_circle_pooled(groups: Mapping[str, Sequence[np.ndarray]] | Sequence[Sequence[np.ndarray]], *,
                       n_boot: int = 200, ci_level: float = 0.95, seed: int = 0, loss: str = "soft_l1",
-                      f_scale_m: float = 0.005, start: str = "pratt", min_arc_rad: float = np.deg2rad(30.0),
+                      f_scale_m: float = 0.002, start: str = "pratt", min_arc_rad: float = np.deg2rad(30.0),
                       min_samples: int = 20, max_nfev: int = 200,
                       warn_poorly_conditioned: bool = True) -> CircleFit:
     """Circle fit pooled over trials (and feet): the subject's foot geometry.
@@ -680,8 +706,26 @@ def fit_circle_pooled(groups: Mapping[str, Sequence[np.ndarray]] | Sequence[Sequ
     groups : mapping of str to sequence of ndarray, or sequence of sequences
         Per trial (or per trial and foot), the COP path of each stance, each
         of shape (n_i, 2), m, ankle frame.
-    n_boot, ci_level, seed, loss, f_scale_m, start, min_arc_rad, min_samples, max_nfev, warn_poorly_conditioned
-        As in :func:`fit_circle_steps`.
+    n_boot : int, default 200
+        Bootstrap replicates over steps (0 skips the bootstrap).
+    ci_level : float, default 0.95
+        Confidence level of the intervals.
+    seed : int, default 0
+        Seed of ``np.random.default_rng``.
+    loss : str, default "soft_l1"
+        Robust loss (see :func:`fit_circle`).
+    f_scale_m : float, default 0.002
+        Soft margin of the robust loss, m.
+    start : {"pratt", "kasa"}, default "pratt"
+        Algebraic starting fit.
+    min_arc_rad : float, default 30 deg (0.5236 rad)
+        Shortest well-conditioned arc, rad.
+    min_samples : int, default 20
+        Fewest samples of a well-conditioned fit.
+    max_nfev : int, default 200
+        Maximum number of residual evaluations per fit.
+    warn_poorly_conditioned : bool, default True
+        Warn when the pooled fit fails or is poorly conditioned.
 
     Returns
     -------

@@ -9,8 +9,9 @@ For each foot and each stance this stage takes the ground reaction force
   components;
 * computes the required coefficient of friction (RCOF), the ratio of shear
   to normal force: ``rcof`` is the signed sagittal ratio ``F_x / F_n`` and
-  ``rcof_shear`` the resultant ``|F_shear| / F_n`` (Chang et al. 2011 show
-  that the transverse shear matters in about 7 % of strikes);
+  ``rcof_shear`` the resultant ``|F_shear| / F_n`` (in Chang et al. 2011
+  the transverse shear raised the RCOF by more than 10 % in 7.2 % of
+  strikes);
 * fits the rollover circle to the ankle-frame COP (:mod:`slippipe.circlefit`),
   per foot and for both feet pooled.
 
@@ -49,9 +50,15 @@ Peak RCOF (weight acceptance)
     2001), and a window given as a percentage of stance after a normal-force
     threshold is one of the standard extraction methods compared by Chang,
     Matz & Chang (2012); 25 % of stance covers the loading response (first
-    ~17 % of stance) and the braking-force peak that follows it.
+    ~17 % of stance) and the braking-force peak that follows it. Right after
+    the threshold is crossed the ratio is often high and falling (the
+    heel-strike transient at low normal force: in 4 of 12 public walking
+    steps the raw maximum, 0.25-0.58, sat 2-16 ms after strike); by default
+    (``skip_transient``) that leading falling run is ignored and the peak is the largest value from the first
+    rise on, as the hybrid method of Chang, Matz & Chang (2012) combines a
+    force threshold, a time window and the direction of change of the COF.
     ``peak_rcof_x`` is the signed sagittal RCOF of largest magnitude in the
-    same window.
+    same window, found the same way.
 Mean RCOF
     Means of ``rcof_shear`` and of the signed ``rcof`` over all unmasked
     samples of the stance.
@@ -59,6 +66,21 @@ Predicted slip
     With ``available_cof`` (the available friction, e.g. from a tribometer),
     a step is marked ``exceeds_available`` when its weight-acceptance peak
     RCOF exceeds it (the rule of Burnfield & Powers 2006).
+
+The array-level functions (:func:`compute_rcof`, :func:`compute_cop_ankle`,
+:func:`compute_stance_kinetics`) take plain arrays: time, force (n, 3) in the
+lab frame, COP (n, 3) in the lab frame and the ankle-frame
+:class:`~slippipe.frames.Transform`, so in-shoe force sensors (once rotated
+into the lab frame) plug in exactly as force plates do.
+
+Frames
+------
+``ankle_frames`` are given by the caller. With the foot-fixed frame of
+``docs/model.md`` §1.1 (:func:`slippipe.frames.foot_frames`) the COP of a
+real foot on a force plate runs mostly along the flat sole, so the fitted
+circle is large and its arc short (flagged as poorly conditioned); the
+shank-based frame of :func:`shank_frames` gives the ankle-foot roll-over
+shape (Hansen et al. 2004), which is close to a circle of 0.2-0.3 m.
 
 References
 ----------
@@ -71,14 +93,11 @@ on the required coefficient of friction for level walking. Human Factors
 Chang W-R, Matz S, Chang C-C (2012). Comparison of different methods to
 extract the required coefficient of friction for level walking.
 Ergonomics 55(3):308-315.
+Hansen AH, Childress DS, Knox EH (2004). Roll-over shapes of human
+locomotor systems: effects of walking speed. Clinical Biomechanics
+19(4):407-414.
 Redfern MS, Cham R, Gielo-Perczak K, et al. (2001). Biomechanics of slips.
 Ergonomics 44(13):1138-1166.
-
-The array-level functions (:func:`compute_rcof`, :func:`compute_cop_ankle`,
-:func:`compute_stance_kinetics`) take plain arrays: time, force (n, 3) in the
-lab frame, COP (n, 3) in the lab frame and the ankle-frame
-:class:`~slippipe.frames.Transform`, so in-shoe force sensors (once rotated
-into the lab frame) plug in exactly as force plates do.
 """
 
 from __future__ import annotations
@@ -102,6 +121,7 @@ __all__ = [
     "compute_rcof",
     "compute_cop_ankle",
     "resample_transform",
+    "shank_frames",
     "compute_stance_kinetics",
     "estimate_body_weight_n",
     "split_steps",
@@ -324,6 +344,58 @@ def _orthonormalize(rot: np.ndarray) -> np.ndarray:
     return np.stack([x, y, z], axis=-1)
 
 
+def shank_frames(ankle: np.ndarray, knee: np.ndarray, heel: np.ndarray, toe: np.ndarray, *,
+                 name: str = "shank") -> Transform:
+    """Shank-based frames at the ankle, for ankle-foot roll-over shapes.
+
+    The COP expressed in a frame fixed to the shank (origin at the ankle
+    joint centre, y from the ankle to the knee) traces the ankle-foot
+    roll-over shape, the effective rocker of the foot and ankle between
+    heel contact and opposite heel contact (Hansen, Childress & Knox 2004,
+    Clin Biomech 19:407-414), which is close to a circular arc; in the
+    foot-fixed frame of :func:`slippipe.frames.foot_frames` the COP of a real
+    foot runs mostly along the flat sole. Pass these frames as
+    ``ankle_frames`` to :func:`compute_kinetics` (with ``fit_window=(0.0,
+    0.8)``, opposite heel contact being at about 80 % of stance in normal
+    walking) to fit the roll-over circle instead of the foot-fixed one.
+
+    Axes: +y from the ankle to the knee, +z = (toe - heel) × y normalised
+    (the lab's +z, to the walker's right, for a foot pointing forward), +x =
+    y × z (forward, toward the toes when the shank is upright). In upright
+    standing with a vertical shank it coincides with the foot frame's axes.
+
+    Parameters
+    ----------
+    ankle, knee : ndarray, shape (n, 3)
+        Ankle and knee joint centres in m, lab frame.
+    heel, toe : ndarray, shape (n, 3)
+        Heel and toe markers in m, lab frame (they fix the sagittal plane).
+    name : str, default "shank"
+        Name of the frame (the transform's ``src``).
+
+    Returns
+    -------
+    Transform
+        From the shank frame to ``"lab"``, rotation (n, 3, 3), translation
+        (n, 3) = `ankle`; NaN where a point is missing.
+
+    Raises
+    ------
+    ShapeError
+        If the four arrays are not all (n, 3).
+    """
+    pts = [np.asarray(a, dtype=float) for a in (ankle, knee, heel, toe)]
+    if len({p.shape for p in pts}) != 1 or pts[0].ndim != 2 or pts[0].shape[1] != 3:
+        raise ShapeError(f"ankle, knee, heel and toe must all be (n, 3); got {[p.shape for p in pts]}")
+    a, k, h, t = pts
+    with np.errstate(invalid="ignore", divide="ignore"):
+        y = (k - a) / np.linalg.norm(k - a, axis=1, keepdims=True)
+        z = np.cross(t - h, y)
+        z = z / np.linalg.norm(z, axis=1, keepdims=True)
+    x = np.cross(y, z)
+    return Transform(name, "lab", np.stack([x, y, z], axis=-1), a.copy())
+
+
 def resample_transform(transform: Transform, *, time_src: np.ndarray, time_dst: np.ndarray) -> Transform:
     """Resample a moving frame onto another clock (e.g. markers -> force plates).
 
@@ -444,9 +516,28 @@ class StanceKinetics:
     n_valid: int
 
 
+def _peak_index(r: np.ndarray, idx: np.ndarray, skip_transient: bool) -> int | None:
+    """Index of the peak of ``r`` over the samples ``idx`` (increasing), or None.
+
+    With `skip_transient`, the leading run where ``r`` does not increase is
+    dropped first: right after the force threshold is crossed the ratio often
+    starts high and falls (heel-strike transient at low normal force), and its
+    first sample is not a peak. If ``r`` never increases, there is no peak.
+    """
+    if idx.size == 0:
+        return None
+    if skip_transient:
+        vals = r[idx]
+        rises = np.flatnonzero(np.diff(vals) > 0)
+        if rises.size == 0:
+            return None
+        idx = idx[rises[0]:]
+    return int(idx[np.argmax(r[idx])])
+
+
 def compute_stance_kinetics(time: np.ndarray, force: np.ndarray, cop: np.ndarray, ankle_frame: Transform | None, *,
                             fn_min_n: float, wa_fraction: float = 0.25, t_strike: float | None = None,
-                            t_off: float | None = None) -> StanceKinetics:
+                            t_off: float | None = None, skip_transient: bool = True) -> StanceKinetics:
     """COP in the ankle frame, RCOF and the per-step RCOF summary of one stance.
 
     Parameters
@@ -469,6 +560,11 @@ def compute_stance_kinetics(time: np.ndarray, force: np.ndarray, cop: np.ndarray
         duration ``t_off - t_strike``.
     t_strike, t_off : float, optional
         Foot strike and foot off, s (default: first and last sample time).
+    skip_transient : bool, default True
+        Ignore the leading part of the window where the RCOF only falls (the
+        decay of the heel-strike transient just above the force threshold)
+        when looking for the peak; the peak is then the largest value from
+        the first rise on, NaN if the RCOF never rises in the window.
 
     Returns
     -------
@@ -511,13 +607,12 @@ def compute_stance_kinetics(time: np.ndarray, force: np.ndarray, cop: np.ndarray
     wa_end = ts + wa * (te - ts)
     in_wa = (t >= ts) & (t <= wa_end)
     peak, t_peak, peak_x = np.nan, np.nan, np.nan
-    w = np.flatnonzero(in_wa & np.isfinite(rcof_shear))
-    if w.size:
-        k = w[np.argmax(rcof_shear[w])]
+    k = _peak_index(rcof_shear, np.flatnonzero(in_wa & np.isfinite(rcof_shear)), skip_transient)
+    if k is not None:
         peak, t_peak = float(rcof_shear[k]), float(t[k])
-    wx = np.flatnonzero(in_wa & np.isfinite(rcof))
-    if wx.size:
-        peak_x = float(rcof[wx[np.argmax(np.abs(rcof[wx]))]])
+    kx = _peak_index(np.abs(rcof), np.flatnonzero(in_wa & np.isfinite(rcof)), skip_transient)
+    if kx is not None:
+        peak_x = float(rcof[kx])
     ok = np.isfinite(rcof_shear)
     mean = float(rcof_shear[ok].mean()) if np.any(ok) else np.nan
     okx = np.isfinite(rcof)
@@ -606,9 +701,10 @@ def _nan_series(n: int, *shape) -> np.ndarray:
 def compute_kinetics(trial: Trial, *, contacts: Sequence, ankle_frames: Mapping[str, Transform],
                      body_mass_kg: float | None = None, threshold_bw: float = 0.10, wa_fraction: float = 0.25,
                      available_cof: float | None = None, fit_window: tuple[float, float] = (0.0, 1.0),
-                     frames_time: np.ndarray | None = None, loss: str = "soft_l1", f_scale_m: float = 0.005,
+                     frames_time: np.ndarray | None = None, loss: str = "soft_l1", f_scale_m: float = 0.002,
                      min_arc_rad: float = np.deg2rad(30.0), min_samples: int = 20, n_boot: int = 200,
-                     ci_level: float = 0.95, seed: int = 0, warn_poorly_conditioned: bool = True) -> Group:
+                     ci_level: float = 0.95, seed: int = 0, warn_poorly_conditioned: bool = True,
+                     skip_transient: bool = True) -> Group:
     """Kinetics stage: per-foot GRF, ankle-frame COP, RCOF, circle fits, per-step RCOF.
 
     Parameters
@@ -642,7 +738,7 @@ def compute_kinetics(trial: Trial, *, contacts: Sequence, ankle_frames: Mapping[
         Sample times of `ankle_frames`, s; default ``trial.points.time``.
     loss : str, default "soft_l1"
         Robust loss of the circle fit (:func:`slippipe.circlefit.fit_circle`).
-    f_scale_m : float, default 0.005
+    f_scale_m : float, default 0.002
         Soft margin of the robust loss, m.
     min_arc_rad : float, default 30 deg (0.5236 rad)
         Shortest well-conditioned arc.
@@ -657,6 +753,10 @@ def compute_kinetics(trial: Trial, *, contacts: Sequence, ankle_frames: Mapping[
     warn_poorly_conditioned : bool, default True
         Warn when a side's fit fails or is poorly conditioned (not for sides
         without any clean contact).
+    skip_transient : bool, default True
+        Ignore the falling heel-strike transient at the start of the
+        weight-acceptance window when finding the peak RCOF
+        (:func:`compute_stance_kinetics`).
 
     Returns
     -------
@@ -763,7 +863,8 @@ def compute_kinetics(trial: Trial, *, contacts: Sequence, ankle_frames: Mapping[
             frame = Transform(frame.src, frame.dst, frame.rotation[sl], frame.translation[sl])
         st = compute_stance_kinetics(atime[sl], np.asarray(plate.force, dtype=float)[sl],
                                      np.asarray(plate.cop, dtype=float)[sl], frame, fn_min_n=fn_min,
-                                     wa_fraction=wa, t_strike=float(c.t_on), t_off=float(c.t_off))
+                                     wa_fraction=wa, t_strike=float(c.t_on), t_off=float(c.t_off),
+                                     skip_transient=skip_transient)
         d = per_side[c.side]
         d["grf"][sl] = st.grf
         d["cop"][sl] = st.cop
@@ -792,7 +893,8 @@ def compute_kinetics(trial: Trial, *, contacts: Sequence, ankle_frames: Mapping[
     all_steps = []
     for side in SIDES:
         d = per_side[side]
-        frame_name = f"ankle_{side}"
+        src = frames[side].src if frames.get(side) is not None else "ankle"
+        frame_name = f"{src}_{side}" if not src.endswith(side) else src
         fit = fit_circle_steps(d["fit_steps"], **fit_kw,
                                warn_poorly_conditioned=warn_poorly_conditioned and d["n_clean"] > 0 and side in frames)
         if d["n_clean"] == 0:
@@ -862,7 +964,7 @@ def compute_kinetics(trial: Trial, *, contacts: Sequence, ankle_frames: Mapping[
         "threshold_bw": thr_bw, "wa_fraction": wa, "available_cof": available_cof, "fit_window": list(fw),
         "loss": loss, "f_scale_m": float(f_scale_m), "min_arc_rad": float(min_arc_rad),
         "min_samples": int(min_samples), "n_boot": int(n_boot), "ci_level": float(ci_level), "seed": int(seed),
-        "body_mass_kg": body_mass_kg,
+        "body_mass_kg": body_mass_kg, "skip_transient": bool(skip_transient),
     }
     attrs = {
         "stage_version": STAGE_VERSION,
@@ -876,7 +978,8 @@ def compute_kinetics(trial: Trial, *, contacts: Sequence, ankle_frames: Mapping[
         "rcof_definition": "rcof = F_x / F_n (F_x along the foot's horizontal heel-toe axis, signed); "
                            "rcof_shear = |F_shear| / F_n; NaN where F_n < fn_min_n",
         "wa_window": f"foot strike to strike + {wa:g} x stance duration (Burnfield & Powers 2006; "
-                     "Chang, Matz & Chang 2012)",
+                     "Chang, Matz & Chang 2012)" + ("; the falling heel-strike transient at its start is skipped"
+                                                    if skip_transient else ""),
         "sagittal_direction": "horizontal projection of each foot's ankle-frame x axis, mean over the stance",
     }
     return Group(items=items, attrs=attrs)

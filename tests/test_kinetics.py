@@ -41,8 +41,8 @@ def _rot2(b):
 
 
 def rolling_trial(*, psi=0.0, shift=(0.0, 0.0, 0.0), mass_kg=72.0, beta0=np.deg2rad(20.0), beta1=np.deg2rad(-50.0),
-                  t0=0.2, stance_s=0.62, cop_noise_m=0.0, outlier_fraction=0.0, seed=0, side="left",
-                  subject_mass=True):
+                  t0=0.2, stance_s=0.62, cop_noise_m=0.0, outlier_fraction=0.0, marker_noise_m=0.0, seed=0,
+                  side="left", subject_mass=True):
     """A trial with one stance of a circular foot rolling without slip on the floor y = 0.
 
     The foot frame rotates by beta(t) (counter-clockwise positive, toes up at strike) and the ankle moves
@@ -50,7 +50,9 @@ def rolling_trial(*, psi=0.0, shift=(0.0, 0.0, 0.0), mass_kg=72.0, beta0=np.deg2
     is O = (x0 - R (beta - beta0), R), the contact point (= COP) is (O_x, 0) and the ankle is
     A = O - Rot(beta) C_TRUE (docs/model.md 1.3). Sagittal coordinates are embedded at z = 0.1 m, and
     then the whole lab is turned by `psi` about the vertical and shifted by `shift`.
-    Markers are sampled at 100 Hz, forces at 1000 Hz.
+    Markers are sampled at 100 Hz, forces at 1000 Hz. Optional white noise: `cop_noise_m` on the COP in
+    the floor plane, `marker_noise_m` on every marker coordinate; `outlier_fraction` of the COP samples
+    jump 2-5 cm along the walkway.
     """
     rng = np.random.default_rng(seed)
     bw = mass_kg * GRAVITY_M_S2
@@ -78,6 +80,8 @@ def rolling_trial(*, psi=0.0, shift=(0.0, 0.0, 0.0), mass_kg=72.0, beta0=np.deg2
 
     _, ankle, heel, toe, _ = pose(ptime)
     xyz = np.stack([to3(ankle), to3(heel), to3(toe)], axis=1)
+    if marker_noise_m:
+        xyz = xyz + rng.normal(0.0, marker_noise_m, xyz.shape)
     s, _, _, _, contact = pose(atime)
     in_stance = (atime > t0) & (atime < t0 + stance_s)
     # double-hump vertical force, braking then propulsive shear, some lateral shear
@@ -141,33 +145,48 @@ def test_rolling_cop_lies_on_the_circle_in_the_ankle_frame():
 
 
 def test_rolling_with_noise_and_outliers_recovers_circle_within_2mm():
-    # COP noise 1 mm RMS (force-plate COP noise under body-weight load is ~1 mm) plus 3 % outliers
-    # displaced 2-5 cm along the walkway; the issue's tolerance is 2 mm on radius and centre.
-    trial, contacts, frames = rolling_trial(cop_noise_m=0.001, outlier_fraction=0.03, seed=3)
+    # One stance. COP noise 1 mm RMS in the floor plane (force-plate COP noise under body-weight load is
+    # ~1 mm), 0.2 mm RMS white noise on every marker coordinate (optical marker noise; it tilts the foot
+    # frame by ~1 mrad), and 3 % COP outliers displaced 2-5 cm along the walkway. The issue's tolerance
+    # is 2 mm on radius and centre; over 40 seeds the largest error of this set-up was 1.0 mm (radius
+    # std 0.5 mm); the seed is fixed here.
+    trial, contacts, frames = rolling_trial(cop_noise_m=0.001, marker_noise_m=0.0002, outlier_fraction=0.03,
+                                            seed=3)
     g = compute_kinetics(trial, contacts=contacts, ankle_frames=frames, n_boot=0)
     circle = g["left/circle"].attrs
-    assert circle["success"] == 1
+    assert circle["success"] == 1 and circle["well_conditioned"] == 1
     assert abs(circle["radius_m"] - R_TRUE) < 0.002
     assert np.all(np.abs(circle["center_m"] - C_TRUE) < 0.002)
-    # the outliers inflate the RMS residual above the 1 mm noise, the median stays near 0.67 sigma
-    assert circle["median_abs_residual_m"] < 0.0012
+    # the robust spread reflects the ~1 mm noise (mostly tangential near the sole), not the outliers
+    assert circle["median_abs_residual_m"] < 0.001
+    assert circle["rms_m"] > circle["median_abs_residual_m"]
     assert circle["arc_span_rad"] > np.deg2rad(55.0)
 
 
-def test_pooled_over_trials_with_bootstrap_ci_contains_truth():
+def test_pooled_over_trials_with_bootstrap_ci():
+    # Five stances (one per trial, different arcs), 0.5 mm marker noise, 1 mm COP noise, 3 % outliers.
+    # Over 10 replications the pooled radius error had std 0.6 mm, max 1.2 mm; the 95 % percentile
+    # bootstrap over only 5 steps under-covers (6/10 intervals held the truth), so the check on the
+    # truth allows 1 mm beyond the interval.
     steps = {}
     for k in range(5):
-        trial, contacts, frames = rolling_trial(cop_noise_m=0.002, outlier_fraction=0.03, seed=10 + k,
-                                                beta0=np.deg2rad(18.0 + k), beta1=np.deg2rad(-45.0 - 2 * k))
+        trial, contacts, frames = rolling_trial(cop_noise_m=0.001, marker_noise_m=0.0005, outlier_fraction=0.03,
+                                                seed=10 + k, beta0=np.deg2rad(18.0 + k),
+                                                beta1=np.deg2rad(-45.0 - 2 * k))
         g = compute_kinetics(trial, contacts=contacts, ankle_frames=frames, n_boot=0)
         steps[f"trial{k}"] = split_steps(g["left/cop_ankle"].data, g["left/contact"].data)
+    assert all(len(v) == 1 and v[0].shape[0] > 400 for v in steps.values())
     fit = fit_circle_pooled(steps, n_boot=100, seed=1)
     assert fit.n_steps == 5 and fit.n_boot == 100
     assert abs(fit.radius_m - R_TRUE) < 0.002
+    assert np.all(np.abs(fit.center_m - C_TRUE) < 0.002)
     assert fit.radius_ci_m[0] <= fit.radius_m <= fit.radius_ci_m[1]
-    # 95 % intervals from 5 noisy steps: the truth inside, widths below 1 cm
+    assert np.all(fit.center_ci_m[:, 0] <= fit.center_m) and np.all(fit.center_m <= fit.center_ci_m[:, 1])
     assert fit.radius_ci_m[0] - 0.001 <= R_TRUE <= fit.radius_ci_m[1] + 0.001
-    assert np.diff(fit.radius_ci_m)[0] < 0.01
+    assert 0.0 < np.diff(fit.radius_ci_m)[0] < 0.01
+    # same seed, same intervals
+    again = fit_circle_pooled(steps, n_boot=100, seed=1)
+    np.testing.assert_array_equal(again.radius_ci_m, fit.radius_ci_m)
 
 
 # ---------------------------------------------------------------------------
@@ -403,4 +422,166 @@ def test_stance_function_takes_plain_arrays():
     st = compute_stance_kinetics(t, f, cop, tf, fn_min_n=70.0)
     assert st.n_valid == np.count_nonzero(f[:, 1] >= 70.0)
     np.testing.assert_allclose(st.cop_ankle[st.valid], cop[st.valid, :2] - [0.05, 0.1], atol=1e-15)
-    assert st.peak_rcof_x < 0 and st.wa_end == pytest.approx(0.15)
+    assert st.wa_end == pytest.approx(0.15)
+    # here |F_x / F_n| = (200/700) |cos(pi s)| / (1 + 1/(700 sin(pi s))) only falls after the threshold
+    # crossing: with the transient rule there is no peak; without it the peak is the first valid sample
+    assert np.isnan(st.peak_rcof_x) and np.isnan(st.peak_rcof)
+    raw = compute_stance_kinetics(t, f, cop, tf, fn_min_n=70.0, skip_transient=False)
+    first = np.flatnonzero(raw.valid)[0]
+    assert raw.peak_rcof_x == raw.rcof[first] < -0.25
+    assert raw.t_peak_rcof == t[first]
+
+
+def test_peak_skips_heel_strike_transient():
+    # a ratio that starts high at the threshold crossing, falls, then rises to the braking peak
+    t = np.linspace(0.0, 0.6, 601)
+    fn = np.minimum(6000.0 * t, 700.0) + 1.0
+    ratio = np.where(t < 0.02, 0.6 - 25.0 * t, 0.1 + 0.15 * np.sin(np.pi * np.clip((t - 0.02) / 0.1, 0, 1)))
+    f = np.column_stack([-ratio * fn, fn, np.zeros_like(t)])
+    cop = np.zeros((len(t), 3))
+    st = compute_stance_kinetics(t, f, cop, None, fn_min_n=70.0)
+    # braking peak 0.25 at t = 0.07 s; the transient (0.6 - 25 t at t ~ 0.012 s, i.e. 0.3) is skipped
+    assert st.peak_rcof == pytest.approx(0.25, abs=1e-4) and st.t_peak_rcof == pytest.approx(0.07, abs=1.5e-3)
+    raw = compute_stance_kinetics(t, f, cop, None, fn_min_n=70.0, skip_transient=False)
+    assert raw.peak_rcof > 0.29
+    # without an ankle frame only the resultant is defined
+    assert np.all(np.isnan(st.cop_ankle)) and np.isnan(st.heading).all() and np.isnan(st.peak_rcof_x)
+    tf = Transform("ankle", "lab", np.eye(3), np.zeros(3))
+    st = compute_stance_kinetics(t, f, cop, tf, fn_min_n=70.0)
+    assert st.peak_rcof_x == pytest.approx(-0.25, abs=1e-4)
+
+
+def test_group_round_trips_through_hdf5(tmp_path):
+    from slippipe.io.hdf5 import read_group, write_trial_file
+
+    trial, contacts, frames = rolling_trial(cop_noise_m=0.001, seed=1)
+    g = compute_kinetics(trial, contacts=contacts, ankle_frames=frames, n_boot=10, available_cof=0.5)
+    path = write_trial_file(tmp_path / "t.h5", {"kinetics": g}, root_attrs={"trial_id": "synthetic"})
+    back = read_group(path, "kinetics")
+    np.testing.assert_array_equal(back["left/cop_ankle"].data, g["left/cop_ankle"].data)
+    assert back["left/cop_ankle"].frame == "ankle_left" and back["left/cop_ankle"].unit == "m"
+    attrs = back["left/circle"].attrs
+    assert attrs["radius_m"] == g["left/circle"].attrs["radius_m"]
+    np.testing.assert_array_equal(attrs["center_m"], g["left/circle"].attrs["center_m"])
+    assert list(back["steps"].columns["side"]) == ["left"]
+    assert back.attrs["params"]["available_cof"] == 0.5
+
+
+# ---------------------------------------------------------------------------
+# real public walking trials
+
+REAL_TRIALS = (
+    "btkdata/PiG_Motion-FlatFoot-Full.c3d",
+    "c3dorg/pyCGM2_lower_limb_CGM24_Walking01.c3d",
+    "biomechzoo/HC002D06.c3d",
+    "btkdata/PiG_Motion3_FF.c3d",
+    "btkdata/FunctionalWalk.c3d",
+    "c3dorg/PlugInC3D.c3d",
+)  # Plug-in Gait markers (with heel markers) and force plates; c3dorg/gait-pig.c3d has no LHEE/RHEE
+
+
+@pytest.fixture(scope="module")
+def real_results():
+    if not DATA.is_dir():
+        pytest.skip(f"public test data not found at {DATA}")
+    from slippipe.events import assign_plate_contacts
+    from slippipe.io.c3d import read_trial
+    from slippipe.kinematics import compute_sagittal
+    from slippipe.kinetics import shank_frames
+    from slippipe.frames import to_local
+
+    out = {}
+    for name in REAL_TRIALS:
+        path = DATA / name
+        if not path.exists():
+            continue
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            trial = read_trial(path)
+            sag = compute_sagittal(trial)  # filtered markers and joint centres (slippipe.kinematics)
+            pts = sag.points
+            contacts = assign_plate_contacts(trial)
+            foot = {s: foot_frames(pts[f"{s}_ankle"], pts[f"{s}_heel"], pts[f"{s}_toe"]) for s in ("left", "right")}
+            shank = {s: shank_frames(pts[f"{s}_ankle"], pts[f"{s}_knee"], pts[f"{s}_heel"], pts[f"{s}_toe"])
+                     for s in ("left", "right")}
+            g_foot = compute_kinetics(trial, contacts=contacts, ankle_frames=foot, n_boot=50)
+            g_shank = compute_kinetics(trial, contacts=contacts, ankle_frames=shank, n_boot=50, fit_window=(0.0, 0.8))
+        heel = {}
+        for kind, frames in (("foot", foot), ("shank", shank)):
+            for s in ("left", "right"):
+                heel[kind, s] = np.nanmedian(to_local(frames[s], pts[f"{s}_heel"])[:, :2], axis=0)
+        out[name] = {"foot": g_foot, "shank": g_shank, "warnings": caught, "heel": heel}
+    if not out:
+        pytest.skip("none of the real walking trials is present")
+    return out
+
+
+def _fits(results, kind):
+    for name, r in results.items():
+        g = r[kind]
+        for side in ("left", "right"):
+            a = g[f"{side}/circle"].attrs
+            if a["n_clean_contacts"]:
+                yield name, side, a, g[f"{side}/cop_ankle"].data, r["heel"][kind, side]
+
+
+def _print_table(results, kind):
+    print(f"\n{kind}-frame circle fits (paper Fig. 4a: R = 0.22 m, centre (0.015, 0.096) m)")
+    for name, side, a, _, _ in _fits(results, kind):
+        ci = a["radius_ci_m"]
+        print(f"  {name:46s} {side:5s} R={a['radius_m']:.3f} m  c=({a['center_m'][0]:+.3f}, {a['center_m'][1]:+.3f}) m"
+              f"  rms={1000 * a['rms_m']:.1f} mm  arc={np.degrees(a['arc_span_rad']):.0f} deg  n={a['n_samples']}"
+              f"  steps={a['n_steps']}  CI=[{ci[0]:.3f}, {ci[1]:.3f}]  well_conditioned={a['well_conditioned']}")
+
+
+@pytest.mark.parametrize("kind", ["foot", "shank"])
+def test_real_walking_circle_fits(real_results, kind):
+    # Issue criterion: radius 0.1-0.6 m, centre above the sole and in front of the heel. It is checked on
+    # every per-foot fit that is well conditioned (arc >= 30 deg, >= 20 samples); the others must have
+    # been flagged with a SlippipeWarning. In the foot-fixed frame the COP of a real foot runs mostly
+    # along the flat sole (9 of 10 feet: arcs of 2-27 deg, radii 0.37-5.3 m), so most foot-frame fits are
+    # flagged; the shank-based roll-over frame (heel contact to ~opposite heel contact = 80 % of stance)
+    # gives well-conditioned arcs for 6 of 10 feet (R 0.20-0.31 m).
+    _print_table(real_results, kind)
+    n_well = 0
+    for name, side, a, cop, heel in _fits(real_results, kind):
+        assert a["success"] == 1, (name, side, a["message"])
+        ok = np.all(np.isfinite(cop), axis=1)
+        # the COP path runs below the ankle (sole 2-13 cm below the ankle centre; in the shank frame it rises
+        # towards push-off as the shank leans forward, hence the lower decile) and along the foot
+        assert -0.13 < np.percentile(cop[ok, 1], 10) < -0.02, (name, side)
+        assert np.ptp(cop[ok, 0]) > 0.1, (name, side)
+        if a["well_conditioned"]:
+            n_well += 1
+            assert 0.1 <= a["radius_m"] <= 0.6, (name, side, a["radius_m"])
+            assert a["center_m"][1] > np.max(cop[ok, 1]), (name, side)  # above the sole
+            assert a["center_m"][0] > heel[0], (name, side)  # in front of the heel marker
+        else:
+            msgs = [str(w.message) for w in real_results[name]["warnings"] if issubclass(w.category, SlippipeWarning)]
+            assert any("poorly conditioned" in m and f"{a['radius_m']:.3f} m" in m for m in msgs), (name, side)
+    # not vacuous: measured 1 (foot) and 6 (shank) well-conditioned per-foot fits over these trials
+    assert n_well >= (1 if kind == "foot" else 5)
+
+
+def test_real_walking_peak_rcof_in_normal_range(real_results):
+    print("\npeak RCOF in weight acceptance (first 25 % of stance), mean RCOF over stance")
+    n = 0
+    for name, r in real_results.items():
+        steps = r["foot"]["steps"].columns
+        # numpy RuntimeWarnings (division, NaN means) must never appear
+        assert not [w for w in r["warnings"] if issubclass(w.category, RuntimeWarning)]
+        for i in np.flatnonzero(steps["clean"]):
+            n += 1
+            dt = steps["t_peak_rcof"][i] - steps["t_strike"][i]
+            print(f"  {name:46s} {steps['side'][i]:5s} peak={steps['peak_rcof'][i]:.3f} at {1000 * dt:.0f} ms "
+                  f"(sagittal {steps['peak_rcof_x'][i]:+.3f})  mean={steps['mean_rcof'][i]:.3f}")
+            # issue criterion for normal walking
+            assert 0.05 <= steps["peak_rcof"][i] <= 0.35, (name, i)
+            assert 0.0 < dt <= 0.25 * (steps["t_off"][i] - steps["t_strike"][i])
+            assert steps["mean_rcof"][i] < steps["peak_rcof"][i]
+            assert abs(steps["peak_rcof_x"][i]) <= steps["peak_rcof"][i] + 1e-12
+        # the resultant RCOF does not depend on the frame; the signed sagittal one only through the heading
+        # (foot axis vs shank-based x axis, a few degrees apart in yaw: cos 5 deg = 0.996)
+        np.testing.assert_array_equal(r["shank"]["steps"].columns["peak_rcof"], steps["peak_rcof"])
+        np.testing.assert_allclose(r["shank"]["steps"].columns["peak_rcof_x"], steps["peak_rcof_x"], atol=0.01)
+    assert n >= 5

@@ -1,0 +1,292 @@
+"""Tests of slippipe.circlefit: algebraic and robust geometric circle fits, bootstrap over steps."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.optimize import minimize
+
+from slippipe.circlefit import (
+    CircleFit,
+    arc_span,
+    bootstrap_circle_ci,
+    fit_circle,
+    fit_circle_kasa,
+    fit_circle_pooled,
+    fit_circle_pratt,
+    fit_circle_steps,
+)
+from slippipe.errors import ShapeError, SlippipeError, SlippipeWarning
+
+R = 0.22
+C = np.array([0.015, 0.096])
+
+
+def arc(rng, *, span_deg=70.0, n=400, noise=0.0, mid_deg=-90.0, radius=R, centre=C):
+    """Points on an arc around the lowest point of the circle (the sole), with white noise."""
+    th = np.deg2rad(rng.uniform(mid_deg - span_deg / 2, mid_deg + span_deg / 2, n))
+    p = centre + radius * np.column_stack([np.cos(th), np.sin(th)])
+    return p + rng.normal(0.0, noise, p.shape) if noise else p
+
+
+def radial_outliers(rng, p, *, fraction, lo=0.02, hi=0.05, two_sided=True, centre=C):
+    """Move a fraction of the points radially by lo..hi m (inwards, or both ways)."""
+    q = p.copy()
+    k = rng.random(len(q)) < fraction
+    u = (q[k] - centre) / np.linalg.norm(q[k] - centre, axis=1)[:, None]
+    sign = rng.choice([-1.0, 1.0], k.sum()) if two_sided else -np.ones(k.sum())
+    q[k] += u * (sign * rng.uniform(lo, hi, k.sum()))[:, None]
+    return q
+
+
+# ---------------------------------------------------------------------------
+# algebraic fits
+
+
+@pytest.mark.parametrize("fit", [fit_circle_kasa, fit_circle_pratt])
+@pytest.mark.parametrize("span_deg", [15.0, 60.0, 359.0])
+def test_algebraic_fits_exact_on_noise_free_arcs(fit, span_deg):
+    rng = np.random.default_rng(1)
+    p = arc(rng, span_deg=span_deg, n=50, radius=0.3, centre=np.array([-1.2, 4.5]))
+    centre, radius = fit(p)
+    # exact data: only rounding, amplified by the short arc's conditioning (15 deg: ~1e-12 relative)
+    assert radius == pytest.approx(0.3, rel=1e-9)
+    np.testing.assert_allclose(centre, [-1.2, 4.5], atol=1e-9)
+
+
+def test_pratt_is_unbiased_where_kasa_is_not():
+    # 40 deg arc, 3 mm noise, 200 points, 100 replications: Kasa's radius is known to be biased low on
+    # short arcs (here by ~7 cm); Pratt's mean is within its standard error (1.3 mm) of the truth.
+    rng = np.random.default_rng(0)
+    kasa, pratt = [], []
+    for _ in range(100):
+        p = arc(rng, span_deg=40.0, n=200, noise=0.003)
+        kasa.append(fit_circle_kasa(p)[1])
+        pratt.append(fit_circle_pratt(p)[1])
+    assert np.mean(kasa) < R - 0.05
+    assert abs(np.mean(pratt) - R) < 3 * np.std(pratt) / np.sqrt(100) + 1e-3
+
+
+def test_algebraic_fits_degenerate_inputs():
+    line = np.column_stack([np.linspace(0, 1, 20), 2 * np.linspace(0, 1, 20)])
+    for fit in (fit_circle_kasa, fit_circle_pratt):
+        c, r = fit(line)
+        assert np.isnan(r) and np.all(np.isnan(c))
+        c, r = fit(line[:2])
+        assert np.isnan(r)
+        c, r = fit(np.ones((5, 2)))
+        assert np.isnan(r)
+    with pytest.raises(ShapeError, match=r"\(n, 2\)"):
+        fit_circle_pratt(np.zeros((5, 3)))
+
+
+# ---------------------------------------------------------------------------
+# geometric fit
+
+
+def test_geometric_fit_matches_brute_force_least_squares():
+    # independent reference: Nelder-Mead on the plain sum of squared geometric distances
+    rng = np.random.default_rng(4)
+    p = arc(rng, span_deg=50.0, n=150, noise=0.004)
+    fit = fit_circle(p, loss="linear")
+
+    def cost(x):
+        return np.sum((np.hypot(p[:, 0] - x[0], p[:, 1] - x[1]) - x[2]) ** 2)
+
+    ref = minimize(cost, x0=[0.0, 0.0, 0.3], method="Nelder-Mead",
+                   options={"xatol": 1e-10, "fatol": 1e-14, "maxiter": 20000, "maxfev": 40000})
+    # both minimise the same smooth function; Nelder-Mead stops at ~1e-7 m here
+    np.testing.assert_allclose([*fit.center_m, fit.radius_m], ref.x, atol=1e-6)
+    assert fit.cost == pytest.approx(0.5 * cost(ref.x), rel=1e-6)
+    assert fit.success and fit.n_iter >= 1 and fit.method == "pratt+geometric(linear)"
+
+
+def test_robust_fit_recovers_circle_with_outliers_within_2mm():
+    # 1 mm noise on a 70 deg arc of 1000 points (one stance at 1 kHz), 5 % radial outliers 2-5 cm either
+    # way; 10 seeds. Measured: largest error 0.9 mm (1.9 mm over 30 seeds); least squares median 2.9 mm.
+    errs, errs_ls = [], []
+    for seed in range(10):
+        rng = np.random.default_rng(seed)
+        p = radial_outliers(rng, arc(rng, n=1000, noise=0.001), fraction=0.05)
+        for loss, out in (("soft_l1", errs), ("linear", errs_ls)):
+            f = fit_circle(p, loss=loss)
+            out.append(max(abs(f.radius_m - R), *np.abs(f.center_m - C)))
+    assert max(errs) < 0.002
+    # and the robust loss matters: ordinary least squares is several times worse
+    assert np.median(errs_ls) > 3 * np.median(errs)
+
+
+def test_robust_fit_beats_least_squares_with_one_sided_outliers():
+    # 5 % outliers all 2-5 cm inside the circle (the worst case for a non-redescending loss): measured
+    # radius errors over 20 seeds, soft-L1 median 0.6 mm (max 1.2 mm), least squares median 2.9 mm
+    errs, errs_ls = [], []
+    for seed in range(20):
+        rng = np.random.default_rng(100 + seed)
+        p = radial_outliers(rng, arc(rng, n=1000, noise=0.001), fraction=0.05, two_sided=False)
+        errs.append(abs(fit_circle(p).radius_m - R))
+        errs_ls.append(abs(fit_circle(p, loss="linear").radius_m - R))
+    assert max(errs) < 0.002 and np.median(errs_ls) > 3 * np.median(errs)
+
+
+def test_fit_result_fields_and_nan_rows():
+    rng = np.random.default_rng(2)
+    p = arc(rng, noise=0.001)
+    p_nan = np.vstack([p, [[np.nan, 0.0], [0.1, np.inf]]])
+    f = fit_circle(p_nan)
+    assert isinstance(f, CircleFit) and f.success and f.n_samples == len(p)
+    assert f.rms_m == pytest.approx(0.001 * np.sqrt(1.0), rel=0.25)  # radial part of 2-D noise: ~sigma
+    assert f.median_abs_residual_m < f.rms_m
+    assert np.degrees(f.arc_span_rad) == pytest.approx(70.0, abs=2.0)
+    attrs = f.to_attrs()
+    for key in ("radius_m", "center_m", "rms_m", "n_samples", "success", "message", "n_iter", "cost",
+                "arc_span_rad", "radius_ci_m", "center_ci_m"):
+        assert key in attrs
+    assert attrs["success"] == 1 and isinstance(attrs["n_samples"], int) and attrs["center_m"].shape == (2,)
+
+
+def test_poorly_conditioned_fits_warn_and_name_the_option():
+    rng = np.random.default_rng(3)
+    short = arc(rng, span_deg=20.0, n=200, noise=0.0005)
+    with pytest.warns(SlippipeWarning, match=r"arc span 1\d\.\d deg < 30 deg.*warn_poorly_conditioned=False"):
+        f = fit_circle(short)
+    assert f.success and not f.well_conditioned
+    few = arc(rng, span_deg=90.0, n=8)
+    with pytest.warns(SlippipeWarning, match="8 samples < 20"):
+        g = fit_circle(few)
+    assert g.success and not g.well_conditioned and g.radius_m == pytest.approx(R, rel=1e-9)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fit_circle(short, warn_poorly_conditioned=False)
+        fit_circle(short, min_arc_rad=np.deg2rad(10.0))  # a looser limit also silences it
+    with pytest.warns(SlippipeWarning, match="at least 3 finite samples"):
+        bad = fit_circle(np.array([[0.0, 0.0], [1.0, 1.0]]))
+    assert not bad.success and np.isnan(bad.radius_m) and np.all(np.isnan(bad.center_m))
+    with pytest.warns(SlippipeWarning, match="collinear"):
+        line = fit_circle(np.column_stack([np.linspace(0, 1, 30), np.zeros(30)]))
+    assert not line.success
+
+
+def test_far_outliers_bounded_influence_and_arc_span():
+    # a 60 deg arc and two far outliers (12 cm inside the circle, 80-110 deg beyond the arc). They have
+    # high leverage: least squares is pulled by 6 cm (measured), soft-L1 only bounds their influence
+    # (9 mm), Cauchy's redescending loss nearly rejects them (0.6 mm). They never count in the arc span.
+    rng = np.random.default_rng(5)
+    p = arc(rng, span_deg=60.0, n=300, noise=0.0005)
+    far = C + 0.10 * np.array([[np.cos(0.3), np.sin(0.3)], [np.cos(-3.0), np.sin(-3.0)]])
+    pts = np.vstack([p, far])
+    soft, cauchy, ls = (fit_circle(pts, loss=loss) for loss in ("soft_l1", "cauchy", "linear"))
+    assert abs(ls.radius_m - R) > 0.04
+    assert abs(soft.radius_m - R) < 0.012
+    assert abs(cauchy.radius_m - R) < 0.002
+    assert np.degrees(soft.arc_span_rad) < 65.0 and np.degrees(cauchy.arc_span_rad) < 61.0
+    assert np.degrees(arc_span(pts, soft.center_m)) > 180.0
+
+
+def test_arc_span_wraps_around():
+    c = np.zeros(2)
+    ang = np.deg2rad([170.0, -170.0, 175.0])
+    p = np.column_stack([np.cos(ang), np.sin(ang)])
+    assert np.degrees(arc_span(p, c)) == pytest.approx(20.0)
+    assert np.isnan(arc_span(p[:1], c))
+
+
+def test_option_errors():
+    p = arc(np.random.default_rng(0))
+    with pytest.raises(SlippipeError, match="Did you mean 'soft_l1'"):
+        fit_circle(p, loss="soft_11")
+    with pytest.raises(SlippipeError, match="start"):
+        fit_circle(p, start="taubin")
+    with pytest.raises(SlippipeError, match="f_scale_m"):
+        fit_circle(p, f_scale_m=-1.0)
+    with pytest.raises(SlippipeError, match="min_samples"):
+        fit_circle(p, min_samples=2)
+    with pytest.raises(SlippipeError, match="ci_level"):
+        fit_circle_steps([p, p], ci_level=95)
+    with pytest.raises(ShapeError, match="sequence"):
+        fit_circle_steps(p)
+
+
+@settings(max_examples=25, deadline=None)
+@given(angle=st.floats(-np.pi, np.pi), dx=st.floats(-5, 5), dy=st.floats(-5, 5))
+def test_fit_is_equivariant_under_rigid_motions(angle, dx, dy):
+    rng = np.random.default_rng(7)
+    p = radial_outliers(rng, arc(rng, n=200, noise=0.002), fraction=0.05)
+    rot = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+    q = p @ rot.T + [dx, dy]
+    a, b = fit_circle(p), fit_circle(q)
+    # the fit is geometric: the circle moves with the points (solver tolerance ~1e-8 m)
+    assert b.radius_m == pytest.approx(a.radius_m, abs=1e-7)
+    np.testing.assert_allclose(b.center_m, rot @ a.center_m + [dx, dy], atol=1e-7)
+
+
+# ---------------------------------------------------------------------------
+# steps, pooling, bootstrap
+
+
+def _steps(seed, n_steps, *, noise=0.002):
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n_steps):
+        offset = rng.normal(0.0, 0.001, 2)  # step-to-step shift of the whole path (marker placement, sway)
+        out.append(arc(rng, n=200, noise=noise, mid_deg=-90.0 + rng.normal(0.0, 5.0)) + offset)
+    return out
+
+
+def test_bootstrap_over_steps_is_reproducible_and_brackets_the_fit():
+    steps = _steps(0, 8)
+    f = fit_circle_steps(steps, n_boot=100, seed=3)
+    assert f.n_steps == 8 and f.n_boot == 100 and f.ci_level == 0.95
+    assert f.radius_ci_m[0] < f.radius_m < f.radius_ci_m[1]
+    assert np.all(f.center_ci_m[:, 0] < f.center_m) and np.all(f.center_m < f.center_ci_m[:, 1])
+    again = fit_circle_steps(steps, n_boot=100, seed=3)
+    np.testing.assert_array_equal(again.radius_ci_m, f.radius_ci_m)
+    other = fit_circle_steps(steps, n_boot=100, seed=4)
+    assert not np.array_equal(other.radius_ci_m, f.radius_ci_m)
+    ci = bootstrap_circle_ci(steps, n_boot=100, seed=3)
+    np.testing.assert_array_equal(ci["radius_ci_m"], f.radius_ci_m)
+
+
+def test_bootstrap_resamples_steps_not_samples():
+    # The step-to-step offset (1 mm) makes samples within a step correlated; the step bootstrap sees
+    # that spread, a per-sample bootstrap of 1600 samples would not. Reference: the spread of radii of
+    # fits to independent 8-step data sets (30 replications) against the bootstrap interval width.
+    widths, radii = [], []
+    for seed in range(30):
+        steps = _steps(50 + seed, 8)
+        radii.append(fit_circle_steps(steps, n_boot=0).radius_m)
+        if seed < 5:
+            f = fit_circle_steps(steps, n_boot=100, seed=seed)
+            widths.append(np.diff(f.radius_ci_m)[0])
+    # a 95 % interval spans about 4 standard deviations; allow a factor 2 either way
+    sd = np.std(radii)
+    assert 2.0 * sd < np.median(widths) < 8.0 * sd
+
+
+def test_bootstrap_needs_two_steps():
+    steps = _steps(1, 1)
+    f = fit_circle_steps(steps + [np.empty((0, 2))], n_boot=50)
+    assert f.success and f.n_steps == 1 and f.n_boot == 0
+    assert np.all(np.isnan(f.radius_ci_m)) and "at least 2 non-empty steps" in f.message
+
+
+def test_pooled_fit_over_trials_equals_fit_over_all_steps():
+    a, b = _steps(2, 3), _steps(3, 4)
+    pooled = fit_circle_pooled({"trial-1": a, "trial-2": b}, n_boot=30, seed=0)
+    flat = fit_circle_steps(a + b, n_boot=30, seed=0)
+    assert pooled.n_steps == 7
+    assert pooled.radius_m == flat.radius_m
+    np.testing.assert_array_equal(pooled.radius_ci_m, flat.radius_ci_m)
+    as_list = fit_circle_pooled([a, b], n_boot=30, seed=0)
+    assert as_list.radius_m == flat.radius_m
+    assert abs(pooled.radius_m - R) < 0.002
+
+
+def test_pooled_fit_warns_from_the_callers_line():
+    short = [arc(np.random.default_rng(k), span_deg=15.0, n=100, noise=0.0005) for k in range(3)]
+    with pytest.warns(SlippipeWarning, match="over 3 steps poorly conditioned") as rec:
+        fit_circle_pooled([short], n_boot=0)
+    assert rec[0].filename == __file__
