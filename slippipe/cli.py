@@ -56,12 +56,30 @@ def cli(verbose: int, debug: bool):
               help="Trials processed in parallel (processes).")
 @click.option("--fz-min", "fz_min_n", type=click.FloatRange(min=0.0), default=20.0, show_default=True,
               help="Force-plate COP is NaN where |vertical force| is below this (N).")
+@click.option("--markerset", default=None, metavar="NAME|FILE",
+              help="Marker set: a built-in name or a JSON/TOML mapping file.  [default: plug-in-gait]")
+@click.option("--cutoff", "cutoff_hz", type=click.FloatRange(min=0.0, min_open=True), default=6.0, show_default=True,
+              help="Marker low-pass cutoff (Hz), zero-lag Butterworth, order 4, two-pass corrected.")
+@click.option("--no-filter", is_flag=True, help="Do not low-pass the markers.  [default: filter]")
+@click.option("--max-gap", type=click.IntRange(min=0), default=10, show_default=True,
+              help="Longest marker gap filled by cubic spline (frames); longer gaps stay NaN.")
+@click.option("--events", "event_source", type=click.Choice(["auto", "force", "kinematic", "c3d"]), default="auto",
+              show_default=True, help="Gait events: force where available else kinematic (auto), or one source only.")
+@click.option("--event-threshold", "event_threshold_n", type=click.FloatRange(min=0.0, min_open=True), default=20.0,
+              show_default=True, help="Vertical force threshold for foot contact (N).")
+@click.option("--threshold-bw", type=click.FloatRange(0.0, 1.0, min_open=True), default=0.10, show_default=True,
+              help="COP and RCOF are masked below this normal force (fraction of body weight).")
+@click.option("--available-cof", type=click.FloatRange(min=0.0, min_open=True), default=None,
+              help="Available friction: steps whose early-stance RCOF exceeds it are marked.  [default: none]")
+@click.option("--n-boot", type=click.IntRange(min=0), default=200, show_default=True,
+              help="Bootstrap replicates for the circle-fit confidence intervals (0: none).")
 @click.option("--compress", is_flag=True,
               help="gzip large datasets: about half the size, 3-4x slower writes.  [default: off]")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON on stdout.  [default: table]")
 @click.option("--fail-fast", is_flag=True, help="Stop at the first failed trial.  [default: go on]")
 @click.option("--no-progress", is_flag=True, help="No progress bar on stderr.  [default: bar when stderr is a terminal]")
-def ingest(paths, out_dir, force, jobs, fz_min_n, compress, as_json, fail_fast, no_progress):
+def ingest(paths, out_dir, force, jobs, fz_min_n, markerset, cutoff_hz, no_filter, max_gap, event_source,
+           event_threshold_n, threshold_bw, available_cof, n_boot, compress, as_json, fail_fast, no_progress):
     """Read C3D trials and write one HDF5 file per trial.
 
     PATHS are C3D files (or .c3d.zip) or folders searched recursively. The
@@ -83,7 +101,10 @@ def ingest(paths, out_dir, force, jobs, fz_min_n, compress, as_json, fail_fast, 
         raise SlippipeError(f"no C3D files found in {', '.join(str(p) for p in paths)}. "
                             "Pass .c3d files or folders holding them.")
     out_dir = Path(out_dir)
-    options = IngestOptions(fz_min_n=fz_min_n, force=force, compress=compress, debug=_State.debug)
+    options = IngestOptions(fz_min_n=fz_min_n, force=force, compress=compress, debug=_State.debug,
+                            markerset=markerset, cutoff_hz=None if no_filter else cutoff_hz, max_gap=max_gap,
+                            event_source=event_source, event_threshold_n=event_threshold_n,
+                            threshold_bw=threshold_bw, available_cof=available_cof, n_boot=n_boot)
     show_bar = not no_progress
     results = []
     with click.progressbar(length=len(files), label=f"ingest {len(files)} trial(s)", file=sys.stderr,
@@ -144,7 +165,14 @@ def _report_ingest(results, as_json: bool):
         click.echo(f"{'trial':<{width}}  {'status':<7}  {'frames':>6}  {'Hz':>6}  {'mark':>4}  {'fp':>2}  note")
         for r in results:
             if r.status == "ok":
-                note = "no force plates" if r.n_plates == 0 else ""
+                parts = []
+                if "kinematics" in r.stages:
+                    parts.append(f"{r.n_steps} steps")
+                else:
+                    parts.append("no kinematics")
+                if r.n_plates == 0:
+                    parts.append("no force plates")
+                note = ", ".join(parts)
                 if _State.verbose and r.problems:
                     note = "; ".join(r.problems)
                 click.echo(f"{r.trial_id:<{width}}  {'ok':<7}  {r.n_frames:>6}  {r.rate_hz:>6.1f}  {r.n_markers:>4}  "

@@ -128,12 +128,20 @@ def _describe_h5(path: Path) -> dict:
         out["steps"] = {k: np.asarray(v).tolist() for k, v in steps.columns.items()}
     if has_kinetics:
         kin = read_group(path, "kinetics")
-        circles = {}
+        circles, rollovers = {}, {}
         for side, g in kin.items.items():
-            if hasattr(g, "items") and "circle" in g.items:
-                circles[side] = dict(g.items["circle"].attrs)
+            if side in ("left", "right") and hasattr(g, "items"):
+                if "circle" in g.items:
+                    circles[side] = dict(g.items["circle"].attrs)
+                if "rollover" in g.items:
+                    rollovers[side] = dict(g.items["rollover"].attrs)
+        for key, store in (("circle", circles), ("rollover", rollovers)):
+            if key in kin.items:
+                store["pooled"] = dict(kin.items[key].attrs)
         if circles:
             out["circles"] = circles
+        if rollovers:
+            out["rollovers"] = rollovers
     if has_sync:
         out["sync"] = dict(read_group(path, "sync").attrs)
     return out
@@ -189,20 +197,35 @@ def format_description(d: dict, *, all_labels: bool = False) -> str:
         cols = d["steps"]
         n = len(next(iter(cols.values()), []))
         lines.append(f"  steps: {n}")
-        keys = list(cols)
-        lines.append("    " + "  ".join(f"{k:>12}" for k in keys))
+        show = [("side", "side", "{}"), ("strike_time", "strike s", "{:.3f}"), ("off_time", "off s", "{:.3f}"),
+                ("step_length", "length m", "{:.3f}"), ("step_time", "time s", "{:.3f}"), ("speed", "m/s", "{:.2f}"),
+                ("double_stance_fraction", "DS frac", "{:.2f}"), ("slip", "slip", "{}"),
+                ("slip_distance_xs", "slip m", "{:.3f}"), ("plate", "plate", "{}"), ("peak_rcof", "pk RCOF", "{:.3f}"),
+                ("mean_rcof", "mean RCOF", "{:.3f}")]
+        show = [c for c in show if c[0] in cols]
+        lines.append("    " + " ".join(f"{h:>9}" for _, h, _ in show))
         for i in range(n):
             row = []
-            for k in keys:
-                v = cols[k][i]
-                row.append(f"{v:>12.3f}" if isinstance(v, float) else f"{str(v):>12}")
-            lines.append("    " + "  ".join(row))
-    if "circles" in d:
-        for side, c in d["circles"].items():
+            for key, _, fmt in show:
+                v = cols[key][i]
+                if isinstance(v, float) and not np.isfinite(v):
+                    txt = "-"
+                elif key == "slip":
+                    txt = "yes" if v else "no"
+                else:
+                    txt = fmt.format(v) if not isinstance(v, str) or fmt == "{}" else v
+                row.append(f"{txt or '-':>9}")
+            lines.append("    " + " ".join(row))
+    for key, title in (("circles", "rollover circle, foot frame"), ("rollovers", "rollover circle, shank frame")):
+        for side, c in (d.get(key) or {}).items():
             r = c.get("radius_m")
             ctr = c.get("center_m")
-            lines.append(f"  rollover circle {side}: R = {r if r is None else round(r, 4)} m, centre {ctr} m (ankle "
-                         f"frame), rms {c.get('rms_m')} m, n = {c.get('n_samples')}")
+            ok = "" if c.get("well_conditioned", True) else "  (poorly conditioned)"
+            if r is None or not np.isfinite(r):
+                lines.append(f"  {title} {side}: no fit ({c.get('message', 'no clean contact')})")
+                continue
+            lines.append(f"  {title} {side}: R = {r:.3f} m, centre ({ctr[0]:.3f}, {ctr[1]:.3f}) m, "
+                         f"rms {1e3 * c.get('rms_m', np.nan):.1f} mm, n = {c.get('n_samples')}{ok}")
     if "sync" in d:
         sy = d["sync"]
         lines.append(f"  sync: {sy.get('method')}, offset {sy.get('offset_s')} s, drift {sy.get('drift_ppm')} ppm, "

@@ -40,12 +40,36 @@ class IngestOptions:
         gzip large datasets (files about 2x smaller, writing 3-4x slower).
     debug : bool, default False
         Keep tracebacks of internal errors in the result.
+    markerset : str or None, default None
+        Marker set name or mapping file (JSON/TOML); None: Plug-in Gait.
+    cutoff_hz : float or None, default 6.0
+        Marker low-pass cutoff (zero-lag Butterworth, two-pass corrected); None: no filter.
+    max_gap : int, default 10
+        Longest marker gap filled by cubic spline, frames.
+    event_source : {"auto", "force", "kinematic", "c3d"}, default "auto"
+        Where gait events come from (see :class:`slippipe.events.EventParams`).
+    event_threshold_n : float, default 20.0
+        Vertical force threshold for force-based contacts, N.
+    threshold_bw : float, default 0.10
+        Normal force below which COP and RCOF are masked, fraction of body weight.
+    available_cof : float or None, default None
+        Available friction; steps whose early-stance RCOF exceeds it are marked (predicted slips).
+    n_boot : int, default 200
+        Bootstrap replicates (over steps) for the circle-fit confidence intervals.
     """
 
     fz_min_n: float = 20.0
     force: bool = False
     compress: bool = False
     debug: bool = False
+    markerset: str | None = None
+    cutoff_hz: float | None = 6.0
+    max_gap: int = 10
+    event_source: str = "auto"
+    event_threshold_n: float = 20.0
+    threshold_bw: float = 0.10
+    available_cof: float | None = None
+    n_boot: int = 200
 
 
 @dataclass
@@ -87,6 +111,8 @@ class IngestResult:
     rate_hz: float = 0.0
     duration_s: float = 0.0
     problems: list = field(default_factory=list)
+    stages: list = field(default_factory=list)
+    n_steps: int = 0
     seconds: float = 0.0
     internal: bool = False
     traceback: str = ""
@@ -225,6 +251,14 @@ def ingest_file(path: str | os.PathLike, out_path: str | os.PathLike, *, trial_i
         problems = list(trial.provenance.get("problems", []))
         if not trial.forceplates:
             problems.append("no force plates in this trial")
+        res.stages = ["raw"]
+        kin = _run_kinematics(trial, options, problems, res)
+        if kin is not None:
+            groups.update(kin.groups())
+            kinetics = _run_kinetics(trial, kin, options, problems, res)
+            if kinetics is not None:
+                groups["kinetics"] = kinetics
+                groups["steps"] = _join_step_rcof(groups["steps"], kinetics["steps"])
         trial = _with_problems(trial, problems)
         root = _root_attrs(trial, path, trial.provenance.get("sha256") or sha256_file(path), entities or {})
         write_trial_file(out_path, groups, root_attrs=root, force=options.force, compress=options.compress)
@@ -239,6 +273,103 @@ def ingest_file(path: str | os.PathLike, out_path: str | os.PathLike, *, trial_i
         res.traceback = traceback.format_exc()
     res.seconds = time.perf_counter() - t0
     return res
+
+
+def _run_kinematics(trial: Trial, options: IngestOptions, problems: list, res: "IngestResult") -> dict:
+    """Kinematics, events, phases and steps; a trial without the needed markers keeps its raw data."""
+    from .errors import MarkerSetError
+    from .events import EventParams
+    from .filtering import FilterParams
+    from .kinematics import KinematicsParams, compute_kinematics
+
+    if trial.points.n_samples < 2 or not trial.marker_labels:
+        problems.append("kinematics not computed: the trial has no marker trajectories")
+        return None
+    params = KinematicsParams(markerset=options.markerset,
+                              filter=FilterParams(cutoff_hz=options.cutoff_hz, max_gap=options.max_gap))
+    event_params = EventParams(source=options.event_source, threshold_n=options.event_threshold_n)
+    try:
+        kin = compute_kinematics(trial, params=params, event_params=event_params)
+    except MarkerSetError as exc:
+        problems.append(f"kinematics not computed: {exc}")
+        return None
+    res.stages += ["kinematics", "events", "phases", "steps"]
+    res.n_steps = int(kin.events.steps.n_rows)
+    return kin
+
+
+def _run_kinetics(trial: Trial, kin, options: IngestOptions, problems: list, res: "IngestResult"):
+    """Per-foot GRF, ankle-frame COP, RCOF and rollover-circle fits from the clean plate contacts.
+
+    Two circle fits are stored per foot: ``circle``, of the COP in the foot ("ankle") frame of
+    docs/model.md §1.1, and ``rollover``, of the COP in the shank-based ankle frame of the roll-over
+    shape literature (Hansen et al. 2004), over heel contact to 80 % of stance. A real foot lies flat
+    while the COP runs along the sole, so the foot-frame path is nearly straight; the shank-frame
+    path is the arc the paper's circle (R = 0.22 m) describes.
+    """
+    import warnings
+
+    from .errors import SlippipeWarning
+    from .frames import foot_frames
+    from .kinetics import compute_kinetics, shank_frames
+
+    if not trial.forceplates:
+        return None
+    pts = kin.sagittal.points
+    sides = [s for s in ("left", "right") if all(f"{s}_{k}" in pts for k in ("ankle", "heel", "toe", "knee"))]
+    foot = {s: foot_frames(pts[f"{s}_ankle"], pts[f"{s}_heel"], pts[f"{s}_toe"], name=f"ankle_{s}") for s in sides}
+    shank = {s: shank_frames(pts[f"{s}_ankle"], pts[f"{s}_knee"], pts[f"{s}_heel"], pts[f"{s}_toe"]) for s in sides}
+    common = dict(contacts=kin.events.plate_contacts, threshold_bw=options.threshold_bw,
+                  available_cof=options.available_cof, frames_time=kin.time, n_boot=options.n_boot)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", SlippipeWarning)
+        g = compute_kinetics(trial, ankle_frames=foot, **common)
+        g_roll = compute_kinetics(trial, ankle_frames=shank, fit_window=(0.0, 0.8), **common)
+    for w in caught:
+        if issubclass(w.category, SlippipeWarning):
+            msg = str(w.message)
+            problems.append(f"kinetics: {msg}")
+    for s in sides:
+        if s in g.items and s in g_roll.items:
+            roll = g_roll.items[s].items["circle"]
+            roll.attrs["frame"] = f"shank_{s}"
+            roll.attrs["fit_window"] = [0.0, 0.8]
+            g.items[s].items["rollover"] = roll
+            g.items[s].items["cop_shank"] = g_roll.items[s].items["cop_ankle"]
+    if "circle" in g_roll.items:
+        g.items["rollover"] = g_roll.items["circle"]
+    g.attrs["rollover_definition"] = ("circle fit of the COP in the shank-based ankle frame (origin ankle joint "
+                                      "centre, y along the shank), heel contact to 80 % of stance; Hansen et al. 2004")
+    res.stages.append("kinetics")
+    return g
+
+
+def _join_step_rcof(steps, kin_steps):
+    """Add each step's plate RCOF (matched by side and strike time within 60 ms) to the step table."""
+    from .trial import Table
+
+    cols = dict(steps.columns)
+    n = steps.n_rows
+    add = {"plate": np.full(n, "", dtype=object), "peak_rcof": np.full(n, np.nan), "peak_rcof_x": np.full(n, np.nan),
+           "mean_rcof": np.full(n, np.nan), "exceeds_available": np.zeros(n, dtype=bool)}
+    ks = kin_steps.columns
+    for i in range(n):
+        side, t = cols["side"][i], float(cols["strike_time"][i])
+        best, best_dt = None, 0.06
+        for j in range(kin_steps.n_rows):
+            if ks["side"][j] == side and bool(ks["clean"][j]) and abs(float(ks["t_strike"][j]) - t) < best_dt:
+                best, best_dt = j, abs(float(ks["t_strike"][j]) - t)
+        if best is not None:
+            add["plate"][i] = ks["plate"][best]
+            for k in ("peak_rcof", "peak_rcof_x", "mean_rcof"):
+                add[k][i] = ks[k][best]
+            add["exceeds_available"][i] = bool(ks["exceeds_available"][best])
+    cols.update(add)
+    units = dict(steps.units)
+    units.update({"peak_rcof": "1", "peak_rcof_x": "1", "mean_rcof": "1"})
+    attrs = dict(steps.attrs)
+    attrs["rcof"] = "from /kinetics/steps: clean plate contacts matched by side and strike time (60 ms)"
+    return Table(cols, units, attrs)
 
 
 def _with_problems(trial: Trial, problems: list) -> Trial:

@@ -119,8 +119,10 @@ def test_points_and_analog_equal_ezc3d(m, public_dir):
         ref = ez_pts[:n, marker_idx, :]
         mine = ours[:n]
         both = np.isfinite(ref) & np.isfinite(mine)
-        # NaN masks agree (ezc3d marks residual < 0 as NaN, like slippipe)
-        assert np.array_equal(np.isfinite(ref[..., 0]), np.isfinite(mine[..., 0]))
+        # NaN masks agree (ezc3d marks residual < 0 as NaN, like slippipe), except that slippipe also
+        # reads points stored as exactly (0, 0, 0) as gaps
+        ref_valid = np.isfinite(ref[..., 0]) & ~np.all(ref == 0.0, axis=-1)
+        assert np.array_equal(ref_valid, np.isfinite(mine[..., 0]))
         if both.any():
             err_m = np.max(np.abs(mine[both] - ref[both])) * c.length_scale
             assert err_m < 1e-6

@@ -19,7 +19,8 @@ valid real-world files, so this module drives those pieces itself:
 * data blocks are decoded for all frames at once (numpy), which is also much
   faster than py-c3d's per-frame loop.
 
-Invalid points become NaN (py-c3d zeroes them). Positions are converted to m
+Invalid points become NaN (py-c3d zeroes them), and so do points stored as exactly
+(0, 0, 0) with a valid residual, the way some writers mark gaps. Positions are converted to m
 from ``POINT:UNITS``; angle outputs (``POINT:ANGLES``) to rad. Sample i of
 the point stream is at ``t = (first_frame - 1 + i) / rate`` (C3D frame
 numbers are 1-based), the time origin used by Vicon for its events.
@@ -620,6 +621,12 @@ def read_c3d(path: str | os.PathLike) -> C3DContents:
             if nm:
                 kinds.setdefault(nm, kind.lower())
     is_marker = np.array([kinds.get(lab, "markers") == "markers" for lab in labels], dtype=bool)
+    # Exactly (0, 0, 0) with a valid residual is a gap written as zeros (Vicon Workstation, c3d.org
+    # Vicon_analysis.c3d: 40 % of samples); no real marker sits exactly on the lab origin.
+    zeros = ~invalid & np.all(xyz == 0.0, axis=-1)
+    if zeros.any():
+        problems.append(f"{int(zeros.sum())} point samples exactly at (0, 0, 0) with a valid residual: read as gaps")
+        invalid = invalid | zeros
     xyz = np.where(invalid[..., None], np.nan, xyz)
     residual = np.where(invalid, np.nan, residual)
     contents.points = xyz[:, is_marker, :] * length
