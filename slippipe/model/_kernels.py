@@ -509,3 +509,49 @@ def contact_rhs(x, u, p, rows, Cf):
     out[:9] = qd
     out[9:] = qdd
     return out
+
+
+@njit(cache=True)
+def body_states(q, qd, p, phi0_st):
+    """Positions r (8, 2) and velocities v (8, 2) of the 7 body COMs and the swing circle centre.
+
+    Also returns the absolute angular rates (7,), masses (7,) and inertias (7,).
+    """
+    W, m, inertia = body_offsets(p)
+    b = absolute_angles(q)
+    bd = absolute_angles(qd)
+    R = p[FOOT_RADIUS]
+    O = circle_centre(q, p, phi0_st)
+    odx = qd[7] - R * bd[SF]
+    ody = qd[8]
+    r = np.zeros((8, 2))
+    v = np.zeros((8, 2))
+    cb = np.cos(b)
+    sb = np.sin(b)
+    for i in range(8):
+        r[i, 0] = O[0]
+        r[i, 1] = O[1]
+        v[i, 0] = odx
+        v[i, 1] = ody
+        for j in range(7):
+            wx = W[i, j, 0]
+            wy = W[i, j, 1]
+            if wx == 0.0 and wy == 0.0:
+                continue
+            ux = cb[j] * wx - sb[j] * wy
+            uy = sb[j] * wx + cb[j] * wy
+            r[i, 0] += ux
+            r[i, 1] += uy
+            v[i, 0] -= uy * bd[j]
+            v[i, 1] += ux * bd[j]
+    return r, v, bd, m, inertia
+
+
+@njit(cache=True)
+def angular_momentum(q, qd, p, phi0_st, px, py):
+    """Angular momentum (kg*m^2/s, +z) of the whole body about the world point (px, py)."""
+    r, v, bd, m, inertia = body_states(q, qd, p, phi0_st)
+    H = 0.0
+    for i in range(7):
+        H += m[i] * ((r[i, 0] - px) * v[i, 1] - (r[i, 1] - py) * v[i, 0]) + inertia[i] * bd[i]
+    return H

@@ -49,7 +49,7 @@ __all__ = [
 
 
 class ModelParameterError(SlippipeError, ValueError):
-    """A model parameter, override or anthropometric table that is not valid."""
+    """A model parameter, override, table or model option that is not valid."""
 
 
 @dataclass(frozen=True)
@@ -171,8 +171,11 @@ class BipedParams:
     def from_dict(cls, values: Mapping[str, float]) -> "BipedParams":
         """Build from a mapping as returned by :meth:`to_dict`.
 
-        Unknown keys raise :class:`ModelParameterError`; a missing ``gravity``
-        takes its default, any other missing key raises.
+        Parameters
+        ----------
+        values : mapping of str to float
+            Field values; unknown keys raise :class:`ModelParameterError`, a
+            missing ``gravity`` takes its default, any other missing key raises.
         """
         _check_names(values.keys(), "BipedParams.from_dict")
         missing = [n for n in PARAM_NAMES if n not in values and n != "gravity"]
@@ -181,7 +184,13 @@ class BipedParams:
         return cls(**{k: float(v) for k, v in values.items()})
 
     def replace(self, **overrides: float) -> "BipedParams":
-        """Return a copy with some fields replaced (names are checked)."""
+        """Return a copy with some fields replaced.
+
+        Parameters
+        ----------
+        **overrides : float
+            Field names and new values (unknown names raise).
+        """
         _check_names(overrides.keys(), "BipedParams.replace")
         return replace(self, **overrides)
 

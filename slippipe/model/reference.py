@@ -90,6 +90,12 @@ def dynamics_terms_reference(q: np.ndarray, qdot: np.ndarray, p: BipedParams):
         Extended coordinates ``[q1..q7, x_s, y_s]`` (rad, m) and their rates.
     p : BipedParams
         Model parameters.
+
+    Returns
+    -------
+    D : ndarray, shape (9, 9)
+    C : ndarray, shape (9, 9)
+    G : ndarray, shape (9,)
     """
     q = np.asarray(q, dtype=float)
     qdot = np.asarray(qdot, dtype=float)
@@ -108,7 +114,21 @@ def dynamics_terms_reference(q: np.ndarray, qdot: np.ndarray, p: BipedParams):
 
 
 def swing_contact_jacobian_reference(q: np.ndarray, qdot: np.ndarray, p: BipedParams):
-    """E_sw (2, 9) and Edot_sw qdot (2,) by the reference formulas."""
+    """Swing contact Jacobian by the reference formulas (model.md §1.3).
+
+    Parameters
+    ----------
+    q, qdot : ndarray, shape (9,)
+        Extended coordinates (rad, m) and rates (rad/s, m/s).
+    p : BipedParams
+        Model parameters.
+
+    Returns
+    -------
+    E_sw : ndarray, shape (2, 9)
+    edot_qdot : ndarray, shape (2,)
+        ``Edot_sw qdot`` in m/s^2.
+    """
     beta = _A @ np.asarray(q, dtype=float)
     betadot = _A @ np.asarray(qdot, dtype=float)
     _, centre = _points(p)
@@ -118,7 +138,22 @@ def swing_contact_jacobian_reference(q: np.ndarray, qdot: np.ndarray, p: BipedPa
 
 
 def single_stance_rhs_reference(x: np.ndarray, u: np.ndarray, p: BipedParams) -> np.ndarray:
-    """S1 right-hand side (14,) of ``x = [q_a, qdot_a]`` with numpy only (Eq. 1)."""
+    """S1 right-hand side with numpy only (paper Eq. 1).
+
+    Parameters
+    ----------
+    x : ndarray, shape (14,)
+        ``[q_a, qdot_a]`` in rad and rad/s.
+    u : ndarray, shape (6,)
+        Joint torques in N*m.
+    p : BipedParams
+        Model parameters.
+
+    Returns
+    -------
+    ndarray, shape (14,)
+        ``[qdot_a, qddot_a]``.
+    """
     q = np.concatenate([x[:7], [0.0, 0.0]])
     qd = np.concatenate([x[7:], [0.0, 0.0]])
     D, C, G = dynamics_terms_reference(q, qd, p)
@@ -129,9 +164,21 @@ def single_stance_rhs_reference(x: np.ndarray, u: np.ndarray, p: BipedParams) ->
 
 
 def heel_strike_reference(q: np.ndarray, qdot_minus: np.ndarray, p: BipedParams):
-    """Non-slip heel strike, 2 constrained rows, no impulsive torque (Eq. 6).
+    """Non-slip heel strike, 2 constrained rows, no impulsive torque (paper Eq. 6).
 
-    Returns ``(qdot_plus (9,), impulse (2,))`` before relabeling.
+    Parameters
+    ----------
+    q, qdot_minus : ndarray, shape (9,)
+        Pre-impact coordinates (rad, m) and rates (rad/s, m/s).
+    p : BipedParams
+        Model parameters.
+
+    Returns
+    -------
+    qdot_plus : ndarray, shape (9,)
+        Post-impact rates before relabeling.
+    impulse : ndarray, shape (2,)
+        ``(dF_x, dF_n)`` on the touching-down foot, N*s.
     """
     D, _, _ = dynamics_terms_reference(q, qdot_minus, p)
     E, _ = swing_contact_jacobian_reference(q, qdot_minus, p)
