@@ -121,6 +121,9 @@ class ForceLog:
     sole_height_m : dict of str to float
         Per foot, the height of the ankle-frame origin above the shoe sole
         (m), when the sidecar gives it.
+    sole_pitch_rad : dict of str to float
+        Per foot, the tilt of the sole plane in the ankle frame (rad), when
+        the sidecar gives it.
     trigger_info : dict
         Sidecar ``trigger`` entry (``c3d_channel``, ``threshold``, ``edge``).
     sidecar : dict
@@ -138,6 +141,7 @@ class ForceLog:
     gaps: tuple[Gap, ...] = ()
     problems: tuple[str, ...] = ()
     sole_height_m: dict[str, float] = field(default_factory=dict)
+    sole_pitch_rad: dict[str, float] = field(default_factory=dict)
     trigger_info: dict = field(default_factory=dict)
     sidecar: dict = field(default_factory=dict)
 
@@ -354,7 +358,8 @@ def _default_columns(path: Path, n_fields: int, sensor: str | None, line_no: int
                          "Add a header line (docs/forcelog.md) or list the columns in the sidecar \"columns\".")
 
 
-def _check_columns(path: Path, columns: list[str], line_no: int, sidecar_sensors: Sequence[str]) -> tuple[list[str], dict]:
+def _check_columns(path: Path, columns: list[str], line_no: int,
+                   sidecar_sensors: Sequence[str]) -> tuple[list[str], dict]:
     """Sensor names in order and the column index of each quantity."""
     index: dict[str, int] = {}
     for j, c in enumerate(columns):
@@ -373,9 +378,11 @@ def _check_columns(path: Path, columns: list[str], line_no: int, sidecar_sensors
             if m["s"] not in sensors:
                 sensors.append(m["s"])
         elif c not in known:
-            allowed = ["time", "trigger", "counter"] + [f"{s}_{k}" for s in (sensors or list(SIDES)) for k in COMPONENTS]
+            allowed = ["time", "trigger", "counter"] + [f"{s}_{k}" for s in (sensors or list(SIDES))
+                                                        for k in COMPONENTS]
             raise InputFileError(path, f"line {line_no}", f"unknown column {c!r}.",
-                                 "Columns are time, <sensor>_Fx ... <sensor>_Mz, trigger, counter." + _suggest(c, allowed))
+                                 "Columns are time, <sensor>_Fx ... <sensor>_Mz, trigger, counter."
+                                 + _suggest(c, allowed))
     if not sensors:
         raise InputFileError(path, f"line {line_no}", "no sensor columns (<sensor>_Fx ... <sensor>_Mz).",
                              "Name the columns as in docs/forcelog.md, e.g. left_Fx ... right_Mz.")
@@ -424,8 +431,9 @@ def _parse_rows(path: Path, rows: list[tuple[int, str]], n_cols: int, has_header
     return out
 
 
-def _fill_gaps(values: np.ndarray, missing: np.ndarray, max_fill: int) -> tuple[np.ndarray, np.ndarray, list[tuple[int, int, bool]]]:
-    """Linear interpolation over runs of missing rows no longer than max_fill (edges stay NaN)."""
+def _fill_gaps(values: np.ndarray, missing: np.ndarray,
+               max_fill: int) -> tuple[np.ndarray, np.ndarray, list[tuple[int, int, bool]]]:
+    """Linear interpolation over runs of missing rows (values is 2-D) no longer than max_fill; edges stay NaN."""
     n = missing.size
     out = values.copy()
     filled = np.zeros(n, dtype=bool)
@@ -438,12 +446,26 @@ def _fill_gaps(values: np.ndarray, missing: np.ndarray, max_fill: int) -> tuple[
         fill = (b - a) <= max_fill and a > 0 and b < n
         if fill:
             w = (np.arange(a, b) - (a - 1)) / (b - (a - 1))
-            out[a:b] = out[a - 1] + w[:, None] * (out[b] - out[a - 1]) if out.ndim == 2 else out[a - 1] + w * (out[b] - out[a - 1])
+            out[a:b] = out[a - 1] + w[:, None] * (out[b] - out[a - 1])
             filled[a:b] = True
         else:
             out[a:b] = np.nan
         runs.append((int(a), int(b - a), bool(fill)))
     return out, filled, runs
+
+
+def _per_foot_numbers(where, meta: Mapping, key: str, lo: float, hi: float, what: str) -> dict[str, float]:
+    value = meta.get(key)
+    out: dict[str, float] = {}
+    if value is None:
+        return out
+    items = value.items() if isinstance(value, Mapping) else ((f, value) for f in SIDES)
+    for foot, v in items:
+        if foot not in SIDES or isinstance(v, bool) or not isinstance(v, (int, float)) or not (lo <= v < hi):
+            raise InputFileError(where, key, f"expected {what} per foot 'left'/'right' (or one for both), got "
+                                 f"{value!r}.", "See docs/forcelog.md.")
+        out[str(foot)] = float(v)
+    return out
 
 
 def read_forcelog(path: str | os.PathLike, *, rate_hz: float | None = None,
@@ -665,15 +687,8 @@ def read_forcelog(path: str | os.PathLike, *, rate_hz: float | None = None,
                         f"{len(per_sensor)} gaps ({sorted({g_.sensor for g_ in per_sensor})}); "
                         f"{sum(g_.filled for g_ in per_sensor)} gaps interpolated")
 
-    sole: dict[str, float] = {}
-    sh = meta.get("sole_height_m")
-    if sh is not None:
-        items = sh.items() if isinstance(sh, Mapping) else ((f, sh) for f in SIDES)
-        for f_, v in items:
-            if f_ not in SIDES or not isinstance(v, (int, float)) or not (0 <= v < 0.5):
-                raise InputFileError(where, "sole_height_m", f"expected a height in m (0 <= h < 0.5) per foot "
-                                     f"'left'/'right', got {sh!r}.", "See docs/forcelog.md.")
-            sole[str(f_)] = float(v)
+    sole = _per_foot_numbers(where, meta, "sole_height_m", 0.0, 0.5, "a height in m (0 <= h < 0.5)")
+    sole_pitch = _per_foot_numbers(where, meta, "sole_pitch_rad", -0.8, 0.8, "an angle in rad (|b| < 0.8)")
     trig_info = meta.get("trigger", {}) or {}
     if not isinstance(trig_info, Mapping):
         raise InputFileError(where, "trigger", "expected an object {\"c3d_channel\": ..., \"threshold\": ...}.",
@@ -681,12 +696,23 @@ def read_forcelog(path: str | os.PathLike, *, rate_hz: float | None = None,
     for key in trig_info:
         if key not in ("c3d_channel", "threshold", "c3d_threshold", "edge"):
             raise InputFileError(where, f"trigger.{key}", "unknown key.", "Keys are c3d_channel, threshold, "
-                                 "c3d_threshold, edge." + _suggest(key, ["c3d_channel", "threshold", "c3d_threshold", "edge"]))
+                                 "c3d_threshold, edge."
+                                 + _suggest(key, ["c3d_channel", "threshold", "c3d_threshold", "edge"]))
+    for key in ("threshold", "c3d_threshold"):
+        v = trig_info.get(key)
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)):
+            raise InputFileError(where, f"trigger.{key}", f"expected a number, got {v!r}.",
+                                 "Give the edge level in the trigger's unit.")
+    if not isinstance(trig_info.get("c3d_channel", ""), str):
+        raise InputFileError(where, "trigger.c3d_channel", f"expected a label, got {trig_info['c3d_channel']!r}.",
+                             "Give the C3D analog label of the trigger.")
     if trig_info.get("edge", "rising") not in ("rising", "falling", "both"):
-        raise InputFileError(where, "trigger.edge", f"expected 'rising', 'falling' or 'both', got {trig_info['edge']!r}.",
+        raise InputFileError(where, "trigger.edge",
+                             f"expected 'rising', 'falling' or 'both', got {trig_info['edge']!r}.",
                              "Name the trigger edge to use.")
     return ForceLog(path=path, time=grid, rate_hz=float(rate_hz), sensors=streams, feet=feet, mounting=mounting,
                     trigger=trigger, raw=raw, gaps=tuple(gaps), problems=tuple(problems), sole_height_m=sole,
+                    sole_pitch_rad=sole_pitch,
                     trigger_info=dict(trig_info), sidecar=meta)
 
 
@@ -702,6 +728,7 @@ def write_forcelog(path: str | os.PathLike, *, time: np.ndarray, sensors: Mappin
                    rate_hz: float, mounting: Mapping[str, Transform | tuple[np.ndarray, np.ndarray]] | None = None,
                    feet: Mapping[str, str] | None = None, trigger: np.ndarray | None = None, trigger_unit: str = "V",
                    trigger_info: Mapping | None = None, sole_height_m: Mapping[str, float] | None = None,
+                   sole_pitch_rad: Mapping[str, float] | None = None,
                    counter: bool = False, header: bool = True, sidecar: bool = True, digits: int = 8,
                    extra: Mapping | None = None) -> Path:
     """Write a force log (CSV) and its JSON sidecar.
@@ -732,6 +759,8 @@ def write_forcelog(path: str | os.PathLike, *, time: np.ndarray, sensors: Mappin
         Sidecar ``trigger`` entry (``c3d_channel``, ``threshold``, ``edge``).
     sole_height_m : mapping of str to float, optional
         Per foot, ankle-origin height above the sole, m.
+    sole_pitch_rad : mapping of str to float, optional
+        Per foot, tilt of the sole plane in the ankle frame, rad.
     counter : bool, default False
         Also write a ``counter`` column (sample index on the logger grid).
     header : bool, default True
@@ -797,6 +826,8 @@ def write_forcelog(path: str | os.PathLike, *, time: np.ndarray, sensors: Mappin
             meta["trigger"] = dict(trigger_info)
         if sole_height_m:
             meta["sole_height_m"] = {k_: float(v) for k_, v in sole_height_m.items()}
+        if sole_pitch_rad:
+            meta["sole_pitch_rad"] = {k_: float(v) for k_, v in sole_pitch_rad.items()}
         if not header:
             meta["columns"] = cols
         if extra:

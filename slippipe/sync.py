@@ -1,0 +1,1258 @@
+"""Synchronize an in-shoe force log with the motion-capture clock, resample it, move it to the lab.
+
+Clock model (``docs/forcelog.md``)::
+
+    t_mocap = (1 + drift_ppm * 1e-6) * t_log + offset_s
+
+Three kinds of evidence, chosen automatically in this order (``method=`` forces one):
+
+``"trigger"``
+    A shared trigger line recorded both by the C3D analog channels and by the
+    log's ``trigger`` column. Edges are found at the mid level (or a given
+    threshold) with sub-sample linear interpolation and paired by a vote over
+    candidate offsets; a linear fit of the pairs gives offset and (with two or
+    more edges) drift.
+``"xcorr"``
+    The shoe force magnitude ``|F|`` (frame-independent, so the unknown foot
+    orientation does not matter) against the force-plate ``|F|`` while that
+    foot stands on a plate (clean contacts of
+    :func:`slippipe.events.assign_plate_contacts`), with the foot known to be
+    unloaded for ``swing_margin_s`` before the strike and after the foot off.
+    Coarse: a normalized cross-correlation at ``coarse_rate_hz`` over the
+    search window; fine: per contact a sub-sample local lag (bounded Brent
+    search of the normalized correlation with linear interpolation of the
+    log), then a weighted linear fit of the local lags against logger time
+    gives offset and drift.
+``"events"``
+    Shoe contact onsets/offsets (:func:`slippipe.events.detect_force_events`
+    on the ankle-frame normal force) matched to kinematic foot strikes/offs
+    (:func:`slippipe.events.detect_kinematic_events`, Zeni et al. 2008) by a
+    vote over candidate offsets; coarser (kinematic events carry biases of a
+    frame or two).
+
+The search window is ``offset_guess_s +- search_s`` (default guess: log start
+aligned with the trial start). With ``log_covers_trial`` (default) only
+offsets where the log spans the whole trial are considered: loggers run
+before and after the capture. Ambiguity (a second candidate nearly as good as
+the best, ratio above ``ambiguity_ratio``) raises :class:`SyncError`: periodic
+gait gives equally good alignments one stride apart, and the code refuses to
+pick one.
+
+Drift is only identifiable over long spans: a 200 ppm clock error moves
+times by 0.6 ms over a 3 s trial. It is estimated when at least two matches
+exist and the predicted drift uncertainty is below half of
+``drift_bound_ppm``; otherwise it is fixed at 0 and the message says so (the
+offset uncertainty then includes ``drift_bound_ppm`` times the distance of
+the evidence from ``t_log = 0``).
+
+Quality (0..1) = fit x distinctness. Fit: xcorr, the mean normalized
+correlation of the contacts at the solution; trigger/events, the fraction of
+edges/events matched times ``1 - rms/tolerance``. Distinctness:
+``min(1, 2 (1 - rho))`` with ``rho`` the ratio of the second-best candidate
+to the best (0 when there is none).
+
+Resampling (:func:`forces_group`): zero-phase Butterworth low-pass (order 8,
+``sosfiltfilt``) at ``cutoff_hz`` (default 0.4 x the motion-capture rate, i.e.
+80 % of its Nyquist frequency; about -31 dB at Nyquist), then linear
+interpolation at the logger times of the motion-capture frames. Because the
+mapping has a fractional offset and a drift, this replaces ``resample_poly``
+even when the rates are integer-related. Each finite run of the log is
+filtered separately; long gaps stay NaN.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import optimize, signal
+
+from .errors import ShapeError, SyncError
+from .frames import foot_frames
+from .markersets import resolve_markers
+from .trial import SIDES, Channel, Group, Table, Trial
+
+__all__ = [
+    "SyncResult",
+    "SYNC_METHODS",
+    "estimate_sync",
+    "find_trigger_edges",
+    "forces_group",
+    "raw_forcelog_group",
+    "foot_points",
+    "compute_shoe_cop",
+    "resample_to_mocap",
+]
+
+#: Methods accepted by :func:`estimate_sync` (``"auto"`` chooses).
+SYNC_METHODS = ("auto", "trigger", "xcorr", "events")
+_TRIGGER_NAMES = ("sync", "trig", "ttl")
+_COVER_SLACK_S = 0.05
+_MAX_EDGES = 1000  # more trigger edges than this is a clock or noise, not a sync trigger  # the coverage test lets the log start/stop this much inside the trial
+
+
+# ----------------------------------------------------------------------------------------------
+# result
+# ----------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SyncResult:
+    """Clock mapping ``t_mocap = (1 + drift_ppm * 1e-6) * t_log + offset_s`` and how sure it is.
+
+    Parameters
+    ----------
+    method : str
+        ``"trigger"``, ``"xcorr"`` or ``"events"``.
+    offset_s : float
+        Offset in s (mocap time of logger time 0).
+    drift_ppm : float
+        Clock drift in parts per million (0 when not estimated).
+    offset_uncertainty_s : float
+        Standard uncertainty of ``offset_s``, s.
+    drift_uncertainty_ppm : float
+        Standard uncertainty of ``drift_ppm``; ``drift_bound_ppm`` when the
+        drift was not estimated.
+    quality : float
+        0..1, see the module docstring.
+    n_matches : int
+        Matched trigger edges, plate contacts or gait events.
+    message : str
+        What was done, in one or two sentences (method, matches, whether the
+        drift was estimated, ambiguity ratio).
+    success : bool, default True
+        False when ``quality`` is below the ``min_quality`` asked for.
+    drift_estimated : bool, default False
+        Whether ``drift_ppm`` was estimated or fixed at 0.
+    ambiguity : float, default 0.0
+        Ratio of the second-best candidate to the best (0: none).
+    matches : Table or None, default None
+        One row per match (logger time, mocap time, residual ...).
+    params : dict, default {}
+        Parameters used (search window, thresholds ...).
+    """
+
+    method: str
+    offset_s: float
+    drift_ppm: float
+    offset_uncertainty_s: float
+    drift_uncertainty_ppm: float
+    quality: float
+    n_matches: int
+    message: str
+    success: bool = True
+    drift_estimated: bool = False
+    ambiguity: float = 0.0
+    matches: Table | None = None
+    params: dict = field(default_factory=dict)
+
+    @property
+    def scale(self) -> float:
+        """``1 + drift_ppm * 1e-6``."""
+        return 1.0 + self.drift_ppm * 1e-6
+
+    def to_mocap(self, t_log: np.ndarray) -> np.ndarray:
+        """Map logger times to mocap times.
+
+        Parameters
+        ----------
+        t_log : ndarray, shape (n,)
+            Times on the logger clock, s.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            Times on the mocap clock, s.
+        """
+        return self.scale * np.asarray(t_log, dtype=float) + self.offset_s
+
+    def to_log(self, t_mocap: np.ndarray) -> np.ndarray:
+        """Map mocap times to logger times.
+
+        Parameters
+        ----------
+        t_mocap : ndarray, shape (n,)
+            Times on the mocap clock, s.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            Times on the logger clock, s.
+        """
+        return (np.asarray(t_mocap, dtype=float) - self.offset_s) / self.scale
+
+    def to_group(self) -> Group:
+        """The ``/sync`` group: attributes ``method``, ``offset_s``, ``drift_ppm``, ... and the match table."""
+        attrs = {
+            "method": self.method,
+            "offset_s": float(self.offset_s),
+            "drift_ppm": float(self.drift_ppm),
+            "offset_uncertainty_s": float(self.offset_uncertainty_s),
+            "drift_uncertainty_ppm": float(self.drift_uncertainty_ppm),
+            "quality": float(self.quality),
+            "n_matches": int(self.n_matches),
+            "message": self.message,
+            "success": bool(self.success),
+            "drift_estimated": bool(self.drift_estimated),
+            "ambiguity": float(self.ambiguity),
+            "convention": "t_mocap = (1 + drift_ppm*1e-6) * t_log + offset_s",
+            "params": dict(self.params),
+        }
+        items = {"matches": self.matches} if self.matches is not None else {}
+        return Group(items=items, attrs=attrs)
+
+
+# ----------------------------------------------------------------------------------------------
+# helpers
+# ----------------------------------------------------------------------------------------------
+def foot_points(trial: Trial, foot: str, *, markers=None) -> dict[str, np.ndarray]:
+    """Ankle, heel and toe points of one foot along the trial.
+
+    The ankle point is the midpoint of the lateral and medial malleolus
+    markers when both exist, else the lateral ankle marker (PiG ``LANK`` /
+    ``RANK``).
+
+    Parameters
+    ----------
+    trial : Trial
+        The trial (labels may carry a ``Subject:`` prefix).
+    foot : str
+        ``"left"`` or ``"right"``.
+    markers : MarkerSet, str, mapping or None, default None
+        Marker set (None: Plug-in Gait), see :mod:`slippipe.markersets`.
+
+    Returns
+    -------
+    dict with keys ``"ankle"``, ``"heel"``, ``"toe"``
+        Each (n_frames, 3) in m, lab frame, NaN where not seen.
+
+    Raises
+    ------
+    MarkerSetError
+        If the foot's markers are not in the trial.
+    """
+    xyz = trial.points.channels["xyz"].data
+    keys = (f"{foot}.ankle_lateral", f"{foot}.ankle_medial", f"{foot}.heel", f"{foot}.toe")
+    res = resolve_markers(trial.marker_labels, markers, keys=keys, xyz=xyz, trial_id=trial.trial_id)
+    ankle = res.position(xyz, f"{foot}.ankle_lateral")
+    if res.has(f"{foot}.ankle_medial"):
+        ankle = 0.5 * (ankle + res.position(xyz, f"{foot}.ankle_medial"))
+    return {"ankle": ankle, "heel": res.position(xyz, f"{foot}.heel"), "toe": res.position(xyz, f"{foot}.toe")}
+
+
+def _pelvis(trial: Trial, markers) -> np.ndarray:
+    xyz = trial.points.channels["xyz"].data
+    keys = ("pelvis.asis_left", "pelvis.asis_right", "pelvis.posterior")
+    res = resolve_markers(trial.marker_labels, markers, keys=keys, xyz=xyz, trial_id=trial.trial_id)
+    return np.mean([res.position(xyz, k) for k in keys], axis=0)
+
+
+def _smooth_to(t_src: np.ndarray, x: np.ndarray, t_dst: np.ndarray, width_s: float) -> np.ndarray:
+    """Box-average ``x`` (finite values) over ``width_s`` and interpolate at ``t_dst``; NaN outside."""
+    dt = float(np.median(np.diff(t_src)))
+    w = max(1, int(round(width_s / dt)))
+    ok = np.isfinite(x)
+    xv = np.where(ok, x, 0.0)
+    if w > 1:
+        ker = np.ones(w) / w
+        num = np.convolve(xv, ker, mode="same")
+        den = np.convolve(ok.astype(float), ker, mode="same")
+        with np.errstate(invalid="ignore", divide="ignore"):
+            xs = np.where(den > 0.5, num / np.where(den > 0, den, 1.0), np.nan)
+    else:
+        xs = np.where(ok, x, np.nan)
+    out = np.interp(t_dst, t_src, np.nan_to_num(xs), left=np.nan, right=np.nan)
+    bad = np.interp(t_dst, t_src, (~np.isfinite(xs)).astype(float), left=1.0, right=1.0) > 0
+    out[bad] = np.nan
+    return out
+
+
+def _peaks(score: np.ndarray, taus: np.ndarray, min_sep_s: float) -> tuple[int, float, int | None]:
+    """Best index, second-peak ratio, index of the second peak (None)."""
+    finite = np.isfinite(score)
+    if not finite.any():
+        return -1, 0.0, None
+    s = np.where(finite, score, -np.inf)
+    i_best = int(np.argmax(s))
+    pk, _ = signal.find_peaks(np.where(finite, score, np.nanmin(score[finite]) - 1.0))
+    best = s[i_best]
+    others = [p for p in pk if abs(taus[p] - taus[i_best]) > min_sep_s]
+    if not others or best <= 0:
+        return i_best, 0.0, None
+    j = max(others, key=lambda p: s[p])
+    return i_best, float(max(0.0, s[j]) / best), int(j)
+
+
+def _linear_fit(u: np.ndarray, tau: np.ndarray, sigma: np.ndarray, *, estimate_drift: bool,
+                drift_bound_ppm: float) -> tuple[float, float, float, float, bool, np.ndarray]:
+    """Weighted fit tau = d*u + off. Returns off, d_ppm, s_off, s_d_ppm, drift_estimated, residuals."""
+    w = 1.0 / np.square(sigma)
+    n = u.size
+    if estimate_drift and n >= 2:
+        A = np.column_stack([np.ones(n), u])
+        cov = np.linalg.inv(A.T @ (A * w[:, None]))
+        coef = cov @ (A.T @ (w * tau))
+        res = tau - A @ coef
+        if n > 2:
+            chi2 = float(np.sum(w * res**2) / (n - 2))
+            cov = cov * max(1.0, chi2)
+        return (float(coef[0]), float(coef[1] * 1e6), float(math.sqrt(cov[0, 0])), float(math.sqrt(cov[1, 1]) * 1e6),
+                True, res)
+    off = float(np.sum(w * tau) / np.sum(w))
+    s_off = float(math.sqrt(1.0 / np.sum(w)))
+    res = tau - off
+    if n > 1:
+        chi2 = float(np.sum(w * res**2) / (n - 1))
+        s_off *= math.sqrt(max(1.0, chi2))
+    u_ref = float(np.sum(w * u) / np.sum(w))
+    s_off = math.hypot(s_off, drift_bound_ppm * 1e-6 * abs(u_ref))
+    return off, 0.0, s_off, float(drift_bound_ppm), False, res
+
+
+def _drift_sigma_ppm(u: np.ndarray, sigma: np.ndarray) -> float:
+    """Predicted drift uncertainty (ppm) of a weighted linear fit."""
+    if u.size < 2:
+        return math.inf
+    w = 1.0 / np.square(sigma)
+    ubar = np.sum(w * u) / np.sum(w)
+    sxx = float(np.sum(w * (u - ubar) ** 2))
+    return math.inf if sxx <= 0 else 1e6 / math.sqrt(sxx)
+
+
+def _decide_drift(estimate_drift, u, sigma, drift_bound_ppm) -> tuple[bool, str]:
+    pred = _drift_sigma_ppm(u, sigma)
+    if estimate_drift is False:
+        return False, "drift fixed at 0 (estimate_drift=False)"
+    if u.size < 2:
+        return False, f"drift fixed at 0: {u.size} match(es), at least 2 are needed"
+    if estimate_drift is True or pred <= 0.5 * drift_bound_ppm:
+        return True, f"drift estimated from {u.size} matches spanning {np.ptp(u):.3g} s"
+    return False, (f"drift fixed at 0: {u.size} matches spanning {np.ptp(u):.3g} s would give +-{pred:.3g} ppm, "
+                   f"not better than half the {drift_bound_ppm:g} ppm clock tolerance (a {drift_bound_ppm:g} ppm "
+                   f"error shifts times by at most {drift_bound_ppm * 1e-6 * max(np.ptp(u), 1e-9) * 1e3:.2g} ms "
+                   f"across this evidence)")
+
+
+def _window(trial: Trial, log, offset_guess_s, search_s: float, log_covers_trial: bool, drift_bound_ppm: float):
+    t_m = np.asarray(trial.points.time, dtype=float)
+    t_l = np.asarray(log.time, dtype=float)
+    guess = float(t_m[0] - t_l[0]) if offset_guess_s is None else float(offset_guess_s)
+    lo, hi = guess - search_s, guess + search_s
+    if log_covers_trial:
+        # candidate offsets are drift-free: over the log the drift moves times by at most bound x duration
+        slack = drift_bound_ppm * 1e-6 * (t_l[-1] - t_l[0]) + _COVER_SLACK_S
+        lo = max(lo, t_m[-1] - t_l[-1] - slack)
+        hi = min(hi, t_m[0] - t_l[0] + slack)
+        if lo > hi:
+            raise SyncError(f"log {log.path} ({t_l[-1] - t_l[0]:.3g} s) cannot cover the trial "
+                            f"{trial.trial_id!r} ({t_m[-1] - t_m[0]:.3g} s) with an offset in "
+                            f"[{guess - search_s:.6g}, {guess + search_s:.6g}] s. Pass log_covers_trial=False if "
+                            "the logger stopped early, or widen search_s / set offset_guess_s.")
+    return guess, lo, hi
+
+
+def _log_feet(log) -> list[str]:
+    return [f for f in SIDES if f in set(log.feet.values())]
+
+
+def _quality(fit: float, ratio: float) -> float:
+    return float(np.clip(fit, 0.0, 1.0) * min(1.0, 2.0 * (1.0 - ratio)))
+
+
+# ----------------------------------------------------------------------------------------------
+# (a) trigger
+# ----------------------------------------------------------------------------------------------
+def find_trigger_edges(time: np.ndarray, values: np.ndarray, *, threshold: float | None = None,
+                       edge: str = "rising", min_interval_s: float = 0.005) -> np.ndarray:
+    """Times of the edges of a trigger signal, with sub-sample interpolation.
+
+    Parameters
+    ----------
+    time : ndarray, shape (n,)
+        Sample times in s.
+    values : ndarray, shape (n,)
+        Trigger signal (any unit); NaN samples are skipped.
+    threshold : float, optional
+        Level of the edge. Default: halfway from the resting level (the
+        median) to the farther extreme (max or min, so short pulses and
+        inverted pulses both work); no edges when that swing is below 10
+        times the noise (1.4826 x the median absolute deviation) or below
+        1e-6 of the signal's magnitude (a flat line).
+    edge : {"rising", "falling", "both"}, default "rising"
+        Which edges.
+    min_interval_s : float, default 0.005
+        Edges closer than this to the previous kept one are bounce, dropped.
+
+    Returns
+    -------
+    ndarray, shape (n_edges,)
+        Edge times in s (linear interpolation of the threshold crossing).
+    """
+    time = np.asarray(time, dtype=float)
+    v = np.asarray(values, dtype=float)
+    if time.shape != v.shape or v.ndim != 1:
+        raise ShapeError(f"time and values must be 1-D of equal length, got {time.shape} and {v.shape}")
+    if edge not in ("rising", "falling", "both"):
+        raise ValueError(f"edge must be 'rising', 'falling' or 'both', got {edge!r}")
+    ok = np.isfinite(v)
+    if ok.sum() < 2:
+        return np.array([])
+    if threshold is None:
+        med = float(np.median(v[ok]))
+        noise = 1.4826 * float(np.median(np.abs(v[ok] - med)))
+        up, down = float(np.max(v[ok])) - med, med - float(np.min(v[ok]))
+        swing = max(up, down)
+        if swing < max(10.0 * noise, 1e-6 * max(abs(med), swing, 1e-300)) or swing == 0.0:
+            return np.array([])
+        threshold = med + 0.5 * up if up >= down else med - 0.5 * down
+    tt, vv = time[ok], v[ok]
+    above = vv >= threshold
+    idx = np.flatnonzero(above[1:] != above[:-1])
+    rising = above[idx + 1]
+    if edge == "rising":
+        idx = idx[rising]
+    elif edge == "falling":
+        idx = idx[~rising]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        frac = (threshold - vv[idx]) / (vv[idx + 1] - vv[idx])
+    t_edge = tt[idx] + np.clip(frac, 0.0, 1.0) * (tt[idx + 1] - tt[idx])
+    kept: list[float] = []
+    for t in t_edge:
+        if not kept or t - kept[-1] >= min_interval_s:
+            kept.append(float(t))
+    return np.array(kept)
+
+
+def _mocap_trigger(trial: Trial, channel: str | None) -> tuple[str, np.ndarray, np.ndarray] | None:
+    if trial.analog is None or "data" not in trial.analog.channels:
+        return None
+    labels = list(trial.analog.attrs.get("labels", trial.analog.channels["data"].attrs.get("labels", ())))
+    data = trial.analog.channels["data"].data
+    if channel is not None:
+        hits = [i for i, lab in enumerate(labels) if lab == channel or lab.rsplit(":", 1)[-1] == channel]
+        if not hits:
+            raise SyncError(f"trial {trial.trial_id!r}: no analog channel {channel!r} for the trigger; analog "
+                            f"channels: {labels[:40]}")
+    else:
+        hits = [i for i, lab in enumerate(labels) if any(k in lab.lower() for k in _TRIGGER_NAMES)]
+        if not hits:
+            return None
+    i = hits[0]
+    return labels[i], np.asarray(trial.analog.time, dtype=float), np.asarray(data[:, i], dtype=float)
+
+
+def _vote(t_log: np.ndarray, t_m: np.ndarray, lo: float, hi: float, tol: float, log_span, mocap_span):
+    """Best offset pairing edges within tol; returns (tau, pairs, ratio).
+
+    A candidate scores the share of the edges inside the overlap of both records that it pairs
+    (matched / union), so that an alignment that only loses edges at the ends of a shorter overlap is
+    as good as the best (a periodic pulse train); candidates pairing fewer than half the most edges
+    paired by any candidate are not rivals.
+    """
+    cands = (t_m[None, :] - t_log[:, None]).ravel()
+    cands = np.unique(cands[(cands >= lo - tol) & (cands <= hi + tol)])
+    scored = []
+    for c in cands:
+        d = t_m[None, :] - (t_log[:, None] + c)
+        pairs = []
+        used = set()
+        for i in range(t_log.size):
+            j = int(np.argmin(np.abs(d[i])))
+            if abs(d[i, j]) <= tol and j not in used:
+                pairs.append((i, j))
+                used.add(j)
+        if not pairs:
+            continue
+        r = np.array([d[i, j] for i, j in pairs])
+        a0, a1 = max(mocap_span[0], log_span[0] + c) - tol, min(mocap_span[1], log_span[1] + c) + tol
+        n_in = int(np.sum((t_log + c >= a0) & (t_log + c <= a1))) + int(np.sum((t_m >= a0) & (t_m <= a1)))
+        union = max(len(pairs), n_in - len(pairs))
+        scored.append((len(pairs) / union, len(pairs), -float(np.sqrt(np.mean(r**2))), float(c + np.mean(r)), pairs))
+    if not scored:
+        return None, [], 0.0
+    n_max = max(s[1] for s in scored)
+    strong = [s for s in scored if s[1] >= 0.5 * n_max]
+    strong.sort(key=lambda s: (s[0], s[1], s[2]), reverse=True)
+    best = strong[0]
+    rivals = [s[0] for s in strong[1:] if abs(s[3] - best[3]) > 2 * tol]
+    return best[3], best[4], max(rivals, default=0.0) / best[0]
+
+
+def _sync_trigger(trial, log, *, lo, hi, trigger_channel, trigger_threshold, ambiguity_ratio, estimate_drift,
+                  drift_bound_ppm, params) -> SyncResult:
+    info = dict(getattr(log, "trigger_info", {}) or {})
+    channel = trigger_channel or info.get("c3d_channel")
+    if log.trigger is None:
+        raise SyncError(f"log {log.path} has no trigger column; use method='xcorr' or 'events'.")
+    found = _mocap_trigger(trial, channel)
+    if found is None:
+        raise SyncError(f"trial {trial.trial_id!r} has no trigger analog channel (looked for labels containing "
+                        f"{list(_TRIGGER_NAMES)}); name it with trigger_channel= or the sidecar trigger.c3d_channel.")
+    label, at, av = found
+    edge = info.get("edge", "rising")
+    e_log = find_trigger_edges(log.time, log.trigger.data, threshold=info.get("threshold"), edge=edge)
+    e_m = find_trigger_edges(at, av, threshold=trigger_threshold if trigger_threshold is not None
+                             else info.get("c3d_threshold"), edge=edge)
+    if max(e_log.size, e_m.size) > _MAX_EDGES:
+        raise SyncError(f"trigger: {e_log.size} edges in the log {log.path} and {e_m.size} in {label!r}: more than "
+                        f"{_MAX_EDGES}, the trigger line is noise or a clock; set the sidecar trigger.threshold / "
+                        "trigger_threshold, or use method='xcorr'.")
+    if e_log.size == 0 or e_m.size == 0:
+        raise SyncError(f"trigger: {e_log.size} edge(s) in the log {log.path}, {e_m.size} in analog channel "
+                        f"{label!r} of trial {trial.trial_id!r}; at least one on each side is needed.")
+    span = float(log.time[-1] - log.time[0])  # drift-free candidates: edges drift apart by at most bound x span
+    tol = 2.0 / log.rate_hz + 2.0 / trial.analog.rate_hz + drift_bound_ppm * 1e-6 * span + 1e-3
+    tau, pairs, ratio = _vote(e_log, e_m, lo, hi, tol, (float(log.time[0]), float(log.time[-1])),
+                              (float(at[0]), float(at[-1])))
+    if tau is None:
+        raise SyncError(f"trigger: no log edge of {log.path} pairs with an edge of {label!r} for an offset in "
+                        f"[{lo:.6g}, {hi:.6g}] s; widen search_s or check the channels.")
+    if ratio > ambiguity_ratio:
+        raise SyncError(f"trigger: ambiguous: another offset pairs {ratio:.0%} of the share of edges the best "
+                        f"pairs ({len(pairs)} edges); the trigger pattern repeats inside the search window. Narrow "
+                        "search_s or set offset_guess_s.")
+    ul = np.array([e_log[i] for i, _ in pairs])
+    um = np.array([e_m[j] for _, j in pairs])
+    s_edge = math.hypot(1.0 / (math.sqrt(12) * log.rate_hz), 1.0 / (math.sqrt(12) * trial.analog.rate_hz))
+    sig = np.full(ul.size, s_edge)
+    est, why = _decide_drift(estimate_drift, ul, sig, drift_bound_ppm)
+    off, d, s_off, s_d, est, res = _linear_fit(ul, um - ul, sig, estimate_drift=est, drift_bound_ppm=drift_bound_ppm)
+    rms = float(np.sqrt(np.mean(res**2)))
+    n_inside = int(np.sum((e_log * (1 + d * 1e-6) + off >= at[0]) & (e_log * (1 + d * 1e-6) + off <= at[-1])))
+    frac = len(pairs) / max(n_inside, e_m.size, 1)
+    q = _quality(frac * (1.0 - min(1.0, rms / tol)), ratio)
+    table = Table({"t_log": ul, "t_mocap": um, "residual": res}, {"t_log": "s", "t_mocap": "s", "residual": "s"},
+                  {"match_kind": "trigger edge"})
+    msg = (f"trigger: {len(pairs)} edge(s) paired ({e_log.size} in the log, {e_m.size} in {label!r}), rms residual "
+           f"{rms * 1e3:.3g} ms; {why}.")
+    params = dict(params, trigger_channel=label, trigger_edge=edge, tolerance_s=tol)
+    return SyncResult("trigger", off, d, s_off, s_d, q, len(pairs), msg, True, est, ratio, table, params)
+
+
+# ----------------------------------------------------------------------------------------------
+# (b) cross-correlation with force plates
+# ----------------------------------------------------------------------------------------------
+@dataclass
+class _Segment:
+    foot: str
+    plate: str
+    t: np.ndarray          # analog times, s (mocap clock)
+    f: np.ndarray          # plate |F| (0 in the swing margins), N
+    t_on: float
+    t_off: float
+
+
+def _plate_segments(trial: Trial, contacts, feet: Sequence[str], margin_s: float) -> list[_Segment]:
+    at = np.asarray(trial.analog.time, dtype=float)
+    segs = []
+    mags: dict[int, np.ndarray] = {}
+    for c in contacts:
+        if not c.clean or c.side not in feet:
+            continue
+        if c.plate_index not in mags:
+            force = np.asarray(trial.forceplates[c.plate_index].force, dtype=float)
+            mags[c.plate_index] = np.linalg.norm(force, axis=1)
+        i_on, i_off = int(c.i_on), int(min(c.i_off, at.size))
+        fa = mags[c.plate_index]
+        m = int(round(margin_s * trial.analog.rate_hz))
+        a, b = max(0, i_on - m), min(at.size, i_off + m)
+        f = np.zeros(b - a)
+        f[i_on - a:i_off - a] = np.nan_to_num(fa[i_on:i_off])
+        segs.append(_Segment(c.side, c.plate, at[a:b].copy(), f, float(c.t_on), float(c.t_off)))
+    return segs
+
+
+def _shoe_magnitude(log, foot: str) -> np.ndarray:
+    force, _ = log.foot_wrench(foot)
+    return np.linalg.norm(force, axis=1)
+
+
+def _ncc_segment(seg: _Segment, t_log: np.ndarray, shoe: np.ndarray, ok: np.ndarray, tau: float, scale: float):
+    """Normalized correlation (and gain, residual) of one plate segment with the log at offset tau.
+
+    ``ok`` is the log's validity as floats (1 valid, 0 missing).
+    """
+    u = (seg.t - tau) / scale
+    s = np.interp(u, t_log, shoe, left=np.nan, right=np.nan)
+    good = np.isfinite(s) & (np.interp(u, t_log, ok, left=0.0, right=0.0) > 0.999)
+    if good.sum() < 0.8 * seg.t.size:
+        return -1.0, 0.0, s, good
+    a, b = seg.f[good], s[good]
+    den = math.sqrt(float(np.dot(a, a)) * float(np.dot(b, b)))
+    bb = float(np.dot(b, b))
+    corr = float(np.dot(a, b)) / den if den > 0 else -1.0
+    return corr, (float(np.dot(a, b)) / bb if bb > 0 else 0.0), s, good
+
+
+def _sync_xcorr(trial, log, contacts, *, lo, hi, ambiguity_ratio, estimate_drift, drift_bound_ppm, margin_s,
+                coarse_rate_hz, params) -> SyncResult:
+    feet = _log_feet(log)
+    segs = _plate_segments(trial, contacts, feet, margin_s)
+    if not segs:
+        raise SyncError(f"xcorr: trial {trial.trial_id!r} has no clean force-plate contact of a foot the log "
+                        f"{log.path} instruments ({feet}); use method='events' or 'trigger'.")
+    t_log = np.asarray(log.time, dtype=float)
+    h = 1.0 / min(coarse_rate_hz, log.rate_hz, trial.analog.rate_hz)
+    shoe = {f: _shoe_magnitude(log, f) for f in {s.foot for s in segs}}
+    ok = {f: np.isfinite(v) for f, v in shoe.items()}
+    shoe0 = {f: np.nan_to_num(v) for f, v in shoe.items()}
+
+    # coarse: one template per foot on a mocap-clock grid, one log signal per foot on a logger grid
+    t_a = min(s.t[0] for s in segs)
+    t_b = max(s.t[-1] for s in segs)
+    n_t = int(math.floor((t_b - t_a) / h)) + 1
+    tg = t_a + h * np.arange(n_t)
+    n_s = int(math.floor((t_log[-1] - t_log[0]) / h)) + 1
+    sg = t_log[0] + h * np.arange(n_s)
+    # lag j: template sample k <-> log sample k + j, i.e. tau_j = t_a - t_log0 - j h
+    j_lo = int(math.floor((t_a - t_log[0] - hi) / h))
+    j_hi = int(math.ceil((t_a - t_log[0] - lo) / h))
+    num = den_t = den_s = 0.0
+    for f in shoe:
+        tmpl = np.zeros(n_t)
+        w = np.zeros(n_t)
+        for s in (s for s in segs if s.foot == f):
+            k0 = np.searchsorted(tg, s.t[0])
+            k1 = np.searchsorted(tg, s.t[-1], side="right")
+            vals = _smooth_to(s.t, s.f, tg[k0:k1], h)
+            tmpl[k0:k1] = np.nan_to_num(vals)
+            w[k0:k1] = np.isfinite(vals)
+        sv = _smooth_to(t_log, np.where(ok[f], shoe[f], np.nan), sg, h)
+        v = np.isfinite(sv).astype(float)
+        sv = np.nan_to_num(sv)
+        wt = w * tmpl
+        full = lambda a, b: signal.correlate(a, b, mode="full", method="fft")  # noqa: E731
+        num = num + full(sv, wt)
+        den_t = den_t + full(v, wt * tmpl)
+        den_s = den_s + full(sv * sv, w)
+    lags = np.arange(-(n_t - 1), n_s)
+    sel = (lags >= j_lo) & (lags <= j_hi)
+    if not sel.any():
+        raise SyncError(f"xcorr: the search window [{lo:.6g}, {hi:.6g}] s puts no plate contact inside the log "
+                        f"{log.path}; widen search_s or set offset_guess_s.")
+    lags = lags[sel]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        dd = np.asarray(den_t)[sel] * np.asarray(den_s)[sel]
+        ncc = np.where(dd > 1e-9 * np.max(dd), np.asarray(num)[sel] / np.sqrt(np.where(dd > 0, dd, 1.0)), np.nan)
+    taus = t_a - t_log[0] - lags * h
+    order = np.argsort(taus)
+    taus, ncc = taus[order], ncc[order]
+    i_best, ratio, i_2 = _peaks(ncc, taus, min_sep_s=0.15)
+    if i_best < 0 or not np.isfinite(ncc[i_best]) or ncc[i_best] <= 0:
+        raise SyncError(f"xcorr: no overlap between the log {log.path} and the plate contacts in the search window.")
+    tau0 = float(taus[i_best])
+    if (i_best in (0, taus.size - 1)) and (taus[-1] - taus[0]) > 4 * h:
+        raise SyncError(f"xcorr: the best correlation is at the edge of the search window (offset {tau0:.6g} s); "
+                        "widen search_s or set offset_guess_s.")
+    if ratio > ambiguity_ratio:
+        raise SyncError(f"xcorr: ambiguous: offsets {tau0:.4f} s and {taus[i_2]:.4f} s correlate almost equally "
+                        f"(ratio {ratio:.3f} > {ambiguity_ratio:g}; periodic gait?). Use a trigger, narrow "
+                        f"search_s (now {params['search_s']:g} s) or set offset_guess_s.")
+
+    # fine: a sub-sample local lag per contact
+    rows = []
+    okf = {f: v.astype(float) for f, v in ok.items()}
+    t_mid = 0.5 * (t_a + t_b)
+    for s in segs:
+        f = s.foot
+        # local lag within 2.5 coarse steps of tau0, plus what the drift bound allows this far from the middle
+        w = 2.5 * h + drift_bound_ppm * 1e-6 * abs(0.5 * (s.t[0] + s.t[-1]) - t_mid)
+        i0 = max(0, int(np.searchsorted(t_log, s.t[0] - tau0 - 2 * w)) - 2)
+        i1 = min(t_log.size, int(np.searchsorted(t_log, s.t[-1] - tau0 + 2 * w)) + 2)
+        tl, sh, okl = t_log[i0:i1], shoe0[f][i0:i1], okf[f][i0:i1]
+        if tl.size < 2:
+            continue
+        obj = lambda tau: -_ncc_segment(s, tl, sh, okl, tau, 1.0)[0]  # noqa: E731
+        r = optimize.minimize_scalar(obj, bounds=(tau0 - w, tau0 + w), method="bounded", options={"xatol": 1e-7})
+        tau_j = float(r.x)
+        c, g, sv, good = _ncc_segment(s, tl, sh, okl, tau_j, 1.0)
+        if c <= 0:
+            continue
+        resid = (s.f - g * sv)[good]
+        ds = np.gradient(np.where(good, sv, 0.0), s.t)[good]
+        sig_e = float(np.std(resid))
+        acf_n = _corr_length(resid)
+        info = float(np.sum((g * ds) ** 2))
+        sig_tau = sig_e * math.sqrt(acf_n) / math.sqrt(info) if info > 0 else h
+        sig_tau = max(sig_tau, 1e-6)
+        dT2 = np.gradient(s.f, s.t) ** 2
+        t_c = float(np.sum(s.t * dT2) / np.sum(dT2)) if np.sum(dT2) > 0 else 0.5 * (s.t_on + s.t_off)
+        rows.append((s.foot, s.plate, s.t_on, s.t_off, t_c, tau_j, sig_tau, c, g))
+    if not rows:
+        raise SyncError(f"xcorr: no plate contact of trial {trial.trial_id!r} overlaps the log {log.path} at the "
+                        f"coarse offset {tau0:.6g} s.")
+    t_c = np.array([r[4] for r in rows])
+    tau = np.array([r[5] for r in rows])
+    sig = np.array([r[6] for r in rows])
+    u = t_c - tau
+    est, why = _decide_drift(estimate_drift, u, sig, drift_bound_ppm)
+    off, d, s_off, s_d, est, res = _linear_fit(u, tau, sig, estimate_drift=est, drift_bound_ppm=drift_bound_ppm)
+    corr = np.array([r[7] for r in rows])
+    q = _quality(float(np.mean(corr)), ratio)
+    table = Table({"foot": np.array([r[0] for r in rows]), "plate": np.array([r[1] for r in rows]),
+                   "t_on": np.array([r[2] for r in rows]), "t_off": np.array([r[3] for r in rows]),
+                   "t_mocap": t_c, "t_log": u, "lag": tau, "lag_uncertainty": sig, "residual": res,
+                   "correlation": corr, "gain": np.array([r[8] for r in rows])},
+                  {"t_on": "s", "t_off": "s", "t_mocap": "s", "t_log": "s", "lag": "s", "lag_uncertainty": "s",
+                   "residual": "s"}, {"match_kind": "plate contact"})
+    msg = (f"xcorr: {len(rows)} plate contact(s) ({', '.join(sorted({r[0] for r in rows}))}), correlation "
+           f"{np.min(corr):.4f}..{np.max(corr):.4f}, second peak ratio {ratio:.3f}; {why}.")
+    params = dict(params, coarse_step_s=h, swing_margin_s=margin_s)
+    return SyncResult("xcorr", off, d, s_off, s_d, q, len(rows), msg, True, est, ratio, table, params)
+
+
+def _corr_length(x: np.ndarray) -> float:
+    """Integrated autocorrelation length (samples) up to the first zero crossing, >= 1."""
+    x = x - np.mean(x)
+    n = x.size
+    if n < 4 or not np.any(x):
+        return 1.0
+    f = np.fft.rfft(x, 2 * n)
+    acf = np.fft.irfft(f * np.conj(f))[:n]
+    acf = acf / acf[0]
+    neg = np.flatnonzero(acf <= 0)
+    m = int(neg[0]) if neg.size else n
+    return float(max(1.0, 1.0 + 2.0 * np.sum(acf[1:m])))
+
+
+# ----------------------------------------------------------------------------------------------
+# (c) gait events
+# ----------------------------------------------------------------------------------------------
+def _sync_events(trial, log, *, lo, hi, event_ambiguity_ratio, estimate_drift, drift_bound_ppm, threshold_n, markers,
+                 event_tolerance_s, params) -> SyncResult:
+    from .events import detect_force_events, detect_kinematic_events
+
+    feet = _log_feet(log)
+    pelvis = _pelvis(trial, markers)
+    tm = np.asarray(trial.points.time, dtype=float)
+    kin, shoe = [], []
+    for f in feet:
+        pts = foot_points(trial, f, markers=markers)
+        fs, fo = detect_kinematic_events(tm, pts["heel"], pts["toe"], pelvis)
+        force, _ = log.foot_wrench(f)
+        on, off = detect_force_events(log.time, force[:, 1], threshold_n=threshold_n)
+        kin += [(f, "foot_strike", t) for t in fs] + [(f, "foot_off", t) for t in fo]
+        shoe += [(f, "foot_strike", t) for t in on] + [(f, "foot_off", t) for t in off]
+    if not kin or not shoe:
+        raise SyncError(f"events: {len(kin)} kinematic event(s) in trial {trial.trial_id!r} and {len(shoe)} shoe "
+                        f"contact event(s) in {log.path}; both are needed.")
+    # vote over offsets, pairing only events of the same foot and kind; a candidate scores the share of the
+    # events inside the overlap of both records that it pairs (matched / union), so that an alignment
+    # which only loses events at the edges of a shorter overlap is seen as just as good (periodic gait)
+    keys = sorted({(k[0], k[1]) for k in kin})
+    tk_all = np.array([k[2] for k in kin])
+    ts_all = np.array([s[2] for s in shoe])
+    t_l0, t_l1 = float(log.time[0]), float(log.time[-1])
+    guard = 0.3  # s: kinematic extrema are not detected this close to the trial's ends
+    cands = np.unique([k[2] - s[2] for k in kin for s in shoe if k[:2] == s[:2]])
+    cands = cands[(cands >= lo - event_tolerance_s) & (cands <= hi + event_tolerance_s)]
+    scored = []
+    for c in cands:
+        pairs = []
+        for key in keys:
+            tk = np.array([k[2] for k in kin if k[:2] == key])
+            ts = np.array([s[2] for s in shoe if s[:2] == key])
+            if ts.size == 0:
+                continue
+            for t in tk:
+                j = int(np.argmin(np.abs(ts + c - t)))
+                if abs(ts[j] + c - t) <= event_tolerance_s:
+                    pairs.append((key[0], key[1], ts[j], t))
+        if not pairs:
+            continue
+        a, b = max(tm[0], t_l0 + c), min(tm[-1], t_l1 + c)
+        n_kin = int(np.sum((tk_all >= a) & (tk_all <= b)))
+        n_shoe = int(np.sum((ts_all + c >= max(a, tm[0] + guard)) & (ts_all + c <= min(b, tm[-1] - guard))))
+        union = max(len(pairs), n_kin + n_shoe - len(pairs))
+        r = np.array([p[3] - p[2] - c for p in pairs])
+        scored.append((len(pairs) / union, len(pairs), -float(np.std(r)), float(c + r.mean()), pairs))
+    if not scored:
+        raise SyncError(f"events: no shoe contact event of {log.path} falls within {event_tolerance_s:g} s of a "
+                        f"kinematic event of trial {trial.trial_id!r} for an offset in [{lo:.6g}, {hi:.6g}] s.")
+    n_max = max(s[1] for s in scored)
+    strong = [s for s in scored if s[1] >= max(2, 0.5 * n_max)] or scored
+    strong.sort(key=lambda s: (s[0], s[1], s[2]), reverse=True)
+    best = strong[0]
+    rivals = [s for s in strong[1:] if abs(s[3] - best[3]) > 2 * event_tolerance_s]
+    ratio = max([s[0] for s in rivals], default=0.0) / best[0]
+    if ratio > event_ambiguity_ratio:
+        rival = max(rivals, key=lambda s: s[0])
+        raise SyncError(f"events: ambiguous: offsets {best[3]:.3f} s and {rival[3]:.3f} s pair {best[0]:.0%} and "
+                        f"{rival[0]:.0%} of the gait events in the overlap (ratio {ratio:.2f} > "
+                        f"{event_ambiguity_ratio:g}; "
+                        "periodic gait). Use a trigger or plates, or narrow search_s / set offset_guess_s.")
+    best = (best[0], best[3], best[4])
+    second = max([s[1] for s in rivals], default=0)
+    pairs = best[2]
+    ul = np.array([p[2] for p in pairs])
+    um = np.array([p[3] for p in pairs])
+    res0 = um - ul - best[1]
+    s_each = max(float(np.std(res0)), 0.5 / trial.points.rate_hz)
+    sig = np.full(ul.size, s_each)
+    est, why = _decide_drift(estimate_drift, ul, sig, drift_bound_ppm)
+    off, d, s_off, s_d, est, res = _linear_fit(ul, um - ul, sig, estimate_drift=est, drift_bound_ppm=drift_bound_ppm)
+    s_off = math.hypot(s_off, 1.0 / trial.points.rate_hz)  # kinematic events carry a bias of about a frame
+    rms = float(np.sqrt(np.mean(res**2)))
+    frac = len(pairs) / max(len(kin), 1)
+    q = _quality(frac * (1.0 - min(1.0, rms / event_tolerance_s)), ratio)
+    table = Table({"foot": np.array([p[0] for p in pairs]), "kind": np.array([p[1] for p in pairs]),
+                   "t_log": ul, "t_mocap": um, "residual": res}, {"t_log": "s", "t_mocap": "s", "residual": "s"},
+                  {"match_kind": "gait event"})
+    msg = (f"events: {len(pairs)} of {len(kin)} kinematic events matched to shoe contact events (rms "
+           f"{rms * 1e3:.3g} ms, second-best offset matches {second}); {why}.")
+    params = dict(params, event_tolerance_s=event_tolerance_s, threshold_n=threshold_n)
+    return SyncResult("events", off, d, s_off, s_d, q, len(pairs), msg, True, est, ratio, table, params)
+
+
+# ----------------------------------------------------------------------------------------------
+# public entry
+# ----------------------------------------------------------------------------------------------
+def estimate_sync(trial: Trial, log, *, method: str = "auto", contacts=None, offset_guess_s: float | None = None,
+                  search_s: float = 2.0, log_covers_trial: bool = True, ambiguity_ratio: float = 0.9,
+                  estimate_drift: bool | None = None, drift_bound_ppm: float = 200.0, swing_margin_s: float = 0.25,
+                  coarse_rate_hz: float = 200.0, trigger_channel: str | None = None,
+                  trigger_threshold: float | None = None, threshold_n: float = 20.0,
+                  event_tolerance_s: float = 0.06, event_ambiguity_ratio: float = 0.7, markers=None,
+                  min_quality: float = 0.3) -> SyncResult:
+    """Estimate offset and drift of a force log's clock against the motion-capture clock.
+
+    Parameters
+    ----------
+    trial : Trial
+        The motion-capture trial (points, analog, force plates).
+    log : ForceLog
+        As returned by :func:`slippipe.io.forcelog.read_forcelog` (any
+        object with its attributes ``time``, ``rate_hz``, ``feet``,
+        ``trigger``, ``trigger_info``, ``path`` and method ``foot_wrench``).
+    method : {"auto", "trigger", "xcorr", "events"}, default "auto"
+        Evidence to use; ``"auto"`` takes the first available of trigger
+        (both sides have one), xcorr (a clean plate contact of an
+        instrumented foot), events (foot markers). Ambiguity is never
+        resolved by falling back.
+    contacts : list of PlateContact, optional
+        Plate contacts; default :func:`slippipe.events.assign_plate_contacts`
+        with ``threshold_n`` and ``markers``.
+    offset_guess_s : float, optional
+        Centre of the search window, s. Default: the offset that aligns the
+        log's first sample with the trial's first frame.
+    search_s : float, default 2.0
+        Half-width of the search window, s.
+    log_covers_trial : bool, default True
+        Only consider offsets at which the log spans the whole trial (the
+        logger was started before and stopped after the capture).
+    ambiguity_ratio : float, default 0.9
+        Refuse (SyncError) when the second-best candidate scores at least
+        this fraction of the best.
+    estimate_drift : bool or None, default None
+        None: estimate when identifiable (see module docstring); True:
+        whenever two or more matches exist; False: fix at 0.
+    drift_bound_ppm : float, default 200.0
+        Clock tolerance, ppm: the drift uncertainty reported when the drift
+        is not estimated, and the margin of the coverage test.
+    swing_margin_s : float, default 0.25
+        xcorr: time before a plate strike and after a plate foot off during
+        which that foot is taken as unloaded (swing), s.
+    coarse_rate_hz : float, default 200.0
+        xcorr: rate of the coarse correlation, Hz.
+    trigger_channel : str, optional
+        trigger: C3D analog channel label; default the sidecar's
+        ``trigger.c3d_channel``, else the first label containing "sync",
+        "trig" or "ttl".
+    trigger_threshold : float, optional
+        trigger: level of the C3D channel's edges (default mid level).
+    threshold_n : float, default 20.0
+        Contact threshold on normal force, N (plate contacts, shoe events).
+    event_tolerance_s : float, default 0.06
+        events: largest mismatch of a matched event pair, s.
+    event_ambiguity_ratio : float, default 0.7
+        events: refuse when another offset (more than two tolerances away)
+        pairs at least this fraction of the share of events the best one
+        pairs. Stricter than ``ambiguity_ratio`` because event counts are
+        small and kinematic events are coarse.
+    markers : MarkerSet, str, mapping or None, default None
+        Marker set for the foot and pelvis markers (None: Plug-in Gait).
+    min_quality : float, default 0.3
+        Below this quality the result has ``success=False``.
+
+    Returns
+    -------
+    SyncResult
+
+    Raises
+    ------
+    SyncError
+        No usable evidence, evidence outside the window, or ambiguity.
+    ValueError
+        Unknown ``method`` (with the allowed values).
+    """
+    if method not in SYNC_METHODS:
+        from difflib import get_close_matches
+
+        close = get_close_matches(str(method), SYNC_METHODS, n=1)
+        raise ValueError(f"method must be one of {SYNC_METHODS}, got {method!r}."
+                         + (f" Did you mean {close[0]!r}?" if close else ""))
+    if search_s <= 0 or not 0 < ambiguity_ratio < 1 or not 0 < event_ambiguity_ratio < 1:
+        raise ValueError("search_s must be > 0, ambiguity_ratio and event_ambiguity_ratio in (0, 1)")
+    guess, lo, hi = _window(trial, log, offset_guess_s, search_s, log_covers_trial, drift_bound_ppm)
+    params = {"method_requested": method, "offset_guess_s": guess, "search_s": search_s, "window_s": [lo, hi],
+              "log_covers_trial": log_covers_trial, "ambiguity_ratio": ambiguity_ratio,
+              "event_ambiguity_ratio": event_ambiguity_ratio,
+              "drift_bound_ppm": drift_bound_ppm,
+              "estimate_drift": "auto" if estimate_drift is None else estimate_drift}
+    chosen = method
+    if method == "auto":
+        has_log_trig = log.trigger is not None and find_trigger_edges(
+            log.time, log.trigger.data, threshold=(log.trigger_info or {}).get("threshold")).size > 0
+        has_c3d_trig = _mocap_trigger(trial, trigger_channel or (log.trigger_info or {}).get("c3d_channel")) is not None
+        if has_log_trig and has_c3d_trig:
+            chosen = "trigger"
+        else:
+            if contacts is None and trial.forceplates:
+                from .events import assign_plate_contacts
+
+                contacts = assign_plate_contacts(trial, threshold_n=threshold_n, markers=markers)
+            feet = _log_feet(log)
+            if contacts and any(c.clean and c.side in feet for c in contacts):
+                chosen = "xcorr"
+            else:
+                chosen = "events"
+    if chosen == "trigger":
+        res = _sync_trigger(trial, log, lo=lo, hi=hi, trigger_channel=trigger_channel,
+                            trigger_threshold=trigger_threshold, ambiguity_ratio=ambiguity_ratio,
+                            estimate_drift=estimate_drift, drift_bound_ppm=drift_bound_ppm, params=params)
+    elif chosen == "xcorr":
+        if trial.analog is None or not trial.forceplates:
+            raise SyncError(f"xcorr: trial {trial.trial_id!r} has no force plates; use method='events' or 'trigger'.")
+        if contacts is None:
+            from .events import assign_plate_contacts
+
+            contacts = assign_plate_contacts(trial, threshold_n=threshold_n, markers=markers)
+        res = _sync_xcorr(trial, log, contacts, lo=lo, hi=hi, ambiguity_ratio=ambiguity_ratio,
+                          estimate_drift=estimate_drift, drift_bound_ppm=drift_bound_ppm, margin_s=swing_margin_s,
+                          coarse_rate_hz=coarse_rate_hz, params=params)
+    else:
+        res = _sync_events(trial, log, lo=lo, hi=hi, event_ambiguity_ratio=event_ambiguity_ratio,
+                           estimate_drift=estimate_drift,
+                           drift_bound_ppm=drift_bound_ppm, threshold_n=threshold_n, markers=markers,
+                           event_tolerance_s=event_tolerance_s, params=params)
+    if method == "auto":
+        res = _replace(res, message=f"auto -> {res.message}")
+    if res.quality < min_quality:
+        res = _replace(res, success=False, message=res.message + f" Quality {res.quality:.2f} is below "
+                       f"min_quality {min_quality:g}.")
+    return res
+
+
+def _replace(res: SyncResult, **kw) -> SyncResult:
+    from dataclasses import replace
+
+    return replace(res, **kw)
+
+
+# ----------------------------------------------------------------------------------------------
+# resampling, frames, COP
+# ----------------------------------------------------------------------------------------------
+def _finite_runs(ok: np.ndarray) -> list[tuple[int, int]]:
+    d = np.diff(np.concatenate([[0], ok.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
+
+
+def resample_to_mocap(t_log: np.ndarray, values: np.ndarray, t_mocap: np.ndarray, sync: SyncResult, *,
+                      cutoff_hz: float, order: int = 8) -> np.ndarray:
+    """Anti-alias a log signal and sample it at motion-capture times.
+
+    Parameters
+    ----------
+    t_log : ndarray, shape (n,)
+        Uniform logger-clock times, s.
+    values : ndarray, shape (n, ...)
+        Signal on ``t_log`` (any unit); NaN in gaps.
+    t_mocap : ndarray, shape (m,)
+        Target times on the mocap clock, s.
+    sync : SyncResult
+        Clock mapping.
+    cutoff_hz : float
+        Low-pass cutoff, Hz (no filtering when it is at or above the log's
+        Nyquist frequency).
+    order : int, default 8
+        Butterworth order (applied forward and backward: zero phase).
+
+    Returns
+    -------
+    ndarray, shape (m, ...)
+        Samples at ``t_mocap``; NaN outside the log, in long gaps, and in
+        finite runs too short to filter.
+    """
+    t_log = np.asarray(t_log, dtype=float)
+    x = np.asarray(values, dtype=float)
+    shape = x.shape
+    x2 = x.reshape(shape[0], -1)
+    rate = 1.0 / float(np.median(np.diff(t_log)))
+    ok = np.all(np.isfinite(x2), axis=1)
+    y = np.full_like(x2, np.nan)
+    if cutoff_hz < 0.5 * rate:
+        sos = signal.butter(order, cutoff_hz, fs=rate, output="sos")
+        padlen = 3 * (2 * len(sos) + 1)
+        for a, b in _finite_runs(ok):
+            if b - a > padlen:
+                y[a:b] = signal.sosfiltfilt(sos, x2[a:b], axis=0)
+    else:
+        y[ok] = x2[ok]
+    u = sync.to_log(t_mocap)
+    out = np.full((u.size, x2.shape[1]), np.nan)
+    valid = np.all(np.isfinite(y), axis=1)
+    bad = np.interp(u, t_log, (~valid).astype(float), left=1.0, right=1.0) > 0
+    yz = np.where(valid[:, None], y, 0.0)
+    for j in range(x2.shape[1]):
+        out[:, j] = np.interp(u, t_log, yz[:, j])
+    out[bad] = np.nan
+    return out.reshape((u.size,) + shape[1:])
+
+
+def compute_shoe_cop(force: np.ndarray, moment: np.ndarray, *, sole_height_m: float, sole_pitch_rad: float = 0.0,
+                     fz_min_n: float = 20.0) -> tuple[np.ndarray, np.ndarray]:
+    """Centre of pressure of a shoe on its sole plane, in the ankle frame.
+
+    The sole is the plane ``n . p = -sole_height_m`` of the ankle frame (x to
+    the toes, y up, origin at the ankle) with unit normal
+    ``n = (sin b, cos b, 0)``, ``b = sole_pitch_rad``; for ``b = 0`` it is the
+    plane ``y = -h``. In axes rotated by ``b`` about z (``n`` becomes y), the
+    load ``(F, M)`` about the ankle origin, the COP ``p = (px, -h, pz)`` and
+    the free moment ``T`` about the normal satisfy ``M = p x F + T n``, so
+    ``px = (Mz - h Fx) / Fy`` and ``pz = -(Mx + h Fz) / Fy``.
+
+    Parameters
+    ----------
+    force : ndarray, shape (n, 3)
+        Load on the foot in N, ankle frame.
+    moment : ndarray, shape (n, 3)
+        Moment about the ankle-frame origin in N*m, ankle frame.
+    sole_height_m : float
+        Distance of the ankle origin from the sole plane, m.
+    sole_pitch_rad : float, default 0.0
+        Tilt of the sole normal towards +x (rad): the foot frame's pitch
+        while the foot is flat, when the heel-toe marker line is not parallel
+        to the sole.
+    fz_min_n : float, default 20.0
+        COP is NaN where the normal force ``F . n`` is below this, N.
+
+    Returns
+    -------
+    cop : ndarray, shape (n, 3)
+        COP in m, ankle frame; NaN where unloaded.
+    free_moment : ndarray, shape (n,)
+        Moment about the sole normal through the COP, N*m.
+
+    Raises
+    ------
+    ShapeError
+        If ``force`` and ``moment`` are not both (n, 3).
+    """
+    F = np.asarray(force, dtype=float)
+    M = np.asarray(moment, dtype=float)
+    if F.shape != M.shape or F.ndim != 2 or F.shape[1] != 3:
+        raise ShapeError(f"force and moment must both be (n, 3), got {F.shape} and {M.shape}")
+    h = float(sole_height_m)
+    c, s_ = math.cos(sole_pitch_rad), math.sin(sole_pitch_rad)
+    q = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])  # maps n to y
+    Fr, Mr = F @ q.T, M @ q.T
+    fy = Fr[:, 1]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        loaded = fy >= fz_min_n
+        den = np.where(loaded, fy, 1.0)
+        px = np.where(loaded, (Mr[:, 2] - h * Fr[:, 0]) / den, np.nan)
+        pz = np.where(loaded, -(Mr[:, 0] + h * Fr[:, 2]) / den, np.nan)
+    pr = np.column_stack([px, np.where(loaded, -h, np.nan), pz])
+    free = Mr[:, 1] - (pr[:, 2] * Fr[:, 0] - pr[:, 0] * Fr[:, 2])
+    return pr @ q, free
+
+
+def _floor_height(trial: Trial) -> tuple[float, str]:
+    if trial.forceplates:
+        ys = [float(np.nanmedian(p.cop[:, 1])) for p in trial.forceplates if np.any(np.isfinite(p.cop[:, 1]))]
+        if ys:
+            return float(np.median(ys)), "median force-plate COP height"
+        return float(np.median([p.centre[1] for p in trial.forceplates])), "force-plate surface"
+    return 0.0, "lab origin (y = 0)"
+
+
+def _estimate_sole(rot: np.ndarray, ankle: np.ndarray, fn: np.ndarray, floor_y: float, rate_hz: float):
+    """Sole height and pitch from the foot-flat frames: (h, pitch_rad, n_frames)."""
+    pitch = np.arcsin(np.clip(rot[:, 1, 0], -1.0, 1.0))
+    ok = np.isfinite(fn) & np.all(np.isfinite(ankle), axis=1) & np.isfinite(pitch)
+    if ok.sum() < 5:
+        return float("nan"), 0.0, 0
+    loaded = ok & (np.nan_to_num(fn) >= max(0.5 * np.percentile(fn[ok], 95), 1.0))
+    if loaded.sum() < 5:
+        return float("nan"), 0.0, 0
+    rate = np.abs(np.gradient(np.where(ok, pitch, 0.0))) * rate_hz
+    idx = np.flatnonzero(loaded)
+    flat = idx[np.argsort(rate[idx])[: max(3, int(0.3 * idx.size))]]
+    return float(np.median(ankle[flat, 1] - floor_y)), float(np.median(pitch[flat])), int(flat.size)
+
+
+def forces_group(trial: Trial, log, sync: SyncResult, *, markers=None, cutoff_hz: float | None = None,
+                 sole_height_m: float | Mapping[str, float] | None = None,
+                 sole_pitch_rad: float | Mapping[str, float] | None = None, fz_min_n: float = 20.0,
+                 pitch_offset_rad: float | Mapping[str, float] = 0.0) -> Group:
+    """The ``/forces`` group: shoe loads on the mocap time base, in the ankle and lab frames.
+
+    Per instrumented foot ``/forces/<foot>/`` holds ``time`` (s, mocap
+    clock: the trial's frame times), ``force`` (N, lab), ``moment`` (N*m,
+    lab, about the lab origin), ``cop`` (m, lab), ``force_ankle``,
+    ``moment_ankle`` (about the ankle origin) and ``cop_ankle`` (ankle
+    frame ``"ankle_<foot>"``), ``free_moment`` (N*m, about the sole normal
+    at the COP) and ``filled`` (fraction of interpolated log samples in the
+    frame's neighbourhood, 1).
+
+    The ankle frame follows :func:`slippipe.frames.foot_frames` from the
+    ankle, heel and toe points (:func:`foot_points`). Lab quantities:
+    ``F_lab = R F_ankle``, ``M_lab,O = R M_ankle + a x F_lab`` (moment moved
+    from the ankle point ``a`` to the lab origin), ``cop_lab = R cop + a``.
+
+    Parameters
+    ----------
+    trial : Trial
+        The trial.
+    log : ForceLog
+        The force log (:func:`slippipe.io.forcelog.read_forcelog`).
+    sync : SyncResult
+        Clock mapping (:func:`estimate_sync`).
+    markers : MarkerSet, str, mapping or None, default None
+        Marker set for the foot markers (None: Plug-in Gait).
+    cutoff_hz : float, optional
+        Anti-alias low-pass cutoff, Hz; default 0.4 x the motion-capture
+        rate.
+    sole_height_m : float or mapping of str to float, optional
+        Distance of the ankle origin from the sole plane (m), per foot or
+        for both. Default: the log sidecar's ``sole_height_m``, else the
+        median ankle height above the floor (median plate COP height, or
+        y = 0 without plates) over the foot-flat frames: the 30 % of the
+        loaded frames (shoe normal force above half its 95th percentile)
+        where the foot's pitch changes slowest.
+    sole_pitch_rad : float or mapping of str to float, optional
+        Tilt of the sole plane in the ankle frame (see
+        :func:`compute_shoe_cop`), per foot or for both. Default: the
+        sidecar's ``sole_pitch_rad``, else the median foot pitch over the
+        same foot-flat frames (the sole is on the floor then); 0 when it
+        cannot be estimated.
+    fz_min_n : float, default 20.0
+        COP is NaN below this normal force, N.
+    pitch_offset_rad : float or mapping of str to float, default 0.0
+        Foot-frame pitch correction (see :func:`slippipe.frames.foot_frames`),
+        per foot or for both.
+
+    Returns
+    -------
+    Group
+        Children ``"left"`` and/or ``"right"``; attributes record the sync,
+        the filter and the parameters.
+    """
+    t_m = np.asarray(trial.points.time, dtype=float)
+    rate_m = float(trial.points.rate_hz)
+    cutoff = 0.4 * rate_m if cutoff_hz is None else float(cutoff_hz)
+    floor_y, floor_src = _floor_height(trial)
+    items: dict = {}
+    for foot in _log_feet(log):
+        fa, ma = log.foot_wrench(foot)
+        filled = np.zeros(log.n_samples)
+        for s in log.foot_sensors(foot):
+            filled = np.maximum(filled, log.sensors[s].channels["filled"].data.astype(float))
+        wr = resample_to_mocap(log.time, np.hstack([fa, ma]), t_m, sync, cutoff_hz=cutoff)
+        fill_m = np.interp(sync.to_log(t_m), log.time, filled, left=0.0, right=0.0)
+        F, M = wr[:, :3], wr[:, 3:]
+        pts = foot_points(trial, foot, markers=markers)
+        pitch = pitch_offset_rad.get(foot, 0.0) if isinstance(pitch_offset_rad, Mapping) else pitch_offset_rad
+        tr = foot_frames(pts["ankle"], pts["heel"], pts["toe"], pitch_offset_rad=float(pitch), name=f"ankle_{foot}")
+        h, h_src = _per_foot(sole_height_m, foot), "parameter"
+        b, b_src = _per_foot(sole_pitch_rad, foot), "parameter"
+        if h is None and foot in getattr(log, "sole_height_m", {}):
+            h, h_src = log.sole_height_m[foot], "log sidecar"
+        if b is None and foot in getattr(log, "sole_pitch_rad", {}):
+            b, b_src = log.sole_pitch_rad[foot], "log sidecar"
+        if h is None or b is None:
+            h_est, b_est, n_flat = _estimate_sole(tr.rotation, tr.translation, F[:, 1], floor_y, rate_m)
+            what = f"estimated from {n_flat} foot-flat frames (floor: {floor_src})"
+            if h is None:
+                h, h_src = h_est, what
+            if b is None:
+                b, b_src = (b_est, what) if n_flat else (0.0, "default 0 (no foot-flat frames)")
+        if np.isfinite(h):
+            cop_a, free = compute_shoe_cop(F, M, sole_height_m=h, sole_pitch_rad=b, fz_min_n=fz_min_n)
+        else:
+            cop_a, free = np.full_like(F, np.nan), np.full(F.shape[0], np.nan)
+        F_lab = tr.apply_vector(F)
+        M_lab = tr.apply_vector(M) + np.cross(tr.translation, F_lab)
+        cop_lab = tr.apply(cop_a)
+        frame = f"ankle_{foot}"
+        xyz = ("x", "y", "z")
+        items[foot] = Group(
+            items={
+                "time": Channel(t_m.copy(), "s", None, (), {"clock": "mocap"}),
+                "force": Channel(F_lab, "N", "lab", xyz, {"description": "load on the foot (GRF convention)"}),
+                "moment": Channel(M_lab, "N*m", "lab", xyz, {"reference_point": "lab origin"}),
+                "cop": Channel(cop_lab, "m", "lab", xyz, {"fz_min_n": fz_min_n}),
+                "force_ankle": Channel(F, "N", frame, xyz),
+                "moment_ankle": Channel(M, "N*m", frame, xyz, {"reference_point": "ankle origin"}),
+                "cop_ankle": Channel(cop_a, "m", frame, xyz, {"plane": f"n.p = -{h:.4g} m, n = (sin b, cos b, 0), "
+                                                                        f"b = {b:.4g} rad"}),
+                "free_moment": Channel(free, "N*m", None, (), {"axis": "sole normal"}),
+                "filled": Channel(fill_m, "1", None, (), {"description": "share of interpolated log samples"}),
+            },
+            attrs={"sensors": log.foot_sensors(foot), "sole_height_m": float(h), "sole_height_source": h_src,
+                   "sole_pitch_rad": float(b), "sole_pitch_source": b_src,
+                   "pitch_offset_rad": float(pitch), "ankle_point": "ankle marker(s) (foot_points)"},
+        )
+    attrs = {"sync_method": sync.method, "offset_s": sync.offset_s, "drift_ppm": sync.drift_ppm,
+             "cutoff_hz": cutoff, "filter": "Butterworth order 8, zero phase (sosfiltfilt), then linear "
+             "interpolation at the mapped frame times", "fz_min_n": fz_min_n, "floor_y_m": floor_y,
+             "log_rate_hz": float(log.rate_hz), "mocap_rate_hz": rate_m, "source": str(log.path)}
+    return Group(items=items, attrs=attrs)
+
+
+def _per_foot(value, foot: str):
+    if isinstance(value, Mapping):
+        v = value.get(foot)
+        return None if v is None else float(v)
+    return None if value is None else float(value)
+
+
+def raw_forcelog_group(log) -> Group:
+    """The ``/raw/forcelog`` group: the file's rows as read, on the logger clock.
+
+    Per sensor ``/raw/forcelog/<sensor>/{time, force, moment}`` (s on the
+    logger clock as written; N and N*m in the sensor frame, about the sensor
+    origin, converted to SI with ``orig_unit`` kept; no gap filling, no
+    polarity), ``/raw/forcelog/trigger/{time, trigger}`` when present, and a
+    ``gaps`` table. With one sensor per foot the sensor names are the feet.
+
+    Parameters
+    ----------
+    log : ForceLog
+        The force log.
+
+    Returns
+    -------
+    Group
+    """
+    items: dict = {}
+    for name, st in log.raw.items():
+        ch = {"time": Channel(np.asarray(st.time), "s", None, (), {"clock": "logger"})}
+        ch.update(st.channels)
+        attrs = {"clock": "logger", "rate_hz": float(log.rate_hz)}
+        if name in log.mounting:
+            tr = log.mounting[name]
+            attrs.update({"foot": log.feet[name], "mounting_src": tr.src, "mounting_dst": tr.dst,
+                          "mounting_rotation": np.asarray(tr.rotation, dtype=float),
+                          "mounting_translation_m": np.asarray(tr.translation, dtype=float),
+                          "polarity": int(log.sensors[name].attrs.get("polarity", 1))})
+        items[name] = Group(items=ch, attrs=attrs)
+    gaps = list(log.gaps)
+    items["gaps"] = Table({"sensor": np.array([g.sensor for g in gaps], dtype=str),
+                           "t_start": np.array([g.t_start for g in gaps], dtype=float),
+                           "n_samples": np.array([g.n_samples for g in gaps], dtype=int),
+                           "filled": np.array([g.filled for g in gaps], dtype=bool)},
+                          {"t_start": "s", "n_samples": "1"})
+    attrs = {"source": str(log.path), "rate_hz": float(log.rate_hz), "n_samples_grid": int(log.n_samples),
+             "problems": list(log.problems), "sidecar": dict(log.sidecar)}
+    return Group(items=items, attrs=attrs)
