@@ -73,20 +73,30 @@ def cli(verbose: int, debug: bool):
               help="Available friction: steps whose early-stance RCOF exceeds it are marked.  [default: none]")
 @click.option("--n-boot", type=click.IntRange(min=0), default=200, show_default=True,
               help="Bootstrap replicates for the circle-fit confidence intervals (0: none).")
+@click.option("--sync-method", type=click.Choice(["auto", "trigger", "xcorr", "events"]), default="auto",
+              show_default=True, help="Shoe-log clock sync: shared trigger, force cross-correlation with the plates, "
+                                      "or contact events vs kinematic events; auto picks the best available.")
+@click.option("--sync-search", "sync_search_s", type=click.FloatRange(min=0.0, min_open=True), default=2.0,
+              show_default=True, help="Half-width of the clock-offset search window (s).")
+@click.option("--forcelog-rate", "forcelog_rate_hz", type=click.FloatRange(min=0.0, min_open=True), default=None,
+              help="Sampling rate of headerless force logs without a JSON sidecar (Hz).  [default: from the sidecar]")
 @click.option("--compress", is_flag=True,
               help="gzip large datasets: about half the size, 3-4x slower writes.  [default: off]")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON on stdout.  [default: table]")
 @click.option("--fail-fast", is_flag=True, help="Stop at the first failed trial.  [default: go on]")
 @click.option("--no-progress", is_flag=True, help="No progress bar on stderr.  [default: bar when stderr is a terminal]")
 def ingest(paths, out_dir, force, jobs, fz_min_n, markerset, cutoff_hz, no_filter, max_gap, event_source,
-           event_threshold_n, threshold_bw, available_cof, n_boot, compress, as_json, fail_fast, no_progress):
-    """Read C3D trials and write one HDF5 file per trial.
+           event_threshold_n, threshold_bw, available_cof, n_boot, sync_method, sync_search_s, forcelog_rate_hz,
+           compress, as_json, fail_fast, no_progress):
+    """Read C3D trials (and their shoe force logs) and write one HDF5 file per trial.
 
     PATHS are C3D files (or .c3d.zip) or folders searched recursively. The
     output of a trial named with BIDS entities (sub-01_ses-01_task-walk_run-03_...)
     goes to OUTPUT/sub-01/ses-01/; other trials go to OUTPUT/ named after the
     file stem (made unique with folder names when two files share a stem).
-    Input files are only read.
+    A shoe force log named <trial>_forcelog.csv (or ..._tracksys-forceshoe_motion.csv)
+    beside a C3D file is read, synchronized to the motion-capture clock and
+    stored with the trial (docs/forcelog.md). Input files are only read.
 
     \b
     Examples:
@@ -104,27 +114,30 @@ def ingest(paths, out_dir, force, jobs, fz_min_n, markerset, cutoff_hz, no_filte
     options = IngestOptions(fz_min_n=fz_min_n, force=force, compress=compress, debug=_State.debug,
                             markerset=markerset, cutoff_hz=None if no_filter else cutoff_hz, max_gap=max_gap,
                             event_source=event_source, event_threshold_n=event_threshold_n,
-                            threshold_bw=threshold_bw, available_cof=available_cof, n_boot=n_boot)
-    show_bar = not no_progress
+                            threshold_bw=threshold_bw, available_cof=available_cof, n_boot=n_boot,
+                            sync_method=sync_method, sync_search_s=sync_search_s,
+                            forcelog_rate_hz=forcelog_rate_hz)
     results = []
-    with click.progressbar(length=len(files), label=f"ingest {len(files)} trial(s)", file=sys.stderr,
-                           show_pos=True, item_show_func=lambda r: r.trial_id if r else None) as bar:
-        def on_result(r):
-            results.append(r)
-            if show_bar:
-                bar.update(1, r)
-            if fail_fast and r.status == "failed":
-                raise _FailFast(r)
 
-        try:
-            if fail_fast:
-                all_results = []
-                for f in files:
-                    all_results += ingest_batch([f], out_dir, options=options, jobs=1, on_result=on_result)
-            else:
-                all_results = ingest_batch(files, out_dir, options=options, jobs=jobs, on_result=on_result)
-        except _FailFast:
-            all_results = results
+    def run(on_result):
+        if fail_fast:
+            for f in files:
+                done = ingest_batch([f], out_dir, options=options, jobs=1, on_result=on_result)
+                if done and done[0].status == "failed":
+                    break
+            return results
+        return ingest_batch(files, out_dir, options=options, jobs=jobs, on_result=on_result)
+
+    if no_progress:
+        all_results = run(results.append)
+    else:
+        with click.progressbar(length=len(files), label=f"ingest {len(files)} trial(s)", file=sys.stderr,
+                               show_pos=True, item_show_func=lambda r: r.trial_id if r else None) as bar:
+            def on_result(r):
+                results.append(r)
+                bar.update(1, r)
+
+            all_results = run(on_result)
     _write_dataset_description(out_dir)
     _report_ingest(all_results, as_json)
     if any(r.internal for r in all_results):
@@ -134,12 +147,6 @@ def ingest(paths, out_dir, force, jobs, fz_min_n, markerset, cutoff_hz, no_filte
         raise SystemExit(EXIT_INTERNAL if all(r.internal for r in all_results if r.status == "failed") else EXIT_DATA)
     if any(r.status == "failed" for r in all_results):
         raise SystemExit(EXIT_DATA)
-
-
-class _FailFast(Exception):
-    def __init__(self, result):
-        super().__init__(result.error)
-        self.result = result
 
 
 def _write_dataset_description(out_dir: Path):
@@ -172,6 +179,8 @@ def _report_ingest(results, as_json: bool):
                     parts.append("no kinematics")
                 if r.n_plates == 0:
                     parts.append("no force plates")
+                if r.sync:
+                    parts.append(f"shoe log: {r.sync}")
                 note = ", ".join(parts)
                 if _State.verbose and r.problems:
                     note = "; ".join(r.problems)

@@ -228,8 +228,12 @@ def format_description(d: dict, *, all_labels: bool = False) -> str:
                          f"rms {1e3 * c.get('rms_m', np.nan):.1f} mm, n = {c.get('n_samples')}{ok}")
     if "sync" in d:
         sy = d["sync"]
-        lines.append(f"  sync: {sy.get('method')}, offset {sy.get('offset_s')} s, drift {sy.get('drift_ppm')} ppm, "
-                     f"uncertainty {sy.get('offset_uncertainty_s')} s, quality {sy.get('quality')}")
+        if sy.get("success", True) is False:
+            lines.append(f"  sync: refused ({sy.get('message')})")
+        else:
+            lines.append(f"  sync: {sy.get('method')}, offset {sy.get('offset_s', np.nan):+.5f} s "
+                         f"(± {1e3 * sy.get('offset_uncertainty_s', np.nan):.2f} ms), drift "
+                         f"{sy.get('drift_ppm', np.nan):.1f} ppm, quality {sy.get('quality', np.nan):.3f}")
     probs = d.get("problems") or []
     lines.append(f"  problems: {len(probs) if probs else 'none'}")
     for pr in probs:

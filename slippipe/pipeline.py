@@ -56,6 +56,12 @@ class IngestOptions:
         Available friction; steps whose early-stance RCOF exceeds it are marked (predicted slips).
     n_boot : int, default 200
         Bootstrap replicates (over steps) for the circle-fit confidence intervals.
+    sync_method : {"auto", "trigger", "xcorr", "events"}, default "auto"
+        Clock synchronization of paired shoe force logs (see :func:`slippipe.sync.estimate_sync`).
+    sync_search_s : float, default 2.0
+        Half-width of the clock-offset search window, s.
+    forcelog_rate_hz : float or None, default None
+        Sampling rate of headerless force logs without a sidecar, Hz.
     """
 
     fz_min_n: float = 20.0
@@ -70,6 +76,9 @@ class IngestOptions:
     threshold_bw: float = 0.10
     available_cof: float | None = None
     n_boot: int = 200
+    sync_method: str = "auto"
+    sync_search_s: float = 2.0
+    forcelog_rate_hz: float | None = None
 
 
 @dataclass
@@ -113,6 +122,8 @@ class IngestResult:
     problems: list = field(default_factory=list)
     stages: list = field(default_factory=list)
     n_steps: int = 0
+    forcelog: str = ""
+    sync: str = ""
     seconds: float = 0.0
     internal: bool = False
     traceback: str = ""
@@ -252,7 +263,8 @@ def ingest_file(path: str | os.PathLike, out_path: str | os.PathLike, *, trial_i
         if not trial.forceplates:
             problems.append("no force plates in this trial")
         res.stages = ["raw"]
-        kin = _run_kinematics(trial, options, problems, res)
+        shoe = _run_forcelog(path, trial, options, problems, res, groups)
+        kin = _run_kinematics(trial, options, problems, res, shoe_forces=shoe)
         if kin is not None:
             groups.update(kin.groups())
             kinetics = _run_kinetics(trial, kin, options, problems, res)
@@ -275,7 +287,50 @@ def ingest_file(path: str | os.PathLike, out_path: str | os.PathLike, *, trial_i
     return res
 
 
-def _run_kinematics(trial: Trial, options: IngestOptions, problems: list, res: "IngestResult") -> dict:
+def _run_forcelog(path: Path, trial: Trial, options: IngestOptions, problems: list, res: "IngestResult",
+                  groups: dict) -> dict | None:
+    """Pair, read and synchronize the trial's shoe force log, if it has one.
+
+    Adds ``raw/forcelog`` (logger clock, untouched), ``sync`` and ``forces`` to ``groups`` and
+    returns the per-foot (time, normal force) on the mocap clock for event detection. A sync
+    that is ambiguous or impossible is refused: the log is stored raw, ``/sync`` records the
+    refusal, and the trial goes on without shoe forces.
+    """
+    from .errors import SyncError
+    from .io.forcelog import find_forcelog, read_forcelog
+    from .sync import estimate_sync, forces_group, raw_forcelog_group
+    from .trial import Group
+
+    log_path = find_forcelog(path)
+    if log_path is None:
+        return None
+    log = read_forcelog(log_path, rate_hz=options.forcelog_rate_hz)
+    res.forcelog = str(log_path)
+    groups["raw/forcelog"] = raw_forcelog_group(log)
+    problems.extend(f"force log: {p}" for p in log.problems)
+    try:
+        sync = estimate_sync(trial, log, method=options.sync_method, search_s=options.sync_search_s,
+                             threshold_n=options.event_threshold_n)
+    except SyncError as exc:
+        problems.append(f"force log not synchronized: {exc}")
+        res.sync = "refused"
+        groups["sync"] = Group({}, {"success": False, "method": options.sync_method, "message": str(exc),
+                                    "stage_version": 1})
+        return None
+    groups["sync"] = sync.to_group()
+    forces = forces_group(trial, log, sync, markers=options.markerset, fz_min_n=options.event_threshold_n)
+    groups["forces"] = forces
+    res.stages += ["sync", "forces"]
+    res.sync = f"{sync.method} offset {sync.offset_s:+.4f} s"
+    shoe = {}
+    for foot, g in forces.items.items():
+        if foot in ("left", "right") and "force" in g.items:
+            shoe[foot] = (np.asarray(g["time"].data), np.asarray(g["force"].data)[:, 1])
+    return shoe or None
+
+
+def _run_kinematics(trial: Trial, options: IngestOptions, problems: list, res: "IngestResult",
+                    shoe_forces: dict | None = None):
     """Kinematics, events, phases and steps; a trial without the needed markers keeps its raw data."""
     from .errors import MarkerSetError
     from .events import EventParams
@@ -289,7 +344,15 @@ def _run_kinematics(trial: Trial, options: IngestOptions, problems: list, res: "
                               filter=FilterParams(cutoff_hz=options.cutoff_hz, max_gap=options.max_gap))
     event_params = EventParams(source=options.event_source, threshold_n=options.event_threshold_n)
     try:
-        kin = compute_kinematics(trial, params=params, event_params=event_params)
+        if shoe_forces:
+            from .events import compute_events
+            from .kinematics import compute_sagittal
+
+            evr = compute_events(trial, sagittal=compute_sagittal(trial, params=params), params=event_params,
+                                 shoe_forces=shoe_forces)
+            kin = compute_kinematics(trial, params=params, events=evr)
+        else:
+            kin = compute_kinematics(trial, params=params, event_params=event_params)
     except MarkerSetError as exc:
         problems.append(f"kinematics not computed: {exc}")
         return None
@@ -327,7 +390,7 @@ def _run_kinetics(trial: Trial, kin, options: IngestOptions, problems: list, res
         g_roll = compute_kinetics(trial, ankle_frames=shank, fit_window=(0.0, 0.8), **common)
     for w in caught:
         if issubclass(w.category, SlippipeWarning):
-            msg = str(w.message)
+            msg = str(w.message).split(" Pass warn_poorly_conditioned")[0]
             problems.append(f"kinetics: {msg}")
     for s in sides:
         if s in g.items and s in g_roll.items:

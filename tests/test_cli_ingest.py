@@ -78,7 +78,10 @@ def test_hdf5_schema_and_round_trip(tmp_path):
                      ("unit" not in o.attrs or "frame" not in o.attrs) else None)
         assert missing == []
         ev = f["events"]
-        assert ev["time"].shape[0] == 12 and set(ev["kind"].asstr()[()]) == {"foot_strike", "foot_off"}
+        # the C3D's own 12 events are kept as they were; detected events (shoe log, plates) beside them
+        assert ev["c3d/time"].shape[0] == 12 and set(ev["c3d/kind"].asstr()[()]) == {"foot_strike", "foot_off"}
+        assert set(ev["kind"].asstr()[()]) == {"foot_strike", "foot_off"}
+        assert set(ev["source"].asstr()[()]) <= {"shoe", "force", "kinematic"}
     g = read_group(h5, "raw/forceplates/fp1")
     assert g.attrs["plate_type"] == 2 and g["force"].unit == "N"
 

@@ -1,0 +1,77 @@
+"""Regenerate the golden regression summaries: ``python -m tests.regen_golden`` (review the diff!).
+
+For each bundled sample trial in ``raw/``, ingest writes an HDF5 file; every numeric dataset is
+summarized (shape, NaN count, first/last finite value, mean, min, max) into
+``tests/golden/<trial_id>.json``. ``tests/test_golden.py`` compares a fresh ingest against them.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+GOLDEN = Path(__file__).resolve().parent / "golden"
+#: groups that are summarized (raw inputs, every ingest stage)
+GROUPS = ("raw/points", "raw/forceplates", "kinematics", "kinetics", "events", "steps", "sync", "forces")
+
+
+def summarize_dataset(ds: h5py.Dataset) -> dict | None:
+    """Shape, NaN count and robust statistics of a numeric dataset (None for text)."""
+    if ds.dtype.kind not in "fiub":
+        return {"shape": list(ds.shape), "kind": "text", "values": [str(v) for v in ds.asstr()[()].ravel()[:50]]}
+    a = np.asarray(ds[()], dtype=float)
+    finite = a[np.isfinite(a)]
+    out = {"shape": list(a.shape), "unit": str(ds.attrs.get("unit", "")), "nan": int(a.size - finite.size)}
+    if finite.size:
+        flat = a.ravel()
+        fin_idx = np.flatnonzero(np.isfinite(flat))
+        out.update(first=float(flat[fin_idx[0]]), last=float(flat[fin_idx[-1]]), mean=float(finite.mean()),
+                   min=float(finite.min()), max=float(finite.max()))
+    return out
+
+
+def summarize_file(path: Path) -> dict:
+    """Summaries of every dataset below :data:`GROUPS`, keyed by HDF5 path."""
+    out = {}
+    with h5py.File(path, "r") as f:
+        for g in GROUPS:
+            if g not in f:
+                continue
+            obj = f[g]
+            if isinstance(obj, h5py.Dataset):
+                out[g] = summarize_dataset(obj)
+                continue
+            obj.visititems(lambda name, o, g=g: out.__setitem__(f"{g}/{name}", summarize_dataset(o))
+                           if isinstance(o, h5py.Dataset) else None)
+    return out
+
+
+def ingest_samples(out_dir: Path) -> dict[str, Path]:
+    """Ingest raw/ into out_dir; returns {trial_id: h5 path}."""
+    from slippipe.io.paths import find_c3d_files
+    from slippipe.pipeline import IngestOptions, ingest_batch
+
+    results = ingest_batch(find_c3d_files([ROOT / "raw"]), out_dir, options=IngestOptions(force=True))
+    bad = [r.error for r in results if r.status != "ok"]
+    if bad:
+        raise RuntimeError(f"ingest of the samples failed: {bad}")
+    return {r.trial_id: Path(r.output) for r in results}
+
+
+def main() -> int:
+    GOLDEN.mkdir(exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        for tid, path in ingest_samples(Path(tmp)).items():
+            (GOLDEN / f"{tid}.json").write_text(json.dumps(summarize_file(path), indent=1, sort_keys=True) + "\n")
+            print(f"wrote tests/golden/{tid}.json")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,86 @@
+"""Ingest of trials with shoe force logs: pairing, synchronization, stored groups, refusals."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import h5py
+import numpy as np
+import pytest
+
+from conftest import RAW
+from slippipe.io.paths import find_c3d_files
+from slippipe.pipeline import IngestOptions, ingest_batch
+
+
+@pytest.fixture(scope="module")
+def ingested(tmp_path_factory):
+    out = tmp_path_factory.mktemp("processed")
+    results = ingest_batch(find_c3d_files([RAW]), out, options=IngestOptions())
+    assert all(r.status == "ok" for r in results), [r.error for r in results]
+    return {r.source: r for r in results}
+
+
+def test_sample_logs_are_paired_and_synchronized(ingested):
+    """raw/ holds simulated shoe logs with known clock offsets: recovered within one mocap frame (10 ms).
+
+    Drift is not identifiable over a 3 s trial (200 ppm x 3 s = 0.6 ms); the sync reports it as
+    not estimated, and the offset then absorbs drift x t_log (< 1 ms here), hence 1 ms below.
+    """
+    truth = json.loads((RAW / "forcelog_truth.json").read_text())
+    for rel, t in truth.items():
+        r = ingested[str(RAW / rel)]
+        assert "sync" in r.stages and r.forcelog.endswith(t["forcelog"])
+        with h5py.File(r.output, "r") as f:
+            sync = f["sync"].attrs
+            assert sync["method"] == "xcorr"
+            assert abs(sync["offset_s"] - t["offset_s"]) < 1e-3
+            assert sync["offset_uncertainty_s"] < 0.01
+            assert 0.0 <= sync["quality"] <= 1.0
+            for foot in ("left", "right"):
+                g = f[f"forces/{foot}"]
+                assert g["force"].attrs["unit"] == "N" and g["force"].attrs["frame"] == "lab"
+                assert g["cop"].attrs["unit"] == "m"
+                t_m = g["time"][()]
+                # resampled on the mocap clock: same time base as the points
+                assert np.allclose(t_m, f["raw/points/time"][()])
+            raw = f["raw/forcelog"]
+            assert "left" in raw and raw["left/time"].attrs.get("clock", "logger") != "mocap"
+
+
+def test_shoe_force_matches_plate_during_clean_stance(ingested):
+    """The synthetic shoe carries the plate wrench: after sync, shoe vertical force = plate's (2 % BW)."""
+    rel = "sub-btk01/ses-01/motion/sub-btk01_ses-01_task-walk_run-01_tracksys-vicon_motion.c3d"
+    r = ingested[str(RAW / rel)]
+    with h5py.File(r.output, "r") as f:
+        t = f["raw/points/time"][()]
+        at = f["raw/analog/time"][()]
+        plate = f["raw/forceplates/fp2/force"][()][:, 1]
+        shoe = f["forces/left/force"][()][:, 1]
+        mass = f.attrs["subject_mass_kg"]
+    p = np.interp(t, at, plate)
+    loaded = p > 0.5 * mass * 9.81
+    assert loaded.sum() > 20
+    assert np.nanmax(np.abs(shoe[loaded] - p[loaded])) < 0.05 * mass * 9.81
+
+
+def test_refused_sync_keeps_the_trial(tmp_path):
+    """A log whose clock cannot be matched (plates removed, no markers to match events): refused, trial kept."""
+    src = RAW / "sub-btk01/ses-01/motion"
+    dst = tmp_path / "raw"
+    dst.mkdir()
+    for p in src.iterdir():
+        shutil.copy(p, dst / p.name)
+    log = next(dst.glob("*_tracksys-forceshoe_motion.csv"))
+    lines = log.read_text().splitlines()
+    # keep the header, flatten every force to noise-free zero: nothing to correlate
+    cols = lines[0].split(",")
+    zero = [lines[0]] + [",".join([row.split(",")[0]] + ["0"] * (len(cols) - 1)) for row in lines[1:]]
+    log.write_text("\n".join(zero) + "\n")
+    (r,) = ingest_batch(find_c3d_files([dst]), tmp_path / "out", options=IngestOptions())
+    assert r.status == "ok" and r.sync == "refused"
+    assert any("not synchronized" in p for p in r.problems)
+    with h5py.File(r.output, "r") as f:
+        assert f["sync"].attrs["success"] == np.False_ or f["sync"].attrs["success"] is False
+        assert "forces" not in f and "raw/forcelog" in f
