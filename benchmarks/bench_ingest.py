@@ -62,6 +62,7 @@ def main(repeat: int = 7) -> int:
     print(f"{'file':45s} {'MB':>5s} {'frames':>6s} {'py-c3d ms':>9s} {'ingest ms':>9s} {'ratio':>6s}")
     tmp = Path(tempfile.mkdtemp(prefix="slippipe-bench-"))
     ratios = []
+    counter = iter(range(10**6))
     try:
         for rel in LARGEST_GAIT:
             path = PUBLIC / rel
@@ -74,9 +75,12 @@ def main(repeat: int = 7) -> int:
                 path = local
             pts, _ = _pyc3d_read(data)
             t_read = _median_time(lambda: _pyc3d_read(path.read_bytes()), repeat)
-            out = tmp / "out.h5"
-            t_ingest = _median_time(lambda: ingest_file(path, out, trial_id="bench",
-                                                        options=IngestOptions(force=True)), repeat)
+            # a fresh output each run: deleting an earlier output (--force) is not part of ingesting
+            def run_ingest(path=path):
+                res = ingest_file(path, tmp / f"out{next(counter)}.h5", trial_id="bench", options=IngestOptions())
+                assert res.status == "ok", res.error
+
+            t_ingest = _median_time(run_ingest, repeat)
             ratios.append(t_ingest / t_read)
             print(f"{rel:45s} {len(data) / 1e6:5.2f} {pts.shape[0]:6d} {t_read * 1e3:9.1f} {t_ingest * 1e3:9.1f} "
                   f"{t_ingest / t_read:6.2f}")
