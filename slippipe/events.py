@@ -1051,6 +1051,28 @@ def _merge(kin: np.ndarray, force: np.ndarray, window: float) -> list[tuple[floa
     return sorted(out)
 
 
+_SOURCE_RANK = {"force": 0, "shoe": 1, "kinematic": 2, "c3d": 3}
+
+
+def _alternate(strikes: list[tuple[float, str]], offs: list[tuple[float, str]]
+               ) -> tuple[list[tuple[float, str]], list[tuple[float, str]]]:
+    """Make one foot's strikes and offs alternate: of two strikes with no off between them (or two
+    offs with no strike between), keep the better-sourced one (force plate, shoe, kinematic).
+
+    A foot cannot strike twice without lifting off; such pairs come from two sources seeing the same
+    contact at times further apart than ``match_window_s`` (e.g. a Zeni strike 0.14 s from the shoe's).
+    """
+    seq = sorted([(t, "s", src) for t, src in strikes] + [(t, "o", src) for t, src in offs])
+    out: list[tuple[float, str, str]] = []
+    for ev in seq:
+        if out and out[-1][1] == ev[1]:
+            if _SOURCE_RANK.get(ev[2], 9) < _SOURCE_RANK.get(out[-1][2], 9):
+                out[-1] = ev
+            continue
+        out.append(ev)
+    return [(t, src) for t, k, src in out if k == "s"], [(t, src) for t, k, src in out if k == "o"]
+
+
 def _steps_table(time: np.ndarray, events: Sequence[Event], heel: Mapping[str, np.ndarray],
                  pelvis_x: np.ndarray, direction: float, slips: Sequence[SlipResult]) -> Table:
     kinds = _by_kind(events)
@@ -1141,7 +1163,9 @@ def compute_events(
         detected unless slip events are given too).
     shoe_forces : mapping of side to (time, fn), optional
         In-shoe normal force per foot: time (s, already on the motion clock)
-        and force (N); its events take precedence over plates.
+        and force (N); its events complete those of clean plate contacts
+        (where both see a contact within ``match_window_s``, the plate's
+        event is kept: it needs no clock synchronization).
 
     Returns
     -------
@@ -1180,15 +1204,17 @@ def compute_events(
         for s in SIDES:
             fs: list[tuple[float, str]] = []
             fo: list[tuple[float, str]] = []
-            if shoe_forces and s in shoe_forces:
-                t_sh, f_sh = shoe_forces[s]
-                on, off = detect_force_events(t_sh, f_sh, threshold_n=params.threshold_n)
-                fs += [(t, "shoe") for t in on]
-                fo += [(t, "shoe") for t in off]
             for c in contacts:
                 if c.side == s and c.clean:
                     fs.append((c.t_on, "force"))
                     fo.append((c.t_off, "force"))
+            if shoe_forces and s in shoe_forces:
+                # a contact seen by a clean plate and by the shoe is one event: the plate's, which is on
+                # the motion-capture clock already (the shoe's carries the sync uncertainty)
+                t_sh, f_sh = shoe_forces[s]
+                on, off = detect_force_events(t_sh, f_sh, threshold_n=params.threshold_n)
+                fs += [(t, "shoe") for t in on if not any(abs(t - tp) <= params.match_window_s for tp, _ in fs)]
+                fo += [(t, "shoe") for t in off if not any(abs(t - tp) <= params.match_window_s for tp, _ in fo)]
             if params.source == "force":
                 strikes, offs = sorted(fs), sorted(fo)
             else:
@@ -1199,6 +1225,7 @@ def compute_events(
                     fs, fo = [], []
                 strikes = _merge(ks, sorted(fs), params.match_window_s)
                 offs = _merge(ko, sorted(fo), params.match_window_s)
+            strikes, offs = _alternate(strikes, offs)
             foot_events += [Event(t, "foot_strike", s, src) for t, src in strikes]
             foot_events += [Event(t, "foot_off", s, src) for t, src in offs]
 

@@ -382,3 +382,14 @@ def test_compute_events_c3d_source(tmp_path):
     ev = compute_events(trial, params=EventParams(source="c3d"))
     assert {e.source for e in ev.events if e.kind.startswith("foot")} == {"c3d"}
     assert len([e for e in ev.events if e.kind == "foot_strike"]) == 9
+
+
+def test_strikes_and_offs_alternate_keeping_the_better_source():
+    """Two strikes with no foot off between them are one contact: the plate's beats the shoe's and Zeni's."""
+    from slippipe.events import _alternate
+
+    strikes = [(1.00, "kinematic"), (1.14, "force"), (2.10, "shoe"), (2.15, "kinematic")]
+    offs = [(1.70, "shoe"), (1.72, "kinematic")]
+    s, o = _alternate(strikes, offs)
+    assert s == [(1.14, "force"), (2.10, "shoe")]
+    assert o == [(1.70, "shoe")]

@@ -84,3 +84,18 @@ def test_refused_sync_keeps_the_trial(tmp_path):
     with h5py.File(r.output, "r") as f:
         assert f["sync"].attrs["success"] == np.False_ or f["sync"].attrs["success"] is False
         assert "forces" not in f and "raw/forcelog" in f
+
+
+def test_one_event_per_contact_with_plate_and_shoe(ingested):
+    """A strike seen by a clean plate and by the shoe is one event (the plate's), not two 7 ms apart."""
+    for r in ingested.values():
+        with h5py.File(r.output, "r") as f:
+            t = f["events/time"][()]
+            kind = f["events/kind"].asstr()[()]
+            side = f["events/side"].asstr()[()]
+            src = f["events/source"].asstr()[()]
+        for s in ("left", "right"):
+            for k in ("foot_strike", "foot_off"):
+                ts = np.sort(t[(kind == k) & (side == s)])
+                assert np.all(np.diff(ts) > 0.2), (r.trial_id, s, k, ts)
+        assert "force" in set(src) and "shoe" in set(src)
