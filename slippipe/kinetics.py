@@ -73,6 +73,22 @@ lab frame, COP (n, 3) in the lab frame and the ankle-frame
 :class:`~slippipe.frames.Transform`, so in-shoe force sensors (once rotated
 into the lab frame) plug in exactly as force plates do.
 
+Shoe sensors
+------------
+:func:`compute_shoe_kinetics` is the same stage for the in-shoe loads of
+:func:`slippipe.sync.forces_group` (on the mocap clock, lab frame): the
+stances are the runs of the shoe's own vertical force, every stance is a
+single-foot stance (a shoe measures its foot only), and each one goes
+through :func:`compute_stance_kinetics` and the same circle fits, so the
+definitions above hold unchanged. Its COP is where the line of action meets
+the sole plane that ``forces_group`` models, not the floor: it equals the
+plate COP while the sole is flat on the floor, but at heel strike, after heel
+rise and at push-off it stays on that rigid plane, so the shoe COP path in
+the foot frame is nearly straight and its circle fits are flatter (larger
+radius) than the plate ones. The shoe signals are low-passed (40 Hz at
+100 Hz frames) and sampled at the frames, so a shoe peak RCOF is a little
+lower than the 1 kHz plate one (0.000-0.021 lower on the sample trials).
+
 Frames
 ------
 ``ankle_frames`` are given by the caller. With the foot-fixed frame of
@@ -110,6 +126,7 @@ import numpy as np
 
 from .circlefit import CircleFit, fit_circle_steps
 from .errors import FrameError, ShapeError, SlippipeError
+from .events import detect_force_events
 from .frames import Transform, to_local
 from .trial import SIDES, Channel, Group, Table, Trial
 
@@ -126,6 +143,7 @@ __all__ = [
     "estimate_body_weight_n",
     "split_steps",
     "compute_kinetics",
+    "compute_shoe_kinetics",
 ]
 
 #: Standard gravity, m/s².
@@ -787,19 +805,8 @@ def compute_kinetics(trial: Trial, *, contacts: Sequence, ankle_frames: Mapping[
         When a side's circle fit is poorly conditioned (silence with
         ``warn_poorly_conditioned=False``).
     """
-    thr_bw = _check_fraction("threshold_bw", threshold_bw)
-    wa = _check_fraction("wa_fraction", wa_fraction)
-    fw = tuple(float(v) for v in fit_window)
-    if len(fw) != 2 or not (0.0 <= fw[0] < fw[1] <= 1.0):
-        raise SlippipeError(f"fit_window must be (start, end) fractions of stance with 0 <= start < end <= 1, "
-                            f"got {fit_window!r}")
-    if available_cof is not None:
-        available_cof = _check_positive("available_cof", available_cof)
-    for key in ankle_frames:
-        if key not in SIDES:
-            close = difflib.get_close_matches(str(key), SIDES, n=1)
-            hint = f" Did you mean {close[0]!r}?" if close else ""
-            raise SlippipeError(f"ankle_frames key {key!r} is not one of {SIDES}.{hint}")
+    thr_bw, wa, fw, available_cof = _check_stage_options(threshold_bw, wa_fraction, fit_window, available_cof,
+                                                         ankle_frames)
     contacts = list(contacts)
     if trial.analog is None:
         if contacts:
@@ -836,11 +843,8 @@ def compute_kinetics(trial: Trial, *, contacts: Sequence, ankle_frames: Mapping[
 
     # rows of the steps table: every contact, in time order
     order = sorted(range(len(contacts)), key=lambda k: (contacts[k].t_on, str(contacts[k].plate)))
-    rows = {key: [] for key in ("side", "plate", "t_strike", "t_off", "clean", "n_samples", "peak_rcof",
-                                "t_peak_rcof", "peak_rcof_x", "mean_rcof", "mean_rcof_x", "exceeds_available")}
-    per_side = {s: {"grf": _nan_series(n, 3), "cop": _nan_series(n, 3), "cop_ankle": _nan_series(n, 2),
-                    "rcof": _nan_series(n), "rcof_shear": _nan_series(n), "contact": np.full(n, -1, dtype=np.int64),
-                    "fit_steps": [], "n_stance": 0, "n_clean": 0, "n_contacts": 0} for s in SIDES}
+    rows = _new_rows(("side", "plate", "t_strike", "t_off", "clean"))
+    per_side = {s: _new_side(n) for s in SIDES}
     for row, k in enumerate(order):
         c = contacts[k]
         rows["side"].append(c.side)
@@ -851,10 +855,7 @@ def compute_kinetics(trial: Trial, *, contacts: Sequence, ankle_frames: Mapping[
         if c.side in SIDES:
             per_side[c.side]["n_contacts"] += 1
         if not (c.clean and c.side in SIDES) or not np.isfinite(fn_min):
-            for key in ("peak_rcof", "t_peak_rcof", "peak_rcof_x", "mean_rcof", "mean_rcof_x"):
-                rows[key].append(np.nan)
-            rows["n_samples"].append(0)
-            rows["exceeds_available"].append(False)
+            _add_empty_summary(rows)
             continue
         plate = _plate_of(trial, c)
         sl = slice(int(c.i_on), int(c.i_off))
@@ -865,97 +866,28 @@ def compute_kinetics(trial: Trial, *, contacts: Sequence, ankle_frames: Mapping[
                                      np.asarray(plate.cop, dtype=float)[sl], frame, fn_min_n=fn_min,
                                      wa_fraction=wa, t_strike=float(c.t_on), t_off=float(c.t_off),
                                      skip_transient=skip_transient)
-        d = per_side[c.side]
-        d["grf"][sl] = st.grf
-        d["cop"][sl] = st.cop
-        d["cop_ankle"][sl] = st.cop_ankle
-        d["rcof"][sl] = st.rcof
-        d["rcof_shear"][sl] = st.rcof_shear
-        d["contact"][sl] = row
-        d["n_clean"] += 1
-        d["n_stance"] += st.time.shape[0]
-        dur = st.t_off - st.t_strike
-        in_fw = (st.time >= st.t_strike + fw[0] * dur) & (st.time <= st.t_strike + fw[1] * dur)
-        pts = st.cop_ankle[in_fw]
-        d["fit_steps"].append(pts[np.all(np.isfinite(pts), axis=1)])
-        rows["n_samples"].append(st.n_valid)
-        rows["peak_rcof"].append(st.peak_rcof)
-        rows["t_peak_rcof"].append(st.t_peak_rcof)
-        rows["peak_rcof_x"].append(st.peak_rcof_x)
-        rows["mean_rcof"].append(st.mean_rcof)
-        rows["mean_rcof_x"].append(st.mean_rcof_x)
-        rows["exceeds_available"].append(bool(available_cof is not None and np.isfinite(st.peak_rcof)
-                                              and st.peak_rcof > available_cof))
+        _add_stance(per_side[c.side], rows, row, sl, st, fw, available_cof)
 
     fit_kw = dict(n_boot=n_boot, ci_level=ci_level, seed=seed, loss=loss, f_scale_m=f_scale_m,
                   min_arc_rad=min_arc_rad, min_samples=min_samples)
-    items: dict = {}
-    all_steps = []
-    for side in SIDES:
-        d = per_side[side]
-        src = frames[side].src if frames.get(side) is not None else "ankle"
-        frame_name = f"{src}_{side}" if not src.endswith(side) else src
-        fit = fit_circle_steps(d["fit_steps"], **fit_kw,
-                               warn_poorly_conditioned=warn_poorly_conditioned and d["n_clean"] > 0 and side in frames)
-        if d["n_clean"] == 0:
-            fit = _no_contact_fit(fit, f"no clean plate contact for the {side} foot")
-        elif side not in frames:
-            fit = _no_contact_fit(fit, f"no ankle frame for the {side} foot (ankle_frames has no {side!r} entry)")
-        n_used = int(sum(s.shape[0] for s in d["fit_steps"]))
-        all_steps.extend(d["fit_steps"])
-        circle_attrs = fit.to_attrs()
-        circle_attrs.update(frame=frame_name, stance_fraction_used=(n_used / d["n_stance"] if d["n_stance"] else
-                                                                    float("nan")),
-                            fit_window=np.asarray(fw), n_clean_contacts=d["n_clean"])
-        items[side] = Group(
-            items={
-                "time": Channel(atime.copy(), "s"),
-                "grf": Channel(d["grf"], "N", "lab", ("x", "y", "z"),
-                               {"description": f"GRF on the {side} foot during its clean plate contacts"}),
-                "cop": Channel(d["cop"], "m", "lab", ("x", "y", "z"), {"fn_min_n": fn_min}),
-                "cop_ankle": Channel(d["cop_ankle"], "m", frame_name, ("x", "y"),
-                                     {"fn_min_n": fn_min,
-                                      "description": "COP in the ankle frame: origin ankle joint centre, "
-                                                     "x toward the toes, y up (docs/model.md 1.1)"}),
-                "rcof": Channel(d["rcof"], "1", None, (), {"fn_min_n": fn_min,
-                                                             "definition": "F_x / F_n, F_x along the foot heading"}),
-                "rcof_shear": Channel(d["rcof_shear"], "1", None, (),
-                                      {"fn_min_n": fn_min, "definition": "|F_shear| / F_n"}),
-                "contact": Channel(d["contact"], "1", None, (), {"description": "row of /kinetics/steps; -1 none"}),
-                "circle": Group(attrs=circle_attrs),
-            },
-            attrs={"side": side, "n_contacts": d["n_contacts"], "n_clean_contacts": d["n_clean"],
-                   "ankle_frame": "given" if side in frames else "missing"},
-        )
-    pooled = fit_circle_steps(all_steps, warn_poorly_conditioned=False, **fit_kw)
-    if not all_steps:
-        pooled = _no_contact_fit(pooled, "no clean plate contact for either foot")
-    n_stance_all = sum(per_side[s]["n_stance"] for s in SIDES)
-    pooled_attrs = pooled.to_attrs()
-    pooled_attrs.update(frame="ankle", feet="left+right",
-                        stance_fraction_used=(sum(s.shape[0] for s in all_steps) / n_stance_all
-                                              if n_stance_all else float("nan")),
-                        fit_window=np.asarray(fw))
-    items["circle"] = Group(attrs=pooled_attrs)
+    items = _side_groups(per_side, SIDES, {s: atime for s in SIDES}, frames, fn_min=fn_min, fw=fw, fit_kw=fit_kw,
+                         warn_poorly_conditioned=warn_poorly_conditioned, no_data="no clean plate contact",
+                         grf_description="GRF on the {side} foot during its clean plate contacts",
+                         contact_description="row of /kinetics/steps; -1 none",
+                         count_keys=("n_contacts", "n_clean_contacts"))
 
-    exceeds = np.asarray(rows["exceeds_available"], dtype=bool)
+    columns = {
+        "side": np.asarray(rows["side"], dtype=str),
+        "plate": np.asarray(rows["plate"], dtype=str),
+        "t_strike": np.asarray(rows["t_strike"], dtype=float),
+        "t_off": np.asarray(rows["t_off"], dtype=float),
+        "clean": np.asarray(rows["clean"], dtype=bool),
+    }
+    columns.update(_summary_columns(rows))
+    exceeds = columns["exceeds_available"]
     items["steps"] = Table(
-        columns={
-            "side": np.asarray(rows["side"], dtype=str),
-            "plate": np.asarray(rows["plate"], dtype=str),
-            "t_strike": np.asarray(rows["t_strike"], dtype=float),
-            "t_off": np.asarray(rows["t_off"], dtype=float),
-            "clean": np.asarray(rows["clean"], dtype=bool),
-            "n_samples": np.asarray(rows["n_samples"], dtype=np.int64),
-            "peak_rcof": np.asarray(rows["peak_rcof"], dtype=float),
-            "t_peak_rcof": np.asarray(rows["t_peak_rcof"], dtype=float),
-            "peak_rcof_x": np.asarray(rows["peak_rcof_x"], dtype=float),
-            "mean_rcof": np.asarray(rows["mean_rcof"], dtype=float),
-            "mean_rcof_x": np.asarray(rows["mean_rcof_x"], dtype=float),
-            "exceeds_available": exceeds,
-        },
-        units={"t_strike": "s", "t_off": "s", "t_peak_rcof": "s", "peak_rcof": "1", "peak_rcof_x": "1",
-               "mean_rcof": "1", "mean_rcof_x": "1", "n_samples": "1"},
+        columns=columns,
+        units=dict(_SUMMARY_UNITS),
         attrs={"description": "RCOF per foot contact; peak over the weight-acceptance window "
                               f"[strike, strike + {wa:g} * stance]; mean over stance; Fn >= {thr_bw:g} BW",
                "available_cof": float("nan") if available_cof is None else available_cof},
@@ -975,12 +907,7 @@ def compute_kinetics(trial: Trial, *, contacts: Sequence, ankle_frames: Mapping[
         "n_contacts": len(contacts),
         "n_clean_contacts": len(clean),
         "n_predicted_slips": int(np.count_nonzero(exceeds)),
-        "rcof_definition": "rcof = F_x / F_n (F_x along the foot's horizontal heel-toe axis, signed); "
-                           "rcof_shear = |F_shear| / F_n; NaN where F_n < fn_min_n",
-        "wa_window": f"foot strike to strike + {wa:g} x stance duration (Burnfield & Powers 2006; "
-                     "Chang, Matz & Chang 2012)" + ("; the falling heel-strike transient at its start is skipped"
-                                                    if skip_transient else ""),
-        "sagittal_direction": "horizontal projection of each foot's ankle-frame x axis, mean over the stance",
+        **_definition_attrs(wa, skip_transient),
     }
     return Group(items=items, attrs=attrs)
 
@@ -988,3 +915,447 @@ def compute_kinetics(trial: Trial, *, contacts: Sequence, ankle_frames: Mapping[
 def _no_contact_fit(fit: CircleFit, message: str) -> CircleFit:
     """Mark a (necessarily failed) side fit with the reason it has no data."""
     return replace(fit, success=False, message=message)
+
+
+# ---------------------------------------------------------------------------
+# pieces shared by the plate and the shoe stages
+
+_SUMMARY_KEYS = ("n_samples", "peak_rcof", "t_peak_rcof", "peak_rcof_x", "mean_rcof", "mean_rcof_x",
+                 "exceeds_available")
+_SUMMARY_UNITS = {"t_strike": "s", "t_off": "s", "t_peak_rcof": "s", "peak_rcof": "1", "peak_rcof_x": "1",
+                  "mean_rcof": "1", "mean_rcof_x": "1", "n_samples": "1"}
+
+
+def _check_stage_options(threshold_bw, wa_fraction, fit_window, available_cof, ankle_frames):
+    """Validated (threshold_bw, wa_fraction, fit_window, available_cof) of a kinetics stage."""
+    thr_bw = _check_fraction("threshold_bw", threshold_bw)
+    wa = _check_fraction("wa_fraction", wa_fraction)
+    fw = tuple(float(v) for v in fit_window)
+    if len(fw) != 2 or not (0.0 <= fw[0] < fw[1] <= 1.0):
+        raise SlippipeError(f"fit_window must be (start, end) fractions of stance with 0 <= start < end <= 1, "
+                            f"got {fit_window!r}")
+    if available_cof is not None:
+        available_cof = _check_positive("available_cof", available_cof)
+    for key in ankle_frames:
+        if key not in SIDES:
+            close = difflib.get_close_matches(str(key), SIDES, n=1)
+            hint = f" Did you mean {close[0]!r}?" if close else ""
+            raise SlippipeError(f"ankle_frames key {key!r} is not one of {SIDES}.{hint}")
+    return thr_bw, wa, fw, available_cof
+
+
+def _new_rows(keys: Sequence[str]) -> dict[str, list]:
+    """Empty columns of a steps table: the given identity columns, then the RCOF summary."""
+    return {key: [] for key in (*keys, *_SUMMARY_KEYS)}
+
+
+def _new_side(n: int) -> dict:
+    """Per-side accumulators on a clock of `n` samples."""
+    return {"grf": _nan_series(n, 3), "cop": _nan_series(n, 3), "cop_ankle": _nan_series(n, 2),
+            "rcof": _nan_series(n), "rcof_shear": _nan_series(n), "contact": np.full(n, -1, dtype=np.int64),
+            "fit_steps": [], "n_stance": 0, "n_clean": 0, "n_contacts": 0}
+
+
+def _add_empty_summary(rows: dict) -> None:
+    """RCOF summary of a step that contributes no sample."""
+    for key in ("peak_rcof", "t_peak_rcof", "peak_rcof_x", "mean_rcof", "mean_rcof_x"):
+        rows[key].append(np.nan)
+    rows["n_samples"].append(0)
+    rows["exceeds_available"].append(False)
+
+
+def _add_stance(d: dict, rows: dict, row: int, sl: slice, st: StanceKinetics, fw: tuple[float, float],
+                available_cof: float | None) -> None:
+    """Store one stance's arrays in its side's accumulators and its summary in the steps rows."""
+    d["grf"][sl] = st.grf
+    d["cop"][sl] = st.cop
+    d["cop_ankle"][sl] = st.cop_ankle
+    d["rcof"][sl] = st.rcof
+    d["rcof_shear"][sl] = st.rcof_shear
+    d["contact"][sl] = row
+    d["n_clean"] += 1
+    d["n_stance"] += st.time.shape[0]
+    dur = st.t_off - st.t_strike
+    in_fw = (st.time >= st.t_strike + fw[0] * dur) & (st.time <= st.t_strike + fw[1] * dur)
+    pts = st.cop_ankle[in_fw]
+    d["fit_steps"].append(pts[np.all(np.isfinite(pts), axis=1)])
+    rows["n_samples"].append(st.n_valid)
+    rows["peak_rcof"].append(st.peak_rcof)
+    rows["t_peak_rcof"].append(st.t_peak_rcof)
+    rows["peak_rcof_x"].append(st.peak_rcof_x)
+    rows["mean_rcof"].append(st.mean_rcof)
+    rows["mean_rcof_x"].append(st.mean_rcof_x)
+    rows["exceeds_available"].append(bool(available_cof is not None and np.isfinite(st.peak_rcof)
+                                          and st.peak_rcof > available_cof))
+
+
+def _summary_columns(rows: dict) -> dict[str, np.ndarray]:
+    """The RCOF summary columns of a steps table, typed."""
+    out = {"n_samples": np.asarray(rows["n_samples"], dtype=np.int64)}
+    for key in ("peak_rcof", "t_peak_rcof", "peak_rcof_x", "mean_rcof", "mean_rcof_x"):
+        out[key] = np.asarray(rows[key], dtype=float)
+    out["exceeds_available"] = np.asarray(rows["exceeds_available"], dtype=bool)
+    return out
+
+
+def _side_groups(per_side: Mapping[str, dict], sides: Sequence[str], times: Mapping[str, np.ndarray],
+                 frames: Mapping[str, Transform | None], *, fn_min: float, fw: tuple[float, float], fit_kw: dict,
+                 warn_poorly_conditioned: bool, no_data: str, grf_description: str, contact_description: str,
+                 count_keys: tuple[str, str]) -> dict:
+    """Per-side groups with their circle fits, and the fit pooled over both feet (key ``"circle"``)."""
+    n_key, clean_key = count_keys
+    items: dict = {}
+    all_steps = []
+    n_stance_all = 0
+    for side in sides:
+        d = per_side[side]
+        src = frames[side].src if frames.get(side) is not None else "ankle"
+        frame_name = f"{src}_{side}" if not src.endswith(side) else src
+        fit = fit_circle_steps(d["fit_steps"], **fit_kw,
+                               warn_poorly_conditioned=warn_poorly_conditioned and d["n_clean"] > 0 and side in frames)
+        if d["n_clean"] == 0:
+            fit = _no_contact_fit(fit, f"{no_data} for the {side} foot")
+        elif side not in frames:
+            fit = _no_contact_fit(fit, f"no ankle frame for the {side} foot (ankle_frames has no {side!r} entry)")
+        n_used = int(sum(s.shape[0] for s in d["fit_steps"]))
+        all_steps.extend(d["fit_steps"])
+        n_stance_all += d["n_stance"]
+        circle_attrs = fit.to_attrs()
+        circle_attrs.update({"frame": frame_name,
+                             "stance_fraction_used": n_used / d["n_stance"] if d["n_stance"] else float("nan"),
+                             "fit_window": np.asarray(fw), clean_key: d["n_clean"]})
+        items[side] = Group(
+            items={
+                "time": Channel(np.asarray(times[side], dtype=float).copy(), "s"),
+                "grf": Channel(d["grf"], "N", "lab", ("x", "y", "z"),
+                               {"description": grf_description.format(side=side)}),
+                "cop": Channel(d["cop"], "m", "lab", ("x", "y", "z"), {"fn_min_n": fn_min}),
+                "cop_ankle": Channel(d["cop_ankle"], "m", frame_name, ("x", "y"),
+                                     {"fn_min_n": fn_min,
+                                      "description": "COP in the ankle frame: origin ankle joint centre, "
+                                                     "x toward the toes, y up (docs/model.md 1.1)"}),
+                "rcof": Channel(d["rcof"], "1", None, (), {"fn_min_n": fn_min,
+                                                             "definition": "F_x / F_n, F_x along the foot heading"}),
+                "rcof_shear": Channel(d["rcof_shear"], "1", None, (),
+                                      {"fn_min_n": fn_min, "definition": "|F_shear| / F_n"}),
+                "contact": Channel(d["contact"], "1", None, (), {"description": contact_description}),
+                "circle": Group(attrs=circle_attrs),
+            },
+            attrs={"side": side, n_key: d["n_contacts"], clean_key: d["n_clean"],
+                   "ankle_frame": "given" if side in frames else "missing"},
+        )
+    pooled = fit_circle_steps(all_steps, warn_poorly_conditioned=False, **fit_kw)
+    if not all_steps:
+        pooled = _no_contact_fit(pooled, f"{no_data} for either foot")
+    pooled_attrs = pooled.to_attrs()
+    pooled_attrs.update(frame="ankle", feet="+".join(sides),
+                        stance_fraction_used=(sum(s.shape[0] for s in all_steps) / n_stance_all
+                                              if n_stance_all else float("nan")),
+                        fit_window=np.asarray(fw))
+    items["circle"] = Group(attrs=pooled_attrs)
+    return items
+
+
+def _definition_attrs(wa: float, skip_transient: bool) -> dict:
+    """Group attributes that state the RCOF definitions."""
+    return {
+        "rcof_definition": "rcof = F_x / F_n (F_x along the foot's horizontal heel-toe axis, signed); "
+                           "rcof_shear = |F_shear| / F_n; NaN where F_n < fn_min_n",
+        "wa_window": f"foot strike to strike + {wa:g} x stance duration (Burnfield & Powers 2006; "
+                     "Chang, Matz & Chang 2012)" + ("; the falling heel-strike transient at its start is skipped"
+                                                    if skip_transient else ""),
+        "sagittal_direction": "horizontal projection of each foot's ankle-frame x axis, mean over the stance",
+    }
+
+
+# ---------------------------------------------------------------------------
+# the shoe-sensor stage
+
+
+def _shoe_stances(time: np.ndarray, fn: np.ndarray, *, threshold_n: float, min_contact_s: float,
+                  min_gap_s: float) -> tuple[list[tuple[int, int, bool, str]], int]:
+    """Stances of one shoe: ([(i_on, i_off, clean, note)], number of stances open at the record's ends).
+
+    ``i_on`` is the first sample at or above the threshold, ``i_off`` (exclusive) the first below it,
+    as for plate contacts. A stance is clean when the samples just before the strike and at the foot
+    off are finite (below the threshold, so the foot was unloaded), not a dropout of the log.
+    """
+    on, off = detect_force_events(time, fn, threshold_n=threshold_n, min_contact_s=min_contact_s,
+                                  min_gap_s=min_gap_s)
+    i_on = np.searchsorted(time, on)
+    i_off = np.searchsorted(time, off)
+    stances = []
+    for a in i_on:
+        later = i_off[i_off > a]
+        if later.size == 0:
+            continue
+        b = int(later[0])
+        notes = []
+        if not np.isfinite(fn[a - 1]):
+            notes.append("log gap at the foot strike")
+        if not np.isfinite(fn[b]):
+            notes.append("log gap at the foot off")
+        stances.append((int(a), b, not notes, "; ".join(notes)))
+    # a stance loaded at the first sample has a foot off but no strike; one loaded at the last, the reverse
+    open_start = int(off.size > 0 and (on.size == 0 or off[0] < on[0]))
+    return stances, open_start + (on.size - len(stances))
+
+
+def compute_shoe_kinetics(forces: Group, *, ankle_frames: Mapping[str, Transform],
+                          frames_time: np.ndarray | None = None, body_weight_n: float | None = None,
+                          threshold_bw: float = 0.10, wa_fraction: float = 0.25, available_cof: float | None = None,
+                          fit_window: tuple[float, float] = (0.0, 1.0), contact_threshold_n: float = 20.0,
+                          min_contact_s: float = 0.05, min_gap_s: float = 0.01, loss: str = "soft_l1",
+                          f_scale_m: float = 0.002, min_arc_rad: float = np.deg2rad(30.0), min_samples: int = 20,
+                          n_boot: int = 200, ci_level: float = 0.95, seed: int = 0,
+                          warn_poorly_conditioned: bool = True, skip_transient: bool = True) -> Group:
+    """Kinetics from in-shoe force sensors: the shoe counterpart of :func:`compute_kinetics`.
+
+    Per foot with shoe data, the stances are the runs of the shoe's vertical
+    force ``F_y >= contact_threshold_n`` (:func:`slippipe.events.detect_force_events`,
+    with the plate contacts' ``min_contact_s`` default); each complete stance
+    goes through :func:`compute_stance_kinetics` exactly like a clean plate
+    contact (the shoe's lab-frame COP moved into the given ankle frame, RCOF
+    masked below ``threshold_bw`` body weights, peak RCOF in the
+    weight-acceptance window, mean RCOF), and the circle fits are those of
+    :func:`compute_kinetics` (per foot and pooled, :mod:`slippipe.circlefit`).
+    A shoe measures its own foot only, so, unlike a plate, every stance is a
+    single-foot stance; double support needs no exclusion.
+
+    A stance counts (``clean``) when it starts and ends inside the record
+    with finite samples around both threshold crossings; one whose strike
+    or foot off falls into a dropout of the log gets a row with NaN RCOF
+    (``note`` says why) and contributes no sample. Stances already loaded at
+    the first sample or still loaded at the last have no strike or no foot
+    off, hence no weight-acceptance window, and are left out (counted in
+    ``n_partial_stances``).
+
+    Parameters
+    ----------
+    forces : Group
+        The ``/forces`` group of :func:`slippipe.sync.forces_group`: per foot
+        ``<side>/time`` (n,) in s on the mocap clock, ``<side>/force``
+        (n, 3) in N and ``<side>/cop`` (n, 3) in m, both in the lab frame
+        (GRF convention, y up). Children other than ``"left"``/``"right"``
+        are ignored.
+    ankle_frames : mapping of str to Transform
+        Per side, the ankle frame -> ``"lab"`` (e.g.
+        :func:`slippipe.frames.foot_frames` or :func:`shank_frames`),
+        rotation (m, 3, 3) sampled on `frames_time`, or constant (3, 3). A
+        side may be missing: its COP and signed RCOF are then NaN.
+    frames_time : ndarray, shape (m,), optional
+        Sample times of `ankle_frames`, s, mocap clock. Default: the shoe's
+        time (the usual case: ``/forces`` is already on the frame times);
+        when given and different from a foot's shoe time, the frames are
+        resampled onto it (:func:`resample_transform`).
+    body_weight_n : float, optional
+        Body weight, N (mass x :data:`GRAVITY_M_S2`). Default: estimated
+        from the shoe stances (:func:`estimate_body_weight_n`: the median of
+        the stance peaks, 1.0-1.3 body weights in walking).
+    threshold_bw : float, default 0.10
+        Normal-force threshold for COP and RCOF, fraction of body weight.
+    wa_fraction : float, default 0.25
+        Weight-acceptance window, fraction of stance after foot strike.
+    available_cof : float, optional
+        Available friction; steps whose peak RCOF exceeds it are marked
+        ``exceeds_available``.
+    fit_window : tuple of float, default (0.0, 1.0)
+        Part of each stance (fractions of its duration) used for the circle
+        fit.
+    contact_threshold_n : float, default 20.0
+        Shoe vertical force that starts and ends a stance, N.
+    min_contact_s : float, default 0.05
+        Shortest stance kept, s.
+    min_gap_s : float, default 0.01
+        Shortest unloaded (or missing) run that separates two stances, s.
+    loss : str, default "soft_l1"
+        Robust loss of the circle fit (:func:`slippipe.circlefit.fit_circle`).
+    f_scale_m : float, default 0.002
+        Soft margin of the robust loss, m.
+    min_arc_rad : float, default 30 deg (0.5236 rad)
+        Shortest well-conditioned arc.
+    min_samples : int, default 20
+        Fewest samples of a well-conditioned fit.
+    n_boot : int, default 200
+        Bootstrap replicates (over stances) for the fit intervals; 0 skips.
+    ci_level : float, default 0.95
+        Confidence level of the intervals.
+    seed : int, default 0
+        Seed of the bootstrap generator.
+    warn_poorly_conditioned : bool, default True
+        Warn when a side's fit fails or is poorly conditioned (not for sides
+        without any clean stance or without an ankle frame).
+    skip_transient : bool, default True
+        Skip the falling heel-strike transient when finding the peak RCOF
+        (:func:`compute_stance_kinetics`).
+
+    Returns
+    -------
+    Group
+        ``<side>/{time, grf, cop, cop_ankle, rcof, rcof_shear, contact}`` on
+        the shoe's clock for each foot with shoe data (NaN outside its clean
+        stances; ``contact`` is the row in ``steps``, -1 elsewhere),
+        ``<side>/circle`` (attrs as in :func:`compute_kinetics`), ``circle``
+        (pooled over the feet) and ``steps`` (a Table, one row per stance in
+        time order: side, source ``"shoe"``, t_strike, t_off, clean, note,
+        n_samples, peak_rcof, t_peak_rcof, peak_rcof_x, mean_rcof,
+        mean_rcof_x, exceeds_available). Parameters and the body weight used
+        are in the group attrs.
+
+    Raises
+    ------
+    SlippipeError
+        If an option is invalid or a foot's ``force`` is not in the lab frame.
+    ShapeError
+        If a foot's arrays or an ankle frame do not match its time.
+    FrameError
+        If an ankle frame is not a transform to ``"lab"``.
+
+    Warns
+    -----
+    SlippipeWarning
+        When a side's circle fit is poorly conditioned (silence with
+        ``warn_poorly_conditioned=False``).
+    """
+    thr_bw, wa, fw, available_cof = _check_stage_options(threshold_bw, wa_fraction, fit_window, available_cof,
+                                                         ankle_frames)
+    contact_thr = _check_positive("contact_threshold_n", contact_threshold_n)
+    if not isinstance(forces, Group):
+        raise SlippipeError(f"forces must be the /forces Group of slippipe.sync.forces_group, "
+                            f"got {type(forces).__name__}")
+    feet = [s for s in SIDES if isinstance(forces.items.get(s), Group) and "force" in forces.items[s].items]
+
+    # the shoe data, checked
+    data = {}
+    for side in feet:
+        g = forces.items[side]
+        for key in ("time", "cop"):
+            if key not in g.items:
+                raise SlippipeError(f"forces/{side} has no {key!r} channel; build it with slippipe.sync.forces_group")
+        for key in ("force", "cop"):
+            if g[key].frame != "lab":
+                raise FrameError(f"forces/{side}/{key} is in frame {g[key].frame!r}; expected 'lab'")
+        t = np.asarray(g["time"].data, dtype=float)
+        f = np.asarray(g["force"].data, dtype=float)
+        p = np.asarray(g["cop"].data, dtype=float)
+        if t.ndim != 1 or f.shape != (t.shape[0], 3) or p.shape != (t.shape[0], 3):
+            raise ShapeError(f"forces/{side}: time {t.shape}, force {f.shape} and cop {p.shape} must be "
+                             "(n,), (n, 3) and (n, 3)")
+        if t.shape[0] >= 2 and np.any(np.diff(t) <= 0):
+            raise ShapeError(f"forces/{side}/time must be strictly increasing")
+        data[side] = (t, f, p)
+
+    frames: dict[str, Transform | None] = {}
+    for side, tf in ankle_frames.items():
+        m = _n_frames(tf)
+        _check_transform(tf, m or 0, f"ankle_frames[{side!r}]")
+        if side not in data:
+            continue
+        t = data[side][0]
+        ftime = t if frames_time is None else np.asarray(frames_time, dtype=float)
+        if m is not None and m != ftime.shape[0]:
+            raise ShapeError(f"ankle_frames[{side!r}] has {m} samples but "
+                             f"{'the shoe time' if frames_time is None else 'frames_time'} has {ftime.shape[0]}; "
+                             "pass frames_time= with the frames' sample times")
+        if m is not None and ftime.shape == t.shape and np.allclose(ftime, t, rtol=0.0, atol=1e-9):
+            frames[side] = Transform(tf.src, tf.dst, np.asarray(tf.rotation, dtype=float),
+                                     np.asarray(tf.translation, dtype=float))
+        else:
+            frames[side] = resample_transform(tf, time_src=ftime, time_dst=t) if t.shape[0] else None
+
+    # stances, then the body weight from the clean ones if not given
+    stances, n_partial = [], 0
+    for side in feet:
+        t, f, _ = data[side]
+        st_side, n_open = _shoe_stances(t, f[:, 1], threshold_n=contact_thr, min_contact_s=min_contact_s,
+                                        min_gap_s=min_gap_s)
+        stances.extend((side, *s) for s in st_side)
+        n_partial += n_open
+    stances.sort(key=lambda s: (data[s[0]][0][s[1]], s[0]))
+    clean = [s for s in stances if s[3]]
+    if body_weight_n is not None:
+        bw = _check_positive("body_weight_n", body_weight_n)
+        bw_source = "body_weight_n argument"
+    else:
+        bw = estimate_body_weight_n([data[s[0]][1][s[1]:s[2], 1] for s in clean])
+        bw_source = (f"estimated: median peak vertical force of {len(clean)} shoe stances "
+                     "(body weight unknown; pass body_weight_n)")
+    fn_min = thr_bw * bw
+
+    rows = _new_rows(("side", "source", "t_strike", "t_off", "clean", "note"))
+    per_side = {s: _new_side(data[s][0].shape[0]) for s in feet}
+    for row, (side, a, b, ok, note) in enumerate(stances):
+        t, f, p = data[side]
+        rows["side"].append(side)
+        rows["source"].append("shoe")
+        rows["t_strike"].append(float(t[a]))
+        rows["t_off"].append(float(t[b]))
+        rows["clean"].append(bool(ok))
+        rows["note"].append(note)
+        per_side[side]["n_contacts"] += 1
+        if not ok or not np.isfinite(fn_min):
+            _add_empty_summary(rows)
+            continue
+        sl = slice(a, b)
+        frame = frames.get(side)
+        if frame is not None:
+            frame = Transform(frame.src, frame.dst, frame.rotation[sl], frame.translation[sl])
+        st = compute_stance_kinetics(t[sl], f[sl], p[sl], frame, fn_min_n=fn_min, wa_fraction=wa,
+                                     t_strike=float(t[a]), t_off=float(t[b]), skip_transient=skip_transient)
+        _add_stance(per_side[side], rows, row, sl, st, fw, available_cof)
+
+    fit_kw = dict(n_boot=n_boot, ci_level=ci_level, seed=seed, loss=loss, f_scale_m=f_scale_m,
+                  min_arc_rad=min_arc_rad, min_samples=min_samples)
+    items = _side_groups(per_side, feet, {s: data[s][0] for s in feet}, frames, fn_min=fn_min, fw=fw,
+                         fit_kw=fit_kw, warn_poorly_conditioned=warn_poorly_conditioned, no_data="no shoe stance",
+                         grf_description="GRF on the {side} foot from its shoe sensor, during its clean stances",
+                         contact_description="row of the shoe steps table (the steps Table next to the "
+                                             "side groups); -1 none",
+                         count_keys=("n_stances", "n_clean_stances"))
+    for side in feet:
+        items[side].items["time"].attrs["clock"] = "mocap"
+        items[side].attrs["source"] = "shoe"
+
+    columns = {
+        "side": np.asarray(rows["side"], dtype=str),
+        "source": np.asarray(rows["source"], dtype=str),
+        "t_strike": np.asarray(rows["t_strike"], dtype=float),
+        "t_off": np.asarray(rows["t_off"], dtype=float),
+        "clean": np.asarray(rows["clean"], dtype=bool),
+        "note": np.asarray(rows["note"], dtype=str),
+    }
+    columns.update(_summary_columns(rows))
+    exceeds = columns["exceeds_available"]
+    items["steps"] = Table(
+        columns=columns,
+        units=dict(_SUMMARY_UNITS),
+        attrs={"description": "RCOF per shoe stance; peak over the weight-acceptance window "
+                              f"[strike, strike + {wa:g} * stance]; mean over stance; Fn >= {thr_bw:g} BW",
+               "available_cof": float("nan") if available_cof is None else available_cof},
+    )
+    params = {
+        "threshold_bw": thr_bw, "wa_fraction": wa, "available_cof": available_cof, "fit_window": list(fw),
+        "contact_threshold_n": contact_thr, "min_contact_s": float(min_contact_s), "min_gap_s": float(min_gap_s),
+        "loss": loss, "f_scale_m": float(f_scale_m), "min_arc_rad": float(min_arc_rad),
+        "min_samples": int(min_samples), "n_boot": int(n_boot), "ci_level": float(ci_level), "seed": int(seed),
+        "body_weight_n": None if body_weight_n is None else float(body_weight_n),
+        "skip_transient": bool(skip_transient),
+    }
+    attrs = {
+        "stage_version": STAGE_VERSION,
+        "source": "shoe",
+        "params": params,
+        "body_weight_n": float(bw),
+        "body_weight_source": bw_source,
+        "fn_min_n": float(fn_min),
+        "feet": list(feet),
+        "n_stances": len(stances),
+        "n_clean_stances": len(clean),
+        "n_partial_stances": int(n_partial),
+        "n_predicted_slips": int(np.count_nonzero(exceeds)),
+        "stance_definition": f"shoe F_y >= {contact_thr:g} N (slippipe.events.detect_force_events; gaps shorter "
+                             f"than {min_gap_s:g} s bridged, stances shorter than {min_contact_s:g} s dropped); "
+                             "clean: finite samples before the strike and at the foot off",
+        **_definition_attrs(wa, skip_transient),
+    }
+    return Group(items=items, attrs=attrs)

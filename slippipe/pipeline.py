@@ -267,10 +267,10 @@ def ingest_file(path: str | os.PathLike, out_path: str | os.PathLike, *, trial_i
         kin = _run_kinematics(trial, options, problems, res, shoe_forces=shoe)
         if kin is not None:
             groups.update(kin.groups())
-            kinetics = _run_kinetics(trial, kin, options, problems, res)
+            kinetics = _run_kinetics(trial, kin, options, problems, res, groups.get("forces"))
             if kinetics is not None:
                 groups["kinetics"] = kinetics
-                groups["steps"] = _join_step_rcof(groups["steps"], kinetics["steps"])
+                groups["steps"] = _join_step_rcof(groups["steps"], kinetics)
         trial = _with_problems(trial, problems)
         root = _root_attrs(trial, path, trial.provenance.get("sha256") or sha256_file(path), entities or {})
         write_trial_file(out_path, groups, root_attrs=root, force=options.force, compress=options.compress)
@@ -361,38 +361,73 @@ def _run_kinematics(trial: Trial, options: IngestOptions, problems: list, res: "
     return kin
 
 
-def _run_kinetics(trial: Trial, kin, options: IngestOptions, problems: list, res: "IngestResult"):
-    """Per-foot GRF, ankle-frame COP, RCOF and rollover-circle fits from the clean plate contacts.
+def _run_kinetics(trial: Trial, kin, options: IngestOptions, problems: list, res: "IngestResult",
+                  forces: Group | None = None):
+    """Per-foot GRF, ankle-frame COP, RCOF and rollover-circle fits, from force plates and shoe sensors.
 
     Two circle fits are stored per foot: ``circle``, of the COP in the foot ("ankle") frame of
     docs/model.md §1.1, and ``rollover``, of the COP in the shank-based ankle frame of the roll-over
     shape literature (Hansen et al. 2004), over heel contact to 80 % of stance. A real foot lies flat
     while the COP runs along the sole, so the foot-frame path is nearly straight; the shank-frame
     path is the arc the paper's circle (R = 0.22 m) describes.
+
+    The clean plate contacts give ``/kinetics/<side>/...``, ``/kinetics/{circle,rollover,steps}``.
+    With shoe forces (``forces``, the ``/forces`` group of :func:`slippipe.sync.forces_group`), the
+    shoe stances give the same layout under ``/kinetics/shoe/`` (:func:`_kinetics_two_frames`), also for a
+    trial without plates. Returns None when the trial has neither.
     """
-    import warnings
-
-    from .errors import SlippipeWarning
     from .frames import foot_frames
-    from .kinetics import compute_kinetics, shank_frames
+    from .kinetics import STAGE_VERSION, compute_kinetics, shank_frames
 
-    if not trial.forceplates:
+    has_shoe = forces is not None and any(isinstance(forces.items.get(s), Group) for s in ("left", "right"))
+    if not trial.forceplates and not has_shoe:
         return None
     pts = kin.sagittal.points
     sides = [s for s in ("left", "right") if all(f"{s}_{k}" in pts for k in ("ankle", "heel", "toe", "knee"))]
     foot = {s: foot_frames(pts[f"{s}_ankle"], pts[f"{s}_heel"], pts[f"{s}_toe"], name=f"ankle_{s}") for s in sides}
     shank = {s: shank_frames(pts[f"{s}_ankle"], pts[f"{s}_knee"], pts[f"{s}_heel"], pts[f"{s}_toe"]) for s in sides}
-    common = dict(contacts=kin.events.plate_contacts, threshold_bw=options.threshold_bw,
-                  available_cof=options.available_cof, frames_time=kin.time, n_boot=options.n_boot)
+    if trial.forceplates:
+        common = dict(contacts=kin.events.plate_contacts, threshold_bw=options.threshold_bw,
+                      available_cof=options.available_cof, frames_time=kin.time, n_boot=options.n_boot)
+        g = _kinetics_two_frames(lambda **kw: compute_kinetics(trial, **kw), foot, shank, problems, "kinetics",
+                                 **common)
+    else:
+        g = Group({}, {"stage_version": STAGE_VERSION, "n_contacts": 0, "n_clean_contacts": 0,
+                       "plates": "none: kinetics from the shoe sensors only (/kinetics/shoe)"})
+    if has_shoe:
+        from .kinetics import GRAVITY_M_S2, compute_shoe_kinetics
+
+        mass = float(trial.subject.mass_kg)
+        common = dict(body_weight_n=mass * GRAVITY_M_S2 if np.isfinite(mass) and mass > 0 else None,
+                      threshold_bw=options.threshold_bw, available_cof=options.available_cof, frames_time=kin.time,
+                      n_boot=options.n_boot, contact_threshold_n=options.event_threshold_n)
+        g.items["shoe"] = _kinetics_two_frames(lambda **kw: compute_shoe_kinetics(forces, **kw), foot, shank,
+                                               problems, "kinetics (shoe)", **common)
+    res.stages.append("kinetics")
+    return g
+
+
+def _kinetics_two_frames(compute, foot: dict, shank: dict, problems: list, prefix: str, **common) -> Group:
+    """Run one kinetics source (plates or shoes) in the foot and in the shank frames and merge the two.
+
+    ``compute(ankle_frames=..., fit_window=..., **common)`` is :func:`slippipe.kinetics.compute_kinetics`
+    or :func:`slippipe.kinetics.compute_shoe_kinetics` with its data bound. The foot-frame result is
+    returned, with each side's ``rollover`` circle and ``cop_shank`` and the pooled ``rollover`` of the
+    shank-frame run added; fit warnings become ``problems`` (prefixed by `prefix`).
+    """
+    import warnings
+
+    from .errors import SlippipeWarning
+
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", SlippipeWarning)
-        g = compute_kinetics(trial, ankle_frames=foot, **common)
-        g_roll = compute_kinetics(trial, ankle_frames=shank, fit_window=(0.0, 0.8), **common)
+        g = compute(ankle_frames=foot, **common)
+        g_roll = compute(ankle_frames=shank, fit_window=(0.0, 0.8), **common)
     for w in caught:
         if issubclass(w.category, SlippipeWarning):
             msg = str(w.message).split(" Pass warn_poorly_conditioned")[0]
-            problems.append(f"kinetics: {msg}")
-    for s in sides:
+            problems.append(f"{prefix}: {msg}")
+    for s in foot:
         if s in g.items and s in g_roll.items:
             roll = g_roll.items[s].items["circle"]
             roll.attrs["frame"] = f"shank_{s}"
@@ -403,35 +438,47 @@ def _run_kinetics(trial: Trial, kin, options: IngestOptions, problems: list, res
         g.items["rollover"] = g_roll.items["circle"]
     g.attrs["rollover_definition"] = ("circle fit of the COP in the shank-based ankle frame (origin ankle joint "
                                       "centre, y along the shank), heel contact to 80 % of stance; Hansen et al. 2004")
-    res.stages.append("kinetics")
     return g
 
 
-def _join_step_rcof(steps, kin_steps):
-    """Add each step's plate RCOF (matched by side and strike time within 60 ms) to the step table."""
+def _join_step_rcof(steps, kinetics):
+    """Add each step's RCOF to the step table: from its clean plate contact, else from its shoe stance.
+
+    Steps are matched by side and strike time within 60 ms to the clean rows of ``kinetics["steps"]``
+    (plates) and then of ``kinetics["shoe/steps"]`` (shoes); plate values take precedence. The
+    ``rcof_source`` column says which one was used (``"plate"``, ``"shoe"`` or ``""``).
+    """
     from .trial import Table
 
     cols = dict(steps.columns)
     n = steps.n_rows
     add = {"plate": np.full(n, "", dtype=object), "peak_rcof": np.full(n, np.nan), "peak_rcof_x": np.full(n, np.nan),
-           "mean_rcof": np.full(n, np.nan), "exceeds_available": np.zeros(n, dtype=bool)}
-    ks = kin_steps.columns
+           "mean_rcof": np.full(n, np.nan), "exceeds_available": np.zeros(n, dtype=bool),
+           "rcof_source": np.full(n, "", dtype=object)}
+    sources = [(name, kinetics[key]) for name, key in (("plate", "steps"), ("shoe", "shoe/steps")) if key in kinetics]
     for i in range(n):
         side, t = cols["side"][i], float(cols["strike_time"][i])
-        best, best_dt = None, 0.06
-        for j in range(kin_steps.n_rows):
-            if ks["side"][j] == side and bool(ks["clean"][j]) and abs(float(ks["t_strike"][j]) - t) < best_dt:
-                best, best_dt = j, abs(float(ks["t_strike"][j]) - t)
-        if best is not None:
-            add["plate"][i] = ks["plate"][best]
+        for name, ks_table in sources:
+            ks = ks_table.columns
+            best, best_dt = None, 0.06
+            for j in range(ks_table.n_rows):
+                if ks["side"][j] == side and bool(ks["clean"][j]) and abs(float(ks["t_strike"][j]) - t) < best_dt:
+                    best, best_dt = j, abs(float(ks["t_strike"][j]) - t)
+            if best is None:
+                continue
+            if name == "plate":
+                add["plate"][i] = ks["plate"][best]
             for k in ("peak_rcof", "peak_rcof_x", "mean_rcof"):
                 add[k][i] = ks[k][best]
             add["exceeds_available"][i] = bool(ks["exceeds_available"][best])
+            add["rcof_source"][i] = name
+            break
     cols.update(add)
     units = dict(steps.units)
     units.update({"peak_rcof": "1", "peak_rcof_x": "1", "mean_rcof": "1"})
     attrs = dict(steps.attrs)
-    attrs["rcof"] = "from /kinetics/steps: clean plate contacts matched by side and strike time (60 ms)"
+    attrs["rcof"] = ("from /kinetics/steps (clean plate contacts), else /kinetics/shoe/steps (clean shoe stances), "
+                     "matched by side and strike time (60 ms); rcof_source says which")
     return Table(cols, units, attrs)
 
 
