@@ -359,6 +359,50 @@ def _jacobian(params, x, y):
     return np.column_stack([-dx / d, -dy / d, -np.ones_like(x)])
 
 
+#: IRLS weights rho'(z), z = (r / f_scale)^2, of scipy.optimize.least_squares' robust losses
+_LOSS_WEIGHT = {
+    "linear": lambda z: np.ones_like(z),
+    "soft_l1": lambda z: 1.0 / np.sqrt(1.0 + z),
+    "huber": lambda z: np.where(z <= 1.0, 1.0, 1.0 / np.sqrt(np.maximum(z, 1.0))),
+    "cauchy": lambda z: 1.0 / (1.0 + z),
+    "arctan": lambda z: 1.0 / (1.0 + z * z),
+}
+
+
+def _fit_irls(x: np.ndarray, y: np.ndarray, x0: np.ndarray, *, loss: str, f_scale_m: float,
+              max_iter: int = 100, tol: float = 1e-10) -> tuple[np.ndarray, bool]:
+    """Geometric circle fit by iteratively reweighted Gauss-Newton, from a good start.
+
+    Minimizes the same robust cost as :func:`_fit_core` (sum of rho((r_i / f)^2) with scipy's
+    losses): at a stationary point sum rho'(z_i) r_i dr_i/dp = 0 for both methods. Used for
+    bootstrap replicates, started from the full-sample fit, where it is about ten times faster
+    than ``least_squares`` (tests check that both give the same circle).
+    """
+    weight = _LOSS_WEIGHT[loss]
+    c = np.array(x0, dtype=float)
+    for _ in range(max_iter):
+        dx, dy = x - c[0], y - c[1]
+        d = np.maximum(np.hypot(dx, dy), 1e-12)
+        r = d - c[2]
+        w = weight((r / f_scale_m) ** 2)
+        jx, jy = -dx / d, -dy / d
+        a = np.array([[np.dot(w * jx, jx), np.dot(w * jx, jy), -np.sum(w * jx)],
+                      [0.0, np.dot(w * jy, jy), -np.sum(w * jy)],
+                      [0.0, 0.0, np.sum(w)]])
+        a[1, 0], a[2, 0], a[2, 1] = a[0, 1], a[0, 2], a[1, 2]
+        g = np.array([np.dot(w * jx, r), np.dot(w * jy, r), -np.sum(w * r)])
+        try:
+            step = np.linalg.solve(a, -g)
+        except np.linalg.LinAlgError:
+            return c, False
+        c += step
+        if not np.all(np.isfinite(c)):
+            return c, False
+        if np.linalg.norm(step) <= tol * (1.0 + np.linalg.norm(c)):
+            return c, bool(c[2] > 0)
+    return c, False
+
+
 def _failed(message: str, n: int, loss: str, f_scale_m: float, start: str, center0=None, radius0=np.nan) -> CircleFit:
     return CircleFit(
         success=False,
@@ -539,7 +583,9 @@ def bootstrap_circle_ci(steps: Sequence[np.ndarray], *, n_boot: int = 200, ci_le
     """Percentile bootstrap confidence intervals of a circle fit, resampling steps.
 
     Each replicate draws ``len(steps)`` steps with replacement
-    (``np.random.default_rng(seed)``), pools their samples and refits.
+    (``np.random.default_rng(seed)``), pools their samples and refits the same
+    robust geometric cost, by IRLS Gauss-Newton started at the full-sample fit
+    (``least_squares`` when that fails).
 
     Parameters
     ----------
@@ -593,7 +639,14 @@ def bootstrap_circle_ci(steps: Sequence[np.ndarray], *, n_boot: int = 200, ci_le
     draws = []
     for _ in range(int(n_boot)):
         idx = rng.integers(0, len(pts), size=len(pts))
-        fit = _fit_core(np.concatenate([pts[i] for i in idx]), loss=loss, f_scale_m=f_scale_m, start=start,
+        sample = np.concatenate([pts[i] for i in idx])
+        if x0 is not None:
+            # replicates start at the full-sample circle: IRLS Gauss-Newton reaches the same minimum fast
+            c, ok = _fit_irls(sample[:, 0], sample[:, 1], x0, loss=loss, f_scale_m=f_scale_m)
+            if ok:
+                draws.append((c[2], c[0], c[1]))
+                continue
+        fit = _fit_core(sample, loss=loss, f_scale_m=f_scale_m, start=start,
                         max_nfev=max_nfev, min_arc_rad=0.0, min_samples=3, x0=x0)
         if fit.success:
             draws.append((fit.radius_m, fit.center_m[0], fit.center_m[1]))
@@ -679,7 +732,11 @@ def _fit_steps(steps, *, n_boot, ci_level, seed, loss, f_scale_m, start, min_arc
     fit = _fit_core(pooled, loss=loss, f_scale_m=f_scale_m, start=start, max_nfev=max_nfev,
                     min_arc_rad=min_arc_rad, min_samples=min_samples)
     fit = replace(fit, n_steps=len(pts), ci_level=float(ci_level))
-    if fit.success and int(n_boot) > 0:
+    if fit.success and int(n_boot) > 0 and not fit.well_conditioned:
+        # an arc too short to fix the radius has no meaningful interval (replicates wander along the
+        # nearly flat valley of the cost); say so instead of spending the bootstrap on it
+        fit = replace(fit, message=fit.message + "; bootstrap skipped: fit poorly conditioned")
+    elif fit.success and int(n_boot) > 0:
         ci = bootstrap_circle_ci(pts, n_boot=n_boot, ci_level=ci_level, seed=seed, loss=loss,
                                  f_scale_m=f_scale_m, start=start, max_nfev=max_nfev)
         msg = fit.message + ("; " + ci["message"] if ci["message"] else "")

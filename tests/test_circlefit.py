@@ -290,3 +290,21 @@ def test_pooled_fit_warns_from_the_callers_line():
     with pytest.warns(SlippipeWarning, match="over 3 steps poorly conditioned") as rec:
         fit_circle_pooled([short], n_boot=0)
     assert rec[0].filename == __file__
+
+
+@pytest.mark.parametrize("loss", ["linear", "soft_l1", "huber", "cauchy", "arctan"])
+def test_irls_replicate_fit_equals_least_squares(loss):
+    """The bootstrap's IRLS Gauss-Newton reaches the least_squares minimum of the same robust cost."""
+    from slippipe.circlefit import _fit_core, _fit_irls
+
+    rng = np.random.default_rng(7)
+    phi = rng.uniform(-0.5, 0.6, 400)
+    pts = np.column_stack([0.015 + 0.22 * np.sin(phi), 0.096 - 0.22 * np.cos(phi)])
+    pts += rng.normal(0, 0.001, pts.shape)
+    pts[:12] += rng.normal(0, 0.02, (12, 2))  # outliers
+    ref = _fit_core(pts, loss=loss, f_scale_m=0.002, start="pratt", max_nfev=1000, min_arc_rad=0.0, min_samples=3)
+    start = np.array([ref.center_m[0] + 0.01, ref.center_m[1] - 0.01, ref.radius_m + 0.01])
+    c, ok = _fit_irls(pts[:, 0], pts[:, 1], start, loss=loss, f_scale_m=0.002)
+    assert ok
+    # both stop at the same stationary point; least_squares' default tolerances (1e-8 relative) bound it
+    assert np.allclose(c, [*ref.center_m, ref.radius_m], atol=2e-6)
