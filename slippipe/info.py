@@ -83,6 +83,7 @@ def _describe_h5(path: Path) -> dict:
     import h5py
 
     from .io.hdf5 import check_format, read_group
+    from .trial import Group
 
     attrs = check_format(path)
     out: dict = {"kind": "slippipe-trial", "file": str(path),
@@ -138,6 +139,17 @@ def _describe_h5(path: Path) -> dict:
         for key, store in (("circle", circles), ("rollover", rollovers)):
             if key in kin.items:
                 store["pooled"] = dict(kin.items[key].attrs)
+        shoe = kin.items.get("shoe")
+        if isinstance(shoe, Group):
+            for side, g in shoe.items.items():
+                if side in ("left", "right") and isinstance(g, Group):
+                    if "circle" in g.items:
+                        circles[f"{side} (shoe)"] = dict(g.items["circle"].attrs)
+                    if "rollover" in g.items:
+                        rollovers[f"{side} (shoe)"] = dict(g.items["rollover"].attrs)
+            for key, store in (("circle", circles), ("rollover", rollovers)):
+                if key in shoe.items:
+                    store["pooled (shoe)"] = dict(shoe.items[key].attrs)
         if circles:
             out["circles"] = circles
         if rollovers:
@@ -201,7 +213,7 @@ def format_description(d: dict, *, all_labels: bool = False) -> str:
                 ("step_length", "length m", "{:.3f}"), ("step_time", "time s", "{:.3f}"), ("speed", "m/s", "{:.2f}"),
                 ("double_stance_fraction", "DS frac", "{:.2f}"), ("slip", "slip", "{}"),
                 ("slip_distance_xs", "slip m", "{:.3f}"), ("plate", "plate", "{}"), ("peak_rcof", "pk RCOF", "{:.3f}"),
-                ("mean_rcof", "mean RCOF", "{:.3f}")]
+                ("mean_rcof", "mean RCOF", "{:.3f}"), ("rcof_source", "RCOF from", "{}")]
         show = [c for c in show if c[0] in cols]
         lines.append("    " + " ".join(f"{h:>9}" for _, h, _ in show))
         for i in range(n):

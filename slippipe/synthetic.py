@@ -176,6 +176,21 @@ def _plate_wrench_ankle(trial: Trial, contact, t: np.ndarray, feet_pts: Mapping[
     return np.hstack([inv.apply_vector(F), inv.apply_vector(Ma)])
 
 
+def _plate_wrench_lab(trial: Trial, contact, t: np.ndarray, feet_pts: Mapping[str, Mapping[str, np.ndarray]]
+                      ) -> np.ndarray:
+    """Plate load of one contact at mocap times t, in lab axes about the ankle: (n, 6).
+
+    The form used for stance templates: a ground reaction is vertical-ish in the lab whatever the
+    foot's pitch, so a template replayed at another time is rotated into that time's foot frame.
+    """
+    plate = trial.forceplates[contact.plate_index]
+    at = np.asarray(trial.analog.time, dtype=float)
+    F = _interp_rows(at, plate.force, t)
+    Mc = _interp_rows(at, plate.moment, t)
+    a = _interp_rows(np.asarray(trial.points.time, dtype=float), feet_pts[contact.side]["ankle"], t)
+    return np.hstack([F, Mc + np.cross(np.asarray(plate.centre, dtype=float) - a, F)])
+
+
 def _kinematic_stances(trial: Trial, foot: str, markers) -> list[tuple[float, float]]:
     from .events import detect_kinematic_events
     from .sync import _pelvis
@@ -261,7 +276,7 @@ def gait_stances(trial: Trial, contacts: Sequence, *, t_start: float, t_end: flo
 
 
 def _parametric_stance(s: np.ndarray, *, weight_n: float) -> np.ndarray:
-    """A generic walking stance in the ankle frame (n, 6) at normalized times s in [0, 1].
+    """A generic walking stance in lab axes about the ankle (n, 6) at normalized times s in [0, 1].
 
     Vertical force with the usual two peaks (1.1 and 1.05 body weights at 25 % and 75 %, a 0.8 valley),
     rising in the first 6 % and falling in the last 8 % of the stance; braking then propulsive shear
@@ -397,13 +412,15 @@ def synthesize_forcelog(trial: Trial, *, contacts: Sequence | None = None, rate_
     stances = gait_stances(trial, contacts, t_start=m0, t_end=m1, stride_cv=stride_cv, rng=rng, markers=markers)
     weight = 9.81 * (trial.subject.mass_kg if np.isfinite(trial.subject.mass_kg) else 70.0)
 
-    # stance templates in the ankle frame, per foot, on a normalized time
+    # stance templates in lab axes about the ankle, per foot, on a normalized time; replayed stances
+    # are rotated into the foot frame of their own time (a template kept in the ankle frame would tilt
+    # the reaction with the foot's pitch: shear/normal ratios of 0.6 at heel strike)
     s_norm = np.linspace(0.0, 1.0, 501)
     templates: dict[str, np.ndarray] = {}
     for f in SIDES:
         for on, off, kind, ci in stances[f]:
             if kind == "plate":
-                w = _plate_wrench_ankle(trial, contacts[ci], on + s_norm * (off - on), feet_pts)
+                w = _plate_wrench_lab(trial, contacts[ci], on + s_norm * (off - on), feet_pts)
                 if np.all(np.isfinite(w)):
                     templates[f] = w
                     break
@@ -436,7 +453,14 @@ def synthesize_forcelog(trial: Trial, *, contacts: Sequence | None = None, rate_
             if bad_idx.size:
                 amp = 1.0 + 0.03 * rng.standard_normal()
                 s = (t_mk[bad_idx] - on) / (off - on)
-                w[bad_idx] = amp * _interp_rows(s_norm, templates[f], np.clip(s, 0.0, 1.0))
+                w_lab = amp * _interp_rows(s_norm, templates[f], np.clip(s, 0.0, 1.0))
+                pt = np.asarray(trial.points.time, dtype=float)
+                a, h, o = (_interp_rows(pt, feet_pts[f][k], t_mk[bad_idx]) for k in ("ankle", "heel", "toe"))
+                inv = foot_frames(a, h, o).inverse()
+                w_ank = np.hstack([inv.apply_vector(w_lab[:, :3]), inv.apply_vector(w_lab[:, 3:])])
+                ok = np.all(np.isfinite(w_ank), axis=1)
+                # where the foot markers are missing, the flat-foot (lab-aligned) template is used as is
+                w[bad_idx] = np.where(ok[:, None], w_ank, w_lab)
                 src[bad_idx] = 2
         wrench[f] = w
         source[f] = src
