@@ -358,6 +358,10 @@ def _run_kinematics(trial: Trial, options: IngestOptions, problems: list, res: "
         return None
     res.stages += ["kinematics", "events", "phases", "steps"]
     res.n_steps = int(kin.events.steps.n_rows)
+    q = np.asarray(kin.q)
+    if q.size and np.all(np.isnan(q[:, 2])) and np.any(np.isfinite(q[:, 0])):
+        problems.append("kinematics: q3 and q4 (hip angles against the trunk) are NaN: no trunk markers found "
+                        "for the marker set's 'trunk' key; the clinical hip flexion (against the pelvis) is computed")
     return kin
 
 
