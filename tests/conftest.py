@@ -8,6 +8,14 @@ from pathlib import Path
 
 import pytest
 
+try:  # tests write only to temporary folders: no hypothesis example database in the repository
+    from hypothesis import settings
+
+    settings.register_profile("slippipe", database=None)
+    settings.load_profile("slippipe")
+except ImportError:  # hypothesis is a test extra
+    pass
+
 ROOT = Path(__file__).resolve().parents[1]
 SHARED_PUBLIC = ROOT.parent / "shared" / "data" / "public"
 RAW = ROOT / "raw"
