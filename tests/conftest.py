@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
 
-try:  # tests write only to temporary folders: no hypothesis example database in the repository
+# tests write only to temporary folders: hypothesis keeps its storage in one, and no example database
+os.environ.setdefault("HYPOTHESIS_STORAGE_DIRECTORY", tempfile.mkdtemp(prefix="slippipe-hypothesis-"))
+try:
     from hypothesis import settings
 
     settings.register_profile("slippipe", database=None)
