@@ -233,6 +233,8 @@ def format_description(d: dict, *, all_labels: bool = False) -> str:
             r = c.get("radius_m")
             ctr = c.get("center_m")
             ok = "" if c.get("well_conditioned", True) else "  (poorly conditioned)"
+            if c.get("convex") is False:
+                ok += "  (inverted arc)"
             if r is None or not np.isfinite(r):
                 lines.append(f"  {title} {side}: no fit ({c.get('message', 'no clean contact')})")
                 continue

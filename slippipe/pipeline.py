@@ -442,7 +442,36 @@ def _kinetics_two_frames(compute, foot: dict, shank: dict, problems: list, prefi
         g.items["rollover"] = g_roll.items["circle"]
     g.attrs["rollover_definition"] = ("circle fit of the COP in the shank-based ankle frame (origin ankle joint "
                                       "centre, y along the shank), heel contact to 80 % of stance; Hansen et al. 2004")
+    _check_convex(g, problems, prefix)
     return g
+
+
+def _check_convex(g: Group, problems: list, prefix: str) -> None:
+    """Mark circle fits whose centre lies below the COP path: an inverted arc is no rolling foot.
+
+    A rolling foot's contact path is the bottom of its circle, so the centre must lie above the
+    path; a fit through a path that bends the other way can still be well conditioned numerically
+    (c3d.org TYPE-2a: R = 0.14 m, centre 17 cm below the ankle). Sets the attribute ``convex`` and
+    reports the fit.
+    """
+    for side in ("left", "right"):
+        sg = g.items.get(side)
+        if not isinstance(sg, Group):
+            continue
+        for circle_key, cop_key in (("circle", "cop_ankle"), ("rollover", "cop_shank")):
+            c, cop = sg.items.get(circle_key), sg.items.get(cop_key)
+            if not isinstance(c, Group) or cop is None:
+                continue
+            centre = np.asarray(c.attrs.get("center_m", [np.nan, np.nan]), dtype=float)
+            y = np.asarray(cop.data, dtype=float)[:, 1]
+            y = y[np.isfinite(y)]
+            if not (centre.size == 2 and np.isfinite(centre[1]) and y.size):
+                continue
+            convex = bool(centre[1] > np.median(y))
+            c.attrs["convex"] = convex
+            if not convex:
+                problems.append(f"{prefix}: {side} {circle_key} fit has its centre {centre[1]:.3f} m, below the COP "
+                                f"path (median {np.median(y):.3f} m): an inverted arc, not a rolling-foot shape")
 
 
 def _join_step_rcof(steps, kinetics):
