@@ -169,3 +169,24 @@ def test_help_documents_every_option():
     for opt in ("--output", "--force", "--jobs", "--fz-min", "--json", "--fail-fast", "--no-progress"):
         assert opt in r.output
     assert "default" in r.output and "Exit status" in r.output
+
+
+def test_inverted_arc_fits_are_flagged(tmp_path):
+    """A fit whose centre lies below the COP path is no rolling foot: convex=False and a problem line.
+
+    c3d.org TYPE-2a (Motion Analysis, Helen Hayes markers) gives such a left-foot fit; the PiG
+    sample's left rollover circle (R = 0.27 m, centre above the path) stays convex.
+    """
+    from slippipe.pipeline import IngestOptions, ingest_file
+
+    r = ingest_file(public_file("c3dorg/TYPE-2a.c3d"), tmp_path / "a.h5", trial_id="a", options=IngestOptions())
+    assert r.status == "ok" and "kinetics" in r.stages  # VSAC accepted as the sacral marker
+    assert any("inverted arc" in p for p in r.problems)
+    with h5py.File(tmp_path / "a.h5", "r") as f:
+        assert not f["kinetics/left/rollover"].attrs["convex"]
+    src = RAW / "sub-btk01/ses-01/motion/sub-btk01_ses-01_task-walk_run-01_tracksys-vicon_motion.c3d"
+    r2 = ingest_file(src, tmp_path / "b.h5", trial_id="b", options=IngestOptions())
+    with h5py.File(tmp_path / "b.h5", "r") as f:
+        assert f["kinetics/left/circle"].attrs["convex"]
+        assert f["kinetics/left/circle"].attrs["radius_m"] == pytest.approx(0.27, abs=0.01)
+    assert not any("inverted arc" in p and "left circle" in p for p in r2.problems)
