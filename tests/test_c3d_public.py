@@ -274,5 +274,6 @@ def test_files_no_reader_opens_are_read_sanely():
         assert 0.5e-3 < jump < 0.03
         seen = np.isfinite(c.points[..., 0]).sum(axis=1) >= 3
         extent = np.nanmax(c.points[seen], axis=1) - np.nanmin(c.points[seen], axis=1)
-        assert 1.0 < np.max(np.median(extent, axis=0)) < 2.5
+        body_m = np.max(np.median(extent, axis=0))  # within-frame extent of the marker cloud
+        assert body_m > 1.0 and body_m < 2.5
         assert c.problems
