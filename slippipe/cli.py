@@ -83,7 +83,8 @@ def cli(verbose: int, debug: bool):
 @click.option("--compress", is_flag=True,
               help="gzip large datasets: about half the size, 3-4x slower writes.  [default: off]")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON on stdout.  [default: table]")
-@click.option("--fail-fast", is_flag=True, help="Stop at the first failed trial.  [default: go on]")
+@click.option("--fail-fast", is_flag=True,
+              help="Stop at the first failed trial (trials then run one at a time).  [default: go on]")
 @click.option("--no-progress", is_flag=True, help="No progress bar on stderr.  [default: bar when stderr is a terminal]")
 def ingest(paths, out_dir, force, jobs, fz_min_n, markerset, cutoff_hz, no_filter, max_gap, event_source,
            event_threshold_n, threshold_bw, available_cof, n_boot, sync_method, sync_search_s, forcelog_rate_hz,
@@ -120,13 +121,7 @@ def ingest(paths, out_dir, force, jobs, fz_min_n, markerset, cutoff_hz, no_filte
     results = []
 
     def run(on_result):
-        if fail_fast:
-            for f in files:
-                done = ingest_batch([f], out_dir, options=options, jobs=1, on_result=on_result)
-                if done and done[0].status == "failed":
-                    break
-            return results
-        return ingest_batch(files, out_dir, options=options, jobs=jobs, on_result=on_result)
+        return ingest_batch(files, out_dir, options=options, jobs=jobs, on_result=on_result, fail_fast=fail_fast)
 
     if no_progress:
         all_results = run(results.append)

@@ -529,7 +529,8 @@ def _ingest_job(args):
 
 
 def ingest_batch(paths: list[Path], out_dir: Path, *, options: IngestOptions = IngestOptions(), jobs: int = 1,
-                 on_result: Callable[[IngestResult], None] | None = None) -> list[IngestResult]:
+                 on_result: Callable[[IngestResult], None] | None = None,
+                 fail_fast: bool = False) -> list[IngestResult]:
     """Ingest many trials; a bad trial is reported, not fatal.
 
     Parameters
@@ -544,6 +545,9 @@ def ingest_batch(paths: list[Path], out_dir: Path, *, options: IngestOptions = I
         Worker processes.
     on_result : callable, optional
         Called with each result as it arrives (progress bars).
+    fail_fast : bool, default False
+        Stop at the first failed trial (trials run one after the other); the
+        results returned are those of the trials run.
 
     Returns
     -------
@@ -555,11 +559,13 @@ def ingest_batch(paths: list[Path], out_dir: Path, *, options: IngestOptions = I
     tps = unique_trial_ids(list(paths))
     tasks = [(tp.source, output_path(out_dir, tp), tp.trial_id, tp.entities, options) for tp in tps]
     results: list[IngestResult | None] = [None] * len(tasks)
-    if jobs <= 1 or len(tasks) <= 1:
+    if jobs <= 1 or len(tasks) <= 1 or fail_fast:
         for i, task in enumerate(tasks):
             results[i] = _ingest_job(task)
             if on_result:
                 on_result(results[i])
+            if fail_fast and results[i].status == "failed":
+                break
     else:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
             futures = {pool.submit(_ingest_job, task): i for i, task in enumerate(tasks)}

@@ -190,3 +190,16 @@ def test_inverted_arc_fits_are_flagged(tmp_path):
         assert f["kinetics/left/circle"].attrs["convex"]
         assert f["kinetics/left/circle"].attrs["radius_m"] == pytest.approx(0.27, abs=0.01)
     assert not any("inverted arc" in p and "left circle" in p for p in r2.problems)
+
+
+def test_fail_fast_stops_at_the_first_failure(tmp_path, public_dir):
+    folder = tmp_path / "batch"
+    folder.mkdir()
+    shutil.copy(public_dir / "c3dorg/Walk1.c3d", folder / "a_Walk1.c3d")
+    shutil.copy(public_dir / "btkdata/Empty.c3d", folder / "b_Empty.c3d")
+    shutil.copy(public_dir / "c3dorg/test1.c3d", folder / "c_test1.c3d")
+    r = CliRunner().invoke(cli, ["ingest", str(folder), "-o", str(tmp_path / "out"), "--json", "--no-progress",
+                                 "--fail-fast", "--jobs", "2"])
+    assert r.exit_code == 1
+    status = [(t["trial_id"], t["status"]) for t in json.loads(r.stdout)["trials"]]
+    assert status == [("a_Walk1", "ok"), ("b_Empty", "failed")]
