@@ -45,13 +45,16 @@ def _ids(ms):
     return [m["rel"] for m in ms]
 
 
-@pytest.mark.parametrize("m", READABLE, ids=_ids(READABLE))
+#: files one of the reference readers read (MACsample and mocap36 defeat both: see
+#: test_files_no_reader_opens_are_read_sanely)
+WITH_REFERENCE = [m for m in READABLE if m["pyc3d"]["ok"] or m["ezc3d"]["ok"]]
+
+
+@pytest.mark.parametrize("m", WITH_REFERENCE, ids=_ids(WITH_REFERENCE))
 def test_counts_and_rates_match_manifest(m, public_dir):
     """Frames, rates, point/analog counts and plate counts as recorded by a reader that reads the file."""
     c = read_c3d(public_dir / m["rel"])
     ref = m["pyc3d"] if m["pyc3d"]["ok"] else m["ezc3d"]
-    if not ref["ok"]:  # neither reader could: MACsample, mocap36; checked in test_files_no_reader_opens
-        pytest.skip("no reference reader result")
     n_all = c.points.shape[1] + sum(len(v[0]) for v in c.outputs.values())
     assert c.n_frames == ref["frames_read"]
     assert n_all == ref["n_points"]
