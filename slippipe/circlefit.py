@@ -218,6 +218,14 @@ def _normalise(p: np.ndarray):
     return q / scale, mean, scale
 
 
+def _prepare_algebraic(points):
+    """Validated, finite, centred and scaled points for the algebraic fits, or None (< 3 or coincident)."""
+    p = _check_points(points)
+    if p.shape[0] < 3:
+        return None
+    return _normalise(p)
+
+
 def fit_circle_kasa(points: np.ndarray) -> tuple[np.ndarray, float]:
     """Kasa's algebraic circle fit (linear least squares).
 
@@ -241,13 +249,10 @@ def fit_circle_kasa(points: np.ndarray) -> tuple[np.ndarray, float]:
     ShapeError
         If `points` is not (n, 2).
     """
-    p = _check_points(points)
-    if p.shape[0] < 3:
+    prepared = _prepare_algebraic(points)
+    if prepared is None:
         return np.array(_NAN2), float("nan")
-    norm = _normalise(p)
-    if norm is None:
-        return np.array(_NAN2), float("nan")
-    q, mean, scale = norm
+    q, mean, scale = prepared
     a = np.column_stack([q[:, 0], q[:, 1], np.ones(len(q))])
     z = np.sum(q * q, axis=1)
     sol, _, rank, _ = np.linalg.lstsq(a, z, rcond=None)
@@ -286,13 +291,10 @@ def fit_circle_pratt(points: np.ndarray) -> tuple[np.ndarray, float]:
     ShapeError
         If `points` is not (n, 2).
     """
-    p = _check_points(points)
-    if p.shape[0] < 3:
+    prepared = _prepare_algebraic(points)
+    if prepared is None:
         return np.array(_NAN2), float("nan")
-    norm = _normalise(p)
-    if norm is None:
-        return np.array(_NAN2), float("nan")
-    q, mean, scale = norm
+    q, mean, scale = prepared
     z = np.sum(q * q, axis=1)
     design = np.column_stack([z, q[:, 0], q[:, 1], np.ones(len(q))])
     m = design.T @ design / len(q)

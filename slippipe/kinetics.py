@@ -716,6 +716,23 @@ def _nan_series(n: int, *shape) -> np.ndarray:
     return np.full((n, *shape), np.nan)
 
 
+_ID_DTYPES = {"side": str, "plate": str, "source": str, "note": str, "t_strike": float, "t_off": float, "clean": bool}
+
+
+def _rcof_steps_table(rows: Mapping[str, list], id_columns: Sequence[str], *, what: str, wa: float, thr_bw: float,
+                      available_cof: float | None) -> Table:
+    """The per-contact RCOF table shared by the plate and shoe paths: identity columns, then the summaries."""
+    columns = {k: np.asarray(rows[k], dtype=_ID_DTYPES[k]) for k in id_columns}
+    columns.update(_summary_columns(rows))
+    return Table(
+        columns=columns,
+        units=dict(_SUMMARY_UNITS),
+        attrs={"description": f"RCOF per {what}; peak over the weight-acceptance window "
+                              f"[strike, strike + {wa:g} * stance]; mean over stance; Fn >= {thr_bw:g} BW",
+               "available_cof": float("nan") if available_cof is None else available_cof},
+    )
+
+
 def compute_kinetics(trial: Trial, *, contacts: Sequence, ankle_frames: Mapping[str, Transform],
                      body_mass_kg: float | None = None, threshold_bw: float = 0.10, wa_fraction: float = 0.25,
                      available_cof: float | None = None, fit_window: tuple[float, float] = (0.0, 1.0),
@@ -876,22 +893,9 @@ def compute_kinetics(trial: Trial, *, contacts: Sequence, ankle_frames: Mapping[
                          contact_description="row of /kinetics/steps; -1 none",
                          count_keys=("n_contacts", "n_clean_contacts"))
 
-    columns = {
-        "side": np.asarray(rows["side"], dtype=str),
-        "plate": np.asarray(rows["plate"], dtype=str),
-        "t_strike": np.asarray(rows["t_strike"], dtype=float),
-        "t_off": np.asarray(rows["t_off"], dtype=float),
-        "clean": np.asarray(rows["clean"], dtype=bool),
-    }
-    columns.update(_summary_columns(rows))
-    exceeds = columns["exceeds_available"]
-    items["steps"] = Table(
-        columns=columns,
-        units=dict(_SUMMARY_UNITS),
-        attrs={"description": "RCOF per foot contact; peak over the weight-acceptance window "
-                              f"[strike, strike + {wa:g} * stance]; mean over stance; Fn >= {thr_bw:g} BW",
-               "available_cof": float("nan") if available_cof is None else available_cof},
-    )
+    items["steps"] = _rcof_steps_table(rows, ("side", "plate", "t_strike", "t_off", "clean"),
+                                       what="foot contact", wa=wa, thr_bw=thr_bw, available_cof=available_cof)
+    exceeds = items["steps"].columns["exceeds_available"]
     params = {
         "threshold_bw": thr_bw, "wa_fraction": wa, "available_cof": available_cof, "fit_window": list(fw),
         "loss": loss, "f_scale_m": float(f_scale_m), "min_arc_rad": float(min_arc_rad),
@@ -1316,23 +1320,9 @@ def compute_shoe_kinetics(forces: Group, *, ankle_frames: Mapping[str, Transform
         items[side].items["time"].attrs["clock"] = "mocap"
         items[side].attrs["source"] = "shoe"
 
-    columns = {
-        "side": np.asarray(rows["side"], dtype=str),
-        "source": np.asarray(rows["source"], dtype=str),
-        "t_strike": np.asarray(rows["t_strike"], dtype=float),
-        "t_off": np.asarray(rows["t_off"], dtype=float),
-        "clean": np.asarray(rows["clean"], dtype=bool),
-        "note": np.asarray(rows["note"], dtype=str),
-    }
-    columns.update(_summary_columns(rows))
-    exceeds = columns["exceeds_available"]
-    items["steps"] = Table(
-        columns=columns,
-        units=dict(_SUMMARY_UNITS),
-        attrs={"description": "RCOF per shoe stance; peak over the weight-acceptance window "
-                              f"[strike, strike + {wa:g} * stance]; mean over stance; Fn >= {thr_bw:g} BW",
-               "available_cof": float("nan") if available_cof is None else available_cof},
-    )
+    items["steps"] = _rcof_steps_table(rows, ("side", "source", "t_strike", "t_off", "clean", "note"),
+                                       what="shoe stance", wa=wa, thr_bw=thr_bw, available_cof=available_cof)
+    exceeds = items["steps"].columns["exceeds_available"]
     params = {
         "threshold_bw": thr_bw, "wa_fraction": wa, "available_cof": available_cof, "fit_window": list(fw),
         "contact_threshold_n": contact_thr, "min_contact_s": float(min_contact_s), "min_gap_s": float(min_gap_s),
