@@ -56,7 +56,7 @@ def main(repeat: int = 7) -> int:
     if not PUBLIC.exists():
         print(f"public data not found at {PUBLIC}; nothing to measure")
         return 0
-    from slippipe.pipeline import IngestOptions, ingest_batch, ingest_file
+    from slippipe.runner import IngestOptions, ingest_batch, ingest_file
 
     print("ingest vs plain py-c3d read (median of", repeat, "runs)")
     print(f"{'file':45s} {'MB':>5s} {'frames':>6s} {'py-c3d ms':>9s} {'ingest ms':>9s} {'ratio':>6s}")

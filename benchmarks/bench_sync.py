@@ -40,10 +40,10 @@ def _median_time(fn, repeat: int) -> float:
 
 def main(repeat: int = 5) -> dict:
     """Run the benchmark, print the results and return them."""
-    from slippipe.events import assign_plate_contacts
+    from slippipe.gait.events import assign_plate_contacts
     from slippipe.io.c3d import read_trial
     from slippipe.io.forcelog import read_forcelog, write_forcelog
-    from slippipe.sync import estimate_sync, forces_group
+    from slippipe.shoe.sync import estimate_sync, forces_group
     from slippipe.synthetic import repeat_gait, synthesize_forcelog
 
     path = PUBLIC / TRIAL

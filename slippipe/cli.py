@@ -105,7 +105,7 @@ def ingest(paths, out_dir, force, jobs, fz_min_n, markerset, cutoff_hz, no_filte
       slippipe ingest ../shared/data/public -o /tmp/out --jobs 2 --json
     """
     from .io.paths import find_c3d_files
-    from .pipeline import IngestOptions, ingest_batch
+    from .runner import IngestOptions, ingest_batch
 
     files = find_c3d_files(list(paths))
     if not files:

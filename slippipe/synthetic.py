@@ -41,7 +41,7 @@ import numpy as np
 
 from .errors import SyncError
 from .frames import Transform, foot_frames
-from .sync import foot_points
+from .shoe.sync import foot_points
 from .trial import SIDES, Channel, Event, ForcePlate, Stream, Subject, Trial
 
 __all__ = ["SyntheticLog", "synthesize_forcelog", "repeat_gait", "add_trigger_channel", "default_mounting",
@@ -192,8 +192,8 @@ def _plate_wrench_lab(trial: Trial, contact, t: np.ndarray, feet_pts: Mapping[st
 
 
 def _kinematic_stances(trial: Trial, foot: str, markers) -> list[tuple[float, float]]:
-    from .events import detect_kinematic_events
-    from .sync import _pelvis
+    from .gait.events import detect_kinematic_events
+    from .shoe.sync import _pelvis
 
     try:
         pelvis = _pelvis(trial, markers)
@@ -340,7 +340,7 @@ def synthesize_forcelog(trial: Trial, *, contacts: Sequence | None = None, rate_
     trial : Trial
         Real trial (markers of both feet; plates for plate-based stances).
     contacts : sequence of PlateContact, optional
-        Default :func:`slippipe.events.assign_plate_contacts`.
+        Default :func:`slippipe.gait.events.assign_plate_contacts`.
     rate_hz : float, default 1000.0
         Logger rate, Hz.
     offset_s : float, default 0.8
@@ -397,7 +397,7 @@ def synthesize_forcelog(trial: Trial, *, contacts: Sequence | None = None, rate_
     """
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     if contacts is None:
-        from .events import assign_plate_contacts
+        from .gait.events import assign_plate_contacts
 
         contacts = assign_plate_contacts(trial, markers=markers) if trial.forceplates else []
     scale = 1.0 + drift_ppm * 1e-6
@@ -565,7 +565,7 @@ def repeat_gait(trial: Trial, *, contacts: Sequence | None = None, duration_s: f
         without one repeats the other foot's stance mirrored left/right
         (about a plane 9 cm to its side: a 0.18 m step width).
     contacts : sequence of PlateContact, optional
-        Default :func:`slippipe.events.assign_plate_contacts`.
+        Default :func:`slippipe.gait.events.assign_plate_contacts`.
     duration_s : float, default 60.0
         Length of the new trial, s.
     stride_cv : float, default 0.02
@@ -592,7 +592,7 @@ def repeat_gait(trial: Trial, *, contacts: Sequence | None = None, duration_s: f
     SyncError
         If the trial has no clean plate contact.
     """
-    from .events import PlateContact, assign_plate_contacts
+    from .gait.events import PlateContact, assign_plate_contacts
 
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     if contacts is None:
@@ -629,7 +629,7 @@ def repeat_gait(trial: Trial, *, contacts: Sequence | None = None, duration_s: f
     if belt_speed_m_s is None:
         v = float("nan")
         try:
-            from .sync import _pelvis
+            from .shoe.sync import _pelvis
 
             px = _pelvis(trial, markers)[:, 0]
             ok = np.isfinite(px)

@@ -246,7 +246,7 @@ class Trial:
         Parameters
         ----------
         label : str
-            Marker label (exact; see :func:`slippipe.kinematics` helpers for
+            Marker label (exact; see :func:`slippipe.gait.sagittal` helpers for
             prefix-tolerant lookup).
 
         Returns

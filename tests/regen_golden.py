@@ -55,7 +55,7 @@ def summarize_file(path: Path) -> dict:
 def ingest_samples(out_dir: Path) -> dict[str, Path]:
     """Ingest raw/ into out_dir; returns {trial_id: h5 path}."""
     from slippipe.io.paths import find_c3d_files
-    from slippipe.pipeline import IngestOptions, ingest_batch
+    from slippipe.runner import IngestOptions, ingest_batch
 
     results = ingest_batch(find_c3d_files([ROOT / "raw"]), out_dir, options=IngestOptions(force=True))
     bad = [r.error for r in results if r.status != "ok"]

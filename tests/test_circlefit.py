@@ -1,4 +1,4 @@
-"""Tests of slippipe.circlefit: algebraic and robust geometric circle fits, bootstrap over steps."""
+"""Tests of slippipe.methods.circlefit: algebraic and robust geometric circle fits, bootstrap over steps."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import minimize
 
-from slippipe.circlefit import (
+from slippipe.methods.circlefit import (
     CircleFit,
     arc_span,
     bootstrap_circle_ci,
@@ -295,7 +295,7 @@ def test_pooled_fit_warns_from_the_callers_line():
 @pytest.mark.parametrize("loss", ["linear", "soft_l1", "huber", "cauchy", "arctan"])
 def test_irls_replicate_fit_equals_least_squares(loss):
     """The bootstrap's IRLS Gauss-Newton reaches the least_squares minimum of the same robust cost."""
-    from slippipe.circlefit import _fit_core, _fit_irls
+    from slippipe.methods.circlefit import _fit_core, _fit_irls
 
     rng = np.random.default_rng(7)
     phi = rng.uniform(-0.5, 0.6, 400)

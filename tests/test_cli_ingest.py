@@ -177,7 +177,7 @@ def test_inverted_arc_fits_are_flagged(tmp_path):
     c3d.org TYPE-2a (Motion Analysis, Helen Hayes markers) gives such a left-foot fit; the PiG
     sample's left rollover circle (R = 0.27 m, centre above the path) stays convex.
     """
-    from slippipe.pipeline import IngestOptions, ingest_file
+    from slippipe.runner import IngestOptions, ingest_file
 
     r = ingest_file(public_file("c3dorg/TYPE-2a.c3d"), tmp_path / "a.h5", trial_id="a", options=IngestOptions())
     assert r.status == "ok" and "kinetics" in r.stages  # VSAC accepted as the sacral marker

@@ -1,4 +1,4 @@
-"""Tests of slippipe.events: force and kinematic events, plate contacts, slips, phases, steps."""
+"""Tests of slippipe.gait.events: force and kinematic events, plate contacts, slips, phases, steps."""
 
 import warnings
 import zipfile
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from slippipe.errors import SlippipeWarning
-from slippipe.events import (
+from slippipe.gait.events import (
     EventParameterError,
     EventParams,
     _steps_table,
@@ -21,8 +21,8 @@ from slippipe.events import (
     slip_coordinate,
     stance_side,
 )
-from slippipe.filtering import lowpass
-from slippipe.kinematics import compute_kinematics
+from slippipe.methods.filtering import lowpass
+from slippipe.gait.sagittal import compute_kinematics
 from slippipe.trial import Channel, Event, ForcePlate, Stream, Subject, Trial
 
 PUBLIC = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "public"
@@ -386,7 +386,7 @@ def test_compute_events_c3d_source(tmp_path):
 
 def test_strikes_and_offs_alternate_keeping_the_better_source():
     """Two strikes with no foot off between them are one contact: the plate's beats the shoe's and Zeni's."""
-    from slippipe.events import _alternate
+    from slippipe.gait.events import _alternate
 
     strikes = [(1.00, "kinematic"), (1.14, "force"), (2.10, "shoe"), (2.15, "kinematic")]
     offs = [(1.70, "shoe"), (1.72, "kinematic")]

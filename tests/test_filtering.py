@@ -1,10 +1,10 @@
-"""Tests of slippipe.filtering: zero-lag Butterworth, cutoff correction, gap filling."""
+"""Tests of slippipe.methods.filtering: zero-lag Butterworth, cutoff correction, gap filling."""
 
 import numpy as np
 import pytest
 from scipy.signal import sosfreqz
 
-from slippipe.filtering import (
+from slippipe.methods.filtering import (
     FilterParameterError,
     FilterParams,
     _sos,

@@ -11,7 +11,7 @@ import pytest
 from slippipe.errors import InputFileError
 from slippipe.frames import Transform
 from slippipe.io.forcelog import COMPONENTS, find_forcelog, read_forcelog, write_forcelog
-from slippipe.sync import raw_forcelog_group
+from slippipe.shoe.sync import raw_forcelog_group
 
 PUBLIC = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "public"
 ASC = PUBLIC / "btkdata" / "Trial1-FxFyFzMxMyMz.asc"

@@ -7,7 +7,7 @@ import pytest
 
 from c3dwriter import write_c3d
 from conftest import public_file
-from slippipe.forceplates import PlateGeometry, compute_cop, compute_plate_wrench, plate_axes, plate_origin
+from slippipe.methods.forceplates import PlateGeometry, compute_cop, compute_plate_wrench, plate_axes, plate_origin
 from slippipe.io.c3d import read_trial
 
 RNG = np.random.default_rng(20261212)

@@ -11,7 +11,7 @@ import pytest
 
 from conftest import RAW
 from slippipe.io.paths import find_c3d_files
-from slippipe.pipeline import IngestOptions, ingest_batch
+from slippipe.runner import IngestOptions, ingest_batch
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""Tests of slippipe.kinematics and slippipe.markersets: joint centres, segment angles, q1..q7."""
+"""Tests of slippipe.gait.sagittal and slippipe.gait.markersets: joint centres, segment angles, q1..q7."""
 
 import json
 import warnings
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from slippipe.errors import InputFileError, MarkerSetError, SlippipeWarning
-from slippipe.filtering import FilterParams
-from slippipe.kinematics import (
+from slippipe.methods.filtering import FilterParams
+from slippipe.gait.sagittal import (
     KinematicsParams,
     KinematicsParameterError,
     compute_kinematics,
@@ -21,7 +21,7 @@ from slippipe.kinematics import (
     segment_angle_up,
     wrap_angle,
 )
-from slippipe.markersets import find_label, load_markerset, resolve_markers
+from slippipe.gait.markersets import find_label, load_markerset, resolve_markers
 from slippipe.trial import Channel, Event, Stream, Subject, Trial
 
 PUBLIC = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "public"

@@ -1,4 +1,4 @@
-"""Tests of slippipe.kinetics: ankle-frame COP, RCOF, per-step RCOF and the stage group."""
+"""Tests of slippipe.gait.kinetics: ankle-frame COP, RCOF, per-step RCOF and the stage group."""
 
 from __future__ import annotations
 
@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from slippipe.circlefit import fit_circle_pooled
+from slippipe.methods.circlefit import fit_circle_pooled
 from slippipe.errors import FrameError, ShapeError, SlippipeError, SlippipeWarning
-from slippipe.events import PlateContact
+from slippipe.gait.events import PlateContact
 from slippipe.frames import Transform, foot_frames, rotation_about_y
-from slippipe.kinetics import (
+from slippipe.gait.kinetics import (
     GRAVITY_M_S2,
     compute_cop_ankle,
     compute_kinetics,
@@ -484,10 +484,10 @@ REAL_TRIALS = (
 def real_results():
     if not DATA.is_dir():
         pytest.skip(f"public test data not found at {DATA}")
-    from slippipe.events import assign_plate_contacts
+    from slippipe.gait.events import assign_plate_contacts
     from slippipe.io.c3d import read_trial
-    from slippipe.kinematics import compute_sagittal
-    from slippipe.kinetics import shank_frames
+    from slippipe.gait.sagittal import compute_sagittal
+    from slippipe.gait.kinetics import shank_frames
     from slippipe.frames import to_local
 
     out = {}
@@ -498,7 +498,7 @@ def real_results():
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             trial = read_trial(path)
-            sag = compute_sagittal(trial)  # filtered markers and joint centres (slippipe.kinematics)
+            sag = compute_sagittal(trial)  # filtered markers and joint centres (slippipe.gait.sagittal)
             pts = sag.points
             contacts = assign_plate_contacts(trial)
             foot = {s: foot_frames(pts[f"{s}_ankle"], pts[f"{s}_heel"], pts[f"{s}_toe"]) for s in ("left", "right")}

@@ -1,4 +1,4 @@
-"""Tests of the shoe-sensor kinetics path: slippipe.kinetics.compute_shoe_kinetics and /kinetics/shoe in ingest."""
+"""Tests of the shoe-sensor kinetics path: slippipe.gait.kinetics.compute_shoe_kinetics and /kinetics/shoe in ingest."""
 
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ from conftest import RAW
 from slippipe.errors import FrameError, ShapeError, SlippipeError
 from slippipe.frames import Transform
 from slippipe.io.paths import find_c3d_files
-from slippipe.kinetics import GRAVITY_M_S2, compute_kinetics, compute_shoe_kinetics, compute_stance_kinetics
-from slippipe.pipeline import IngestOptions, ingest_batch
+from slippipe.gait.kinetics import GRAVITY_M_S2, compute_kinetics, compute_shoe_kinetics, compute_stance_kinetics
+from slippipe.runner import IngestOptions, ingest_batch
 from slippipe.trial import Channel, Group
 from tests.test_kinetics import C_TRUE, R_TRUE, rolling_trial
 
@@ -359,7 +359,7 @@ def test_sample_ingest_stores_shoe_kinetics(ingested):
 
 def test_trial_without_plates_gets_shoe_kinetics():
     """Shoe forces but no plates: /kinetics holds only the shoe results, and the steps take the shoe RCOF."""
-    from slippipe import pipeline
+    from slippipe import runner as pipeline
     from slippipe.io.c3d import read_trial
 
     path = RAW / "sub-zoo01/ses-01/motion/sub-zoo01_ses-01_task-walk_run-01_tracksys-vicon_motion.c3d"

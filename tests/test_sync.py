@@ -24,11 +24,11 @@ from hypothesis import strategies as st
 from scipy import signal
 
 from slippipe.errors import SyncError
-from slippipe.events import assign_plate_contacts
+from slippipe.gait.events import assign_plate_contacts
 from slippipe.frames import Transform
 from slippipe.io.forcelog import read_forcelog, write_forcelog
 from slippipe.synthetic import add_trigger_channel, repeat_gait, synthesize_forcelog
-from slippipe.sync import (SyncResult, compute_shoe_cop, estimate_sync, find_trigger_edges, forces_group,
+from slippipe.shoe.sync import (SyncResult, compute_shoe_cop, estimate_sync, find_trigger_edges, forces_group,
                            raw_forcelog_group, resample_to_mocap)
 from slippipe.trial import Trial
 

@@ -763,7 +763,7 @@ def _moment_factor(unit: str, length_scale: float) -> float:
 
 def _forceplate_geometry(contents: C3DContents):
     """Per plate: (type, channel indices 0-based, PlateGeometry in C3D frame) and problems."""
-    from ..forceplates import PlateGeometry, plate_origin
+    from ..methods.forceplates import PlateGeometry, plate_origin
 
     used = contents.get_numbers("FORCE_PLATFORM:USED")
     n_used = int(np.ravel(used)[0]) if used is not None and np.size(used) else 0
@@ -848,8 +848,8 @@ def read_trial(path: str | os.PathLike, *, fz_min_n: float = 20.0, trial_id: str
     InputFileError
         If the file cannot be read (see :func:`read_c3d`).
     """
-    from ..forceplates import compute_cop, compute_plate_wrench, plate_axes
-    from ..labframe import detect_lab_frame
+    from ..methods.forceplates import compute_cop, compute_plate_wrench, plate_axes
+    from ..methods.labframe import detect_lab_frame
     from ..trial import Channel, Event, ForcePlate, Stream, Subject, Trial
     from .paths import parse_trial_path
 
@@ -979,7 +979,7 @@ def _check_moment_unit(c, k, ch, g, factor, cop_p, rot_p, fz_min_n, unit) -> flo
     ``ANALOG:UNITS`` of moment channels is missing ('V') in old Vicon files and wrong in some ('Nm' on
     values in N*mm, c3d.org Vicon_analysis.c3d); the COP must lie on the plate, which decides.
     """
-    from ..forceplates import compute_cop, compute_plate_wrench
+    from ..methods.forceplates import compute_cop, compute_plate_wrench
 
     corners_plate = (g.corners - g.corners.mean(axis=0)) @ rot_p
     frac = _inside_fraction(cop_p, corners_plate)

@@ -46,7 +46,7 @@ from .dynamics import (
     single_stance_terms,
 )
 from .impact import ImpactResult, impact_map
-from .kinematics import (
+from .geometry import (
     A_MATRIX,
     POINT_NAMES,
     RELABEL_MATRIX,

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _kernels as _k
-from ._validate import params as _params, vector
+from ._checks import params as _params, vector
 from .params import BipedParams, ModelParameterError
 
 __all__ = [

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import _kernels as _k
-from ._validate import params as _params, vector
+from ._checks import params as _params, vector
 from .params import BipedParams
 
 __all__ = [

@@ -34,10 +34,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _kernels as _k
-from ._validate import params as _params, vector
+from ._checks import params as _params, vector
 from .contact import mode_matrices, mode_name, p_matrix_ok
 from .dynamics import INPUT_MATRIX
-from .kinematics import RELABEL_MATRIX
+from .geometry import RELABEL_MATRIX
 from .params import BipedParams, ModelParameterError
 
 __all__ = ["ImpactResult", "impact_map"]

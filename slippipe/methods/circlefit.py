@@ -42,7 +42,7 @@ import numpy as np
 from scipy import linalg
 from scipy.optimize import least_squares
 
-from .errors import ShapeError, SlippipeError, SlippipeWarning
+from ..errors import ShapeError, SlippipeError, SlippipeWarning
 
 __all__ = [
     "CircleFit",

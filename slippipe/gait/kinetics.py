@@ -12,7 +12,7 @@ For each foot and each stance this stage takes the ground reaction force
   ``rcof_shear`` the resultant ``|F_shear| / F_n`` (in Chang et al. 2011
   the transverse shear raised the RCOF by more than 10 % in 7.2 % of
   strikes);
-* fits the rollover circle to the ankle-frame COP (:mod:`slippipe.circlefit`),
+* fits the rollover circle to the ankle-frame COP (:mod:`slippipe.methods.circlefit`),
   per foot and for both feet pooled.
 
 Definitions
@@ -32,7 +32,7 @@ Masking
     body weight (default 10 %, as in ``docs/model.md`` §5), where the ratio
     and the COP are dominated by noise; the GRF itself is kept over the
     whole contact. Only *clean* plate contacts count (the foot alone on one
-    plate for the whole contact: :func:`slippipe.events.assign_plate_contacts`);
+    plate for the whole contact: :func:`slippipe.gait.events.assign_plate_contacts`);
     outside them the foot's arrays are NaN.
 Body weight
     ``body_mass_kg`` if given, else ``trial.subject.mass_kg`` if known, else
@@ -76,7 +76,7 @@ into the lab frame) plug in exactly as force plates do.
 Shoe sensors
 ------------
 :func:`compute_shoe_kinetics` is the same stage for the in-shoe loads of
-:func:`slippipe.sync.forces_group` (on the mocap clock, lab frame): the
+:func:`slippipe.shoe.sync.forces_group` (on the mocap clock, lab frame): the
 stances are the runs of the shoe's own vertical force, every stance is a
 single-foot stance (a shoe measures its foot only), and each one goes
 through :func:`compute_stance_kinetics` and the same circle fits, so the
@@ -124,11 +124,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .circlefit import CircleFit, fit_circle_steps
-from .errors import FrameError, ShapeError, SlippipeError
+from ..methods.circlefit import CircleFit, fit_circle_steps
+from ..errors import FrameError, ShapeError, SlippipeError
 from .events import detect_force_events
-from .frames import Transform, to_local
-from .trial import SIDES, Channel, Group, Table, Trial
+from ..frames import Transform, to_local
+from ..trial import SIDES, Channel, Group, Table, Trial
 
 __all__ = [
     "GRAVITY_M_S2",
@@ -748,7 +748,7 @@ def compute_kinetics(trial: Trial, *, contacts: Sequence, ankle_frames: Mapping[
         With ``forceplates`` (GRF on the subject, lab frame) on
         ``trial.analog.time``.
     contacts : sequence of PlateContact
-        Foot contacts on plates (:func:`slippipe.events.assign_plate_contacts`):
+        Foot contacts on plates (:func:`slippipe.gait.events.assign_plate_contacts`):
         fields ``side``, ``plate``, ``i_on``, ``i_off`` (exclusive), ``t_on``,
         ``t_off``, ``clean``. Only clean contacts contribute samples.
     ankle_frames : mapping of str to Transform
@@ -772,7 +772,7 @@ def compute_kinetics(trial: Trial, *, contacts: Sequence, ankle_frames: Mapping[
     frames_time : ndarray, shape (m,), optional
         Sample times of `ankle_frames`, s; default ``trial.points.time``.
     loss : str, default "soft_l1"
-        Robust loss of the circle fit (:func:`slippipe.circlefit.fit_circle`).
+        Robust loss of the circle fit (:func:`slippipe.methods.circlefit.fit_circle`).
     f_scale_m : float, default 0.002
         Soft margin of the robust loss, m.
     min_arc_rad : float, default 30 deg (0.5236 rad)
@@ -1116,13 +1116,13 @@ def compute_shoe_kinetics(forces: Group, *, ankle_frames: Mapping[str, Transform
     """Kinetics from in-shoe force sensors: the shoe counterpart of :func:`compute_kinetics`.
 
     Per foot with shoe data, the stances are the runs of the shoe's vertical
-    force ``F_y >= contact_threshold_n`` (:func:`slippipe.events.detect_force_events`,
+    force ``F_y >= contact_threshold_n`` (:func:`slippipe.gait.events.detect_force_events`,
     with the plate contacts' ``min_contact_s`` default); each complete stance
     goes through :func:`compute_stance_kinetics` exactly like a clean plate
     contact (the shoe's lab-frame COP moved into the given ankle frame, RCOF
     masked below ``threshold_bw`` body weights, peak RCOF in the
     weight-acceptance window, mean RCOF), and the circle fits are those of
-    :func:`compute_kinetics` (per foot and pooled, :mod:`slippipe.circlefit`).
+    :func:`compute_kinetics` (per foot and pooled, :mod:`slippipe.methods.circlefit`).
     A shoe measures its own foot only, so, unlike a plate, every stance is a
     single-foot stance; double support needs no exclusion.
 
@@ -1137,7 +1137,7 @@ def compute_shoe_kinetics(forces: Group, *, ankle_frames: Mapping[str, Transform
     Parameters
     ----------
     forces : Group
-        The ``/forces`` group of :func:`slippipe.sync.forces_group`: per foot
+        The ``/forces`` group of :func:`slippipe.shoe.sync.forces_group`: per foot
         ``<side>/time`` (n,) in s on the mocap clock, ``<side>/force``
         (n, 3) in N and ``<side>/cop`` (n, 3) in m, both in the lab frame
         (GRF convention, y up). Children other than ``"left"``/``"right"``
@@ -1173,7 +1173,7 @@ def compute_shoe_kinetics(forces: Group, *, ankle_frames: Mapping[str, Transform
     min_gap_s : float, default 0.01
         Shortest unloaded (or missing) run that separates two stances, s.
     loss : str, default "soft_l1"
-        Robust loss of the circle fit (:func:`slippipe.circlefit.fit_circle`).
+        Robust loss of the circle fit (:func:`slippipe.methods.circlefit.fit_circle`).
     f_scale_m : float, default 0.002
         Soft margin of the robust loss, m.
     min_arc_rad : float, default 30 deg (0.5236 rad)
@@ -1225,7 +1225,7 @@ def compute_shoe_kinetics(forces: Group, *, ankle_frames: Mapping[str, Transform
                                                          ankle_frames)
     contact_thr = _check_positive("contact_threshold_n", contact_threshold_n)
     if not isinstance(forces, Group):
-        raise SlippipeError(f"forces must be the /forces Group of slippipe.sync.forces_group, "
+        raise SlippipeError(f"forces must be the /forces Group of slippipe.shoe.sync.forces_group, "
                             f"got {type(forces).__name__}")
     feet = [s for s in SIDES if isinstance(forces.items.get(s), Group) and "force" in forces.items[s].items]
 
@@ -1235,7 +1235,7 @@ def compute_shoe_kinetics(forces: Group, *, ankle_frames: Mapping[str, Transform
         g = forces.items[side]
         for key in ("time", "cop"):
             if key not in g.items:
-                raise SlippipeError(f"forces/{side} has no {key!r} channel; build it with slippipe.sync.forces_group")
+                raise SlippipeError(f"forces/{side} has no {key!r} channel; build it with slippipe.shoe.sync.forces_group")
         for key in ("force", "cop"):
             if g[key].frame != "lab":
                 raise FrameError(f"forces/{side}/{key} is in frame {g[key].frame!r}; expected 'lab'")
@@ -1343,7 +1343,7 @@ def compute_shoe_kinetics(forces: Group, *, ankle_frames: Mapping[str, Transform
         "n_clean_stances": len(clean),
         "n_partial_stances": int(n_partial),
         "n_predicted_slips": int(np.count_nonzero(exceeds)),
-        "stance_definition": f"shoe F_y >= {contact_thr:g} N (slippipe.events.detect_force_events; gaps shorter "
+        "stance_definition": f"shoe F_y >= {contact_thr:g} N (slippipe.gait.events.detect_force_events; gaps shorter "
                              f"than {min_gap_s:g} s bridged, stances shorter than {min_contact_s:g} s dropped); "
                              "clean: finite samples before the strike and at the foot off",
         **_definition_attrs(wa, skip_transient),

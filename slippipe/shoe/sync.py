@@ -16,7 +16,7 @@ Three kinds of evidence, chosen automatically in this order (``method=`` forces 
     The shoe force magnitude ``|F|`` (frame-independent, so the unknown foot
     orientation does not matter) against the force-plate ``|F|`` while that
     foot stands on a plate (clean contacts of
-    :func:`slippipe.events.assign_plate_contacts`), with the foot known to be
+    :func:`slippipe.gait.events.assign_plate_contacts`), with the foot known to be
     unloaded for ``swing_margin_s`` before the strike and after the foot off.
     Coarse: a normalized cross-correlation at ``coarse_rate_hz`` over the
     search window; fine: per contact a sub-sample local lag (bounded Brent
@@ -24,9 +24,9 @@ Three kinds of evidence, chosen automatically in this order (``method=`` forces 
     log), then a weighted linear fit of the local lags against logger time
     gives offset and drift.
 ``"events"``
-    Shoe contact onsets/offsets (:func:`slippipe.events.detect_force_events`
+    Shoe contact onsets/offsets (:func:`slippipe.gait.events.detect_force_events`
     on the ankle-frame normal force) matched to kinematic foot strikes/offs
-    (:func:`slippipe.events.detect_kinematic_events`, Zeni et al. 2008) by a
+    (:func:`slippipe.gait.events.detect_kinematic_events`, Zeni et al. 2008) by a
     vote over candidate offsets; coarser (kinematic events carry biases of a
     frame or two).
 
@@ -69,10 +69,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import optimize, signal
 
-from .errors import ShapeError, SyncError
-from .frames import foot_frames
-from .markersets import resolve_markers
-from .trial import SIDES, Channel, Group, Table, Trial
+from ..errors import ShapeError, SyncError
+from ..frames import foot_frames
+from ..gait.markersets import resolve_markers
+from ..trial import SIDES, Channel, Group, Table, Trial
 
 __all__ = [
     "SyncResult",
@@ -219,7 +219,7 @@ def foot_points(trial: Trial, foot: str, *, markers=None) -> dict[str, np.ndarra
     foot : str
         ``"left"`` or ``"right"``.
     markers : MarkerSet, str, mapping or None, default None
-        Marker set (None: Plug-in Gait), see :mod:`slippipe.markersets`.
+        Marker set (None: Plug-in Gait), see :mod:`slippipe.gait.markersets`.
 
     Returns
     -------
@@ -720,7 +720,7 @@ def _corr_length(x: np.ndarray) -> float:
 # ----------------------------------------------------------------------------------------------
 def _sync_events(trial, log, *, lo, hi, event_ambiguity_ratio, estimate_drift, drift_bound_ppm, threshold_n, markers,
                  event_tolerance_s, params) -> SyncResult:
-    from .events import detect_force_events, detect_kinematic_events
+    from ..gait.events import detect_force_events, detect_kinematic_events
 
     feet = _log_feet(log)
     pelvis = _pelvis(trial, markers)
@@ -830,7 +830,7 @@ def estimate_sync(trial: Trial, log, *, method: str = "auto", contacts=None, off
         instrumented foot), events (foot markers). Ambiguity is never
         resolved by falling back.
     contacts : list of PlateContact, optional
-        Plate contacts; default :func:`slippipe.events.assign_plate_contacts`
+        Plate contacts; default :func:`slippipe.gait.events.assign_plate_contacts`
         with ``threshold_n`` and ``markers``.
     offset_guess_s : float, optional
         Centre of the search window, s. Default: the offset that aligns the
@@ -908,7 +908,7 @@ def estimate_sync(trial: Trial, log, *, method: str = "auto", contacts=None, off
             chosen = "trigger"
         else:
             if contacts is None and trial.forceplates:
-                from .events import assign_plate_contacts
+                from ..gait.events import assign_plate_contacts
 
                 contacts = assign_plate_contacts(trial, threshold_n=threshold_n, markers=markers)
             feet = _log_feet(log)
@@ -924,7 +924,7 @@ def estimate_sync(trial: Trial, log, *, method: str = "auto", contacts=None, off
         if trial.analog is None or not trial.forceplates:
             raise SyncError(f"xcorr: trial {trial.trial_id!r} has no force plates; use method='events' or 'trigger'.")
         if contacts is None:
-            from .events import assign_plate_contacts
+            from ..gait.events import assign_plate_contacts
 
             contacts = assign_plate_contacts(trial, threshold_n=threshold_n, markers=markers)
         res = _sync_xcorr(trial, log, contacts, lo=lo, hi=hi, ambiguity_ratio=ambiguity_ratio,

@@ -51,7 +51,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputFileError, MarkerSetError, ShapeError
+from ..errors import InputFileError, MarkerSetError, ShapeError
 
 __all__ = [
     "MarkerSet",
@@ -81,7 +81,7 @@ _ALL_KEYS = tuple(f"{g}.{k}" for g, ks in SEGMENT_KEYS.items() for k in ks)
 #: Keys that are always optional (the joint centre then comes from the lateral marker).
 ALWAYS_OPTIONAL = frozenset(f"{s}.{j}_medial" for s in ("left", "right") for j in ("knee", "ankle"))
 
-#: Keys used by :func:`slippipe.kinematics.compute_kinematics`.
+#: Keys used by :func:`slippipe.gait.sagittal.compute_kinematics`.
 KEYS_KINEMATICS: tuple[str, ...] = _ALL_KEYS
 #: Keys used by kinematic event detection (Zeni et al. 2008).
 KEYS_EVENTS: tuple[str, ...] = (

@@ -40,7 +40,7 @@ Generalized coordinates (model.md §1.2), with S = stance, W = swing side::
     q4 = beta_WT - beta_HAT
 
 Differences are wrapped to (-pi, pi]. The stance side of each frame comes
-from the events (:func:`slippipe.events.stance_side`: the leg of the latest
+from the events (:func:`slippipe.gait.events.stance_side`: the leg of the latest
 foot strike, relabelled at touchdown; a foot that slips from touchdown in
 double stance becomes the stance leg when the other foot lifts off, as in
 model.md §8.2).
@@ -80,10 +80,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import SlippipeError, SlippipeWarning
-from .filtering import FilterParams, clean_markers
+from ..errors import SlippipeError, SlippipeWarning
+from ..methods.filtering import FilterParams, clean_markers
 from .markersets import KEYS_KINEMATICS, MarkerSet, ResolvedMarkers, resolve_markers
-from .trial import SIDES, Channel, Group, Table, Trial
+from ..trial import SIDES, Channel, Group, Table, Trial
 
 __all__ = [
     "KinematicsParams",
@@ -120,7 +120,7 @@ class KinematicsParams:
     ----------
     markerset : MarkerSet, str, mapping or None, default None
         Marker set (None: built-in Plug-in Gait); see
-        :func:`slippipe.markersets.load_markerset`.
+        :func:`slippipe.gait.markersets.load_markerset`.
     filter : FilterParams, default FilterParams()
         Gap filling and low-pass filter of the markers (6 Hz, order 4
         zero-lag, gaps up to 10 frames).
@@ -359,7 +359,7 @@ class Sagittal:
     direction : float
         +1 if the pelvis moves towards +x of that frame over the trial, else -1.
     gap_report : Table
-        Per-marker gap and filter report (:func:`slippipe.filtering.clean_markers`).
+        Per-marker gap and filter report (:func:`slippipe.methods.filtering.clean_markers`).
     resolved : ResolvedMarkers
         Which trial labels were used for each marker-set key.
     params : KinematicsParams
@@ -620,7 +620,7 @@ def compute_kinematics(
     trial : Trial
         Markers in m, standard lab frame; force plates on the analog clock.
     events : EventsResult, sequence of Event, or None, default None
-        Gait events. None detects them (:func:`slippipe.events.compute_events`
+        Gait events. None detects them (:func:`slippipe.gait.events.compute_events`
         with ``event_params``); a sequence of :class:`~slippipe.trial.Event`
         (kinds ``foot_strike``, ``foot_off``, ``slip_start``, ``slip_end``)
         uses them as given.

@@ -47,7 +47,7 @@ class IngestOptions:
     max_gap : int, default 10
         Longest marker gap filled by cubic spline, frames.
     event_source : {"auto", "force", "kinematic", "c3d"}, default "auto"
-        Where gait events come from (see :class:`slippipe.events.EventParams`).
+        Where gait events come from (see :class:`slippipe.gait.events.EventParams`).
     event_threshold_n : float, default 20.0
         Vertical force threshold for force-based contacts, N.
     threshold_bw : float, default 0.10
@@ -57,7 +57,7 @@ class IngestOptions:
     n_boot : int, default 200
         Bootstrap replicates (over steps) for the circle-fit confidence intervals.
     sync_method : {"auto", "trigger", "xcorr", "events"}, default "auto"
-        Clock synchronization of paired shoe force logs (see :func:`slippipe.sync.estimate_sync`).
+        Clock synchronization of paired shoe force logs (see :func:`slippipe.shoe.sync.estimate_sync`).
     sync_search_s : float, default 2.0
         Half-width of the clock-offset search window, s.
     forcelog_rate_hz : float or None, default None
@@ -298,7 +298,7 @@ def _run_forcelog(path: Path, trial: Trial, options: IngestOptions, problems: li
     """
     from .errors import SyncError
     from .io.forcelog import find_forcelog, read_forcelog
-    from .sync import estimate_sync, forces_group, raw_forcelog_group
+    from .shoe.sync import estimate_sync, forces_group, raw_forcelog_group
     from .trial import Group
 
     log_path = find_forcelog(path)
@@ -333,9 +333,9 @@ def _run_kinematics(trial: Trial, options: IngestOptions, problems: list, res: "
                     shoe_forces: dict | None = None):
     """Kinematics, events, phases and steps; a trial without the needed markers keeps its raw data."""
     from .errors import MarkerSetError
-    from .events import EventParams
-    from .filtering import FilterParams
-    from .kinematics import KinematicsParams, compute_kinematics
+    from .gait.events import EventParams
+    from .methods.filtering import FilterParams
+    from .gait.sagittal import KinematicsParams, compute_kinematics
 
     if trial.points.n_samples < 2 or not trial.marker_labels:
         problems.append("kinematics not computed: the trial has no marker trajectories")
@@ -345,8 +345,8 @@ def _run_kinematics(trial: Trial, options: IngestOptions, problems: list, res: "
     event_params = EventParams(source=options.event_source, threshold_n=options.event_threshold_n)
     try:
         if shoe_forces:
-            from .events import compute_events
-            from .kinematics import compute_sagittal
+            from .gait.events import compute_events
+            from .gait.sagittal import compute_sagittal
 
             evr = compute_events(trial, sagittal=compute_sagittal(trial, params=params), params=event_params,
                                  shoe_forces=shoe_forces)
@@ -376,12 +376,12 @@ def _run_kinetics(trial: Trial, kin, options: IngestOptions, problems: list, res
     path is the arc the paper's circle (R = 0.22 m) describes.
 
     The clean plate contacts give ``/kinetics/<side>/...``, ``/kinetics/{circle,rollover,steps}``.
-    With shoe forces (``forces``, the ``/forces`` group of :func:`slippipe.sync.forces_group`), the
+    With shoe forces (``forces``, the ``/forces`` group of :func:`slippipe.shoe.sync.forces_group`), the
     shoe stances give the same layout under ``/kinetics/shoe/`` (:func:`_kinetics_two_frames`), also for a
     trial without plates. Returns None when the trial has neither.
     """
     from .frames import foot_frames
-    from .kinetics import STAGE_VERSION, compute_kinetics, shank_frames
+    from .gait.kinetics import STAGE_VERSION, compute_kinetics, shank_frames
 
     has_shoe = forces is not None and any(isinstance(forces.items.get(s), Group) for s in ("left", "right"))
     if not trial.forceplates and not has_shoe:
@@ -399,7 +399,7 @@ def _run_kinetics(trial: Trial, kin, options: IngestOptions, problems: list, res
         g = Group({}, {"stage_version": STAGE_VERSION, "n_contacts": 0, "n_clean_contacts": 0,
                        "plates": "none: kinetics from the shoe sensors only (/kinetics/shoe)"})
     if has_shoe:
-        from .kinetics import GRAVITY_M_S2, compute_shoe_kinetics
+        from .gait.kinetics import GRAVITY_M_S2, compute_shoe_kinetics
 
         mass = float(trial.subject.mass_kg)
         common = dict(body_weight_n=mass * GRAVITY_M_S2 if np.isfinite(mass) and mass > 0 else None,
@@ -414,8 +414,8 @@ def _run_kinetics(trial: Trial, kin, options: IngestOptions, problems: list, res
 def _kinetics_two_frames(compute, foot: dict, shank: dict, problems: list, prefix: str, **common) -> Group:
     """Run one kinetics source (plates or shoes) in the foot and in the shank frames and merge the two.
 
-    ``compute(ankle_frames=..., fit_window=..., **common)`` is :func:`slippipe.kinetics.compute_kinetics`
-    or :func:`slippipe.kinetics.compute_shoe_kinetics` with its data bound. The foot-frame result is
+    ``compute(ankle_frames=..., fit_window=..., **common)`` is :func:`slippipe.gait.kinetics.compute_kinetics`
+    or :func:`slippipe.gait.kinetics.compute_shoe_kinetics` with its data bound. The foot-frame result is
     returned, with each side's ``rollover`` circle and ``cop_shank`` and the pooled ``rollover`` of the
     shank-frame run added; fit warnings become ``problems`` (prefixed by `prefix`).
     """

@@ -42,9 +42,9 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.signal import find_peaks
 
-from .errors import ShapeError, SlippipeError
+from ..errors import ShapeError, SlippipeError
 from .markersets import KEYS_FEET, MarkerSet, resolve_markers
-from .trial import SIDES, Channel, Event, Group, Table, Trial
+from ..trial import SIDES, Channel, Event, Group, Table, Trial
 
 __all__ = [
     "PlateContact",
@@ -1154,7 +1154,7 @@ def compute_events(
     trial : Trial
         Markers (m, lab frame) and force plates.
     sagittal : Sagittal or None, default None
-        Output of :func:`slippipe.kinematics.compute_sagittal`; computed
+        Output of :func:`slippipe.gait.sagittal.compute_sagittal`; computed
         with default parameters when None.
     params : EventParams, default EventParams()
         Detection options.
@@ -1176,7 +1176,7 @@ def compute_events(
     MarkerSetError
         If markers needed are missing.
     """
-    from .kinematics import compute_sagittal
+    from .sagittal import compute_sagittal
 
     sag = sagittal if sagittal is not None else compute_sagittal(trial)
     time = sag.time

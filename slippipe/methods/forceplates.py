@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ShapeError
+from ..errors import ShapeError
 
 __all__ = ["PlateGeometry", "plate_axes", "plate_origin", "compute_plate_wrench", "compute_cop"]
 

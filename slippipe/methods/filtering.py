@@ -49,8 +49,8 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.signal import butter, sosfiltfilt
 
-from .errors import ShapeError, SlippipeError
-from .trial import Table
+from ..errors import ShapeError, SlippipeError
+from ..trial import Table
 
 __all__ = [
     "FilterParams",

@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import _kernels as _k
-from ._validate import batch, params as _params, vector
+from ._checks import batch, params as _params, vector
 from .params import BipedParams, ModelParameterError
 
 __all__ = [
