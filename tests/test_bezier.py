@@ -44,7 +44,10 @@ def test_derivatives_against_finite_differences(n):
     # central difference of the (n-1)-th analytic derivative: O(h^2) error
     fd = (bezier_derivative(alpha, s + h, n - 1) - bezier_derivative(alpha, s - h, n - 1)) / (2 * h)
     scale = np.abs(bezier_derivative(alpha, s, n)).max()
-    np.testing.assert_allclose(bezier_derivative(alpha, s, n), fd, atol=1e-5 * scale)
+    # truncation error of the central difference: h^2 / 6 * max|d^(n+2) h / ds^(n+2)|
+    s_dense = np.linspace(0, 1, 201)
+    bound = h**2 / 6 * np.abs(bezier_derivative(alpha, s_dense, n + 2)).max() + 1e-9 * scale
+    np.testing.assert_allclose(bezier_derivative(alpha, s, n), fd, rtol=0, atol=bound)
     np.testing.assert_allclose(bernstein_derivative(s, 5, n) @ alpha.T,
                                bezier_derivative(alpha, s, n), atol=1e-12 * scale)
 
