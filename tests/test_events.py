@@ -296,7 +296,7 @@ def _read_public(rel, tmp_path):
     path = PUBLIC / rel
     if not path.exists():
         pytest.skip(f"public data not found: {path}")
-    c3d_mod = pytest.importorskip("slippipe.io.c3d")
+    from slippipe.io import c3d as c3d_mod
     if path.suffix == ".zip":
         with zipfile.ZipFile(path) as z:
             z.extractall(tmp_path)
@@ -369,7 +369,12 @@ def test_normal_walking_has_no_slip_and_full_outputs(rel, tmp_path):
     assert 0.1 < np.nanmean(steps["double_stance_fraction"]) < 0.4
     assert set(np.unique(ev.phase)) <= {"", "S1", "S2"} and {"S1", "S2"} <= set(ev.phase)
     groups = res.groups()
-    assert groups["events"]["kind"].data.size == len(ev.events)
+    evt = groups["events"]
+    assert list(evt.columns) == ["time", "kind", "side", "source"]
+    used = evt.columns["source"] != "c3d"
+    assert used.sum() == len(ev.events)
+    assert (~used).sum() == len(trial.events)  # the file's own events are rows with source "c3d"
+    assert np.all(np.diff(evt.columns["time"]) >= 0)
     assert groups["phases"]["phase"].data.shape == res.time.shape
     # strikes and offs alternate per foot
     for side in ("left", "right"):
@@ -382,6 +387,11 @@ def test_compute_events_c3d_source(tmp_path):
     ev = compute_events(trial, params=EventParams(source="c3d"))
     assert {e.source for e in ev.events if e.kind.startswith("foot")} == {"c3d"}
     assert len([e for e in ev.events if e.kind == "foot_strike"]) == 9
+    table = ev.to_groups()["events"]
+    # the C3D's events are the events used here: each is one row, with source "c3d"
+    assert set(table.columns["source"]) == {"c3d"}
+    rows = list(zip(table.columns["time"], table.columns["kind"], table.columns["side"]))
+    assert len(rows) == len(set(rows)) == len(trial.events)
 
 
 def test_strikes_and_offs_alternate_keeping_the_better_source():

@@ -226,21 +226,90 @@ def test_kinematics_group_layout():
     res = compute_kinematics(trial, events=EVENTS)  # default filter: 6 Hz, order 4
     g = res.to_group()
     assert g["time"].unit == "s" and g["time"].data.shape == (n,)
-    assert g["q"].unit == "rad" and g["q"].data.shape == (n, 7) and g["q"].components[0] == "q1"
+    assert "q" not in g and "stance_side" not in g  # q needs the stance side: /coordinates (events stage)
     for side in ("left", "right"):
         for joint in ("hip", "knee", "ankle"):
             ch = g[f"flexion/{side}_{joint}"]
             assert ch.unit == "rad" and ch.data.shape == (n,)
     assert g["joint_centres/left_hip"].frame == "lab" and g["joint_centres/left_hip"].unit == "m"
+    assert g["heading"].unit == "rad" and g["sagittal_rotation"].data.shape == (n, 3, 3)
     params = g.attrs["params"]
     assert params["filter"]["cutoff_hz"] == 6.0 and params["filter"]["order_total"] == 4
     assert params["filter"]["max_gap_frames"] == 10 and params["filter"]["cutoff_design_hz"] > 6.0
     assert params["markers_used"]["left.knee_medial"] == ["LKNM"]
     groups = res.groups()
-    assert set(groups) == {"kinematics", "events", "phases", "steps"}
+    assert {"kinematics", "events", "phases", "steps", "coordinates"} <= set(groups)
     ev = groups["events"]
-    assert list(ev["kind"].data) == ["foot_strike", "foot_off", "foot_strike", "foot_off"]
-    assert ev["time"].unit == "s"
+    assert list(ev.columns) == ["time", "kind", "side", "source"]
+    assert list(ev.columns["kind"]) == ["foot_strike", "foot_off", "foot_strike", "foot_off"]
+    assert ev.units["time"] == "s"
+    co = groups["coordinates"]
+    assert co["q"].unit == "rad" and co["q"].data.shape == (n, 7) and co["q"].components[0] == "q1"
+    np.testing.assert_array_equal(co["q"].data, res.q)
+    assert co["stance"].data.shape == (n,) and co["x_s/left"].unit == "m"
+
+
+def _assert_sagittal_equal(a, b):
+    np.testing.assert_array_equal(a.time, b.time)
+    assert set(a.points) == set(b.points) and set(a.angles) == set(b.angles)
+    for k in a.points:
+        np.testing.assert_array_equal(a.points[k], b.points[k])
+    for k in a.angles:
+        np.testing.assert_array_equal(a.angles[k], b.angles[k])
+    np.testing.assert_array_equal(a.rotation, b.rotation)
+    np.testing.assert_array_equal(a.heading, b.heading)
+    assert set(a.flags) == set(b.flags)
+    for k in a.flags:
+        np.testing.assert_array_equal(a.flags[k], b.flags[k])
+    assert a.direction == b.direction and a.rate_hz == b.rate_hz
+    assert a.params.to_attrs() == b.params.to_attrs()
+    assert a.params.filter == b.params.filter
+    assert a.resolved.indices == b.resolved.indices and a.resolved.labels == b.resolved.labels
+    assert a.resolved.markerset.to_attrs() == b.resolved.markerset.to_attrs()
+    np.testing.assert_array_equal(list(a.pelvis_size_m.values()), list(b.pelvis_size_m.values()))
+    assert list(a.gap_report.columns) == list(b.gap_report.columns)
+    for k in a.gap_report.columns:
+        np.testing.assert_array_equal(a.gap_report.columns[k], b.gap_report.columns[k])
+
+
+@pytest.mark.parametrize("through_file", [False, True])
+def test_sagittal_group_round_trip_exact(through_file, tmp_path):
+    """Sagittal.from_group(to_group()) is exact to float64, in memory and through the HDF5 writer/reader."""
+    from slippipe.gait.events import compute_events
+    from slippipe.gait.sagittal import Sagittal
+
+    n = 50
+    markers = build_markers(random_betas(n, seed=7))
+    markers["LKNE"][5:9] = np.nan  # a gap: NaN must round-trip too
+    trial = make_trial(markers)
+    sag = compute_sagittal(trial, params=KinematicsParams(filter=FilterParams(cutoff_hz=8.0, max_gap=3)))
+    g = sag.to_group()
+    if through_file:
+        from slippipe.io import hdf5
+        path = hdf5.write_trial_file(tmp_path / "t.h5", {"kinematics": g}, root_attrs={"trial_id": "x"})
+        g = hdf5.read_group(path, "kinematics")
+    back = Sagittal.from_group(g, trial=trial)
+    _assert_sagittal_equal(sag, back)
+    # the events stage run on the rebuilt object gives the same result as on the original
+    ev0 = compute_events(trial, sagittal=sag, events=EVENTS)
+    ev1 = compute_events(trial, sagittal=back, events=EVENTS)
+    np.testing.assert_array_equal(ev0.q, ev1.q)
+    for s in ("left", "right"):
+        np.testing.assert_array_equal(ev0.x_s[s], ev1.x_s[s])
+
+
+def test_sagittal_from_group_refuses_other_trial_labels():
+    from slippipe.gait.sagittal import Sagittal
+
+    markers = build_markers(random_betas(20, seed=8))
+    trial = make_trial(markers)
+    g = compute_sagittal(trial, params=KinematicsParams(filter=NOFILTER)).to_group()
+    other = make_trial(dict(reversed(list(markers.items()))))
+    with pytest.raises(KinematicsParameterError, match="recompute the kinematics"):
+        Sagittal.from_group(g, trial=other)
+    del g.items["sagittal_rotation"]
+    with pytest.raises(KinematicsParameterError, match="sagittal_rotation"):
+        Sagittal.from_group(g)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -331,7 +400,7 @@ def _read_public(rel, tmp_path):
     path = PUBLIC / rel
     if not path.exists():
         pytest.skip(f"public data not found: {path}")
-    c3d_mod = pytest.importorskip("slippipe.io.c3d")
+    from slippipe.io import c3d as c3d_mod
     if path.suffix == ".zip":
         with zipfile.ZipFile(path) as z:
             z.extractall(tmp_path)
@@ -403,15 +472,16 @@ def test_pig_sagittal_flexion_no_heel(rel, tmp_path):
 
 def test_groups_write_to_hdf5(tmp_path):
     # The stage trees go through the lead's writer unchanged (strings, bools, tables, JSON attrs).
-    h5py = pytest.importorskip("h5py")
-    hdf5 = pytest.importorskip("slippipe.io.hdf5")
+    import h5py
+
+    from slippipe.io import hdf5
     n = 30
     trial = make_trial(build_markers(random_betas(n, seed=4)))
     res = compute_kinematics(trial, events=EVENTS, params=KinematicsParams(filter=NOFILTER))
     out = hdf5.write_trial_file(tmp_path / "t.h5", res.groups(), root_attrs={"trial_id": "synthetic"})
     with h5py.File(out, "r") as f:
-        assert f["kinematics/q"].shape == (n, 7) and f["kinematics/q"].attrs["unit"] == "rad"
-        assert np.allclose(f["kinematics/q"][()], res.q, equal_nan=True)
+        assert f["coordinates/q"].shape == (n, 7) and f["coordinates/q"].attrs["unit"] == "rad"
+        assert np.allclose(f["coordinates/q"][()], res.q, equal_nan=True)
         assert f["kinematics/flexion/left_knee"].attrs["unit"] == "rad"
         assert [k.decode() for k in f["events/kind"][()]][:2] == ["foot_strike", "foot_off"]
         assert f["steps/side"].shape == (2,) and f["phases/phase"].shape == (n,)

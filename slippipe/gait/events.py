@@ -16,7 +16,8 @@ Foot strike and foot off come, per foot, from the best source available:
 Kinematic events are computed for every foot; a force event of the same
 foot and kind within ``match_window_s`` (0.1 s) replaces the kinematic one
 (source ``"force"``), otherwise it is added. The events stored in the C3D
-file are kept unchanged for comparison (``/events/c3d``).
+file are kept unchanged for comparison, as rows of the one ``/events`` table
+with ``source = "c3d"``.
 
 Slips
 -----
@@ -44,7 +45,8 @@ from scipy.signal import find_peaks
 
 from ..errors import ShapeError, SlippipeError
 from .markersets import KEYS_FEET, MarkerSet, resolve_markers
-from ..trial import SIDES, Channel, Event, Group, Table, Trial
+from .sagittal import Q_NAMES, compute_sagittal, q_from_segment_angles
+from ..trial import EVENT_KINDS, SIDES, Channel, Event, Group, Table, Trial
 
 __all__ = [
     "PlateContact",
@@ -63,6 +65,7 @@ __all__ = [
     "EventParameterError",
 ]
 
+STAGE_VERSION = 2
 #: Phase labels of paper Fig. 2, in code order 1..4 (0 = none).
 PHASES = ("S1", "S2", "S3", "S4")
 
@@ -942,6 +945,9 @@ class EventsResult:
         One row per foot strike.
     params : EventParams
         Parameters used.
+    q : ndarray, shape (n, 7)
+        Generalized coordinates q1..q7 in rad (model.md §1.2), stance and
+        swing relabelled at each step (:func:`stance_side`).
     """
 
     events: tuple[Event, ...]
@@ -955,6 +961,7 @@ class EventsResult:
     x_s: dict[str, np.ndarray]
     steps: Table
     params: EventParams
+    q: np.ndarray | None = None
 
     def params_attrs(self) -> dict[str, object]:
         """Parameters as a JSON-able dict."""
@@ -963,15 +970,48 @@ class EventsResult:
         d["zeni"] = "Zeni et al. 2008: strike at max(heel_x - pelvis_x), off at min(toe_x - pelvis_x)"
         return d
 
+    def events_table(self) -> Table:
+        """The ``/events`` table: the events used and the C3D file's own events.
+
+        Returns
+        -------
+        Table
+            Columns ``time`` (s), ``kind``, ``side``, ``source``; one row per
+            event, time-sorted. The events used (sources ``force``, ``shoe``,
+            ``kinematic``) come with the C3D's events (``source="c3d"``,
+            labels as read). With ``EventParams(source="c3d")`` the events used
+            are the C3D's, and each appears once.
+        """
+        rows = [(float(e.time), e.kind, e.side, e.source) for e in self.events]
+        seen = {r for r in rows if r[3] == "c3d"}
+        rows += [r for e in self.c3d_events
+                 if (r := (float(e.time), e.kind, e.side, "c3d")) not in seen]
+        rows.sort(key=lambda r: (r[0], r[3] != "c3d", r[1], r[2]))
+        return Table(
+            columns={"time": np.array([r[0] for r in rows], dtype=float),
+                     "kind": np.array([r[1] for r in rows], dtype=str),
+                     "side": np.array([r[2] for r in rows], dtype=str),
+                     "source": np.array([r[3] for r in rows], dtype=str)},
+            units={"time": "s", "kind": "1", "side": "1", "source": "1"},
+            attrs={"stage_version": STAGE_VERSION, "params": self.params_attrs(), "inputs": ["raw", "kinematics"],
+                   "kinds": list(EVENT_KINDS),
+                   "sources": "force (plate), shoe (in-shoe sensor), kinematic (markers), c3d (the file's own "
+                              "events, labels as read)"},
+        )
+
     def to_groups(self) -> dict[str, object]:
-        """The ``/events``, ``/phases`` and ``/steps`` trees."""
-        def ev_items(evs: Sequence[Event]) -> dict[str, Channel]:
-            return {
-                "time": Channel(np.array([e.time for e in evs], dtype=float), "s"),
-                "kind": Channel(np.array([e.kind for e in evs], dtype=str), "1"),
-                "side": Channel(np.array([e.side for e in evs], dtype=str), "1"),
-                "source": Channel(np.array([e.source for e in evs], dtype=str), "1"),
-            }
+        """The trees of the events stage.
+
+        Returns
+        -------
+        dict
+            ``"events"`` (Table, :meth:`events_table`); ``"plate_contacts"``
+            (Table, one row per plate contact, with the reason it was
+            rejected); ``"slips"`` (Table); ``"phases"`` (Group); ``"steps"``
+            (Table, one row per foot strike); ``"coordinates"`` (Group:
+            ``time`` s, ``q`` (n, 7) rad, ``stance`` side per frame,
+            ``x_s/<side>`` m).
+        """
         pc = self.plate_contacts
         contacts = Table(
             columns={
@@ -985,8 +1025,11 @@ class EventsResult:
                 "note": np.array([c.note for c in pc], dtype=str),
             },
             units={"t_on": "s", "t_off": "s"},
-            attrs={"i_on": "first analog sample at or above threshold (inclusive)",
-                   "i_off": "first analog sample below threshold after the contact (exclusive)"},
+            attrs={"stage_version": STAGE_VERSION, "inputs": ["raw", "kinematics"],
+                   "i_on": "first analog sample at or above threshold (inclusive)",
+                   "i_off": "first analog sample below threshold after the contact (exclusive)",
+                   "note": "why the contact was not accepted as one foot on one plate (empty when accepted)",
+                   "threshold_n": float(self.params.threshold_n)},
         )
         sl = self.slips
         slips = Table(
@@ -1001,13 +1044,27 @@ class EventsResult:
             },
             units={"strike_time": "s", "t_start": "s", "t_end": "s", "distance_heel": "m", "distance_xs": "m",
                    "peak_velocity": "m/s"},
+            attrs={"stage_version": STAGE_VERSION, "inputs": ["raw", "kinematics"],
+                   "params": {k: v for k, v in self.params_attrs().items()
+                              if k in ("heel_lift_m", "stop_velocity_m_s", "slip_velocity_m_s", "min_distance_m")}},
         )
-        events_group = Group(
-            {**ev_items(self.events), "c3d": Group(ev_items(self.c3d_events),
-                                                    attrs={"note": "events stored in the C3D file, unchanged"}),
-             "plate_contacts": contacts, "slips": slips},
-            attrs={"stage_version": 1, "params": self.params_attrs(), "inputs": ["raw"],
-                   "kinds": list(("foot_strike", "foot_off", "slip_start", "slip_end"))},
+        n = self.time.size
+        q = self.q if self.q is not None else np.full((n, 7), np.nan)
+        coordinates = Group(
+            {"time": Channel(self.time, "s"),
+             "q": Channel(q, "rad", "sagittal", Q_NAMES,
+                          attrs={"convention": "docs/model.md §1.2; angles counter-clockwise positive about +z "
+                                               "(seen from the walker's right); stance/swing relabelled at each "
+                                               "step"}),
+             "stance": Channel(np.asarray(self.stance, dtype=str), "1",
+                               attrs={"definition": "stance leg per frame ('' unknown), docs/model.md §1.2, §8.2"}),
+             "x_s": Group({k: Channel(v, "m", "sagittal") for k, v in self.x_s.items()},
+                          attrs={"definition": "x_s = ankle_x + (Rot(phi) c)_x + R (phi - phi0), phi0 at strike "
+                                               "(docs/model.md §5)",
+                                 "foot_radius_m": float(self.params.foot_radius_m),
+                                 "foot_centre_m": list(self.params.foot_centre_m)})},
+            attrs={"stage_version": STAGE_VERSION, "inputs": ["kinematics", "events"],
+                   "params": self.params_attrs()},
         )
         # phase intervals
         rows = []
@@ -1030,11 +1087,15 @@ class EventsResult:
             {"time": Channel(self.time, "s"), "phase": Channel(self.phase.astype(str), "1"),
              "code": Channel(self.phase_code, "1"), "stance_side": Channel(self.stance.astype(str), "1"),
              "intervals": intervals},
-            attrs={"stage_version": 1, "inputs": ["events"],
+            attrs={"stage_version": STAGE_VERSION, "inputs": ["events"], "params": self.params_attrs(),
                    "definition": "S1 single stance, S2 double stance, S3 single-stance slip, S4 double-stance slip "
                                  "(paper Fig. 2); '' no foot down or no events"},
         )
-        return {"events": events_group, "phases": phases_group, "steps": self.steps}
+        return {"events": self.events_table(), "plate_contacts": contacts, "slips": slips, "phases": phases_group,
+                "steps": Table(self.steps.columns, self.steps.units,
+                               {**self.steps.attrs, "stage_version": STAGE_VERSION, "inputs": ["kinematics", "events"],
+                                "params": self.params_attrs()}),
+                "coordinates": coordinates}
 
 
 def _merge(kin: np.ndarray, force: np.ndarray, window: float) -> list[tuple[float, str]]:
@@ -1176,15 +1237,13 @@ def compute_events(
     MarkerSetError
         If markers needed are missing.
     """
-    from .sagittal import compute_sagittal
-
     sag = sagittal if sagittal is not None else compute_sagittal(trial)
     time = sag.time
     direction = sag.direction
-    heel = {s: sag.points[f"{s}_heel"] @ sag.rotation.T for s in SIDES}
-    toe = {s: sag.points[f"{s}_toe"] @ sag.rotation.T for s in SIDES}
-    ankle = {s: sag.points[f"{s}_ankle"] @ sag.rotation.T for s in SIDES}
-    pelvis = sag.points["pelvis_centre"] @ sag.rotation.T
+    heel = {s: sag.in_plane(f"{s}_heel") for s in SIDES}
+    toe = {s: sag.in_plane(f"{s}_toe") for s in SIDES}
+    ankle = {s: sag.in_plane(f"{s}_ankle") for s in SIDES}
+    pelvis = sag.in_plane("pelvis_centre")
     c3d_events = tuple(trial.events)
     contacts: tuple[PlateContact, ...] = ()
     if trial.forceplates and trial.analog is not None:
@@ -1264,6 +1323,7 @@ def compute_events(
     phase, code = compute_phases(time, all_events)
     stance = stance_side(time, all_events)
     steps = _steps_table(time, all_events, heel, pelvis[:, 0], direction, slips)
+    q = q_from_segment_angles(sag.angles, stance)
     return EventsResult(events=all_events, c3d_events=c3d_events, plate_contacts=contacts, slips=tuple(slips),
                         time=time, phase=phase, phase_code=code, stance=stance, x_s=x_s, steps=steps,
-                        params=params)
+                        params=params, q=q)

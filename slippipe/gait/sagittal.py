@@ -169,6 +169,37 @@ class KinematicsParams:
             "hip_joint_centre": "Harrington et al. 2007 (PW, PD regression)",
         }
 
+    @classmethod
+    def from_attrs(cls, attrs: Mapping[str, object], *, filter_attrs: Mapping[str, object] | None = None,
+                   markerset: "MarkerSet | None" = None) -> "KinematicsParams":
+        """Rebuild the parameters from :meth:`to_attrs` (and :meth:`FilterParams.to_attrs`).
+
+        Parameters
+        ----------
+        attrs : mapping
+            Output of :meth:`to_attrs` (possibly read back from HDF5).
+        filter_attrs : mapping or None, default None
+            Output of ``FilterParams.to_attrs``; None gives the default filter.
+        markerset : MarkerSet or None, default None
+            The marker set (stored separately).
+
+        Returns
+        -------
+        KinematicsParams
+        """
+        f = filter_attrs or {}
+        cutoff = f.get("cutoff_hz", 6.0)
+        filt = FilterParams(
+            cutoff_hz=None if cutoff is None or not np.isfinite(float(cutoff)) else float(cutoff),
+            order=int(f.get("order_total", 4)), n_passes=int(f.get("n_passes", 2)),
+            max_gap=int(f.get("max_gap_frames", 10)), short_runs=str(f.get("short_runs", "nan")))
+        fp = attrs.get("foot_pitch_offset_rad", {"left": 0.0, "right": 0.0})
+        return cls(markerset=markerset, filter=filt, plane=str(attrs.get("plane", "lab")),
+                   knee_width_m=float(attrs.get("knee_width_m", 0.100)),
+                   ankle_width_m=float(attrs.get("ankle_width_m", 0.070)),
+                   marker_diameter_m=float(attrs.get("marker_diameter_m", 0.014)),
+                   foot_pitch_offset_rad=(float(fp["left"]), float(fp["right"])))
+
 
 class KinematicsParameterError(SlippipeError, ValueError):
     """A kinematics parameter is out of range."""
@@ -353,11 +384,15 @@ class Sagittal:
         ``<side>_ankle``, ``<side>_heel``, ``<side>_toe``.
     angles : dict of str to ndarray, shape (n,)
         Segment angles (:data:`SEGMENTS`) in rad.
-    rotation : ndarray, shape (3, 3)
-        Rotation from the lab frame to the frame whose x-y plane is the
-        sagittal plane used (identity for ``plane="lab"``).
+    rotation : ndarray, shape (n, 3, 3)
+        Per frame, the rotation from the lab frame to the frame whose x-y
+        plane is the sagittal plane used: ``x_sag = rotation[k] @ x_lab``
+        (a rotation about the vertical y axis; the identity for
+        ``plane="lab"``).
     direction : float
-        +1 if the pelvis moves towards +x of that frame over the trial, else -1.
+        +1 if the pelvis moves towards +x of the sagittal frame over the
+        trial, else -1 (always +1 for ``plane="body"``, whose x axis is the
+        body's forward direction).
     gap_report : Table
         Per-marker gap and filter report (:func:`slippipe.methods.filtering.clean_markers`).
     resolved : ResolvedMarkers
@@ -368,6 +403,17 @@ class Sagittal:
         Frame rate, Hz.
     pelvis_size_m : dict
         ``{"pw_m": ..., "pd_m": ...}`` used by the hip regression.
+    heading : ndarray, shape (n,)
+        Heading of the sagittal x axis in the lab frame, rad, right-handed
+        about +y (0 along lab +x; ``x_sag = (cos h, 0, -sin h)`` in lab
+        coordinates).
+    flags : dict of str to ndarray of bool, shape (n,)
+        Per-frame quality flags (``fast_turn``, ``out_of_plane``); True marks
+        a frame whose sagittal angles are not trustworthy. The angles are
+        kept (not set to NaN); see :func:`compute_sagittal`.
+    info : dict
+        JSON-able facts found on the way (heading source, thresholds,
+        treadmill detection), stored as attributes.
     """
 
     time: np.ndarray
@@ -380,6 +426,25 @@ class Sagittal:
     params: KinematicsParams
     rate_hz: float
     pelvis_size_m: dict[str, float] = field(default_factory=dict)
+    heading: np.ndarray | None = None
+    flags: dict[str, np.ndarray] = field(default_factory=dict)
+    info: dict[str, object] = field(default_factory=dict)
+
+    def in_plane(self, name: str) -> np.ndarray:
+        """A point in the per-frame sagittal frame.
+
+        Parameters
+        ----------
+        name : str
+            Key of :attr:`points`.
+
+        Returns
+        -------
+        ndarray, shape (n, 3)
+            (x forward, y up, z right) in m, in the frame rotated by
+            :attr:`rotation` at each frame.
+        """
+        return np.einsum("nij,nj->ni", self.rotation, self.points[name])
 
     def sagittal_xy(self, name: str) -> np.ndarray:
         """A point in the sagittal-plane frame.
@@ -394,8 +459,141 @@ class Sagittal:
         ndarray, shape (n, 2)
             (x forward, y up) in m, in the frame rotated by :attr:`rotation`.
         """
-        p = self.points[name] @ self.rotation.T
-        return p[:, :2]
+        return self.in_plane(name)[:, :2]
+
+    @property
+    def flexion(self) -> dict[str, np.ndarray]:
+        """Clinical flexion angles (:func:`clinical_flexion`), rad."""
+        return clinical_flexion(self.angles)
+
+    def to_group(self) -> Group:
+        """The ``/kinematics`` group (everything that does not need the stance side).
+
+        Returns
+        -------
+        Group
+            ``time``; ``heading`` (rad); ``sagittal_rotation`` (n, 3, 3);
+            ``flags/<name>`` (bool); ``segment_angles/<segment>`` (rad);
+            ``flexion/<side>_<joint>`` (rad); ``joint_centres/<point>`` (m,
+            lab); ``gap_report`` (table). The attributes hold the parameters,
+            the marker set and the labels used, so that
+            :meth:`from_group` rebuilds this object exactly.
+        """
+        n = self.time.size
+        heading = self.heading if self.heading is not None else np.zeros(n)
+        items: dict[str, object] = {
+            "time": Channel(self.time, "s"),
+            "heading": Channel(np.asarray(heading, dtype=float), "rad", "lab", attrs={
+                "convention": "heading of the sagittal x axis, right-handed about lab +y; 0 = lab +x"}),
+            "sagittal_rotation": Channel(np.asarray(self.rotation, dtype=float), "1", "lab", attrs={
+                "convention": "x_sagittal = R[k] @ x_lab (rotation about lab +y)"}),
+            "flags": Group({k: Channel(np.asarray(v, dtype=bool), "1") for k, v in self.flags.items()},
+                           attrs={"definition": "True: the frame's sagittal angles are not trustworthy (kept, "
+                                                "not set to NaN)", **{f"{k}_threshold": v for k, v in
+                                                                     self.info.get("flag_thresholds", {}).items()}}),
+            "segment_angles": Group({k: Channel(v, "rad", "sagittal") for k, v in self.angles.items()},
+                                    attrs={"definition": "up segments atan2(-u_x, u_y), foot/pelvis atan2(f_y, f_x); "
+                                                         "counter-clockwise positive about +z"}),
+            "flexion": Group({k: Channel(v, "rad", None, attrs={"convention": "flexion/dorsiflexion positive"})
+                              for k, v in self.flexion.items()},
+                             attrs={"definition": "hip = thigh - pelvis, knee = thigh - shank, ankle = foot - shank "
+                                                  "(sagittal segment angles)"}),
+            "joint_centres": Group({k: Channel(v, "m", "lab", ("x", "y", "z")) for k, v in self.points.items()},
+                                   attrs={"hip": "Harrington et al. 2007",
+                                          "pelvis_width_m": float(self.pelvis_size_m.get("pw_m", np.nan)),
+                                          "pelvis_depth_m": float(self.pelvis_size_m.get("pd_m", np.nan))}),
+            "gap_report": self.gap_report,
+        }
+        params = {
+            "kinematics": self.params.to_attrs(),
+            "filter": self.params.filter.to_attrs(fs_hz=self.rate_hz),
+            "markerset": self.resolved.markerset.to_attrs(),
+            "markers_used": self.resolved.to_attrs(),
+            "marker_indices": {k: list(v) for k, v in self.resolved.indices.items()},
+        }
+        return Group(items, attrs={"stage_version": STAGE_VERSION, "params": params, "inputs": ["raw"],
+                                   "angle_unit": "rad", "rate_hz": float(self.rate_hz),
+                                   "direction": float(self.direction), "info": dict(self.info)})
+
+    @classmethod
+    def from_group(cls, group: Group, *, trial: Trial | None = None) -> "Sagittal":
+        """Rebuild a :class:`Sagittal` from its ``/kinematics`` group (the inverse of :meth:`to_group`).
+
+        Parameters
+        ----------
+        group : Group
+            The ``/kinematics`` group, as built by :meth:`to_group` or read
+            back from a trial file (:func:`slippipe.io.hdf5.read_group`).
+        trial : Trial or None, default None
+            The trial the group was computed from. When given, the marker
+            labels recorded in the group are checked against the trial's
+            labels (a mismatch raises).
+
+        Returns
+        -------
+        Sagittal
+            Arrays equal to the stored ones (float64, exact).
+
+        Raises
+        ------
+        KinematicsParameterError
+            If the group lacks an item this needs, or its marker labels do not
+            match ``trial``.
+        """
+        def need(path):
+            if path not in group:
+                raise KinematicsParameterError(
+                    f"/kinematics has no {path!r}: it was not written by Sagittal.to_group (stage version "
+                    f"{group.attrs.get('stage_version', '?')}); recompute the kinematics with --force.")
+            return group[path]
+
+        time = np.asarray(need("time").data, dtype=float)
+        n = time.size
+        attrs = group.attrs
+        params_attrs = attrs.get("params") or {}
+        if not isinstance(params_attrs, Mapping) or "kinematics" not in params_attrs:
+            raise KinematicsParameterError("/kinematics: attribute 'params' is missing or not a mapping; "
+                                           "recompute the kinematics with --force.")
+        points = {k: np.asarray(ch.data, dtype=float) for k, ch in need("joint_centres").items.items()}
+        angles = {k: np.asarray(ch.data, dtype=float) for k, ch in need("segment_angles").items.items()}
+        rotation = np.asarray(need("sagittal_rotation").data, dtype=float)
+        heading = np.asarray(need("heading").data, dtype=float)
+        flags = {k: np.asarray(ch.data).astype(bool) for k, ch in group["flags"].items.items()} \
+            if "flags" in group else {}
+        gr = need("gap_report")
+        gap_report = Table({k: (np.asarray(v).astype(str) if np.asarray(v).dtype.kind in "OUS" else np.asarray(v))
+                            for k, v in gr.columns.items()}, dict(gr.units), dict(gr.attrs))
+        ms_attrs = params_attrs.get("markerset", {})
+        ms = MarkerSet(name=str(ms_attrs.get("name", "")),
+                       entries={k: tuple(tuple(str(x) for x in alt) for alt in v)
+                                for k, v in (ms_attrs.get("entries") or {}).items()},
+                       optional=frozenset(ms_attrs.get("optional") or ()), source=str(ms_attrs.get("source", "")))
+        used = {k: tuple(str(x) for x in v) for k, v in (params_attrs.get("markers_used") or {}).items()}
+        idx = {k: tuple(int(i) for i in v) for k, v in (params_attrs.get("marker_indices") or {}).items()}
+        if trial is not None:
+            labels = trial.marker_labels
+            for k, ii in idx.items():
+                got = tuple(labels[i] if 0 <= i < len(labels) else None for i in ii)
+                if got != used.get(k):
+                    raise KinematicsParameterError(
+                        f"trial {trial.trial_id!r}: /kinematics was computed with markers {used.get(k)} for {k!r}, "
+                        f"but the trial has {got} there; recompute the kinematics with --force.")
+        resolved = ResolvedMarkers(markerset=ms, indices=idx, labels=used)
+        params = KinematicsParams.from_attrs(params_attrs["kinematics"], filter_attrs=params_attrs.get("filter", {}),
+                                             markerset=ms)
+        jc = need("joint_centres").attrs
+        pelvis = {"pw_m": _float_or_nan(jc.get("pelvis_width_m")), "pd_m": _float_or_nan(jc.get("pelvis_depth_m"))}
+        for name, arr in (("heading", heading), ("sagittal_rotation", rotation)):
+            if arr.shape[0] != n:
+                raise KinematicsParameterError(f"/kinematics/{name} has {arr.shape[0]} rows, time has {n}.")
+        return cls(time=time, points=points, angles=angles, rotation=rotation,
+                   direction=float(attrs.get("direction", 1.0)), gap_report=gap_report, resolved=resolved,
+                   params=params, rate_hz=float(attrs.get("rate_hz", np.nan)), pelvis_size_m=pelvis,
+                   heading=heading, flags=flags, info=dict(attrs.get("info") or {}))
+
+
+def _float_or_nan(v) -> float:
+    return float("nan") if v is None else float(v)
 
 
 def _heading_rotation(pelvis: np.ndarray) -> np.ndarray:
@@ -406,11 +604,28 @@ def _heading_rotation(pelvis: np.ndarray) -> np.ndarray:
     d = pelvis[idx[-1]] - pelvis[idx[0]]
     if np.hypot(d[0], d[2]) < 1e-6:
         return np.eye(3)
-    # rotation about +y taking (dx, dz) onto +x: angle a with R @ d = (|d|, ., 0)
-    a = np.arctan2(-d[2], d[0])  # heading measured about +y (right-handed)
-    c, s = np.cos(a), np.sin(a)
-    ry = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-    return ry.T  # inverse: brings heading to +x
+    return rotation_about_vertical(np.arctan2(-d[2], d[0]))
+
+
+def rotation_about_vertical(heading: np.ndarray | float) -> np.ndarray:
+    """Rotations from the lab frame to frames whose x axis has the given heading.
+
+    Parameters
+    ----------
+    heading : float or ndarray, shape (n,)
+        Heading in rad, right-handed about lab +y (0 = lab +x).
+
+    Returns
+    -------
+    ndarray, shape (3, 3) or (n, 3, 3)
+        ``R`` with ``R @ (cos h, 0, -sin h) = (1, 0, 0)``: ``R = Ry(h).T``.
+    """
+    h = np.asarray(heading, dtype=float)
+    c, s = np.cos(h), np.sin(h)
+    z, o = np.zeros_like(h), np.ones_like(h)
+    # Ry(h) = [[c, 0, s], [0, 1, 0], [-s, 0, c]]; its transpose:
+    r = np.stack([np.stack([c, z, -s], -1), np.stack([z, o, z], -1), np.stack([s, z, c], -1)], -2)
+    return r
 
 
 def compute_sagittal(trial: Trial, *, params: KinematicsParams = KinematicsParams()) -> Sagittal:
@@ -473,8 +688,13 @@ def compute_sagittal(trial: Trial, *, params: KinematicsParams = KinematicsParam
     if has_trunk:
         pts["trunk_top"] = pos["trunk.top"]
 
-    rot = np.eye(3) if params.plane == "lab" else _heading_rotation(pts["pelvis_centre"])
-    sag = {k: v @ rot.T for k, v in pts.items()}
+    n = time.size
+    rot0 = np.eye(3) if params.plane == "lab" else _heading_rotation(pts["pelvis_centre"])
+    heading = np.full(n, float(np.arctan2(rot0[2, 0], rot0[0, 0])))
+    rot = np.broadcast_to(rot0, (n, 3, 3)).copy()
+    flags: dict[str, np.ndarray] = {}
+    info: dict[str, object] = {"heading_source": params.plane}
+    sag = {k: np.einsum("nij,nj->ni", rot, v) for k, v in pts.items()}
     pc = sag["pelvis_centre"][:, 0]
     okp = np.flatnonzero(np.isfinite(pc))
     direction = 1.0 if okp.size < 2 or pc[okp[-1]] >= pc[okp[0]] else -1.0
@@ -485,7 +705,6 @@ def compute_sagittal(trial: Trial, *, params: KinematicsParams = KinematicsParam
             SlippipeWarning, stacklevel=2,
         )
     angles: dict[str, np.ndarray] = {}
-    n = time.size
     angles["hat"] = (segment_angle_up(sag["mid_hip"], sag["trunk_top"]) if has_trunk else np.full(n, np.nan))
     angles["pelvis"] = segment_angle_forward(sag["posterior_pelvis"], sag["mid_asis"])
     for i, side in enumerate(SIDES):
@@ -494,8 +713,9 @@ def compute_sagittal(trial: Trial, *, params: KinematicsParams = KinematicsParam
         angles[f"{side}_foot"] = wrap_angle(
             segment_angle_forward(sag[f"{side}_heel"], sag[f"{side}_toe"]) + params.foot_pitch_offset_rad[i])
     return Sagittal(time=time, points=pts, angles=angles, rotation=rot, direction=direction, gap_report=report,
-                    resolved=resolved, params=params, rate_hz=rate, pelvis_size_m={"pw_m": hips["pw_m"],
-                                                                                    "pd_m": hips["pd_m"]})
+                    resolved=resolved, params=params, rate_hz=rate,
+                    pelvis_size_m={"pw_m": hips["pw_m"], "pd_m": hips["pd_m"]}, heading=heading, flags=flags,
+                    info=info)
 
 
 def clinical_flexion(angles: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -523,11 +743,11 @@ def clinical_flexion(angles: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
 
 
 # ----------------------------------------------------------------------------------------------
-# Full kinematics stage
+# Convenience wrapper: sagittal kinematics + events + model coordinates
 # ----------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class KinematicsResult:
-    """Output of :func:`compute_kinematics`.
+    """Output of :func:`compute_kinematics` (a convenience wrapper).
 
     Parameters
     ----------
@@ -544,7 +764,7 @@ class KinematicsResult:
         Model-consistent slip coordinate of each foot (m, sagittal x), reset
         at each of its strikes; NaN outside its stance.
     events : EventsResult
-        Events, phases, slips and steps used.
+        Events, phases, slips, steps and coordinates used.
     """
 
     sagittal: Sagittal
@@ -560,49 +780,13 @@ class KinematicsResult:
         return self.sagittal.time
 
     def to_group(self) -> Group:
-        """The ``/kinematics`` group."""
-        sag = self.sagittal
-        items: dict[str, object] = {
-            "time": Channel(sag.time, "s"),
-            "q": Channel(self.q, "rad", "sagittal", Q_NAMES,
-                         attrs={"convention": "docs/model.md §1.2; angles counter-clockwise positive about lab +z "
-                                              "(seen from the walker's right)"}),
-            "stance_side": Channel(np.asarray(self.stance, dtype=str), "1"),
-            "flexion": Group({k: Channel(v, "rad", None, attrs={"convention": "flexion/dorsiflexion positive"})
-                              for k, v in self.flexion.items()},
-                             attrs={"definition": "hip = thigh - pelvis, knee = thigh - shank, ankle = foot - shank "
-                                                  "(sagittal segment angles)"}),
-            "segment_angles": Group({k: Channel(v, "rad", "sagittal") for k, v in sag.angles.items()},
-                                    attrs={"definition": "up segments atan2(-u_x, u_y), foot/pelvis atan2(f_y, f_x); "
-                                                         "counter-clockwise positive about +z"}),
-            "joint_centres": Group({k: Channel(v, "m", "lab", ("x", "y", "z")) for k, v in sag.points.items()},
-                                   attrs={"hip": "Harrington et al. 2007",
-                                          "pelvis_width_m": sag.pelvis_size_m.get("pw_m", np.nan),
-                                          "pelvis_depth_m": sag.pelvis_size_m.get("pd_m", np.nan)}),
-            "x_s": Group({k: Channel(v, "m", "sagittal") for k, v in self.x_s.items()},
-                         attrs={"definition": "x_s = ankle_x + (Rot(phi) c)_x + R (phi - phi0), phi0 at strike "
-                                              "(docs/model.md §5)"}),
-            "gap_report": sag.gap_report,
-        }
-        params = {
-            "kinematics": sag.params.to_attrs(),
-            "filter": sag.params.filter.to_attrs(fs_hz=sag.rate_hz),
-            "markerset": sag.resolved.markerset.to_attrs(),
-            "markers_used": sag.resolved.to_attrs(),
-            "sagittal_rotation": sag.rotation,
-            "direction": sag.direction,
-        }
-        ev = self.events
-        if ev is not None:
-            params["events"] = ev.params_attrs()
-        return Group(items, attrs={"stage_version": STAGE_VERSION, "params": params, "inputs": ["raw"],
-                                   "angle_unit": "rad"})
+        """The ``/kinematics`` group (:meth:`Sagittal.to_group`; q is in ``/coordinates``)."""
+        return self.sagittal.to_group()
 
     def groups(self) -> dict[str, object]:
-        """All stage groups: ``kinematics``, ``events``, ``phases``, ``steps``."""
+        """All stage groups: ``kinematics`` and those of :meth:`EventsResult.to_groups`."""
         out: dict[str, object] = {"kinematics": self.to_group()}
-        if self.events is not None:
-            out.update(self.events.to_groups())
+        out.update(self.events.to_groups())
         return out
 
 
@@ -612,8 +796,13 @@ def compute_kinematics(
     events=None,
     params: KinematicsParams = KinematicsParams(),
     event_params=None,
+    shoe_forces=None,
 ) -> KinematicsResult:
-    """Sagittal kinematics of the 7-link model for one trial.
+    """Sagittal kinematics, events and q1..q7 of one trial (convenience wrapper).
+
+    This is :func:`compute_sagittal` followed by
+    :func:`slippipe.gait.events.compute_events`; the stages call the two
+    separately.
 
     Parameters
     ----------
@@ -623,17 +812,19 @@ def compute_kinematics(
         Gait events. None detects them (:func:`slippipe.gait.events.compute_events`
         with ``event_params``); a sequence of :class:`~slippipe.trial.Event`
         (kinds ``foot_strike``, ``foot_off``, ``slip_start``, ``slip_end``)
-        uses them as given.
+        uses them as given; an ``EventsResult`` is used as is.
     params : KinematicsParams, default KinematicsParams()
         Marker set, filter and joint-centre options.
     event_params : EventParams or None, default None
         Event-detection options (None: defaults).
+    shoe_forces : mapping of side to (time, fn), optional
+        In-shoe normal forces, see :func:`slippipe.gait.events.compute_events`.
 
     Returns
     -------
     KinematicsResult
         With ``groups()`` giving the ``/kinematics``, ``/events``,
-        ``/phases`` and ``/steps`` trees.
+        ``/phases``, ``/steps`` and ``/coordinates`` trees.
 
     Raises
     ------
@@ -643,12 +834,10 @@ def compute_kinematics(
     from . import events as ev_mod  # local import: events builds on this module
 
     sag = compute_sagittal(trial, params=params)
-    if events is None or not isinstance(events, ev_mod.EventsResult):
-        evr = ev_mod.compute_events(trial, sagittal=sag, params=event_params or ev_mod.EventParams(),
-                                    events=None if events is None else tuple(events))
-    else:
+    if isinstance(events, ev_mod.EventsResult):
         evr = events
-    stance = ev_mod.stance_side(sag.time, evr.events)
-    q = q_from_segment_angles(sag.angles, stance)
-    flex = clinical_flexion(sag.angles)
-    return KinematicsResult(sagittal=sag, q=q, stance=stance, flexion=flex, x_s=evr.x_s, events=evr)
+    else:
+        evr = ev_mod.compute_events(trial, sagittal=sag, params=event_params or ev_mod.EventParams(),
+                                    events=None if events is None else tuple(events), shoe_forces=shoe_forces)
+    return KinematicsResult(sagittal=sag, q=evr.q, stance=evr.stance, flexion=clinical_flexion(sag.angles),
+                            x_s=evr.x_s, events=evr)
