@@ -11,8 +11,11 @@ References:
 
 from __future__ import annotations
 
+import re
 import warnings
 
+import c3d
+import ezc3d  # a test dependency (pyproject [test]): a missing one must fail, not skip
 import numpy as np
 import pytest
 
@@ -22,12 +25,11 @@ from slippipe.io.c3d import read_c3d, read_trial
 
 MANIFEST = [m for m in public_manifest() if m["rel"].lower().endswith((".c3d", ".c3d.zip"))]
 
-#: Files no reader can interpret (MANIFEST.md "Both fail", plus phasespace: no parameter section).
+#: Files no reader can interpret (MANIFEST.md "Both fail"). badParameterOffset.c3d and
+#: phasespace_sample.c3d are recovered as BTK does (tests/test_c3d_faults.py).
 BROKEN = {
     "btkdata/Empty.c3d": "is empty",
-    "btkdata/badParameterOffset.c3d": "parameter 'UNITS'",
     "c3dorg/bad_parameter_section.c3d": "negative offset",
-    "c3dorg/phasespace_sample.c3d": "neither a POINT nor an ANALOG group",
 }
 #: ezc3d fails on these, or misreads them silently (MANIFEST.md).
 EZC3D_BAD = {"btkdata/561xxa01_anonym.C3D", "c3dorg/type1.C3D", "c3dorg/dynamic.C3D", "c3dorg/Eb015si.c3d",
@@ -47,7 +49,9 @@ def _ids(ms):
 
 #: files one of the reference readers read (MACsample and mocap36 defeat both: see
 #: test_files_no_reader_opens_are_read_sanely)
-WITH_REFERENCE = [m for m in READABLE if m["pyc3d"]["ok"] or m["ezc3d"]["ok"]]
+#: recovered as BTK reads them; ezc3d reads phasespace as empty: compared with BTK in test_c3d_faults.py
+RECOVERED = {"btkdata/badParameterOffset.c3d", "c3dorg/phasespace_sample.c3d"}
+WITH_REFERENCE = [m for m in READABLE if (m["pyc3d"]["ok"] or m["ezc3d"]["ok"]) and m["rel"] not in RECOVERED]
 
 
 @pytest.mark.parametrize("m", WITH_REFERENCE, ids=_ids(WITH_REFERENCE))
@@ -74,15 +78,19 @@ def test_plate_count_matches_manifest(m, public_dir):
     fp = m.get("force_platform") or {}
     trial = read_trial(public_dir / m["rel"])
     n_expected = int(fp.get("USED", 0) or 0)
-    problems = " ".join(trial.provenance["problems"])
-    # every plate is either read or its reason is in the problems list
-    n_ignored = problems.count("ignored")
-    assert len(trial.forceplates) + min(n_ignored, n_expected) >= n_expected
+    problems = trial.provenance["problems"]
     assert len(trial.forceplates) <= n_expected
+    # every plate is either read or a problem names that plate (or all plates) and says it is ignored
+    read = {p.name for p in trial.forceplates}
+    for k in range(1, n_expected + 1):
+        if f"fp{k}" in read:
+            continue
+        own = [p for p in problems if re.search(rf"\bplate {k}\b.*\bignored\b", p)]
+        every = [p for p in problems if p.startswith("FORCE_PLATFORM") and "plates ignored" in p]
+        assert own or every, f"{m['rel']}: plate {k} neither read nor reported: {problems}"
 
 
 def _ezc3d(path):
-    ezc3d = pytest.importorskip("ezc3d")
     if str(path).endswith(".zip"):
         import tempfile
         import zipfile
@@ -142,7 +150,6 @@ MIPS = ["c3dorg/Eb015si.c3d", "c3dorg/Eb015sr.c3d", "c3dorg/sgi_int.c3d", "c3dor
 @pytest.mark.parametrize("rel", MIPS)
 def test_sgi_files_equal_pyc3d_and_intel_twins(rel):
     """ezc3d refuses SGI/MIPS files: compare with py-c3d's frame loop and with the Intel twin."""
-    c3d = pytest.importorskip("c3d")
     path = public_file(rel)
     c = read_c3d(path)
     with warnings.catch_warnings():
@@ -187,7 +194,6 @@ def test_missing_analog_rate_uses_header():
 
 def test_unsigned_offsets_follow_the_standard():
     """shd01 (ANALOG:FORMAT UNSIGNED, offsets stored as negative int16): offsets are read as uint16, like py-c3d."""
-    c3d = pytest.importorskip("c3d")
     path = public_file("btkdata/shd01.c3d")
     c = read_c3d(path)
     with warnings.catch_warnings():

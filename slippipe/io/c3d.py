@@ -47,6 +47,8 @@ PROCESSORS = {84: "INTEL", 85: "DEC", 86: "MIPS"}
 
 _LENGTH_TO_M = {"mm": 1e-3, "cm": 1e-2, "m": 1.0, "dm": 0.1, "in": 0.0254, "inch": 0.0254, "ft": 0.3048,
                 "mms": 1e-3, "mmm": 1e-3}
+#: Plausible point-frame rates, Hz (anything outside is a corrupt or unset rate)
+_RATE_RANGE_HZ = (0.1, 1e5)
 _ANGLE_TO_RAD = {"deg": np.pi / 180.0, "degree": np.pi / 180.0, "degrees": np.pi / 180.0, "rad": 1.0,
                  "radian": 1.0, "radians": 1.0}
 
@@ -193,6 +195,7 @@ class C3DContents:
     length_scale: float = 1e-3
     all_point_labels: list = field(default_factory=list)
     sha256: str = ""
+    analog_scale_unknown: bool = False
 
     # -- parameter access -------------------------------------------------------------------------
     def get(self, key: str) -> Parameter | None:
@@ -217,7 +220,12 @@ class C3DContents:
         p = self.get(key)
         if p is None:
             return None
-        out = p.strings() if p.is_string else [str(v) for v in np.ravel(p.numbers(self.dtypes))]
+        try:
+            out = p.strings() if p.is_string else [str(v) for v in np.ravel(p.numbers(self.dtypes))]
+        except ValueError:
+            self.problems.append(f"{key}: could not decode ({p.bytes_per_element} bytes/element, dims "
+                                 f"{p.dimensions}); ignored")
+            return None
         if continued:
             k = 2
             while (q := self.get(f"{key}{k}")) is not None:
@@ -304,6 +312,39 @@ def _resolve_scale(buf, header, n_points, param_scale, dtypes, problems) -> floa
     return param_scale
 
 
+def _record_end(buf: bytes, name_end: int, gid: int) -> int | None:
+    """Byte where a parameter or group record ends by its own sizes (data and description), or None."""
+    try:
+        pos = name_end + 2
+        if gid > 0:
+            bpe = struct.unpack("b", buf[pos:pos + 1])[0]
+            ndim = buf[pos + 1]
+            dims = buf[pos + 2:pos + 2 + ndim]
+            if len(dims) < ndim:
+                return None
+            n_el = int(np.prod(list(dims))) if ndim else 1
+            pos += 2 + ndim + n_el * abs(bpe)
+        dsize = buf[pos]
+        return pos + 1 + dsize
+    except (IndexError, struct.error):
+        return None
+
+
+def _plausible_record(buf: bytes, pos: int, big: bool) -> bool:
+    """Whether a parameter-section record (or the end marker) can start at ``pos``."""
+    if pos + 2 > len(buf):
+        return False
+    chars, gid = struct.unpack("bb", buf[pos:pos + 2])
+    if chars == 0 or gid == 0:
+        return True
+    name = buf[pos + 2:pos + 2 + abs(chars)]
+    if len(name) < abs(chars) or not all(c == 0x5F or 0x30 <= c <= 0x39 or 0x41 <= c <= 0x5A or 0x61 <= c <= 0x7A
+                                         for c in name):
+        return False
+    nxt = buf[pos + 2 + abs(chars):pos + 4 + abs(chars)]
+    return len(nxt) == 2 and struct.unpack(">h" if big else "<h", nxt)[0] >= 0
+
+
 def _parse_parameters(path, buf: bytes, start: int, n_blocks: int, dtypes, c3d, problems, data_block: int = 0) -> dict:
     """Parse the parameter section tolerantly (duplicates kept once, first wins).
 
@@ -335,6 +376,15 @@ def _parse_parameters(path, buf: bytes, start: int, n_blocks: int, dtypes, c3d, 
                   "The parameter section is corrupt; re-export the file.")
         else:
             body_end = name_end + offset
+            actual = _record_end(buf, name_end, gid)
+            # a next-record pointer into the record's own data or description is wrong; BTK then goes by the
+            # record's own sizes (badParameterOffset.c3d). A pointer past the end is padding, and is kept.
+            if (actual is not None and body_end < actual <= end and not _plausible_record(buf, body_end, big)
+                    and _plausible_record(buf, actual, big)):
+                problems.append(f"parameter {name!r}: offset to the next record is {offset} bytes, inside the "
+                                f"record (which ends after {actual - name_end}); the next record was read where "
+                                "the record ends")
+                body_end = actual
         body = buf[body_start:body_end]
         if gid < 0:
             groups[-gid] = name
@@ -362,6 +412,12 @@ def _parse_parameters(path, buf: bytes, start: int, n_blocks: int, dtypes, c3d, 
                         problems.append(f"parameter {name!r}: description-length byte missing; "
                                         "empty description assumed")
             except (ValueError, struct.error, IndexError) as exc:
+                if offset > 0 and _plausible_record(buf, body_end, big):
+                    # the chain of records is intact: only this record's sizes are wrong (BTK skips it too)
+                    problems.append(f"parameter {name!r} (group id {gid}) cannot be decoded ({exc}); ignored, the "
+                                    "next record follows where its offset says")
+                    pos = body_end
+                    continue
                 _fail(path, f"parameter {name!r} (group id {gid})", f"cannot be decoded: {exc}.",
                       "The parameter section is corrupt; re-export the file from the capture software.")
             group = params.setdefault(gid, {})
@@ -440,11 +496,33 @@ def read_c3d(path: str | os.PathLike) -> C3DContents:
         warnings.simplefilter("ignore")
         dtypes = c3d.c3d.DataTypes(proc_byte)
         header = c3d.c3d.Header(io.BytesIO(buf))
-        header._processor_convert(dtypes, io.BytesIO(buf))
+        if header.event_count > 18:
+            # the header event block holds at most 18 events; py-c3d indexes past it (IndexError)
+            problems.append(f"header event block: event count {header.event_count} exceeds the 18 the block holds; "
+                            "header events ignored")
+            header.event_count = 0
+        try:
+            header._processor_convert(dtypes, io.BytesIO(buf))
+        except (IndexError, struct.error):  # a MIPS header is re-read big-endian, with its own event count
+            problems.append(f"header event block unreadable (event count {header.event_count}, at most 18); "
+                            "header events ignored")
+            header.event_count = 0
+            header.event_timings = np.zeros(0)
+            header.event_disp_flags = np.zeros(0, dtype=bool)
+            header.event_labels = np.empty(0, dtype=object)
     params = _parse_parameters(path, buf, pstart, n_pblocks, dtypes, c3d, problems, header.data_block)
     if "POINT" not in params and "ANALOG" not in params:
-        _fail(path, "parameter section", "has neither a POINT nor an ANALOG group.",
-              "The file cannot be interpreted; re-export it.")
+        # BTK reads such a file from its header (c3d.org phasespace_sample.c3d: parameter section empty)
+        if (header.point_count > 0 and np.isfinite(header.frame_rate) and header.frame_rate > 0
+                and header.data_block >= 2 and header.last_frame >= header.first_frame):
+            problems.append(f"no POINT or ANALOG parameters: {header.point_count} points, "
+                            f"{header.last_frame - header.first_frame + 1} frames at {header.frame_rate:g} Hz and "
+                            f"scale {header.scale_factor:g} taken from the header; markers named M001..., "
+                            "units assumed mm")
+        else:
+            _fail(path, "parameter section", "has neither a POINT nor an ANALOG group, and the header gives no "
+                  f"usable point count / frame rate (points {header.point_count}, rate {header.frame_rate!r} Hz).",
+                  "The file cannot be interpreted; re-export it.")
 
     contents = C3DContents(path=path, processor=PROCESSORS[proc_byte], storage="integer", point_rate_hz=0.0,
                            analog_rate_hz=0.0, first_frame=1, point_labels=[], points=np.zeros((0, 0, 3)),
@@ -485,23 +563,28 @@ def read_c3d(path: str | os.PathLike) -> C3DContents:
     is_float = scale < 0
     contents.storage = "float" if is_float else "integer"
     rate = scalar("POINT:RATE", header.frame_rate)
-    if (not np.isfinite(rate) or rate <= 0) and header.frame_rate > 0:
-        rate = header.frame_rate
-        problems.append("POINT:RATE missing or invalid; header frame rate used")
-    if not np.isfinite(rate) or rate <= 0:
-        _fail(path, "POINT:RATE", "is missing or not positive, and the header has no frame rate either.",
-              "Set the frame rate in the capture software and re-export.")
+    lo_hz, hi_hz = _RATE_RANGE_HZ
+    if not (np.isfinite(rate) and lo_hz <= rate <= hi_hz):
+        if np.isfinite(header.frame_rate) and lo_hz <= header.frame_rate <= hi_hz:
+            problems.append(f"POINT:RATE is {rate:g} Hz, outside the plausible {lo_hz:g}-{hi_hz:g} Hz of motion "
+                            f"capture; the header frame rate {header.frame_rate:g} Hz is used")
+            rate = float(header.frame_rate)
+        else:
+            _fail(path, "POINT:RATE", f"is {rate:.6g} Hz (header: {header.frame_rate:.6g} Hz); expected a frame rate "
+                  f"between {lo_hz:g} and {hi_hz:g} Hz.", "Set the frame rate in the capture software and re-export.")
     contents.point_rate_hz = rate
 
     n_analog = int(uscalar("ANALOG:USED", 0 if header.analog_per_frame == 0 else
                            header.analog_count // max(header.analog_per_frame, 1)))
     analog_rate = scalar("ANALOG:RATE", float("nan"))
     per_frame_header = header.analog_per_frame
-    if not np.isfinite(analog_rate) or analog_rate <= 0:
+    if not np.isfinite(analog_rate) or analog_rate <= 0 or analog_rate / rate > 1000 or analog_rate < rate * 0.999:
+        found = analog_rate
         analog_rate = per_frame_header * rate
         if n_analog:
-            problems.append(f"ANALOG:RATE missing; {analog_rate:g} Hz taken from the header "
-                            f"({per_frame_header} samples per frame)")
+            problems.append(f"ANALOG:RATE {'missing' if not np.isfinite(found) else f'is {found:g} Hz'} (expected a "
+                            f"whole multiple of the {rate:g} Hz frame rate); {analog_rate:g} Hz taken from the "
+                            f"header ({per_frame_header} samples per frame)")
     per_frame = int(round(analog_rate / rate)) if n_analog else 0
     if n_analog and per_frame_header and per_frame != per_frame_header:
         # the header samples-per-frame describes the data layout on disk; trust it if it fits the file size
@@ -528,13 +611,21 @@ def read_c3d(path: str | os.PathLike) -> C3DContents:
         p = contents.get(key)
         if p is None or p.is_string:
             continue
-        if key == "TRIAL:ACTUAL_END_FIELD" and p.bytes_per_element == 2 and len(p.raw) >= 4:
-            w = p.uint16(dtypes).ravel()
-            end_frame = int(w[0]) + int(w[1]) * 65536
-        elif p.bytes_per_element == 4:
-            end_frame = int(np.ravel(p.numbers(dtypes))[0])
-        else:
-            end_frame = int(np.ravel(p.uint16(dtypes))[0])
+        try:
+            if key == "TRIAL:ACTUAL_END_FIELD" and p.bytes_per_element == 2 and len(p.raw) >= 4:
+                w = p.uint16(dtypes).ravel()
+                end_frame = int(w[0]) + int(w[1]) * 65536
+            elif p.bytes_per_element == 4:
+                v = float(np.ravel(p.numbers(dtypes))[0])
+                if not (np.isfinite(v) and 0 <= v < 2**31):
+                    raise ValueError(f"value {v!r}")
+                end_frame = int(v)
+            else:
+                end_frame = int(np.ravel(p.uint16(dtypes))[0])
+        except (ValueError, IndexError) as exc:
+            problems.append(f"{key} cannot be decoded ({exc}; {p.bytes_per_element} bytes/element, dims "
+                            f"{p.dimensions}); ignored")
+            continue
         if key == "POINT:FRAMES":
             end_frame = first + end_frame - 1 if end_frame > 0 else last
         if end_frame >= last:
@@ -549,6 +640,16 @@ def read_c3d(path: str | os.PathLike) -> C3DContents:
         problems.append(f"POINT:DATA_START={int(data_start)} but header says {header.data_block}; header used")
     offset = (header.data_block - 1) * 512
     word = 4 if is_float else 2
+    if n_frames and (4 * n_points + n_analog * per_frame) and not (pstart < offset < len(buf)):
+        alt = (int(data_start) - 1) * 512
+        if int(data_start) != header.data_block and pstart < alt < len(buf):
+            problems.append(f"header data block {header.data_block} lies outside the file ({len(buf)} bytes); "
+                            f"POINT:DATA_START={int(data_start)} used")
+            offset = alt
+        else:
+            _fail(path, "header", f"the data section starts at block {header.data_block} (byte {offset}), "
+                  f"{'past the end of' if offset >= len(buf) else 'before the parameters of'} the file "
+                  f"({len(buf)} bytes).", "The file is truncated or its header is corrupt; re-export it.")
     frame_words = 4 * n_points + n_analog * per_frame
     frame_bytes = frame_words * word
     available = max(len(buf) - offset, 0)
@@ -683,6 +784,19 @@ def read_c3d(path: str | os.PathLike) -> C3DContents:
             sv = np.concatenate(sc_vals)[:n_analog]
             scales[: sv.size] = sv
         gen = scalar("ANALOG:GEN_SCALE", 1.0)
+        if not np.isfinite(gen) or gen == 0:
+            # the true factor is unknown (0.5 and 1 are both common): analog values are kept unscaled by it,
+            # and force plates, whose newtons depend on it, are not computed
+            problems.append(f"ANALOG:GEN_SCALE is {gen!r} (expected a non-zero factor, usually 1 or 0.5); it would "
+                            f"{'zero' if gen == 0 else 'invalidate'} every analog channel: analog values are stored "
+                            "without it (factor 1) and the force plates are ignored")
+            gen = 1.0
+            contents.analog_scale_unknown = True
+        bad_sc = ~np.isfinite(scales)
+        if np.any(bad_sc):
+            problems.append(f"ANALOG:SCALE is not finite on {int(bad_sc.sum())} channel(s) "
+                            f"({[alab for alab in range(n_analog) if bad_sc[alab]][:8]} 0-based); those channels "
+                            "are NaN")
         if not unsigned:
             # An offset of -32768 in a SIGNED file is a wrapped +32768: the samples are offset-binary
             # (unsigned counts centred on 32768; 16bitanalog.c3d stores them as floats near 32767).
@@ -734,8 +848,13 @@ def _read_events(contents: C3DContents, header) -> list:
         try:
             for t, lab in header.events:
                 events.append((float(t), str(lab).strip(), ""))
-        except (ValueError, TypeError):
+        except (ValueError, TypeError, IndexError):
             contents.problems.append("header event block unreadable; ignored")
+    bad = [e for e in events if not (np.isfinite(e[0]) and abs(e[0]) < 1e7)]
+    if bad:
+        contents.problems.append(f"{len(bad)} event(s) with a time that is not a finite number of seconds "
+                                 f"(e.g. {bad[0][1]!r} at {bad[0][0]!r} s); ignored")
+        events = [e for e in events if e not in bad]
     return events
 
 
@@ -766,8 +885,8 @@ def _forceplate_geometry(contents: C3DContents):
     from ..methods.forceplates import PlateGeometry, plate_origin
 
     used = contents.get_numbers("FORCE_PLATFORM:USED")
-    n_used = int(np.ravel(used)[0]) if used is not None and np.size(used) else 0
-    if n_used <= 0:
+    n_used = int(np.ravel(used)[0]) if used is not None and np.size(used) and np.isfinite(np.ravel(used)[0]) else 0
+    if n_used <= 0 or contents.analog_scale_unknown:
         return []
     path = contents.path
     types = contents.get_numbers("FORCE_PLATFORM:TYPE")
@@ -778,6 +897,15 @@ def _forceplate_geometry(contents: C3DContents):
     if types is None or corners is None or channel is None:
         missing = [k for k, v in (("TYPE", types), ("CORNERS", corners), ("CHANNEL", channel)) if v is None]
         contents.problems.append(f"FORCE_PLATFORM:USED={n_used} but {', '.join(missing)} missing; plates ignored")
+        return []
+    with np.errstate(invalid="ignore"):
+        bad = [k for k, v in (("TYPE", types), ("CORNERS", corners), ("ORIGIN", origins), ("CHANNEL", channel))
+               if v is not None and not np.all(np.isfinite(v))]
+    sizes = [k for k, v, m in (("CORNERS", corners, 12), ("ORIGIN", origins, 3)) if v is not None and np.size(v) % m]
+    if bad or sizes or np.size(channel) == 0:
+        contents.problems.append(f"FORCE_PLATFORM: {', '.join(bad + sizes) or 'CHANNEL'} "
+                                 f"{'not finite' if bad else 'of the wrong size'} "
+                                 f"(CORNERS needs 12 numbers per plate, ORIGIN 3); plates ignored")
         return []
     types = np.ravel(types).astype(int)
     corners = np.asarray(corners, dtype=float).reshape(-1, 4, 3)
@@ -810,6 +938,10 @@ def _forceplate_geometry(contents: C3DContents):
         if t == 4:
             if cal is None:
                 contents.problems.append(f"plate {k + 1} is type 4 but FORCE_PLATFORM:CAL_MATRIX is missing; ignored")
+                continue
+            if np.size(cal) % 36 or not np.all(np.isfinite(cal)):
+                contents.problems.append(f"FORCE_PLATFORM:CAL_MATRIX has {np.size(cal)} numbers (36 per type-4 "
+                                         f"plate, all finite expected); plate {k + 1} ignored")
                 continue
             cm = np.asarray(cal, dtype=float).reshape(-1, 6, 6)
             if cal_index >= cm.shape[0]:

@@ -1,0 +1,194 @@
+"""Damaged and implausible C3D files: one clear error (exit 1), or a recovery with a problem note.
+
+Each case is built from a real public file by changing the bytes the fault is about (located with the
+independent record parser of tests/fuzz/mutators.py), so the rest of the file stays genuine. Before
+these fixes each case raised a raw ``ValueError`` / ``IndexError`` (exit 70) or passed silently.
+"""
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+import pytest
+
+from conftest import public_file
+from fuzz.mutators import c3d_parameter_records
+from slippipe.cli import main
+from slippipe.errors import InputFileError
+from slippipe.io.c3d import read_c3d, read_trial
+
+SEED = "c3dorg/Eb015pi.c3d"      # Intel integer, 2 plates, header events
+SEED_FLOAT = "c3dorg/Eb015pr.c3d"
+
+
+def _record(buf: bytes, group: str, name: str):
+    for r in c3d_parameter_records(buf):
+        if r.group.strip() == group and r.name.strip() == name:
+            return r
+    raise LookupError(f"{group}:{name} not in the seed file")
+
+
+def _write(tmp_path, buf: bytes, name: str = "bad.c3d"):
+    p = tmp_path / name
+    p.write_bytes(buf)
+    return p
+
+
+def _one_line_error(path, *needles):
+    with pytest.raises(InputFileError) as info:
+        read_trial(path)
+    msg = str(info.value)
+    assert "\n" not in msg and str(path) in msg
+    for n in needles:
+        assert n in msg, msg
+    return msg
+
+
+def _cli_exit(path, tmp_path, capsys) -> tuple[int, str]:
+    code = main(["ingest", str(path), "-o", str(tmp_path / "out"), "--no-progress"])
+    return code, capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------------------------------
+# internal errors before the fix -> one line, exit 1
+# ----------------------------------------------------------------------------------------------
+def test_data_section_past_end_of_file(tmp_path, capsys):
+    buf = bytearray(public_file(SEED).read_bytes())
+    struct.pack_into("<H", buf, 16, 32767)  # header word 9: first block of the data section
+    # POINT:DATA_START agrees with the header in this file, so there is no second opinion
+    r = _record(bytes(buf), "POINT", "DATA_START")
+    struct.pack_into("<H", buf, r.data_at, 32767)
+    path = _write(tmp_path, bytes(buf))
+    _one_line_error(path, "header", "data section starts at block 32767", "past the end of")
+    code, err = _cli_exit(path, tmp_path, capsys)
+    assert code == 1 and "internal error" not in err and str(path) in err
+
+
+def test_data_block_word_corrupt_but_parameter_right(tmp_path):
+    """Header data-block word corrupt, POINT:DATA_START intact: the parameter is used, and said so."""
+    orig = public_file(SEED).read_bytes()
+    buf = bytearray(orig)
+    struct.pack_into("<H", buf, 16, 32767)
+    c = read_c3d(_write(tmp_path, bytes(buf)))
+    ref = read_c3d(public_file(SEED))
+    assert c.n_frames == ref.n_frames
+    np.testing.assert_array_equal(c.points, ref.points)
+    assert any("POINT:DATA_START" in p and "outside the file" in p for p in c.problems)
+
+
+def test_truncated_file_reads_the_complete_frames(tmp_path):
+    orig = public_file(SEED).read_bytes()
+    ref = read_c3d(public_file(SEED))
+    c = read_c3d(_write(tmp_path, orig[: len(orig) // 2]))
+    assert 0 < c.n_frames < ref.n_frames
+    np.testing.assert_array_equal(c.points, ref.points[: c.n_frames])
+    assert any(f"file holds {c.n_frames} complete frames" in p for p in c.problems)
+
+
+@pytest.mark.parametrize("count", [19, 255, 65535])
+@pytest.mark.parametrize("rel", [SEED, "c3dorg/Eb015si.c3d"])  # Intel and SGI/MIPS (header re-read big-endian)
+def test_corrupt_header_event_block(tmp_path, rel, count):
+    buf = bytearray(public_file(rel).read_bytes())
+    big = rel.endswith("si.c3d")
+    struct.pack_into(">H" if big else "<H", buf, 2 * 150, count)  # word 151: number of header events (max 18)
+    c = read_c3d(_write(tmp_path, bytes(buf)))
+    assert c.n_frames == read_c3d(public_file(rel)).n_frames
+    assert any("header event" in p and str(count) in p for p in c.problems)
+
+
+def test_frames_parameter_given_a_dimension(tmp_path, capsys):
+    """POINT:FRAMES with a dimension of 0 elements: ignored with a note, the header frame range is used."""
+    buf = bytearray(public_file(SEED).read_bytes())
+    r = _record(bytes(buf), "POINT", "FRAMES")
+    buf[r.ndim_at] = 1
+    buf[r.ndim_at + 1] = 0  # one dimension of size 0: no element where a scalar is expected
+    path = _write(tmp_path, bytes(buf))
+    c = read_c3d(path)
+    assert c.n_frames == read_c3d(public_file(SEED)).n_frames
+    assert any("POINT:FRAMES cannot be decoded" in p for p in c.problems)
+    code, err = _cli_exit(path, tmp_path, capsys)
+    assert code in (0, 1) and "internal error" not in err
+
+
+@pytest.mark.parametrize("bpe", [0, 3, 8])
+def test_labels_with_a_corrupt_bytes_per_element(tmp_path, bpe, capsys):
+    buf = bytearray(public_file(SEED).read_bytes())
+    r = _record(bytes(buf), "POINT", "LABELS")
+    buf[r.bpe_at] = bpe
+    path = _write(tmp_path, bytes(buf))
+    try:
+        c = read_c3d(path)
+    except InputFileError as exc:  # the record no longer fits the section: a clear refusal is fine
+        assert "\n" not in str(exc) and str(path) in str(exc)
+    else:
+        assert c.n_frames > 0 and any("LABELS" in p for p in c.problems)
+    code, err = _cli_exit(path, tmp_path, capsys)
+    assert code in (0, 1) and "internal error" not in err
+
+
+# ----------------------------------------------------------------------------------------------
+# implausible values: a note with the number found and the one expected, or a refusal
+# ----------------------------------------------------------------------------------------------
+def test_point_rate_implausible_uses_the_header(tmp_path):
+    buf = bytearray(public_file(SEED_FLOAT).read_bytes())
+    r = _record(bytes(buf), "POINT", "RATE")
+    struct.pack_into("<f", buf, r.data_at, 1e-30)
+    c = read_c3d(_write(tmp_path, bytes(buf)))
+    assert c.point_rate_hz == 50.0
+    assert any("POINT:RATE is 1e-30 Hz" in p and "header frame rate 50 Hz" in p for p in c.problems)
+
+
+def test_point_rate_implausible_everywhere_is_refused(tmp_path):
+    buf = bytearray(public_file(SEED_FLOAT).read_bytes())
+    r = _record(bytes(buf), "POINT", "RATE")
+    struct.pack_into("<f", buf, r.data_at, 1e-30)
+    struct.pack_into("<f", buf, 20, 1e-30)  # header words 11-12: frame rate
+    _one_line_error(_write(tmp_path, bytes(buf)), "POINT:RATE", "1e-30", "expected a frame rate between")
+
+
+def test_gen_scale_zero_is_noted_and_plates_not_computed(tmp_path):
+    """GEN_SCALE is 0.5 in this file: replacing a 0 by a guessed 1 would double every force, so no plate is made."""
+    buf = bytearray(public_file(SEED).read_bytes())
+    r = _record(bytes(buf), "ANALOG", "GEN_SCALE")
+    assert struct.unpack_from("<f", buf, r.data_at)[0] == 0.5
+    struct.pack_into("<f", buf, r.data_at, 0.0)
+    t = read_trial(_write(tmp_path, bytes(buf)))
+    ref = read_trial(public_file(SEED))
+    assert any("ANALOG:GEN_SCALE is 0.0" in p and "force plates are ignored" in p for p in t.provenance["problems"])
+    assert len(ref.forceplates) == 2 and len(t.forceplates) == 0
+    # the analog channels are kept, without the unknown factor: twice the values scaled by 0.5
+    np.testing.assert_allclose(t.analog.channels["data"].data, 2.0 * ref.analog.channels["data"].data, rtol=1e-6)
+
+
+# ----------------------------------------------------------------------------------------------
+# files a peer (BTK) reads and slippipe refused: read as BTK does
+# ----------------------------------------------------------------------------------------------
+def test_bad_parameter_offset_read_as_btk():
+    """BTK reads 41 points, 111 frames at 250 Hz (its own test suite, btkC3DFileReaderTest)."""
+    c = read_c3d(public_file("btkdata/badParameterOffset.c3d"))
+    assert (c.points.shape[1], c.n_frames, c.point_rate_hz) == (41, 111, 250.0)
+    assert any("cannot be decoded" in p and "next record follows where its offset says" in p for p in c.problems)
+    # the points are a human-sized, smoothly moving cloud, not bytes read out of step
+    step = np.nanmedian(np.linalg.norm(np.diff(c.points, axis=0), axis=-1))
+    assert step < 0.02
+    seen = np.isfinite(c.points[..., 0]).sum(axis=1) >= 3
+    extent = np.nanmax(c.points[seen], axis=1) - np.nanmin(c.points[seen], axis=1)
+    assert 0.3 < np.max(np.median(extent, axis=0)) < 2.5
+
+
+def test_header_only_file_read_as_btk():
+    """phasespace_sample.c3d has an empty parameter section; BTK takes 40 points, 701 frames, 30 Hz from the header."""
+    c = read_c3d(public_file("c3dorg/phasespace_sample.c3d"))
+    assert (c.points.shape[1], c.n_frames, c.point_rate_hz) == (40, 701, 30.0)
+    assert c.point_labels[:2] == ["M001", "M002"]
+    assert any("taken from the header" in p for p in c.problems)
+    step = np.nanmedian(np.linalg.norm(np.diff(c.points, axis=0), axis=-1))
+    assert step < 0.1  # 30 Hz: a few cm per frame at most
+
+
+def test_recovered_files_ingest(tmp_path, capsys):
+    for rel in ("btkdata/badParameterOffset.c3d", "c3dorg/phasespace_sample.c3d"):
+        code = main(["ingest", str(public_file(rel)), "-o", str(tmp_path / "out"), "--no-progress"])
+        err = capsys.readouterr().err
+        assert code == 0, err
