@@ -16,6 +16,9 @@ __all__ = [
     "ShapeError",
     "FrameError",
     "OutputExistsError",
+    "OutputError",
+    "ParameterError",
+    "StageInputError",
     "SyncError",
     "MarkerSetError",
     "SlippipeWarning",
@@ -63,6 +66,18 @@ class FrameError(SlippipeError, ValueError):
 
 class OutputExistsError(SlippipeError, FileExistsError):
     """An output exists and ``force`` was not given."""
+
+
+class OutputError(SlippipeError, OSError):
+    """An output cannot be written (read-only or full disk, a file where a folder is needed...)."""
+
+
+class ParameterError(SlippipeError, ValueError):
+    """A stage parameter or option value is not allowed."""
+
+
+class StageInputError(SlippipeError):
+    """A stage's input group is missing or stale."""
 
 
 class SyncError(SlippipeError, ValueError):

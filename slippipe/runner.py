@@ -1,10 +1,21 @@
-"""The ingest job: raw files in, one HDF5 trial file out, stage by stage.
+"""Running stages on trials, one trial or a batch, in-process, in local processes or on Dask.
 
-:func:`ingest_file` reads one C3D file (and its shoe force log, when one is
-paired with it), runs the ingest stages and writes the trial file
-atomically. :func:`ingest_batch` does that for many files, in parallel
-processes, and never stops at a bad trial: each result says ``ok`` or
-``failed`` with the reason.
+* :func:`ingest_file` reads one C3D file (and the shoe force log paired with
+  it), runs the ingest stages (:data:`slippipe.stages.INGEST_STAGES`) on the
+  trial in memory and writes the trial file atomically. Re-ingesting with
+  ``force`` replaces the groups ingest writes and keeps every other group
+  (a user's ``/model`` is never deleted; it shows as stale when its inputs
+  changed).
+* :func:`apply_stages` runs stages (``validate``, ``hzd``...) on a trial file
+  that ingest wrote, through the same stage code.
+* :func:`run_batch` runs either over many trials with one of three executors
+  (:class:`InProcessExecutor`, :class:`ProcessExecutor`,
+  :class:`DaskExecutor`); results and failures come back the same way from
+  each, and a bad trial never stops the batch (unless ``fail_fast``).
+
+Every group a stage writes records its provenance: ``stage``,
+``stage_version``, ``slippipe_version``, ``created``, ``params`` and
+``inputs`` (the groups it read, each with a content digest).
 """
 
 from __future__ import annotations
@@ -13,100 +24,90 @@ import hashlib
 import os
 import time
 import traceback
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
+from functools import partial
 from pathlib import Path
-from typing import Callable
 
-import numpy as np
+from . import __version__
+from .errors import OutputExistsError, SlippipeError, StageInputError
+from .stages import INGEST_STAGES, StageSkipped, get_stage
+from .stages.base import StageContext, StageParams
+from .trial import Group
 
-from .errors import OutputExistsError, SlippipeError
-from .trial import Channel, Group, Trial
+__all__ = ["IngestOptions", "TrialResult", "IngestResult", "ingest_file", "ingest_batch", "apply_stages",
+           "run_batch", "InProcessExecutor", "ProcessExecutor", "DaskExecutor", "make_executor", "sha256_file",
+           "stage_params"]
 
-__all__ = ["IngestOptions", "IngestResult", "ingest_file", "ingest_batch", "raw_groups", "sha256_file"]
+
+# ------------------------------------------------------------------------------------------------
+# options and results
+# ------------------------------------------------------------------------------------------------
+
+def stage_params(name: str, params: Mapping[str, StageParams] | None) -> StageParams:
+    """The parameters of stage `name` from a mapping, or the stage's defaults."""
+    stage = get_stage(name)
+    p = (params or {}).get(name)
+    return stage.Params() if p is None else p
 
 
 @dataclass(frozen=True)
 class IngestOptions:
-    """Options of ``slippipe ingest`` (see ``slippipe ingest --help``).
+    """Options of ``slippipe ingest`` that are not a stage's (see ``slippipe ingest --help``).
 
     Attributes
     ----------
     fz_min_n : float, default 20.0
-        COP threshold on the vertical plate force, N.
+        Force-plate COP is NaN below this vertical force, N (raw reader).
     force : bool, default False
-        Replace existing outputs.
-    compress : bool, default False
-        gzip large datasets (files about 2x smaller, writing 3-4x slower).
+        Replace the groups ingest writes in existing trial files.
+    compress : bool, default True
+        LZF-compress large datasets (lossless; ``--no-compress`` turns it off).
     debug : bool, default False
         Keep tracebacks of internal errors in the result.
-    markerset : str or None, default None
-        Marker set name or mapping file (JSON/TOML); None: Plug-in Gait.
-    cutoff_hz : float or None, default 6.0
-        Marker low-pass cutoff (zero-lag Butterworth, two-pass corrected); None: no filter.
-    max_gap : int, default 10
-        Longest marker gap filled by cubic spline, frames.
-    event_source : {"auto", "force", "kinematic", "c3d"}, default "auto"
-        Where gait events come from (see :class:`slippipe.gait.events.EventParams`).
-    event_threshold_n : float, default 20.0
-        Vertical force threshold for force-based contacts, N.
-    threshold_bw : float, default 0.10
-        Normal force below which COP and RCOF are masked, fraction of body weight.
-    available_cof : float or None, default None
-        Available friction; steps whose early-stance RCOF exceeds it are marked (predicted slips).
-    n_boot : int, default 200
-        Bootstrap replicates (over steps) for the circle-fit confidence intervals.
-    sync_method : {"auto", "trigger", "xcorr", "events"}, default "auto"
-        Clock synchronization of paired shoe force logs (see :func:`slippipe.shoe.sync.estimate_sync`).
-    sync_search_s : float, default 2.0
-        Half-width of the clock-offset search window, s.
     forcelog_rate_hz : float or None, default None
         Sampling rate of headerless force logs without a sidecar, Hz.
+    params : mapping of str to StageParams, default {}
+        Parameters per stage (missing stages use their defaults).
     """
 
     fz_min_n: float = 20.0
     force: bool = False
-    compress: bool = False
+    compress: bool = True
     debug: bool = False
-    markerset: str | None = None
-    cutoff_hz: float | None = 6.0
-    max_gap: int = 10
-    event_source: str = "auto"
-    event_threshold_n: float = 20.0
-    threshold_bw: float = 0.10
-    available_cof: float | None = None
-    n_boot: int = 200
-    sync_method: str = "auto"
-    sync_search_s: float = 2.0
     forcelog_rate_hz: float | None = None
+    params: Mapping[str, StageParams] = field(default_factory=dict)
 
 
 @dataclass
-class IngestResult:
-    """Outcome of one trial.
+class TrialResult:
+    """Outcome of one trial in a batch.
 
     Attributes
     ----------
     source : str
-        Input file.
+        Input file (raw C3D for ingest, trial file otherwise).
     trial_id : str
-        Identity used for the output.
+        Identity of the trial.
     status : str
         ``"ok"``, ``"failed"`` or ``"skipped"`` (output exists, no ``--force``).
     output : str
         Written file ("" when none).
     error : str
         One-line reason when not ok.
-    n_frames, n_markers, n_plates : int
-        Sizes of what was read.
-    rate_hz : float
-        Point rate.
-    duration_s : float
-        Trial duration.
+    stages : list of str
+        Stages that ran and wrote their groups.
+    skipped_stages : dict
+        Stage name to the reason it did not run.
     problems : list of str
-        Things found and handled (reader quirks, lab-frame notes).
+        Things found and handled.
+    summary : dict
+        Key figures of the command (frames, steps, sync, model RMSE...).
     seconds : float
         Wall time.
+    internal : bool
+        The failure is an internal error (a bug), not bad input.
     """
 
     source: str
@@ -121,9 +122,11 @@ class IngestResult:
     duration_s: float = 0.0
     problems: list = field(default_factory=list)
     stages: list = field(default_factory=list)
+    skipped_stages: dict = field(default_factory=dict)
     n_steps: int = 0
     forcelog: str = ""
     sync: str = ""
+    summary: dict = field(default_factory=dict)
     seconds: float = 0.0
     internal: bool = False
     traceback: str = ""
@@ -136,6 +139,10 @@ class IngestResult:
         return d
 
 
+#: The result of one ingested trial (an alias kept for scripts written against earlier versions).
+IngestResult = TrialResult
+
+
 def sha256_file(path: str | os.PathLike) -> str:
     """SHA-256 of a file, hex."""
     h = hashlib.sha256()
@@ -145,66 +152,102 @@ def sha256_file(path: str | os.PathLike) -> str:
     return h.hexdigest()
 
 
-def raw_groups(trial: Trial) -> dict[str, Group]:
-    """The ``/raw`` and ``/events`` groups of a trial (documented in ``docs/hdf5.md``).
+def _fail(res: TrialResult, exc: BaseException, where: str) -> None:
+    if isinstance(exc, OutputExistsError):
+        res.status, res.error = "skipped", str(exc)
+    elif isinstance(exc, SlippipeError):
+        res.status, res.error = "failed", str(exc)
+    else:  # an internal bug: report it, keep the batch going
+        res.status, res.internal = "failed", True
+        res.error = f"{where}: internal error ({type(exc).__name__}: {exc}); rerun with --debug"
+        res.traceback = traceback.format_exc()
 
-    Parameters
-    ----------
-    trial : Trial
-        As read by :func:`slippipe.io.c3d.read_trial`.
 
-    Returns
-    -------
-    dict of str to Group
+# ------------------------------------------------------------------------------------------------
+# running stages
+# ------------------------------------------------------------------------------------------------
+
+def _provenance(stage, params: StageParams, ctx: StageContext, problems: list[str]) -> dict:
+    from .io.hdf5 import utc_now
+
+    return {"stage": stage.name, "stage_version": int(stage.version), "slippipe_version": __version__,
+            "created": utc_now(), "params": params.to_attrs(),
+            "inputs": [{"group": g, "digest": None} for g in ctx.read], "problems": list(problems)}
+
+
+def run_stages(names: Sequence[str], ctx: StageContext, params: Mapping[str, StageParams] | None,
+               groups: dict, res: TrialResult) -> None:
+    """Run stages in order on one context, adding their groups (with provenance) to `groups`.
+
+    A stage that raises :class:`StageSkipped`, or whose required inputs are
+    missing, is recorded in ``res.skipped_stages`` with the reason; the others go on.
     """
-    pts = trial.points
-    p_items: dict = {"time": Channel(pts.time, "s", None, (), {"first_frame": int(pts.attrs.get("first_frame", 1))})}
-    for name, ch in pts.channels.items():
-        p_items[name] = ch
-    p_items["labels"] = Channel(np.asarray(trial.marker_labels, dtype=object), "1")
-    points = Group(p_items, {"rate_hz": pts.rate_hz, "n_frames": pts.n_samples, "clock": "mocap",
-                             "first_frame": int(pts.attrs.get("first_frame", 1))})
-    raw_items: dict = {"points": points}
-    if trial.analog is not None:
-        a = trial.analog
-        data = a.channels["data"]
-        raw_items["analog"] = Group({
-            "time": Channel(a.time, "s"),
-            "data": Channel(data.data, "mixed", None, (), {"units": list(data.attrs["units"]),
-                                                          "orig_units": list(data.attrs["orig_units"])}),
-            "labels": Channel(np.asarray(data.attrs["labels"], dtype=object), "1"),
-            "units": Channel(np.asarray(data.attrs["units"], dtype=object), "1"),
-        }, {"rate_hz": a.rate_hz, "n_samples": a.n_samples, "clock": "mocap"})
-    fps: dict = {}
-    for fp in trial.forceplates:
-        fps[fp.name] = Group({
-            "force": Channel(fp.force, "N", "lab", ("x", "y", "z"), {"quantity": "ground reaction force on the subject"}),
-            "moment": Channel(fp.moment, "N*m", "lab", ("x", "y", "z"),
-                              {"about": "centre of the plate's working surface"}),
-            "cop": Channel(fp.cop, "m", "lab", ("x", "y", "z"), {"fz_min_n": fp.fz_min_n}),
-            "free_moment": Channel(fp.free_moment, "N*m", "lab", (), {"axis": "vertical (+y)"}),
-            "corners": Channel(fp.corners, "m", "lab", ("x", "y", "z")),
-            "centre": Channel(fp.centre, "m", "lab", ("x", "y", "z")),
-        }, {"plate_type": fp.plate_type, "fz_min_n": fp.fz_min_n, "time": "/raw/analog/time"})
-    raw_items["forceplates"] = Group(fps, {"n_plates": len(fps)})
-    raw = Group(raw_items, {"stage_version": 1, "inputs": [], "created_by": "slippipe.io.c3d.read_trial"})
-    ev = trial.events
-    events = Group({
-        "time": Channel(np.array([e.time for e in ev], dtype=float), "s"),
-        "kind": Channel(np.array([e.kind for e in ev], dtype=object), "1"),
-        "side": Channel(np.array([e.side for e in ev], dtype=object), "1"),
-        "source": Channel(np.array([e.source for e in ev], dtype=object), "1"),
-    }, {"stage_version": 1, "clock": "mocap"})
-    return {"raw": raw, "events": events}
+    for name in names:
+        stage = get_stage(name)
+        missing = [g for g in stage.reads if not ctx.has(g)]
+        if missing:
+            why = next((f"{s} was skipped" for s in res.skipped_stages if
+                        any(g in get_stage(s).owns for g in missing)), f"no /{missing[0]}")
+            res.skipped_stages[name] = f"needs /{missing[0]} ({why})" if "skipped" in why else why
+            continue
+        p = stage_params(name, params)
+        ctx.read = []
+        n_problems = len(ctx.problems)
+        try:
+            out = stage(ctx, p)
+        except StageSkipped as exc:
+            res.skipped_stages[name] = str(exc)
+            ctx.problems.append(f"{name} not computed: {exc}")
+            continue
+        if not out:
+            continue
+        prov = _provenance(stage, p, ctx, ctx.problems[n_problems:])
+        for key, node in out.items():
+            if hasattr(node, "attrs"):
+                node.attrs.update(prov)
+            groups[key] = node
+        res.stages.append(name)
 
 
-def _root_attrs(trial: Trial, source: Path, digest: str, entities: dict) -> dict:
+def _record_digests(f) -> None:
+    """Fill the digests of every stage group's ``inputs`` from the file about to be committed."""
+    from .io.hdf5 import _read_attrs, _set_attrs, group_digest
+
+    cache: dict[str, str] = {}
+    for key in f.keys():
+        attrs = _read_attrs(f[key])
+        inputs = attrs.get("inputs")
+        if not isinstance(inputs, list) or not any(i.get("digest") is None for i in inputs if isinstance(i, dict)):
+            continue
+        new = []
+        for item in inputs:
+            name = item.get("group")
+            if item.get("digest") is None and name in f:
+                if name not in cache:
+                    cache[name] = group_digest(f[name])
+                item = {"group": name, "digest": cache[name]}
+            new.append(item)
+        _set_attrs(f[key], {"inputs": new})
+
+
+def _ingest_owned() -> set[str]:
+    owned = {"raw"}
+    for name in INGEST_STAGES:
+        owned.update(o.split("/")[0] for o in get_stage(name).owns)
+    return owned
+
+
+def _root_attrs(trial, source: Path, digest: str, entities: dict, log_path: Path | None) -> dict:
     prov = dict(trial.provenance)
+    files = [{"path": str(source), "sha256": digest, "bytes": source.stat().st_size, "kind": "c3d"}]
+    if log_path is not None:
+        files.append({"path": str(log_path), "sha256": sha256_file(log_path), "bytes": log_path.stat().st_size,
+                      "kind": "forcelog"})
     attrs = {
         "trial_id": trial.trial_id,
-        "source_files": [{"path": str(source), "sha256": digest, "bytes": source.stat().st_size, "kind": "c3d"}],
-        "subject_mass_kg": trial.subject.mass_kg,
-        "subject_height_m": trial.subject.height_m,
+        "source_files": files,
+        "subject_mass_kg": float(trial.subject.mass_kg),
+        "subject_height_m": float(trial.subject.height_m),
         "subject_name": trial.subject.name,
         "lab_rotation": trial.lab_rotation,
         "lab_frame": prov.get("lab_frame", {}),
@@ -212,7 +255,6 @@ def _root_attrs(trial: Trial, source: Path, digest: str, entities: dict) -> dict
         "c3d_processor": prov.get("processor", ""),
         "c3d_storage": prov.get("storage", ""),
         "c3d_first_frame": int(prov.get("first_frame", 1)),
-        "problems": list(prov.get("problems", [])),
         "manufacturer": prov.get("manufacturer", ""),
     }
     for key in ("sub", "ses", "task", "run", "acq"):
@@ -222,15 +264,16 @@ def _root_attrs(trial: Trial, source: Path, digest: str, entities: dict) -> dict
 
 
 def ingest_file(path: str | os.PathLike, out_path: str | os.PathLike, *, trial_id: str,
-                entities: dict | None = None, options: IngestOptions = IngestOptions()) -> IngestResult:
-    """Ingest one trial.
+                entities: dict | None = None, options: IngestOptions = IngestOptions()) -> TrialResult:
+    """Ingest one trial: read the raw files, run the ingest stages, write the trial file.
 
     Parameters
     ----------
     path : str or os.PathLike
         C3D file (read only).
     out_path : str or os.PathLike
-        HDF5 file to write.
+        HDF5 file to write. An existing file is replaced only with ``options.force``;
+        then its groups that ingest does not own are kept.
     trial_id : str
         Identity of the trial.
     entities : dict, optional
@@ -240,15 +283,17 @@ def ingest_file(path: str | os.PathLike, out_path: str | os.PathLike, *, trial_i
 
     Returns
     -------
-    IngestResult
+    TrialResult
         Never raises for bad input: the reason is in ``error``.
     """
     from .io.c3d import read_trial
+    from .io.forcelog import find_forcelog, read_forcelog
     from .io.hdf5 import write_trial_file
+    from .io.trialfile import raw_groups
 
     t0 = time.perf_counter()
     path, out_path = Path(path), Path(out_path)
-    res = IngestResult(str(path), trial_id)
+    res = TrialResult(str(path), trial_id)
     try:
         if out_path.exists() and not options.force:
             raise OutputExistsError(f"{out_path}: output exists. Use --force to replace it.")
@@ -262,275 +307,290 @@ def ingest_file(path: str | os.PathLike, out_path: str | os.PathLike, *, trial_i
         problems = list(trial.provenance.get("problems", []))
         if not trial.forceplates:
             problems.append("no force plates in this trial")
+        extras: dict = {}
+        log_path = find_forcelog(path)
+        if log_path is not None:
+            from .shoe.sync import raw_forcelog_group
+
+            log = read_forcelog(log_path, rate_hz=options.forcelog_rate_hz)
+            res.forcelog = str(log_path)
+            groups["raw"].items["forcelog"] = raw_forcelog_group(log)
+            problems.extend(f"force log: {p}" for p in log.problems)
+            extras["forcelog"] = log
         res.stages = ["raw"]
-        shoe = _run_forcelog(path, trial, options, problems, res, groups)
-        kin = _run_kinematics(trial, options, problems, res, shoe_forces=shoe)
-        if kin is not None:
-            groups.update(kin.groups())
-            kinetics = _run_kinetics(trial, kin, options, problems, res, groups.get("forces"))
-            if kinetics is not None:
-                groups["kinetics"] = kinetics
-                groups["steps"] = _join_step_rcof(groups["steps"], kinetics)
-        trial = _with_problems(trial, problems)
-        root = _root_attrs(trial, path, trial.provenance.get("sha256") or sha256_file(path), entities or {})
-        write_trial_file(out_path, groups, root_attrs=root, force=options.force, compress=options.compress)
-        res.status, res.output, res.problems = "ok", str(out_path), problems
-    except OutputExistsError as exc:
-        res.status, res.error = "skipped", str(exc)
-    except SlippipeError as exc:
-        res.status, res.error = "failed", str(exc)
-    except Exception as exc:  # an internal bug: report it, keep the batch going
-        res.status, res.internal = "failed", True
-        res.error = f"{path}: internal error ({type(exc).__name__}: {exc}); rerun with --debug"
-        res.traceback = traceback.format_exc()
+        root = _root_attrs(trial, path, trial.provenance.get("sha256") or sha256_file(path), entities or {}, log_path)
+
+        def get(name):
+            key = name.strip("/")
+            top, _, rest = key.partition("/")
+            node = groups.get(top)
+            if node is None or not rest:
+                return node
+            return node[rest] if (isinstance(node, Group) and rest in node) else None
+
+        ctx = StageContext(get, root, lambda: trial, path=out_path, extras=extras)
+        ctx.problems = problems
+        run_stages(INGEST_STAGES, ctx, options.params, groups, res)
+        res.n_steps = int(ctx.extras.get("n_steps", 0))
+        res.sync = ctx.extras.get("sync_summary", "")
+        root["problems"] = list(ctx.problems)
+        write_trial_file(out_path, groups, root_attrs=root, force=options.force, compress=options.compress,
+                         keep=None, finalize=_record_digests)
+        res.status, res.output, res.problems = "ok", str(out_path), list(ctx.problems)
+        res.summary = {"n_steps": res.n_steps, "sync": res.sync}
+    except BaseException as exc:  # noqa: BLE001 - every failure becomes a result
+        if isinstance(exc, (KeyboardInterrupt, SystemExit)):
+            raise
+        _fail(res, exc, str(path))
     res.seconds = time.perf_counter() - t0
     return res
 
 
-def _run_forcelog(path: Path, trial: Trial, options: IngestOptions, problems: list, res: "IngestResult",
-                  groups: dict) -> dict | None:
-    """Pair, read and synchronize the trial's shoe force log, if it has one.
+def _file_context(path: Path, f, root: dict, *, allow_stale: bool, extras: dict | None = None) -> StageContext:
+    from .io.hdf5 import _read_node
+    from .io.trialfile import find_stale, trial_from_groups
 
-    Adds ``raw/forcelog`` (logger clock, untouched), ``sync`` and ``forces`` to ``groups`` and
-    returns the per-foot (time, normal force) on the mocap clock for event detection. A sync
-    that is ambiguous or impossible is refused: the log is stored raw, ``/sync`` records the
-    refusal, and the trial goes on without shoe forces.
+    cache: dict = {}
+
+    def get(name):
+        key = name.strip("/")
+        if key not in f:
+            return None
+        if key not in cache:
+            cache[key] = _read_node(f[key])
+        return cache[key]
+
+    def trial():
+        return trial_from_groups(get("raw"), root)
+
+    return StageContext(get, root, trial, path=path, stale=find_stale(f), allow_stale=allow_stale, extras=extras)
+
+
+def apply_stages(path: str | os.PathLike, names: Sequence[str], *, params: Mapping[str, StageParams] | None = None,
+                 force: bool = False, allow_stale: bool = False, compress: bool = True,
+                 summarize: Callable[[dict], dict] | None = None) -> TrialResult:
+    """Run stages on an existing trial file and add their groups to it, atomically.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A trial file written by ``slippipe ingest``.
+    names : sequence of str
+        Stages to run, in order (``["validate", "hzd"]``).
+    params : mapping of str to StageParams, optional
+        Parameters per stage.
+    force : bool, default False
+        Replace the stages' groups when they exist, and use stale inputs.
+    allow_stale : bool, default False
+        Use stale input groups (implied by `force`).
+    compress : bool, default True
+        LZF-compress large datasets.
+    summarize : callable, optional
+        ``summarize(groups) -> dict`` of key figures for the batch summary.
+
+    Returns
+    -------
+    TrialResult
+        Never raises for bad input.
     """
-    from .errors import SyncError
-    from .io.forcelog import find_forcelog, read_forcelog
-    from .shoe.sync import estimate_sync, forces_group, raw_forcelog_group
-    from .trial import Group
+    import h5py
 
-    log_path = find_forcelog(path)
-    if log_path is None:
-        return None
-    log = read_forcelog(log_path, rate_hz=options.forcelog_rate_hz)
-    res.forcelog = str(log_path)
-    groups["raw/forcelog"] = raw_forcelog_group(log)
-    problems.extend(f"force log: {p}" for p in log.problems)
+    from .io.hdf5 import check_format, write_groups
+
+    t0 = time.perf_counter()
+    path = Path(path)
+    res = TrialResult(str(path), path.name.removesuffix("_desc-slippipe_trial.h5"))
     try:
-        sync = estimate_sync(trial, log, method=options.sync_method, search_s=options.sync_search_s,
-                             threshold_n=options.event_threshold_n)
-    except SyncError as exc:
-        problems.append(f"force log not synchronized: {exc}")
-        res.sync = "refused"
-        groups["sync"] = Group({}, {"success": False, "method": options.sync_method, "message": str(exc),
-                                    "stage_version": 1})
-        return None
-    groups["sync"] = sync.to_group()
-    forces = forces_group(trial, log, sync, markers=options.markerset, fz_min_n=options.event_threshold_n)
-    groups["forces"] = forces
-    res.stages += ["sync", "forces"]
-    res.sync = f"{sync.method} offset {sync.offset_s:+.4f} s"
-    shoe = {}
-    for foot, g in forces.items.items():
-        if foot in ("left", "right") and "force" in g.items:
-            shoe[foot] = (np.asarray(g["time"].data), np.asarray(g["force"].data)[:, 1])
-    return shoe or None
+        root = check_format(path)
+        res.trial_id = str(root.get("trial_id", res.trial_id))
+        owned = [o for n in names for o in get_stage(n).owns]
+        groups: dict = {}
+        with h5py.File(path, "r") as f:
+            existing = [g for g in owned if g in f]
+            if existing and not force:
+                raise OutputExistsError(f"{path}: /{existing[0]} exists. Use --force to replace it.")
+            ctx = _file_context(path, f, root, allow_stale=allow_stale or force)
+            ctx.problems = []
+            run_stages(names, ctx, params, groups, res)
+        if not groups:
+            reasons = "; ".join(f"{k}: {v}" for k, v in res.skipped_stages.items())
+            raise StageInputError(f"{path}: nothing computed ({reasons or 'no stage ran'}).")
+        write_groups(path, groups, force=True, compress=compress, finalize=_record_digests)
+        res.status, res.output, res.problems = "ok", str(path), list(ctx.problems)
+        if summarize is not None:
+            res.summary = summarize(groups)
+    except BaseException as exc:  # noqa: BLE001
+        if isinstance(exc, (KeyboardInterrupt, SystemExit)):
+            raise
+        _fail(res, exc, str(path))
+    res.seconds = time.perf_counter() - t0
+    return res
 
 
-def _run_kinematics(trial: Trial, options: IngestOptions, problems: list, res: "IngestResult",
-                    shoe_forces: dict | None = None):
-    """Kinematics, events, phases and steps; a trial without the needed markers keeps its raw data."""
-    from .errors import MarkerSetError
-    from .gait.events import EventParams
-    from .methods.filtering import FilterParams
-    from .gait.sagittal import KinematicsParams, compute_kinematics
+# ------------------------------------------------------------------------------------------------
+# executors
+# ------------------------------------------------------------------------------------------------
 
-    if trial.points.n_samples < 2 or not trial.marker_labels:
-        problems.append("kinematics not computed: the trial has no marker trajectories")
-        return None
-    params = KinematicsParams(markerset=options.markerset,
-                              filter=FilterParams(cutoff_hz=options.cutoff_hz, max_gap=options.max_gap))
-    event_params = EventParams(source=options.event_source, threshold_n=options.event_threshold_n)
-    try:
-        if shoe_forces:
-            from .gait.events import compute_events
-            from .gait.sagittal import compute_sagittal
+def _worker_init() -> None:  # pragma: no cover - runs in worker processes
+    """Keep each worker on one thread: the batch is parallel across trials, not inside one."""
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
 
-            evr = compute_events(trial, sagittal=compute_sagittal(trial, params=params), params=event_params,
-                                 shoe_forces=shoe_forces)
-            kin = compute_kinematics(trial, params=params, events=evr)
+
+class InProcessExecutor:
+    """Run the tasks one after the other in this process."""
+
+    name = "in-process"
+
+    def map_unordered(self, fn: Callable, tasks: Sequence) -> Iterable[tuple[int, object]]:
+        """Yield ``(index, result)`` as each task finishes."""
+        for i, task in enumerate(tasks):
+            yield i, fn(task)
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+
+class ProcessExecutor:
+    """Run the tasks in `jobs` local worker processes (``--jobs N``)."""
+
+    name = "processes"
+
+    def __init__(self, jobs: int):
+        self.jobs = int(jobs)
+
+    def map_unordered(self, fn: Callable, tasks: Sequence) -> Iterable[tuple[int, object]]:
+        """Yield ``(index, result)`` as each task finishes; a dead worker gives an exception object."""
+        import multiprocessing as mp
+
+        ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
+        with ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx, initializer=_worker_init) as pool:
+            futures = {pool.submit(fn, task): i for i, task in enumerate(tasks)}
+            for fut in as_completed(futures):
+                try:
+                    yield futures[fut], fut.result()
+                except Exception as exc:  # noqa: BLE001 - a worker died
+                    yield futures[fut], exc
+
+    def close(self) -> None:
+        """The pool is closed after each batch."""
+
+
+class DaskExecutor:
+    """Run the tasks on a Dask distributed cluster (``--scheduler ADDRESS`` or ``--scheduler local``).
+
+    Parameters
+    ----------
+    address : str
+        Scheduler address (``tcp://host:8786``), or ``"local"`` to start a
+        :class:`dask.distributed.LocalCluster` of `n_workers` processes.
+    n_workers : int, default 2
+        Workers of a local cluster.
+    """
+
+    name = "dask"
+
+    def __init__(self, address: str, *, n_workers: int = 2):
+        try:
+            from dask.distributed import Client, LocalCluster
+        except ImportError:
+            raise SlippipeError("--scheduler needs Dask: pip install 'slippipe[dask]'.") from None
+        t0 = time.perf_counter()
+        self._cluster = None
+        if address == "local":
+            self._cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                                         dashboard_address=None, silence_logs=40)
+            self._client = Client(self._cluster)
         else:
-            kin = compute_kinematics(trial, params=params, event_params=event_params)
-    except MarkerSetError as exc:
-        problems.append(f"kinematics not computed: {exc}")
-        return None
-    res.stages += ["kinematics", "events", "phases", "steps"]
-    res.n_steps = int(kin.events.steps.n_rows)
-    q = np.asarray(kin.q)
-    if q.size and np.all(np.isnan(q[:, 2])) and np.any(np.isfinite(q[:, 0])):
-        problems.append("kinematics: q3 and q4 (hip angles against the trunk) are NaN: no trunk markers found "
-                        "for the marker set's 'trunk' key; the clinical hip flexion (against the pelvis) is computed")
-    return kin
+            try:
+                self._client = Client(address, timeout="10s")
+            except OSError as exc:
+                raise SlippipeError(f"--scheduler {address}: cannot connect ({exc}). Start a scheduler "
+                                    "(`dask scheduler`) or pass --scheduler local.") from None
+        self.startup_s = time.perf_counter() - t0
+
+    def map_unordered(self, fn: Callable, tasks: Sequence) -> Iterable[tuple[int, object]]:
+        """Yield ``(index, result)`` as each task finishes; a failed task gives its exception."""
+        from dask.distributed import as_completed as dask_completed
+
+        futures = {self._client.submit(fn, task, pure=False, retries=0): i for i, task in enumerate(tasks)}
+        for fut in dask_completed(list(futures)):
+            i = futures[fut]
+            try:
+                yield i, fut.result()
+            except Exception as exc:  # noqa: BLE001 - a task raised or its worker died
+                yield i, exc
+
+    def close(self) -> None:
+        """Close the client (and the local cluster)."""
+        self._client.close()
+        if self._cluster is not None:
+            self._cluster.close()
 
 
-def _run_kinetics(trial: Trial, kin, options: IngestOptions, problems: list, res: "IngestResult",
-                  forces: Group | None = None):
-    """Per-foot GRF, ankle-frame COP, RCOF and rollover-circle fits, from force plates and shoe sensors.
+def make_executor(*, jobs: int = 1, scheduler: str | None = None):
+    """The executor for ``--jobs`` / ``--scheduler``."""
+    if scheduler:
+        return DaskExecutor(scheduler, n_workers=max(jobs, 2) if scheduler == "local" else 2)
+    if jobs > 1:
+        return ProcessExecutor(jobs)
+    return InProcessExecutor()
 
-    Two circle fits are stored per foot: ``circle``, of the COP in the foot ("ankle") frame of
-    docs/model.md §1.1, and ``rollover``, of the COP in the shank-based ankle frame of the roll-over
-    shape literature (Hansen et al. 2004), over heel contact to 80 % of stance. A real foot lies flat
-    while the COP runs along the sole, so the foot-frame path is nearly straight; the shank-frame
-    path is the arc the paper's circle (R = 0.22 m) describes.
 
-    The clean plate contacts give ``/kinetics/<side>/...``, ``/kinetics/{circle,rollover,steps}``.
-    With shoe forces (``forces``, the ``/forces`` group of :func:`slippipe.shoe.sync.forces_group`), the
-    shoe stances give the same layout under ``/kinetics/shoe/`` (:func:`_kinetics_two_frames`), also for a
-    trial without plates. Returns None when the trial has neither.
+def run_batch(fn: Callable, tasks: Sequence, *, describe: Callable[[object], tuple[str, str]],
+              executor=None, on_result: Callable[[TrialResult], None] | None = None,
+              fail_fast: bool = False) -> list[TrialResult]:
+    """Run ``fn(task)`` for every task and collect one :class:`TrialResult` each.
+
+    Parameters
+    ----------
+    fn : callable
+        Module-level function ``fn(task) -> TrialResult`` (picklable for process and Dask executors).
+    tasks : sequence
+        One task per trial.
+    describe : callable
+        ``describe(task) -> (source, trial_id)``, for the result of a task whose worker died.
+    executor : executor or None, default None
+        :class:`InProcessExecutor` (default), :class:`ProcessExecutor` or :class:`DaskExecutor`.
+    on_result : callable, optional
+        Called with each result as it arrives (progress bars).
+    fail_fast : bool, default False
+        Stop at the first failed trial (tasks then run one after the other, in this process).
+
+    Returns
+    -------
+    list of TrialResult
+        In the order of `tasks` (only those run, with `fail_fast`).
     """
-    from .frames import foot_frames
-    from .gait.kinetics import STAGE_VERSION, compute_kinetics, shank_frames
-
-    has_shoe = forces is not None and any(isinstance(forces.items.get(s), Group) for s in ("left", "right"))
-    if not trial.forceplates and not has_shoe:
-        return None
-    pts = kin.sagittal.points
-    sides = [s for s in ("left", "right") if all(f"{s}_{k}" in pts for k in ("ankle", "heel", "toe", "knee"))]
-    foot = {s: foot_frames(pts[f"{s}_ankle"], pts[f"{s}_heel"], pts[f"{s}_toe"], name=f"ankle_{s}") for s in sides}
-    shank = {s: shank_frames(pts[f"{s}_ankle"], pts[f"{s}_knee"], pts[f"{s}_heel"], pts[f"{s}_toe"]) for s in sides}
-    if trial.forceplates:
-        common = dict(contacts=kin.events.plate_contacts, threshold_bw=options.threshold_bw,
-                      available_cof=options.available_cof, frames_time=kin.time, n_boot=options.n_boot)
-        g = _kinetics_two_frames(lambda **kw: compute_kinetics(trial, **kw), foot, shank, problems, "kinetics",
-                                 **common)
-    else:
-        g = Group({}, {"stage_version": STAGE_VERSION, "n_contacts": 0, "n_clean_contacts": 0,
-                       "plates": "none: kinetics from the shoe sensors only (/kinetics/shoe)"})
-    if has_shoe:
-        from .gait.kinetics import GRAVITY_M_S2, compute_shoe_kinetics
-
-        mass = float(trial.subject.mass_kg)
-        common = dict(body_weight_n=mass * GRAVITY_M_S2 if np.isfinite(mass) and mass > 0 else None,
-                      threshold_bw=options.threshold_bw, available_cof=options.available_cof, frames_time=kin.time,
-                      n_boot=options.n_boot, contact_threshold_n=options.event_threshold_n)
-        g.items["shoe"] = _kinetics_two_frames(lambda **kw: compute_shoe_kinetics(forces, **kw), foot, shank,
-                                               problems, "kinetics (shoe)", **common)
-    res.stages.append("kinetics")
-    return g
-
-
-def _kinetics_two_frames(compute, foot: dict, shank: dict, problems: list, prefix: str, **common) -> Group:
-    """Run one kinetics source (plates or shoes) in the foot and in the shank frames and merge the two.
-
-    ``compute(ankle_frames=..., fit_window=..., **common)`` is :func:`slippipe.gait.kinetics.compute_kinetics`
-    or :func:`slippipe.gait.kinetics.compute_shoe_kinetics` with its data bound. The foot-frame result is
-    returned, with each side's ``rollover`` circle and ``cop_shank`` and the pooled ``rollover`` of the
-    shank-frame run added; fit warnings become ``problems`` (prefixed by `prefix`).
-    """
-    import warnings
-
-    from .errors import SlippipeWarning
-
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", SlippipeWarning)
-        g = compute(ankle_frames=foot, **common)
-        g_roll = compute(ankle_frames=shank, fit_window=(0.0, 0.8), **common)
-    for w in caught:
-        if issubclass(w.category, SlippipeWarning):
-            msg = str(w.message).split(" Pass warn_poorly_conditioned")[0]
-            problems.append(f"{prefix}: {msg}")
-    for s in foot:
-        if s in g.items and s in g_roll.items:
-            roll = g_roll.items[s].items["circle"]
-            roll.attrs["frame"] = f"shank_{s}"
-            roll.attrs["fit_window"] = [0.0, 0.8]
-            g.items[s].items["rollover"] = roll
-            g.items[s].items["cop_shank"] = g_roll.items[s].items["cop_ankle"]
-    if "circle" in g_roll.items:
-        g.items["rollover"] = g_roll.items["circle"]
-    g.attrs["rollover_definition"] = ("circle fit of the COP in the shank-based ankle frame (origin ankle joint "
-                                      "centre, y along the shank), heel contact to 80 % of stance; Hansen et al. 2004")
-    _check_convex(g, problems, prefix)
-    return g
-
-
-def _check_convex(g: Group, problems: list, prefix: str) -> None:
-    """Mark circle fits whose centre lies below the COP path: an inverted arc is no rolling foot.
-
-    A rolling foot's contact path is the bottom of its circle, so the centre must lie above the
-    path; a fit through a path that bends the other way can still be well conditioned numerically
-    (c3d.org TYPE-2a: R = 0.14 m, centre 17 cm below the ankle). Sets the attribute ``convex`` and
-    reports the fit.
-    """
-    for side in ("left", "right"):
-        sg = g.items.get(side)
-        if not isinstance(sg, Group):
-            continue
-        for circle_key, cop_key in (("circle", "cop_ankle"), ("rollover", "cop_shank")):
-            c, cop = sg.items.get(circle_key), sg.items.get(cop_key)
-            if not isinstance(c, Group) or cop is None:
-                continue
-            centre = np.asarray(c.attrs.get("center_m", [np.nan, np.nan]), dtype=float)
-            y = np.asarray(cop.data, dtype=float)[:, 1]
-            y = y[np.isfinite(y)]
-            if not (centre.size == 2 and np.isfinite(centre[1]) and y.size):
-                continue
-            convex = bool(centre[1] > np.median(y))
-            c.attrs["convex"] = convex
-            if not convex:
-                problems.append(f"{prefix}: {side} {circle_key} fit has its centre {centre[1]:.3f} m, below the COP "
-                                f"path (median {np.median(y):.3f} m): an inverted arc, not a rolling-foot shape")
-
-
-def _join_step_rcof(steps, kinetics):
-    """Add each step's RCOF to the step table: from its clean plate contact, else from its shoe stance.
-
-    Steps are matched by side and strike time within 60 ms to the clean rows of ``kinetics["steps"]``
-    (plates) and then of ``kinetics["shoe/steps"]`` (shoes); plate values take precedence. The
-    ``rcof_source`` column says which one was used (``"plate"``, ``"shoe"`` or ``""``).
-    """
-    from .trial import Table
-
-    cols = dict(steps.columns)
-    n = steps.n_rows
-    add = {"plate": np.full(n, "", dtype=object), "peak_rcof": np.full(n, np.nan), "peak_rcof_x": np.full(n, np.nan),
-           "mean_rcof": np.full(n, np.nan), "exceeds_available": np.zeros(n, dtype=bool),
-           "rcof_source": np.full(n, "", dtype=object)}
-    sources = [(name, kinetics[key]) for name, key in (("plate", "steps"), ("shoe", "shoe/steps")) if key in kinetics]
-    for i in range(n):
-        side, t = cols["side"][i], float(cols["strike_time"][i])
-        for name, ks_table in sources:
-            ks = ks_table.columns
-            best, best_dt = None, 0.06
-            for j in range(ks_table.n_rows):
-                if ks["side"][j] == side and bool(ks["clean"][j]) and abs(float(ks["t_strike"][j]) - t) < best_dt:
-                    best, best_dt = j, abs(float(ks["t_strike"][j]) - t)
-            if best is None:
-                continue
-            if name == "plate":
-                add["plate"][i] = ks["plate"][best]
-            for k in ("peak_rcof", "peak_rcof_x", "mean_rcof"):
-                add[k][i] = ks[k][best]
-            add["exceeds_available"][i] = bool(ks["exceeds_available"][best])
-            add["rcof_source"][i] = name
+    results: list[TrialResult | None] = [None] * len(tasks)
+    if fail_fast or executor is None or len(tasks) <= 1:
+        executor = InProcessExecutor()
+    for i, r in executor.map_unordered(fn, tasks):
+        if isinstance(r, BaseException):
+            source, tid = describe(tasks[i])
+            r = TrialResult(str(source), tid, "failed", error=f"{source}: worker failed ({type(r).__name__}: {r})",
+                            internal=True)
+        results[i] = r
+        if on_result:
+            on_result(r)
+        if fail_fast and r.status == "failed":
             break
-    cols.update(add)
-    units = dict(steps.units)
-    units.update({"peak_rcof": "1", "peak_rcof_x": "1", "mean_rcof": "1"})
-    attrs = dict(steps.attrs)
-    attrs["rcof"] = ("from /kinetics/steps (clean plate contacts), else /kinetics/shoe/steps (clean shoe stances), "
-                     "matched by side and strike time (60 ms); rcof_source says which")
-    return Table(cols, units, attrs)
+    return [r for r in results if r is not None]
 
 
-def _with_problems(trial: Trial, problems: list) -> Trial:
-    from dataclasses import replace
+# ------------------------------------------------------------------------------------------------
+# ingest batch
+# ------------------------------------------------------------------------------------------------
 
-    prov = dict(trial.provenance)
-    prov["problems"] = problems
-    return replace(trial, provenance=prov)
-
-
-def _ingest_job(args):
-    path, out, tid, entities, options = args
+def _ingest_job(task):
+    path, out, tid, entities, options = task
     return ingest_file(path, out, trial_id=tid, entities=entities, options=options)
 
 
 def ingest_batch(paths: list[Path], out_dir: Path, *, options: IngestOptions = IngestOptions(), jobs: int = 1,
-                 on_result: Callable[[IngestResult], None] | None = None,
-                 fail_fast: bool = False) -> list[IngestResult]:
+                 scheduler: str | None = None, executor=None,
+                 on_result: Callable[[TrialResult], None] | None = None,
+                 fail_fast: bool = False) -> list[TrialResult]:
     """Ingest many trials; a bad trial is reported, not fatal.
 
     Parameters
@@ -542,42 +602,66 @@ def ingest_batch(paths: list[Path], out_dir: Path, *, options: IngestOptions = I
     options : IngestOptions
         Passed to every trial.
     jobs : int, default 1
-        Worker processes.
+        Worker processes (ignored when `executor` or `scheduler` is given).
+    scheduler : str or None, default None
+        Dask scheduler address, or ``"local"``.
+    executor : executor or None, default None
+        An executor to reuse (it is not closed here).
     on_result : callable, optional
-        Called with each result as it arrives (progress bars).
+        Called with each result as it arrives.
     fail_fast : bool, default False
-        Stop at the first failed trial (trials run one after the other); the
-        results returned are those of the trials run.
+        Stop at the first failed trial.
 
     Returns
     -------
-    list of IngestResult
-        In the order of ``paths``.
+    list of TrialResult
+        In the order of `paths`.
     """
     from .io.paths import output_path, unique_trial_ids
 
     tps = unique_trial_ids(list(paths))
     tasks = [(tp.source, output_path(out_dir, tp), tp.trial_id, tp.entities, options) for tp in tps]
-    results: list[IngestResult | None] = [None] * len(tasks)
-    if jobs <= 1 or len(tasks) <= 1 or fail_fast:
-        for i, task in enumerate(tasks):
-            results[i] = _ingest_job(task)
-            if on_result:
-                on_result(results[i])
-            if fail_fast and results[i].status == "failed":
-                break
-    else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = {pool.submit(_ingest_job, task): i for i, task in enumerate(tasks)}
-            from concurrent.futures import as_completed
+    own = executor is None
+    ex = executor if executor is not None else make_executor(jobs=jobs, scheduler=scheduler)
+    try:
+        return run_batch(_ingest_job, tasks, describe=lambda t: (t[0], t[2]), executor=ex, on_result=on_result,
+                         fail_fast=fail_fast)
+    finally:
+        if own:
+            ex.close()
 
-            for fut in as_completed(futures):
-                i = futures[fut]
-                try:
-                    results[i] = fut.result()
-                except Exception as exc:  # a worker died
-                    results[i] = IngestResult(str(tasks[i][0]), tasks[i][2], "failed",
-                                              error=f"{tasks[i][0]}: worker failed ({exc})", internal=True)
-                if on_result:
-                    on_result(results[i])
-    return [r for r in results if r is not None]
+
+def _apply_job(task):
+    path, names, params, force, allow_stale, summarize = task
+    return apply_stages(path, names, params=params, force=force, allow_stale=allow_stale, summarize=summarize)
+
+
+def apply_batch(paths: list[Path], names: Sequence[str], *, params: Mapping[str, StageParams] | None = None,
+                force: bool = False, allow_stale: bool = False, summarize: Callable | None = None,
+                jobs: int = 1, scheduler: str | None = None, executor=None,
+                on_result: Callable[[TrialResult], None] | None = None, fail_fast: bool = False) -> list[TrialResult]:
+    """Run stages on many trial files (``slippipe validate``); see :func:`apply_stages`."""
+    tasks = [(Path(p), tuple(names), dict(params or {}), force, allow_stale, summarize) for p in paths]
+    own = executor is None
+    ex = executor if executor is not None else make_executor(jobs=jobs, scheduler=scheduler)
+    try:
+        return run_batch(_apply_job, tasks, describe=lambda t: (t[0], Path(t[0]).name), executor=ex,
+                         on_result=on_result, fail_fast=fail_fast)
+    finally:
+        if own:
+            ex.close()
+
+
+def call_batch(fn: Callable, tasks: Sequence, *, describe: Callable, jobs: int = 1, scheduler: str | None = None,
+               on_result: Callable[[TrialResult], None] | None = None, fail_fast: bool = False) -> list[TrialResult]:
+    """Run a per-trial function (``report``, ``export``) over many trials with the chosen executor."""
+    ex = make_executor(jobs=jobs, scheduler=scheduler)
+    try:
+        return run_batch(fn, tasks, describe=describe, executor=ex, on_result=on_result, fail_fast=fail_fast)
+    finally:
+        ex.close()
+
+
+def partial_task(fn: Callable, **kwargs) -> Callable:
+    """A picklable ``fn(task, **kwargs)`` for :func:`run_batch`."""
+    return partial(fn, **kwargs)

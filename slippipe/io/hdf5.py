@@ -1,43 +1,70 @@
 """The per-trial HDF5 file (format ``slippipe-trial``, see ``docs/hdf5.md``).
 
-One file per trial; one group per stage (``/raw``, ``/events``,
-``/kinematics``, ``/kinetics``, ``/sync``, ``/forces``, later ``/model``,
-``/validate``, ``/hzd``, ``/report``). Every dataset carries ``unit`` and
-``frame`` attributes; tables are groups of equal-length column datasets.
+One file per trial; one group per stage (``/raw``, ``/kinematics``,
+``/events``, ``/phases``, ``/steps``, ``/coordinates``, ``/sync``,
+``/forces``, ``/kinetics``, later ``/model``, ``/hzd``). Every dataset carries
+``unit`` and ``frame`` attributes; tables are groups of equal-length column
+datasets.
+
+What is written is read back exactly (:func:`read_group`): booleans, integers,
+floats (NaN included), strings, empty arrays, text columns of tables, and
+attributes that are numbers, strings, arrays, lists or dicts (lists and dicts
+are stored as JSON strings, and the attribute ``__json__`` of their owner
+lists which ones, so that a plain string that happens to start with ``[``
+stays a string). Tuples come back as lists, dict keys as strings.
+
 Files are written to a temporary file in the same folder and renamed, so a
-crash never leaves a half-written result, and an existing file or group is
-only replaced when ``force`` is given.
+crash never leaves a half-written result; an existing file or group is only
+replaced when ``force`` is given, and replacing a trial file keeps every group
+of the old file that the writer does not own. Large numeric datasets are
+compressed with LZF (lossless, fast) by default.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+import shutil
 import tempfile
+import time
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterable
 
 import h5py
 import numpy as np
 
 from .. import __version__
-from ..errors import InputFileError, OutputExistsError
+from ..errors import InputFileError, OutputError, OutputExistsError
 from ..trial import Channel, Group, Table
 
 __all__ = [
     "FORMAT",
     "FORMAT_VERSION",
+    "PROVENANCE_ATTRS",
     "write_trial_file",
+    "write_groups",
     "write_stage",
     "read_group",
     "read_root_attrs",
     "check_format",
+    "group_digest",
     "utc_now",
 ]
 
 FORMAT = "slippipe-trial"
-FORMAT_VERSION = 1
+#: Version 2: ``/events`` is one table (C3D events are rows with source "c3d"), the C3D's events are
+#: also under ``/raw/events``, ``/coordinates`` holds q, ``/steps`` is the events stage's alone, every
+#: stage group carries provenance. Version-1 files are refused (re-ingest them with ``--force``).
+FORMAT_VERSION = 2
+#: Attributes that describe how a group was made, not what it holds: excluded from content digests.
+PROVENANCE_ATTRS = ("stage", "stage_version", "slippipe_version", "created", "modified", "params", "inputs",
+                    "__json__")
+#: Numeric datasets with at least this many elements are compressed (LZF + shuffle) unless disabled.
+COMPRESS_MIN_SIZE = 1024
+_JSON_KEY = "__json__"
+_PROCESS_START = time.time()
 
 
 def utc_now() -> str:
@@ -49,26 +76,6 @@ def utc_now() -> str:
 # attribute and dataset encoding
 # ------------------------------------------------------------------------------------------------
 
-def _encode_attr(value: Any):
-    if value is None:
-        return "null"
-    if isinstance(value, (dict, list, tuple)):
-        arr = None
-        if isinstance(value, (list, tuple)) and value and all(isinstance(v, (int, float, np.number)) and
-                                                              not isinstance(v, bool) for v in value):
-            arr = np.asarray(value, dtype=float)
-        if arr is not None:
-            return arr
-        return json.dumps(_jsonable(value))
-    if isinstance(value, (bool, np.bool_)):
-        return np.bool_(value)
-    if isinstance(value, Path):
-        return str(value)
-    if isinstance(value, np.ndarray) and value.dtype.kind in "UO":
-        return json.dumps([str(v) for v in value.ravel()])
-    return value
-
-
 def _jsonable(value):
     if isinstance(value, dict):
         return {str(k): _jsonable(v) for k, v in value.items()}
@@ -76,30 +83,62 @@ def _jsonable(value):
         return [_jsonable(v) for v in value]
     if isinstance(value, np.ndarray):
         return _jsonable(value.tolist())
-    if isinstance(value, (np.floating, float)):
-        v = float(value)
-        return v if np.isfinite(v) else None
-    if isinstance(value, (np.integer,)):
-        return int(value)
     if isinstance(value, (np.bool_,)):
         return bool(value)
+    if isinstance(value, (np.floating,)):
+        return float(value)
+    if isinstance(value, (np.integer,)):
+        return int(value)
     if isinstance(value, Path):
         return str(value)
     return value
 
 
-def _decode_attr(value: Any):
+def _set_attrs(obj, attrs: dict) -> None:
+    """Write attributes losslessly; lists, dicts and None go as JSON, named in ``__json__``."""
+    json_keys = set(_decode_json_keys(obj.attrs.get(_JSON_KEY)))
+    for key, value in attrs.items():
+        key = str(key)
+        if key == _JSON_KEY:
+            continue
+        if value is None or isinstance(value, (dict, list, tuple)):
+            obj.attrs[key] = json.dumps(_jsonable(value), allow_nan=True)
+            json_keys.add(key)
+            continue
+        json_keys.discard(key)
+        if isinstance(value, Path):
+            value = str(value)
+        if isinstance(value, np.ndarray) and value.dtype.kind in "UO":
+            value = np.asarray([str(v) for v in value.ravel()], dtype=object).reshape(value.shape)
+            obj.attrs.create(key, value, dtype=h5py.string_dtype())
+            continue
+        if isinstance(value, (bool, np.bool_)):
+            value = np.bool_(value)
+        obj.attrs[key] = value
+    if json_keys:
+        obj.attrs[_JSON_KEY] = json.dumps(sorted(json_keys))
+    elif _JSON_KEY in obj.attrs:
+        del obj.attrs[_JSON_KEY]
+
+
+def _decode_json_keys(raw) -> list[str]:
+    if raw is None:
+        return []
+    if isinstance(raw, bytes):
+        raw = raw.decode("utf-8")
+    try:
+        keys = json.loads(raw)
+    except (TypeError, ValueError):
+        return []
+    return [str(k) for k in keys] if isinstance(keys, list) else []
+
+
+def _decode_scalar(value: Any):
     if isinstance(value, bytes):
-        value = value.decode("utf-8")
-    if isinstance(value, str):
-        if value == "null":
-            return None
-        if value[:1] in "[{":
-            try:
-                return json.loads(value)
-            except json.JSONDecodeError:
-                return value
-        return value
+        return value.decode("utf-8", errors="replace")
+    if isinstance(value, np.ndarray) and value.dtype.kind == "O":
+        return np.asarray([v.decode("utf-8", errors="replace") if isinstance(v, bytes) else v
+                           for v in value.ravel()], dtype=object).reshape(value.shape)
     if isinstance(value, np.bool_):
         return bool(value)
     if isinstance(value, np.generic):
@@ -107,88 +146,206 @@ def _decode_attr(value: Any):
     return value
 
 
-def _set_attrs(obj, attrs: dict):
-    for k, v in attrs.items():
-        obj.attrs[k] = _encode_attr(v)
+def _read_attrs(obj) -> dict:
+    json_keys = set(_decode_json_keys(obj.attrs.get(_JSON_KEY)))
+    out = {}
+    for key in obj.attrs.keys():
+        if key == _JSON_KEY:
+            continue
+        try:
+            value = obj.attrs[key]
+        except (OSError, TypeError, ValueError) as exc:  # an attribute HDF5 cannot decode
+            raise InputFileError(obj.file.filename, f"{obj.name} attribute {key!r}",
+                                 f"cannot be read ({exc}).", "The file is damaged; re-create it.") from None
+        value = _decode_scalar(value)
+        if key in json_keys and isinstance(value, str):
+            try:
+                value = json.loads(value)
+            except ValueError:
+                raise InputFileError(obj.file.filename, f"{obj.name} attribute {key!r}",
+                                     "is marked JSON but is not valid JSON.",
+                                     "The file is damaged; re-create it.") from None
+        out[key] = value
+    return out
 
 
-def _write_array(parent: h5py.Group, name: str, data: np.ndarray, *, compress: bool) -> h5py.Dataset:
+def _write_array(parent: h5py.Group, name: str, data, *, compress: bool) -> h5py.Dataset:
     arr = np.asarray(data)
-    if arr.dtype.kind in "UO":
-        return parent.create_dataset(name, data=np.asarray([str(x) for x in arr.ravel()], dtype=object).reshape(arr.shape),
+    if arr.dtype.kind in "UOS":
+        flat = [v.decode("utf-8") if isinstance(v, bytes) else str(v) for v in arr.ravel()]
+        return parent.create_dataset(name, data=np.asarray(flat, dtype=object).reshape(arr.shape),
                                      dtype=h5py.string_dtype())
-    if arr.dtype.kind == "b":
-        arr = arr.astype(np.uint8)
     kwargs = {}
-    if compress and arr.size >= 4096:
-        kwargs = {"compression": "gzip", "compression_opts": 1, "shuffle": True, "chunks": True}
+    if compress and arr.size >= COMPRESS_MIN_SIZE and arr.ndim >= 1:
+        kwargs = {"compression": "lzf", "shuffle": True, "chunks": True}
     return parent.create_dataset(name, data=arr, **kwargs)
 
 
 def _write_channel(parent: h5py.Group, name: str, ch: Channel, *, compress: bool):
-    attrs = dict(ch.attrs)
-    labels = attrs.pop("labels", None)
     ds = _write_array(parent, name, ch.data, compress=compress)
-    ds.attrs["unit"] = ch.unit
-    ds.attrs["frame"] = ch.frame if ch.frame is not None else "none"
+    attrs = {"unit": ch.unit, "frame": ch.frame if ch.frame is not None else "none"}
     if ch.components:
-        ds.attrs["components"] = ",".join(ch.components)
-    if labels is not None:
-        ds.attrs["labels"] = json.dumps([str(x) for x in labels])
+        attrs["components"] = ",".join(ch.components)
+    attrs.update(ch.attrs)
     _set_attrs(ds, attrs)
 
 
-def _write_group(parent: h5py.Group, name: str, node, *, compress: bool):
+def _write_node(parent: h5py.Group, name: str, node, *, compress: bool):
     if isinstance(node, Channel):
         _write_channel(parent, name, node, compress=compress)
     elif isinstance(node, Table):
-        g = parent.create_group(name)
-        g.attrs["kind"] = "table"
-        g.attrs["columns"] = json.dumps(list(node.columns))
-        g.attrs["n_rows"] = node.n_rows
+        g = parent.create_group(name, track_order=True)
         for col, values in node.columns.items():
-            ds = _write_array(g, col, np.asarray(values), compress=False)
-            ds.attrs["unit"] = node.units.get(col, "1")
-            ds.attrs["frame"] = "none"
-        _set_attrs(g, dict(node.attrs))
+            ds = _write_array(g, col, values, compress=False)
+            _set_attrs(ds, {"unit": node.units.get(col, "1"), "frame": "none"})
+        attrs = {"kind": "table", "columns": list(node.columns), "n_rows": node.n_rows}
+        attrs.update(node.attrs)
+        _set_attrs(g, attrs)
     elif isinstance(node, Group):
-        g = parent.create_group(name)
+        g = parent.create_group(name, track_order=True)
         _set_attrs(g, node.attrs)
         for key, child in node.items.items():
-            _write_group(g, key, child, compress=compress)
+            _write_node(g, key, child, compress=compress)
     else:
         raise TypeError(f"cannot write {type(node).__name__} at {name!r}")
+
+
+def _put(f: h5py.File, name: str, node, *, compress: bool) -> None:
+    key = name.strip("/")
+    if key in f:
+        del f[key]
+    parts = key.split("/")
+    parent = f
+    for part in parts[:-1]:
+        parent = parent.require_group(part)
+    _write_node(parent, parts[-1], node, compress=compress)
+
+
+# ------------------------------------------------------------------------------------------------
+# content digests (staleness)
+# ------------------------------------------------------------------------------------------------
+
+def _digest_attrs(h, attrs: dict) -> None:
+    for key in sorted(attrs):
+        if key in PROVENANCE_ATTRS:
+            continue
+        h.update(b"@" + key.encode())
+        h.update(json.dumps(_jsonable(attrs[key]), sort_keys=True, allow_nan=True, default=str).encode())
+
+
+def group_digest(obj: h5py.Group | h5py.Dataset) -> str:
+    """Content digest of a group or dataset of an open trial file.
+
+    Covers every dataset's name, dtype, shape and values and every attribute
+    except the provenance ones (:data:`PROVENANCE_ATTRS`), so that re-running a
+    stage on the same inputs gives the same digest and any change of content
+    gives another.
+
+    Parameters
+    ----------
+    obj : h5py.Group or h5py.Dataset
+
+    Returns
+    -------
+    str
+        BLAKE2b hex digest (32 hex digits).
+    """
+    h = hashlib.blake2b(digest_size=16)
+
+    def visit(node, name):
+        h.update(b"\x00" + name.encode())
+        _digest_attrs(h, _read_attrs(node))
+        if isinstance(node, h5py.Dataset):
+            h.update(str(node.shape).encode())
+            if h5py.check_string_dtype(node.dtype) is not None or node.dtype.kind == "O":
+                h.update(b"T")
+                for v in node.asstr()[()].ravel() if node.shape != () else [node.asstr()[()]]:
+                    h.update(str(v).encode() + b"\x1f")
+            else:
+                data = np.ascontiguousarray(node[()])
+                h.update(data.dtype.str.encode())
+                h.update(data.tobytes())
+        else:
+            for key in sorted(node.keys()):
+                visit(node[key], key)
+
+    visit(obj, "")
+    return h.hexdigest()
 
 
 # ------------------------------------------------------------------------------------------------
 # files
 # ------------------------------------------------------------------------------------------------
 
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _output_error(path: Path, exc: OSError) -> OutputError:
+    reason = exc.strerror or str(exc)
+    return OutputError(f"{path}: cannot write the trial file ({reason}). Check that the output folder exists, "
+                       "is a folder, is writable and has free space.")
+
+
+def _clean_stale_temporaries(path: Path) -> None:
+    """Remove ``<name>.*.tmp`` files of this output left by runs that ended before this process started."""
+    try:
+        for tmp in path.parent.glob(path.name + ".*.tmp"):
+            try:
+                if tmp.stat().st_mtime < _PROCESS_START:
+                    tmp.unlink()
+            except OSError:
+                pass
+    except OSError:
+        pass
+
+
 def _tmp_path(path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
+    try:
+        if path.parent.exists() and not path.parent.is_dir():
+            raise OutputError(f"{path.parent}: is a file, not a folder. Pass an output folder (-o DIR).")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        _clean_stale_temporaries(path)
+        fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+        os.close(fd)
+        os.chmod(tmp, 0o666 & ~_umask())
+    except OSError as exc:
+        raise _output_error(path, exc) from None
     return Path(tmp)
 
 
+def _commit(tmp: Path, path: Path) -> None:
+    try:
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise _output_error(path, exc) from None
+
+
 def write_trial_file(path: str | os.PathLike, groups: dict[str, Group], *, root_attrs: dict, force: bool = False,
-                     compress: bool = True) -> Path:
-    """Write a new trial file atomically.
+                     compress: bool = True, keep: Iterable[str] | None = None,
+                     finalize=None) -> Path:
+    """Write a trial file atomically.
 
     Parameters
     ----------
     path : str or os.PathLike
         Output file (``.h5``). Parent folders are created.
     groups : dict of str to Group
-        Top-level groups (``"raw"``, ``"events"``...); a key may be a path
-        such as ``"raw/forcelog"``.
+        Groups (``"raw"``, ``"events"``...); a key may be a path such as ``"raw/forcelog"``.
     root_attrs : dict
-        Root attributes; ``format``, ``format_version``,
-        ``slippipe_version`` and ``created`` are added.
+        Root attributes; ``format``, ``format_version``, ``slippipe_version`` and ``created`` are added.
     force : bool, default False
         Replace an existing file.
     compress : bool, default True
-        gzip level 1 for large datasets (lossless).
+        LZF-compress large numeric datasets (lossless).
+    keep : iterable of str or None, default None
+        When an existing file is replaced: its top-level groups to carry over into the new file
+        (those another stage owns). None carries over every top-level group not in `groups`.
+    finalize : callable or None, default None
+        Called with the open temporary ``h5py.File`` after everything is written and before the
+        rename (the runner records input digests there).
 
     Returns
     -------
@@ -199,10 +356,15 @@ def write_trial_file(path: str | os.PathLike, groups: dict[str, Group], *, root_
     ------
     OutputExistsError
         If the file exists and ``force`` is False.
+    OutputError
+        If the file cannot be written (read-only or full disk, output folder is a file...).
     """
     path = Path(path)
     if path.exists() and not force:
         raise OutputExistsError(f"{path}: output exists. Use --force to replace it.")
+    old = path if path.exists() else None
+    if old is not None:
+        check_format(old)
     tmp = _tmp_path(path)
     try:
         with h5py.File(tmp, "w", track_order=True) as f:
@@ -211,37 +373,46 @@ def write_trial_file(path: str | os.PathLike, groups: dict[str, Group], *, root_
             attrs.update(root_attrs)
             _set_attrs(f, attrs)
             for name, group in groups.items():
-                parent = f
-                parts = name.strip("/").split("/")
-                for part in parts[:-1]:
-                    parent = parent.require_group(part)
-                _write_group(parent, parts[-1], group, compress=compress)
-        os.replace(tmp, path)
+                _put(f, name, group, compress=compress)
+            if old is not None:
+                new_top = {n.strip("/").split("/")[0] for n in groups}
+                with h5py.File(old, "r") as src:
+                    carry = [k for k in src.keys() if k not in new_top] if keep is None else \
+                        [k for k in keep if k in src and k not in new_top]
+                    for key in carry:
+                        src.copy(src[key], f, name=key)
+            if finalize is not None:
+                finalize(f)
+        _commit(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise _output_error(path, exc) from None
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
     return path
 
 
-def write_stage(path: str | os.PathLike, name: str, group: Group, *, force: bool = False,
-                compress: bool = True) -> Path:
-    """Add (or, with ``force``, replace) one stage group of an existing trial file, atomically.
+def write_groups(path: str | os.PathLike, groups: dict[str, Group], *, force: bool = False,
+                 compress: bool = True, finalize=None) -> Path:
+    """Add (or, with ``force``, replace) groups of an existing trial file, atomically.
 
-    The file is copied to a temporary file, the group written there, and the
-    copy renamed over the original, so readers never see a partial group.
+    The file is copied to a temporary file, the groups written there, and the
+    copy renamed over the original, so readers never see a partial result.
+    Groups not named are untouched.
 
     Parameters
     ----------
     path : str or os.PathLike
         An existing trial file.
-    name : str
-        Group path (``"validate"``, ``"model/fit"``).
-    group : Group
-        Contents.
+    groups : dict of str to Group
+        Group paths (``"model"``, ``"hzd"``) and contents.
     force : bool, default False
-        Replace the group if it exists.
+        Replace groups that exist.
     compress : bool, default True
-        gzip large datasets.
+        LZF-compress large numeric datasets.
+    finalize : callable or None, default None
+        Called with the open temporary ``h5py.File`` before the rename.
 
     Returns
     -------
@@ -250,34 +421,38 @@ def write_stage(path: str | os.PathLike, name: str, group: Group, *, force: bool
     Raises
     ------
     OutputExistsError
-        If the group exists and ``force`` is False.
+        If a group exists and ``force`` is False.
     """
-    import shutil
-
     path = Path(path)
     check_format(path)
     with h5py.File(path, "r") as f:
-        exists = name.strip("/") in f
-    if exists and not force:
-        raise OutputExistsError(f"{path}: group /{name.strip('/')} exists. Use --force to replace it.")
+        existing = [n.strip("/") for n in groups if n.strip("/") in f]
+    if existing and not force:
+        raise OutputExistsError(f"{path}: group /{existing[0]} exists. Use --force to replace it.")
     tmp = _tmp_path(path)
     try:
         shutil.copyfile(path, tmp)
+        os.chmod(tmp, 0o666 & ~_umask())
         with h5py.File(tmp, "a") as f:
-            key = name.strip("/")
-            if key in f:
-                del f[key]
-            parts = key.split("/")
-            parent = f
-            for part in parts[:-1]:
-                parent = parent.require_group(part)
-            _write_group(parent, parts[-1], group, compress=compress)
+            for name, group in groups.items():
+                _put(f, name, group, compress=compress)
             f.attrs["modified"] = utc_now()
-        os.replace(tmp, path)
+            if finalize is not None:
+                finalize(f)
+        _commit(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise _output_error(path, exc) from None
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
     return path
+
+
+def write_stage(path: str | os.PathLike, name: str, group: Group, *, force: bool = False,
+                compress: bool = True) -> Path:
+    """Add (or, with ``force``, replace) one group of an existing trial file; see :func:`write_groups`."""
+    return write_groups(path, {name: group}, force=force, compress=compress)
 
 
 def check_format(path: str | os.PathLike) -> dict:
@@ -296,49 +471,64 @@ def check_format(path: str | os.PathLike) -> dict:
     Raises
     ------
     InputFileError
-        If the file is not HDF5, not a slippipe trial, or has a newer
-        ``format_version``.
+        If the file is not HDF5, not a slippipe trial, or has another ``format_version``.
     """
     path = Path(path)
     try:
         attrs = read_root_attrs(path)
-    except OSError as exc:
+    except InputFileError:
+        raise
+    except (OSError, RuntimeError, KeyError, ValueError) as exc:
         raise InputFileError(path, "file", f"is not a readable HDF5 file ({exc}).",
                              "Pass a file written by `slippipe ingest`.") from None
     if attrs.get("format") != FORMAT:
         raise InputFileError(path, "format", f"is {attrs.get('format')!r}, expected {FORMAT!r}.",
                              "Pass a file written by `slippipe ingest`.")
-    version = int(attrs.get("format_version", 0))
+    raw_version = attrs.get("format_version", 0)
+    try:
+        version = int(raw_version)
+    except (TypeError, ValueError):
+        raise InputFileError(path, "format_version", f"is {raw_version!r}, not an integer.",
+                             "The file is damaged; re-ingest the trial with --force.") from None
     if version > FORMAT_VERSION:
         raise InputFileError(path, "format_version", f"is {version}, this slippipe reads up to {FORMAT_VERSION}.",
                              "Upgrade slippipe.")
+    if version < FORMAT_VERSION:
+        raise InputFileError(path, "format_version", f"is {version}; this slippipe reads version {FORMAT_VERSION} "
+                             "(one /events table, /coordinates, stage provenance).",
+                             "Re-ingest the trial from its raw files with `slippipe ingest --force`.")
     return attrs
 
 
 def read_root_attrs(path: str | os.PathLike) -> dict:
-    """Root attributes of an HDF5 file, decoded (JSON strings become objects)."""
+    """Root attributes of an HDF5 file, decoded (JSON attributes become objects)."""
     with h5py.File(path, "r") as f:
-        return {k: _decode_attr(v) for k, v in f.attrs.items()}
+        return _read_attrs(f)
 
 
 def _read_node(obj):
     if isinstance(obj, h5py.Dataset):
-        data = obj[()]
-        if obj.dtype.kind == "O" or h5py.check_string_dtype(obj.dtype):
-            data = np.asarray(obj.asstr()[()], dtype=object)
-        attrs = {k: _decode_attr(v) for k, v in obj.attrs.items()}
-        unit = attrs.pop("unit", "1")
+        if h5py.check_string_dtype(obj.dtype) is not None or obj.dtype.kind == "O":
+            data = obj.asstr()[()]
+            data = np.asarray(data, dtype=object) if obj.shape != () else data
+        else:
+            data = obj[()]
+        attrs = _read_attrs(obj)
+        unit = str(attrs.pop("unit", "1"))
         frame = attrs.pop("frame", "none")
         comps = attrs.pop("components", "")
-        return Channel(np.asarray(data), unit, None if frame == "none" else frame,
-                       tuple(comps.split(",")) if comps else (), attrs)
-    attrs = {k: _decode_attr(v) for k, v in obj.attrs.items()}
+        return Channel(np.asarray(data), unit, None if frame == "none" else str(frame),
+                       tuple(str(comps).split(",")) if comps else (), attrs)
+    attrs = _read_attrs(obj)
     if attrs.get("kind") == "table":
-        cols = attrs.pop("columns")
+        cols = attrs.pop("columns", list(obj.keys()))
         attrs.pop("kind")
         attrs.pop("n_rows", None)
         columns, units = {}, {}
         for c in cols:
+            if c not in obj:
+                raise InputFileError(obj.file.filename, f"{obj.name}/{c}", "is listed in the table's columns but "
+                                     "missing.", "The file is damaged; re-create it.")
             ch = _read_node(obj[c])
             columns[c] = ch.data
             units[c] = ch.unit
@@ -347,7 +537,7 @@ def _read_node(obj):
 
 
 def read_group(path: str | os.PathLike, name: str = "/"):
-    """Read a group (or dataset) of a trial file back as Group / Table / Channel.
+    """Read a group (or dataset) of a trial file back exactly as it was written.
 
     Parameters
     ----------
@@ -364,6 +554,8 @@ def read_group(path: str | os.PathLike, name: str = "/"):
     ------
     KeyError
         If the group does not exist.
+    InputFileError
+        If the file is not a trial file this version reads, or is damaged.
     """
     check_format(path)
     with h5py.File(path, "r") as f:

@@ -1,0 +1,55 @@
+"""Stage ``kinematics``: filtered markers, joint centres and sagittal segment angles (``/kinematics``).
+
+The science is in :mod:`slippipe.gait.sagittal`; this module declares the
+stage's inputs, outputs and parameters.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..errors import MarkerSetError
+from .base import Stage, StageContext, StageParams, StageSkipped, param
+
+__all__ = ["KinematicsStage", "KinematicsStageParams"]
+
+
+@dataclass(frozen=True)
+class KinematicsStageParams(StageParams):
+    """Parameters of the kinematics stage (``slippipe ingest --help``)."""
+
+    markerset: str | None = param(None, help="Marker set: a built-in name or a JSON/TOML mapping file "
+                                  "(default: chosen from the labels, Plug-in Gait first).", cli="--markerset")
+    cutoff_hz: float | None = param(6.0, help="Marker low-pass cutoff (Hz), zero-lag Butterworth, order 4, "
+                                    "two-pass corrected.", min=0.0, min_open=True, cli="--cutoff",
+                                    flag="--no-filter")
+    max_gap: int = param(10, help="Longest marker gap filled by cubic spline (frames); longer gaps stay NaN.",
+                         min=0)
+
+
+class KinematicsStage(Stage):
+    """Sagittal kinematics of the 7-link model's segments (no stance labelling: see ``events``)."""
+
+    name = "kinematics"
+    version = 2
+    reads = ("raw",)
+    owns = ("kinematics",)
+    Params = KinematicsStageParams
+    description = "joint centres and sagittal segment angles"
+
+    def run(self, ctx: StageContext, params: KinematicsStageParams) -> dict:
+        from ..gait.sagittal import KinematicsParams, compute_sagittal
+        from ..methods.filtering import FilterParams
+
+        ctx.group("raw")
+        trial = ctx.trial
+        if trial.points.n_samples < 2 or not trial.marker_labels:
+            raise StageSkipped("the trial has no marker trajectories")
+        kp = KinematicsParams(markerset=ctx.extras.get("markerset_object", params.markerset),
+                              filter=FilterParams(cutoff_hz=params.cutoff_hz, max_gap=params.max_gap))
+        try:
+            sag = compute_sagittal(trial, params=kp)
+        except MarkerSetError as exc:
+            raise StageSkipped(str(exc)) from None
+        ctx.extras["sagittal"] = sag
+        return {"kinematics": sag.to_group()}
