@@ -1,0 +1,87 @@
+"""Export of processed trials: OpenSim files (:mod:`.opensim`) and CSV/Parquet tables (:mod:`.tables`).
+
+Entry points for ``slippipe export``: :func:`export_trial` (one trial file)
+and :func:`export_dataset` (the dataset-wide tables of a batch).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from ..errors import ParameterError
+from ._common import ExportResult
+
+__all__ = ["ExportResult", "export_trial", "export_dataset", "FORMATS"]
+
+#: Values of ``--to``.
+FORMATS = ("opensim", "csv", "parquet")
+
+
+def _check_to(to: str) -> None:
+    if to not in FORMATS:
+        import difflib
+
+        close = difflib.get_close_matches(str(to), FORMATS, n=1)
+        hint = f" Did you mean {close[0]!r}?" if close else ""
+        raise ParameterError(f"export: to: unknown format {to!r}.{hint} Allowed: {', '.join(FORMATS)}.")
+
+
+def export_trial(trial_path: str | os.PathLike, out_dir: str | os.PathLike, *, to: str = "opensim",
+                 units: str = "m", **options) -> ExportResult:
+    """Export one trial file.
+
+    Parameters
+    ----------
+    trial_path : str or os.PathLike
+        A slippipe trial file (``*_desc-slippipe_trial.h5``).
+    out_dir : str or os.PathLike
+        Output folder (created); the files are named after the trial id.
+    to : {"opensim", "csv", "parquet"}, default "opensim"
+        OpenSim files (.trc, .mot, ExternalLoads .xml, .osim, tool setups)
+        or the tables.
+    units : {"m", "mm"}, default "m"
+        Length unit of the ``.trc`` (OpenSim only).
+    **options
+        Passed to :func:`slippipe.export.opensim.export_opensim` (``mass_kg``,
+        ``height_m``, ``table``) for ``to="opensim"``; unknown names raise.
+
+    Returns
+    -------
+    ExportResult
+    """
+    _check_to(to)
+    if to == "opensim":
+        from .opensim import export_opensim
+
+        return export_opensim(trial_path, out_dir, units=units, **options)
+    if options:
+        raise ParameterError(f"export: options {sorted(options)} apply to --to opensim only.")
+    from .tables import export_tables
+
+    return export_tables(trial_path, out_dir, fmt=to)
+
+
+def export_dataset(results, out_dir: str | os.PathLike, *, to: str = "csv") -> list[Path]:
+    """Write the dataset-wide tables of a batch (one file per table).
+
+    Parameters
+    ----------
+    results : iterable of ExportResult
+        The per-trial results of :func:`export_trial` (``to`` csv or parquet).
+    out_dir : str or os.PathLike
+        Output folder.
+    to : {"csv", "parquet"}, default "csv"
+        File format. ``"opensim"`` has no dataset-wide file (returns []).
+
+    Returns
+    -------
+    list of Path
+        Files written.
+    """
+    _check_to(to)
+    if to == "opensim":
+        return []
+    from .tables import export_dataset_tables
+
+    return export_dataset_tables(results, out_dir, fmt=to)
