@@ -249,3 +249,99 @@ def test_find_forcelog_pairs_by_name(tmp_path):
     (tmp_path / "sub-01_ses-01_task-walk_run-03_tracksys-forcelog_motion.CSV").write_text(HEADER + "\n")
     with pytest.raises(InputFileError, match="several logs match this trial"):
         find_forcelog(bids)
+
+
+# ----------------------------------------------------------------------------------------------
+# hostile sidecars and values (issue 10): one clear error, or a note with the number found
+# ----------------------------------------------------------------------------------------------
+def test_sidecar_not_utf8(tmp_path):
+    p, _ = _sample_log(tmp_path)
+    side = p.with_suffix(".json")
+    side.write_bytes(side.read_bytes().replace(b'"N"', b'"\xff\xfeN"'))
+    with pytest.raises(InputFileError, match=r"sidecar: not UTF-8 text") as info:
+        read_forcelog(p)
+    assert str(side) in str(info.value) and "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("version,needle", [(99, "is 99; this slippipe reads version 1"),
+                                            ("one", "expected a positive integer, got 'one'"),
+                                            (0, "expected a positive integer, got 0")])
+def test_sidecar_format_version(tmp_path, version, needle):
+    p, _ = _sample_log(tmp_path)
+    side = p.with_suffix(".json")
+    meta = json.loads(side.read_text())
+    meta["format_version"] = version
+    side.write_text(json.dumps(meta))
+    with pytest.raises(InputFileError, match="format_version") as info:
+        read_forcelog(p)
+    assert needle in str(info.value)
+
+
+def test_sidecar_with_nan_is_refused(tmp_path):
+    p, _ = _sample_log(tmp_path)
+    side = p.with_suffix(".json")
+    side.write_text(side.read_text().replace('"SamplingFrequency": 500.0', '"SamplingFrequency": NaN'))
+    with pytest.raises(InputFileError, match="NaN is not a JSON number"):
+        read_forcelog(p)
+
+
+def _walking_log(tmp_path, *, peak_n: float = 800.0, unit: str = "N"):
+    """A log whose left shoe carries a 0.6 s stance of ``peak_n`` (in the file's unit)."""
+    rate, n = 1000.0, 2000
+    t = np.arange(n) / rate
+    fy = np.where((t > 0.5) & (t < 1.1), peak_n * np.sin(np.pi * (t - 0.5) / 0.6), 0.0)
+    zero = np.zeros((n, 3))
+    f = np.column_stack([0.1 * fy, fy, 0.02 * fy])
+    p = write_forcelog(tmp_path / "w_forcelog.csv", time=t, sensors={"left": (f, zero)}, rate_hz=rate)
+    side = p.with_suffix(".json")
+    meta = json.loads(side.read_text())
+    meta["units"]["force"] = unit
+    side.write_text(json.dumps(meta))
+    return p
+
+
+def test_force_unit_kn_on_newton_values_is_refused(tmp_path):
+    """The issue's case: a log in N whose sidecar says kN gives 800 kN peaks: refused, naming the unit."""
+    p = _walking_log(tmp_path, peak_n=800.0, unit="kN")
+    with pytest.raises(InputFileError, match=r"units\.force: sensor 'left' peaks at 80\d\.?\d* kN") as info:
+        read_forcelog(p)
+    assert "Read as N, the peak would be 80" in str(info.value)
+    # the same values in N are fine, and kN on kN values too
+    for sub, peak, unit in (("n", 800.0, "N"), ("kn", 0.8, "kN")):
+        (tmp_path / sub).mkdir()
+        log = read_forcelog(_walking_log(tmp_path / sub, peak_n=peak, unit=unit))
+        f, _ = log.foot_wrench("left")
+        assert np.max(f[:, 1]) == pytest.approx(800.0, rel=1e-6)
+
+
+def test_huge_values_never_become_inf(tmp_path):
+    """1e308 in a force cell (x 1000 for kN would be inf): the sample is dropped as missing, with a note."""
+    p = _walking_log(tmp_path)
+    lines = p.read_text().splitlines()
+    cells = lines[800].split(",")
+    cells[2] = "1e308"
+    lines[800] = ",".join(cells)
+    p.write_text("\n".join(lines) + "\n")
+    log = read_forcelog(p)
+    f, m = log.foot_wrench("left")
+    assert not np.isinf(f).any() and not np.isinf(m).any()
+    assert any("beyond +-1e+06" in s and "1e+308" in s for s in log.problems)
+    # one sample missing: filled from its neighbours (a short gap), flagged
+    assert log.sensors["left"].channels["filled"].data.sum() == 1
+    # many such rows: the log is refused
+    for i in range(100, 400):
+        cells = lines[i].split(",")
+        cells[2] = "1e308"
+        lines[i] = ",".join(cells)
+    p.write_text("\n".join(lines) + "\n")
+    with pytest.raises(InputFileError, match="rows of sensor 'left' hold values beyond"):
+        read_forcelog(p)
+
+
+def test_time_stamps_spanning_ages_are_refused(tmp_path):
+    p = _walking_log(tmp_path)
+    lines = p.read_text().splitlines()
+    lines[-1] = ",".join(["1e12"] + lines[-1].split(",")[1:])
+    p.write_text("\n".join(lines) + "\n")
+    with pytest.raises(InputFileError, match="more than 90 % of the log would be missing"):
+        read_forcelog(p)

@@ -62,7 +62,9 @@ def test_shoe_force_matches_plate_during_clean_stance(ingested):
     p = np.interp(t, at, plate)
     loaded = p > 0.5 * mass * 9.81
     assert loaded.sum() > 20
-    assert np.nanmax(np.abs(shoe[loaded] - p[loaded])) < 0.05 * mass * 9.81
+    err = np.nanmax(np.abs(shoe[loaded] - p[loaded]))
+    print(f"max |shoe - plate| in loaded stance: {err:.2f} N = {100 * err / (mass * 9.81):.2f} % BW")
+    assert err < 0.02 * mass * 9.81
 
 
 def test_refused_sync_keeps_the_trial(tmp_path):
@@ -79,7 +81,7 @@ def test_refused_sync_keeps_the_trial(tmp_path):
     zero = [lines[0]] + [",".join([row.split(",")[0]] + ["0"] * (len(cols) - 1)) for row in lines[1:]]
     log.write_text("\n".join(zero) + "\n")
     (r,) = ingest_batch(find_c3d_files([dst]), tmp_path / "out", options=IngestOptions())
-    assert r.status == "ok" and r.sync == "refused"
+    assert r.status == "ok" and r.sync.startswith("refused: ")
     assert any("not synchronized" in p for p in r.problems)
     with h5py.File(r.output, "r") as f:
         assert f["sync"].attrs["success"] == np.False_ or f["sync"].attrs["success"] is False
@@ -94,8 +96,9 @@ def test_one_event_per_contact_with_plate_and_shoe(ingested):
             kind = f["events/kind"].asstr()[()]
             side = f["events/side"].asstr()[()]
             src = f["events/source"].asstr()[()]
+        detected = src != "c3d"  # the C3D's own events are rows of /events too (source c3d), not detections
         for s in ("left", "right"):
             for k in ("foot_strike", "foot_off"):
-                ts = np.sort(t[(kind == k) & (side == s)])
+                ts = np.sort(t[(kind == k) & (side == s) & detected])
                 assert np.all(np.diff(ts) > 0.2), (r.trial_id, s, k, ts)
         assert "force" in set(src) and "shoe" in set(src)

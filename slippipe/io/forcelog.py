@@ -54,6 +54,14 @@ MOMENT_UNITS = {"N*m": 1.0, "Nm": 1.0, "N.m": 1.0, "N m": 1.0, "N*mm": 1e-3, "Nm
 #: Accepted time units and their factor to s.
 TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6}
 
+#: Sidecar ``format`` and the newest ``format_version`` this reader knows.
+FORMAT = "slippipe-forcelog"
+FORMAT_VERSION = 1
+#: Largest plausible load on one foot (N): about 15 body weights of a 100 kg person, beyond any landing
+#: from a jump; a larger peak means a wrong unit or a corrupt file.
+MAX_FOOT_FORCE_N = 15000.0
+#: Largest plausible value of one force/moment sample (N or N*m); larger samples are corrupt and dropped.
+_MAX_SAMPLE = 1e6
 _LOG_SUFFIXES = (".csv", ".asc")
 _SENSOR_NAME = re.compile(r"^(left|right)(_[A-Za-z0-9]+)?$")
 _MAX_JITTER = 0.45  # largest distance (in sample periods) of a time stamp from its grid point
@@ -263,15 +271,39 @@ def _read_sidecar(path: Path, sidecar) -> tuple[dict, Path | None]:
         return dict(sidecar), None
     spath = Path(sidecar)
     try:
-        data = json.loads(spath.read_text(encoding="utf-8"))
+        data = json.loads(spath.read_text(encoding="utf-8"), parse_constant=_no_json_constant)
     except FileNotFoundError:
         raise InputFileError(spath, "sidecar", "file not found.", "Give an existing JSON sidecar or none.") from None
+    except UnicodeDecodeError as exc:
+        raise InputFileError(spath, "sidecar", f"not UTF-8 text ({exc.reason} at byte {exc.start}).",
+                             "Save the sidecar as UTF-8 JSON.") from None
+    except OSError as exc:
+        raise InputFileError(spath, "sidecar", f"cannot be read: {exc.strerror or exc}.",
+                             "Check the path and permissions.") from None
     except json.JSONDecodeError as exc:
         raise InputFileError(spath, f"line {exc.lineno}", f"not valid JSON: {exc.msg}.",
                              "Fix the JSON syntax (see docs/forcelog.md for an example).") from None
+    except ValueError as exc:  # NaN / Infinity, which JSON does not have
+        raise InputFileError(spath, "sidecar", f"not valid JSON: {exc}.",
+                             "Write numbers as finite JSON numbers.") from None
     if not isinstance(data, dict):
         raise InputFileError(spath, "top level", "expected a JSON object.", "See docs/forcelog.md.")
+    fmt = data.get("format", FORMAT)
+    if fmt != FORMAT:
+        raise InputFileError(spath, "format", f"expected {FORMAT!r}, got {fmt!r}.",
+                             "This sidecar is not a slippipe force-log sidecar; see docs/forcelog.md.")
+    version = data.get("format_version", FORMAT_VERSION)
+    if isinstance(version, bool) or not isinstance(version, int) or version < 1:
+        raise InputFileError(spath, "format_version", f"expected a positive integer, got {version!r}.",
+                             f"Version {FORMAT_VERSION} is the current one.")
+    if version > FORMAT_VERSION:
+        raise InputFileError(spath, "format_version", f"is {version}; this slippipe reads version "
+                             f"{FORMAT_VERSION} and older.", "Upgrade slippipe to read this log.")
     return data, spath
+
+
+def _no_json_constant(name: str):
+    raise ValueError(f"{name} is not a JSON number")
 
 
 def _unit_factor(where, key: str, value, table: Mapping[str, float]) -> float:
@@ -595,6 +627,9 @@ def read_forcelog(path: str | os.PathLike, *, rate_hz: float | None = None,
 
     # grid
     pos = (t - t[0]) * rate_hz
+    if not np.all(np.isfinite(pos)) or pos[-1] > 2**52:
+        raise InputFileError(path, "time", f"time stamps run from {t[0]:.6g} to {t[-1]:.6g} s: too far apart to "
+                             f"index at {rate_hz:g} Hz.", "Check the time column and its unit (sidecar units.time).")
     k = np.rint(pos).astype(np.int64)
     off = np.abs(pos - k)
     bad = np.flatnonzero(off > _MAX_JITTER)
@@ -609,6 +644,10 @@ def read_forcelog(path: str | os.PathLike, *, rate_hz: float | None = None,
         raise InputFileError(path, f"line {line_nos[j]}", f"two time stamps ({t[j - 1]:.6g} s and {t[j]:.6g} s) within "
                              f"one {rate_hz:g} Hz sample period.", "Remove the duplicated sample.")
     n = int(k[-1]) + 1
+    if n > 10 * t.size + 100_000:
+        raise InputFileError(path, "time", f"time stamps span {t[-1] - t[0]:.6g} s, {n} samples at {rate_hz:g} Hz, "
+                             f"for {t.size} rows: more than 90 % of the log would be missing.",
+                             "Check the time column and its unit (sidecar units.time).")
     grid = t[0] + np.arange(n) / rate_hz
     row_missing = np.ones(n, dtype=bool)
     row_missing[k] = False
@@ -646,6 +685,26 @@ def read_forcelog(path: str | os.PathLike, *, rate_hz: float | None = None,
                                  "Use -1 when the sensor reports the load on itself rather than on the foot.")
         cols = [index[f"{s}_{c}"] for c in COMPONENTS]
         vals = data[:, cols] * np.array([f_force] * 3 + [f_moment] * 3)
+        with np.errstate(invalid="ignore"):
+            wild = np.isinf(vals) | (np.abs(vals) > _MAX_SAMPLE)
+        if wild.any():
+            rows_bad = np.flatnonzero(wild.any(axis=1))
+            j = int(rows_bad[0])
+            if rows_bad.size > max(5, 0.01 * vals.shape[0]):
+                raise InputFileError(path, f"line {line_nos[j]}", f"{rows_bad.size} rows of sensor {s!r} hold values "
+                                     f"beyond +-{_MAX_SAMPLE:g} N or N*m (e.g. {data[j, cols][wild[j]][0]!r} in the "
+                                     "file).", "The log is corrupt or its units are wrong; re-export it.")
+            problems.append(f"sensor {s!r}: {rows_bad.size} sample(s) beyond +-{_MAX_SAMPLE:g} N or N*m (first at "
+                            f"line {line_nos[j]}: {data[j, cols][wild[j]][0]!r}) treated as missing")
+            vals[wild.any(axis=1)] = np.nan
+        with np.errstate(invalid="ignore"):
+            peak = float(np.nanmax(np.linalg.norm(vals[:, :3], axis=1))) if np.isfinite(vals[:, :3]).any() else 0.0
+        if peak > MAX_FOOT_FORCE_N:
+            unit = units.get("force", "N")
+            raise InputFileError(where, "units.force", f"sensor {s!r} peaks at {peak / 1e3:.4g} kN with force unit "
+                                 f"{unit!r}; a foot bears at most about {MAX_FOOT_FORCE_N / 1e3:g} kN (15 body "
+                                 "weights).", "Check units.force in the sidecar (N rather than kN?)." +
+                                 (f" Read as N, the peak would be {peak / f_force:.4g} N." if f_force != 1 else ""))
         frame = f"sensor_{s}"
         raw[s] = Stream(t.copy(), {"force": Channel(vals[:, :3].copy(), "N", frame, ("x", "y", "z"),
                                                     {"orig_unit": units.get("force", "N")}),
@@ -666,7 +725,13 @@ def read_forcelog(path: str | os.PathLike, *, rate_hz: float | None = None,
                             rate_hz, {"clock": "logger", "sensor": s, "foot": foot, "polarity": polarity})
     trigger = None
     if "trigger" in index:
-        tv = data[:, index["trigger"]]
+        tv = data[:, index["trigger"]].copy()
+        with np.errstate(invalid="ignore"):
+            wild = np.isinf(tv) | (np.abs(tv) > _MAX_SAMPLE)
+        if wild.any():
+            problems.append(f"trigger: {int(wild.sum())} sample(s) infinite or beyond +-{_MAX_SAMPLE:g} treated as "
+                            "missing")
+            tv[wild] = np.nan
         raw["trigger"] = Stream(t.copy(), {"trigger": Channel(tv.copy(), trig_unit)}, rate_hz, {"clock": "logger"})
         tg = np.full(n, np.nan)
         tg[k] = tv
