@@ -1,11 +1,16 @@
-"""Command line: ``slippipe ingest``, ``slippipe info``.
+"""Command line: ``slippipe ingest | validate | hzd | report | export | simulate | config | info``.
 
 Exit codes: 0 ok; 1 input or data error (a batch: any trial failed);
 2 usage error; 70 internal error (a bug: rerun with ``--debug`` and report it).
+
+The options of every stage come from its parameters dataclass
+(:mod:`slippipe.stages`): one declaration gives the option, its ``--help``
+text with the default, its check and its configuration-file key.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -37,6 +42,8 @@ def cli(verbose: int, debug: bool):
     \b
     Typical use:
       slippipe ingest raw/ -o processed/
+      slippipe validate processed/
+      slippipe report processed/ -o reports/
       slippipe info processed/<trial>_desc-slippipe_trial.h5
     """
     _State.debug = debug
@@ -44,51 +51,206 @@ def cli(verbose: int, debug: bool):
 
 
 # ------------------------------------------------------------------------------------------------
+# options generated from stage parameters
+# ------------------------------------------------------------------------------------------------
+
+def _field_type(f: dataclasses.Field):
+    default = f.default
+    ann = str(f.type)
+    meta = f.metadata
+    if meta.get("choices"):
+        return click.Choice([str(c) for c in meta["choices"]])
+    if isinstance(default, bool) or ann.startswith("bool"):
+        return None
+    lo, hi = meta.get("min"), meta.get("max")
+    if isinstance(default, int) or ann.startswith("int"):
+        return click.IntRange(min=lo, max=hi) if (lo is not None or hi is not None) else int
+    if isinstance(default, float) or "float" in ann:
+        if lo is not None or hi is not None:
+            return click.FloatRange(min=lo, max=hi, min_open=bool(meta.get("min_open")))
+        return float
+    return str
+
+
+def _option_name(f: dataclasses.Field) -> str:
+    return f.metadata.get("cli") or "--" + f.name.replace("_", "-")
+
+
+def stage_options(stage_names, *, prefix: bool = False):
+    """A decorator adding the click options of the named stages' parameters."""
+    from .stages import get_stage
+
+    def deco(fn):
+        for name in reversed(list(stage_names)):
+            try:
+                stage = get_stage(name)
+            except ImportError:
+                continue
+            for f in reversed(stage.Params.fields_info()):
+                meta = f.metadata
+                dest = f"{name}__{f.name}"
+                opt = _option_name(f)
+                default = f.default
+                help_text = meta["help"]
+                if isinstance(default, bool):
+                    off = meta.get("flag") or "--no-" + opt[2:]
+                    fn = click.option(f"{opt}/{off}", dest, default=None,
+                                      help=f"{help_text}  [default: {opt if default else off}]")(fn)
+                    continue
+                if meta.get("flag"):
+                    fn = click.option(meta["flag"], f"{dest}__off", is_flag=True,
+                                      help=f"Turn off {opt} (stage {name}).")(fn)
+                typ = _field_type(f)
+                shown = "none" if default is None else (",".join(map(str, default)) if isinstance(default, tuple)
+                                                        else str(default))
+                nargs = meta.get("nargs") or 1
+                fn = click.option(opt, dest, type=typ, default=None, nargs=nargs, show_default=False,
+                                  help=f"{help_text}  [default: {shown}]")(fn)
+        return fn
+
+    return deco
+
+
+def collect_params(stage_names, kwargs: dict, *, config_values: dict | None = None) -> dict:
+    """Stage parameters from the CLI keyword arguments (consumed from `kwargs`) over the configuration file."""
+    from .stages import get_stage
+
+    out = {}
+    config_values = config_values or {}
+    for name in stage_names:
+        try:
+            stage = get_stage(name)
+        except ImportError:
+            continue
+        values = dict(config_values.get(name, {}))
+        for f in stage.Params.fields_info():
+            key = f"{name}__{f.name}"
+            v = kwargs.pop(key, None)
+            off = kwargs.pop(f"{key}__off", None)
+            if off:
+                v = None if not isinstance(f.default, bool) else False
+                values[f.name] = v
+                continue
+            if v is not None:
+                values[f.name] = tuple(v) if isinstance(v, (list, tuple)) else v
+        out[name] = stage.Params.from_mapping(values, where=f"[{name}]")
+    return out
+
+
+def _load_config(paths, config_file):
+    """Per-stage values of the lab configuration file (``--config`` or ``slippipe.toml`` of the dataset)."""
+    try:
+        from . import config as config_mod
+    except ImportError:
+        if config_file:
+            raise SlippipeError("--config: this installation has no configuration support.")
+        return {}, None
+    return config_mod.find_and_load(list(paths), config_file)
+
+
+# ------------------------------------------------------------------------------------------------
+# batch output
+# ------------------------------------------------------------------------------------------------
+
+def _run_with_progress(label: str, n: int, run, no_progress: bool):
+    if no_progress or n <= 1 and not sys.stderr.isatty():
+        return run(lambda r: None)
+    with click.progressbar(length=n, label=label, file=sys.stderr, show_pos=True,
+                           item_show_func=lambda r: r.trial_id if r else None) as bar:
+        return run(lambda r: bar.update(1, r))
+
+
+def _finish(results, as_json: bool, columns, note) -> None:
+    n_ok = sum(r.status == "ok" for r in results)
+    n_failed = sum(r.status == "failed" for r in results)
+    n_skipped = sum(r.status == "skipped" for r in results)
+    if as_json:
+        click.echo(json.dumps({"n_ok": n_ok, "n_failed": n_failed, "n_skipped": n_skipped,
+                               "trials": [r.to_dict() for r in results]}, indent=2, default=_json_default))
+    else:
+        width = max([len(r.trial_id) for r in results] + [5])
+        click.echo(f"{'trial':<{width}}  {'status':<7}  " + "  ".join(f"{h:>{w}}" for h, w, _ in columns) + "  note")
+        for r in results:
+            if r.status == "ok":
+                cells = "  ".join(f"{fmt(r):>{w}}" for _, w, fmt in columns)
+                text = note(r)
+                if _State.verbose and r.problems:
+                    text = "; ".join(r.problems)
+                click.echo(f"{r.trial_id:<{width}}  {'ok':<7}  {cells}  {text}")
+            else:
+                blank = "  ".join(f"{'':>{w}}" for _, w, _ in columns)
+                click.echo(f"{r.trial_id:<{width}}  {r.status:<7}  {blank}  {r.error}")
+        click.echo(f"{n_ok} ok, {n_failed} failed, {n_skipped} skipped")
+    for r in results:
+        if r.status == "failed":
+            click.echo(f"Error: {r.error}", err=True)
+            if r.internal and _State.debug and r.traceback:
+                click.echo(r.traceback, err=True)
+    if any(r.status == "failed" for r in results):
+        internal_only = all(r.internal for r in results if r.status == "failed")
+        raise SystemExit(EXIT_INTERNAL if internal_only else EXIT_DATA)
+
+
+_batch_options = [
+    click.option("-j", "--jobs", type=click.IntRange(1, 256), default=1, show_default=True,
+                 help="Trials processed in parallel (local processes)."),
+    click.option("--scheduler", default=None, metavar="ADDRESS|local",
+                 help="Run on a Dask distributed scheduler (tcp://host:8786), or 'local' to start a "
+                      "LocalCluster of --jobs workers (at least 2).  [default: none]"),
+    click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON on stdout.  [default: table]"),
+    click.option("--fail-fast", is_flag=True,
+                 help="Stop at the first failed trial (trials then run one at a time).  [default: go on]"),
+    click.option("--no-progress", is_flag=True, help="No progress bar on stderr.  [default: bar]"),
+    click.option("--config", "config_file", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+                 default=None, help="Lab configuration file (TOML).  [default: slippipe.toml of the dataset, if any]"),
+]
+
+
+def batch_options(fn):
+    """The options every batch command shares."""
+    for opt in reversed(_batch_options):
+        fn = opt(fn)
+    return fn
+
+
+def _trial_files(paths) -> list[Path]:
+    files: list[Path] = []
+    for p in paths:
+        p = Path(p)
+        if p.is_dir():
+            files += sorted(q for q in p.rglob("*_trial.h5") if q.is_file())
+        else:
+            files.append(p)
+    if not files:
+        raise SlippipeError(f"no trial files (*_trial.h5) found in {', '.join(str(p) for p in paths)}. "
+                            "Run `slippipe ingest` first, or pass trial files.")
+    return files
+
+
+# ------------------------------------------------------------------------------------------------
 # ingest
 # ------------------------------------------------------------------------------------------------
 
+_INGEST = ("kinematics", "sync", "events", "kinetics")
+
+
 @cli.command(epilog=_EXIT_HELP)
 @click.argument("paths", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path))
-@click.option("-o", "--output", "out_dir", type=click.Path(file_okay=False, path_type=Path),
-              default=Path("processed"), show_default=True, help="Folder for the HDF5 trial files.")
-@click.option("--force", is_flag=True, help="Replace existing trial files.  [default: keep them, report 'skipped']")
-@click.option("-j", "--jobs", type=click.IntRange(1, 64), default=1, show_default=True,
-              help="Trials processed in parallel (processes).")
+@click.option("-o", "--output", "out_dir", type=click.Path(path_type=Path), default=Path("processed"),
+              show_default=True, help="Folder for the HDF5 trial files.")
+@click.option("--force", is_flag=True, help="Replace the groups ingest writes in existing trial files (other "
+              "stages' groups are kept, and marked stale if their inputs changed).  [default: keep files, "
+              "report 'skipped']")
 @click.option("--fz-min", "fz_min_n", type=click.FloatRange(min=0.0), default=20.0, show_default=True,
               help="Force-plate COP is NaN where |vertical force| is below this (N).")
-@click.option("--markerset", default=None, metavar="NAME|FILE",
-              help="Marker set: a built-in name or a JSON/TOML mapping file.  [default: plug-in-gait]")
-@click.option("--cutoff", "cutoff_hz", type=click.FloatRange(min=0.0, min_open=True), default=6.0, show_default=True,
-              help="Marker low-pass cutoff (Hz), zero-lag Butterworth, order 4, two-pass corrected.")
-@click.option("--no-filter", is_flag=True, help="Do not low-pass the markers.  [default: filter]")
-@click.option("--max-gap", type=click.IntRange(min=0), default=10, show_default=True,
-              help="Longest marker gap filled by cubic spline (frames); longer gaps stay NaN.")
-@click.option("--events", "event_source", type=click.Choice(["auto", "force", "kinematic", "c3d"]), default="auto",
-              show_default=True, help="Gait events: force where available else kinematic (auto), or one source only.")
-@click.option("--event-threshold", "event_threshold_n", type=click.FloatRange(min=0.0, min_open=True), default=20.0,
-              show_default=True, help="Vertical force threshold for foot contact (N).")
-@click.option("--threshold-bw", type=click.FloatRange(0.0, 1.0, min_open=True), default=0.10, show_default=True,
-              help="COP and RCOF are masked below this normal force (fraction of body weight).")
-@click.option("--available-cof", type=click.FloatRange(min=0.0, min_open=True), default=None,
-              help="Available friction: steps whose early-stance RCOF exceeds it are marked.  [default: none]")
-@click.option("--n-boot", type=click.IntRange(min=0), default=200, show_default=True,
-              help="Bootstrap replicates for the circle-fit confidence intervals (0: none).")
-@click.option("--sync-method", type=click.Choice(["auto", "trigger", "xcorr", "events"]), default="auto",
-              show_default=True, help="Shoe-log clock sync: shared trigger, force cross-correlation with the plates, "
-                                      "or contact events vs kinematic events; auto picks the best available.")
-@click.option("--sync-search", "sync_search_s", type=click.FloatRange(min=0.0, min_open=True), default=2.0,
-              show_default=True, help="Half-width of the clock-offset search window (s).")
 @click.option("--forcelog-rate", "forcelog_rate_hz", type=click.FloatRange(min=0.0, min_open=True), default=None,
               help="Sampling rate of headerless force logs without a JSON sidecar (Hz).  [default: from the sidecar]")
-@click.option("--compress", is_flag=True,
-              help="gzip large datasets: about half the size, 3-4x slower writes.  [default: off]")
-@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON on stdout.  [default: table]")
-@click.option("--fail-fast", is_flag=True,
-              help="Stop at the first failed trial (trials then run one at a time).  [default: go on]")
-@click.option("--no-progress", is_flag=True, help="No progress bar on stderr.  [default: bar when stderr is a terminal]")
-def ingest(paths, out_dir, force, jobs, fz_min_n, markerset, cutoff_hz, no_filter, max_gap, event_source,
-           event_threshold_n, threshold_bw, available_cof, n_boot, sync_method, sync_search_s, forcelog_rate_hz,
-           compress, as_json, fail_fast, no_progress):
+@click.option("--compress/--no-compress", default=True,
+              help="LZF-compress large datasets (lossless).  [default: --compress]")
+@stage_options(_INGEST)
+@batch_options
+def ingest(paths, out_dir, force, fz_min_n, forcelog_rate_hz, compress, jobs, scheduler, as_json, fail_fast,
+           no_progress, config_file, **stage_kwargs):
     """Read C3D trials (and their shoe force logs) and write one HDF5 file per trial.
 
     PATHS are C3D files (or .c3d.zip) or folders searched recursively. The
@@ -107,86 +269,133 @@ def ingest(paths, out_dir, force, jobs, fz_min_n, markerset, cutoff_hz, no_filte
     from .io.paths import find_c3d_files
     from .runner import IngestOptions, ingest_batch
 
-    files = find_c3d_files(list(paths))
+    files, skipped_dirs = find_c3d_files(list(paths), report_dirs=True)
+    for d in skipped_dirs:
+        click.echo(f"skipped: {d}: is a folder named like a C3D file; pass the files inside it", err=True)
     if not files:
         raise SlippipeError(f"no C3D files found in {', '.join(str(p) for p in paths)}. "
                             "Pass .c3d files or folders holding them.")
+    config_values, _ = _load_config(paths, config_file)
+    params = collect_params(_INGEST, stage_kwargs, config_values=config_values)
     out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise SlippipeError(f"{out_dir}: is not a folder. Pass an output folder with -o.")
     options = IngestOptions(fz_min_n=fz_min_n, force=force, compress=compress, debug=_State.debug,
-                            markerset=markerset, cutoff_hz=None if no_filter else cutoff_hz, max_gap=max_gap,
-                            event_source=event_source, event_threshold_n=event_threshold_n,
-                            threshold_bw=threshold_bw, available_cof=available_cof, n_boot=n_boot,
-                            sync_method=sync_method, sync_search_s=sync_search_s,
-                            forcelog_rate_hz=forcelog_rate_hz)
-    results = []
-
-    def run(on_result):
-        return ingest_batch(files, out_dir, options=options, jobs=jobs, on_result=on_result, fail_fast=fail_fast)
-
-    if no_progress:
-        all_results = run(results.append)
-    else:
-        with click.progressbar(length=len(files), label=f"ingest {len(files)} trial(s)", file=sys.stderr,
-                               show_pos=True, item_show_func=lambda r: r.trial_id if r else None) as bar:
-            def on_result(r):
-                results.append(r)
-                bar.update(1, r)
-
-            all_results = run(on_result)
+                            forcelog_rate_hz=forcelog_rate_hz, params=params)
+    results = _run_with_progress(f"ingest {len(files)} trial(s)", len(files),
+                                 lambda cb: ingest_batch(files, out_dir, options=options, jobs=jobs,
+                                                         scheduler=scheduler, on_result=cb, fail_fast=fail_fast),
+                                 no_progress)
     _write_dataset_description(out_dir)
-    _report_ingest(all_results, as_json)
-    if any(r.internal for r in all_results):
-        for r in all_results:
-            if r.internal and _State.debug:
-                click.echo(r.traceback, err=True)
-        raise SystemExit(EXIT_INTERNAL if all(r.internal for r in all_results if r.status == "failed") else EXIT_DATA)
-    if any(r.status == "failed" for r in all_results):
-        raise SystemExit(EXIT_DATA)
+
+    def note(r):
+        parts = [f"{r.n_steps} steps" if "events" in r.stages else
+                 f"no kinematics ({r.skipped_stages.get('kinematics', 'skipped')})"]
+        if r.n_plates == 0:
+            parts.append("no force plates")
+        if r.sync:
+            parts.append(f"shoe log: {r.sync}")
+        return ", ".join(parts)
+
+    cols = [("frames", 6, lambda r: r.n_frames), ("Hz", 6, lambda r: f"{r.rate_hz:.1f}"),
+            ("mark", 4, lambda r: r.n_markers), ("fp", 2, lambda r: r.n_plates)]
+    _finish(results, as_json, cols, note)
 
 
 def _write_dataset_description(out_dir: Path):
     desc = out_dir / "dataset_description.json"
-    if desc.exists() or not out_dir.exists():
+    if desc.exists() or not out_dir.is_dir():
         return
     body = {"Name": "slippipe derivatives", "BIDSVersion": "1.9.0", "DatasetType": "derivative",
             "GeneratedBy": [{"Name": "slippipe", "Version": __version__}]}
     tmp = desc.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(body, indent=2) + "\n")
-    tmp.replace(desc)
+    try:
+        tmp.write_text(json.dumps(body, indent=2) + "\n")
+        tmp.replace(desc)
+    except OSError:
+        tmp.unlink(missing_ok=True)
 
 
-def _report_ingest(results, as_json: bool):
-    n_ok = sum(r.status == "ok" for r in results)
-    n_failed = sum(r.status == "failed" for r in results)
-    n_skipped = sum(r.status == "skipped" for r in results)
-    if as_json:
-        click.echo(json.dumps({"n_ok": n_ok, "n_failed": n_failed, "n_skipped": n_skipped,
-                               "trials": [r.to_dict() for r in results]}, indent=2))
-    else:
-        width = max([len(r.trial_id) for r in results] + [5])
-        click.echo(f"{'trial':<{width}}  {'status':<7}  {'frames':>6}  {'Hz':>6}  {'mark':>4}  {'fp':>2}  note")
-        for r in results:
-            if r.status == "ok":
-                parts = []
-                if "kinematics" in r.stages:
-                    parts.append(f"{r.n_steps} steps")
-                else:
-                    parts.append("no kinematics")
-                if r.n_plates == 0:
-                    parts.append("no force plates")
-                if r.sync:
-                    parts.append(f"shoe log: {r.sync}")
-                note = ", ".join(parts)
-                if _State.verbose and r.problems:
-                    note = "; ".join(r.problems)
-                click.echo(f"{r.trial_id:<{width}}  {'ok':<7}  {r.n_frames:>6}  {r.rate_hz:>6.1f}  {r.n_markers:>4}  "
-                           f"{r.n_plates:>2}  {note}")
-            else:
-                click.echo(f"{r.trial_id:<{width}}  {r.status:<7}  {'':>6}  {'':>6}  {'':>4}  {'':>2}  {r.error}")
-        click.echo(f"{n_ok} ok, {n_failed} failed, {n_skipped} skipped")
-    for r in results:
-        if r.status == "failed":
-            click.echo(f"Error: {r.error}", err=True)
+# ------------------------------------------------------------------------------------------------
+# validate / hzd (stages on trial files)
+# ------------------------------------------------------------------------------------------------
+
+def _stage_available(name: str) -> bool:
+    from .stages import get_stage
+
+    try:
+        get_stage(name)
+    except ImportError:
+        return False
+    return True
+
+
+def _model_summary(groups: dict) -> dict:
+    out = {}
+    model = groups.get("model")
+    if model is not None and "metrics" in model:
+        m = model["metrics"].attrs
+        for k in ("status", "failure", "q_rmse_deg", "q1_rmse_time_deg", "fn_rmse_bw", "fn_rmse_bw_id",
+                  "duration_ratio", "completed_fraction"):
+            if k in m:
+                out[k] = m[k]
+    hzd = groups.get("hzd")
+    if hzd is not None:
+        for k in ("fixed_point_xi2", "multiplier", "stable", "recovery"):
+            if k in hzd.attrs:
+                out[f"hzd_{k}"] = hzd.attrs[k]
+    return out
+
+
+@cli.command(epilog=_EXIT_HELP)
+@click.argument("paths", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path))
+@click.option("--force", is_flag=True, help="Replace existing /model (and /hzd) groups, and use stale inputs.  "
+              "[default: refuse]")
+@click.option("--no-hzd", is_flag=True, help="Do not run the hybrid-zero-dynamics stage after the fit.  "
+              "[default: run it]")
+@stage_options(("validate", "hzd"))
+@batch_options
+def validate(paths, force, no_hzd, jobs, scheduler, as_json, fail_fast, no_progress, config_file, **stage_kwargs):
+    """Fit the bipedal model to ingested trials and measure it against the experiment.
+
+    PATHS are trial files (*_trial.h5) or folders holding them. Writes /model
+    (and /hzd) into each trial file; stale or missing ingest groups are refused.
+
+    \b
+    Examples:
+      slippipe validate processed/
+      slippipe validate processed/sub-01 --gamma auto --jobs 2 --json
+    """
+    from .runner import apply_batch
+
+    if not _stage_available("validate"):
+        raise SlippipeError("validate: this installation has no validate stage.")
+    names = ["validate"] + ([] if no_hzd or not _stage_available("hzd") else ["hzd"])
+    files = _trial_files(paths)
+    config_values, _ = _load_config(paths, config_file)
+    params = collect_params(("validate", "hzd"), stage_kwargs, config_values=config_values)
+    results = _run_with_progress(f"validate {len(files)} trial(s)", len(files),
+                                 lambda cb: apply_batch(files, names, params=params, force=force,
+                                                        summarize=_model_summary, jobs=jobs, scheduler=scheduler,
+                                                        on_result=cb, fail_fast=fail_fast), no_progress)
+
+    def fmt(key, f="{:.2f}"):
+        def get(r):
+            v = r.summary.get(key)
+            if v is None:
+                return "-"
+            if isinstance(v, (list, tuple)):
+                v = float(np.nanmean(np.asarray(v, dtype=float)))
+            return f.format(v) if isinstance(v, (int, float)) else str(v)
+        return get
+
+    cols = [("q deg", 6, fmt("q_rmse_deg", "{:.1f}")), ("q1 t", 5, fmt("q1_rmse_time_deg", "{:.1f}")),
+            ("Fn BW", 6, fmt("fn_rmse_bw")), ("Fn id", 6, fmt("fn_rmse_bw_id")),
+            ("dur", 5, fmt("duration_ratio")), ("done", 5, fmt("completed_fraction"))]
+    _finish(results, as_json, cols, lambda r: "; ".join(x for x in (str(r.summary.get("status", "")),
+                                                                      str(r.summary.get("failure", "") or ""),
+                                                                      str(r.summary.get("hzd_recovery", "") or ""))
+                                                         if x))
 
 
 # ------------------------------------------------------------------------------------------------
@@ -201,28 +410,27 @@ def info(file, as_json, all_labels):
     """Describe a C3D file or a slippipe HDF5 trial file.
 
     Shows rates, frame count, duration, marker and analog labels, force
-    plates, events, subject data and the problems found while reading.
+    plates, events, subject data, the stages and whether any is stale, and
+    the problems found while reading.
 
     \b
     Examples:
       slippipe info raw/walk.c3d
       slippipe info processed/walk_desc-slippipe_trial.h5 --json
     """
-    from .info import describe
+    from .info import describe, format_description
 
     d = describe(file)
     if as_json:
         click.echo(json.dumps(d, indent=2, default=_json_default))
         return
-    from .info import format_description
-
     click.echo(format_description(d, all_labels=all_labels))
 
 
 def _json_default(o):
     if isinstance(o, np.ndarray):
         return o.tolist()
-    if isinstance(o, (np.floating, np.integer)):
+    if isinstance(o, (np.floating, np.integer, np.bool_)):
         return o.item()
     return str(o)
 
@@ -249,6 +457,12 @@ def main(argv=None):
         return EXIT_DATA
     except SystemExit as exc:
         return exc.code if isinstance(exc.code, int) else 0
+    except OSError as exc:  # the user's environment (disk full, permissions), not a bug
+        if _State.debug:
+            raise
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        click.echo(f"Error: {where}{exc.strerror or exc}", err=True)
+        return EXIT_DATA
     except Exception as exc:  # noqa: BLE001
         if _State.debug:
             raise

@@ -80,82 +80,126 @@ def _describe_c3d(path: Path) -> dict:
 
 
 def _describe_h5(path: Path) -> dict:
-    import h5py
+    """Describe a trial file through :func:`slippipe.open_trial` (any damage becomes one InputFileError)."""
+    from .errors import InputFileError, SlippipeError
 
-    from .io.hdf5 import check_format, read_group
-    from .trial import Group
+    try:
+        return _describe_trialfile(path)
+    except SlippipeError:
+        raise
+    except (KeyError, ValueError, TypeError, AttributeError, IndexError, OSError, RuntimeError) as exc:
+        raise InputFileError(path, "trial file", f"is damaged or not in the documented layout "
+                             f"({type(exc).__name__}: {exc}).",
+                             "Re-create it with `slippipe ingest --force` from the raw files.") from None
 
-    attrs = check_format(path)
-    out: dict = {"kind": "slippipe-trial", "file": str(path),
-                 "format_version": attrs.get("format_version"), "slippipe_version": attrs.get("slippipe_version"),
-                 "created": attrs.get("created"), "trial_id": attrs.get("trial_id"),
-                 "source_files": attrs.get("source_files"),
-                 "subject": {"mass_kg": attrs.get("subject_mass_kg"), "height_m": attrs.get("subject_height_m"),
-                             "name": attrs.get("subject_name", "")},
-                 "lab_frame": attrs.get("lab_frame"), "lab_rotation": attrs.get("lab_rotation"),
-                 "problems": attrs.get("problems", [])}
-    with h5py.File(path, "r") as f:
-        out["groups"] = sorted(f.keys())
-        pts = f["raw/points"]
-        labels = list(pts["labels"].asstr()[()])
-        t = pts["time"][()]
-        out["points"] = {"rate_hz": float(pts.attrs["rate_hz"]), "n_frames": int(t.size),
-                         "duration_s": float(t[-1] - t[0]) if t.size else 0.0, "n_markers": len(labels),
-                         "labels": labels}
-        if "raw/analog" in f:
-            a = f["raw/analog"]
-            out["analog"] = {"rate_hz": float(a.attrs["rate_hz"]), "n_channels": int(a["data"].shape[1]),
-                             "labels": list(a["labels"].asstr()[()]), "units": list(a["units"].asstr()[()]),
-                             "n_samples": int(a["data"].shape[0])}
+
+def _num(value, path, field) -> float:
+    from .errors import InputFileError
+
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise InputFileError(path, field, f"is {value!r}, not a number.",
+                             "Re-create the file with `slippipe ingest --force`.") from None
+
+
+def _describe_trialfile(path: Path) -> dict:
+    from .errors import InputFileError
+    from .io.trialfile import open_trial
+    from .trial import Group, Table
+
+    with open_trial(path) as t:
+        attrs = t.root
+        problems = attrs.get("problems", [])
+        out: dict = {"kind": "slippipe-trial", "file": str(path),
+                     "format_version": attrs.get("format_version"), "slippipe_version": attrs.get("slippipe_version"),
+                     "created": attrs.get("created"), "trial_id": attrs.get("trial_id"),
+                     "source_files": attrs.get("source_files"),
+                     "subject": {"mass_kg": attrs.get("subject_mass_kg"), "height_m": attrs.get("subject_height_m"),
+                                 "name": attrs.get("subject_name", "")},
+                     "lab_frame": attrs.get("lab_frame") if isinstance(attrs.get("lab_frame"), dict) else {},
+                     "lab_rotation": attrs.get("lab_rotation"),
+                     "problems": problems if isinstance(problems, list) else [str(problems)]}
+        out["groups"] = t.groups
+        out["stages"] = {g: {"stage": p.get("stage"), "version": p.get("stage_version"), "created": p.get("created"),
+                             "stale": t.stale.get(g, "")} for g, p in t.stages.items()}
+        out["stale"] = dict(t.stale)
+        if not t.has("raw/points"):
+            raise InputFileError(path, "/raw/points", "is missing.", "Re-create the file with `slippipe ingest --force`.")
+        pts = t.group("raw/points")
+        if not isinstance(pts, Group) or "labels" not in pts.items or "time" not in pts.items:
+            raise InputFileError(path, "/raw/points", "has no labels or no time.",
+                                 "Re-create the file with `slippipe ingest --force`.")
+        labels = [str(x) for x in np.asarray(pts["labels"].data).ravel()]
+        tt = np.asarray(pts["time"].data)
+        if tt.dtype.kind not in "fiu":
+            raise InputFileError(path, "/raw/points/time", f"is stored as {tt.dtype}, not numbers.",
+                                 "Re-create the file with `slippipe ingest --force`.")
+        out["points"] = {"rate_hz": _num(pts.attrs.get("rate_hz"), path, "/raw/points rate_hz"),
+                         "n_frames": int(tt.size), "duration_s": float(tt[-1] - tt[0]) if tt.size else 0.0,
+                         "n_markers": len(labels), "labels": labels}
+        if t.has("raw/analog"):
+            a = t.group("raw/analog")
+            out["analog"] = {"rate_hz": _num(a.attrs.get("rate_hz"), path, "/raw/analog rate_hz"),
+                             "n_channels": int(np.asarray(a["data"].data).shape[1]),
+                             "labels": [str(x) for x in np.asarray(a["labels"].data).ravel()],
+                             "units": [str(x) for x in np.asarray(a["units"].data).ravel()],
+                             "n_samples": int(np.asarray(a["data"].data).shape[0])}
         else:
             out["analog"] = {"rate_hz": 0.0, "n_channels": 0, "labels": [], "units": [], "n_samples": 0}
         plates = []
-        for name, g in f.get("raw/forceplates", {}).items():
-            plates.append({"name": name, "type": int(g.attrs["plate_type"]),
-                           "peak_vertical_n": float(np.nanmax(g["force"][:, 1])),
-                           "centre_m": np.round(g["centre"][()], 4).tolist()})
+        fps = t.get("raw/forceplates")
+        for name, g in (fps.items.items() if isinstance(fps, Group) else []):
+            plates.append({"name": name, "type": int(g.attrs.get("plate_type", 0)),
+                           "peak_vertical_n": float(np.nanmax(np.asarray(g["force"].data, dtype=float)[:, 1]))
+                           if np.asarray(g["force"].data).size else float("nan"),
+                           "centre_m": np.round(np.asarray(g["centre"].data, dtype=float), 4).tolist()})
         out["forceplates"] = plates
-        if "events" in f:
-            e = f["events"]
-            out["events"] = _events_summary(e["time"][()], e["kind"].asstr()[()], e["side"].asstr()[()],
-                                            e["source"].asstr()[()] if "source" in e else [""] * e["time"].size)
+        ev_node = t.get("events")
+        if ev_node is None:
+            ev_node = t.get("raw/events")
+        if ev_node is not None and not isinstance(ev_node, Table):
+            raise InputFileError(path, "/events", "is not a table.", "Re-create the file with `slippipe ingest --force`.")
+        if ev_node is not None:
+            c = ev_node.columns
+            n = ev_node.n_rows
+            out["events"] = _events_summary(np.asarray(c.get("time", np.full(n, np.nan)), dtype=float),
+                                            c.get("kind", [""] * n), c.get("side", [""] * n),
+                                            c.get("source", [""] * n))
         else:
             out["events"] = []
-        has_steps = "steps" in f
-        has_kinetics = "kinetics" in f
-        has_sync = "sync" in f
-    if has_steps:
-        steps = read_group(path, "steps")
-        out["steps"] = {k: np.asarray(v).tolist() for k, v in steps.columns.items()}
-    if has_kinetics:
-        kin = read_group(path, "kinetics")
-        circles, rollovers = {}, {}
-        for side, g in kin.items.items():
-            if side in ("left", "right") and hasattr(g, "items"):
-                if "circle" in g.items:
-                    circles[side] = dict(g.items["circle"].attrs)
-                if "rollover" in g.items:
-                    rollovers[side] = dict(g.items["rollover"].attrs)
-        for key, store in (("circle", circles), ("rollover", rollovers)):
-            if key in kin.items:
-                store["pooled"] = dict(kin.items[key].attrs)
-        shoe = kin.items.get("shoe")
-        if isinstance(shoe, Group):
-            for side, g in shoe.items.items():
+        steps = t.steps if t.has("steps") else None
+        if steps is not None:
+            out["steps"] = {k: steps[k].tolist() for k in steps.columns}
+        kin = t.get("kinetics")
+        if isinstance(kin, Group):
+            circles, rollovers = {}, {}
+            for side, g in kin.items.items():
                 if side in ("left", "right") and isinstance(g, Group):
                     if "circle" in g.items:
-                        circles[f"{side} (shoe)"] = dict(g.items["circle"].attrs)
+                        circles[side] = dict(g.items["circle"].attrs)
                     if "rollover" in g.items:
-                        rollovers[f"{side} (shoe)"] = dict(g.items["rollover"].attrs)
+                        rollovers[side] = dict(g.items["rollover"].attrs)
             for key, store in (("circle", circles), ("rollover", rollovers)):
-                if key in shoe.items:
-                    store["pooled (shoe)"] = dict(shoe.items[key].attrs)
-        if circles:
-            out["circles"] = circles
-        if rollovers:
-            out["rollovers"] = rollovers
-    if has_sync:
-        out["sync"] = dict(read_group(path, "sync").attrs)
+                if key in kin.items:
+                    store["pooled"] = dict(kin.items[key].attrs)
+            shoe = kin.items.get("shoe")
+            if isinstance(shoe, Group):
+                for side, g in shoe.items.items():
+                    if side in ("left", "right") and isinstance(g, Group):
+                        if "circle" in g.items:
+                            circles[f"{side} (shoe)"] = dict(g.items["circle"].attrs)
+                        if "rollover" in g.items:
+                            rollovers[f"{side} (shoe)"] = dict(g.items["rollover"].attrs)
+                for key, store in (("circle", circles), ("rollover", rollovers)):
+                    if key in shoe.items:
+                        store["pooled (shoe)"] = dict(shoe.items[key].attrs)
+            if circles:
+                out["circles"] = circles
+            if rollovers:
+                out["rollovers"] = rollovers
+        if t.has("sync"):
+            out["sync"] = t.sync
     return out
 
 
@@ -174,6 +218,8 @@ def format_description(d: dict, *, all_labels: bool = False) -> str:
         lines.append(f"  trial {d.get('trial_id')}, format v{d.get('format_version')}, slippipe "
                      f"{d.get('slippipe_version')}, created {d.get('created')}")
         lines.append(f"  groups: {', '.join(d.get('groups', []))}")
+        for g, why in (d.get("stale") or {}).items():
+            lines.append(f"  STALE /{g}: {why}")
     p = d["points"]
     lines.append(f"  points: {p['n_markers']} markers, {p['n_frames']} frames at {p['rate_hz']:g} Hz "
                  f"({p['duration_s']:.2f} s)")

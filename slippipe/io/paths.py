@@ -9,6 +9,7 @@ across a batch by adding the parent folder names where two files share one.
 
 from __future__ import annotations
 
+import hashlib
 import re
 from collections import Counter
 from dataclasses import dataclass
@@ -111,7 +112,8 @@ def unique_trial_ids(paths: list[Path]) -> list[TrialPath]:
                 base = parse_trial_path(p).trial_id
                 tid = "_".join([re.sub(r"[^A-Za-z0-9.+-]", "_", x) for x in parents] + [base])
                 if depth > 8:
-                    tid = f"{tid}_{abs(hash(str(Path(p).resolve()))) % 10**8:08d}"
+                    digest = hashlib.sha256(str(Path(p).resolve()).encode()).hexdigest()[:8]
+                    tid = f"{tid}_{digest}"
                 new.append(TrialPath(tid, tp.entities, tp.source))
             else:
                 new.append(tp)
@@ -129,23 +131,34 @@ def output_path(out_dir: Path, tp: TrialPath) -> Path:
     return sub / f"{tp.trial_id}_desc-slippipe_trial.h5"
 
 
-def find_c3d_files(inputs: list[Path]) -> list[Path]:
+def find_c3d_files(inputs: list[Path], *, report_dirs: bool = False):
     """C3D files named or found (recursively) in folders, sorted, without duplicates.
 
     Parameters
     ----------
     inputs : list of Path
         Files or folders.
+    report_dirs : bool, default False
+        Also return the folders whose name looks like a C3D file (``x.c3d/``),
+        which are not read.
 
     Returns
     -------
-    list of Path
+    list of Path, or (list of Path, list of Path) with `report_dirs`
     """
     found: list[Path] = []
+    odd_dirs: list[Path] = []
     for p in inputs:
         p = Path(p)
         if p.is_dir():
-            found += sorted(q for q in p.rglob("*") if q.is_file() and q.name.lower().endswith(C3D_SUFFIXES))
+            if p.name.lower().endswith(C3D_SUFFIXES):
+                odd_dirs.append(p)
+            for q in sorted(p.rglob("*")):
+                if q.name.lower().endswith(C3D_SUFFIXES):
+                    if q.is_file():
+                        found.append(q)
+                    elif q.is_dir():
+                        odd_dirs.append(q)
         else:
             found.append(p)
     seen = set()
@@ -155,4 +168,4 @@ def find_c3d_files(inputs: list[Path]) -> list[Path]:
         if key not in seen:
             seen.add(key)
             out.append(q)
-    return out
+    return (out, odd_dirs) if report_dirs else out
