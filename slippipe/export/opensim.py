@@ -3,10 +3,11 @@
 Frames and units
 ----------------
 OpenSim's ground has x forward, y up and z to the right, as slippipe's lab
-frame (``docs/hdf5.md``), so positions and forces are written unrotated when
-the kinematics used the lab plane. With ``plane="progression"`` they are
-rotated by ``/kinematics/sagittal_rotation`` into the sagittal frame that
-slippipe's angles are measured in, so that the planar model can follow them.
+frame (``docs/hdf5.md``). Positions and forces are rotated about the
+vertical by ``/kinematics/sagittal_rotation`` (per frame; the identity when
+the kinematics used the lab plane) into the sagittal frame that slippipe's
+angles are measured in, so that the planar model can follow them
+(``frame="lab"`` writes them unrotated).
 Lengths are in m (or mm in the ``.trc`` when asked), forces in N, moments in
 N*m, angles in rad (``inDegrees=no``).
 
@@ -211,11 +212,12 @@ def _wrap(a):
 class _Kinematics:
     """Joint centres and segment angles in the sagittal frame of the trial."""
 
-    def __init__(self, reader: TrialReader):
+    def __init__(self, reader: TrialReader, frame: str = "sagittal"):
         kin = reader.group("kinematics")
         self.time = kin["time"].data
         n = self.time.size
-        rot = kin["sagittal_rotation"].data if "sagittal_rotation" in kin else np.broadcast_to(np.eye(3), (n, 3, 3))
+        rot = (kin["sagittal_rotation"].data if "sagittal_rotation" in kin and frame == "sagittal"
+               else np.broadcast_to(np.eye(3), (n, 3, 3)))
         self.rotation = np.asarray(rot, dtype=float)
         pts = reader.group(reader.points_group_name())
         self.points = {k: np.einsum("nij,nj->ni", self.rotation, v.data) for k, v in pts.items.items()
@@ -469,7 +471,7 @@ def grf_columns(prefix: str, force: np.ndarray, point: np.ndarray, torque: np.nd
 def _nearest_rotation(kin: _Kinematics, t: np.ndarray) -> np.ndarray:
     idx = np.clip(np.searchsorted(kin.time, t), 0, kin.time.size - 1)
     prev = np.clip(idx - 1, 0, kin.time.size - 1)
-    idx = np.where(np.abs(kin.time[prev] - t) < np.abs(kin.time[idx] - t), prev, idx)
+    idx = np.where(np.abs(kin.time[prev] - t) <= np.abs(kin.time[idx] - t), prev, idx)  # ties: earlier frame
     return kin.rotation[idx]
 
 
@@ -556,7 +558,7 @@ def _finite_run(mask: np.ndarray) -> tuple[int, int] | None:
 
 def export_opensim(trial_path: str | os.PathLike, out_dir: str | os.PathLike, *, units: str = "m",
                    mass_kg: float | None = None, height_m: float | None = None,
-                   table: str = "winter") -> ExportResult:
+                   table: str = "winter", frame: str = "sagittal") -> ExportResult:
     """Write a trial's OpenSim files.
 
     Files (``<id>`` the trial id): ``<id>_markers.trc``; ``<id>_model.osim``;
@@ -581,6 +583,13 @@ def export_opensim(trial_path: str | os.PathLike, out_dir: str | os.PathLike, *,
         (height, when absent, from the thigh length).
     table : {"winter", "deleva_m", "deleva_f"}, default "winter"
         Anthropometric table (when the trial has no ``/model/params``).
+    frame : {"sagittal", "lab"}, default "sagittal"
+        Axes of every position and force written: the per-frame sagittal
+        frame slippipe's angles are measured in (``x_sag = R[k] @ x_lab``,
+        ``/kinematics/sagittal_rotation``, a rotation about the vertical by
+        the walking heading), which the planar model can follow; or the lab
+        frame unrotated (for 3D models; the planar model then cannot follow
+        a walk that is not along lab x).
 
     Returns
     -------
@@ -595,11 +604,13 @@ def export_opensim(trial_path: str | os.PathLike, out_dir: str | os.PathLike, *,
     """
     if units not in ("m", "mm"):
         raise ParameterError(f"export: units: expected 'm' or 'mm', got {units!r}.")
+    if frame not in ("sagittal", "lab"):
+        raise ParameterError(f"export: frame: expected 'sagittal' or 'lab', got {frame!r}.")
     reader = TrialReader(trial_path)
     out = Path(out_dir)
     tid = reader.trial_id
     res = ExportResult(trial_id=tid, path=reader.path)
-    kin = _Kinematics(reader)
+    kin = _Kinematics(reader, frame)
     params, source = _subject_params(reader, kin, mass_kg=mass_kg, height_m=height_m, table=table)
     if not kin.has_trunk:
         res.problems.append("no trunk markers: the HAT angle is unknown; hat_tilt is not tracked by the m7_/slp_ "

@@ -1,0 +1,341 @@
+"""OpenSim export, checked by OpenSim 4.6 itself (file adapters, IK solver, ID tool).
+
+Needs the optional ``opensim`` package (``pip install 'slippipe[opensim]'``).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+osim = pytest.importorskip("opensim")
+
+from slippipe.export import export_trial  # noqa: E402
+from slippipe.export.opensim import COORDINATES, q_from_opensim, segment_angles_from_opensim  # noqa: E402
+from slippipe.runner import IngestOptions, ingest_batch  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+RAW = REPO / "raw"
+PUBLIC = REPO.parent / "shared" / "data" / "public"
+PIG_WALK = PUBLIC / "biomechzoo" / "HC002D06.c3d"  # Plug-in Gait full body, 2 plates, walk
+
+osim.Logger.setLevelString("error")
+
+
+def _ingest(paths, out):
+    res = ingest_batch([Path(p) for p in paths], Path(out), options=IngestOptions(force=True))
+    bad = [r for r in res if r.status != "ok"]
+    assert not bad, [(r.trial_id, r.status, getattr(r, "message", "")) for r in bad]
+    return sorted(Path(out).rglob("*_trial.h5"))
+
+
+@pytest.fixture(scope="module")
+def samples(tmp_path_factory):
+    """The three sample trials of raw/, ingested and exported (metres)."""
+    if not RAW.is_dir():
+        pytest.skip("raw/ sample trials absent")
+    base = tmp_path_factory.mktemp("h16_samples")
+    files = _ingest(sorted(RAW.rglob("*.c3d")), base / "processed")
+    out = []
+    for f in files:
+        res = export_trial(f, base / "opensim", to="opensim")
+        out.append((f, res))
+    return out
+
+
+def _trc_markers(path):
+    table = osim.TimeSeriesTableVec3(str(path))
+    t = np.array(table.getIndependentColumn())
+    labels = list(table.getColumnLabels())
+    data = {}
+    for j, lab in enumerate(labels):
+        col = table.getDependentColumnAtIndex(j)
+        data[lab] = np.array([[col[i][k] for k in range(3)] for i in range(col.size())])
+    return t, data, table
+
+
+def _nearest(t_frames, rot, t):
+    """Rotation of the nearest frame (independent of the exporter's search)."""
+    idx = np.abs(t[:, None] - t_frames[None, :]).argmin(axis=1)
+    return rot[idx]
+
+
+def _sto(path):
+    table = osim.TimeSeriesTable(str(path))
+    t = np.array(table.getIndependentColumn())
+    labels = list(table.getColumnLabels())
+    mat = table.getMatrix().to_numpy()
+    return t, {lab: mat[:, j] for j, lab in enumerate(labels)}
+
+
+# ----------------------------------------------------------------------------------------------
+# Round trips through OpenSim's file adapters
+# ----------------------------------------------------------------------------------------------
+def test_trc_equals_trial_markers(samples):
+    for h5, res in samples:
+        t, data, table = _trc_markers(res.files["trc"])
+        assert table.getTableMetaDataAsString("Units") == "m"
+        with h5py.File(h5) as f:
+            time = f["kinematics/time"][()]
+            xyz = f["raw/points/xyz"][()]
+            labels = list(f["raw/points/labels"].asstr()[()])
+            knee = f["kinematics/joint_centres/left_knee"][()] if "joint_centres" in f["kinematics"] else \
+                f["kinematics/points/left_knee"][()]
+            rot = f["kinematics/sagittal_rotation"][()]
+        # OpenSim ground = slippipe's lab axes (x fwd, y up, z right), turned per frame about the vertical
+        # into the sagittal frame of slippipe's angles
+        assert np.allclose(rot[:, 1, :], [0, 1, 0]) and np.allclose(rot[:, :, 1], [0, 1, 0])
+        xyz = np.einsum("nij,nmj->nmi", rot, xyz)
+        knee = np.einsum("nij,nj->ni", rot, knee)
+        np.testing.assert_allclose(t, time, rtol=0, atol=1e-12)
+        for i, lab in enumerate(labels):
+            name = lab.replace(":", "_").replace(" ", "_")
+            np.testing.assert_array_equal(np.isnan(data[name]), np.isnan(xyz[:, i]))
+            np.testing.assert_allclose(data[name], xyz[:, i], rtol=0, atol=1e-9, equal_nan=True)
+        np.testing.assert_allclose(data["slp_left_knee"], knee, rtol=0, atol=1e-9, equal_nan=True)
+
+
+def test_trc_in_millimetres(samples, tmp_path):
+    h5, res_m = samples[0]
+    res = export_trial(h5, tmp_path, to="opensim", units="mm")
+    _, mm, table = _trc_markers(res.files["trc"])
+    _, m, _ = _trc_markers(res_m.files["trc"])
+    assert table.getTableMetaDataAsString("Units") == "mm"
+    for k in m:
+        np.testing.assert_allclose(mm[k] / 1000.0, m[k], rtol=1e-15, atol=1e-12, equal_nan=True)
+
+
+def test_mot_equals_trial_forces(samples):
+    for h5, res in samples:
+        t, cols = _sto(res.files["grf_plates"])
+        with h5py.File(h5) as f:
+            np.testing.assert_allclose(t, f["raw/analog/time"][()], rtol=0, atol=1e-12)
+            for name in f["raw/forceplates"]:
+                g = f["raw/forceplates"][name]
+                force, cop, moment, centre = g["force"][()], g["cop"][()], g["moment"][()], g["centre"][()]
+                loaded = np.all(np.isfinite(cop), axis=1)
+                assert loaded.any()
+                R = _nearest(f["kinematics/time"][()], f["kinematics/sagittal_rotation"][()], t)
+                force, cop, moment = (np.einsum("nij,nj->ni", R, a) for a in (force, cop, moment))
+                centre = np.einsum("nij,j->ni", R, centre)
+                for i, c in enumerate("xyz"):
+                    np.testing.assert_allclose(cols[f"{name}_ground_force_v{c}"][loaded], force[loaded, i],
+                                               rtol=0, atol=1e-9)
+                    np.testing.assert_allclose(cols[f"{name}_ground_force_p{c}"][loaded], cop[loaded, i],
+                                               rtol=0, atol=1e-9)
+                    assert np.all(cols[f"{name}_ground_force_v{c}"][~loaded] == 0.0)
+                # torque about the COP: the moment about the plate centre moved to the COP
+                torque = np.column_stack([cols[f"{name}_ground_torque_{c}"] for c in "xyz"])
+                pos = np.column_stack([cols[f"{name}_ground_force_p{c}"] for c in "xyz"]) - centre
+                fv = np.column_stack([cols[f"{name}_ground_force_v{c}"] for c in "xyz"])
+                np.testing.assert_allclose((torque + np.cross(pos, fv))[loaded], moment[loaded], rtol=0, atol=1e-9)
+                # only the free moment is left: no horizontal torque at the COP of a plate surface
+                assert np.nanmax(np.abs(torque[loaded][:, [0, 2]])) < 1e-6 * np.nanmax(np.abs(moment))
+            if "grf_shoes" in res.files:
+                ts, sc = _sto(res.files["grf_shoes"])
+                for side in ("left", "right"):
+                    if f"forces/{side}" not in f:
+                        continue
+                    force, cop = f[f"forces/{side}/force"][()], f[f"forces/{side}/cop"][()]
+                    R = f["kinematics/sagittal_rotation"][()]
+                    force, cop = (np.einsum("nij,nj->ni", R, a) for a in (force, cop))
+                    ok = np.all(np.isfinite(cop), axis=1) & np.all(np.isfinite(force), axis=1)
+                    for i, c in enumerate("xyz"):
+                        np.testing.assert_allclose(sc[f"shoe_{side}_ground_force_v{c}"][ok], force[ok, i],
+                                                   rtol=0, atol=1e-9)
+                        np.testing.assert_allclose(sc[f"shoe_{side}_ground_force_p{c}"][ok], cop[ok, i],
+                                                   rtol=0, atol=1e-9)
+
+
+def test_external_loads_and_model_load_in_opensim(samples):
+    for _, res in samples:
+        model = osim.Model(str(res.files["osim"]))
+        model.initSystem()
+        names = [model.getCoordinateSet().get(i).getName() for i in range(model.getCoordinateSet().getSize())]
+        assert tuple(names) == COORDINATES
+        loads = osim.ExternalLoads(str(res.files["external_loads"]), True)
+        assert loads.getSize() >= 1
+        for i in range(loads.getSize()):
+            ef = loads.get(i)
+            assert ef.get_applied_to_body().startswith("foot_")
+            assert ef.get_force_expressed_in_body() == "ground"
+
+
+def test_model_mass_and_joint_conventions(samples):
+    """Total mass equals the subject's; a +0.3 rad knee coordinate flexes the knee (model.md q2 > 0)."""
+    h5, res = samples[0]
+    model = osim.Model(str(res.files["osim"]))
+    state = model.initSystem()
+    with h5py.File(h5) as f:
+        mass = float(f.attrs["subject_mass_kg"])
+    assert model.getTotalMass(state) == pytest.approx(mass, rel=1e-12)
+    cs = model.getCoordinateSet()
+    cs.get("knee_flexion_l").setValue(state, 0.3)
+    cs.get("ankle_flexion_l").setValue(state, 0.2)
+    cs.get("hip_flexion_l").setValue(state, 0.1)
+    model.realizePosition(state)
+    shank = model.getBodySet().get("shank_l").getTransformInGround(state).R().convertRotationToBodyFixedXYZ()
+    thigh = model.getBodySet().get("thigh_l").getTransformInGround(state).R().convertRotationToBodyFixedXYZ()
+    foot = model.getBodySet().get("foot_l").getTransformInGround(state).R().convertRotationToBodyFixedXYZ()
+    beta = segment_angles_from_opensim({"hat_tilt": 0.0, "hip_flexion_l": 0.1, "knee_flexion_l": 0.3,
+                                        "ankle_flexion_l": 0.2, "hip_flexion_r": 0.0, "knee_flexion_r": 0.0,
+                                        "ankle_flexion_r": 0.0})
+    assert thigh.get(2) == pytest.approx(float(beta["left_thigh"]), abs=1e-12)  # beta_T = 0.1
+    assert shank.get(2) == pytest.approx(float(beta["left_shank"]), abs=1e-12)  # beta_S = 0.1 - 0.3
+    assert foot.get(2) == pytest.approx(float(beta["left_foot"]), abs=1e-12)   # beta_F = beta_S + 0.2
+    assert shank.get(2) == pytest.approx(-0.2, abs=1e-12)
+
+
+# ----------------------------------------------------------------------------------------------
+# Inverse kinematics
+# ----------------------------------------------------------------------------------------------
+def _ik(model_file, trc_file, prefix, *, every=1):
+    """OpenSim's InverseKinematicsSolver on the markers whose names start with `prefix`."""
+    model = osim.Model(str(model_file))
+    state = model.initSystem()
+    table = osim.TimeSeriesTableVec3(str(trc_file))
+    for lab in list(table.getColumnLabels()):
+        if not lab.startswith(prefix):
+            table.removeColumn(lab)
+    weights = osim.SetMarkerWeights()
+    for lab in table.getColumnLabels():
+        weights.cloneAndAppend(osim.MarkerWeight(lab, 1.0))
+    solver = osim.InverseKinematicsSolver(model, osim.MarkersReference(table, weights),
+                                          osim.SimTKArrayCoordinateReference(), np.inf)
+    solver.setAccuracy(1e-10)
+    times = np.array(table.getIndependentColumn())
+    idx = np.arange(0, times.size, every)
+    out = {c: np.full(times.size, np.nan) for c in COORDINATES}
+    cs = model.getCoordinateSet()
+    for k, i in enumerate(idx):
+        state.setTime(float(times[i]))
+        solver.assemble(state) if k == 0 or every > 1 else solver.track(state)
+        for c in COORDINATES:
+            out[c][i] = cs.get(c).getValue(state)
+    return times, out
+
+
+def _check_ik_reproduces_q(h5, res, *, tol_deg=0.5):
+    times, coords = _ik(res.files["osim"], res.files["trc"], "m7_")
+    with h5py.File(h5) as f:
+        q = f["coordinates/q"][()]
+        stance = f["coordinates/stance"].asstr()[()]
+        np.testing.assert_allclose(times, f["coordinates/time"][()], atol=1e-12)
+    q_os = q_from_opensim(coords, stance)
+    both = np.isfinite(q) & np.isfinite(q_os)
+    # every coordinate slippipe has is compared on most of its frames
+    assert np.all(both.sum(axis=0) >= 0.8 * np.isfinite(q).sum(axis=0))
+    err = np.degrees(np.abs(q_os - q))[both]
+    assert err.max() < tol_deg, err.max()
+    return float(err.max())
+
+
+@pytest.mark.slow
+def test_opensim_ik_reproduces_q_on_samples(samples):
+    """OpenSim IK of the exported model on the exported (7-link chain) joint-centre markers gives slippipe's q."""
+    worst = max(_check_ik_reproduces_q(h5, res) for h5, res in samples)
+    assert worst < 1e-3  # solver accuracy 1e-10: the chain markers are exact, so the match is too
+
+
+@pytest.mark.slow
+def test_opensim_ik_reproduces_q_on_public_pig_walk(tmp_path):
+    if not PIG_WALK.is_file():
+        pytest.skip("shared public data absent")
+    (h5,) = _ingest([PIG_WALK], tmp_path / "p")
+    res = export_trial(h5, tmp_path / "o", to="opensim")
+    assert _check_ik_reproduces_q(h5, res) < 1e-3
+
+
+def _numpy_ik(res, h5, frames):
+    """Independent IK: scipy least squares of the same chain on the slp_ markers (no OpenSim)."""
+    from scipy.optimize import least_squares
+
+    from slippipe.export.opensim import _chain_points  # the exported chain (lengths from the .osim below)
+
+    model = osim.Model(str(res.files["osim"]))
+    model.initSystem()
+    ms = model.getMarkerSet()
+    loc = {ms.get(i).getName(): ms.get(i).get_location().to_numpy() for i in range(ms.getSize())}
+    from slippipe.model.params import from_height_mass
+
+    p = from_height_mass(1.7, 70.0).replace(
+        thigh_length=float(np.linalg.norm(model.getJointSet().get("knee_l").get_frames(0).get_translation()
+                                          .to_numpy())),
+        shank_length=float(np.linalg.norm(model.getJointSet().get("ankle_l").get_frames(0).get_translation()
+                                          .to_numpy())),
+        hat_length=float(loc["m7_trunk_top"][1]),
+        heel_x=float(loc["m7_left_heel"][0]), heel_y=float(loc["m7_left_heel"][1]),
+        toe_x=float(loc["m7_left_toe"][0]), toe_y=float(loc["m7_left_toe"][1]))
+    _, data, _ = _trc_markers(res.files["trc"])
+    names = ["mid_hip", "trunk_top"] + [f"{s}_{k}" for s in ("left", "right")
+                                        for k in ("hip", "knee", "ankle", "heel", "toe")]
+    sol = {}
+    x0 = None
+    for i in frames:
+        target = {n: data[f"slp_{n}"][i, :2] for n in names}
+
+        def resid(x):
+            ang = {"hat": np.array([x[0]])}
+            for j, s in enumerate(("left", "right")):
+                th = x[0] + x[3 + 3 * j]
+                sh = th - x[4 + 3 * j]
+                ang.update({f"{s}_thigh": np.array([th]), f"{s}_shank": np.array([sh]),
+                            f"{s}_foot": np.array([sh + x[5 + 3 * j]])})
+            pts = _chain_points(p, ang, np.array([[x[1], x[2]]]))
+            return np.concatenate([pts[n][0] - target[n] for n in names])
+
+        if x0 is None:
+            x0 = np.r_[0.0, target["mid_hip"], np.zeros(6)]
+        r = least_squares(resid, x0, xtol=1e-14, ftol=1e-14, gtol=1e-14)
+        x0 = r.x
+        sol[i] = r.x
+    return sol
+
+
+@pytest.mark.slow
+def test_opensim_ik_on_measured_joint_centres_matches_independent_ik(samples):
+    """On slippipe's measured joint centres (slp_), OpenSim IK equals a scipy least-squares IK of the same chain.
+
+    This checks that OpenSim reads the model's geometry and markers as
+    exported; how far that least-squares pose is from slippipe's
+    direction-based q is reported in docs/opensim.md.
+    """
+    h5, res = next((h, r) for h, r in samples if "coordinates" in r.files)  # a trial with trunk markers
+    times, coords = _ik(res.files["osim"], res.files["trc"], "slp_")
+    frames = np.flatnonzero(np.all(np.isfinite(np.column_stack(list(coords.values()))), axis=1))[::25]
+    ref = _numpy_ik(res, h5, frames)
+    for i in frames:
+        got = np.array([coords[c][i] for c in COORDINATES])
+        np.testing.assert_allclose(np.degrees(got[[0, 3, 4, 5, 6, 7, 8]]),
+                                   np.degrees(ref[i][[0, 3, 4, 5, 6, 7, 8]]), atol=0.01)
+        np.testing.assert_allclose(got[1:3], ref[i][1:3], atol=1e-5)
+
+
+# ----------------------------------------------------------------------------------------------
+# Inverse dynamics
+# ----------------------------------------------------------------------------------------------
+@pytest.mark.slow
+def test_opensim_inverse_dynamics_runs_with_external_loads(samples, tmp_path):
+    h5, res = next((h, r) for h, r in samples if "id_setup" in r.files)
+    work = tmp_path / "id"
+    shutil.copytree(res.files["osim"].parent, work)
+    cwd = os.getcwd()
+    try:
+        os.chdir(work)
+        tool = osim.InverseDynamicsTool(res.files["id_setup"].name)
+        assert tool.run()
+    finally:
+        os.chdir(cwd)
+    t, tau = _sto(work / f"{res.trial_id}_id.sto")
+    for c in ("hip_flexion_l_moment", "knee_flexion_l_moment", "ankle_flexion_l_moment"):
+        assert np.all(np.isfinite(tau[c]))
+    # stance ankle: a plantarflexor moment of the order of body weight x foot length at push-off
+    with h5py.File(h5) as f:
+        mass = float(f.attrs["subject_mass_kg"])
+    peak = max(np.max(-tau["ankle_flexion_l_moment"]), np.max(-tau["ankle_flexion_r_moment"]))
+    assert 0.5 * mass < peak < 3.0 * mass  # 0.5-3 N*m/kg: the normal adult range at push-off
