@@ -1,0 +1,126 @@
+"""Read-only access to a trial file for the report (the one place that knows the file layout).
+
+Everything the report shows is read through :class:`TrialView`, a thin layer over
+:func:`slippipe.io.trialfile.open_trial` (the stage API's reader), which adds
+the lookups the figures need (a dataset's array, a table as a DataFrame, phase
+intervals, a group's stage parameters) and returns None for what is absent.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from ..io.trialfile import open_trial
+from ..trial import Channel, Group, Table
+
+__all__ = ["TrialView", "open_view"]
+
+
+class TrialView:
+    """Read-only view of one trial file (a context manager).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A slippipe trial file.
+
+    Attributes
+    ----------
+    path : Path
+        The file.
+    root : dict
+        Root attributes, decoded.
+    top : tuple of str
+        Names of the top-level groups present.
+    stale : dict of str to str
+        Stale groups with the reason (from the stage API).
+    """
+
+    def __init__(self, path):
+        self.path = Path(path)
+        self._t = open_trial(self.path)
+        self.root = dict(self._t.root)
+        self.top = tuple(self._t.groups)
+        self.stale = dict(self._t.stale)
+        self._steps = None
+
+    def __enter__(self) -> "TrialView":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Close the file."""
+        self._t.close()
+
+    # -- access -----------------------------------------------------------------------------------
+    def has(self, name: str) -> bool:
+        """Whether group or dataset ``name`` (``"kinetics/left/cop_ankle"``) exists."""
+        return self._t.has(name)
+
+    def node(self, name: str):
+        """Group, Table or Channel at ``name``; None when absent."""
+        key = name.strip("/")
+        if not self._t.has(key):
+            return None
+        parts = key.split("/")
+        # read one top-level group at once (raw subtrees one by one: raw is large)
+        depth = 2 if parts[0] == "raw" and len(parts) > 1 else 1
+        node = self._t.group("/".join(parts[:depth]))
+        for part in parts[depth:]:
+            if not isinstance(node, Group) or part not in node.items:
+                return None
+            node = node.items[part]
+        return node
+
+    def data(self, name: str):
+        """Array of the dataset ``name``; None when absent or not a dataset."""
+        n = self.node(name)
+        return n.data if isinstance(n, Channel) else None
+
+    def attrs(self, name: str) -> dict:
+        """Attributes of a group, table or dataset (``{}`` when absent)."""
+        n = self.node(name)
+        return dict(n.attrs) if n is not None else {}
+
+    def table(self, name: str):
+        """A table as a :class:`pandas.DataFrame`; None when absent or not a table."""
+        n = self.node(name)
+        return n.to_pandas() if isinstance(n, Table) else None
+
+    @property
+    def events(self):
+        """The events table (``time, kind, side, source``) or None."""
+        return self._t.events if self._t.has("events") else None
+
+    @property
+    def steps(self):
+        """The steps table joined with the per-step RCOF (see ``TrialFile.steps``), or None."""
+        if self._steps is None and self._t.has("steps"):
+            self._steps = self._t.steps
+        return self._steps
+
+    @property
+    def phase_intervals(self) -> list[tuple[str, float, float]]:
+        """Phase intervals ``(phase, t_start, t_end)`` (S1..S4), [] when absent."""
+        df = self.table("phases/intervals")
+        if df is None or not {"phase", "t_start", "t_end"} <= set(df.columns):
+            return []
+        return [(str(p), float(a), float(b)) for p, a, b in zip(df["phase"], df["t_start"], df["t_end"])]
+
+    def group_params(self, name: str) -> dict:
+        """The stage parameters recorded on a group (``params`` attribute), decoded."""
+        p = self.attrs(name).get("params", {})
+        if isinstance(p, str):
+            try:
+                p = json.loads(p)
+            except json.JSONDecodeError:
+                p = {"params": p}
+        return p if isinstance(p, dict) else {"params": p}
+
+
+def open_view(path) -> TrialView:
+    """Open a trial file for reading (see :class:`TrialView`)."""
+    return TrialView(path)

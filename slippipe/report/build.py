@@ -1,0 +1,1040 @@
+"""Per-trial report pages and the dataset index (``slippipe report``).
+
+:func:`build_trial_report` reads one trial file (through
+:mod:`slippipe.report._access`), draws the figures that its stages allow
+(:mod:`slippipe.report.figures`), writes each figure as PNG and SVG next to the
+page, and writes one self-contained HTML page (figures embedded as base64 PNG,
+no external resource, opens offline) or, with ``fmt="pdf"``, one multi-page PDF.
+A stage that is missing gets a note saying why; a stale stage is flagged.
+
+:func:`build_index` writes ``index.html``: a sortable table of the trials
+(plain inline JavaScript) with their key figures, linking to each page, and the
+dataset figures (RCOF per step across trials, rollover radius per subject).
+
+The functions take paths and return results; they print nothing. Matplotlib
+draws with Agg (``Figure.savefig`` picks the file format's own backend; no
+pyplot state is used).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+import math
+import os
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..errors import InputFileError
+from ..io.hdf5 import utc_now
+from . import figures as F
+from ._access import TrialView, open_view
+
+__all__ = ["ReportResult", "build_trial_report", "build_index", "KEY_FIGURES", "FORMATS"]
+
+#: Output formats of a trial report.
+FORMATS = ("html", "pdf")
+
+#: Key figures of a trial: (key, column title, unit shown, scale from SI to the unit shown, decimals).
+KEY_FIGURES = (
+    ("speed_m_s", "speed", "m/s", 1.0, 2),
+    ("double_stance_pct", "double stance", "%", 1.0, 1),
+    ("slip", "slip", "", 1.0, 0),
+    ("slip_distance_m", "slip distance", "cm", 100.0, 1),
+    ("peak_rcof", "peak RCOF", "", 1.0, 3),
+    ("circle_radius_m", "circle radius", "cm", 100.0, 1),
+    ("sync_quality", "sync quality", "", 1.0, 3),
+    ("model_rmse_deg", "model RMSE", "deg", 1.0, 2),
+    ("hzd_verdict", "HZD verdict", "", 1.0, 0),
+)
+
+_PNG_DPI = 200
+
+
+@dataclass
+class ReportResult:
+    """Outcome of one trial's report.
+
+    Attributes
+    ----------
+    source : str
+        Trial file.
+    trial_id : str
+        Trial identity (root attribute ``trial_id``).
+    status : str
+        ``"ok"`` or ``"failed"``.
+    page : str
+        The page written (``.html`` or ``.pdf``), "" when none.
+    error : str
+        One-line reason when failed.
+    subject : str
+        Subject identity ("" when unknown).
+    row : dict
+        Key figures (see :data:`KEY_FIGURES`), SI units, None when not available.
+    figures : dict of str to list of str
+        Files written per figure (PNG, SVG).
+    missing : dict of str to str
+        Stages missing from the file and why.
+    stale : dict of str to str
+        Stale stages and why.
+    step_rcof : list of (str, float, bool)
+        Per step: side, peak RCOF (weight acceptance), slipped.
+    rollover_radius_m : float
+        Pooled rollover radius (NaN when none).
+    rollover_well_conditioned : bool
+        Whether that fit is well conditioned.
+    available_cof : float
+        Available friction given at ingest (NaN when not given).
+    seconds : float
+        Wall time.
+    """
+
+    source: str
+    trial_id: str = ""
+    status: str = "failed"
+    page: str = ""
+    error: str = ""
+    subject: str = ""
+    row: dict = field(default_factory=dict)
+    figures: dict = field(default_factory=dict)
+    missing: dict = field(default_factory=dict)
+    stale: dict = field(default_factory=dict)
+    step_rcof: list = field(default_factory=list)
+    rollover_radius_m: float = float("nan")
+    rollover_well_conditioned: bool = False
+    available_cof: float = float("nan")
+    seconds: float = 0.0
+
+    def to_dict(self) -> dict:
+        """Plain dict for JSON (NaN becomes None)."""
+        return _jsonable(asdict(self))
+
+
+# ------------------------------------------------------------------------------------------------
+# small helpers
+# ------------------------------------------------------------------------------------------------
+
+def _jsonable(v):
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, (np.floating, float)):
+        return float(v) if math.isfinite(float(v)) else None
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, np.bool_):
+        return bool(v)
+    if isinstance(v, np.ndarray):
+        return _jsonable(v.tolist())
+    return v
+
+
+def _f(x) -> float:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return float("nan")
+    return v
+
+
+def _finite(x) -> bool:
+    return x is not None and isinstance(x, (int, float, np.floating, np.integer)) and math.isfinite(float(x))
+
+
+def _esc(s) -> str:
+    return html.escape(str(s), quote=True)
+
+
+def _safe_name(trial_id: str) -> str:
+    keep = "".join(c if c.isalnum() or c in "-_." else "_" for c in trial_id)
+    return keep or "trial"
+
+
+def _bool(v) -> bool:
+    if isinstance(v, (str, bytes)):
+        return str(v).strip().lower() in ("1", "true", "yes")
+    return bool(v) if v is not None else False
+
+
+def format_value(key: str, value) -> str:
+    """Text shown for a key figure (SI value in, display unit out; "n/a" when missing)."""
+    spec = {k: (u, s, d) for k, _, u, s, d in KEY_FIGURES}.get(key, ("", 1.0, 3))
+    unit, scale, dec = spec
+    if value is None:
+        return "n/a"
+    if isinstance(value, bool) or key == "slip":
+        return "yes" if value else "no"
+    if isinstance(value, str):
+        return value
+    if not _finite(value):
+        return "n/a"
+    return f"{float(value) * scale:.{dec}f}" + (f" {unit}" if unit else "")
+
+
+def _data_value(value) -> str:
+    """Machine-readable value of a cell (SI, full precision; "" when missing)."""
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "1" if value else "0"
+    if isinstance(value, str):
+        return value
+    return repr(float(value)) if _finite(value) else ""
+
+
+# ------------------------------------------------------------------------------------------------
+# what the file holds
+# ------------------------------------------------------------------------------------------------
+
+def _problems(view: TrialView) -> list[str]:
+    p = view.root.get("problems", [])
+    if isinstance(p, str):
+        p = [p]
+    return [str(x) for x in (p or [])]
+
+
+def _missing_reasons(view: TrialView) -> dict[str, str]:
+    """Stages that are missing (or present but refused/failed) and why."""
+    out: dict[str, str] = {}
+    probs = _problems(view)
+    n_plates = int(_f(view.attrs("raw/forceplates").get("n_plates", 0)) or 0) if view.has("raw/forceplates") else 0
+    has_log = view.has("raw/forcelog")
+    if not view.has("kinematics"):
+        why = [p for p in probs if "kinematic" in p.lower() or "marker" in p.lower()]
+        out["kinematics"] = "; ".join(why) or "no kinematics in the file (marker set not recognised?)"
+    if not view.has("coordinates"):
+        out["coordinates"] = "no model coordinates q1..q7 (needs kinematics and gait events)"
+    if not view.has("kinetics"):
+        if n_plates == 0 and not has_log:
+            out["kinetics"] = "no forces: this trial has no force plates and no shoe force log"
+        else:
+            why = [p for p in probs if "kinetic" in p.lower() or "force" in p.lower()]
+            out["kinetics"] = "; ".join(why) or "kinetics not computed"
+    if not view.has("sync"):
+        out["sync"] = "no shoe force log paired with this trial" if not has_log else "force log not synchronized"
+    elif not _bool(view.attrs("sync").get("success", False)):
+        out["sync"] = "sync refused: " + str(view.attrs("sync").get("message", "no reason stored"))
+    if not view.has("model"):
+        out["model"] = "validate has not been run on this file (`slippipe validate`)"
+    else:
+        m = view.attrs("model/metrics")
+        if str(m.get("status", "ok")) != "ok":
+            out["model"] = "validate failed: " + str(m.get("failure", "no reason stored"))
+    if not view.has("hzd"):
+        out["hzd"] = "hybrid zero dynamics not computed (`slippipe validate` without --no-hzd, or `slippipe hzd`)"
+    return out
+
+
+def _sides(view: TrialView, base: str) -> list[str]:
+    return [s for s in ("left", "right") if view.has(f"{base}/{s}")]
+
+
+def _kinetics_base(view: TrialView) -> tuple[str, str] | None:
+    """Kinetics group with COP data: plates first, else the shoe sensors."""
+    for base, label in (("kinetics", "plates"), ("kinetics/shoe", "shoe")):
+        for s in _sides(view, base):
+            c = view.data(f"{base}/{s}/cop_ankle")
+            if c is not None and np.isfinite(c).any():
+                return base, label
+    return None
+
+
+def _key_figures(view: TrialView) -> dict:
+    row: dict = {k: None for k, *_ in KEY_FIGURES}
+    steps = view.steps
+    if steps is not None and len(steps):
+        if "speed" in steps and np.isfinite(steps["speed"].astype(float)).any():
+            row["speed_m_s"] = float(np.nanmean(steps["speed"].astype(float)))
+        if "double_stance_fraction" in steps and np.isfinite(steps["double_stance_fraction"].astype(float)).any():
+            row["double_stance_pct"] = 100.0 * float(np.nanmean(steps["double_stance_fraction"].astype(float)))
+        if "slip" in steps:
+            row["slip"] = bool(np.any(steps["slip"].astype(int) > 0))
+        if row["slip"]:
+            for col in ("slip_distance_xs", "slip_distance_heel"):
+                if col in steps and np.isfinite(steps[col].astype(float)).any():
+                    row["slip_distance_m"] = float(np.nanmax(steps[col].astype(float)))
+                    break
+        if "peak_rcof" in steps and np.isfinite(steps["peak_rcof"].astype(float)).any():
+            row["peak_rcof"] = float(np.nanmax(steps["peak_rcof"].astype(float)))
+    slips = view.table("slips")
+    if slips is not None and len(slips):
+        row["slip"] = True
+        if row["slip_distance_m"] is None:
+            for col in ("distance_xs", "distance_heel"):
+                if col in slips and np.isfinite(slips[col].astype(float)).any():
+                    row["slip_distance_m"] = float(np.nanmax(slips[col].astype(float)))
+                    break
+    for name in ("kinetics/circle", "kinetics/shoe/circle"):
+        r = _f(view.attrs(name).get("radius_m"))
+        if math.isfinite(r):
+            row["circle_radius_m"] = r
+            break
+    if view.has("sync"):
+        a = view.attrs("sync")
+        q = _f(a.get("quality"))
+        row["sync_quality"] = q if _bool(a.get("success")) and math.isfinite(q) else "refused"
+    if view.has("model/metrics"):
+        m = view.attrs("model/metrics")
+        r = np.asarray(m.get("q_rmse_deg", []), dtype=float).ravel()
+        if r.size and np.isfinite(r).any():
+            row["model_rmse_deg"] = float(np.nanmean(r))
+        if str(m.get("status", "ok")) != "ok":
+            row["model_rmse_deg"] = "failed"
+    if view.has("hzd"):
+        a = view.attrs("hzd")
+        if "recovery" in a:
+            row["hzd_verdict"] = f"recovery {a['recovery']}"
+        elif "stable" in a:
+            row["hzd_verdict"] = "stable" if _bool(a["stable"]) else "unstable"
+    return row
+
+
+# ------------------------------------------------------------------------------------------------
+# figures from the file
+# ------------------------------------------------------------------------------------------------
+
+@dataclass
+class _Section:
+    key: str
+    title: str
+    caption: str
+    figure: object = None          # matplotlib Figure or None
+    note: str = ""                 # why the figure is missing or incomplete
+
+
+def _stance_at(view: TrialView, t: np.ndarray) -> np.ndarray:
+    """Stance side at times t (nearest coordinates frame); '' where unknown."""
+    ct = view.data("coordinates/time")
+    st = view.data("coordinates/stance")
+    if ct is None or st is None or len(ct) == 0:
+        return np.full(len(t), "", dtype=object)
+    i = np.clip(np.searchsorted(ct, t), 0, len(ct) - 1)
+    j = np.clip(i - 1, 0, len(ct) - 1)
+    i = np.where(np.abs(ct[j] - t) < np.abs(ct[i] - t), j, i)
+    return np.asarray(st, dtype=object)[i]
+
+
+def _model_per_side(view: TrialView):
+    """Model GRF per foot: {side: (t, (m, 2) Fx, Fn)} from /model/predicted (stance/swing -> left/right)."""
+    t = view.data("model/predicted/time")
+    g = view.data("model/predicted/grf")
+    if t is None or g is None:
+        return None
+    st = view.data("model/predicted/stance")
+    st = np.asarray(st, dtype=object) if st is not None else _stance_at(view, t)
+    out = {}
+    for side in ("left", "right"):
+        fx = np.where(st == side, g[:, 0], np.where(st != "", g[:, 2], np.nan))
+        fn = np.where(st == side, g[:, 1], np.where(st != "", g[:, 3], np.nan))
+        out[side] = (t, np.column_stack([fx, fn]))
+    return out
+
+
+def _sections(view: TrialView, missing: dict) -> list[_Section]:
+    secs: list[_Section] = []
+    intervals = view.phase_intervals
+    steps = view.steps
+    kin = _kinetics_base(view)
+
+    # Fig. 4(a): COP and circle
+    s = _Section("cop_circle", "COP path and rolling circle (Fig. 4a)",
+                 "Centre of pressure during stance in the ankle frame of each foot (origin: ankle joint centre, "
+                 "x toward the toes, y up) with the fitted circle; dotted circles are poorly conditioned fits; "
+                 "the paper's circle (R = 22 cm, centre (1.5, 9.6) cm) is dashed grey. Right: the rollover shape "
+                 "in the shank-based frame (Hansen 2004).")
+    if kin is None:
+        s.note = missing.get("kinetics", "no COP in stance (no clean foot contact on a plate or shoe sensor)")
+    else:
+        base, label = kin
+        cops, circles, shank, roll = {}, {}, {}, {}
+        for side in _sides(view, base):
+            c = view.data(f"{base}/{side}/cop_ankle")
+            if c is not None:
+                cops[side] = c[:, :2]
+            circles[side] = view.attrs(f"{base}/{side}/circle")
+            cs = view.data(f"{base}/{side}/cop_shank")
+            if cs is not None:
+                shank[side] = cs[:, :2]
+            roll[side] = view.attrs(f"{base}/{side}/rollover")
+        if view.has(f"{base}/circle"):
+            circles["pooled"] = view.attrs(f"{base}/circle")
+        if view.has(f"{base}/rollover"):
+            roll["pooled"] = view.attrs(f"{base}/rollover")
+        s.figure = F.plot_cop_circle(cops, circles, cop_shank=shank or None, rollover=roll, source=label)
+        bad = [k for k, v in circles.items() if v and not _bool(v.get("success", True))]
+        if bad:
+            s.note = "; ".join(f"{k}: {circles[k].get('message', 'fit failed')}" for k in bad)
+    secs.append(s)
+
+    # Figs. 4, 7, 9: joint angles
+    s = _Section("joint_angles", "Joint angles q1..q7 (Figs. 4, 7, 9)",
+                 "Measured (dashed) and model-predicted (solid) coordinates in the model's conventions "
+                 "(docs/model.md §1.2), in degrees; stance and swing are relabelled at each foot strike "
+                 "(thin vertical lines). Shaded: double stance (grey) and slip phases (red, orange).")
+    t = view.data("coordinates/time")
+    q = view.data("coordinates/q")
+    if t is None or q is None:
+        s.note = missing.get("coordinates", "no q1..q7 in the file")
+    else:
+        strikes = list(steps["strike_time"].astype(float)) if steps is not None and "strike_time" in steps else []
+        mt, mq = view.data("model/predicted/time"), view.data("model/predicted/q")
+        s.figure = F.plot_joint_angles(t, q, intervals=intervals, model_time=mt, model_q=mq, strikes=strikes)
+        if mq is None:
+            s.note = "model prediction not shown: " + missing.get("model", "no /model/predicted")
+    secs.append(s)
+
+    # Figs. 5, 8(a-b): GRF
+    s = _Section("grf", "Ground reaction forces (Figs. 5, 8a-b)",
+                 "Normal (F_n, vertical) and tangential (F_x, walking direction) ground reaction force on each "
+                 "foot, lab frame, measured (dashed) and model (solid).")
+    measured, src = {}, ""
+    if kin is not None:
+        base, src = kin
+        for side in _sides(view, base):
+            tt, g = view.data(f"{base}/{side}/time"), view.data(f"{base}/{side}/grf")
+            if tt is not None and g is not None and np.isfinite(g).any():
+                measured[side] = (tt, g)
+    model = _model_per_side(view)
+    if not measured and model is None:
+        s.note = missing.get("kinetics", "no measured force")
+    else:
+        bw = _f(view.attrs("kinetics").get("body_weight_n"))
+        if not math.isfinite(bw):
+            bw = _f(view.root.get("subject_mass_kg")) * 9.81
+        s.figure = F.plot_grf(measured, body_weight_n=bw if math.isfinite(bw) else None, intervals=intervals,
+                              model=model, source=src or "none")
+        if model is None:
+            s.note = "model forces not shown: " + missing.get("model", "no /model/predicted/grf")
+    secs.append(s)
+
+    # Fig. 8(c): RCOF
+    s = _Section("rcof", "Required coefficient of friction (Fig. 8c)",
+                 "RCOF = F_x / F_n of each foot (signed; masked where F_n is below the threshold), the peak of "
+                 "each step in the weight-acceptance window (triangles), and the available friction (dash-dot).")
+    if kin is None:
+        s.note = missing.get("kinetics", "no forces")
+    else:
+        base, src = kin
+        series = {side: (view.data(f"{base}/{side}/time"), view.data(f"{base}/{side}/rcof"))
+                  for side in _sides(view, base) if view.data(f"{base}/{side}/rcof") is not None}
+        ks = view.table(f"{base}/steps")
+        peaks = []
+        if ks is not None and {"side", "t_peak_rcof", "peak_rcof_x"} <= set(ks.columns):
+            peaks = [(str(a), float(b), float(c)) for a, b, c in zip(ks["side"], ks["t_peak_rcof"], ks["peak_rcof_x"])]
+        mu = _available_cof(view)
+        mrc = None
+        if model is not None:
+            bw = _f(view.attrs("kinetics").get("body_weight_n"))
+            thr = 0.1 * bw if math.isfinite(bw) else 0.0
+            mrc = {sd: (tm, np.where(gm[:, 1] > thr, gm[:, 0] / np.where(gm[:, 1] > thr, gm[:, 1], 1.0), np.nan))
+                   for sd, (tm, gm) in model.items()}
+        s.figure = F.plot_rcof(series, available_cof=mu, step_peaks=peaks, intervals=intervals, model=mrc,
+                               source=src)
+    secs.append(s)
+
+    # Fig. 7(h): slip distance
+    s = _Section("slip_distance", "Slip distance (Fig. 7h)",
+                 "x_s(t) - x_s(strike) of each foot during its stance: the model-consistent slip coordinate "
+                 "(docs/model.md §1.3; insensitive to rolling). Black bars mark detected slips.")
+    stances = []
+    if steps is not None and len(steps) and view.has("coordinates/x_s"):
+        ct = view.data("coordinates/time")
+        for side, t0, t1 in zip(steps["side"], steps["strike_time"].astype(float), steps["off_time"].astype(float)):
+            xs = view.data(f"coordinates/x_s/{side}")
+            if xs is None or ct is None or not np.isfinite(t0):
+                continue
+            t1 = t1 if np.isfinite(t1) else ct[-1]
+            sel = (ct >= t0) & (ct <= t1) & np.isfinite(xs)
+            if sel.sum() < 2:
+                continue
+            stances.append({"side": str(side), "time": ct[sel], "distance": xs[sel] - xs[sel][0]})
+    slips_tab = view.table("slips")
+    slips = []
+    if slips_tab is not None and len(slips_tab):
+        for _, r in slips_tab.iterrows():
+            d = _f(r.get("distance_xs"))
+            if not math.isfinite(d):
+                d = _f(r.get("distance_heel"))
+            slips.append({"side": str(r["side"]), "t_start": _f(r["t_start"]), "t_end": _f(r["t_end"]), "distance": d})
+    mxs = None
+    if view.data("model/predicted/x_s") is not None and view.data("model/predicted/time") is not None:
+        mt = view.data("model/predicted/time")
+        mx = view.data("model/predicted/x_s")
+        st = _stance_at(view, mt)
+        mxs = {}
+        for side in ("left", "right"):
+            sel = st == side
+            if sel.any():
+                mxs[side] = (mt[sel], mx[sel] - mx[sel][0])
+    if not stances:
+        s.note = missing.get("coordinates", "no stance with a slip coordinate x_s")
+    s.figure = F.plot_slip_distance(stances, intervals=intervals, slips=slips, model=mxs) if stances else None
+    secs.append(s)
+
+    # Fig. 6: stick figures
+    s = _Section("stick_figures", "Stick figures at key instants (Fig. 6)",
+                 "Measured joint centres (top) and the model pose from the predicted q1..q7 (bottom) at the foot "
+                 "strikes, foot offs and slip onsets; stance leg and trunk solid blue, swing leg dashed black; red "
+                 "triangles: where a foot started slipping.")
+    snaps, note = _snapshots(view, slips)
+    if snaps:
+        s.figure = F.plot_stick_figures(snaps, slip_points=_slip_points(view, slips))
+    s.note = note
+    secs.append(s)
+
+    # Figs. 10-11: zero dynamics
+    if view.has("hzd"):
+        a = view.attrs("hzd")
+        ports = {}
+        for name in ("measured", "predicted"):
+            th = view.data(f"hzd/portrait/{name}/theta")
+            xi = view.data(f"hzd/portrait/{name}/xi2")
+            if th is not None and xi is not None:
+                p = {"theta": th, "xi2": xi}
+                xs = view.data(f"hzd/portrait/{name}/x_s")
+                if xs is not None:
+                    p["x_s"] = xs
+                ports[name] = p
+        fp, mult, zmin = _f(a.get("fixed_point_xi2")), _f(a.get("multiplier")), _f(a.get("invariant_region_zeta_min"))
+        verdict = (f"recovery: {a['recovery']}" + (f" (failed in {a.get('failure_phase', '?')} at "
+                                                   f"{a.get('failure_event', '?')})" if a.get("recovery") == "failure" else "")
+                   if "recovery" in a else "")
+        s2 = _Section("hzd_portrait_2d", "Zero dynamics, 2-D (Figs. 10b, 11b)",
+                      "Measured (circles) and predicted (line) trajectory in the (theta, xi2) plane, the fixed point "
+                      "of the Poincaré map and the recovery boundary of the invariant region R (Eq. 37). " + verdict)
+        s2.figure = F.plot_phase_portrait_2d(ports, fixed_point_xi2=fp if math.isfinite(fp) else None,
+                                             zeta_min=zmin if math.isfinite(zmin) else None)
+        secs.append(s2)
+        s3 = _Section("hzd_portrait_3d", "Zero dynamics, 3-D (Figs. 10a, 11a)",
+                      "The same trajectories in (theta, xi2, x_s); walking without slip stays in the x_s = 0 plane.")
+        if ports:
+            s3.figure = F.plot_phase_portrait_3d(ports)
+        else:
+            s3.note = "no portrait stored under /hzd/portrait"
+        secs.append(s3)
+        s4 = _Section("poincare", "Poincaré map and fixed point (Eqs. 35-37)",
+                      "Restricted Poincaré map in zeta = xi2^2 / 2 (affine without impact input, model.md §4.2), "
+                      "its fixed point and iterates from the measured pre-impact state; shaded: invariant region R.")
+        if math.isfinite(fp) and math.isfinite(mult):
+            start = None
+            if "measured" in ports and len(ports["measured"]["xi2"]):
+                xi = np.asarray(ports["measured"]["xi2"], float)
+                start = float(xi[np.isfinite(xi)][-1]) if np.isfinite(xi).any() else None
+            s4.figure = F.plot_poincare_map(fixed_point_xi2=fp, multiplier=mult,
+                                            zeta_min=zmin if math.isfinite(zmin) else None, xi2_start=start)
+        else:
+            s4.note = "no periodic orbit: /hzd has no finite fixed_point_xi2 and multiplier"
+        secs.append(s4)
+        if view.has("hzd/sweep/value"):
+            sw = _Section("recovery_sweep", "Slip-recovery boundary (Fig. 11b)",
+                          "Final zeta of the recovery chain against the swept impact parameter; the dashed line is "
+                          "the boundary between recovered and failed chains.")
+            sa = view.attrs("hzd/sweep")
+            sw.figure = F.plot_recovery_sweep(view.data("hzd/sweep/value"), list(view.data("hzd/sweep/verdict")),
+                                              view.data("hzd/sweep/zeta_final"),
+                                              parameter=str(sa.get("parameter", "swept parameter")),
+                                              zeta_min=zmin if math.isfinite(zmin) else None)
+            secs.append(sw)
+
+    # sync diagnostics
+    if view.has("sync"):
+        s = _Section("sync", "Clock synchronization of the shoe force log",
+                     "Correlation peak per matched contact (or the stored correlation curve) and the residuals of "
+                     "the matched events after the fitted offset and drift, with the offset uncertainty.")
+        a = view.attrs("sync")
+        m = view.table("sync/matches")
+        matches = {c: m[c].to_numpy() for c in m.columns} if m is not None else None
+        s.figure = F.plot_sync(a, matches=matches, lag_s=view.data("sync/xcorr/lag"),
+                               correlation=view.data("sync/xcorr/correlation"))
+        if not _bool(a.get("success", False)):
+            s.note = "sync refused: " + str(a.get("message", ""))
+        secs.append(s)
+
+    # events
+    ev = view.events
+    s = _Section("events", "Gait events per foot and source",
+                 "Foot strikes (filled down triangles), foot offs (open up triangles), slips (stars) and the C3D's "
+                 "own events, one row per foot and source (force plates, shoe sensors, kinematics, C3D file).")
+    if ev is None or not len(ev):
+        s.note = "no events in the file"
+    else:
+        ct = view.data("coordinates/time")
+        if ct is None:
+            ct = view.data("raw/points/time")
+        rng = (float(ct[0]), float(ct[-1])) if ct is not None and len(ct) else None
+        s.figure = F.plot_event_timeline(ev, t_range=rng, intervals=intervals)
+    secs.append(s)
+    return secs
+
+
+def _available_cof(view: TrialView) -> float:
+    for name in ("kinetics/steps", "kinetics/shoe/steps"):
+        v = _f(view.attrs(name).get("available_cof"))
+        if math.isfinite(v):
+            return v
+    v = _f(view.group_params("kinetics").get("available_cof"))
+    return v
+
+
+def _slip_points(view: TrialView, slips) -> list:
+    out = []
+    for s in slips:
+        jt = view.data("kinematics/time")
+        heel = view.data(f"kinematics/joint_centres/{s['side']}_heel")
+        if jt is None or heel is None or not math.isfinite(s["t_start"]):
+            continue
+        i = int(np.clip(np.searchsorted(jt, s["t_start"]), 0, len(jt) - 1))
+        if np.all(np.isfinite(heel[i, :2])):
+            out.append((float(heel[i, 0]), float(heel[i, 1])))
+    return out
+
+
+def _snapshots(view: TrialView, slips) -> tuple[list, str]:
+    jt = view.data("kinematics/time")
+    if jt is None or not view.has("kinematics/joint_centres"):
+        return [], "no joint centres: " + _missing_reasons(view).get("kinematics", "kinematics missing")
+    steps = view.steps
+    instants = []
+    if steps is not None and len(steps):
+        for side, ts, to in zip(steps["side"], steps["strike_time"].astype(float), steps["off_time"].astype(float)):
+            if math.isfinite(ts):
+                instants.append((ts, f"{side} strike"))
+            if math.isfinite(to):
+                instants.append((to, f"{side} off"))
+    for s in slips:
+        if math.isfinite(s["t_start"]):
+            instants.append((s["t_start"], f"{s['side']} slip"))
+    instants.sort()
+    if not instants:
+        instants = [(float(t), "") for t in np.linspace(jt[0], jt[-1], 5)]
+    if len(instants) > 6:
+        keep = np.unique(np.linspace(0, len(instants) - 1, 6).round().astype(int))
+        slip_idx = [i for i, (_, lab) in enumerate(instants) if "slip" in lab]
+        keep = sorted(set(keep.tolist()) | set(slip_idx))[:8]
+        instants = [instants[i] for i in keep]
+    names = [k for k, v in view.node("kinematics/joint_centres").items.items()]
+    centres = {k: view.data(f"kinematics/joint_centres/{k}") for k in names}
+    # model pose inputs
+    mt, mq = view.data("model/predicted/time"), view.data("model/predicted/q")
+    lengths, len_note = _segment_lengths(view, centres)
+    snaps = []
+    for t, lab in instants:
+        i = int(np.argmin(np.abs(jt - t)))
+        meas = {k: v[i, :2] for k, v in centres.items() if v is not None and v.ndim == 2}
+        stance = str(_stance_at(view, np.array([jt[i]]))[0])
+        snap = {"time": float(jt[i]), "label": lab, "measured": meas, "stance": stance}
+        if mt is not None and mq is not None and lengths is not None and stance in ("left", "right"):
+            k = int(np.argmin(np.abs(mt - t)))
+            a = meas.get(f"{stance}_ankle")
+            if a is not None and np.all(np.isfinite(a)) and abs(mt[k] - t) < 0.05 and np.all(np.isfinite(mq[k])):
+                snap["model"] = F.model_pose(mq[k], ankle_st=a, **lengths)
+        snaps.append(snap)
+    note = ""
+    if mq is None:
+        note = "model poses not shown: " + _missing_reasons(view).get("model", "no /model/predicted/q")
+    elif len_note:
+        note = len_note
+    return snaps, note
+
+
+def _segment_lengths(view: TrialView, centres: dict):
+    """Segment lengths for the model pose: /model/params when stored, else the measured joint centres."""
+    p = view.attrs("model/params")
+    keys = ("shank_length", "thigh_length", "hat_length")
+    if all(math.isfinite(_f(p.get(k))) for k in keys):
+        return {f"{k}_m": _f(p[k]) for k in keys}, ""
+
+    def med(a, b):
+        vals = []
+        for side in ("left", "right"):
+            pa, pb = centres.get(f"{side}_{a}"), centres.get(f"{side}_{b}")
+            if pa is not None and pb is not None:
+                d = np.linalg.norm(pa[:, :2] - pb[:, :2], axis=1)
+                vals.append(d[np.isfinite(d)])
+        vals = np.concatenate(vals) if vals else np.zeros(0)
+        return float(np.median(vals)) if vals.size else float("nan")
+
+    shank, thigh = med("ankle", "knee"), med("knee", "hip")
+    hat = float("nan")
+    if centres.get("trunk_top") is not None and centres.get("mid_hip") is not None:
+        d = np.linalg.norm(centres["trunk_top"][:, :2] - centres["mid_hip"][:, :2], axis=1)
+        hat = float(np.nanmedian(d)) if np.isfinite(d).any() else float("nan")
+    if not math.isfinite(hat):
+        hat = 1.6 * thigh if math.isfinite(thigh) else float("nan")
+    if not all(math.isfinite(v) for v in (shank, thigh, hat)):
+        return None, "model poses not shown: no segment lengths in /model/params nor measured joint centres"
+    return ({"shank_length_m": shank, "thigh_length_m": thigh, "hat_length_m": hat},
+            "model poses use segment lengths measured from the joint centres (/model/params has none)")
+
+
+# ------------------------------------------------------------------------------------------------
+# rendering
+# ------------------------------------------------------------------------------------------------
+
+def _render(fig, stem: Path) -> tuple[bytes, list[str]]:
+    """Write PNG and SVG of a figure; return the PNG bytes and the files written."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=_PNG_DPI)
+    png = buf.getvalue()
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    stem.with_suffix(".png").write_bytes(png)
+    # the layout is solved once (for the PNG); the vector copy reuses it
+    fig.set_layout_engine("none")
+    fig.savefig(stem.with_suffix(".svg"), format="svg")
+    return png, [str(stem.with_suffix(".png")), str(stem.with_suffix(".svg"))]
+
+
+_CSS = """
+body{font-family:-apple-system,'Segoe UI',Helvetica,Arial,sans-serif;margin:1.5em auto;max-width:1100px;
+color:#222;line-height:1.4;padding:0 1em}
+h1{font-size:1.5em;margin-bottom:.2em}h2{font-size:1.15em;margin-top:1.6em;border-bottom:1px solid #ddd}
+table{border-collapse:collapse;margin:.6em 0;font-size:.9em}th,td{border:1px solid #ccc;padding:.25em .55em;
+text-align:left;vertical-align:top}th{background:#f2f2f2}td.num{text-align:right;font-variant-numeric:tabular-nums}
+.figure img{max-width:100%;height:auto;border:1px solid #eee}.caption{font-size:.88em;color:#444}
+.note{background:#fff6d6;border-left:4px solid #e0b000;padding:.3em .7em;margin:.4em 0;font-size:.9em}
+.stale{background:#ffe3e3;border-left:4px solid #d00000;padding:.3em .7em;margin:.4em 0}
+.ok{color:#17702b}.missing{color:#8a5a00}.bad{color:#b00000;font-weight:bold}
+footer{margin-top:2.5em;border-top:1px solid #ccc;font-size:.8em;color:#555}
+footer pre{white-space:pre-wrap;background:#f8f8f8;padding:.4em;font-size:.95em}
+th.sortable{cursor:pointer}th.sortable:after{content:' \\2195';color:#999}
+.links a{font-size:.85em;margin-right:.8em}
+"""
+
+_SORT_JS = """
+(function(){
+  function key(td){var v=td.getAttribute('data-value');if(v===null)v=td.textContent;return v;}
+  document.querySelectorAll('table.sortable').forEach(function(tab){
+    var ths=tab.querySelectorAll('thead th');
+    ths.forEach(function(th,ci){
+      th.classList.add('sortable');
+      th.addEventListener('click',function(){
+        var body=tab.tBodies[0];var rows=Array.prototype.slice.call(body.rows);
+        var asc=th.getAttribute('data-dir')!=='asc';
+        ths.forEach(function(h){h.removeAttribute('data-dir');});th.setAttribute('data-dir',asc?'asc':'desc');
+        rows.sort(function(a,b){
+          var x=key(a.cells[ci]),y=key(b.cells[ci]);
+          if(x===''&&y==='')return 0;if(x==='')return 1;if(y==='')return -1;
+          var fx=parseFloat(x),fy=parseFloat(y);
+          var c=(!isNaN(fx)&&!isNaN(fy)&&isFinite(x)&&isFinite(y))?fx-fy:x.localeCompare(y);
+          return asc?c:-c;});
+        rows.forEach(function(r){body.appendChild(r);});
+      });
+    });
+  });
+})();
+"""
+
+
+def _page(title: str, body: str, *, script: str = "") -> str:
+    return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+            f"<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\"><title>{_esc(title)}</title>"
+            f"<style>{_CSS}</style></head><body>\n{body}\n"
+            + (f"<script>{script}</script>" if script else "") + "</body></html>\n")
+
+
+def _key_table(row: dict) -> str:
+    head = "".join(f"<th>{_esc(t)}</th>" for _, t, *_ in KEY_FIGURES)
+    cells = "".join(f"<td class=\"num\" data-key=\"{k}\" data-value=\"{_esc(_data_value(row.get(k)))}\">"
+                    f"{_esc(format_value(k, row.get(k)))}</td>" for k, *_ in KEY_FIGURES)
+    return f"<table class=\"keys\"><thead><tr>{head}</tr></thead><tbody><tr>{cells}</tr></tbody></table>"
+
+
+_STAGE_GROUPS = ("raw", "kinematics", "events", "phases", "steps", "coordinates", "sync", "forces", "kinetics",
+                 "model", "hzd")
+
+
+def _stage_table(view: TrialView, missing: dict) -> str:
+    rows = []
+    for g in _STAGE_GROUPS:
+        if g in view.stale:
+            state, cls, why = "stale", "bad", view.stale[g]
+        elif view.has(g) and g not in missing:
+            a = view.attrs(g)
+            state, cls = "present", "ok"
+            why = ", ".join(f"{k} {a[k]}" for k in ("stage", "stage_version", "created") if k in a)
+        elif view.has(g):
+            state, cls, why = "present, not usable", "bad", missing[g]
+        else:
+            state, cls, why = "missing", "missing", missing.get(g, "")
+        rows.append(f"<tr data-group=\"{g}\" data-state=\"{state}\"><td>/{g}</td><td class=\"{cls}\">{state}</td>"
+                    f"<td>{_esc(why)}</td></tr>")
+    return ("<table class=\"stages\"><thead><tr><th>group</th><th>state</th><th>details</th></tr></thead><tbody>"
+            + "".join(rows) + "</tbody></table>")
+
+
+def _provenance(view: TrialView) -> str:
+    src = view.root.get("source_files", [])
+    if isinstance(src, str):
+        try:
+            src = json.loads(src)
+        except json.JSONDecodeError:
+            src = [{"path": src}]
+    rows = "".join(f"<tr><td>{_esc(s.get('path', ''))}</td><td>{_esc(s.get('kind', ''))}</td>"
+                   f"<td class=\"num\">{_esc(s.get('bytes', ''))}</td><td><code>{_esc(s.get('sha256', ''))}</code></td></tr>"
+                   for s in (src or []) if isinstance(s, dict))
+    params = []
+    for g in view.top:
+        a = view.attrs(g)
+        p = view.group_params(g)
+        meta = {k: a[k] for k in ("stage", "stage_version", "slippipe_version", "created", "inputs") if k in a}
+        params.append(f"<details><summary>/{_esc(g)}" + (" (stale)" if g in view.stale else "") +
+                      f"</summary><pre>{_esc(json.dumps(_jsonable({**meta, 'params': p}), indent=1))}</pre></details>")
+    return ("<footer><h3>Provenance</h3>"
+            f"<p>Report by slippipe {_esc(__version__)} on {_esc(utc_now())}; trial file "
+            f"<code>{_esc(view.path.name)}</code> written by slippipe {_esc(view.root.get('slippipe_version', '?'))} "
+            f"on {_esc(view.root.get('created', '?'))}"
+            + (f", modified {_esc(view.root['modified'])}" if view.root.get("modified") else "") + ".</p>"
+            "<table><thead><tr><th>input file</th><th>kind</th><th>bytes</th><th>sha256</th></tr></thead>"
+            f"<tbody>{rows or '<tr><td colspan=4>no source files recorded</td></tr>'}</tbody></table>"
+            "<p>Parameters of each stage:</p>" + "".join(params) + "</footer>")
+
+
+def build_trial_report(trial_path, out_dir, *, fmt: str = "html") -> ReportResult:
+    """Write the report of one trial.
+
+    Parameters
+    ----------
+    trial_path : str or os.PathLike
+        A slippipe trial file (``*_desc-slippipe_trial.h5``).
+    out_dir : str or os.PathLike
+        Output folder; the page is ``<out_dir>/<trial_id>.html`` (or ``.pdf``) and the figures
+        ``<out_dir>/<trial_id>/<figure>.png|.svg``.
+    fmt : {"html", "pdf"}, default "html"
+        Page format. ``"pdf"`` writes one multi-page PDF (matplotlib's PDF backend): a summary
+        page, then one figure per page.
+
+    Returns
+    -------
+    ReportResult
+        Page path, key figures for the index row, what is missing and stale.
+
+    Raises
+    ------
+    InputFileError
+        If the file is not a readable slippipe trial file, or ``fmt`` is unknown.
+    """
+    t0 = time.perf_counter()
+    trial_path = Path(trial_path)
+    if fmt not in FORMATS:
+        from difflib import get_close_matches
+
+        hint = get_close_matches(str(fmt), FORMATS, n=1)
+        raise InputFileError(trial_path, "--format", f"is {fmt!r}; allowed: {', '.join(FORMATS)}.",
+                             f"Did you mean {hint[0]!r}?" if hint else "")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with open_view(trial_path) as view:
+        return _build(view, trial_path, out_dir, fmt, t0)
+
+
+def _build(view: TrialView, trial_path: Path, out_dir: Path, fmt: str, t0: float) -> ReportResult:
+    trial_id = str(view.root.get("trial_id") or trial_path.stem)
+    name = _safe_name(trial_id)
+    fig_dir = out_dir / name
+    missing = _missing_reasons(view)
+    row = _key_figures(view)
+    res = ReportResult(source=str(trial_path), trial_id=trial_id, subject=str(view.root.get("subject", "") or
+                                                                           view.root.get("subject_name", "") or ""),
+                       row=row, missing=missing, stale=dict(view.stale))
+    steps = view.steps
+    if steps is not None and "peak_rcof" in steps:
+        sl = steps["slip"].astype(int) if "slip" in steps else np.zeros(len(steps), int)
+        res.step_rcof = [(str(s), float(p), bool(x)) for s, p, x in zip(steps["side"], steps["peak_rcof"].astype(float), sl)
+                         if math.isfinite(float(p))]
+    for gname in ("kinetics/rollover", "kinetics/shoe/rollover"):
+        r = _f(view.attrs(gname).get("radius_m"))
+        if math.isfinite(r):
+            res.rollover_radius_m = r
+            res.rollover_well_conditioned = _bool(view.attrs(gname).get("well_conditioned", False))
+            break
+    res.available_cof = _available_cof(view)
+
+    secs = _sections(view, missing)
+    if fmt == "pdf":
+        page = out_dir / f"{name}.pdf"
+        _write_pdf(page, view, trial_id, row, secs, missing)
+        for s in secs:
+            if s.figure is not None:
+                _, files = _render(s.figure, fig_dir / s.key)
+                res.figures[s.key] = files
+    else:
+        parts = [f"<h1>{_esc(trial_id)}</h1>",
+                 f"<p>subject {_esc(res.subject or 'unknown')}, mass {format_value('', _f(view.root.get('subject_mass_kg')))} kg, "
+                 f"height {format_value('', _f(view.root.get('subject_height_m')))} m; "
+                 f"<a href=\"index.html\">dataset index</a></p>",
+                 "<h2>Key figures</h2>", _key_table(row), "<h2>Stages</h2>", _stage_table(view, missing)]
+        for g, why in view.stale.items():
+            parts.append(f"<div class=\"stale\" data-stale=\"{_esc(g)}\"><b>/{_esc(g)} is stale</b>: {_esc(why)}. "
+                         "Its figures below show the stored, out-of-date results; rerun the stage with --force.</div>")
+        probs = _problems(view)
+        if probs:
+            parts.append("<details><summary>Problems found and handled at ingest "
+                         f"({len(probs)})</summary><ul>" + "".join(f"<li>{_esc(p)}</li>" for p in probs) + "</ul></details>")
+        stale_fig = {"cop_circle": "kinetics", "joint_angles": "coordinates", "grf": "kinetics", "rcof": "kinetics",
+                     "slip_distance": "coordinates", "stick_figures": "kinematics", "sync": "sync", "events": "events",
+                     "hzd_portrait_2d": "hzd", "hzd_portrait_3d": "hzd", "poincare": "hzd", "recovery_sweep": "hzd"}
+        model_figs = {"joint_angles", "grf", "rcof", "slip_distance", "stick_figures"}
+        for s in secs:
+            parts.append(f"<h2 id=\"{s.key}\">{_esc(s.title)}</h2>")
+            stale_groups = [g for g in (stale_fig.get(s.key), "model" if s.key in model_figs else None)
+                            if g and g in view.stale]
+            for g in stale_groups:
+                parts.append(f"<div class=\"stale\">stale: /{_esc(g)} — {_esc(view.stale[g])}</div>")
+            if s.figure is not None:
+                png, files = _render(s.figure, fig_dir / s.key)
+                res.figures[s.key] = files
+                b64 = base64.b64encode(png).decode("ascii")
+                parts.append(f"<div class=\"figure\"><img alt=\"{_esc(s.title)}\" data-figure=\"{s.key}\" "
+                             f"src=\"data:image/png;base64,{b64}\">"
+                             f"<div class=\"links\"><a href=\"{_esc(name)}/{s.key}.png\">PNG</a>"
+                             f"<a href=\"{_esc(name)}/{s.key}.svg\">SVG</a></div>"
+                             f"<p class=\"caption\">{_esc(s.caption)}</p></div>")
+            if s.note:
+                parts.append(f"<div class=\"note\" data-note=\"{s.key}\">{_esc(s.note)}</div>")
+        parts.append(_provenance(view))
+        page = out_dir / f"{name}.html"
+        _atomic_write(page, _page(f"slippipe report: {trial_id}", "\n".join(parts)))
+    res.page = str(page)
+    res.status = "ok"
+    res.seconds = time.perf_counter() - t0
+    return res
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def _write_pdf(page: Path, view: TrialView, trial_id: str, row: dict, secs, missing: dict) -> None:
+    from matplotlib.backends.backend_pdf import PdfPages
+    from matplotlib.figure import Figure
+
+    tmp = page.with_name(page.name + f".{os.getpid()}.tmp")
+    with PdfPages(tmp, metadata={"Title": f"slippipe report {trial_id}", "Creator": f"slippipe {__version__}"}) as pdf:
+        cover = Figure(figsize=(8.27, 11.69))
+        lines = [f"slippipe report: {trial_id}", ""]
+        lines += [f"{t:>16}: {format_value(k, row.get(k))}" for k, t, *_ in KEY_FIGURES]
+        lines += ["", "stages:"]
+        for g in _STAGE_GROUPS:
+            state = "STALE: " + view.stale[g] if g in view.stale else (
+                "missing: " + missing[g] if g in missing else "present")
+            lines.append(f"  /{g}: {state}")
+        lines += ["", f"report by slippipe {__version__} on {utc_now()}", "input files:"]
+        src = view.root.get("source_files", []) or []
+        for s in src if isinstance(src, list) else []:
+            if isinstance(s, dict):
+                lines.append(f"  {s.get('path', '')}  sha256 {s.get('sha256', '')}")
+        for g in view.top:
+            lines.append(f"/{g} params: {json.dumps(_jsonable(view.group_params(g)))[:300]}")
+        import textwrap
+
+        wrapped = []
+        for ln in lines:
+            wrapped += textwrap.wrap(ln, 100, subsequent_indent="      ") or [""]
+        cover.text(0.06, 0.96, "\n".join(wrapped[:95]), va="top", family="monospace", fontsize=7)
+        pdf.savefig(cover)
+        for s in secs:
+            if s.figure is not None:
+                if s.note:
+                    s.figure.text(0.01, 0.002, s.note[:160], fontsize=6, color="0.3", va="bottom")
+                pdf.savefig(s.figure)
+    os.replace(tmp, page)
+
+
+# ------------------------------------------------------------------------------------------------
+# the dataset index
+# ------------------------------------------------------------------------------------------------
+
+def _as_result(r) -> ReportResult:
+    if isinstance(r, ReportResult):
+        return r
+    if isinstance(r, dict):
+        known = {k: v for k, v in r.items() if k in ReportResult.__dataclass_fields__}
+        known.setdefault("source", r.get("source", r.get("output", "")))
+        res = ReportResult(**known)
+        res.rollover_radius_m = _f(res.rollover_radius_m)
+        res.available_cof = _f(res.available_cof)
+        return res
+    raise TypeError(f"index row must be a ReportResult or a dict, got {type(r).__name__}")
+
+
+def build_index(rows, out_dir) -> Path:
+    """Write the dataset page ``<out_dir>/index.html`` and the dataset figures.
+
+    Parameters
+    ----------
+    rows : iterable of ReportResult or dict
+        One per trial, as returned by :func:`build_trial_report` (or its ``to_dict()``); failed
+        trials (``status != "ok"``) are listed with their error.
+    out_dir : str or os.PathLike
+        The folder holding the trial pages.
+
+    Returns
+    -------
+    Path
+        ``index.html``.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    results = sorted((_as_result(r) for r in rows), key=lambda r: r.trial_id)
+    ok = [r for r in results if r.status == "ok"]
+    body = [f"<h1>slippipe report: {len(results)} trial(s)</h1>",
+            f"<p>{len(ok)} reported, {len(results) - len(ok)} failed. Click a column header to sort.</p>"]
+    head = "<th>trial</th><th>subject</th>" + "".join(
+        f"<th>{_esc(t)}{(' (' + u + ')') if u else ''}</th>" for _, t, u, *_ in KEY_FIGURES) + "<th>notes</th>"
+    trs = []
+    for r in results:
+        link = Path(r.page).name if r.page else ""
+        first = (f"<td data-value=\"{_esc(r.trial_id)}\"><a href=\"{_esc(link)}\">{_esc(r.trial_id)}</a></td>"
+                 if link else f"<td data-value=\"{_esc(r.trial_id)}\">{_esc(r.trial_id)}</td>")
+        cells = "".join(
+            f"<td class=\"num\" data-key=\"{k}\" data-value=\"{_esc(_data_value(r.row.get(k)))}\">"
+            f"{_esc(_strip_unit(k, format_value(k, r.row.get(k))))}</td>" for k, *_ in KEY_FIGURES)
+        notes = []
+        if r.status != "ok":
+            notes.append(f"<span class=\"bad\">failed: {_esc(r.error)}</span>")
+        if r.stale:
+            notes.append("<span class=\"bad\">stale: " + _esc(", ".join("/" + g for g in r.stale)) + "</span>")
+        if r.missing:
+            notes.append("missing: " + _esc(", ".join("/" + g for g in r.missing)))
+        trs.append(f"<tr data-trial=\"{_esc(r.trial_id)}\">{first}<td>{_esc(r.subject)}</td>{cells}"
+                   f"<td>{'; '.join(notes)}</td></tr>")
+    body.append(f"<table class=\"sortable\" id=\"trials\"><thead><tr>{head}</tr></thead><tbody>"
+                + "".join(trs) + "</tbody></table>")
+    fig_dir = out_dir / "index_files"
+    mus = [r.available_cof for r in ok if math.isfinite(_f(r.available_cof))]
+    figs = [
+        ("dataset_rcof", "RCOF per step across trials",
+         "Peak RCOF (weight-acceptance window) of every step with a force measurement; crosses: steps with a slip.",
+         F.plot_dataset_rcof([r.trial_id for r in ok], [r.step_rcof for r in ok],
+                             available_cof=float(np.median(mus)) if mus else None)),
+        ("dataset_rollover", "Rollover radius per subject",
+         "Pooled rollover-shape radius of each trial (shank-based frame); hollow: poorly conditioned fit.",
+         F.plot_dataset_rollover([r.subject or r.trial_id for r in ok], [_f(r.rollover_radius_m) for r in ok],
+                                 [bool(r.rollover_well_conditioned) for r in ok])),
+    ]
+    for key, title, cap, fig in figs:
+        png, _ = _render(fig, fig_dir / key)
+        body.append(f"<h2>{_esc(title)}</h2><div class=\"figure\"><img alt=\"{_esc(title)}\" data-figure=\"{key}\" "
+                    f"src=\"data:image/png;base64,{base64.b64encode(png).decode('ascii')}\">"
+                    f"<div class=\"links\"><a href=\"index_files/{key}.png\">PNG</a>"
+                    f"<a href=\"index_files/{key}.svg\">SVG</a></div><p class=\"caption\">{_esc(cap)}</p></div>")
+    body.append(f"<footer><p>Index by slippipe {_esc(__version__)} on {_esc(utc_now())}. Each trial page lists its "
+                "input files with their SHA-256 and the parameters of every stage.</p></footer>")
+    page = out_dir / "index.html"
+    _atomic_write(page, _page("slippipe report: dataset index", "\n".join(body), script=_SORT_JS))
+    return page
+
+
+def _strip_unit(key: str, text: str) -> str:
+    """Index cells show the unit in the column header, not in each cell."""
+    unit = {k: u for k, _, u, *_ in KEY_FIGURES}.get(key, "")
+    return text[: -len(unit) - 1] if unit and text.endswith(" " + unit) else text
