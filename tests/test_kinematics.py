@@ -204,12 +204,19 @@ def test_q_rotated_translated_lab(heading):
     assert np.allclose(shifted.q, ref.q, atol=1e-9, rtol=0)
 
 
-def test_walking_towards_minus_x_warns():
+def test_walking_towards_minus_x_warns_in_lab_plane_only():
     n = 20
     beta = random_betas(n, seed=1)
     markers = {k: v * np.array([-1.0, 1.0, -1.0]) for k, v in build_markers(beta).items()}  # turned 180°
-    with pytest.warns(SlippipeWarning, match="progression"):
-        compute_sagittal(make_trial(markers), params=KinematicsParams(filter=NOFILTER))
+    with pytest.warns(SlippipeWarning, match="plane='body'"):
+        compute_sagittal(make_trial(markers), params=KinematicsParams(filter=NOFILTER, plane="lab"))
+    # the body plane faces the walker's way: the angles are those of the unturned walk, without a warning
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sag = compute_sagittal(make_trial(markers), params=KinematicsParams(filter=NOFILTER))
+    assert np.allclose(sag.heading, np.pi) or np.allclose(sag.heading, -np.pi)
+    for k in ("left_thigh", "right_shank", "left_foot", "pelvis", "hat"):
+        np.testing.assert_allclose(sag.angles[k], beta[k], atol=1e-9)
 
 
 def test_q_from_segment_angles_unknown_stance_is_nan():
@@ -441,7 +448,9 @@ def test_pig_sagittal_flexion(rel, tmp_path):
     for key, (r, centred, n) in rmse.items():
         assert n > 50
         if key.endswith("ankle"):
-            assert r <= 16.0 and centred <= 4.0, key
+            # centred: 4.05 deg measured on PiG_Motion-FlatFoot-Full's left ankle in the body plane (3.2 in the
+            # fixed lab plane: that walk drifts 10 deg in heading, PiG's foot/tibia frames do not see a plane)
+            assert r <= 16.0 and centred <= 4.1, key
         else:
             assert r <= 6.0 and centred <= 3.0, key
 

@@ -74,6 +74,7 @@ Joint centres
 
 from __future__ import annotations
 
+import functools
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -82,6 +83,7 @@ import numpy as np
 
 from ..errors import SlippipeError, SlippipeWarning
 from ..methods.filtering import FilterParams, clean_markers
+from .heading import estimate_heading, feet_heading, out_of_plane_angle, pelvis_heading
 from .markersets import KEYS_KINEMATICS, MarkerSet, ResolvedMarkers, resolve_markers
 from ..trial import SIDES, Channel, Group, Table, Trial
 
@@ -112,21 +114,50 @@ SEGMENTS = ("hat", "pelvis", "left_thigh", "left_shank", "left_foot", "right_thi
 _HARRINGTON = {"x": (-0.24, -0.0099), "y": (-0.30, -0.0109), "z": (0.33, 0.0073)}
 
 
+_PLANES = ("body", "lab", "progression")
+
+
+def check_option(name: str, value, allowed) -> None:
+    """Raise :class:`KinematicsParameterError` unless ``value`` is one of ``allowed`` (with a suggestion)."""
+    if value in allowed:
+        return
+    import difflib
+
+    close = difflib.get_close_matches(str(value), [str(a) for a in allowed], n=1)
+    hint = f" Did you mean {close[0]!r}?" if close else ""
+    raise KinematicsParameterError(f"{name} must be one of {tuple(allowed)}, got {value!r}.{hint}")
+
+
 @dataclass(frozen=True)
 class KinematicsParams:
-    """Parameters of :func:`compute_kinematics`.
+    """Parameters of :func:`compute_sagittal`.
 
     Parameters
     ----------
     markerset : MarkerSet, str, mapping or None, default None
-        Marker set (None: built-in Plug-in Gait); see
-        :func:`slippipe.gait.markersets.load_markerset`.
+        Marker set. None or ``"auto"``: the built-in set that fits the
+        trial's labels (:func:`slippipe.gait.markersets.choose_markerset`);
+        a built-in name (``"plug-in-gait"``, ``"cluster"``, ``"ior"``,
+        ``"helen-hayes"``); a parsed mapping or a :class:`MarkerSet`.
     filter : FilterParams, default FilterParams()
         Gap filling and low-pass filter of the markers (6 Hz, order 4
         zero-lag, gaps up to 10 frames).
-    plane : {"lab", "progression"}, default "lab"
-        Sagittal plane: the lab x-y plane, or the vertical plane through the
-        pelvis's overall horizontal displacement.
+    plane : {"body", "lab", "progression"}, default "body"
+        Sagittal plane: ``"body"`` follows the walker's heading frame by
+        frame (:mod:`slippipe.gait.heading`); ``"lab"`` is the lab x-y plane;
+        ``"progression"`` the vertical plane through the pelvis's overall
+        horizontal displacement.
+    heading_cutoff_hz : float, default 0.5
+        Low-pass cutoff of the body heading, Hz (``plane="body"``).
+    max_heading_rate_rad_s : float, default 1.0472 (60 deg/s)
+        Frames whose heading turns faster are flagged ``fast_turn``, rad/s.
+    max_out_of_plane_rad : float, default 0.5236 (30 deg)
+        Frames whose pelvis faces, or whose thigh or shank lies, further
+        than this from the sagittal plane are flagged ``out_of_plane``, rad.
+    treadmill : bool or None, default None
+        None detects a treadmill (:func:`slippipe.gait.treadmill.detect_treadmill`);
+        True or False overrides the detection (``--treadmill``,
+        ``--overground``).
     knee_width_m : float, default 0.100
         Knee width used when the medial knee marker is missing, m.
     ankle_width_m : float, default 0.070
@@ -136,36 +167,54 @@ class KinematicsParams:
     foot_pitch_offset_rad : tuple of float, default (0.0, 0.0)
         (left, right) rotation added to the heel-toe direction to give the
         foot's x axis (rad, toes up positive), e.g. from a static trial so
-        that the foot angle is 0 in neutral standing.
+        that the foot angle is 0 in neutral standing
+        (:meth:`slippipe.gait.static.Calibration.apply`).
+    calibration_source : str, default ""
+        Where the calibration values above came from (the static trial's id),
+        empty without one.
     """
 
     markerset: "MarkerSet | str | Mapping | None" = None
     filter: FilterParams = FilterParams()
-    plane: str = "lab"
+    plane: str = "body"
+    heading_cutoff_hz: float = 0.5
+    max_heading_rate_rad_s: float = float(np.radians(60.0))
+    max_out_of_plane_rad: float = float(np.radians(30.0))
+    treadmill: bool | None = None
     knee_width_m: float = 0.100
     ankle_width_m: float = 0.070
     marker_diameter_m: float = 0.014
     foot_pitch_offset_rad: tuple[float, float] = (0.0, 0.0)
+    calibration_source: str = ""
 
     def __post_init__(self):
-        if self.plane not in ("lab", "progression"):
-            hint = " Did you mean 'progression'?" if self.plane.startswith("p") else ""
-            raise KinematicsParameterError(f"plane must be 'lab' or 'progression', got {self.plane!r}.{hint}")
+        check_option("plane", self.plane, _PLANES)
         for name in ("knee_width_m", "ankle_width_m", "marker_diameter_m"):
             if not getattr(self, name) >= 0:
                 raise KinematicsParameterError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        for name in ("heading_cutoff_hz", "max_heading_rate_rad_s", "max_out_of_plane_rad"):
+            if not getattr(self, name) > 0:
+                raise KinematicsParameterError(f"{name} must be > 0, got {getattr(self, name)!r}")
+        if self.treadmill not in (None, True, False):
+            raise KinematicsParameterError(f"treadmill must be None (detect), True or False, got {self.treadmill!r}")
         if len(self.foot_pitch_offset_rad) != 2:
             raise KinematicsParameterError(
                 f"foot_pitch_offset_rad must be (left, right), got {self.foot_pitch_offset_rad!r}")
 
     def to_attrs(self) -> dict[str, object]:
-        """The parameters as a JSON-able dict (without the marker set)."""
+        """The parameters as a JSON-able dict (without the marker set and the filter)."""
         return {
             "plane": self.plane,
-            "knee_width_m": self.knee_width_m,
-            "ankle_width_m": self.ankle_width_m,
-            "marker_diameter_m": self.marker_diameter_m,
-            "foot_pitch_offset_rad": {"left": self.foot_pitch_offset_rad[0], "right": self.foot_pitch_offset_rad[1]},
+            "heading_cutoff_hz": float(self.heading_cutoff_hz),
+            "max_heading_rate_rad_s": float(self.max_heading_rate_rad_s),
+            "max_out_of_plane_rad": float(self.max_out_of_plane_rad),
+            "treadmill": "detect" if self.treadmill is None else bool(self.treadmill),
+            "knee_width_m": float(self.knee_width_m),
+            "ankle_width_m": float(self.ankle_width_m),
+            "marker_diameter_m": float(self.marker_diameter_m),
+            "foot_pitch_offset_rad": {"left": float(self.foot_pitch_offset_rad[0]),
+                                      "right": float(self.foot_pitch_offset_rad[1])},
+            "calibration_source": self.calibration_source,
             "hip_joint_centre": "Harrington et al. 2007 (PW, PD regression)",
         }
 
@@ -194,11 +243,18 @@ class KinematicsParams:
             order=int(f.get("order_total", 4)), n_passes=int(f.get("n_passes", 2)),
             max_gap=int(f.get("max_gap_frames", 10)), short_runs=str(f.get("short_runs", "nan")))
         fp = attrs.get("foot_pitch_offset_rad", {"left": 0.0, "right": 0.0})
+        tm = attrs.get("treadmill", "detect")
+        d = cls()
         return cls(markerset=markerset, filter=filt, plane=str(attrs.get("plane", "lab")),
+                   heading_cutoff_hz=float(attrs.get("heading_cutoff_hz", d.heading_cutoff_hz)),
+                   max_heading_rate_rad_s=float(attrs.get("max_heading_rate_rad_s", d.max_heading_rate_rad_s)),
+                   max_out_of_plane_rad=float(attrs.get("max_out_of_plane_rad", d.max_out_of_plane_rad)),
+                   treadmill=None if tm in ("detect", None) else bool(tm),
                    knee_width_m=float(attrs.get("knee_width_m", 0.100)),
                    ankle_width_m=float(attrs.get("ankle_width_m", 0.070)),
                    marker_diameter_m=float(attrs.get("marker_diameter_m", 0.014)),
-                   foot_pitch_offset_rad=(float(fp["left"]), float(fp["right"])))
+                   foot_pitch_offset_rad=(float(fp["left"]), float(fp["right"])),
+                   calibration_source=str(attrs.get("calibration_source", "")))
 
 
 class KinematicsParameterError(SlippipeError, ValueError):
@@ -431,7 +487,24 @@ class Sagittal:
     info: dict[str, object] = field(default_factory=dict)
 
     def in_plane(self, name: str) -> np.ndarray:
-        """A point in the per-frame sagittal frame.
+        """A point in the walker's sagittal ("path") frame.
+
+        With a per-frame heading, rotating lab coordinates about the lab
+        origin would turn a foot standing still 5 m from the origin into one
+        that slides ``5 m x`` the heading change. The coordinates here are
+        instead taken about the moving pelvis centre ``o(t)``::
+
+            p_sag(t) = R(t) (p(t) - o(t)) + (s(t), o_y(t), 0)
+            s(t) = x_0 + sum over frames of d(t)·Δo    (trapezoidal)
+
+        with ``d(t)`` the heading's unit vector and ``x_0 = (R(0) o(0))_x``:
+        ``s`` is the pelvis's forward path length. Differences between
+        points at one frame are exactly rotated lab differences (angles,
+        heel-to-heel step lengths); a point at rest in the lab moves only by
+        (its lateral distance from the pelvis) x (heading change), under 1 mm
+        per degree. For a constant heading (``plane="lab"`` or
+        ``"progression"``) x and y are exactly those of ``R p``; z is always
+        the lateral offset from the pelvis centre.
 
         Parameters
         ----------
@@ -441,10 +514,28 @@ class Sagittal:
         Returns
         -------
         ndarray, shape (n, 3)
-            (x forward, y up, z right) in m, in the frame rotated by
-            :attr:`rotation` at each frame.
+            (x forward, y up, z right of the pelvis centre) in m.
         """
-        return np.einsum("nij,nj->ni", self.rotation, self.points[name])
+        o, s_path = self._path
+        rel = np.einsum("nij,nj->ni", self.rotation, self.points[name] - o)
+        rel[:, 0] += s_path
+        rel[:, 1] += o[:, 1]
+        return rel
+
+    @functools.cached_property
+    def _path(self) -> tuple[np.ndarray, np.ndarray]:
+        """Gap-filled pelvis centre o(t) (n, 3) and forward path coordinate s(t) (n,), m."""
+        pc = np.asarray(self.points["pelvis_centre"], dtype=float)
+        n = pc.shape[0]
+        ok = np.all(np.isfinite(pc), axis=1)
+        if not ok.any():
+            return np.zeros((n, 3)), np.zeros(n)
+        t = np.arange(n, dtype=float)
+        o = np.stack([np.interp(t, t[ok], pc[ok, j]) for j in range(3)], axis=1)
+        d = self.rotation[:, 0, :]  # row 0 of R: the heading unit vector in lab coordinates
+        step = np.einsum("nj,nj->n", 0.5 * (d[1:] + d[:-1]), np.diff(o, axis=0)) if n > 1 else np.zeros(0)
+        s_path = float(d[0] @ o[0]) + np.concatenate(([0.0], np.cumsum(step)))
+        return o, s_path
 
     def sagittal_xy(self, name: str) -> np.ndarray:
         """A point in the sagittal-plane frame.
@@ -689,19 +780,52 @@ def compute_sagittal(trial: Trial, *, params: KinematicsParams = KinematicsParam
         pts["trunk_top"] = pos["trunk.top"]
 
     n = time.size
-    rot0 = np.eye(3) if params.plane == "lab" else _heading_rotation(pts["pelvis_centre"])
-    heading = np.full(n, float(np.arctan2(rot0[2, 0], rot0[0, 0])))
-    rot = np.broadcast_to(rot0, (n, 3, 3)).copy()
     flags: dict[str, np.ndarray] = {}
-    info: dict[str, object] = {"heading_source": params.plane}
+    info: dict[str, object] = {"plane": params.plane}
+    plane = params.plane
+    if plane == "body":
+        hp = pelvis_heading(lasi, rasi, post)
+        hf = feet_heading(pts["left_heel"], pts["left_toe"], pts["right_heel"], pts["right_toe"])
+        hr = estimate_heading(time, pelvis=hp, feet=hf, fs_hz=rate, cutoff_hz=params.heading_cutoff_hz)
+        if np.all(np.isnan(hr.heading)):
+            plane = "progression"
+            info["plane_note"] = "body heading not available (pelvis and feet never seen): progression plane used"
+        else:
+            heading = hr.heading
+            rot = rotation_about_vertical(heading)
+            counts = {k: int(np.sum(hr.source == k)) for k in ("pelvis", "feet", "interpolated")}
+            info["heading"] = {"source_frames": counts, "cutoff_hz": hr.cutoff_hz,
+                               "feet_minus_pelvis_rad": hr.feet_minus_pelvis_rad,
+                               "range_rad": float(np.nanmax(heading) - np.nanmin(heading)),
+                               "max_rate_rad_s": float(np.nanmax(np.abs(hr.rate)))}
+            if np.isfinite(hr.feet_minus_pelvis_rad) and abs(hr.feet_minus_pelvis_rad) > np.radians(45):
+                warnings.warn(
+                    f"trial {trial.trial_id!r}: the feet point {np.degrees(hr.feet_minus_pelvis_rad):.0f} deg away "
+                    "from the pelvis's facing direction: check the marker labels (left/right, ASIS/PSIS, heel/toe).",
+                    SlippipeWarning, stacklevel=2)
+            flags["fast_turn"] = np.abs(hr.rate) > params.max_heading_rate_rad_s
+            with np.errstate(invalid="ignore"):
+                dev = np.abs(wrap_angle(hr.raw - heading)) > params.max_out_of_plane_rad
+                for side in SIDES:
+                    for d, pr in (("knee", "hip"), ("ankle", "knee")):
+                        dev |= out_of_plane_angle(pts[f"{side}_{d}"], pts[f"{side}_{pr}"], rot) \
+                            > params.max_out_of_plane_rad
+            flags["out_of_plane"] = dev
+            info["flag_thresholds"] = {"fast_turn": float(params.max_heading_rate_rad_s),
+                                       "out_of_plane": float(params.max_out_of_plane_rad)}
+            info["flagged_frames"] = {k: int(v.sum()) for k, v in flags.items()}
+    if plane != "body":
+        rot0 = np.eye(3) if plane == "lab" else _heading_rotation(pts["pelvis_centre"])
+        heading = np.full(n, float(np.arctan2(rot0[2, 0], rot0[0, 0])))
+        rot = np.broadcast_to(rot0, (n, 3, 3)).copy()
     sag = {k: np.einsum("nij,nj->ni", rot, v) for k, v in pts.items()}
     pc = sag["pelvis_centre"][:, 0]
     okp = np.flatnonzero(np.isfinite(pc))
-    direction = 1.0 if okp.size < 2 or pc[okp[-1]] >= pc[okp[0]] else -1.0
+    direction = 1.0 if plane == "body" or okp.size < 2 or pc[okp[-1]] >= pc[okp[0]] else -1.0
     if direction < 0:
         warnings.warn(
             f"trial {trial.trial_id!r}: the pelvis moves towards -x; sagittal angles assume walking towards +x. "
-            "Use KinematicsParams(plane='progression') or a reader lab frame with x forward.",
+            "Use KinematicsParams(plane='body') or a reader lab frame with x forward.",
             SlippipeWarning, stacklevel=2,
         )
     angles: dict[str, np.ndarray] = {}
