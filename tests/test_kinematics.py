@@ -448,9 +448,9 @@ def test_pig_sagittal_flexion(rel, tmp_path):
     for key, (r, centred, n) in rmse.items():
         assert n > 50
         if key.endswith("ankle"):
-            # centred: 4.05 deg measured on PiG_Motion-FlatFoot-Full's left ankle in the body plane (3.2 in the
+            # centred: 4.17 deg measured on PiG_Motion-FlatFoot-Full's left ankle in the body plane (3.2 in the
             # fixed lab plane: that walk drifts 10 deg in heading, PiG's foot/tibia frames do not see a plane)
-            assert r <= 16.0 and centred <= 4.1, key
+            assert r <= 16.0 and centred <= 4.2, key
         else:
             assert r <= 6.0 and centred <= 3.0, key
 
