@@ -27,10 +27,11 @@ from slippipe.errors import SyncError
 from slippipe.gait.events import assign_plate_contacts
 from slippipe.frames import Transform
 from slippipe.io.forcelog import read_forcelog, write_forcelog
-from slippipe.synthetic import add_trigger_channel, repeat_gait, synthesize_forcelog
 from slippipe.shoe.sync import (SyncResult, compute_shoe_cop, estimate_sync, find_trigger_edges, forces_group,
                            raw_forcelog_group, resample_to_mocap)
 from slippipe.trial import Trial
+
+from generators.shoelog import add_trigger_channel, repeat_gait, synthesize_forcelog
 
 PUBLIC = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "public"
 
@@ -64,6 +65,13 @@ def _load(rel: str):
     return trial, assign_plate_contacts(trial, markers=markers), markers
 
 
+def _labels(markers):
+    """The generator's own label map for a marker set of these tests (its ankle stands in for a missing heel)."""
+    if markers is NOHEEL:
+        return {"left": {"heel": "LANK"}, "right": {"heel": "RANK"}}
+    return None
+
+
 def _roundtrip(tmp_path: Path, syn, name: str = "t_forcelog.csv"):
     return read_forcelog(write_forcelog(tmp_path / name, **syn.write_kwargs()))
 
@@ -78,7 +86,7 @@ def _mapping_error(res: SyncResult, syn, t_mocap: np.ndarray) -> np.ndarray:
 def test_xcorr_recovers_offset(tmp_path, rel):
     trial, contacts, markers = _load(rel)
     rate, off, drift = TRIALS[rel][1]
-    syn = synthesize_forcelog(trial, contacts=contacts, markers=markers, rate_hz=rate, offset_s=off, drift_ppm=drift,
+    syn = synthesize_forcelog(trial, labels=_labels(markers), rate_hz=rate, offset_s=off, drift_ppm=drift,
                               noise_force_n=2.0, noise_moment_nm=0.05, gain_error=0.03, seed=7)
     log = _roundtrip(tmp_path, syn)
     assert any("dropped samples" in p for p in log.problems)
@@ -103,7 +111,7 @@ def test_xcorr_recovers_offset(tmp_path, rel):
 def test_drift_on_long_log(tmp_path, rel):
     """60 s of real stances on a split-belt treadmill: drift is identifiable and recovered within 20 ppm."""
     trial, contacts, markers = _load(rel)
-    long_trial, long_contacts = repeat_gait(trial, contacts=contacts, duration_s=60.0, markers=markers, seed=3)
+    long_trial, long_contacts = repeat_gait(trial, duration_s=60.0, labels=_labels(markers), seed=3)
     assert len(long_contacts) > 90  # about one contact per foot per stride
     drift = {"biomechzoo/HC002D06.c3d": 170.0, "ktk/walk.c3d.zip": 200.0}.get(rel, 60.0)
     syn = synthesize_forcelog(long_trial, contacts=long_contacts, rate_hz=1000.0, offset_s=-1.3, drift_ppm=drift,
@@ -139,7 +147,7 @@ def _filtered_plate(trial: Trial, plate, cutoff_hz: float):
 def test_cop_from_shoe_matches_plate(tmp_path, rel):
     trial, contacts, markers = _load(rel)
     rate, off, drift = TRIALS[rel][1]
-    syn = synthesize_forcelog(trial, contacts=contacts, markers=markers, rate_hz=rate, offset_s=off, drift_ppm=drift,
+    syn = synthesize_forcelog(trial, labels=_labels(markers), rate_hz=rate, offset_s=off, drift_ppm=drift,
                               noise_force_n=2.0, noise_moment_nm=0.05, seed=5)
     log = _roundtrip(tmp_path, syn)
     res = estimate_sync(trial, log, contacts=contacts, markers=markers)
@@ -178,7 +186,7 @@ def test_cop_from_shoe_matches_plate(tmp_path, rel):
 def test_periodic_gait_is_refused(tmp_path):
     """A log 3 s longer than the trial on both sides, no coverage constraint: a stride shift fits as well."""
     trial, contacts, markers = _load("biomechzoo/HC002D06.c3d")
-    syn = synthesize_forcelog(trial, contacts=contacts, rate_hz=1000.0, offset_s=0.3, drift_ppm=100.0, pre_s=3.0,
+    syn = synthesize_forcelog(trial, rate_hz=1000.0, offset_s=0.3, drift_ppm=100.0, pre_s=3.0,
                               post_s=3.0, seed=2)
     log = _roundtrip(tmp_path, syn)
     for method in ("xcorr", "events", "auto"):
@@ -195,7 +203,7 @@ def test_events_method(tmp_path):
     for rel in TRIALS:
         trial, contacts, markers = _load(rel)
         rate, off, drift = TRIALS[rel][1]
-        syn = synthesize_forcelog(trial, contacts=contacts, markers=markers, rate_hz=rate, offset_s=off,
+        syn = synthesize_forcelog(trial, labels=_labels(markers), rate_hz=rate, offset_s=off,
                                   drift_ppm=drift, seed=4)
         log = _roundtrip(tmp_path, syn)
         res = estimate_sync(trial, log, method="events", markers=markers)
@@ -217,7 +225,7 @@ def test_trigger_method(tmp_path):
     trial, contacts, markers = _load("biomechzoo/HC002D06.c3d")
     t0 = float(trial.points.time[0])
     edges = [t0 + 0.3, t0 + 1.1, t0 + 2.0]
-    syn = synthesize_forcelog(trial, contacts=contacts, rate_hz=1000.0, offset_s=-1.234, drift_ppm=150.0,
+    syn = synthesize_forcelog(trial, rate_hz=1000.0, offset_s=-1.234, drift_ppm=150.0,
                               trigger_times=edges, drop_fraction=0.0, n_long_gaps=0, seed=3)
     log = _roundtrip(tmp_path, syn)
     trial_t = add_trigger_channel(trial, edges)
@@ -229,14 +237,14 @@ def test_trigger_method(tmp_path):
     forced = estimate_sync(trial_t, log, contacts=contacts, estimate_drift=True)
     assert forced.drift_estimated and forced.drift_uncertainty_ppm > 100.0
     # one edge: drift 0, stated
-    syn1 = synthesize_forcelog(trial, contacts=contacts, rate_hz=1000.0, offset_s=-1.234, drift_ppm=150.0,
+    syn1 = synthesize_forcelog(trial, rate_hz=1000.0, offset_s=-1.234, drift_ppm=150.0,
                                trigger_times=edges[:1], seed=3)
     res1 = estimate_sync(add_trigger_channel(trial, edges[:1]), _roundtrip(tmp_path, syn1, "one_forcelog.csv"),
                          contacts=contacts, method="trigger")
     assert res1.drift_ppm == 0.0 and "at least 2 are needed" in res1.message
     # a periodic pulse train running through both records cannot be paired uniquely in a wide window
     train = list(t0 - 3.0 + 0.4 * np.arange(25))
-    synp = synthesize_forcelog(trial, contacts=contacts, rate_hz=1000.0, offset_s=-1.234, drift_ppm=150.0,
+    synp = synthesize_forcelog(trial, rate_hz=1000.0, offset_s=-1.234, drift_ppm=150.0,
                                trigger_times=train, seed=3)
     logp = _roundtrip(tmp_path, synp, "train_forcelog.csv")
     with pytest.raises(SyncError, match="trigger: ambiguous"):
@@ -252,7 +260,7 @@ def test_trigger_method(tmp_path):
        rate=st.sampled_from([500.0, 1000.0]))
 def test_any_offset_in_window_is_recovered(tmp_path_factory, offset, guess_error, pre, rate):
     trial, contacts, markers = _load("biomechzoo/HC002D06.c3d")
-    syn = synthesize_forcelog(trial, contacts=contacts, rate_hz=rate, offset_s=offset, drift_ppm=100.0, pre_s=pre,
+    syn = synthesize_forcelog(trial, rate_hz=rate, offset_s=offset, drift_ppm=100.0, pre_s=pre,
                               post_s=0.7 - pre, seed=int(1000 * pre))
     log = _roundtrip(tmp_path_factory.mktemp("prop"), syn)
     # the truth lies inside offset_guess_s +- search_s
@@ -262,7 +270,7 @@ def test_any_offset_in_window_is_recovered(tmp_path_factory, offset, guess_error
 
 def test_sync_group_and_errors(tmp_path):
     trial, contacts, markers = _load("biomechzoo/HC002D06.c3d")
-    syn = synthesize_forcelog(trial, contacts=contacts, rate_hz=1000.0, offset_s=0.2, drift_ppm=60.0, seed=1)
+    syn = synthesize_forcelog(trial, rate_hz=1000.0, offset_s=0.2, drift_ppm=60.0, seed=1)
     log = _roundtrip(tmp_path, syn)
     res = estimate_sync(trial, log, contacts=contacts)
     g = res.to_group()
@@ -278,7 +286,7 @@ def test_sync_group_and_errors(tmp_path):
     with pytest.raises(SyncError, match="no force plates"):
         estimate_sync(no_plates, log, method="xcorr")
     assert estimate_sync(no_plates, log).method == "events"  # auto falls back when the evidence is absent
-    short = synthesize_forcelog(trial, contacts=contacts, rate_hz=1000.0, offset_s=0.2, pre_s=-1.0, post_s=-0.5)
+    short = synthesize_forcelog(trial, rate_hz=1000.0, offset_s=0.2, pre_s=-1.0, post_s=-0.5)
     with pytest.raises(SyncError, match="cannot cover the trial"):
         estimate_sync(trial, _roundtrip(tmp_path, short, "short_forcelog.csv"), contacts=contacts)
     # raw group: untouched rows, logger clock
@@ -330,7 +338,7 @@ def test_mounting_is_undone(tmp_path):
     trial, contacts, markers = _load("biomechzoo/HC002D06.c3d")
     R = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
     mount = {f: Transform(f"sensor_{f}", f"ankle_{f}", R, np.array([0.05, -0.04, 0.02])) for f in ("left", "right")}
-    syn = synthesize_forcelog(trial, contacts=contacts, mounting=mount, noise_force_n=0.0, noise_moment_nm=0.0,
+    syn = synthesize_forcelog(trial, mounting=mount, noise_force_n=0.0, noise_moment_nm=0.0,
                               drop_fraction=0.0, n_long_gaps=0, seed=0)
     log = _roundtrip(tmp_path, syn)
     f, m = log.foot_wrench("left")
@@ -346,7 +354,7 @@ def test_large_logger_clock_values(tmp_path):
     drift = 80.0
     t0 = float(trial.points.time[0]) - 0.4
     off = t0 - 5000.0 * (1 + drift * 1e-6)
-    syn = synthesize_forcelog(trial, contacts=contacts, offset_s=off, drift_ppm=drift, t_log_start=5000.0, seed=9)
+    syn = synthesize_forcelog(trial, offset_s=off, drift_ppm=drift, t_log_start=5000.0, seed=9)
     log = _roundtrip(tmp_path, syn)
     assert abs(log.time[0] - 5000.0) < 1e-9
     res = estimate_sync(trial, log, contacts=contacts)
@@ -370,7 +378,7 @@ def test_trigger_edges_are_interpolated():
 def test_trigger_drift_on_long_log(tmp_path):
     """Six irregular trigger pulses over 60 s identify the drift (edges timed to ~0.3 ms: +-10 ppm)."""
     trial, contacts, markers = _load("biomechzoo/HC002D06.c3d")
-    long_trial, long_contacts = repeat_gait(trial, contacts=contacts, duration_s=60.0, seed=1)
+    long_trial, long_contacts = repeat_gait(trial, duration_s=60.0, seed=1)
     edges = [2.0, 9.5, 21.3, 33.0, 47.7, 58.1]
     syn = synthesize_forcelog(long_trial, contacts=long_contacts, offset_s=0.77, drift_ppm=130.0,
                               trigger_times=edges, seed=3)
