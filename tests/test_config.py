@@ -1,0 +1,247 @@
+"""The lab configuration file: discovery, checks, precedence default < file < option, provenance."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from slippipe import config as cfg
+from slippipe.config import ConfigError, dataset_root, find_config, format_config, load_config, resolve_params
+from slippipe.errors import ParameterError
+from slippipe.stages.base import StageParams, param
+
+REPO = Path(__file__).resolve().parents[1]
+RAW = REPO / "raw"
+
+
+@dataclasses.dataclass(frozen=True)
+class FakeParams(StageParams):
+    """A stand-in stage's parameters (every kind of field)."""
+
+    order: int = param(5, help="Order.", min=1, max=12)
+    gamma: float = param(0.5, help="Weight.", min=0.0)
+    switch: str = param("events", help="Switching.", choices=("events", "guards"))
+    cutoff_hz: float | None = param(6.0, help="Cutoff; none: off.", min=0.0, min_open=True)
+    robust: bool = param(False, help="Robust loss.")
+    window_s: tuple[float, float] = param((0.0, 1.0), help="Window.", nargs=2)
+
+
+# ----------------------------------------------------------------------------------------------
+# resolve_params on a fake stage
+# ----------------------------------------------------------------------------------------------
+def test_precedence_and_sources_fake(tmp_path):
+    path = tmp_path / "slippipe.toml"
+    params, src = resolve_params(FakeParams, file_values={"order": 7, "switch": "guards"},
+                                 cli_values={"order": 9, "robust": True}, file_path=path)
+    assert params.order == 9 and src["order"] == "option"          # option beats file
+    assert params.switch == "guards" and src["switch"] == f"file:{path}"  # file beats default
+    assert params.robust is True and src["robust"] == "option"
+    assert params.gamma == 0.5 and src["gamma"] == "default"
+    assert set(src) == {f.name for f in dataclasses.fields(FakeParams)}
+
+
+def test_unknown_key_did_you_mean_fake():
+    with pytest.raises(ParameterError, match=r"unknown option key 'ordr'.*Did you mean 'order'"):
+        resolve_params(FakeParams, cli_values={"ordr": 3})
+
+
+def test_out_of_range_refused_fake():
+    with pytest.raises(ParameterError, match="order"):
+        resolve_params(FakeParams, file_values={"order": 40})
+
+
+# ----------------------------------------------------------------------------------------------
+# The file: syntax, unknown tables and keys, types
+# ----------------------------------------------------------------------------------------------
+def _write(tmp_path, text, name="slippipe.toml"):
+    p = tmp_path / name
+    p.write_text(text, encoding="utf-8")
+    return p
+
+
+def test_load_real_stages_and_conversions(tmp_path):
+    p = _write(tmp_path, '[kinematics]\nmarkerset = "plug-in-gait"\ncutoff_hz = 8\nmax_gap = 4\n'
+                         '[sync]\nmethod = "xcorr"\n[kinetics]\navailable_cof = "none"\n')
+    values = load_config(p)
+    assert values == {"kinematics": {"markerset": "plug-in-gait", "cutoff_hz": 8.0, "max_gap": 4},
+                      "sync": {"method": "xcorr"}, "kinetics": {"available_cof": None}}
+    assert isinstance(values["kinematics"]["cutoff_hz"], float)  # a TOML integer for a float parameter
+    off = load_config(_write(tmp_path, '[kinematics]\ncutoff_hz = "none"\n', "b.toml"))
+    assert off["kinematics"]["cutoff_hz"] is None                  # as --no-filter
+
+
+@pytest.mark.parametrize("text, match", [
+    ('[kinematics]\ncutof_hz = 6.0\n', r"slippipe.toml: \[kinematics\]: unknown key 'cutof_hz'.*Did you mean 'cutoff_hz'"),
+    ('[kinematic]\ncutoff_hz = 6.0\n', r"\[kinematic\]: unknown stage 'kinematic'.*Did you mean 'kinematics'"),
+    ('[kinematics]\nmax_gap = "ten"\n', r"slippipe.toml: \[kinematics\]: max_gap = 'ten': expected an integer, got str"),
+    ('[kinematics]\nmax_gap = 2.5\n', r"\[kinematics\]: max_gap = 2.5: expected an integer, got float"),
+    ('[sync]\nmethod = "xcor"\n', r"\[sync\]: .*'xcor' is not allowed.*Did you mean 'xcorr'"),
+    ('[kinetics]\nthreshold_bw = 3.0\n', r"\[kinetics\]: .*out of range"),
+    ('[kinematics]\ncutoff_hz = true\n', r"cutoff_hz = True: expected a number, got bool"),
+    ('cutoff_hz = 6.0\n', r"slippipe.toml: cutoff_hz: top-level key 'cutoff_hz' is not a stage table"),
+    ('[kinematics\n', r"slippipe.toml: TOML: syntax error"),
+])
+def test_bad_files_name_file_table_key(tmp_path, text, match):
+    p = _write(tmp_path, text)
+    with pytest.raises(ConfigError, match=match) as info:
+        load_config(p)
+    assert str(p) in str(info.value)
+
+
+def test_dataset_root_and_discovery(tmp_path):
+    root = tmp_path / "study"
+    a = root / "sub-01" / "ses-01" / "motion"
+    b = root / "sub-02" / "ses-01" / "motion"
+    a.mkdir(parents=True)
+    b.mkdir(parents=True)
+    (root / "dataset_description.json").write_text("{}")
+    fa, fb = a / "x.c3d", b / "y.c3d"
+    fa.write_bytes(b"")
+    fb.write_bytes(b"")
+    assert dataset_root([fa, fb]) == root
+    assert find_config([fa, fb]) is None                   # BIDS root without a slippipe.toml: none
+    (root / "slippipe.toml").write_text('[events]\nsource = "kinematic"\n')
+    assert find_config([fa, fb]) == root / "slippipe.toml"
+    assert find_config([a]) == root / "slippipe.toml"      # a folder input
+    # a slippipe.toml nearer than the BIDS root wins (first found walking up)
+    (root / "sub-01" / "slippipe.toml").write_text('[events]\nsource = "force"\n')
+    assert find_config([fa]) == root / "sub-01" / "slippipe.toml"
+    values, used = cfg.find_and_load([fa, fb])
+    assert used == root / "slippipe.toml" and values == {"events": {"source": "kinematic"}}
+    other = _write(tmp_path, '[events]\nsource = "c3d"\n', "lab.toml")
+    values, used = cfg.find_and_load([fa], other)            # --config wins over discovery
+    assert used == other and values["events"]["source"] == "c3d"
+    with pytest.raises(ConfigError, match="--config: no such file"):
+        find_config([fa], tmp_path / "missing.toml")
+
+
+# ----------------------------------------------------------------------------------------------
+# Every parameter of every real stage
+# ----------------------------------------------------------------------------------------------
+def _two_values(f: dataclasses.Field):
+    """Two valid non-default values (file, option) for a parameter, from its declaration."""
+    meta, d = f.metadata, f.default
+    if meta.get("choices"):
+        others = [c for c in meta["choices"] if c != d]
+        return others[0], others[-1] if len(others) > 1 else d
+    if isinstance(d, bool):
+        return (not d), d
+    kind = cfg._field_kind(f)[0]
+    lo, hi = meta.get("min"), meta.get("max")
+    if kind == "int":
+        base = d if d is not None else (lo or 0)
+        a, b = base + 1, base + 2
+        if hi is not None and b > hi:
+            a, b = hi - 1, hi - 2
+        return a, b
+    if kind == "float":
+        base = d if d is not None else (2.0 * lo if lo else 0.4)
+        a, b = base * 1.5 + 0.01, base * 1.25 + 0.02
+        if hi is not None:
+            a, b = min(a, 0.9 * hi), min(b, 0.8 * hi)
+        return float(a), float(b)
+    if kind.startswith("tuple"):
+        n = meta.get("nargs") or len(d)
+        return tuple(float(i + 1) for i in range(n)), tuple(float(i + 2) for i in range(n))
+    if kind == "str":
+        return "plug-in-gait", "pig"
+    raise AssertionError(f"no test values for {f.name} ({f.type})")
+
+
+def _real_stage_params():
+    out = []
+    for name, cls in cfg._stage_params_classes().items():
+        for f in dataclasses.fields(cls):
+            if f.metadata:
+                out.append(pytest.param(name, cls, f, id=f"{name}.{f.name}"))
+    return out
+
+
+REAL = _real_stage_params()
+
+
+def test_every_registered_stage_is_covered():
+    from slippipe.stages import INGEST_STAGES
+
+    covered = {p.values[0] for p in REAL}
+    assert set(INGEST_STAGES) <= covered
+
+
+@pytest.mark.parametrize("stage, cls, f", REAL)
+def test_precedence_every_stage_parameter(tmp_path, stage, cls, f):
+    a, b = _two_values(f)
+    text = f"[{stage}]\n{f.name} = {cfg._toml_value(a)}\n"
+    path = _write(tmp_path, text)
+    file_values = load_config(path)[stage]
+    assert file_values[f.name] == a
+    p0, s0 = resolve_params(cls, file_path=path)
+    assert getattr(p0, f.name) == f.default and s0[f.name] == "default"
+    p1, s1 = resolve_params(cls, file_values=file_values, file_path=path)
+    assert getattr(p1, f.name) == a and s1[f.name] == f"file:{path}"
+    p2, s2 = resolve_params(cls, file_values=file_values, cli_values={f.name: b}, file_path=path)
+    assert getattr(p2, f.name) == b and s2[f.name] == "option"
+    # the other parameters stay at their defaults
+    for g in dataclasses.fields(cls):
+        if g.metadata and g.name != f.name:
+            assert getattr(p2, g.name) == g.default and s2[g.name] == "default"
+
+
+def test_format_config_is_toml_that_reads_back(tmp_path):
+    path = _write(tmp_path, '[kinematics]\ncutoff_hz = 8.0\nmarkerset = "plug-in-gait"\n[sync]\nmethod = "xcorr"\n')
+    resolved = cfg.resolve_all(file_values=load_config(path), cli_values={"kinematics": {"max_gap": 3}},
+                               file_path=path)
+    text = format_config(resolved)
+    assert f'cutoff_hz = 8.0' in text and f"# file:{path}" in text
+    assert "max_gap = 3" in text and "# option" in text
+    back = tomllib.loads(text)
+    assert set(back) == set(resolved)
+    shown = _write(tmp_path, text, "shown.toml")
+    again = load_config(shown)                        # the shown configuration is itself a valid file
+    for stage, (params, _) in resolved.items():
+        assert cls_values(params) == again[stage]
+
+
+def cls_values(params):
+    return {f.name: getattr(params, f.name) for f in dataclasses.fields(params) if f.metadata}
+
+
+# ----------------------------------------------------------------------------------------------
+# Stored provenance equals `config --show`
+# ----------------------------------------------------------------------------------------------
+@pytest.mark.slow
+def test_stored_provenance_equals_shown_config(tmp_path):
+    if not RAW.is_dir():
+        pytest.skip("raw/ sample trials absent")
+    from slippipe.io.trialfile import open_trial
+    from slippipe.runner import IngestOptions, ingest_batch
+    from slippipe.stages import INGEST_STAGES
+
+    c3d = sorted(RAW.rglob("*.c3d"))[0]
+    path = _write(tmp_path, '[kinematics]\ncutoff_hz = 5.0\nmax_gap = 6\n[events]\nthreshold_n = 25.0\n'
+                            '[kinetics]\nn_boot = 0\nthreshold_bw = 0.12\n[sync]\nsearch_s = 1.5\n')
+    resolved = cfg.resolve_all(INGEST_STAGES, file_values=load_config(path),
+                               cli_values={"kinetics": {"threshold_bw": 0.15}}, file_path=path)
+    shown = load_config(_write(tmp_path, format_config(resolved), "shown.toml"))
+    params = {name: p for name, (p, _) in resolved.items()}
+    (res,) = ingest_batch([c3d], tmp_path / "out", options=IngestOptions(force=True, params=params))
+    assert res.status == "ok", res
+    (h5,) = sorted((tmp_path / "out").rglob("*_trial.h5"))
+    with open_trial(h5) as t:
+        stages = t.stages
+    seen = set()
+    for group, prov in stages.items():
+        stored = prov.get("stage_params")
+        if isinstance(stored, str):
+            stored = json.loads(stored)
+        name = prov["stage"]
+        if name not in shown:
+            continue
+        seen.add(name)
+        expect = {k: (list(v) if isinstance(v, tuple) else v) for k, v in shown[name].items()}
+        assert stored == expect, (group, stored, expect)
+    assert seen == set(INGEST_STAGES)
+    assert shown["kinetics"]["threshold_bw"] == 0.15 and shown["kinematics"]["cutoff_hz"] == 5.0
