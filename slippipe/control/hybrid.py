@@ -1,0 +1,596 @@
+"""Closed-loop hybrid simulation through a trial's phase sequence (paper Secs. 2-3; model.md §2.4-2.5, §3).
+
+The state is always the 9-DOF extended ``[q_e, qdot_e]`` (model.md §2.1); every phase runs
+the output controller of :mod:`slippipe.control.controllers` in its contact mode and is
+integrated with a fixed-step classical Runge-Kutta scheme (the step is shortened to land
+exactly on the phase end; constrained coordinates are re-projected after every step).
+
+Switching (``switch``):
+
+- ``"events"`` (default): a single-stance phase ends when its phase variable reaches the
+  recorded value at the recorded event (``theta = theta_minus``, ``s = 1``); a double-stance
+  (time-parametrized) phase lasts its recorded duration. The simulation clock may therefore
+  run ahead of or behind the trial clock; the duration ratio measures it;
+- ``"guards"``: the model's own guards end a phase (model.md §2.4): swing touchdown
+  ``g_sw,y = 0`` (ahead of the stance foot) ends S1/S3, the trailing foot's ``F_n = 0``
+  ends S2/S4, a sliding stance foot's ``xdot_s = 0`` ends S3 (past ``s = 1`` the
+  constraint holds its end values).
+
+Either way a phase that has not ended after ``guard_time_factor`` times its recorded
+duration fails ("did not complete"), with the fraction of the phase it reached.
+
+Transitions, decided from the recorded phase kinds and stance sides:
+
+- single -> double stance: the touchdown impact map (Eq. 6/13), trailing foot kept on the
+  floor; leading foot sticking (S2) or sliding (S4); legs relabelled when the recorded
+  stance side changes (S4 keeps the non-slipping trailing leg as stance, paper Sec. 3.3);
+- double -> single stance, and slip start/stop: the identity (Eq. 8), relabelled when the
+  recorded stance side changes (S4 -> S3).
+
+Failures, with time and phase: ``F_n < 0`` on a loaded foot, the friction cone of a sticking
+foot violated (``mu_s``), a singular decoupling matrix, a fall (hip below half the leg length
+or ``|q1| > 1.2 rad``), a non-finite state. With ``restart=True`` the next phase then starts
+again from the measured state, so that every phase is measured.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from slippipe.control.constraints import VirtualConstraint
+from slippipe.control.controllers import Gains, PhaseController
+from slippipe.errors import ParameterError
+from slippipe.model import BipedParams, impact_map, project_to_constraints, relabel
+from slippipe.model import _kernels as _k  # compiled kernels (see controllers.py)
+
+__all__ = ["PhaseSpec", "HybridOptions", "PhaseRecord", "HybridResult", "simulate_hybrid",
+           "DS_KINDS", "SS_KINDS"]
+
+SS_KINDS = ("S1", "S3")
+DS_KINDS = ("S2", "S4")
+
+
+@dataclass(frozen=True)
+class PhaseSpec:
+    """One recorded phase to simulate.
+
+    Parameters
+    ----------
+    name : str
+        Unique name (``"S1_02"``).
+    kind : {"S1", "S2", "S3", "S4"}
+        Recorded phase.
+    mode : str or tuple
+        Model contact mode (``"S1"``, ``"S2"``, ``"S3"``, ``"S4i"``, ``"S4ii"``, or a tuple).
+    t_start, t_end : float
+        Recorded phase start and end, s.
+    stance_side : str
+        Recorded stance leg (``"left"``/``"right"``).
+    constraint : VirtualConstraint
+        Fitted outputs of the phase.
+    q0, qdot0 : numpy.ndarray, shape (9,)
+        Measured state at ``t_start`` (used for the first phase and restarts).
+    mu : float, default 0.0
+        Kinetic friction coefficient of sliding feet in this phase.
+    slip_sign_st, slip_sign_sw : float, default 0.0
+        Recorded slip directions (used when the model's foot starts at rest).
+    r_u : numpy.ndarray, optional
+        Torque-constraint direction(s) for phases with fewer than 6 outputs.
+    alternatives : tuple of VirtualConstraint
+        Tried in order when the phase fails with ``constraint`` (``--gamma auto``).
+    refit : callable, optional
+        ``refit(vc, q_a, qdot_a) -> VirtualConstraint``: the constraint re-fitted with its
+        start tied to the state entering the phase (``y = 0``, ``ydot = 0``); applied to every
+        candidate after a transition (not at the first phase or a restart, whose state is
+        the measured one).
+    """
+
+    name: str
+    kind: str
+    mode: object
+    t_start: float
+    t_end: float
+    stance_side: str
+    constraint: VirtualConstraint
+    q0: np.ndarray
+    qdot0: np.ndarray
+    mu: float = 0.0
+    slip_sign_st: float = 0.0
+    slip_sign_sw: float = 0.0
+    r_u: np.ndarray | None = None
+    alternatives: tuple = ()
+    refit: object = None
+
+    @property
+    def candidates(self) -> tuple:
+        """``(constraint, *alternatives)``: tried in order until the phase completes (``--gamma auto``)."""
+        return (self.constraint, *self.alternatives)
+
+    @property
+    def duration(self) -> float:
+        """Recorded duration, s."""
+        return self.t_end - self.t_start
+
+
+@dataclass(frozen=True)
+class HybridOptions:
+    """Options of :func:`simulate_hybrid`.
+
+    Parameters
+    ----------
+    gains : Gains
+        PD gains of the outputs.
+    switch : {"events", "guards"}
+        Phase switching.
+    dt : float, default 2e-3
+        Integration step, s.
+    mu_s : float, default 0.8
+        Static friction coefficient of the friction-cone check of sticking feet.
+    max_condition : float, default 1e8
+        Largest accepted condition number of the decoupling matrix.
+    restart : bool, default True
+        After a failure, start the next phase from its measured state.
+    guard_time_factor : float, default 1.6
+        Longest phase (guards mode) in recorded durations.
+    fn_tol_bw : float, default 1e-6
+        Tolerance of the ``F_n >= 0`` and friction checks, body weights.
+    ankle_impulse : bool, default True
+        Impulsive ankle torques at touchdown (see ``_Integrator.ankle_impulse``).
+    """
+
+    gains: Gains = field(default_factory=Gains)
+    switch: str = "events"
+    dt: float = 2e-3
+    mu_s: float = 0.8
+    max_condition: float = 1e8
+    restart: bool = True
+    guard_time_factor: float = 1.6
+    fn_tol_bw: float = 1e-6
+    ankle_impulse: bool = True
+
+    def __post_init__(self):
+        if self.switch not in ("events", "guards"):
+            raise ParameterError(f"switch: expected 'events' or 'guards', got {self.switch!r}")
+        if not (0 < float(self.dt) <= 0.01):
+            raise ParameterError(f"dt: expected 0 < dt <= 0.01 s, got {self.dt!r}")
+
+
+@dataclass
+class PhaseRecord:
+    """What happened in one simulated phase."""
+
+    name: str
+    kind: str
+    mode: str
+    t_start_recorded: float
+    t_end_recorded: float
+    t_start: float
+    t_end: float
+    completed_fraction: float
+    status: str
+    failure: str = ""
+    failure_time: float = float("nan")
+    restarted: bool = False
+    theta_progress: float = float("nan")
+    max_condition: float = float("nan")
+    transition: str = ""
+    touchdown_clearance_m: float = float("nan")
+    end_reason: str = ""
+    candidate: int = 0
+    tried: str = ""
+
+    @property
+    def duration_ratio(self) -> float:
+        """Simulated over recorded duration (guards), or the phase-variable progression ratio (events)."""
+        rec = self.t_end_recorded - self.t_start_recorded
+        if self.status == "ok":
+            return (self.t_end - self.t_start) / rec
+        if np.isfinite(self.theta_progress) and self.theta_progress > 0:
+            return 1.0 / self.theta_progress
+        return float("nan")
+
+
+@dataclass
+class HybridResult:
+    """Closed-loop trajectory through the phases.
+
+    Attributes
+    ----------
+    time : numpy.ndarray, shape (n,)
+        Simulation time, s (the trial clock in events mode).
+    q, qdot : numpy.ndarray, shape (n, 9)
+    u : numpy.ndarray, shape (n, 6)
+        Joint torques, N*m.
+    forces : numpy.ndarray, shape (n, 4)
+        ``[F_x_st, F_n_st, F_x_sw, F_n_sw]``, N (on the feet, world frame).
+    y : numpy.ndarray, shape (n, 6)
+        Outputs (padded with NaN for phases with fewer), rad.
+    condition : numpy.ndarray, shape (n,)
+    contact_x : numpy.ndarray, shape (n, 2)
+        Abscissa of the stance and swing contact points (``g_st,x``, ``g_sw,x``), m.
+    phase_index : numpy.ndarray of int, shape (n,)
+        Index into ``phases``.
+    phases : list of PhaseRecord
+    constraints : list of VirtualConstraint
+        The constraint each phase ran with (after ``refit`` and the ``--gamma auto`` choice).
+    """
+
+    time: np.ndarray
+    q: np.ndarray
+    qdot: np.ndarray
+    u: np.ndarray
+    forces: np.ndarray
+    y: np.ndarray
+    condition: np.ndarray
+    contact_x: np.ndarray
+    phase_index: np.ndarray
+    phases: list
+    constraints: list = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        """True when no phase failed."""
+        return all(r.status == "ok" for r in self.phases)
+
+    @property
+    def failures(self) -> list:
+        """``"<phase> at t = ... s: <what>"`` for every failed phase."""
+        return [f"{r.name} at t = {r.failure_time:.3f} s: {r.failure}" for r in self.phases if r.status != "ok"]
+
+
+def _mode_name(mode) -> str:
+    return mode if isinstance(mode, str) else "/".join(mode)
+
+
+def _mode_states(mode):
+    from slippipe.model import resolve_mode
+
+    return resolve_mode(mode)
+
+
+class _Integrator:
+    def __init__(self, p: BipedParams, opts: HybridOptions):
+        self.p = p
+        self.opts = opts
+        self.weight = p.total_mass * p.gravity
+        self.leg = p.thigh_length + p.shank_length
+
+    # -- one phase -----------------------------------------------------------------------
+    def run_phase(self, spec: PhaseSpec, q, qd, t0, phi0_st, phi0_sw, rec: PhaseRecord, out, vc=None):
+        p, opts = self.p, self.opts
+        vc = spec.constraint if vc is None else vc
+        st_state, sw_state = _mode_states(spec.mode)
+        # slip signs from the state (or the recording when at rest)
+        _, E, _ = _k.contact_terms(q, qd, p.array, 0.0, 0.0)
+        v = E @ qd
+        s_st = s_sw = 0.0
+        if st_state == "slide":
+            s_st = math.copysign(1.0, v[0]) if abs(v[0]) > 1e-3 else (spec.slip_sign_st or 1.0)
+        if sw_state == "slide":
+            s_sw = math.copysign(1.0, v[2]) if abs(v[2]) > 1e-3 else (spec.slip_sign_sw or 1.0)
+        offset = (spec.t_start - t0) if vc.parametrization == "time" else 0.0
+        ctrl = PhaseController(vc, p, mode=(st_state, sw_state), gains=opts.gains, mu=spec.mu,
+                               slip_sign_st=s_st, slip_sign_sw=s_sw, r_u=spec.r_u, time_offset=offset)
+        T = spec.duration
+        guards = opts.switch == "guards"
+        theta_phase = vc.parametrization == "theta"
+        t_max = t0 + (opts.guard_time_factor * T if (guards or theta_phase) else T)
+        n_steps = max(1, int(math.ceil((t_max - t0) / opts.dt - 1e-9)))
+        h = (t_max - t0) / n_steps
+        g_ref, _, _ = _k.contact_terms(q, qd, p.array, phi0_st, phi0_sw)
+        theta0 = vc.theta(q[:7], t0 + offset) if vc.parametrization == "theta" else None
+        t = t0
+        x = np.concatenate([q, qd])
+
+        def rhs(tt, xx):
+            r = ctrl.evaluate(tt, xx[:9], xx[9:], condition=False)
+            return np.concatenate([xx[9:], r.qddot])
+
+        def project(xx):
+            qq, qv = xx[:9].copy(), xx[9:].copy()
+            if st_state == "stick" and sw_state == "free":
+                qq[7:9] = g_ref[0:2]
+                qv[7:9] = 0.0
+            elif st_state == "slide" and sw_state == "free":
+                qq[8] = 0.0
+                qv[8] = 0.0
+            else:
+                tgt = np.full(4, np.nan)
+                if st_state == "stick":
+                    tgt[0] = g_ref[0]
+                if sw_state == "stick":
+                    tgt[2] = g_ref[2]
+                qq, qv = project_to_constraints(qq, qv, p, mode=(st_state, sw_state), phi0_st=phi0_st,
+                                                phi0_sw=phi0_sw, g_target=tgt, tol=1e-11)
+            return np.concatenate([qq, qv])
+
+        def record(tt, xx, r):
+            g, _, _ = _k.contact_terms(xx[:9], xx[9:], p.array, phi0_st, phi0_sw)
+            out.append((tt, xx[:9].copy(), xx[9:].copy(), r.u.copy(), r.forces.copy(),
+                        np.pad(r.y, (0, 6 - r.y.size), constant_values=np.nan), r.condition,
+                        np.array([g[0], g[2]])))
+
+        def check(tt, xx, r):
+            if not (np.all(np.isfinite(xx)) and np.all(np.isfinite(r.u))):
+                return "non-finite state or torques (singular decoupling matrix)"
+            if not np.isfinite(r.condition) or r.condition > opts.max_condition:
+                return f"singular decoupling matrix (condition {r.condition:.3g} > {opts.max_condition:.3g})"
+            tol = opts.fn_tol_bw * self.weight
+            for i, (state, label) in enumerate(((st_state, "stance"), (sw_state, "swing"))):
+                if state == "free":
+                    continue
+                fx, fn = r.forces[2 * i], r.forces[2 * i + 1]
+                if fn < -tol:
+                    return f"{label} foot F_n = {fn:.4g} N < 0 (lifts off)"
+                if state == "stick" and abs(fx) > opts.mu_s * fn + tol:
+                    return (f"{label} foot friction cone violated: |F_x|/F_n = {abs(fx) / max(fn, 1e-300):.3g} "
+                            f"> mu_s = {opts.mu_s:.3g}")
+            hip_y = _hip_height(xx[:9], p)
+            if abs(xx[0]) > 1.2:
+                return f"fall: |q1| = {abs(xx[0]):.3g} rad > 1.2 rad"
+            if np.isfinite(hip_y) and hip_y < 0.5 * self.leg:
+                return f"fall: hip {hip_y:.3f} m above the floor (< half the leg length)"
+            return ""
+
+        def guard_value(xx, r):
+            if not guards:
+                return None
+            if sw_state == "free":
+                g, _, _ = _k.contact_terms(xx[:9], xx[9:], p.array, phi0_st, phi0_sw)
+                return g[3]
+            if sw_state != "free" and st_state != "free":
+                return r.forces[3] if spec.kind == "S2" else r.forces[1]
+            return None
+
+        r = ctrl.evaluate(t, x[:9], x[9:])
+        record(t, x, r)
+        failure = check(t, x, r)
+        rec.max_condition = r.condition
+        gprev = guard_value(x, r)
+        end_reason = "events"
+        k = 0
+        while not failure and k < n_steps:
+            k1 = rhs(t, x)
+            k2 = rhs(t + h / 2, x + h / 2 * k1)
+            k3 = rhs(t + h / 2, x + h / 2 * k2)
+            k4 = rhs(t + h, x + h * k3)
+            x_new = project(x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
+            t_new = t0 + (k + 1) * h
+            r = ctrl.evaluate(t_new, x_new[:9], x_new[9:])
+            # a sliding foot that stops: slip ends (S3 -> stick; in S4 the phase ends)
+            _, E_new, _ = _k.contact_terms(x_new[:9], x_new[9:], p.array, 0.0, 0.0)
+            vel = E_new @ x_new[9:]
+            stopped = (st_state == "slide" and s_st * vel[0] <= 0) or (sw_state == "slide" and s_sw * vel[2] <= 0)
+            x, t = x_new, t_new
+            k += 1
+            record(t, x, r)
+            rec.max_condition = max(rec.max_condition, r.condition)
+            failure = check(t, x, r)
+            if failure:
+                break
+            if stopped:
+                if guards or st_state != "slide" or sw_state != "free":
+                    end_reason = "guard" if guards else "slip_stop"
+                    break
+                # events mode, S3: the foot sticks for the rest of the phase (S3 -> S1 dynamics)
+                st_state = "stick"
+                ctrl = PhaseController(vc, p, mode=(st_state, sw_state), gains=opts.gains, mu=spec.mu,
+                                       r_u=spec.r_u, time_offset=offset)
+                g_ref, _, _ = _k.contact_terms(x[:9], x[9:], p.array, phi0_st, phi0_sw)
+                x = project(x)
+                rec.transition += "; slip stopped (model) at t = %.3f s" % t
+            if theta_phase and not guards and (vc.theta(x[:7]) - vc.theta_plus) / vc.dtheta >= 1.0:
+                end_reason = "theta"
+                break
+            gv = guard_value(x, r)
+            if guards and gv is not None and gprev is not None and (t - t0) > 0.3 * T:
+                ahead = True
+                if sw_state == "free":
+                    pts = _k.body_states(x[:9], np.zeros(9), p.array, phi0_st)[0]
+                    O = _k.circle_centre(x[:9], p.array, phi0_st)
+                    ahead = pts[7, 0] - O[0] > 0
+                if gprev > 0 >= gv and ahead:
+                    end_reason = "guard"
+                    break
+            gprev = gv
+        rec.t_start, rec.t_end = t0, t
+        if vc.parametrization == "theta" and theta0 is not None:
+            th_end = vc.theta(x[:7])
+            rec.theta_progress = (th_end - theta0) / vc.dtheta
+        elif vc.parametrization == "time":
+            rec.theta_progress = (t - t0) / T
+        if not failure and end_reason == "events" and (theta_phase or guards):
+            failure = (f"did not complete within {opts.guard_time_factor:g} x the recorded duration "
+                       f"({rec.theta_progress:.0%} of the phase variable range)")
+        if failure:
+            rec.status = "failed"
+            rec.failure = failure
+            rec.failure_time = t
+            rec.end_reason = "failure"
+        else:
+            rec.status = "ok"
+            rec.end_reason = end_reason
+        if rec.status == "ok":
+            rec.completed_fraction = 1.0
+        elif theta_phase and np.isfinite(rec.theta_progress):
+            rec.completed_fraction = float(min(1.0, max(0.0, rec.theta_progress)))
+        else:
+            rec.completed_fraction = min(1.0, (t - t0) / T) if T > 0 else 1.0
+        return x[:9].copy(), x[9:].copy(), t, phi0_st, phi0_sw, not failure
+
+    # -- transitions -----------------------------------------------------------------------
+    @staticmethod
+    def ankle_impulse(res, qd_minus, nxt: PhaseSpec, swap: bool):
+        """Impulsive ankle torques (the paper's ``M``, model.md §3) that give both ankles the next phase's rates.
+
+        ``qdot^+ = delta qdot^- + delta_tau tau`` is linear in ``tau``; the two ankle torques
+        (``u6``, ``u7``, conjugate to q6, q7) are solved so that the post-impact ankle rates
+        equal the measured rates at the start of the next phase (in the new labels). Without
+        them a light rolling foot "slaps": the impact spins its ankle at tens of rad/s.
+        """
+        target = np.asarray(nxt.qdot0, dtype=float)
+        # prelabel coordinates 5 (swing ankle) and 6 (stance ankle); after a leg swap they are
+        # the new stance (q7) and swing (q6) ankles
+        want = np.array([target[6], target[5]]) if swap else np.array([target[5], target[6]])
+        if not np.all(np.isfinite(want)):
+            return None
+        A = res.delta_tau[[5, 6]][:, [4, 5]]
+        b = want - (res.delta @ qd_minus)[[5, 6]]
+        try:
+            x = np.linalg.solve(A, b)
+        except np.linalg.LinAlgError:
+            return None
+        tau = np.zeros(6)
+        tau[4:6] = x
+        return tau
+
+    def transition(self, prev: PhaseSpec, nxt: PhaseSpec, q, qd, phi0_st, phi0_sw, rec: PhaseRecord):
+        p = self.p
+        swap = prev.stance_side != nxt.stance_side
+        if prev.kind in SS_KINDS and nxt.kind in DS_KINDS:
+            g, _, _ = _k.contact_terms(q, qd, p.array, phi0_st, phi0_sw)
+            rec.touchdown_clearance_m = float(g[3])
+            # put the touching-down foot on the floor (positions only; the impact sets the velocities)
+            q_td, _ = project_to_constraints(q, qd, p, mode=("stick", "stick"), phi0_st=phi0_st, phi0_sw=phi0_sw)
+            lead = "slide" if (_mode_states(nxt.mode)[1 if not swap else 0] == "slide") else "stick"
+            trail = "stick"
+            if _mode_states(nxt.mode)[0 if not swap else 1] == "slide":
+                trail = "slide"
+            res = impact_map(q_td, qd, p, mu=nxt.mu, mu_s=self.opts.mu_s, leading=lead, trailing=trail,
+                             relabel=swap, phi0_st=phi0_st)
+            tau_note = ""
+            if self.opts.ankle_impulse:
+                tau = self.ankle_impulse(res, qd, nxt, swap)
+                if tau is not None:
+                    res = impact_map(q_td, qd, p, mu=nxt.mu, mu_s=self.opts.mu_s, leading=lead, trailing=trail,
+                                     relabel=swap, phi0_st=phi0_st, tau_imp=tau)
+                    tau_note = f"; ankle impulses {tau[4]:.3g}, {tau[5]:.3g} N*m*s"
+            rec.transition = f"impact ({res.trailing}/{res.leading}): {res.message}{tau_note}"
+            return res.q_plus, res.qdot_plus, res.phi0_st_after, res.phi0_sw_after
+        if prev.kind in SS_KINDS and nxt.kind in SS_KINDS and swap:
+            # a step without recorded double stance: plastic impact, trailing foot free
+            q_td, _ = project_to_constraints(q, qd, p, mode=("stick", "stick"), phi0_st=phi0_st, phi0_sw=phi0_sw)
+            res = impact_map(q_td, qd, p, mu=nxt.mu, mu_s=self.opts.mu_s, trailing="free", relabel=True,
+                             phi0_st=phi0_st)
+            rec.transition = f"impact (free/{res.leading}): {res.message}"
+            return res.q_plus, res.qdot_plus, res.phi0_st_after, res.phi0_sw_after
+        if swap:
+            q2, qd2 = relabel(q, qd, p, phi0_st=phi0_st, phi0_sw=phi0_sw)
+            rec.transition = "relabel (identity map, Eq. 8)"
+            return q2, qd2, phi0_sw, phi0_st
+        rec.transition = "identity (Eq. 8)"
+        return q, qd, phi0_st, phi0_sw
+
+
+def _hip_height(q, p: BipedParams) -> float:
+    """Hip height above the floor, m (model.md §1.3: O_y - (Rot(beta_SF) c)_y + l_s cos beta_SS + l_t cos beta_ST)."""
+    ss, st, sf = q[0], q[0] + q[1], q[0] + q[6]
+    ankle_y = q[8] + p.foot_radius - (math.sin(sf) * p.foot_centre_x + math.cos(sf) * p.foot_centre_y)
+    return ankle_y + p.shank_length * math.cos(ss) + p.thigh_length * math.cos(st)
+
+
+def _start_state(spec: PhaseSpec, p: BipedParams):
+    """Measured state of a phase projected onto its contact constraints."""
+    q = np.asarray(spec.q0, dtype=float).copy()
+    qd = np.asarray(spec.qdot0, dtype=float).copy()
+    st, sw = _mode_states(spec.mode)
+    beta = _k.absolute_angles(q)
+    phi0_st, phi0_sw = float(beta[6]), float(beta[5])
+    q[7:9] = 0.0
+    if st == "stick":
+        qd[7:9] = 0.0
+    else:
+        qd[8] = 0.0
+    if sw != "free":
+        tgt = np.full(4, np.nan)
+        q, qd = project_to_constraints(q, qd, p, mode=(st, sw), phi0_st=phi0_st, phi0_sw=phi0_sw, g_target=tgt)
+    return q, qd, phi0_st, phi0_sw
+
+
+def simulate_hybrid(phases, p: BipedParams, *, options: HybridOptions = HybridOptions()) -> HybridResult:
+    """Integrate the closed loop through a sequence of recorded phases.
+
+    Parameters
+    ----------
+    phases : sequence of PhaseSpec
+        Consecutive recorded phases (each starts where the previous ended).
+    p : BipedParams
+        Model parameters.
+    options : HybridOptions
+        Gains, switching, step, friction and failure thresholds.
+
+    Returns
+    -------
+    HybridResult
+    """
+    phases = list(phases)
+    if not phases:
+        raise ParameterError("simulate_hybrid: no phases to simulate")
+    integ = _Integrator(p, options)
+    out: list = []
+    idx: list = []
+    records = []
+    used: list = []
+    q, qd, phi0_st, phi0_sw = _start_state(phases[0], p)
+    t = phases[0].t_start
+    alive = True
+    for i, spec in enumerate(phases):
+        rec = PhaseRecord(name=spec.name, kind=spec.kind, mode=_mode_name(spec.mode),
+                          t_start_recorded=spec.t_start, t_end_recorded=spec.t_end, t_start=t, t_end=t,
+                          completed_fraction=0.0, status="skipped")
+        if i > 0:
+            if alive:
+                try:
+                    q, qd, phi0_st, phi0_sw = integ.transition(phases[i - 1], spec, q, qd, phi0_st, phi0_sw, rec)
+                except Exception as exc:  # a transition that has no solution is a failure of this phase
+                    alive = False
+                    rec.failure = f"transition failed: {exc}"
+            if not alive:
+                if not options.restart:
+                    rec.status = "skipped"
+                    rec.failure = rec.failure or "not reached (an earlier phase failed)"
+                    records.append(rec)
+                    used.append(None)
+                    continue
+                q, qd, phi0_st, phi0_sw = _start_state(spec, p)
+                t = spec.t_start  # a restart re-synchronizes the clock with the recording
+                rec.restarted = True
+        best = None
+        tried = []
+        cands = spec.candidates
+        if spec.refit is not None and i > 0 and not rec.restarted:
+            tied = []
+            for vc in cands:
+                try:
+                    tied.append(spec.refit(vc, q[:7], qd[:7]))
+                except (ParameterError, np.linalg.LinAlgError) as exc:
+                    rec.transition += f"; start not tied ({exc})"
+                    tied.append(vc)
+            cands = tuple(tied)
+        for ci, vc in enumerate(cands):
+            trial_rec = PhaseRecord(**{**rec.__dict__})
+            buf: list = []
+            res = integ.run_phase(spec, q, qd, t, phi0_st, phi0_sw, trial_rec, buf, vc=vc)
+            trial_rec.candidate = ci
+            tried.append(f"{ci}:{trial_rec.status}@{trial_rec.completed_fraction:.2f}")
+            if best is None or trial_rec.completed_fraction > best[0].completed_fraction + 1e-12:
+                best = (trial_rec, buf, res)
+            if trial_rec.status == "ok":
+                best = (trial_rec, buf, res)
+                break
+        rec, buf, (q, qd, t, phi0_st, phi0_sw, alive) = best
+        used.append(cands[rec.candidate])
+        rec.tried = ", ".join(tried) if len(spec.candidates) > 1 else ""
+        out.extend(buf)
+        idx.extend([i] * len(buf))
+        records.append(rec)
+    if not out:
+        raise ParameterError("simulate_hybrid: nothing was simulated")
+    cols = list(zip(*out))
+    return HybridResult(time=np.array(cols[0]), q=np.array(cols[1]), qdot=np.array(cols[2]), u=np.array(cols[3]),
+                        forces=np.array(cols[4]), y=np.array(cols[5]), condition=np.array(cols[6]),
+                        contact_x=np.array(cols[7]), phase_index=np.array(idx, dtype=int), phases=records,
+                        constraints=used)

@@ -1,0 +1,230 @@
+"""Stage ``validate``: virtual constraints, closed-loop hybrid simulation and the model against the experiment (issue 12).
+
+The adapter between a trial file and :mod:`slippipe.validation`: it reads ``/coordinates``
+(q, stance, x_s), ``/phases`` (recorded intervals), ``/slips``, ``/kinematics`` (joint
+centres, heading, sagittal rotation), ``/kinetics`` (per-foot GRF, foot circle fits) and
+the root attributes (subject mass and height), builds the subject model and the measured
+arrays, runs :func:`slippipe.validation.run.validate_trial` and returns ``{"model": Group}``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ParameterError
+from .base import Stage, StageContext, StageParams, StageSkipped, check_option, param
+
+__all__ = ["ValidateStage", "ValidateParams", "trial_data_from_context"]
+
+_TABLES = ("winter", "deleva_m", "deleva_f")
+_FOOT = ("auto", "circle", "rollover", "paper")
+
+
+@dataclass(frozen=True)
+class ValidateParams(StageParams):
+    """Parameters of the validate stage (``slippipe validate --help``)."""
+
+    order: int = param(5, help="Bezier order of the virtual constraints.", min=1, max=12)
+    gamma: str = param("3e-5", help="Acceleration weight of the Eq. 9 fit (mean squared error in rad^2 plus gamma "
+                       "times the mean squared d2h/ds2), or 'auto': the smallest of 1e-6..1e-3 for which "
+                       "each phase completes.")
+    kp: float = param(400.0, help="Proportional gain of the output dynamics (1/s^2).", min=0.0)
+    kd: float = param(40.0, help="Derivative gain of the output dynamics (1/s).", min=0.0)
+    switch: str = param("events", help="Phase switching: at the recorded events, or at the model's own guards.",
+                        choices=("events", "guards"))
+    table: str = param("winter", help="Anthropometric table of the segment masses and inertias.",
+                       choices=_TABLES, cli="--anthropometry")
+    foot: str = param("auto", help="Foot circle (R, c): the trial's foot-frame circle fit when well conditioned "
+                      "(auto), that fit or the shank-frame rollover fit (required), or the paper's "
+                      "R = 0.22 m, c = (0.015, 0.096) m.", choices=_FOOT, cli="--foot-geometry")
+    mass_kg: float | None = param(None, help="Body mass (kg); default from the trial, its static calibration or "
+                                  "the plates.", min=5.0, max=400.0, cli="--mass")
+    height_m: float | None = param(None, help="Body height (m); default from the trial or the markers.", min=0.5,
+                                   max=2.5, cli="--height")
+    mu: float = param(0.3, help="Kinetic friction coefficient of sliding feet (slip phases).", min=0.0)
+    mu_s: float = param(0.8, help="Static friction coefficient of the friction-cone failure check.", min=0.0)
+    dt: float = param(0.002, help="Integration step (s).", min=1e-4, max=0.01)
+    hybrid_invariant: bool = param(False, help="Hybrid-invariant fits: each phase starts where the simulated "
+                                   "previous one ended (not yet available: refused).")
+
+
+def _gamma(value: str):
+    if str(value).strip().lower() == "auto":
+        return "auto"
+    try:
+        g = float(value)
+    except ValueError:
+        raise ParameterError(f"validate: gamma: expected a number >= 0 or 'auto', got {value!r}") from None
+    if not (math.isfinite(g) and g >= 0):
+        raise ParameterError(f"validate: gamma: expected a number >= 0 or 'auto', got {value!r}")
+    return g
+
+
+def _col(table, name):
+    return np.asarray(table.columns[name]) if name in table.columns else None
+
+
+def trial_data_from_context(ctx: StageContext):
+    """Measured arrays of one trial (:class:`slippipe.validation.run.TrialData`) and the subject inputs.
+
+    Returns
+    -------
+    data : TrialData
+    subject_inputs : dict
+        Keyword arguments of :func:`slippipe.validation.subject.build_subject` (without the options).
+    """
+    from ..validation.run import TrialData
+    from ..validation.subject import mass_from_plates
+
+    coords = ctx.group("coordinates")
+    time = np.asarray(coords["time"].data, dtype=float)
+    q = np.asarray(coords["q"].data, dtype=float)
+    if q.ndim != 2 or q.shape != (time.size, 7):
+        raise StageSkipped(f"/coordinates/q has shape {q.shape}, expected ({time.size}, 7)")
+    if not np.isfinite(q).any():
+        raise StageSkipped("/coordinates/q is all NaN (no sagittal kinematics)")
+    stance = np.asarray(coords["stance"].data).astype(str)
+    x_s = {}
+    if "x_s" in coords:
+        for side, ch in coords["x_s"].items.items():
+            x_s[side] = np.asarray(ch.data, dtype=float)
+    ph = ctx.group("phases")
+    iv = ph["intervals"]
+    intervals = tuple(zip(np.asarray(iv.columns["phase"]).astype(str), np.asarray(iv.columns["t_start"], float),
+                          np.asarray(iv.columns["t_end"], float)))
+    slips = []
+    sl = ctx.optional("slips")
+    if sl is not None and hasattr(sl, "columns") and sl.n_rows:
+        for i in range(sl.n_rows):
+            slips.append({"side": str(sl.columns["side"][i]), "strike_time": float(sl.columns["strike_time"][i]),
+                          "t_start": float(sl.columns["t_start"][i]), "t_end": float(sl.columns["t_end"][i]),
+                          "distance_m": float(sl.columns["distance_xs"][i]),
+                          "peak_velocity_m_s": float(sl.columns["peak_velocity"][i])})
+    kin = ctx.group("kinematics")
+    jc = kin["joint_centres"] if "joint_centres" in kin else (kin["points"] if "points" in kin else None)
+    points = {k: np.asarray(v.data, dtype=float) for k, v in jc.items.items()} if jc is not None else {}
+    heading = np.asarray(kin["heading"].data, dtype=float) if "heading" in kin else np.zeros(time.size)
+    rot = np.asarray(kin["sagittal_rotation"].data, dtype=float) if "sagittal_rotation" in kin else None
+    kin_time = np.asarray(kin["time"].data, dtype=float)
+    # per-side sagittal GRF (force on the foot): F_x along the sagittal x axis, F_n vertical
+    grf = {}
+    foot_fits = {}
+    plate_mass = float("nan")
+    kinetics = ctx.optional("kinetics")
+    weight_windows = []
+    if kinetics is not None:
+        for side in ("left", "right"):
+            if side in kinetics and "grf" in kinetics[side]:
+                tg = np.asarray(kinetics[side]["time"].data, dtype=float)
+                F = np.asarray(kinetics[side]["grf"].data, dtype=float)
+                h = np.interp(tg, kin_time, np.unwrap(heading))
+                fx = F[:, 0] * np.cos(h) - F[:, 2] * np.sin(h)
+                grf[side] = (tg, fx, F[:, 1])
+        for name in ("circle", "rollover"):
+            if name in kinetics:
+                foot_fits[name] = dict(kinetics[name].attrs)
+        # single-support windows of a foot on a plate, for the plate body weight
+        for kind, t0, t1 in intervals:
+            if kind != "S1":
+                continue
+            i0 = int(np.searchsorted(time, t0))
+            side = stance[min(i0, time.size - 1)]
+            if side in grf:
+                tg, _, fn = grf[side]
+                m = (tg >= t0) & (tg <= t1)
+                if m.sum() > 10 and np.isfinite(fn[m]).all():
+                    weight_windows.append((side, t0, t1))
+        fn_by_side = {s: grf[s] for s in grf}
+        vals = [mass_from_plates(fn_by_side[s][0], fn_by_side[s][2], [(a, b)]) for s, a, b in weight_windows]
+        vals = [v for v in vals if math.isfinite(v)]
+        plate_mass = float(np.median(vals)) if vals else float("nan")
+    # marker-COM in the sagittal frame
+    com = _marker_com(points, rot, kin, time) if points else None
+    data = TrialData(trial_id=str(ctx.root.get("trial_id", "trial")), time=time, q=q, stance=stance,
+                     intervals=intervals, grf=grf, slips=tuple(slips), x_s=x_s, com=com)
+    inputs = {"points": points, "trial_mass_kg": float(ctx.root.get("subject_mass_kg", float("nan"))),
+              "trial_height_m": float(ctx.root.get("subject_height_m", float("nan"))),
+              "plate_mass_kg": plate_mass, "foot_fits": foot_fits}
+    return data, inputs
+
+
+def _marker_com(points, rot, kin, time):
+    """Whole-body COM from joint centres with Winter's segment fractions (sagittal x, y; m); None if incomplete."""
+    need = [f"{s}_{k}" for s in ("left", "right") for k in ("hip", "knee", "ankle", "heel", "toe")]
+    if not all(k in points for k in need) or rot is None:
+        return None
+    sag = {k: np.einsum("nij,nj->ni", rot, v)[:, :2] for k, v in points.items()}
+    mid_hip = 0.5 * (sag["left_hip"] + sag["right_hip"])
+    if "trunk_top" in sag:
+        hat_dir = sag["trunk_top"] - mid_hip
+        hat_dir /= np.linalg.norm(hat_dir, axis=1, keepdims=True)
+        hat_len = np.nanmedian(np.linalg.norm(sag["trunk_top"] - mid_hip, axis=1))
+    elif "segment_angles" in kin and "hat" in kin["segment_angles"]:
+        b = np.asarray(kin["segment_angles"]["hat"].data, dtype=float)
+        hat_dir = np.c_[-np.sin(b), np.cos(b)]
+        hat_len = 0.288 / 0.491 * np.nanmedian(np.linalg.norm(sag["left_hip"] - sag["left_ankle"], axis=1))
+    else:
+        return None
+    # Winter (2009) Table 4.1 fractions: HAT 0.678 (COM 0.626 from the hip), thigh 0.100 (0.433 from the hip),
+    # shank 0.0465 (0.433 from the knee), foot 0.0145 (0.5 heel-toe)
+    com = 0.678 * (mid_hip + 0.626 * hat_len * hat_dir)
+    for s in ("left", "right"):
+        hip, knee, ankle = sag[f"{s}_hip"], sag[f"{s}_knee"], sag[f"{s}_ankle"]
+        com = com + 0.100 * (hip + 0.433 * (knee - hip)) + 0.0465 * (knee + 0.433 * (ankle - knee))
+        com = com + 0.0145 * 0.5 * (sag[f"{s}_heel"] + sag[f"{s}_toe"])
+    if com.shape[0] != time.size:
+        return None
+    return com
+
+
+class ValidateStage(Stage):
+    """Bezier virtual constraints fitted per phase, the closed-loop hybrid simulation, and its errors."""
+
+    name = "validate"
+    version = 1
+    reads = ("coordinates", "phases", "kinematics", "kinetics")
+    optional = ("slips", "events", "steps")
+    owns = ("model",)
+    Params = ValidateParams
+    description = "virtual constraints, closed-loop hybrid simulation, model vs experiment"
+
+    def run(self, ctx: StageContext, params: ValidateParams) -> dict:
+        from ..validation.run import ValidateOptions, validate_trial
+        from ..validation.subject import build_subject
+
+        check_option("switch", params.switch, ("events", "guards"))
+        check_option("anthropometry", params.table, _TABLES)
+        check_option("foot-geometry", params.foot, _FOOT)
+        if params.hybrid_invariant:
+            raise ParameterError("validate: --hybrid-invariant is not implemented yet (the data mode with fixed "
+                                 "end points is); run without it")
+        gamma = _gamma(params.gamma)
+        data, inputs = trial_data_from_context(ctx)
+        subject = build_subject(mass_kg=params.mass_kg, height_m=params.height_m, table=params.table,
+                                foot_source=params.foot, where=data.trial_id, **inputs)
+        if subject.sources["foot"].startswith("paper") and params.foot == "auto":
+            ctx.problem(f"validate: foot geometry from the paper ({subject.sources['foot']})")
+        opts = ValidateOptions(order=params.order, gamma=gamma, kp=params.kp, kd=params.kd, switch=params.switch,
+                               mu=params.mu, mu_s=params.mu_s, dt=params.dt)
+        try:
+            val = validate_trial(data, subject, opts)
+        except ParameterError as exc:
+            raise StageSkipped(str(exc)) from None
+        for text in val.problems:
+            ctx.problem(f"validate: {text}")
+        return {"model": val.to_group()}
+
+
+def summarize(groups: dict) -> dict:
+    """Key numbers of a ``/model`` group for the batch table (``Validation.summary`` keys)."""
+    g = groups.get("model")
+    if g is None:
+        return {}
+    m = g["metrics"].attrs
+    keys = ("status", "completed_fraction", "ss_completed_fraction_ok", "q_mean_rmse_deg", "q1_rmse_time_deg",
+            "duration_ratio", "fn_rmse_bw", "fn_r", "fn_rmse_bw_id", "fn_r_id", "fn_rmse_bw_com", "fn_r_com",
+            "fx_rmse_bw", "rcof_peak_error", "slip_distance_error_m", "failure")
+    return {k: m.get(k) for k in keys}

@@ -1,0 +1,803 @@
+"""Validate one trial from arrays: fit, simulate, compare (issue 12; paper Secs. 2.2-2.4, 3.2-3.3, 5).
+
+:func:`validate_trial` takes a :class:`TrialData` (measured q in model.md §1.2 conventions,
+the recorded phases, per-foot sagittal GRF) and a :class:`~slippipe.validation.subject.SubjectModel`,
+and returns a :class:`Validation`: the fitted constraints, the closed-loop hybrid simulation
+and the metrics, printable, with :meth:`Validation.summary` and :meth:`Validation.to_group`
+(the ``/model`` group with the names of issue 12).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from slippipe.control.constraints import DEFAULT_C, OUTPUTS, Q_LABELS, VirtualConstraint, selection_matrix
+from slippipe.control.controllers import Gains, torque_direction
+from slippipe.control.fit import DEFAULT_GAMMA, GAMMA_GRID, fit_eq9, trapezoid_weights
+from slippipe.control.hybrid import DS_KINDS, SS_KINDS, HybridOptions, HybridResult, PhaseSpec, simulate_hybrid
+from slippipe.errors import ParameterError
+from slippipe.model import INPUT_MATRIX
+from slippipe.model import _kernels as _k  # compiled D, C qdot, G, E (see control/controllers.py)
+from slippipe.validation.metrics import (N_NORMALIZED, force_metrics, q_metrics, rcof_window_stats, resample_window,
+                                         rmse)
+from slippipe.validation.subject import SubjectModel
+
+__all__ = ["TrialData", "ValidateOptions", "Validation", "validate_trial", "inverse_dynamics_grf",
+           "build_phases", "MIN_PHASE_SAMPLES"]
+
+MIN_PHASE_SAMPLES = 3
+
+
+@dataclass(frozen=True)
+class TrialData:
+    """Measured inputs of the validation (arrays; SI units).
+
+    Parameters
+    ----------
+    trial_id : str
+    time : numpy.ndarray, shape (n,)
+        Frame times, s.
+    q : numpy.ndarray, shape (n, 7)
+        q1..q7 (rad, model.md §1.2, relabelled at every step; NaN unknown).
+    stance : numpy.ndarray of str, shape (n,)
+        Stance side per frame (``"left"``, ``"right"``, ``""``).
+    intervals : sequence of (str, float, float)
+        Recorded phases ``(kind, t_start, t_end)`` with kind S1..S4.
+    grf : dict of str to (time, fx, fn)
+        Per side, the sagittal GRF on the foot (N): forward ``F_x`` and vertical ``F_n`` at
+        their own sample times (NaN where the foot is not on a plate).
+    slips : sequence of dict, optional
+        Recorded slips: ``side``, ``strike_time``, ``t_start``, ``t_end`` (s), ``distance_m``,
+        ``peak_velocity_m_s``.
+    x_s : dict of str to numpy.ndarray (n,), optional
+        Measured contact abscissa per side (m), for slip velocities.
+    com : numpy.ndarray, shape (n, 2), optional
+        Marker-based whole-body COM in the sagittal frame (m), for the marker-COM baseline.
+    """
+
+    trial_id: str
+    time: np.ndarray
+    q: np.ndarray
+    stance: np.ndarray
+    intervals: tuple
+    grf: dict = field(default_factory=dict)
+    slips: tuple = ()
+    x_s: dict = field(default_factory=dict)
+    com: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class ValidateOptions:
+    """Options of :func:`validate_trial` (the stage's ``ValidateParams`` map onto these).
+
+    Parameters
+    ----------
+    order : int
+        Bezier order.
+    gamma : float or "auto"
+        Eq. 9 acceleration weight (see :mod:`slippipe.control.fit`), or the smallest of
+        :data:`~slippipe.control.fit.GAMMA_GRID` for which the phase completes.
+    kp, kd : float
+        Output PD gains (1/s^2, 1/s).
+    switch : {"events", "guards"}
+    mu : float
+        Kinetic friction coefficient of sliding feet when the plates cannot give it.
+    mu_s : float
+        Static friction coefficient of the friction-cone check.
+    dt : float
+        Integration step, s.
+    hybrid_invariant : bool
+        Tie each phase's start point and slope to the end of the previous phase (see
+        :func:`build_phases`).
+    r_u : tuple of 6 float, optional
+        Double-stance torque direction; default from the inverse-dynamics torques of the
+        trial's single-stance phases.
+    restart : bool
+        Restart from the measured state after a failed phase.
+    tie_start : bool
+        Re-fit each phase entered through a transition with ``alpha_0`` and ``alpha_1`` tied to
+        the simulated state (``y = 0``, ``ydot = 0`` at its start; Eq. 9 for the rest, end point
+        still the data); False keeps the data end points (pure Eq. 9 data mode).
+    """
+
+    order: int = 5
+    gamma: object = DEFAULT_GAMMA
+    kp: float = 400.0
+    kd: float = 40.0
+    switch: str = "events"
+    mu: float = 0.3
+    mu_s: float = 0.8
+    dt: float = 2e-3
+    hybrid_invariant: bool = False
+    r_u: tuple | None = None
+    restart: bool = True
+    tie_start: bool = True
+
+    def to_attrs(self) -> dict:
+        return {k: (v if not isinstance(v, tuple) else list(v)) for k, v in self.__dict__.items()}
+
+
+# ---------------------------------------------------------------------------------------------
+# inverse dynamics of the measured trajectory
+# ---------------------------------------------------------------------------------------------
+def _derivatives(t, x):
+    """First and second time derivatives by central differences (np.gradient, second order)."""
+    if t.size < 3:
+        return np.full_like(x, np.nan), np.full_like(x, np.nan)
+    d1 = np.gradient(x, t, axis=0, edge_order=2)
+    d2 = np.gradient(d1, t, axis=0, edge_order=2)
+    return d1, d2
+
+
+def inverse_dynamics_grf(q, qd, qdd, p, *, kind: str, r_u=None):
+    """Contact forces and torques of the model that reproduce a measured motion (model.md §2.2-2.3).
+
+    Single stance (S1): ``F = D[7:9, :7] qddot + C qdot|_{7:9} + G[7:9]`` (Newton on the COM)
+    and ``u = (D qddot + C qdot + G)[1:7]``. Double stance: the 10 equations
+    ``B u + E^T F = D qddot + C qdot + G`` and ``r_u^T u = 0`` for ``u`` (6) and both feet's
+    forces (4), the stance foot sticking.
+
+    Parameters
+    ----------
+    q, qd, qdd : numpy.ndarray, shape (7,)
+        Measured joint coordinates, rates, accelerations.
+    p : BipedParams
+    kind : {"S1", "S2", "S3", "S4"}
+        S3 is treated as S1 and S4 as S2 (the measured contact-point motion is not used).
+    r_u : numpy.ndarray, shape (6,)
+        Required for double stance.
+
+    Returns
+    -------
+    forces : numpy.ndarray, shape (4,)
+        ``[F_x_st, F_n_st, F_x_sw, F_n_sw]``, N.
+    u : numpy.ndarray, shape (6,)
+        N*m.
+    """
+    qe = np.zeros(9)
+    qde = np.zeros(9)
+    qdde = np.zeros(9)
+    qe[:7], qde[:7], qdde[:7] = q, qd, qdd
+    D, hq, G = _k.dhg(qe, qde, p.array)
+    tau = D @ qdde + hq + G
+    if kind in SS_KINDS:
+        return np.array([tau[7], tau[8], 0.0, 0.0]), tau[1:7].copy()
+    if r_u is None:
+        raise ParameterError("inverse_dynamics_grf: double stance needs r_u")
+    _, E, _ = _k.contact_terms(qe, qde, p.array, 0.0, 0.0)
+    A = np.zeros((10, 10))
+    A[:9, :6] = INPUT_MATRIX
+    A[:9, 6:] = E.T
+    A[9, :6] = r_u
+    b = np.concatenate([tau, [0.0]])
+    z = np.linalg.lstsq(A, b, rcond=None)[0]
+    return z[6:].copy(), z[:6].copy()
+
+
+# ---------------------------------------------------------------------------------------------
+# phases and constraints
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class _Phase:
+    name: str
+    kind: str
+    t0: float
+    t1: float
+    side: str
+    idx: np.ndarray
+    chain: int
+    slipping: tuple = ()
+
+
+def _phase_list(data: TrialData):
+    t, q, stance = data.time, data.q, np.asarray(data.stance).astype(str)
+    dt_frame = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    phases = []
+    chain = 0
+    prev_end = None
+    counters: dict = {}
+    for kind, t0, t1 in data.intervals:
+        kind = str(kind)
+        if kind not in ("S1", "S2", "S3", "S4"):
+            continue
+        i0 = int(np.searchsorted(t, t0 - 1e-9))
+        if i0 >= t.size:
+            continue
+        side = stance[i0]
+        sel = np.flatnonzero((t >= t0 - 1e-9) & (t < t1 - 1e-9) & (stance == side) & np.all(np.isfinite(q), axis=1))
+        complete = t0 > t[0] + 0.5 * dt_frame and t1 < t[-1] - 0.5 * dt_frame
+        if not complete or side == "" or sel.size < MIN_PHASE_SAMPLES or sel[0] != i0:
+            prev_end = None
+            continue
+        # include the sample at t1 when the labels do not change there (toe-off, slip start/stop)
+        i_end = int(np.searchsorted(t, t1 - 1e-9))
+        if i_end < t.size and abs(t[i_end] - t1) < 0.5 * dt_frame and stance[i_end] == side \
+                and np.all(np.isfinite(q[i_end])):
+            sel = np.append(sel, i_end)
+        if prev_end is None or abs(prev_end - t0) > 0.5 * dt_frame:
+            chain += 1
+        prev_end = t1
+        counters[kind] = counters.get(kind, 0) + 1
+        slipping = tuple(s["side"] for s in data.slips
+                         if s.get("t_start", np.nan) < t1 and s.get("t_end", np.nan) > t0)
+        phases.append(_Phase(name=f"{kind}_{len(phases):02d}", kind=kind, t0=float(t0), t1=float(t1), side=side,
+                             idx=sel, chain=chain, slipping=slipping))
+    return phases
+
+
+def _mode_of(ph: _Phase):
+    if ph.kind == "S1":
+        return "S1"
+    if ph.kind == "S2":
+        return "S2"
+    if ph.kind == "S3":
+        return "S3"
+    other = "left" if ph.side == "right" else "right"
+    st = "slide" if ph.side in ph.slipping else "stick"
+    sw = "slide" if (other in ph.slipping or not ph.slipping) else "stick"
+    return (st, sw)
+
+
+def _fit_phase(ph: _Phase, data: TrialData, *, order: int, gamma: float, start=None):
+    """Eq. 9 fit of all seven coordinates of a phase; ``start = (q_a, qdot_a)`` ties alpha_0 (and alpha_1)."""
+    t = data.time[ph.idx]
+    q = data.q[ph.idx]
+    w = trapezoid_weights(t)
+    kind = ph.kind
+    fixed = {}
+    if kind in SS_KINDS:
+        theta = q @ DEFAULT_C
+        tp, tm, par = theta[0], theta[-1], "theta"
+        if start is not None:
+            tp = float(DEFAULT_C @ start[0])
+        if abs(tm - tp) < 1e-3:
+            raise ParameterError(f"{ph.name}: the phase variable -q1 does not progress "
+                                 f"({math.degrees(tm - tp):.2f} deg)")
+        s = (theta - tp) / (tm - tp)
+        if start is not None:
+            fixed[0] = start[0]
+            thd = float(DEFAULT_C @ start[1])
+            if np.sign(thd) == np.sign(tm - tp) and abs(thd) > 0.05:
+                fixed[1] = start[0] + (tm - tp) / order * start[1] / thd
+    else:
+        tp, tm, par = t[0], t[-1], "time"
+        s = (t - tp) / (tm - tp)
+        if start is not None:
+            fixed[0] = start[0]
+            fixed[1] = start[0] + (tm - tp) / order * start[1]
+    fit = fit_eq9(s, q, order=order, gamma=gamma, weights=w, fix_start=True, fixed=fixed)
+    outs = OUTPUTS[kind]
+    vc = VirtualConstraint(H0=selection_matrix(outs), c=DEFAULT_C, alpha=fit.alpha[list(outs)], theta_plus=tp,
+                           theta_minus=tm, phase=ph.name, mode=str(_mode_of(ph)), parametrization=par,
+                           alpha_all=fit.alpha)
+    return vc, fit
+
+
+def build_phases(data: TrialData, subject: SubjectModel, options: ValidateOptions):
+    """Recorded phases -> :class:`~slippipe.control.hybrid.PhaseSpec` chains, fits, ``r_u`` and ID torques.
+
+    Returns
+    -------
+    chains : list of list of PhaseSpec
+    fits : dict of str to list of (gamma, VirtualConstraint, Eq9Fit)
+    r_u : numpy.ndarray, shape (6,)
+    r_u_source : str
+    id_torques : numpy.ndarray, shape (N, 6)
+    phases : list of _Phase
+    """
+    p = subject.params
+    phases = _phase_list(data)
+    if not phases:
+        raise ParameterError(f"{data.trial_id}: no complete recorded phase with q (need stance side, "
+                             f"{MIN_PHASE_SAMPLES}+ frames, not touching the trial ends)")
+    # measured derivatives within each phase (labels are constant inside)
+    deriv = {}
+    U = []
+    for ph in phases:
+        t = data.time[ph.idx]
+        qd, qdd = _derivatives(t, data.q[ph.idx])
+        deriv[ph.name] = (qd, qdd)
+        if ph.kind in SS_KINDS:
+            for k in range(ph.idx.size):
+                U.append(inverse_dynamics_grf(data.q[ph.idx[k]], qd[k], qdd[k], p, kind="S1")[1])
+    U = np.array(U) if U else np.zeros((0, 6))
+    if options.r_u is not None:
+        r_u = np.asarray(options.r_u, dtype=float)
+        r_u = r_u / np.linalg.norm(r_u)
+        r_src = "option r_u"
+    elif U.shape[0] >= 6:
+        r_u = torque_direction(U)
+        r_src = f"smallest right singular vector of {U.shape[0]} single-stance inverse-dynamics torques"
+    else:
+        r_u = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+        r_src = "no single-stance torques: stance-ankle torque direction (fallback)"
+    gammas = list(GAMMA_GRID) if options.gamma == "auto" else [float(options.gamma)]
+    fits: dict = {}
+    chains: dict = {}
+    prev_vc = None
+    prev_chain = None
+    for ph in phases:
+        start = None
+        if options.hybrid_invariant and prev_vc is not None and prev_chain == ph.chain:
+            start = None  # see the module docstring of control.fit: continuity is imposed below
+        cands = []
+        for g in gammas:
+            vc, fit = _fit_phase(ph, data, order=options.order, gamma=g, start=start)
+            cands.append((g, vc, fit))
+        fits[ph.name] = cands
+        t = data.time[ph.idx]
+        qd, _ = deriv[ph.name]
+        q0 = np.zeros(9)
+        qd0 = np.zeros(9)
+        q0[:7] = data.q[ph.idx[0]]
+        qd0[:7] = qd[0]
+        if ph.kind in SS_KINDS:
+            vc0 = cands[0][1]
+            thetadot = float(DEFAULT_C @ qd[0])
+            q0[:7] = vc0.manifold_point(vc0.theta_plus)
+            qd0[:7] = vc0.manifold_velocity(vc0.theta_plus, thetadot)
+        if ph.kind in ("S3", "S4") and ph.side in data.x_s:
+            xs = np.asarray(data.x_s[ph.side], dtype=float)
+            d = np.gradient(xs, data.time)
+            if np.isfinite(d[ph.idx[0]]):
+                qd0[7] = d[ph.idx[0]] if ph.kind == "S3" else 0.0
+        mu = options.mu
+        gamma_of = {id(c[1]): c[0] for c in cands}
+
+        def refit(vc, q_a, qdot_a, ph=ph, gamma_of=gamma_of):
+            return _fit_phase(ph, data, order=options.order, gamma=gamma_of.get(id(vc), gammas[0]),
+                              start=(np.asarray(q_a, float), np.asarray(qdot_a, float)))[0]
+
+        spec = PhaseSpec(name=ph.name, kind=ph.kind, mode=_mode_of(ph), t_start=ph.t0, t_end=ph.t1,
+                         stance_side=ph.side, constraint=cands[0][1], q0=q0, qdot0=qd0, mu=mu,
+                         slip_sign_st=1.0 if ph.kind in ("S3", "S4") else 0.0,
+                         slip_sign_sw=1.0 if ph.kind == "S4" else 0.0,
+                         r_u=r_u[None, :] if len(OUTPUTS[ph.kind]) < 6 else None,
+                         alternatives=tuple(c[1] for c in cands[1:]),
+                         refit=refit if options.tie_start else None)
+        chains.setdefault(ph.chain, []).append(spec)
+        prev_vc, prev_chain = cands[0][1], ph.chain
+    return list(chains.values()), fits, r_u, r_src, U, phases, deriv
+
+
+# ---------------------------------------------------------------------------------------------
+# result
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class Validation:
+    """Validation of one trial: constraints, simulation and metrics.
+
+    Attributes
+    ----------
+    trial_id : str
+    subject : SubjectModel
+    options : ValidateOptions
+    constraints : dict of str to dict
+        Per phase: ``alpha`` (6 x (M+1)), ``alpha_all`` (7 x (M+1)), ``theta_range``, ``gamma``,
+        ``rmse_rad`` (7), ``parametrization``, ``outputs``, ``kind``, ``mode``.
+    simulations : list of HybridResult
+        One per chain of consecutive phases.
+    metrics : dict
+        The ``/model/metrics`` attributes (see issue 12) and more.
+    phase_table : list of dict
+        Per simulated phase.
+    predicted : dict of str to numpy.ndarray
+        ``time``, ``q``, ``qdot``, ``grf`` (stance Fx, Fn, swing Fx, Fn), ``phase``, ``stance_side``,
+        ``u``, ``condition``.
+    problems : list of str
+    """
+
+    trial_id: str
+    subject: SubjectModel
+    options: ValidateOptions
+    constraints: dict
+    simulations: list
+    metrics: dict
+    phase_table: list
+    predicted: dict
+    problems: list = field(default_factory=list)
+
+    @property
+    def status(self) -> str:
+        return self.metrics.get("status", "failed")
+
+    def summary(self) -> dict:
+        """Key numbers of the per-trial table (JSON-able)."""
+        m = self.metrics
+        return {
+            "trial": self.trial_id, "status": m["status"],
+            "phases": m["n_phases"], "ss_completed": m["ss_completed_fraction_ok"],
+            "completed_fraction": m["completed_fraction"],
+            "q_mean_rmse_deg": m["q_mean_rmse_deg"], "q_max_rmse_deg": float(np.nanmax(m["q_rmse_deg"]))
+            if np.isfinite(m["q_rmse_deg"]).any() else float("nan"),
+            "q1_rmse_time_deg": m["q1_rmse_time_deg"], "duration_ratio": m["duration_ratio"],
+            "fn_rmse_bw": m["fn_rmse_bw"], "fn_r": m["fn_r"], "fn_rmse_bw_id": m["fn_rmse_bw_id"],
+            "fn_r_id": m["fn_r_id"], "fn_rmse_bw_com": m["fn_rmse_bw_com"], "fn_r_com": m["fn_r_com"],
+            "fx_rmse_bw": m["fx_rmse_bw"], "rcof_peak_error": m["rcof_peak_error"],
+            "slip_distance_error_m": m["slip_distance_error_m"], "failure": m["failure"],
+        }
+
+    def __str__(self) -> str:
+        s = self.summary()
+        lines = [f"Validation of {self.trial_id}: {s['status']} ({s['phases']} phases, single stance completed "
+                 f"{s['ss_completed']:.0%})"]
+        lines.append("  q RMSE deg (q1..q7): " + " ".join(f"{v:.2f}" for v in self.metrics["q_rmse_deg"])
+                     + f"   r: " + " ".join(f"{v:.2f}" for v in self.metrics["q_r"]))
+        lines.append(f"  q1 real-time RMSE {s['q1_rmse_time_deg']:.2f} deg, duration ratio {s['duration_ratio']:.2f}")
+        lines.append(f"  Fn RMSE {s['fn_rmse_bw']:.3f} BW (r {s['fn_r']:.2f}); inverse dynamics "
+                     f"{s['fn_rmse_bw_id']:.3f} BW (r {s['fn_r_id']:.2f}); marker COM {s['fn_rmse_bw_com']:.3f} BW "
+                     f"(r {s['fn_r_com']:.2f}); Fx RMSE {s['fx_rmse_bw']:.3f} BW")
+        lines.append(f"  subject: {self.subject.mass_kg:.1f} kg ({self.subject.sources.get('mass')}), "
+                     f"{self.subject.height_m:.3f} m ({self.subject.sources.get('height')}); foot: "
+                     f"{self.subject.sources.get('foot')}")
+        if s["failure"]:
+            lines.append(f"  failures: {s['failure']}")
+        return "\n".join(lines)
+
+    __repr__ = __str__
+
+    def to_group(self):
+        """The ``/model`` group (names of issue 12)."""
+        from slippipe.trial import Channel, Group
+
+        cons = {}
+        for name, c in self.constraints.items():
+            cons[name] = Group({
+                "alpha": Channel(np.asarray(c["alpha"]), "rad", attrs={
+                    "description": "Bezier coefficients of q2..q7 (rows) in the phase's normalized variable"}),
+                "alpha_all": Channel(np.asarray(c["alpha_all"]), "rad", attrs={
+                    "description": "Eq. 9 fit of q1..q7 (rows); the controlled outputs are listed in 'outputs'"}),
+            }, attrs={"theta_range": list(c["theta_range"]), "gamma": float(c["gamma"]),
+                      "rmse_rad": list(map(float, c["rmse_rad"])), "parametrization": c["parametrization"],
+                      "theta_unit": "rad" if c["parametrization"] == "theta" else "s",
+                      "outputs": list(c["outputs"]), "kind": c["kind"], "mode": c["mode"],
+                      "order": int(c["order"]), "phase_variable": "theta = -q1" if c["parametrization"] == "theta"
+                      else "time"})
+        pr = self.predicted
+        predicted = Group({
+            "time": Channel(pr["time"], "s"),
+            "q": Channel(pr["q"], "rad", "sagittal", Q_LABELS),
+            "qdot": Channel(pr["qdot"], "rad/s", "sagittal", tuple(f"{k}dot" for k in Q_LABELS)),
+            "grf": Channel(pr["grf"], "N", "sagittal", ("stance_fx", "stance_fn", "swing_fx", "swing_fn"),
+                           attrs={"description": "contact forces on the feet, world (sagittal) frame"}),
+            "phase": Channel(pr["phase"], "1", attrs={"description": "recorded phase name being simulated"}),
+            "stance_side": Channel(pr["stance_side"], "1"),
+            "u": Channel(pr["u"], "N*m", None, ("u2", "u3", "u4", "u5", "u6", "u7")),
+            "x_s": Channel(pr["x_s"], "m", "sagittal", ("x_s", "y_s")),
+            "condition": Channel(pr["condition"], "1", attrs={"description": "condition number of the "
+                                                                              "decoupling matrix"}),
+        }, attrs={"description": "closed-loop hybrid simulation (docs/validate.md)"})
+        metrics = {k: v for k, v in self.metrics.items() if not isinstance(v, (dict, list)) or k in _METRIC_LISTS}
+        metrics = {k: (json.dumps(v) if isinstance(v, dict) else v) for k, v in metrics.items()}
+        table_cols = {}
+        if self.phase_table:
+            for key in self.phase_table[0]:
+                vals = [row[key] for row in self.phase_table]
+                table_cols[key] = Channel(np.array(vals, dtype=float if not isinstance(vals[0], str) else str), "1")
+        return Group({
+            "params": Group({}, attrs={**self.subject.to_attrs(), **{f"option_{k}": (json.dumps(v) if isinstance(
+                v, (list, dict)) or v is None else v) for k, v in self.options.to_attrs().items()},
+                "r_u": list(map(float, self.metrics["r_u"])), "r_u_source": self.metrics["r_u_source"]}),
+            "constraints": Group(cons),
+            "predicted": predicted,
+            "metrics": Group({}, attrs=metrics),
+            "phases": Group(table_cols, attrs={"description": "one row per simulated phase"}),
+        }, attrs={"trial_id": self.trial_id, "status": self.status, "problems": json.dumps(self.problems)})
+
+
+_METRIC_LISTS = ("q_rmse_deg", "q_r", "q_nrmse", "q_peak_timing_pct", "r_u", "q_rmse_deg_ss", "q_rmse_deg_ds")
+
+
+# ---------------------------------------------------------------------------------------------
+# the validation
+# ---------------------------------------------------------------------------------------------
+def _frame_average(t, x, t_frames):
+    """Box-average a fast signal over each frame period, then sample at the frame times."""
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(x, dtype=float)
+    if t.size < 2:
+        return np.full(t_frames.shape, np.nan)
+    dtf = float(np.median(np.diff(t_frames))) if t_frames.size > 1 else 0.01
+    dts = float(np.median(np.diff(t)))
+    n = max(1, int(round(dtf / dts)))
+    if n > 1:
+        ok = np.isfinite(x)
+        xs = np.where(ok, x, 0.0)
+        k = np.ones(n) / n
+        num = np.convolve(xs, k, mode="same")
+        den = np.convolve(ok.astype(float), k, mode="same")
+        x = np.where(den > 0.999, num / np.maximum(den, 1e-12), np.nan)
+    return np.interp(t_frames, t, x, left=np.nan, right=np.nan)
+
+
+def validate_trial(data: TrialData, subject: SubjectModel, options: ValidateOptions = ValidateOptions()) -> Validation:
+    """Fit, simulate and compare one trial (issue 12 steps 2-5).
+
+    Parameters
+    ----------
+    data : TrialData
+    subject : SubjectModel
+    options : ValidateOptions
+
+    Returns
+    -------
+    Validation
+    """
+    if options.gamma != "auto":
+        g = float(options.gamma)
+        if not (math.isfinite(g) and g >= 0):
+            raise ParameterError(f"gamma: must be >= 0 or 'auto', got {options.gamma!r}")
+    p = subject.params
+    weight = p.total_mass * p.gravity
+    problems: list = []
+    chains, fits, r_u, r_src, U, phases, deriv = build_phases(data, subject, options)
+    hopts = HybridOptions(gains=Gains(options.kp, options.kd), switch=options.switch, dt=options.dt,
+                          mu_s=options.mu_s, restart=options.restart)
+    sims = []
+    for chain in chains:
+        sims.append(simulate_hybrid(chain, p, options=hopts))
+    # --- constraints actually used
+    constraints = {}
+    records = {}
+    for sim in sims:
+        for rec in sim.phases:
+            records[rec.name] = rec
+    for ph in phases:
+        rec = records.get(ph.name)
+        ci = rec.candidate if rec is not None else 0
+        gamma, vc, fit = fits[ph.name][ci]
+        constraints[ph.name] = {
+            "alpha": vc.alpha_all[1:], "alpha_all": vc.alpha_all, "theta_range": (vc.theta_plus, vc.theta_minus),
+            "gamma": gamma, "rmse_rad": fit.rmse, "parametrization": vc.parametrization,
+            "outputs": [Q_LABELS[i] for i in OUTPUTS[ph.kind]], "kind": ph.kind, "mode": vc.mode, "order": vc.order}
+    # --- predicted series
+    pieces = {k: [] for k in ("time", "q", "qdot", "grf", "phase", "stance_side", "u", "x_s", "condition", "cx")}
+    spec_by_name = {s.name: s for chain in chains for s in chain}
+    chains_first = {chain[0].name: chain[0] for chain in chains}
+    for sim in sims:
+        names = np.array([sim.phases[i].name for i in sim.phase_index])
+        pieces["time"].append(sim.time)
+        pieces["q"].append(sim.q[:, :7])
+        pieces["qdot"].append(sim.qdot[:, :7])
+        pieces["grf"].append(sim.forces)
+        pieces["phase"].append(names)
+        pieces["stance_side"].append(np.array([spec_by_name[n].stance_side for n in names]))
+        pieces["u"].append(sim.u)
+        pieces["x_s"].append(sim.q[:, 7:9])
+        pieces["condition"].append(sim.condition)
+        pieces["cx"].append(sim.contact_x)
+    predicted = {k: np.concatenate(v) for k, v in pieces.items()}
+    cx = predicted.pop("cx")
+    # the recorded clock: each simulated phase mapped linearly onto its recorded interval
+    t_rec = np.empty_like(predicted["time"])
+    segment = np.zeros(predicted["time"].size, dtype=int)
+    seg = -1
+    for name in dict.fromkeys(predicted["phase"]):
+        m = predicted["phase"] == name
+        rec = records[name]
+        if rec.restarted or seg < 0 or spec_by_name[name] is chains_first.get(name):
+            seg += 1
+        dur_sim = max(rec.t_end - rec.t_start, 1e-12)
+        frac = 1.0 if rec.status == "ok" else rec.completed_fraction
+        t_rec[m] = rec.t_start_recorded + (predicted["time"][m] - rec.t_start) / dur_sim * frac * (
+            rec.t_end_recorded - rec.t_start_recorded)
+        segment[m] = seg
+    predicted["time_recorded"] = t_rec
+    predicted["segment"] = segment
+
+    # --- the model on the recorded clock (phase by phase, NaN where a phase was not reached)
+    names_in_order = list(dict.fromkeys(predicted["phase"]))
+    phase_rows = {n: np.flatnonzero(predicted["phase"] == n) for n in names_in_order}
+
+    def model_on(tq, values, names=None):
+        tq = np.atleast_1d(np.asarray(tq, dtype=float))
+        vals = values.reshape(values.shape[0], -1)
+        out = np.full((tq.size, vals.shape[1]), np.nan)
+        for n in (names_in_order if names is None else names):
+            rows = phase_rows.get(n)
+            if rows is None or rows.size < 2:
+                continue
+            tr = t_rec[rows]
+            inside = (tq >= tr[0] - 1e-9) & (tq <= tr[-1] + 1e-9)
+            if inside.any():
+                for j in range(vals.shape[1]):
+                    out[inside, j] = np.interp(tq[inside], tr, vals[rows, j])
+        return out if values.ndim > 1 else out[:, 0]
+
+    stance_data = np.asarray(data.stance).astype(str)
+    # --- joint angles over normalized windows: one window per relabelled step (strike to strike)
+    seq = [(s.t_start, s.t_end, s.stance_side, ci, s.name) for ci, chain in enumerate(chains) for s in chain]
+    starts = [i for i in range(1, len(seq)) if seq[i][2] != seq[i - 1][2] and seq[i][3] == seq[i - 1][3]]
+    mw, xw = [], []
+    for a, b in zip(starts[:-1], starts[1:]):
+        if any(seq[k][3] != seq[a][3] for k in range(a, b)):
+            continue
+        t0, t1 = seq[a][0], seq[b][0]
+        names = [seq[k][4] for k in range(a, b)]
+        side = seq[a][2]
+        m = (data.time >= t0 - 1e-9) & (data.time <= t1 + 1e-9) & (stance_data == side)
+        grid = np.linspace(t0, t1, N_NORMALIZED)
+        xw.append(resample_window(data.time[m], data.q[m], t0, t1))
+        mw.append(model_on(grid, predicted["q"], names))
+    mw_ss, xw_ss, mw_ds, xw_ds = [], [], [], []
+    for nm, spec in spec_by_name.items():
+        m = (data.time >= spec.t_start - 1e-9) & (data.time <= spec.t_end + 1e-9) & (stance_data == spec.stance_side)
+        grid = np.linspace(spec.t_start, spec.t_end, N_NORMALIZED)
+        (mw_ss if spec.kind in SS_KINDS else mw_ds).append(model_on(grid, predicted["q"], [nm]))
+        (xw_ss if spec.kind in SS_KINDS else xw_ds).append(resample_window(data.time[m], data.q[m], spec.t_start,
+                                                                           spec.t_end))
+    qm = q_metrics(mw, xw)
+    if not mw:  # no complete step (strike to strike): fall back to the phases themselves
+        qm = q_metrics(mw_ss + mw_ds, xw_ss + xw_ds)
+        problems.append("no complete step (strike to strike) in a simulated chain: joint-angle metrics over phases")
+    q_ss = q_metrics(mw_ss, xw_ss)
+    q_ds = q_metrics(mw_ds, xw_ds)
+    # --- q1 in real time (the simulation clock of each segment; a restart re-synchronizes it)
+    err = []
+    for sgi in np.unique(predicted["segment"]):
+        rows = np.flatnonzero(predicted["segment"] == sgi)
+        ts = predicted["time"][rows]
+        keep = np.r_[True, np.diff(ts) > 0]
+        rows, ts = rows[keep], ts[keep]
+        if rows.size < 2:
+            continue
+        mm = (data.time >= ts[0]) & (data.time <= ts[-1])
+        i_near = rows[np.clip(np.searchsorted(ts, data.time[mm]), 0, rows.size - 1)]
+        same = predicted["stance_side"][i_near] == stance_data[mm]
+        q1s = np.interp(data.time[mm], ts, predicted["q"][rows, 0])
+        err.append((q1s - data.q[mm, 0])[same])
+    err = np.concatenate(err) if err else np.array([])
+    q1_rt = math.degrees(rmse(err, 0.0 * err)) if err.size else float("nan")
+
+    # --- GRF per side on the frame clock (recorded clock of the model)
+    t_f = data.time
+    pred_side = {s: np.full((t_f.size, 2), np.nan) for s in ("left", "right")}
+    for nm in names_in_order:
+        spec = spec_by_name[nm]
+        other = "left" if spec.stance_side == "right" else "right"
+        f = model_on(t_f, predicted["grf"], [nm])
+        ok = np.isfinite(f[:, 1])
+        pred_side[spec.stance_side][ok] = f[ok, :2]
+        pred_side[other][ok] = f[ok, 2:]
+    in_sim = np.isfinite(pred_side["left"][:, 1]) | np.isfinite(pred_side["right"][:, 1])
+    # inverse dynamics and marker-COM baselines on the frame clock
+    id_side = {s: np.full((t_f.size, 2), np.nan) for s in ("left", "right")}
+    com_side = {s: np.full((t_f.size, 2), np.nan) for s in ("left", "right")}
+    com_acc = None
+    if data.com is not None and np.isfinite(data.com).any():
+        _, com_acc = _derivatives(t_f, np.asarray(data.com, dtype=float))
+    for ph in phases:
+        qd, qdd = deriv[ph.name]
+        other = "left" if ph.side == "right" else "right"
+        for k, i in enumerate(ph.idx):
+            f, _ = inverse_dynamics_grf(data.q[i], qd[k], qdd[k], p, kind=ph.kind, r_u=r_u)
+            id_side[ph.side][i] = f[:2]
+            id_side[other][i] = f[2:] if ph.kind in DS_KINDS else (0.0, 0.0)
+            if com_acc is not None and ph.kind in SS_KINDS:
+                com_side[ph.side][i] = p.total_mass * np.array([com_acc[i, 0], com_acc[i, 1] + p.gravity])
+                com_side[other][i] = (0.0, 0.0)
+    meas_side = {}
+    for s in ("left", "right"):
+        if s in data.grf:
+            tg, fx, fn = data.grf[s]
+            meas_side[s] = np.c_[_frame_average(tg, fx, t_f), _frame_average(tg, fn, t_f)]
+    sim_phase_mask = in_sim
+
+    def pooled(src, col, mask_extra=None):
+        a, b = [], []
+        for s, meas in meas_side.items():
+            m = np.isfinite(meas[:, col]) & np.isfinite(src[s][:, col]) & sim_phase_mask
+            m &= np.isfinite(pred_side[s][:, col]) & np.isfinite(id_side[s][:, col])
+            if mask_extra is not None:
+                m &= mask_extra
+            a.append(src[s][m, col])
+            b.append(meas[m, col])
+        if not a:
+            return float("nan"), float("nan"), 0
+        return force_metrics(np.concatenate(a), np.concatenate(b), weight_n=weight)
+
+    ss_frames = np.zeros(t_f.size, dtype=bool)
+    for ph in phases:
+        if ph.kind in SS_KINDS:
+            ss_frames[ph.idx] = True
+    fn_rmse, fn_r, n_fn = pooled(pred_side, 1)
+    fx_rmse, fx_r, _ = pooled(pred_side, 0)
+    fn_id, fn_r_id, _ = pooled(id_side, 1)
+    fx_id, fx_r_id, _ = pooled(id_side, 0)
+    fn_ss, fn_r_ss, _ = pooled(pred_side, 1, ss_frames)
+    fn_id_ss, fn_r_id_ss, _ = pooled(id_side, 1, ss_frames)
+    if com_acc is not None:
+        fn_com, fn_r_com, _ = pooled(com_side, 1, ss_frames & np.isfinite(com_side["left"][:, 1]))
+    else:
+        fn_com = fn_r_com = float("nan")
+
+    # --- RCOF over early stance (strike to 25 % of the plate contact), per plate contact
+    rcof_err, rcof_rows = [], []
+    for s, (tg, fx, fn) in data.grf.items():
+        tg = np.asarray(tg, dtype=float)
+        on = np.isfinite(fn) & (np.asarray(fn) > 0.1 * weight)
+        if not on.any():
+            continue
+        edges = np.flatnonzero(np.diff(np.r_[0, on.astype(int), 0]))
+        for a, b in zip(edges[::2], edges[1::2]):
+            t0, t1 = tg[a], tg[b - 1]
+            if t1 - t0 < 0.2:
+                continue
+            te = t0 + 0.25 * (t1 - t0)
+            mean_x, peak_x = rcof_window_stats(tg, fx, fn, t0, te, fn_min=0.1 * weight)
+            mean_m, peak_m = rcof_window_stats(t_f, pred_side[s][:, 0], pred_side[s][:, 1], t0, te, fn_min=0.1 * weight)
+            rcof_rows.append({"side": s, "t_strike": t0, "rcof_mean_exp": mean_x, "rcof_peak_exp": peak_x,
+                              "rcof_mean_model": mean_m, "rcof_peak_model": peak_m})
+            if np.isfinite(peak_m) and np.isfinite(peak_x):
+                rcof_err.append(peak_m - peak_x)
+
+    # --- slips
+    slip_err = []
+    slip_rows = []
+    side_of_sample = predicted["stance_side"]
+    for sl in data.slips:
+        s = sl["side"]
+        x_foot = np.where(side_of_sample == s, cx[:, 0], cx[:, 1])
+        t_td = sl.get("strike_time", sl.get("t_start"))
+        in_slip = [nm for nm, sp in spec_by_name.items() if sp.kind in ("S3", "S4") and sp.t_start < sl["t_end"] + 0.05
+                   and sp.t_end > sl["t_start"] - 0.05]
+        if not in_slip:
+            continue
+        m = np.isin(predicted["phase"], in_slip)
+        tt = predicted["time"][m]
+        xs = x_foot[m]
+        d_model = float(np.nanmax(np.abs(xs - xs[0]))) if xs.size else float("nan")
+        v = np.gradient(xs, tt) if xs.size > 2 else np.array([np.nan])
+        row = {"side": s, "t_strike": t_td, "distance_exp_m": sl.get("distance_m", np.nan),
+               "distance_model_m": d_model, "peak_velocity_exp_m_s": sl.get("peak_velocity_m_s", np.nan),
+               "peak_velocity_model_m_s": float(np.nanmax(np.abs(v))), "onset_exp": sl["t_start"],
+               "stop_exp": sl["t_end"], "onset_model": float(tt[0]) if tt.size else np.nan,
+               "stop_model": float(tt[-1]) if tt.size else np.nan}
+        slip_rows.append(row)
+        if np.isfinite(row["distance_exp_m"]):
+            slip_err.append(d_model - row["distance_exp_m"])
+
+    # --- phases table
+    table = []
+    for sim in sims:
+        for rec in sim.phases:
+            table.append({"name": rec.name, "kind": rec.kind, "mode": rec.mode, "status": rec.status,
+                          "t_start_recorded": rec.t_start_recorded, "t_end_recorded": rec.t_end_recorded,
+                          "t_start": rec.t_start, "t_end": rec.t_end, "completed_fraction": rec.completed_fraction,
+                          "duration_ratio": rec.duration_ratio, "timing_error_s": (rec.t_end - rec.t_start)
+                          - (rec.t_end_recorded - rec.t_start_recorded), "theta_progress": rec.theta_progress,
+                          "max_condition": rec.max_condition, "gamma": constraints[rec.name]["gamma"],
+                          "restarted": float(rec.restarted), "failure": rec.failure,
+                          "failure_time": rec.failure_time, "transition": rec.transition,
+                          "touchdown_clearance_m": rec.touchdown_clearance_m, "end_reason": rec.end_reason})
+    ss = [r for r in table if r["kind"] in SS_KINDS]
+    completed = min((r["completed_fraction"] for r in table), default=float("nan"))
+    ss_ok = float(np.mean([r["completed_fraction"] >= 0.9 for r in ss])) if ss else float("nan")
+    dr = [r["duration_ratio"] for r in ss if np.isfinite(r["duration_ratio"])]
+    failures = [f for sim in sims for f in sim.failures]
+    metrics = {
+        "q_rmse_deg": qm["q_rmse_deg"], "q_r": qm["q_r"], "q_nrmse": qm["q_nrmse"],
+        "q_peak_timing_pct": qm["q_peak_timing_pct"], "q_mean_rmse_deg": qm["q_mean_rmse_deg"],
+        "q_rmse_deg_ss": q_ss["q_rmse_deg"], "q_rmse_deg_ds": q_ds["q_rmse_deg"], "n_windows": qm["n_windows"],
+        "q1_rmse_time_deg": q1_rt, "duration_ratio": float(np.median(dr)) if dr else float("nan"),
+        "completed_fraction": completed, "ss_completed_fraction_ok": ss_ok,
+        "fn_rmse_bw": fn_rmse, "fx_rmse_bw": fx_rmse, "fn_r": fn_r, "fx_r": fx_r, "n_force_samples": n_fn,
+        "fn_rmse_bw_id": fn_id, "fn_r_id": fn_r_id, "fx_rmse_bw_id": fx_id, "fx_r_id": fx_r_id,
+        "fn_rmse_bw_ss": fn_ss, "fn_r_ss": fn_r_ss, "fn_rmse_bw_id_ss": fn_id_ss, "fn_r_id_ss": fn_r_id_ss,
+        "fn_rmse_bw_com": fn_com, "fn_r_com": fn_r_com,
+        "rcof_peak_error": float(np.mean(rcof_err)) if rcof_err else float("nan"),
+        "rcof": {"contacts": rcof_rows},
+        "slip_distance_error_m": float(np.mean(slip_err)) if slip_err else float("nan"),
+        "slips": {"slips": slip_rows},
+        "status": "ok" if not failures else "failed", "failure": "; ".join(failures),
+        "n_phases": len(table), "r_u": list(map(float, r_u)), "r_u_source": r_src,
+        "q_fit_rmse_deg": float(np.degrees(np.mean([np.mean(c["rmse_rad"]) for c in constraints.values()]))),
+    }
+    if not meas_side:
+        problems.append("no plate GRF for either foot: force metrics are NaN")
+    return Validation(trial_id=data.trial_id, subject=subject, options=options, constraints=constraints,
+                      simulations=sims, metrics=metrics, phase_table=table, predicted=predicted, problems=problems)
