@@ -277,6 +277,10 @@ def _assert_sagittal_equal(a, b):
     assert list(a.gap_report.columns) == list(b.gap_report.columns)
     for k in a.gap_report.columns:
         np.testing.assert_array_equal(a.gap_report.columns[k], b.gap_report.columns[k])
+    ta, tb = a.treadmill.to_group().attrs, b.treadmill.to_group().attrs
+    assert ta.keys() == tb.keys()
+    for k in ta:
+        assert ta[k] == tb[k] or (np.isnan(ta[k]) and np.isnan(tb[k])), k
 
 
 @pytest.mark.parametrize("through_file", [False, True])

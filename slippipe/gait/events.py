@@ -396,6 +396,7 @@ def detect_kinematic_events(
     *,
     min_separation_s: float = 0.5,
     min_prominence_m: float = 0.05,
+    direction: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Foot strikes and foot offs of one foot from markers (Zeni et al. 2008).
 
@@ -420,6 +421,10 @@ def detect_kinematic_events(
         Shortest time between two strikes (or two offs) of the same foot, s.
     min_prominence_m : float, default 0.05
         Smallest prominence of an extremum, m.
+    direction : float or None, default None
+        +1 if the walker faces +x, -1 if -x; None takes the sign of the
+        pelvis's net x travel, which is meaningless on a treadmill (pass the
+        body's facing direction there, as :func:`compute_events` does).
 
     Returns
     -------
@@ -444,10 +449,11 @@ def detect_kinematic_events(
     dt = float(np.median(np.diff(time)))
     px = pelvis[:, 0]
     ok = np.isfinite(px)
-    direction = 1.0
-    if np.sum(ok) >= 2:
-        idx = np.flatnonzero(ok)
-        direction = 1.0 if px[idx[-1]] >= px[idx[0]] else -1.0
+    if direction is None:
+        direction = 1.0
+        if np.sum(ok) >= 2:
+            idx = np.flatnonzero(ok)
+            direction = 1.0 if px[idx[-1]] >= px[idx[0]] else -1.0
     dist = max(1, int(round(min_separation_s / dt)))
     out = []
     for sig, sign in ((heel[:, 0] - px, 1.0), (toe[:, 0] - px, -1.0)):
@@ -1200,6 +1206,15 @@ def _steps_table(time: np.ndarray, events: Sequence[Event], heel: Mapping[str, n
     })
 
 
+def _minus_belt(p: np.ndarray, time: np.ndarray, v: float, t_ref: float) -> np.ndarray:
+    """Positions (n, 3) in the frame of a belt moving at ``v`` m/s along x: ``x - v (t - t_ref)``."""
+    if v == 0.0:
+        return p
+    out = np.array(p, dtype=float, copy=True)
+    out[:, 0] -= v * (np.asarray(time, dtype=float) - t_ref)
+    return out
+
+
 def compute_events(
     trial: Trial,
     *,
@@ -1244,6 +1259,12 @@ def compute_events(
     toe = {s: sag.in_plane(f"{s}_toe") for s in SIDES}
     ankle = {s: sag.in_plane(f"{s}_ankle") for s in SIDES}
     pelvis = sag.in_plane("pelvis_centre")
+    # on a treadmill, slips, slip coordinates and speeds are measured relative to each foot's belt
+    tm = getattr(sag, "treadmill", None)
+    belt = {s: (float(tm.belt_velocity_m_s[s]) if tm is not None and tm.treadmill else 0.0) for s in SIDES}
+    t_ref = float(time[0]) if time.size else 0.0
+    heel_belt = {s: _minus_belt(heel[s], time, belt[s], t_ref) for s in SIDES}
+    ankle_belt = {s: _minus_belt(ankle[s], time, belt[s], t_ref) for s in SIDES}
     c3d_events = tuple(trial.events)
     contacts: tuple[PlateContact, ...] = ()
     if trial.forceplates and trial.analog is not None:
@@ -1279,7 +1300,7 @@ def compute_events(
             else:
                 ks, ko = detect_kinematic_events(time, heel[s], toe[s], pelvis,
                                                  min_separation_s=params.zeni_min_separation_s,
-                                                 min_prominence_m=params.zeni_min_prominence_m)
+                                                 min_prominence_m=params.zeni_min_prominence_m, direction=direction)
                 if params.source == "kinematic":
                     fs, fo = [], []
                 strikes = _merge(ks, sorted(fs), params.match_window_s)
@@ -1303,7 +1324,7 @@ def compute_events(
             if k0 >= time.size:
                 continue
             seg = slice(k0, max(k0 + 1, k1))
-            xs[seg] = slip_coordinate(ankle[s][seg, 0], phi[seg], phi0=float(phi[k0]),
+            xs[seg] = slip_coordinate(ankle_belt[s][seg, 0], phi[seg], phi0=float(phi[k0]),
                                       radius_m=params.foot_radius_m, centre_m=params.foot_centre_m)
         x_s[s] = xs
     slips: list[SlipResult] = []
@@ -1311,7 +1332,8 @@ def compute_events(
         slip_events = list(given_slips)
     else:
         for s in SIDES:
-            slips += detect_slips(time, heel[s], kinds.get(("foot_strike", s), []), kinds.get(("foot_off", s), []),
+            slips += detect_slips(time, heel_belt[s], kinds.get(("foot_strike", s), []),
+                                  kinds.get(("foot_off", s), []),
                                   side=s, direction=direction, x_s=x_s[s], heel_lift_m=params.heel_lift_m,
                                   stop_velocity_m_s=params.stop_velocity_m_s,
                                   slip_velocity_m_s=params.slip_velocity_m_s, min_distance_m=params.min_distance_m)
@@ -1322,7 +1344,13 @@ def compute_events(
     all_events = tuple(sorted(foot_events + slip_events, key=lambda e: (e.time, e.kind, e.side)))
     phase, code = compute_phases(time, all_events)
     stance = stance_side(time, all_events)
-    steps = _steps_table(time, all_events, heel, pelvis[:, 0], direction, slips)
+    steps = _steps_table(time, all_events, heel, _minus_belt(pelvis, time, float(np.mean(list(belt.values()))),
+                                                             t_ref)[:, 0], direction, slips)
+    steps = Table(steps.columns, steps.units, {**steps.attrs, "treadmill": bool(tm is not None and tm.treadmill),
+                                               **{f"belt_velocity_{s}_m_s": belt[s] for s in SIDES},
+                                               "belt": "speeds, slip distances and slip velocities are relative to "
+                                                       "the belt (x - v_belt t); step_length is heel to heel at the "
+                                                       "strike, which is the belt-relative footprint distance"})
     q = q_from_segment_angles(sag.angles, stance)
     return EventsResult(events=all_events, c3d_events=c3d_events, plate_contacts=contacts, slips=tuple(slips),
                         time=time, phase=phase, phase_code=code, stance=stance, x_s=x_s, steps=steps,

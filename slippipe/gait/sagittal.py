@@ -74,6 +74,7 @@ Joint centres
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import warnings
 from collections.abc import Mapping
@@ -85,6 +86,7 @@ from ..errors import SlippipeError, SlippipeWarning
 from ..methods.filtering import FilterParams, clean_markers
 from .heading import estimate_heading, feet_heading, out_of_plane_angle, pelvis_heading
 from .markersets import KEYS_KINEMATICS, MarkerSet, ResolvedMarkers, resolve_markers
+from .treadmill import TreadmillResult, detect_treadmill
 from ..trial import SIDES, Channel, Group, Table, Trial
 
 __all__ = [
@@ -468,8 +470,11 @@ class Sagittal:
         a frame whose sagittal angles are not trustworthy. The angles are
         kept (not set to NaN); see :func:`compute_sagittal`.
     info : dict
-        JSON-able facts found on the way (heading source, thresholds,
-        treadmill detection), stored as attributes.
+        JSON-able facts found on the way (heading source, thresholds),
+        stored as attributes.
+    treadmill : TreadmillResult or None
+        Treadmill detection and belt velocity
+        (:func:`slippipe.gait.treadmill.detect_treadmill`).
     """
 
     time: np.ndarray
@@ -485,6 +490,7 @@ class Sagittal:
     heading: np.ndarray | None = None
     flags: dict[str, np.ndarray] = field(default_factory=dict)
     info: dict[str, object] = field(default_factory=dict)
+    treadmill: TreadmillResult | None = None
 
     def in_plane(self, name: str) -> np.ndarray:
         """A point in the walker's sagittal ("path") frame.
@@ -595,6 +601,8 @@ class Sagittal:
                                           "pelvis_depth_m": float(self.pelvis_size_m.get("pd_m", np.nan))}),
             "gap_report": self.gap_report,
         }
+        if self.treadmill is not None:
+            items["treadmill"] = self.treadmill.to_group()
         params = {
             "kinematics": self.params.to_attrs(),
             "filter": self.params.filter.to_attrs(fs_hz=self.rate_hz),
@@ -680,7 +688,8 @@ class Sagittal:
         return cls(time=time, points=points, angles=angles, rotation=rotation,
                    direction=float(attrs.get("direction", 1.0)), gap_report=gap_report, resolved=resolved,
                    params=params, rate_hz=float(attrs.get("rate_hz", np.nan)), pelvis_size_m=pelvis,
-                   heading=heading, flags=flags, info=dict(attrs.get("info") or {}))
+                   heading=heading, flags=flags, info=dict(attrs.get("info") or {}),
+                   treadmill=TreadmillResult.from_group(group["treadmill"]) if "treadmill" in group else None)
 
 
 def _float_or_nan(v) -> float:
@@ -836,10 +845,19 @@ def compute_sagittal(trial: Trial, *, params: KinematicsParams = KinematicsParam
         angles[f"{side}_shank"] = segment_angle_up(sag[f"{side}_ankle"], sag[f"{side}_knee"])
         angles[f"{side}_foot"] = wrap_angle(
             segment_angle_forward(sag[f"{side}_heel"], sag[f"{side}_toe"]) + params.foot_pitch_offset_rad[i])
-    return Sagittal(time=time, points=pts, angles=angles, rotation=rot, direction=direction, gap_report=report,
-                    resolved=resolved, params=params, rate_hz=rate,
-                    pelvis_size_m={"pw_m": hips["pw_m"], "pd_m": hips["pd_m"]}, heading=heading, flags=flags,
-                    info=info)
+    out = Sagittal(time=time, points=pts, angles=angles, rotation=rot, direction=direction, gap_report=report,
+                   resolved=resolved, params=params, rate_hz=rate,
+                   pelvis_size_m={"pw_m": hips["pw_m"], "pd_m": hips["pd_m"]}, heading=heading, flags=flags,
+                   info=info)
+    # A belt runs along one lab direction: its velocity is measured along the walker's mean heading, in a
+    # frame that does not turn with the heading's wobble (which would add +-1 cm/s to a standing foot).
+    okh = np.isfinite(heading)
+    h_mean = float(np.angle(np.mean(np.exp(1j * heading[okh])))) if okh.any() else 0.0
+    fixed = rotation_about_vertical(h_mean)
+    tm = detect_treadmill(trial, time=time, heel={sd: pts[f"{sd}_heel"] @ fixed.T for sd in SIDES},
+                          toe={sd: pts[f"{sd}_toe"] @ fixed.T for sd in SIDES}, pelvis=pts["pelvis_centre"] @ fixed.T,
+                          override=params.treadmill)
+    return dataclasses.replace(out, treadmill=tm)
 
 
 def clinical_flexion(angles: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:

@@ -1,0 +1,181 @@
+"""Treadmill detection, belt velocity and belt-relative gait measures (slippipe.gait.treadmill)."""
+
+import dataclasses
+import warnings
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from slippipe.errors import SlippipeWarning
+from slippipe.gait.events import EventParams, compute_events
+from slippipe.gait.sagittal import KinematicsParams, compute_sagittal
+from slippipe.gait.treadmill import TreadmillResult, belt_velocity, treadmill_plates
+from slippipe.io import c3d as c3d_io
+from slippipe.trial import Channel, ForcePlate, Stream, Trial
+
+PUBLIC = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "public"
+EMULATED = ["btkdata/FunctionalWalk.c3d", "c3dorg/pyCGM2_lower_limb_CGM24_Walking01.c3d",
+            "btkdata/PiG_Motion-FlatFoot-Full.c3d"]
+
+
+def _read(rel, tmp_path):
+    path = PUBLIC / rel
+    if not PUBLIC.exists():
+        pytest.skip(f"public data not found: {PUBLIC}")
+    if path.suffix == ".zip":
+        with zipfile.ZipFile(path) as z:
+            z.extractall(tmp_path)
+            path = tmp_path / z.namelist()[0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # reader notes about vendor files are not under test here
+        return c3d_io.read_trial(path)
+
+
+def emulate_treadmill(trial, speed_m_s):
+    """The trial on a belt: a constant velocity `speed_m_s` backwards along the walking direction subtracted from
+    every marker and every plate COP (time origin at the first frame), as the issue prescribes.
+
+    The walking direction is the pelvis markers' net horizontal travel. The plates stay where they are.
+    """
+    xyz = trial.points.channels["xyz"].data
+    labels = [lab.rsplit(":", 1)[-1] for lab in trial.marker_labels]
+    pel = np.nanmean(xyz[:, [labels.index(k) for k in ("LASI", "RASI")], :], axis=1)
+    ok = np.flatnonzero(np.all(np.isfinite(pel), axis=1))
+    d = pel[ok[-1]] - pel[ok[0]]
+    d[1] = 0.0
+    u = d / np.linalg.norm(d)
+    t0 = float(trial.points.time[0])
+    shift_pts = np.outer(trial.points.time - t0, u) * speed_m_s
+    pts = trial.points
+    ch = pts.channels["xyz"]
+    channels = dict(pts.channels)
+    channels["xyz"] = Channel(xyz - shift_pts[:, None, :], ch.unit, ch.frame, ch.components, ch.attrs)
+    plates = []
+    if trial.analog is not None:
+        shift_an = np.outer(trial.analog.time - t0, u) * speed_m_s
+        plates = [dataclasses.replace(p, cop=p.cop - shift_an) for p in trial.forceplates]
+    return Trial(trial.trial_id + "_belt", Stream(pts.time, channels, pts.rate_hz, pts.attrs), trial.analog,
+                 tuple(plates), trial.events, trial.subject, trial.lab_rotation, trial.provenance), u
+
+
+def _pelvis_speed(trial):
+    xyz = trial.points.channels["xyz"].data
+    labels = [lab.rsplit(":", 1)[-1] for lab in trial.marker_labels]
+    pel = np.nanmean(xyz[:, [labels.index(k) for k in ("LASI", "RASI")], :], axis=1)
+    ok = np.flatnonzero(np.all(np.isfinite(pel), axis=1))
+    d = pel[ok[-1]] - pel[ok[0]]
+    return float(np.hypot(d[0], d[2]) / (trial.points.time[ok[-1]] - trial.points.time[ok[0]]))
+
+
+@pytest.mark.parametrize("rel", EMULATED)
+def test_treadmill_emulation_of_an_overground_walk(rel, tmp_path):
+    trial = _read(rel, tmp_path)
+    speed = round(_pelvis_speed(trial), 2)  # the belt runs at the walking speed: the walker stays in place
+    belt_trial, _ = emulate_treadmill(trial, speed)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SlippipeWarning)
+        ref = compute_sagittal(trial)
+        emu = compute_sagittal(belt_trial)
+    assert not ref.treadmill.treadmill and ref.treadmill.source == "markers"
+    tm = emu.treadmill
+    assert tm.treadmill and tm.source == "markers", tm.reason
+    err = abs(tm.belt_speed_m_s - speed) / speed
+    print(f"\n{rel}: belt {speed:.2f} m/s, estimated {tm.belt_speed_m_s:.3f} m/s ({100 * err:.2f} %); "
+          f"per side {tm.belt_velocity_m_s}")
+    assert err < 0.01  # the issue asks for 2 %; 0.2-0.4 % measured on these three walks
+    for side in ("left", "right"):
+        assert abs(-tm.belt_velocity_m_s[side] - speed) / speed < 0.01
+    # angles: the same within 1 degree
+    worst = 0.0
+    for k in ref.angles:
+        a, b = ref.angles[k], emu.angles[k]
+        ok = np.isfinite(a) & np.isfinite(b)
+        if ok.any():
+            worst = max(worst, float(np.degrees(np.max(np.abs(np.angle(np.exp(1j * (a[ok] - b[ok]))))))))
+    print(f"largest segment-angle difference {worst:.4f} deg")
+    assert worst < 1.0
+    # events: the kinematic events are the original's within one frame, and no slips either way
+    params = EventParams(source="kinematic")
+    ev_ref = compute_events(trial, sagittal=ref, params=params)
+    ev_emu = compute_events(belt_trial, sagittal=emu, params=params)
+    dt = 1.0 / trial.points.rate_hz
+    for kind in ("foot_strike", "foot_off"):
+        for side in ("left", "right"):
+            a = [e.time for e in ev_ref.events if e.kind == kind and e.side == side]
+            b = [e.time for e in ev_emu.events if e.kind == kind and e.side == side]
+            assert len(a) == len(b) and len(a) > 0, (kind, side, a, b)
+            assert np.max(np.abs(np.subtract(a, b))) <= dt + 1e-9
+    assert ev_ref.slips == () and ev_emu.slips == ()
+    # speeds relative to the belt equal the overground speeds; step lengths are unchanged
+    s0, s1 = ev_ref.steps.to_pandas(), ev_emu.steps.to_pandas()
+    np.testing.assert_allclose(s1["speed"], s0["speed"], atol=0.03)
+    np.testing.assert_allclose(s1["step_length"], s0["step_length"], atol=0.005)
+    assert ev_emu.steps.attrs["treadmill"] and not ev_ref.steps.attrs["treadmill"]
+    # the x_s slip coordinate is relative to the belt: within each stance it changes as overground, up to the
+    # belt-speed error (< 1 %, i.e. < 0.014 m/s x a 0.7 s stance)
+    for side in ("left", "right"):
+        a, b = ev_ref.x_s[side], ev_emu.x_s[side]
+        ok = np.isfinite(a) & np.isfinite(b)
+        d = np.diff(np.concatenate(([0], ok.astype(np.int8), [0])))
+        for i0, i1 in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)):
+            da, db = a[i0:i1] - a[i0], b[i0:i1] - b[i0]
+            assert np.max(np.abs(da - db)) < 0.01
+    # the default (auto) events of the emulated trial: its COP runs off the overground plates, so no plate
+    # contact is accepted as one foot on one plate, and each rejection says why
+    auto = compute_events(belt_trial, sagittal=emu)
+    for c in auto.plate_contacts:
+        assert c.clean or c.note
+
+
+def test_overground_override_and_treadmill_override(tmp_path):
+    trial = _read("btkdata/FunctionalWalk.c3d", tmp_path)
+    belt_trial, _ = emulate_treadmill(trial, 1.2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SlippipeWarning)
+        over = compute_sagittal(belt_trial, params=KinematicsParams(treadmill=False))
+        forced = compute_sagittal(trial, params=KinematicsParams(treadmill=True))
+    assert not over.treadmill.treadmill and over.treadmill.source == "option"
+    assert over.treadmill.belt_velocity_m_s == {"left": 0.0, "right": 0.0}
+    assert forced.treadmill.treadmill and forced.treadmill.source == "option"
+    # forced on an overground walk, the measured belt is the still stance foot: about 0
+    assert abs(forced.treadmill.belt_speed_m_s) < 0.03
+
+
+def test_belt_velocity_analytic():
+    """A foot that stands flat on a belt at -1.1 m/s for 0.6 s of every 1.1 s stride and swings forward."""
+    fs = 200.0
+    t = np.arange(int(6 * fs)) / fs
+    phase = np.mod(t, 1.1)
+    stance = phase < 0.6
+    x = np.where(stance, 0.33 - 1.1 * phase, 0.33 - 1.1 * 0.6 + 1.1 * 0.6 * (phase - 0.6) / 0.5)
+    lift = np.where(stance, 0.0, 0.08 * np.sin(np.pi * (phase - 0.6) / 0.5))
+    heel = np.stack([x - 0.1, 0.05 + lift, np.zeros_like(t)], axis=1)
+    toe = np.stack([x + 0.1, 0.03 + lift, np.zeros_like(t)], axis=1)
+    v, spread, n = belt_velocity(t, heel, toe)
+    assert abs(v + 1.1) < 1e-9 and spread < 1e-9 and n > 100
+
+
+def test_treadmill_plates_geometry():
+    def plate(name, x0, x1, z0, z1):
+        c = np.array([[x0, 0, z0], [x1, 0, z0], [x1, 0, z1], [x0, 0, z1]], dtype=float)
+        z = np.zeros((2, 3))
+        return ForcePlate(name, 4, z, z, z, np.zeros(2), c, c.mean(axis=0), 20.0)
+
+    # vanderzee-like: two 1.9 x 0.55 m plates side by side, 5 cm apart
+    assert treadmill_plates([plate("fp1", 0.03, 0.58, -1.84, 0.06), plate("fp2", -0.58, -0.03, -1.84, 0.06)]) \
+        == ["fp1", "fp2"]
+    # overground: 1.2 x 0.6 m plates side by side (FunctionalWalk) and 0.6 x 0.4 m plates in a row
+    assert treadmill_plates([plate("fp1", 0, 1.2, -0.6, 0), plate("fp2", 0, 1.2, -1.2, -0.6)]) == []
+    assert treadmill_plates([plate("fp1", 0, 0.6, 0, 0.4), plate("fp2", 0.6, 1.2, 0, 0.4)]) == []
+    # two long plates one behind the other are not a treadmill's pair
+    assert treadmill_plates([plate("fp1", 0, 1.9, 0, 0.5), plate("fp2", 2.0, 3.9, 0, 0.5)]) == []
+
+
+def test_treadmill_result_round_trip():
+    r = TreadmillResult(True, "markers", "x", {"left": -1.2, "right": -1.25}, {"left": -1.2, "right": -1.25},
+                        {"left": 0.01, "right": float("nan")}, {"left": 10, "right": 0}, 0.01, ["fp1", "fp2"])
+    back = TreadmillResult.from_group(r.to_group())
+    assert back.belt_velocity_m_s == r.belt_velocity_m_s and back.plates == r.plates and back.n_frames == r.n_frames
+    assert np.isnan(back.spread_m_s["right"]) and back.belt_speed_m_s == pytest.approx(1.225)
