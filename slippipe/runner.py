@@ -14,7 +14,7 @@
   each, and a bad trial never stops the batch (unless ``fail_fast``).
 
 Every group a stage writes records its provenance: ``stage``,
-``stage_version``, ``slippipe_version``, ``created``, ``params`` and
+``stage_version``, ``slippipe_version``, ``created``, ``stage_params`` and
 ``inputs`` (the groups it read, each with a content digest).
 """
 
@@ -171,7 +171,7 @@ def _provenance(stage, params: StageParams, ctx: StageContext, problems: list[st
     from .io.hdf5 import utc_now
 
     return {"stage": stage.name, "stage_version": int(stage.version), "slippipe_version": __version__,
-            "created": utc_now(), "params": params.to_attrs(),
+            "created": utc_now(), "stage_params": params.to_attrs(),
             "inputs": [{"group": g, "digest": None} for g in ctx.read], "problems": list(problems)}
 
 

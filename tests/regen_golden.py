@@ -1,13 +1,17 @@
 """Regenerate the golden regression summaries: ``python -m tests.regen_golden`` (review the diff!).
 
 For each bundled sample trial in ``raw/``, ingest writes an HDF5 file; every numeric dataset is
-summarized (shape, NaN count, first/last finite value, mean, min, max) into
-``tests/golden/<trial_id>.json``. ``tests/test_golden.py`` compares a fresh ingest against them.
+summarized (shape, NaN count, first/last finite value, mean, min, max), every attribute of every
+group and dataset is kept (circle fits, sync offset, drift and quality, stage parameters), and so
+are the root attributes, into ``tests/golden/<trial_id>.json``. ``tests/test_golden.py`` compares a
+fresh ingest against them. Provenance that changes from run to run (creation times, the slippipe
+version, absolute paths, input digests) is left out.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import sys
 import tempfile
 from pathlib import Path
@@ -18,7 +22,25 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 GOLDEN = Path(__file__).resolve().parent / "golden"
 #: groups that are summarized (raw inputs, every ingest stage)
-GROUPS = ("raw/points", "raw/forceplates", "kinematics", "kinetics", "events", "steps", "sync", "forces")
+GROUPS = ("raw", "kinematics", "sync", "forces", "events", "plate_contacts", "slips", "phases", "steps", "coordinates",
+          "kinetics")
+#: attributes that describe the run, not the result
+VOLATILE_ATTRS = {"created", "modified", "slippipe_version", "inputs", "source_files", "__json__", "__lists__"}
+
+
+def summarize_attrs(obj) -> dict:
+    """Every attribute, decoded, as JSON-able values (numbers, strings, lists, dicts)."""
+    from slippipe.io.hdf5 import _jsonable, _read_attrs
+
+    out = {}
+    for k, v in _read_attrs(obj).items():
+        if k in VOLATILE_ATTRS:
+            continue
+        v = _jsonable(v)
+        if isinstance(v, float) and not math.isfinite(v):
+            v = str(v)
+        out[k] = v
+    return out
 
 
 def summarize_dataset(ds: h5py.Dataset) -> dict | None:
@@ -37,18 +59,29 @@ def summarize_dataset(ds: h5py.Dataset) -> dict | None:
 
 
 def summarize_file(path: Path) -> dict:
-    """Summaries of every dataset below :data:`GROUPS`, keyed by HDF5 path."""
+    """Summaries of every dataset below :data:`GROUPS` and of every attribute, keyed by HDF5 path.
+
+    Datasets are keyed ``group/path``; the attributes of a group or dataset ``group/path@attrs``;
+    the root attributes ``/@attrs``.
+    """
     out = {}
     with h5py.File(path, "r") as f:
+        out["/@attrs"] = summarize_attrs(f)
         for g in GROUPS:
             if g not in f:
                 continue
             obj = f[g]
+            out[f"{g}@attrs"] = summarize_attrs(obj)
             if isinstance(obj, h5py.Dataset):
                 out[g] = summarize_dataset(obj)
                 continue
-            obj.visititems(lambda name, o, g=g: out.__setitem__(f"{g}/{name}", summarize_dataset(o))
-                           if isinstance(o, h5py.Dataset) else None)
+
+            def visit(name, o, g=g):
+                out[f"{g}/{name}@attrs"] = summarize_attrs(o)
+                if isinstance(o, h5py.Dataset):
+                    out[f"{g}/{name}"] = summarize_dataset(o)
+
+            obj.visititems(visit)
     return out
 
 

@@ -17,8 +17,7 @@ from slippipe.cli import cli, main
 from slippipe.io.hdf5 import read_group
 from slippipe.io.c3d import read_trial
 
-BROKEN = ["btkdata/Empty.c3d", "btkdata/badParameterOffset.c3d", "c3dorg/bad_parameter_section.c3d",
-          "c3dorg/phasespace_sample.c3d"]
+BROKEN = ["btkdata/Empty.c3d", "c3dorg/bad_parameter_section.c3d"]
 
 
 def _run(args):
@@ -57,7 +56,7 @@ def test_hdf5_schema_and_round_trip(tmp_path):
     h5 = next(tmp_path.rglob("*.h5"))
     trial = read_trial(src)
     with h5py.File(h5, "r") as f:
-        assert f.attrs["format"] == "slippipe-trial" and f.attrs["format_version"] == 1
+        assert f.attrs["format"] == "slippipe-trial" and f.attrs["format_version"] == 2
         assert f.attrs["created"].endswith("Z")
         sources = json.loads(f.attrs["source_files"])
         assert sources[0]["sha256"] == hashlib.sha256(src.read_bytes()).hexdigest()
@@ -78,10 +77,18 @@ def test_hdf5_schema_and_round_trip(tmp_path):
                      ("unit" not in o.attrs or "frame" not in o.attrs) else None)
         assert missing == []
         ev = f["events"]
-        # the C3D's own 12 events are kept as they were; detected events (shoe log, plates) beside them
-        assert ev["c3d/time"].shape[0] == 12 and set(ev["c3d/kind"].asstr()[()]) == {"foot_strike", "foot_off"}
-        assert set(ev["kind"].asstr()[()]) == {"foot_strike", "foot_off"}
-        assert set(ev["source"].asstr()[()]) <= {"shoe", "force", "kinematic"}
+        # one table: the C3D's own 12 events are rows with source "c3d"; detected events beside them
+        src = ev["source"].asstr()[()]
+        kind = ev["kind"].asstr()[()]
+        assert (src == "c3d").sum() == 12 and set(kind[src == "c3d"]) == {"foot_strike", "foot_off"}
+        assert set(kind) == {"foot_strike", "foot_off"}
+        assert set(src) <= {"c3d", "shoe", "force", "kinematic"} and len(set(src)) > 1
+        assert f["raw/events/time"].shape[0] == 12
+        # every stage group records its provenance
+        for g in ("kinematics", "events", "steps", "coordinates", "kinetics", "sync"):
+            a = f[g].attrs
+            assert {"stage", "stage_version", "slippipe_version", "created", "stage_params", "inputs"} <= set(a), g
+        assert json.loads(f["kinetics"].attrs["stage_params"])["threshold_bw"] == 0.1
     g = read_group(h5, "raw/forceplates/fp1")
     assert g.attrs["plate_type"] == 2 and g["force"].unit == "N"
 

@@ -6,7 +6,9 @@ diff reviewed. Tolerances, per quantity:
 * raw data (points, plates): 1e-9 relative — a pure function of the file's bytes;
 * derived data (kinematics, kinetics, sync, forces): 1e-6 relative and 1e-9 absolute — the same
   code and inputs; only floating-point reassociation across numpy/scipy builds may differ;
-* shapes, NaN counts and text (labels, event kinds, sides) exactly.
+* shapes, NaN counts and text (labels, event kinds, sides) exactly;
+* attributes (circle fits, sync offset and quality, stage parameters, root attributes): numbers
+  with the tolerance of their group, text and keys exactly.
 """
 
 from __future__ import annotations
@@ -37,12 +39,31 @@ def test_matches_golden(golden, fresh):
     assert sorted(got) == sorted(want), "datasets added or removed: regenerate and review"
     for key, w in want.items():
         g = got[key]
+        rel = 1e-9 if key.startswith("raw") else 1e-6
+        if key.endswith("@attrs"):
+            _same(g, w, key, rel)
+            continue
         assert g["shape"] == w["shape"], key
         if w.get("kind") == "text":
             assert g["values"] == w["values"], key
             continue
         assert g["nan"] == w["nan"], key
-        rel = 1e-9 if key.startswith("raw/") else 1e-6
         for stat in ("first", "last", "mean", "min", "max"):
             if stat in w:
                 assert math.isclose(g[stat], w[stat], rel_tol=rel, abs_tol=1e-9), f"{key} {stat}: {g[stat]} != {w[stat]}"
+
+
+def _same(got, want, where, rel):
+    """Attribute values equal: numbers within `rel`, everything else exactly, recursively."""
+    if isinstance(want, dict):
+        assert isinstance(got, dict) and sorted(got) == sorted(want), f"{where}: keys {sorted(got)} != {sorted(want)}"
+        for k in want:
+            _same(got[k], want[k], f"{where}.{k}", rel)
+    elif isinstance(want, list):
+        assert isinstance(got, list) and len(got) == len(want), f"{where}: {got} != {want}"
+        for i, (a, b) in enumerate(zip(got, want)):
+            _same(a, b, f"{where}[{i}]", rel)
+    elif isinstance(want, float) and isinstance(got, (int, float)) and not isinstance(got, bool):
+        assert math.isclose(got, want, rel_tol=rel, abs_tol=1e-9), f"{where}: {got} != {want}"
+    else:
+        assert got == want, f"{where}: {got!r} != {want!r}"

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import h5py
 import numpy as np
 import pytest
@@ -91,3 +93,120 @@ def test_not_a_trial_file(tmp_path):
         f["x"] = 1
     with pytest.raises(InputFileError, match="slippipe-trial"):
         read_group(p)
+
+
+# ------------------------------------------------------------------------------------------------
+# lossless round trip of every type (issue 9) and output faults (issue 10)
+# ------------------------------------------------------------------------------------------------
+
+from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
+from hypothesis.extra import numpy as hnp  # noqa: E402
+
+_text = st.text(alphabet=st.characters(blacklist_categories=("Cs",), blacklist_characters="\x00"), max_size=12)
+_finite_or_nan = st.floats(allow_infinity=True, allow_nan=True, width=64)
+_scalar = st.one_of(st.booleans(), st.integers(-2**62, 2**62), _finite_or_nan, _text)
+_attr = st.recursive(
+    st.one_of(st.none(), _scalar),
+    lambda inner: st.one_of(st.lists(inner, max_size=4), st.dictionaries(_text, inner, max_size=3)),
+    max_leaves=8)
+_arrays = st.one_of(
+    hnp.arrays(st.sampled_from([np.float64, np.float32, np.int64, np.int32, np.uint8, np.bool_]),
+               hnp.array_shapes(min_dims=1, max_dims=3, min_side=0, max_side=5)),
+    st.lists(_text, max_size=6).map(lambda v: np.asarray(v, dtype=object)),
+)
+
+
+def _same_attr(a, b):
+    if isinstance(a, float) and isinstance(b, float):
+        return (np.isnan(a) and np.isnan(b)) or a == b
+    if isinstance(a, (list, tuple)):
+        return isinstance(b, list) and len(a) == len(b) and all(_same_attr(x, y) for x, y in zip(a, b))
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(_same_attr(a[k], b[k]) for k in a)
+    return type(a) is type(b) and a == b
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=_arrays, attrs=st.dictionaries(st.from_regex(r"[a-z][a-z_]{0,8}", fullmatch=True), _attr, max_size=4),
+       col_text=st.lists(_text, min_size=0, max_size=5))
+def test_read_group_returns_exactly_what_was_written(tmp_path_factory, data, attrs, col_text):
+    tmp = tmp_path_factory.mktemp("rt")
+    n = len(col_text)
+    table = Table({"name": np.asarray(col_text, dtype=object), "ok": np.arange(n) % 2 == 0,
+                   "x": np.linspace(0, 1, n), "k": np.arange(n, dtype=np.int64)}, {"x": "m"}, dict(attrs))
+    g = Group({"data": Channel(data, "m", "lab", (), dict(attrs)), "table": table}, dict(attrs))
+    path = write_trial_file(tmp / "t.h5", {"stage": g}, root_attrs={})
+    back = read_group(path, "stage")
+    got = back["data"].data
+    assert got.shape == data.shape
+    if data.dtype.kind == "O":
+        assert got.tolist() == data.tolist()
+    else:
+        assert got.dtype == data.dtype
+        np.testing.assert_array_equal(got, data)
+    for k, v in attrs.items():
+        assert _same_attr(v, back.attrs[k]), (k, v, back.attrs[k])
+        assert _same_attr(v, back["data"].attrs[k]), k
+    t = back["table"]
+    assert list(t.columns) == ["name", "ok", "x", "k"]
+    assert t.columns["name"].tolist() == col_text
+    assert t.columns["ok"].dtype == np.bool_ and (~t.columns["ok"]).tolist() == [i % 2 == 1 for i in range(n)]
+    assert t.columns["k"].dtype == np.int64 and t.units["x"] == "m"
+
+
+def test_string_starting_with_bracket_stays_a_string(tmp_path):
+    g = Group({}, {"note": "[not json", "json_like": "[1, 2]", "lst": [1, 2], "empty": [], "none": None})
+    back = read_group(write_trial_file(tmp_path / "t.h5", {"g": g}, root_attrs={}), "g")
+    assert back.attrs == {"note": "[not json", "json_like": "[1, 2]", "lst": [1, 2], "empty": [], "none": None}
+
+
+def test_files_get_the_users_umask_and_stale_temporaries_are_removed(tmp_path):
+    import os
+    import time
+
+    old = tmp_path / "t.h5.abc123.tmp"
+    old.write_bytes(b"partial")
+    past = time.time() - 3600
+    os.utime(old, (past, past))
+    mask = os.umask(0o022)
+    try:
+        path = write_trial_file(tmp_path / "t.h5", _groups(), root_attrs={})
+    finally:
+        os.umask(mask)
+    assert (path.stat().st_mode & 0o777) == 0o644
+    assert not old.exists()
+
+
+@pytest.mark.parametrize("case", ["under_a_file", "read_only", "dev_null"])
+def test_output_problems_are_one_clear_error(tmp_path, case):
+    import os
+
+    from slippipe.errors import OutputError
+
+    if case == "under_a_file":
+        (tmp_path / "afile").write_text("x")
+        target = tmp_path / "afile" / "t.h5"
+    elif case == "dev_null":
+        target = Path("/dev/null") / "t.h5"
+    elif os.geteuid() == 0:  # root ignores permission bits; /proc refuses new files to everyone
+        target = Path("/proc/slippipe-test/t.h5")
+    else:
+        ro = tmp_path / "ro"
+        ro.mkdir()
+        ro.chmod(0o555)
+        target = ro / "t.h5"
+    with pytest.raises(OutputError, match=str(target.parent).replace("/", ".")):
+        write_trial_file(target, _groups(), root_attrs={})
+    assert not list(tmp_path.rglob("*.tmp"))
+
+
+def test_version_1_files_are_refused_with_the_fix(tmp_path):
+    path = write_trial_file(tmp_path / "t.h5", _groups(), root_attrs={})
+    with h5py.File(path, "a") as f:
+        f.attrs["format_version"] = 1
+    with pytest.raises(InputFileError, match="re-ingest|Re-ingest"):
+        read_group(path)
+    with h5py.File(path, "a") as f:
+        f.attrs["format_version"] = "one"
+    with pytest.raises(InputFileError, match="not an integer"):
+        read_group(path)

@@ -15,7 +15,9 @@ from slippipe.errors import FrameError, ShapeError, SlippipeError
 from slippipe.frames import Transform
 from slippipe.io.paths import find_c3d_files
 from slippipe.gait.kinetics import GRAVITY_M_S2, compute_kinetics, compute_shoe_kinetics, compute_stance_kinetics
+from slippipe.io.trialfile import join_step_kinetics, open_trial
 from slippipe.runner import IngestOptions, ingest_batch
+from slippipe.stages.kinetics import KineticsStageParams
 from slippipe.trial import Channel, Group
 from tests.test_kinetics import C_TRUE, R_TRUE, rolling_trial
 
@@ -197,7 +199,8 @@ def test_shoe_option_errors():
 def ingested(tmp_path_factory):
     out = tmp_path_factory.mktemp("processed")
     # n_boot only sets the circle-fit intervals, which these tests do not check: 20 keeps the ingest quick
-    results = ingest_batch(find_c3d_files([RAW]), out, options=IngestOptions(n_boot=20))
+    results = ingest_batch(find_c3d_files([RAW]), out,
+                           options=IngestOptions(params={"kinetics": KineticsStageParams(n_boot=20)}))
     assert all(r.status == "ok" for r in results), [r.error for r in results]
     return [r.output for r in results]
 
@@ -343,39 +346,41 @@ def test_sample_ingest_stores_shoe_kinetics(ingested):
             st = shoe["steps"]
             assert set(st["source"].asstr()[()]) == {"shoe"}
             assert st["t_strike"].attrs["unit"] == "s" and st["peak_rcof"].attrs["unit"] == "1"
-            # the step table: plate RCOF where a clean plate contact exists, else the shoe's
-            steps = f["steps"]
-            src = steps["rcof_source"].asstr()[()]
+            # the joined step view: plate RCOF where a clean plate contact exists, else the shoe's
+            with open_trial(path) as t:
+                steps = t.steps
+            src = steps["rcof_source"].to_numpy()
             assert set(src) <= {"plate", "shoe", ""} and "plate" in set(src) and "shoe" in set(src)
-            plate_col = steps["plate"].asstr()[()]
+            plate_col = steps["plate"].to_numpy()
             for i, s in enumerate(src):
                 assert (plate_col[i] != "") == (s == "plate")
                 assert np.isfinite(steps["peak_rcof"][i]) == (s != "")
                 if s == "shoe":
-                    k = np.flatnonzero((st["side"].asstr()[()] == steps["side"].asstr()[i])
+                    k = np.flatnonzero((st["side"].asstr()[()] == steps["side"][i])
                                        & (np.abs(st["t_strike"][()] - steps["strike_time"][i]) < 0.06))
                     assert steps["peak_rcof"][i] == st["peak_rcof"][k[0]]
 
 
-def test_trial_without_plates_gets_shoe_kinetics():
+def test_trial_without_plates_gets_shoe_kinetics(ingested):
     """Shoe forces but no plates: /kinetics holds only the shoe results, and the steps take the shoe RCOF."""
-    from slippipe import runner as pipeline
-    from slippipe.io.c3d import read_trial
+    from slippipe.runner import _file_context
+    from slippipe.stages import StageSkipped, get_stage
 
-    path = RAW / "sub-zoo01/ses-01/motion/sub-zoo01_ses-01_task-walk_run-01_tracksys-vicon_motion.c3d"
-    options = IngestOptions(n_boot=0)
-    trial = read_trial(path)
-    res = pipeline.IngestResult(str(path), "zoo01")
-    groups, problems = pipeline.raw_groups(trial), []
-    shoe = pipeline._run_forcelog(path, trial, options, problems, res, groups)  # the sync needs the plates
-    bare = replace(trial, forceplates=())
-    kin = pipeline._run_kinematics(bare, options, problems, res, shoe_forces=shoe)
-    g = pipeline._run_kinetics(bare, kin, options, problems, res, groups["forces"])
-    assert g is not None and "kinetics" in res.stages
-    assert "left" not in g.items and "steps" not in g.items
-    assert sorted(g["shoe"].items) == ["circle", "left", "right", "rollover", "steps"]
-    assert g["shoe/steps"].n_rows == 5
-    steps = pipeline._join_step_rcof(kin.groups()["steps"], g)
-    src = list(steps.columns["rcof_source"])
-    assert "plate" not in src and src.count("shoe") >= 4
-    assert pipeline._run_kinetics(bare, kin, options, problems, res, None) is None
+    path = next(p for p in ingested if "zoo01" in str(p))
+    stage = get_stage("kinetics")
+    with h5py.File(path) as f:
+        root = open_trial(path).root
+        ctx = _file_context(path, f, root, allow_stale=False)
+        ctx._trial = replace(ctx.trial, forceplates=())   # the sync needed the plates; kinetics now has none
+        g = stage(ctx, KineticsStageParams(n_boot=0))["kinetics"]
+        assert "left" not in g.items and "steps" not in g.items
+        assert sorted(g["shoe"].items) == ["circle", "left", "right", "rollover", "steps"]
+        assert g["shoe/steps"].n_rows == 5
+        steps = join_step_kinetics(ctx.table("steps"), g)
+        src = list(steps["rcof_source"])
+        assert "plate" not in src and src.count("shoe") >= 4
+        ctx2 = _file_context(path, f, root, allow_stale=False)
+        ctx2._trial = replace(ctx2.trial, forceplates=())
+        ctx2._get = (lambda get: (lambda name: None if name == "forces" else get(name)))(ctx2._get)
+        with pytest.raises(StageSkipped, match="neither force plates nor"):
+            stage(ctx2, KineticsStageParams(n_boot=0))

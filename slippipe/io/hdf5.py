@@ -11,7 +11,8 @@ floats (NaN included), strings, empty arrays, text columns of tables, and
 attributes that are numbers, strings, arrays, lists or dicts (lists and dicts
 are stored as JSON strings, and the attribute ``__json__`` of their owner
 lists which ones, so that a plain string that happens to start with ``[``
-stays a string). Tuples come back as lists, dict keys as strings.
+stays a string; flat lists of ints or of floats are stored as numeric arrays,
+listed in ``__lists__``). Tuples come back as lists, dict keys as strings.
 
 Files are written to a temporary file in the same folder and renamed, so a
 crash never leaves a half-written result; an existing file or group is only
@@ -59,11 +60,12 @@ FORMAT = "slippipe-trial"
 #: stage group carries provenance. Version-1 files are refused (re-ingest them with ``--force``).
 FORMAT_VERSION = 2
 #: Attributes that describe how a group was made, not what it holds: excluded from content digests.
-PROVENANCE_ATTRS = ("stage", "stage_version", "slippipe_version", "created", "modified", "params", "inputs",
-                    "__json__")
+PROVENANCE_ATTRS = ("stage", "stage_version", "slippipe_version", "created", "modified", "stage_params",
+                    "inputs", "__json__", "__lists__")
 #: Numeric datasets with at least this many elements are compressed (LZF + shuffle) unless disabled.
 COMPRESS_MIN_SIZE = 1024
 _JSON_KEY = "__json__"
+_LIST_KEY = "__lists__"
 _PROCESS_START = time.time()
 
 
@@ -97,9 +99,16 @@ def _jsonable(value):
 def _set_attrs(obj, attrs: dict) -> None:
     """Write attributes losslessly; lists, dicts and None go as JSON, named in ``__json__``."""
     json_keys = set(_decode_json_keys(obj.attrs.get(_JSON_KEY)))
+    list_keys = set(_decode_json_keys(obj.attrs.get(_LIST_KEY)))
     for key, value in attrs.items():
         key = str(key)
-        if key == _JSON_KEY:
+        if key in (_JSON_KEY, _LIST_KEY):
+            continue
+        list_keys.discard(key)
+        if isinstance(value, (list, tuple)) and value and _uniform_numbers(value):
+            obj.attrs[key] = np.asarray(value)     # plain h5py users get a numeric array
+            list_keys.add(key)
+            json_keys.discard(key)
             continue
         if value is None or isinstance(value, (dict, list, tuple)):
             obj.attrs[key] = json.dumps(_jsonable(value), allow_nan=True)
@@ -115,10 +124,26 @@ def _set_attrs(obj, attrs: dict) -> None:
         if isinstance(value, (bool, np.bool_)):
             value = np.bool_(value)
         obj.attrs[key] = value
-    if json_keys:
-        obj.attrs[_JSON_KEY] = json.dumps(sorted(json_keys))
-    elif _JSON_KEY in obj.attrs:
-        del obj.attrs[_JSON_KEY]
+    for marker, keys in ((_JSON_KEY, json_keys), (_LIST_KEY, list_keys)):
+        if keys:
+            obj.attrs[marker] = json.dumps(sorted(keys))
+        elif marker in obj.attrs:
+            del obj.attrs[marker]
+
+
+def _uniform_numbers(values) -> bool:
+    """A flat list of ints only, or of floats only (no bools): stored as an array, read back as a list."""
+    kinds = set()
+    for v in values:
+        if isinstance(v, (bool, np.bool_)):
+            return False
+        if isinstance(v, (int, np.integer)):
+            kinds.add("i")
+        elif isinstance(v, (float, np.floating)):
+            kinds.add("f")
+        else:
+            return False
+    return len(kinds) == 1
 
 
 def _decode_json_keys(raw) -> list[str]:
@@ -148,9 +173,10 @@ def _decode_scalar(value: Any):
 
 def _read_attrs(obj) -> dict:
     json_keys = set(_decode_json_keys(obj.attrs.get(_JSON_KEY)))
+    list_keys = set(_decode_json_keys(obj.attrs.get(_LIST_KEY)))
     out = {}
     for key in obj.attrs.keys():
-        if key == _JSON_KEY:
+        if key in (_JSON_KEY, _LIST_KEY):
             continue
         try:
             value = obj.attrs[key]
@@ -165,6 +191,8 @@ def _read_attrs(obj) -> dict:
                 raise InputFileError(obj.file.filename, f"{obj.name} attribute {key!r}",
                                      "is marked JSON but is not valid JSON.",
                                      "The file is damaged; re-create it.") from None
+        elif key in list_keys and isinstance(value, np.ndarray):
+            value = value.tolist()
         out[key] = value
     return out
 

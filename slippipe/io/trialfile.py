@@ -304,13 +304,13 @@ class TrialFile:
 
     @property
     def stages(self) -> dict[str, dict]:
-        """Provenance of every stage group: ``{group: {stage, stage_version, slippipe_version, created, params, inputs}}``."""
+        """Provenance of every stage group: ``{group: {stage, stage_version, slippipe_version, created, stage_params, inputs}}``."""
         out = {}
         for key in self._f.keys():
             attrs = self.attrs(key)
             if "stage" in attrs:
                 out[key] = {k: attrs.get(k) for k in ("stage", "stage_version", "slippipe_version", "created",
-                                                      "params", "inputs")}
+                                                      "stage_params", "inputs")}
         return out
 
     # typed views ---------------------------------------------------------------------------------

@@ -170,7 +170,7 @@ class StageParams:
         return cls(**dict(values))
 
     def to_attrs(self) -> dict[str, Any]:
-        """Parameters as a plain dict (stored as the ``params`` attribute of the stage's groups)."""
+        """Parameters as a plain dict (stored as the ``stage_params`` attribute of the stage's groups)."""
         out = {}
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)

@@ -75,5 +75,5 @@ def _markerset(ctx: StageContext):
     kin = ctx.optional("kinematics")
     if kin is None:
         return None
-    params = kin.attrs.get("params") or {}
+    params = kin.attrs.get("stage_params") or {}
     return params.get("markerset") if isinstance(params, dict) else None
