@@ -5,6 +5,7 @@ Needs the optional ``opensim`` package (``pip install 'slippipe[opensim]'``).
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import shutil
 from pathlib import Path
@@ -34,35 +35,35 @@ def _ingest(paths, out):
     return sorted(Path(out).rglob("*_trial.h5"))
 
 
+def _ingest_and_export(base, c3d_files):
+    files = _ingest(c3d_files, base / "processed")
+    return [(f, export_trial(f, base / "opensim", to="opensim")) for f in files]
+
+
 @pytest.fixture(scope="module")
-def samples(tmp_path_factory):
-    """The three sample trials of raw/, ingested and exported (metres)."""
+def one_sample(tmp_path_factory):
+    """The first sample trial of raw/ (trunk markers, plates, shoes), ingested and exported (metres)."""
     if not RAW.is_dir():
         pytest.skip("raw/ sample trials absent")
-    base = tmp_path_factory.mktemp("h16_samples")
-    files = _ingest(sorted(RAW.rglob("*.c3d")), base / "processed")
-    out = []
-    for f in files:
-        res = export_trial(f, base / "opensim", to="opensim")
-        out.append((f, res))
-    return out
+    return _ingest_and_export(tmp_path_factory.mktemp("h16_one"), sorted(RAW.rglob("*.c3d"))[:1])
+
+
+@pytest.fixture(scope="module")
+def samples(tmp_path_factory, one_sample):
+    """All the sample trials of raw/, ingested and exported (metres)."""
+    rest = sorted(RAW.rglob("*.c3d"))[1:]
+    return one_sample + _ingest_and_export(tmp_path_factory.mktemp("h16_samples"), rest)
 
 
 def _trc_markers(path):
     table = osim.TimeSeriesTableVec3(str(path))
     t = np.array(table.getIndependentColumn())
     labels = list(table.getColumnLabels())
-    data = {}
-    for j, lab in enumerate(labels):
-        col = table.getDependentColumnAtIndex(j)
-        data[lab] = np.array([[col[i][k] for k in range(3)] for i in range(col.size())])
+    flat = table.flatten()  # columns <marker>_1, _2, _3
+    mat = flat.getMatrix().to_numpy()
+    data = {lab: mat[:, 3 * j:3 * j + 3] for j, lab in enumerate(labels)}
+    assert list(flat.getColumnLabels())[:3] == [f"{labels[0]}_{k}" for k in (1, 2, 3)]
     return t, data, table
-
-
-def _nearest(t_frames, rot, t):
-    """Rotation of the nearest frame (independent of the exporter's search)."""
-    idx = np.abs(t[:, None] - t_frames[None, :]).argmin(axis=1)
-    return rot[idx]
 
 
 def _sto(path):
@@ -76,32 +77,57 @@ def _sto(path):
 # ----------------------------------------------------------------------------------------------
 # Round trips through OpenSim's file adapters
 # ----------------------------------------------------------------------------------------------
-def test_trc_equals_trial_markers(samples):
-    for h5, res in samples:
+def _sagittal(h5):
+    """slippipe's own sagittal frame of a trial (Sagittal.in_plane), independent of the exporter."""
+    from slippipe.gait.sagittal import Sagittal
+    from slippipe.io.hdf5 import read_group
+
+    return Sagittal.from_group(read_group(h5, "kinematics"))
+
+
+def _affine(sag):
+    """(R, b) per frame with p_sag = R p_lab + b, from Sagittal.in_plane of two probe points."""
+    n = sag.time.size
+    probe = dataclasses.replace(sag, points={**sag.points, "o": np.zeros((n, 3)), "ex": np.tile([1.0, 0, 0], (n, 1))})
+    b = probe.in_plane("o")
+    return np.asarray(sag.rotation), b
+
+
+def test_trc_equals_trial_markers(one_sample):
+    for h5, res in one_sample:
         t, data, table = _trc_markers(res.files["trc"])
         assert table.getTableMetaDataAsString("Units") == "m"
+        sag = _sagittal(h5)
         with h5py.File(h5) as f:
-            time = f["kinematics/time"][()]
             xyz = f["raw/points/xyz"][()]
             labels = list(f["raw/points/labels"].asstr()[()])
-            knee = f["kinematics/joint_centres/left_knee"][()] if "joint_centres" in f["kinematics"] else \
-                f["kinematics/points/left_knee"][()]
-            rot = f["kinematics/sagittal_rotation"][()]
-        # OpenSim ground = slippipe's lab axes (x fwd, y up, z right), turned per frame about the vertical
-        # into the sagittal frame of slippipe's angles
-        assert np.allclose(rot[:, 1, :], [0, 1, 0]) and np.allclose(rot[:, :, 1], [0, 1, 0])
-        xyz = np.einsum("nij,nmj->nmi", rot, xyz)
-        knee = np.einsum("nij,nj->ni", rot, knee)
-        np.testing.assert_allclose(t, time, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(t, sag.time, rtol=0, atol=1e-12)
+        # OpenSim ground = slippipe's lab axes (x fwd, y up, z right); positions in slippipe's path frame
+        for name in ("mid_hip", "left_knee", "right_ankle", "left_toe"):
+            np.testing.assert_allclose(data[f"slp_{name}"], sag.in_plane(name), rtol=0, atol=1e-9, equal_nan=True)
+        n = sag.time.size
+        raw = dataclasses.replace(sag, points={**sag.points, **{f"raw{i}": xyz[:, i] for i in range(len(labels))}})
         for i, lab in enumerate(labels):
             name = lab.replace(":", "_").replace(" ", "_")
-            np.testing.assert_array_equal(np.isnan(data[name]), np.isnan(xyz[:, i]))
-            np.testing.assert_allclose(data[name], xyz[:, i], rtol=0, atol=1e-9, equal_nan=True)
-        np.testing.assert_allclose(data["slp_left_knee"], knee, rtol=0, atol=1e-9, equal_nan=True)
+            np.testing.assert_array_equal(np.isnan(data[name]).any(axis=1), np.isnan(xyz[:, i]).any(axis=1))
+            np.testing.assert_allclose(data[name], raw.in_plane(f"raw{i}"), rtol=0, atol=1e-9, equal_nan=True)
+        assert n == len(t)
 
 
-def test_trc_in_millimetres(samples, tmp_path):
-    h5, res_m = samples[0]
+def test_lab_frame_option_writes_lab_coordinates(one_sample, tmp_path):
+    h5, _ = one_sample[0]
+    res = export_trial(h5, tmp_path, to="opensim", frame="lab")
+    _, data, _ = _trc_markers(res.files["trc"])
+    with h5py.File(h5) as f:
+        xyz = f["raw/points/xyz"][()]
+        labels = list(f["raw/points/labels"].asstr()[()])
+    for i, lab in enumerate(labels[:10]):
+        np.testing.assert_allclose(data[lab.replace(":", "_").replace(" ", "_")], xyz[:, i], atol=1e-9,
+                                   rtol=0, equal_nan=True)
+
+
+def test_trc_in_millimetres(one_sample, tmp_path):
+    h5, res_m = one_sample[0]
     res = export_trial(h5, tmp_path, to="opensim", units="mm")
     _, mm, table = _trc_markers(res.files["trc"])
     _, m, _ = _trc_markers(res_m.files["trc"])
@@ -110,29 +136,38 @@ def test_trc_in_millimetres(samples, tmp_path):
         np.testing.assert_allclose(mm[k] / 1000.0, m[k], rtol=1e-15, atol=1e-12, equal_nan=True)
 
 
-def test_mot_equals_trial_forces(samples):
-    for h5, res in samples:
+def test_mot_equals_trial_forces(one_sample):
+    for h5, res in one_sample:
         t, cols = _sto(res.files["grf_plates"])
+        sag = _sagittal(h5)
         with h5py.File(h5) as f:
             np.testing.assert_allclose(t, f["raw/analog/time"][()], rtol=0, atol=1e-12)
             for name in f["raw/forceplates"]:
                 g = f["raw/forceplates"][name]
                 force, cop, moment, centre = g["force"][()], g["cop"][()], g["moment"][()], g["centre"][()]
+                # compare at the analog samples that fall on frames, with that frame's map
+                R, b = _affine(sag)
+                k = np.searchsorted(t, sag.time)
+                k = np.clip(k, 0, t.size - 1)
+                on = np.abs(t[k] - sag.time) < 1e-9
+                k, R, b = k[on], R[on], b[on]
+                force, cop, moment = force[k], cop[k], moment[k]
+                force, moment = (np.einsum("nij,nj->ni", R, a) for a in (force, moment))
+                cop = np.einsum("nij,nj->ni", R, cop) + b
+                centre = np.einsum("nij,j->ni", R, centre) + b
+                cols_k = {c: v[k] for c, v in cols.items()}
                 loaded = np.all(np.isfinite(cop), axis=1)
                 assert loaded.any()
-                R = _nearest(f["kinematics/time"][()], f["kinematics/sagittal_rotation"][()], t)
-                force, cop, moment = (np.einsum("nij,nj->ni", R, a) for a in (force, cop, moment))
-                centre = np.einsum("nij,j->ni", R, centre)
                 for i, c in enumerate("xyz"):
-                    np.testing.assert_allclose(cols[f"{name}_ground_force_v{c}"][loaded], force[loaded, i],
+                    np.testing.assert_allclose(cols_k[f"{name}_ground_force_v{c}"][loaded], force[loaded, i],
                                                rtol=0, atol=1e-9)
-                    np.testing.assert_allclose(cols[f"{name}_ground_force_p{c}"][loaded], cop[loaded, i],
+                    np.testing.assert_allclose(cols_k[f"{name}_ground_force_p{c}"][loaded], cop[loaded, i],
                                                rtol=0, atol=1e-9)
-                    assert np.all(cols[f"{name}_ground_force_v{c}"][~loaded] == 0.0)
+                    assert np.all(cols_k[f"{name}_ground_force_v{c}"][~loaded] == 0.0)
                 # torque about the COP: the moment about the plate centre moved to the COP
-                torque = np.column_stack([cols[f"{name}_ground_torque_{c}"] for c in "xyz"])
-                pos = np.column_stack([cols[f"{name}_ground_force_p{c}"] for c in "xyz"]) - centre
-                fv = np.column_stack([cols[f"{name}_ground_force_v{c}"] for c in "xyz"])
+                torque = np.column_stack([cols_k[f"{name}_ground_torque_{c}"] for c in "xyz"])
+                pos = np.column_stack([cols_k[f"{name}_ground_force_p{c}"] for c in "xyz"]) - centre
+                fv = np.column_stack([cols_k[f"{name}_ground_force_v{c}"] for c in "xyz"])
                 np.testing.assert_allclose((torque + np.cross(pos, fv))[loaded], moment[loaded], rtol=0, atol=1e-9)
                 # only the free moment is left: no horizontal torque at the COP of a plate surface
                 assert np.nanmax(np.abs(torque[loaded][:, [0, 2]])) < 1e-6 * np.nanmax(np.abs(moment))
@@ -142,8 +177,8 @@ def test_mot_equals_trial_forces(samples):
                     if f"forces/{side}" not in f:
                         continue
                     force, cop = f[f"forces/{side}/force"][()], f[f"forces/{side}/cop"][()]
-                    R = f["kinematics/sagittal_rotation"][()]
-                    force, cop = (np.einsum("nij,nj->ni", R, a) for a in (force, cop))
+                    R, b = _affine(sag)
+                    force, cop = np.einsum("nij,nj->ni", R, force), np.einsum("nij,nj->ni", R, cop) + b
                     ok = np.all(np.isfinite(cop), axis=1) & np.all(np.isfinite(force), axis=1)
                     for i, c in enumerate("xyz"):
                         np.testing.assert_allclose(sc[f"shoe_{side}_ground_force_v{c}"][ok], force[ok, i],
@@ -152,8 +187,8 @@ def test_mot_equals_trial_forces(samples):
                                                    rtol=0, atol=1e-9)
 
 
-def test_external_loads_and_model_load_in_opensim(samples):
-    for _, res in samples:
+def test_external_loads_and_model_load_in_opensim(one_sample):
+    for _, res in one_sample:
         model = osim.Model(str(res.files["osim"]))
         model.initSystem()
         names = [model.getCoordinateSet().get(i).getName() for i in range(model.getCoordinateSet().getSize())]
@@ -166,9 +201,9 @@ def test_external_loads_and_model_load_in_opensim(samples):
             assert ef.get_force_expressed_in_body() == "ground"
 
 
-def test_model_mass_and_joint_conventions(samples):
+def test_model_mass_and_joint_conventions(one_sample):
     """Total mass equals the subject's; a +0.3 rad knee coordinate flexes the knee (model.md q2 > 0)."""
-    h5, res = samples[0]
+    h5, res = one_sample[0]
     model = osim.Model(str(res.files["osim"]))
     state = model.initSystem()
     with h5py.File(h5) as f:
@@ -339,3 +374,11 @@ def test_opensim_inverse_dynamics_runs_with_external_loads(samples, tmp_path):
         mass = float(f.attrs["subject_mass_kg"])
     peak = max(np.max(-tau["ankle_flexion_l_moment"]), np.max(-tau["ankle_flexion_r_moment"]))
     assert 0.5 * mass < peak < 3.0 * mass  # 0.5-3 N*m/kg: the normal adult range at push-off
+
+
+@pytest.mark.slow
+def test_round_trips_on_all_samples(samples):
+    """The adapter round trips on every sample trial (one without trunk markers)."""
+    test_trc_equals_trial_markers(samples)
+    test_mot_equals_trial_forces(samples)
+    test_external_loads_and_model_load_in_opensim(samples)

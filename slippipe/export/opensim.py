@@ -3,11 +3,13 @@
 Frames and units
 ----------------
 OpenSim's ground has x forward, y up and z to the right, as slippipe's lab
-frame (``docs/hdf5.md``). Positions and forces are rotated about the
-vertical by ``/kinematics/sagittal_rotation`` (per frame; the identity when
-the kinematics used the lab plane) into the sagittal frame that slippipe's
-angles are measured in, so that the planar model can follow them
-(``frame="lab"`` writes them unrotated).
+frame (``docs/hdf5.md``). Positions and forces are written in the sagittal
+("path") frame that slippipe's angles are measured in
+(:meth:`slippipe.gait.sagittal.Sagittal.in_plane`: turned about the vertical
+by the walking heading, frame by frame, about the moving pelvis), so that
+the planar model can follow them; ``frame="lab"`` writes them unrotated.
+Forces sampled between frames use the heading and offset interpolated
+linearly in time.
 Lengths are in m (or mm in the ``.trc`` when asked), forces in N, moments in
 N*m, angles in rad (``inDegrees=no``).
 
@@ -63,6 +65,7 @@ position in the body frame over the trial; every raw marker is in the
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from pathlib import Path
@@ -210,26 +213,54 @@ def _wrap(a):
 # Reading the trial
 # ----------------------------------------------------------------------------------------------
 class _Kinematics:
-    """Joint centres and segment angles in the sagittal frame of the trial."""
+    """Joint centres and segment angles in the frame the export writes.
+
+    The sagittal ("path") frame is slippipe's own
+    (:meth:`slippipe.gait.sagittal.Sagittal.in_plane`): per frame an affine
+    map ``p_sag = R_k p_lab + b_k`` (``R_k`` about the vertical by the
+    heading, ``b_k`` from the pelvis path), so a point at rest in the lab
+    does not slide when the heading turns. With ``frame="lab"``, R = I, b = 0.
+    """
 
     def __init__(self, reader: TrialReader, frame: str = "sagittal"):
+        from ..gait.sagittal import Sagittal
+
         kin = reader.group("kinematics")
-        self.time = kin["time"].data
+        self.time = np.asarray(kin["time"].data, dtype=float)
         n = self.time.size
-        rot = (kin["sagittal_rotation"].data if "sagittal_rotation" in kin and frame == "sagittal"
-               else np.broadcast_to(np.eye(3), (n, 3, 3)))
-        self.rotation = np.asarray(rot, dtype=float)
-        pts = reader.group(reader.points_group_name())
-        self.points = {k: np.einsum("nij,nj->ni", self.rotation, v.data) for k, v in pts.items.items()
-                       if hasattr(v, "data") and v.data.shape == (n, 3)}
-        self.angles = {k: v.data for k, v in kin["segment_angles"].items.items()}
         for name in ("mid_hip",) + tuple(f"{s}_{p}" for s in SIDES for p in ("hip", "knee", "ankle", "heel", "toe")):
-            if name not in self.points:
+            if f"{reader.points_group_name().split('/', 1)[1]}/{name}" not in kin:
                 raise InputFileError(reader.path, f"/kinematics/points/{name}", "missing.",
                                      "Re-run `slippipe ingest` with a marker set that gives this point.")
-        self.has_trunk = "trunk_top" in self.points and np.any(np.isfinite(self.angles.get("hat", [np.nan])))
-        params = reader.json_attr("kinematics", "params") or {}
-        self.markers_used = dict(params.get("markers_used", {})) if isinstance(params, dict) else {}
+        sag = Sagittal.from_group(kin)
+        self.angles = {k: np.asarray(v, dtype=float) for k, v in sag.angles.items()}
+        if frame == "sagittal":
+            self.rotation = np.asarray(sag.rotation, dtype=float)
+            probe = dataclasses.replace(sag, points={**sag.points, "__origin__": np.zeros((n, 3))})
+            self.offset = probe.in_plane("__origin__")
+            self.heading = np.asarray(sag.heading if sag.heading is not None else np.zeros(n), dtype=float)
+        else:
+            self.rotation = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
+            self.offset = np.zeros((n, 3))
+            self.heading = np.zeros(n)
+        self.points = {k: self.apply(v) for k, v in sag.points.items()}
+        self.has_trunk = "trunk_top" in self.points and bool(np.any(np.isfinite(self.angles.get("hat", [np.nan]))))
+        self.markers_used = {k: list(v) for k, v in sag.resolved.labels.items()}
+
+    def apply(self, p: np.ndarray) -> np.ndarray:
+        """Positions (n, 3) lab -> export frame, frame by frame."""
+        return np.einsum("nij,nj->ni", self.rotation, np.asarray(p, dtype=float)) + self.offset
+
+    def at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(R, b) at arbitrary times: heading and offset interpolated linearly between frames."""
+        h = np.interp(t, self.time, np.unwrap(self.heading))
+        c, s = np.cos(h), np.sin(h)
+        R = np.zeros((t.size, 3, 3))
+        R[:, 0, 0], R[:, 0, 2], R[:, 1, 1], R[:, 2, 0], R[:, 2, 2] = c, -s, 1.0, s, c
+        if np.allclose(self.rotation, np.eye(3)):
+            R = np.broadcast_to(np.eye(3), (t.size, 3, 3))
+        b = np.column_stack([np.interp(t, self.time, self.offset[:, j]) for j in range(3)])
+        return R, b
 
 
 def _xy(a):
@@ -403,7 +434,7 @@ def _tracked_markers(reader: TrialReader, kin: _Kinematics, z_half: float) -> tu
         while name in trc or name.startswith(("slp_", "m7_")):
             name = f"{base}_{k}"
             k += 1
-        trc[name] = np.einsum("nij,nj->ni", kin.rotation, xyz[:, i, :])
+        trc[name] = kin.apply(xyz[:, i, :])
         names[lab] = name
     placed: list[osio.OsimMarker] = []
     z_hip = kin.points["mid_hip"][:, 2]
@@ -468,13 +499,6 @@ def grf_columns(prefix: str, force: np.ndarray, point: np.ndarray, torque: np.nd
     return out
 
 
-def _nearest_rotation(kin: _Kinematics, t: np.ndarray) -> np.ndarray:
-    idx = np.clip(np.searchsorted(kin.time, t), 0, kin.time.size - 1)
-    prev = np.clip(idx - 1, 0, kin.time.size - 1)
-    idx = np.where(np.abs(kin.time[prev] - t) <= np.abs(kin.time[idx] - t), prev, idx)  # ties: earlier frame
-    return kin.rotation[idx]
-
-
 def _rot3(R: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.einsum("nij,nj->ni", R, v)
 
@@ -491,7 +515,7 @@ def _plate_forces(reader: TrialReader, kin: _Kinematics):
     t = reader.group("raw/analog/time").data if reader.has("raw/analog/time") else None
     if t is None:
         return None
-    R = _nearest_rotation(kin, t)
+    R, b = kin.at(t)
     cols: dict[str, np.ndarray] = {}
     free: dict[str, np.ndarray] = {}
     for name in names:
@@ -499,7 +523,7 @@ def _plate_forces(reader: TrialReader, kin: _Kinematics):
         f, m, cop, centre = g["force"].data, g["moment"].data, g["cop"].data, g["centre"].data
         torque = m - np.cross(cop - centre, f)  # moment about the COP (lab): the free moment
         free[name] = torque
-        cols.update(grf_columns(f"{name}_", _rot3(R, f), _rot3(R, cop), _rot3(R, torque)))
+        cols.update(grf_columns(f"{name}_", _rot3(R, f), _rot3(R, cop) + b, _rot3(R, torque)))
     feet = []
     if reader.has("kinetics/steps"):
         steps = reader.table("kinetics/steps")
@@ -516,7 +540,7 @@ def _plate_forces(reader: TrialReader, kin: _Kinematics):
                 sel = contact == row
                 if plate in free:
                     torque[sel] = free[plate][sel]
-            cols.update(grf_columns(f"{side}_", _rot3(R, grf), _rot3(R, cop), _rot3(R, torque)))
+            cols.update(grf_columns(f"{side}_", _rot3(R, grf), _rot3(R, cop) + b, _rot3(R, torque)))
             feet.append(side)
     return t, cols, names, feet
 
@@ -530,13 +554,13 @@ def _shoe_forces(reader: TrialReader, kin: _Kinematics):
     if not feet:
         return None
     t = g[feet[0]]["time"].data
-    R = _nearest_rotation(kin, t)
+    R, b = kin.at(t)
     cols: dict[str, np.ndarray] = {}
     for side in feet:
         fg = g[side]
         f, m, cop = fg["force"].data, fg["moment"].data, fg["cop"].data
         torque = m - np.cross(cop, f)  # /forces moment is about the lab origin
-        cols.update(grf_columns(f"shoe_{side}_", _rot3(R, f), _rot3(R, cop), _rot3(R, torque)))
+        cols.update(grf_columns(f"shoe_{side}_", _rot3(R, f), _rot3(R, cop) + b, _rot3(R, torque)))
     return t, cols, feet
 
 
