@@ -283,14 +283,16 @@ def _local(points: np.ndarray, origin: np.ndarray, beta: np.ndarray) -> np.ndarr
 def _subject_params(reader: TrialReader, kin: _Kinematics, *, mass_kg, height_m, table) -> tuple[BipedParams, str]:
     """Biped parameters: the trial's /model/params, else the anthropometric table scaled to the trial."""
     if reader.has("model/params"):
-        node = reader.group("model/params")
-        values = dict(getattr(node, "attrs", {}))
+        attrs = dict(getattr(reader.group("model/params"), "attrs", {}))
+        names = BipedParams.__dataclass_fields__
+        values = {k[len("param_"):]: v for k, v in attrs.items() if k.startswith("param_") and k[6:] in names}
+        values.update({k: v for k, v in attrs.items() if k in names})
         try:
-            p = BipedParams.from_dict({k: float(v) for k, v in values.items() if k in BipedParams.__dataclass_fields__})
-            return p, "trial /model/params (validate stage)"
-        except Exception as exc:  # noqa: BLE001 - report and fall back
+            p = BipedParams.from_dict({k: float(v) for k, v in values.items()})
+        except Exception as exc:  # noqa: BLE001 - any malformed entry: one clear message
             raise InputFileError(reader.path, "/model/params", f"cannot be read as BipedParams: {exc}",
                                  "Re-run `slippipe validate --force`.") from None
+        return p, "the trial's /model/params (validate stage)"
     mass = float(mass_kg) if mass_kg is not None else float(reader.root.get("subject_mass_kg", np.nan))
     if not math.isfinite(mass):
         raise InputFileError(reader.path, "subject_mass_kg", "the subject's mass is not in the trial.",
