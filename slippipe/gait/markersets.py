@@ -19,9 +19,15 @@ taken; with marker data at hand, an alternative whose markers are never
 visible is passed over (a labelled but empty medial marker, PSIS markers
 replaced by SACR). Keys named in ``optional`` may be absent.
 
-The built-in set is Vicon Plug-in Gait (``slippipe/data/markersets/
-plug-in-gait.json``). Other sets come from a JSON or TOML file with the same
-layout::
+Built-in sets (``slippipe/data/markersets/*.json``): ``plug-in-gait``
+(Vicon), ``helen-hayes`` (Kadaba 1990, Motion Analysis / Codamotion labels),
+``ior`` (CAST / IOR-gait anatomical landmarks, e.g. ``L.ASIS``, ``L.Knee``,
+``L.Ankle``, ``L.Heel``, ``L.MT1``, or ``L_IAS``, ``L_FLE``...) and
+``cluster`` (OpenSim gait examples: ``LCAL``, ``LMT1/2/5``, condyles,
+malleoli, thigh and shank clusters). With ``markerset=None`` or ``"auto"``
+the set is chosen from the trial's labels (:func:`choose_markerset`), and the
+choice is reported. Other sets come from a JSON or TOML file
+(:func:`slippipe.io.markersets.read_markerset`) with the same layout::
 
     name = "my-lab"
     optional = ["trunk.top"]
@@ -34,19 +40,19 @@ layout::
     ...
 
 Labels are matched tolerantly: an exact match first, then the part after the
-last ``:`` (``"Subject:LASI"`` matches ``LASI``), then case-insensitively.
+last ``:`` (``"Subject:LASI"`` matches ``LASI``), then case-insensitively,
+then ignoring ``.``, ``_``, ``-`` and spaces (``L.ASIS`` matches ``L_ASIS``,
+``LASIS`` and ``l asis``).
 When a label occurs twice (some exports duplicate markers), the copy with the
 most visible frames is used.
 """
 
 from __future__ import annotations
 
-import json
 import os
-import tomllib
+import re
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
-from importlib import resources
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -65,7 +71,10 @@ __all__ = [
     "find_label",
     "resolve_markers",
     "markerset_from_mapping",
+    "choose_markerset",
+    "MarkerSetChoice",
     "ALWAYS_OPTIONAL",
+    "BUILTIN_MARKERSETS",
 ]
 
 #: Every key a marker set can define, by group.
@@ -91,7 +100,9 @@ KEYS_EVENTS: tuple[str, ...] = (
 #: Keys used to assign force-plate contacts to a foot.
 KEYS_FEET: tuple[str, ...] = ("left.heel", "left.toe", "right.heel", "right.toe")
 
-_BUILTIN = {"plug-in-gait": "plug-in-gait.json", "pig": "plug-in-gait.json"}
+#: Built-in marker sets, in the order :func:`choose_markerset` prefers them on a tie.
+BUILTIN_MARKERSETS: tuple[str, ...] = ("plug-in-gait", "helen-hayes", "ior", "cluster")
+_AUTO = ("auto",)
 
 
 @dataclass(frozen=True)
@@ -145,11 +156,14 @@ class ResolvedMarkers:
         absent.
     labels : mapping of str to tuple of str
         ``key -> trial labels`` used, in the same order as ``indices``.
+    choice : MarkerSetChoice or None, default None
+        How the set was chosen, when it was chosen automatically.
     """
 
     markerset: MarkerSet
     indices: Mapping[str, tuple[int, ...]]
     labels: Mapping[str, tuple[str, ...]]
+    choice: "MarkerSetChoice | None" = None
 
     def has(self, key: str) -> bool:
         """Whether a key was found in the trial.
@@ -265,14 +279,17 @@ def default_markerset() -> MarkerSet:
 
 
 def load_markerset(spec: "str | os.PathLike | Mapping | MarkerSet | None" = None) -> MarkerSet:
-    """Load a marker set.
+    """A marker set from a name, a mapping, a file or a :class:`MarkerSet`.
 
     Parameters
     ----------
     spec : str, path, mapping, MarkerSet or None, default None
-        ``None`` or ``"plug-in-gait"`` (alias ``"pig"``) for the built-in
-        set; a path to a ``.json`` or ``.toml`` mapping file; an already
-        parsed mapping; or a :class:`MarkerSet` (returned as is).
+        ``None`` for Plug-in Gait; a built-in name (:data:`BUILTIN_MARKERSETS`,
+        or the aliases ``pig``, ``hh``, ``cast``, ``opensim``); an already
+        parsed mapping; a :class:`MarkerSet` (returned as is); or a path to a
+        ``.json``/``.toml`` mapping file, read by
+        :func:`slippipe.io.markersets.read_markerset` (the I/O layer: callers
+        that can should read the file there and pass the set).
 
     Returns
     -------
@@ -281,39 +298,25 @@ def load_markerset(spec: "str | os.PathLike | Mapping | MarkerSet | None" = None
     Raises
     ------
     InputFileError
-        If the file cannot be read or parsed, or its content is invalid.
+        If the name or file is unknown, or the content is invalid.
     """
     if isinstance(spec, MarkerSet):
         return spec
-    if spec is None:
-        spec = "plug-in-gait"
     if isinstance(spec, Mapping):
         return markerset_from_mapping(spec)
-    text_spec = os.fspath(spec)
-    if text_spec.lower() in _BUILTIN:
-        res = resources.files("slippipe").joinpath("data", "markersets", _BUILTIN[text_spec.lower()])
-        data = json.loads(res.read_text(encoding="utf-8"))
-        ms = markerset_from_mapping(data, source=f"builtin:{data.get('name', text_spec)}")
-        return ms
-    path = Path(text_spec)
-    if not path.is_file():
-        raise InputFileError(
-            path, "marker set", "no such file and not a built-in marker set.",
-            f"Built-in sets: {sorted(_BUILTIN)}; or give a .json/.toml mapping file.",
-        )
-    suffix = path.suffix.lower()
-    try:
-        if suffix == ".json":
-            data = json.loads(path.read_text(encoding="utf-8"))
-        elif suffix == ".toml":
-            data = tomllib.loads(path.read_text(encoding="utf-8"))
-        else:
-            raise InputFileError(path, "suffix", f"expected .json or .toml, got {suffix!r}.")
-    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise InputFileError(path, "syntax", f"cannot parse: {exc}.") from exc
-    if not isinstance(data, Mapping):
-        raise InputFileError(path, "top level", "expected a table/object.")
-    return markerset_from_mapping(data, source=str(path))
+    from ..io import markersets as io_markersets  # the file and package-data reading lives in io/
+
+    text = "plug-in-gait" if spec is None else os.fspath(spec)
+    if Path(text).suffix.lower() in (".json", ".toml") or os.sep in text or "/" in text:
+        return io_markersets.read_markerset(text)
+    return io_markersets.read_builtin_markerset(text)
+
+
+_SEPARATORS = re.compile(r"[._\-\s]+")
+
+
+def _normalise(label: str) -> str:
+    return _SEPARATORS.sub("", label).lower()
 
 
 def _strip(label: str) -> str:
@@ -338,10 +341,12 @@ def find_label(labels: Sequence[str], name: str, *, xyz: np.ndarray | None = Non
     int or None
         Index into ``labels``, or None when nothing matches.
     """
+    norm = _normalise(name)
     for test in (
         lambda lab: lab == name,
         lambda lab: _strip(lab) == name,
         lambda lab: _strip(lab).lower() == name.lower(),
+        lambda lab: _normalise(_strip(lab)) == norm,
     ):
         hits = [i for i, lab in enumerate(labels) if test(lab)]
         if hits:
@@ -356,48 +361,32 @@ def _visible(xyz: np.ndarray, i: int) -> bool:
     return bool(np.any(np.all(np.isfinite(xyz[:, i, :]), axis=1)))
 
 
-def resolve_markers(
-    labels: Sequence[str],
-    markerset: "MarkerSet | str | os.PathLike | Mapping | None" = None,
-    *,
-    keys: Iterable[str] = KEYS_KINEMATICS,
-    xyz: np.ndarray | None = None,
-    trial_id: str = "",
-) -> ResolvedMarkers:
-    """Find the markers of a marker set in a trial.
+@dataclass(frozen=True)
+class MarkerSetChoice:
+    """How :func:`choose_markerset` chose a built-in set.
 
     Parameters
     ----------
-    labels : sequence of str
-        The trial's marker labels (``Trial.marker_labels``).
-    markerset : MarkerSet, str, path, mapping or None, default None
-        See :func:`load_markerset`; None is Plug-in Gait.
-    keys : iterable of str, default KEYS_KINEMATICS
-        Keys needed. Optional keys of the set that are missing are skipped;
-        any other missing key is an error.
-    xyz : ndarray, shape (n_frames, n_markers, 3), optional
-        Marker positions, used to choose between duplicate labels and to pass
-        over alternatives that are never visible (an optional key whose only
-        labelled alternative is never visible counts as absent).
-    trial_id : str, default ""
-        Named in the error message.
-
-    Returns
-    -------
-    ResolvedMarkers
-
-    Raises
-    ------
-    MarkerSetError
-        Listing every missing required key, with the labels it needs, in one
-        message.
-    ShapeError
-        If ``xyz`` does not have one column per label.
+    name : str
+        The set chosen.
+    candidates : dict of str to dict
+        Per built-in set: ``missing`` (required keys not found), ``optional``
+        (optional keys found).
+    reason : str
+        One line, e.g. ``"auto: cluster (all required markers; 4 of 5
+        optional)"``.
     """
-    ms = load_markerset(markerset)
-    labels = list(labels)
-    if xyz is not None and (xyz.ndim != 3 or xyz.shape[1] != len(labels)):
-        raise ShapeError(f"xyz must be (n_frames, {len(labels)}, 3), got {xyz.shape}")
+
+    name: str
+    candidates: dict = field(default_factory=dict)
+    reason: str = ""
+
+    def to_attrs(self) -> dict[str, object]:
+        """JSON-able dict for HDF5 attributes."""
+        return {"name": self.name, "reason": self.reason, "candidates": self.candidates}
+
+
+def _resolve(ms: MarkerSet, labels: list[str], keys: Iterable[str], xyz: np.ndarray | None):
     indices: dict[str, tuple[int, ...]] = {}
     used: dict[str, tuple[str, ...]] = {}
     missing: list[str] = []
@@ -422,13 +411,138 @@ def resolve_markers(
             used[key] = tuple(labels[i] for i in found)
         elif key not in ms.optional and key not in ALWAYS_OPTIONAL:
             missing.append(key)
-    if missing:
-        need = "; ".join(f"{k} needs {ms.describe(k)}" for k in missing)
-        where = f"trial {trial_id!r}: " if trial_id else ""
-        shown = ", ".join(labels[:30]) + (" ..." if len(labels) > 30 else "")
-        raise MarkerSetError(
-            f"{where}marker set {ms.name!r} ({ms.source}) is missing markers: {need}. "
+    return indices, used, missing
+
+
+def _missing_error(ms: MarkerSet, missing: list[str], labels: list[str], trial_id: str, prefix: str = "") -> str:
+    need = "; ".join(f"{k} needs {ms.describe(k)}" for k in missing)
+    where = f"trial {trial_id!r}: " if trial_id else ""
+    shown = ", ".join(labels[:30]) + (" ..." if len(labels) > 30 else "")
+    return (f"{where}{prefix}marker set {ms.name!r} ({ms.source}) is missing markers: {need}. "
             f"Trial labels: {shown or '(none)'}. Use a marker-set mapping file (JSON/TOML) that names this "
-            f"trial's markers."
-        )
-    return ResolvedMarkers(markerset=ms, indices=indices, labels=used)
+            f"trial's markers.")
+
+
+def choose_markerset(
+    labels: Sequence[str],
+    *,
+    keys: Iterable[str] = KEYS_KINEMATICS,
+    xyz: np.ndarray | None = None,
+    candidates: Sequence["MarkerSet | str"] | None = None,
+    trial_id: str = "",
+) -> tuple[MarkerSet, MarkerSetChoice]:
+    """Choose the built-in marker set that fits a trial's labels.
+
+    Every candidate is resolved against the labels. Among those that find
+    all their required keys, the one that also finds the most optional keys
+    (medial markers, trunk) wins; ties go to the earlier candidate
+    (:data:`BUILTIN_MARKERSETS` order: Plug-in Gait, Helen Hayes, IOR,
+    cluster).
+
+    Parameters
+    ----------
+    labels : sequence of str
+        The trial's marker labels.
+    keys : iterable of str, default KEYS_KINEMATICS
+        Keys needed.
+    xyz : ndarray, shape (n_frames, n_markers, 3), optional
+        Marker positions (markers never visible do not count).
+    candidates : sequence of MarkerSet or str, optional
+        Sets to try (default: the built-in sets).
+    trial_id : str, default ""
+        Named in the error message.
+
+    Returns
+    -------
+    markerset : MarkerSet
+        The set chosen.
+    choice : MarkerSetChoice
+        Why, with every candidate's missing and optional counts.
+
+    Raises
+    ------
+    MarkerSetError
+        If no candidate fits: the message names the closest set (fewest
+        missing required keys) and the markers it lacks.
+    """
+    labels = list(labels)
+    keys = tuple(keys)
+    sets = [load_markerset(c) for c in (candidates if candidates is not None else BUILTIN_MARKERSETS)]
+    report: dict[str, dict[str, object]] = {}
+    best = None
+    closest = None
+    for order, ms in enumerate(sets):
+        indices, _, missing = _resolve(ms, labels, keys, xyz)
+        n_opt = sum(1 for k in indices if k in ms.optional or k in ALWAYS_OPTIONAL)
+        report[ms.name] = {"missing": list(missing), "optional_found": n_opt}
+        if not missing:
+            if best is None or n_opt > best[1]:
+                best = (ms, n_opt)
+        elif closest is None or len(missing) < len(closest[1]):
+            closest = (ms, missing)
+    if best is None:
+        ms, missing = closest
+        names = ", ".join(s.name for s in sets)
+        raise MarkerSetError(_missing_error(ms, missing, labels, trial_id,
+                                            prefix=f"no built-in marker set fits ({names}); the closest, "))
+    ms, n_opt = best
+    n_all = sum(1 for k in keys if k in ms.optional or k in ALWAYS_OPTIONAL)
+    others = [n for n, r in report.items() if not r["missing"] and n != ms.name]
+    reason = (f"auto: {ms.name} (all required markers; {n_opt} of {n_all} optional)"
+              + (f"; also fitting: {', '.join(others)}" if others else ""))
+    return ms, MarkerSetChoice(ms.name, report, reason)
+
+
+def resolve_markers(
+    labels: Sequence[str],
+    markerset: "MarkerSet | str | os.PathLike | Mapping | None" = None,
+    *,
+    keys: Iterable[str] = KEYS_KINEMATICS,
+    xyz: np.ndarray | None = None,
+    trial_id: str = "",
+) -> ResolvedMarkers:
+    """Find the markers of a marker set in a trial.
+
+    Parameters
+    ----------
+    labels : sequence of str
+        The trial's marker labels (``Trial.marker_labels``).
+    markerset : MarkerSet, str, path, mapping or None, default None
+        See :func:`load_markerset`; None or ``"auto"`` chooses a built-in set
+        from the labels (:func:`choose_markerset`).
+    keys : iterable of str, default KEYS_KINEMATICS
+        Keys needed. Optional keys of the set that are missing are skipped;
+        any other missing key is an error.
+    xyz : ndarray, shape (n_frames, n_markers, 3), optional
+        Marker positions, used to choose between duplicate labels and to pass
+        over alternatives that are never visible (an optional key whose only
+        labelled alternative is never visible counts as absent).
+    trial_id : str, default ""
+        Named in the error message.
+
+    Returns
+    -------
+    ResolvedMarkers
+        With ``choice`` set when the set was chosen automatically.
+
+    Raises
+    ------
+    MarkerSetError
+        Listing every missing required key, with the labels it needs, in one
+        message (for ``"auto"``: those of the closest built-in set).
+    ShapeError
+        If ``xyz`` does not have one column per label.
+    """
+    labels = list(labels)
+    if xyz is not None and (xyz.ndim != 3 or xyz.shape[1] != len(labels)):
+        raise ShapeError(f"xyz must be (n_frames, {len(labels)}, 3), got {xyz.shape}")
+    keys = tuple(keys)
+    choice = None
+    if markerset is None or (isinstance(markerset, str) and markerset.lower() in _AUTO):
+        ms, choice = choose_markerset(labels, keys=keys, xyz=xyz, trial_id=trial_id)
+    else:
+        ms = load_markerset(markerset)
+    indices, used, missing = _resolve(ms, labels, keys, xyz)
+    if missing:
+        raise MarkerSetError(_missing_error(ms, missing, labels, trial_id))
+    return ResolvedMarkers(markerset=ms, indices=indices, labels=used, choice=choice)

@@ -790,7 +790,9 @@ def compute_sagittal(trial: Trial, *, params: KinematicsParams = KinematicsParam
 
     n = time.size
     flags: dict[str, np.ndarray] = {}
-    info: dict[str, object] = {"plane": params.plane}
+    info: dict[str, object] = {"plane": params.plane,
+                               "markerset_choice": resolved.choice.to_attrs() if resolved.choice is not None else
+                               {"name": resolved.markerset.name, "reason": f"given: {resolved.markerset.source}"}}
     plane = params.plane
     if plane == "body":
         hp = pelvis_heading(lasi, rasi, post)
