@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
-from ..errors import InputFileError
+from ..errors import ParameterError
 from ..io.hdf5 import utc_now
 from . import figures as F
 from ._access import TrialView, open_view
@@ -176,6 +176,11 @@ def format_value(key: str, value) -> str:
     if not _finite(value):
         return "n/a"
     return f"{float(value) * scale:.{dec}f}" + (f" {unit}" if unit else "")
+
+
+def _num(value, dec: int, unit: str) -> str:
+    v = _f(value)
+    return f"{v:.{dec}f} {unit}" if math.isfinite(v) else "unknown"
 
 
 def _data_value(value) -> str:
@@ -337,7 +342,15 @@ def _model_per_side(view: TrialView):
     return out
 
 
-def _sections(view: TrialView, missing: dict) -> list[_Section]:
+def _sections(view: TrialView, missing: dict, only=None) -> list[_Section]:
+    secs = [s for s in _all_sections(view, missing, only) if only is None or s.key in only]
+    return secs
+
+
+def _all_sections(view: TrialView, missing: dict, only) -> list[_Section]:
+    def want(key):
+        return only is None or key in only
+
     secs: list[_Section] = []
     intervals = view.phase_intervals
     steps = view.steps
@@ -367,7 +380,7 @@ def _sections(view: TrialView, missing: dict) -> list[_Section]:
             circles["pooled"] = view.attrs(f"{base}/circle")
         if view.has(f"{base}/rollover"):
             roll["pooled"] = view.attrs(f"{base}/rollover")
-        s.figure = F.plot_cop_circle(cops, circles, cop_shank=shank or None, rollover=roll, source=label)
+        s.figure = None if not want(s.key) else F.plot_cop_circle(cops, circles, cop_shank=shank or None, rollover=roll, source=label)
         bad = [k for k, v in circles.items() if v and not _bool(v.get("success", True))]
         if bad:
             s.note = "; ".join(f"{k}: {circles[k].get('message', 'fit failed')}" for k in bad)
@@ -385,7 +398,7 @@ def _sections(view: TrialView, missing: dict) -> list[_Section]:
     else:
         strikes = list(steps["strike_time"].astype(float)) if steps is not None and "strike_time" in steps else []
         mt, mq = view.data("model/predicted/time"), view.data("model/predicted/q")
-        s.figure = F.plot_joint_angles(t, q, intervals=intervals, model_time=mt, model_q=mq, strikes=strikes)
+        s.figure = None if not want(s.key) else F.plot_joint_angles(t, q, intervals=intervals, model_time=mt, model_q=mq, strikes=strikes)
         if mq is None:
             s.note = "model prediction not shown: " + missing.get("model", "no /model/predicted")
     secs.append(s)
@@ -394,13 +407,12 @@ def _sections(view: TrialView, missing: dict) -> list[_Section]:
     s = _Section("grf", "Ground reaction forces (Figs. 5, 8a-b)",
                  "Normal (F_n, vertical) and tangential (F_x, walking direction) ground reaction force on each "
                  "foot, lab frame, measured (dashed) and model (solid).")
-    measured, src = {}, ""
-    if kin is not None:
-        base, src = kin
+    measured: dict = {}
+    for base, src in (("kinetics", "plates"), ("kinetics/shoe", "shoe")):
         for side in _sides(view, base):
             tt, g = view.data(f"{base}/{side}/time"), view.data(f"{base}/{side}/grf")
             if tt is not None and g is not None and np.isfinite(g).any():
-                measured[side] = (tt, g)
+                measured.setdefault(src, {})[side] = (tt, g)
     model = _model_per_side(view)
     if not measured and model is None:
         s.note = missing.get("kinetics", "no measured force")
@@ -408,8 +420,8 @@ def _sections(view: TrialView, missing: dict) -> list[_Section]:
         bw = _f(view.attrs("kinetics").get("body_weight_n"))
         if not math.isfinite(bw):
             bw = _f(view.root.get("subject_mass_kg")) * 9.81
-        s.figure = F.plot_grf(measured, body_weight_n=bw if math.isfinite(bw) else None, intervals=intervals,
-                              model=model, source=src or "none")
+        s.figure = None if not want(s.key) else F.plot_grf(measured, body_weight_n=bw if math.isfinite(bw) else None, intervals=intervals,
+                              model=model)
         if model is None:
             s.note = "model forces not shown: " + missing.get("model", "no /model/predicted/grf")
     secs.append(s)
@@ -435,8 +447,12 @@ def _sections(view: TrialView, missing: dict) -> list[_Section]:
             thr = 0.1 * bw if math.isfinite(bw) else 0.0
             mrc = {sd: (tm, np.where(gm[:, 1] > thr, gm[:, 0] / np.where(gm[:, 1] > thr, gm[:, 1], 1.0), np.nan))
                    for sd, (tm, gm) in model.items()}
-        s.figure = F.plot_rcof(series, available_cof=mu, step_peaks=peaks, intervals=intervals, model=mrc,
-                               source=src)
+        extra = None
+        if base == "kinetics" and view.has("kinetics/shoe"):
+            extra = {side: (view.data(f"kinetics/shoe/{side}/time"), view.data(f"kinetics/shoe/{side}/rcof"))
+                     for side in _sides(view, "kinetics/shoe")}
+        s.figure = None if not want(s.key) else F.plot_rcof(series, available_cof=mu, step_peaks=peaks, intervals=intervals, model=mrc,
+                               source=src, extra=extra, extra_source="shoe")
     secs.append(s)
 
     # Fig. 7(h): slip distance
@@ -475,7 +491,7 @@ def _sections(view: TrialView, missing: dict) -> list[_Section]:
                 mxs[side] = (mt[sel], mx[sel] - mx[sel][0])
     if not stances:
         s.note = missing.get("coordinates", "no stance with a slip coordinate x_s")
-    s.figure = F.plot_slip_distance(stances, intervals=intervals, slips=slips, model=mxs) if stances else None
+    s.figure = None if not want(s.key) else F.plot_slip_distance(stances, intervals=intervals, slips=slips, model=mxs) if stances else None
     secs.append(s)
 
     # Fig. 6: stick figures
@@ -485,7 +501,7 @@ def _sections(view: TrialView, missing: dict) -> list[_Section]:
                  "triangles: where a foot started slipping.")
     snaps, note = _snapshots(view, slips)
     if snaps:
-        s.figure = F.plot_stick_figures(snaps, slip_points=_slip_points(view, slips))
+        s.figure = None if not want(s.key) else F.plot_stick_figures(snaps, slip_points=_slip_points(view, slips))
     s.note = note
     secs.append(s)
 
@@ -509,13 +525,13 @@ def _sections(view: TrialView, missing: dict) -> list[_Section]:
         s2 = _Section("hzd_portrait_2d", "Zero dynamics, 2-D (Figs. 10b, 11b)",
                       "Measured (circles) and predicted (line) trajectory in the (theta, xi2) plane, the fixed point "
                       "of the Poincaré map and the recovery boundary of the invariant region R (Eq. 37). " + verdict)
-        s2.figure = F.plot_phase_portrait_2d(ports, fixed_point_xi2=fp if math.isfinite(fp) else None,
+        s2.figure = None if not want(s2.key) else F.plot_phase_portrait_2d(ports, fixed_point_xi2=fp if math.isfinite(fp) else None,
                                              zeta_min=zmin if math.isfinite(zmin) else None)
         secs.append(s2)
         s3 = _Section("hzd_portrait_3d", "Zero dynamics, 3-D (Figs. 10a, 11a)",
                       "The same trajectories in (theta, xi2, x_s); walking without slip stays in the x_s = 0 plane.")
         if ports:
-            s3.figure = F.plot_phase_portrait_3d(ports)
+            s3.figure = None if not want(s3.key) else F.plot_phase_portrait_3d(ports)
         else:
             s3.note = "no portrait stored under /hzd/portrait"
         secs.append(s3)
@@ -527,7 +543,7 @@ def _sections(view: TrialView, missing: dict) -> list[_Section]:
             if "measured" in ports and len(ports["measured"]["xi2"]):
                 xi = np.asarray(ports["measured"]["xi2"], float)
                 start = float(xi[np.isfinite(xi)][-1]) if np.isfinite(xi).any() else None
-            s4.figure = F.plot_poincare_map(fixed_point_xi2=fp, multiplier=mult,
+            s4.figure = None if not want(s4.key) else F.plot_poincare_map(fixed_point_xi2=fp, multiplier=mult,
                                             zeta_min=zmin if math.isfinite(zmin) else None, xi2_start=start)
         else:
             s4.note = "no periodic orbit: /hzd has no finite fixed_point_xi2 and multiplier"
@@ -537,7 +553,7 @@ def _sections(view: TrialView, missing: dict) -> list[_Section]:
                           "Final zeta of the recovery chain against the swept impact parameter; the dashed line is "
                           "the boundary between recovered and failed chains.")
             sa = view.attrs("hzd/sweep")
-            sw.figure = F.plot_recovery_sweep(view.data("hzd/sweep/value"), list(view.data("hzd/sweep/verdict")),
+            sw.figure = None if not want(sw.key) else F.plot_recovery_sweep(view.data("hzd/sweep/value"), list(view.data("hzd/sweep/verdict")),
                                               view.data("hzd/sweep/zeta_final"),
                                               parameter=str(sa.get("parameter", "swept parameter")),
                                               zeta_min=zmin if math.isfinite(zmin) else None)
@@ -551,7 +567,7 @@ def _sections(view: TrialView, missing: dict) -> list[_Section]:
         a = view.attrs("sync")
         m = view.table("sync/matches")
         matches = {c: m[c].to_numpy() for c in m.columns} if m is not None else None
-        s.figure = F.plot_sync(a, matches=matches, lag_s=view.data("sync/xcorr/lag"),
+        s.figure = None if not want(s.key) else F.plot_sync(a, matches=matches, lag_s=view.data("sync/xcorr/lag"),
                                correlation=view.data("sync/xcorr/correlation"))
         if not _bool(a.get("success", False)):
             s.note = "sync refused: " + str(a.get("message", ""))
@@ -569,7 +585,7 @@ def _sections(view: TrialView, missing: dict) -> list[_Section]:
         if ct is None:
             ct = view.data("raw/points/time")
         rng = (float(ct[0]), float(ct[-1])) if ct is not None and len(ct) else None
-        s.figure = F.plot_event_timeline(ev, t_range=rng, intervals=intervals)
+        s.figure = None if not want(s.key) else F.plot_event_timeline(ev, t_range=rng, intervals=intervals)
     secs.append(s)
     return secs
 
@@ -796,7 +812,12 @@ def _provenance(view: TrialView) -> str:
             "<p>Parameters of each stage:</p>" + "".join(params) + "</footer>")
 
 
-def build_trial_report(trial_path, out_dir, *, fmt: str = "html") -> ReportResult:
+#: Figures of a trial page, in page order.
+FIGURE_KEYS = ("cop_circle", "joint_angles", "grf", "rcof", "slip_distance", "stick_figures", "hzd_portrait_2d",
+               "hzd_portrait_3d", "poincare", "recovery_sweep", "sync", "events")
+
+
+def build_trial_report(trial_path, out_dir, *, fmt: str = "html", figures=None) -> ReportResult:
     """Write the report of one trial.
 
     Parameters
@@ -809,6 +830,8 @@ def build_trial_report(trial_path, out_dir, *, fmt: str = "html") -> ReportResul
     fmt : {"html", "pdf"}, default "html"
         Page format. ``"pdf"`` writes one multi-page PDF (matplotlib's PDF backend): a summary
         page, then one figure per page.
+    figures : iterable of str or None, default None
+        Draw only these figures (names in :data:`FIGURE_KEYS`); None: every figure the file allows.
 
     Returns
     -------
@@ -818,23 +841,36 @@ def build_trial_report(trial_path, out_dir, *, fmt: str = "html") -> ReportResul
     Raises
     ------
     InputFileError
-        If the file is not a readable slippipe trial file, or ``fmt`` is unknown.
+        If the file is not a readable slippipe trial file.
+    ParameterError
+        If ``fmt`` or a figure name is unknown.
     """
     t0 = time.perf_counter()
     trial_path = Path(trial_path)
-    if fmt not in FORMATS:
-        from difflib import get_close_matches
-
-        hint = get_close_matches(str(fmt), FORMATS, n=1)
-        raise InputFileError(trial_path, "--format", f"is {fmt!r}; allowed: {', '.join(FORMATS)}.",
-                             f"Did you mean {hint[0]!r}?" if hint else "")
+    _check_choice("--format", fmt, FORMATS)
+    only = None
+    if figures is not None:
+        only = set()
+        for name in figures:
+            _check_choice("--figures", name, FIGURE_KEYS)
+            only.add(name)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     with open_view(trial_path) as view:
-        return _build(view, trial_path, out_dir, fmt, t0)
+        return _build(view, trial_path, out_dir, fmt, t0, only)
 
 
-def _build(view: TrialView, trial_path: Path, out_dir: Path, fmt: str, t0: float) -> ReportResult:
+def _check_choice(option: str, value, allowed) -> None:
+    if value in allowed:
+        return
+    from difflib import get_close_matches
+
+    hint = get_close_matches(str(value), allowed, n=1)
+    raise ParameterError(f"{option}: {value!r} is not one of {', '.join(allowed)}."
+                         + (f" Did you mean {hint[0]!r}?" if hint else ""))
+
+
+def _build(view: TrialView, trial_path: Path, out_dir: Path, fmt: str, t0: float, only) -> ReportResult:
     trial_id = str(view.root.get("trial_id") or trial_path.stem)
     name = _safe_name(trial_id)
     fig_dir = out_dir / name
@@ -856,7 +892,7 @@ def _build(view: TrialView, trial_path: Path, out_dir: Path, fmt: str, t0: float
             break
     res.available_cof = _available_cof(view)
 
-    secs = _sections(view, missing)
+    secs = _sections(view, missing, only)
     if fmt == "pdf":
         page = out_dir / f"{name}.pdf"
         _write_pdf(page, view, trial_id, row, secs, missing)
@@ -866,8 +902,8 @@ def _build(view: TrialView, trial_path: Path, out_dir: Path, fmt: str, t0: float
                 res.figures[s.key] = files
     else:
         parts = [f"<h1>{_esc(trial_id)}</h1>",
-                 f"<p>subject {_esc(res.subject or 'unknown')}, mass {format_value('', _f(view.root.get('subject_mass_kg')))} kg, "
-                 f"height {format_value('', _f(view.root.get('subject_height_m')))} m; "
+                 f"<p>subject {_esc(res.subject or 'unknown')}, mass {_num(view.root.get('subject_mass_kg'), 1, 'kg')}, "
+                 f"height {_num(view.root.get('subject_height_m'), 2, 'm')}; "
                  f"<a href=\"index.html\">dataset index</a></p>",
                  "<h2>Key figures</h2>", _key_table(row), "<h2>Stages</h2>", _stage_table(view, missing)]
         for g, why in view.stale.items():

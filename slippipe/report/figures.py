@@ -89,11 +89,32 @@ def _styled(func):
     return wrapper
 
 
+def _figure(width_in: float, height_in: float, *, left: float = 0.62, right: float = 0.15, bottom: float = 0.45,
+            top: float = 0.28, wspace: float = 0.0, hspace: float = 0.0) -> Figure:
+    """A Figure with fixed margins in inches (a fixed layout is ~2x faster to draw than a solved one)."""
+    fig = Figure(figsize=(width_in, height_in))
+    fig.subplots_adjust(left=left / width_in, right=1 - right / width_in, bottom=bottom / height_in,
+                        top=1 - top / height_in, wspace=wspace, hspace=hspace)
+    return fig
+
+
 def _note(ax, text, *, loc="center"):
     """Write a note into an axes (a missing panel says why)."""
     xy = {"center": (0.5, 0.5), "top": (0.5, 0.95)}[loc]
     ax.text(*xy, text, transform=ax.transAxes, ha="center", va="center" if loc == "center" else "top",
             fontsize=7.5, color="0.25", wrap=True)
+
+
+def _broken(t, y, breaks):
+    """Insert NaN between samples that straddle a break time (no line across a relabelling)."""
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    br = np.asarray([b for b in breaks if np.isfinite(b)], dtype=float)
+    if br.size == 0 or t.size < 2:
+        return t, y
+    idx = np.unique(np.searchsorted(t, br))
+    idx = idx[(idx > 0) & (idx < t.size)]
+    return np.insert(t, idx, np.nan), np.insert(y, idx, np.nan)
 
 
 def _thin(n: int, max_points: int) -> slice:
@@ -112,14 +133,20 @@ def shade_phases(ax, intervals: Sequence[tuple[str, float, float]], *, labels: b
     labels : bool, default False
         Label the first span of each phase (for a legend).
     """
-    seen = set()
+    from matplotlib.collections import PolyCollection
+
+    spans: dict[str, list] = {}
     for phase, t0, t1 in intervals:
-        st = PHASE_STYLE.get(phase)
-        if st is None or not (np.isfinite(t0) and np.isfinite(t1)):
-            continue
-        lab = st["label"] if labels and phase not in seen else None
-        seen.add(phase)
-        ax.axvspan(t0, t1, color=st["color"], alpha=0.55, lw=0, zorder=0, label=lab)
+        if phase in PHASE_STYLE and np.isfinite(t0) and np.isfinite(t1):
+            spans.setdefault(phase, []).append([(t0, 0.0), (t1, 0.0), (t1, 1.0), (t0, 1.0)])
+    for phase, polys in spans.items():
+        st = PHASE_STYLE[phase]
+        # one collection per phase, in axes-height units (y from 0 to 1 whatever the data limits)
+        pc = PolyCollection(polys, facecolors=st["color"], edgecolors="none", alpha=0.55, zorder=0,
+                            transform=ax.get_xaxis_transform(), label=st["label"] if labels else None)
+        ax.add_collection(pc, autolim=False)
+        xs = [p[0][0] for p in polys] + [p[1][0] for p in polys]
+        ax.update_datalim([(min(xs), np.nan), (max(xs), np.nan)], updatey=False)
 
 
 def _phase_legend_handles(intervals):
@@ -169,8 +196,9 @@ def plot_cop_circle(cop_ankle: Mapping[str, np.ndarray], circles: Mapping[str, M
     Figure
     """
     two = cop_shank is not None
-    fig = Figure(figsize=(7.0 if two else 3.6, 3.4), layout="constrained")
+    fig = _figure(7.0 if two else 3.6, 3.7, bottom=1.35, top=0.3, wspace=0.3)
     axes = fig.subplots(1, 2 if two else 1, squeeze=False)[0]
+    poor = False
     panels = [(axes[0], cop_ankle, circles, "ankle", "(a) COP in the ankle frame")]
     if two:
         panels.append((axes[1], cop_shank, rollover or {}, "shank", "(b) rollover shape, shank frame"))
@@ -182,8 +210,8 @@ def plot_cop_circle(cop_ankle: Mapping[str, np.ndarray], circles: Mapping[str, M
             if not ok.any():
                 continue
             xy = cop[ok][_thin(int(ok.sum()), max_points)] * 100.0
-            ax.plot(xy[:, 0], xy[:, 1], ".", ms=1.8, color=SIDE_COLOR.get(side, "0.3"), alpha=0.6,
-                    label=f"COP {side}")
+            ax.plot(xy[:, 0], xy[:, 1], ".", ms=1.8, color=SIDE_COLOR.get(side, "0.3"), alpha=0.6)
+            ax.plot([], [], "o", ms=3, color=SIDE_COLOR.get(side, "0.3"), label=f"COP {side}")
             drawn = True
         for key, fit in fits.items():
             r = float(fit.get("radius_m", np.nan))
@@ -194,13 +222,14 @@ def plot_cop_circle(cop_ankle: Mapping[str, np.ndarray], circles: Mapping[str, M
             x, y = _circle_xy(c * 100, r * 100)
             ls = "-" if wc else ":"
             color = "k" if key == "pooled" else SIDE_COLOR.get(key, "0.3")
-            ax.plot(x, y, ls, color=color, lw=1.2,
-                    label=f"fit {key}: R = {r * 100:.1f} cm" + ("" if wc else " (poorly conditioned)"))
+            ax.plot(x, y, ls, color=color, lw=1.2, label=f"fit {key}: R = {r * 100:.1f} cm" + ("" if wc else "*"))
+            poor = poor or not wc
             drawn = True
         if frame == "ankle":
             x, y = _circle_xy(np.asarray(PAPER_FOOT_CENTRE_M) * 100, PAPER_FOOT_RADIUS_M * 100)
             ax.plot(x, y, "--", color="0.6", lw=0.8, label="paper: R = 22 cm")
-        ax.plot([0], [0], "k+", ms=9, mew=1.5, label="ankle joint centre")
+        ax.plot([0], [0], "k+", ms=9, mew=1.5)
+        ax.plot([], [], "k+", ms=5, mew=1.2, label="ankle")
         if not drawn:
             _note(ax, "no COP samples in stance\n(no clean foot contact)")
         ax.set_xlabel(f"x, {frame} frame (cm)")
@@ -217,7 +246,11 @@ def plot_cop_circle(cop_ankle: Mapping[str, np.ndarray], circles: Mapping[str, M
             ax.set_xlim(lo[0] - pad, hi[0] + pad)
             ax.set_ylim(lo[1] - pad, hi[1] + pad)
         ax.set_aspect("equal", adjustable="box")
-        ax.legend(loc="best", frameon=False, markerscale=3)
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.24), frameon=False, ncols=2, fontsize=6.5,
+                  handlelength=1.6, columnspacing=1.0)
+    if poor:
+        fig.text(0.01, 0.01, "* poorly conditioned fit (dotted): the arc is too short to fix the radius",
+                 fontsize=6.5, color="0.3")
     return fig
 
 
@@ -251,17 +284,17 @@ def plot_joint_angles(time: np.ndarray, q: np.ndarray, *, intervals=(), model_ti
     Figure
     """
     q = np.asarray(q, dtype=float)
-    fig = Figure(figsize=(7.0, 7.2), layout="constrained")
+    fig = _figure(7.0, 7.2, left=0.6, bottom=0.45, top=0.25, wspace=0.3, hspace=0.42)
     axes = fig.subplots(4, 2, sharex=True).ravel()
     for j in range(7):
         ax = axes[j]
         shade_phases(ax, intervals)
         for ts in strikes:
             ax.axvline(ts, color="0.5", lw=0.4, zorder=1)
-        ax.plot(time, np.degrees(q[:, j]), "--", color="k", lw=1.0, label="experiment")
+        ax.plot(*_broken(time, np.degrees(q[:, j]), strikes), "--", color="k", lw=1.0, label="experiment")
         if model_q is not None and model_time is not None:
-            ax.plot(model_time, np.degrees(np.asarray(model_q, float)[:, j]), "-", color="#1f77b4", lw=1.2,
-                    label="model")
+            ax.plot(*_broken(model_time, np.degrees(np.asarray(model_q, float)[:, j]), strikes), "-",
+                    color="#1f77b4", lw=1.2, label="model")
         ax.set_ylabel(f"{Q_LABELS[j]} (deg)")
         ax.set_title(f"({chr(ord('a') + j)}) q{j + 1}", loc="left")
     leg = axes[7]
@@ -286,15 +319,16 @@ def plot_joint_angles(time: np.ndarray, q: np.ndarray, *, intervals=(), model_ti
 # ------------------------------------------------------------------------------------------------
 
 @_styled
-def plot_grf(measured: Mapping[str, tuple[np.ndarray, np.ndarray]], *, body_weight_n: float | None = None,
-             intervals=(), model: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None,
-             source: str = "plates") -> Figure:
+def plot_grf(measured: Mapping[str, Mapping[str, tuple[np.ndarray, np.ndarray]]], *,
+             body_weight_n: float | None = None, intervals=(),
+             model: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None) -> Figure:
     """Normal and tangential ground reaction force per foot, model against measurement.
 
     Parameters
     ----------
-    measured : mapping of side to (time, grf)
-        time (n,) s; grf (n, 3) N, lab frame (x forward, y up): F_n = y, F_x = x.
+    measured : mapping of source to (mapping of side to (time, grf))
+        Per source (``"plates"``, ``"shoe"``): time (n,) s; grf (n, 3) N, lab frame (x forward, y up):
+        F_n = y, F_x = x; NaN where that source does not see the foot.
     body_weight_n : float, optional
         Body weight in N; forces are shown in body weights when given, else in N.
     intervals : sequence of (str, float, float), default ()
@@ -302,8 +336,6 @@ def plot_grf(measured: Mapping[str, tuple[np.ndarray, np.ndarray]], *, body_weig
     model : mapping of side to (time, grf), optional
         Model forces per foot: time (m,) s, grf (m, 2) N as (F_x, F_n); NaN where that
         foot is in the air.
-    source : str, default "plates"
-        Source of the measurement, for the legend.
 
     Returns
     -------
@@ -311,26 +343,34 @@ def plot_grf(measured: Mapping[str, tuple[np.ndarray, np.ndarray]], *, body_weig
     """
     bw = float(body_weight_n) if body_weight_n and np.isfinite(body_weight_n) and body_weight_n > 0 else None
     scale, unit = (1.0 / bw, "BW") if bw else (1.0, "N")
-    sides = [s for s in ("left", "right") if s in measured or (model and s in model)] or ["left", "right"]
-    fig = Figure(figsize=(7.0, 4.4), layout="constrained")
+    sides = [s for s in ("left", "right") if any(s in m for m in measured.values()) or (model and s in model)]
+    sides = sides or ["left", "right"]
+    ls = {"plates": "--", "shoe": ":"}
+    fig = _figure(7.0, 4.4, left=0.62, bottom=0.45, top=0.25, wspace=0.28, hspace=0.3)
     axes = fig.subplots(2, len(sides), sharex=True, squeeze=False)
     for k, side in enumerate(sides):
         for row, (comp, name) in enumerate(((1, "F_n normal"), (0, "F_x tangential"))):
             ax = axes[row, k]
             shade_phases(ax, intervals)
             c = SIDE_COLOR[side]
-            if side in measured:
-                t, grf = measured[side]
-                ax.plot(t, np.asarray(grf, float)[:, comp] * scale, "--", color=c, lw=1.0,
-                        label=f"measured ({source})")
-            else:
+            drawn = False
+            for source, per_side in measured.items():
+                if side in per_side:
+                    t, grf = per_side[side]
+                    ax.plot(t, np.asarray(grf, float)[:, comp] * scale, ls.get(source, "-."), color=c,
+                            lw=1.0 if source == "plates" else 0.9, alpha=1.0 if source == "plates" else 0.7,
+                            label=f"measured ({source})")
+                    drawn = True
+            if not drawn:
                 _note(ax, f"no measured force for the {side} foot")
             if model and side in model:
                 tm, gm = model[side]
                 mcol = 1 if comp == 1 else 0
                 ax.plot(tm, np.asarray(gm, float)[:, mcol] * scale, "-", color="k", lw=1.1, label="model")
             ax.set_ylabel(f"{name} ({unit})")
-            ax.set_title(f"({'ab'[row]}) {side} foot", loc="left")
+            ax.set_title(f"({'ab'[row]}) {name.split()[0]}, {side} foot", loc="left")
+            if row == 0:
+                ax.set_ylim(bottom=min(0.0, ax.get_ylim()[0]))
             if row == 1:
                 ax.set_xlabel("time (s)")
                 ax.axhline(0, color="0.4", lw=0.5)
@@ -346,7 +386,8 @@ def plot_grf(measured: Mapping[str, tuple[np.ndarray, np.ndarray]], *, body_weig
 @_styled
 def plot_rcof(series: Mapping[str, tuple[np.ndarray, np.ndarray]], *, available_cof: float | None = None,
               step_peaks: Sequence[tuple[str, float, float]] = (), intervals=(),
-              model: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None, source: str = "plates") -> Figure:
+              model: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None, source: str = "plates",
+              extra: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None, extra_source: str = "shoe") -> Figure:
     """Required coefficient of friction F_x/F_n per foot, with the available friction marked.
 
     Parameters
@@ -363,28 +404,39 @@ def plot_rcof(series: Mapping[str, tuple[np.ndarray, np.ndarray]], *, available_
         Model RCOF per foot.
     source : str, default "plates"
         Source of the measurement.
+    extra : mapping of side to (time, rcof), optional
+        A second measurement (e.g. the shoe sensors, over the whole trial), dotted.
+    extra_source : str, default "shoe"
+        Its name.
 
     Returns
     -------
     Figure
     """
-    fig = Figure(figsize=(7.0, 2.9), layout="constrained")
+    fig = _figure(7.0, 2.9, left=0.62, right=2.05, top=0.25)
     ax = fig.subplots()
     shade_phases(ax, intervals)
     any_data = False
+    extra = {k: v for k, v in (extra or {}).items() if v[0] is not None and v[1] is not None}
     for side, (t, r) in series.items():
         r = np.asarray(r, float)
         if not np.isfinite(r).any():
             continue
         any_data = True
         ax.plot(t, r, "--", color=SIDE_COLOR.get(side, "0.3"), lw=1.0, label=f"{side} measured ({source})")
+    for side, (t, r) in (extra or {}).items():
+        r = np.asarray(r, float)
+        if np.isfinite(r).any():
+            any_data = True
+            ax.plot(t, r, ":", color=SIDE_COLOR.get(side, "0.3"), lw=0.9, alpha=0.7,
+                    label=f"{side} measured ({extra_source})")
     for side, (t, r) in (model or {}).items():
         ax.plot(t, r, "-", color=SIDE_COLOR.get(side, "0.3"), lw=1.2, label=f"{side} model")
     for side, ts, pk in step_peaks:
         if np.isfinite(pk):
             ax.plot([ts], [pk], "v", color=SIDE_COLOR.get(side, "0.3"), ms=5, mfc="none")
     if step_peaks:
-        ax.plot([], [], "v", color="0.3", mfc="none", label="step peak |RCOF| (weight acceptance)")
+        ax.plot([], [], "v", color="0.3", mfc="none", label="step peak (weight acceptance)")
     mu = float(available_cof) if available_cof is not None else np.nan
     if np.isfinite(mu):
         ax.axhline(mu, color="k", lw=1.0, ls="-.", label=f"available friction mu = {mu:.2f}")
@@ -402,8 +454,9 @@ def plot_rcof(series: Mapping[str, tuple[np.ndarray, np.ndarray]], *, available_
     handles += _phase_legend_handles(intervals)
     labels += [h.get_label() for h in _phase_legend_handles(intervals)]
     if handles:
-        ax.legend(handles, labels, loc="upper right", frameon=False, ncols=2)
-    finite = np.concatenate([np.asarray(r, float)[np.isfinite(r)] for _, r in series.values()] + [np.zeros(1)])
+        ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
+    finite = np.concatenate([np.asarray(r, float)[np.isfinite(r)] for _, r in list(series.values()) +
+                             list((extra or {}).values())] + [np.zeros(1)])
     lim = max(0.3, 1.15 * float(np.max(np.abs(finite))), 1.15 * mu if np.isfinite(mu) else 0.0)
     ax.set_ylim(-lim, lim)
     return fig
@@ -434,7 +487,7 @@ def plot_slip_distance(stances: Sequence[dict], *, intervals=(), slips: Sequence
     -------
     Figure
     """
-    fig = Figure(figsize=(7.0, 2.7), layout="constrained")
+    fig = _figure(7.0, 2.7, left=0.62, right=2.05, top=0.25)
     ax = fig.subplots()
     shade_phases(ax, intervals)
     labelled = set()
@@ -461,7 +514,7 @@ def plot_slip_distance(stances: Sequence[dict], *, intervals=(), slips: Sequence
     handles += _phase_legend_handles(intervals)
     labels += [h.get_label() for h in _phase_legend_handles(intervals)]
     if handles:
-        ax.legend(handles, labels, loc="upper left", frameon=False, ncols=2)
+        ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
     return fig
 
 
@@ -536,7 +589,7 @@ def plot_stick_figures(snapshots: Sequence[dict], *, slip_points: Sequence[tuple
     """
     has_model = any(s.get("model") is not None for s in snapshots)
     nrow = 2 if has_model else 1
-    fig = Figure(figsize=(7.0, 2.7 * nrow), layout="constrained")
+    fig = _figure(7.0, 3.0 * nrow, left=0.55, bottom=0.45, top=0.25, hspace=0.45)
     axes = fig.subplots(nrow, 1, squeeze=False)[:, 0]
     chain = ("toe", "heel", "ankle", "knee", "hip")
     xs_all = []
@@ -558,9 +611,10 @@ def plot_stick_figures(snapshots: Sequence[dict], *, slip_points: Sequence[tuple
         if hips and top is not None and np.all(np.isfinite(top)):
             mid = np.mean(hips, axis=0)
             axes[0].plot([mid[0], top[0]], [mid[1], top[1]], "-", color="#1f77b4", lw=1.6)
-        y_text = max([p[1] for p in m.values() if p is not None and np.all(np.isfinite(p))] + [1.0]) + 0.08
         x_text = np.nanmean([p[0] for p in m.values() if p is not None and np.all(np.isfinite(p))] or [0.0])
-        axes[0].text(x_text, y_text, f"{snap['label']}\nt = {snap['time']:.2f} s", ha="center", fontsize=6.5)
+        axes[0].text(x_text, -0.05, f"{snap['label']}\nt = {snap['time']:.2f} s", ha="center", va="top",
+                     fontsize=6.5)
+        axes[0].plot([x_text], [-0.3], alpha=0.0)          # room for the label in the data limits
         if has_model and snap.get("model") is not None:
             p = snap["model"]
             st = np.array([p["toe_st"], p["ankle_st"], p["knee_st"], p["hip"]])
@@ -570,8 +624,9 @@ def plot_stick_figures(snapshots: Sequence[dict], *, slip_points: Sequence[tuple
             axes[1].plot(st[:, 0], st[:, 1], "-", color="#1f77b4", lw=1.3, marker="o", ms=2.5, mfc="white")
             axes[1].plot(sw[:, 0], sw[:, 1], "--", color="k", lw=1.0, marker="o", ms=2.5, mfc="white")
             axes[1].plot(trunk[:, 0], trunk[:, 1], "-", color="#1f77b4", lw=1.6)
-            axes[1].text(np.mean(st[:, 0]), p["shoulder"][1] + 0.08, f"t = {snap['time']:.2f} s", ha="center",
+            axes[1].text(np.mean(st[:, 0]), -0.05, f"t = {snap['time']:.2f} s", ha="center", va="top",
                          fontsize=6.5)
+            axes[1].plot([np.mean(st[:, 0])], [-0.2], alpha=0.0)
     for x, y in slip_points:
         for ax in axes:
             ax.plot([x], [y], "^", color="red", ms=7)
@@ -622,7 +677,7 @@ def plot_phase_portrait_2d(portraits: Mapping[str, Mapping[str, np.ndarray]], *,
     -------
     Figure
     """
-    fig = Figure(figsize=(3.6, 3.2), layout="constrained")
+    fig = _figure(3.6, 3.2, left=0.62, bottom=0.55, top=0.28)
     ax = fig.subplots()
     st = _portrait_handles(portraits)
     for name, p in portraits.items():
@@ -659,7 +714,7 @@ def plot_phase_portrait_3d(portraits: Mapping[str, Mapping[str, np.ndarray]]) ->
     -------
     Figure
     """
-    fig = Figure(figsize=(3.8, 3.4), layout="constrained")
+    fig = _figure(3.8, 3.4, left=0.05, right=0.15, bottom=0.1, top=0.25)
     ax = fig.add_subplot(projection="3d")
     st = _portrait_handles(portraits)
     for name, p in portraits.items():
@@ -708,7 +763,7 @@ def plot_poincare_map(*, fixed_point_xi2: float, multiplier: float, zeta_min: fl
     hi = max(2.0 * zs, 1.3 * z0, 1e-12)
     z = np.linspace(0.0, hi, 200)
     rho = zs + m * (z - zs)
-    fig = Figure(figsize=(3.6, 3.2), layout="constrained")
+    fig = _figure(3.6, 3.2, left=0.62, bottom=0.55, top=0.28)
     ax = fig.subplots()
     ax.plot(z, rho, "-", color="#1f77b4", lw=1.3, label=f"rho (slope {m:.3g})")
     ax.plot(z, z, "-", color="0.5", lw=0.8, label="identity")
@@ -759,7 +814,7 @@ def plot_recovery_sweep(value: np.ndarray, verdict: Sequence[str], zeta_final: n
     value = np.asarray(value, float)
     zf = np.asarray(zeta_final, float)
     ok = np.array([str(v) == "success" for v in verdict])
-    fig = Figure(figsize=(3.6, 3.0), layout="constrained")
+    fig = _figure(3.6, 3.0, left=0.62, bottom=0.5, top=0.28)
     ax = fig.subplots()
     ax.plot(value[ok], zf[ok], "o", color="#1f77b4", ms=3.5, label="recovered")
     fail_y = np.where(np.isfinite(zf[~ok]), zf[~ok], 0.0)
@@ -803,7 +858,7 @@ def plot_sync(info: Mapping, *, matches: Mapping[str, np.ndarray] | None = None,
     -------
     Figure
     """
-    fig = Figure(figsize=(7.0, 2.8), layout="constrained")
+    fig = _figure(7.0, 2.8, left=0.62, bottom=0.75, top=0.5, wspace=0.3)
     ax1, ax2 = fig.subplots(1, 2)
     off = float(info.get("offset_s", np.nan))
     unc = float(info.get("offset_uncertainty_s", np.nan))
@@ -818,7 +873,7 @@ def plot_sync(info: Mapping, *, matches: Mapping[str, np.ndarray] | None = None,
     elif matches is not None and "correlation" in matches and len(matches["correlation"]):
         c = np.asarray(matches["correlation"], float)
         feet = [str(x) for x in matches.get("foot", [""] * len(c))]
-        ax1.bar(np.arange(len(c)), c, color=[SIDE_COLOR.get(f, "0.4") for f in feet])
+        ax1.bar(np.arange(len(c)), c, width=0.5, color=[SIDE_COLOR.get(f, "0.4") for f in feet])
         ax1.set_xticks(np.arange(len(c)), [f"{i + 1} {f}" for i, f in enumerate(feet)], rotation=45, ha="right")
         ax1.set_ylim(min(0.0, float(np.nanmin(c)) - 0.05), 1.02)
         ax1.set_ylabel("correlation peak (1)")
@@ -833,7 +888,7 @@ def plot_sync(info: Mapping, *, matches: Mapping[str, np.ndarray] | None = None,
         ax2.plot(t, r, "o", color="k", ms=4)
         if np.isfinite(unc):
             ax2.axhspan(-unc * 1000, unc * 1000, color="#1f77b4", alpha=0.15, lw=0,
-                        label=f"offset uncertainty +-{unc * 1000:.2f} ms")
+                        label=f"offset uncertainty \u00b1{unc * 1000:.2f} ms")
             ax2.legend(frameon=False, loc="upper right")
         ax2.axhline(0, color="0.4", lw=0.5)
         ax2.set_xlabel("matched event time, mocap clock (s)")
@@ -877,7 +932,7 @@ def plot_event_timeline(events, *, t_range: tuple[float, float] | None = None, i
         for src in sources:
             if ((events["side"] == side) & (events["source"] == src)).any():
                 rows.append((side, src))
-    fig = Figure(figsize=(7.0, 0.9 + 0.28 * max(len(rows), 2)), layout="constrained")
+    fig = _figure(7.0, 0.9 + 0.28 * max(len(rows), 2), left=1.15, right=1.3, bottom=0.45, top=0.25)
     ax = fig.subplots()
     ax.grid(False)
     shade_phases(ax, intervals)
@@ -893,7 +948,7 @@ def plot_event_timeline(events, *, t_range: tuple[float, float] | None = None, i
             kinds_seen.add(lab)
         ax.axhline(i, color="0.85", lw=0.5, zorder=0)
     ax.set_yticks(range(len(rows)), [f"{side or 'general'} / {src}" for side, src in rows])
-    ax.set_ylim(-0.7, len(rows) - 0.3)
+    ax.set_ylim(len(rows) - 0.3, -0.7)
     if t_range is not None:
         ax.set_xlim(*t_range)
     ax.set_xlabel("time, mocap clock (s)")

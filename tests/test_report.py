@@ -1,0 +1,540 @@
+"""Tests of ``slippipe report``: figures, trial pages, the dataset index, PDF output.
+
+The synthetic trial files below plant known numbers (speed, double stance, RCOF,
+circle radius, sync quality, model RMSE, HZD fixed point); the tests read the
+expected values back from the file with plain h5py (not through the report's
+reader) and compare them with the page.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import re
+import struct
+from html.parser import HTMLParser
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from slippipe.errors import InputFileError, ParameterError
+from slippipe.io.hdf5 import write_trial_file
+from slippipe.report import KEY_FIGURES, build_index, build_trial_report
+from slippipe.report import figures as F
+from slippipe.report.build import format_value
+from slippipe.trial import Channel, Group, Table
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "public"
+
+# ------------------------------------------------------------------------------------------------
+# synthetic trial files
+# ------------------------------------------------------------------------------------------------
+
+RATE = 100.0
+PLATE_RATE = 1000.0
+DURATION = 2.0
+MASS = 70.0
+BW = MASS * 9.81
+CIRCLE_R = 0.30
+CIRCLE_C = (0.05, 0.25)
+ROLL_R = 0.35
+STANCES = {"left": (0.20, 0.90), "right": (0.75, 1.45)}   # strike, off (s)
+SPEEDS = [1.20, 1.30, 1.25]
+DS_FRACTIONS = [0.20, 0.26]
+PEAK_RCOF = {"left": 0.21, "right": 0.27}
+SYNC_QUALITY = 0.987
+Q_RMSE_DEG = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]
+FIXED_XI2 = -12.0
+MULTIPLIER = 0.6
+ZETA_MIN = 20.0
+
+
+def _q(t):
+    w = 2 * np.pi / 1.1
+    return np.column_stack([0.3 * np.cos(w * t), 0.2 + 0.1 * np.sin(w * t), 0.25 * np.cos(w * t),
+                            -0.2 * np.cos(w * t), 0.5 + 0.4 * np.sin(w * t), 0.1 * np.sin(2 * w * t),
+                            0.1 * np.cos(w * t)])
+
+
+def _kinematics(t):
+    n = len(t)
+    centres = {}
+    x0 = 1.25 * t
+    for k, side in enumerate(("left", "right")):
+        ph = np.pi * k
+        ax_ = x0 + 0.25 * np.sin(2 * np.pi * t / 1.1 + ph)
+        ankle = np.column_stack([ax_, 0.08 + 0.03 * np.clip(np.sin(2 * np.pi * t / 1.1 + ph), 0, None), np.zeros(n)])
+        knee = ankle + np.array([0.05, 0.42, 0.0])
+        hip = np.column_stack([x0, np.full(n, 0.90), np.full(n, 0.1 * (1 if k else -1))])
+        centres[f"{side}_ankle"] = ankle
+        centres[f"{side}_knee"] = knee
+        centres[f"{side}_hip"] = hip
+        centres[f"{side}_heel"] = ankle + np.array([-0.05, -0.06, 0.0])
+        centres[f"{side}_toe"] = ankle + np.array([0.15, -0.07, 0.0])
+    centres["mid_hip"] = np.column_stack([x0, np.full(n, 0.90), np.zeros(n)])
+    centres["trunk_top"] = centres["mid_hip"] + np.array([0.02, 0.55, 0.0])
+    jc = Group({k: Channel(v, "m", "lab", ("x", "y", "z")) for k, v in centres.items()})
+    return Group({"time": Channel(t, "s"), "joint_centres": jc}, {"rate_hz": RATE})
+
+
+def _kinetics_side(side, tp):
+    t0, t1 = STANCES[side]
+    n = len(tp)
+    on = (tp >= t0) & (tp <= t1)
+    s = np.where(on, (tp - t0) / (t1 - t0), np.nan)
+    fn = BW * np.sin(np.pi * s)
+    fx = BW * 0.15 * np.sin(2 * np.pi * s)
+    grf = np.column_stack([fx, fn, np.zeros(n)])
+    rcof = np.where(fn > 0.1 * BW, fx / np.where(fn > 0, fn, 1.0), np.nan)
+    ang = -np.pi / 2 + (s - 0.5) * 0.8
+    cop = np.column_stack([CIRCLE_C[0] + CIRCLE_R * np.cos(ang), CIRCLE_C[1] + CIRCLE_R * np.sin(ang)])
+    cop[~on] = np.nan
+    circle = {"radius_m": CIRCLE_R, "center_m": list(CIRCLE_C), "rms_m": 0.002, "success": True,
+              "well_conditioned": True, "message": "ok"}
+    roll = {"radius_m": ROLL_R, "center_m": [0.0, 0.3], "success": True, "well_conditioned": True}
+    return Group({"time": Channel(tp, "s"), "grf": Channel(grf, "N", "lab", ("x", "y", "z")),
+                  "cop_ankle": Channel(cop, "m", f"ankle_{side}", ("x", "y")),
+                  "cop_shank": Channel(cop + [0.0, -0.05], "m", f"shank_{side}", ("x", "y")),
+                  "rcof": Channel(rcof, "1"),
+                  "circle": Group({}, circle), "rollover": Group({}, roll)}, {"side": side})
+
+
+def build_groups(*, forces=True, model=True, hzd=True, sync="ok"):
+    """Groups of a synthetic trial; switch stages off to test the missing-stage pages."""
+    t = np.arange(0, DURATION, 1 / RATE)
+    tp = np.arange(0, DURATION, 1 / PLATE_RATE)
+    n = len(t)
+    groups = {}
+    raw_fp = Group({}, {"n_plates": 2 if forces else 0})
+    groups["raw"] = Group({"points": Group({"time": Channel(t, "s")}, {"rate_hz": RATE}), "forceplates": raw_fp})
+    groups["kinematics"] = _kinematics(t)
+    stance = np.where(t < 0.75, "left", "right").astype(object)
+    xs_left = np.where((t >= 0.2) & (t <= 0.9), 0.3 + 0.002 * (t - 0.2), np.nan)
+    xs_right = np.where((t >= 0.75) & (t <= 1.45), 0.95 + 0.12 * np.clip(t - 0.9, 0, 0.3), np.nan)
+    groups["coordinates"] = Group({"time": Channel(t, "s"), "q": Channel(_q(t), "rad", "sagittal"),
+                                   "stance": Channel(stance, "1"),
+                                   "x_s": Group({"left": Channel(xs_left, "m", "sagittal"),
+                                                 "right": Channel(xs_right, "m", "sagittal")})})
+    ev = [(0.20, "foot_strike", "left", "force"), (0.21, "foot_strike", "left", "kinematic"),
+          (0.62, "foot_off", "right", "force"), (0.75, "foot_strike", "right", "force"),
+          (0.78, "foot_strike", "right", "c3d"), (0.90, "foot_off", "left", "force"),
+          (0.95, "slip_start", "right", "kinematic"), (1.20, "slip_end", "right", "kinematic"),
+          (1.0, "General Event", "", "c3d")]
+    groups["events"] = Table({"time": np.array([e[0] for e in ev]), "kind": np.array([e[1] for e in ev], dtype=object),
+                              "side": np.array([e[2] for e in ev], dtype=object),
+                              "source": np.array([e[3] for e in ev], dtype=object)}, {"time": "s"})
+    groups["phases"] = Group({"time": Channel(t, "s"),
+                              "intervals": Table({"phase": np.array(["S1", "S2", "S3", "S1"], dtype=object),
+                                                  "t_start": np.array([0.2, 0.62, 0.95, 1.2]),
+                                                  "t_end": np.array([0.62, 0.75, 1.2, 1.45])})})
+    groups["steps"] = Table({
+        "side": np.array(["left", "right", "left"], dtype=object),
+        "strike_time": np.array([0.20, 0.75, 1.30]), "off_time": np.array([0.90, 1.45, np.nan]),
+        "speed": np.array(SPEEDS), "double_stance_fraction": np.array([np.nan] + DS_FRACTIONS),
+        "slip": np.array([0, 1, 0], dtype=np.uint8), "slip_distance_xs": np.array([np.nan, 0.036, np.nan]),
+        "slip_distance_heel": np.array([np.nan, 0.04, np.nan]),
+    }, {"strike_time": "s", "off_time": "s", "speed": "m/s", "slip_distance_xs": "m"})
+    groups["slips"] = Table({"side": np.array(["right"], dtype=object), "strike_time": np.array([0.75]),
+                             "t_start": np.array([0.95]), "t_end": np.array([1.20]),
+                             "distance_heel": np.array([0.04]), "distance_xs": np.array([0.036]),
+                             "peak_velocity": np.array([0.3])})
+    if forces:
+        kin = {side: _kinetics_side(side, tp) for side in ("left", "right")}
+        kin["circle"] = Group({}, {"radius_m": CIRCLE_R, "center_m": list(CIRCLE_C), "well_conditioned": True,
+                                   "success": True})
+        kin["rollover"] = Group({}, {"radius_m": ROLL_R, "center_m": [0.0, 0.3], "well_conditioned": True})
+        kin["steps"] = Table({"side": np.array(["left", "right"], dtype=object), "plate": np.array(["fp1", "fp2"], dtype=object),
+                              "t_strike": np.array([0.20, 0.75]), "t_off": np.array([0.90, 1.45]),
+                              "clean": np.array([True, True]),
+                              "peak_rcof": np.array([PEAK_RCOF["left"], PEAK_RCOF["right"]]),
+                              "peak_rcof_x": -np.array([PEAK_RCOF["left"], PEAK_RCOF["right"]]),
+                              "t_peak_rcof": np.array([0.3, 0.85]), "mean_rcof": np.array([0.1, 0.12]),
+                              "exceeds_available": np.array([False, False])},
+                             attrs={"available_cof": 0.4})
+        groups["kinetics"] = Group(kin, {"body_weight_n": BW, "params": {"available_cof": 0.4, "threshold_bw": 0.1}})
+    if sync == "ok":
+        groups["sync"] = Group({"matches": Table({"foot": np.array(["left", "right"], dtype=object),
+                                                  "t_mocap": np.array([0.2, 0.75]),
+                                                  "residual": np.array([0.0004, -0.0003]),
+                                                  "correlation": np.array([0.97, 0.95])}, {"t_mocap": "s", "residual": "s"})},
+                               {"method": "xcorr", "offset_s": 0.5, "drift_ppm": 0.0, "offset_uncertainty_s": 0.0005,
+                                "quality": SYNC_QUALITY, "success": True, "message": "ok"})
+    elif sync == "refused":
+        groups["sync"] = Group({}, {"method": "xcorr", "offset_s": float("nan"), "drift_ppm": 0.0, "quality": 0.1,
+                                    "success": False, "message": "correlation peak 0.31 below 0.8: ambiguous"})
+    if model:
+        mt = t[(t >= 0.2) & (t <= 1.45)]
+        qm = _q(mt) + 0.01
+        gm = np.column_stack([np.full(len(mt), 50.0), np.full(len(mt), BW * 0.9), np.zeros(len(mt)),
+                              np.full(len(mt), 0.1 * BW)])
+        groups["model"] = Group({
+            "params": Group({}, {"shank_length": 0.43, "thigh_length": 0.45, "hat_length": 0.6}),
+            "predicted": Group({"time": Channel(mt, "s"), "q": Channel(qm, "rad"), "grf": Channel(gm, "N"),
+                                "x_s": Channel(0.001 * (mt - mt[0]), "m")}),
+            "metrics": Group({}, {"q_rmse_deg": Q_RMSE_DEG, "status": "ok", "failure": ""}),
+        }, {"stage": "validate", "stage_version": 1, "params": {"order": 5, "gamma": "auto"}})
+    if hzd:
+        th = np.linspace(-0.3, 0.3, 50)
+        groups["hzd"] = Group({
+            "portrait": Group({"measured": Group({"theta": Channel(th, "rad"), "xi2": Channel(-12 - 2 * th ** 2, "1"),
+                                                  "x_s": Channel(np.zeros(50), "m")}),
+                               "predicted": Group({"theta": Channel(th, "rad"), "xi2": Channel(-12.1 - 2 * th ** 2, "1"),
+                                                   "x_s": Channel(np.zeros(50), "m")})}),
+            "sweep": Group({"value": Channel(np.linspace(-1, 1, 11), "1"),
+                            "verdict": Channel(np.array(["failure"] * 4 + ["success"] * 7, dtype=object), "1"),
+                            "zeta_final": Channel(np.r_[[np.nan] * 4, np.linspace(60, 80, 7)], "1")},
+                           {"parameter": "b_n"}),
+        }, {"fixed_point_xi2": FIXED_XI2, "multiplier": MULTIPLIER, "stable": True,
+            "invariant_region_zeta_min": ZETA_MIN})
+    return groups
+
+
+def write_synthetic(path, *, stale_model=False, **kw):
+    """Write a synthetic trial file; ``stale_model`` records a wrong digest of /kinetics in /model."""
+    groups = build_groups(**kw)
+    if stale_model and "model" in groups:
+        groups["model"].attrs["inputs"] = [{"group": "kinetics", "digest": "0" * 32}]
+    root = {"trial_id": path.stem.replace("_desc-slippipe_trial", ""), "subject": "syn01", "subject_mass_kg": MASS,
+            "subject_height_m": 1.75,
+            "source_files": [{"path": "raw/sub-syn01/x.c3d", "sha256": "ab" * 32, "bytes": 1234, "kind": "c3d"}],
+            "problems": ["synthetic trial"]}
+    return write_trial_file(path, groups, root_attrs=root)
+
+
+# ------------------------------------------------------------------------------------------------
+# page parsing helpers
+# ------------------------------------------------------------------------------------------------
+
+class _Page(HTMLParser):
+    """Collect the cells with data-key, the images, links, notes and stage rows of a page."""
+
+    def __init__(self):
+        super().__init__()
+        self.cells, self.images, self.links, self.notes, self.stages, self.rows = [], [], [], [], {}, []
+        self._cell = None
+        self._note = None
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "td" and "data-key" in a:
+            self._cell = {"key": a["data-key"], "value": a.get("data-value", ""), "text": ""}
+        if tag == "img":
+            self.images.append(a)
+        if tag == "a" and "href" in a:
+            self.links.append(a["href"])
+        if tag == "div" and "data-note" in a:
+            self._note = {"key": a["data-note"], "text": ""}
+        if tag == "tr" and "data-group" in a:
+            self.stages[a["data-group"]] = a["data-state"]
+        if tag == "tr" and "data-trial" in a:
+            self.rows.append(a["data-trial"])
+
+    def handle_data(self, data):
+        if self._cell is not None:
+            self._cell["text"] += data
+        if self._note is not None:
+            self._note["text"] += data
+
+    def handle_endtag(self, tag):
+        if tag == "td" and self._cell is not None:
+            self.cells.append(self._cell)
+            self._cell = None
+        if tag == "div" and self._note is not None:
+            self.notes.append(self._note)
+            self._note = None
+
+
+def parse(path) -> _Page:
+    p = _Page()
+    p.feed(Path(path).read_text(encoding="utf-8"))
+    return p
+
+
+def png_size(data: bytes) -> tuple[int, int]:
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    return struct.unpack(">II", data[16:24])
+
+
+def expected_row(path) -> dict:
+    """The key figures computed independently from the file with h5py."""
+    with h5py.File(path, "r") as f:
+        st = f["steps"]
+        speed = st["speed"][()]
+        ds = st["double_stance_fraction"][()]
+        out = {"speed_m_s": float(np.nanmean(speed)), "double_stance_pct": 100 * float(np.nanmean(ds)),
+               "slip": bool(np.any(st["slip"][()] > 0))}
+        out["slip_distance_m"] = float(np.nanmax(st["slip_distance_xs"][()])) if out["slip"] else None
+        out["peak_rcof"] = float(np.max(f["kinetics/steps/peak_rcof"][()])) if "kinetics" in f else None
+        out["circle_radius_m"] = float(f["kinetics/circle"].attrs["radius_m"]) if "kinetics" in f else None
+        if "sync" in f:
+            ok = bool(f["sync"].attrs["success"])
+            out["sync_quality"] = float(f["sync"].attrs["quality"]) if ok else "refused"
+        else:
+            out["sync_quality"] = None
+        if "model" in f:
+            r = f["model/metrics"].attrs["q_rmse_deg"]
+            r = json.loads(r) if isinstance(r, (str, bytes)) else r          # lists may be stored as JSON
+            out["model_rmse_deg"] = float(np.mean(np.asarray(r, dtype=float)))
+        else:
+            out["model_rmse_deg"] = None
+        out["hzd_verdict"] = ("stable" if bool(f["hzd"].attrs["stable"]) else "unstable") if "hzd" in f else None
+    return out
+
+
+@pytest.fixture(scope="module")
+def full_trial(tmp_path_factory):
+    d = tmp_path_factory.mktemp("full")
+    return write_synthetic(d / "sub-syn01_task-walk_run-01_desc-slippipe_trial.h5")
+
+
+@pytest.fixture(scope="module")
+def full_report(full_trial):
+    """The report of the full trial, built once for the tests of this module."""
+    return build_trial_report(full_trial, full_trial.parent / "rep")
+
+
+@pytest.fixture(scope="module")
+def missing_report(tmp_path_factory):
+    d = tmp_path_factory.mktemp("missing")
+    path = write_synthetic(d / "sub-syn02_task-walk_run-01_desc-slippipe_trial.h5",
+                           forces=False, model=False, hzd=False, sync="refused")
+    return build_trial_report(path, d / "rep")
+
+
+# ------------------------------------------------------------------------------------------------
+# pages
+# ------------------------------------------------------------------------------------------------
+
+ALL_FIGURES = {"cop_circle", "joint_angles", "grf", "rcof", "slip_distance", "stick_figures", "hzd_portrait_2d",
+               "hzd_portrait_3d", "poincare", "recovery_sweep", "sync", "events"}
+
+
+def test_full_trial_page_has_every_figure_and_the_files_numbers(full_trial, full_report):
+    res = full_report
+    out = full_trial.parent / "rep"
+    assert res.status == "ok"
+    assert set(res.figures) == ALL_FIGURES
+    for files in res.figures.values():
+        png, svg = (Path(f) for f in files)
+        assert png.parent == out / res.trial_id and png.stat().st_size > 2000
+        w, h = png_size(png.read_bytes())
+        assert w >= 600 and h >= 300                       # 200 dpi of a >= 3.5 in wide figure
+        assert svg.read_text().lstrip().startswith("<?xml") and "<svg" in svg.read_text()[:2000]
+    page = parse(res.page)
+    # every embedded image is a decodable PNG
+    assert len(page.images) == len(ALL_FIGURES)
+    for img in page.images:
+        assert img["src"].startswith("data:image/png;base64,")
+        w, h = png_size(base64.b64decode(img["src"].split(",", 1)[1]))
+        assert w > 0 and h > 0
+    # numbers on the page equal the file's (SI value exactly, text rounded as documented)
+    exp = expected_row(full_trial)
+    cells = {c["key"]: c for c in page.cells}
+    assert set(cells) == {k for k, *_ in KEY_FIGURES}
+    for key, value in exp.items():
+        c = cells[key]
+        if isinstance(value, float):
+            assert float(c["value"]) == pytest.approx(value, rel=1e-12), key
+        assert c["text"] == format_value(key, value), key
+    # the planted values, as a person reads them
+    assert cells["speed_m_s"]["text"] == "1.25 m/s"           # mean of 1.20, 1.30, 1.25
+    assert cells["double_stance_pct"]["text"] == "23.0 %"     # mean of 20 % and 26 %
+    assert cells["peak_rcof"]["text"] == "0.270"
+    assert cells["circle_radius_m"]["text"] == "30.0 cm"
+    assert cells["model_rmse_deg"]["text"] == "4.00 deg"      # mean of 1..7 deg
+    assert cells["slip"]["text"] == "yes" and cells["slip_distance_m"]["text"] == "3.6 cm"
+    assert all(v == "present" for v in page.stages.values() if v != "missing")
+    # provenance footer: version, input hash, stage parameters
+    text = Path(res.page).read_text()
+    assert "ab" * 32 in text and "Provenance" in text and "&quot;gamma&quot;: &quot;auto&quot;" in text
+    # self-contained: no external resource
+    assert not re.search(r'(src|href)="(https?:)?//', text)
+
+
+def test_trial_missing_stages_says_why(missing_report):
+    res = missing_report
+    assert res.status == "ok"
+    assert {"cop_circle", "grf", "hzd_portrait_2d", "poincare"}.isdisjoint(res.figures)
+    assert {"joint_angles", "slip_distance", "stick_figures", "events", "sync"} <= set(res.figures)
+    page = parse(res.page)
+    notes = {n["key"]: n["text"] for n in page.notes}
+    assert "no force plates and no shoe force log" in notes["cop_circle"]
+    assert "no force plates and no shoe force log" in notes["grf"]
+    assert "validate has not been run" in notes["joint_angles"]
+    assert "sync refused: correlation peak 0.31 below 0.8: ambiguous" in notes["sync"]
+    assert page.stages["kinetics"] == "missing" and page.stages["model"] == "missing"
+    assert page.stages["sync"] == "present, not usable"
+    cells = {c["key"]: c for c in page.cells}
+    assert cells["peak_rcof"]["text"] == "n/a" and cells["peak_rcof"]["value"] == ""
+    assert cells["sync_quality"]["text"] == "refused"
+    assert cells["model_rmse_deg"]["text"] == "n/a"
+    assert res.missing["model"].startswith("validate has not been run")
+
+
+def test_stale_stage_is_shown_as_stale(tmp_path):
+    path = write_synthetic(tmp_path / "sub-syn03_task-walk_run-01_desc-slippipe_trial.h5", stale_model=True)
+    res = build_trial_report(path, tmp_path / "rep", figures=["joint_angles"])
+    assert "model" in res.stale and "kinetics" in res.stale["model"]
+    page = parse(res.page)
+    assert page.stages["model"] == "stale"
+    assert page.stages["kinetics"] == "present"
+    text = Path(res.page).read_text()
+    assert 'data-stale="model"' in text and "/model is stale" in text
+    assert "stale: /model" in text.split('id="joint_angles"')[1]       # flagged at the figure that uses it
+    idx = build_index([res], tmp_path / "rep")
+    assert "stale: /model" in idx.read_text()
+
+
+def test_not_stale_when_digest_matches(tmp_path):
+    """Control for the stale test: the true digest of /kinetics does not mark /model stale."""
+    from slippipe.io.hdf5 import group_digest
+
+    path = write_synthetic(tmp_path / "sub-syn04_task-walk_run-01_desc-slippipe_trial.h5")
+    with h5py.File(path, "r") as f:
+        dig = group_digest(f["kinetics"])
+    groups = build_groups()
+    groups["model"].attrs["inputs"] = [{"group": "kinetics", "digest": dig}]
+    write_trial_file(path, groups, root_attrs={"trial_id": "syn04"}, force=True)
+    res = build_trial_report(path, tmp_path / "rep", figures=[])
+    assert res.stale == {} and res.figures == {}
+    assert parse(res.page).stages["model"] == "present"
+
+
+def test_index_rows_links_and_dataset_figures(full_report, missing_report, tmp_path):
+    out = tmp_path / "rep"
+    import shutil
+
+    results = []
+    for r in (full_report, missing_report):                   # both pages in one folder
+        page = Path(r.page)
+        shutil.copy(page, out / page.name) if out.exists() else (out.mkdir(), shutil.copy(page, out / page.name))
+        shutil.copytree(page.parent / r.trial_id, out / r.trial_id)
+        results.append(r)
+    failed = {"source": "bad.h5", "trial_id": "bad", "status": "failed", "error": "bad.h5: file: is not HDF5"}
+    idx = build_index([r.to_dict() for r in results] + [failed], out)
+    assert idx == out / "index.html"
+    page = parse(idx)
+    assert page.rows == sorted([r.trial_id for r in results] + ["bad"])
+    for link in page.links:
+        if link.startswith(("data:", "#")):
+            continue
+        assert (out / link).exists(), link
+    assert {Path(r.page).name for r in results} <= set(page.links)
+    # the index row values are the trial's
+    by_trial = {}
+    text = idx.read_text()
+    for m in re.finditer(r'<tr data-trial="([^"]+)">(.*?)</tr>', text, flags=re.S):
+        by_trial[m.group(1)] = dict(re.findall(r'data-key="([^"]+)" data-value="([^"]*)"', m.group(2)))
+    exp = expected_row(Path(results[0].source))
+    assert float(by_trial[results[0].trial_id]["peak_rcof"]) == pytest.approx(exp["peak_rcof"], rel=1e-12)
+    assert float(by_trial[results[0].trial_id]["speed_m_s"]) == pytest.approx(exp["speed_m_s"], rel=1e-12)
+    assert by_trial[results[1].trial_id]["peak_rcof"] == ""
+    assert "failed: bad.h5: file: is not HDF5" in text
+    assert len(page.images) == 2 and all(i["src"].startswith("data:image/png;base64,") for i in page.images)
+    assert (out / "index_files" / "dataset_rcof.svg").exists()
+    assert "addEventListener('click'" in text                 # sortable without any library
+
+
+def test_pdf_format(full_trial, tmp_path):
+    res = build_trial_report(full_trial, tmp_path / "rep", fmt="pdf", figures=["rcof", "poincare", "events"])
+    data = Path(res.page).read_bytes()
+    assert Path(res.page).suffix == ".pdf" and data[:5] == b"%PDF-"
+    n_pages = len(re.findall(rb"/Type\s*/Page[^s]", data))
+    assert n_pages == 1 + 3                                    # summary page + one per figure
+    assert set(res.figures) == {"rcof", "poincare", "events"}
+
+
+def test_unknown_format_or_figure_is_refused(full_trial, tmp_path):
+    with pytest.raises(ParameterError, match=r"--format: 'pfd' is not one of html, pdf. Did you mean 'pdf'"):
+        build_trial_report(full_trial, tmp_path / "rep", fmt="pfd")
+    with pytest.raises(ParameterError, match=r"--figures: 'rcfo'.*Did you mean 'rcof'"):
+        build_trial_report(full_trial, tmp_path / "rep", figures=["rcfo"])
+
+
+def test_not_a_trial_file(tmp_path):
+    bad = tmp_path / "x.h5"
+    bad.write_bytes(b"not hdf5")
+    with pytest.raises(InputFileError, match="x.h5"):
+        build_trial_report(bad, tmp_path / "rep")
+
+
+# ------------------------------------------------------------------------------------------------
+# figure geometry
+# ------------------------------------------------------------------------------------------------
+
+def test_model_pose_matches_the_model_forward_kinematics():
+    """The stick figure's pose equals slippipe.model.forward_kinematics (independent code) for random q."""
+    from slippipe.model import forward_kinematics, from_height_mass
+
+    p = from_height_mass(1.75, 70.0)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q = rng.uniform(-0.6, 0.6, 7)
+        fk = forward_kinematics(np.r_[q, 0.0, 0.0], p)
+        pose = F.model_pose(q, ankle_st=fk["ankle_st"], shank_length_m=p.shank_length,
+                            thigh_length_m=p.thigh_length, hat_length_m=p.hat_length)
+        for name in ("knee_st", "hip", "shoulder", "knee_sw", "ankle_sw"):
+            np.testing.assert_allclose(pose[name], fk[name], atol=1e-12, err_msg=name)
+
+
+def test_model_pose_upright_and_pure_rotation():
+    a = np.array([0.3, 0.1])
+    up = F.model_pose(np.zeros(7), ankle_st=a, shank_length_m=0.4, thigh_length_m=0.45, hat_length_m=0.6)
+    np.testing.assert_allclose(up["hip"], a + [0, 0.85], atol=1e-15)
+    np.testing.assert_allclose(up["ankle_sw"], a, atol=1e-15)          # straight legs coincide
+    th = 0.2                                                            # q1 only: the body rotates about the ankle
+    r = F.model_pose(np.r_[th, np.zeros(6)], ankle_st=a, shank_length_m=0.4, thigh_length_m=0.45, hat_length_m=0.6)
+    np.testing.assert_allclose(r["shoulder"], a + 1.45 * np.array([-np.sin(th), np.cos(th)]), atol=1e-14)
+
+
+def test_poincare_cobweb_converges_to_the_fixed_point():
+    fig = F.plot_poincare_map(fixed_point_xi2=-10.0, multiplier=0.5, zeta_min=20.0, xi2_start=-14.0, n_iter=8)
+    ax = fig.axes[0]
+    line = next(ln for ln in ax.lines if ln.get_label() == "iterates")
+    zs, z0 = 50.0, 98.0
+    assert line.get_ydata()[-1] == pytest.approx(zs + 0.5 ** 8 * (z0 - zs), rel=1e-12)
+    rho = next(ln for ln in ax.lines if ln.get_label().startswith("rho"))
+    x, y = rho.get_xdata(), rho.get_ydata()
+    assert np.allclose(y, zs + 0.5 * (x - zs))                          # affine, slope = multiplier
+
+
+def test_broken_lines_at_relabelling():
+    t = np.arange(10.0)
+    tt, yy = F._broken(t, t ** 2, [3.5, 7.0])
+    assert np.isnan(yy).sum() == 2 and np.isnan(tt[4]) and np.isnan(tt[8])
+    np.testing.assert_array_equal(yy[np.isfinite(yy)], t ** 2)
+
+
+def test_cop_figure_draws_the_fitted_circle():
+    ang = np.linspace(-2.0, -1.2, 50)
+    cop = np.column_stack([0.05 + 0.3 * np.cos(ang), 0.25 + 0.3 * np.sin(ang)])
+    fig = F.plot_cop_circle({"left": cop}, {"left": {"radius_m": 0.3, "center_m": [0.05, 0.25]}})
+    fit = next(ln for ln in fig.axes[0].lines if ln.get_label().startswith("fit left"))
+    r = np.hypot(fit.get_xdata() - 5.0, fit.get_ydata() - 25.0)       # cm
+    np.testing.assert_allclose(r, 30.0, rtol=1e-12)
+    assert fig.axes[0].get_xlabel() == "x, ankle frame (cm)"
+
+
+# ------------------------------------------------------------------------------------------------
+# a real trial
+# ------------------------------------------------------------------------------------------------
+
+@pytest.mark.slow
+def test_report_of_an_ingested_public_trial(tmp_path):
+    c3d = SHARED / "btkdata" / "PiG_Motion-FlatFoot-Full.c3d"
+    if not c3d.exists():
+        pytest.skip("shared public data not present")
+    from slippipe.runner import IngestOptions, ingest_batch
+
+    res = ingest_batch([c3d], tmp_path / "processed", options=IngestOptions(force=True))
+    assert res[0].status == "ok", res[0].error
+    rep = build_trial_report(res[0].output, tmp_path / "rep")
+    assert {"joint_angles", "events", "stick_figures"} <= set(rep.figures)
+    with h5py.File(res[0].output, "r") as f:
+        speed = float(np.nanmean(f["steps/speed"][()])) if "steps" in f else None
+    cells = {c["key"]: c for c in parse(rep.page).cells}
+    if speed is not None:
+        assert float(cells["speed_m_s"]["value"]) == pytest.approx(speed, rel=1e-12)
+    build_index([rep], tmp_path / "rep")
