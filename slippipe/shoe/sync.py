@@ -89,6 +89,7 @@ __all__ = [
 SYNC_METHODS = ("auto", "trigger", "xcorr", "events")
 _TRIGGER_NAMES = ("sync", "trig", "ttl")
 _COVER_SLACK_S = 0.05
+_KINEMATIC_BIAS_S = 0.015  # s: typical bias of marker-based gait events against force-plate events
 _MAX_EDGES = 1000  # more trigger edges than this is a clock or noise, not a sync trigger  # the coverage test lets the log start/stop this much inside the trial
 
 
@@ -541,20 +542,13 @@ def _ncc_segment(seg: _Segment, t_log: np.ndarray, shoe: np.ndarray, ok: np.ndar
     return corr, (float(np.dot(a, b)) / bb if bb > 0 else 0.0), s, good
 
 
-def _sync_xcorr(trial, log, contacts, *, lo, hi, ambiguity_ratio, estimate_drift, drift_bound_ppm, margin_s,
-                coarse_rate_hz, params) -> SyncResult:
-    feet = _log_feet(log)
-    segs = _plate_segments(trial, contacts, feet, margin_s)
-    if not segs:
-        raise SyncError(f"xcorr: trial {trial.trial_id!r} has no clean force-plate contact of a foot the log "
-                        f"{log.path} instruments ({feet}); use method='events' or 'trigger'.")
-    t_log = np.asarray(log.time, dtype=float)
-    h = 1.0 / min(coarse_rate_hz, log.rate_hz, trial.analog.rate_hz)
-    shoe = {f: _shoe_magnitude(log, f) for f in {s.foot for s in segs}}
-    ok = {f: np.isfinite(v) for f, v in shoe.items()}
-    shoe0 = {f: np.nan_to_num(v) for f, v in shoe.items()}
+def _coarse_ncc(segs, sig: dict, ok: dict, t_log: np.ndarray, h: float, lo: float, hi: float):
+    """Normalized cross-correlation of the plate templates with the log over the window.
 
-    # coarse: one template per foot on a mocap-clock grid, one log signal per foot on a logger grid
+    ``sig[f]`` is the log signal compared with the plate contacts of foot ``f`` (the log's own foot, or
+    the other one for the swapped assignment), ``ok[f]`` its validity. Returns offsets (ascending) and
+    NCC values, or None when the window puts no contact inside the log.
+    """
     t_a = min(s.t[0] for s in segs)
     t_b = max(s.t[-1] for s in segs)
     n_t = int(math.floor((t_b - t_a) / h)) + 1
@@ -565,7 +559,7 @@ def _sync_xcorr(trial, log, contacts, *, lo, hi, ambiguity_ratio, estimate_drift
     j_lo = int(math.floor((t_a - t_log[0] - hi) / h))
     j_hi = int(math.ceil((t_a - t_log[0] - lo) / h))
     num = den_t = den_s = 0.0
-    for f in shoe:
+    for f in sig:
         tmpl = np.zeros(n_t)
         w = np.zeros(n_t)
         for s in (s for s in segs if s.foot == f):
@@ -574,7 +568,7 @@ def _sync_xcorr(trial, log, contacts, *, lo, hi, ambiguity_ratio, estimate_drift
             vals = _smooth_to(s.t, s.f, tg[k0:k1], h)
             tmpl[k0:k1] = np.nan_to_num(vals)
             w[k0:k1] = np.isfinite(vals)
-        sv = _smooth_to(t_log, np.where(ok[f], shoe[f], np.nan), sg, h)
+        sv = _smooth_to(t_log, np.where(ok[f], sig[f], np.nan), sg, h)
         v = np.isfinite(sv).astype(float)
         sv = np.nan_to_num(sv)
         wt = w * tmpl
@@ -585,38 +579,56 @@ def _sync_xcorr(trial, log, contacts, *, lo, hi, ambiguity_ratio, estimate_drift
     lags = np.arange(-(n_t - 1), n_s)
     sel = (lags >= j_lo) & (lags <= j_hi)
     if not sel.any():
-        raise SyncError(f"xcorr: the search window [{lo:.6g}, {hi:.6g}] s puts no plate contact inside the log "
-                        f"{log.path}; widen search_s or set offset_guess_s.")
+        return None
     lags = lags[sel]
     with np.errstate(invalid="ignore", divide="ignore"):
         dd = np.asarray(den_t)[sel] * np.asarray(den_s)[sel]
         ncc = np.where(dd > 1e-9 * np.max(dd), np.asarray(num)[sel] / np.sqrt(np.where(dd > 0, dd, 1.0)), np.nan)
     taus = t_a - t_log[0] - lags * h
     order = np.argsort(taus)
-    taus, ncc = taus[order], ncc[order]
-    i_best, ratio, i_2 = _peaks(ncc, taus, min_sep_s=0.15)
-    if i_best < 0 or not np.isfinite(ncc[i_best]) or ncc[i_best] <= 0:
-        raise SyncError(f"xcorr: no overlap between the log {log.path} and the plate contacts in the search window.")
-    tau0 = float(taus[i_best])
-    if (i_best in (0, taus.size - 1)) and (taus[-1] - taus[0]) > 4 * h:
-        raise SyncError(f"xcorr: the best correlation is at the edge of the search window (offset {tau0:.6g} s); "
-                        "widen search_s or set offset_guess_s.")
-    if ratio > ambiguity_ratio:
-        raise SyncError(f"xcorr: ambiguous: offsets {tau0:.4f} s and {taus[i_2]:.4f} s correlate almost equally "
-                        f"(ratio {ratio:.3f} > {ambiguity_ratio:g}; periodic gait?). Use a trigger, narrow "
-                        f"search_s (now {params['search_s']:g} s) or set offset_guess_s.")
+    return taus[order], ncc[order]
 
-    # fine: a sub-sample local lag per contact
+
+def _candidates(taus, ncc, *, min_sep_s: float, n_max: int) -> list[int]:
+    """Indices of the best local maxima of the NCC, at least ``min_sep_s`` apart, best first."""
+    finite = np.isfinite(ncc)
+    if not finite.any():
+        return []
+    s = np.where(finite, ncc, np.nanmin(ncc[finite]) - 1.0)
+    pk, _ = signal.find_peaks(s)
+    idx = sorted(set(pk.tolist()) | {int(np.argmax(s))}, key=lambda i: -s[i])
+    out: list[int] = []
+    for i in idx:
+        if s[i] > 0 and all(abs(taus[i] - taus[j]) > min_sep_s for j in out):
+            out.append(int(i))
+        if len(out) >= n_max:
+            break
+    return out
+
+
+@dataclass
+class _Fit:
+    """The fine fit of one candidate: per-contact lags and the residual of the whole match."""
+
+    assignment: str                 # "as labelled" or "swapped"
+    tau0: float                     # coarse offset, s
+    rows: list                      # (foot, plate, t_on, t_off, t_c, tau, sigma, corr, gain, sse, energy)
+    resid: float = math.inf         # residual variance fraction: sum (plate - g shoe)^2 / sum plate^2
+    at_edge: bool = False
+
+
+def _fine_fit(segs, sig0: dict, okf: dict, t_log, tau0: float, h: float, drift_bound_ppm: float,
+              assignment: str) -> _Fit:
+    """Per contact a sub-sample local lag near ``tau0`` (bounded Brent search of the NCC), gain and residual."""
+    t_mid = 0.5 * (min(s.t[0] for s in segs) + max(s.t[-1] for s in segs))
     rows = []
-    okf = {f: v.astype(float) for f, v in ok.items()}
-    t_mid = 0.5 * (t_a + t_b)
     for s in segs:
-        f = s.foot
-        # local lag within 2.5 coarse steps of tau0, plus what the drift bound allows this far from the middle
+        if s.foot not in sig0:
+            continue
         w = 2.5 * h + drift_bound_ppm * 1e-6 * abs(0.5 * (s.t[0] + s.t[-1]) - t_mid)
         i0 = max(0, int(np.searchsorted(t_log, s.t[0] - tau0 - 2 * w)) - 2)
         i1 = min(t_log.size, int(np.searchsorted(t_log, s.t[-1] - tau0 + 2 * w)) + 2)
-        tl, sh, okl = t_log[i0:i1], shoe0[f][i0:i1], okf[f][i0:i1]
+        tl, sh, okl = t_log[i0:i1], sig0[s.foot][i0:i1], okf[s.foot][i0:i1]
         if tl.size < 2:
             continue
         obj = lambda tau: -_ncc_segment(s, tl, sh, okl, tau, 1.0)[0]  # noqa: E731
@@ -628,34 +640,121 @@ def _sync_xcorr(trial, log, contacts, *, lo, hi, ambiguity_ratio, estimate_drift
         resid = (s.f - g * sv)[good]
         ds = np.gradient(np.where(good, sv, 0.0), s.t)[good]
         sig_e = float(np.std(resid))
-        acf_n = _corr_length(resid)
         info = float(np.sum((g * ds) ** 2))
-        sig_tau = sig_e * math.sqrt(acf_n) / math.sqrt(info) if info > 0 else h
+        sig_tau = sig_e * math.sqrt(_corr_length(resid)) / math.sqrt(info) if info > 0 else h
         sig_tau = max(sig_tau, 1e-6)
         dT2 = np.gradient(s.f, s.t) ** 2
         t_c = float(np.sum(s.t * dT2) / np.sum(dT2)) if np.sum(dT2) > 0 else 0.5 * (s.t_on + s.t_off)
-        rows.append((s.foot, s.plate, s.t_on, s.t_off, t_c, tau_j, sig_tau, c, g))
-    if not rows:
-        raise SyncError(f"xcorr: no plate contact of trial {trial.trial_id!r} overlaps the log {log.path} at the "
-                        f"coarse offset {tau0:.6g} s.")
+        rows.append((s.foot, s.plate, s.t_on, s.t_off, t_c, tau_j, sig_tau, c, g, float(np.sum(resid**2)),
+                     float(np.sum(s.f[good] ** 2))))
+    fit = _Fit(assignment, tau0, rows)
+    if rows and len(rows) >= 0.5 * len([s for s in segs if s.foot in sig0]):
+        fit.resid = sum(r[9] for r in rows) / max(sum(r[10] for r in rows), 1e-300)
+    return fit
+
+
+def _sync_xcorr(trial, log, contacts, *, lo, hi, ambiguity_ratio, estimate_drift, drift_bound_ppm, margin_s,
+                coarse_rate_hz, distinct_ratio, gain_tolerance, params) -> SyncResult:
+    feet = _log_feet(log)
+    other = {"left": "right", "right": "left"}
+    segs_all = _plate_segments(trial, contacts, SIDES, margin_s)
+    segs = [s for s in segs_all if s.foot in feet]
+    if not segs:
+        raise SyncError(f"xcorr: trial {trial.trial_id!r} has no clean force-plate contact of a foot the log "
+                        f"{log.path} instruments ({feet}); use method='events' or 'trigger'.")
+    t_log = np.asarray(log.time, dtype=float)
+    h = 1.0 / min(coarse_rate_hz, log.rate_hz, trial.analog.rate_hz)
+    shoe = {f: _shoe_magnitude(log, f) for f in feet}
+    ok = {f: np.isfinite(v) for f, v in shoe.items()}
+    # the assignment as labelled, and the feet exchanged: plate contacts of foot f against the log's other foot
+    assignments = {"as labelled": (segs, {f: shoe[f] for f in feet}, {f: ok[f] for f in feet})}
+    swapped_segs = [s for s in segs_all if other[s.foot] in feet]
+    if swapped_segs:
+        assignments["swapped"] = (swapped_segs, {f: shoe[other[f]] for f in SIDES if other[f] in feet},
+                                  {f: ok[other[f]] for f in SIDES if other[f] in feet})
+    fits: list[_Fit] = []
+    coarse_best = {}
+    for name, (sg_, sig, okd) in assignments.items():
+        cn = _coarse_ncc(sg_, sig, okd, t_log, h, lo, hi)
+        if cn is None:
+            if name == "as labelled":
+                raise SyncError(f"xcorr: the search window [{lo:.6g}, {hi:.6g}] s puts no plate contact inside the "
+                                f"log {log.path}; widen search_s or set offset_guess_s.")
+            continue
+        taus, ncc = cn
+        cands = _candidates(taus, ncc, min_sep_s=0.15, n_max=6)
+        if not cands:
+            continue
+        coarse_best[name] = float(np.nanmax(ncc))
+        sig0 = {f: np.nan_to_num(v) for f, v in sig.items()}
+        okf = {f: v.astype(float) for f, v in okd.items()}
+        for i in cands:
+            fit = _fine_fit(sg_, sig0, okf, t_log, float(taus[i]), h, drift_bound_ppm, name)
+            fit.at_edge = i in (0, taus.size - 1) and (taus[-1] - taus[0]) > 4 * h
+            fits.append(fit)
+    fits = [f for f in fits if math.isfinite(f.resid)]
+    if not any(f.assignment == "as labelled" for f in fits):
+        raise SyncError(f"xcorr: no overlap between the log {log.path} and the plate contacts in the search window.")
+    fits.sort(key=lambda f: f.resid)
+    best = fits[0]
+    # rivals: the other assignment at any offset, the same one at a distinct offset (fine lags 0.1 s apart)
+    lag = lambda f: float(np.median([r[5] for r in f.rows]))  # noqa: E731
+    rivals = [f for f in fits[1:] if f.assignment != best.assignment or abs(lag(f) - lag(best)) > 0.1]
+    rival = rivals[0] if rivals else None
+    ratio = (rival.resid / best.resid) if rival is not None and best.resid > 0 else math.inf
+    params = dict(params, coarse_step_s=h, swing_margin_s=margin_s, distinct_ratio=distinct_ratio,
+                  gain_tolerance=gain_tolerance)
+    desc = (f"residual {100 * best.resid:.3g} % of the plate signal at {lag(best):.4f} s"
+            + (f" vs {100 * rival.resid:.3g} % at {lag(rival):.4f} s ({rival.assignment})" if rival else ""))
+    if best.assignment == "swapped":
+        raise SyncError(f"xcorr: feet swapped? the log {log.path} matches the plates better with left and right "
+                        f"exchanged ({desc}). Check each sensor's \"foot\" in the sidecar.")
+    if best.at_edge:
+        raise SyncError(f"xcorr: the best match is at the edge of the search window (offset {best.tau0:.6g} s, "
+                        f"window [{lo:.6g}, {hi:.6g}] s): the true offset may lie outside it; widen search_s or set "
+                        "offset_guess_s.")
+    if ratio < distinct_ratio:
+        raise SyncError(f"xcorr: ambiguous: {desc}: the best match leaves less than {distinct_ratio:g} times less "
+                        f"residual than the runner-up (ratio {ratio:.3g}; periodic gait, or a log from another "
+                        f"trial?). Use a trigger, narrow search_s (now {params['search_s']:g} s) or set "
+                        "offset_guess_s.")
+    rows = best.rows
+    gains = np.array([r[8] for r in rows])
+    bad = [(r[0], r[1], r[8]) for r in rows if not (1.0 / (1.0 + gain_tolerance) <= r[8] <= 1.0 + gain_tolerance)]
+    if bad:
+        f_, p_, g_ = bad[0]
+        raise SyncError(f"xcorr: amplitudes disagree: on plate {p_} the {f_} shoe reads {1 / g_:.3g} times the plate "
+                        f"force (accepted: within a factor {1 + gain_tolerance:g}); a log from another trial or "
+                        "subject, or a wrong force unit / calibration.")
     t_c = np.array([r[4] for r in rows])
     tau = np.array([r[5] for r in rows])
     sig = np.array([r[6] for r in rows])
     u = t_c - tau
     est, why = _decide_drift(estimate_drift, u, sig, drift_bound_ppm)
     off, d, s_off, s_d, est, res = _linear_fit(u, tau, sig, estimate_drift=est, drift_bound_ppm=drift_bound_ppm)
+    # every contact's lag must lie inside the window (with the drift slack): no answer from outside it
+    span = float(t_log[-1] - t_log[0])
+    slack = 2.5 * h + drift_bound_ppm * 1e-6 * span
+    if np.any(tau < lo - slack) or np.any(tau > hi + slack):
+        raise SyncError(f"xcorr: the fitted offset ({np.median(tau):.6g} s) lies outside the search window "
+                        f"[{lo:.6g}, {hi:.6g}] s; widen search_s or set offset_guess_s.")
+    n_agree = int(np.sum(np.abs(res) <= np.maximum(3.0 * sig * math.sqrt(max(1.0, len(rows) - 1)), 2.0 / trial.analog.rate_hz)))
     corr = np.array([r[7] for r in rows])
-    q = _quality(float(np.mean(corr)), ratio)
+    q = _quality(1.0 - best.resid, 1.0 / ratio if math.isfinite(ratio) else 0.0)
     table = Table({"foot": np.array([r[0] for r in rows]), "plate": np.array([r[1] for r in rows]),
                    "t_on": np.array([r[2] for r in rows]), "t_off": np.array([r[3] for r in rows]),
                    "t_mocap": t_c, "t_log": u, "lag": tau, "lag_uncertainty": sig, "residual": res,
-                   "correlation": corr, "gain": np.array([r[8] for r in rows])},
+                   "correlation": corr, "gain": gains},
                   {"t_on": "s", "t_off": "s", "t_mocap": "s", "t_log": "s", "lag": "s", "lag_uncertainty": "s",
                    "residual": "s"}, {"match_kind": "plate contact"})
     msg = (f"xcorr: {len(rows)} plate contact(s) ({', '.join(sorted({r[0] for r in rows}))}), correlation "
-           f"{np.min(corr):.4f}..{np.max(corr):.4f}, second peak ratio {ratio:.3f}; {why}.")
-    params = dict(params, coarse_step_s=h, swing_margin_s=margin_s)
-    return SyncResult("xcorr", off, d, s_off, s_d, q, len(rows), msg, True, est, ratio, table, params)
+           f"{np.min(corr):.4f}..{np.max(corr):.4f}, {desc}, distinctness {ratio:.3g}; gains "
+           f"{np.min(gains):.3f}..{np.max(gains):.3f}; {why}.")
+    params = dict(params, n_contacts_agreeing=n_agree, residual_fraction=best.resid,
+                  rival_residual_fraction=rival.resid if rival else None,
+                  coarse_ncc={k: float(v) for k, v in coarse_best.items()})
+    return SyncResult("xcorr", off, d, s_off, s_d, q, len(rows), msg, True, est,
+                      (1.0 / ratio) if math.isfinite(ratio) else 0.0, table, params)
 
 
 def _corr_length(x: np.ndarray) -> float:
@@ -748,7 +847,9 @@ def _sync_events(trial, log, *, lo, hi, event_ambiguity_ratio, estimate_drift, d
     sig = np.full(ul.size, s_each)
     est, why = _decide_drift(estimate_drift, ul, sig, drift_bound_ppm)
     off, d, s_off, s_d, est, res = _linear_fit(ul, um - ul, sig, estimate_drift=est, drift_bound_ppm=drift_bound_ppm)
-    s_off = math.hypot(s_off, 1.0 / trial.points.rate_hz)  # kinematic events carry a bias of about a frame
+    # kinematic events (Zeni et al. 2008) carry a bias against force events of a frame or two and ~15 ms in
+    # mean (strike and off biases differ); the uncertainty keeps both as a floor
+    s_off = math.hypot(s_off, 1.0 / trial.points.rate_hz, _KINEMATIC_BIAS_S)
     rms = float(np.sqrt(np.mean(res**2)))
     frac = len(pairs) / max(len(kin), 1)
     q = _quality(frac * (1.0 - min(1.0, rms / event_tolerance_s)), ratio)
@@ -762,6 +863,123 @@ def _sync_events(trial, log, *, lo, hi, event_ambiguity_ratio, estimate_drift, d
 
 
 # ----------------------------------------------------------------------------------------------
+# does the log belong to the trial?
+# ----------------------------------------------------------------------------------------------
+def _load_peak_n(log, foot: str) -> float:
+    """Typical stance peak of a shoe: the 99th percentile of |F| over the log, N."""
+    f = _shoe_magnitude(log, foot)
+    f = f[np.isfinite(f)]
+    return float(np.percentile(f, 99)) if f.size else 0.0
+
+
+def _check_amplitudes(trial: Trial, log, load_range_bw: tuple[float, float]) -> list[str]:
+    """Shoe peaks against body weight (or, without a body mass, the plate peaks); raises on a mismatch."""
+    notes = []
+    mass = float(getattr(trial.subject, "mass_kg", float("nan")))
+    peaks = {f: _load_peak_n(log, f) for f in _log_feet(log)}
+    if np.isfinite(mass) and mass > 0:
+        ref, what = 9.81 * mass, f"body weight ({mass:.4g} kg x g = {9.81 * mass:.0f} N)"
+    else:
+        plate_peaks = [float(np.nanmax(np.linalg.norm(p.force, axis=1))) for p in trial.forceplates
+                       if np.isfinite(p.force).any()]
+        plate_peaks = [p for p in plate_peaks if p > 100.0]
+        if not plate_peaks:
+            notes.append("amplitude check skipped: no body mass and no loaded plate in the trial")
+            return notes
+        ref, what = float(np.median(plate_peaks)), f"the median plate peak ({np.median(plate_peaks):.0f} N)"
+    lo, hi = load_range_bw
+    for f, pk in peaks.items():
+        if not lo * ref <= pk <= hi * ref:
+            raise SyncError(f"the log {log.path} does not fit trial {trial.trial_id!r}: the {f} shoe peaks at "
+                            f"{pk:.0f} N, {pk / ref:.2g} times {what}; a walking stance peaks at {lo:g}-{hi:g} "
+                            "times that. A flat log, a log of another subject, or a wrong force unit?")
+    notes.append("shoe peaks " + ", ".join(f"{f} {pk / ref:.2f}" for f, pk in peaks.items()) + f" x {what}")
+    return notes
+
+
+def _event_sequence(trial: Trial, log, res: SyncResult, *, threshold_n: float, markers, tolerance_s: float,
+                    guard_s: float = 0.3):
+    """Kinematic foot strikes/offs (markers) against the shoe's contact events mapped to the mocap clock.
+
+    Returns (n_matched, n_kinematic, n_shoe, rms_s) over the trial minus ``guard_s`` at each end, or
+    None when the markers do not allow kinematic events.
+    """
+    from ..gait.events import detect_force_events, detect_kinematic_events
+
+    tm = np.asarray(trial.points.time, dtype=float)
+    try:
+        pelvis = pelvis_centre(trial, markers)
+    except (KeyError, ValueError):
+        return None
+    a, b = tm[0] + guard_s, tm[-1] - guard_s
+    kin_ev, shoe_ev = [], []
+    for f in _log_feet(log):
+        try:
+            pts = foot_points(trial, f, markers=markers)
+        except (KeyError, ValueError):
+            return None
+        fs, fo = detect_kinematic_events(tm, pts["heel"], pts["toe"], pelvis)
+        force, _ = log.foot_wrench(f)
+        on, off = detect_force_events(log.time, force[:, 1], threshold_n=threshold_n)
+        kin_ev.append((np.asarray(fs, dtype=float), np.asarray(fo, dtype=float)))
+        shoe_ev.append((res.to_mocap(np.asarray(on, dtype=float)), res.to_mocap(np.asarray(off, dtype=float))))
+
+    def count(exchange: bool):
+        n_match = n_kin = n_shoe = 0
+        d_all = []
+        for (fs, fo), (on, off) in zip(kin_ev, shoe_ev):
+            for kin, sh in (((fs, on), (fo, off)) if not exchange else ((fs, off), (fo, on))):
+                kin = kin[(kin >= a) & (kin <= b)]
+                sh = sh[(sh >= a) & (sh <= b)]
+                n_kin += kin.size
+                n_shoe += sh.size
+                for t in kin:
+                    d = float(np.min(np.abs(sh - t))) if sh.size else math.inf
+                    if d <= tolerance_s:
+                        n_match += 1
+                        d_all.append(d)
+        return n_match, n_kin, n_shoe, float(np.sqrt(np.mean(np.square(d_all)))) if d_all else math.nan
+
+    # without a travelling pelvis (treadmill) the kinematic rule may take strikes for offs: both readings
+    straight, exchanged = count(False), count(True)
+    best = exchanged if exchanged[0] > straight[0] else straight
+    if best[1] == 0:
+        return None
+    return best
+
+
+def _check_belongs(trial, log, res: SyncResult, *, threshold_n, markers, tolerance_s, min_evidence,
+                   load_range_bw) -> SyncResult:
+    """Refuse (SyncError) a result the evidence does not support; add what was checked to the message."""
+    notes = _check_amplitudes(trial, log, load_range_bw)
+    seq = _event_sequence(trial, log, res, threshold_n=threshold_n, markers=markers, tolerance_s=tolerance_s)
+    events_agree = False
+    if seq is None:
+        notes.append("no kinematic events to check the shoe's contact sequence")
+    else:
+        n_match, n_kin, n_shoe, rms = seq
+        notes.append(f"{n_match} of {n_kin} kinematic events matched by shoe events ({n_shoe} in the trial)")
+        if n_kin >= 3 and n_match < 0.5 * n_kin:
+            raise SyncError(f"{res.method}: the log {log.path} does not follow the foot markers of trial "
+                            f"{trial.trial_id!r} at offset {res.offset_s:.4f} s: only {n_match} of {n_kin} "
+                            f"kinematic foot strikes/offs have a shoe event within {tolerance_s:g} s "
+                            f"({n_shoe} shoe events). A log from another trial, or swapped feet?")
+        events_agree = n_match >= 3 and n_match >= 0.7 * n_kin
+    if res.method == "xcorr":
+        n_plate = int(res.params.get("n_contacts_agreeing", res.n_matches))
+        n_ev = n_plate + int(events_agree)
+        if n_ev < min_evidence:
+            raise SyncError(f"xcorr: {n_plate} plate contact(s)" + (" and the kinematic event sequence"
+                            if events_agree else "") + f" support offset {res.offset_s:.4f} s: fewer than "
+                            f"{min_evidence} independent pieces of evidence (one stance-shaped match is not proof "
+                            "that the log belongs to this trial). Use a trigger, or a trial with more plate "
+                            "contacts or foot markers.")
+        notes.append(f"{n_ev} independent pieces of evidence agree")
+    return _replace(res, message=res.message + " Checks: " + "; ".join(notes) + ".",
+                    params=dict(res.params, event_sequence=list(seq) if seq else None))
+
+
+# ----------------------------------------------------------------------------------------------
 # public entry
 # ----------------------------------------------------------------------------------------------
 def estimate_sync(trial: Trial, log, *, method: str = "auto", contacts=None, offset_guess_s: float | None = None,
@@ -770,7 +988,8 @@ def estimate_sync(trial: Trial, log, *, method: str = "auto", contacts=None, off
                   coarse_rate_hz: float = 200.0, trigger_channel: str | None = None,
                   trigger_threshold: float | None = None, threshold_n: float = 20.0,
                   event_tolerance_s: float = 0.06, event_ambiguity_ratio: float = 0.7, markers=None,
-                  min_quality: float = 0.3) -> SyncResult:
+                  min_quality: float = 0.3, distinct_ratio: float = 4.0, gain_tolerance: float = 0.25,
+                  min_evidence: int = 2, load_range_bw: tuple[float, float] = (0.5, 3.0)) -> SyncResult:
     """Estimate offset and drift of a force log's clock against the motion-capture clock.
 
     Parameters
@@ -829,16 +1048,35 @@ def estimate_sync(trial: Trial, log, *, method: str = "auto", contacts=None, off
     markers : MarkerSet, str, mapping or None, default None
         Marker set for the foot and pelvis markers (None: Plug-in Gait).
     min_quality : float, default 0.3
-        Below this quality the result has ``success=False``.
+        Below this quality the sync is refused.
+    distinct_ratio : float, default 4.0
+        xcorr: the best match must leave at least this many times less residual
+        (``sum (plate - g shoe)^2 / sum plate^2`` over the plate contacts) than
+        the best rival: another offset more than 0.1 s away, or the feet
+        exchanged.
+    gain_tolerance : float, default 0.25
+        xcorr: each contact's plate/shoe gain must lie within a factor
+        ``1 + gain_tolerance`` of 1.
+    min_evidence : int, default 2
+        xcorr: independent pieces of evidence that must agree: each plate
+        contact whose lag fits the clock model, plus the kinematic event
+        sequence (foot strikes/offs from the markers matched by shoe events).
+    load_range_bw : (float, float), default (0.5, 3.0)
+        Every shoe's stance peak (99th percentile of ``|F|``) must lie in this
+        range of body weights (of the median plate peak without a body mass).
 
     Returns
     -------
     SyncResult
+        Always ``success=True``: every refusal raises.
 
     Raises
     ------
     SyncError
-        No usable evidence, evidence outside the window, or ambiguity.
+        The refusal, with its reason: no usable evidence, evidence outside the
+        window, ambiguity, feet swapped, amplitudes that do not fit the trial,
+        too little independent evidence, a shoe contact sequence that does not
+        follow the markers, or a quality below ``min_quality``.
     ValueError
         Unknown ``method`` (with the allowed values).
     """
@@ -886,17 +1124,19 @@ def estimate_sync(trial: Trial, log, *, method: str = "auto", contacts=None, off
             contacts = assign_plate_contacts(trial, threshold_n=threshold_n, markers=markers)
         res = _sync_xcorr(trial, log, contacts, lo=lo, hi=hi, ambiguity_ratio=ambiguity_ratio,
                           estimate_drift=estimate_drift, drift_bound_ppm=drift_bound_ppm, margin_s=swing_margin_s,
-                          coarse_rate_hz=coarse_rate_hz, params=params)
+                          coarse_rate_hz=coarse_rate_hz, distinct_ratio=distinct_ratio,
+                          gain_tolerance=gain_tolerance, params=params)
     else:
         res = _sync_events(trial, log, lo=lo, hi=hi, event_ambiguity_ratio=event_ambiguity_ratio,
                            estimate_drift=estimate_drift,
                            drift_bound_ppm=drift_bound_ppm, threshold_n=threshold_n, markers=markers,
                            event_tolerance_s=event_tolerance_s, params=params)
+    res = _check_belongs(trial, log, res, threshold_n=threshold_n, markers=markers, tolerance_s=event_tolerance_s,
+                         min_evidence=min_evidence, load_range_bw=load_range_bw)
+    if res.quality < min_quality:
+        raise SyncError(f"{res.method}: quality {res.quality:.2f} is below min_quality {min_quality:g}. {res.message}")
     if method == "auto":
         res = _replace(res, message=f"auto -> {res.message}")
-    if res.quality < min_quality:
-        res = _replace(res, success=False, message=res.message + f" Quality {res.quality:.2f} is below "
-                       f"min_quality {min_quality:g}.")
     return res
 
 
