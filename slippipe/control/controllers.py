@@ -223,11 +223,17 @@ class PhaseController:
         Torque-constraint direction; required when the constraint has fewer than 6 outputs.
     time_offset : float, default 0.0
         Added to the simulation time to get the constraint's time (time phases), s.
+    torque_weights : array_like, shape (6,), optional
+        With fewer than 6 outputs, solve the weighted minimum-norm problem
+        ``min sum_j w_j u_j^2`` subject to the output equations instead of ``r_u^T u = 0``
+        (model.md §3 fallback). It is the same as the constraint ``r^T u = 0`` with the
+        state-dependent ``r = W n_w``, ``n_w`` the ``W``-weighted null vector of ``J_y A_u``,
+        which is always well posed; ``r_u`` is then not needed.
     """
 
     def __init__(self, constraint: VirtualConstraint, p: BipedParams, *, mode, gains: Gains = Gains(),
                  mu: float = 0.0, slip_sign_st: float = 0.0, slip_sign_sw: float = 0.0, r_u=None,
-                 time_offset: float = 0.0):
+                 time_offset: float = 0.0, torque_weights=None):
         self.constraint = constraint
         self.p = p
         self.mode = mode
@@ -239,7 +245,14 @@ class PhaseController:
         k = constraint.H0.shape[0]
         if k > 6:
             raise ParameterError(f"PhaseController: {k} outputs exceed the 6 actuators")
-        if k < 6:
+        self.torque_weights = None
+        if torque_weights is not None and k < 6:
+            w = np.asarray(torque_weights, dtype=float).reshape(-1)
+            if w.shape != (6,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
+                raise ParameterError(f"PhaseController: torque_weights must be 6 positive numbers, got {w}")
+            self.torque_weights = w
+            self.r_u = np.zeros((0, 6))
+        elif k < 6:
             if r_u is None:
                 raise ParameterError(
                     f"PhaseController {constraint.phase!r}: {k} outputs need {6 - k} torque constraint(s) r_u")
@@ -280,14 +293,26 @@ class PhaseController:
         v = -self.gains.kp * y - self.gains.kd * ydot
         M = J9 @ aff.A_u
         rhs = v - J9 @ aff.a0 - b
-        if self.r_u.shape[0]:
-            M = np.vstack([M, self.r_u])
-            rhs = np.concatenate([rhs, np.zeros(self.r_u.shape[0])])
-        cond = float(np.linalg.cond(M)) if condition else float("nan")
-        try:
-            u = np.linalg.solve(M, rhs)
-        except np.linalg.LinAlgError:
-            u = np.full(6, np.nan)
-            cond = float("inf")
+        if self.torque_weights is not None:
+            Winv = 1.0 / self.torque_weights
+            AW = M * Winv  # A W^-1
+            N = AW @ M.T
+            # condition of the weighted decoupling matrix A W^-1/2 (N is its Gram matrix)
+            cond = float(np.sqrt(np.linalg.cond(N))) if condition else float("nan")
+            try:
+                u = Winv * (M.T @ np.linalg.solve(N, rhs))
+            except np.linalg.LinAlgError:
+                u = np.full(6, np.nan)
+                cond = float("inf")
+        else:
+            if self.r_u.shape[0]:
+                M = np.vstack([M, self.r_u])
+                rhs = np.concatenate([rhs, np.zeros(self.r_u.shape[0])])
+            cond = float(np.linalg.cond(M)) if condition else float("nan")
+            try:
+                u = np.linalg.solve(M, rhs)
+            except np.linalg.LinAlgError:
+                u = np.full(6, np.nan)
+                cond = float("inf")
         return ControlResult(u=u, qddot=aff.a0 + aff.A_u @ u, forces=aff.f0 + aff.F_u @ u, y=y, ydot=ydot,
                              condition=cond, theta=theta)

@@ -81,6 +81,8 @@ class PhaseSpec:
         Torque-constraint direction(s) for phases with fewer than 6 outputs.
     alternatives : tuple of VirtualConstraint
         Tried in order when the phase fails with ``constraint`` (``--gamma auto``).
+    torque_weights : numpy.ndarray, shape (6,), optional
+        Weighted minimum-norm torques instead of ``r_u`` (see ``PhaseController``).
     refit : callable, optional
         ``refit(vc, q_a, qdot_a) -> VirtualConstraint``: the constraint re-fitted with its
         start tied to the state entering the phase (``y = 0``, ``ydot = 0``); applied to every
@@ -103,6 +105,7 @@ class PhaseSpec:
     r_u: np.ndarray | None = None
     alternatives: tuple = ()
     refit: object = None
+    torque_weights: np.ndarray | None = None
 
     @property
     def candidates(self) -> tuple:
@@ -137,6 +140,9 @@ class HybridOptions:
         Longest phase (guards mode) in recorded durations.
     fn_tol_bw : float, default 1e-6
         Tolerance of the ``F_n >= 0`` and friction checks, body weights.
+    cone_min_fn_bw : float, default 0.1
+        The friction cone is checked where the foot carries more than this many body weights
+        (the RCOF threshold of model.md §5; at touchdown and toe-off ``F_x/F_n`` is undefined).
     ankle_impulse : bool, default True
         Impulsive ankle torques at touchdown (see ``_Integrator.ankle_impulse``).
     """
@@ -150,6 +156,7 @@ class HybridOptions:
     guard_time_factor: float = 1.6
     fn_tol_bw: float = 1e-6
     ankle_impulse: bool = True
+    cone_min_fn_bw: float = 0.1
 
     def __post_init__(self):
         if self.switch not in ("events", "guards"):
@@ -273,7 +280,8 @@ class _Integrator:
             s_sw = math.copysign(1.0, v[2]) if abs(v[2]) > 1e-3 else (spec.slip_sign_sw or 1.0)
         offset = (spec.t_start - t0) if vc.parametrization == "time" else 0.0
         ctrl = PhaseController(vc, p, mode=(st_state, sw_state), gains=opts.gains, mu=spec.mu,
-                               slip_sign_st=s_st, slip_sign_sw=s_sw, r_u=spec.r_u, time_offset=offset)
+                               slip_sign_st=s_st, slip_sign_sw=s_sw, r_u=spec.r_u, time_offset=offset,
+                               torque_weights=spec.torque_weights)
         T = spec.duration
         guards = opts.switch == "guards"
         theta_phase = vc.parametrization == "theta"
@@ -325,7 +333,7 @@ class _Integrator:
                 fx, fn = r.forces[2 * i], r.forces[2 * i + 1]
                 if fn < -tol:
                     return f"{label} foot F_n = {fn:.4g} N < 0 (lifts off)"
-                if state == "stick" and abs(fx) > opts.mu_s * fn + tol:
+                if state == "stick" and fn > opts.cone_min_fn_bw * self.weight and abs(fx) > opts.mu_s * fn + tol:
                     return (f"{label} foot friction cone violated: |F_x|/F_n = {abs(fx) / max(fn, 1e-300):.3g} "
                             f"> mu_s = {opts.mu_s:.3g}")
             hip_y = _hip_height(xx[:9], p)
@@ -378,7 +386,7 @@ class _Integrator:
                 # events mode, S3: the foot sticks for the rest of the phase (S3 -> S1 dynamics)
                 st_state = "stick"
                 ctrl = PhaseController(vc, p, mode=(st_state, sw_state), gains=opts.gains, mu=spec.mu,
-                                       r_u=spec.r_u, time_offset=offset)
+                                       r_u=spec.r_u, time_offset=offset, torque_weights=spec.torque_weights)
                 g_ref, _, _ = _k.contact_terms(x[:9], x[9:], p.array, phi0_st, phi0_sw)
                 x = project(x)
                 rec.transition += "; slip stopped (model) at t = %.3f s" % t

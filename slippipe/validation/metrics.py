@@ -107,7 +107,8 @@ def q_metrics(model_windows, exp_windows) -> dict:
         "q_r": [pearson(M[:, j], X[:, j]) for j in range(7)],
         "q_peak_timing_pct": [float(np.nanmean(peaks[:, j])) if np.isfinite(peaks[:, j]).any() else float("nan")
                               for j in range(7)],
-        "q_mean_rmse_deg": float(np.nanmean([math.degrees(v) for v in rm])),
+        "q_mean_rmse_deg": float(np.mean([math.degrees(v) for v in rm if np.isfinite(v)]))
+        if np.isfinite(rm).any() else float("nan"),
         "n_windows": len(model_windows),
     }
 

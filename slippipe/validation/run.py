@@ -98,6 +98,9 @@ class ValidateOptions:
         trial's single-stance phases.
     restart : bool
         Restart from the measured state after a failed phase.
+    ds_law : {"weighted", "r_u"}
+        Double-stance torques: minimum ``sum (u_j / u_rms_j)^2`` with the RMS single-stance
+        inverse-dynamics torques (always well posed), or the paper's ``r_u^T u = 0``.
     tie_start : bool
         Re-fit each phase entered through a transition with ``alpha_0`` and ``alpha_1`` tied to
         the simulated state (``y = 0``, ``ydot = 0`` at its start; Eq. 9 for the rest, end point
@@ -116,6 +119,7 @@ class ValidateOptions:
     r_u: tuple | None = None
     restart: bool = True
     tie_start: bool = True
+    ds_law: str = "weighted"
 
     def to_attrs(self) -> dict:
         return {k: (v if not isinstance(v, tuple) else list(v)) for k, v in self.__dict__.items()}
@@ -133,13 +137,14 @@ def _derivatives(t, x):
     return d1, d2
 
 
-def inverse_dynamics_grf(q, qd, qdd, p, *, kind: str, r_u=None):
+def inverse_dynamics_grf(q, qd, qdd, p, *, kind: str, r_u=None, torque_weights=None):
     """Contact forces and torques of the model that reproduce a measured motion (model.md §2.2-2.3).
 
     Single stance (S1): ``F = D[7:9, :7] qddot + C qdot|_{7:9} + G[7:9]`` (Newton on the COM)
-    and ``u = (D qddot + C qdot + G)[1:7]``. Double stance: the 10 equations
-    ``B u + E^T F = D qddot + C qdot + G`` and ``r_u^T u = 0`` for ``u`` (6) and both feet's
-    forces (4), the stance foot sticking.
+    and ``u = (D qddot + C qdot + G)[1:7]``. Double stance: ``B u + E^T F = D qddot + C qdot + G``
+    (9 equations, 10 unknowns: ``u`` (6) and both feet's forces (4), the stance foot
+    sticking) closed by the controller's torque law: ``r_u^T u = 0``, or the weighted
+    minimum norm ``min sum_j w_j u_j^2`` with ``torque_weights``.
 
     Parameters
     ----------
@@ -148,8 +153,9 @@ def inverse_dynamics_grf(q, qd, qdd, p, *, kind: str, r_u=None):
     p : BipedParams
     kind : {"S1", "S2", "S3", "S4"}
         S3 is treated as S1 and S4 as S2 (the measured contact-point motion is not used).
-    r_u : numpy.ndarray, shape (6,)
-        Required for double stance.
+    r_u : numpy.ndarray, shape (6,), optional
+    torque_weights : numpy.ndarray, shape (6,), optional
+        One of the two is required in double stance (the weights win).
 
     Returns
     -------
@@ -166,15 +172,26 @@ def inverse_dynamics_grf(q, qd, qdd, p, *, kind: str, r_u=None):
     tau = D @ qdde + hq + G
     if kind in SS_KINDS:
         return np.array([tau[7], tau[8], 0.0, 0.0]), tau[1:7].copy()
-    if r_u is None:
-        raise ParameterError("inverse_dynamics_grf: double stance needs r_u")
     _, E, _ = _k.contact_terms(qe, qde, p.array, 0.0, 0.0)
+    if torque_weights is not None:
+        # rows 0, 7, 8 carry no torque: E^T F = tau there fixes F up to one null direction n_F
+        Er = E.T[[0, 7, 8]]  # (3, 4)
+        F_p = np.linalg.lstsq(Er, tau[[0, 7, 8]], rcond=None)[0]
+        n_F = np.linalg.svd(Er)[2][-1]
+        u_p = (tau - E.T @ F_p)[1:7]
+        d = (E.T @ n_F)[1:7]
+        w = np.asarray(torque_weights, dtype=float)
+        f = float(np.sum(w * u_p * d) / np.sum(w * d * d))
+        F = F_p + f * n_F
+        return F, (tau - E.T @ F)[1:7]
+    if r_u is None:
+        raise ParameterError("inverse_dynamics_grf: double stance needs r_u or torque_weights")
     A = np.zeros((10, 10))
     A[:9, :6] = INPUT_MATRIX
     A[:9, 6:] = E.T
     A[9, :6] = r_u
     b = np.concatenate([tau, [0.0]])
-    z = np.linalg.lstsq(A, b, rcond=None)[0]
+    z = np.linalg.solve(A, b)
     return z[6:].copy(), z[:6].copy()
 
 
@@ -297,9 +314,19 @@ def build_phases(data: TrialData, subject: SubjectModel, options: ValidateOption
     # measured derivatives within each phase (labels are constant inside)
     deriv = {}
     U = []
+    # derivatives over runs of constant stance label (the labels change only at strikes), so that
+    # phase ends get central differences where the data continue (toe-off, slip start/stop)
+    st = np.asarray(data.stance).astype(str)
+    ok = np.all(np.isfinite(data.q), axis=1) & (st != "")
+    run_id = np.cumsum(np.r_[True, (st[1:] != st[:-1]) | (ok[1:] != ok[:-1])])
+    qd_all = np.full_like(data.q, np.nan)
+    qdd_all = np.full_like(data.q, np.nan)
+    for r in np.unique(run_id[ok]):
+        m = np.flatnonzero((run_id == r) & ok)
+        if m.size >= 3:
+            qd_all[m], qdd_all[m] = _derivatives(data.time[m], data.q[m])
     for ph in phases:
-        t = data.time[ph.idx]
-        qd, qdd = _derivatives(t, data.q[ph.idx])
+        qd, qdd = qd_all[ph.idx], qdd_all[ph.idx]
         deriv[ph.name] = (qd, qdd)
         if ph.kind in SS_KINDS:
             for k in range(ph.idx.size):
@@ -316,6 +343,10 @@ def build_phases(data: TrialData, subject: SubjectModel, options: ValidateOption
         r_u = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
         r_src = "no single-stance torques: stance-ankle torque direction (fallback)"
     gammas = list(GAMMA_GRID) if options.gamma == "auto" else [float(options.gamma)]
+    # weights of the minimum-norm DS law: 1 / (RMS single-stance torque)^2 per joint
+    rms = np.sqrt(np.nanmean(U**2, axis=0)) if U.shape[0] else np.ones(6)
+    rms = np.where(np.isfinite(rms) & (rms > 1e-3 * max(np.nanmax(rms), 1e-9)), rms, max(np.nanmax(rms), 1.0))
+    w_u = 1.0 / rms**2
     fits: dict = {}
     chains: dict = {}
     prev_vc = None
@@ -358,10 +389,12 @@ def build_phases(data: TrialData, subject: SubjectModel, options: ValidateOption
                          slip_sign_sw=1.0 if ph.kind == "S4" else 0.0,
                          r_u=r_u[None, :] if len(OUTPUTS[ph.kind]) < 6 else None,
                          alternatives=tuple(c[1] for c in cands[1:]),
-                         refit=refit if options.tie_start else None)
+                         refit=refit if options.tie_start else None,
+                         torque_weights=w_u if (options.ds_law == "weighted" and len(OUTPUTS[ph.kind]) < 6)
+                         else None)
         chains.setdefault(ph.chain, []).append(spec)
         prev_vc, prev_chain = cands[0][1], ph.chain
-    return list(chains.values()), fits, r_u, r_src, U, phases, deriv
+    return list(chains.values()), fits, r_u, r_src, U, phases, deriv, w_u
 
 
 # ---------------------------------------------------------------------------------------------
@@ -534,7 +567,7 @@ def validate_trial(data: TrialData, subject: SubjectModel, options: ValidateOpti
     p = subject.params
     weight = p.total_mass * p.gravity
     problems: list = []
-    chains, fits, r_u, r_src, U, phases, deriv = build_phases(data, subject, options)
+    chains, fits, r_u, r_src, U, phases, deriv, w_u = build_phases(data, subject, options)
     hopts = HybridOptions(gains=Gains(options.kp, options.kd), switch=options.switch, dt=options.dt,
                           mu_s=options.mu_s, restart=options.restart)
     sims = []
@@ -674,7 +707,8 @@ def validate_trial(data: TrialData, subject: SubjectModel, options: ValidateOpti
         qd, qdd = deriv[ph.name]
         other = "left" if ph.side == "right" else "right"
         for k, i in enumerate(ph.idx):
-            f, _ = inverse_dynamics_grf(data.q[i], qd[k], qdd[k], p, kind=ph.kind, r_u=r_u)
+            f, _ = inverse_dynamics_grf(data.q[i], qd[k], qdd[k], p, kind=ph.kind, r_u=r_u,
+                                        torque_weights=w_u if options.ds_law == "weighted" else None)
             id_side[ph.side][i] = f[:2]
             id_side[other][i] = f[2:] if ph.kind in DS_KINDS else (0.0, 0.0)
             if com_acc is not None and ph.kind in SS_KINDS:
