@@ -3,19 +3,22 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
+EXTRAS ?= test
 
-.PHONY: demo test test-all bench clean-venv
+.PHONY: demo test test-all fuzz bench clean-venv
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m pip install --quiet -e '.[$(EXTRAS)]'
 	touch $(STAMP)
 
-## demo: install, then ingest the bundled sample trials in raw/ into processed/
+## demo: install, then ingest -> validate -> report on the bundled sample trials in raw/
 demo: $(STAMP)
 	$(BIN)/slippipe ingest raw/ -o processed/ --force
-	$(BIN)/slippipe info processed/sub-btk01/ses-01/sub-btk01_ses-01_task-walk_run-01_desc-slippipe_trial.h5
+	$(BIN)/slippipe validate processed/ --force
+	$(BIN)/slippipe report processed/ -o reports/
+	@echo "report: $(CURDIR)/reports/index.html"
 
 ## test: install, then run the default test suite (slow tests excluded)
 test: $(STAMP)
@@ -25,10 +28,13 @@ test: $(STAMP)
 test-all: $(STAMP)
 	$(BIN)/python -m pytest -q
 
+## fuzz: the long fuzz profile (>= 2,000 mutated inputs)
+fuzz: $(STAMP)
+	SLIPPIPE_FUZZ=long $(BIN)/python -m pytest -q tests/fuzz
+
 ## bench: speed figures as ratios against baselines measured in the same run
 bench: $(STAMP)
-	$(BIN)/python benchmarks/bench_ingest.py
-	@for b in benchmarks/bench_*.py; do [ "$$b" = benchmarks/bench_ingest.py ] || $(BIN)/python $$b; done
+	@for b in benchmarks/bench_*.py; do $(BIN)/python $$b || exit 1; done
 
 clean-venv:
 	rm -rf $(VENV)

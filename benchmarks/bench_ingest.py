@@ -3,7 +3,12 @@
 1. For the three largest gait files of the public set: wall time of ``ingest_file`` (read,
    every ingest stage, HDF5 write) against a plain py-c3d read of all frames of the same file
    (``Reader.read_frames`` collected into arrays). Goal: ratio <= 1.5.
-2. A batch of 20 trials: ``--jobs 2`` against ``--jobs 1``. Goal: speed-up >= 1.7 (2 cores).
+2. A batch of 40 trials: ``--jobs 2`` and a Dask LocalCluster of 2 workers against ``--jobs 1``.
+   Goals: ``--jobs 2`` >= 1.7x faster; Dask within 20 % of ``--jobs 2`` (its cluster start-up is
+   reported separately, not counted).
+3. Storage: trial-file bytes against the C3D bytes, and write time, with LZF (the default) and
+   without compression (``--no-compress``). Goal: files no larger than their C3D, at a write-time
+   cost under 10 %.
 
 Run: ``python benchmarks/bench_ingest.py`` (or ``make bench``). Medians of repeated runs; the
 machine's noise is a few percent, so differences below ~10 % mean nothing.
@@ -88,22 +93,65 @@ def main(repeat: int = 7) -> int:
 
         batch = tmp / "batch"
         batch.mkdir()
-        src = PUBLIC / "c3dorg/pyCGM2_lower_limb_CGM24_Walking01.c3d"
+        sources = [PUBLIC / r for r in ("c3dorg/pyCGM2_lower_limb_CGM24_Walking01.c3d",
+                                        "btkdata/PiG_Motion-FlatFoot-Full.c3d", "biomechzoo/HC002D06.c3d",
+                                        "btkdata/PiG_Motion3_FF.c3d")]
         files = []
-        for i in range(20):
+        for i in range(40):
             dst = batch / f"trial{i:02d}.c3d"
-            shutil.copy(src, dst)
+            shutil.copy(sources[i % len(sources)], dst)
             files.append(dst)
+        from slippipe.runner import DaskExecutor, ProcessExecutor
+
         timings = {}
-        for jobs in (1, 2):
-            def run(jobs=jobs):
-                out_dir = tmp / f"out{jobs}"
-                shutil.rmtree(out_dir, ignore_errors=True)
-                res = ingest_batch(files, out_dir, options=IngestOptions(force=True), jobs=jobs)
-                assert all(r.status == "ok" for r in res), [r.error for r in res if r.status != "ok"]
-            timings[jobs] = _median_time(run, max(3, repeat // 2))
-        print(f"batch of 20 trials: --jobs 1 {timings[1]:.2f} s, --jobs 2 {timings[2]:.2f} s, "
-              f"speed-up {timings[1] / timings[2]:.2f} (goal >= 1.7)")
+
+        def run_batch(label, **kw):
+            out_dir = tmp / f"out-{label}-{next(counter)}"
+            res = ingest_batch(files, out_dir, options=IngestOptions(), **kw)
+            assert all(r.status == "ok" for r in res), [r.error for r in res if r.status != "ok"]
+
+        n_rep = max(2, repeat // 3)
+        timings["jobs1"] = _median_time(lambda: run_batch("j1", jobs=1), n_rep)
+        pool = ProcessExecutor(2)
+        timings["jobs2"] = _median_time(lambda: run_batch("j2", executor=pool), n_rep)
+        try:
+            dask_ex = DaskExecutor("local", n_workers=2)
+        except Exception as exc:  # noqa: BLE001 - dask is an optional extra
+            dask_ex = None
+            print(f"dask: not measured ({exc})")
+        if dask_ex is not None:
+            try:
+                timings["dask"] = _median_time(lambda: run_batch("dask", executor=dask_ex), n_rep)
+            finally:
+                dask_ex.close()
+        print(f"batch of {len(files)} trials (median of {n_rep} runs after a warm-up):")
+        print(f"  --jobs 1            {timings['jobs1']:7.2f} s")
+        print(f"  --jobs 2            {timings['jobs2']:7.2f} s   speed-up {timings['jobs1'] / timings['jobs2']:.2f} "
+              "(goal >= 1.7)")
+        if "dask" in timings:
+            print(f"  dask LocalCluster 2 {timings['dask']:7.2f} s   speed-up {timings['jobs1'] / timings['dask']:.2f}; "
+                  f"{timings['dask'] / timings['jobs2']:.2f} x the time of --jobs 2 (goal <= 1.2); cluster start-up "
+                  f"{dask_ex.startup_s:.2f} s (not counted)")
+
+        print("storage (the public gait files above, one trial each):")
+        print(f"{'file':45s} {'C3D MB':>7s} {'LZF MB':>7s} {'none MB':>7s} {'LZF/C3D':>7s} {'t LZF':>7s} {'t none':>7s}")
+        for src in sources:
+            sizes, times = {}, {}
+            for label, compress in (("lzf", True), ("none", False)):
+                outs = []
+
+                def one(compress=compress, outs=outs):
+                    out = tmp / f"store{next(counter)}.h5"
+                    r = ingest_file(src, out, trial_id="s", options=IngestOptions(compress=compress))
+                    assert r.status == "ok", r.error
+                    outs.append(out)
+
+                times[label] = _median_time(one, 3)
+                sizes[label] = outs[-1].stat().st_size
+            c3d_mb = src.stat().st_size / 1e6
+            print(f"{src.parent.name + '/' + src.name:45s} {c3d_mb:7.2f} {sizes['lzf'] / 1e6:7.2f} "
+                  f"{sizes['none'] / 1e6:7.2f} {sizes['lzf'] / 1e6 / c3d_mb:7.2f} {times['lzf']:7.2f} "
+                  f"{times['none']:7.2f}")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return 0

@@ -443,9 +443,12 @@ class InProcessExecutor:
     name = "in-process"
 
     def map_unordered(self, fn: Callable, tasks: Sequence) -> Iterable[tuple[int, object]]:
-        """Yield ``(index, result)`` as each task finishes."""
+        """Yield ``(index, result)`` as each task finishes; a task that raises gives its exception."""
         for i, task in enumerate(tasks):
-            yield i, fn(task)
+            try:
+                yield i, fn(task)
+            except Exception as exc:  # noqa: BLE001 - reported like a failed worker task
+                yield i, exc
 
     def close(self) -> None:
         """Nothing to release."""
@@ -563,7 +566,7 @@ def run_batch(fn: Callable, tasks: Sequence, *, describe: Callable[[object], tup
         In the order of `tasks` (only those run, with `fail_fast`).
     """
     results: list[TrialResult | None] = [None] * len(tasks)
-    if fail_fast or executor is None or len(tasks) <= 1:
+    if fail_fast or executor is None:
         executor = InProcessExecutor()
     for i, r in executor.map_unordered(fn, tasks):
         if isinstance(r, BaseException):
