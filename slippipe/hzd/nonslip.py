@@ -181,7 +181,7 @@ class NonslipZeroDynamics:
         """Closed-form ``xi2(theta)`` (same sign as ``xi2_plus``), NaN where the phase cannot reach."""
         z = self.zeta(theta, 0.5 * float(xi2_plus) ** 2)
         with np.errstate(invalid="ignore"):
-            return np.where(z >= 0, np.sign(xi2_plus) * np.sqrt(np.maximum(z, 0.0)), np.nan)
+            return np.where(z >= 0, np.sign(xi2_plus) * np.sqrt(2.0 * np.maximum(z, 0.0)), np.nan)
 
     def thetadot(self, theta, xi2_plus: float):
         """Closed-form ``thetadot(theta) = xi2 / I`` (rad/s)."""

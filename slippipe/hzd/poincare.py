@@ -102,7 +102,7 @@ class PoincareResult:
         z = (0.5 * xp**2 - self.V_minus) / self.F_minus
         ok = (0.5 * xp**2 > self.V_max) & (np.sign(xp) == np.sign(xi2))
         with np.errstate(invalid="ignore"):
-            return np.where(ok & (z > 0), np.sign(xi2) * np.sqrt(np.maximum(z, 0.0)), np.nan)
+            return np.where(ok & (z > 0), np.sign(xi2) * np.sqrt(2.0 * np.maximum(z, 0.0)), np.nan)
 
 
 def poincare_map(
