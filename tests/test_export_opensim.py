@@ -226,6 +226,54 @@ def test_model_mass_and_joint_conventions(one_sample):
     assert shank.get(2) == pytest.approx(-0.2, abs=1e-12)
 
 
+def test_osim_bodies_equal_biped_params(tmp_path):
+    """Every mass, centre of mass, sagittal inertia and joint offset of the .osim is slippipe's BipedParams."""
+    from slippipe.export.opensim import build_model
+    from slippipe.io.opensim import write_osim
+    from slippipe.model.params import from_height_mass
+
+    p = from_height_mass(1.62, 58.0, table="deleva_f")
+    path = write_osim(tmp_path / "m.osim", build_model(p, name="check", hip_half_width_m=0.08))
+    model = osim.Model(str(path))
+    state = model.initSystem()
+    assert model.getTotalMass(state) == pytest.approx(p.total_mass, rel=1e-14)
+    assert model.getGravity().to_numpy() == pytest.approx([0.0, -p.gravity, 0.0])
+    bodies = model.getBodySet()
+    expect = {"hat": (p.hat_mass, (0.0, p.hat_com), p.hat_inertia)}
+    for s in "lr":
+        expect[f"thigh_{s}"] = (p.thigh_mass, (0.0, -p.thigh_com), p.thigh_inertia)
+        expect[f"shank_{s}"] = (p.shank_mass, (0.0, -p.shank_com), p.shank_inertia)
+        expect[f"foot_{s}"] = (p.foot_mass, (p.foot_com_x, p.foot_com_y), p.foot_inertia)
+    for name, (m, c, izz) in expect.items():
+        b = bodies.get(name)
+        assert b.getMass() == m
+        np.testing.assert_array_equal(b.getMassCenter().to_numpy()[:2], c)
+        assert b.getInertia().getMoments().to_numpy()[2] == izz
+    joints = model.getJointSet()
+    for s in "lr":
+        assert joints.get(f"knee_{s}").get_frames(0).get_translation().to_numpy()[1] == -p.thigh_length
+        assert joints.get(f"ankle_{s}").get_frames(0).get_translation().to_numpy()[1] == -p.shank_length
+    # forward kinematics: the posed OpenSim model has slippipe.model's 7-link geometry (left leg = stance)
+    from slippipe.gait.sagittal import q_from_segment_angles
+    from slippipe.model import forward_kinematics
+
+    cs = model.getCoordinateSet()
+    pose = {"hat_tilt": 0.1, "hip_tx": 0.3, "hip_ty": 0.9, "hip_flexion_l": 0.4, "knee_flexion_l": 0.7,
+            "ankle_flexion_l": -0.2, "hip_flexion_r": -0.3, "knee_flexion_r": 0.1, "ankle_flexion_r": 0.15}
+    for k, v in pose.items():
+        cs.get(k).setValue(state, v)
+    model.realizePosition(state)
+    beta = segment_angles_from_opensim({k: np.array([v]) for k, v in pose.items()})
+    q = q_from_segment_angles(beta, np.array(["left"]))[0]
+    fk = forward_kinematics(np.r_[q, 0.0, 0.0], p)
+    markers = model.getMarkerSet()
+    hip = markers.get("m7_mid_hip").getLocationInGround(state).to_numpy()[:2]
+    for name, key in (("trunk_top", "shoulder"), ("left_knee", "knee_st"), ("left_ankle", "ankle_st"),
+                      ("left_toe", "toe_st"), ("right_heel", "heel_sw"), ("right_knee", "knee_sw")):
+        loc = markers.get(f"m7_{name}").getLocationInGround(state).to_numpy()[:2]
+        np.testing.assert_allclose(loc - hip, fk[key] - fk["hip"], atol=1e-12)
+
+
 # ----------------------------------------------------------------------------------------------
 # Inverse kinematics
 # ----------------------------------------------------------------------------------------------
@@ -354,10 +402,61 @@ def test_opensim_ik_on_measured_joint_centres_matches_independent_ik(samples):
 # ----------------------------------------------------------------------------------------------
 # Inverse dynamics
 # ----------------------------------------------------------------------------------------------
-@pytest.mark.slow
-def test_opensim_inverse_dynamics_runs_with_external_loads(samples, tmp_path):
-    h5, res = next((h, r) for h, r in samples if "id_setup" in r.files)
-    work = tmp_path / "id"
+def _cross(r, f):
+    return r[..., 0] * f[..., 1] - r[..., 1] * f[..., 0]
+
+
+def _up(beta):
+    return np.stack([-np.sin(beta), np.cos(beta)], axis=-1)
+
+
+def _rot(beta, v):
+    c, s = np.cos(beta), np.sin(beta)
+    return np.stack([c * v[0] - s * v[1], s * v[0] + c * v[1]], axis=-1)
+
+
+def _bottom_up(model_file, coords_file, grf_file, side):
+    """Planar Newton-Euler from the foot up, with the geometry read back from the .osim (no slippipe code).
+
+    Returns the generalized forces of the side's ankle, knee and hip coordinates (N*m), frame times.
+    """
+    g = 9.81
+    model = osim.Model(str(model_file))
+    model.initSystem()
+    S = side[0]
+    body = {k: model.getBodySet().get(f"{k}_{S}") for k in ("thigh", "shank", "foot")}
+    mass = {k: b.getMass() for k, b in body.items()}
+    com = {k: b.getMassCenter().to_numpy()[:2] for k, b in body.items()}
+    inertia = {k: b.getInertia().getMoments().to_numpy()[2] for k, b in body.items()}
+    l_t = -model.getJointSet().get(f"knee_{S}").get_frames(0).get_translation().to_numpy()[1]
+    l_s = -model.getJointSet().get(f"ankle_{S}").get_frames(0).get_translation().to_numpy()[1]
+    t, c = _sto(coords_file)
+    tg, grf = _sto(grf_file)
+    k = np.abs(tg[:, None] - t[None, :]).argmin(axis=0)
+    F = np.column_stack([grf[f"{side}_ground_force_vx"][k], grf[f"{side}_ground_force_vy"][k]])
+    P = np.column_stack([grf[f"{side}_ground_force_px"][k], grf[f"{side}_ground_force_py"][k]])
+    Tz = grf[f"{side}_ground_torque_z"][k]
+    bt = c["hat_tilt"] + c[f"hip_flexion_{S}"]        # thigh: pin about +z
+    bs = bt - c[f"knee_flexion_{S}"]                  # knee frames turned: flexion rotates the shank by -angle
+    bf = bs + c[f"ankle_flexion_{S}"]
+    H = np.column_stack([c["hip_tx"], c["hip_ty"]])
+    K = H - l_t * _up(bt)
+    A = K - l_s * _up(bs)
+    cf, cs, ct = A + _rot(bf, com["foot"]), K + _rot(bs, com["shank"]), H + _rot(bt, com["thigh"])
+
+    def acc(x):
+        return np.gradient(np.gradient(x, t, axis=0, edge_order=2), t, axis=0, edge_order=2)
+
+    Fa = mass["foot"] * (acc(cf) + [0, g]) - F                  # force of the shank on the foot
+    Ma = inertia["foot"] * acc(bf) - _cross(P - cf, F) - Tz - _cross(A - cf, Fa)
+    Fk = mass["shank"] * (acc(cs) + [0, g]) + Fa               # force of the thigh on the shank
+    Mk = inertia["shank"] * acc(bs) + Ma - _cross(A - cs, -Fa) - _cross(K - cs, Fk)
+    Fh = mass["thigh"] * (acc(ct) + [0, g]) + Fk
+    Mh = inertia["thigh"] * acc(bt) + Mk - _cross(K - ct, -Fk) - _cross(H - ct, Fh)
+    return t, {"ankle": Ma, "knee": -Mk, "hip": Mh}
+
+
+def _run_id(res, work):
     shutil.copytree(res.files["osim"].parent, work)
     cwd = os.getcwd()
     try:
@@ -366,7 +465,42 @@ def test_opensim_inverse_dynamics_runs_with_external_loads(samples, tmp_path):
         assert tool.run()
     finally:
         os.chdir(cwd)
-    t, tau = _sto(work / f"{res.trial_id}_id.sto")
+    return _sto(work / f"{res.trial_id}_id.sto")
+
+
+@pytest.mark.slow
+def test_opensim_inverse_dynamics_equals_independent_newton_euler(samples, tmp_path):
+    """OpenSim's ID with the exported ExternalLoads equals a planar Newton-Euler ID of the same model.
+
+    OpenSim differentiates the coordinates with GCV splines, the reference
+    with central differences: the two agree to a fraction of a N*m, the hip
+    (three segments' accelerations) the least. A wrong COM, inertia, knee
+    sign, force column or COP would show as N*m to tens of N*m.
+    """
+    checked = 0
+    for h5, res in samples:
+        if "id_setup" not in res.files:
+            continue
+        t_id, tau = _run_id(res, tmp_path / res.trial_id)
+        for side in ("left", "right"):
+            t, ref = _bottom_up(res.files["osim"], res.files["coordinates"], res.files["grf_plates"], side)
+            j = np.abs(t_id[:, None] - t[None, :]).argmin(axis=0)
+            inner = np.zeros(t.size, bool)
+            inner[10:-10] = True  # spline and difference end effects
+            for joint, tol in (("ankle", 0.1), ("knee", 0.5), ("hip", 1.5)):
+                got = tau[f"{joint}_flexion_{side[0]}_moment"][j]
+                assert np.all(np.isfinite(got))
+                d = np.abs(got - ref[joint])[inner]
+                assert d.max() < tol, (res.trial_id, side, joint, d.max())
+                assert np.sqrt(np.mean(d ** 2)) < tol / 3
+            checked += 1
+    assert checked >= 2
+
+
+@pytest.mark.slow
+def test_opensim_inverse_dynamics_runs_with_external_loads(samples, tmp_path):
+    h5, res = next((h, r) for h, r in samples if "id_setup" in r.files)
+    t, tau = _run_id(res, tmp_path / "id")
     for c in ("hip_flexion_l_moment", "knee_flexion_l_moment", "ankle_flexion_l_moment"):
         assert np.all(np.isfinite(tau[c]))
     # stance ankle: a plantarflexor moment of the order of body weight x foot length at push-off
