@@ -101,8 +101,11 @@ def _kinetics_side(side, tp):
                   "circle": Group({}, circle), "rollover": Group({}, roll)}, {"side": side})
 
 
-def build_groups(*, forces=True, model=True, hzd=True, sync="ok"):
-    """Groups of a synthetic trial; switch stages off to test the missing-stage pages."""
+def build_groups(*, forces=True, model=True, hzd=True, sync="ok", scale=1.0):
+    """Groups of a synthetic trial; switch stages off to test the missing-stage pages.
+
+    ``scale`` multiplies the speeds and the step RCOF peaks (a second trial for sorting).
+    """
     t = np.arange(0, DURATION, 1 / RATE)
     tp = np.arange(0, DURATION, 1 / PLATE_RATE)
     n = len(t)
@@ -132,7 +135,7 @@ def build_groups(*, forces=True, model=True, hzd=True, sync="ok"):
     groups["steps"] = Table({
         "side": np.array(["left", "right", "left"], dtype=object),
         "strike_time": np.array([0.20, 0.75, 1.30]), "off_time": np.array([0.90, 1.45, np.nan]),
-        "speed": np.array(SPEEDS), "double_stance_fraction": np.array([np.nan] + DS_FRACTIONS),
+        "speed": scale * np.array(SPEEDS), "double_stance_fraction": np.array([np.nan] + DS_FRACTIONS),
         "slip": np.array([0, 1, 0], dtype=np.uint8), "slip_distance_xs": np.array([np.nan, 0.036, np.nan]),
         "slip_distance_heel": np.array([np.nan, 0.04, np.nan]),
     }, {"strike_time": "s", "off_time": "s", "speed": "m/s", "slip_distance_xs": "m"})
@@ -148,7 +151,7 @@ def build_groups(*, forces=True, model=True, hzd=True, sync="ok"):
         kin["steps"] = Table({"side": np.array(["left", "right"], dtype=object), "plate": np.array(["fp1", "fp2"], dtype=object),
                               "t_strike": np.array([0.20, 0.75]), "t_off": np.array([0.90, 1.45]),
                               "clean": np.array([True, True]),
-                              "peak_rcof": np.array([PEAK_RCOF["left"], PEAK_RCOF["right"]]),
+                              "peak_rcof": scale * np.array([PEAK_RCOF["left"], PEAK_RCOF["right"]]),
                               "peak_rcof_x": -np.array([PEAK_RCOF["left"], PEAK_RCOF["right"]]),
                               "t_peak_rcof": np.array([0.3, 0.85]), "mean_rcof": np.array([0.1, 0.12]),
                               "exceeds_available": np.array([False, False])},

@@ -694,6 +694,13 @@ def _segment_lengths(view: TrialView, centres: dict):
 # rendering
 # ------------------------------------------------------------------------------------------------
 
+def _img(key: str, title: str, fig, png: bytes) -> str:
+    """An <img> with the PNG embedded, shown at a width proportional to the figure's (same text size)."""
+    width_px = int(round(fig.get_figwidth() * 130))
+    return (f"<img alt=\"{_esc(title)}\" data-figure=\"{key}\" style=\"width:{width_px}px\" "
+            f"src=\"data:image/png;base64,{base64.b64encode(png).decode('ascii')}\">")
+
+
 def _render(fig, stem: Path) -> tuple[bytes, list[str]]:
     """Write PNG and SVG of a figure; return the PNG bytes and the files written."""
     buf = io.BytesIO()
@@ -926,9 +933,7 @@ def _build(view: TrialView, trial_path: Path, out_dir: Path, fmt: str, t0: float
             if s.figure is not None:
                 png, files = _render(s.figure, fig_dir / s.key)
                 res.figures[s.key] = files
-                b64 = base64.b64encode(png).decode("ascii")
-                parts.append(f"<div class=\"figure\"><img alt=\"{_esc(s.title)}\" data-figure=\"{s.key}\" "
-                             f"src=\"data:image/png;base64,{b64}\">"
+                parts.append(f"<div class=\"figure\">{_img(s.key, s.title, s.figure, png)}"
                              f"<div class=\"links\"><a href=\"{_esc(name)}/{s.key}.png\">PNG</a>"
                              f"<a href=\"{_esc(name)}/{s.key}.svg\">SVG</a></div>"
                              f"<p class=\"caption\">{_esc(s.caption)}</p></div>")
@@ -1059,8 +1064,7 @@ def build_index(rows, out_dir) -> Path:
     ]
     for key, title, cap, fig in figs:
         png, _ = _render(fig, fig_dir / key)
-        body.append(f"<h2>{_esc(title)}</h2><div class=\"figure\"><img alt=\"{_esc(title)}\" data-figure=\"{key}\" "
-                    f"src=\"data:image/png;base64,{base64.b64encode(png).decode('ascii')}\">"
+        body.append(f"<h2>{_esc(title)}</h2><div class=\"figure\">{_img(key, title, fig, png)}"
                     f"<div class=\"links\"><a href=\"index_files/{key}.png\">PNG</a>"
                     f"<a href=\"index_files/{key}.svg\">SVG</a></div><p class=\"caption\">{_esc(cap)}</p></div>")
     body.append(f"<footer><p>Index by slippipe {_esc(__version__)} on {_esc(utc_now())}. Each trial page lists its "

@@ -593,7 +593,8 @@ def plot_stick_figures(snapshots: Sequence[dict], *, slip_points: Sequence[tuple
     axes = fig.subplots(nrow, 1, squeeze=False)[:, 0]
     chain = ("toe", "heel", "ankle", "knee", "hip")
     xs_all = []
-    for snap in snapshots:
+    for k, snap in enumerate(snapshots):
+        y_lab = -0.05 - 0.13 * (k % 2)                     # two label rows, so that close instants stay legible
         m = snap["measured"]
         for side in ("left", "right"):
             pts = [m.get(f"{side}_{j}") for j in chain]
@@ -612,9 +613,9 @@ def plot_stick_figures(snapshots: Sequence[dict], *, slip_points: Sequence[tuple
             mid = np.mean(hips, axis=0)
             axes[0].plot([mid[0], top[0]], [mid[1], top[1]], "-", color="#1f77b4", lw=1.6)
         x_text = np.nanmean([p[0] for p in m.values() if p is not None and np.all(np.isfinite(p))] or [0.0])
-        axes[0].text(x_text, -0.05, f"{snap['label']}\nt = {snap['time']:.2f} s", ha="center", va="top",
+        axes[0].text(x_text, y_lab, f"{snap['label']}\nt = {snap['time']:.2f} s", ha="center", va="top",
                      fontsize=6.5)
-        axes[0].plot([x_text], [-0.3], alpha=0.0)          # room for the label in the data limits
+        axes[0].plot([x_text], [-0.4], alpha=0.0)          # room for the labels in the data limits
         if has_model and snap.get("model") is not None:
             p = snap["model"]
             st = np.array([p["toe_st"], p["ankle_st"], p["knee_st"], p["hip"]])
@@ -624,9 +625,9 @@ def plot_stick_figures(snapshots: Sequence[dict], *, slip_points: Sequence[tuple
             axes[1].plot(st[:, 0], st[:, 1], "-", color="#1f77b4", lw=1.3, marker="o", ms=2.5, mfc="white")
             axes[1].plot(sw[:, 0], sw[:, 1], "--", color="k", lw=1.0, marker="o", ms=2.5, mfc="white")
             axes[1].plot(trunk[:, 0], trunk[:, 1], "-", color="#1f77b4", lw=1.6)
-            axes[1].text(np.mean(st[:, 0]), -0.05, f"t = {snap['time']:.2f} s", ha="center", va="top",
+            axes[1].text(np.mean(st[:, 0]), y_lab, f"t = {snap['time']:.2f} s", ha="center", va="top",
                          fontsize=6.5)
-            axes[1].plot([np.mean(st[:, 0])], [-0.2], alpha=0.0)
+            axes[1].plot([np.mean(st[:, 0])], [-0.3], alpha=0.0)
     for x, y in slip_points:
         for ax in axes:
             ax.plot([x], [y], "^", color="red", ms=7)
@@ -714,7 +715,7 @@ def plot_phase_portrait_3d(portraits: Mapping[str, Mapping[str, np.ndarray]]) ->
     -------
     Figure
     """
-    fig = _figure(3.8, 3.4, left=0.05, right=0.15, bottom=0.1, top=0.25)
+    fig = _figure(3.8, 3.5, left=0.0, right=0.3, bottom=0.05, top=0.25)
     ax = fig.add_subplot(projection="3d")
     st = _portrait_handles(portraits)
     for name, p in portraits.items():
@@ -724,7 +725,8 @@ def plot_phase_portrait_3d(portraits: Mapping[str, Mapping[str, np.ndarray]]) ->
         ax.plot(th, np.asarray(p["xi2"], float), xs * 100, label=name, **kw)
     ax.set_xlabel("theta (rad)")
     ax.set_ylabel("xi2 (kg m^2/s)")
-    ax.set_zlabel("x_s (cm)")
+    ax.set_zlabel("slip x_s (cm)", labelpad=6)
+    ax.set_box_aspect(None, zoom=0.82)
     ax.set_title("(a) zero dynamics, 3-D", loc="left")
     if portraits:
         ax.legend(loc="upper left", frameon=False)

@@ -1,0 +1,113 @@
+"""Open the report in headless Chromium: images load, key numbers show, index links resolve.
+
+Needs Debian's ``chromium`` and ``chromium-driver`` and the ``selenium`` package.
+Skipped only when they are absent and not in CI; with ``CI`` set a missing browser
+is a failure. Screenshots of the index and of one trial page are kept under the
+test's temporary folder (printed with ``-s``).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+
+from slippipe.report import build_index, build_trial_report
+from slippipe.report.build import format_value
+from tests.test_report import expected_row, write_synthetic
+
+CHROMIUM = next((p for p in (shutil.which("chromium"), shutil.which("chromium-browser"), "/usr/bin/chromium")
+                 if p and Path(p).exists()), None)
+DRIVER = next((p for p in (shutil.which("chromedriver"), "/usr/bin/chromedriver", "/usr/lib/chromium/chromedriver")
+               if p and Path(p).exists()), None)
+
+
+def _driver():
+    try:
+        from selenium import webdriver
+        from selenium.webdriver.chrome.service import Service
+    except ImportError:
+        webdriver = None
+    if webdriver is None or CHROMIUM is None or DRIVER is None:
+        missing = [n for n, ok in (("selenium", webdriver is not None), ("chromium", CHROMIUM),
+                                   ("chromium-driver", DRIVER)) if not ok]
+        if os.environ.get("CI"):
+            pytest.fail(f"browser test needs {', '.join(missing)} in CI (apt-get install chromium chromium-driver; "
+                        "pip install selenium)")
+        pytest.skip(f"{', '.join(missing)} not installed")
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = CHROMIUM
+    for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--window-size=1200,900",
+              "--allow-file-access-from-files"):
+        opts.add_argument(a)
+    # an explicit driver path: selenium never tries to download one
+    return webdriver.Chrome(service=Service(DRIVER), options=opts)
+
+
+def _screenshot(d, path: Path) -> None:
+    h = int(d.execute_script("return document.body.scrollHeight"))
+    d.set_window_size(1200, min(h + 40, 12000))
+    d.save_screenshot(str(path))
+
+
+def test_report_in_headless_chromium(tmp_path):
+    out = tmp_path / "reports"
+    full = write_synthetic(tmp_path / "sub-syn01_task-walk_run-01_desc-slippipe_trial.h5")
+    bare = write_synthetic(tmp_path / "sub-syn02_task-walk_run-01_desc-slippipe_trial.h5",
+                           forces=False, model=False, hzd=False, sync="refused")
+    # a few figures of each kind of drawing (2-D, 3-D, stick figures), to keep the default suite fast
+    results = [build_trial_report(full, out, figures=["cop_circle", "stick_figures", "hzd_portrait_3d", "sync"]),
+               build_trial_report(bare, out, figures=["events"])]
+    slow = write_synthetic(tmp_path / "sub-syn03_task-walk_run-01_desc-slippipe_trial.h5", scale=0.5)
+    results.append(build_trial_report(slow, out, figures=[]))
+    index = build_index(results, out)
+    d = _driver()
+    try:
+        # the index
+        d.get(index.as_uri())
+        widths = d.execute_script("return Array.from(document.images).map(i => i.complete ? i.naturalWidth : 0)")
+        assert len(widths) == 2 and all(w > 0 for w in widths), widths
+        hrefs = d.execute_script("return Array.from(document.querySelectorAll('#trials a')).map(a => a.href)")
+        assert len(hrefs) == 3
+        exp = expected_row(full)
+        body = d.find_element("tag name", "body").text
+        assert format_value("peak_rcof", exp["peak_rcof"]) in body
+        # sorting: click "peak RCOF" twice (ascending, then descending); a trial without RCOF stays last
+        col = d.execute_script("return [...document.querySelectorAll('#trials thead th')]"
+                               ".findIndex(h => h.textContent.startsWith('peak RCOF'));")
+        assert col > 0
+        order = []
+        for _ in range(2):
+            d.execute_script(f"document.querySelectorAll('#trials thead th')[{col}].click();")
+            order.append(d.execute_script("return [...document.querySelectorAll('#trials tbody tr')]"
+                                          ".map(r => r.getAttribute('data-trial'));"))
+        full_id, bare_id, half_id = (r.trial_id for r in results)
+        assert order == [[half_id, full_id, bare_id], [full_id, half_id, bare_id]]
+        _screenshot(d, tmp_path / "index.png")
+        # every link of the index resolves to a page that loads with its images
+        for href in hrefs:
+            d.get(href)
+            assert d.title.startswith("slippipe report:"), href
+            widths = d.execute_script("return Array.from(document.images).map(i => i.complete ? i.naturalWidth : 0)")
+            n_fig = len(next(r for r in results if Path(r.page).name == Path(href).name).figures)
+            assert len(widths) == n_fig and all(w > 0 for w in widths), (href, widths)
+        # the full trial page: key numbers present as a person reads them
+        d.get(Path(results[0].page).as_uri())
+        body = d.find_element("tag name", "body").text
+        for key in ("speed_m_s", "double_stance_pct", "peak_rcof", "circle_radius_m", "sync_quality",
+                    "model_rmse_deg"):
+            assert format_value(key, exp[key]) in body, key
+        assert "Provenance" in body
+        _screenshot(d, tmp_path / "trial.png")
+        # the page of the trial with missing stages says why
+        d.get(Path(results[1].page).as_uri())
+        body = d.find_element("tag name", "body").text
+        assert "validate has not been run" in body and "sync refused" in body
+        _screenshot(d, tmp_path / "trial_missing.png")
+    finally:
+        d.quit()
+    for name in ("index.png", "trial.png", "trial_missing.png"):
+        assert (tmp_path / name).stat().st_size > 10_000
+    print(f"\nscreenshots: {tmp_path}")
