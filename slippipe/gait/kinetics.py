@@ -733,6 +733,72 @@ def _rcof_steps_table(rows: Mapping[str, list], id_columns: Sequence[str], *, wh
     )
 
 
+@dataclass(frozen=True)
+class StanceSpan:
+    """One stance of one foot, from whatever measured it (a plate contact or a shoe stance).
+
+    Attributes
+    ----------
+    side : str
+        ``"left"`` or ``"right"`` (or ``""`` for a plate contact no foot could be assigned to).
+    ids : dict
+        The identity columns of its row in the steps table (``side``, ``plate`` or ``source``,
+        ``t_strike``, ``t_off``, ``clean``, ``note``...).
+    clean : bool
+        The stance contributes samples (single foot, complete, no dropout).
+    sl : slice
+        Its samples on the clock of its source.
+    time : ndarray, shape (n,)
+        The source's clock, s.
+    force, cop : ndarray, shape (n, 3)
+        GRF on the foot (N) and COP (m) on that clock, lab frame.
+    t_strike, t_off : float
+        Foot strike and foot off, s.
+    """
+
+    side: str
+    ids: dict
+    clean: bool
+    sl: slice
+    time: np.ndarray
+    force: np.ndarray
+    cop: np.ndarray
+    t_strike: float
+    t_off: float
+
+
+def _stances_to_items(stances: Sequence[StanceSpan], *, id_columns: Sequence[str], sides: Sequence[str],
+                      clocks: Mapping[str, np.ndarray], frames: Mapping[str, Transform | None], fn_min: float,
+                      wa: float, fw: tuple[float, float], available_cof: float | None, skip_transient: bool,
+                      fit_kw: dict, warn_poorly_conditioned: bool, thr_bw: float, what: str, no_data: str,
+                      grf_description: str, contact_description: str, count_keys: tuple[str, str]) -> dict:
+    """Per-side series, circle fits and the steps table of a list of stances (plates and shoes alike)."""
+    rows = _new_rows(id_columns)
+    per_side = {s: _new_side(np.asarray(clocks[s]).shape[0]) for s in sides}
+    for row, st_in in enumerate(stances):
+        for key in id_columns:
+            rows[key].append(st_in.ids[key])
+        if st_in.side in per_side:
+            per_side[st_in.side]["n_contacts"] += 1
+        if not (st_in.clean and st_in.side in per_side) or not np.isfinite(fn_min):
+            _add_empty_summary(rows)
+            continue
+        sl = st_in.sl
+        frame = frames.get(st_in.side)
+        if frame is not None:
+            frame = Transform(frame.src, frame.dst, frame.rotation[sl], frame.translation[sl])
+        st = compute_stance_kinetics(st_in.time[sl], st_in.force[sl], st_in.cop[sl], frame, fn_min_n=fn_min,
+                                     wa_fraction=wa, t_strike=st_in.t_strike, t_off=st_in.t_off,
+                                     skip_transient=skip_transient)
+        _add_stance(per_side[st_in.side], rows, row, sl, st, fw, available_cof)
+    items = _side_groups(per_side, sides, clocks, frames, fn_min=fn_min, fw=fw, fit_kw=fit_kw,
+                         warn_poorly_conditioned=warn_poorly_conditioned, no_data=no_data,
+                         grf_description=grf_description, contact_description=contact_description,
+                         count_keys=count_keys)
+    items["steps"] = _rcof_steps_table(rows, id_columns, what=what, wa=wa, thr_bw=thr_bw, available_cof=available_cof)
+    return items
+
+
 def compute_kinetics(trial: Trial, *, contacts: Sequence, ankle_frames: Mapping[str, Transform],
                      body_mass_kg: float | None = None, threshold_bw: float = 0.10, wa_fraction: float = 0.25,
                      available_cof: float | None = None, fit_window: tuple[float, float] = (0.0, 1.0),
@@ -858,43 +924,30 @@ def compute_kinetics(trial: Trial, *, contacts: Sequence, ankle_frames: Mapping[
                      "(body mass unknown; pass body_mass_kg)")
     fn_min = thr_bw * bw
 
-    # rows of the steps table: every contact, in time order
+    # the stances: every contact, in time order
     order = sorted(range(len(contacts)), key=lambda k: (contacts[k].t_on, str(contacts[k].plate)))
-    rows = _new_rows(("side", "plate", "t_strike", "t_off", "clean"))
-    per_side = {s: _new_side(n) for s in SIDES}
-    for row, k in enumerate(order):
+    stances = []
+    for k in order:
         c = contacts[k]
-        rows["side"].append(c.side)
-        rows["plate"].append(str(c.plate))
-        rows["t_strike"].append(float(c.t_on))
-        rows["t_off"].append(float(c.t_off))
-        rows["clean"].append(bool(c.clean and c.side in SIDES))
-        if c.side in SIDES:
-            per_side[c.side]["n_contacts"] += 1
-        if not (c.clean and c.side in SIDES) or not np.isfinite(fn_min):
-            _add_empty_summary(rows)
-            continue
-        plate = _plate_of(trial, c)
-        sl = slice(int(c.i_on), int(c.i_off))
-        frame = frames.get(c.side)
-        if frame is not None:
-            frame = Transform(frame.src, frame.dst, frame.rotation[sl], frame.translation[sl])
-        st = compute_stance_kinetics(atime[sl], np.asarray(plate.force, dtype=float)[sl],
-                                     np.asarray(plate.cop, dtype=float)[sl], frame, fn_min_n=fn_min,
-                                     wa_fraction=wa, t_strike=float(c.t_on), t_off=float(c.t_off),
-                                     skip_transient=skip_transient)
-        _add_stance(per_side[c.side], rows, row, sl, st, fw, available_cof)
-
+        ok = bool(c.clean and c.side in SIDES)
+        plate = _plate_of(trial, c) if ok else None
+        stances.append(StanceSpan(
+            side=c.side, clean=ok, sl=slice(int(c.i_on), int(c.i_off)), time=atime,
+            force=np.asarray(plate.force, dtype=float) if ok else None,
+            cop=np.asarray(plate.cop, dtype=float) if ok else None, t_strike=float(c.t_on), t_off=float(c.t_off),
+            ids={"side": c.side, "plate": str(c.plate), "t_strike": float(c.t_on), "t_off": float(c.t_off),
+                 "clean": ok}))
     fit_kw = dict(n_boot=n_boot, ci_level=ci_level, seed=seed, loss=loss, f_scale_m=f_scale_m,
                   min_arc_rad=min_arc_rad, min_samples=min_samples)
-    items = _side_groups(per_side, SIDES, {s: atime for s in SIDES}, frames, fn_min=fn_min, fw=fw, fit_kw=fit_kw,
-                         warn_poorly_conditioned=warn_poorly_conditioned, no_data="no clean plate contact",
-                         grf_description="GRF on the {side} foot during its clean plate contacts",
-                         contact_description="row of /kinetics/steps; -1 none",
-                         count_keys=("n_contacts", "n_clean_contacts"))
+    items = _stances_to_items(stances, id_columns=("side", "plate", "t_strike", "t_off", "clean"), sides=SIDES,
+                              clocks={s: atime for s in SIDES}, frames=frames, fn_min=fn_min, wa=wa, fw=fw,
+                              available_cof=available_cof, skip_transient=skip_transient, fit_kw=fit_kw,
+                              warn_poorly_conditioned=warn_poorly_conditioned, thr_bw=thr_bw, what="foot contact",
+                              no_data="no clean plate contact",
+                              grf_description="GRF on the {side} foot during its clean plate contacts",
+                              contact_description="row of /kinetics/steps; -1 none",
+                              count_keys=("n_contacts", "n_clean_contacts"))
 
-    items["steps"] = _rcof_steps_table(rows, ("side", "plate", "t_strike", "t_off", "clean"),
-                                       what="foot contact", wa=wa, thr_bw=thr_bw, available_cof=available_cof)
     exceeds = items["steps"].columns["exceeds_available"]
     params = {
         "threshold_bw": thr_bw, "wa_fraction": wa, "available_cof": available_cof, "fit_window": list(fw),
@@ -1286,42 +1339,28 @@ def compute_shoe_kinetics(forces: Group, *, ankle_frames: Mapping[str, Transform
                      "(body weight unknown; pass body_weight_n)")
     fn_min = thr_bw * bw
 
-    rows = _new_rows(("side", "source", "t_strike", "t_off", "clean", "note"))
-    per_side = {s: _new_side(data[s][0].shape[0]) for s in feet}
-    for row, (side, a, b, ok, note) in enumerate(stances):
+    spans = []
+    for side, a, b, ok, note in stances:
         t, f, p = data[side]
-        rows["side"].append(side)
-        rows["source"].append("shoe")
-        rows["t_strike"].append(float(t[a]))
-        rows["t_off"].append(float(t[b]))
-        rows["clean"].append(bool(ok))
-        rows["note"].append(note)
-        per_side[side]["n_contacts"] += 1
-        if not ok or not np.isfinite(fn_min):
-            _add_empty_summary(rows)
-            continue
-        sl = slice(a, b)
-        frame = frames.get(side)
-        if frame is not None:
-            frame = Transform(frame.src, frame.dst, frame.rotation[sl], frame.translation[sl])
-        st = compute_stance_kinetics(t[sl], f[sl], p[sl], frame, fn_min_n=fn_min, wa_fraction=wa,
-                                     t_strike=float(t[a]), t_off=float(t[b]), skip_transient=skip_transient)
-        _add_stance(per_side[side], rows, row, sl, st, fw, available_cof)
-
+        spans.append(StanceSpan(side=side, clean=bool(ok), sl=slice(a, b), time=t, force=f, cop=p,
+                                t_strike=float(t[a]), t_off=float(t[b]),
+                                ids={"side": side, "source": "shoe", "t_strike": float(t[a]), "t_off": float(t[b]),
+                                     "clean": bool(ok), "note": note}))
     fit_kw = dict(n_boot=n_boot, ci_level=ci_level, seed=seed, loss=loss, f_scale_m=f_scale_m,
                   min_arc_rad=min_arc_rad, min_samples=min_samples)
-    items = _side_groups(per_side, feet, {s: data[s][0] for s in feet}, frames, fn_min=fn_min, fw=fw,
-                         fit_kw=fit_kw, warn_poorly_conditioned=warn_poorly_conditioned, no_data="no shoe stance",
-                         grf_description="GRF on the {side} foot from its shoe sensor, during its clean stances",
-                         contact_description="row of the shoe steps table (the steps Table next to the "
-                                             "side groups); -1 none",
-                         count_keys=("n_stances", "n_clean_stances"))
+    items = _stances_to_items(spans, id_columns=("side", "source", "t_strike", "t_off", "clean", "note"), sides=feet,
+                              clocks={s: data[s][0] for s in feet}, frames=frames, fn_min=fn_min, wa=wa, fw=fw,
+                              available_cof=available_cof, skip_transient=skip_transient, fit_kw=fit_kw,
+                              warn_poorly_conditioned=warn_poorly_conditioned, thr_bw=thr_bw, what="shoe stance",
+                              no_data="no shoe stance",
+                              grf_description="GRF on the {side} foot from its shoe sensor, during its clean stances",
+                              contact_description="row of the shoe steps table (the steps Table next to the "
+                                                  "side groups); -1 none",
+                              count_keys=("n_stances", "n_clean_stances"))
     for side in feet:
         items[side].items["time"].attrs["clock"] = "mocap"
         items[side].attrs["source"] = "shoe"
 
-    items["steps"] = _rcof_steps_table(rows, ("side", "source", "t_strike", "t_off", "clean", "note"),
-                                       what="shoe stance", wa=wa, thr_bw=thr_bw, available_cof=available_cof)
     exceeds = items["steps"].columns["exceeds_available"]
     params = {
         "threshold_bw": thr_bw, "wa_fraction": wa, "available_cof": available_cof, "fit_window": list(fw),
