@@ -47,6 +47,9 @@ class ValidateParams(StageParams):
     mu: float = param(0.3, help="Kinetic friction coefficient of sliding feet (slip phases).", min=0.0)
     mu_s: float = param(0.8, help="Static friction coefficient of the friction-cone failure check.", min=0.0)
     dt: float = param(0.002, help="Integration step (s).", min=1e-4, max=0.01)
+    hat: str = param("auto", help="HAT (trunk) angle for q3, q4: measured, or the pelvis angle when the trial has "
+                     "no trunk markers (auto), or always the pelvis.", choices=("auto", "measured", "pelvis"),
+                     cli="--hat-angle")
     hybrid_invariant: bool = param(False, help="Hybrid-invariant fits: each phase starts where the simulated "
                                    "previous one ended (not yet available: refused).")
 
@@ -67,7 +70,7 @@ def _col(table, name):
     return np.asarray(table.columns[name]) if name in table.columns else None
 
 
-def trial_data_from_context(ctx: StageContext):
+def trial_data_from_context(ctx: StageContext, *, hat: str = "auto"):
     """Measured arrays of one trial (:class:`slippipe.validation.run.TrialData`) and the subject inputs.
 
     Returns
@@ -87,6 +90,25 @@ def trial_data_from_context(ctx: StageContext):
     if not np.isfinite(q).any():
         raise StageSkipped("/coordinates/q is all NaN (no sagittal kinematics)")
     stance = np.asarray(coords["stance"].data).astype(str)
+    kin = ctx.group("kinematics")
+    hat_missing = np.isnan(q[:, 2:4]).all(axis=1) & np.isfinite(q[:, [0, 1, 4, 5, 6]]).all(axis=1)
+    if hat == "pelvis" or (hat == "auto" and hat_missing.any()):
+        from ..gait.sagittal import q_from_segment_angles
+
+        sa = kin["segment_angles"] if "segment_angles" in kin else None
+        if sa is None or "pelvis" not in sa:
+            raise StageSkipped("q3/q4 need the HAT angle: no trunk markers and no pelvis angle in /kinematics")
+        beta = {k: np.asarray(v.data, dtype=float) for k, v in sa.items.items()}
+        beta["hat"] = beta["pelvis"]
+        q_p = q_from_segment_angles(beta, stance)
+        if q_p.shape == q.shape:
+            rows = np.ones(len(q), dtype=bool) if hat == "pelvis" else hat_missing
+            q = q.copy()
+            q[rows, 2:4] = q_p[rows, 2:4]
+            ctx.problem(f"validate: q3, q4 from the pelvis angle as the HAT angle on {int(rows.sum())} frames "
+                        "(no trunk markers)" if hat == "auto" else "validate: q3, q4 from the pelvis angle (--hat-angle pelvis)")
+    elif hat == "measured" and hat_missing.any():
+        raise StageSkipped("q3/q4 are NaN (no trunk markers); use --hat-angle pelvis to take the pelvis angle as the HAT's")
     x_s = {}
     if "x_s" in coords:
         for side, ch in coords["x_s"].items.items():
@@ -103,7 +125,6 @@ def trial_data_from_context(ctx: StageContext):
                           "t_start": float(sl.columns["t_start"][i]), "t_end": float(sl.columns["t_end"][i]),
                           "distance_m": float(sl.columns["distance_xs"][i]),
                           "peak_velocity_m_s": float(sl.columns["peak_velocity"][i])})
-    kin = ctx.group("kinematics")
     jc = kin["joint_centres"] if "joint_centres" in kin else (kin["points"] if "points" in kin else None)
     points = {k: np.asarray(v.data, dtype=float) for k, v in jc.items.items()} if jc is not None else {}
     heading = np.asarray(kin["heading"].data, dtype=float) if "heading" in kin else np.zeros(time.size)
@@ -162,8 +183,11 @@ def _marker_com(points, rot, kin, time):
         hat_dir = sag["trunk_top"] - mid_hip
         hat_dir /= np.linalg.norm(hat_dir, axis=1, keepdims=True)
         hat_len = np.nanmedian(np.linalg.norm(sag["trunk_top"] - mid_hip, axis=1))
-    elif "segment_angles" in kin and "hat" in kin["segment_angles"]:
-        b = np.asarray(kin["segment_angles"]["hat"].data, dtype=float)
+    elif "segment_angles" in kin and ("hat" in kin["segment_angles"] or "pelvis" in kin["segment_angles"]):
+        sa = kin["segment_angles"]
+        b = np.asarray(sa["hat"].data, dtype=float) if "hat" in sa else np.full(time.size, np.nan)
+        if not np.isfinite(b).any() and "pelvis" in sa:
+            b = np.asarray(sa["pelvis"].data, dtype=float)  # no trunk markers: the pelvis as the HAT
         hat_dir = np.c_[-np.sin(b), np.cos(b)]
         hat_len = 0.288 / 0.491 * np.nanmedian(np.linalg.norm(sag["left_hip"] - sag["left_ankle"], axis=1))
     else:
@@ -202,7 +226,7 @@ class ValidateStage(Stage):
             raise ParameterError("validate: --hybrid-invariant is not implemented yet (the data mode with fixed "
                                  "end points is); run without it")
         gamma = _gamma(params.gamma)
-        data, inputs = trial_data_from_context(ctx)
+        data, inputs = trial_data_from_context(ctx, hat=params.hat)
         subject = build_subject(mass_kg=params.mass_kg, height_m=params.height_m, table=params.table,
                                 foot_source=params.foot, where=data.trial_id, **inputs)
         if subject.sources["foot"].startswith("paper") and params.foot == "auto":

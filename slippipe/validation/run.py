@@ -344,8 +344,13 @@ def build_phases(data: TrialData, subject: SubjectModel, options: ValidateOption
         r_src = "no single-stance torques: stance-ankle torque direction (fallback)"
     gammas = list(GAMMA_GRID) if options.gamma == "auto" else [float(options.gamma)]
     # weights of the minimum-norm DS law: 1 / (RMS single-stance torque)^2 per joint
+    # (leg-symmetric: in double stance the "swing" labels are the loaded trailing leg, so each joint pair --
+    # knees u2/u5, hips u3/u4, ankles u6/u7 -- gets the larger of its two RMS values)
     rms = np.sqrt(np.nanmean(U**2, axis=0)) if U.shape[0] else np.ones(6)
-    rms = np.where(np.isfinite(rms) & (rms > 1e-3 * max(np.nanmax(rms), 1e-9)), rms, max(np.nanmax(rms), 1.0))
+    rms = np.where(np.isfinite(rms), rms, 0.0)
+    for a, b in ((0, 3), (1, 2), (4, 5)):
+        rms[a] = rms[b] = max(rms[a], rms[b])
+    rms = np.where(rms > 1e-3 * max(rms.max(), 1e-9), rms, max(rms.max(), 1.0))
     w_u = 1.0 / rms**2
     fits: dict = {}
     chains: dict = {}
@@ -721,11 +726,13 @@ def validate_trial(data: TrialData, subject: SubjectModel, options: ValidateOpti
             meas_side[s] = np.c_[_frame_average(tg, fx, t_f), _frame_average(tg, fn, t_f)]
     sim_phase_mask = in_sim
 
-    def pooled(src, col, mask_extra=None):
+    def pooled(src, col, mask_extra=None, need_id=True):
         a, b = [], []
         for s, meas in meas_side.items():
             m = np.isfinite(meas[:, col]) & np.isfinite(src[s][:, col]) & sim_phase_mask
-            m &= np.isfinite(pred_side[s][:, col]) & np.isfinite(id_side[s][:, col])
+            m &= np.isfinite(pred_side[s][:, col])
+            if need_id:
+                m &= np.isfinite(id_side[s][:, col])
             if mask_extra is not None:
                 m &= mask_extra
             a.append(src[s][m, col])
@@ -734,16 +741,20 @@ def validate_trial(data: TrialData, subject: SubjectModel, options: ValidateOpti
             return float("nan"), float("nan"), 0
         return force_metrics(np.concatenate(a), np.concatenate(b), weight_n=weight)
 
+    # The comparison frames: single stance, where the model's inverse dynamics is determinate (in double
+    # stance the split between the feet of a measured motion that does not close the model's chain is not),
+    # so model, inverse dynamics and marker COM are compared on the same frames; *_all adds the double stance
+    # frames of the simulation.
     ss_frames = np.zeros(t_f.size, dtype=bool)
     for ph in phases:
         if ph.kind in SS_KINDS:
             ss_frames[ph.idx] = True
-    fn_rmse, fn_r, n_fn = pooled(pred_side, 1)
-    fx_rmse, fx_r, _ = pooled(pred_side, 0)
-    fn_id, fn_r_id, _ = pooled(id_side, 1)
-    fx_id, fx_r_id, _ = pooled(id_side, 0)
-    fn_ss, fn_r_ss, _ = pooled(pred_side, 1, ss_frames)
-    fn_id_ss, fn_r_id_ss, _ = pooled(id_side, 1, ss_frames)
+    fn_rmse, fn_r, n_fn = pooled(pred_side, 1, ss_frames)
+    fx_rmse, fx_r, _ = pooled(pred_side, 0, ss_frames)
+    fn_id, fn_r_id, _ = pooled(id_side, 1, ss_frames)
+    fx_id, fx_r_id, _ = pooled(id_side, 0, ss_frames)
+    fn_all, fn_r_all, _ = pooled(pred_side, 1, None, need_id=False)
+    fn_ss, fn_r_ss, fn_id_ss, fn_r_id_ss = fn_rmse, fn_r, fn_id, fn_r_id
     if com_acc is not None:
         fn_com, fn_r_com, _ = pooled(com_side, 1, ss_frames & np.isfinite(com_side["left"][:, 1]))
     else:
@@ -822,6 +833,7 @@ def validate_trial(data: TrialData, subject: SubjectModel, options: ValidateOpti
         "fn_rmse_bw": fn_rmse, "fx_rmse_bw": fx_rmse, "fn_r": fn_r, "fx_r": fx_r, "n_force_samples": n_fn,
         "fn_rmse_bw_id": fn_id, "fn_r_id": fn_r_id, "fx_rmse_bw_id": fx_id, "fx_r_id": fx_r_id,
         "fn_rmse_bw_ss": fn_ss, "fn_r_ss": fn_r_ss, "fn_rmse_bw_id_ss": fn_id_ss, "fn_r_id_ss": fn_r_id_ss,
+        "fn_rmse_bw_all": fn_all, "fn_r_all": fn_r_all,
         "fn_rmse_bw_com": fn_com, "fn_r_com": fn_r_com,
         "rcof_peak_error": float(np.mean(rcof_err)) if rcof_err else float("nan"),
         "rcof": {"contacts": rcof_rows},
