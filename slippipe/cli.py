@@ -286,7 +286,9 @@ def ingest(paths, out_dir, force, fz_min_n, forcelog_rate_hz, compress, jobs, sc
                                  lambda cb: ingest_batch(files, out_dir, options=options, jobs=jobs,
                                                          scheduler=scheduler, on_result=cb, fail_fast=fail_fast),
                                  no_progress)
-    _write_dataset_description(out_dir)
+    from .io.paths import write_dataset_description
+
+    write_dataset_description(out_dir, version=__version__)
 
     def note(r):
         parts = [f"{r.n_steps} steps" if "events" in r.stages else
@@ -300,20 +302,6 @@ def ingest(paths, out_dir, force, fz_min_n, forcelog_rate_hz, compress, jobs, sc
     cols = [("frames", 6, lambda r: r.n_frames), ("Hz", 6, lambda r: f"{r.rate_hz:.1f}"),
             ("mark", 4, lambda r: r.n_markers), ("fp", 2, lambda r: r.n_plates)]
     _finish(results, as_json, cols, note)
-
-
-def _write_dataset_description(out_dir: Path):
-    desc = out_dir / "dataset_description.json"
-    if desc.exists() or not out_dir.is_dir():
-        return
-    body = {"Name": "slippipe derivatives", "BIDSVersion": "1.9.0", "DatasetType": "derivative",
-            "GeneratedBy": [{"Name": "slippipe", "Version": __version__}]}
-    tmp = desc.with_suffix(".json.tmp")
-    try:
-        tmp.write_text(json.dumps(body, indent=2) + "\n")
-        tmp.replace(desc)
-    except OSError:
-        tmp.unlink(missing_ok=True)
 
 
 # ------------------------------------------------------------------------------------------------

@@ -15,7 +15,8 @@ from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["TrialPath", "parse_trial_path", "unique_trial_ids", "output_path", "C3D_SUFFIXES", "find_c3d_files"]
+__all__ = ["TrialPath", "parse_trial_path", "unique_trial_ids", "output_path", "C3D_SUFFIXES", "find_c3d_files",
+           "write_dataset_description"]
 
 C3D_SUFFIXES = (".c3d", ".c3d.zip")
 _ENTITY = re.compile(r"(?P<key>[a-zA-Z]+)-(?P<value>[a-zA-Z0-9]+)")
@@ -169,3 +170,35 @@ def find_c3d_files(inputs: list[Path], *, report_dirs: bool = False):
             seen.add(key)
             out.append(q)
     return (out, odd_dirs) if report_dirs else out
+
+
+def write_dataset_description(out_dir: Path, *, version: str) -> Path | None:
+    """Write ``dataset_description.json`` (BIDS derivative) into an output folder once.
+
+    Parameters
+    ----------
+    out_dir : Path
+        The ``processed/`` folder; nothing is written when it does not exist.
+    version : str
+        slippipe's version, for ``GeneratedBy``.
+
+    Returns
+    -------
+    Path or None
+        The file, or None when it existed already or could not be written.
+    """
+    import json
+
+    desc = Path(out_dir) / "dataset_description.json"
+    if desc.exists() or not Path(out_dir).is_dir():
+        return None
+    body = {"Name": "slippipe derivatives", "BIDSVersion": "1.9.0", "DatasetType": "derivative",
+            "GeneratedBy": [{"Name": "slippipe", "Version": version}]}
+    tmp = desc.with_suffix(".json.tmp")
+    try:
+        tmp.write_text(json.dumps(body, indent=2) + "\n")
+        tmp.replace(desc)
+    except OSError:
+        tmp.unlink(missing_ok=True)
+        return None
+    return desc
