@@ -1,0 +1,116 @@
+"""The result of a trial's hybrid-zero-dynamics analysis and its ``/hzd`` group (issue 13 names)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..trial import Channel, Group, Table
+from .chain import RecoveryResult
+from .poincare import PoincareResult
+from .sweep import SweepResult
+
+__all__ = ["HzdResult", "sweep_table", "portrait_group"]
+
+_UNITS = {"theta": "rad", "xi2": "kg*m^2/s", "x_s": "m"}
+_FRAMES = {"theta": None, "xi2": None, "x_s": "lab"}
+
+
+def portrait_group(portrait: dict, *, description: str) -> Group:
+    """``{theta, xi2, x_s}`` channels of one phase portrait (rad, kg*m^2/s, m)."""
+    items = {}
+    for k in ("theta", "xi2", "x_s"):
+        arr = np.asarray(portrait.get(k, np.zeros(0)), dtype=float)
+        items[k] = Channel(arr, unit=_UNITS[k], frame=_FRAMES[k],
+                           attrs={"description": {"theta": "phase variable c q",
+                                                  "xi2": "angular momentum about the stance contact point "
+                                                         "(D[0,:8] qdot_es, paper Eq. 16/23)",
+                                                  "x_s": "stance-foot slip from its touchdown"}[k]})
+    return Group(items, attrs={"description": description})
+
+
+def sweep_table(sw: SweepResult) -> Table:
+    """``/hzd/sweep`` as a table with the columns ``value``, ``verdict``, ``zeta_final``."""
+    return Table(
+        {"value": np.asarray(sw.value, dtype=float), "verdict": np.asarray(sw.verdict, dtype=str),
+         "zeta_final": np.asarray(sw.zeta_final, dtype=float)},
+        units={"value": "kg*m^2/s", "verdict": "1", "zeta_final": "kg^2*m^4/s^2"},
+        attrs={"kind": sw.kind, "boundaries": np.asarray(sw.boundaries, dtype=float),
+               "boundary_unit": "kg*m^2/s", "tolerance": sw.tolerance, "fixed_point_xi2": sw.fixed_point_xi2,
+               "failure_phase": ",".join(sw.failure_phase), "failure_event": ",".join(sw.failure_event),
+               "message": sw.message,
+               "value_meaning": ("pre-slip xi2- (kg*m^2/s)" if sw.kind == "xi2" else
+                                 "beta_b = D_a b_n added to xi2+ at the recovery touchdown (kg*m^2/s)")},
+    )
+
+
+@dataclass(frozen=True)
+class HzdResult:
+    """Hybrid-zero-dynamics analysis of one trial.
+
+    Attributes
+    ----------
+    periodic : PoincareResult
+        Restricted Poincaré map of the normal gait.
+    recovery : RecoveryResult or None
+        The recovery chain of a slip trial (None for a trial without slip).
+    measured, predicted : dict or None
+        Phase portraits ``{theta, xi2, x_s}`` (rad, kg*m^2/s, m).
+    sweep : SweepResult or None
+    success : bool
+        The analysis ran (the normal gait's map was computed).
+    message : str
+    problems : tuple of str
+        Notes for the trial's problem list.
+    """
+
+    periodic: PoincareResult
+    recovery: RecoveryResult | None = None
+    measured: dict | None = None
+    predicted: dict | None = None
+    sweep: SweepResult | None = None
+    success: bool = True
+    message: str = "ok"
+    problems: tuple = field(default_factory=tuple)
+
+    def to_group(self) -> Group:
+        """The ``/hzd`` group: attributes and ``portrait``/``sweep`` children with the issue's names."""
+        per = self.periodic
+        attrs = {
+            "fixed_point_xi2": float(per.fixed_point_xi2),
+            "fixed_point_xi2_unit": "kg*m^2/s",
+            "multiplier": float(per.multiplier),
+            "stable": bool(per.stable),
+            "invariant_region_zeta_min": float(per.invariant_region_zeta_min),
+            "invariant_region_zeta_min_unit": "kg^2*m^4/s^2",
+            "fixed_point_exists": bool(per.exists),
+            "delta": float(per.delta),
+            "F_minus": float(per.F_minus),
+            "V_minus": float(per.V_minus),
+            "V_max": float(per.V_max),
+            "fixed_point_zeta": float(per.fixed_point_zeta),
+            "step_time_s": float(per.step_time),
+            "periodic_message": per.message,
+            "success": bool(self.success),
+            "message": self.message,
+        }
+        if self.recovery is not None:
+            rec = self.recovery
+            attrs["recovery"] = rec.verdict
+            if not rec.success:
+                attrs["failure_phase"] = rec.failure_phase
+                attrs["failure_event"] = rec.failure_event
+            attrs["recovery_message"] = rec.message
+            attrs["recovery_xi2_minus"] = float(rec.xi2_minus)
+            attrs["recovery_zeta_final"] = float(rec.zeta_final)
+        items: dict = {}
+        if self.measured is not None or self.predicted is not None:
+            items["portrait"] = Group({
+                "measured": portrait_group(self.measured or {}, description="measured q, qdot mapped with the "
+                                                                            "model's D"),
+                "predicted": portrait_group(self.predicted or {}, description="zero-dynamics prediction"),
+            })
+        if self.sweep is not None:
+            items["sweep"] = sweep_table(self.sweep)
+        return Group(items, attrs=attrs)

@@ -1,0 +1,293 @@
+"""Stage ``hzd``: hybrid zero dynamics of the fitted gait (issue 13), written to ``/hzd``.
+
+Reads the validate stage's ``/model`` (``constraints/<phase>`` with ``alpha``
+(6 x (M+1)) and attributes ``theta_range``, ``mode``, ``parametrization``;
+``params`` with the ``param_<name>`` model parameters) and ``/coordinates``
+(measured ``q``, ``x_s``) and writes
+
+- ``/hzd`` attributes ``fixed_point_xi2``, ``multiplier``, ``stable``,
+  ``invariant_region_zeta_min`` of the normal gait (the single-stance phase
+  before the slip, or the first one), and for slip trials ``recovery``
+  (``success``/``failure``) with ``failure_phase`` and ``failure_event``;
+- ``/hzd/portrait/{measured,predicted}/{theta,xi2,x_s}``;
+- ``/hzd/sweep/{value,verdict,zeta_final}`` when a sweep is asked for.
+
+Fitted constraints are not hybrid invariant; with ``invariant = "make"``
+(default) each gait keeps its fitted control points 2..M and gets the
+invariant ``alpha_0``, ``alpha_1`` and ankle impulses of model.md §3
+(:func:`slippipe.hzd.hybrid_invariant_gait`); the largest change is recorded.
+The science is in :mod:`slippipe.hzd`.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..hzd import Gait, HzdError, RecoveryChain, hybrid_invariant_gait, poincare_map
+from ..hzd.nonslip import NonslipZeroDynamics
+from ..hzd.portrait import measured_zero_dynamics
+from ..hzd.results import HzdResult, sweep_table
+from ..hzd.sweep import SWEEP_KINDS, SweepResult, sweep_chain
+from ..model import PARAM_NAMES, BipedParams, ModelParameterError
+from ..trial import Group
+from .base import Stage, StageContext, StageParams, StageSkipped, check_option, param
+
+__all__ = ["HzdStage", "HzdParams", "sweep_recovery", "gaits_from_model", "params_from_model", "analyze"]
+
+
+@dataclass(frozen=True)
+class HzdParams(StageParams):
+    """Parameters of the hzd stage (``slippipe validate --help``, ``slippipe hzd --help``)."""
+
+    sweep: str = param("none", help="Recovery sweep: the pre-slip xi2 or b_n of Eq. 7 (none: no sweep).",
+                       choices=("none", "xi2", "b_n"))
+    range: str = param("auto", help="Sweep range 'A B', relative to the normal gait's fixed point xi2* "
+                       "(xi2: A*xi2* .. B*xi2*, default 0.3 1.6; b_n: A*|xi2*| .. B*|xi2*|, default -0.6 0.6).")
+    n: int = param(100, help="Number of sweep values.", min=2, max=10000)
+    mu_slip: float = param(0.1, help="Kinetic friction of the slippery floor (slip impact and phase).", min=0.0)
+    mu_slip_static: float = param(0.25, help="Static friction of the slippery floor (stick test).", min=0.0)
+    mu_floor: float = param(0.8, help="Friction of the dry floor (touchdowns and non-slip phases).", min=0.0)
+    invariant: str = param("make", help="Make the fitted gaits hybrid invariant (model.md §3) or use them as "
+                           "fitted and report eta+.", choices=("make", "check"))
+
+
+def params_from_model(attrs: dict, *, where: str = "/model/params") -> BipedParams:
+    """``BipedParams`` from the ``param_<name>`` attributes of ``/model/params``."""
+    values = {}
+    missing = []
+    for name in PARAM_NAMES:
+        key = f"param_{name}"
+        if key in attrs:
+            values[name] = float(attrs[key])
+        elif name in attrs:
+            values[name] = float(attrs[name])
+        else:
+            missing.append(name)
+    if missing:
+        raise StageSkipped(f"{where}: missing model parameters {', '.join(missing[:4])}"
+                           f"{' ...' if len(missing) > 4 else ''}; rerun the validate stage")
+    try:
+        return BipedParams.from_dict(values)
+    except ModelParameterError as e:
+        raise StageSkipped(f"{where}: {e}") from None
+
+
+def _phase_key(name: str):
+    m = re.search(r"(\d+)$", name)
+    return (int(m.group(1)) if m else 10**9, name)
+
+
+def gaits_from_model(constraints: Group) -> list[tuple[str, str, Gait]]:
+    """Single-stance theta-parametrized phases of ``/model/constraints``: ``(name, mode, Gait)`` in order."""
+    out = []
+    for name in sorted(constraints.items, key=_phase_key):
+        node = constraints.items[name]
+        if not isinstance(node, Group) or "alpha" not in node:
+            continue
+        a = node.attrs
+        if str(a.get("parametrization", "theta")) != "theta":
+            continue
+        mode = str(a.get("mode", name.split("_")[0]))
+        if mode not in ("S1", "S3"):
+            continue
+        tr = np.asarray(a.get("theta_range", (np.nan, np.nan)), dtype=float).reshape(-1)
+        alpha = np.asarray(node["alpha"].data, dtype=float)
+        if alpha.shape[0] != 6 or tr.size != 2 or not np.all(np.isfinite(tr)):
+            continue
+        try:
+            out.append((name, mode, Gait(alpha, theta_plus=tr[0], theta_minus=tr[1], name=name)))
+        except HzdError:
+            continue
+    return out
+
+
+def _invariant(gait: Gait, p, *, previous, leading, mu, xdot_s=0.0):
+    if gait.order < 3:
+        raise HzdError(f"gait {gait.name!r}: order {gait.order} < 3 cannot be made invariant")
+    new, info = hybrid_invariant_gait(gait.alpha, theta_minus=gait.theta_minus, p=p, mu=mu, previous=previous,
+                                      previous_xdot_s=xdot_s, leading=leading, name=gait.name)
+    change = float(np.max(np.abs(new.alpha[:, :2] - gait.alpha[:, :2])))
+    return new, info, change
+
+
+def _parse_range(text: str):
+    if text in ("auto", "", None):
+        return None
+    parts = str(text).replace(",", " ").split()
+    try:
+        a, b = (float(v) for v in parts)
+    except ValueError:
+        raise HzdError(f"range: expected two numbers 'A B', got {text!r}.") from None
+    return a, b
+
+
+def analyze(phases, p: BipedParams, params: HzdParams, *, measured=None, problems=None) -> HzdResult:
+    """The hzd analysis on gaits already read: periodic map, recovery chain, portraits, optional sweep.
+
+    Parameters
+    ----------
+    phases : list of (name, mode, Gait)
+        Single-stance phases in order (:func:`gaits_from_model`).
+    p : BipedParams
+        Model parameters.
+    params : HzdParams
+        Stage parameters.
+    measured : dict, optional
+        Measured portrait (:func:`slippipe.hzd.portrait.measured_zero_dynamics`).
+    problems : list, optional
+        Appended with notes.
+
+    Returns
+    -------
+    HzdResult
+    """
+    problems = [] if problems is None else problems
+    s3 = [i for i, (_, mode, _) in enumerate(phases) if mode == "S3"]
+    s1 = [i for i, (_, mode, _) in enumerate(phases) if mode == "S1"]
+    if not s1:
+        raise StageSkipped("/model/constraints: no theta-parametrized single-stance (S1) phase")
+    i_n = max([i for i in s1 if not s3 or i < s3[0]], default=s1[0])
+    normal = phases[i_n][2]
+    if params.invariant == "make":
+        normal, info, change = _invariant(normal, p, previous=None, leading="stick", mu=params.mu_floor)
+        problems.append(f"hzd: gait {normal.name!r} made hybrid invariant (alpha_0, alpha_1 changed by up to "
+                        f"{change:.3g} rad)")
+    per = poincare_map(normal, p, mu=params.mu_floor)
+    if per.eta_plus > 1e-8:
+        problems.append(f"hzd: the heel strike of {normal.name!r} leaves |eta+| = {per.eta_plus:.3g} "
+                        "(not hybrid invariant); the restricted map is approximate")
+    zd = NonslipZeroDynamics(normal, p)
+    predicted = None
+    if per.exists:
+        th = zd.table.theta
+        xi2 = zd.xi2(th, per.delta * per.fixed_point_xi2)
+        predicted = {"theta": th, "xi2": xi2, "x_s": np.zeros_like(th)}
+    recovery = None
+    sweep = None
+    if s3:
+        i_s = s3[0]
+        after = [i for i in s1 if i > i_s]
+        if not after:
+            problems.append("hzd: slip phase without a single-stance phase after it; no recovery chain")
+        else:
+            slip, rec_g = phases[i_s][2], phases[after[0]][2]
+            try:
+                if params.invariant == "make":
+                    slip, _, _ = _invariant(slip, p, previous=normal, leading="slide", mu=params.mu_slip)
+                    rec_g, _, _ = _invariant(rec_g, p, previous=slip, leading="stick", mu=params.mu_floor)
+                chain = RecoveryChain(normal, slip, rec_g, p, mu_slip=params.mu_slip, mu_floor=params.mu_floor,
+                                      mu_slip_static=params.mu_slip_static)
+                if per.exists:
+                    recovery = chain.evaluate(per.fixed_point_xi2)
+                    predicted = recovery.portrait()
+                    if params.sweep != "none":
+                        sweep = sweep_chain(chain, kind=params.sweep, value_range=_parse_range(params.range),
+                                            n=params.n)
+                else:
+                    problems.append(f"hzd: no recovery chain: {per.message}")
+            except HzdError as e:
+                problems.append(f"hzd: recovery chain not evaluated: {e}")
+    msg = per.message if recovery is None else f"{per.message}; recovery: {recovery.message}"
+    return HzdResult(per, recovery, measured, predicted, sweep, success=True, message=msg,
+                     problems=tuple(problems))
+
+
+def _measured(ctx: StageContext, p: BipedParams):
+    if not ctx.has("coordinates"):
+        return None
+    coords = ctx.group("coordinates")
+    try:
+        t = np.asarray(coords["time"].data, dtype=float)
+        q = np.asarray(coords["q"].data, dtype=float)
+    except KeyError:
+        return None
+    x_s = np.zeros(t.size)
+    if "stance" in coords and "x_s" in coords:
+        stance = np.asarray(coords["stance"].data).astype(str)
+        for side in ("left", "right"):
+            if f"x_s/{side}" in coords:
+                xs_side = np.asarray(coords[f"x_s/{side}"].data, dtype=float).reshape(-1)
+                sel = stance == side
+                if xs_side.size == t.size:
+                    x_s[sel] = xs_side[sel]
+    try:
+        return measured_zero_dynamics(t, q, p, x_s=x_s)
+    except HzdError as e:
+        ctx.problem(f"hzd: measured portrait not computed: {e}")
+        return None
+
+
+class HzdStage(Stage):
+    """Hybrid zero dynamics of the fitted gait (issue 13)."""
+
+    name = "hzd"
+    version = 1
+    reads = ("model",)
+    optional = ("coordinates",)
+    owns = ("hzd",)
+    Params = HzdParams
+
+    def run(self, ctx: StageContext, params: HzdParams) -> dict[str, Group]:
+        """Compute ``/hzd`` from ``/model`` (and ``/coordinates`` for the measured portrait)."""
+        check_option("sweep", params.sweep, ("none",) + SWEEP_KINDS)
+        model = ctx.group("model")
+        if "params" not in model or "constraints" not in model:
+            raise StageSkipped("/model: no 'params' or 'constraints' group; rerun the validate stage")
+        p = params_from_model(dict(model["params"].attrs))
+        phases = gaits_from_model(model["constraints"])
+        problems: list[str] = []
+        try:
+            result = analyze(phases, p, params, measured=_measured(ctx, p), problems=problems)
+        except HzdError as e:
+            raise StageSkipped(f"hzd: {e}") from None
+        for text in result.problems:
+            ctx.problem(text)
+        return {"hzd": result.to_group()}
+
+
+def sweep_recovery(model: Group, *, sweep: str = "xi2", value_range=None, n: int = 100,
+                   params: HzdParams | None = None) -> tuple[SweepResult, Group]:
+    """The recovery boundary of a trial's fitted gaits (``slippipe hzd PATH --sweep ... --range A B --n N``).
+
+    Parameters
+    ----------
+    model : Group
+        The trial's ``/model`` group (validate stage).
+    sweep : {"xi2", "b_n"}, default "xi2"
+        Parameter to sweep.
+    value_range : (float, float), optional
+        Range relative to the normal gait's fixed point (see :class:`HzdParams`); default per kind.
+    n : int, default 100
+        Number of values.
+    params : HzdParams, optional
+        Friction and invariance options; default :class:`HzdParams` ().
+
+    Returns
+    -------
+    sweep : SweepResult
+        Values, verdicts, ``zeta_final`` and the refined ``boundaries`` (kg*m^2/s).
+    group : Group
+        The ``/hzd/sweep`` table to write (columns ``value``, ``verdict``, ``zeta_final``).
+
+    Raises
+    ------
+    StageSkipped
+        The trial has no slip phase with single-stance phases around it, or no fixed point.
+    """
+    check_option("sweep", sweep, SWEEP_KINDS)
+    params = HzdParams() if params is None else params
+    if value_range is not None:
+        a, b = (float(v) for v in value_range)
+        if not (math.isfinite(a) and math.isfinite(b)):
+            raise HzdError(f"range: expected finite values, got {value_range!r}.")
+    p = params_from_model(dict(model["params"].attrs))
+    phases = gaits_from_model(model["constraints"])
+    rng = "auto" if value_range is None else f"{value_range[0]} {value_range[1]}"
+    result = analyze(phases, p, HzdParams(**{**params.__dict__, "sweep": sweep, "range": rng, "n": int(n)}))
+    if result.sweep is None:
+        raise StageSkipped("hzd sweep: " + "; ".join(result.problems or ("no slip phase in /model",)))
+    return result.sweep, sweep_table(result.sweep)
