@@ -334,6 +334,38 @@ def test_opensim_ik_reproduces_q_on_public_pig_walk(tmp_path):
     assert _check_ik_reproduces_q(h5, res) < 1e-3
 
 
+@pytest.mark.slow
+def test_ik_tool_from_the_exported_setup(one_sample, tmp_path):
+    """``opensim-cmd run-tool <id>_ik_setup.xml`` path: the tool's result equals the solver's on the same markers.
+
+    (The issue's std::bad_alloc: ``InverseKinematicsTool.setModel(model)``
+    keeps a raw pointer; a Python ``Model`` collected before ``run()`` leaves
+    it dangling (a segfault or bad_alloc here). The setup file names the model
+    file, so the tool owns the model it loads.)
+    """
+    h5, res = one_sample[0]
+    work = tmp_path / "ik"
+    shutil.copytree(res.files["osim"].parent, work)
+    cwd = os.getcwd()
+    try:
+        os.chdir(work)
+        assert osim.InverseKinematicsTool(res.files["ik_setup"].name).run()
+    finally:
+        os.chdir(cwd)
+    table = osim.TimeSeriesTable(str(work / f"{res.trial_id}_ik.mot"))
+    assert table.getTableMetaDataAsString("inDegrees") == "yes"
+    t = np.array(table.getIndependentColumn())
+    mat = table.getMatrix().to_numpy()
+    tool = {lab: mat[:, j] for j, lab in enumerate(table.getColumnLabels())}
+    times, ref = _ik(res.files["osim"], res.files["trc"], "slp_")
+    idx = np.abs(times[:, None] - t[None, :]).argmin(axis=0)
+    for c in COORDINATES:
+        if c in ("hip_tx", "hip_ty"):
+            np.testing.assert_allclose(tool[c], ref[c][idx], atol=1e-5)
+        else:
+            np.testing.assert_allclose(tool[c], np.degrees(ref[c][idx]), atol=1e-3)
+
+
 def _numpy_ik(res, h5, frames):
     """Independent IK: scipy least squares of the same chain on the slp_ markers (no OpenSim)."""
     from scipy.optimize import least_squares

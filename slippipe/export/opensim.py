@@ -688,8 +688,7 @@ def export_opensim(trial_path: str | os.PathLike, out_dir: str | os.PathLike, *,
     else:
         res.problems.append("no synchronized shoe forces")
     # coordinates and tool setups
-    track = [n for n in markers if n.startswith("slp_") and not n.endswith(("_hip",)) or n == "slp_mid_hip"]
-    track = [n for n in track if n != "slp_trunk_top" or kin.has_trunk]
+    track = [n for n in markers if n.startswith("slp_") and (n != "slp_trunk_top" or kin.has_trunk)]
     ok_frames = np.all(np.isfinite(np.column_stack([markers[n] for n in track])), axis=1)
     run = _finite_run(ok_frames)
     if run is not None:
