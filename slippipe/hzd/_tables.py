@@ -2,8 +2,30 @@
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from scipy.interpolate import CubicSpline
+
+
+@numba.njit(cache=True)
+def _horner(c, x0, h, xk, xq):
+    n = xk.shape[0]
+    i = int((xq - x0) / h)
+    if i < 0:
+        i = 0
+    elif i > n - 2:
+        i = n - 2
+    dx = xq - xk[i]
+    k = c.shape[2]
+    val = np.empty(k)
+    der = np.empty(k)
+    for j in range(k):
+        c0 = c[i, 0, j]
+        c1 = c[i, 1, j]
+        c2 = c[i, 2, j]
+        val[j] = ((c0 * dx + c1) * dx + c2) * dx + c[i, 3, j]
+        der[j] = (3.0 * c0 * dx + 2.0 * c1) * dx + c2
+    return val, der
 
 
 class UniformCubic:
@@ -30,16 +52,7 @@ class UniformCubic:
 
     def __call__(self, xq: float) -> tuple[np.ndarray, np.ndarray]:
         """Values and first derivatives at one point (extrapolates with the end pieces)."""
-        i = int((xq - self.x0) / self.h)
-        if i < 0:
-            i = 0
-        elif i > self.n - 2:
-            i = self.n - 2
-        dx = xq - self.xk[i]
-        c0, c1, c2, c3 = self.c[i]
-        val = ((c0 * dx + c1) * dx + c2) * dx + c3
-        der = (3.0 * c0 * dx + 2.0 * c1) * dx + c2
-        return val, der
+        return _horner(self.c, self.x0, self.h, self.xk, float(xq))
 
     def values(self, xq) -> np.ndarray:
         """Values at many points, shape (m, k)."""

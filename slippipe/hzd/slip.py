@@ -184,6 +184,8 @@ class SlipZeroDynamics:
         self.terms_table = terms
         self._tab = UniformCubic(th, np.column_stack([terms[k] for k in _COLS]))
         self._x2s_rate = -self.mu * self.s * self.weight
+        self._last_key = None
+        self._last = None
 
     # ------------------------------------------------------------ conversions
     def rates(self, theta: float, xi2s: float, x2s: float) -> tuple[float, float]:
@@ -229,14 +231,19 @@ class SlipZeroDynamics:
 
     # -------------------------------------------------------------------- RHS
     def _eval(self, x):
-        th, xi2s, _, x2s = x
+        th, xi2s, _, x2s = float(x[0]), float(x[1]), float(x[2]), float(x[3])
+        key = (th, xi2s, x2s)
+        if key == self._last_key:
+            return self._last
         v, dv = self._tab(th)
         I, D07, k21, k22, A, Bx, G1, Px, Py = v
         det = I * k22 - D07 * k21
         thd = (k22 * xi2s - D07 * x2s) / det
         xd = (-k21 * xi2s + I * x2s) / det
         xi_dot = 0.5 * A * thd * thd + Bx * thd * xd - G1
-        return v, dv, det, thd, xd, xi_dot
+        self._last_key = key
+        self._last = (v, dv, det, thd, xd, xi_dot)
+        return self._last
 
     def rhs(self, t: float, x: np.ndarray) -> np.ndarray:
         """Tabulated right-hand side for ``solve_ivp``; ``x = (theta, xi2s, x_s, x2s)``."""
