@@ -387,6 +387,208 @@ def validate(paths, force, no_hzd, jobs, scheduler, as_json, fail_fast, no_progr
 
 
 # ------------------------------------------------------------------------------------------------
+# hzd
+# ------------------------------------------------------------------------------------------------
+
+@cli.command(epilog=_EXIT_HELP)
+@click.argument("path", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("--sweep", type=click.Choice(["xi2", "b_n"]), default="xi2", show_default=True,
+              help="Parameter swept: the pre-slip xi2 (zero-dynamics momentum) or the impact parameter b_n (Eq. 7).")
+@click.option("--range", "value_range", type=float, nargs=2, default=None, metavar="A B",
+              help="Range of the swept value, relative to the normal gait's fixed point.  [default: per --sweep]")
+@click.option("--n", "n_values", type=click.IntRange(min=2, max=100000), default=100, show_default=True,
+              help="Number of values swept.")
+@click.option("--force", is_flag=True, help="Replace an existing /hzd/sweep.  [default: refuse]")
+@click.option("--json", "as_json", is_flag=True, help="Print the sweep as JSON on stdout.  [default: table]")
+def hzd(path, sweep, value_range, n_values, force, as_json):
+    """Sweep the slip-recovery chain of a validated trial and print the recovery boundary.
+
+    PATH is a trial file on which `slippipe validate` has run (it needs /model).
+    The sweep is written under /hzd/sweep (value, verdict, zeta_final).
+
+    \b
+    Examples:
+      slippipe hzd processed/sub-sim02/ses-01/..._trial.h5 --sweep xi2 --range 0.5 1.5 --n 50
+    """
+    import h5py
+
+    from .io.hdf5 import write_groups
+    from .io.trialfile import open_trial
+    from .stages.hzd import sweep_recovery
+
+    with open_trial(path) as t:
+        if not t.has("model"):
+            raise SlippipeError(f"{path}: /model: missing. Run `slippipe validate` on it first.")
+        if "model" in t.stale:
+            raise SlippipeError(f"{path}: /model: stale ({t.stale['model']}). Run `slippipe validate --force`.")
+        model = t.group("model")
+        with h5py.File(path) as f:
+            exists = "hzd/sweep" in f
+    if exists and not force:
+        raise SlippipeError(f"{path}: /hzd/sweep exists. Use --force to replace it.")
+    result, group = sweep_recovery(model, sweep=sweep, value_range=tuple(value_range) if value_range else None,
+                                   n=n_values)
+    write_groups(path, {"hzd/sweep": group}, force=True)
+    values = np.asarray(group["value"].data if "value" in getattr(group, "items", {}) else group.columns["value"])
+    verdicts = list(group["verdict"].data if "verdict" in getattr(group, "items", {}) else group.columns["verdict"])
+    boundaries = [float(b) for b in np.atleast_1d(getattr(result, "boundaries", []))]
+    if as_json:
+        click.echo(json.dumps({"file": str(path), "sweep": sweep, "values": values.tolist(), "verdicts": verdicts,
+                               "boundaries": boundaries}, indent=2, default=_json_default))
+        return
+    click.echo(f"{path}: recovery sweep of {sweep}, {len(values)} values")
+    for v, verdict in zip(values, verdicts):
+        click.echo(f"  {v:12.5g}  {verdict}")
+    if boundaries:
+        click.echo("recovery boundary: " + ", ".join(f"{b:.5g}" for b in boundaries) + " (kg*m^2/s)"
+                   if sweep == "xi2" else "recovery boundary: " + ", ".join(f"{b:.5g}" for b in boundaries))
+    else:
+        click.echo("recovery boundary: none in the range (every value gives the same verdict)")
+
+
+# ------------------------------------------------------------------------------------------------
+# report
+# ------------------------------------------------------------------------------------------------
+
+@cli.command(epilog=_EXIT_HELP)
+@click.argument("paths", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path))
+@click.option("-o", "--output", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=Path("reports"),
+              show_default=True, help="Folder for the pages and figures.")
+@click.option("--format", "fmt", type=click.Choice(["html", "pdf"]), default="html", show_default=True,
+              help="Page format: self-contained HTML (figures embedded, PNG and SVG beside), or one PDF per trial.")
+@batch_options
+def report(paths, out_dir, fmt, jobs, scheduler, as_json, fail_fast, no_progress, config_file):
+    """Figures and a report page per trial, and an index page for the dataset.
+
+    PATHS are trial files (*_trial.h5) or folders holding them. Shows whatever
+    stages a file has; a missing or stale stage is said so, with the reason.
+
+    \b
+    Examples:
+      slippipe report processed/ -o reports/
+      slippipe report processed/sub-01 --format pdf
+    """
+    from .report.build import build_index
+    from .runner import call_batch, report_job
+
+    files = _trial_files(paths)
+    tasks = [(p, out_dir, fmt) for p in files]
+    results = _run_with_progress(f"report {len(files)} trial(s)", len(files),
+                                 lambda cb: call_batch(report_job, tasks, describe=lambda t: (t[0], Path(t[0]).name),
+                                                       jobs=jobs, scheduler=scheduler, on_result=cb,
+                                                       fail_fast=fail_fast), no_progress)
+    rows = [r.payload if r.payload is not None else {"source": r.source, "trial_id": r.trial_id,
+                                                        "status": r.status, "error": r.error} for r in results]
+    index = build_index(rows, out_dir)
+
+    def note(r):
+        parts = [Path(r.output).name] if r.output else []
+        if r.summary.get("missing"):
+            parts.append("missing: " + ", ".join(r.summary["missing"]))
+        if r.summary.get("stale"):
+            parts.append("stale: " + ", ".join(r.summary["stale"]))
+        return "; ".join(parts)
+
+    if not as_json:
+        click.echo(f"index: {index}")
+    _finish(results, as_json, [], note)
+
+
+# ------------------------------------------------------------------------------------------------
+# export
+# ------------------------------------------------------------------------------------------------
+
+@cli.command(epilog=_EXIT_HELP)
+@click.argument("paths", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path))
+@click.option("--to", "to", type=click.Choice(["opensim", "csv", "parquet"]), default="opensim", show_default=True,
+              help="OpenSim files (.trc, .mot, ExternalLoads .xml, .osim, tool setups) or the tables.")
+@click.option("-o", "--output", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=Path("exports"),
+              show_default=True, help="Output folder.")
+@click.option("--units", type=click.Choice(["m", "mm"]), default="m", show_default=True,
+              help="Length unit of the .trc markers (OpenSim only).")
+@click.option("--mass", "mass_kg", type=click.FloatRange(min=0.0, min_open=True), default=None,
+              help="Body mass for the .osim model (kg).  [default: /model/params, else the trial's]")
+@click.option("--height", "height_m", type=click.FloatRange(min=0.0, min_open=True), default=None,
+              help="Body height for the .osim model (m).  [default: /model/params, else the trial's]")
+@batch_options
+def export(paths, to, out_dir, units, mass_kg, height_m, jobs, scheduler, as_json, fail_fast, no_progress,
+           config_file):
+    """Export processed trials for OpenSim, or their tables as CSV/Parquet.
+
+    PATHS are trial files (*_trial.h5) or folders holding them. Tables: one
+    file per table per trial, plus one dataset-wide file per table.
+
+    \b
+    Examples:
+      slippipe export processed/ --to opensim -o opensim/
+      slippipe export processed/ --to csv -o tables/
+    """
+    from .export import export_dataset
+    from .runner import call_batch, export_job
+
+    files = _trial_files(paths)
+    options = {}
+    if to == "opensim":
+        options = {k: v for k, v in (("mass_kg", mass_kg), ("height_m", height_m)) if v is not None}
+    elif mass_kg is not None or height_m is not None:
+        raise click.UsageError("--mass and --height apply to --to opensim only.")
+    tasks = [(p, out_dir, to, units, options) for p in files]
+    results = _run_with_progress(f"export {len(files)} trial(s)", len(files),
+                                 lambda cb: call_batch(export_job, tasks, describe=lambda t: (t[0], Path(t[0]).name),
+                                                       jobs=jobs, scheduler=scheduler, on_result=cb,
+                                                       fail_fast=fail_fast), no_progress)
+    if to != "opensim":
+        written = export_dataset([r.payload for r in results if r.payload is not None], out_dir, to=to)
+        if not as_json and written:
+            click.echo("dataset tables: " + ", ".join(str(p) for p in written))
+    _finish(results, as_json, [], lambda r: f"{len(r.summary.get('files', {}))} files" +
+            (f"; {'; '.join(r.problems)}" if r.problems else ""))
+
+
+# ------------------------------------------------------------------------------------------------
+# config
+# ------------------------------------------------------------------------------------------------
+
+@cli.command(epilog=_EXIT_HELP)
+@click.argument("paths", nargs=-1, type=click.Path(exists=True, path_type=Path))
+@click.option("--show", is_flag=True, help="Print the effective configuration with the source of each value.  "
+              "[default: on]")
+@click.option("--config", "config_file", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None,
+              help="Lab configuration file (TOML).  [default: slippipe.toml of the dataset of PATHS, if any]")
+@stage_options(("kinematics", "sync", "events", "kinetics", "validate", "hzd"))
+def config(paths, show, config_file, **stage_kwargs):
+    """Show the effective per-stage configuration: defaults, slippipe.toml, options.
+
+    Each value is printed as TOML with where it came from (default, file or
+    option). The output is itself a valid slippipe.toml.
+
+    \b
+    Examples:
+      slippipe config --show raw/
+      slippipe config --show --config lab.toml --cutoff 8
+    """
+    from . import config as config_mod
+    from .stages import stage_names
+
+    names = [n for n in ("kinematics", "sync", "events", "kinetics", "validate", "hzd") if n in stage_names()]
+    file_values, file_path = config_mod.find_and_load(list(paths) or [Path.cwd()], config_file)
+    cli_values: dict = {}
+    for name in names:
+        from .stages import get_stage
+
+        for f in get_stage(name).Params.fields_info():
+            key = f"{name}__{f.name}"
+            v = stage_kwargs.pop(key, None)
+            off = stage_kwargs.pop(f"{key}__off", None)
+            if off:
+                cli_values.setdefault(name, {})[f.name] = None
+            elif v is not None:
+                cli_values.setdefault(name, {})[f.name] = tuple(v) if isinstance(v, (list, tuple)) else v
+    resolved = config_mod.resolve_all(names, file_values=file_values, cli_values=cli_values, file_path=file_path)
+    click.echo(config_mod.format_config(resolved))
+
+
+# ------------------------------------------------------------------------------------------------
 # info
 # ------------------------------------------------------------------------------------------------
 

@@ -130,10 +130,16 @@ class TrialResult:
     seconds: float = 0.0
     internal: bool = False
     traceback: str = ""
+    payload: object = field(default=None, repr=False, compare=False)
 
     def to_dict(self) -> dict:
-        """Plain dict for JSON."""
-        d = asdict(self)
+        """Plain dict for JSON (without the in-memory ``payload``)."""
+        payload, self.payload = self.payload, None
+        try:
+            d = asdict(self)
+        finally:
+            self.payload = payload
+        d.pop("payload")
         if not d["traceback"]:
             d.pop("traceback")
         return d
@@ -668,3 +674,51 @@ def call_batch(fn: Callable, tasks: Sequence, *, describe: Callable, jobs: int =
 def partial_task(fn: Callable, **kwargs) -> Callable:
     """A picklable ``fn(task, **kwargs)`` for :func:`run_batch`."""
     return partial(fn, **kwargs)
+
+
+# ------------------------------------------------------------------------------------------------
+# per-trial jobs of the commands that read trial files (report, export)
+# ------------------------------------------------------------------------------------------------
+
+def report_job(task) -> TrialResult:
+    """``slippipe report`` on one trial file: ``task = (path, out_dir, fmt)``."""
+    path, out_dir, fmt = task
+    t0 = time.perf_counter()
+    res = TrialResult(str(path), Path(path).name.removesuffix("_desc-slippipe_trial.h5"))
+    try:
+        from .report.build import build_trial_report
+
+        rr = build_trial_report(path, out_dir, fmt=fmt)
+        res.trial_id = rr.trial_id or res.trial_id
+        res.status, res.output, res.error = rr.status, rr.page, rr.error
+        res.summary = {"missing": dict(rr.missing), "stale": dict(rr.stale), "row": rr.to_dict().get("row", {})}
+        res.payload = rr
+    except BaseException as exc:  # noqa: BLE001
+        if isinstance(exc, (KeyboardInterrupt, SystemExit)):
+            raise
+        _fail(res, exc, str(path))
+    res.seconds = time.perf_counter() - t0
+    return res
+
+
+def export_job(task) -> TrialResult:
+    """``slippipe export`` on one trial file: ``task = (path, out_dir, to, units, options)``."""
+    path, out_dir, to, units, options = task
+    t0 = time.perf_counter()
+    res = TrialResult(str(path), Path(path).name.removesuffix("_desc-slippipe_trial.h5"))
+    try:
+        from .export import export_trial
+
+        er = export_trial(path, out_dir, to=to, units=units, **options)
+        res.trial_id = er.trial_id or res.trial_id
+        res.status = "ok" if er.status in ("ok", "skipped") else er.status
+        res.output = ", ".join(str(p) for p in er.files.values())
+        res.problems = list(er.problems)
+        res.summary = {"files": {k: str(v) for k, v in er.files.items()}}
+        res.payload = er
+    except BaseException as exc:  # noqa: BLE001
+        if isinstance(exc, (KeyboardInterrupt, SystemExit)):
+            raise
+        _fail(res, exc, str(path))
+    res.seconds = time.perf_counter() - t0
+    return res
