@@ -82,7 +82,7 @@ def _foot(t, t_on, t_off, x_stand, z, *, before, after):
     return heel, toe
 
 
-def _plate_trial(*, both_on_fp1=False, loaded_at_start=False):
+def _plate_trial(*, both_on_fp1=False, loaded_at_start=False, cop_follows=True):
     rate, arate = 100.0, 1000.0
     t = np.arange(0, 1.5, 1 / rate)
     at = np.arange(0, 1.5, 1 / arate)
@@ -101,6 +101,10 @@ def _plate_trial(*, both_on_fp1=False, loaded_at_start=False):
     k2 = (at >= 0.7) & (at < 1.3)
     f2[k2, 1] = 700 * np.sin(np.pi * (at[k2] - 0.7) / 0.6)
     plates = (_plate("fp1", 0.0, 0.5, f1, 0.2, -0.1), _plate("fp2", 0.6, 1.1, f2, 0.9, 0.1))
+    if both_on_fp1 and cop_follows:
+        # two feet on one plate: the COP lies between them (here 60 % of the load on the right foot)
+        ka = (at >= 0.3) & (at < 0.45)
+        plates[0].cop[ka] = 0.4 * np.array([0.2, 0.0, -0.1]) + 0.6 * np.array([0.25, 0.0, 0.1])
     labels = ["LHEE", "LTOE", "RHEE", "RTOE"]
     xyz = np.stack([lh, lt, rh, rt], axis=1)
     points = Stream(t, {"xyz": Channel(xyz, "m", "lab", ("x", "y", "z"), {"labels": labels})}, rate,
@@ -124,8 +128,14 @@ def test_assign_plate_contacts_sides_and_clean():
 def test_assign_plate_contacts_both_feet_not_clean():
     cs = assign_plate_contacts(_plate_trial(both_on_fp1=True))
     first = cs[0]
-    assert first.side == "left" and not first.clean and "right" in first.note
+    assert first.side == "left" and not first.clean
+    # COP z = 0.4 (-0.1) + 0.6 (0.1) = 0.02 m, 0.12 m from the left foot's heel-toe line at z = -0.1
+    assert "COP up to 0.12 m from the left foot" in first.note, first.note
     assert cs[-1].clean
+    # a planted right foot over fp1's outline that does not load it (the COP stays under the left foot) does not
+    # make two feet on the plate: a trailing heel at heel-off over the next plate, as in PiG_Motion-FlatFoot-Full
+    cs1 = assign_plate_contacts(_plate_trial(both_on_fp1=True, cop_follows=False))
+    assert cs1[0].clean and cs1[0].note == ""
     cs2 = assign_plate_contacts(_plate_trial(loaded_at_start=True))
     assert not cs2[0].clean and "start of the recording" in cs2[0].note
 
