@@ -1,0 +1,795 @@
+"""Closed-loop hybrid simulation of the 9-DOF biped walking and slipping.
+
+The physics is :mod:`slippipe.model` only: ``D, C qdot, G`` and the contact
+Jacobians (the same bordered KKT solve as :func:`slippipe.model.contact_solve`,
+whose mode matrices it uses), :func:`slippipe.model.impact_map` at every
+touchdown, :func:`slippipe.model.stick_test` when a sliding foot stops, and
+:func:`slippipe.model.relabel` when the non-slipping stance foot lifts off in
+double-stance slip (model.md §8.2).
+
+Controller (model.md §3, written here independently of the ``validate``
+controllers):
+
+* single stance, sticking (S1) or sliding (S3): feedback linearization of the
+  Bezier virtual constraints ``q2..q7 = h(theta)``, ``theta = -(q1 + q2/2)``
+  (``u = (L_g L_f h)^-1 (v - L_f^2 h)`` with the accelerations of the
+  mode's KKT solve);
+* double stance (S2) and double-stance slip (S4i, S4ii): the leading leg's
+  ``[q1 q2 q3 q5 q7]`` (leading-leg labels) track Bezier curves in the
+  normalized time since touchdown (fully actuated, paper Eq. 4). The one
+  torque direction left over moves nothing; it sets the internal floor force
+  between the feet, chosen so that both feet have the same ``F_x / F_n``. The
+  trailing foot lifts off when its normal force reaches 0 (force-based
+  guard, model.md §2.4).
+
+Mode switches: touchdown when the swing clearance reaches 0 moving down with
+the swing foot ahead; a sticking foot slides when its friction margin
+``mu F_n - |F_x|`` reaches 0 (``s = -sign F_x``); a sliding foot is tested
+with :func:`~slippipe.model.stick_test` when its slip velocity reaches 0.
+Events are located by bisection of the RK4 step to 1e-9 of a step.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..model import (
+    INPUT_MATRIX,
+    RELABEL_MATRIX,
+    BipedParams,
+    contact_jacobians,
+    contact_vectors,
+    dynamics_vectors,
+    impact_map,
+    mode_matrices,
+    mode_name,
+    project_to_constraints,
+    relabel,
+    stick_test,
+)
+from .template import GaitTemplate
+
+__all__ = ["Bezier", "fit_bezier", "VirtualConstraints", "build_constraints", "Floor", "HybridLog",
+           "simulate_hybrid", "SimulationFailed"]
+
+
+class SimulationFailed(RuntimeError):
+    """The closed loop left the region where the model and controller are valid."""
+
+
+# ---------------------------------------------------------------------------------------------------
+# Bezier curves
+# ---------------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Bezier:
+    """Bezier polynomials of degree M, one row of coefficients per output.
+
+    Attributes
+    ----------
+    alpha : ndarray, shape (n_out, M + 1)
+        Coefficients (rad).
+    """
+
+    alpha: np.ndarray
+
+    def __post_init__(self):
+        a = np.asarray(self.alpha, dtype=float)
+        M = a.shape[1] - 1
+        object.__setattr__(self, "alpha", a)
+        object.__setattr__(self, "_terms", (
+            (a * _binom(M), M),
+            (M * np.diff(a, axis=1) * _binom(M - 1), M - 1),
+            (M * (M - 1) * np.diff(a, 2, axis=1) * _binom(M - 2), M - 2),
+        ))
+
+    def __call__(self, s: float):
+        """Value, d/ds and d2/ds2 at ``s``; before 0 the curve is evaluated at 0, after 1 it holds its end."""
+        a = self.alpha
+        if s >= 1.0:
+            return a[:, -1].copy(), np.zeros(a.shape[0]), np.zeros(a.shape[0])
+        s = max(s, 0.0)
+        out = []
+        for coef, M in self._terms:
+            k = np.arange(M + 1)
+            out.append(coef @ (s**k * (1.0 - s) ** (M - k)))
+        return out[0], out[1], out[2]
+
+
+def _binom(M):
+    return np.array([math.comb(M, i) for i in range(M + 1)], dtype=float)
+
+
+def fit_bezier(s: np.ndarray, y: np.ndarray, degree: int, *, match_slopes: bool = True) -> Bezier:
+    """Least-squares Bezier fit with both endpoints (and end slopes) fixed to the data.
+
+    Parameters
+    ----------
+    s : ndarray, shape (n,)
+        Curve parameter in [0, 1], increasing.
+    y : ndarray, shape (n, n_out)
+        Values to fit.
+    degree : int
+        Polynomial degree M (>= 4 with ``match_slopes``).
+    match_slopes : bool, default True
+        Also fix ``alpha_1`` and ``alpha_{M-1}`` from the one-sided slopes of
+        the data at the ends, so that the curve leaves and reaches the data
+        with its velocity.
+
+    Returns
+    -------
+    Bezier
+    """
+    M = degree
+    k = np.arange(M + 1)
+    B = np.array([math.comb(M, int(i)) for i in k]) * s[:, None] ** k * (1 - s[:, None]) ** (M - k)
+    alpha = np.empty((y.shape[1], M + 1))
+    nfix = 2 if match_slopes else 1
+    for j in range(y.shape[1]):
+        fixed = {0: y[0, j], M: y[-1, j]}
+        if match_slopes:
+            d0 = (y[2, j] - y[0, j]) / (s[2] - s[0])
+            d1 = (y[-1, j] - y[-3, j]) / (s[-1] - s[-3])
+            fixed[1] = y[0, j] + d0 / M
+            fixed[M - 1] = y[-1, j] - d1 / M
+        free = [i for i in range(M + 1) if i not in fixed]
+        rhs = y[:, j] - sum(B[:, i] * v for i, v in fixed.items())
+        inner, *_ = np.linalg.lstsq(B[:, free], rhs, rcond=None)
+        alpha[j, free] = inner
+        for i, v in fixed.items():
+            alpha[j, i] = v
+    del nfix
+    return Bezier(alpha)
+
+
+@dataclass(frozen=True)
+class VirtualConstraints:
+    """Virtual constraints of the walking controller.
+
+    Attributes
+    ----------
+    single : Bezier
+        ``q2..q7 = h(s)``, ``s = (theta - theta_plus) / (theta_minus - theta_plus)``.
+    theta_plus, theta_minus : float
+        Phase ``theta = -q1`` at the start and end of template single stance, rad.
+    double : Bezier
+        Leading-leg ``[q1 q2 q3 q5 q7]`` in ``s = (t - t_td) / T_ds``.
+    double_stance_s : float
+        ``T_ds``, s.
+    c : ndarray, shape (9,)
+        Phase variable ``theta = c q``: ``-(q1 + q2 / 2)``, close to the angle of
+        the stance ankle-hip line, which advances more evenly than the shank
+        angle ``-q1`` when the knee extends in mid-stance (``[H0; c]`` stays
+        invertible because ``c[0] != 0``).
+    """
+
+    single: Bezier
+    theta_plus: float
+    theta_minus: float
+    double: Bezier
+    double_stance_s: float
+    c: np.ndarray
+
+
+DS_OUTPUTS = (0, 1, 2, 4, 6)
+#: Phase variable of single stance, ``theta = PHASE_VECTOR @ q``.
+PHASE_VECTOR = np.array([-1.0, -0.5, 0, 0, 0, 0, 0, 0, 0])
+
+
+def build_constraints(tp: GaitTemplate, *, degree_single: int = 8, degree_double: int = 6) -> VirtualConstraints:
+    """Fit the virtual constraints to a template step.
+
+    Parameters
+    ----------
+    tp : GaitTemplate
+        Template step.
+    degree_single, degree_double : int, default 8, 6
+        Bezier degrees of the single- and double-stance constraints.
+
+    Returns
+    -------
+    VirtualConstraints
+    """
+    ds = tp.time <= tp.double_stance_s + 1e-12
+    ss = tp.time >= tp.double_stance_s - 1e-12
+    c = PHASE_VECTOR
+    th = tp.q[ss] @ c
+    if np.any(np.diff(th) <= 0):
+        raise ValueError("template: theta = -(q1 + q2/2) is not increasing through single stance")
+    s_ss = (th - th[0]) / (th[-1] - th[0])
+    single = fit_bezier(s_ss, tp.q[ss, 1:7], degree_single)
+    s_ds = tp.time[ds] / tp.double_stance_s
+    double = fit_bezier(s_ds, tp.q[ds][:, DS_OUTPUTS], degree_double)
+    return VirtualConstraints(single, float(th[0]), float(th[-1]), double, tp.double_stance_s, c)
+
+
+# ---------------------------------------------------------------------------------------------------
+# Floor
+# ---------------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Floor:
+    """Friction of the floor: a dry coefficient and slippery patches.
+
+    Attributes
+    ----------
+    mu : float, default 0.8
+        Friction coefficient of the dry floor (static = kinetic).
+    patches : tuple of (float, float, float), default ()
+        ``(x_start_m, x_end_m, mu)`` of each slippery patch along the walkway
+        (world x of the contact point); ``x_end_m = inf`` for ice.
+    """
+
+    mu: float = 0.8
+    patches: tuple = ()
+
+    def at(self, x: float) -> float:
+        """Friction coefficient under a contact point at abscissa ``x`` (m)."""
+        for a, b, mu in self.patches:
+            if a <= x < b:
+                return mu
+        return self.mu
+
+    def next_edge(self, x: float) -> float:
+        """The nearest patch edge ahead of ``x`` (m), or inf."""
+        edges = [e for a, b, _ in self.patches for e in (a, b) if e > x]
+        return min(edges) if edges else math.inf
+
+
+# ---------------------------------------------------------------------------------------------------
+# Simulation
+# ---------------------------------------------------------------------------------------------------
+
+@dataclass
+class _Mode:
+    st: str  # "stick" / "slide"
+    sw: str  # "stick" / "slide" / "free"
+    s_st: float = 0.0
+    s_sw: float = 0.0
+    lead_is_stance: bool = True  # in double stance: the stance label is the leading (latest) foot
+    t_td: float = 0.0  # time of the latest touchdown
+    stance_side: str = "right"
+    phi0_st: float = 0.0
+    phi0_sw: float = 0.0
+    mu_st: float = 0.8
+    mu_sw: float = 0.8
+    edge_st: float = math.inf  # next patch edge ahead of each contact point (m)
+    edge_sw: float = math.inf
+    e0: np.ndarray | None = None  # double-stance output error and rate just after touchdown
+    de0: np.ndarray | None = None
+
+
+@dataclass
+class HybridLog:
+    """Samples and events of one closed-loop simulation (model coordinates; SI).
+
+    Attributes
+    ----------
+    time : ndarray, shape (n,)
+        s.
+    q, qdot : ndarray, shape (n, 9)
+        State in the labels of each sample.
+    u : ndarray, shape (n, 6)
+        Joint torques, N*m.
+    forces : ndarray, shape (n, 4)
+        ``[F_x_st, F_n_st, F_x_sw, F_n_sw]`` on the feet, N.
+    stance_right : ndarray of bool, shape (n,)
+        True where the stance label is the right leg.
+    mode : list of str
+        Contact mode per sample.
+    phi0 : ndarray, shape (n, 2)
+        ``phi0_st, phi0_sw`` per sample, rad.
+    events : list of dict
+        ``{"time", "kind", "side", ...}``: foot_strike, foot_off, slip_start,
+        slip_end, fall.
+    outcome : str
+        "completed" or "fall" (with the reason in ``message``).
+    message : str
+    """
+
+    time: np.ndarray
+    q: np.ndarray
+    qdot: np.ndarray
+    u: np.ndarray
+    forces: np.ndarray
+    stance_right: np.ndarray
+    mode: list
+    phi0: np.ndarray
+    events: list = field(default_factory=list)
+    outcome: str = "completed"
+    message: str = ""
+
+
+_T9 = np.zeros((9, 9))
+_T9[:7, :7] = RELABEL_MATRIX
+_I9 = np.eye(9)
+_H0 = np.zeros((6, 9))
+_H0[:, 1:7] = np.eye(6)
+
+
+class _Plant:
+    def __init__(self, p: BipedParams, vc: VirtualConstraints, kp: float, kd: float):
+        self.p = p
+        self.vc = vc
+        self.kp = kp
+        self.kd = kd
+        self._memo = None
+
+    def affine(self, q, qd, m: _Mode):
+        """qdd = a0 + A u and F = f0 + Fu u in mode m."""
+        D, cqd, G = dynamics_vectors(q, qd, self.p)
+        E, edq = contact_jacobians(q, qd, self.p)
+        rows, Cf = _mode_mats(m)
+        k = rows.shape[0]
+        K = np.zeros((9 + k, 9 + k))
+        K[:9, :9] = D
+        K[:9, 9:] = -E.T @ Cf
+        K[9:, :9] = E[rows]
+        rhs = np.zeros((9 + k, 7))
+        rhs[:9, 0] = -cqd - G
+        rhs[9:, 0] = -edq[rows]
+        rhs[:9, 1:] = INPUT_MATRIX
+        X = np.linalg.solve(K, rhs)
+        F = Cf @ X[9:]
+        return X[:9, 0], X[:9, 1:], F[:, 0], F[:, 1:]
+
+    def control(self, t, q, qd, m: _Mode):
+        key = (t, id(m), q.tobytes(), qd.tobytes())
+        if self._memo is not None and self._memo[0] == key:
+            return self._memo[1]
+        out = self._control(t, q, qd, m)
+        self._memo = (key, out)
+        return out
+
+    def _control(self, t, q, qd, m: _Mode):
+        a0, A, f0, Fu = self.affine(q, qd, m)
+        vc = self.vc
+        if m.sw == "free":
+            th = float(vc.c @ q)
+            dth = float(vc.c @ qd)
+            span = vc.theta_minus - vc.theta_plus
+            s = (th - vc.theta_plus) / span
+            h, hs, hss = _bezier_extrap(vc.single, s)
+            hp, hpp = hs / span, hss / span**2
+            J = _H0 - np.outer(hp, vc.c)
+            y = q[1:7] - h
+            dy = J @ qd
+            v = -self.kp * y - self.kd * dy
+            M = J @ A
+            b = v + hpp * dth**2 - J @ a0
+            u = np.linalg.solve(M, b)
+        else:
+            T = _I9 if m.lead_is_stance else _T9
+            S = T[list(DS_OUTPUTS)]
+            s = (t - m.t_td) / vc.double_stance_s
+            yd, ys, yss = vc.double(s)
+            ys, yss = ys / vc.double_stance_s, yss / vc.double_stance_s**2
+            if m.e0 is not None:
+                # transition polynomial: the reference starts at the post-impact outputs and rates
+                # and blends into the Bezier curve by the end of the template double stance
+                tau, Tb = t - m.t_td, vc.double_stance_s
+                w, dw, ddw = _blend(tau, Tb)
+                g, dg = m.e0 + m.de0 * tau, m.de0
+                yd, ys, yss = yd + g * w, ys + dg * w + g * dw, yss + 2 * dg * dw + g * ddw
+            y = S @ q - yd
+            dy = S @ qd - ys
+            v = yss - self.kp * y - self.kd * dy
+            M5 = S @ A
+            b5 = v - S @ a0
+            Qm, Rm = np.linalg.qr(M5.T, mode="complete")
+            u_p = Qm[:, :5] @ np.linalg.solve(Rm[:5].T, b5)
+            n = Qm[:, 5]  # the torque direction that moves nothing: internal floor force
+            # share the tangential load between the feet in proportion to their normal loads (equal RCOF)
+            F_p = f0 + Fu @ u_p
+            dF = Fu @ n
+            fn_tot = F_p[1] + F_p[3]
+            r = F_p[3] / fn_tot if abs(fn_tot) > 1e-9 else 0.5
+            num = F_p[2] - r * (F_p[0] + F_p[2])  # noqa: F841 (used below when both feet stick)
+            den = dF[2] - r * (dF[0] + dF[2])
+            if m.st == "stick" and m.sw == "stick" and abs(den) > 1e-12:
+                u = u_p - (num / den) * n
+            else:  # a sliding foot: its friction is fixed by Coulomb's law; take the least torque
+                u = u_p
+        qdd = a0 + A @ u
+        F = f0 + Fu @ u
+        return u, qdd, F
+
+
+_MODE_CACHE: dict = {}
+
+
+def _mode_mats(m: _Mode):
+    key = (m.st, m.sw, m.s_st, m.s_sw, m.mu_st, m.mu_sw)
+    hit = _MODE_CACHE.get(key)
+    if hit is None:
+        hit = _MODE_CACHE[key] = _mode_mats_uncached(m)
+    return hit
+
+
+def _mode_mats_uncached(m: _Mode):
+    # mode_matrices takes one mu; build each foot's column with its own coefficient
+    rows, Cf = mode_matrices((m.st, m.sw), mu=1.0, slip_sign_st=m.s_st, slip_sign_sw=m.s_sw)
+    Cf = Cf.copy()
+    if m.st == "slide":
+        Cf[0] *= m.mu_st
+    if m.sw == "slide":
+        Cf[2] *= m.mu_sw
+    return rows, Cf
+
+
+def _blend(tau, T):
+    """1 - smoothstep(tau / T) and its first two derivatives in tau."""
+    if tau >= T:
+        return 0.0, 0.0, 0.0
+    x = max(tau, 0.0) / T
+    S = x**3 * (10 - 15 * x + 6 * x * x)
+    dS = 30 * x**2 * (1 - x) ** 2 / T
+    ddS = 60 * x * (1 - x) * (1 - 2 * x) / T**2
+    return 1.0 - S, -dS, -ddS
+
+
+def _set_transition(m: "_Mode", q, qd, vc: VirtualConstraints):
+    T = _I9 if m.lead_is_stance else _T9
+    S = T[list(DS_OUTPUTS)]
+    yd, ys, _ = vc.double(0.0)
+    ys = ys / vc.double_stance_s
+    m.e0 = S @ q - yd
+    m.de0 = S @ qd - ys
+
+
+def _bezier_extrap(bz: Bezier, s: float):
+    """Bezier value and derivatives, extended beyond [0, 1] by its end tangents' quadratic."""
+    if 0.0 <= s <= 1.0:
+        return bz(min(max(s, 1e-12), 1 - 1e-12))
+    s0 = 1e-12 if s < 0 else 1 - 1e-12
+    h, hs, hss = bz(s0)
+    ds = s - s0
+    return h + hs * ds + 0.5 * hss * ds**2, hs + hss * ds, hss
+
+
+def _rk4(plant, t, x, h, m):
+    def f(tt, xx):
+        u, qdd, _ = plant.control(tt, xx[:9], xx[9:], m)
+        return np.concatenate([xx[9:], qdd])
+    k1 = f(t, x)
+    k2 = f(t + h / 2, x + h / 2 * k1)
+    k3 = f(t + h / 2, x + h / 2 * k2)
+    k4 = f(t + h, x + h * k3)
+    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *, floor: Floor, duration_s: float,
+                    dt_s: float = 1e-3, kp: float = 400.0, kd: float = 40.0, fall_hip_height_m: float | None = None,
+                    start_side: str = "right") -> HybridLog:
+    """Run the closed loop from the template's touchdown state.
+
+    Parameters
+    ----------
+    p : BipedParams
+        Model parameters.
+    vc : VirtualConstraints
+        Controller constraints.
+    tp : GaitTemplate
+        Template (initial state: its touchdown configuration and velocity).
+    floor : Floor
+        Friction of the contacts.
+    duration_s : float
+        Simulated time, s.
+    dt_s : float, default 1e-3
+        RK4 step and sample interval, s.
+    kp, kd : float, default 400.0, 40.0
+        Output PD gains, 1/s^2 and 1/s.
+    fall_hip_height_m : float, optional
+        A fall is declared when the hip drops below this height (default 0.6 of the leg length).
+    start_side : {"right", "left"}, default "right"
+        Stance leg of the first double stance.
+
+    Returns
+    -------
+    HybridLog
+        Stops early with ``outcome="fall"`` when the walker falls or the
+        contact mode becomes invalid.
+    """
+    plant = _Plant(p, vc, kp, kd)
+    leg = p.thigh_length + p.shank_length
+    fall_h = 0.6 * leg if fall_hip_height_m is None else fall_hip_height_m
+    # initial state: template touchdown, double stance (velocity from the template's differences)
+    q0 = tp.q[0].copy()
+    qd0 = (-3 * tp.q[0] + 4 * tp.q[1] - tp.q[2]) / (tp.time[2] - tp.time[0])  # second-order one-sided
+    qd0[7:] = 0.0
+    m = _Mode("stick", "stick", lead_is_stance=True, t_td=0.0, stance_side=start_side, phi0_st=tp.phi0,
+              phi0_sw=0.0, mu_st=floor.mu, mu_sw=floor.mu)
+    # the trailing foot's phi0 so that its x_s is its contact abscissa -L
+    _, g_sw = contact_vectors(q0, p, phi0_st=m.phi0_st, phi0_sw=0.0)
+    m.phi0_sw = (g_sw[0] + tp.step_length_m) / p.foot_radius
+    xc0 = _contact_x(q0, p, m)
+    m.mu_st, m.edge_st = floor.at(xc0[0]), floor.next_edge(xc0[0])
+    m.mu_sw, m.edge_sw = floor.at(xc0[1]), floor.next_edge(xc0[1])
+    E, _ = contact_jacobians(q0, qd0, p)
+    # project the velocity on the double-stance constraints (D-metric)
+    D, _, _ = dynamics_vectors(q0, qd0, p)
+    DinvKt = np.linalg.solve(D, E.T)
+    qd0 = qd0 - DinvKt @ np.linalg.solve(E @ DinvKt, E @ qd0)
+    _set_transition(m, q0, qd0, vc)
+    x = np.concatenate([q0, qd0])
+    t = 0.0
+    n_td = 0
+    times, qs, qds, us, fs, sides, modes, phis = [], [], [], [], [], [], [], []
+    events: list[dict] = []
+    outcome, message = "completed", ""
+    other = {"right": "left", "left": "right"}
+
+    def record(tt, xx, mm):
+        u, _, F = plant.control(tt, xx[:9], xx[9:], mm)
+        times.append(tt)
+        qs.append(xx[:9].copy())
+        qds.append(xx[9:].copy())
+        us.append(u)
+        fs.append(F)
+        sides.append(mm.stance_side == "right")
+        modes.append(str(mode_name((mm.st, mm.sw))))
+        phis.append((mm.phi0_st, mm.phi0_sw))
+
+    def guards(tt, xx, mm):
+        """Event functions (each crosses zero downward at its event)."""
+        q, qd = xx[:9], xx[9:]
+        _, _, F = plant.control(tt, q, qd, mm)
+        E, _ = contact_jacobians(q, qd, p)
+        v = E @ qd
+        out = {}
+        if mm.sw == "free":
+            _, g_sw = contact_vectors(q, p, phi0_st=mm.phi0_st, phi0_sw=mm.phi0_sw)
+            s = (float(vc.c @ q) - vc.theta_plus) / (vc.theta_minus - vc.theta_plus)
+            ahead = (g_sw[0] - q[7]) if True else 0.0
+            out["touchdown"] = g_sw[1] if (s > 0.5 and v[3] < 0) else 1.0
+        else:
+            tr = 3 if mm.lead_is_stance else 1
+            out["liftoff"] = F[tr] if (tt - mm.t_td) > 0.2 * vc.double_stance_s else 1.0
+        xc = _contact_x(q, p, mm)
+        for i, (state, edge) in enumerate(((mm.st, mm.edge_st), (mm.sw, mm.edge_sw))):
+            if state != "free" and math.isfinite(edge):
+                out[f"edge{i}"] = edge - xc[i]
+        for i, (state, s_, mu_) in enumerate(((mm.st, mm.s_st, mm.mu_st), (mm.sw, mm.s_sw, mm.mu_sw))):
+            if state == "stick":
+                out[f"slip{i}"] = mu_ * F[2 * i + 1] - abs(F[2 * i])
+            elif state == "slide":
+                out[f"stop{i}"] = s_ * v[2 * i]
+        return out, F
+
+    x_prev_guard, _ = guards(t, x, m)
+    record(t, x, m)
+    n_steps = int(round(duration_s / dt_s))
+    k = 0
+    while k < n_steps:
+        t_next = (k + 1) * dt_s
+        h = t_next - t
+        try:
+            x_new = _rk4(plant, t, x, h, m)
+            g_new, F_new = guards(t_next, x_new, m)
+        except np.linalg.LinAlgError as exc:
+            outcome, message = "fall", f"controller singular in mode {mode_name((m.st, m.sw))} ({exc}) at t = {t:.3f} s"
+            events.append({"time": t, "kind": "fall", "side": "", "reason": message})
+            break
+        fired = [name for name in g_new if name in x_prev_guard and x_prev_guard[name] > 0 >= g_new[name]]
+        if not fired:
+            t, x = t_next, x_new
+            k += 1
+            hip_y = _hip_height(x[:9], p, m)
+            if hip_y < fall_h:
+                outcome, message = "fall", f"hip height {hip_y:.3f} m < {fall_h:.3f} m at t = {t:.3f} s"
+                events.append({"time": t, "kind": "fall", "side": "", "reason": message})
+                record(t, x, m)
+                break
+            if m.sw == "free" and float(vc.c @ x[9:]) <= 0.0:
+                outcome, message = "fall", f"the walker stops and falls back (theta rate <= 0) at t = {t:.3f} s"
+                events.append({"time": t, "kind": "fall", "side": "", "reason": message})
+                record(t, x, m)
+                break
+            if F_new[1] < -1e-6 * p.total_mass * p.gravity:
+                outcome, message = "fall", f"stance normal force {F_new[1]:.1f} N < 0 (flight) at t = {t:.3f} s"
+                events.append({"time": t, "kind": "fall", "side": "", "reason": message})
+                record(t, x, m)
+                break
+            x_prev_guard = g_new
+            record(t, x, m)
+            continue
+        # locate the earliest event by bisection on the step length
+        lo, hi = 0.0, h
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            xm = _rk4(plant, t, x, mid, m)
+            gm, _ = guards(t + mid, xm, m)
+            if any(x_prev_guard[n] > 0 >= gm[n] for n in fired if n in gm):
+                hi = mid
+            else:
+                lo = mid
+        xe = _rk4(plant, t, x, hi, m)
+        te = t + hi
+        ge, _ = guards(te, xe, m)
+        name = min(fired, key=lambda n: ge.get(n, 1.0))
+        name = next((n for n in fired if ge.get(n, 1.0) <= 0), name)
+        try:
+            x, m, evs = _transition(name, te, xe, m, p, plant, floor, n_td, tp)
+        except SimulationFailed as exc:
+            outcome, message = "fall", f"{exc} at t = {te:.4f} s"
+            events.append({"time": te, "kind": "fall", "side": "", "reason": message})
+            break
+        if name == "touchdown":
+            n_td += 1
+        events.extend(evs)
+        t = te
+        x_prev_guard, _ = guards(t, x, m)
+        # a new mode whose sticking foot already needs more than its friction slides at once
+        for _ in range(3):
+            late = [n for n in ("slip0", "slip1") if x_prev_guard.get(n, 1.0) < 0]
+            if not late:
+                break
+            x, m, evs = _transition(late[0], t, x, m, p, plant, floor, n_td, tp)
+            events.extend(evs)
+            x_prev_guard, _ = guards(t, x, m)
+    log = HybridLog(
+        time=np.array(times), q=np.array(qs), qdot=np.array(qds), u=np.array(us), forces=np.array(fs),
+        stance_right=np.array(sides), mode=modes, phi0=np.array(phis), events=events, outcome=outcome,
+        message=message or "ok",
+    )
+    return log
+
+
+def _contact_x(q, p, m: _Mode):
+    """World abscissae of the stance and swing contact points, m."""
+    _, g_sw = contact_vectors(q, p, phi0_st=m.phi0_st, phi0_sw=m.phi0_sw)
+    b_sf, b_wf = q[0] + q[6], q[0] + q[1] - q[2] + q[3] - q[4] + q[5]
+    x_st = q[7] - p.foot_radius * (b_sf - m.phi0_st)
+    x_sw = g_sw[0] - p.foot_radius * (b_wf - m.phi0_sw)
+    return x_st, x_sw
+
+
+def _hip_height(q, p, m):
+    """Hip height above the floor, m (model.md §1.3 point chain)."""
+    b_ss, b_st, b_sf = q[0], q[0] + q[1], q[0] + q[6]
+    ankle_y = q[8] + p.foot_radius - (math.sin(b_sf) * p.foot_centre_x + math.cos(b_sf) * p.foot_centre_y)
+    return ankle_y + p.shank_length * math.cos(b_ss) + p.thigh_length * math.cos(b_st)
+
+
+def _transition(name, t, x, m: _Mode, p, plant, floor: Floor, n_td: int, tp):
+    """Apply the event ``name`` at time t; return the new state, mode and the events it makes."""
+    q, qd = x[:9].copy(), x[9:].copy()
+    other = {"right": "left", "left": "right"}
+    evs = []
+    if name == "touchdown":
+        x_land = _contact_x(q, p, m)[1]
+        mu_new = floor.at(x_land)
+        edge_new = floor.next_edge(x_land)
+        # the trailing foot keeps its contact; the landing foot's outcome comes from its friction
+        # impact_map has one static coefficient for its cone checks: give it the trailing foot's (that
+        # foot keeps its contact) and decide the landing foot's outcome with its own coefficient here
+        def solve(leading, tau=None):
+            return impact_map(q, qd, p, mu=mu_new, mu_s=m.mu_st, leading=leading, trailing="stick",
+                              phi0_st=m.phi0_st, tau_imp=tau)
+
+        res = solve("stick")
+        if abs(res.impulses[2]) > mu_new * res.impulses[3]:
+            res = solve("slide")
+        # the trailing foot stays down through the impact (double stance follows): a small impulsive
+        # push-off torque at its ankle (the paper's M, model.md §3) keeps its normal impulse at 10 % of
+        # the landing one when the plastic impact alone would leave it slightly negative
+        target = 0.1 * max(res.impulses[3], 0.0)
+        if res.impulses[1] < target:
+            coef = res.impulse_map[1, 9 + 5]
+            if abs(coef) > 1e-9:
+                tau = np.zeros(6)
+                tau[5] = (target - res.impulses[1]) / coef
+                res = solve(res.leading, tau)
+        if not res.valid:
+            raise SimulationFailed(f"touchdown: no consistent impact outcome with the trailing foot down "
+                                   f"({res.message})")
+        landing = other[m.stance_side]
+        E, _ = contact_jacobians(q, qd, p)
+        evs.append({"time": t, "kind": "foot_strike", "side": landing, "x_contact_m": float(x_land), "mu": mu_new,
+                    "contact_velocity_m_s": float((E @ qd)[2]), "impulses_N_s": res.impulses.tolist(),
+                    "outcome": res.leading})
+        lead_state = res.leading
+        if lead_state == "slide":
+            evs.append({"time": t, "kind": "slip_start", "side": landing})
+        if res.relabeled:
+            nm = _Mode(st=lead_state, sw=res.trailing, s_st=float(res.slip_sign[1]), s_sw=float(res.slip_sign[0]),
+                       lead_is_stance=True, t_td=t, stance_side=landing, phi0_st=res.phi0_st_after,
+                       phi0_sw=res.phi0_sw_after, mu_st=mu_new, mu_sw=m.mu_st, edge_st=edge_new,
+                       edge_sw=m.edge_st)
+        else:
+            nm = _Mode(st=res.trailing, sw=lead_state, s_st=float(res.slip_sign[0]), s_sw=float(res.slip_sign[1]),
+                       lead_is_stance=False, t_td=t, stance_side=m.stance_side, phi0_st=res.phi0_st_after,
+                       phi0_sw=res.phi0_sw_after, mu_st=m.mu_st, mu_sw=mu_new, edge_st=m.edge_st,
+                       edge_sw=edge_new)
+        _set_transition(nm, res.q_plus, res.qdot_plus, plant.vc)
+        return np.concatenate([res.q_plus, res.qdot_plus]), nm, evs
+    if name == "liftoff":
+        if m.lead_is_stance:
+            # trailing = swing label lifts; stance unchanged
+            evs.append({"time": t, "kind": "foot_off", "side": other[m.stance_side]})
+            nm = _copy(m)
+            nm.sw, nm.s_sw, nm.edge_sw = "free", 0.0, math.inf
+            return x.copy(), nm, evs
+        # trailing = stance label lifts (double-stance slip): the sliding leading foot becomes the stance foot
+        evs.append({"time": t, "kind": "foot_off", "side": m.stance_side})
+        q2, qd2 = relabel(q, qd, p, phi0_st=m.phi0_st, phi0_sw=m.phi0_sw)
+        nm = _Mode(st=m.sw, sw="free", s_st=m.s_sw, lead_is_stance=True, t_td=m.t_td, stance_side=other[m.stance_side],
+                   phi0_st=m.phi0_sw, phi0_sw=m.phi0_st, mu_st=m.mu_sw, mu_sw=m.mu_st, edge_st=m.edge_sw)
+        return np.concatenate([q2, qd2]), nm, evs
+    if name.startswith("edge"):
+        i = int(name[-1])
+        nm = _copy(m)
+        xc = _contact_x(q, p, m)[i] + 1e-9
+        mu_new, edge = floor.at(xc), floor.next_edge(xc)
+        side = m.stance_side if i == 0 else other[m.stance_side]
+        sliding = (m.st if i == 0 else m.sw) == "slide"
+        if i == 0:
+            nm.mu_st, nm.edge_st = mu_new, edge
+        else:
+            nm.mu_sw, nm.edge_sw = mu_new, edge
+        evs.append({"time": t, "kind": "patch_edge", "side": side, "mu": mu_new})
+        if sliding and mu_new > (m.mu_st if i == 0 else m.mu_sw):
+            # a sliding shoe reaching the dry floor is caught: a plastic tangential impact stops it
+            # (D-metric projection on the sticking constraint, model.md §2.3 notes); its impulse is recorded
+            if i == 0:
+                nm.st, nm.s_st = "stick", 0.0
+            else:
+                nm.sw, nm.s_sw = "stick", 0.0
+            q2, qd2 = project_to_constraints(q, qd, p, mode=(nm.st, nm.sw), phi0_st=m.phi0_st, phi0_sw=m.phi0_sw)
+            D, _, _ = dynamics_vectors(q, qd, p)
+            E, _ = contact_jacobians(q, qd, p)
+            # generalized impulse D (qd+ - qd-) = E^T Lambda: recover the contact impulses by least squares
+            lam, *_ = np.linalg.lstsq(E.T, D @ (qd2 - qd), rcond=None)
+            evs.append({"time": t, "kind": "slip_end", "side": side, "cause": "patch edge (catch impulse)",
+                        "impulses_N_s": lam.tolist()})
+            return np.concatenate([q2, qd2]), nm, evs
+        return x.copy(), nm, evs
+    if name.startswith("slip"):
+        i = int(name[-1])
+        u, _, F = plant.control(t, q, qd, m)
+        trailing = (i == 1) if m.lead_is_stance else (i == 0)
+        if m.sw != "free" and trailing and F[2 * i + 1] < 0.25 * p.total_mass * p.gravity:
+            # an unloading trailing foot that would start to slide is lifted instead (toe-off)
+            return _transition("liftoff", t, x, m, p, plant, floor, n_td, tp)
+        s = -math.copysign(1.0, F[2 * i])
+        side = m.stance_side if i == 0 else other[m.stance_side]
+        evs.append({"time": t, "kind": "slip_start", "side": side})
+        nm = _copy(m)
+        if i == 0:
+            nm.st, nm.s_st = "slide", s
+        else:
+            nm.sw, nm.s_sw = "slide", s
+        return x.copy(), nm, evs
+    if name.startswith("stop"):
+        i = int(name[-1])
+        u, _, _ = plant.control(t, q, qd, m)
+        # the slip velocity is zero here: zero it exactly on the contact row, then test sticking
+        mu_i = m.mu_st if i == 0 else m.mu_sw
+        state, s = stick_test(q, qd, u, p, mode=(m.st, m.sw), mu=mu_i, foot="st" if i == 0 else "sw",
+                              slip_sign_st=m.s_st if m.st == "slide" else None,
+                              slip_sign_sw=m.s_sw if m.sw == "slide" else None)
+        side = m.stance_side if i == 0 else other[m.stance_side]
+        nm = _copy(m)
+        if state == "stick":
+            evs.append({"time": t, "kind": "slip_end", "side": side})
+            E, _ = contact_jacobians(q, qd, p)
+            # remove the residual tangential velocity of the stopping foot (below 1e-9 m/s after bisection)
+            if i == 0:
+                nm.st, nm.s_st = "stick", 0.0
+            else:
+                nm.sw, nm.s_sw = "stick", 0.0
+        else:
+            if i == 0:
+                nm.s_st = s
+            else:
+                nm.s_sw = s
+            evs.append({"time": t, "kind": "slip_reversal", "side": side})
+        return x.copy(), nm, evs
+    raise ValueError(name)
+
+
+def _copy(m: _Mode) -> _Mode:
+    return _Mode(**m.__dict__)

@@ -1,0 +1,563 @@
+"""Scenarios and the trial writer of ``slippipe simulate``."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import SlippipeError
+from ..model import BipedParams, contact_vectors, from_height_mass
+from .hybrid import Floor, HybridLog, build_constraints, simulate_hybrid
+from .record import (
+    ANKLE_WIDTH,
+    JOINT_Z,
+    MARKER_RADIUS,
+    ankle_frames,
+    contact_points,
+    default_layout,
+    foot_forces,
+    lab_to_c3d,
+    marker_trajectories,
+    segment_poses,
+)
+from .template import GaitDesign, design_template
+
+__all__ = ["SCENARIOS", "SimulatedTrial", "simulate_trial", "SimulationError"]
+
+#: Scenario name -> one-line description.
+SCENARIOS = {
+    "walk": "level walking on a dry floor (mu 0.8), about 1.1 m/s, several steps, two force plates",
+    "slip-recovery": "heel strike on a slippery patch (mu about 0.05): S1 -> S4 -> S3 -> S1, recovered",
+    "slip-fall": "heel strike on a long, very slippery patch (mu about 0.02): the recovery fails and the walker falls",
+    "skating": "walking on ice (mu 0.05 everywhere): every touchdown slides (the periodic slip gait)",
+}
+
+_DEFAULT_MU = {"walk": None, "slip-recovery": 0.05, "slip-fall": 0.02, "skating": 0.05}
+_DRY_MU = 0.8
+SIM_RATE_HZ = 500.0
+MOCAP_RATE_HZ = 100.0
+LOG_RATE_HZ = 1000.0
+
+
+class SimulationError(SlippipeError, ValueError):
+    """Bad simulate option."""
+
+
+@dataclass(frozen=True)
+class SimulatedTrial:
+    """Files written by :func:`simulate_trial` and the truth they were made from.
+
+    Attributes
+    ----------
+    c3d : Path
+        Motion-capture file.
+    forcelog : Path
+        In-shoe force log (CSV; its JSON sidecar is next to it).
+    truth : Path
+        Truth file (JSON).
+    truth_data : dict
+        Contents of the truth file.
+    """
+
+    c3d: Path
+    forcelog: Path
+    truth: Path
+    truth_data: dict = field(repr=False)
+
+
+def _bids_stem(subject: str, task: str, run: int) -> str:
+    return f"sub-{subject}_ses-01_task-{task}_run-{run:02d}"
+
+
+def simulate_trial(scenario: str, out_dir, *, height_m: float = 1.75, mass_kg: float = 70.0,
+                   mu: float | None = None, slip_step: int = 3, n_steps: int = 6,
+                   marker_noise_m: float = 0.0005, skin_offset_m: float = 0.002, soft_tissue_m: float = 0.0,
+                   n_gaps: int = 3, force_noise_n: float = 0.5, shoe_noise_n: float = 0.8,
+                   clock_offset_s: float | None = None, clock_drift_ppm: float | None = None,
+                   dropped_packets: int = 6, seed: int = 0, subject: str = "sim01", run: int = 1) -> SimulatedTrial:
+    """Simulate one trial and write its raw files and truth.
+
+    Parameters
+    ----------
+    scenario : str
+        One of :data:`SCENARIOS`.
+    out_dir : str or os.PathLike
+        Root of a raw BIDS folder; files go to
+        ``sub-<subject>/ses-01/motion/``.
+    height_m : float, default 1.75
+        Body height, m (anthropometrics: Winter via
+        :func:`slippipe.model.from_height_mass`).
+    mass_kg : float, default 70.0
+        Body mass, kg.
+    mu : float, optional
+        Friction coefficient of the slippery floor (slip scenarios); default
+        0.05 (slip-recovery, skating) or 0.02 (slip-fall). The dry floor has 0.8.
+    slip_step : int, default 3
+        Touchdown (counted from the first one of the simulation) that lands
+        on the slippery patch.
+    n_steps : int, default 6
+        Steps to simulate (walk: all in the capture window).
+    marker_noise_m : float, default 0.0005
+        Standard deviation of white marker noise per axis, m.
+    skin_offset_m : float, default 0.002
+        Standard deviation of the static offset of each marker from its
+        nominal anatomical place, per axis, m.
+    soft_tissue_m : float, default 0.0
+        Amplitude of soft-tissue artefact on the thigh and shank markers, m
+        (a displacement that follows the knee angle); 0 turns it off.
+    n_gaps : int, default 3
+        Marker gaps (2-8 frames each) on random non-foot markers.
+    force_noise_n : float, default 0.5
+        Force-plate channel noise, N (moments: 0.5 N*m).
+    shoe_noise_n : float, default 0.8
+        In-shoe sensor force noise, N (moments: 0.02 N*m).
+    clock_offset_s : float, optional
+        ``t_mocap = (1 + drift) t_log + offset``; default: random, with the
+        logger started before the capture.
+    clock_drift_ppm : float, optional
+        Logger clock drift, ppm; default: random in [-60, 60].
+    dropped_packets : int, default 6
+        Bursts of 1-3 missing logger rows.
+    seed : int, default 0
+        Random seed of noise, offsets, gaps and clock; the same seed gives
+        byte-identical files.
+    subject : str, default "sim01"
+        BIDS subject label.
+    run : int, default 1
+        BIDS run index.
+
+    Returns
+    -------
+    SimulatedTrial
+
+    Raises
+    ------
+    SimulationError
+        For an unknown scenario or an out-of-range option.
+    """
+    if scenario not in SCENARIOS:
+        import difflib
+        close = difflib.get_close_matches(scenario, list(SCENARIOS), n=1)
+        hint = f" Did you mean {close[0]!r}?" if close else ""
+        raise SimulationError(f"scenario: unknown {scenario!r}; choose one of {', '.join(SCENARIOS)}.{hint}")
+    for name, v, lo, hi in (("height_m", height_m, 1.2, 2.2), ("mass_kg", mass_kg, 30.0, 150.0),
+                            ("marker_noise_m", marker_noise_m, 0.0, 0.01), ("skin_offset_m", skin_offset_m, 0.0, 0.02),
+                            ("soft_tissue_m", soft_tissue_m, 0.0, 0.03)):
+        if not (lo <= float(v) <= hi):
+            raise SimulationError(f"{name}: {v!r} is outside [{lo}, {hi}].")
+    if not (2 <= int(slip_step) <= 8):
+        raise SimulationError(f"slip_step: {slip_step!r} must be between 2 and 8 (touchdown number).")
+    if not (3 <= int(n_steps) <= 12):
+        raise SimulationError(f"n_steps: {n_steps!r} must be between 3 and 12.")
+    mu_slip = _DEFAULT_MU[scenario] if mu is None else float(mu)
+    if mu_slip is not None and not (0.0 <= mu_slip <= 0.5):
+        raise SimulationError(f"mu: {mu_slip!r} must be in [0, 0.5] (slippery floor).")
+    rng = np.random.default_rng(seed)
+    p = from_height_mass(height_m, mass_kg)
+    design = GaitDesign()
+    tp = design_template(p, design, height_m=height_m)
+    vc = build_constraints(tp)
+    dt = 1.0 / SIM_RATE_HZ
+
+    # floor: a probe on the dry floor finds where the slip step lands, then the patch is put there
+    floor = Floor(mu=_DRY_MU)
+    if scenario == "walk":
+        duration = (n_steps + 1.5) * tp.step_time_s * 1.12
+    else:
+        duration = (max(n_steps, slip_step + 3) + 1.0) * tp.step_time_s * 1.12
+    if scenario in ("slip-recovery", "slip-fall"):
+        probe = _simulate_cached(p, vc, tp, floor, (slip_step + 0.5) * tp.step_time_s * 1.15, dt)
+        strikes = [e for e in probe.events if e["kind"] == "foot_strike"]
+        if len(strikes) < slip_step:
+            raise SimulationError(f"slip_step: the walk did not reach touchdown {slip_step} ({probe.message}).")
+        x_td = strikes[slip_step - 1]["x_contact_m"]
+        length = 0.14 if scenario == "slip-recovery" else 1.5
+        floor = Floor(mu=_DRY_MU, patches=((x_td - 0.06, x_td + length, mu_slip),))
+    elif scenario == "skating":
+        floor = Floor(mu=_DRY_MU, patches=((-math.inf, math.inf, mu_slip),))
+    log = _simulate_cached(p, vc, tp, floor, duration, dt)
+    return _write_trial(scenario, Path(out_dir), p=p, tp=tp, log=log, floor=floor, rng=rng, design=design,
+                        options=dict(height_m=height_m, mass_kg=mass_kg, mu=mu_slip, slip_step=slip_step,
+                                     n_steps=n_steps, marker_noise_m=marker_noise_m, skin_offset_m=skin_offset_m,
+                                     soft_tissue_m=soft_tissue_m, n_gaps=n_gaps, force_noise_n=force_noise_n,
+                                     shoe_noise_n=shoe_noise_n, dropped_packets=dropped_packets, seed=seed),
+                        clock_offset_s=clock_offset_s, clock_drift_ppm=clock_drift_ppm, subject=subject, run=run,
+                        slip_step=slip_step)
+
+
+_CACHE: dict = {}
+
+
+def _simulate_cached(p, vc, tp, floor, duration, dt) -> HybridLog:
+    """simulate_hybrid, memoized in this process (the simulation is deterministic; noise comes later)."""
+    key = (tuple(p.to_array()), floor, round(duration, 9), dt)
+    if key not in _CACHE:
+        if len(_CACHE) > 8:
+            _CACHE.clear()
+        _CACHE[key] = simulate_hybrid(p, vc, tp, floor=floor, duration_s=duration, dt_s=dt)
+    return _CACHE[key]
+
+
+def _slip_coordinate(log: HybridLog, p: BipedParams) -> dict:
+    """Model-consistent slip coordinate of each physical foot per sample (m; NaN in swing)."""
+    n = len(log.time)
+    out = {"left": np.full(n, np.nan), "right": np.full(n, np.nan)}
+    for i in range(n):
+        q = log.q[i]
+        _, g_sw = contact_vectors(q, p, phi0_st=log.phi0[i, 0], phi0_sw=log.phi0[i, 1])
+        st = "right" if log.stance_right[i] else "left"
+        sw = "left" if st == "right" else "right"
+        out[st][i] = q[7]
+        if log.mode[i] not in ("S1", "S3"):
+            out[sw][i] = g_sw[0]
+    return out
+
+
+def _r(a, nd=6):
+    """Round for JSON (floats with nd significant decimals)."""
+    return np.round(np.asarray(a, dtype=float), nd).tolist()
+
+
+def _write_trial(scenario, out_dir: Path, *, p, tp, log: HybridLog, floor, rng, design, options, clock_offset_s,
+                 clock_drift_ppm, subject, run, slip_step):
+    from ..io.forcelog import write_forcelog
+
+    task = scenario.replace("-", "")
+    stem = _bids_stem(subject, task, run)
+    motion = out_dir / f"sub-{subject}" / "ses-01" / "motion"
+    motion.mkdir(parents=True, exist_ok=True)
+    c3d_path = motion / f"{stem}_tracksys-vicon_motion.c3d"
+    log_path = motion / f"{stem}_tracksys-forceshoe_motion.csv"
+    truth_path = motion / f"{stem}_truth.json"
+
+    # capture window: from the first foot off after 0.5 s (the start-up transient is over) to the end
+    t_all = log.time
+    offs = [e["time"] for e in log.events if e["kind"] == "foot_off" and e["time"] > 0.5]
+    t_cap0 = math.floor((offs[0] if offs else 0.5) * 100) / 100 + 0.02
+    fall = next((e for e in log.events if e["kind"] == "fall"), None)
+    t_end = t_all[-1] if fall is None else fall["time"]
+    t_cap1 = min(t_end - (0.15 if fall is None else 0.0), t_all[-1])
+    step = int(round(SIM_RATE_HZ / MOCAP_RATE_HZ))
+    i0 = int(round(t_cap0 * SIM_RATE_HZ))
+    i1 = int(math.floor(t_cap1 * SIM_RATE_HZ / step)) * step
+    frames = np.arange(i0, i1 + 1, step)
+    n_frames = frames.size
+    if n_frames < 50:
+        raise SimulationError(f"the simulation ended too early ({log.message}); no capture window")
+
+    # poses and markers at every simulation sample (forces and shoe need them at 500 Hz)
+    poses = segment_poses(log.q, log.stance_right, log.phi0[:, 0], p)
+    layout = default_layout(p, skin_offset_m=options["skin_offset_m"], rng=rng)
+    true_markers = marker_trajectories(layout, poses)
+    markers = true_markers[frames].copy()
+    labels = layout.labels
+    if options["soft_tissue_m"] > 0:
+        amp = options["soft_tissue_m"]
+        b_knee = {}
+        for side in ("left", "right"):
+            b_knee[side] = poses[f"{side}_thigh"][1][frames] - poses[f"{side}_shank"][1][frames]
+        for j, seg in enumerate(layout.segment):
+            if seg.endswith("_thigh") or seg.endswith("_shank"):
+                side = seg.split("_")[0]
+                direction = rng.normal(size=3)
+                direction /= np.linalg.norm(direction)
+                k = b_knee[side]
+                markers[:, j] += amp * ((k - k.mean()) / max(np.ptp(k), 1e-9))[:, None] * 2 * direction
+    markers += rng.normal(0.0, options["marker_noise_m"], markers.shape)
+    invalid = np.zeros(markers.shape[:2], bool)
+    candidates = [j for j, lab in enumerate(labels) if lab[1:] in ("THI", "TIB", "PSI") or lab in ("T10", "RBAK")]
+    for _ in range(int(options["n_gaps"])):
+        j = int(rng.choice(candidates))
+        length = int(rng.integers(2, 9))
+        start = int(rng.integers(5, max(6, n_frames - length - 5)))
+        invalid[start:start + length, j] = True
+
+    # force plates under two contacts in the capture window
+    strikes = [e for e in log.events if e["kind"] == "foot_strike" and t_cap0 + 0.3 < e["time"] < t_cap1 - 0.5]
+    if scenario in ("slip-recovery", "slip-fall"):
+        all_strikes = [e for e in log.events if e["kind"] == "foot_strike"]
+        target = all_strikes[slip_step - 1] if len(all_strikes) >= slip_step else None
+        chosen = [e for e in all_strikes if e is target or (target is not None and all_strikes.index(e) ==
+                                                               all_strikes.index(target) - 1)]
+        chosen = [e for e in chosen if t_cap0 + 0.3 < e["time"]]
+    else:
+        mid = len(strikes) // 2
+        chosen = strikes[max(mid - 1, 0):mid + 1]
+    plates = []
+    for e in chosen:
+        xc = e["x_contact_m"]
+        plates.append({"centre_m": [xc + 0.10, 0.0, 0.0], "size_m": [0.508, 0.464], "side": e["side"],
+                       "strike_time_sim_s": e["time"]})
+    fforces = foot_forces(log.forces, log.stance_right, log.mode)
+    cpts = contact_points(poses)
+    analog, analog_labels, analog_units = [], [], []
+    origin_m = np.array([0.0, 0.0, -0.040])
+    fp_meta = {"TYPE": [], "CORNERS": [], "ORIGIN": [], "CHANNEL": []}
+    sl = slice(int(frames[0]), int(frames[-1]) + step)
+    for k, pl in enumerate(plates):
+        cx = pl["centre_m"][0]
+        a, b = pl["size_m"][0] / 2, pl["size_m"][1] / 2
+        F_lab = np.zeros((len(t_all), 3))
+        r_lab = np.zeros((len(t_all), 3))
+        for side in ("left", "right"):
+            c = cpts[side]
+            on = (np.abs(c[:, 0] - cx) <= a) & (np.abs(c[:, 2]) <= b) & (fforces[side][:, 1] > 0)
+            F_lab[on, 0] += fforces[side][on, 0]
+            F_lab[on, 1] += fforces[side][on, 1]
+            r_lab[on] = c[on]
+        # plate axes in lab coordinates: x = lab x, y = lab z (C3D -Y), z = -lab y (down)
+        Rp = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]]).T  # columns: plate axes in lab (x, z, -y)
+        centre = np.array([cx, 0.0, 0.0])
+        F_p = F_lab @ Rp
+        r_p = (r_lab - centre) @ Rp
+        r_p[:, 2] = 0.0
+        M_c = np.cross(r_p, F_p)  # moment of the force on the subject about the surface centre
+        M_t = M_c + np.cross(origin_m, F_p)  # the reader takes M_C = M_T - origin x F
+        ch = np.concatenate([F_p, M_t * 1000.0], axis=1)[sl]  # N and N*mm
+        ch[:, :3] += rng.normal(0.0, options["force_noise_n"], (ch.shape[0], 3))
+        ch[:, 3:] += rng.normal(0.0, 500.0, (ch.shape[0], 3))
+        analog.append(ch)
+        n0 = len(analog_labels)
+        for nm in ("Fx", "Fy", "Fz", "Mx", "My", "Mz"):
+            analog_labels.append(f"{nm}{k + 1}")
+            analog_units.append("N" if nm[0] == "F" else "Nmm")
+        corners_lab = np.array([[cx + a, 0, b], [cx - a, 0, b], [cx - a, 0, -b], [cx + a, 0, -b]])
+        fp_meta["TYPE"].append(2)
+        fp_meta["CORNERS"].append(lab_to_c3d(corners_lab) * 1000.0)
+        fp_meta["ORIGIN"].append(origin_m * 1000.0)
+        fp_meta["CHANNEL"].append(list(range(n0 + 1, n0 + 7)))
+        pl["corners_c3d_mm"] = _r(fp_meta["CORNERS"][-1], 3)
+
+    x_offset = -float(np.floor(markers[:, labels.index("LASI"), 0].min() * 10) / 10)
+    _write_c3d(c3d_path, markers=markers, invalid=invalid, labels=labels, analog=analog,
+               analog_labels=analog_labels, analog_units=analog_units, fp=fp_meta, p=p, height_m=options["height_m"],
+               mass_kg=options["mass_kg"], subject=subject, x_offset=x_offset)
+
+    # in-shoe log on its own clock
+    drift_ppm = float(rng.uniform(-60, 60)) if clock_drift_ppm is None else float(clock_drift_ppm)
+    t_log_first = float(rng.uniform(5.0, 50.0))
+    # mocap time of sim time t: t - t_cap0; the logger runs from sim time 0.05 s to the end of the simulation
+    t_first_mocap = 0.05 - t_cap0
+    if clock_offset_s is None:
+        offset = t_first_mocap - (1 + drift_ppm * 1e-6) * t_log_first
+    else:
+        offset = float(clock_offset_s)
+        t_log_first = (t_first_mocap - offset) / (1 + drift_ppm * 1e-6)
+    n_log = int(math.floor((t_all[-1] - 0.06) * LOG_RATE_HZ))
+    t_log = t_log_first + np.arange(n_log) / LOG_RATE_HZ
+    t_sim_of_log = (1 + drift_ppm * 1e-6) * t_log + offset + t_cap0
+    sensors, mounting, sole_h, sole_pitch = {}, {}, {}, {}
+    for side in ("left", "right"):
+        R_a, o_a = ankle_frames(true_markers, labels, side)
+        F_lab = np.column_stack([fforces[side][:, 0], fforces[side][:, 1], np.zeros(len(t_all))])
+        lever = cpts[side] - o_a
+        F_a = np.einsum("nji,nj->ni", R_a, F_lab)
+        M_a = np.einsum("nji,nj->ni", R_a, np.cross(lever, F_lab))
+        sz = 1.0 if side == "right" else -1.0
+        rot_m = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])  # sensor z along the foot's +y (sole normal)
+        t_m = np.array([0.035, -0.085, -sz * (ANKLE_WIDTH / 2 + MARKER_RADIUS)])
+        F_s = F_a @ rot_m
+        M_s = (M_a - np.cross(t_m, F_a)) @ rot_m
+        Fi = np.column_stack([np.interp(t_sim_of_log, t_all, F_s[:, j]) for j in range(3)])
+        Mi = np.column_stack([np.interp(t_sim_of_log, t_all, M_s[:, j]) for j in range(3)])
+        Fi += rng.normal(0.0, options["shoe_noise_n"], Fi.shape)
+        Mi += rng.normal(0.0, 0.02, Mi.shape)
+        sensors[side] = (Fi, Mi)
+        mounting[side] = (rot_m, t_m)
+        # sole plane of the pipeline's ankle frame at foot flat: from the marker layout
+        P = "L" if side == "left" else "R"
+        la = layout.local[labels.index(f"{P}ANK")]
+        lh, lt = layout.local[labels.index(f"{P}HEE")], layout.local[labels.index(f"{P}TOE")]
+        sole_h[side] = float(la[1] + p.foot_radius - p.foot_centre_y)
+        sole_pitch[side] = float(-math.atan2(lt[1] - lh[1], lt[0] - lh[0]))
+    keep = np.ones(n_log, bool)
+    for _ in range(int(options["dropped_packets"])):
+        start = int(rng.integers(10, n_log - 10))
+        keep[start:start + int(rng.integers(1, 4))] = False
+    write_forcelog(log_path, time=t_log[keep], sensors={k: (v[0][keep], v[1][keep]) for k, v in sensors.items()},
+                   rate_hz=LOG_RATE_HZ, mounting=mounting, sole_height_m=sole_h, sole_pitch_rad=sole_pitch,
+                   digits=7, extra={"simulated": {"generator": "slippipe.simulate", "scenario": scenario,
+                                                  "seed": options["seed"], "truth": truth_path.name}})
+
+    truth = _truth(scenario, p=p, tp=tp, log=log, floor=floor, design=design, options=options, frames=frames,
+                   t_cap0=t_cap0, offset=offset, drift_ppm=drift_ppm, plates=plates, layout=layout, fforces=fforces,
+                   x_offset=x_offset, n_log=n_log, dropped=int((~keep).sum()), c3d_name=c3d_path.name,
+                   log_name=log_path.name)
+    truth_path.write_text(json.dumps(truth, indent=1, sort_keys=False) + "\n")
+    return SimulatedTrial(c3d_path, log_path, truth_path, truth)
+
+
+def _write_c3d(path: Path, *, markers, invalid, labels, analog, analog_labels, analog_units, fp, p, height_m,
+               mass_kg, subject, x_offset):
+    import c3d
+
+    per_frame = int(round(SIM_RATE_HZ / MOCAP_RATE_HZ))
+    w = c3d.Writer(point_rate=MOCAP_RATE_HZ, analog_rate=SIM_RATE_HZ if analog else 0.0, point_scale=-1.0,
+                   point_units="mm  ")
+    w.set_point_labels(list(labels))
+    xyz = lab_to_c3d(markers) * 1000.0
+    xyz[..., 0] += x_offset * 1000.0
+    n_frames, n_markers, _ = xyz.shape
+    ana = np.concatenate(analog, axis=1) if analog else np.zeros((n_frames * per_frame, 0))
+    if analog:
+        w.set_analog_labels(list(analog_labels))
+        w.analog_group.add_str("UNITS", "Analog units", "".join(u.ljust(4) for u in analog_units), 4,
+                               len(analog_units))
+        w.set_analog_scales(np.ones(len(analog_labels)))
+        w.set_analog_offsets(np.zeros(len(analog_labels)))
+        g = w.add_group(3, "FORCE_PLATFORM", "Force platforms")
+        n_fp = len(fp["TYPE"])
+        _scalar(g, "USED", "Number of plates", n_fp, np.int16)
+        g.add_array("TYPE", "Plate types", np.array(fp["TYPE"], dtype=np.int16))
+        corners = np.array(fp["CORNERS"], dtype=np.float32)
+        corners[..., 0] += x_offset * 1000.0
+        # C3D dims (3, 4, n) column-major are the bytes of numpy (n, 4, 3) in C order
+        g.add_param("CORNERS", desc="Plate corners", bytes_per_element=4, bytes=corners.tobytes(),
+                    dimensions=[3, 4, n_fp])
+        g.add_param("ORIGIN", desc="Transducer origin", bytes_per_element=4,
+                    bytes=np.array(fp["ORIGIN"], dtype=np.float32).tobytes(), dimensions=[3, n_fp])
+        g.add_param("CHANNEL", desc="Analog channels", bytes_per_element=2,
+                    bytes=np.array(fp["CHANNEL"], dtype=np.int16).tobytes(), dimensions=[6, n_fp])
+        g.add_array("ZERO", "Baseline frames", np.array([1, 10], dtype=np.int16))
+    else:
+        g = w.add_group(3, "FORCE_PLATFORM", "Force platforms")
+        _scalar(g, "USED", "Number of plates", 0, np.int16)
+    sg = w.add_group(4, "SUBJECTS", "Subjects")
+    _scalar(sg, "USED", "Number of subjects", 1, np.int16)
+    sg.add_str("NAMES", "Subject names", subject.ljust(8), 8, 1)
+    sg.add_str("MARKER_SETS", "Marker sets", "PlugInGait".ljust(16), 16, 1)
+    _scalar(sg, "USES_PREFIXES", "Labels have prefixes", 0, np.int16)
+    pg = w.add_group(5, "PROCESSING", "Subject measurements")
+    _scalar(pg, "Bodymass", "Body mass (kg)", mass_kg, np.float32)
+    _scalar(pg, "Height", "Height (mm)", height_m * 1000.0, np.float32)
+    _scalar(pg, "LegLength", "Leg length (mm)",
+            (p.thigh_length + p.shank_length + p.foot_radius - p.foot_centre_y) * 1000, np.float32)
+    mg = w.add_group(6, "MANUFACTURER", "Writer")
+    mg.add_str("COMPANY", "Company", "slippipe", 8)
+    mg.add_str("SOFTWARE", "Software", "slippipe.simulate (py-c3d writer)", 33)
+    frames_out = []
+    for i in range(n_frames):
+        pts = np.zeros((n_markers, 5), dtype=np.float32)
+        pts[:, :3] = xyz[i]
+        pts[:, 3] = 1.0
+        pts[:, 4] = 7
+        bad = invalid[i]
+        pts[bad, :3] = 0.0
+        pts[bad, 3] = -1.0
+        pts[bad, 4] = 0
+        a = ana[i * per_frame:(i + 1) * per_frame].T.astype(np.float32) if analog else np.zeros((0, per_frame))
+        frames_out.append((pts, a))
+    w.add_frames(frames_out)
+    with open(path, "wb") as fh:
+        w.write(fh)
+
+
+def _scalar(group, name, desc, value, dtype):
+    """A 0-dimensional C3D parameter (as Vicon writes USED, Bodymass...)."""
+    group.add_param(name, desc=desc, bytes_per_element=np.dtype(dtype).itemsize,
+                    bytes=np.array(value, dtype=dtype).tobytes(), dimensions=[])
+
+
+def _truth(scenario, *, p, tp, log, floor, design, options, frames, t_cap0, offset, drift_ppm, plates, layout,
+           fforces, x_offset, n_log, dropped, c3d_name, log_name):
+    t_all = log.time
+    tm = lambda t: float(t - t_cap0)  # noqa: E731  sim time -> mocap time
+    t_lo, t_hi = t_all[frames[0]], t_all[frames[-1]]
+    events = [{"time_s": round(tm(e["time"]), 6), "kind": e["kind"], "side": e["side"]}
+              for e in log.events if t_lo - 1e-9 <= e["time"] <= t_hi + 1e-9
+              and e["kind"] in ("foot_strike", "foot_off", "slip_start", "slip_end", "fall")]
+    xs = _slip_coordinate(log, p)
+    slips = []
+    open_slip = {}
+    for e in log.events:
+        if e["kind"] == "slip_start":
+            open_slip[e["side"]] = e
+        elif e["kind"] in ("slip_end", "foot_off", "fall") and e["side"] in open_slip or (
+                e["kind"] == "fall" and open_slip):
+            sides = [e["side"]] if e["side"] in open_slip else list(open_slip)
+            for side in sides:
+                s0 = open_slip.pop(side)
+                i_a = int(round(s0["time"] * SIM_RATE_HZ))
+                i_b = min(int(round(e["time"] * SIM_RATE_HZ)), len(t_all) - 1)
+                seg = xs[side][i_a:i_b + 1]
+                seg = seg[np.isfinite(seg)]
+                if seg.size < 2:
+                    continue
+                dx = seg - seg[0]
+                vel = np.gradient(seg, 1.0 / SIM_RATE_HZ)
+                stance = [ev for ev in log.events if ev["kind"] == "foot_strike" and ev["side"] == side
+                          and ev["time"] <= s0["time"] + 1e-9]
+                mu_here = stance[-1].get("mu") if stance else None
+                slips.append({"side": side, "onset_s": round(tm(s0["time"]), 6), "end_s": round(tm(e["time"]), 6),
+                              "end_kind": e["kind"], "distance_m": round(float(dx[-1]), 6),
+                              "peak_distance_m": round(float(dx[np.argmax(np.abs(dx))]), 6),
+                              "peak_velocity_m_s": round(float(vel[np.argmax(np.abs(vel))]), 5), "mu": mu_here,
+                              "in_capture": bool(t_lo <= s0["time"] <= t_hi)})
+    fall = next((e for e in log.events if e["kind"] == "fall"), None)
+    if fall is not None:
+        outcome = "fall"
+    elif any(s["distance_m"] != 0 for s in slips):
+        outcome = "recovered"
+    else:
+        outcome = "walking"
+    # stance phases per frame in the pipeline's labels
+    q = log.q[frames]
+    com = segment_poses(log.q[frames], log.stance_right[frames], log.phi0[frames, 0], p)["com"][0]
+    strikes = [e for e in log.events if e["kind"] == "foot_strike"]
+    if len(strikes) >= 3:
+        step_t = np.diff([e["time"] for e in strikes])
+        step_x = np.diff([e["x_contact_m"] for e in strikes])
+        speed = float(np.sum(step_x) / np.sum(step_t))
+    else:
+        speed = float("nan")
+    ds = [e["time"] - s["time"] for s in strikes for e in log.events
+          if e["kind"] == "foot_off" and 0 < e["time"] - s["time"] < 0.4]
+    cycle = 2 * float(np.mean(np.diff([e["time"] for e in strikes]))) if len(strikes) > 1 else float("nan")
+    return {
+        "format": "slippipe-simulated-truth",
+        "format_version": 1,
+        "scenario": scenario,
+        "description": SCENARIOS[scenario],
+        "generator": "slippipe.simulate",
+        "options": options,
+        "files": {"c3d": c3d_name, "forcelog": log_name},
+        "outcome": outcome,
+        "hzd_verdict": {"walk": "stable", "skating": "stable" if fall is None else "fall",
+                        "slip-recovery": "recovered" if fall is None else "fall",
+                        "slip-fall": "fall" if fall is not None else "recovered"}[scenario],
+        "outcome_message": log.message,
+        "model_parameters": p.to_dict(),
+        "foot_circle": {"radius_m": p.foot_radius, "centre_model_foot_frame_m": [p.foot_centre_x, p.foot_centre_y]},
+        "template": {"speed_m_s": design.speed_m_s, "step_length_m": tp.step_length_m,
+                     "step_time_s": tp.step_time_s, "double_stance_s": tp.double_stance_s},
+        "gait": {"speed_m_s": round(speed, 4), "cycle_s": round(cycle, 4),
+                 "double_stance_fraction": round(2 * float(np.mean(ds)) / cycle, 4) if ds else None},
+        "floor": {"mu_dry": floor.mu, "patches_m": [[a if math.isfinite(a) else None, b if math.isfinite(b) else None,
+                                                     mu] for a, b, mu in floor.patches],
+                  "c3d_x_offset_m": x_offset},
+        "clock": {"offset_s": offset, "drift_ppm": drift_ppm, "rate_hz": LOG_RATE_HZ, "n_rows": n_log,
+                  "dropped_rows": dropped, "convention": "t_mocap = (1 + drift_ppm 1e-6) t_log + offset_s"},
+        "capture": {"rate_hz": MOCAP_RATE_HZ, "n_frames": int(frames.size), "first_frame": 1,
+                    "sim_time_of_frame1_s": round(float(t_all[frames[0]]), 6), "analog_rate_hz": SIM_RATE_HZ},
+        "force_plates": [{"name": f"fp{k + 1}", "side": pl["side"], "centre_lab_m": pl["centre_m"],
+                          "strike_time_s": round(tm(pl["strike_time_sim_s"]), 6)} for k, pl in enumerate(plates)],
+        "events": events,
+        "slips": slips,
+        "markers": {"labels": list(layout.labels), "segments": list(layout.segment),
+                    "local_m": _r(layout.local, 5)},
+        "frames": {
+            "time_s": _r(t_all[frames] - t_cap0, 4),
+            "q_rad": _r(q[:, :7], 6),
+            "x_s_m": _r(q[:, 7], 6),
+            "stance_side": ["right" if r else "left" for r in log.stance_right[frames]],
+            "mode": [str(m) for m in (log.mode[i] for i in frames)],
+            "com_m": _r(com, 5),
+            "force_left_N": _r(fforces["left"][frames], 3),
+            "force_right_N": _r(fforces["right"][frames], 3),
+            "torque_Nm": _r(log.u[frames], 3),
+        },
+    }
