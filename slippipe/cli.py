@@ -270,9 +270,7 @@ def ingest(paths, out_dir, force, fz_min_n, forcelog_rate_hz, compress, jobs, sc
     from .runner import IngestOptions, ingest_batch
 
     files, skipped_dirs = find_c3d_files(list(paths), report_dirs=True)
-    for d in skipped_dirs:
-        click.echo(f"skipped: {d}: is a folder named like a C3D file; pass the files inside it", err=True)
-    if not files:
+    if not files and not skipped_dirs:
         raise SlippipeError(f"no C3D files found in {', '.join(str(p) for p in paths)}. "
                             "Pass .c3d files or folders holding them.")
     config_values, _ = _load_config(paths, config_file)
@@ -285,7 +283,11 @@ def ingest(paths, out_dir, force, fz_min_n, forcelog_rate_hz, compress, jobs, sc
     results = _run_with_progress(f"ingest {len(files)} trial(s)", len(files),
                                  lambda cb: ingest_batch(files, out_dir, options=options, jobs=jobs,
                                                          scheduler=scheduler, on_result=cb, fail_fast=fail_fast),
-                                 no_progress)
+                                 no_progress) if files else []
+    from .runner import TrialResult
+
+    results = list(results) + [TrialResult(str(d), d.name, "skipped", error=f"{d}: is a folder named like a C3D "
+                                           "file, not a C3D file; pass the files inside it") for d in skipped_dirs]
     from .io.paths import write_dataset_description
 
     write_dataset_description(out_dir, version=__version__)
