@@ -89,6 +89,9 @@ __all__ = [
 SYNC_METHODS = ("auto", "trigger", "xcorr", "events")
 _TRIGGER_NAMES = ("sync", "trig", "ttl")
 _COVER_SLACK_S = 0.05
+_BEYOND_S = 1.5  # s: xcorr also looks this far outside the search window, to refuse a truth lying outside it
+_OUTLIER_FACTOR = 10.0  # a contact fitting this many times worse than the candidate's best is set aside
+_DISTINCT_BOX_S = 0.025  # s: moving average of the match residual before the distinctness ratio
 _KINEMATIC_BIAS_S = 0.015  # s: typical bias of marker-based gait events against force-plate events
 _MAX_EDGES = 1000  # more trigger edges than this is a clock or noise, not a sync trigger  # the coverage test lets the log start/stop this much inside the trial
 
@@ -296,17 +299,19 @@ def _window(trial: Trial, log, offset_guess_s, search_s: float, log_covers_trial
     t_l = np.asarray(log.time, dtype=float)
     guess = float(t_m[0] - t_l[0]) if offset_guess_s is None else float(offset_guess_s)
     lo, hi = guess - search_s, guess + search_s
+    cover = (-math.inf, math.inf)
     if log_covers_trial:
         # candidate offsets are drift-free: over the log the drift moves times by at most bound x duration
         slack = drift_bound_ppm * 1e-6 * (t_l[-1] - t_l[0]) + _COVER_SLACK_S
-        lo = max(lo, t_m[-1] - t_l[-1] - slack)
-        hi = min(hi, t_m[0] - t_l[0] + slack)
+        cover = (t_m[-1] - t_l[-1] - slack, t_m[0] - t_l[0] + slack)
+        lo = max(lo, cover[0])
+        hi = min(hi, cover[1])
         if lo > hi:
             raise SyncError(f"log {log.path} ({t_l[-1] - t_l[0]:.3g} s) cannot cover the trial "
                             f"{trial.trial_id!r} ({t_m[-1] - t_m[0]:.3g} s) with an offset in "
                             f"[{guess - search_s:.6g}, {guess + search_s:.6g}] s. Pass log_covers_trial=False if "
                             "the logger stopped early, or widen search_s / set offset_guess_s.")
-    return guess, lo, hi
+    return guess, lo, hi, cover
 
 
 def _log_feet(log) -> list[str]:
@@ -521,8 +526,26 @@ def _plate_segments(trial: Trial, contacts, feet: Sequence[str], margin_s: float
 
 
 def _shoe_magnitude(log, foot: str) -> np.ndarray:
+    """|F| of a foot's shoe with the noise removed in swing: ``sqrt(max(|F|^2 - 12 s^2, 0))``.
+
+    The magnitude of white sensor noise (``s`` per axis) is ``s`` times a chi(3) variable, 1.6 s on
+    average, not 0, while the foot is in swing: it would read as load where the plate reads none. ``s``
+    is estimated from the unloaded samples (the lowest 20 % of ``|F|``, when they are below 5 % of the
+    stance peak). ``|F|^2 / s^2`` exceeds 12 with probability 0.7 % in swing, so swing reads zero; a
+    stance of ``|F| = 30 s`` loses 0.7 % of its magnitude.
+    """
     force, _ = log.foot_wrench(foot)
-    return np.linalg.norm(force, axis=1)
+    m = np.linalg.norm(force, axis=1)
+    ok = np.isfinite(m)
+    if ok.sum() < 20:
+        return m
+    low, peak = np.percentile(m[ok], [20, 99])
+    swing = ok & (m <= low)
+    if low < 0.05 * peak and swing.sum() >= 10:
+        var = float(np.mean(np.var(force[swing], axis=0)))
+        with np.errstate(invalid="ignore"):
+            m = np.sqrt(np.maximum(m * m - 12.0 * var, 0.0))
+    return m
 
 
 def _ncc_segment(seg: _Segment, t_log: np.ndarray, shoe: np.ndarray, ok: np.ndarray, tau: float, scale: float):
@@ -615,6 +638,7 @@ class _Fit:
     rows: list                      # (foot, plate, t_on, t_off, t_c, tau, sigma, corr, gain, sse, energy)
     resid: float = math.inf         # residual variance fraction: sum (plate - g shoe)^2 / sum plate^2
     at_edge: bool = False
+    outliers: list = field(default_factory=list)  # rows set aside (fitting 10 x worse than the best contact)
 
 
 def _fine_fit(segs, sig0: dict, okf: dict, t_log, tau0: float, h: float, drift_bound_ppm: float,
@@ -645,15 +669,25 @@ def _fine_fit(segs, sig0: dict, okf: dict, t_log, tau0: float, h: float, drift_b
         sig_tau = max(sig_tau, 1e-6)
         dT2 = np.gradient(s.f, s.t) ** 2
         t_c = float(np.sum(s.t * dT2) / np.sum(dT2)) if np.sum(dT2) > 0 else 0.5 * (s.t_on + s.t_off)
-        rows.append((s.foot, s.plate, s.t_on, s.t_off, t_c, tau_j, sig_tau, c, g, float(np.sum(resid**2)),
-                     float(np.sum(s.f[good] ** 2))))
+        # distinctness is judged where gait forces live (below ~20 Hz): a 25 ms moving average of the residual
+        # keeps a mismatch of shape and removes most of the white sensor noise both candidates share
+        n_box = max(1, int(round(_DISTINCT_BOX_S / float(np.median(np.diff(s.t))))))
+        r_lp = np.convolve(resid, np.ones(n_box) / n_box, mode="valid") if resid.size > n_box else resid
+        rows.append((s.foot, s.plate, s.t_on, s.t_off, t_c, tau_j, sig_tau, c, g,
+                     float(np.sum(r_lp**2)) * resid.size / max(r_lp.size, 1), float(np.sum(s.f[good] ** 2))))
     fit = _Fit(assignment, tau0, rows)
     if rows and len(rows) >= 0.5 * len([s for s in segs if s.foot in sig0]):
-        fit.resid = sum(r[9] for r in rows) / max(sum(r[10] for r in rows), 1e-300)
+        # a contact the shoe does not reproduce at all (a foot partly off the plate, a second foot on it) would
+        # dominate every candidate alike: contacts fitting 10 times worse than the best one are set aside
+        frac = np.array([r[9] / max(r[10], 1e-300) for r in rows])
+        keep = frac <= _OUTLIER_FACTOR * max(float(np.min(frac)), 1e-6)
+        fit.rows = [r for r, k in zip(rows, keep) if k]
+        fit.outliers = [r for r, k in zip(rows, keep) if not k]
+        fit.resid = sum(r[9] for r in fit.rows) / max(sum(r[10] for r in fit.rows), 1e-300)
     return fit
 
 
-def _sync_xcorr(trial, log, contacts, *, lo, hi, ambiguity_ratio, estimate_drift, drift_bound_ppm, margin_s,
+def _sync_xcorr(trial, log, contacts, *, lo, hi, ext, ambiguity_ratio, estimate_drift, drift_bound_ppm, margin_s,
                 coarse_rate_hz, distinct_ratio, gain_tolerance, params) -> SyncResult:
     feet = _log_feet(log)
     other = {"left": "right", "right": "left"}
@@ -675,14 +709,14 @@ def _sync_xcorr(trial, log, contacts, *, lo, hi, ambiguity_ratio, estimate_drift
     fits: list[_Fit] = []
     coarse_best = {}
     for name, (sg_, sig, okd) in assignments.items():
-        cn = _coarse_ncc(sg_, sig, okd, t_log, h, lo, hi)
+        cn = _coarse_ncc(sg_, sig, okd, t_log, h, ext[0], ext[1])
         if cn is None:
             if name == "as labelled":
                 raise SyncError(f"xcorr: the search window [{lo:.6g}, {hi:.6g}] s puts no plate contact inside the "
                                 f"log {log.path}; widen search_s or set offset_guess_s.")
             continue
         taus, ncc = cn
-        cands = _candidates(taus, ncc, min_sep_s=0.15, n_max=6)
+        cands = _candidates(taus, ncc, min_sep_s=0.15, n_max=8)
         if not cands:
             continue
         coarse_best[name] = float(np.nanmax(ncc))
@@ -706,6 +740,11 @@ def _sync_xcorr(trial, log, contacts, *, lo, hi, ambiguity_ratio, estimate_drift
                   gain_tolerance=gain_tolerance)
     desc = (f"residual {100 * best.resid:.3g} % of the plate signal at {lag(best):.4f} s"
             + (f" vs {100 * rival.resid:.3g} % at {lag(rival):.4f} s ({rival.assignment})" if rival else ""))
+    if not (lo - 2.5 * h <= lag(best) <= hi + 2.5 * h):
+        raise SyncError(f"xcorr: the best match (residual {100 * best.resid:.3g} % of the plate signal, "
+                        f"{best.assignment}) is at {lag(best):.4f} s, outside the search window [{lo:.6g}, "
+                        f"{hi:.6g}] s: the true offset is probably outside it. Widen search_s or set "
+                        "offset_guess_s.")
     if best.assignment == "swapped":
         raise SyncError(f"xcorr: feet swapped? the log {log.path} matches the plates better with left and right "
                         f"exchanged ({desc}). Check each sensor's \"foot\" in the sidecar.")
@@ -747,6 +786,10 @@ def _sync_xcorr(trial, log, contacts, *, lo, hi, ambiguity_ratio, estimate_drift
                    "correlation": corr, "gain": gains},
                   {"t_on": "s", "t_off": "s", "t_mocap": "s", "t_log": "s", "lag": "s", "lag_uncertainty": "s",
                    "residual": "s"}, {"match_kind": "plate contact"})
+    if best.outliers:
+        desc += (f"; {len(best.outliers)} contact(s) set aside, fitting over {_OUTLIER_FACTOR:g} times worse than "
+                 f"the best (" + ", ".join(f"{r[0]} on {r[1]}: {100 * r[9] / max(r[10], 1e-300):.3g} %"
+                                           for r in best.outliers) + ")")
     msg = (f"xcorr: {len(rows)} plate contact(s) ({', '.join(sorted({r[0] for r in rows}))}), correlation "
            f"{np.min(corr):.4f}..{np.max(corr):.4f}, {desc}, distinctness {ratio:.3g}; gains "
            f"{np.min(gains):.3f}..{np.max(gains):.3f}; {why}.")
@@ -925,19 +968,30 @@ def _event_sequence(trial: Trial, log, res: SyncResult, *, threshold_n: float, m
         shoe_ev.append((res.to_mocap(np.asarray(on, dtype=float)), res.to_mocap(np.asarray(off, dtype=float))))
 
     def count(exchange: bool):
+        # marker-based strikes and offs carry their own constant bias against force events (tens of ms,
+        # up to 60 ms for strikes in PiG_Motion3_FF): per kind, the median difference within a gate of
+        # 2 tolerances is taken as that bias, and an event matches within half a tolerance of it
         n_match = n_kin = n_shoe = 0
         d_all = []
-        for (fs, fo), (on, off) in zip(kin_ev, shoe_ev):
-            for kin, sh in (((fs, on), (fo, off)) if not exchange else ((fs, off), (fo, on))):
+        for k in (0, 1):
+            diffs = []
+            for (fs, fo), (on, off) in zip(kin_ev, shoe_ev):
+                kin = (fs, fo)[k]
+                sh = ((on, off) if not exchange else (off, on))[k]
                 kin = kin[(kin >= a) & (kin <= b)]
                 sh = sh[(sh >= a) & (sh <= b)]
                 n_kin += kin.size
                 n_shoe += sh.size
                 for t in kin:
-                    d = float(np.min(np.abs(sh - t))) if sh.size else math.inf
-                    if d <= tolerance_s:
-                        n_match += 1
-                        d_all.append(d)
+                    diffs.append(float(sh[np.argmin(np.abs(sh - t))] - t) if sh.size else math.inf)
+            diffs = np.array(diffs)
+            gated = diffs[np.abs(diffs) <= 2 * tolerance_s]
+            if not gated.size:
+                continue
+            bias = float(np.median(gated))
+            hit = np.abs(diffs - bias) <= 0.5 * tolerance_s
+            n_match += int(hit.sum())
+            d_all += list(diffs[hit] - bias)
         return n_match, n_kin, n_shoe, float(np.sqrt(np.mean(np.square(d_all)))) if d_all else math.nan
 
     # without a travelling pelvis (treadmill) the kinematic rule may take strikes for offs: both readings
@@ -1088,7 +1142,7 @@ def estimate_sync(trial: Trial, log, *, method: str = "auto", contacts=None, off
                          + (f" Did you mean {close[0]!r}?" if close else ""))
     if search_s <= 0 or not 0 < ambiguity_ratio < 1 or not 0 < event_ambiguity_ratio < 1:
         raise ValueError("search_s must be > 0, ambiguity_ratio and event_ambiguity_ratio in (0, 1)")
-    guess, lo, hi = _window(trial, log, offset_guess_s, search_s, log_covers_trial, drift_bound_ppm)
+    guess, lo, hi, cover = _window(trial, log, offset_guess_s, search_s, log_covers_trial, drift_bound_ppm)
     params = {"method_requested": method, "offset_guess_s": guess, "search_s": search_s, "window_s": [lo, hi],
               "log_covers_trial": log_covers_trial, "ambiguity_ratio": ambiguity_ratio,
               "event_ambiguity_ratio": event_ambiguity_ratio,
@@ -1122,7 +1176,10 @@ def estimate_sync(trial: Trial, log, *, method: str = "auto", contacts=None, off
             from ..gait.events import assign_plate_contacts
 
             contacts = assign_plate_contacts(trial, threshold_n=threshold_n, markers=markers)
-        res = _sync_xcorr(trial, log, contacts, lo=lo, hi=hi, ambiguity_ratio=ambiguity_ratio,
+        # matches are also sought up to `_BEYOND_S` (more than a stride) outside the window, where the log still
+        # covers the trial: a better match out there means the true offset is outside the window
+        ext = (max(lo - _BEYOND_S, cover[0]), min(hi + _BEYOND_S, cover[1]))
+        res = _sync_xcorr(trial, log, contacts, lo=lo, hi=hi, ext=ext, ambiguity_ratio=ambiguity_ratio,
                           estimate_drift=estimate_drift, drift_bound_ppm=drift_bound_ppm, margin_s=swing_margin_s,
                           coarse_rate_hz=coarse_rate_hz, distinct_ratio=distinct_ratio,
                           gain_tolerance=gain_tolerance, params=params)
