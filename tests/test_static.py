@@ -1,0 +1,134 @@
+"""Static calibration trials (slippipe.gait.static)."""
+
+import dataclasses
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from slippipe.errors import SlippipeWarning
+from slippipe.gait.sagittal import KinematicsParams, compute_sagittal
+from slippipe.gait.static import Calibration, compute_static_calibration, find_static_trial, is_static_trial
+from slippipe.io import c3d as c3d_io
+from slippipe.io.hdf5 import read_group, write_trial_file
+from slippipe.methods.filtering import FilterParams
+from tests.test_kinematics import build_markers, make_trial, random_betas, rot2
+
+PUBLIC = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "public"
+# (static trial, walks of the same session)
+SESSIONS = [("btkdata/PiG_Calibration-FlatFoot-Full.c3d", ["btkdata/PiG_Motion-FlatFoot-Full.c3d"]),
+            ("biomechzoo/HC002D02.c3d", ["biomechzoo/HC002D06.c3d", "biomechzoo/HC002D25.c3d"])]
+
+
+def _read(rel):
+    if not PUBLIC.exists():
+        pytest.skip(f"public data not found: {PUBLIC}")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # reader notes about vendor files are not under test here
+        return c3d_io.read_trial(PUBLIC / rel)
+
+
+def _standing(n=30, *, pitch=(0.0, 0.0), trial_id="synthetic"):
+    beta = {k: np.zeros(n) for k in random_betas(n)}
+    beta["left_foot"][:] = pitch[0]
+    beta["right_foot"][:] = pitch[1]
+    m = build_markers(beta)
+    origin_x = m["LASI"][0, 0]
+    return make_trial({k: v - np.array([0.012, 0, 0]) * np.arange(n)[:, None] * 0 + 0 * origin_x
+                       for k, v in m.items()}, trial_id=trial_id), beta
+
+
+def test_is_static_by_name_bids_and_data():
+    walk, _ = _standing(trial_id="sub-01_ses-01_task-walk_run-01")
+    assert not is_static_trial(walk)[0]  # a walk by its BIDS task, although the synthetic poses move 0.35 m
+    for name in ("sub-01_task-static_run-01", "S01_Static", "PiG_Calibration-FlatFoot-Full", "cal02", "standing"):
+        ok, why = is_static_trial(_standing(trial_id=name)[0])
+        assert ok, (name, why)
+    # by data: a trial that does not travel or step
+    beta = {k: np.zeros(20) for k in random_betas(20)}
+    still = {k: np.repeat(v[:1], 20, axis=0) for k, v in build_markers(beta).items()}
+    ok, why = is_static_trial(make_trial(still, trial_id="trial07"))
+    assert ok and why.startswith("data")
+    assert not is_static_trial(make_trial(build_markers(random_betas(40)), trial_id="trial08"))[0]  # travels 0.47 m
+    t, why = find_static_trial([make_trial(build_markers(random_betas(40)), trial_id="trial08"),
+                                make_trial(still, trial_id="trial07")])
+    assert t.trial_id == "trial07"
+
+
+def test_foot_offset_analytic():
+    """Feet pitched toes-down by 6 and 9 degrees in standing: the offsets are +6 and +9 degrees, and a walk's
+    foot angle is its heel-toe pitch plus the offset."""
+    n = 20
+    beta = {k: np.zeros(n) for k in random_betas(n)}
+    beta["left_foot"][:] = np.radians(-6.0)
+    beta["right_foot"][:] = np.radians(-9.0)
+    still = {k: np.repeat(v[:1], n, axis=0) for k, v in build_markers(beta).items()}
+    cal = compute_static_calibration(make_trial(still, trial_id="static"),
+                                     params=KinematicsParams(filter=FilterParams(cutoff_hz=None)))
+    np.testing.assert_allclose(cal.foot_pitch_offset_rad, np.radians([6.0, 9.0]), atol=1e-12)
+    # segment lengths of build_markers: thigh = shank = 0.43 m, foot (heel-toe) = 0.20 m
+    for side in ("left", "right"):
+        assert cal.segment_lengths_m[f"{side}_thigh"] == pytest.approx(0.43, abs=1e-12)
+        assert cal.segment_lengths_m[f"{side}_shank"] == pytest.approx(0.43, abs=1e-12)
+        assert cal.segment_lengths_m[f"{side}_foot"] == pytest.approx(0.20, abs=1e-12)
+    walk_beta = random_betas(30, seed=9)
+    walk = make_trial(build_markers(walk_beta))
+    params = cal.apply(KinematicsParams(filter=FilterParams(cutoff_hz=None)))
+    assert params.calibration_source == "static"
+    sag = compute_sagittal(walk, params=params)
+    np.testing.assert_allclose(sag.angles["left_foot"], walk_beta["left_foot"] + np.radians(6.0), atol=1e-12)
+    np.testing.assert_allclose(sag.angles["right_foot"], walk_beta["right_foot"] + np.radians(9.0), atol=1e-12)
+    assert sag.to_group().attrs["params"]["kinematics"]["calibration_source"] == "static"
+
+
+def test_calibration_group_round_trip(tmp_path):
+    cal = Calibration("static01", (0.05, -0.02), {"left_thigh": 0.41, "right_thigh": 0.4}, {"left": 0.85},
+                      float("nan"), "no force plates", 1.52, "head markers", 40)
+    back = Calibration.from_group(cal.to_group())
+    path = write_trial_file(tmp_path / "t.h5", {"calibration": cal.to_group()}, root_attrs={"trial_id": "t"})
+    back2 = Calibration.from_group(read_group(path, "calibration"))
+    for b in (back, back2):
+        assert b.foot_pitch_offset_rad == cal.foot_pitch_offset_rad and b.segment_lengths_m == cal.segment_lengths_m
+        assert b.leg_length_m == cal.leg_length_m and np.isnan(b.mass_kg) and b.height_m == cal.height_m
+        assert b.source == cal.source and b.n_frames == 40
+
+
+@pytest.mark.parametrize("static_rel, walks", SESSIONS)
+def test_public_session_calibration(static_rel, walks):
+    static = _read(static_rel)
+    assert is_static_trial(static)[0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SlippipeWarning)
+        cal = compute_static_calibration(static)
+    subj = static.subject
+    print(f"\n{static_rel}: mass {cal.mass_kg:.1f} kg (C3D {subj.mass_kg:.1f}), height {cal.height_m:.3f} m "
+          f"(C3D {subj.height_m:.3f}), leg {cal.leg_length_m}, foot offsets "
+          f"{np.degrees(cal.foot_pitch_offset_rad).round(1)} deg")
+    # mass from the plates within 4 % of the C3D's body mass (measured 2.8 % and 3.2 % under)
+    assert abs(cal.mass_kg - subj.mass_kg) / subj.mass_kg < 0.04
+    # height from the head markers within 2 cm of the C3D's (measured +1.4 and -1.4 cm)
+    assert abs(cal.height_m - subj.height_m) < 0.02
+    for w in walks:
+        trial = _read(w)
+        assert not is_static_trial(trial)[0]
+        ch = trial.points.channels["angles"]
+        labels = [lab.rsplit(":", 1)[-1] for lab in ch.attrs["labels"]]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", SlippipeWarning)
+            without = compute_sagittal(trial).flexion
+            with_cal = compute_sagittal(trial, params=cal.apply()).flexion
+        for side, s in (("left", "L"), ("right", "R")):
+            pig = ch.data[:, labels.index(f"{s}AnkleAngles"), 0]
+            ok = np.isfinite(pig) & (pig != 0) & np.isfinite(without[f"{side}_ankle"])
+            d0 = np.degrees(without[f"{side}_ankle"][ok] - pig[ok])
+            d1 = np.degrees(with_cal[f"{side}_ankle"][ok] - pig[ok])
+            r0, r1 = np.sqrt(np.mean(d0 ** 2)), np.sqrt(np.mean(d1 ** 2))
+            print(f"{w} {side} ankle: RMSE {r0:.2f} -> {r1:.2f} deg with the static trial; offset-free "
+                  f"{np.std(d0):.2f} -> {np.std(d1):.2f}")
+            assert np.std(d1) == pytest.approx(np.std(d0), abs=1e-9)  # a constant offset: the shape is unchanged
+            if w == "btkdata/PiG_Motion-FlatFoot-Full.c3d" and side == "left":
+                # this ankle's error is not an offset (offset-free 4.2 deg): the static trial does not help it
+                assert r1 < r0 + 0.5
+            else:
+                assert r1 < 2.0 and r1 < r0 - 1.5
