@@ -218,24 +218,35 @@ class Floor:
     ----------
     mu : float, default 0.8
         Friction coefficient of the dry floor (static = kinetic).
-    patches : tuple of (float, float, float), default ()
-        ``(x_start_m, x_end_m, mu)`` of each slippery patch along the walkway
-        (world x of the contact point); ``x_end_m = inf`` for ice.
+    patches : tuple of (float, float, float[, float]), default ()
+        ``(x_start_m, x_end_m, mu[, mu_static])`` of each slippery patch along
+        the walkway (world x of the contact point; ``inf`` for ice). A heel
+        lands on the contaminated patch in the lubricated regime: until the
+        foot's first slip on it stops, its sticking limit is the kinetic
+        ``mu``; once it has come to rest the film is squeezed out and
+        ``mu_static`` (default ``mu``) applies.
     """
 
     mu: float = 0.8
     patches: tuple = ()
 
     def at(self, x: float) -> float:
-        """Friction coefficient under a contact point at abscissa ``x`` (m)."""
-        for a, b, mu in self.patches:
+        """Kinetic friction coefficient under a contact point at abscissa ``x`` (m)."""
+        for a, b, mu, *_ in self.patches:
             if a <= x < b:
                 return mu
         return self.mu
 
+    def static_at(self, x: float) -> float:
+        """Static coefficient at ``x`` once a foot has come to rest there (m)."""
+        for a, b, mu, *rest in self.patches:
+            if a <= x < b:
+                return rest[0] if rest else mu
+        return self.mu
+
     def next_edge(self, x: float) -> float:
         """The nearest patch edge ahead of ``x`` (m), or inf."""
-        edges = [e for a, b, _ in self.patches for e in (a, b) if e > x]
+        edges = [e for a, b, *_ in self.patches for e in (a, b) if e > x]
         return min(edges) if edges else math.inf
 
 
@@ -258,6 +269,8 @@ class _Mode:
     mu_sw: float = 0.8
     edge_st: float = math.inf  # next patch edge ahead of each contact point (m)
     edge_sw: float = math.inf
+    mus_st: float = 0.8  # sticking limits (static coefficients in effect)
+    mus_sw: float = 0.8
     e0: np.ndarray | None = None  # double-stance output error and rate just after touchdown
     de0: np.ndarray | None = None
 
@@ -506,8 +519,8 @@ def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *,
     _, g_sw = contact_vectors(q0, p, phi0_st=m.phi0_st, phi0_sw=0.0)
     m.phi0_sw = (g_sw[0] + tp.step_length_m) / p.foot_radius
     xc0 = _contact_x(q0, p, m)
-    m.mu_st, m.edge_st = floor.at(xc0[0]), floor.next_edge(xc0[0])
-    m.mu_sw, m.edge_sw = floor.at(xc0[1]), floor.next_edge(xc0[1])
+    m.mu_st, m.edge_st, m.mus_st = floor.at(xc0[0]), floor.next_edge(xc0[0]), floor.static_at(xc0[0])
+    m.mu_sw, m.edge_sw, m.mus_sw = floor.at(xc0[1]), floor.next_edge(xc0[1]), floor.static_at(xc0[1])
     E, _ = contact_jacobians(q0, qd0, p)
     # project the velocity on the double-stance constraints (D-metric)
     D, _, _ = dynamics_vectors(q0, qd0, p)
@@ -552,7 +565,7 @@ def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *,
         for i, (state, edge) in enumerate(((mm.st, mm.edge_st), (mm.sw, mm.edge_sw))):
             if state != "free" and math.isfinite(edge):
                 out[f"edge{i}"] = edge - xc[i]
-        for i, (state, s_, mu_) in enumerate(((mm.st, mm.s_st, mm.mu_st), (mm.sw, mm.s_sw, mm.mu_sw))):
+        for i, (state, s_, mu_) in enumerate(((mm.st, mm.s_st, mm.mus_st), (mm.sw, mm.s_sw, mm.mus_sw))):
             if state == "stick":
                 out[f"slip{i}"] = mu_ * F[2 * i + 1] - abs(F[2 * i])
             elif state == "slide":
@@ -567,9 +580,10 @@ def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *,
         t_next = (k + 1) * dt_s
         h = t_next - t
         try:
-            x_new = _rk4(plant, t, x, h, m)
-            g_new, F_new = guards(t_next, x_new, m)
-        except np.linalg.LinAlgError as exc:
+            with np.errstate(over="raise", invalid="raise"):
+                x_new = _rk4(plant, t, x, h, m)
+                g_new, F_new = guards(t_next, x_new, m)
+        except (np.linalg.LinAlgError, OverflowError, FloatingPointError) as exc:
             outcome, message = "fall", f"controller singular in mode {mode_name((m.st, m.sw))} ({exc}) at t = {t:.3f} s"
             events.append({"time": t, "kind": "fall", "side": "", "reason": message})
             break
@@ -667,7 +681,7 @@ def _transition(name, t, x, m: _Mode, p, plant, floor: Floor, n_td: int, tp):
         # impact_map has one static coefficient for its cone checks: give it the trailing foot's (that
         # foot keeps its contact) and decide the landing foot's outcome with its own coefficient here
         def solve(leading, tau=None):
-            return impact_map(q, qd, p, mu=mu_new, mu_s=m.mu_st, leading=leading, trailing="stick",
+            return impact_map(q, qd, p, mu=mu_new, mu_s=m.mus_st, leading=leading, trailing="stick",
                               phi0_st=m.phi0_st, tau_imp=tau)
 
         res = solve("stick")
@@ -698,12 +712,12 @@ def _transition(name, t, x, m: _Mode, p, plant, floor: Floor, n_td: int, tp):
             nm = _Mode(st=lead_state, sw=res.trailing, s_st=float(res.slip_sign[1]), s_sw=float(res.slip_sign[0]),
                        lead_is_stance=True, t_td=t, stance_side=landing, phi0_st=res.phi0_st_after,
                        phi0_sw=res.phi0_sw_after, mu_st=mu_new, mu_sw=m.mu_st, edge_st=edge_new,
-                       edge_sw=m.edge_st)
+                       edge_sw=m.edge_st, mus_st=mu_new, mus_sw=m.mus_st)
         else:
             nm = _Mode(st=res.trailing, sw=lead_state, s_st=float(res.slip_sign[0]), s_sw=float(res.slip_sign[1]),
                        lead_is_stance=False, t_td=t, stance_side=m.stance_side, phi0_st=res.phi0_st_after,
                        phi0_sw=res.phi0_sw_after, mu_st=m.mu_st, mu_sw=mu_new, edge_st=m.edge_st,
-                       edge_sw=edge_new)
+                       edge_sw=edge_new, mus_st=m.mus_st, mus_sw=mu_new)
         _set_transition(nm, res.q_plus, res.qdot_plus, plant.vc)
         return np.concatenate([res.q_plus, res.qdot_plus]), nm, evs
     if name == "liftoff":
@@ -717,19 +731,20 @@ def _transition(name, t, x, m: _Mode, p, plant, floor: Floor, n_td: int, tp):
         evs.append({"time": t, "kind": "foot_off", "side": m.stance_side})
         q2, qd2 = relabel(q, qd, p, phi0_st=m.phi0_st, phi0_sw=m.phi0_sw)
         nm = _Mode(st=m.sw, sw="free", s_st=m.s_sw, lead_is_stance=True, t_td=m.t_td, stance_side=other[m.stance_side],
-                   phi0_st=m.phi0_sw, phi0_sw=m.phi0_st, mu_st=m.mu_sw, mu_sw=m.mu_st, edge_st=m.edge_sw)
+                   phi0_st=m.phi0_sw, phi0_sw=m.phi0_st, mu_st=m.mu_sw, mu_sw=m.mu_st, edge_st=m.edge_sw,
+                   mus_st=m.mus_sw, mus_sw=m.mus_st)
         return np.concatenate([q2, qd2]), nm, evs
     if name.startswith("edge"):
         i = int(name[-1])
         nm = _copy(m)
         xc = _contact_x(q, p, m)[i] + 1e-9
-        mu_new, edge = floor.at(xc), floor.next_edge(xc)
+        mu_new, edge, mus_new = floor.at(xc), floor.next_edge(xc), floor.static_at(xc)
         side = m.stance_side if i == 0 else other[m.stance_side]
         sliding = (m.st if i == 0 else m.sw) == "slide"
         if i == 0:
-            nm.mu_st, nm.edge_st = mu_new, edge
+            nm.mu_st, nm.edge_st, nm.mus_st = mu_new, edge, mus_new
         else:
-            nm.mu_sw, nm.edge_sw = mu_new, edge
+            nm.mu_sw, nm.edge_sw, nm.mus_sw = mu_new, edge, mus_new
         evs.append({"time": t, "kind": "patch_edge", "side": side, "mu": mu_new})
         if sliding and mu_new > (m.mu_st if i == 0 else m.mu_sw):
             # a sliding shoe reaching the dry floor is caught: a plastic tangential impact stops it
@@ -768,7 +783,8 @@ def _transition(name, t, x, m: _Mode, p, plant, floor: Floor, n_td: int, tp):
         u, _, _ = plant.control(t, q, qd, m)
         # the slip velocity is zero here: zero it exactly on the contact row, then test sticking
         mu_i = m.mu_st if i == 0 else m.mu_sw
-        state, s = stick_test(q, qd, u, p, mode=(m.st, m.sw), mu=mu_i, foot="st" if i == 0 else "sw",
+        mus_i = floor.static_at(_contact_x(q, p, m)[i])
+        state, s = stick_test(q, qd, u, p, mode=(m.st, m.sw), mu=mu_i, mu_s=mus_i, foot="st" if i == 0 else "sw",
                               slip_sign_st=m.s_st if m.st == "slide" else None,
                               slip_sign_sw=m.s_sw if m.sw == "slide" else None)
         side = m.stance_side if i == 0 else other[m.stance_side]
@@ -778,9 +794,9 @@ def _transition(name, t, x, m: _Mode, p, plant, floor: Floor, n_td: int, tp):
             E, _ = contact_jacobians(q, qd, p)
             # remove the residual tangential velocity of the stopping foot (below 1e-9 m/s after bisection)
             if i == 0:
-                nm.st, nm.s_st = "stick", 0.0
+                nm.st, nm.s_st, nm.mus_st = "stick", 0.0, mus_i
             else:
-                nm.sw, nm.s_sw = "stick", 0.0
+                nm.sw, nm.s_sw, nm.mus_sw = "stick", 0.0, mus_i
         else:
             if i == 0:
                 nm.s_st = s

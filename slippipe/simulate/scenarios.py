@@ -175,10 +175,14 @@ def simulate_trial(scenario: str, out_dir, *, height_m: float = 1.75, mass_kg: f
         if len(strikes) < slip_step:
             raise SimulationError(f"slip_step: the walk did not reach touchdown {slip_step} ({probe.message}).")
         x_td = strikes[slip_step - 1]["x_contact_m"]
-        length = 0.14 if scenario == "slip-recovery" else 1.5
-        floor = Floor(mu=_DRY_MU, patches=((x_td - 0.06, x_td + length, mu_slip),))
+        if scenario == "slip-recovery":
+            # the heel lands in the lubricated regime; once the foot stops, the squeezed-out film leaves
+            # the dry coefficient (see hybrid.Floor)
+            floor = Floor(mu=_DRY_MU, patches=((x_td - 0.06, x_td + 0.20, mu_slip, _DRY_MU),))
+        else:  # a long patch that stays slippery: the slip does not stop
+            floor = Floor(mu=_DRY_MU, patches=((x_td - 0.06, x_td + 1.5, mu_slip, mu_slip),))
     elif scenario == "skating":
-        floor = Floor(mu=_DRY_MU, patches=((-math.inf, math.inf, mu_slip),))
+        floor = Floor(mu=_DRY_MU, patches=((-math.inf, math.inf, mu_slip, mu_slip),))
     log = _simulate_cached(p, vc, tp, floor, duration, dt)
     return _write_trial(scenario, Path(out_dir), p=p, tp=tp, log=log, floor=floor, rng=rng, design=design,
                         options=dict(height_m=height_m, mass_kg=mass_kg, mu=mu_slip, slip_step=slip_step,
@@ -536,8 +540,10 @@ def _truth(scenario, *, p, tp, log, floor, design, options, frames, t_cap0, offs
                      "step_time_s": tp.step_time_s, "double_stance_s": tp.double_stance_s},
         "gait": {"speed_m_s": round(speed, 4), "cycle_s": round(cycle, 4),
                  "double_stance_fraction": round(2 * float(np.mean(ds)) / cycle, 4) if ds else None},
-        "floor": {"mu_dry": floor.mu, "patches_m": [[a if math.isfinite(a) else None, b if math.isfinite(b) else None,
-                                                     mu] for a, b, mu in floor.patches],
+        "floor": {"mu_dry": floor.mu,
+                  "patches": [{"x_start_m": a if math.isfinite(a) else None, "x_end_m": b if math.isfinite(b) else None,
+                               "mu_kinetic": pt[0], "mu_static_after_rest": pt[1] if len(pt) > 1 else pt[0]}
+                              for a, b, *pt in floor.patches],
                   "c3d_x_offset_m": x_offset},
         "clock": {"offset_s": offset, "drift_ppm": drift_ppm, "rate_hz": LOG_RATE_HZ, "n_rows": n_log,
                   "dropped_rows": dropped, "convention": "t_mocap = (1 + drift_ppm 1e-6) t_log + offset_s"},

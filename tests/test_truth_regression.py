@@ -1,0 +1,189 @@
+"""Every ingest stage against the truth that generated its input (issue 14).
+
+The simulated trials committed under ``raw/sub-sim*`` (made by
+``tools/make_sim_trials.py`` with :mod:`slippipe.simulate`) are copied to a
+temporary raw folder and ingested in-process; each stage's output is then
+compared with the trial's ``*_truth.json``:
+
+* sync: offset within one motion frame; drift within 20 ppm on trials of
+  20 s or more, otherwise "not estimated" with uncertainties that cover the
+  truth;
+* kinematics: q1..q7 RMSE below 1 degree (marker noise and static skin
+  offsets; no soft-tissue artefact in the committed set);
+* events: every foot strike and foot off within one frame;
+* slips: onset within one frame, model-consistent slip distance within 1 cm;
+* kinetics: foot circle radius within 5 mm, RCOF during the slip within 0.01
+  of mu.
+
+Validate/HZD checks (the HZD verdict equal to the scenario's truth) run only
+when those stages exist (``pytest.importorskip``).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+h5py = pytest.importorskip("h5py")
+
+REPO = Path(__file__).resolve().parents[1]
+RAW = REPO / "raw"
+FRAME_S = 0.01  # one motion frame at 100 Hz
+TRUTHS = sorted(RAW.glob("sub-sim*/ses-01/motion/*_truth.json"))
+
+pytestmark = pytest.mark.skipif(not TRUTHS, reason="no simulated trials in raw/ (run tools/make_sim_trials.py)")
+
+
+@pytest.fixture(scope="module")
+def ingested(tmp_path_factory):
+    """Ingest the simulated trials once; map trial stem -> (truth dict, h5py.File)."""
+    from slippipe.cli import main
+
+    raw = tmp_path_factory.mktemp("raw")
+    out = tmp_path_factory.mktemp("processed")
+    for t in TRUTHS:
+        dst = raw / t.relative_to(RAW).parent
+        dst.mkdir(parents=True, exist_ok=True)
+        for f in t.parent.glob(t.name.replace("_truth.json", "") + "*"):
+            shutil.copy2(f, dst / f.name)
+    try:
+        main(["ingest", str(raw), "-o", str(out), "--force", "--no-progress"])
+    except SystemExit as exc:  # main() may exit with the batch status
+        assert exc.code in (0, None), f"ingest failed with exit code {exc.code}"
+    result = {}
+    for t in TRUTHS:
+        stem = t.name.replace("_truth.json", "")
+        h5 = next(out.rglob(f"{stem}_desc-slippipe_trial.h5"))
+        result[stem] = (json.loads(t.read_text()), h5py.File(h5, "r"))
+    yield result
+    for _, f in result.values():
+        f.close()
+
+
+def _trials(ingested, *, slips=False):
+    items = sorted(ingested.items())
+    if slips:
+        items = [(k, v) for k, v in items if any(s["in_capture"] for s in v[0]["slips"])]
+    if not items:
+        pytest.skip("no trial of this kind in raw/")
+    return items
+
+
+def _text(a):
+    return np.array([x.decode() if isinstance(x, bytes) else str(x) for x in a])
+
+
+def test_sync_offset_within_one_frame(ingested):
+    for stem, (truth, f) in _trials(ingested):
+        s = f["sync"].attrs
+        assert bool(s["success"]), f"{stem}: sync refused: {s['message']}"
+        err = float(s["offset_s"]) - truth["clock"]["offset_s"]
+        assert abs(err) <= FRAME_S, f"{stem}: offset error {err * 1e3:.2f} ms"
+        duration = truth["capture"]["n_frames"] / truth["capture"]["rate_hz"]
+        if duration >= 20.0:
+            assert abs(float(s["drift_ppm"]) - truth["clock"]["drift_ppm"]) <= 20.0
+        elif not bool(s["drift_estimated"]):
+            # not estimated: the stated bounds must cover the truth
+            assert abs(truth["clock"]["drift_ppm"]) <= float(s["drift_uncertainty_ppm"]), stem
+            assert abs(err) <= float(s["offset_uncertainty_s"]), (stem, err, float(s["offset_uncertainty_s"]))
+        else:
+            assert abs(float(s["drift_ppm"]) - truth["clock"]["drift_ppm"]) <= float(s["drift_uncertainty_ppm"])
+
+
+def _pipeline_q(f):
+    if "q" in f["kinematics"]:
+        return f["kinematics/q"][()]
+    from slippipe.gait.sagittal import q_from_segment_angles
+
+    beta = {k: f[f"kinematics/segment_angles/{k}"][()] for k in f["kinematics/segment_angles"]}
+    return q_from_segment_angles(beta, _text(f["phases/stance_side"][()]))
+
+
+def test_joint_angles_rmse_below_one_degree(ingested):
+    for stem, (truth, f) in _trials(ingested):
+        if truth["options"]["soft_tissue_m"] > 0:
+            continue
+        q = _pipeline_q(f)
+        tq = np.array(truth["frames"]["q_rad"])
+        assert q.shape == tq.shape, stem
+        side = _text(f["phases/stance_side"][()])
+        same = side == np.array(truth["frames"]["stance_side"])
+        # labels differ at most for the frame of each relabelling event
+        n_events = sum(e["kind"] in ("foot_strike", "foot_off") for e in truth["events"])
+        assert (~same).sum() <= 2 * n_events + 2, f"{stem}: stance side differs in {(~same).sum()} frames"
+        ok = same & np.all(np.isfinite(q), axis=1)
+        assert ok.sum() > 0.8 * len(ok), stem
+        rmse = np.degrees(np.sqrt(np.mean((q[ok] - tq[ok]) ** 2, axis=0)))
+        assert np.all(rmse < 1.0), f"{stem}: q1..q7 RMSE {np.round(rmse, 3)} deg"
+
+
+def _events(f):
+    return list(zip(f["events/time"][()], _text(f["events/kind"][()]), _text(f["events/side"][()])))
+
+
+def test_events_within_one_frame(ingested):
+    for stem, (truth, f) in _trials(ingested):
+        found = _events(f)
+        t_end = truth["capture"]["n_frames"] / truth["capture"]["rate_hz"]
+        for e in truth["events"]:
+            if e["kind"] not in ("foot_strike", "foot_off") or not (0.05 < e["time_s"] < t_end - 0.05):
+                continue
+            near = [t for t, k, s in found if k == e["kind"] and s == e["side"]]
+            assert near, f"{stem}: no {e['side']} {e['kind']} found"
+            err = min(near, key=lambda t: abs(t - e["time_s"])) - e["time_s"]
+            assert abs(err) <= FRAME_S + 1e-9, f"{stem}: {e['side']} {e['kind']} at {e['time_s']:.4f} s off by {err * 1e3:.1f} ms"
+
+
+def test_slip_onset_and_distance(ingested):
+    for stem, (truth, f) in _trials(ingested, slips=True):
+        side = _text(f["slips/side"][()])
+        t0 = f["slips/t_start"][()]
+        dist = f["slips/distance_xs"][()]
+        for s in truth["slips"]:
+            if not s["in_capture"] or abs(s["distance_m"]) < 0.005:
+                continue
+            rows = np.flatnonzero(side == s["side"])
+            assert rows.size, f"{stem}: {s['side']} slip at {s['onset_s']:.3f} s not detected"
+            r = rows[np.argmin(np.abs(t0[rows] - s["onset_s"]))]
+            assert abs(t0[r] - s["onset_s"]) <= FRAME_S + 1e-9, (stem, float(t0[r]), s["onset_s"])
+            assert abs(dist[r] - s["distance_m"]) <= 0.01, (stem, float(dist[r]), s["distance_m"])
+
+
+def test_foot_circle_radius_within_5mm(ingested):
+    n = 0
+    for stem, (truth, f) in _trials(ingested):
+        for side in ("left", "right"):
+            g = f.get(f"kinetics/{side}/circle")
+            if g is None or not bool(g.attrs.get("success", False)) or int(g.attrs.get("n_samples", 0)) == 0:
+                continue
+            r = float(g.attrs["radius_m"])
+            assert abs(r - truth["foot_circle"]["radius_m"]) <= 0.005, f"{stem} {side}: radius {r:.4f} m"
+            n += 1
+    assert n > 0, "no circle fit to compare"
+
+
+def test_rcof_during_slip_equals_mu(ingested):
+    for stem, (truth, f) in _trials(ingested, slips=True):
+        for s in truth["slips"]:
+            if not s["in_capture"] or s["mu"] is None or s["end_s"] - s["onset_s"] < 0.05:
+                continue
+            g = f[f"kinetics/{s['side']}"]
+            t, rcof = g["time"][()], g["rcof"][()]
+            # inside the slip, away from its ends (the markers' 6 Hz filter and the event frames)
+            inside = (t > s["onset_s"] + 0.02) & (t < s["end_s"] - 0.02) & np.isfinite(rcof)
+            assert inside.sum() >= 3, f"{stem}: no RCOF samples inside the {s['side']} slip"
+            assert abs(np.median(np.abs(rcof[inside])) - s["mu"]) <= 0.01, (stem, np.median(np.abs(rcof[inside])))
+
+
+def test_hzd_verdict_matches_truth(ingested):
+    pytest.importorskip("slippipe.stages.validate")
+    pytest.importorskip("slippipe.hzd")
+    for stem, (truth, f) in _trials(ingested):
+        if "hzd" not in f:
+            pytest.skip("trial files carry no /hzd group (run validate first)")
+        verdict = f["hzd"].attrs.get("verdict")
+        assert verdict == truth["hzd_verdict"], (stem, verdict, truth["hzd_verdict"])

@@ -1,0 +1,50 @@
+"""Generate the simulated sample trials committed under raw/ (issue 14).
+
+Each trial is the closed-loop 9-DOF model of ``slippipe.model`` walking under
+its own controller (``slippipe.simulate``), recorded as a lab would record it:
+a Vicon-style C3D file with Plug-in Gait markers and two force plates, an
+in-shoe force log on its own clock, and a ``*_truth.json`` with everything the
+files were made from. The same seed always gives byte-identical files.
+
+Usage::
+
+    .venv/bin/python tools/make_sim_trials.py            # writes raw/sub-sim01, raw/sub-sim02
+    .venv/bin/python tools/make_sim_trials.py -o /tmp/x  # elsewhere
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+#: (subject, scenario, options) of the committed set.
+TRIALS = (
+    ("sim01", "walk", {"n_steps": 6, "seed": 1401}),
+    ("sim02", "slip-recovery", {"mu": 0.05, "slip_step": 3, "n_steps": 6, "seed": 1402}),
+)
+
+
+def main(argv=None) -> int:
+    """Write the simulated trials; print each file and its size."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("-o", "--out", type=Path, default=Path(__file__).resolve().parents[1] / "raw",
+                    help="raw BIDS folder to write into (default: the repository's raw/)")
+    args = ap.parse_args(argv)
+    from slippipe.simulate import simulate_trial
+
+    total = 0
+    for subject, scenario, opts in TRIALS:
+        t0 = time.time()
+        tr = simulate_trial(scenario, args.out, subject=subject, **opts)
+        for f in (tr.c3d, tr.forcelog, tr.forcelog.with_suffix(".json"), tr.truth):
+            total += f.stat().st_size
+            print(f"{f.relative_to(args.out)}  {f.stat().st_size / 1e6:.2f} MB")
+        print(f"  {scenario}: outcome {tr.truth_data['outcome']}, {time.time() - t0:.0f} s", file=sys.stderr)
+    print(f"total {total / 1e6:.2f} MB")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
