@@ -23,7 +23,7 @@ from slippipe.errors import InputFileError, ParameterError
 from slippipe.io.hdf5 import write_trial_file
 from slippipe.report import KEY_FIGURES, build_index, build_trial_report
 from slippipe.report import figures as F
-from slippipe.report.build import format_value
+from slippipe.report.build import _PNG_DPI, format_value
 from slippipe.trial import Channel, Group, Table
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "public"
@@ -323,7 +323,7 @@ def test_full_trial_page_has_every_figure_and_the_files_numbers(full_trial, full
         png, svg = (Path(f) for f in files)
         assert png.parent == out / res.trial_id and png.stat().st_size > 2000
         w, h = png_size(png.read_bytes())
-        assert w >= 600 and h >= 300                       # 200 dpi of a >= 3.5 in wide figure
+        assert w >= 3.5 * _PNG_DPI and h >= 2.5 * _PNG_DPI   # figures are >= 3.5 x 2.5 in
         assert svg.read_text().lstrip().startswith("<?xml") and "<svg" in svg.read_text()[:2000]
     page = parse(res.page)
     # every embedded image is a decodable PNG
@@ -354,6 +354,22 @@ def test_full_trial_page_has_every_figure_and_the_files_numbers(full_trial, full
     assert "ab" * 32 in text and "Provenance" in text and "&quot;gamma&quot;: &quot;auto&quot;" in text
     # self-contained: no external resource
     assert not re.search(r'(src|href)="(https?:)?//', text)
+
+
+def test_event_agreement_on_the_page(full_report):
+    """Planted: kinematic left strike 10 ms after the plate's, C3D right strike 30 ms after it."""
+    from slippipe.report.build import event_agreement
+    import pandas as pd
+
+    text = Path(full_report.page).read_text()
+    rows = dict(re.findall(r'<tr data-agreement="([^"]+)">.*?data-value="([^"]*)"', text, flags=re.S))
+    assert float(rows["left/foot_strike/kinematic"]) == pytest.approx(10.0, abs=1e-9)
+    assert float(rows["right/foot_strike/c3d"]) == pytest.approx(30.0, abs=1e-9)
+    ev = pd.DataFrame({"time": [1.0, 2.0, 1.02, 2.5], "kind": ["foot_off"] * 4, "side": ["left"] * 4,
+                       "source": ["shoe", "shoe", "c3d", "c3d"]})
+    (r,) = event_agreement(ev)
+    assert (r["reference"], r["n_matched"], r["n_unmatched"]) == ("shoe", 1, 1)     # 2.5 s is > 150 ms away
+    assert r["median_ms"] == pytest.approx(20.0) and r["max_abs_ms"] == pytest.approx(20.0)
 
 
 def test_trial_missing_stages_says_why(missing_report):

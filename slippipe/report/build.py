@@ -54,7 +54,7 @@ KEY_FIGURES = (
     ("hzd_verdict", "HZD verdict", "", 1.0, 0),
 )
 
-_PNG_DPI = 200
+_PNG_DPI = 150
 
 
 @dataclass
@@ -280,6 +280,7 @@ def _key_figures(view: TrialView) -> dict:
         r = _f(view.attrs(name).get("radius_m"))
         if math.isfinite(r):
             row["circle_radius_m"] = r
+            row["circle_well_conditioned"] = _bool(view.attrs(name).get("well_conditioned", False))
             break
     if view.has("sync"):
         a = view.attrs("sync")
@@ -590,6 +591,77 @@ def _all_sections(view: TrialView, missing: dict, only) -> list[_Section]:
     return secs
 
 
+_REFERENCE_ORDER = ("force", "shoe", "kinematic", "c3d")
+
+
+def event_agreement(events, *, window_s: float = 0.15) -> list[dict]:
+    """How far the gait events of each source are from those of the reference source.
+
+    The reference is the first source present in the order force plates, shoe, kinematic, C3D.
+    Each foot strike / foot off of another source is matched to the nearest reference event of the
+    same side and kind within ``window_s``.
+
+    Parameters
+    ----------
+    events : pandas.DataFrame
+        Columns ``time`` (s), ``kind``, ``side``, ``source``.
+    window_s : float, default 0.15
+        Largest time difference of a match, s.
+
+    Returns
+    -------
+    list of dict
+        One per (side, kind, source): ``side, kind, source, reference, n_matched, n_unmatched,
+        median_ms, max_abs_ms`` (differences source - reference, ms; NaN when nothing matched).
+    """
+    out = []
+    if events is None or not len(events):
+        return out
+    ev = events[events["kind"].isin(("foot_strike", "foot_off"))]
+    for side in ("left", "right"):
+        for kind in ("foot_strike", "foot_off"):
+            sel = ev[(ev["side"] == side) & (ev["kind"] == kind)]
+            sources = [s for s in _REFERENCE_ORDER if (sel["source"] == s).any()] + sorted(
+                set(sel["source"]) - set(_REFERENCE_ORDER))
+            if len(sources) < 2:
+                continue
+            ref = sources[0]
+            rt = np.sort(sel.loc[sel["source"] == ref, "time"].to_numpy(dtype=float))
+            for src in sources[1:]:
+                st = np.sort(sel.loc[sel["source"] == src, "time"].to_numpy(dtype=float))
+                d = []
+                for t in st:
+                    j = int(np.argmin(np.abs(rt - t)))
+                    if abs(rt[j] - t) <= window_s:
+                        d.append(t - rt[j])
+                d = np.asarray(d) * 1000.0
+                out.append({"side": side, "kind": kind, "source": src, "reference": ref, "n_matched": int(d.size),
+                            "n_unmatched": int(st.size - d.size),
+                            "median_ms": float(np.median(d)) if d.size else float("nan"),
+                            "max_abs_ms": float(np.max(np.abs(d))) if d.size else float("nan")})
+    return out
+
+
+def _agreement_table(rows: list[dict]) -> str:
+    if not rows:
+        return ""
+    body = "".join(
+        f"<tr data-agreement=\"{r['side']}/{r['kind']}/{r['source']}\"><td>{r['side']}</td><td>{r['kind']}</td>"
+        f"<td>{_esc(r['source'])} - {_esc(r['reference'])}</td><td class=\"num\">{r['n_matched']}</td>"
+        f"<td class=\"num\">{r['n_unmatched']}</td>"
+        f"<td class=\"num\" data-value=\"{_data_value(r['median_ms'])}\">{_fmt(r['median_ms'], 0)}</td>"
+        f"<td class=\"num\" data-value=\"{_data_value(r['max_abs_ms'])}\">{_fmt(r['max_abs_ms'], 0)}</td></tr>"
+        for r in rows)
+    return ("<p>Agreement of the event sources (matched within 150 ms of the reference):</p>"
+            "<table class=\"agreement\"><thead><tr><th>side</th><th>event</th><th>source - reference</th>"
+            "<th>matched</th><th>unmatched</th><th>median (ms)</th><th>max |diff| (ms)</th></tr></thead><tbody>"
+            + body + "</tbody></table>")
+
+
+def _fmt(v, dec: int) -> str:
+    return f"{v:.{dec}f}" if _finite(v) else "n/a"
+
+
 def _available_cof(view: TrialView) -> float:
     for name in ("kinetics/steps", "kinetics/shoe/steps"):
         v = _f(view.attrs(name).get("available_cof"))
@@ -628,6 +700,15 @@ def _snapshots(view: TrialView, slips) -> tuple[list, str]:
         if math.isfinite(s["t_start"]):
             instants.append((s["t_start"], f"{s['side']} slip"))
     instants.sort()
+    # at least 0.12 s between snapshots (overlapping poses cannot be read); slip onsets win
+    kept: list = []
+    for t, lab in instants:
+        if kept and t - kept[-1][0] < 0.12:
+            if "slip" in lab and "slip" not in kept[-1][1]:
+                kept[-1] = (t, lab)
+            continue
+        kept.append((t, lab))
+    instants = kept
     if not instants:
         instants = [(float(t), "") for t in np.linspace(jt[0], jt[-1], 5)]
     if len(instants) > 6:
@@ -704,7 +785,8 @@ def _img(key: str, title: str, fig, png: bytes) -> str:
 def _render(fig, stem: Path) -> tuple[bytes, list[str]]:
     """Write PNG and SVG of a figure; return the PNG bytes and the files written."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=_PNG_DPI)
+    # zlib level 1: ~5x faster to encode than the default 6, files ~20 % larger
+    fig.savefig(buf, format="png", dpi=_PNG_DPI, pil_kwargs={"compress_level": 1})
     png = buf.getvalue()
     stem.parent.mkdir(parents=True, exist_ok=True)
     stem.with_suffix(".png").write_bytes(png)
@@ -762,10 +844,20 @@ def _page(title: str, body: str, *, script: str = "") -> str:
             + (f"<script>{script}</script>" if script else "") + "</body></html>\n")
 
 
+def _flag(key: str, row: dict) -> str:
+    if key == "circle_radius_m" and row.get(key) is not None and not row.get("circle_well_conditioned", True):
+        return " title=\"poorly conditioned fit: the COP arc is too short to fix the radius\""
+    return ""
+
+
+def _star(key: str, row: dict) -> str:
+    return "*" if _flag(key, row) else ""
+
+
 def _key_table(row: dict) -> str:
     head = "".join(f"<th>{_esc(t)}</th>" for _, t, *_ in KEY_FIGURES)
-    cells = "".join(f"<td class=\"num\" data-key=\"{k}\" data-value=\"{_esc(_data_value(row.get(k)))}\">"
-                    f"{_esc(format_value(k, row.get(k)))}</td>" for k, *_ in KEY_FIGURES)
+    cells = "".join(f"<td class=\"num\" data-key=\"{k}\" data-value=\"{_esc(_data_value(row.get(k)))}\"{_flag(k, row)}>"
+                    f"{_esc(format_value(k, row.get(k)))}{_star(k, row)}</td>" for k, *_ in KEY_FIGURES)
     return f"<table class=\"keys\"><thead><tr>{head}</tr></thead><tbody><tr>{cells}</tr></tbody></table>"
 
 
@@ -912,7 +1004,10 @@ def _build(view: TrialView, trial_path: Path, out_dir: Path, fmt: str, t0: float
                  f"<p>subject {_esc(res.subject or 'unknown')}, mass {_num(view.root.get('subject_mass_kg'), 1, 'kg')}, "
                  f"height {_num(view.root.get('subject_height_m'), 2, 'm')}; "
                  f"<a href=\"index.html\">dataset index</a></p>",
-                 "<h2>Key figures</h2>", _key_table(row), "<h2>Stages</h2>", _stage_table(view, missing)]
+                 "<h2>Key figures</h2>", _key_table(row),
+                 ("<p class=\"caption\">* poorly conditioned circle fit: the COP arc is too short to fix the "
+                  "radius.</p>" if _flag("circle_radius_m", row) else ""),
+                 "<h2>Stages</h2>", _stage_table(view, missing)]
         for g, why in view.stale.items():
             parts.append(f"<div class=\"stale\" data-stale=\"{_esc(g)}\"><b>/{_esc(g)} is stale</b>: {_esc(why)}. "
                          "Its figures below show the stored, out-of-date results; rerun the stage with --force.</div>")
@@ -939,6 +1034,8 @@ def _build(view: TrialView, trial_path: Path, out_dir: Path, fmt: str, t0: float
                              f"<p class=\"caption\">{_esc(s.caption)}</p></div>")
             if s.note:
                 parts.append(f"<div class=\"note\" data-note=\"{s.key}\">{_esc(s.note)}</div>")
+            if s.key == "events":
+                parts.append(_agreement_table(event_agreement(view.events)))
         parts.append(_provenance(view))
         page = out_dir / f"{name}.html"
         _atomic_write(page, _page(f"slippipe report: {trial_id}", "\n".join(parts)))
@@ -1028,7 +1125,8 @@ def build_index(rows, out_dir) -> Path:
     results = sorted((_as_result(r) for r in rows), key=lambda r: r.trial_id)
     ok = [r for r in results if r.status == "ok"]
     body = [f"<h1>slippipe report: {len(results)} trial(s)</h1>",
-            f"<p>{len(ok)} reported, {len(results) - len(ok)} failed. Click a column header to sort.</p>"]
+            f"<p>{len(ok)} reported, {len(results) - len(ok)} failed. Click a column header to sort. "
+            "* poorly conditioned circle fit (hover for details).</p>"]
     head = "<th>trial</th><th>subject</th>" + "".join(
         f"<th>{_esc(t)}{(' (' + u + ')') if u else ''}</th>" for _, t, u, *_ in KEY_FIGURES) + "<th>notes</th>"
     trs = []
@@ -1037,8 +1135,8 @@ def build_index(rows, out_dir) -> Path:
         first = (f"<td data-value=\"{_esc(r.trial_id)}\"><a href=\"{_esc(link)}\">{_esc(r.trial_id)}</a></td>"
                  if link else f"<td data-value=\"{_esc(r.trial_id)}\">{_esc(r.trial_id)}</td>")
         cells = "".join(
-            f"<td class=\"num\" data-key=\"{k}\" data-value=\"{_esc(_data_value(r.row.get(k)))}\">"
-            f"{_esc(_strip_unit(k, format_value(k, r.row.get(k))))}</td>" for k, *_ in KEY_FIGURES)
+            f"<td class=\"num\" data-key=\"{k}\" data-value=\"{_esc(_data_value(r.row.get(k)))}\"{_flag(k, r.row)}>"
+            f"{_esc(_strip_unit(k, format_value(k, r.row.get(k))))}{_star(k, r.row)}</td>" for k, *_ in KEY_FIGURES)
         notes = []
         if r.status != "ok":
             notes.append(f"<span class=\"bad\">failed: {_esc(r.error)}</span>")
