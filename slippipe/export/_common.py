@@ -27,6 +27,8 @@ class ExportResult:
         -> file written.
     problems : list of str
         What could not be exported and why (e.g. "no shoe forces").
+    notes : list of str
+        Facts about what was exported (e.g. where the model parameters came from).
     tables : dict
         For the tables exporter: table name -> pandas DataFrame (kept for
         the dataset-wide files).
@@ -38,6 +40,7 @@ class ExportResult:
     path: Path
     files: dict[str, Path] = field(default_factory=dict)
     problems: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
     tables: dict = field(default_factory=dict)
     status: str = "ok"
 
@@ -45,7 +48,8 @@ class ExportResult:
 class TrialReader:
     """Read-only access to a trial file: the one place that knows its layout.
 
-    Reads through :func:`slippipe.io.hdf5.read_group`. The layout moves to
+    Reads through :func:`slippipe.io.trialfile.open_trial` and
+    :func:`slippipe.io.hdf5.read_group`. The layout moves to
     ``format_version`` 2 (joint centres under ``/kinematics/points``); both
     spellings are accepted here, so the exporters do not change.
 
@@ -62,6 +66,7 @@ class TrialReader:
         self._hdf5 = hdf5
         self.root = hdf5.read_root_attrs(self.path)
         self._cache: dict = {}
+        self._has: dict[str, bool] = {}
 
     @property
     def trial_id(self) -> str:
@@ -70,10 +75,13 @@ class TrialReader:
 
     def has(self, name: str) -> bool:
         """Whether the group or dataset `name` exists."""
-        import h5py
+        from ..io.trialfile import open_trial
 
-        with h5py.File(self.path, "r") as f:
-            return name.strip("/") in f
+        key = name.strip("/")
+        if key not in self._has:
+            with open_trial(self.path) as t:
+                self._has[key] = t.has(key)
+        return self._has[key]
 
     def group(self, name: str):
         """A group, table or channel, read once (``Group``/``Table``/``Channel``).

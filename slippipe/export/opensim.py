@@ -329,7 +329,7 @@ def _subject_params(reader: TrialReader, kin: _Kinematics, *, mass_kg, height_m,
 
 
 def build_model(params: BipedParams, *, name: str, hip_half_width_m: float = 0.0,
-                extra_markers: tuple[osio.OsimMarker, ...] = ()) -> osio.OsimModel:
+                extra_markers: tuple[osio.OsimMarker, ...] = (), source: str = "") -> osio.OsimModel:
     """The 7-link sagittal biped as an OpenSim model description.
 
     Parameters
@@ -343,6 +343,8 @@ def build_model(params: BipedParams, *, name: str, hip_half_width_m: float = 0.0
         motion is planar and z offsets change no sagittal quantity).
     extra_markers : tuple of OsimMarker, default ()
         Markers added to the joint-centre markers.
+    source : str, default ""
+        Where the parameters came from (written in the model's credits).
 
     Returns
     -------
@@ -392,7 +394,8 @@ def build_model(params: BipedParams, *, name: str, hip_half_width_m: float = 0.0
     markers += list(extra_markers)
     return osio.OsimModel(
         name=name, bodies=tuple(bodies), joints=tuple(joints), markers=tuple(markers), gravity=p.gravity,
-        credits="slippipe: sagittal 7-link biped (docs/model.md); rolling feet replaced by external loads at the COP",
+        credits="slippipe: sagittal 7-link biped (docs/model.md); rolling feet replaced by external loads at the COP"
+                + (f"; parameters: {source}" if source else ""),
         publications="Trkov, Chen, Yi (2019) J. Comput. Nonlinear Dyn. 14:101002")
 
 
@@ -644,7 +647,8 @@ def export_opensim(trial_path: str | os.PathLike, out_dir: str | os.PathLike, *,
     z_half = 0.5 * float(_nanmedian(kin.points["right_hip"][:, 2] - kin.points["left_hip"][:, 2]))
     z_half = z_half if math.isfinite(z_half) else 0.0
     trc, placed, _ = _tracked_markers(reader, kin, z_half)
-    model = build_model(params, name=f"slippipe_{tid}", hip_half_width_m=z_half, extra_markers=tuple(placed))
+    model = build_model(params, name=f"slippipe_{tid}", hip_half_width_m=z_half, extra_markers=tuple(placed),
+                        source=source)
     # joint-centre markers: measured (slp_) and the chain posed by slippipe's angles (m7_)
     hip_xy = _xy(kin.points["mid_hip"])
     chain = _chain_points(params, kin.angles, hip_xy)
@@ -712,5 +716,5 @@ def export_opensim(trial_path: str | os.PathLike, out_dir: str | os.PathLike, *,
                     external_loads_file=res.files["external_loads"].name,
                     output_gen_force_file=f"{tid}_id.sto",
                     time_range=(float(kin.time[sl][0]), float(kin.time[sl][-1])))
-    res.problems.append(f"model parameters: {source}")
+    res.notes.append(f"model parameters: {source}")
     return res

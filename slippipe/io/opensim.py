@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 import os
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -312,7 +312,6 @@ class OsimModel:
     gravity: float = 9.81
     credits: str = ""
     publications: str = ""
-    extra: Mapping[str, str] = field(default_factory=dict)
 
 
 def _sub(parent: ET.Element, tag: str, text: str | None = None, **attrs) -> ET.Element:
