@@ -521,7 +521,7 @@ def detect_kinematic_events(
 
 def refine_foot_strikes(time: np.ndarray, heel: np.ndarray, strikes: Sequence[float], *,
                         speed_fraction: float = 0.15, descent_m_s: float = 0.05, swing_window_s: float = 0.4,
-                        search_s: float = 0.3) -> np.ndarray:
+                        search_s: float = 0.3, max_lag_s: float = 0.05) -> np.ndarray:
     """Move Zeni foot strikes to the heel's landing, from the heel's velocity.
 
     Zeni's strike (heel farthest ahead of the pelvis) comes before the heel
@@ -531,8 +531,10 @@ def refine_foot_strikes(time: np.ndarray, heel: np.ndarray, strikes: Sequence[fl
     below ``speed_fraction`` of its peak in the preceding ``swing_window_s``
     (the swing), and (b) the heel stops descending (vertical velocity above
     ``-descent_m_s``). On those contacts this gives -3 ± 17 ms (a: -8 ± 23,
-    b: +2 ± 23; fractions 0.10 and 0.20 give +4 and -7 ms). A strike whose
-    landing is not found keeps Zeni's time.
+    b: +2 ± 23; fractions 0.10 and 0.20 give +4 and -7 ms). When (a) comes
+    more than ``max_lag_s`` after (b), the heel has landed but keeps sliding
+    (a slip from touchdown): (b) alone is used. A strike whose landing is not
+    found keeps Zeni's time.
 
     Parameters
     ----------
@@ -551,6 +553,8 @@ def refine_foot_strikes(time: np.ndarray, heel: np.ndarray, strikes: Sequence[fl
         Window before the Zeni strike in which the swing peak is taken, s.
     search_s : float, default 0.3
         Window after the Zeni strike in which the landing is searched, s.
+    max_lag_s : float, default 0.05
+        Largest lag of (a) after (b) for a normal landing, s.
 
     Returns
     -------
@@ -575,7 +579,9 @@ def refine_foot_strikes(time: np.ndarray, heel: np.ndarray, strikes: Sequence[fl
         with np.errstate(invalid="ignore"):
             a = w[vx[w] < speed_fraction * peak] if peak > 0 else np.array([], dtype=int)
             b = w[vy[w] > -descent_m_s]
-        if a.size and b.size and k0 < time.size:
+        if b.size and (not a.size or time[a[0]] - time[b[0]] > max_lag_s):
+            out.append(float(time[b[0]]))  # landed, but the heel keeps sliding forwards: a slip; (b) alone
+        elif a.size and b.size and k0 < time.size:
             out.append(float(0.5 * (time[a[0]] + time[b[0]])))
         else:
             out.append(float(ts))
@@ -688,7 +694,11 @@ def detect_slips(
       velocity ``(x[k+1] - x[k]) / dt``), and ends at the first frame
       after it with ``v <= stop_velocity`` again (or at heel off).
     * A slide counts as a slip when the heel moved at least
-      ``min_distance_m`` forwards between onset and end.
+      ``min_distance_m`` forwards between onset and end and, when ``x_s``
+      is given, the contact point did too: ``x_s`` (constant for a foot
+      rolling without slipping) moved at least ``min_distance_m`` from the
+      strike to the end. A heel that rolls forwards over a rounded shoe
+      moves the heel marker, not the contact point.
 
     Defaults: 3 cm separates slips from the sub-3 cm "microslips" of normal
     walking (Perkins 1978; Leamon & Li 1990; used as the slip criterion by
@@ -811,6 +821,8 @@ def detect_slips(
             if not (dist >= min_distance_m):
                 continue
             dxs = float(direction * (x_s[end] - x_s[k0])) if x_s is not None else float("nan")
+            if x_s is not None and np.isfinite(dxs) and not dxs >= min_distance_m:
+                continue  # the heel moved, but the contact point did not: the foot rolled, it did not slide
             vs = v[on:end + 1]
             peak = float(np.max(vs[np.isfinite(vs)])) if np.any(np.isfinite(vs)) else float("nan")
             out.append(SlipResult(side, float(ts), int(on), int(end), float(time[on]), float(time[end]), dist,
