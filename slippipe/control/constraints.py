@@ -100,13 +100,16 @@ class VirtualConstraint:
         object.__setattr__(self, "c", c)
         object.__setattr__(self, "theta_plus", float(self.theta_plus))
         object.__setattr__(self, "theta_minus", float(self.theta_minus))
-        # cached coefficients of h, dh/ds, d2h/ds2 and the Bernstein binomials for fast scalar evaluation
+        # cached power-basis coefficients of h, dh/dtheta, d2h/dtheta2 for the controllers' scalar fast path
         M = alpha.shape[1] - 1
-        d1 = M * np.diff(alpha, axis=1) if M >= 1 else np.zeros((alpha.shape[0], 0))
-        d2 = (M - 1) * np.diff(d1, axis=1) if M >= 2 else np.zeros((alpha.shape[0], 0))
-        object.__setattr__(self, "_coef", (alpha, d1, d2))
-        object.__setattr__(self, "_binom", tuple(np.array([math.comb(n, j) for j in range(n + 1)], dtype=float)
-                                                for n in range(M + 1)))
+        b2p = np.zeros((M + 1, M + 1))  # b_j^M(s) = sum_i b2p[j, i] s^i
+        for j in range(M + 1):
+            for i in range(j, M + 1):
+                b2p[j, i] = math.comb(M, j) * math.comb(M - j, i - j) * (-1.0) ** (i - j)
+        c0 = alpha @ b2p
+        c1 = c0[:, 1:] * np.arange(1, M + 1) / (self.theta_minus - self.theta_plus)
+        c2 = c1[:, 1:] * np.arange(1, M) / (self.theta_minus - self.theta_plus)
+        object.__setattr__(self, "_power", (c0, c1, c2))
 
     # -- phase -----------------------------------------------------------------------------
     @property
@@ -159,16 +162,9 @@ class VirtualConstraint:
             s_end = min(max(s, 0.0), 1.0)
             h0, d0, _ = self.h_all(self.theta_plus + s_end * self.dtheta, clamp=False)
             return h0 + d0 * (s - s_end) * self.dtheta, d0, np.zeros_like(d0)
-        out = []
-        for n, d in enumerate(self._coef):
-            m = d.shape[1] - 1
-            if m < 0:
-                out.append(np.zeros(self.alpha.shape[0]))
-                continue
-            j = np.arange(m + 1)
-            b = self._binom[m] * s**j * (1.0 - s) ** (m - j)
-            out.append(d @ b / self.dtheta**n)
-        return out[0], out[1], out[2]
+        c0, c1, c2 = self._power
+        pw = s ** np.arange(c0.shape[1])
+        return c0 @ pw, c1 @ pw[: c1.shape[1]], c2 @ pw[: c2.shape[1]]
 
     # -- outputs -----------------------------------------------------------------------------
     def output(self, q_a, qdot_a, t: float | None = None):

@@ -481,8 +481,9 @@ class _Integrator:
         if prev.kind in SS_KINDS and nxt.kind in SS_KINDS and swap:
             # a step without recorded double stance: plastic impact, trailing foot free
             q_td, _ = project_to_constraints(q, qd, p, mode=("stick", "stick"), phi0_st=phi0_st, phi0_sw=phi0_sw)
-            res = impact_map(q_td, qd, p, mu=nxt.mu, mu_s=self.opts.mu_s, trailing="free", relabel=True,
-                             phi0_st=phi0_st)
+            lead = "slide" if _mode_states(nxt.mode)[0] == "slide" else "stick"
+            res = impact_map(q_td, qd, p, mu=nxt.mu, mu_s=self.opts.mu_s, leading=lead, trailing="free",
+                             relabel=True, phi0_st=phi0_st)
             rec.transition = f"impact (free/{res.leading}): {res.message}"
             return res.q_plus, res.qdot_plus, res.phi0_st_after, res.phi0_sw_after
         if swap:

@@ -224,10 +224,13 @@ def _phase_list(data: TrialData):
         i0 = int(np.searchsorted(t, t0 - 1e-9))
         if i0 >= t.size:
             continue
-        side = stance[i0]
-        sel = np.flatnonzero((t >= t0 - 1e-9) & (t < t1 - 1e-9) & (stance == side) & np.all(np.isfinite(q), axis=1))
+        win = (t >= t0 - 1e-9) & (t < t1 - 1e-9)
+        sides, counts = np.unique(stance[win], return_counts=True) if win.any() else (np.array([""]), [0])
+        side = str(sides[int(np.argmax(counts))])  # an event between frames leaves one frame of the other label
+        sel = np.flatnonzero(win & (stance == side) & np.all(np.isfinite(q), axis=1))
         complete = t0 > t[0] + 0.5 * dt_frame and t1 < t[-1] - 0.5 * dt_frame
-        if not complete or side == "" or sel.size < MIN_PHASE_SAMPLES or sel[0] != i0:
+        if not complete or side == "" or sel.size < MIN_PHASE_SAMPLES or sel[0] > i0 + 1 \
+                or np.any(np.diff(sel) != 1):
             prev_end = None
             continue
         # include the sample at t1 when the labels do not change there (toe-off, slip start/stop)
@@ -259,10 +262,27 @@ def _mode_of(ph: _Phase):
     return (st, sw)
 
 
-def _fit_phase(ph: _Phase, data: TrialData, *, order: int, gamma: float, start=None):
-    """Eq. 9 fit of all seven coordinates of a phase; ``start = (q_a, qdot_a)`` ties alpha_0 (and alpha_1)."""
+def _phase_samples(ph: _Phase, data: TrialData):
+    """Times and q of a phase, extended linearly to the recorded event times when they fall between frames.
+
+    The labels change at a strike, so the last frame of a phase can precede its event by up to one
+    frame; the constraint's end (``s = 1``) is placed at the event itself, by linear extrapolation
+    from the last two frames (and likewise at the start).
+    """
     t = data.time[ph.idx]
     q = data.q[ph.idx]
+    if t.size >= 2 and ph.t1 - t[-1] > 1e-9:
+        q = np.vstack([q, q[-1] + (q[-1] - q[-2]) * (ph.t1 - t[-1]) / (t[-1] - t[-2])])
+        t = np.append(t, ph.t1)
+    if t.size >= 2 and t[0] - ph.t0 > 1e-9:
+        q = np.vstack([q[0] - (q[1] - q[0]) * (t[0] - ph.t0) / (t[1] - t[0]), q])
+        t = np.insert(t, 0, ph.t0)
+    return t, q
+
+
+def _fit_phase(ph: _Phase, data: TrialData, *, order: int, gamma: float, start=None):
+    """Eq. 9 fit of all seven coordinates of a phase; ``start = (q_a, qdot_a)`` ties alpha_0 (and alpha_1)."""
+    t, q = _phase_samples(ph, data)
     w = trapezoid_weights(t)
     kind = ph.kind
     fixed = {}
@@ -369,7 +389,7 @@ def build_phases(data: TrialData, subject: SubjectModel, options: ValidateOption
         qd, _ = deriv[ph.name]
         q0 = np.zeros(9)
         qd0 = np.zeros(9)
-        q0[:7] = data.q[ph.idx[0]]
+        q0[:7] = _phase_samples(ph, data)[1][0]
         qd0[:7] = qd[0]
         if ph.kind in SS_KINDS:
             vc0 = cands[0][1]
