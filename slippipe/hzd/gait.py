@@ -170,6 +170,28 @@ class Gait:
         """``J_y = H0 - h_d'(theta) c``, shape (6, 7)."""
         return H0 - np.outer(self.outputs(theta, 1), self.c)
 
+    def restrict(self, theta_minus: float) -> "Gait":
+        """The same curve on ``[theta+, theta_minus]`` (exact de Casteljau subdivision or extension).
+
+        Parameters
+        ----------
+        theta_minus : float
+            New end of the phase, rad (inside or beyond the current range).
+
+        Returns
+        -------
+        Gait
+            Same order; ``q(theta)`` unchanged for every ``theta``.
+        """
+        s1 = float(self.phase(theta_minus))
+        a = self.alpha.copy()
+        M = self.order
+        left = [a[:, 0].copy()]
+        for _ in range(M):
+            a = (1.0 - s1) * a[:, :-1] + s1 * a[:, 1:]
+            left.append(a[:, 0].copy())
+        return self.replace(alpha=np.column_stack(left), theta_minus=float(theta_minus))
+
     def replace(self, **changes) -> "Gait":
         """A copy with some fields changed."""
         kw = dict(alpha=self.alpha, theta_plus=self.theta_plus, theta_minus=self.theta_minus, c=self.c,

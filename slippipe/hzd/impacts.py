@@ -44,6 +44,7 @@ __all__ = [
     "InvariantGaitInfo",
     "check_invariance",
     "ANKLE_JOINTS",
+    "touchdown_end",
 ]
 
 #: Indices in ``u`` / ``tau_imp`` of the swing (q6) and stance (q7) ankle torques.
@@ -57,8 +58,15 @@ def _qe(q_a, x_s=0.0):
     return q
 
 
-def _impact(q9, qdot9, p, *, mu, mu_s, leading, tau=None):
-    return _m.impact_map(q9, qdot9, p, mu=mu, mu_s=mu_s, tau_imp=tau, leading=leading, trailing="free")
+def _impact(q9, qdot9, p, *, mu, mu_s, leading, tau=None, trailing="free"):
+    return _m.impact_map(q9, qdot9, p, mu=mu, mu_s=mu_s, tau_imp=tau, leading=leading, trailing=trailing)
+
+
+def _resolve_trailing(q9, qdot9, p, *, mu, mu_s, leading, trailing):
+    """Fix the trailing outcome of "auto" from the impact without torques (so torques do not switch it)."""
+    if trailing != "auto":
+        return trailing
+    return _impact(q9, qdot9, p, mu=mu, mu_s=mu_s, leading=leading, trailing="auto").trailing
 
 
 def invariance_torques(
@@ -72,12 +80,13 @@ def invariance_torques(
     leading: str = "stick",
     joints=(0, 1, 2, 3, 4, 5),
     rows=None,
+    trailing: str = "free",
 ) -> np.ndarray:
     """Impulsive joint torques that put the post-impact velocity on ``Z_to`` (``eta2+ = 0``).
 
     Solves ``(J_y^to T (Delta qdot^- + Delta_tau tau))[rows] = 0`` for the
     torques of ``joints`` (model.md §3), with the impact outcome that
-    :func:`slippipe.model.impact_map` chooses for ``qdot^-`` (trailing foot free).
+    :func:`slippipe.model.impact_map` chooses for ``qdot^-``.
 
     Parameters
     ----------
@@ -99,6 +108,10 @@ def invariance_torques(
         Entries of ``tau_imp`` that are free (0..5: q2..q7 joints).
     rows : sequence of int, optional
         Output rows to cancel; default ``joints`` (the same number as joints).
+    trailing : {"free", "auto", "stick", "slide"}, default "free"
+        Outcome of the pre-impact stance foot: ``"free"`` lifts it off (paper Eq. 6, Sec. 4);
+        ``"auto"`` applies the model's rule (4-row impact when the 2-row one would push the
+        trailing foot into the floor), followed by an immediate toe-off (Eq. 8, identity).
 
     Returns
     -------
@@ -109,7 +122,9 @@ def invariance_torques(
     rows = list(joints if rows is None else rows)
     if len(rows) != len(joints):
         raise HzdError(f"rows: expected as many output rows as joints ({len(joints)}), got {len(rows)}.")
-    res = _impact(q_minus, qdot_minus, p, mu=mu, mu_s=mu_s, leading=leading)
+    if trailing == "auto":
+        trailing = _resolve_trailing(q_minus, qdot_minus, p, mu=mu, mu_s=mu_s, leading=leading, trailing=trailing)
+    res = _impact(q_minus, qdot_minus, p, mu=mu, mu_s=mu_s, leading=leading, trailing=trailing)
     q_plus = RELABEL_MATRIX @ q_minus[:7]
     Jy = gait_to.output_jacobian(gait_to.theta_of(q_plus))
     base = Jy @ (RELABEL_MATRIX @ (res.delta @ qdot_minus)[:7])
@@ -170,6 +185,7 @@ def impact_on_surface(
     leading: str = "stick",
     tau_imp: np.ndarray | None = None,
     joints=(0, 1, 2, 3, 4, 5),
+    trailing: str = "free",
 ) -> ImpactOnSurface:
     """Apply the impact with hybrid-invariant impulsive torques and measure ``eta+`` of the next gait.
 
@@ -191,6 +207,9 @@ def impact_on_surface(
         Torques to use; default :func:`invariance_torques` on ``joints``.
     joints : sequence of int, default all six
         Free torques when ``tau_imp`` is not given.
+    trailing : {"free", "auto", "stick", "slide"}, default "free"
+        Outcome of the pre-impact stance foot; ``"auto"`` takes the first of free, stick, slide
+        whose impact with its own invariance torques passes the model's checks.
 
     Returns
     -------
@@ -198,11 +217,18 @@ def impact_on_surface(
     """
     q_minus = np.asarray(q_minus, dtype=float)
     qdot_minus = np.asarray(qdot_minus, dtype=float)
-    tau = (invariance_torques(q_minus, qdot_minus, gait_to, p, mu=mu, mu_s=mu_s, leading=leading, joints=joints)
-           if tau_imp is None else np.asarray(tau_imp, dtype=float))
-    res = _impact(q_minus, qdot_minus, p, mu=mu, mu_s=mu_s, leading=leading, tau=tau)
-    eta1, eta2 = gait_to.eta(res.q_plus[:7], res.qdot_plus[:7])
-    return ImpactOnSurface(res.q_plus, res.qdot_plus, tau, eta1, eta2, res)
+    first = None
+    for trail in (("free", "stick", "slide") if trailing == "auto" else (trailing,)):
+        tau = (invariance_torques(q_minus, qdot_minus, gait_to, p, mu=mu, mu_s=mu_s, leading=leading, joints=joints,
+                                  trailing=trail)
+               if tau_imp is None else np.asarray(tau_imp, dtype=float))
+        res = _impact(q_minus, qdot_minus, p, mu=mu, mu_s=mu_s, leading=leading, tau=tau, trailing=trail)
+        eta1, eta2 = gait_to.eta(res.q_plus[:7], res.qdot_plus[:7])
+        out = ImpactOnSurface(res.q_plus, res.qdot_plus, tau, eta1, eta2, res)
+        if res.valid:
+            return out
+        first = out if first is None else first
+    return first
 
 
 @dataclass(frozen=True)
@@ -234,7 +260,25 @@ class InvariantGaitInfo:
     impact_message: str
 
 
-def hybrid_invariant_gait(
+def hybrid_invariant_gait(alpha, *, trailing: str = "free", **kwargs):
+    """Make a gait hybrid invariant: its end points and impulsive ankle torques (model.md §3, paper Eq. 20, 29).
+
+    See :func:`_hybrid_invariant_gait` for the parameters; ``trailing="auto"``
+    tries the trailing outcomes free, stick, slide and returns the first whose
+    impact (with the built torques) passes the model's checks.
+    """
+    if trailing != "auto":
+        return _hybrid_invariant_gait(alpha, trailing=trailing, **kwargs)
+    first = None
+    for trail in ("free", "stick", "slide"):
+        out = _hybrid_invariant_gait(alpha, trailing=trail, **kwargs)
+        if out[1].impact_valid:
+            return out
+        first = out if first is None else first
+    return first
+
+
+def _hybrid_invariant_gait(
     alpha: np.ndarray,
     *,
     theta_minus: float,
@@ -246,6 +290,7 @@ def hybrid_invariant_gait(
     leading: str = "stick",
     ankle_torques: bool = True,
     name: str = "",
+    trailing: str = "free",
 ) -> tuple[Gait, InvariantGaitInfo]:
     """Make a gait hybrid invariant: its end points and impulsive ankle torques (model.md §3, paper Eq. 20, 29).
 
@@ -282,6 +327,8 @@ def hybrid_invariant_gait(
         Use the ankle impulses (model.md §3 fix) or not.
     name : str, default ""
         Label of the built gait.
+    trailing : {"free", "auto", "stick", "slide"}, default "free"
+        Outcome of the pre-impact stance foot (see :func:`invariance_torques`).
 
     Returns
     -------
@@ -310,10 +357,11 @@ def hybrid_invariant_gait(
     w_minus[7] = previous_xdot_s
     q9 = _qe(q_minus)
     trial = Gait(alpha, theta_plus=theta_plus, theta_minus=tm, name=name)
-    res0 = _impact(q9, w_minus, p, mu=mu, mu_s=mu_s, leading=leading)
+    res0 = _impact(q9, w_minus, p, mu=mu, mu_s=mu_s, leading=leading, trailing=trailing)
     tau = np.zeros(6)
     if ankle_torques:
-        tau = invariance_torques(q9, w_minus, trial, p, mu=mu, mu_s=mu_s, leading=leading, joints=ANKLE_JOINTS)
+        tau = invariance_torques(q9, w_minus, trial, p, mu=mu, mu_s=mu_s, leading=leading, joints=ANKLE_JOINTS,
+                                 trailing=trailing)
     w_plus = RELABEL_MATRIX @ (res0.delta @ w_minus + res0.delta_tau @ tau)[:7]
     cw = float(trial.c @ w_plus)
     if abs(cw) < 1e-9:
@@ -328,7 +376,7 @@ def hybrid_invariant_gait(
         w_chk[:7] = gait.dq(tm)
         if not np.allclose(w_chk, w_minus, rtol=0, atol=1e-12):
             raise HzdError(f"gait {name!r}: order M = {M} too low, alpha_1 changes the end velocity.")
-    res = _impact(q9, w_minus, p, mu=mu, mu_s=mu_s, leading=leading, tau=tau)
+    res = _impact(q9, w_minus, p, mu=mu, mu_s=mu_s, leading=leading, tau=tau, trailing=trailing)
     _, eta2 = gait.eta(res.q_plus[:7], res.qdot_plus[:7])
     info = InvariantGaitInfo(tau_gain=tau, q_minus=q_minus, w_plus=w_plus, eta2_per_thetadot=eta2,
                              impact_valid=bool(res.valid), impact_message=str(res.message))
@@ -347,6 +395,7 @@ def check_invariance(
     leading: str = "stick",
     tau_imp: np.ndarray | None = None,
     joints=(0, 1, 2, 3, 4, 5),
+    trailing: str = "free",
 ) -> ImpactOnSurface:
     """Hybrid invariance of one impact (paper Eq. 20, 29): ``eta+`` of ``gait_to`` after leaving ``gait_from``.
 
@@ -360,7 +409,7 @@ def check_invariance(
         Pre-impact ``thetadot`` (rad/s).
     xdot_s_minus : float, default 0.0
         Pre-impact slip rate of the stance foot (m/s; nonzero after a slip phase).
-    mu, mu_s, leading, tau_imp, joints
+    mu, mu_s, leading, tau_imp, joints, trailing
         As :func:`impact_on_surface`.
 
     Returns
@@ -373,4 +422,45 @@ def check_invariance(
     qd[:7] = gait_from.dq(gait_from.theta_minus) * thetadot_minus
     qd[7] = xdot_s_minus
     return impact_on_surface(_qe(q_minus), qd, gait_to, p, mu=mu, mu_s=mu_s, leading=leading, tau_imp=tau_imp,
-                             joints=joints)
+                             joints=joints, trailing=trailing)
+
+
+def touchdown_end(gait: Gait, p: BipedParams, *, extend: float = 0.3, n: int = 400) -> float | None:
+    """Phase variable where the swing foot first reaches the floor moving down, near the gait's end.
+
+    A constraint fitted to data ends at the measured heel strike, where the
+    model's swing circle is generally a little above or below the floor. The
+    first downward zero of ``g_sw,y(q(theta))`` after mid-phase (up to
+    ``extend`` times the range beyond ``theta-``) is the model's touchdown;
+    :meth:`Gait.restrict` moves the end there exactly.
+
+    Parameters
+    ----------
+    gait : Gait
+        Constraints of the phase.
+    p : BipedParams
+        Model parameters.
+    extend : float, default 0.3
+        Search beyond ``theta-``, as a fraction of ``theta- - theta+``.
+    n : int, default 400
+        Search grid points.
+
+    Returns
+    -------
+    float or None
+        The touchdown ``theta`` (rad), or None if the swing foot does not reach the floor.
+    """
+    from scipy.optimize import brentq
+
+    d = gait.delta_theta
+    th = gait.theta_plus + d * np.linspace(0.5, 1.0 + extend, n)
+
+    def height(t):
+        return float(_m.contact_vectors(_qe(gait.q(t)), p)[1][1])
+
+    h = np.array([height(t) for t in th])
+    down = np.nonzero((h[:-1] > 0) & (h[1:] <= 0))[0]
+    if down.size == 0:
+        return None
+    k = int(down[0])
+    return float(brentq(height, th[k], th[k + 1], xtol=1e-13)) if h[k + 1] < 0 else float(th[k + 1])

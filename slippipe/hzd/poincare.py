@@ -113,6 +113,7 @@ def poincare_map(
     mu_s: float | None = None,
     zd: NonslipZeroDynamics | None = None,
     tau_gain: np.ndarray | None = None,
+    trailing: str = "free",
 ) -> PoincareResult:
     """Restricted Poincaré map of the periodic gait ``gait -> heel strike -> gait`` (Eq. 35-37).
 
@@ -130,6 +131,9 @@ def poincare_map(
         Tables of ``gait`` (built if omitted).
     tau_gain : ndarray, shape (6,), optional
         Impulsive torques per rad/s of ``thetadot-``; default: all six solved for ``eta2+ = 0``.
+    trailing : {"free", "auto", "stick", "slide"}, default "free"
+        Outcome of the trailing foot at heel strike (``"auto"``: the model's 2-row/4-row rule,
+        then an immediate toe-off).
 
     Returns
     -------
@@ -144,7 +148,7 @@ def poincare_map(
     sign = float(np.sign(gait.delta_theta))
     w *= sign  # unit forward thetadot
     imp = impact_on_surface(q_m, w, gait, p, mu=mu, mu_s=mu_s, leading="stick",
-                            tau_imp=None if tau_gain is None else np.asarray(tau_gain) * sign)
+                            tau_imp=None if tau_gain is None else np.asarray(tau_gain) * sign, trailing=trailing)
     if not imp.valid:
         raise HzdError(f"gait {gait.name!r}: the heel strike is not a valid sticking impact: {imp.message}")
     xi2_m = zd.I_minus * sign

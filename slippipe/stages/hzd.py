@@ -27,7 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..hzd import Gait, HzdError, RecoveryChain, hybrid_invariant_gait, poincare_map
+from ..hzd import Gait, HzdError, PoincareResult, RecoveryChain, hybrid_invariant_gait, poincare_map
+from ..hzd.impacts import touchdown_end
 from ..hzd.nonslip import NonslipZeroDynamics
 from ..hzd.portrait import measured_zero_dynamics
 from ..hzd.results import HzdResult, sweep_table
@@ -53,6 +54,9 @@ class HzdParams(StageParams):
     mu_floor: float = param(0.8, help="Friction of the dry floor (touchdowns and non-slip phases).", min=0.0)
     invariant: str = param("make", help="Make the fitted gaits hybrid invariant (model.md §3) or use them as "
                            "fitted and report eta+.", choices=("make", "check"))
+    trailing: str = param("auto", help="Trailing foot at heel strike: 'free' lifts off (paper Sec. 4), 'auto' "
+                          "uses the 4-row impact when lifting off is impossible, then toes off at once.",
+                          choices=("auto", "free"))
 
 
 def params_from_model(attrs: dict, *, where: str = "/model/params") -> BipedParams:
@@ -105,11 +109,20 @@ def gaits_from_model(constraints: Group) -> list[tuple[str, str, Gait]]:
     return out
 
 
-def _invariant(gait: Gait, p, *, previous, leading, mu, xdot_s=0.0):
+def _invariant(gait: Gait, p, *, previous, leading, mu, xdot_s=0.0, problems=None, trailing="free"):
     if gait.order < 3:
         raise HzdError(f"gait {gait.name!r}: order {gait.order} < 3 cannot be made invariant")
+    td = touchdown_end(gait, p)
+    if td is None:
+        raise HzdError(f"gait {gait.name!r}: the model's swing foot does not reach the floor near the end of the "
+                       "phase; no heel strike to map")
+    if abs(td - gait.theta_minus) > 1e-12:
+        if problems is not None:
+            problems.append(f"hzd: gait {gait.name!r} ends at the model's touchdown theta- = {td:.4f} rad "
+                            f"(fitted {gait.theta_minus:.4f} rad)")
+        gait = gait.restrict(td)
     new, info = hybrid_invariant_gait(gait.alpha, theta_minus=gait.theta_minus, p=p, mu=mu, previous=previous,
-                                      previous_xdot_s=xdot_s, leading=leading, name=gait.name)
+                                      previous_xdot_s=xdot_s, leading=leading, name=gait.name, trailing=trailing)
     change = float(np.max(np.abs(new.alpha[:, :2] - gait.alpha[:, :2])))
     return new, info, change
 
@@ -150,13 +163,30 @@ def analyze(phases, p: BipedParams, params: HzdParams, *, measured=None, problem
     s1 = [i for i, (_, mode, _) in enumerate(phases) if mode == "S1"]
     if not s1:
         raise StageSkipped("/model/constraints: no theta-parametrized single-stance (S1) phase")
-    i_n = max([i for i in s1 if not s3 or i < s3[0]], default=s1[0])
-    normal = phases[i_n][2]
-    if params.invariant == "make":
-        normal, info, change = _invariant(normal, p, previous=None, leading="stick", mu=params.mu_floor)
-        problems.append(f"hzd: gait {normal.name!r} made hybrid invariant (alpha_0, alpha_1 changed by up to "
-                        f"{change:.3g} rad)")
-    per = poincare_map(normal, p, mu=params.mu_floor)
+    before = [i for i in s1 if s3 and i < s3[0]]
+    candidates = before[::-1] if before else s1  # nearest normal step before the slip, else every S1 in order
+    per = None
+    reasons = []
+    for i_n in candidates:
+        normal = phases[i_n][2]
+        trial_problems: list[str] = []
+        try:
+            if params.invariant == "make":
+                normal, info, change = _invariant(normal, p, previous=None, leading="stick", mu=params.mu_floor,
+                                                  problems=trial_problems, trailing=params.trailing)
+                trial_problems.append(f"hzd: gait {normal.name!r} made hybrid invariant (alpha_0, alpha_1 changed "
+                                      f"by up to {change:.3g} rad)")
+            per = poincare_map(normal, p, mu=params.mu_floor, trailing=params.trailing)
+        except HzdError as e:
+            reasons.append(str(e))
+            per = None
+            continue
+        problems.extend(trial_problems)
+        break
+    if per is None:
+        return _failed("; ".join(reasons), measured, problems)
+    if len(reasons):
+        problems.append("hzd: single-stance phases skipped for the normal gait: " + "; ".join(reasons))
     if per.eta_plus > 1e-8:
         problems.append(f"hzd: the heel strike of {normal.name!r} leaves |eta+| = {per.eta_plus:.3g} "
                         "(not hybrid invariant); the restricted map is approximate")
@@ -177,8 +207,10 @@ def analyze(phases, p: BipedParams, params: HzdParams, *, measured=None, problem
             slip, rec_g = phases[i_s][2], phases[after[0]][2]
             try:
                 if params.invariant == "make":
-                    slip, _, _ = _invariant(slip, p, previous=normal, leading="slide", mu=params.mu_slip)
-                    rec_g, _, _ = _invariant(rec_g, p, previous=slip, leading="stick", mu=params.mu_floor)
+                    slip, _, _ = _invariant(slip, p, previous=normal, leading="slide", mu=params.mu_slip,
+                                            problems=problems)
+                    rec_g, _, _ = _invariant(rec_g, p, previous=slip, leading="stick", mu=params.mu_floor,
+                                             problems=problems)
                 chain = RecoveryChain(normal, slip, rec_g, p, mu_slip=params.mu_slip, mu_floor=params.mu_floor,
                                       mu_slip_static=params.mu_slip_static)
                 if per.exists:
@@ -194,6 +226,17 @@ def analyze(phases, p: BipedParams, params: HzdParams, *, measured=None, problem
     msg = per.message if recovery is None else f"{per.message}; recovery: {recovery.message}"
     return HzdResult(per, recovery, measured, predicted, sweep, success=True, message=msg,
                      problems=tuple(problems))
+
+
+def _failed(message: str, measured, problems) -> HzdResult:
+    """A result without a periodic map (NaN numbers, ``stable`` False) and the reason."""
+    nan = float("nan")
+    per = PoincareResult(delta=nan, F_minus=nan, V_minus=nan, V_max=nan, fixed_point_zeta=nan, fixed_point_xi2=nan,
+                         multiplier=nan, stable=False, exists=False, invariant_region_zeta_min=nan,
+                         fixed_point_thetadot=nan, step_time=nan, grf_ok=False, tau_gain=np.full(6, np.nan),
+                         eta_plus=nan, success=False, message=message)
+    problems.append(f"hzd: no restricted Poincare map: {message}")
+    return HzdResult(per, None, measured, None, None, success=False, message=message, problems=tuple(problems))
 
 
 def _measured(ctx: StageContext, p: BipedParams):
