@@ -37,6 +37,13 @@ TRIALS = [
 ]
 
 
+#: Trials whose C3D events contradict their own force plates (kept in the table, left out of the totals):
+#: PiG_Motion-FlatFoot-Full labels a right strike at 2.02 s and a right off at 3.57 s while the plates show the
+#: right foot loading fp1 from 2.55 s and the left foot fp2 from 3.05 s (two events 0.5 s from any same-side
+#: contact); FunctionalWalk's side labels are swapped (a "left" strike at 5.583 s and a "left" off at 5.708 s).
+INCONSISTENT = {"btkdata/PiG_Motion-FlatFoot-Full.c3d", "btkdata/FunctionalWalk.c3d"}
+
+
 def load(rel: str, tmp: Path):
     from slippipe.io.c3d import read_trial
 
@@ -110,6 +117,7 @@ def run(use_gaitkit: bool, calibrations=None):
     rows = []
     methods = ["slippipe-auto", "slippipe-kinematic"] + (["bike", "zeni", "oconnor"] if use_gaitkit else [])
     totals = {m: None for m in methods}
+    common = {m: None for m in methods}  # the trials where gaitkit's BIKE gave events
     for rel in TRIALS:
         if not (PUBLIC / rel).exists():
             continue
@@ -134,16 +142,21 @@ def run(use_gaitkit: bool, calibrations=None):
                     ev = []
             sc = match_events(ev, ref)
             row[m] = sc
-            totals[m] = sc if totals[m] is None else totals[m] + sc
+        if rel not in INCONSISTENT:
+            for m in methods:
+                totals[m] = row[m] if totals[m] is None else totals[m] + row[m]
+            if use_gaitkit and row["bike"].n_matched + row["bike"].n_extra > 0:
+                for m in methods:
+                    common[m] = row[m] if common[m] is None else common[m] + row[m]
         rows.append(row)
-    return rows, totals, methods
+    return rows, totals, common, methods
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--gaitkit", action="store_true", help="also score gaitkit (BIKE, Zeni, O'Connor)")
     args = ap.parse_args(argv)
-    rows, totals, methods = run(args.gaitkit)
+    rows, totals, common, methods = run(args.gaitkit)
 
     def fmt(sc):
         return f"{sc.n_matched}/{sc.n_reference}, {1000 * sc.mean_abs_error_s:.1f} ms, +{sc.n_extra}"
@@ -152,10 +165,15 @@ def main(argv=None):
     print("|---|---|" + "---|" * len(methods) + "---|")
     for r in rows:
         ang = " / ".join(f"{r['rmse'][j][0]:.1f}" for j in ("hip", "knee", "ankle") if j in r["rmse"]) or "-"
-        print(f"| {r['trial']}{' (treadmill)' if r['treadmill'] else ''} | {r['n_ref']} | "
+        mark = " (treadmill)" if r["treadmill"] else ""
+        mark += " (events inconsistent with the plates; not in the totals)" if r["trial"] in INCONSISTENT else ""
+        print(f"| {r['trial']}{mark} | {r['n_ref']} | "
               + " | ".join(fmt(r[m]) for m in methods) + f" | {ang} |")
-    print("| **all** | " + str(sum(r["n_ref"] for r in rows)) + " | "
+    print("| **all (consistent)** | " + str(totals[methods[0]].n_reference) + " | "
           + " | ".join(fmt(totals[m]) for m in methods) + " | |")
+    if common[methods[0]] is not None:
+        print("| **where BIKE gives events** | " + str(common[methods[0]].n_reference) + " | "
+              + " | ".join(fmt(common[m]) for m in methods) + " | |")
     for m in methods:
         sc = totals[m]
         print(f"{m}: strike bias {1000 * sc.bias_s('foot_strike'):+.1f} ms, off bias {1000 * sc.bias_s('foot_off'):+.1f} ms")
