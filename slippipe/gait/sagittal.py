@@ -26,11 +26,24 @@ lab axes, right-handed about +z:
   pelvis point (mid-PSIS or SACR) to the mid-ASIS point; posterior tilt
   (ASIS up) is positive.
 
-Only the x and y components enter, i.e. every point is projected on the
-lab's sagittal (x-y) plane. With ``plane="progression"`` the points are first
-rotated about the vertical so that the pelvis's overall horizontal
-displacement points along +x (for recordings whose lab frame is not aligned
-with the walk).
+Only the x and y components enter, i.e. every point is projected on a
+vertical sagittal plane. Which plane (``KinematicsParams.plane``):
+
+* ``"body"`` (default): the plane follows the walker's heading frame by frame
+  (:mod:`slippipe.gait.heading`: pelvis ASIS-PSIS, feet where the pelvis is
+  not seen, smoothed at 0.5 Hz), so turns, curved paths and treadmills whose
+  belt is not along the lab x axis give the angles a person would measure.
+  The per-frame rotation is stored (``/kinematics/sagittal_rotation``,
+  ``/kinematics/heading``); frames turning faster than 60 deg/s or far out of
+  the plane are flagged (``/kinematics/flags``), their angles kept;
+* ``"lab"``: the lab's x-y plane;
+* ``"progression"``: the vertical plane through the pelvis's overall
+  horizontal displacement (one rotation for the trial).
+
+Positions (for events, slips and steps) are taken in a path frame about the
+moving pelvis (:meth:`Sagittal.in_plane`), not by rotating about the lab
+origin. Treadmill trials are detected and their belt velocity measured
+(:mod:`slippipe.gait.treadmill`).
 
 Generalized coordinates (model.md §1.2), with S = stance, W = swing side::
 
@@ -39,11 +52,14 @@ Generalized coordinates (model.md §1.2), with S = stance, W = swing side::
     q3 = beta_ST - beta_HAT   q7 = beta_SF - beta_SS   (stance ankle dorsiflexion)
     q4 = beta_WT - beta_HAT
 
-Differences are wrapped to (-pi, pi]. The stance side of each frame comes
-from the events (:func:`slippipe.gait.events.stance_side`: the leg of the latest
-foot strike, relabelled at touchdown; a foot that slips from touchdown in
-double stance becomes the stance leg when the other foot lifts off, as in
-model.md §8.2).
+Differences are wrapped to (-pi, pi]. q needs the stance side of each frame,
+which comes from the events, so q is computed by the events stage
+(:func:`slippipe.gait.events.compute_events`, ``/coordinates``) from the
+segment angles here (:func:`q_from_segment_angles`, and
+:func:`slippipe.gait.events.stance_side`: the leg of the latest foot strike,
+relabelled at touchdown; a foot that slips from touchdown in double stance
+becomes the stance leg when the other foot lifts off, as in model.md §8.2).
+This module does not import the events.
 
 Clinical angles per side (rad, flexion and dorsiflexion positive)::
 
@@ -101,6 +117,7 @@ __all__ = [
     "q_from_segment_angles",
     "compute_sagittal",
     "compute_kinematics",
+    "rotation_about_vertical",
     "clinical_flexion",
     "KinematicsParameterError",
     "SEGMENTS",
