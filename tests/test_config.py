@@ -245,3 +245,29 @@ def test_stored_provenance_equals_shown_config(tmp_path):
         assert stored == expect, (group, stored, expect)
     assert seen == set(INGEST_STAGES)
     assert shown["kinetics"]["threshold_bw"] == 0.15 and shown["kinematics"]["cutoff_hz"] == 5.0
+
+
+# ----------------------------------------------------------------------------------------------
+# The command line: `slippipe config --show`
+# ----------------------------------------------------------------------------------------------
+def test_cli_config_show_equals_format_config(tmp_path, capsys):
+    from slippipe.cli import main
+
+    path = _write(tmp_path, '[kinematics]\ncutoff_hz = 8.0\n[sync]\nmethod = "xcorr"\n')
+    assert main(["config", "--show", "--config", str(path), "--max-gap", "3"]) == 0
+    out = capsys.readouterr().out
+    names = [n for n in ("kinematics", "sync", "events", "kinetics", "validate", "hzd")
+             if n in cfg._stage_params_classes()]
+    expect = format_config(cfg.resolve_all(names, file_values=load_config(path),
+                                           cli_values={"kinematics": {"max_gap": 3}}, file_path=path))
+    assert out.strip() == expect.strip()
+    assert "max_gap = 3" in out and "# option" in out and f"# file:{path}" in out
+
+
+def test_cli_config_unknown_key_exit_1_names_the_file(tmp_path, capsys):
+    from slippipe.cli import main
+
+    path = _write(tmp_path, '[kinetics]\nthreshold_bv = 0.1\n')
+    assert main(["config", "--show", "--config", str(path)]) == 1
+    err = capsys.readouterr().err
+    assert str(path) in err and "Did you mean 'threshold_bw'" in err and err.count("\n") == 1

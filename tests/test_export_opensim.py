@@ -23,7 +23,9 @@ from slippipe.runner import IngestOptions, ingest_batch  # noqa: E402
 REPO = Path(__file__).resolve().parents[1]
 RAW = REPO / "raw"
 PUBLIC = REPO.parent / "shared" / "data" / "public"
-PIG_WALK = PUBLIC / "biomechzoo" / "HC002D06.c3d"  # Plug-in Gait full body, 2 plates, walk
+# Public Plug-in Gait walks that are not among the samples: Vicon Workstation 120 Hz lower body (no trunk:
+# q3, q4 undefined), and a turning walk (full body) that exercises the per-frame heading.
+PIG_WALKS = (PUBLIC / "btkdata" / "FunctionalWalk.c3d", PUBLIC / "biomechzoo" / "HC002D25.c3d")
 
 osim.Logger.setLevelString("error")
 
@@ -326,10 +328,11 @@ def test_opensim_ik_reproduces_q_on_samples(samples):
 
 
 @pytest.mark.slow
-def test_opensim_ik_reproduces_q_on_public_pig_walk(tmp_path):
-    if not PIG_WALK.is_file():
+@pytest.mark.parametrize("c3d", PIG_WALKS, ids=lambda p: p.stem)
+def test_opensim_ik_reproduces_q_on_public_pig_walk(tmp_path, c3d):
+    if not c3d.is_file():
         pytest.skip("shared public data absent")
-    (h5,) = _ingest([PIG_WALK], tmp_path / "p")
+    (h5,) = _ingest([c3d], tmp_path / "p")
     res = export_trial(h5, tmp_path / "o", to="opensim")
     assert _check_ik_reproduces_q(h5, res) < 1e-3
 
@@ -548,3 +551,31 @@ def test_round_trips_on_all_samples(samples):
     test_trc_equals_trial_markers(samples)
     test_mot_equals_trial_forces(samples)
     test_external_loads_and_model_load_in_opensim(samples)
+
+
+# ----------------------------------------------------------------------------------------------
+# Bad input
+# ----------------------------------------------------------------------------------------------
+def test_export_errors_name_the_file_and_field(one_sample, tmp_path):
+    from slippipe.errors import InputFileError, ParameterError
+    from slippipe.io.hdf5 import write_trial_file
+    from slippipe.trial import Group
+
+    h5, _ = one_sample[0]
+    with pytest.raises(ParameterError, match="units: expected 'm' or 'mm', got 'cm'"):
+        export_trial(h5, tmp_path, to="opensim", units="cm")
+    with pytest.raises(ParameterError, match="frame: expected 'sagittal' or 'lab'"):
+        export_trial(h5, tmp_path, to="opensim", frame="body")
+    bare = write_trial_file(tmp_path / "bare.h5", {"raw": Group({})}, root_attrs={"trial_id": "bare"})
+    with pytest.raises(InputFileError, match=r"bare.h5: /kinematics: missing from the trial file"):
+        export_trial(bare, tmp_path, to="opensim")
+    # no subject mass: the inertial model cannot be built without it
+    no_mass = tmp_path / "no_mass.h5"
+    shutil.copy(h5, no_mass)
+    with h5py.File(no_mass, "r+") as f:
+        f.attrs["subject_mass_kg"] = np.nan
+    with pytest.raises(InputFileError, match=r"no_mass.h5: subject_mass_kg: .*Give it with --mass"):
+        export_trial(no_mass, tmp_path, to="opensim")
+    res = export_trial(no_mass, tmp_path / "m", to="opensim", mass_kg=61.0)
+    model = osim.Model(str(res.files["osim"]))
+    assert model.getTotalMass(model.initSystem()) == pytest.approx(61.0, rel=1e-12)
