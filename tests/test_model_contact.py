@@ -139,6 +139,9 @@ def test_single_stance_slip_x2s_rate():
 
 
 def test_contact_rhs_matches_contact_solve():
+    """Consistency check, not a physics check: ``contact_rhs`` and ``contact_solve`` wrap the same
+    ``kkt_solve``, so this confirms the state-vector wrapper (layout, qdot passthrough), nothing more.
+    The physics of the solve is checked by the Newton, power-balance and finite-difference tests."""
     q, qd = ds_state("S4ii", 6, (0.2, -0.3))
     u = np.linspace(-10, 10, 6)
     x = np.concatenate([q, qd])
@@ -248,3 +251,34 @@ def test_guard_events_swing_touchdown_and_slip_stop():
     assert abs(sol.y_events[0][0][16]) < 1e-8
     with pytest.raises(ModelParameterError, match="slip_sign_st"):
         guard_events(P, mode="S3", mu=0.05)
+
+
+def _contact_points(q):
+    g_st, g_sw = contact_vectors(q, P)
+    return np.concatenate([g_st, g_sw])
+
+
+@pytest.mark.parametrize("mode, slip", [("S1", (0, 0)), ("S2", (0, 0)), ("S3", (0.6, 0)), ("S4i", (0, 0.4)),
+                                        ("S4ii", (-0.3, 0.5))])
+def test_contact_accelerations_equal_finite_differences_of_contact_points(mode, slip):
+    """E qddot + Edot qdot against the second time derivative of the contact-point positions.
+
+    Along q(t) = q + qdot t + qddot t^2 / 2 the contact points' acceleration at t = 0 is exactly
+    E qddot + Edot qdot, for every row (enforced or not). It is computed here from positions only
+    (``contact_vectors``), by a fourth-order central difference (h = 5e-4 s: truncation ~h^4 g^(6), below
+    1e-7 of the largest contact acceleration even at these fast rotations; rounding ~1e-16 / h^2 = 4e-10
+    m/s^2), so it shares nothing with the Edot qdot terms of the solve. A sign error in any Edot qdot term (e.g. the swing-x one) shows as an error of the
+    size of that term (~1-10 m/s^2).
+    """
+    rng = np.random.default_rng(12)
+    h = 5e-4
+    for seed in range(3):
+        q, qd = ds_state(mode, 20 + seed, slip)
+        qd = qd + rng.normal(0, 0.5, 9) * np.r_[np.ones(7), 0.0, 0.0]  # faster rotations: larger Edot qdot
+        q, qd = project_to_constraints(q, qd, P, mode=mode)
+        res = contact_solve(q, qd, rng.normal(0, 20, 6), P, mode=mode, mu=0.05, mu_s=1.0)
+        path = lambda t: q + qd * t + 0.5 * res.qddot * t * t  # noqa: E731
+        g = {k: _contact_points(path(k * h)) for k in (-2, -1, 0, 1, 2)}
+        fd = (-g[2] + 16 * g[1] - 30 * g[0] + 16 * g[-1] - g[-2]) / (12 * h * h)
+        scale = max(1.0, float(np.max(np.abs(fd))))  # truncation scales with the largest derivative
+        np.testing.assert_allclose(res.contact_acceleration, fd, rtol=0, atol=1e-7 * scale)

@@ -148,6 +148,12 @@ def test_com_acceleration_matches_second_difference_of_fk():
 
 
 def test_single_stance_slice_and_rhs_match_reference():
+    """The numba single-stance RHS against the slow reference, and the 7-DOF slice against the S1 solve.
+
+    The block-slice asserts (``Ds == D[:7, :7]`` ...) are consistency checks of the slicing; the
+    reference comparison is an independent-implementation check, and the S1 comparison checks that
+    the enforced stance constraint reduces the 9-DOF KKT solve to the 7-DOF model (model.md §2.3).
+    """
     rng = np.random.default_rng(7)
     for q, qd in states(10, 7):
         qa, qda = q[:7], qd[:7]

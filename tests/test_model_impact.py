@@ -118,6 +118,13 @@ def test_physical_states_cone_and_energy():
 
 
 def test_impulsive_torques_keep_momentum_balance_and_linear_map():
+    """Impulsive joint torques are internal: the momentum balances still hold (a physics check).
+
+    The last three asserts are *consistency checks*, not checks of physics: ``delta``, ``delta_tau`` and
+    ``impulse_map`` are the matrices the impact map itself computes its result with, so they confirm
+    that the returned fields agree with each other (and that tau = 0 gives the same ``delta``), not that
+    the map is right. The physics is checked by ``momentum_checks`` here and in the tests above.
+    """
     # M_imp = B tau is internal: Delta P and H_Csw balances still hold; the
     # result's delta / delta_tau reproduce the map (it is linear in qdot-, tau).
     q = touchdown_pose()
