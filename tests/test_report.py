@@ -41,7 +41,7 @@ CIRCLE_R = 0.30
 CIRCLE_C = (0.05, 0.25)
 ROLL_R = 0.35
 STANCES = {"left": (0.20, 0.90), "right": (0.75, 1.45)}   # strike, off (s)
-SPEEDS = [1.20, 1.30, 1.25]
+SPEEDS = [1.10, 1.30, 1.35]   # mean 1.25, median 1.30
 DS_FRACTIONS = [0.20, 0.26]
 PEAK_RCOF = {"left": 0.21, "right": 0.27}
 SYNC_QUALITY = 0.987
@@ -101,7 +101,7 @@ def _kinetics_side(side, tp):
                   "circle": Group({}, circle), "rollover": Group({}, roll)}, {"side": side})
 
 
-def build_groups(*, forces=True, model=True, hzd=True, sync="ok", scale=1.0):
+def build_groups(*, forces=True, model=True, hzd=True, sync="ok", scale=1.0, model_failed=False):
     """Groups of a synthetic trial; switch stages off to test the missing-stage pages.
 
     ``scale`` multiplies the speeds and the step RCOF peaks (a second trial for sorting).
@@ -178,6 +178,16 @@ def build_groups(*, forces=True, model=True, hzd=True, sync="ok", scale=1.0):
                                 "x_s": Channel(0.001 * (mt - mt[0]), "m")}),
             "metrics": Group({}, {"q_rmse_deg": Q_RMSE_DEG, "status": "ok", "failure": ""}),
         }, {"stage": "validate", "stage_version": 1, "params": {"order": 5, "gamma": "auto"}})
+        if model_failed:   # the layout slippipe validate writes: param_ prefix, (x_s, y_s), stance_side
+            pr = groups["model"]["predicted"].items
+            pr["x_s"] = Channel(np.column_stack([0.001 * (mt - mt[0]), np.zeros(len(mt))]), "m", "sagittal",
+                                ("x_s", "y_s"))
+            pr["stance_side"] = Channel(np.where(mt < 0.75, "left", "right").astype(object), "1")
+            groups["model"].items["params"] = Group({}, {"param_shank_length": 0.43, "param_thigh_length": 0.45,
+                                                         "param_hat_length": 0.6})
+            groups["model"].items["metrics"] = Group({}, {"q_rmse_deg": Q_RMSE_DEG, "q_mean_rmse_deg": 3.5,
+                                                          "status": "failed",
+                                                          "failure": "S2_01 at t = 0.700 s: friction cone violated"})
     if hzd:
         th = np.linspace(-0.3, 0.3, 50)
         groups["hzd"] = Group({
@@ -342,7 +352,7 @@ def test_full_trial_page_has_every_figure_and_the_files_numbers(full_trial, full
             assert float(c["value"]) == pytest.approx(value, rel=1e-12), key
         assert c["text"] == format_value(key, value), key
     # the planted values, as a person reads them
-    assert cells["speed_m_s"]["text"] == "1.25 m/s"           # mean of 1.20, 1.30, 1.25
+    assert cells["speed_m_s"]["text"] == "1.25 m/s"           # mean of 1.10, 1.30, 1.35 (median: 1.30)
     assert cells["double_stance_pct"]["text"] == "23.0 %"     # mean of 20 % and 26 %
     assert cells["peak_rcof"]["text"] == "0.270"
     assert cells["circle_radius_m"]["text"] == "30.0 cm"
@@ -370,6 +380,31 @@ def test_event_agreement_on_the_page(full_report):
     (r,) = event_agreement(ev)
     assert (r["reference"], r["n_matched"], r["n_unmatched"]) == ("shoe", 1, 1)     # 2.5 s is > 150 ms away
     assert r["median_ms"] == pytest.approx(20.0) and r["max_abs_ms"] == pytest.approx(20.0)
+
+
+def test_failed_validate_is_flagged(tmp_path):
+    path = write_synthetic(tmp_path / "sub-syn05_task-walk_run-01_desc-slippipe_trial.h5", model_failed=True)
+    res = build_trial_report(path, tmp_path / "rep", figures=["slip_distance", "stick_figures"])
+    page = parse(res.page)
+    assert page.stages["model"] == "present, failed"
+    cells = {c["key"]: c for c in page.cells}
+    assert cells["model_rmse_deg"]["text"] == "3.50 deg*"            # the validator's own mean, flagged
+    notes = {n["key"]: n["text"] for n in page.notes}
+    assert "S2_01 at t = 0.700 s: friction cone violated" in notes["model_status"]
+    assert "model poses use" not in notes.get("stick_figures", "")     # param_ lengths were found
+    assert set(res.figures) == {"slip_distance", "stick_figures"}
+
+
+def test_grf_model_off_scale_samples_are_marked():
+    t = np.linspace(0, 1, 101)
+    meas = {"plates": {"left": (t, np.column_stack([0.1 * np.sin(6 * t), np.sin(np.pi * t), 0 * t]) * 700)}}
+    gm = np.column_stack([0 * t, 0.9 * np.sin(np.pi * t)]) * 700
+    gm[50] = [0, 60 * 700]                                             # a failing phase's last sample
+    fig = F.plot_grf(meas, body_weight_n=700.0, model={"left": (t, gm)})
+    ax = fig.axes[0]
+    labels = [ln.get_label() for ln in ax.lines]
+    assert any(lab.startswith("model off scale (max |F_n| 60 BW)") for lab in labels), labels
+    assert ax.get_ylim()[1] < 3.0                                        # the scale is the measurement's
 
 
 def test_trial_missing_stages_says_why(missing_report):

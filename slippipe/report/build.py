@@ -228,10 +228,6 @@ def _missing_reasons(view: TrialView) -> dict[str, str]:
         out["sync"] = "sync refused: " + str(view.attrs("sync").get("message", "no reason stored"))
     if not view.has("model"):
         out["model"] = "validate has not been run on this file (`slippipe validate`)"
-    else:
-        m = view.attrs("model/metrics")
-        if str(m.get("status", "ok")) != "ok":
-            out["model"] = "validate failed: " + str(m.get("failure", "no reason stored"))
     if not view.has("hzd"):
         out["hzd"] = "hybrid zero dynamics not computed (`slippipe validate` without --no-hzd, or `slippipe hzd`)"
     return out
@@ -289,10 +285,12 @@ def _key_figures(view: TrialView) -> dict:
     if view.has("model/metrics"):
         m = view.attrs("model/metrics")
         r = np.asarray(m.get("q_rmse_deg", []), dtype=float).ravel()
-        if r.size and np.isfinite(r).any():
+        if math.isfinite(_f(m.get("q_mean_rmse_deg"))):
+            row["model_rmse_deg"] = _f(m["q_mean_rmse_deg"])
+        elif r.size and np.isfinite(r).any():
             row["model_rmse_deg"] = float(np.nanmean(r))
-        if str(m.get("status", "ok")) != "ok":
-            row["model_rmse_deg"] = "failed"
+        row["model_status"] = str(m.get("status", "ok"))
+        row["model_failure"] = str(m.get("failure", ""))
     if view.has("hzd"):
         a = view.attrs("hzd")
         if "recovery" in a:
@@ -327,14 +325,42 @@ def _stance_at(view: TrialView, t: np.ndarray) -> np.ndarray:
     return np.asarray(st, dtype=object)[i]
 
 
+def _model_stance(view: TrialView, t: np.ndarray) -> np.ndarray:
+    """Stance side of each model sample: stored with the prediction, else the measured one at that time."""
+    for name in ("model/predicted/stance_side", "model/predicted/stance"):
+        st = view.data(name)
+        if st is not None and len(st) == len(t):
+            return np.asarray(st, dtype=object)
+    return _stance_at(view, t)
+
+
+def _model_breaks(view: TrialView, t: np.ndarray) -> list[float]:
+    """Where the model curve must not be joined: phase or stance changes, and time gaps."""
+    t = np.asarray(t, dtype=float)
+    if t.size < 2:
+        return []
+    change = np.zeros(t.size - 1, dtype=bool)
+    for name in ("model/predicted/phase",):
+        ph = view.data(name)
+        if ph is not None and len(ph) == t.size:
+            ph = np.asarray(ph, dtype=object)
+            change |= ph[1:] != ph[:-1]
+    st = _model_stance(view, t)
+    change |= st[1:] != st[:-1]
+    dt = np.diff(t)
+    med = np.median(dt[dt > 0]) if np.any(dt > 0) else 0.0
+    change |= dt > 1.5 * med
+    i = np.flatnonzero(change)
+    return list(0.5 * (t[i] + t[i + 1]))
+
+
 def _model_per_side(view: TrialView):
     """Model GRF per foot: {side: (t, (m, 2) Fx, Fn)} from /model/predicted (stance/swing -> left/right)."""
     t = view.data("model/predicted/time")
     g = view.data("model/predicted/grf")
     if t is None or g is None:
         return None
-    st = view.data("model/predicted/stance")
-    st = np.asarray(st, dtype=object) if st is not None else _stance_at(view, t)
+    st = _model_stance(view, t)
     out = {}
     for side in ("left", "right"):
         fx = np.where(st == side, g[:, 0], np.where(st != "", g[:, 2], np.nan))
@@ -399,7 +425,9 @@ def _all_sections(view: TrialView, missing: dict, only) -> list[_Section]:
     else:
         strikes = list(steps["strike_time"].astype(float)) if steps is not None and "strike_time" in steps else []
         mt, mq = view.data("model/predicted/time"), view.data("model/predicted/q")
-        s.figure = None if not want(s.key) else F.plot_joint_angles(t, q, intervals=intervals, model_time=mt, model_q=mq, strikes=strikes)
+        s.figure = None if not want(s.key) else F.plot_joint_angles(
+            t, q, intervals=intervals, model_time=mt, model_q=mq, strikes=strikes,
+            model_breaks=_model_breaks(view, mt) if mt is not None else None)
         if mq is None:
             s.note = "model prediction not shown: " + missing.get("model", "no /model/predicted")
     secs.append(s)
@@ -421,8 +449,10 @@ def _all_sections(view: TrialView, missing: dict, only) -> list[_Section]:
         bw = _f(view.attrs("kinetics").get("body_weight_n"))
         if not math.isfinite(bw):
             bw = _f(view.root.get("subject_mass_kg")) * 9.81
-        s.figure = None if not want(s.key) else F.plot_grf(measured, body_weight_n=bw if math.isfinite(bw) else None, intervals=intervals,
-                              model=model)
+        mt = view.data("model/predicted/time")
+        s.figure = None if not want(s.key) else F.plot_grf(
+            measured, body_weight_n=bw if math.isfinite(bw) else None, intervals=intervals, model=model,
+            model_breaks=_model_breaks(view, mt) if mt is not None else ())
         if model is None:
             s.note = "model forces not shown: " + missing.get("model", "no /model/predicted/grf")
     secs.append(s)
@@ -483,8 +513,9 @@ def _all_sections(view: TrialView, missing: dict, only) -> list[_Section]:
     mxs = None
     if view.data("model/predicted/x_s") is not None and view.data("model/predicted/time") is not None:
         mt = view.data("model/predicted/time")
-        mx = view.data("model/predicted/x_s")
-        st = _stance_at(view, mt)
+        mx = np.asarray(view.data("model/predicted/x_s"), dtype=float)
+        mx = mx[:, 0] if mx.ndim == 2 else mx                  # (x_s, y_s) columns: the slip is x_s
+        st = _model_stance(view, mt)
         mxs = {}
         for side in ("left", "right"):
             sel = st == side
@@ -745,8 +776,9 @@ def _segment_lengths(view: TrialView, centres: dict):
     """Segment lengths for the model pose: /model/params when stored, else the measured joint centres."""
     p = view.attrs("model/params")
     keys = ("shank_length", "thigh_length", "hat_length")
-    if all(math.isfinite(_f(p.get(k))) for k in keys):
-        return {f"{k}_m": _f(p[k]) for k in keys}, ""
+    for prefix in ("", "param_"):
+        if all(math.isfinite(_f(p.get(prefix + k))) for k in keys):
+            return {f"{k}_m": _f(p[prefix + k]) for k in keys}, ""
 
     def med(a, b):
         vals = []
@@ -847,6 +879,8 @@ def _page(title: str, body: str, *, script: str = "") -> str:
 def _flag(key: str, row: dict) -> str:
     if key == "circle_radius_m" and row.get(key) is not None and not row.get("circle_well_conditioned", True):
         return " title=\"poorly conditioned fit: the COP arc is too short to fix the radius\""
+    if key == "model_rmse_deg" and row.get("model_status", "ok") != "ok":
+        return f" title=\"validate failed: {_esc(row.get('model_failure', ''))}\""
     return ""
 
 
@@ -870,6 +904,9 @@ def _stage_table(view: TrialView, missing: dict) -> str:
     for g in _STAGE_GROUPS:
         if g in view.stale:
             state, cls, why = "stale", "bad", view.stale[g]
+        elif view.has(g) and g == "model" and str(view.attrs("model/metrics").get("status", "ok")) != "ok":
+            state, cls = "present, failed", "bad"
+            why = "validate failed: " + str(view.attrs("model/metrics").get("failure", "no reason stored"))
         elif view.has(g) and g not in missing:
             a = view.attrs(g)
             state, cls = "present", "ok"
@@ -1007,6 +1044,9 @@ def _build(view: TrialView, trial_path: Path, out_dir: Path, fmt: str, t0: float
                  "<h2>Key figures</h2>", _key_table(row),
                  ("<p class=\"caption\">* poorly conditioned circle fit: the COP arc is too short to fix the "
                   "radius.</p>" if _flag("circle_radius_m", row) else ""),
+                 (f"<div class=\"note\" data-note=\"model_status\">* validate failed (the model RMSE is over the "
+                  f"phases that completed): {_esc(row.get('model_failure', ''))}</div>"
+                  if _flag("model_rmse_deg", row) else ""),
                  "<h2>Stages</h2>", _stage_table(view, missing)]
         for g, why in view.stale.items():
             parts.append(f"<div class=\"stale\" data-stale=\"{_esc(g)}\"><b>/{_esc(g)} is stale</b>: {_esc(why)}. "

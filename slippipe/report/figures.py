@@ -260,7 +260,7 @@ def plot_cop_circle(cop_ankle: Mapping[str, np.ndarray], circles: Mapping[str, M
 
 @_styled
 def plot_joint_angles(time: np.ndarray, q: np.ndarray, *, intervals=(), model_time=None, model_q=None,
-                      strikes: Sequence[float] = ()) -> Figure:
+                      strikes: Sequence[float] = (), model_breaks: Sequence[float] | None = None) -> Figure:
     """q1..q7 measured (dashed) and predicted by the model (solid), over the trial.
 
     Parameters
@@ -278,6 +278,9 @@ def plot_joint_angles(time: np.ndarray, q: np.ndarray, *, intervals=(), model_ti
         Model prediction, rad.
     strikes : sequence of float, default ()
         Foot-strike times (s), drawn as thin vertical lines (the relabelling instants).
+    model_breaks : sequence of float, optional
+        Times (s) where the model curve is interrupted (its own phase switches and relabelling,
+        gaps); default: the strikes.
 
     Returns
     -------
@@ -293,7 +296,8 @@ def plot_joint_angles(time: np.ndarray, q: np.ndarray, *, intervals=(), model_ti
             ax.axvline(ts, color="0.5", lw=0.4, zorder=1)
         ax.plot(*_broken(time, np.degrees(q[:, j]), strikes), "--", color="k", lw=1.0, label="experiment")
         if model_q is not None and model_time is not None:
-            ax.plot(*_broken(model_time, np.degrees(np.asarray(model_q, float)[:, j]), strikes), "-",
+            ax.plot(*_broken(model_time, np.degrees(np.asarray(model_q, float)[:, j]),
+                             strikes if model_breaks is None else model_breaks), "-",
                     color="#1f77b4", lw=1.2, label="model")
         ax.set_ylabel(f"{Q_LABELS[j]} (deg)")
         ax.set_title(f"({chr(ord('a') + j)}) q{j + 1}", loc="left")
@@ -321,7 +325,8 @@ def plot_joint_angles(time: np.ndarray, q: np.ndarray, *, intervals=(), model_ti
 @_styled
 def plot_grf(measured: Mapping[str, Mapping[str, tuple[np.ndarray, np.ndarray]]], *,
              body_weight_n: float | None = None, intervals=(),
-             model: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None) -> Figure:
+             model: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None,
+             model_breaks: Sequence[float] = ()) -> Figure:
     """Normal and tangential ground reaction force per foot, model against measurement.
 
     Parameters
@@ -335,7 +340,10 @@ def plot_grf(measured: Mapping[str, Mapping[str, tuple[np.ndarray, np.ndarray]]]
         Phase intervals to shade.
     model : mapping of side to (time, grf), optional
         Model forces per foot: time (m,) s, grf (m, 2) N as (F_x, F_n); NaN where that
-        foot is in the air.
+        foot is in the air. Model samples far outside the measured range (a failing phase's
+        last sample) are drawn as markers at the axis edge, with their value.
+    model_breaks : sequence of float, default ()
+        Times (s) where the model curve is interrupted (phase switches, gaps).
 
     Returns
     -------
@@ -362,11 +370,29 @@ def plot_grf(measured: Mapping[str, Mapping[str, tuple[np.ndarray, np.ndarray]]]
                             label=f"measured ({source})")
                     drawn = True
             if not drawn:
-                _note(ax, f"no measured force for the {side} foot")
+                _note(ax, f"no measured force for the {side} foot", loc="top" if model and side in model else "center")
             if model and side in model:
                 tm, gm = model[side]
                 mcol = 1 if comp == 1 else 0
-                ax.plot(tm, np.asarray(gm, float)[:, mcol] * scale, "-", color="k", lw=1.1, label="model")
+                ym = np.asarray(gm, float)[:, mcol] * scale
+                meas = [np.asarray(g, float)[:, comp] * scale for per in measured.values()
+                        for sd, (_, g) in per.items()]
+                meas = np.concatenate(meas) if meas else np.zeros(0)
+                meas = meas[np.isfinite(meas)]
+                ref = meas if meas.size else ym[np.isfinite(ym)]
+                if ref.size:
+                    lo, hi = float(np.percentile(ref, 0.5)), float(np.percentile(ref, 99.5))
+                    span = max(hi - lo, 0.2 if bw else 50.0)
+                    lo, hi = lo - 0.6 * span, hi + 0.6 * span
+                    off = np.isfinite(ym) & ((ym < lo) | (ym > hi))
+                    ax.plot(*_broken(tm, np.where(off, np.nan, ym), model_breaks), "-", color="k", lw=1.1,
+                            label="model")
+                    if off.any():
+                        ax.plot(tm[off], np.clip(ym[off], lo, hi), "x", color="k", ms=5, clip_on=False,
+                                label=f"model off scale (max |{name.split()[0]}| {np.max(np.abs(ym[off])):.3g} {unit})")
+                    ax.set_ylim(min(lo, ax.get_ylim()[0]) if not meas.size else lo, hi)
+                else:
+                    ax.plot(*_broken(tm, ym, model_breaks), "-", color="k", lw=1.1, label="model")
             ax.set_ylabel(f"{name} ({unit})")
             ax.set_title(f"({'ab'[row]}) {name.split()[0]}, {side} foot", loc="left")
             if row == 0:
