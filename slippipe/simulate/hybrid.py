@@ -766,7 +766,7 @@ def _transition(name, t, x, m: _Mode, p, plant, floor: Floor, n_td: int, tp):
         i = int(name[-1])
         u, _, F = plant.control(t, q, qd, m)
         trailing = (i == 1) if m.lead_is_stance else (i == 0)
-        if m.sw != "free" and trailing and F[2 * i + 1] < 0.25 * p.total_mass * p.gravity:
+        if m.sw != "free" and trailing and F[2 * i + 1] < 0.05 * p.total_mass * p.gravity:
             # an unloading trailing foot that would start to slide is lifted instead (toe-off)
             return _transition("liftoff", t, x, m, p, plant, floor, n_td, tp)
         s = -math.copysign(1.0, F[2 * i])
