@@ -179,3 +179,20 @@ def test_treadmill_result_round_trip():
     back = TreadmillResult.from_group(r.to_group())
     assert back.belt_velocity_m_s == r.belt_velocity_m_s and back.plates == r.plates and back.n_frames == r.n_frames
     assert np.isnan(back.spread_m_s["right"]) and back.belt_speed_m_s == pytest.approx(1.225)
+
+
+@pytest.mark.parametrize("turn", [False, True])
+def test_lab_frame_forward_axis_on_a_treadmill(turn, tmp_path):
+    """Net travel cannot give the walking direction on a treadmill: the feet's fast forward swings do."""
+    from slippipe.methods.labframe import detect_lab_frame
+
+    trial = _read("c3dorg/pyCGM2_lower_limb_CGM24_Walking01.c3d", tmp_path)
+    belt_trial, u = emulate_treadmill(trial, round(_pelvis_speed(trial), 2))
+    xyz = belt_trial.points.channels["xyz"].data
+    if turn:  # the same treadmill recording with the C3D axes turned 180 degrees about the vertical
+        xyz = xyz * np.array([-1.0, 1.0, -1.0])
+    res = detect_lab_frame(xyz, plate_down=[np.array([0.0, -1.0, 0.0])])
+    assert res.travel_m < 0.3 and res.forward_source == "swing", res.notes
+    axis = int(np.argmax(np.abs(u)))
+    expected = ("-" if (u[axis] < 0) != turn else "+") + "XYZ"[axis]
+    assert res.forward_axis == expected

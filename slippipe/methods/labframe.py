@@ -16,12 +16,17 @@ Evidence, in order of reliability:
    tie-break;
 2. forward: the horizontal axis with the largest net displacement of the
    markers over the trial (median over markers). Below ``min_travel_m`` of
-   travel (static trials) the C3D's own horizontal axis is kept and that is
-   reported.
+   travel the walker stays in place (a treadmill, or a static trial): if the
+   markers still move back and forth (feet cycling), forward is the
+   horizontal axis along which the marker velocities vary most, signed by
+   the skewness of those velocities: a foot swings forwards fast and is
+   carried back slowly by the belt (``forward_source="swing"``). Otherwise
+   the C3D's own horizontal axis is kept and that is reported.
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -88,6 +93,46 @@ def rotation_from_axes(forward: np.ndarray, up: np.ndarray) -> np.ndarray:
 def _snap(v: np.ndarray) -> tuple[int, float]:
     i = int(np.argmax(np.abs(v)))
     return i, float(np.sign(v[i]) or 1.0)
+
+
+def _swing_axis(pts: np.ndarray, horiz: list[int], *, min_speed_m_s: float = 0.5,
+                min_skew: float = 0.5) -> tuple[int, float] | None:
+    """Forward axis and sign from the velocity skewness of cycling markers, or None.
+
+    Per horizontal axis, the frame-to-frame marker displacements (any time
+    unit: only their shape matters) are pooled over the markers that move
+    most; the axis with the largest spread is the walking axis, and the sign
+    of the skewness of its displacements is forward (swings are fast and
+    forward, stance is slow and backward on a belt). Without clear cycling
+    (spread or skewness too small) None.
+    """
+    if pts.shape[0] < 20:
+        return None
+    d = np.diff(pts, axis=0)
+    if np.sum(np.isfinite(d[..., horiz[0]])) < 20:
+        return None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN markers
+        spread = np.array([np.nanstd(d[..., k]) for k in horiz])
+        per_marker = np.nanstd(d[..., horiz[int(np.argmax(np.nan_to_num(spread)))]], axis=0)
+    if not np.all(np.isfinite(spread)) or spread.max() <= 0:
+        return None
+    k = horiz[int(np.argmax(spread))]
+    v = d[..., k]
+    if not np.any(np.isfinite(per_marker)):
+        return None
+    moving = per_marker >= 0.5 * np.nanmax(per_marker)
+    x = v[:, moving].ravel()
+    x = x[np.isfinite(x)]
+    if x.size < 20:
+        return None
+    sd = float(np.std(x))
+    if sd <= 0 or spread.max() < 1.5 * np.min(spread):
+        return None
+    skew = float(np.mean(((x - x.mean()) / sd) ** 3))
+    if abs(skew) < min_skew:
+        return None
+    return k, float(np.sign(skew))
 
 
 def detect_lab_frame(points: np.ndarray, *, plate_down: list[np.ndarray] | None = None,
@@ -181,9 +226,16 @@ def detect_lab_frame(points: np.ndarray, *, plate_down: list[np.ndarray] | None 
             notes.append(f"walking direction is {np.degrees(deviation):.0f} deg from the nearest C3D axis "
                          f"(turn or diagonal walk); snapped to {_axis_name(f_axis, f_sign)}")
     else:
-        f_axis, f_sign = horiz[0], 1.0
-        notes.append(f"net travel {travel:.2f} m < {min_travel_m} m: walking direction not detected, "
-                     f"{_axis_name(f_axis, f_sign)} kept as forward")
+        swing = _swing_axis(pts, horiz) if have_pts else None
+        if swing is not None:
+            f_axis, f_sign = swing
+            f_source = "swing"
+            notes.append(f"net travel {travel:.2f} m < {min_travel_m} m (treadmill?): forward "
+                         f"{_axis_name(f_axis, f_sign)} from the feet's fast forward swings")
+        else:
+            f_axis, f_sign = horiz[0], 1.0
+            notes.append(f"net travel {travel:.2f} m < {min_travel_m} m: walking direction not detected, "
+                         f"{_axis_name(f_axis, f_sign)} kept as forward")
     fwd = np.zeros(3)
     fwd[f_axis] = f_sign
     rot = rotation_from_axes(fwd, up)
