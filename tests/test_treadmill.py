@@ -191,8 +191,10 @@ def test_lab_frame_forward_axis_on_a_treadmill(turn, tmp_path):
     xyz = belt_trial.points.channels["xyz"].data
     if turn:  # the same treadmill recording with the C3D axes turned 180 degrees about the vertical
         xyz = xyz * np.array([-1.0, 1.0, -1.0])
-    res = detect_lab_frame(xyz, plate_down=[np.array([0.0, -1.0, 0.0])])
-    assert res.travel_m < 0.3 and res.forward_source == "swing", res.notes
+    # the emulated walker drifts 0.46 m over 4.9 s (a rounded belt speed): min_travel_m above it takes the
+    # treadmill path, as the real treadmill trials (0.16 and 0.17 m of travel) do with the default 0.3 m
+    res = detect_lab_frame(xyz, plate_down=[np.array([0.0, -1.0, 0.0])], min_travel_m=1.0)
+    assert res.travel_m < 1.0 and res.forward_source == "swing", res.notes
     axis = int(np.argmax(np.abs(u)))
     expected = ("-" if (u[axis] < 0) != turn else "+") + "XYZ"[axis]
     assert res.forward_axis == expected
