@@ -195,12 +195,15 @@ def build_groups(*, forces=True, model=True, hzd=True, sync="ok", scale=1.0, mod
                                                   "x_s": Channel(np.zeros(50), "m")}),
                                "predicted": Group({"theta": Channel(th, "rad"), "xi2": Channel(-12.1 - 2 * th ** 2, "1"),
                                                    "x_s": Channel(np.zeros(50), "m")})}),
-            "sweep": Group({"value": Channel(np.linspace(-1, 1, 11), "1"),
-                            "verdict": Channel(np.array(["failure"] * 4 + ["success"] * 7, dtype=object), "1"),
-                            "zeta_final": Channel(np.r_[[np.nan] * 4, np.linspace(60, 80, 7)], "1")},
-                           {"parameter": "b_n"}),
+            "sweep": Table({"value": np.linspace(-1, 1, 11),
+                            "verdict": np.array(["failure"] * 4 + ["success"] * 7, dtype=object),
+                            "zeta_final": np.r_[[np.nan] * 4, np.linspace(60, 80, 7)]},
+                           {"value": "kg*m^2/s", "zeta_final": "kg^2*m^4/s^2"},
+                           {"kind": "b_n", "boundaries": [-0.3], "value_meaning": "beta_b (kg*m^2/s)"}),
         }, {"fixed_point_xi2": FIXED_XI2, "multiplier": MULTIPLIER, "stable": True,
-            "invariant_region_zeta_min": ZETA_MIN})
+            "invariant_region_zeta_min": ZETA_MIN,
+            # rho(zeta) = (delta^2 zeta - V)/F: slope delta^2/F = 0.6, fixed point V/(delta^2 - F) = 72 = 12^2/2
+            "delta": np.sqrt(0.6), "F_minus": 1.0, "V_minus": 72.0 * (0.6 - 1.0)})
     return groups
 
 
@@ -552,6 +555,18 @@ def test_poincare_cobweb_converges_to_the_fixed_point():
     rho = next(ln for ln in ax.lines if ln.get_label().startswith("rho"))
     x, y = rho.get_xdata(), rho.get_ydata()
     assert np.allclose(y, zs + 0.5 * (x - zs))                          # affine, slope = multiplier
+
+
+def test_poincare_map_from_its_terms_checks_the_stored_fixed_point():
+    kw = dict(fixed_point_xi2=-12.0, zeta_min=20.0, xi2_start=-15.0, delta=np.sqrt(0.6), F_minus=1.0,
+              V_minus=72.0 * (0.6 - 1.0))
+    ok = F.plot_poincare_map(multiplier=0.6, **kw)
+    rho = next(ln for ln in ok.axes[0].lines if ln.get_label().startswith("rho"))
+    x, y = rho.get_xdata(), rho.get_ydata()
+    assert np.allclose(y, 72.0 + 0.6 * (x - 72.0))                    # same line as the affine form
+    assert not any("inconsistent" in t.get_text() for t in ok.axes[0].texts)
+    bad = F.plot_poincare_map(multiplier=0.5, **kw)                     # stored multiplier disagrees
+    assert any("inconsistent" in t.get_text() for t in bad.axes[0].texts)
 
 
 def test_broken_lines_at_relabelling():

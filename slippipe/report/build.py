@@ -544,7 +544,7 @@ def _all_sections(view: TrialView, missing: dict, only) -> list[_Section]:
         for name in ("measured", "predicted"):
             th = view.data(f"hzd/portrait/{name}/theta")
             xi = view.data(f"hzd/portrait/{name}/xi2")
-            if th is not None and xi is not None:
+            if th is not None and xi is not None and len(th) and len(th) == len(xi):
                 p = {"theta": th, "xi2": xi}
                 xs = view.data(f"hzd/portrait/{name}/x_s")
                 if xs is not None:
@@ -575,20 +575,30 @@ def _all_sections(view: TrialView, missing: dict, only) -> list[_Section]:
             if "measured" in ports and len(ports["measured"]["xi2"]):
                 xi = np.asarray(ports["measured"]["xi2"], float)
                 start = float(xi[np.isfinite(xi)][-1]) if np.isfinite(xi).any() else None
-            s4.figure = None if not want(s4.key) else F.plot_poincare_map(fixed_point_xi2=fp, multiplier=mult,
-                                            zeta_min=zmin if math.isfinite(zmin) else None, xi2_start=start)
+            s4.figure = None if not want(s4.key) else F.plot_poincare_map(
+                fixed_point_xi2=fp, multiplier=mult, zeta_min=zmin if math.isfinite(zmin) else None, xi2_start=start,
+                delta=_f(a.get("delta")), F_minus=_f(a.get("F_minus")), V_minus=_f(a.get("V_minus")))
         else:
-            s4.note = "no periodic orbit: /hzd has no finite fixed_point_xi2 and multiplier"
+            s4.note = ("no periodic orbit: /hzd has no finite fixed_point_xi2 and multiplier"
+                       + (f" ({a['periodic_message']})" if a.get("periodic_message") else ""))
         secs.append(s4)
-        if view.has("hzd/sweep/value"):
+        sweep = view.table("hzd/sweep")
+        if sweep is None and view.has("hzd/sweep/value"):          # a group of datasets (older layout)
+            import pandas as pd
+
+            sweep = pd.DataFrame({k: view.data(f"hzd/sweep/{k}") for k in ("value", "verdict", "zeta_final")})
+        if sweep is not None and len(sweep):
             sw = _Section("recovery_sweep", "Slip-recovery boundary (Fig. 11b)",
                           "Final zeta of the recovery chain against the swept impact parameter; the dashed line is "
                           "the boundary between recovered and failed chains.")
             sa = view.attrs("hzd/sweep")
-            sw.figure = None if not want(sw.key) else F.plot_recovery_sweep(view.data("hzd/sweep/value"), list(view.data("hzd/sweep/verdict")),
-                                              view.data("hzd/sweep/zeta_final"),
-                                              parameter=str(sa.get("parameter", "swept parameter")),
-                                              zeta_min=zmin if math.isfinite(zmin) else None)
+            label = sa.get("value_meaning") or sa.get("parameter") or sa.get("kind") or "swept parameter"
+            bnd = sa.get("boundaries")
+            sw.figure = None if not want(sw.key) else F.plot_recovery_sweep(
+                sweep["value"].to_numpy(dtype=float), [str(v) for v in sweep["verdict"]],
+                sweep["zeta_final"].to_numpy(dtype=float), parameter=str(label),
+                zeta_min=zmin if math.isfinite(zmin) else None,
+                boundaries=None if bnd is None else np.atleast_1d(np.asarray(bnd, dtype=float)))
             secs.append(sw)
 
     # sync diagnostics

@@ -761,7 +761,8 @@ def plot_phase_portrait_3d(portraits: Mapping[str, Mapping[str, np.ndarray]]) ->
 
 @_styled
 def plot_poincare_map(*, fixed_point_xi2: float, multiplier: float, zeta_min: float | None = None,
-                      xi2_start: float | None = None, n_iter: int = 8) -> Figure:
+                      xi2_start: float | None = None, n_iter: int = 8, delta: float | None = None,
+                      F_minus: float | None = None, V_minus: float | None = None) -> Figure:
     """Restricted Poincaré map in zeta = xi2^2/2 with its fixed point and a cobweb (model.md §4.2).
 
     With no impact input the map is affine in zeta, ``rho(zeta) = zeta* + m (zeta - zeta*)``, with slope
@@ -780,6 +781,9 @@ def plot_poincare_map(*, fixed_point_xi2: float, multiplier: float, zeta_min: fl
         Start of the cobweb (e.g. the measured pre-impact xi2); default 1.5 x the fixed point.
     n_iter : int, default 8
         Cobweb iterations.
+    delta, F_minus, V_minus : float, optional
+        The map's own terms, ``rho(zeta) = (delta^2 zeta - V^-) / F^-`` (model.md §4.2); when all three
+        are given the map is drawn from them (its slope and fixed point then check the stored ones).
 
     Returns
     -------
@@ -787,19 +791,31 @@ def plot_poincare_map(*, fixed_point_xi2: float, multiplier: float, zeta_min: fl
     """
     zs = 0.5 * fixed_point_xi2 ** 2
     m = float(multiplier)
+    exact = all(v is not None and np.isfinite(v) for v in (delta, F_minus, V_minus)) and F_minus != 0
+    if exact:
+        m_map = delta ** 2 / F_minus
+        zs_map = V_minus / (delta ** 2 - F_minus) if delta ** 2 != F_minus else np.nan
     z0 = 0.5 * (xi2_start if xi2_start is not None and np.isfinite(xi2_start) else 1.5 * fixed_point_xi2) ** 2
     hi = max(2.0 * zs, 1.3 * z0, 1e-12)
     z = np.linspace(0.0, hi, 200)
-    rho = zs + m * (z - zs)
+    rho = (delta ** 2 * z - V_minus) / F_minus if exact else zs + m * (z - zs)
+
+    def step(zk):
+        return (delta ** 2 * zk - V_minus) / F_minus if exact else zs + m * (zk - zs)
+
     fig = _figure(3.6, 3.2, left=0.62, bottom=0.55, top=0.28)
     ax = fig.subplots()
-    ax.plot(z, rho, "-", color="#1f77b4", lw=1.3, label=f"rho (slope {m:.3g})")
+    ax.plot(z, rho, "-", color="#1f77b4", lw=1.3,
+            label=f"rho (slope {m_map if exact else m:.3g})" + (" from delta, F-, V-" if exact else ""))
+    if exact and not (np.isclose(m_map, m, rtol=1e-6) and np.isclose(zs_map, zs, rtol=1e-6)):
+        ax.text(0.02, 0.02, f"inconsistent: stored multiplier {m:.4g}, fixed point zeta* {zs:.4g}",
+                transform=ax.transAxes, fontsize=6.5, color="red")
     ax.plot(z, z, "-", color="0.5", lw=0.8, label="identity")
     ax.plot([zs], [zs], "o", color="#2ca02c", ms=6, label=f"fixed point zeta* = {zs:.3g}")
     path_x, path_y = [z0], [z0]
     zk = z0
     for _ in range(n_iter):
-        zn = zs + m * (zk - zs)
+        zn = step(zk)
         path_x += [zk, zn]
         path_y += [zn, zn]
         zk = zn
@@ -809,8 +825,8 @@ def plot_poincare_map(*, fixed_point_xi2: float, multiplier: float, zeta_min: fl
         ax.axvline(zeta_min, color="k", ls=":", lw=1.0)
     verdict = "stable" if abs(m) < 1 else "unstable"
     ax.set_title(f"Poincaré map ({verdict}, |m| = {abs(m):.3g})", loc="left")
-    ax.set_xlabel("zeta- = xi2-^2/2 before impact ((kg m^2/s)^2)")
-    ax.set_ylabel("rho(zeta-) ((kg m^2/s)^2)")
+    ax.set_xlabel("zeta- = xi2-^2/2 before impact (kg^2 m^4/s^2)")
+    ax.set_ylabel("rho(zeta-) (kg^2 m^4/s^2)")
     ax.set_xlim(0, hi)
     ax.set_ylim(0, hi)
     ax.legend(loc="upper left", frameon=False)
@@ -819,7 +835,8 @@ def plot_poincare_map(*, fixed_point_xi2: float, multiplier: float, zeta_min: fl
 
 @_styled
 def plot_recovery_sweep(value: np.ndarray, verdict: Sequence[str], zeta_final: np.ndarray, *,
-                        parameter: str = "b_n", zeta_min: float | None = None) -> Figure:
+                        parameter: str = "b_n", zeta_min: float | None = None,
+                        boundaries: Sequence[float] | None = None) -> Figure:
     """Slip-recovery sweep: final zeta against the swept impact parameter, coloured by verdict.
 
     Parameters
@@ -834,6 +851,9 @@ def plot_recovery_sweep(value: np.ndarray, verdict: Sequence[str], zeta_final: n
         Name of the swept parameter (axis label).
     zeta_min : float, optional
         Invariant region bound.
+    boundaries : sequence of float, optional
+        Stored recovery boundaries (refined by the sweep); default: midpoints between neighbouring
+        values of different verdict.
 
     Returns
     -------
@@ -849,15 +869,18 @@ def plot_recovery_sweep(value: np.ndarray, verdict: Sequence[str], zeta_final: n
     ax.plot(value[~ok], fail_y, "x", color="#d62728", ms=4, label="failed")
     order = np.argsort(value)
     okv = ok[order]
-    for i in np.flatnonzero(okv[1:] != okv[:-1]):
-        b = 0.5 * (value[order][i] + value[order][i + 1])
+    if boundaries is None:
+        boundaries = [0.5 * (value[order][i] + value[order][i + 1]) for i in np.flatnonzero(okv[1:] != okv[:-1])]
+    for b in np.asarray(boundaries, dtype=float).ravel():
+        if not np.isfinite(b):
+            continue
         ax.axvline(b, color="k", ls="--", lw=1.0)
         ax.annotate(f"boundary {b:.3g}", (b, ax.get_ylim()[1]), fontsize=7, va="top", ha="left",
                     xytext=(2, -2), textcoords="offset points")
     if zeta_min is not None and np.isfinite(zeta_min):
         ax.axhline(zeta_min, color="k", ls=":", lw=1.0, label="zeta_min (R)")
     ax.set_xlabel(f"{parameter}")
-    ax.set_ylabel("final zeta ((kg m^2/s)^2)")
+    ax.set_ylabel("final zeta (kg^2 m^4/s^2)")
     ax.set_title("slip-recovery boundary", loc="left")
     ax.legend(loc="best", frameon=False)
     return fig
