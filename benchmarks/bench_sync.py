@@ -1,7 +1,7 @@
 """Sync speed: a 60 s shoe log at 1 kHz against a 100 Hz trial, as a ratio against a baseline of the same run.
 
 The trial is ``biomechzoo/HC002D06.c3d`` (100 Hz points, 1 kHz analog) repeated to 60 s on a split-belt
-treadmill (``slippipe.synthetic.repeat_gait``: about 110 plate contacts), the log is synthesized at 1 kHz
+treadmill (``tests/generators/shoelog.repeat_gait``: about 110 plate contacts), the log is synthesized at 1 kHz
 with a known offset and drift. Timed (medians of repeated runs):
 
 * ``estimate_sync`` (method xcorr: coarse correlation + per-contact sub-sample lags + drift fit);
@@ -40,19 +40,18 @@ def _median_time(fn, repeat: int) -> float:
 
 def main(repeat: int = 5) -> dict:
     """Run the benchmark, print the results and return them."""
-    from slippipe.gait.events import assign_plate_contacts
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from generators.shoelog import repeat_gait, synthesize_forcelog  # the test-input generator (no pipeline code)
     from slippipe.io.c3d import read_trial
     from slippipe.io.forcelog import read_forcelog, write_forcelog
     from slippipe.shoe.sync import estimate_sync, forces_group
-    from slippipe.synthetic import repeat_gait, synthesize_forcelog
 
     path = PUBLIC / TRIAL
     if not path.exists():
         print(f"skipped: {path} not found")
         return {}
     trial = read_trial(path)
-    contacts = assign_plate_contacts(trial)
-    long_trial, long_contacts = repeat_gait(trial, contacts=contacts, duration_s=60.0, seed=1)
+    long_trial, long_contacts = repeat_gait(trial, duration_s=60.0, seed=1)
     syn = synthesize_forcelog(long_trial, contacts=long_contacts, rate_hz=1000.0, offset_s=-1.3, drift_ppm=150.0,
                               noise_force_n=2.0, seed=2)
     with tempfile.TemporaryDirectory() as tmp:

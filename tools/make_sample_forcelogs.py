@@ -1,7 +1,8 @@
 """Write the simulated in-shoe force logs that sit beside the sample trials in raw/.
 
 No real in-shoe 6-axis log is public, so each sample trial gets one synthesized from its own force
-plates (slippipe.synthetic.synthesize_forcelog): the plate wrench of each clean contact moved into
+plates (tests/generators/shoelog.synthesize_forcelog, which shares no code with the pipeline): the plate
+wrench of each clean contact moved into
 a shoe sensor that follows the foot markers, a mounting offset, sensor noise, a 500 Hz logger
 clock with a known offset and drift, and dropped packets. The truths are written to
 raw/forcelog_truth.json so that tests can check that ingest recovers them.
@@ -12,13 +13,15 @@ Run from the repository root: ``python tools/make_sample_forcelogs.py`` (determi
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 from slippipe.io.c3d import read_trial
 from slippipe.io.forcelog import write_forcelog
-from slippipe.synthetic import synthesize_forcelog
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+from generators.shoelog import synthesize_forcelog  # noqa: E402  (test-input generator, outside the package)
 SAMPLES = {
     # c3d path relative to raw/: (offset_s, drift_ppm, seed)
     "sub-btk01/ses-01/motion/sub-btk01_ses-01_task-walk_run-01_tracksys-vicon_motion.c3d": (0.8375, 120.0, 1),
