@@ -98,7 +98,7 @@ def test_public_walks_meet_the_goals(tmp_path):
     fn = np.array([m["fn_rmse_bw"] for _, m, _ in rows], dtype=float)
     fn_id = np.array([m["fn_rmse_bw_id"] for _, m, _ in rows], dtype=float)
     ok = np.isfinite(fn) & np.isfinite(fn_id)
-    assert frac_ss >= 0.75  # issue goal 0.9: measured 0.80 (docs/validate.md)
+    assert frac_ss >= 0.85  # issue goal 0.9: measured 0.87 (docs/validate.md)
     assert np.nanmedian(q_mean) <= 4.0
     assert np.nanmax(q_max) <= 15.0
     assert np.nanmedian(q1) <= 6.0

@@ -1,0 +1,85 @@
+"""Validate speed: wall time per trial against the ingest time of the same trial (issue 12).
+
+1. Public walks (one to a few gait cycles): ``ingest_file`` then ``apply_stages([... "validate"])``
+   on the same file; both wall times, and validate seconds per second of trial.
+2. A 10 s trial: a walk simulated by the model itself (25 single stances joined by impacts, the
+   round-trip generator of tests/test_validate.py), sampled at 100 Hz, validated from arrays.
+   Goal: under 10 s on one core.
+
+Run: ``python benchmarks/bench_validate.py``. One run each (the 2-core machine is shared; expect
++-20 % noise). Numba kernels are warmed up first.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+PUBLIC = ROOT.parent / "shared" / "data" / "public"
+sys.path.insert(0, str(ROOT))
+
+WALKS = ["btkdata/PiG_Motion-FlatFoot-Full.c3d", "biomechzoo/HC002D06.c3d", "c3dorg/PlugInC3D.c3d"]
+
+
+def bench_public():
+    from slippipe.runner import IngestOptions, apply_stages, ingest_file
+
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for rel in WALKS:
+            src = PUBLIC / rel
+            if not src.is_file():
+                continue
+            out = Path(tmp) / (src.stem + "_desc-slippipe_trial.h5")
+            t0 = time.perf_counter()
+            r = ingest_file(src, out, trial_id=src.stem, options=IngestOptions())
+            t_ing = time.perf_counter() - t0
+            if r.status != "ok":
+                continue
+            t0 = time.perf_counter()
+            res = apply_stages(out, ["validate"])
+            t_val = time.perf_counter() - t0
+            import h5py
+
+            with h5py.File(out, "r") as f:
+                tt = f["coordinates/time"][()]
+            dur = float(tt[-1] - tt[0])
+            rows.append((src.stem, dur, t_ing, t_val, res.status))
+    return rows
+
+
+def bench_long():
+    from tests.test_validate import MU_S, _subject, generate_walk
+    from slippipe.validation.run import ValidateOptions, validate_trial
+
+    plan = tuple(("S1", "left" if i % 2 == 0 else "right") for i in range(40))
+    data, sim = generate_walk(plan)
+    keep = data.time <= data.time[0] + 10.0
+    from dataclasses import replace
+
+    iv = tuple(x for x in data.intervals if x[2] <= data.time[keep][-1])
+    data = replace(data, time=data.time[keep], q=data.q[keep], stance=data.stance[keep], intervals=iv)
+    t0 = time.perf_counter()
+    v = validate_trial(data, _subject(), ValidateOptions(mu_s=MU_S))
+    return float(data.time[-1] - data.time[0]), time.perf_counter() - t0, v
+
+
+def main():
+    from tests.test_validate import generate_walk
+
+    generate_walk()  # warm the numba cache and the imports
+    print("public walks: trial duration, ingest s, validate s, validate s per trial s")
+    for name, dur, ti, tv, st in bench_public():
+        print(f"  {name:28s} {dur:5.2f} s  ingest {ti:6.2f} s  validate {tv:6.2f} s  ({tv / dur:5.2f} s/s)  {st}")
+    dur, tv, v = bench_long()
+    print(f"model-simulated walk of {dur:.1f} s ({v.metrics['n_phases']} phases): validate {tv:.2f} s "
+          f"({'meets' if tv < 10 else 'misses'} the 10 s goal); status {v.status}")
+
+
+if __name__ == "__main__":
+    main()
