@@ -192,6 +192,40 @@ class Gait:
             left.append(a[:, 0].copy())
         return self.replace(alpha=np.column_stack(left), theta_minus=float(theta_minus))
 
+    @classmethod
+    def fit(cls, theta: np.ndarray, outputs: np.ndarray, *, order: int = 5, name: str = "") -> "Gait":
+        """Least-squares Bezier constraints through sampled outputs, endpoints fixed to the first and last sample.
+
+        Parameters
+        ----------
+        theta : ndarray, shape (n,)
+            Phase variable samples, rad, monotonic.
+        outputs : ndarray, shape (n, 6)
+            q2..q7 at those samples, rad.
+        order : int, default 5
+            Bezier order M (n >= M + 1 distinct samples).
+        name : str, default ""
+            Label.
+
+        Returns
+        -------
+        Gait
+            On ``[theta[0], theta[-1]]``.
+        """
+        from ..control.bezier import bernstein
+
+        theta = np.asarray(theta, dtype=float)
+        y = np.asarray(outputs, dtype=float)
+        if y.shape != (theta.size, 6) or theta.size < order + 1:
+            raise HzdError(f"fit: expected outputs of shape ({theta.size}, 6) and >= {order + 1} samples.")
+        s = (theta - theta[0]) / (theta[-1] - theta[0])
+        B = bernstein(s, order)
+        alpha = np.empty((6, order + 1))
+        alpha[:, 0], alpha[:, -1] = y[0], y[-1]
+        rhs = y - np.outer(B[:, 0], y[0]) - np.outer(B[:, -1], y[-1])
+        alpha[:, 1:-1] = np.linalg.lstsq(B[:, 1:-1], rhs, rcond=None)[0].T
+        return cls(alpha, theta_plus=theta[0], theta_minus=theta[-1], name=name)
+
     def replace(self, **changes) -> "Gait":
         """A copy with some fields changed."""
         kw = dict(alpha=self.alpha, theta_plus=self.theta_plus, theta_minus=self.theta_minus, c=self.c,

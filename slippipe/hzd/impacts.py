@@ -45,6 +45,7 @@ __all__ = [
     "check_invariance",
     "ANKLE_JOINTS",
     "touchdown_end",
+    "touchdown_by_knee",
 ]
 
 #: Indices in ``u`` / ``tau_imp`` of the swing (q6) and stance (q7) ankle torques.
@@ -218,16 +219,25 @@ def impact_on_surface(
     q_minus = np.asarray(q_minus, dtype=float)
     qdot_minus = np.asarray(qdot_minus, dtype=float)
     first = None
+    errors = []
     for trail in (("free", "stick", "slide") if trailing == "auto" else (trailing,)):
-        tau = (invariance_torques(q_minus, qdot_minus, gait_to, p, mu=mu, mu_s=mu_s, leading=leading, joints=joints,
-                                  trailing=trail)
-               if tau_imp is None else np.asarray(tau_imp, dtype=float))
+        try:
+            tau = (invariance_torques(q_minus, qdot_minus, gait_to, p, mu=mu, mu_s=mu_s, leading=leading,
+                                      joints=joints, trailing=trail)
+                   if tau_imp is None else np.asarray(tau_imp, dtype=float))
+        except HzdError as e:
+            if trailing != "auto":
+                raise
+            errors.append(f"trailing {trail}: {e}")
+            continue
         res = _impact(q_minus, qdot_minus, p, mu=mu, mu_s=mu_s, leading=leading, tau=tau, trailing=trail)
         eta1, eta2 = gait_to.eta(res.q_plus[:7], res.qdot_plus[:7])
         out = ImpactOnSurface(res.q_plus, res.qdot_plus, tau, eta1, eta2, res)
         if res.valid:
             return out
         first = out if first is None else first
+    if first is None:
+        raise HzdError("; ".join(errors))
     return first
 
 
@@ -270,11 +280,18 @@ def hybrid_invariant_gait(alpha, *, trailing: str = "free", **kwargs):
     if trailing != "auto":
         return _hybrid_invariant_gait(alpha, trailing=trailing, **kwargs)
     first = None
+    errors = []
     for trail in ("free", "stick", "slide"):
-        out = _hybrid_invariant_gait(alpha, trailing=trail, **kwargs)
+        try:
+            out = _hybrid_invariant_gait(alpha, trailing=trail, **kwargs)
+        except HzdError as e:
+            errors.append(f"trailing {trail}: {e}")
+            continue
         if out[1].impact_valid:
             return out
         first = out if first is None else first
+    if first is None:
+        raise HzdError("; ".join(errors))
     return first
 
 
@@ -464,3 +481,46 @@ def touchdown_end(gait: Gait, p: BipedParams, *, extend: float = 0.3, n: int = 4
         return None
     k = int(down[0])
     return float(brentq(height, th[k], th[k + 1], xtol=1e-13)) if h[k + 1] < 0 else float(th[k + 1])
+
+
+def touchdown_by_knee(gait: Gait, p: BipedParams, *, max_change: float = 0.3) -> tuple[Gait, float] | None:
+    """Put the swing foot on the floor at ``theta-`` by shifting the swing-knee end (last two control points).
+
+    For a fitted phase whose model swing circle passes just above the floor at
+    the measured heel strike (no touchdown, :func:`touchdown_end` is None):
+    the swing knee's ``alpha[3, M-1:]`` are shifted by the same amount (end
+    slope kept) so that ``g_sw,y(q(theta-)) = 0``.
+
+    Parameters
+    ----------
+    gait : Gait
+        Constraints of the phase.
+    p : BipedParams
+        Model parameters.
+    max_change : float, default 0.3
+        Largest shift, rad.
+
+    Returns
+    -------
+    (Gait, float) or None
+        The adjusted gait and the shift (rad), or None if no shift within ``max_change`` works.
+    """
+    from scipy.optimize import brentq
+
+    def shifted(d):
+        a = np.array(gait.alpha)
+        a[3, -2:] += d
+        return gait.replace(alpha=a)
+
+    def height(d):
+        return float(_m.contact_vectors(_qe(shifted(d).q(gait.theta_minus)), p)[1][1])
+
+    grid = np.linspace(-max_change, max_change, 61)
+    grid = grid[np.argsort(np.abs(grid))]
+    h0 = height(0.0)
+    for d in grid[1:]:
+        if np.sign(height(d)) != np.sign(h0):
+            lo, hi = sorted((0.0, d))
+            root = brentq(height, lo, hi, xtol=1e-13)
+            return shifted(root), float(root)
+    return None

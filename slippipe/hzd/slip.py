@@ -14,7 +14,9 @@ dynamics in the corrected form of model.md §4.3 (Eq. 23 with 8 entries) are
 quadrature closed form (the ``(theta, xi2s)`` subsystem is non-autonomous);
 the phase is integrated numerically with terminal events: the step completed
 (``theta = theta-``), ``thetadot = 0`` (fall back), ``xdot_s = 0`` (the slip
-stops: stick test) and ``F_n = 0`` (the foot would leave the floor).
+stops: stick test), ``F_n = 0`` (the foot would leave the floor) and
+``theta = theta_singular`` where ``det K`` changes sign (the decoupling matrix of
+the sliding closed loop is singular; model.md §4.3 does not list it).
 
 ``K``, ``dT/dq1`` coefficients, ``G1`` and the COM momentum rows are
 tabulated once per gait on a uniform grid (cubic splines), so a phase costs a
@@ -37,7 +39,7 @@ from .gait import Gait, HzdError
 __all__ = ["SlipZeroDynamics", "SlipPhaseResult", "slip_terms", "SLIP_EVENTS"]
 
 #: Terminal events of a slip phase, in the order of ``solve_ivp``'s ``t_events``.
-SLIP_EVENTS = ("step", "fall_back", "stick", "lift_off")
+SLIP_EVENTS = ("step", "fall_back", "stick", "lift_off", "singular")
 
 _COLS = ("I", "D07", "k21", "k22", "A", "Bx", "G1", "Px", "Py")
 
@@ -178,8 +180,11 @@ class SlipZeroDynamics:
         terms = slip_terms(gait, p, th, mu=self.mu, slip_sign=self.s)
         det = terms["I"] * terms["k22"] - terms["D07"] * terms["k21"]
         inside = (th >= min(gait.theta_plus, gait.theta_minus)) & (th <= max(gait.theta_plus, gait.theta_minus))
-        if np.any(np.sign(det[inside]) != np.sign(det[inside][0])):
-            raise HzdError(f"gait {gait.name!r}: the slip zero dynamics are singular (det K changes sign).")
+        th_in = th[inside] if dth > 0 else th[inside][::-1]
+        det_in = det[inside] if dth > 0 else det[inside][::-1]
+        flips = np.nonzero(np.sign(det_in) != np.sign(det_in[0]))[0]
+        #: First theta (from theta+) where det K changes sign: the slip ZD are singular there (None if regular).
+        self.theta_singular = None if flips.size == 0 else float(th_in[flips[0]])
         self.grid = th
         self.terms_table = terms
         self._tab = UniformCubic(th, np.column_stack([terms[k] for k in _COLS]))
@@ -337,10 +342,17 @@ class SlipZeroDynamics:
         ev_lift.terminal = True
         ev_lift.direction = -1.0
 
+        th_sing = self.theta_singular
+
+        def ev_sing(t, x):
+            return 1.0 if th_sing is None else x[0] - th_sing
+        ev_sing.terminal = True
+        ev_sing.direction = fwd
+
         if atol is None:
             atol = np.array([1e-12, 1e-10, 1e-12, 1e-10])
         sol = solve_ivp(self.rhs, (0.0, t_max), x0, method="DOP853", rtol=rtol, atol=atol,
-                        events=(ev_step, ev_fall, ev_stick, ev_lift), dense_output=dense_points > 0,
+                        events=(ev_step, ev_fall, ev_stick, ev_lift, ev_sing), dense_output=dense_points > 0,
                         max_step=max_step)
         if sol.status == -1:
             raise HzdError(f"slip phase integration failed: {sol.message}")
@@ -361,6 +373,7 @@ class SlipZeroDynamics:
             "fall_back": "thetadot reached 0 during the slip: the walker falls back",
             "stick": "the slip stopped (xdot_s = 0): stick test",
             "lift_off": "F_n reached 0: the sliding foot would leave the floor",
+            "singular": f"the slip reached theta = {th_sing} rad where det K = 0 (singular slip zero dynamics)",
             "timeout": f"no event within t_max = {t_max} s",
         }
         return SlipPhaseResult(t, X[0], X[1], X[2], X[3], rates[:, 0], rates[:, 1], fn, event, event == "step",

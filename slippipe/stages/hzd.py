@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..hzd import Gait, HzdError, PoincareResult, RecoveryChain, hybrid_invariant_gait, poincare_map
-from ..hzd.impacts import touchdown_end
+from ..hzd.impacts import touchdown_by_knee, touchdown_end
 from ..hzd.nonslip import NonslipZeroDynamics
 from ..hzd.portrait import measured_zero_dynamics
 from ..hzd.results import HzdResult, sweep_table
@@ -57,6 +57,10 @@ class HzdParams(StageParams):
     trailing: str = param("auto", help="Trailing foot at heel strike: 'free' lifts off (paper Sec. 4), 'auto' "
                           "uses the 4-row impact when lifting off is impossible, then toes off at once.",
                           choices=("auto", "free"))
+
+
+class _NotApplicable(Exception):
+    """The recovery chain does not describe this trial's slip (reason already in the problems)."""
 
 
 def params_from_model(attrs: dict, *, where: str = "/model/params") -> BipedParams:
@@ -114,8 +118,15 @@ def _invariant(gait: Gait, p, *, previous, leading, mu, xdot_s=0.0, problems=Non
         raise HzdError(f"gait {gait.name!r}: order {gait.order} < 3 cannot be made invariant")
     td = touchdown_end(gait, p)
     if td is None:
-        raise HzdError(f"gait {gait.name!r}: the model's swing foot does not reach the floor near the end of the "
-                       "phase; no heel strike to map")
+        moved = touchdown_by_knee(gait, p)
+        if moved is None:
+            raise HzdError(f"gait {gait.name!r}: the model's swing foot does not reach the floor near the end of the "
+                           "phase; no heel strike to map")
+        gait, shift = moved
+        td = gait.theta_minus
+        if problems is not None:
+            problems.append(f"hzd: gait {gait.name!r}: the model's swing foot misses the floor; swing-knee end "
+                            f"shifted by {shift:+.4f} rad to touch down at theta- = {td:.4f} rad")
     if abs(td - gait.theta_minus) > 1e-12:
         if problems is not None:
             problems.append(f"hzd: gait {gait.name!r} ends at the model's touchdown theta- = {td:.4f} rad "
@@ -205,6 +216,17 @@ def analyze(phases, p: BipedParams, params: HzdParams, *, measured=None, problem
             problems.append("hzd: slip phase without a single-stance phase after it; no recovery chain")
         else:
             slip, rec_g = phases[i_s][2], phases[after[0]][2]
+            if abs(rec_g.theta_plus - slip.theta_minus) < 1e-6 and len(after) > 1:
+                # the slip stopped and the same stance leg went on without slip (S3 -> S1, no touchdown):
+                # one slip-step gait through both pieces (least-squares Bezier, endpoints kept)
+                th = np.concatenate([np.linspace(slip.theta_plus, slip.theta_minus, 40),
+                                     np.linspace(rec_g.theta_plus, rec_g.theta_minus, 60)[1:]])
+                y = np.vstack([slip.q(th[:40])[:, 1:], rec_g.q(th[40:])[:, 1:]])
+                merged = Gait.fit(th, y, order=max(slip.order, rec_g.order), name=f"{slip.name}+{rec_g.name}")
+                err = float(np.max(np.abs(merged.q(th)[:, 1:] - y)))
+                problems.append(f"hzd: {slip.name} stops slipping and continues as {rec_g.name} on the same leg; "
+                                f"one slip-step gait fitted through both (max error {err:.3g} rad)")
+                slip, rec_g = merged, phases[after[1]][2]
             try:
                 if params.invariant == "make":
                     slip, _, _ = _invariant(slip, p, previous=normal, leading="slide", mu=params.mu_slip,
@@ -215,6 +237,11 @@ def analyze(phases, p: BipedParams, params: HzdParams, *, measured=None, problem
                                       mu_slip_static=params.mu_slip_static)
                 if per.exists:
                     recovery = chain.evaluate(per.fixed_point_xi2)
+                    if (recovery.failure_phase, recovery.failure_event) == ("slip_impact", "invalid_impact"):
+                        # the model's slip touchdown is not the chain's (e.g. the trailing foot stays down: S4)
+                        problems.append(f"hzd: recovery chain not applicable: {recovery.message}")
+                        recovery = None
+                        raise _NotApplicable
                     predicted = recovery.portrait()
                     if params.sweep != "none":
                         sweep = sweep_chain(chain, kind=params.sweep, value_range=_parse_range(params.range),
@@ -223,6 +250,8 @@ def analyze(phases, p: BipedParams, params: HzdParams, *, measured=None, problem
                     problems.append(f"hzd: no recovery chain: {per.message}")
             except HzdError as e:
                 problems.append(f"hzd: recovery chain not evaluated: {e}")
+            except _NotApplicable:
+                pass
     msg = per.message if recovery is None else f"{per.message}; recovery: {recovery.message}"
     return HzdResult(per, recovery, measured, predicted, sweep, success=True, message=msg,
                      problems=tuple(problems))
