@@ -229,3 +229,31 @@ def test_hzd_verdict_matches_truth(ingested, stem, request):
             pytest.skip("trial files carry no /hzd group (run validate first)")
         verdict = f["hzd"].attrs.get("verdict")
         assert verdict == truth["hzd_verdict"], (stem, verdict, truth["hzd_verdict"])
+
+
+@pytest.mark.slow
+def test_joint_angles_with_soft_tissue_artefact_reported(tmp_path, record_property):
+    """The issue's figure "beside" the 1-degree check: q RMSE with 5 mm soft-tissue artefact switched on.
+
+    Not a pass/fail tolerance of the issue; the bound (3 degrees) only catches a broken pipeline or
+    generator. The figure is recorded as a test property (``--junitxml``) and printed.
+    """
+    from slippipe.cli import main
+    from slippipe.gait.sagittal import q_from_segment_angles
+    from slippipe.simulate import simulate_trial
+
+    tr = simulate_trial("walk", tmp_path / "raw", n_steps=6, seed=1401, soft_tissue_m=0.005)
+    try:
+        main(["ingest", str(tmp_path / "raw"), "-o", str(tmp_path / "out"), "--force", "--no-progress"])
+    except SystemExit as exc:
+        assert exc.code in (0, None)
+    with h5py.File(next((tmp_path / "out").rglob("*.h5")), "r") as f:
+        side = _text(f["phases/stance_side"][()])
+        beta = {k: f[f"kinematics/segment_angles/{k}"][()] for k in f["kinematics/segment_angles"]}
+        q = f["kinematics/q"][()] if "q" in f["kinematics"] else q_from_segment_angles(beta, side)
+    tq = np.array(tr.truth_data["frames"]["q_rad"])
+    ok = (side == np.array(tr.truth_data["frames"]["stance_side"])) & np.all(np.isfinite(q), axis=1)
+    rmse = np.degrees(np.sqrt(np.mean((q[ok] - tq[ok]) ** 2, axis=0)))
+    record_property("q_rmse_deg_soft_tissue_5mm", [round(float(r), 3) for r in rmse])
+    print("q1..q7 RMSE with 5 mm soft-tissue artefact (deg):", np.round(rmse, 3))
+    assert np.all(rmse < 3.0), rmse

@@ -22,8 +22,8 @@ controllers):
   trailing foot lifts off when its normal force reaches 0 (force-based
   guard, model.md §2.4).
 
-Mode switches: touchdown when the swing clearance reaches 0 moving down with
-the swing foot ahead; a sticking foot slides when its friction margin
+Mode switches: touchdown when the swing clearance reaches 0 while the swing
+contact point moves down, in the second half of the step (phase s > 0.5); a sticking foot slides when its friction margin
 ``mu F_n - |F_x|`` reaches 0 (``s = -sign F_x``); a sliding foot is tested
 with :func:`~slippipe.model.stick_test` when its slip velocity reaches 0.
 Events are located by bisection of the RK4 step to 1e-9 of a step.
@@ -533,7 +533,6 @@ def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *,
     times, qs, qds, us, fs, sides, modes, phis = [], [], [], [], [], [], [], []
     events: list[dict] = []
     outcome, message = "completed", ""
-    other = {"right": "left", "left": "right"}
 
     def record(tt, xx, mm):
         u, _, F = plant.control(tt, xx[:9], xx[9:], mm)
@@ -556,7 +555,6 @@ def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *,
         if mm.sw == "free":
             _, g_sw = contact_vectors(q, p, phi0_st=mm.phi0_st, phi0_sw=mm.phi0_sw)
             s = (float(vc.c @ q) - vc.theta_plus) / (vc.theta_minus - vc.theta_plus)
-            ahead = (g_sw[0] - q[7]) if True else 0.0
             out["touchdown"] = g_sw[1] if (s > 0.5 and v[3] < 0) else 1.0
         else:
             tr = 3 if mm.lead_is_stance else 1
@@ -686,7 +684,11 @@ def _transition(name, t, x, m: _Mode, p, plant, floor: Floor, n_td: int, tp):
 
         res = solve("stick")
         if abs(res.impulses[2]) > mu_new * res.impulses[3]:
-            res = solve("slide")
+            sliding = solve("slide")
+            # a sliding outcome that reverses the foot means the friction impulse stops it within the
+            # impact: keep the sticking map (the cone check right after touchdown then starts the slip)
+            if sliding.valid or "slides against" not in sliding.message:
+                res = sliding
         # the trailing foot stays down through the impact (double stance follows): a small impulsive
         # push-off torque at its ankle (the paper's M, model.md §3) keeps its normal impulse at 10 % of
         # the landing one when the plastic impact alone would leave it slightly negative

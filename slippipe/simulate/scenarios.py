@@ -14,7 +14,6 @@ from ..model import BipedParams, contact_vectors, from_height_mass
 from .hybrid import Floor, HybridLog, build_constraints, simulate_hybrid
 from .record import (
     ANKLE_WIDTH,
-    JOINT_Z,
     MARKER_RADIUS,
     ankle_frames,
     contact_points,
@@ -287,10 +286,14 @@ def _write_trial(scenario, out_dir: Path, *, p, tp, log: HybridLog, floor, rng, 
         target = all_strikes[slip_step - 1] if len(all_strikes) >= slip_step else None
         chosen = [e for e in all_strikes if e is target or (target is not None and all_strikes.index(e) ==
                                                                all_strikes.index(target) - 1)]
-        chosen = [e for e in chosen if t_cap0 + 0.3 < e["time"]]
+        chosen = [e for e in chosen if t_cap0 + 0.05 < e["time"] < t_cap1]
     else:
         mid = len(strikes) // 2
         chosen = strikes[max(mid - 1, 0):mid + 1]
+    if not chosen:  # a short trial (early fall): one plate under the last strike in the capture
+        chosen = [e for e in log.events if e["kind"] == "foot_strike" and t_cap0 < e["time"] < t_cap1][-1:]
+    if not chosen:
+        raise SimulationError(f"no foot strike inside the capture window ({log.message}); nothing to record")
     plates = []
     for e in chosen:
         xc = e["x_contact_m"]
@@ -322,6 +325,8 @@ def _write_trial(scenario, out_dir: Path, *, p, tp, log: HybridLog, floor, rng, 
         M_c = np.cross(r_p, F_p)  # moment of the force on the subject about the surface centre
         M_t = M_c + np.cross(origin_m, F_p)  # the reader takes M_C = M_T - origin x F
         ch = np.concatenate([F_p, M_t * 1000.0], axis=1)[sl]  # N and N*mm
+        if ch.shape[0] < n_frames * step:  # the simulation ended inside the last frame (a fall): hold
+            ch = np.concatenate([ch, np.repeat(ch[-1:], n_frames * step - ch.shape[0], axis=0)])
         ch[:, :3] += rng.normal(0.0, options["force_noise_n"], (ch.shape[0], 3))
         ch[:, 3:] += rng.normal(0.0, 500.0, (ch.shape[0], 3))
         analog.append(ch)
