@@ -330,3 +330,43 @@ def test_stage_runs_on_a_model_group(gaits):
     assert sw.boundaries.size == 1 and table.n_rows == 4
     with pytest.raises(ParameterError, match="Did you mean"):
         sweep_recovery(model, sweep="xi3")
+
+
+# ----------------------------------------------------------------------------- data gaits
+def test_restrict_fit_and_touchdown(gaits):
+    """Exact Bezier restriction/extension, least-squares refit, and the model's touchdown of a phase."""
+    from slippipe.hzd.impacts import touchdown_by_knee, touchdown_end
+
+    g = gaits.normal
+    for tm in (0.8 * g.theta_minus, g.theta_minus + 0.05):
+        r = g.restrict(tm)
+        th = np.linspace(g.theta_plus, tm, 9)
+        assert np.max(np.abs(r.q(th) - g.q(th))) < 1e-14 and r.theta_minus == tm
+    th = np.linspace(g.theta_plus, g.theta_minus, 50)
+    f = Gait.fit(th, g.q(th)[:, 1:], order=5)
+    assert np.max(np.abs(f.alpha - g.alpha)) < 1e-10  # a Bezier of the same order is refitted exactly
+    # the demonstration gait ends at its touchdown; extended beyond it the search finds the same end
+    assert touchdown_end(g.restrict(g.theta_minus + 0.05), P) == pytest.approx(g.theta_minus, abs=1e-10)
+    # a gait ending 4 mm short of touchdown (knee flexed) is put back on the floor by the knee shift
+    a = np.array(g.alpha)
+    a[3, -2:] += 0.08
+    short = Gait(a, theta_plus=g.theta_plus, theta_minus=g.theta_minus)
+    moved = touchdown_by_knee(short, P)
+    assert moved is not None and abs(moved[1] + 0.08) < 0.02
+    q = np.zeros(9)
+    q[:7] = moved[0].q(g.theta_minus)
+    assert abs(m.contact_vectors(q, P)[1][1]) < 1e-10
+
+
+def test_singular_slip_zero_dynamics_end_the_phase(chain, gaits):
+    """The normal gait in S3 has det K = 0 mid-step: a slip reaching it ends with the event 'singular'."""
+    from slippipe.hzd.slip import SlipZeroDynamics
+
+    szd = SlipZeroDynamics(gaits.normal, P, mu=0.1)
+    assert szd.theta_singular is not None
+    assert gaits.normal.theta_plus < szd.theta_singular < gaits.normal.theta_minus
+    assert chain.slip_zd.theta_singular is None  # the demonstration slip gait is regular
+    # near det K = 0 the slip stiffens and stops before reaching it (a barrier), or the solver reports it
+    res = szd.integrate(np.array([gaits.normal.theta_plus, *szd.momenta(gaits.normal.theta_plus, 1.0, 3.0)][:2]
+                                 + [0.0, szd.momenta(gaits.normal.theta_plus, 1.0, 3.0)[1]]))
+    assert res.event in ("stick", "singular", "solver_failure") and res.theta[-1] <= szd.theta_singular + 1e-9

@@ -48,7 +48,7 @@ __all__ = ["PhaseRecord", "RecoveryResult", "RecoveryChain", "FAILURE_EVENTS", "
 PHASES = ("slip_impact", "slip", "recovery_impact", "recovery", "normal_impact", "normal", "region")
 #: Events that can end a chain in failure.
 FAILURE_EVENTS = ("fall_back", "lift_off", "friction", "invalid_impact", "reverse_slip", "timeout",
-                  "singular", "outside_region", "unstable_gait")
+                  "singular", "solver_failure", "outside_region", "unstable_gait")
 
 
 @dataclass(frozen=True)
@@ -256,7 +256,7 @@ class RecoveryChain:
         # 2. slip phase Psi_s (Eq. 31)
         res = self.slip_zd.integrate(x0, dense_points=80 if dense else 0)
         srec = dict(theta=res.theta, xi2=res.xi2s, x_s=res.x_s, time=res.time)
-        if res.event in ("fall_back", "lift_off", "timeout", "singular"):
+        if res.event in ("fall_back", "lift_off", "timeout", "singular", "solver_failure"):
             return self._fail(phases, PhaseRecord("slip", "S3", gs.name, res.event, False, message=res.message,
                                                   **srec), xi2_minus, beta_b)
         if res.event == "step":

@@ -115,7 +115,8 @@ class SlipPhaseResult:
         ``F_n`` of the sliding foot, N.
     event : str
         The terminal event that ended the phase: one of :data:`SLIP_EVENTS`,
-        ``"timeout"`` (``t_max`` reached) or ``"invalid_start"``.
+        ``"timeout"`` (``t_max`` reached) or ``"solver_failure"``; an invalid start
+        is reported as the event it violates, with "invalid start" in the message.
     success : bool
         True if the step completed (``event == "step"``).
     message : str
@@ -354,10 +355,10 @@ class SlipZeroDynamics:
         sol = solve_ivp(self.rhs, (0.0, t_max), x0, method="DOP853", rtol=rtol, atol=atol,
                         events=(ev_step, ev_fall, ev_stick, ev_lift, ev_sing), dense_output=dense_points > 0,
                         max_step=max_step)
-        if sol.status == -1:
-            raise HzdError(f"slip phase integration failed: {sol.message}")
         event = "timeout"
-        for name, te in zip(SLIP_EVENTS, sol.t_events):
+        if sol.status == -1:  # the step size collapsed (stiff near det K = 0 or a crossing of it)
+            event = "solver_failure"
+        for name, te in zip(SLIP_EVENTS, sol.t_events or ()):
             if te.size:
                 event = name
         if dense_points > 0:
@@ -375,6 +376,7 @@ class SlipZeroDynamics:
             "lift_off": "F_n reached 0: the sliding foot would leave the floor",
             "singular": f"the slip reached theta = {th_sing} rad where det K = 0 (singular slip zero dynamics)",
             "timeout": f"no event within t_max = {t_max} s",
+            "solver_failure": f"the integration stopped: {sol.message}",
         }
         return SlipPhaseResult(t, X[0], X[1], X[2], X[3], rates[:, 0], rates[:, 1], fn, event, event == "step",
                                messages[event])
