@@ -1,6 +1,5 @@
 """Static calibration trials (slippipe.gait.static)."""
 
-import dataclasses
 import warnings
 from pathlib import Path
 
@@ -13,7 +12,7 @@ from slippipe.gait.static import Calibration, compute_static_calibration, find_s
 from slippipe.io import c3d as c3d_io
 from slippipe.io.hdf5 import read_group, write_trial_file
 from slippipe.methods.filtering import FilterParams
-from tests.test_kinematics import build_markers, make_trial, random_betas, rot2
+from tests.test_kinematics import build_markers, make_trial, random_betas
 
 PUBLIC = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "public"
 # (static trial, walks of the same session)
@@ -29,14 +28,10 @@ def _read(rel):
         return c3d_io.read_trial(PUBLIC / rel)
 
 
-def _standing(n=30, *, pitch=(0.0, 0.0), trial_id="synthetic"):
+def _standing(n=30, *, trial_id="synthetic"):
+    """Zero segment angles, the pelvis gliding 0.012 m per frame (build_markers): a walk by its data."""
     beta = {k: np.zeros(n) for k in random_betas(n)}
-    beta["left_foot"][:] = pitch[0]
-    beta["right_foot"][:] = pitch[1]
-    m = build_markers(beta)
-    origin_x = m["LASI"][0, 0]
-    return make_trial({k: v - np.array([0.012, 0, 0]) * np.arange(n)[:, None] * 0 + 0 * origin_x
-                       for k, v in m.items()}, trial_id=trial_id), beta
+    return make_trial(build_markers(beta), trial_id=trial_id), beta
 
 
 def test_is_static_by_name_bids_and_data():

@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..trial import SIDES, Group, Trial
-from .sagittal import KinematicsParams, compute_sagittal, segment_angle_forward
+from .sagittal import KinematicsParams, compute_sagittal
 
 __all__ = ["Calibration", "is_static_trial", "find_static_trial", "compute_static_calibration", "GRAVITY_M_S2"]
 
