@@ -603,8 +603,12 @@ class Sagittal:
                 "convention": "x_sagittal = R[k] @ x_lab (rotation about lab +y)"}),
             "flags": Group({k: Channel(np.asarray(v, dtype=bool), "1") for k, v in self.flags.items()},
                            attrs={"definition": "True: the frame's sagittal angles are not trustworthy (kept, "
-                                                "not set to NaN)", **{f"{k}_threshold": v for k, v in
-                                                                     self.info.get("flag_thresholds", {}).items()}}),
+                                                "not set to NaN). fast_turn: |d heading / dt| above "
+                                                "fast_turn_threshold_rad_s; out_of_plane: the pelvis faces, or a "
+                                                "thigh or shank lies, more than out_of_plane_threshold_rad from the "
+                                                "sagittal plane",
+                                  **{f"{k}_threshold_{'rad_s' if k == 'fast_turn' else 'rad'}": v for k, v in
+                                     self.info.get("flag_thresholds", {}).items()}}),
             "segment_angles": Group({k: Channel(v, "rad", "sagittal") for k, v in self.angles.items()},
                                     attrs={"definition": "up segments atan2(-u_x, u_y), foot/pelvis atan2(f_y, f_x); "
                                                          "counter-clockwise positive about +z"}),
