@@ -6,12 +6,16 @@ Foot strike and foot off come, per foot, from the best source available:
 
 1. an in-shoe normal-force signal, if given (:func:`detect_force_events`,
    threshold 20 N by default);
-2. clean force-plate contacts (:func:`assign_plate_contacts`): a plate
-   contact gives the strike and the off of the foot that stood on it;
+2. accepted force-plate contacts (:func:`assign_plate_contacts`: one foot on
+   one plate; each rejected contact says why): a plate contact gives the
+   strike and the off of the foot that stood on it;
 3. otherwise marker kinematics after Zeni, Richards & Higginson (2008,
    *Gait Posture* 27:710-714): foot strike at the maxima of
    ``heel_x - pelvis_x``, foot off at the minima of ``toe_x - pelvis_x``
-   (:func:`detect_kinematic_events`), x along the walking direction.
+   (:func:`detect_kinematic_events`), x along the walker's facing direction
+   (the body heading, so a treadmill works); by default the strikes are then
+   moved to the heel's landing from its velocity, relative to the belt on a
+   treadmill (:func:`refine_foot_strikes`, ``kinematic_method``).
 
 Kinematic events are computed for every foot; a force event of the same
 foot and kind within ``match_window_s`` (0.1 s) replaces the kinematic one
@@ -19,9 +23,15 @@ foot and kind within ``match_window_s`` (0.1 s) replaces the kinematic one
 file are kept unchanged for comparison, as rows of the one ``/events`` table
 with ``source = "c3d"``.
 
+Where both kinematic and accepted plate events exist, the kinematic ones are
+scored against the plate's (:func:`slippipe.gait.eventscore.match_events`) and
+the bias is stored (``EventsResult.kinematic_check``, ``/events`` attribute
+``kinematic_vs_plate``).
+
 Slips
 -----
-See :func:`detect_slips`. The slip distance is reported both as heel-marker
+See :func:`detect_slips`. On a treadmill every position is taken relative to
+the foot's belt (:mod:`slippipe.gait.treadmill`). The slip distance is reported both as heel-marker
 displacement and as the model-consistent slip coordinate of
 ``docs/model.md`` §5: ``x_s = x_o + R (phi - phi0)``, ``x_o = ankle +
 Rot(phi) c``, ``phi`` the foot angle, ``phi0`` its value at that foot's
