@@ -410,6 +410,31 @@ def test_grf_model_off_scale_samples_are_marked():
     assert ax.get_ylim()[1] < 3.0                                        # the scale is the measurement's
 
 
+def test_raw_only_trial_shows_plates_and_c3d_events(tmp_path):
+    """No kinematics, no kinetics: the recorded plate forces and the C3D's own events are still shown."""
+    groups = build_groups(forces=False, model=False, hzd=False, sync=None)
+    for name in ("kinematics", "coordinates", "events", "phases", "steps", "slips"):
+        groups.pop(name)
+    ta = np.arange(0, DURATION, 1 / PLATE_RATE)
+    fz = np.where((ta > 0.5) & (ta < 1.1), BW * np.sin(np.pi * (ta - 0.5) / 0.6), 0.0)
+    groups["raw"].items["analog"] = Group({"time": Channel(ta, "s")})
+    groups["raw"].items["forceplates"] = Group({"fp1": Group({"force": Channel(
+        np.column_stack([0.1 * fz, fz, 0 * fz]), "N", "lab", ("x", "y", "z"))})}, {"n_plates": 1})
+    groups["raw"].items["events"] = Table({"time": np.array([0.5, 1.1]), "kind": np.array(["RHS", "RTO"], dtype=object),
+                                           "side": np.array(["", ""], dtype=object),
+                                           "source": np.array(["c3d", "c3d"], dtype=object)}, {"time": "s"})
+    path = write_trial_file(tmp_path / "sub-syn06_task-walk_run-01_desc-slippipe_trial.h5", groups,
+                            root_attrs={"trial_id": "syn06", "subject_mass_kg": MASS,
+                                        "problems": ["kinematics not computed: no built-in marker set fits"]})
+    res = build_trial_report(path, tmp_path / "rep")
+    assert set(res.figures) == {"plate_forces", "events"}
+    notes = {n["key"]: n["text"] for n in parse(res.page).notes}
+    assert "no built-in marker set fits" in notes["stick_figures"]
+    fig = F.plot_plate_forces(ta, {"fp1": np.column_stack([0.1 * fz, fz, 0 * fz])}, body_weight_n=BW)
+    peak = max(np.nanmax(ln.get_ydata()) for ln in fig.axes[0].lines)
+    assert peak == pytest.approx(1.0, abs=1e-3)                         # in body weights
+
+
 def test_trial_missing_stages_says_why(missing_report):
     res = missing_report
     assert res.status == "ok"

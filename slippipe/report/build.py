@@ -390,7 +390,7 @@ def _all_sections(view: TrialView, missing: dict, only) -> list[_Section]:
                  "the paper's circle (R = 22 cm, centre (1.5, 9.6) cm) is dashed grey. Right: the rollover shape "
                  "in the shank-based frame (Hansen 2004).")
     if kin is None:
-        s.note = missing.get("kinetics", "no COP in stance (no clean foot contact on a plate or shoe sensor)")
+        s.note = missing.get("kinetics", _no_contact_reason(view))
     else:
         base, label = kin
         cops, circles, shank, roll = {}, {}, {}, {}
@@ -444,7 +444,17 @@ def _all_sections(view: TrialView, missing: dict, only) -> list[_Section]:
                 measured.setdefault(src, {})[side] = (tt, g)
     model = _model_per_side(view)
     if not measured and model is None:
-        s.note = missing.get("kinetics", "no measured force")
+        s.note = missing.get("kinetics", _no_contact_reason(view))
+        plates = {k: view.data(f"raw/forceplates/{k}/force") for k in
+                  (view.node("raw/forceplates").items if view.has("raw/forceplates") else {})}
+        plates = {k: v for k, v in plates.items() if v is not None and np.isfinite(v).any()}
+        at = view.data("raw/analog/time")
+        if plates and at is not None and want("plate_forces"):
+            extra_plates = _Section("plate_forces", "Force plates as recorded",
+                                    "Ground reaction force on the subject per plate (lab frame), before any foot "
+                                    "contact is assigned: shown because no per-foot force could be computed.")
+            extra_plates.figure = F.plot_plate_forces(at, plates, body_weight_n=_f(view.root.get("subject_mass_kg")) * 9.81)
+            secs.append(extra_plates)
     else:
         bw = _f(view.attrs("kinetics").get("body_weight_n"))
         if not math.isfinite(bw):
@@ -462,7 +472,7 @@ def _all_sections(view: TrialView, missing: dict, only) -> list[_Section]:
                  "RCOF = F_x / F_n of each foot (signed; masked where F_n is below the threshold), the peak of "
                  "each step in the weight-acceptance window (triangles), and the available friction (dash-dot).")
     if kin is None:
-        s.note = missing.get("kinetics", "no forces")
+        s.note = missing.get("kinetics", _no_contact_reason(view))
     else:
         base, src = kin
         series = {side: (view.data(f"{base}/{side}/time"), view.data(f"{base}/{side}/rcof"))
@@ -617,6 +627,8 @@ def _all_sections(view: TrialView, missing: dict, only) -> list[_Section]:
 
     # events
     ev = view.events
+    if (ev is None or not len(ev)) and view.table("raw/events") is not None:
+        ev = view.table("raw/events")                  # before the events stage: the C3D's own events
     s = _Section("events", "Gait events per foot and source",
                  "Foot strikes (filled down triangles), foot offs (open up triangles), slips (stars) and the C3D's "
                  "own events, one row per foot and source (force plates, shoe sensors, kinematics, C3D file).")
@@ -701,6 +713,16 @@ def _agreement_table(rows: list[dict]) -> str:
 
 def _fmt(v, dec: int) -> str:
     return f"{v:.{dec}f}" if _finite(v) else "n/a"
+
+
+def _no_contact_reason(view: TrialView) -> str:
+    """Why a trial with a kinetics stage has no per-foot force: the notes of its plate contacts."""
+    pc = view.table("plate_contacts")
+    if pc is not None and len(pc) and "note" in pc:
+        notes = sorted({str(n) for n in pc["note"] if str(n)})
+        if notes:
+            return "no clean foot contact on a plate: " + "; ".join(notes)
+    return "no clean foot contact on a plate or shoe sensor"
 
 
 def _available_cof(view: TrialView) -> float:
@@ -959,7 +981,7 @@ def _provenance(view: TrialView) -> str:
 
 
 #: Figures of a trial page, in page order.
-FIGURE_KEYS = ("cop_circle", "joint_angles", "grf", "rcof", "slip_distance", "stick_figures", "hzd_portrait_2d",
+FIGURE_KEYS = ("cop_circle", "joint_angles", "grf", "plate_forces", "rcof", "slip_distance", "stick_figures", "hzd_portrait_2d",
                "hzd_portrait_3d", "poincare", "recovery_sweep", "sync", "events")
 
 
@@ -1066,6 +1088,7 @@ def _build(view: TrialView, trial_path: Path, out_dir: Path, fmt: str, t0: float
             parts.append("<details><summary>Problems found and handled at ingest "
                          f"({len(probs)})</summary><ul>" + "".join(f"<li>{_esc(p)}</li>" for p in probs) + "</ul></details>")
         stale_fig = {"cop_circle": "kinetics", "joint_angles": "coordinates", "grf": "kinetics", "rcof": "kinetics",
+                     "plate_forces": "raw",
                      "slip_distance": "coordinates", "stick_figures": "kinematics", "sync": "sync", "events": "events",
                      "hzd_portrait_2d": "hzd", "hzd_portrait_3d": "hzd", "poincare": "hzd", "recovery_sweep": "hzd"}
         model_figs = {"joint_angles", "grf", "rcof", "slip_distance", "stick_figures"}

@@ -30,6 +30,7 @@ __all__ = [
     "plot_cop_circle",
     "plot_joint_angles",
     "plot_grf",
+    "plot_plate_forces",
     "plot_rcof",
     "plot_slip_distance",
     "plot_stick_figures",
@@ -405,6 +406,42 @@ def plot_grf(measured: Mapping[str, Mapping[str, tuple[np.ndarray, np.ndarray]]]
     return fig
 
 
+@_styled
+def plot_plate_forces(time: np.ndarray, plates: Mapping[str, np.ndarray], *,
+                      body_weight_n: float | None = None) -> Figure:
+    """Force of each plate (feet not assigned): vertical and forward component against time.
+
+    Parameters
+    ----------
+    time : ndarray, shape (n,)
+        Analog time, s.
+    plates : mapping of str to ndarray, shape (n, 3)
+        Ground reaction force on the subject per plate, N, lab frame (x forward, y up).
+    body_weight_n : float, optional
+        Body weight, N; forces in body weights when given.
+
+    Returns
+    -------
+    Figure
+    """
+    bw = float(body_weight_n) if body_weight_n and np.isfinite(body_weight_n) and body_weight_n > 0 else None
+    scale, unit = (1.0 / bw, "BW") if bw else (1.0, "N")
+    fig = _figure(7.0, 3.6, left=0.62, right=1.2, bottom=0.45, top=0.25, hspace=0.3)
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    sl = _thin(len(time), 4000)
+    for k, (name, f) in enumerate(plates.items()):
+        f = np.asarray(f, float)
+        ax1.plot(time[sl], f[sl, 1] * scale, lw=0.9, color=f"C{k}", label=name)
+        ax2.plot(time[sl], f[sl, 0] * scale, lw=0.9, color=f"C{k}")
+    ax1.set_ylabel(f"F vertical ({unit})")
+    ax2.set_ylabel(f"F forward ({unit})")
+    ax2.set_xlabel("time (s)")
+    ax1.set_title("plate forces as recorded (no foot contact assigned)", loc="left")
+    ax1.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
+    ax2.axhline(0, color="0.4", lw=0.5)
+    return fig
+
+
 # ------------------------------------------------------------------------------------------------
 # Fig. 8(c): RCOF
 # ------------------------------------------------------------------------------------------------
@@ -615,7 +652,7 @@ def plot_stick_figures(snapshots: Sequence[dict], *, slip_points: Sequence[tuple
     """
     has_model = any(s.get("model") is not None for s in snapshots)
     nrow = 2 if has_model else 1
-    fig = _figure(7.0, 3.0 * nrow, left=0.55, bottom=0.45, top=0.25, hspace=0.45)
+    fig = _figure(7.0, 3.0 * nrow, left=0.68, bottom=0.45, top=0.25, hspace=0.45)
     axes = fig.subplots(nrow, 1, squeeze=False)[:, 0]
     chain = ("toe", "heel", "ankle", "knee", "hip")
     xs_all = []
