@@ -413,3 +413,29 @@ def test_strikes_and_offs_alternate_keeping_the_better_source():
     s, o = _alternate(strikes, offs)
     assert s == [(1.14, "force"), (2.10, "shoe")]
     assert o == [(1.70, "shoe")]
+
+
+def test_refine_foot_strikes_analytic():
+    """The heel decelerates linearly from 3 m/s to rest over 0.2 s and descends at a speed falling linearly from
+    0.5 m/s to 0 over 0.1 s, both ending at t_land: (a) v_x < 0.15 x 3 m/s at t_land - 0.03 s, (b) v_y > -0.05 m/s
+    at t_land - 0.01 s, refined strike their mean, t_land - 0.02 s. A heel that never slows below 0.8 m/s (a slip
+    from touchdown) has no (a): (b) alone."""
+    from slippipe.gait.events import refine_foot_strikes
+
+    fs, t_land = 1000.0, 1.0
+    t = np.arange(0, 2, 1 / fs)
+    tau = np.clip(t_land - t, 0, None)
+    vx = np.where(t < t_land - 0.2, 3.0, 3.0 * np.minimum(tau, 0.2) / 0.2)
+    vy = -0.5 * np.minimum(tau, 0.1) / 0.1
+    x = np.cumsum(vx) / fs
+    y = 0.05 + np.cumsum(-vy[::-1])[::-1] / fs
+    heel = np.column_stack([x, y, np.zeros_like(t)])
+    got = refine_foot_strikes(t, heel, [t_land - 0.045])
+    np.testing.assert_allclose(got, [t_land - 0.02], atol=2 / fs)
+    # a slip from touchdown: the heel slows only to 0.8 m/s and slides on at that speed
+    x_slide = np.cumsum(np.maximum(vx, np.where(t > t_land - 0.2, 0.8, 0.0))) / fs
+    slide = np.column_stack([x_slide, y, np.zeros_like(t)])
+    np.testing.assert_allclose(refine_foot_strikes(t, slide, [t_land - 0.045]), [t_land - 0.01], atol=2 / fs)
+    # nothing to refine from (no swing before the strike): Zeni's time is kept
+    still = np.column_stack([np.zeros_like(t), np.full_like(t, 0.05), np.zeros_like(t)])
+    assert refine_foot_strikes(t, still, [t_land])[0] == t_land
