@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import time
 
-import numpy as np
 from scipy.integrate import solve_ivp
 
 from slippipe.hzd import RecoveryChain, check_invariance, demo_gaits

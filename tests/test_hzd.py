@@ -17,7 +17,6 @@ from slippipe.hzd import (
     check_invariance,
     demo_gaits,
     hybrid_invariant_gait,
-    poincare_map,
     xi2_after_impact,
 )
 from slippipe.hzd.portrait import measured_zero_dynamics
@@ -370,3 +369,22 @@ def test_singular_slip_zero_dynamics_end_the_phase(chain, gaits):
     res = szd.integrate(np.array([gaits.normal.theta_plus, *szd.momenta(gaits.normal.theta_plus, 1.0, 3.0)][:2]
                                  + [0.0, szd.momenta(gaits.normal.theta_plus, 1.0, 3.0)[1]]))
     assert res.event in ("stick", "singular", "solver_failure") and res.theta[-1] <= szd.theta_singular + 1e-9
+
+
+def test_frictionless_slip_is_galilean_invariant(gaits):
+    """mu = 0: x2s = M xdot_com is conserved, no stick event, and a boost of the slip rate leaves theta(t) unchanged."""
+    from slippipe.hzd.slip import SlipZeroDynamics
+
+    szd = SlipZeroDynamics(gaits.slip, P, mu=0.0)
+    th0 = gaits.slip.theta_plus
+    runs = []
+    for xd in (0.2, -0.4):  # the foot may even slide backward: no friction, no stick
+        xi, x2 = szd.momenta(th0, 1.2, xd)
+        res = szd.integrate(np.array([th0, xi, 0.0, x2]), dense_points=30)
+        assert res.event != "stick"
+        assert np.max(np.abs(res.x2s - x2)) < 1e-9 * abs(x2)
+        runs.append(res)
+    a, b = runs
+    assert a.event == b.event and abs(a.duration - b.duration) < 1e-9
+    assert np.max(np.abs(a.theta - b.theta)) < 1e-9
+    assert np.allclose(a.xdot_s - b.xdot_s, 0.6, atol=1e-8)  # the boost stays a boost

@@ -34,7 +34,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import model as _m
 from ..model import BipedParams
 from .gait import Gait, HzdError
 from .impacts import impact_on_surface

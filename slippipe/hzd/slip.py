@@ -259,7 +259,7 @@ class SlipZeroDynamics:
     def normal_force(self, x: np.ndarray) -> float:
         """``F_n`` on the sliding foot (N) at the zero-dynamics state ``x``."""
         v, dv, det, thd, xd, xi_dot = self._eval(x)
-        I, D07, k21, k22 = v[0], v[1], v[2], v[3]
+        D07, k22 = v[1], v[3]
         # K [thdd; xdd] = [xi_dot; x2s_dot] - K'(theta) thetadot [thd; xd]
         r1 = xi_dot - (dv[0] * thd + dv[1] * xd) * thd
         r2 = self._x2s_rate - (dv[2] * thd + dv[3] * xd) * thd
@@ -314,7 +314,8 @@ class SlipZeroDynamics:
         fwd = 1.0 if g.delta_theta > 0 else -1.0
         thd0, xd0 = self.rates(x0[0], x0[1], x0[3])
         fn0 = self.normal_force(x0)
-        if fwd * thd0 <= 0 or self.s * xd0 <= 0 or fn0 <= 0:
+        frictionless = self.mu == 0.0  # no friction: the foot may slide either way, there is no stick
+        if fwd * thd0 <= 0 or (self.s * xd0 <= 0 and not frictionless) or fn0 <= 0:
             why = ("thetadot has the falling-back sign" if fwd * thd0 <= 0 else
                    "the foot does not slide in the direction s" if self.s * xd0 <= 0 else
                    f"F_n = {fn0:.4g} N <= 0")
@@ -334,7 +335,7 @@ class SlipZeroDynamics:
         ev_fall.direction = -fwd
 
         def ev_stick(t, x):
-            return self._eval(x)[4]
+            return 1.0 if frictionless else self._eval(x)[4]
         ev_stick.terminal = True
         ev_stick.direction = -self.s
 
