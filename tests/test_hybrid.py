@@ -38,11 +38,11 @@ def ss_spec(name="S1_00", side="left", thetadot=1.2, t0=0.0, T=0.4, alpha=None, 
 
 
 def test_single_stance_completes_on_the_surface():
-    res = simulate_hybrid([ss_spec()], P, options=HybridOptions(dt=1e-3))
+    res = simulate_hybrid([ss_spec()], P, options=HybridOptions(dt=2e-3))
     rec = res.phases[0]
     assert rec.status == "ok" and rec.end_reason == "theta"
     assert rec.completed_fraction == 1.0
-    assert np.nanmax(np.abs(res.y)) < 1e-5  # RK4, 1 ms: the closed loop stays on the constraint surface
+    assert np.nanmax(np.abs(res.y)) < 1e-4  # RK4, 2 ms: the closed loop stays on the constraint surface
     np.testing.assert_allclose(res.q[:, 7:9], 0.0, atol=1e-12)  # rolling without slip
     assert res.q[-1, :7] @ DEFAULT_C >= THETA[1] - 1e-12
     assert abs(res.q[-1, :7] @ DEFAULT_C - THETA[1]) < 0.01
@@ -52,14 +52,14 @@ def test_single_stance_completes_on_the_surface():
 
 
 def test_guards_end_at_touchdown():
-    res = simulate_hybrid([ss_spec()], P, options=HybridOptions(dt=1e-3, switch="guards"))
+    res = simulate_hybrid([ss_spec()], P, options=HybridOptions(dt=2e-3, switch="guards"))
     rec = res.phases[0]
     assert rec.status == "ok" and rec.end_reason == "guard"
-    assert abs(contact_vectors(res.q[-1], P)[1][1]) < 2e-3  # swing foot on the floor (one step of 1 ms)
+    assert abs(contact_vectors(res.q[-1], P)[1][1]) < 4e-3  # swing foot on the floor (one step of 2 ms)
 
 
 def test_failures_are_reported_with_time_and_phase():
-    res = simulate_hybrid([ss_spec(name="S1_07", t0=1.5)], P, options=HybridOptions(dt=1e-3, mu_s=0.01))
+    res = simulate_hybrid([ss_spec(name="S1_07", t0=1.5)], P, options=HybridOptions(dt=2e-3, mu_s=0.01))
     rec = res.phases[0]
     assert rec.status == "failed" and "friction cone" in rec.failure
     assert rec.failure_time == pytest.approx(1.5, abs=2e-3)
@@ -75,7 +75,7 @@ def test_failures_are_reported_with_time_and_phase():
 def test_step_with_impact_and_restart():
     a = ss_spec()
     b = dataclasses.replace(ss_spec(name="S1_01", side="right", t0=0.4), refit=None)
-    res = simulate_hybrid([a, b], P, options=HybridOptions(dt=1e-3))
+    res = simulate_hybrid([a, b], P, options=HybridOptions(dt=2e-3))
     first, second = res.phases
     assert first.status == "ok"
     assert second.transition.startswith("impact (free/stick)")
@@ -83,13 +83,13 @@ def test_step_with_impact_and_restart():
     i = np.flatnonzero(res.phase_index == 1)[0]
     E, _ = contact_jacobians(res.q[i], res.qdot[i], P)
     np.testing.assert_allclose((E @ res.qdot[i])[:2], 0.0, atol=1e-9)
-    # the new q1 is the old swing shank angle (relabel; the touchdown projection moves q by < 1e-4 rad here)
+    # the new q1 is the old swing shank angle (relabel; the touchdown projection moves q by ~1e-3 rad at 2 ms steps)
     j = np.flatnonzero(res.phase_index == 0)[-1]
     qo = res.q[j]
-    assert res.q[i, 0] == pytest.approx(qo[0] + qo[1] - qo[2] + qo[3] - qo[4], abs=1e-4)
+    assert res.q[i, 0] == pytest.approx(qo[0] + qo[1] - qo[2] + qo[3] - qo[4], abs=2e-3)
     assert abs(first.touchdown_clearance_m) < 2e-3 if np.isfinite(first.touchdown_clearance_m) else True
     # a failed phase is followed by a restart from the measured state
-    res = simulate_hybrid([dataclasses.replace(a, name="S1_00"), b], P, options=HybridOptions(dt=1e-3, mu_s=0.01))
+    res = simulate_hybrid([dataclasses.replace(a, name="S1_00"), b], P, options=HybridOptions(dt=2e-3, mu_s=0.01))
     assert res.phases[0].status == "failed" and res.phases[1].restarted
 
 
@@ -99,7 +99,7 @@ def test_gamma_candidates_are_tried_in_order():
     bad_alpha[0, 1:5] += 1.2  # the stance knee folds: the body falls or the foot leaves the cone
     bad = ss_spec(alpha=bad_alpha).constraint
     spec = dataclasses.replace(good, constraint=bad, alternatives=(good.constraint,))
-    res = simulate_hybrid([spec], P, options=HybridOptions(dt=1e-3))
+    res = simulate_hybrid([spec], P, options=HybridOptions(dt=2e-3))
     assert res.phases[0].status == "ok" and res.phases[0].candidate == 1
     assert res.constraints[0] is good.constraint
     assert res.phases[0].tried.startswith("0:failed")

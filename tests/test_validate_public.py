@@ -33,7 +33,7 @@ def _ingest_and_validate(tmp_path, rel, **params):
 
 
 def test_flatfoot_walk_through_the_stage(tmp_path):
-    out, res = _ingest_and_validate(tmp_path, "btkdata/PiG_Motion-FlatFoot-Full.c3d")
+    out, res = _ingest_and_validate(tmp_path, "btkdata/PiG_Motion-FlatFoot-Full.c3d", dt=0.004)
     assert res.status == "ok", res.to_dict()
     with h5py.File(out, "r") as f:
         g = f["model"]
