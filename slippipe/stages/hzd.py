@@ -269,6 +269,7 @@ def _failed(message: str, measured, problems) -> HzdResult:
 
 
 def _measured(ctx: StageContext, p: BipedParams):
+    """Measured portrait per stance (q is relabelled and x_s restarts at each touchdown)."""
     if not ctx.has("coordinates"):
         return None
     coords = ctx.group("coordinates")
@@ -277,20 +278,32 @@ def _measured(ctx: StageContext, p: BipedParams):
         q = np.asarray(coords["q"].data, dtype=float)
     except KeyError:
         return None
-    x_s = np.zeros(t.size)
-    if "stance" in coords and "x_s" in coords:
-        stance = np.asarray(coords["stance"].data).astype(str)
-        for side in ("left", "right"):
-            if f"x_s/{side}" in coords:
-                xs_side = np.asarray(coords[f"x_s/{side}"].data, dtype=float).reshape(-1)
+    n = t.size
+    stance = np.asarray(coords["stance"].data).astype(str) if "stance" in coords else np.full(n, "")
+    x_abs = np.full(n, np.nan)
+    for side in ("left", "right"):
+        if f"x_s/{side}" in coords:
+            xs_side = np.asarray(coords[f"x_s/{side}"].data, dtype=float).reshape(-1)
+            if xs_side.size == n:
                 sel = stance == side
-                if xs_side.size == t.size:
-                    x_s[sel] = xs_side[sel]
-    try:
-        return measured_zero_dynamics(t, q, p, x_s=x_s)
-    except HzdError as e:
-        ctx.problem(f"hzd: measured portrait not computed: {e}")
-        return None
+                x_abs[sel] = xs_side[sel]
+    out = {k: np.full(n, np.nan) for k in ("theta", "xi2", "x_s")}
+    change = np.nonzero(stance[1:] != stance[:-1])[0] + 1
+    for a, b in zip(np.r_[0, change], np.r_[change, n]):
+        if b - a < 3 or stance[a] not in ("left", "right"):
+            continue
+        xs = x_abs[a:b]
+        finite = np.isfinite(xs)
+        xs_rel = xs - xs[finite][0] if finite.any() else np.zeros(b - a)  # slip from the touchdown
+        try:
+            block = measured_zero_dynamics(t[a:b], q[a:b], p, x_s=np.where(np.isfinite(xs_rel), xs_rel, 0.0))
+        except HzdError as e:
+            ctx.problem(f"hzd: measured portrait of the stance at t = {t[a]:.3f} s not computed: {e}")
+            continue
+        for k in out:
+            out[k][a:b] = block[k]
+        out["x_s"][a:b] = xs_rel
+    return out
 
 
 class HzdStage(Stage):
