@@ -571,6 +571,14 @@ def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *,
         return out, F
 
     x_prev_guard, _ = guards(t, x, m)
+    # a starting contact that already needs more than its friction slides at once
+    for _ in range(3):
+        late = [n for n in ("slip0", "slip1") if x_prev_guard.get(n, 1.0) < 0]
+        if not late:
+            break
+        x, m, evs = _transition(late[0], t, x, m, p, plant, floor, n_td, tp)
+        events.extend(evs)
+        x_prev_guard, _ = guards(t, x, m)
     record(t, x, m)
     n_steps = int(round(duration_s / dt_s))
     k = 0
