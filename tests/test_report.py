@@ -9,6 +9,7 @@ reader) and compare them with the page.
 from __future__ import annotations
 
 import base64
+import dataclasses
 import json
 import re
 import struct
@@ -493,7 +494,7 @@ def test_index_rows_links_and_dataset_figures(full_report, missing_report, tmp_p
         page = Path(r.page)
         shutil.copy(page, out / page.name) if out.exists() else (out.mkdir(), shutil.copy(page, out / page.name))
         shutil.copytree(page.parent / r.trial_id, out / r.trial_id)
-        results.append(r)
+        results.append(dataclasses.replace(r, page=str(out / page.name)))
     failed = {"source": "bad.h5", "trial_id": "bad", "status": "failed", "error": "bad.h5: file: is not HDF5"}
     idx = build_index([r.to_dict() for r in results] + [failed], out)
     assert idx == out / "index.html"

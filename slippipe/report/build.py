@@ -1204,7 +1204,7 @@ def build_index(rows, out_dir) -> Path:
         f"<th>{_esc(t)}{(' (' + u + ')') if u else ''}</th>" for _, t, u, *_ in KEY_FIGURES) + "<th>notes</th>"
     trs = []
     for r in results:
-        link = Path(r.page).name if r.page else ""
+        link = Path(os.path.relpath(r.page, out_dir)).as_posix() if r.page else ""
         first = (f"<td data-value=\"{_esc(r.trial_id)}\"><a href=\"{_esc(link)}\">{_esc(r.trial_id)}</a></td>"
                  if link else f"<td data-value=\"{_esc(r.trial_id)}\">{_esc(r.trial_id)}</td>")
         cells = "".join(
