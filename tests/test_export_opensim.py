@@ -453,7 +453,13 @@ def _rot(beta, v):
 def _bottom_up(model_file, coords_file, grf_file, side):
     """Planar Newton-Euler from the foot up, with the geometry read back from the .osim (no slippipe code).
 
-    Returns the generalized forces of the side's ankle, knee and hip coordinates (N*m), frame times.
+    The coordinates and their first two derivatives come from the quintic GCV
+    splines that OpenSim's ID tool fits (``GCVSplineSet(5, ...)``), so both
+    computations see the same kinematics; everything else (segment kinematics,
+    Newton-Euler, the loads) is written out here.
+
+    Returns the frame times and the generalized forces of the side's ankle,
+    knee and hip coordinates (N*m).
     """
     g = 9.81
     model = osim.Model(str(model_file))
@@ -465,29 +471,49 @@ def _bottom_up(model_file, coords_file, grf_file, side):
     inertia = {k: b.getInertia().getMoments().to_numpy()[2] for k, b in body.items()}
     l_t = -model.getJointSet().get(f"knee_{S}").get_frames(0).get_translation().to_numpy()[1]
     l_s = -model.getJointSet().get(f"ankle_{S}").get_frames(0).get_translation().to_numpy()[1]
-    t, c = _sto(coords_file)
+    t, _ = _sto(coords_file)
+    splines = osim.GCVSplineSet(5, osim.Storage(str(coords_file)))
+
+    def spl(name):
+        sp = splines.get(name)
+        out = np.empty((3, t.size))
+        for i, ti in enumerate(t):
+            x = osim.Vector(1, float(ti))
+            out[:, i] = (sp.calcValue(x), sp.calcDerivative(osim.StdVectorInt([0]), x),
+                         sp.calcDerivative(osim.StdVectorInt([0, 0]), x))
+        return out
+
+    hat, X, Y = spl("hat_tilt"), spl("hip_tx"), spl("hip_ty")
+    bt = hat + spl(f"hip_flexion_{S}")                # thigh: pin about +z
+    bs = bt - spl(f"knee_flexion_{S}")                # knee frames turned: flexion rotates the shank by -angle
+    bf = bs + spl(f"ankle_flexion_{S}")
+
+    def rot(b, w):
+        """Rot(beta) w and its second time derivative, (n, 2) each."""
+        c, s_ = np.cos(b[0]), np.sin(b[0])
+        r = np.stack([c * w[0] - s_ * w[1], s_ * w[0] + c * w[1]], axis=-1)
+        sr = np.stack([-r[:, 1], r[:, 0]], axis=-1)   # S Rot(beta) w
+        return r, b[2][:, None] * sr - (b[1] ** 2)[:, None] * r
+
+    H, Ha = np.column_stack([X[0], Y[0]]), np.column_stack([X[2], Y[2]])
+    rt, rta = rot(bt, (0.0, 1.0))
+    rs, rsa = rot(bs, (0.0, 1.0))
+    K, Ka = H - l_t * rt, Ha - l_t * rta
+    A, Aa = K - l_s * rs, Ka - l_s * rsa
+    (wt, wta), (ws, wsa), (wf, wfa) = rot(bt, com["thigh"]), rot(bs, com["shank"]), rot(bf, com["foot"])
+    ct, cs, cf = H + wt, K + ws, A + wf
+    at, as_, af = Ha + wta, Ka + wsa, Aa + wfa
     tg, grf = _sto(grf_file)
     k = np.abs(tg[:, None] - t[None, :]).argmin(axis=0)
     F = np.column_stack([grf[f"{side}_ground_force_vx"][k], grf[f"{side}_ground_force_vy"][k]])
     P = np.column_stack([grf[f"{side}_ground_force_px"][k], grf[f"{side}_ground_force_py"][k]])
     Tz = grf[f"{side}_ground_torque_z"][k]
-    bt = c["hat_tilt"] + c[f"hip_flexion_{S}"]        # thigh: pin about +z
-    bs = bt - c[f"knee_flexion_{S}"]                  # knee frames turned: flexion rotates the shank by -angle
-    bf = bs + c[f"ankle_flexion_{S}"]
-    H = np.column_stack([c["hip_tx"], c["hip_ty"]])
-    K = H - l_t * _up(bt)
-    A = K - l_s * _up(bs)
-    cf, cs, ct = A + _rot(bf, com["foot"]), K + _rot(bs, com["shank"]), H + _rot(bt, com["thigh"])
-
-    def acc(x):
-        return np.gradient(np.gradient(x, t, axis=0, edge_order=2), t, axis=0, edge_order=2)
-
-    Fa = mass["foot"] * (acc(cf) + [0, g]) - F                  # force of the shank on the foot
-    Ma = inertia["foot"] * acc(bf) - _cross(P - cf, F) - Tz - _cross(A - cf, Fa)
-    Fk = mass["shank"] * (acc(cs) + [0, g]) + Fa               # force of the thigh on the shank
-    Mk = inertia["shank"] * acc(bs) + Ma - _cross(A - cs, -Fa) - _cross(K - cs, Fk)
-    Fh = mass["thigh"] * (acc(ct) + [0, g]) + Fk
-    Mh = inertia["thigh"] * acc(bt) + Mk - _cross(K - ct, -Fk) - _cross(H - ct, Fh)
+    Fa = mass["foot"] * (af + [0, g]) - F                  # force of the shank on the foot
+    Ma = inertia["foot"] * bf[2] - _cross(P - cf, F) - Tz - _cross(A - cf, Fa)
+    Fk = mass["shank"] * (as_ + [0, g]) + Fa               # force of the thigh on the shank
+    Mk = inertia["shank"] * bs[2] + Ma - _cross(A - cs, -Fa) - _cross(K - cs, Fk)
+    Fh = mass["thigh"] * (at + [0, g]) + Fk
+    Mh = inertia["thigh"] * bt[2] + Mk - _cross(K - ct, -Fk) - _cross(H - ct, Fh)
     return t, {"ankle": Ma, "knee": -Mk, "hip": Mh}
 
 
@@ -507,10 +533,9 @@ def _run_id(res, work):
 def test_opensim_inverse_dynamics_equals_independent_newton_euler(samples, tmp_path):
     """OpenSim's ID with the exported ExternalLoads equals a planar Newton-Euler ID of the same model.
 
-    OpenSim differentiates the coordinates with GCV splines, the reference
-    with central differences: the two agree to a fraction of a N*m, the hip
-    (three segments' accelerations) the least. A wrong COM, inertia, knee
-    sign, force column or COP would show as N*m to tens of N*m.
+    Both use OpenSim's quintic GCV splines of the coordinates, so they must
+    agree to rounding; a wrong knee sign, body parameter read, force column,
+    COP or torque column shows as N*m to tens of N*m.
     """
     checked = 0
     for h5, res in samples:
@@ -522,12 +547,12 @@ def test_opensim_inverse_dynamics_equals_independent_newton_euler(samples, tmp_p
             j = np.abs(t_id[:, None] - t[None, :]).argmin(axis=0)
             inner = np.zeros(t.size, bool)
             inner[10:-10] = True  # spline and difference end effects
-            for joint, tol in (("ankle", 0.1), ("knee", 0.5), ("hip", 1.5)):
+            for joint in ("ankle", "knee", "hip"):
                 got = tau[f"{joint}_flexion_{side[0]}_moment"][j]
                 assert np.all(np.isfinite(got))
-                d = np.abs(got - ref[joint])[inner]
-                assert d.max() < tol, (res.trial_id, side, joint, d.max())
-                assert np.sqrt(np.mean(d ** 2)) < tol / 3
+                d = np.abs(got - ref[joint])
+                # same splined kinematics: they differ only by the .sto's 8 decimals (measured 5e-9 N*m)
+                assert d.max() < 1e-7, (res.trial_id, side, joint, d.max())
             checked += 1
     assert checked >= 2
 
