@@ -388,3 +388,27 @@ def test_frictionless_slip_is_galilean_invariant(gaits):
     assert a.event == b.event and abs(a.duration - b.duration) < 1e-9
     assert np.max(np.abs(a.theta - b.theta)) < 1e-9
     assert np.allclose(a.xdot_s - b.xdot_s, 0.6, atol=1e-8)  # the boost stays a boost
+
+
+def test_stage_measured_portrait_per_stance(gaits):
+    """/coordinates with two stances: x_s restarts at each touchdown, no difference across the relabelling."""
+    from slippipe.stages.hzd import _measured
+
+    g = gaits.normal
+    t = np.arange(60) * 0.01
+    step = np.linspace(g.theta_plus, g.theta_minus, 30)
+    th = np.concatenate([step, step])
+    q = g.q(th)
+    stance = np.array(["left"] * 30 + ["right"] * 30)
+    coords = Group({"time": Channel(t, "s"), "q": Channel(q, "rad"), "stance": Channel(stance, "1"),
+                    "x_s": Group({"left": Channel(np.full(t.size, 2.0), "m"),
+                                  "right": Channel(2.4 + 0.01 * (t - 0.3), "m")})})
+    ctx = StageContext(lambda name: coords if name == "coordinates" else None, {}, lambda: None)
+    out = _measured(ctx, P)
+    left, right = stance == "left", stance == "right"
+    assert np.allclose(out["x_s"][left], 0.0) and out["x_s"][right][0] == 0.0
+    assert np.allclose(out["x_s"][right], 0.01 * (t[right] - 0.3))
+    assert np.allclose(out["theta"], th)
+    xi2 = out["xi2"]
+    assert np.all(np.isfinite(xi2)) and np.all(xi2 < 0)  # forward walking in both stances, no boundary spike
+    assert np.max(np.abs(np.diff(xi2[left]))) < 20 and np.max(np.abs(np.diff(xi2[right]))) < 20
