@@ -1,6 +1,7 @@
 """Regenerate the golden regression summaries: ``python -m tests.regen_golden`` (review the diff!).
 
-For each bundled sample trial in ``raw/``, ingest writes an HDF5 file; every numeric dataset is
+For each bundled real sample trial in ``raw/`` (the simulated ``sub-sim*`` trials are checked
+against their truth in ``tests/test_truth_regression.py`` instead), ingest writes an HDF5 file; every numeric dataset is
 summarized (shape, NaN count, first/last finite value, mean, min, max), every attribute of every
 group and dataset is kept (circle fits, sync offset, drift and quality, stage parameters), and so
 are the root attributes, into ``tests/golden/<trial_id>.json``. ``tests/test_golden.py`` compares a
@@ -90,7 +91,9 @@ def ingest_samples(out_dir: Path) -> dict[str, Path]:
     from slippipe.io.paths import find_c3d_files
     from slippipe.runner import IngestOptions, ingest_batch
 
-    results = ingest_batch(find_c3d_files([ROOT / "raw"]), out_dir, options=IngestOptions(force=True))
+    # the real trials; the simulated ones (sub-sim*) are checked against their truth instead
+    files = [p for p in find_c3d_files([ROOT / "raw"]) if not p.name.startswith("sub-sim")]
+    results = ingest_batch(files, out_dir, options=IngestOptions(force=True))
     bad = [r.error for r in results if r.status != "ok"]
     if bad:
         raise RuntimeError(f"ingest of the samples failed: {bad}")

@@ -37,11 +37,13 @@ def test_ingest_bundled_samples_and_raw_untouched(tmp_path):
     r = _run(["ingest", str(RAW), "-o", str(out), "--json", "--no-progress"])
     assert r.exit_code == 0, r.output
     summary = json.loads(r.stdout)
-    assert summary["n_ok"] == 3 and summary["n_failed"] == 0
+    assert summary["n_ok"] == 5 and summary["n_failed"] == 0
     files = sorted(out.rglob("*_desc-slippipe_trial.h5"))
     assert [f.name for f in files] == [
         "sub-btk01_ses-01_task-walk_run-01_desc-slippipe_trial.h5",
         "sub-btk02_ses-01_task-walk_run-01_desc-slippipe_trial.h5",
+        "sub-sim01_ses-01_task-walk_run-01_desc-slippipe_trial.h5",
+        "sub-sim02_ses-01_task-sliprecovery_run-01_desc-slippipe_trial.h5",
         "sub-zoo01_ses-01_task-walk_run-01_desc-slippipe_trial.h5"]
     assert files[0].parent == out / "sub-btk01" / "ses-01"
     assert _sha(RAW) == before
