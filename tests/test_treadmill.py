@@ -122,11 +122,16 @@ def test_treadmill_emulation_of_an_overground_walk(rel, tmp_path):
         for i0, i1 in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)):
             da, db = a[i0:i1] - a[i0], b[i0:i1] - b[i0]
             assert np.max(np.abs(da - db)) < 0.01
-    # the default (auto) events of the emulated trial: its COP runs off the overground plates, so no plate
-    # contact is accepted as one foot on one plate, and each rejection says why
+    # the default (auto) events of the emulated trial: its COP runs off the overground plates (which do not move
+    # with the belt), so those contacts are rejected, each saying why; a contact still accepted is one the
+    # original accepts too, with the same foot and times
     auto = compute_events(belt_trial, sagittal=emu)
+    orig = {(c.plate, c.i_on, c.i_off, c.side) for c in compute_events(trial, sagittal=ref).plate_contacts if c.clean}
     for c in auto.plate_contacts:
-        assert c.clean or c.note
+        if c.clean:
+            assert (c.plate, c.i_on, c.i_off, c.side) in orig
+        else:
+            assert "off the plate" in c.note or "outside the plate" in c.note, c.note
 
 
 def test_overground_override_and_treadmill_override(tmp_path):
