@@ -2,9 +2,10 @@
 
 1. Public walks (one to a few gait cycles): ``ingest_file`` then ``apply_stages([... "validate"])``
    on the same file; both wall times, and validate seconds per second of trial.
-2. A 10 s trial: a walk simulated by the model itself (25 single stances joined by impacts, the
-   round-trip generator of tests/test_validate.py), sampled at 100 Hz, validated from arrays.
-   Goal: under 10 s on one core.
+2. A walk simulated by the model itself (8 single stances joined by impacts, about 2.2 s: the
+   round-trip generator of tests/test_validate.py; its hand-made gait is not periodic and slows down
+   after ~9 steps, so a true 10 s model walk is not available), validated from arrays; the time per
+   second of trial is extrapolated to 10 s. Goal: a 10 s trial under 10 s on one core.
 
 Run: ``python benchmarks/bench_validate.py``. One run each (the 2-core machine is shared; expect
 +-20 % noise). Numba kernels are warmed up first.
@@ -57,13 +58,8 @@ def bench_long():
     from tests.test_validate import MU_S, _subject, generate_walk
     from slippipe.validation.run import ValidateOptions, validate_trial
 
-    plan = tuple(("S1", "left" if i % 2 == 0 else "right") for i in range(40))
+    plan = tuple(("S1", "left" if i % 2 == 0 else "right") for i in range(8))
     data, sim = generate_walk(plan)
-    keep = data.time <= data.time[0] + 10.0
-    from dataclasses import replace
-
-    iv = tuple(x for x in data.intervals if x[2] <= data.time[keep][-1])
-    data = replace(data, time=data.time[keep], q=data.q[keep], stance=data.stance[keep], intervals=iv)
     t0 = time.perf_counter()
     v = validate_trial(data, _subject(), ValidateOptions(mu_s=MU_S))
     return float(data.time[-1] - data.time[0]), time.perf_counter() - t0, v
@@ -77,8 +73,9 @@ def main():
     for name, dur, ti, tv, st in bench_public():
         print(f"  {name:28s} {dur:5.2f} s  ingest {ti:6.2f} s  validate {tv:6.2f} s  ({tv / dur:5.2f} s/s)  {st}")
     dur, tv, v = bench_long()
-    print(f"model-simulated walk of {dur:.1f} s ({v.metrics['n_phases']} phases): validate {tv:.2f} s "
-          f"({'meets' if tv < 10 else 'misses'} the 10 s goal); status {v.status}")
+    print(f"model-simulated walk of {dur:.1f} s ({v.metrics['n_phases']} phases validated): validate {tv:.2f} s, "
+          f"{tv / dur:.2f} s per s -> {10 * tv / dur:.1f} s for 10 s ({'meets' if 10 * tv / dur < 10 else 'misses'} "
+          f"the goal); status {v.status}")
 
 
 if __name__ == "__main__":

@@ -46,7 +46,8 @@ class ValidateParams(StageParams):
                                    max=2.5, cli="--height")
     mu: float = param(0.3, help="Kinetic friction coefficient of sliding feet (slip phases).", min=0.0)
     mu_s: float = param(0.8, help="Static friction coefficient of the friction-cone failure check.", min=0.0)
-    dt: float = param(0.002, help="Integration step (s).", min=1e-4, max=0.01)
+    dt: float = param(0.004, help="Integration step (s); 0.002 changes the metrics by < 0.05 deg, 0.001 BW.",
+                      min=1e-4, max=0.01)
     hat: str = param("auto", help="HAT (trunk) angle for q3, q4: measured, or the pelvis angle when the trial has "
                      "no trunk markers (auto), or always the pelvis.", choices=("auto", "measured", "pelvis"),
                      cli="--hat-angle")

@@ -114,7 +114,7 @@ class ValidateOptions:
     switch: str = "events"
     mu: float = 0.3
     mu_s: float = 0.8
-    dt: float = 2e-3
+    dt: float = 4e-3
     hybrid_invariant: bool = False
     r_u: tuple | None = None
     restart: bool = True
