@@ -595,6 +595,14 @@ def test_poincare_map_from_its_terms_checks_the_stored_fixed_point():
     assert any("inconsistent" in t.get_text() for t in bad.axes[0].texts)
 
 
+def test_dataset_rollover_keeps_its_scale():
+    fig = F.plot_dataset_rollover(["s1", "s1", "s2"], [0.30, 640.0, 0.35], [True, False, True])
+    ax = fig.axes[0]
+    pts = [ln for ln in ax.lines if ln.get_marker() == "o" and len(ln.get_xdata())]
+    assert sorted(float(p.get_ydata()[0]) for p in pts) == [30.0, 35.0]   # cm; the 640 m fit is left out
+    assert any("1 poorly conditioned fit(s) with R > 3 m not shown" in t.get_text() for t in ax.texts)
+
+
 def test_broken_lines_at_relabelling():
     t = np.arange(10.0)
     tt, yy = F._broken(t, t ** 2, [3.5, 7.0])

@@ -223,7 +223,8 @@ def plot_cop_circle(cop_ankle: Mapping[str, np.ndarray], circles: Mapping[str, M
             x, y = _circle_xy(c * 100, r * 100)
             ls = "-" if wc else ":"
             color = "k" if key == "pooled" else SIDE_COLOR.get(key, "0.3")
-            ax.plot(x, y, ls, color=color, lw=1.2, label=f"fit {key}: R = {r * 100:.1f} cm" + ("" if wc else "*"))
+            rtxt = f"{r * 100:.1f} cm" if r < 10.0 else f"{r:.3g} m"
+            ax.plot(x, y, ls, color=color, lw=1.2, label=f"fit {key}: R = {rtxt}" + ("" if wc else "*"))
             poor = poor or not wc
             drawn = True
         if frame == "ankle":
@@ -1119,8 +1120,12 @@ def plot_dataset_rollover(subjects: Sequence[str], radius_m: Sequence[float],
     fig = Figure(figsize=(max(3.6, min(12.0, 1.5 + 0.45 * len(names))), 3.0), layout="constrained")
     ax = fig.subplots()
     any_pt = False
+    n_far = 0
     for s, r, wc in zip(subjects, radius_m, well_conditioned):
         if not np.isfinite(r):
+            continue
+        if not wc and r > 3.0:          # a nearly straight arc: the radius means nothing, keep the scale
+            n_far += 1
             continue
         any_pt = True
         ax.plot(names.index(s), r * 100, "o", color="#1f77b4", mfc="#1f77b4" if wc else "none", ms=5)
@@ -1136,6 +1141,9 @@ def plot_dataset_rollover(subjects: Sequence[str], radius_m: Sequence[float],
     ax.set_ylabel("rollover radius (cm)")
     ax.set_xlabel("subject")
     ax.set_title("rollover radius per subject", loc="left")
+    if n_far:
+        ax.text(0.01, 0.01, f"{n_far} poorly conditioned fit(s) with R > 3 m not shown", transform=ax.transAxes,
+                fontsize=6.5, color="0.3")
     if not any_pt:
         _note(ax, "no rollover fit in any trial")
     ax.legend(loc="best", frameon=False)
