@@ -147,22 +147,29 @@ class RecoveryChain:
         Direction of the slip (+1 forward).
     n_grid : int, default 801
         Table size of every phase.
+    trailing : {"free", "auto"}, default "free"
+        Trailing foot at every touchdown: "free" lifts off (paper Sec. 4); "auto" allows the
+        model's 4-row impact when lifting off is impossible, followed at once by toe-off.
     """
 
     def __init__(self, normal: Gait, slip: Gait, recovery: Gait, p: BipedParams, *, mu_slip: float,
                  mu_floor: float = 0.8, mu_slip_static: float | None = None, slip_sign: float = 1.0,
-                 n_grid: int = 801):
+                 n_grid: int = 801, trailing: str = "free"):
         self.normal, self.slip, self.recovery = normal, slip, recovery
         self.params = p
         self.mu_slip = float(mu_slip)
         self.mu_floor = float(mu_floor)
         self.mu_slip_static = self.mu_slip if mu_slip_static is None else float(mu_slip_static)
         self.slip_sign = float(slip_sign)
+        if trailing not in ("free", "auto"):
+            raise HzdError(f"trailing: expected 'free' or 'auto', got {trailing!r}.")
+        self.trailing = trailing
         self.zd_normal = NonslipZeroDynamics(normal, p, n_grid=n_grid)
         self.zd_recovery = NonslipZeroDynamics(recovery, p, n_grid=n_grid)
         self.zd_slip_stick = NonslipZeroDynamics(slip, p, n_grid=n_grid)
         self.slip_zd = SlipZeroDynamics(slip, p, mu=self.mu_slip, slip_sign=self.slip_sign, n_grid=n_grid)
-        self.periodic: PoincareResult = poincare_map(normal, p, mu=self.mu_floor, zd=self.zd_normal)
+        self.periodic: PoincareResult = poincare_map(normal, p, mu=self.mu_floor, zd=self.zd_normal,
+                                                     trailing=trailing)
 
     # --------------------------------------------------------------- helpers
     @staticmethod
@@ -199,7 +206,7 @@ class RecoveryChain:
         return PhaseRecord(name, "S1", g.name, "step", True, message="step completed", **rec), z_end
 
     def _impact(self, name, q9, qd9, gait_to, *, mu, leading):
-        imp = impact_on_surface(q9, qd9, gait_to, self.params, mu=mu, leading=leading)
+        imp = impact_on_surface(q9, qd9, gait_to, self.params, mu=mu, leading=leading, trailing=self.trailing)
         rec = PhaseRecord(name, "impact", gait_to.name, "ok" if imp.valid else "invalid_impact", imp.valid,
                           message=imp.message)
         return rec, imp

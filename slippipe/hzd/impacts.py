@@ -60,7 +60,10 @@ def _qe(q_a, x_s=0.0):
 
 
 def _impact(q9, qdot9, p, *, mu, mu_s, leading, tau=None, trailing="free"):
-    return _m.impact_map(q9, qdot9, p, mu=mu, mu_s=mu_s, tau_imp=tau, leading=leading, trailing=trailing)
+    # relabel=True: in the zero-dynamics chains every touchdown hands the stance to the touching-down foot;
+    # a trailing foot that stays down (4-row impact) toes off at once (Eq. 8, double support neglected, Sec. 4)
+    return _m.impact_map(q9, qdot9, p, mu=mu, mu_s=mu_s, tau_imp=tau, leading=leading, trailing=trailing,
+                         relabel=True)
 
 
 def _resolve_trailing(q9, qdot9, p, *, mu, mu_s, leading, trailing):

@@ -230,11 +230,11 @@ def analyze(phases, p: BipedParams, params: HzdParams, *, measured=None, problem
             try:
                 if params.invariant == "make":
                     slip, _, _ = _invariant(slip, p, previous=normal, leading="slide", mu=params.mu_slip,
-                                            problems=problems)
+                                            problems=problems, trailing=params.trailing)
                     rec_g, _, _ = _invariant(rec_g, p, previous=slip, leading="stick", mu=params.mu_floor,
-                                             problems=problems)
+                                             problems=problems, trailing=params.trailing)
                 chain = RecoveryChain(normal, slip, rec_g, p, mu_slip=params.mu_slip, mu_floor=params.mu_floor,
-                                      mu_slip_static=params.mu_slip_static)
+                                      mu_slip_static=params.mu_slip_static, trailing=params.trailing)
                 if per.exists:
                     recovery = chain.evaluate(per.fixed_point_xi2)
                     if (recovery.failure_phase, recovery.failure_event) == ("slip_impact", "invalid_impact"):
