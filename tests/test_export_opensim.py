@@ -116,6 +116,7 @@ def test_trc_equals_trial_markers(one_sample):
         assert n == len(t)
 
 
+@pytest.mark.slow
 def test_lab_frame_option_writes_lab_coordinates(one_sample, tmp_path):
     h5, _ = one_sample[0]
     res = export_trial(h5, tmp_path, to="opensim", frame="lab")
