@@ -5,7 +5,7 @@ from __future__ import annotations
 import h5py
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
+from scipy.integrate import solve_ivp, trapezoid
 
 import slippipe.model as m
 from slippipe.errors import ParameterError
@@ -85,7 +85,7 @@ def test_closed_form_matches_2d_integration(gaits, chain):
     assert abs(zd.F_minus - 1.0) > 1e-3
     # the time from the closed form: thetadot(theta) integrates to the event time
     th_g = zd.table.theta
-    assert abs(np.trapezoid(1.0 / zd.thetadot(th_g, xi2p), th_g) - sol.t[-1]) < 1e-5 * sol.t[-1]
+    assert abs(trapezoid(1.0 / zd.thetadot(th_g, xi2p), th_g) - sol.t[-1]) < 1e-5 * sol.t[-1]
 
 
 def test_singular_zero_dynamics_are_refused(gaits):

@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.integrate import trapezoid
 
 from .. import model as _m
 from ..model import BipedParams
@@ -169,7 +170,7 @@ def poincare_map(
         th = zd.table.theta
         z = (d2 * z_star - zd.table.V) / zd.table.F
         thdot = np.sqrt(2 * z) / np.abs(zd.table.I)
-        step_time = float(np.trapezoid(1.0 / thdot, th) * sign)
+        step_time = float(trapezoid(1.0 / thdot, th) * sign)
         fx, fn = zd.ground_reaction(th, z)
         grf_ok = bool(np.all(fn > 0) and np.all(np.abs(fx) <= mu_s * fn))
         if not grf_ok:
