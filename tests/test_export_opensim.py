@@ -28,6 +28,7 @@ PUBLIC = REPO.parent / "shared" / "data" / "public"
 PIG_WALKS = (PUBLIC / "btkdata" / "FunctionalWalk.c3d", PUBLIC / "biomechzoo" / "HC002D25.c3d")
 
 osim.Logger.setLevelString("error")
+osim.Logger.removeFileSink()  # OpenSim would otherwise write opensim.log into the working directory
 
 
 def _ingest(paths, out):
