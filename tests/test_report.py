@@ -109,7 +109,6 @@ def build_groups(*, forces=True, model=True, hzd=True, sync="ok", scale=1.0, mod
     """
     t = np.arange(0, DURATION, 1 / RATE)
     tp = np.arange(0, DURATION, 1 / PLATE_RATE)
-    n = len(t)
     groups = {}
     raw_fp = Group({}, {"n_plates": 2 if forces else 0})
     groups["raw"] = Group({"points": Group({"time": Channel(t, "s")}, {"rate_hz": RATE}), "forceplates": raw_fp})
@@ -184,6 +183,7 @@ def build_groups(*, forces=True, model=True, hzd=True, sync="ok", scale=1.0, mod
             pr["x_s"] = Channel(np.column_stack([0.001 * (mt - mt[0]), np.zeros(len(mt))]), "m", "sagittal",
                                 ("x_s", "y_s"))
             pr["stance_side"] = Channel(np.where(mt < 0.75, "left", "right").astype(object), "1")
+            groups["model"].attrs = {"stage": "validate", "stage_version": 1, "stage_params": {"order": 7}}
             groups["model"].items["params"] = Group({}, {"param_shank_length": 0.43, "param_thigh_length": 0.45,
                                                          "param_hat_length": 0.6})
             groups["model"].items["metrics"] = Group({}, {"q_rmse_deg": Q_RMSE_DEG, "q_mean_rmse_deg": 3.5,
@@ -397,6 +397,7 @@ def test_failed_validate_is_flagged(tmp_path):
     assert "S2_01 at t = 0.700 s: friction cone violated" in notes["model_status"]
     assert "model poses use" not in notes.get("stick_figures", "")     # param_ lengths were found
     assert set(res.figures) == {"slip_distance", "stick_figures"}
+    assert "&quot;order&quot;: 7" in Path(res.page).read_text()     # stage_params in the provenance footer
 
 
 def test_grf_model_off_scale_samples_are_marked():

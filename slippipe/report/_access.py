@@ -112,7 +112,8 @@ class TrialView:
 
     def group_params(self, name: str) -> dict:
         """The stage parameters recorded on a group (``params`` attribute), decoded."""
-        p = self.attrs(name).get("params", {})
+        a = self.attrs(name)
+        p = a.get("params", a.get("stage_params", {}))
         if isinstance(p, str):
             try:
                 p = json.loads(p)

@@ -931,22 +931,28 @@ _STAGE_GROUPS = ("raw", "kinematics", "events", "phases", "steps", "coordinates"
                  "model", "hzd")
 
 
+def _stage_state(view: TrialView, g: str, missing: dict) -> tuple[str, str, str]:
+    """(state, css class, details) of one stage group."""
+    if g in view.stale:
+        state, cls, why = "stale", "bad", view.stale[g]
+    elif view.has(g) and g == "model" and str(view.attrs("model/metrics").get("status", "ok")) != "ok":
+        state, cls = "present, failed", "bad"
+        why = "validate failed: " + str(view.attrs("model/metrics").get("failure", "no reason stored"))
+    elif view.has(g) and g not in missing:
+        a = view.attrs(g)
+        state, cls = "present", "ok"
+        why = ", ".join(f"{k} {a[k]}" for k in ("stage", "stage_version", "created") if k in a)
+    elif view.has(g):
+        state, cls, why = "present, not usable", "bad", missing[g]
+    else:
+        state, cls, why = "missing", "missing", missing.get(g, "")
+    return state, cls, why
+
+
 def _stage_table(view: TrialView, missing: dict) -> str:
     rows = []
     for g in _STAGE_GROUPS:
-        if g in view.stale:
-            state, cls, why = "stale", "bad", view.stale[g]
-        elif view.has(g) and g == "model" and str(view.attrs("model/metrics").get("status", "ok")) != "ok":
-            state, cls = "present, failed", "bad"
-            why = "validate failed: " + str(view.attrs("model/metrics").get("failure", "no reason stored"))
-        elif view.has(g) and g not in missing:
-            a = view.attrs(g)
-            state, cls = "present", "ok"
-            why = ", ".join(f"{k} {a[k]}" for k in ("stage", "stage_version", "created") if k in a)
-        elif view.has(g):
-            state, cls, why = "present, not usable", "bad", missing[g]
-        else:
-            state, cls, why = "missing", "missing", missing.get(g, "")
+        state, cls, why = _stage_state(view, g, missing)
         rows.append(f"<tr data-group=\"{g}\" data-state=\"{state}\"><td>/{g}</td><td class=\"{cls}\">{state}</td>"
                     f"<td>{_esc(why)}</td></tr>")
     return ("<table class=\"stages\"><thead><tr><th>group</th><th>state</th><th>details</th></tr></thead><tbody>"
@@ -1135,9 +1141,8 @@ def _write_pdf(page: Path, view: TrialView, trial_id: str, row: dict, secs, miss
         lines += [f"{t:>16}: {format_value(k, row.get(k))}" for k, t, *_ in KEY_FIGURES]
         lines += ["", "stages:"]
         for g in _STAGE_GROUPS:
-            state = "STALE: " + view.stale[g] if g in view.stale else (
-                "missing: " + missing[g] if g in missing else "present")
-            lines.append(f"  /{g}: {state}")
+            state, _, why = _stage_state(view, g, missing)
+            lines.append(f"  /{g}: {state}" + (f" ({why})" if why and state != "present" else ""))
         lines += ["", f"report by slippipe {__version__} on {utc_now()}", "input files:"]
         src = view.root.get("source_files", []) or []
         for s in src if isinstance(src, list) else []:
