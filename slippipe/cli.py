@@ -92,12 +92,16 @@ def stage_options(stage_names, *, prefix: bool = False):
                 opt = _option_name(f)
                 default = f.default
                 help_text = meta["help"]
+                if meta.get("tristate"):
+                    fn = click.option(f"{opt}/{meta['flag']}", dest, default=None,
+                                      help=f"{help_text}  [default: neither, detected]")(fn)
+                    continue
                 if isinstance(default, bool):
                     off = meta.get("flag") or "--no-" + opt[2:]
                     fn = click.option(f"{opt}/{off}", dest, default=None,
                                       help=f"{help_text}  [default: {opt if default else off}]")(fn)
                     continue
-                if meta.get("flag"):
+                if meta.get("flag") and not meta.get("tristate"):
                     fn = click.option(meta["flag"], f"{dest}__off", is_flag=True,
                                       help=f"Turn off {opt} (stage {name}).")(fn)
                 typ = _field_type(f)
@@ -394,30 +398,34 @@ def validate(paths, force, no_hzd, jobs, scheduler, as_json, fail_fast, no_progr
 
 @cli.command(epilog=_EXIT_HELP)
 @click.argument("path", type=click.Path(exists=True, dir_okay=False, path_type=Path))
-@click.option("--sweep", type=click.Choice(["xi2", "b_n"]), default="xi2", show_default=True,
-              help="Parameter swept: the pre-slip xi2 (zero-dynamics momentum) or the impact parameter b_n (Eq. 7).")
-@click.option("--range", "value_range", type=float, nargs=2, default=None, metavar="A B",
-              help="Range of the swept value, relative to the normal gait's fixed point.  [default: per --sweep]")
-@click.option("--n", "n_values", type=click.IntRange(min=2, max=100000), default=100, show_default=True,
-              help="Number of values swept.")
 @click.option("--force", is_flag=True, help="Replace an existing /hzd/sweep.  [default: refuse]")
 @click.option("--json", "as_json", is_flag=True, help="Print the sweep as JSON on stdout.  [default: table]")
-def hzd(path, sweep, value_range, n_values, force, as_json):
+@click.option("--config", "config_file", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None,
+              help="Lab configuration file (TOML).  [default: slippipe.toml of the dataset, if any]")
+@stage_options(("hzd",))
+def hzd(path, force, as_json, config_file, **stage_kwargs):
     """Sweep the slip-recovery chain of a validated trial and print the recovery boundary.
 
     PATH is a trial file on which `slippipe validate` has run (it needs /model).
-    The sweep is written under /hzd/sweep (value, verdict, zeta_final).
+    The sweep (--sweep xi2 or b_n, over --range A B with --n values; xi2 when
+    not given) is written under /hzd/sweep (value, verdict, zeta_final).
 
     \b
     Examples:
-      slippipe hzd processed/sub-sim02/ses-01/..._trial.h5 --sweep xi2 --range 0.5 1.5 --n 50
+      slippipe hzd processed/sub-sim02/ses-01/..._trial.h5 --sweep xi2 --range "0.5 1.5" --n 50
     """
+    import dataclasses as dc
+
     import h5py
 
     from .io.hdf5 import write_groups
     from .io.trialfile import open_trial
     from .stages.hzd import sweep_recovery
 
+    config_values, _ = _load_config([path], config_file)
+    params = collect_params(("hzd",), stage_kwargs, config_values=config_values)["hzd"]
+    if params.sweep == "none":
+        params = dc.replace(params, sweep="xi2")
     with open_trial(path) as t:
         if not t.has("model"):
             raise SlippipeError(f"{path}: /model: missing. Run `slippipe validate` on it first.")
@@ -428,22 +436,29 @@ def hzd(path, sweep, value_range, n_values, force, as_json):
             exists = "hzd/sweep" in f
     if exists and not force:
         raise SlippipeError(f"{path}: /hzd/sweep exists. Use --force to replace it.")
-    result, group = sweep_recovery(model, sweep=sweep, value_range=tuple(value_range) if value_range else None,
-                                   n=n_values)
+    value_range = None
+    if params.range != "auto":
+        try:
+            value_range = tuple(float(x) for x in params.range.replace(",", " ").split())
+        except ValueError:
+            value_range = ()
+        if len(value_range) != 2:
+            raise click.UsageError(f"--range: {params.range!r} is not two numbers 'A B'.")
+    result, group = sweep_recovery(model, sweep=params.sweep, value_range=value_range, n=params.n, params=params)
     write_groups(path, {"hzd/sweep": group}, force=True)
-    values = np.asarray(group["value"].data if "value" in getattr(group, "items", {}) else group.columns["value"])
-    verdicts = list(group["verdict"].data if "verdict" in getattr(group, "items", {}) else group.columns["verdict"])
+    cols = group.columns if hasattr(group, "columns") else {k: v.data for k, v in group.items.items()}
+    values = np.asarray(cols["value"], dtype=float)
+    verdicts = [str(v) for v in cols["verdict"]]
     boundaries = [float(b) for b in np.atleast_1d(getattr(result, "boundaries", []))]
     if as_json:
-        click.echo(json.dumps({"file": str(path), "sweep": sweep, "values": values.tolist(), "verdicts": verdicts,
-                               "boundaries": boundaries}, indent=2, default=_json_default))
+        click.echo(json.dumps({"file": str(path), "sweep": params.sweep, "values": values.tolist(),
+                               "verdicts": verdicts, "boundaries": boundaries}, indent=2, default=_json_default))
         return
-    click.echo(f"{path}: recovery sweep of {sweep}, {len(values)} values")
+    click.echo(f"{path}: recovery sweep of {params.sweep}, {len(values)} values")
     for v, verdict in zip(values, verdicts):
         click.echo(f"  {v:12.5g}  {verdict}")
     if boundaries:
-        click.echo("recovery boundary: " + ", ".join(f"{b:.5g}" for b in boundaries) + " (kg*m^2/s)"
-                   if sweep == "xi2" else "recovery boundary: " + ", ".join(f"{b:.5g}" for b in boundaries))
+        click.echo("recovery boundary: " + ", ".join(f"{b:.5g}" for b in boundaries) + " kg*m^2/s")
     else:
         click.echo("recovery boundary: none in the range (every value gives the same verdict)")
 

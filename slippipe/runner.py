@@ -237,7 +237,7 @@ def _record_digests(f) -> None:
 
 
 def _ingest_owned() -> set[str]:
-    owned = {"raw"}
+    owned = {"raw", "calibration"}
     for name in INGEST_STAGES:
         owned.update(o.split("/")[0] for o in get_stage(name).owns)
     return owned
@@ -270,7 +270,8 @@ def _root_attrs(trial, source: Path, digest: str, entities: dict, log_path: Path
 
 
 def ingest_file(path: str | os.PathLike, out_path: str | os.PathLike, *, trial_id: str,
-                entities: dict | None = None, options: IngestOptions = IngestOptions()) -> TrialResult:
+                entities: dict | None = None, options: IngestOptions = IngestOptions(),
+                calibration: "SessionCalibration | None" = None) -> TrialResult:
     """Ingest one trial: read the raw files, run the ingest stages, write the trial file.
 
     Parameters
@@ -286,6 +287,9 @@ def ingest_file(path: str | os.PathLike, out_path: str | os.PathLike, *, trial_i
         BIDS entities of the name.
     options : IngestOptions
         See :class:`IngestOptions`.
+    calibration : SessionCalibration or None, default None
+        The session's static calibration (:func:`session_calibrations`); applied to the
+        kinematics and stored as ``/calibration`` when it belongs to this trial's subject.
 
     Returns
     -------
@@ -325,6 +329,14 @@ def ingest_file(path: str | os.PathLike, out_path: str | os.PathLike, *, trial_i
             extras["forcelog"] = log
         res.stages = ["raw"]
         root = _root_attrs(trial, path, trial.provenance.get("sha256") or sha256_file(path), entities or {}, log_path)
+        if calibration is not None:
+            applied, note = calibration.applies_to(trial, path)
+            if applied:
+                extras["calibration"] = calibration.calibration
+                groups["calibration"] = calibration.group()
+                res.stages.append("calibration")
+            if note:
+                problems.append(note)
 
         def get(name):
             key = name.strip("/")
@@ -416,6 +428,20 @@ def apply_stages(path: str | os.PathLike, names: Sequence[str], *, params: Mappi
             if existing and not force:
                 raise OutputExistsError(f"{path}: /{existing[0]} exists. Use --force to replace it.")
             ctx = _file_context(path, f, root, allow_stale=allow_stale or force)
+            from_file = ctx._get
+
+            def get(name, from_file=from_file):
+                # groups computed earlier in this run (validate's /model for hzd) before the file's
+                key = name.strip("/")
+                top, _, rest = key.partition("/")
+                if top in groups:
+                    node = groups[top]
+                    return node if not rest else (node[rest] if isinstance(node, Group) and rest in node else None)
+                return from_file(name)
+
+            ctx._get = get
+            for top in {o.split("/")[0] for n in names for o in get_stage(n).owns}:
+                ctx.stale.pop(top, None)   # a stage's own old groups are being replaced
             ctx.problems = []
             run_stages(names, ctx, params, groups, res)
         if not groups:
@@ -591,15 +617,137 @@ def run_batch(fn: Callable, tasks: Sequence, *, describe: Callable[[object], tup
 # ingest batch
 # ------------------------------------------------------------------------------------------------
 
+@dataclass(frozen=True)
+class SessionCalibration:
+    """The static calibration of one session, and whom it applies to.
+
+    Attributes
+    ----------
+    static_path : str
+        The static trial.
+    reason : str
+        Why that trial was taken as the session's static trial.
+    calibration : object or None
+        :class:`slippipe.gait.static.Calibration`, or None when it could not be computed.
+    subject_name : str
+        The C3D subject name of the static trial ("" when it has none).
+    bids : bool
+        The session comes from BIDS entities (sub, ses), not only a folder.
+    error : str
+        Why no calibration could be computed ("" when it was).
+    """
+
+    static_path: str
+    reason: str
+    calibration: object = None
+    subject_name: str = ""
+    bids: bool = False
+    error: str = ""
+
+    def group(self) -> Group:
+        """The ``/calibration`` group."""
+        g = self.calibration.to_group()
+        g.attrs.update({"static_trial": self.static_path, "static_reason": self.reason,
+                        "applied": "foot pitch offsets (kinematics); mass and height for validate"})
+        return g
+
+    def applies_to(self, trial, path: Path) -> tuple[bool, str]:
+        """Whether this calibration is the trial's subject's, and a note for the trial's problems."""
+        if str(path) == self.static_path:
+            return False, ""
+        if self.calibration is None:
+            return False, f"static calibration not applied: {self.static_path}: {self.error}"
+        name = str(trial.subject.name or "")
+        if not self.bids and self.subject_name and name and name != self.subject_name:
+            return False, (f"static calibration not applied: the session's static trial {self.static_path} is of "
+                           f"subject {self.subject_name!r}, this trial of {name!r}")
+        return True, ""
+
+
+_STATIC_TOKENS = ("static", "cal", "calib", "calibration", "standing", "stand")
+
+
+def _named_static(tp) -> str:
+    """Why a trial's name marks it as a static trial ("" when it does not)."""
+    task = str(tp.entities.get("task", "")).lower()
+    if task:
+        return f"BIDS task {task!r}" if task.startswith(("static", "cal", "stand")) else ""
+    import re
+
+    stem = tp.source.name.lower()
+    tokens = [t for t in re.split(r"[^a-z0-9]+", stem) if t]
+    for t in tokens:
+        if t in _STATIC_TOKENS or t.startswith(("static", "calib")):
+            return f"name {tp.source.name!r}"
+    return ""
+
+
+def session_calibrations(tps, *, markerset=None, on_problem: Callable[[str], None] | None = None) -> dict:
+    """The static calibration of each session of a batch.
+
+    A session is a (sub, ses) of BIDS names, else a folder. Its static trial is the
+    first whose name says so (``static``, ``cal``, ``calibration``..., or a BIDS task
+    ``static``/``cal``/``stand``); with no named static trial, a short trial
+    (under 60 s) whose data show no travel and no stepping
+    (:func:`slippipe.gait.static.is_static_trial`). Outside BIDS, a folder may
+    hold several subjects: the calibration is applied only to trials of the
+    same C3D subject name.
+
+    Returns
+    -------
+    dict
+        Trial source path (str) -> :class:`SessionCalibration`; trials of sessions without a
+        static trial are absent.
+    """
+    from .gait.sagittal import KinematicsParams
+    from .gait.static import compute_static_calibration, is_static_trial
+    from .io.c3d import read_trial
+
+    sessions: dict = {}
+    for tp in tps:
+        bids = bool(tp.entities.get("sub"))
+        key = ("bids", tp.entities.get("sub"), tp.entities.get("ses", "")) if bids else ("dir", str(tp.source.parent))
+        sessions.setdefault(key, []).append(tp)
+    out = {}
+    for key, members in sessions.items():
+        named = [(tp, why) for tp in members if (why := _named_static(tp))]
+        static, reason, trial = (named[0][0], named[0][1], None) if named else (None, "", None)
+        if static is None and 1 < len(members) <= 40:
+            for tp in members:
+                try:
+                    t = read_trial(tp.source, trial_id=tp.trial_id)
+                except Exception:  # noqa: BLE001 - the trial's own ingest reports it
+                    continue
+                if t.points.n_samples and float(t.points.time[-1] - t.points.time[0]) < 60.0:
+                    ok, why = is_static_trial(t)
+                    if ok:
+                        static, reason, trial = tp, why, t
+                        break
+        if static is None:
+            continue
+        try:
+            if trial is None:
+                trial = read_trial(static.source, trial_id=static.trial_id)
+            cal = compute_static_calibration(trial, params=KinematicsParams(markerset=markerset))
+            sc = SessionCalibration(str(static.source), reason, cal, str(trial.subject.name or ""), key[0] == "bids")
+        except Exception as exc:  # noqa: BLE001 - a bad static trial is a note, not a failure of the walks
+            sc = SessionCalibration(str(static.source), reason, None, "", key[0] == "bids",
+                                    error=f"{type(exc).__name__}: {exc}" if not isinstance(exc, SlippipeError)
+                                    else str(exc))
+        for tp in members:
+            out[str(tp.source)] = sc
+    return out
+
+
 def _ingest_job(task):
-    path, out, tid, entities, options = task
-    return ingest_file(path, out, trial_id=tid, entities=entities, options=options)
+    path, out, tid, entities, options, calibration = task
+    return ingest_file(path, out, trial_id=tid, entities=entities, options=options, calibration=calibration)
 
 
 def ingest_batch(paths: list[Path], out_dir: Path, *, options: IngestOptions = IngestOptions(), jobs: int = 1,
                  scheduler: str | None = None, executor=None,
                  on_result: Callable[[TrialResult], None] | None = None,
-                 fail_fast: bool = False) -> list[TrialResult]:
+                 fail_fast: bool = False, calibrate: bool = True) -> list[TrialResult]:
     """Ingest many trials; a bad trial is reported, not fatal.
 
     Parameters
@@ -620,6 +768,8 @@ def ingest_batch(paths: list[Path], out_dir: Path, *, options: IngestOptions = I
         Called with each result as it arrives.
     fail_fast : bool, default False
         Stop at the first failed trial.
+    calibrate : bool, default True
+        Find each session's static trial and apply its calibration (:func:`session_calibrations`).
 
     Returns
     -------
@@ -629,7 +779,10 @@ def ingest_batch(paths: list[Path], out_dir: Path, *, options: IngestOptions = I
     from .io.paths import output_path, unique_trial_ids
 
     tps = unique_trial_ids(list(paths))
-    tasks = [(tp.source, output_path(out_dir, tp), tp.trial_id, tp.entities, options) for tp in tps]
+    kin = options.params.get("kinematics")
+    cals = session_calibrations(tps, markerset=getattr(kin, "markerset", None)) if calibrate else {}
+    tasks = [(tp.source, output_path(out_dir, tp), tp.trial_id, tp.entities, options, cals.get(str(tp.source)))
+             for tp in tps]
     own = executor is None
     ex = executor if executor is not None else make_executor(jobs=jobs, scheduler=scheduler)
     try:

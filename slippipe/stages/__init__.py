@@ -30,8 +30,8 @@ STAGES: dict[str, str] = {
 }
 #: The stages ``slippipe ingest`` runs after reading the raw files.
 INGEST_STAGES = ("kinematics", "sync", "events", "kinetics")
-#: Groups written by the raw reader (``ingest`` itself), not by a stage.
-RAW_GROUPS = ("raw",)
+#: Groups written by ``ingest`` itself (the raw reader, the session's static calibration), not by a stage.
+RAW_GROUPS = ("raw", "calibration")
 
 _cache: dict[str, Stage] = {}
 

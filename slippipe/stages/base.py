@@ -87,7 +87,7 @@ def check_option(name: str, value, allowed: Sequence) -> Any:
 
 def param(default, *, help: str, choices: Sequence | None = None, min: float | None = None,
           max: float | None = None, min_open: bool = False, cli: str | None = None, flag: str | None = None,
-          nargs: int | None = None):
+          nargs: int | None = None, tristate: bool = False):
     """Declare one stage parameter (a dataclass field with its documentation).
 
     Parameters
@@ -108,13 +108,16 @@ def param(default, *, help: str, choices: Sequence | None = None, min: float | N
         For booleans: the option that turns the default off (``"--no-filter"``).
     nargs : int or None, default None
         Number of values of a tuple parameter.
+    tristate : bool, default False
+        A ``bool | None`` parameter: `cli` sets True, `flag` sets False, neither leaves None (detect).
 
     Returns
     -------
     dataclasses.Field
     """
     meta = {"help": help, "choices": tuple(choices) if choices is not None else None, "min": min, "max": max,
-            "min_open": min_open, "cli": cli, "flag": flag, "nargs": nargs}
+            "min_open": min_open, "cli": cli, "flag": flag, "nargs": nargs,
+            "tristate": tristate}
     return field(default=default, metadata=meta)
 
 

@@ -25,6 +25,9 @@ class EventsStageParams(StageParams):
                         "only.", choices=("auto", "force", "kinematic", "c3d"), cli="--events")
     threshold_n: float = param(20.0, help="Vertical force threshold for foot contact (N).", min=0.0,
                                min_open=True, cli="--event-threshold")
+    kinematic_method: str = param("zeni-velocity", help="Kinematic events: Zeni et al. 2008 with the strike moved "
+                                  "to the heel's landing by its velocity (zeni-velocity), or plain Zeni (zeni).",
+                                  choices=("zeni-velocity", "zeni"), cli="--kinematic-events")
 
 
 class EventsStage(Stage):
@@ -47,7 +50,8 @@ class EventsStage(Stage):
         sag = ctx.extras.get("sagittal") or Sagittal.from_group(kin, trial=trial)
         shoe = shoe_normal_forces(ctx.optional("forces"))
         evr = compute_events(trial, sagittal=sag, params=EventParams(source=params.source,
-                                                                     threshold_n=params.threshold_n),
+                                                                     threshold_n=params.threshold_n,
+                                                                     kinematic_method=params.kinematic_method),
                              shoe_forces=shoe)
         groups = evr.to_groups()
         n_steps = groups["steps"].n_rows if "steps" in groups else 0

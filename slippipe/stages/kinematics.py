@@ -25,14 +25,21 @@ class KinematicsStageParams(StageParams):
                                     flag="--no-filter")
     max_gap: int = param(10, help="Longest marker gap filled by cubic spline (frames); longer gaps stay NaN.",
                          min=0)
+    plane: str = param("body", help="Sagittal plane: follow the body's heading frame by frame (body), the lab x-y "
+                       "plane (lab), or the plane of the overall progression (progression).",
+                       choices=("body", "lab", "progression"))
+    treadmill: bool | None = param(None, help="The trial is on a treadmill (--treadmill) or overground "
+                                   "(--overground); speeds, slips and kinematic events are then relative to the belt.",
+                                   cli="--treadmill", flag="--overground", tristate=True)
 
 
 class KinematicsStage(Stage):
     """Sagittal kinematics of the 7-link model's segments (no stance labelling: see ``events``)."""
 
     name = "kinematics"
-    version = 2
+    version = 3
     reads = ("raw",)
+    optional = ("calibration",)
     owns = ("kinematics",)
     Params = KinematicsStageParams
     description = "joint centres and sagittal segment angles"
@@ -46,7 +53,11 @@ class KinematicsStage(Stage):
         if trial.points.n_samples < 2 or not trial.marker_labels:
             raise StageSkipped("the trial has no marker trajectories")
         kp = KinematicsParams(markerset=ctx.extras.get("markerset_object", params.markerset),
-                              filter=FilterParams(cutoff_hz=params.cutoff_hz, max_gap=params.max_gap))
+                              filter=FilterParams(cutoff_hz=params.cutoff_hz, max_gap=params.max_gap),
+                              plane=params.plane, treadmill=params.treadmill)
+        calibration = ctx.extras.get("calibration")
+        if calibration is not None:
+            kp = calibration.apply(kp)
         try:
             sag = compute_sagittal(trial, params=kp)
         except MarkerSetError as exc:
