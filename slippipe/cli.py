@@ -527,9 +527,14 @@ def report(paths, out_dir, fmt, jobs, scheduler, as_json, fail_fast, no_progress
               help="Body mass for the .osim model (kg).  [default: /model/params, else the trial's]")
 @click.option("--height", "height_m", type=click.FloatRange(min=0.0, min_open=True), default=None,
               help="Body height for the .osim model (m).  [default: /model/params, else the trial's]")
+@click.option("--frame", type=click.Choice(["sagittal", "lab"]), default="sagittal", show_default=True,
+              help="Coordinates of the OpenSim files: slippipe's sagittal path frame (what the 7-link model "
+                   "moves in), or the lab frame.")
+@click.option("--table", type=click.Choice(["winter", "deleva_m", "deleva_f"]), default="winter", show_default=True,
+              help="Anthropometric table of the .osim model when the trial has no /model/params.")
 @batch_options
-def export(paths, to, out_dir, units, mass_kg, height_m, jobs, scheduler, as_json, fail_fast, no_progress,
-           config_file):
+def export(paths, to, out_dir, units, mass_kg, height_m, frame, table, jobs, scheduler, as_json, fail_fast,
+           no_progress, config_file):
     """Export processed trials for OpenSim, or their tables as CSV/Parquet.
 
     PATHS are trial files (*_trial.h5) or folders holding them. Tables: one
@@ -547,6 +552,7 @@ def export(paths, to, out_dir, units, mass_kg, height_m, jobs, scheduler, as_jso
     options = {}
     if to == "opensim":
         options = {k: v for k, v in (("mass_kg", mass_kg), ("height_m", height_m)) if v is not None}
+        options.update(frame=frame, table=table)
     elif mass_kg is not None or height_m is not None:
         raise click.UsageError("--mass and --height apply to --to opensim only.")
     tasks = [(p, out_dir, to, units, options) for p in files]

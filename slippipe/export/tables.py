@@ -33,8 +33,10 @@ from typing import Iterable
 
 import numpy as np
 
-from ..errors import OutputError, ParameterError
+from ..errors import ParameterError
 from ._common import ExportResult, TrialReader
+
+from ..io.tables import write_table
 
 __all__ = ["TABLE_NAMES", "trial_tables", "export_tables", "export_dataset_tables", "write_table"]
 
@@ -133,46 +135,6 @@ def _metric_unit(name: str) -> str:
     return "1"
 
 
-def write_table(path: str | os.PathLike, df, *, fmt: str, units: dict | None = None,
-                description: str = "") -> Path:
-    """Write one table (and its JSON sidecar of units).
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-        Output file without or with its extension (``.csv``/``.parquet`` is set).
-    df : pandas.DataFrame
-        The table.
-    fmt : {"csv", "parquet"}
-        File format.
-    units : dict or None, default None
-        Column -> unit for the sidecar (``<stem>.json``).
-    description : str, default ""
-        Table description in the sidecar.
-
-    Returns
-    -------
-    Path
-        The table file.
-    """
-    path = Path(path).with_suffix("." + fmt)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        if fmt == "csv":
-            df.to_csv(path, index=False, float_format=None, lineterminator="\n", encoding="utf-8")
-        elif fmt == "parquet":
-            try:
-                df.to_parquet(path, index=False)
-            except ImportError as exc:
-                raise ParameterError("export --to parquet needs pyarrow: pip install 'slippipe[parquet]'.") from exc
-        else:
-            raise ParameterError(f"export: fmt must be 'csv' or 'parquet', got {fmt!r}.")
-        side = {"Description": description,
-                **{c: {"Units": (units or {}).get(c, "1")} for c in df.columns}}
-        path.with_suffix(".json").write_text(json.dumps(side, indent=2) + "\n", encoding="utf-8")
-    except OSError as exc:
-        raise OutputError(f"{path}: cannot write: {exc.strerror or exc}.") from exc
-    return path
 
 
 _DESCRIPTIONS = {
