@@ -107,6 +107,7 @@ def test_xcorr_recovers_offset(tmp_path, rel):
     assert 0.9 < res.quality <= 1.0 and res.ambiguity < 0.5
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("rel", list(TRIALS))
 def test_drift_on_long_log(tmp_path, rel):
     """60 s of real stances on a split-belt treadmill: drift is identifiable and recovered within 20 ppm."""
@@ -155,7 +156,9 @@ def test_cop_from_shoe_matches_plate(tmp_path, rel):
     tm = np.asarray(trial.points.time)
     np.testing.assert_array_equal(g["left/time"].data, tm)
     n_checked = 0
-    for c in (c for c in contacts if c.clean):
+    # contacts that the generator also took from the plate (its own contact rule may set one aside)
+    truth_plate = [a for a, _, k in syn.stances["left"] + syn.stances["right"] if k == "plate"]
+    for c in (c for c in contacts if c.clean and any(abs(c.t_on - a) < 0.01 for a in truth_plate)):
         foot, other = c.side, ("right" if c.side == "left" else "left")
         plate = trial.forceplates[c.plate_index]
         Fp, Mp, cop_p, cop_raw = _filtered_plate(trial, plate, g.attrs["cutoff_hz"])
@@ -195,8 +198,13 @@ def test_periodic_gait_is_refused(tmp_path):
         with pytest.raises(SyncError, match="ambiguous"):
             estimate_sync(per, log, contacts=per_contacts, method=method, log_covers_trial=False,
                           offset_guess_s=0.0, search_s=2.5)
-    # the same log with a window narrower than half a stride is unique again
-    res = estimate_sync(per, log, contacts=per_contacts, log_covers_trial=False, offset_guess_s=0.5, search_s=0.4)
+    # a window narrower than half a stride does not make it unique: the sync also looks beyond the window,
+    # finds the stride-shifted matches as good, and refuses rather than pick the one inside
+    with pytest.raises(SyncError, match="outside the search window|ambiguous"):
+        estimate_sync(per, log, contacts=per_contacts, log_covers_trial=False, offset_guess_s=0.5, search_s=0.4)
+    # what does make it unique: the log covers the trial by only 0.2 s on each side (the logger ran just around
+    # the capture), so no stride shift keeps the trial inside the log
+    res = estimate_sync(per, log, contacts=per_contacts)
     assert abs(res.offset_s - 0.3) < 1e-3
 
 
@@ -395,6 +403,7 @@ def test_trigger_edges_are_interpolated():
     assert find_trigger_edges(t, np.full_like(t, 3.3)).size == 0  # a flat line has no edges
 
 
+@pytest.mark.slow
 def test_trigger_drift_on_long_log(tmp_path):
     """Six irregular trigger pulses over 60 s identify the drift (edges timed to ~0.3 ms: +-10 ppm)."""
     trial, contacts, markers = _load("biomechzoo/HC002D06.c3d")

@@ -767,13 +767,14 @@ def _sync_xcorr(trial, log, contacts, *, lo, hi, ext, ambiguity_ratio, estimate_
                         "subject, or a wrong force unit / calibration.")
     t_c = np.array([r[4] for r in rows])
     tau = np.array([r[5] for r in rows])
-    sig = np.array([r[6] for r in rows])
+    # the lags come from interpolated samples of two clocks: their sampling phases (uniform within a period)
+    # bound how well a lag is known, whatever the noise; a floor of each lag and of the offset
+    phase = math.hypot(1.0 / (math.sqrt(12.0) * log.rate_hz), 1.0 / (math.sqrt(12.0) * trial.analog.rate_hz))
+    sig = np.hypot(np.array([r[6] for r in rows]), phase)
     u = t_c - tau
     est, why = _decide_drift(estimate_drift, u, sig, drift_bound_ppm)
     off, d, s_off, s_d, est, res = _linear_fit(u, tau, sig, estimate_drift=est, drift_bound_ppm=drift_bound_ppm)
-    # the lags come from interpolated samples of two clocks: their sampling phases (uniform within a period,
-    # the same for every contact) bound how well the offset is known, whatever the noise; kept as a floor
-    s_off = math.hypot(s_off, 1.0 / (math.sqrt(12.0) * log.rate_hz), 1.0 / (math.sqrt(12.0) * trial.analog.rate_hz))
+    s_off = math.hypot(s_off, phase)
     # every contact's lag must lie inside the window (with the drift slack): no answer from outside it
     span = float(t_log[-1] - t_log[0])
     slack = 2.5 * h + drift_bound_ppm * 1e-6 * span

@@ -582,7 +582,7 @@ def repeat_gait(trial: Trial, *, contacts: Sequence | None = None, duration_s: f
     """A long treadmill-like trial made of a real trial's clean plate stances (one plate per foot).
 
     Each stance of a foot is the real clean plate stance of that foot (or the other foot's, mirrored
-    about a plane 9 cm to its side), time-warped to a stride drawn with coefficient of variation
+    about a plane 9 cm to its side and lasting 4 % longer), time-warped to a stride drawn with coefficient of variation
     ``stride_cv``, with its markers and COP moved back with the belt; plate moments are transported
     exactly (``M_new = M + (c + delta - c_new) x F``). Swing markers follow a smooth made-up path.
 
@@ -640,6 +640,9 @@ def repeat_gait(trial: Trial, *, contacts: Sequence | None = None, duration_s: f
         c, z_mirror = source[f]
         plate = trial.forceplates[c.plate_index]
         D = float(c.t_off - c.t_on)
+        # a mirrored foot is not an exact copy of the other (gait asymmetry of a few percent): its stance
+        # lasts 4 % longer, or the two feet's |F| would be indistinguishable half a stride apart
+        D_new = D * (1.04 if z_mirror is not None else 1.0)
         pf, pm, pcop, pfree = (np.asarray(a, dtype=float) for a in (plate.force, plate.moment, plate.cop,
                                                                       plate.free_moment))
         pcentre = np.asarray(plate.centre, dtype=float).copy()
@@ -652,7 +655,7 @@ def repeat_gait(trial: Trial, *, contacts: Sequence | None = None, duration_s: f
         centre_new = np.array([0.0, float(pcentre[1]), float(np.nanmedian(src_pts["heel"][:, 2]))])
         starts = []
         t = 0.3 + phase[f] * stride
-        while t + D + _EDGE_S < duration_s - 0.3:
+        while t + D_new + _EDGE_S < duration_s - 0.3:
             T = stride * (1.0 + stride_cv * rng.standard_normal())
             starts.append((t, T))
             t += T
@@ -662,7 +665,7 @@ def repeat_gait(trial: Trial, *, contacts: Sequence | None = None, duration_s: f
         x_land = float(np.nanmedian(src_pts["heel"][(pt >= c.t_on) & (pt < c.t_off), 0]))
         prev_end = None
         for t0, T in starts:
-            Dk = D * T / stride
+            Dk = D_new * T / stride
             sel = (ta >= t0 - _EDGE_S) & (ta < t0 + Dk + _EDGE_S)
             t_real = c.t_on + (ta[sel] - t0) * D / Dk
             d_all = np.outer(-belt_speed_m_s * (ta[sel] - t0), fwd) + np.array([-x_land, 0.0, 0.0])
