@@ -5,7 +5,9 @@ Profiles:
 * quick (default, part of ``make test``, under a minute): 24 mutated C3D files of the small seeds and 8
   mutated force logs;
 * long (``SLIPPIPE_FUZZ=long``, for ``make fuzz``): ``SLIPPIPE_FUZZ_CASES`` cases (default 2,000: three
-  quarters C3D, one quarter force logs) plus 200 damaged trial files through ``slippipe info``.
+  quarters C3D, one quarter force logs) plus 200 damaged trial files through ``slippipe info``;
+  ``SLIPPIPE_FUZZ_START`` offsets the case seeds (to split a run over processes) and
+  ``SLIPPIPE_FUZZ_LOG=<file>`` appends one line per case.
 
 Each case is reproducible from its seed (printed on failure with what was mutated). A hypothesis test
 drives the same mutators with shrinking on the fastest seed file.
@@ -28,6 +30,9 @@ from fuzz.oracle import check_outputs, run_cli
 
 LONG = os.environ.get("SLIPPIPE_FUZZ", "") == "long"
 N_LONG = int(os.environ.get("SLIPPIPE_FUZZ_CASES", "2000"))
+#: first case index (to split a long run over processes) and a progress file (one line per case)
+START = int(os.environ.get("SLIPPIPE_FUZZ_START", "0"))
+PROGRESS = os.environ.get("SLIPPIPE_FUZZ_LOG", "")
 TIMEOUT_S, MAX_MB = 30.0, 500.0
 #: seed files: Intel/DEC/MIPS, integer/float, with plates, with Plug-in Gait feet, header events, zip
 C3D_SEEDS = ["c3dorg/Eb015pi.c3d", "c3dorg/Eb015pr.c3d", "c3dorg/Eb015si.c3d", "c3dorg/gait-raw.c3d",
@@ -88,6 +93,17 @@ def _trialfile_case(i: int, tmp: Path, good: Path) -> list[str]:
     return [f"trial-file case {i} ({'; '.join(what)}): {b}" for b in out.problems(timeout_s=TIMEOUT_S, max_mb=MAX_MB)]
 
 
+def _run_cases(kind: str, fn, n: int, *args) -> list[str]:
+    failures = []
+    for i in range(START, START + n):
+        bad = fn(i, *args)
+        failures += bad
+        if PROGRESS:
+            with open(PROGRESS, "a") as fh:
+                fh.write(f"{kind} {i} {'ok' if not bad else 'FAIL ' + ' | '.join(bad)}\n")
+    return failures
+
+
 def _report(kind: str, n: int, failures: list[str]) -> None:
     print(f"\n{kind}: {n} cases, {len(failures)} failures")
     for f in failures[:50]:
@@ -103,14 +119,14 @@ def _warm(tmp_path_factory):
 
 def test_fuzz_c3d_quick(tmp_path):
     n = 24 if not LONG else (3 * N_LONG) // 4
-    failures = [f for i in range(n) for f in _c3d_case(i, tmp_path)]
+    failures = _run_cases("c3d", _c3d_case, n, tmp_path)
     _report("C3D", n, failures)
     assert not failures
 
 
 def test_fuzz_forcelog_quick(tmp_path):
     n = 8 if not LONG else N_LONG - (3 * N_LONG) // 4
-    failures = [f for i in range(n) for f in _log_case(i, tmp_path)]
+    failures = _run_cases("forcelog", _log_case, n, tmp_path)
     _report("force log", n, failures)
     assert not failures
 
@@ -122,7 +138,7 @@ def test_fuzz_trialfile_long(tmp_path):
     code = run_cli(["ingest", str(LOG_SAMPLE), "-o", str(good_dir), *INGEST_ARGS]).code
     assert code == 0
     good = next(good_dir.rglob("*.h5"))
-    failures = [f for i in range(200) for f in _trialfile_case(i, tmp_path, good)]
+    failures = _run_cases("trialfile", _trialfile_case, 200, tmp_path, good)
     _report("trial file", 200, failures)
     assert not failures
 
