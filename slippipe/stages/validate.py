@@ -167,7 +167,11 @@ def trial_data_from_context(ctx: StageContext, *, hat: str = "auto"):
     com = _marker_com(points, rot, kin, time) if points else None
     data = TrialData(trial_id=str(ctx.root.get("trial_id", "trial")), time=time, q=q, stance=stance,
                      intervals=intervals, grf=grf, slips=tuple(slips), x_s=x_s, com=com)
+    cal = ctx.optional("calibration")
+    cal_attrs = dict(cal.attrs) if cal is not None and hasattr(cal, "attrs") else {}
     inputs = {"points": points, "trial_mass_kg": float(ctx.root.get("subject_mass_kg", float("nan"))),
+              "static_mass_kg": float(cal_attrs.get("mass_kg", float("nan"))),
+              "static_height_m": float(cal_attrs.get("height_m", float("nan"))),
               "trial_height_m": float(ctx.root.get("subject_height_m", float("nan"))),
               "plate_mass_kg": plate_mass, "foot_fits": foot_fits}
     return data, inputs
@@ -211,7 +215,7 @@ class ValidateStage(Stage):
     name = "validate"
     version = 1
     reads = ("coordinates", "phases", "kinematics", "kinetics")
-    optional = ("slips", "events", "steps")
+    optional = ("slips", "events", "steps", "calibration")
     owns = ("model",)
     Params = ValidateParams
     description = "virtual constraints, closed-loop hybrid simulation, model vs experiment"

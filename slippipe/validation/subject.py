@@ -1,10 +1,11 @@
 """The subject's model: mass, height, segment lengths and foot geometry, with their sources (issue 12, step 1).
 
-Precedence of the body mass: the trial (C3D) value, then the session's static calibration,
+Precedence of the body mass: the trial (C3D) value, then the session's static calibration
+(``/calibration``),
 then the force plates (mean vertical force over a whole single-support stance on one plate
 is the body weight), then ``--mass``. ``--mass``/``--height`` given explicitly win over all.
-Without any, the trial is refused. Height: the trial, then ``--height``, then an estimate
-from the markers (see :func:`height_from_markers`).
+Without any, the trial is refused. Height: ``--height``, the trial, the static calibration,
+then an estimate from the markers (see :func:`height_from_markers`).
 
 Segment lengths (thigh, shank, HAT) come from the measured joint centres (median over the
 frames where they are visible), the masses and inertias from the anthropometric table.
@@ -19,6 +20,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.integrate import trapezoid
 
 from slippipe.errors import ParameterError
 from slippipe.model import BipedParams, from_height_mass
@@ -94,7 +96,7 @@ def mass_from_plates(time, fn, contacts, *, gravity: float = GRAVITY, min_durati
         m = (time >= t0) & (time <= t1) & np.isfinite(fn)
         if m.sum() < 10:
             continue
-        vals.append(np.trapezoid(fn[m], time[m]) / (time[m][-1] - time[m][0]) / gravity)
+        vals.append(trapezoid(fn[m], time[m]) / (time[m][-1] - time[m][0]) / gravity)
     return float(np.median(vals)) if vals else float("nan")
 
 
@@ -184,7 +186,8 @@ def foot_geometry(fits: dict, *, source: str = "auto"):
 
 
 def build_subject(*, points: dict | None, trial_mass_kg=float("nan"), trial_height_m=float("nan"),
-                  static_mass_kg=float("nan"), plate_mass_kg=float("nan"), mass_kg: float | None = None,
+                  static_mass_kg=float("nan"), static_height_m=float("nan"), plate_mass_kg=float("nan"),
+                  mass_kg: float | None = None,
                   height_m: float | None = None, table: str = "winter", foot_fits: dict | None = None,
                   foot_source: str = "auto", where: str = "trial") -> SubjectModel:
     """Build the subject's :class:`BipedParams` with recorded sources.
@@ -196,8 +199,8 @@ def build_subject(*, points: dict | None, trial_mass_kg=float("nan"), trial_heig
         ``mid_hip``).
     trial_mass_kg, trial_height_m : float
         From the C3D (NaN when absent).
-    static_mass_kg : float
-        From the session's static calibration (NaN when absent).
+    static_mass_kg, static_height_m : float
+        From the session's static calibration (``/calibration``; NaN when absent).
     plate_mass_kg : float
         From :func:`mass_from_plates` (NaN when not possible).
     mass_kg, height_m : float, optional
@@ -238,6 +241,8 @@ def build_subject(*, points: dict | None, trial_mass_kg=float("nan"), trial_heig
         height, sources["height"] = float(height_m), "--height"
     elif ok(trial_height_m):
         height, sources["height"] = float(trial_height_m), "trial (C3D subject height)"
+    elif ok(static_height_m):
+        height, sources["height"] = float(static_height_m), "static calibration of the session"
     else:
         height = height_from_markers(points)
         if not ok(height):
