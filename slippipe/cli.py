@@ -325,17 +325,17 @@ def _stage_available(name: str) -> bool:
 
 
 def _model_summary(groups: dict) -> dict:
+    """Key figures of /model and /hzd for the validate table (picklable: a module-level function)."""
     out = {}
-    model = groups.get("model")
-    if model is not None and "metrics" in model:
-        m = model["metrics"].attrs
-        for k in ("status", "failure", "q_rmse_deg", "q1_rmse_time_deg", "fn_rmse_bw", "fn_rmse_bw_id",
-                  "duration_ratio", "completed_fraction"):
-            if k in m:
-                out[k] = m[k]
+    try:
+        from .stages.validate import summarize
+    except ImportError:
+        summarize = None
+    if summarize is not None and groups.get("model") is not None:
+        out.update({k: v for k, v in summarize(groups).items() if v is not None})
     hzd = groups.get("hzd")
     if hzd is not None:
-        for k in ("fixed_point_xi2", "multiplier", "stable", "recovery"):
+        for k in ("fixed_point_xi2", "multiplier", "stable", "recovery", "failure_phase", "failure_event"):
             if k in hzd.attrs:
                 out[f"hzd_{k}"] = hzd.attrs[k]
     return out
@@ -378,18 +378,29 @@ def validate(paths, force, no_hzd, jobs, scheduler, as_json, fail_fast, no_progr
             v = r.summary.get(key)
             if v is None:
                 return "-"
+            if isinstance(v, bool):
+                return "stable" if v else "unstable"
             if isinstance(v, (list, tuple)):
                 v = float(np.nanmean(np.asarray(v, dtype=float)))
             return f.format(v) if isinstance(v, (int, float)) else str(v)
         return get
 
-    cols = [("q deg", 6, fmt("q_rmse_deg", "{:.1f}")), ("q1 t", 5, fmt("q1_rmse_time_deg", "{:.1f}")),
-            ("Fn BW", 6, fmt("fn_rmse_bw")), ("Fn id", 6, fmt("fn_rmse_bw_id")),
-            ("dur", 5, fmt("duration_ratio")), ("done", 5, fmt("completed_fraction"))]
-    _finish(results, as_json, cols, lambda r: "; ".join(x for x in (str(r.summary.get("status", "")),
-                                                                      str(r.summary.get("failure", "") or ""),
-                                                                      str(r.summary.get("hzd_recovery", "") or ""))
-                                                         if x))
+    cols = [("q deg", 6, fmt("q_mean_rmse_deg", "{:.1f}")), ("q1 t deg", 8, fmt("q1_rmse_time_deg", "{:.1f}")),
+            ("Fn BW", 6, fmt("fn_rmse_bw")), ("Fn r", 5, fmt("fn_r")), ("ID BW", 6, fmt("fn_rmse_bw_id")),
+            ("COM BW", 6, fmt("fn_rmse_bw_com")), ("dur", 5, fmt("duration_ratio")),
+            ("SS done", 7, fmt("ss_completed_fraction_ok")), ("HZD", 8, fmt("hzd_stable"))]
+
+    def note(r):
+        parts = [str(r.summary.get("status", ""))]
+        if r.summary.get("hzd_recovery"):
+            parts.append(f"recovery: {r.summary['hzd_recovery']}")
+        if r.summary.get("failure"):
+            parts.append(str(r.summary["failure"]).split(";")[0])
+        if r.skipped_stages:
+            parts.append("; ".join(f"{k} skipped: {v}" for k, v in r.skipped_stages.items()))
+        return "; ".join(p for p in parts if p)
+
+    _finish(results, as_json, cols, note)
 
 
 # ------------------------------------------------------------------------------------------------

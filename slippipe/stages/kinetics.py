@@ -130,7 +130,10 @@ def _two_frames(compute, foot: dict, shank: dict, ctx: StageContext, prefix: str
             g.items[s].items["rollover"] = roll
             g.items[s].items["cop_shank"] = g_roll.items[s].items["cop_ankle"]
     if "circle" in g_roll.items:
-        g.items["rollover"] = g_roll.items["circle"]
+        pooled = g_roll.items["circle"]
+        pooled.attrs["frame"] = "shank"   # the pooled fit of the shank-frame paths (per side: shank_<side>)
+        pooled.attrs["fit_window"] = [0.0, 0.8]
+        g.items["rollover"] = pooled
     g.attrs["rollover_definition"] = ("circle fit of the COP in the shank-based ankle frame (origin ankle joint "
                                       "centre, y along the shank), heel contact to 80 % of stance; Hansen et al. 2004")
     _check_convex(g, ctx, prefix)
