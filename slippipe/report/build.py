@@ -226,6 +226,13 @@ def _missing_reasons(view: TrialView) -> dict[str, str]:
         out["sync"] = "no shoe force log paired with this trial" if not has_log else "force log not synchronized"
     elif not _bool(view.attrs("sync").get("success", False)):
         out["sync"] = "sync refused: " + str(view.attrs("sync").get("message", "no reason stored"))
+    if not view.has("forces"):
+        if not has_log:
+            out["forces"] = "no shoe force log paired with this trial"
+        elif "sync" in out:
+            out["forces"] = "shoe forces not placed on the mocap clock: " + out["sync"]
+        else:
+            out["forces"] = "shoe forces not computed"
     if not view.has("model"):
         out["model"] = "validate has not been run on this file (`slippipe validate`)"
     if not view.has("hzd"):

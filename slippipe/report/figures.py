@@ -1021,7 +1021,7 @@ def plot_event_timeline(events, *, t_range: tuple[float, float] | None = None, i
         for src in sources:
             if ((events["side"] == side) & (events["source"] == src)).any():
                 rows.append((side, src))
-    fig = _figure(7.0, 0.9 + 0.28 * max(len(rows), 2), left=1.15, right=1.3, bottom=0.45, top=0.25)
+    fig = _figure(7.0, 0.9 + 0.28 * max(len(rows), 2), left=1.15, right=1.55, bottom=0.45, top=0.25)
     ax = fig.subplots()
     ax.grid(False)
     shade_phases(ax, intervals)
@@ -1030,7 +1030,7 @@ def plot_event_timeline(events, *, t_range: tuple[float, float] | None = None, i
         sel = events[(events["side"] == side) & (events["source"] == src)]
         for kind, grp in sel.groupby("kind"):
             mk = _KIND_MARKER.get(kind, "D")
-            lab = kind if kind in _KIND_MARKER else f"C3D '{kind}'"
+            lab = kind if kind in _KIND_MARKER else f"C3D '{kind[:12]}{'...' if len(kind) > 12 else ''}'"
             ax.plot(grp["time"], np.full(len(grp), i), mk, color=SIDE_COLOR.get(side, "0.3"), ms=6,
                     mfc="none" if kind == "foot_off" else SIDE_COLOR.get(side, "0.3"),
                     label=lab if lab not in kinds_seen else None)
