@@ -217,7 +217,7 @@ def run_stages(names: Sequence[str], ctx: StageContext, params: Mapping[str, Sta
 
 def _record_digests(f) -> None:
     """Fill the digests of every stage group's ``inputs`` from the file about to be committed."""
-    from .io.hdf5 import _read_attrs, _set_attrs, group_digest
+    from .io.hdf5 import DIGEST_VERSION, _read_attrs, _set_attrs, group_digest
 
     cache: dict[str, str] = {}
     for key in f.keys():
@@ -231,7 +231,7 @@ def _record_digests(f) -> None:
             if item.get("digest") is None and name in f:
                 if name not in cache:
                     cache[name] = group_digest(f[name])
-                item = {"group": name, "digest": cache[name]}
+                item = {"group": name, "digest": cache[name], "digest_version": DIGEST_VERSION}
             new.append(item)
         _set_attrs(f[key], {"inputs": new})
 
@@ -352,8 +352,18 @@ def ingest_file(path: str | os.PathLike, out_path: str | os.PathLike, *, trial_i
         res.n_steps = int(ctx.extras.get("n_steps", 0))
         res.sync = ctx.extras.get("sync_summary", "")
         root["problems"] = list(ctx.problems)
+        keep = None
+        if out_path.exists():  # carry over the groups of other stages, never stale ingest groups
+            import h5py
+
+            try:
+                with h5py.File(out_path, "r") as f_old:
+                    owned = _ingest_owned()
+                    keep = [k for k in f_old.keys() if k not in owned]
+            except OSError:
+                keep = None
         write_trial_file(out_path, groups, root_attrs=root, force=options.force, compress=options.compress,
-                         keep=None, finalize=_record_digests)
+                         keep=keep, finalize=_record_digests)
         res.status, res.output, res.problems = "ok", str(out_path), list(ctx.problems)
         res.summary = {"n_steps": res.n_steps, "sync": res.sync}
     except BaseException as exc:  # noqa: BLE001 - every failure becomes a result

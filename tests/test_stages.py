@@ -216,3 +216,36 @@ def test_missing_input_group_is_a_clear_error(tmp_path, ingested, toy_registered
         del f["coordinates"]
     res = apply_stages(path, ["toy"])
     assert res.status == "failed" and "coordinates" in res.error
+
+
+def test_reingest_replaces_a_version_1_file_and_keeps_foreign_groups(ingested, tmp_path):
+    path = tmp_path / ingested.name
+    shutil.copy(ingested, path)
+    with h5py.File(path, "a") as f:
+        f.attrs["format_version"] = 1
+        f.create_group("lab_notes").attrs["who"] = "me"
+        del f["kinetics"]   # an ingest group of the old file must not survive a re-ingest that recomputes it
+    r = ingest_file(SAMPLE, path, trial_id="sub-btk01_ses-01_task-walk_run-01",
+                    options=IngestOptions(force=True, params={"kinetics": KineticsStageParams(n_boot=0)}))
+    assert r.status == "ok", r.error
+    with open_trial(path) as t:
+        assert t.root["format_version"] == 2
+        assert t.attrs("lab_notes")["who"] == "me" and t.has("kinetics")
+
+
+def test_a_digest_of_another_definition_is_not_called_stale(ingested, tmp_path):
+    path = tmp_path / ingested.name
+    shutil.copy(ingested, path)
+    with h5py.File(path, "a") as f:
+        inputs = json.loads(f["kinetics"].attrs["inputs"])
+        for item in inputs:
+            item["digest"] = "0" * 32
+        f["kinetics"].attrs["inputs"] = json.dumps(inputs)
+    with open_trial(path) as t:
+        assert "kinetics" in t.stale          # same definition, another digest: stale
+    with h5py.File(path, "a") as f:
+        for item in inputs:
+            item["digest_version"] = 999
+        f["kinetics"].attrs["inputs"] = json.dumps(inputs)
+    with open_trial(path) as t:
+        assert "kinetics" not in t.stale      # another definition: not compared

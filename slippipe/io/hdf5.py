@@ -62,6 +62,9 @@ FORMAT_VERSION = 2
 #: Attributes that describe how a group was made, not what it holds: excluded from content digests.
 PROVENANCE_ATTRS = ("stage", "stage_version", "slippipe_version", "created", "modified", "stage_params",
                     "inputs", "__json__", "__lists__")
+#: Version of :func:`group_digest`'s definition, recorded with every input digest: a digest of
+#: another version is not compared (the group is reported as "not checked", not as stale).
+DIGEST_VERSION = 1
 #: Numeric datasets with at least this many elements are compressed (LZF + shuffle) unless disabled.
 COMPRESS_MIN_SIZE = 1024
 _JSON_KEY = "__json__"
@@ -392,7 +395,13 @@ def write_trial_file(path: str | os.PathLike, groups: dict[str, Group], *, root_
         raise OutputExistsError(f"{path}: output exists. Use --force to replace it.")
     old = path if path.exists() else None
     if old is not None:
-        check_format(old)
+        try:
+            old_format = read_root_attrs(old).get("format")
+        except (OSError, InputFileError):
+            old_format = None
+        if old_format != FORMAT:
+            raise OutputExistsError(f"{path}: exists and is not a slippipe trial file; it is not replaced. "
+                                    "Move it away or choose another output folder.")
     tmp = _tmp_path(path)
     try:
         with h5py.File(tmp, "w", track_order=True) as f:

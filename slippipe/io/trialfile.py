@@ -23,7 +23,7 @@ import numpy as np
 
 from ..errors import InputFileError
 from ..trial import Channel, Event, ForcePlate, Group, Stream, Subject, Table, Trial
-from .hdf5 import _read_attrs, _read_node, check_format, group_digest
+from .hdf5 import DIGEST_VERSION, _read_attrs, _read_node, check_format, group_digest
 
 __all__ = ["open_trial", "TrialFile", "raw_groups", "trial_from_groups", "find_stale", "STEP_JOIN_TOLERANCE_S"]
 
@@ -195,6 +195,8 @@ def find_stale(f: h5py.File) -> dict[str, str]:
             if name not in f:
                 stale[key] = f"its input /{name} is gone"
                 break
+            if item.get("digest_version", DIGEST_VERSION) != DIGEST_VERSION:
+                continue  # recorded with another digest definition: cannot be compared, not called stale
             if item.get("digest") and digest(name) != item["digest"]:
                 stale[key] = f"its input /{name} changed after it was computed"
                 break
