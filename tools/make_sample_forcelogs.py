@@ -35,7 +35,9 @@ def main() -> None:
     for rel, (offset, drift, seed) in SAMPLES.items():
         c3d = ROOT / "raw" / rel
         trial = read_trial(c3d)
-        syn = synthesize_forcelog(trial, rate_hz=500.0, offset_s=offset, drift_ppm=drift, seed=seed)
+        # short packet losses only: a long dropout inside a stance makes the events stage report a spurious
+        # foot off at the gap (NaN read as unloaded; reported in issue 10), which these samples should not show
+        syn = synthesize_forcelog(trial, rate_hz=500.0, offset_s=offset, drift_ppm=drift, n_long_gaps=0, seed=seed)
         out = c3d.with_name(c3d.name.replace("tracksys-vicon_motion.c3d", "tracksys-forceshoe_motion.csv"))
         write_forcelog(out, **syn.write_kwargs(), digits=5)
         truth[rel] = {"forcelog": out.name, "offset_s": offset, "drift_ppm": drift, "rate_hz": 500.0, "seed": seed}
