@@ -192,3 +192,32 @@ def test_recovered_files_ingest(tmp_path, capsys):
         code = main(["ingest", str(public_file(rel)), "-o", str(tmp_path / "out"), "--no-progress"])
         err = capsys.readouterr().err
         assert code == 0, err
+
+
+# ----------------------------------------------------------------------------------------------
+# found by the fuzzer (tests/fuzz): exit 70 before the fix
+# ----------------------------------------------------------------------------------------------
+def test_embedded_nul_in_labels_is_removed(tmp_path, capsys):
+    """A NUL byte inside a label (HDF5 strings cannot hold one: 'VLEN strings do not support embedded NULLs')."""
+    buf = bytearray(public_file(SEED).read_bytes())
+    r = _record(bytes(buf), "POINT", "LABELS")
+    buf[r.data_at + 1] = 0  # second character of the first label
+    path = _write(tmp_path, bytes(buf))
+    c = read_c3d(path)
+    assert all("\x00" not in lab for lab in c.all_point_labels)
+    code, err = _cli_exit(path, tmp_path, capsys)
+    assert code == 0, err
+
+
+def test_analog_scale_undecodable_ignores_plates(tmp_path, capsys):
+    """ANALOG:SCALE with 0 bytes per element: noted, analog stored unscaled, no plate computed (not exit 70)."""
+    buf = bytearray(public_file(SEED).read_bytes())
+    r = _record(bytes(buf), "ANALOG", "SCALE")
+    buf[r.bpe_at] = 0
+    path = _write(tmp_path, bytes(buf))
+    t = read_trial(path)
+    assert not t.forceplates
+    assert any("ANALOG:SCALE cannot be decoded" in p and "force plates are ignored" in p
+               for p in t.provenance["problems"])
+    code, err = _cli_exit(path, tmp_path, capsys)
+    assert code == 0, err

@@ -79,9 +79,9 @@ class Parameter:
     def strings(self) -> list[str]:
         """Decode as a list of strings (stripped)."""
         if not self.dimensions:
-            return [self.raw.decode("latin-1").strip()] if self.raw else []
+            return [self.raw.decode("latin-1").replace("\x00", "").strip()] if self.raw else []
         if len(self.dimensions) == 1:
-            return [self.raw[: self.dimensions[0]].decode("latin-1").rstrip("\x00 ").strip()]
+            return [self.raw[: self.dimensions[0]].decode("latin-1").replace("\x00", "").strip()]
         width = self.dimensions[0]
         count = int(np.prod(self.dimensions[1:]))
         out = []
@@ -91,7 +91,7 @@ class Parameter:
                 text = chunk.decode("utf-8")
             except UnicodeDecodeError:
                 text = chunk.decode("latin-1")
-            out.append(text.rstrip("\x00 ").strip())
+            out.append(text.replace("\x00", "").strip())  # embedded NULs: HDF5 strings cannot hold them
         return out
 
     def string(self) -> str:
@@ -765,7 +765,12 @@ def read_c3d(path: str | os.PathLike) -> C3DContents:
         k = 1
         while p is not None:
             if not p.is_string:
-                off_vals.append(np.ravel(p.uint16(dtypes) if unsigned else p.numbers(dtypes)))
+                try:
+                    off_vals.append(np.ravel(p.uint16(dtypes) if unsigned else p.numbers(dtypes)))
+                except ValueError as exc:
+                    problems.append(f"ANALOG:OFFSET{k if k > 1 else ''} cannot be decoded ({exc}); analog offsets "
+                                    "unknown: the force plates are ignored")
+                    contents.analog_scale_unknown = True
             k += 1
             p = contents.get(f"ANALOG:OFFSET{k}")
         if off_vals:
@@ -777,7 +782,12 @@ def read_c3d(path: str | os.PathLike) -> C3DContents:
         k = 1
         while p is not None:
             if not p.is_string:
-                sc_vals.append(np.ravel(p.numbers(dtypes)))
+                try:
+                    sc_vals.append(np.ravel(p.numbers(dtypes)))
+                except ValueError as exc:
+                    problems.append(f"ANALOG:SCALE{k if k > 1 else ''} cannot be decoded ({exc}); analog values are "
+                                    "stored unscaled (factor 1) and the force plates are ignored")
+                    contents.analog_scale_unknown = True
             k += 1
             p = contents.get(f"ANALOG:SCALE{k}")
         if sc_vals:
@@ -847,7 +857,7 @@ def _read_events(contents: C3DContents, header) -> list:
     else:
         try:
             for t, lab in header.events:
-                events.append((float(t), str(lab).strip(), ""))
+                events.append((float(t), str(lab).replace("\x00", "").strip(), ""))
         except (ValueError, TypeError, IndexError):
             contents.problems.append("header event block unreadable; ignored")
     bad = [e for e in events if not (np.isfinite(e[0]) and abs(e[0]) < 1e7)]
