@@ -131,6 +131,8 @@ def _two_values(f: dataclasses.Field):
     if isinstance(d, bool):
         return (not d), d
     kind = cfg._field_kind(f)[0]
+    if kind == "bool":          # bool | None (detected when None): both explicit values
+        return True, False
     lo, hi = meta.get("min"), meta.get("max")
     if kind == "int":
         base = d if d is not None else (lo or 0)
