@@ -30,7 +30,7 @@ test-all: $(STAMP)
 
 ## fuzz: the long fuzz profile (>= 2,000 mutated inputs)
 fuzz: $(STAMP)
-	SLIPPIPE_FUZZ=long $(BIN)/python -m pytest -q tests/fuzz
+	SLIPPIPE_FUZZ=long $(BIN)/python -m pytest tests/fuzz -q -s
 
 ## bench: speed figures as ratios against baselines measured in the same run
 bench: $(STAMP)

@@ -120,6 +120,10 @@ def _describe_trialfile(path: Path) -> dict:
                      "lab_frame": attrs.get("lab_frame") if isinstance(attrs.get("lab_frame"), dict) else {},
                      "lab_rotation": attrs.get("lab_rotation"),
                      "problems": problems if isinstance(problems, list) else [str(problems)]}
+        for key in ("subject_mass_kg", "subject_height_m"):
+            if key in attrs and attrs[key] is not None and not isinstance(attrs[key], (int, float)):
+                raise InputFileError(path, f"root attribute {key}", f"is {attrs[key]!r}, not a number.",
+                                     "Re-create the file with `slippipe ingest --force`.")
         out["groups"] = t.groups
         out["stages"] = {g: {"stage": p.get("stage"), "version": p.get("stage_version"), "created": p.get("created"),
                              "stale": t.stale.get(g, "")} for g, p in t.stages.items()}

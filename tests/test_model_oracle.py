@@ -81,7 +81,7 @@ def test_oracle_stamp_is_current():
 def test_regenerated_oracle_matches_file():
     # Re-derive with sympy (about 2-3 s): identical text for the stamped sympy
     # version (the generation is deterministic), else identical numbers.
-    sympy = pytest.importorskip("sympy")
+    import sympy  # a test dependency: a missing one must fail, not skip
     from slippipe.model import derive
 
     source = derive.generate_source()

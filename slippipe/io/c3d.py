@@ -31,6 +31,7 @@ from __future__ import annotations
 import hashlib
 import io
 import os
+import re
 import struct
 import warnings
 import zipfile
@@ -965,6 +966,32 @@ def _forceplate_geometry(contents: C3DContents):
     return plates
 
 
+_EVENT_CODES = {"HS": "foot_strike", "FS": "foot_strike", "IC": "foot_strike", "ON": "foot_strike",
+                "TO": "foot_off", "FO": "foot_off", "OFF": "foot_off"}
+
+
+def _event_kind_side(label: str, context: str) -> tuple[str, str]:
+    """Kind and side of a C3D event from its label and context.
+
+    Vicon writes ``Foot Strike`` / ``Foot Off`` with context ``Left``/``Right``;
+    other systems write codes such as ``LHS``, ``RTO``, ``LON``, ``ROFF`` in the
+    label, or, with an empty label, in the context. A label that is not a known
+    gait event is kept as it is.
+    """
+    lab, ctx = label.strip(), context.strip()
+    side = {"left": "left", "right": "right"}.get(ctx.lower(), "")
+    kind = {"foot strike": "foot_strike", "foot off": "foot_off"}.get(lab.lower())
+    if kind is not None:
+        return kind, side
+    code = lab if lab else ctx
+    m = re.fullmatch(r"([LR])[._ ]?(HS|FS|IC|ON|TO|FO|OFF)", code.upper())
+    if m and (not side or side == {"L": "left", "R": "right"}[m.group(1)]):
+        return _EVENT_CODES[m.group(2)], {"L": "left", "R": "right"}[m.group(1)]
+    if not lab and ctx and not side and ctx.lower() != "general":
+        return ctx, ""
+    return lab, side
+
+
 def read_trial(path: str | os.PathLike, *, fz_min_n: float = 20.0, trial_id: str | None = None):
     """Read a C3D file as a :class:`~slippipe.trial.Trial` in SI units and the standard lab frame.
 
@@ -1072,8 +1099,7 @@ def read_trial(path: str | os.PathLike, *, fz_min_n: float = 20.0, trial_id: str
 
     events = []
     for t_s, label, ctx in c.events:
-        side = {"left": "left", "right": "right"}.get(ctx.strip().lower(), "")
-        kind = {"foot strike": "foot_strike", "foot off": "foot_off"}.get(label.strip().lower(), label.strip())
+        kind, side = _event_kind_side(label, ctx)
         events.append(Event(t_s, kind, side, "c3d"))
     events.sort(key=lambda e: e.time)
 

@@ -102,6 +102,7 @@ def plate_axes(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.column_stack([x, y, z]), c.mean(axis=0)
 
 
+@np.errstate(invalid="ignore", over="ignore")  # NaN/inf samples stay NaN/inf: no warning
 def compute_plate_wrench(channels: np.ndarray, geometry: PlateGeometry, *, moment_to_nm: float) -> tuple[np.ndarray, np.ndarray]:
     """Force and moment applied to the plate, about the surface centre.
 
@@ -163,6 +164,7 @@ def compute_plate_wrench(channels: np.ndarray, geometry: PlateGeometry, *, momen
     return force, moment
 
 
+@np.errstate(invalid="ignore", over="ignore")  # NaN/inf samples stay NaN/inf: no warning
 def compute_cop(force: np.ndarray, moment: np.ndarray, *, fz_min_n: float = 20.0) -> tuple[np.ndarray, np.ndarray]:
     """Centre of pressure on the plate surface, and the free moment.
 

@@ -53,7 +53,7 @@ class SyncStage(Stage):
         markers = _markerset(ctx)
         try:
             sync = estimate_sync(trial, log, method=params.method, search_s=params.search_s,
-                                 threshold_n=params.threshold_n)
+                                 threshold_n=params.threshold_n, markers=markers)
         except SyncError as exc:
             ctx.problem(f"force log not synchronized: {exc}")
             ctx.extras["sync_summary"] = f"refused: {exc}"

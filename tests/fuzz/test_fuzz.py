@@ -131,15 +131,14 @@ def test_fuzz_forcelog_quick(tmp_path):
     assert not failures
 
 
-@pytest.mark.skipif(not LONG, reason="long profile only (SLIPPIPE_FUZZ=long): `slippipe info` on damaged trial "
-                    "files is the lead's part of issue 10")
-def test_fuzz_trialfile_long(tmp_path):
+def test_fuzz_trialfile_quick(tmp_path):
+    n = 12 if not LONG else 200
     good_dir = tmp_path / "good"
     code = run_cli(["ingest", str(LOG_SAMPLE), "-o", str(good_dir), *INGEST_ARGS]).code
     assert code == 0
     good = next(good_dir.rglob("*.h5"))
-    failures = _run_cases("trialfile", _trialfile_case, 200, tmp_path, good)
-    _report("trial file", 200, failures)
+    failures = _run_cases("trialfile", _trialfile_case, n, tmp_path, good)
+    _report("trial file", n, failures)
     assert not failures
 
 
