@@ -64,6 +64,9 @@ def _same(got, want, where, rel):
         for i, (a, b) in enumerate(zip(got, want)):
             _same(a, b, f"{where}[{i}]", rel)
     elif isinstance(want, float) and isinstance(got, (int, float)) and not isinstance(got, bool):
-        assert math.isclose(got, want, rel_tol=rel, abs_tol=1e-9), f"{where}: {got} != {want}"
+        if math.isnan(want):
+            assert math.isnan(got), f"{where}: {got} != nan"
+        else:
+            assert math.isclose(got, want, rel_tol=rel, abs_tol=1e-9), f"{where}: {got} != {want}"
     else:
         assert got == want, f"{where}: {got!r} != {want!r}"
