@@ -671,7 +671,8 @@ def read_c3d(path: str | os.PathLike) -> C3DContents:
         else:
             values = block.view(dtypes.float32)
         values = values.reshape(n_frames, frame_words) if frame_words else np.zeros((n_frames, 0))
-        pts = values[:, : 4 * n_points].reshape(n_frames, n_points, 4).astype(np.float64)
+        with np.errstate(invalid="ignore"):  # signalling NaNs of damaged float data stay NaN, silently
+            pts = values[:, : 4 * n_points].reshape(n_frames, n_points, 4).astype(np.float64)
         word4 = pts[..., 3]
         with np.errstate(invalid="ignore"):
             invalid = ~(word4 >= 0) | ~np.all(np.isfinite(pts[..., :3]), axis=-1)
@@ -759,7 +760,8 @@ def read_c3d(path: str | os.PathLike) -> C3DContents:
         unsigned = bool(fmt) and fmt[0].strip().upper() == "UNSIGNED"
         if not is_float and unsigned:
             araw = araw.view(dtypes.uint16)
-        araw = araw.astype(np.float64, order="C")
+        with np.errstate(invalid="ignore"):
+            araw = araw.astype(np.float64, order="C")
         offsets = np.zeros(n_analog)
         p = contents.get("ANALOG:OFFSET")
         off_vals = []
@@ -1085,8 +1087,9 @@ def read_trial(path: str | os.PathLike, *, fz_min_n: float = 20.0, trial_id: str
             centre_lab = R @ centre
             # Plate channels hold the reaction on the subject in plate axes (Fz < 0 while loaded, z down),
             # as every vendor of the public set writes them; see docs/hdf5.md.
-            force = force_p @ R_pl.T
-            moment = moment_p @ R_pl.T
+            with np.errstate(invalid="ignore", over="ignore"):  # NaN/inf samples of damaged channels stay so
+                force = force_p @ R_pl.T
+                moment = moment_p @ R_pl.T
             cop = cop_p @ R_pl.T + centre_lab
             corners_lab = g.corners @ R.T
             if rot_p[:, 2] @ (R.T @ np.array([0.0, 1.0, 0.0])) > 0:
