@@ -29,6 +29,17 @@ GROUPS = ("raw", "kinematics", "sync", "forces", "events", "plate_contacts", "sl
 VOLATILE_ATTRS = {"created", "modified", "slippipe_version", "inputs", "source_files", "__json__", "__lists__"}
 
 
+def _relative(v):
+    """Paths inside the repository written relative to it: the summaries hold for any clone."""
+    if isinstance(v, str):
+        return v.replace(str(ROOT) + "/", "")
+    if isinstance(v, list):
+        return [_relative(x) for x in v]
+    if isinstance(v, dict):
+        return {k: _relative(x) for k, x in v.items()}
+    return v
+
+
 def summarize_attrs(obj) -> dict:
     """Every attribute, decoded, as JSON-able values (numbers, strings, lists, dicts)."""
     from slippipe.io.hdf5 import _jsonable, _read_attrs
@@ -37,7 +48,7 @@ def summarize_attrs(obj) -> dict:
     for k, v in _read_attrs(obj).items():
         if k in VOLATILE_ATTRS:
             continue
-        v = _jsonable(v)
+        v = _relative(_jsonable(v))
         if isinstance(v, float) and not math.isfinite(v):
             v = str(v)
         out[k] = v
