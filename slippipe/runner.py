@@ -698,8 +698,8 @@ def session_calibrations(tps, *, markerset=None, on_problem: Callable[[str], Non
     A session is a (sub, ses) of BIDS names, else a folder. Its static trial is the
     first whose name says so (``static``, ``cal``, ``calibration``..., or a BIDS task
     ``static``/``cal``/``stand``); with no named static trial, a short trial
-    (under 60 s) whose data show no travel and no stepping
-    (:func:`slippipe.gait.static.is_static_trial`). Outside BIDS, a folder may
+    (under 60 s, among the session's three smallest files) whose data show no travel and
+    no stepping (:func:`slippipe.gait.static.is_static_trial`). Outside BIDS, a folder may
     hold several subjects: the calibration is applied only to trials of the
     same C3D subject name.
 
@@ -722,8 +722,11 @@ def session_calibrations(tps, *, markerset=None, on_problem: Callable[[str], Non
     for key, members in sessions.items():
         named = [(tp, why) for tp in members if (why := _named_static(tp))]
         static, reason, trial = (named[0][0], named[0][1], None) if named else (None, "", None)
-        if static is None and 1 < len(members) <= 40:
-            for tp in members:
+        if static is None and len(members) > 1:
+            # a static recording is short: read only the three smallest files (the batch must not read
+            # every trial twice in this process before dispatching them)
+            by_size = sorted(members, key=lambda tp: tp.source.stat().st_size if tp.source.exists() else 0)
+            for tp in by_size[:3]:
                 try:
                     t = read_trial(tp.source, trial_id=tp.trial_id)
                 except Exception:  # noqa: BLE001 - the trial's own ingest reports it
