@@ -249,3 +249,11 @@ def test_a_digest_of_another_definition_is_not_called_stale(ingested, tmp_path):
         f["kinetics"].attrs["inputs"] = json.dumps(inputs)
     with open_trial(path) as t:
         assert "kinetics" not in t.stale      # another definition: not compared
+
+
+def test_a_stage_without_run_cannot_be_made():
+    class NoRun(Stage):
+        name, owns = "norun", ("norun",)
+
+    with pytest.raises(TypeError, match="abstract"):
+        NoRun()

@@ -21,6 +21,7 @@ and writes the groups.
 
 from __future__ import annotations
 
+import abc
 import dataclasses
 import difflib
 from collections.abc import Callable, Mapping, Sequence
@@ -280,10 +281,11 @@ class StageContext:
         self.problems.append(text)
 
 
-class Stage:
+class Stage(abc.ABC):
     """Base class of the pipeline's stages (see the module docstring).
 
-    Subclasses set the class attributes and implement :meth:`run`.
+    Subclasses set the class attributes and implement :meth:`run`; a subclass
+    without ``run`` cannot be instantiated.
     """
 
     name: ClassVar[str] = ""
@@ -294,9 +296,9 @@ class Stage:
     Params: ClassVar[type[StageParams]] = StageParams
     description: ClassVar[str] = ""
 
+    @abc.abstractmethod
     def run(self, ctx: StageContext, params: StageParams) -> dict[str, Group | Table | Channel]:
         """Compute the stage's groups; return only groups it owns."""
-        raise NotImplementedError
 
     def __call__(self, ctx: StageContext, params: StageParams | None = None) -> dict:
         """Run with checks: the parameters' type and that only owned groups come back."""
