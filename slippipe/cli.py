@@ -76,17 +76,24 @@ def _option_name(f: dataclasses.Field) -> str:
     return f.metadata.get("cli") or "--" + f.name.replace("_", "-")
 
 
-def stage_options(stage_names, *, prefix: bool = False):
-    """A decorator adding the click options of the named stages' parameters."""
+def _params_class(name: str):
+    """Parameters class of a configuration table: a stage's, or ``ingest``/``export``'s (ImportError if absent)."""
+    from .params import COMMAND_TABLES
     from .stages import get_stage
+
+    return COMMAND_TABLES[name] if name in COMMAND_TABLES else get_stage(name).Params
+
+
+def stage_options(stage_names, *, prefix: bool = False):
+    """A decorator adding the click options of the named stages' (or command tables') parameters."""
 
     def deco(fn):
         for name in reversed(list(stage_names)):
             try:
-                stage = get_stage(name)
+                params_cls = _params_class(name)
             except ImportError:
                 continue
-            for f in reversed(stage.Params.fields_info()):
+            for f in reversed(params_cls.fields_info()):
                 meta = f.metadata
                 dest = f"{name}__{f.name}"
                 opt = _option_name(f)
@@ -117,17 +124,15 @@ def stage_options(stage_names, *, prefix: bool = False):
 
 def collect_params(stage_names, kwargs: dict, *, config_values: dict | None = None) -> dict:
     """Stage parameters from the CLI keyword arguments (consumed from `kwargs`) over the configuration file."""
-    from .stages import get_stage
-
     out = {}
     config_values = config_values or {}
     for name in stage_names:
         try:
-            stage = get_stage(name)
+            params_cls = _params_class(name)
         except ImportError:
             continue
         values = dict(config_values.get(name, {}))
-        for f in stage.Params.fields_info():
+        for f in params_cls.fields_info():
             key = f"{name}__{f.name}"
             v = kwargs.pop(key, None)
             off = kwargs.pop(f"{key}__off", None)
@@ -137,7 +142,7 @@ def collect_params(stage_names, kwargs: dict, *, config_values: dict | None = No
                 continue
             if v is not None:
                 values[f.name] = tuple(v) if isinstance(v, (list, tuple)) else v
-        out[name] = stage.Params.from_mapping(values, where=f"[{name}]")
+        out[name] = params_cls.from_mapping(values, where=f"[{name}]")
     return out
 
 
@@ -245,16 +250,9 @@ _INGEST = ("kinematics", "sync", "events", "kinetics")
 @click.option("--force", is_flag=True, help="Replace the groups ingest writes in existing trial files (other "
               "stages' groups are kept, and marked stale if their inputs changed).  [default: keep files, "
               "report 'skipped']")
-@click.option("--fz-min", "fz_min_n", type=click.FloatRange(min=0.0), default=20.0, show_default=True,
-              help="Force-plate COP is NaN where |vertical force| is below this (N).")
-@click.option("--forcelog-rate", "forcelog_rate_hz", type=click.FloatRange(min=0.0, min_open=True), default=None,
-              help="Sampling rate of headerless force logs without a JSON sidecar (Hz).  [default: from the sidecar]")
-@click.option("--compress/--no-compress", default=True,
-              help="LZF-compress large datasets (lossless).  [default: --compress]")
-@stage_options(_INGEST)
+@stage_options(("ingest",) + _INGEST)
 @batch_options
-def ingest(paths, out_dir, force, fz_min_n, forcelog_rate_hz, compress, jobs, scheduler, as_json, fail_fast,
-           no_progress, config_file, **stage_kwargs):
+def ingest(paths, out_dir, force, jobs, scheduler, as_json, fail_fast, no_progress, config_file, **stage_kwargs):
     """Read C3D trials (and their shoe force logs) and write one HDF5 file per trial.
 
     PATHS are C3D files (or .c3d.zip) or folders searched recursively. The
@@ -278,12 +276,13 @@ def ingest(paths, out_dir, force, fz_min_n, forcelog_rate_hz, compress, jobs, sc
         raise SlippipeError(f"no C3D files found in {', '.join(str(p) for p in paths)}. "
                             "Pass .c3d files or folders holding them.")
     config_values, _ = _load_config(paths, config_file)
-    params = collect_params(_INGEST, stage_kwargs, config_values=config_values)
+    params = collect_params(("ingest",) + _INGEST, stage_kwargs, config_values=config_values)
+    reader = params.pop("ingest")
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise SlippipeError(f"{out_dir}: is not a folder. Pass an output folder with -o.")
-    options = IngestOptions(fz_min_n=fz_min_n, force=force, compress=compress, debug=_State.debug,
-                            forcelog_rate_hz=forcelog_rate_hz, params=params)
+    options = IngestOptions(fz_min_n=reader.fz_min_n, force=force, compress=reader.compress, debug=_State.debug,
+                            forcelog_rate_hz=reader.forcelog_rate_hz, params=params)
     results = _run_with_progress(f"ingest {len(files)} trial(s)", len(files),
                                  lambda cb: ingest_batch(files, out_dir, options=options, jobs=jobs,
                                                          scheduler=scheduler, on_result=cb, fail_fast=fail_fast),
@@ -532,24 +531,20 @@ def report(paths, out_dir, fmt, jobs, scheduler, as_json, fail_fast, no_progress
               help="OpenSim files (.trc, .mot, ExternalLoads .xml, .osim, tool setups) or the tables.")
 @click.option("-o", "--output", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=Path("exports"),
               show_default=True, help="Output folder.")
-@click.option("--units", type=click.Choice(["m", "mm"]), default="m", show_default=True,
-              help="Length unit of the .trc markers (OpenSim only).")
 @click.option("--mass", "mass_kg", type=click.FloatRange(min=0.0, min_open=True), default=None,
               help="Body mass for the .osim model (kg).  [default: /model/params, else the trial's]")
 @click.option("--height", "height_m", type=click.FloatRange(min=0.0, min_open=True), default=None,
               help="Body height for the .osim model (m).  [default: /model/params, else the trial's]")
-@click.option("--frame", type=click.Choice(["sagittal", "lab"]), default="sagittal", show_default=True,
-              help="Coordinates of the OpenSim files: slippipe's sagittal path frame (what the 7-link model "
-                   "moves in), or the lab frame.")
-@click.option("--table", type=click.Choice(["winter", "deleva_m", "deleva_f"]), default="winter", show_default=True,
-              help="Anthropometric table of the .osim model when the trial has no /model/params.")
+@stage_options(("export",))
 @batch_options
-def export(paths, to, out_dir, units, mass_kg, height_m, frame, table, jobs, scheduler, as_json, fail_fast,
-           no_progress, config_file):
+def export(paths, to, out_dir, mass_kg, height_m, jobs, scheduler, as_json, fail_fast, no_progress, config_file,
+           **export_kwargs):
     """Export processed trials for OpenSim, or their tables as CSV/Parquet.
 
     PATHS are trial files (*_trial.h5) or folders holding them. Tables: one
-    file per table per trial, plus one dataset-wide file per table.
+    file per table per trial, plus one dataset-wide file per table. The
+    [export] table of slippipe.toml sets the defaults of the options below
+    --height.
 
     \b
     Examples:
@@ -560,13 +555,15 @@ def export(paths, to, out_dir, units, mass_kg, height_m, frame, table, jobs, sch
     from .runner import call_batch, export_job
 
     files = _trial_files(paths)
+    config_values, _ = _load_config(paths, config_file)
+    params = collect_params(("export",), export_kwargs, config_values=config_values)["export"]
     options = {}
     if to == "opensim":
         options = {k: v for k, v in (("mass_kg", mass_kg), ("height_m", height_m)) if v is not None}
-        options.update(frame=frame, table=table)
+        options.update(frame=params.frame, table=params.table, ik_markers=params.ik_markers)
     elif mass_kg is not None or height_m is not None:
         raise click.UsageError("--mass and --height apply to --to opensim only.")
-    tasks = [(p, out_dir, to, units, options) for p in files]
+    tasks = [(p, out_dir, to, params.units, options) for p in files]
     results = _run_with_progress(f"export {len(files)} trial(s)", len(files),
                                  lambda cb: call_batch(export_job, tasks, describe=lambda t: (t[0], Path(t[0]).name),
                                                        jobs=jobs, scheduler=scheduler, on_result=cb,
@@ -589,7 +586,7 @@ def export(paths, to, out_dir, units, mass_kg, height_m, frame, table, jobs, sch
               "[default: on]")
 @click.option("--config", "config_file", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None,
               help="Lab configuration file (TOML).  [default: slippipe.toml of the dataset of PATHS, if any]")
-@stage_options(("kinematics", "sync", "events", "kinetics", "validate", "hzd"))
+@stage_options(("ingest", "kinematics", "sync", "events", "kinetics", "validate", "hzd", "export"))
 def config(paths, show, config_file, **stage_kwargs):
     """Show the effective per-stage configuration: defaults, slippipe.toml, options.
 
@@ -604,13 +601,12 @@ def config(paths, show, config_file, **stage_kwargs):
     from . import config as config_mod
     from .stages import stage_names
 
-    names = [n for n in ("kinematics", "sync", "events", "kinetics", "validate", "hzd") if n in stage_names()]
+    names = ["ingest"] + [n for n in ("kinematics", "sync", "events", "kinetics", "validate", "hzd")
+                          if n in stage_names()] + ["export"]
     file_values, file_path = config_mod.find_and_load(list(paths) or [Path.cwd()], config_file)
     cli_values: dict = {}
     for name in names:
-        from .stages import get_stage
-
-        for f in get_stage(name).Params.fields_info():
+        for f in _params_class(name).fields_info():
             key = f"{name}__{f.name}"
             v = stage_kwargs.pop(key, None)
             off = stage_kwargs.pop(f"{key}__off", None)

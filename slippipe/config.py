@@ -15,6 +15,11 @@ parameters (:class:`slippipe.stages.base.StageParams` fields)::
     [validate]
     order = 5
 
+Besides the stages, ``[ingest]`` holds the raw reader's options
+(:class:`slippipe.params.ReaderParams`: ``fz_min_n``, ``forcelog_rate_hz``,
+``compress``) and ``[export]`` those of ``slippipe export``
+(:class:`slippipe.params.ExportParams`).
+
 Where it is found: ``--config FILE``, else ``slippipe.toml`` in the dataset
 root, which is the first common parent of the inputs, walking up until a
 folder holds a ``slippipe.toml`` (used) or a ``dataset_description.json``
@@ -52,6 +57,7 @@ __all__ = [
     "resolve_params",
     "resolve_all",
     "format_config",
+    "params_classes",
 ]
 
 #: File name searched for in the dataset root.
@@ -134,16 +140,23 @@ def find_config(paths: Sequence[str | os.PathLike], config_file: str | os.PathLi
 # ----------------------------------------------------------------------------------------------
 # Reading and checking
 # ----------------------------------------------------------------------------------------------
-def _stage_params_classes() -> dict[str, type]:
-    """Registered stage name -> its Params class (stages whose module imports)."""
+def params_classes() -> dict[str, type]:
+    """Every configuration table -> its parameters class, in pipeline order.
+
+    ``[ingest]`` (the raw reader, :class:`slippipe.params.ReaderParams`), the
+    registered stages whose module imports, then ``[export]``
+    (:class:`slippipe.params.ExportParams`).
+    """
+    from .params import COMMAND_TABLES
     from .stages import STAGES, get_stage
 
-    out = {}
+    out = {"ingest": COMMAND_TABLES["ingest"]}
     for name in STAGES:
         try:
             out[name] = get_stage(name).Params
         except ImportError:
             continue
+    out["export"] = COMMAND_TABLES["export"]
     return out
 
 
@@ -269,7 +282,7 @@ def load_config(path: str | os.PathLike) -> dict[str, dict[str, Any]]:
         raise ConfigError(path, "file", "is not UTF-8 text.", "Save it as UTF-8.") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(path, "TOML", f"syntax error: {exc}.", "See https://toml.io.") from None
-    classes = _stage_params_classes()
+    classes = params_classes()
     out: dict[str, dict[str, Any]] = {}
     for stage, table in raw.items():
         if not isinstance(table, dict):
@@ -278,11 +291,11 @@ def load_config(path: str | os.PathLike) -> dict[str, dict[str, Any]]:
         if stage not in classes:
             from .stages import STAGES
 
-            known = list(STAGES)
-            if stage in known:  # registered but not installed (optional dependency)
+            known = ["ingest", *STAGES, "export"]
+            if stage in STAGES:  # registered but not installed (optional dependency)
                 raise ConfigError(path, f"[{stage}]", f"the {stage} stage is not available in this installation.",
                                   "Install it or remove the table.")
-            raise ConfigError(path, f"[{stage}]", f"unknown stage {stage!r}; stages are "
+            raise ConfigError(path, f"[{stage}]", f"unknown table {stage!r}; tables are "
                               f"{', '.join(known)}.{_suggest(stage, known)}", "Rename or remove the table.")
         out[stage] = _check_table(path, stage, table, classes[stage])
     return out
@@ -371,7 +384,7 @@ def resolve_all(stage_names: Sequence[str] | None = None, *, file_values: Mappin
     Parameters
     ----------
     stage_names : sequence of str or None, default None
-        Stages (default: every available stage, in pipeline order).
+        Tables (default: ``ingest``, every available stage in pipeline order, ``export``).
     file_values, cli_values : mapping of str to mapping, or None
         Per stage, as in :func:`resolve_params`.
     file_path : path-like or None, default None
@@ -382,7 +395,7 @@ def resolve_all(stage_names: Sequence[str] | None = None, *, file_values: Mappin
     dict of str to (StageParams, dict)
         Stage name -> (params, sources), the input of :func:`format_config`.
     """
-    classes = _stage_params_classes()
+    classes = params_classes()
     names = list(classes) if stage_names is None else list(stage_names)
     file_values = file_values or {}
     cli_values = cli_values or {}

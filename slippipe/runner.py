@@ -329,6 +329,8 @@ def ingest_file(path: str | os.PathLike, out_path: str | os.PathLike, *, trial_i
             extras["forcelog"] = log
         res.stages = ["raw"]
         root = _root_attrs(trial, path, trial.provenance.get("sha256") or sha256_file(path), entities or {}, log_path)
+        root["reader_params"] = {"fz_min_n": float(options.fz_min_n), "forcelog_rate_hz": options.forcelog_rate_hz,
+                                 "compress": bool(options.compress)}
         if calibration is not None:
             applied, note = calibration.applies_to(trial, path)
             if applied:

@@ -7,6 +7,7 @@ import json
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from slippipe import config as cfg
@@ -76,7 +77,7 @@ def test_load_real_stages_and_conversions(tmp_path):
 
 @pytest.mark.parametrize("text, match", [
     ('[kinematics]\ncutof_hz = 6.0\n', r"slippipe.toml: \[kinematics\]: unknown key 'cutof_hz'.*Did you mean 'cutoff_hz'"),
-    ('[kinematic]\ncutoff_hz = 6.0\n', r"\[kinematic\]: unknown stage 'kinematic'.*Did you mean 'kinematics'"),
+    ('[kinematic]\ncutoff_hz = 6.0\n', r"\[kinematic\]: unknown table 'kinematic'.*Did you mean 'kinematics'"),
     ('[kinematics]\nmax_gap = "ten"\n', r"slippipe.toml: \[kinematics\]: max_gap = 'ten': expected an integer, got str"),
     ('[kinematics]\nmax_gap = 2.5\n', r"\[kinematics\]: max_gap = 2.5: expected an integer, got float"),
     ('[sync]\nmethod = "xcor"\n', r"\[sync\]: .*'xcor' is not allowed.*Did you mean 'xcorr'"),
@@ -156,7 +157,7 @@ def _two_values(f: dataclasses.Field):
 
 def _real_stage_params():
     out = []
-    for name, cls in cfg._stage_params_classes().items():
+    for name, cls in cfg.params_classes().items():
         for f in dataclasses.fields(cls):
             if f.metadata:
                 out.append(pytest.param(name, cls, f, id=f"{name}.{f.name}"))
@@ -170,7 +171,7 @@ def test_every_registered_stage_is_covered():
     from slippipe.stages import INGEST_STAGES
 
     covered = {p.values[0] for p in REAL}
-    assert set(INGEST_STAGES) <= covered
+    assert set(INGEST_STAGES) | {"ingest", "export"} <= covered
 
 
 @pytest.mark.parametrize("stage, cls, f", REAL)
@@ -258,8 +259,8 @@ def test_cli_config_show_equals_format_config(tmp_path, capsys):
     path = _write(tmp_path, '[kinematics]\ncutoff_hz = 8.0\n[sync]\nmethod = "xcorr"\n')
     assert main(["config", "--show", "--config", str(path), "--max-gap", "3"]) == 0
     out = capsys.readouterr().out
-    names = [n for n in ("kinematics", "sync", "events", "kinetics", "validate", "hzd")
-             if n in cfg._stage_params_classes()]
+    names = [n for n in ("ingest", "kinematics", "sync", "events", "kinetics", "validate", "hzd", "export")
+             if n in cfg.params_classes()]
     expect = format_config(cfg.resolve_all(names, file_values=load_config(path),
                                            cli_values={"kinematics": {"max_gap": 3}}, file_path=path))
     assert out.strip() == expect.strip()
@@ -273,3 +274,57 @@ def test_cli_config_unknown_key_exit_1_names_the_file(tmp_path, capsys):
     assert main(["config", "--show", "--config", str(path)]) == 1
     err = capsys.readouterr().err
     assert str(path) in err and "Did you mean 'threshold_bw'" in err and err.count("\n") == 1
+
+
+# ----------------------------------------------------------------------------------------------
+# The command tables: [ingest] (the raw reader) and [export]
+# ----------------------------------------------------------------------------------------------
+@pytest.mark.slow
+def test_ingest_and_export_tables_drive_the_commands(tmp_path, capsys):
+    """`[ingest]` and `[export]` of slippipe.toml reach the reader, the writer and the exporter; options win."""
+    if not RAW.is_dir():
+        pytest.skip("raw/ sample trials absent")
+    import shutil
+
+    import h5py
+
+    from slippipe.cli import main
+
+    c3d = next(p for p in sorted(RAW.rglob("*.c3d")) if "sim" not in p.name)
+    data = tmp_path / "study"
+    (data / "motion").mkdir(parents=True)
+    for f in c3d.parent.glob(c3d.name.split("_tracksys")[0] + "*"):
+        shutil.copy2(f, data / "motion" / f.name)
+    (data / "slippipe.toml").write_text('[ingest]\nfz_min_n = 35.0\ncompress = false\n'
+                                        '[export]\nunits = "mm"\nik_markers = "joint-centres"\n')
+    out = tmp_path / "processed"
+    assert main(["ingest", str(data), "-o", str(out), "--no-progress", "--fz-min", "30"]) == 0
+    (h5,) = sorted(out.rglob("*_trial.h5"))
+    with h5py.File(h5) as f:
+        reader = json.loads(f.attrs["reader_params"]) if isinstance(f.attrs["reader_params"], str) \
+            else dict(f.attrs["reader_params"])
+        assert reader == {"fz_min_n": 30.0, "forcelog_rate_hz": None, "compress": False}   # option > file
+        compressed = []
+        f.visititems(lambda n, o: compressed.append(n) if isinstance(o, h5py.Dataset) and o.compression else None)
+        assert not compressed                                                               # compress = false
+        # lab frame: y up
+        plates = [(g["force"][()][:, 1], g["cop"][()]) for g in f["raw/forceplates"].values()]
+        assert all(g["cop"].attrs["fz_min_n"] == 30.0 for g in f["raw/forceplates"].values())
+    assert plates
+    for fz, cop in plates:
+        # the reader's threshold: no COP where |Fz| < 30 N, a COP wherever |Fz| >= 30 N
+        assert np.isnan(cop[np.abs(fz) < 30.0]).all()
+        assert np.isfinite(cop[np.abs(fz) >= 30.0]).all()
+    capsys.readouterr()
+    assert main(["config", "--show", str(data), "--fz-min", "30"]) == 0
+    shown = tomllib.loads(capsys.readouterr().out)
+    assert shown["ingest"] == reader | {"forcelog_rate_hz": "none"}                         # stored == shown
+    assert shown["export"]["units"] == "mm" and shown["export"]["ik_markers"] == "joint-centres"
+    pytest.importorskip("opensim")
+    exp = tmp_path / "osim"
+    assert main(["export", str(out), "--to", "opensim", "-o", str(exp), "--no-progress",
+                 "--config", str(data / "slippipe.toml")]) == 0
+    (trc,) = exp.glob("*.trc")
+    assert "\tmm\t" in trc.read_text().splitlines()[2]                                  # [export] units
+    setup = next(exp.glob("*_ik_setup.xml")).read_text()
+    assert "slp_" in setup and "m7_" not in setup                                          # [export] ik_markers

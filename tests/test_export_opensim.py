@@ -362,7 +362,7 @@ def test_ik_tool_from_the_exported_setup(one_sample, tmp_path):
     t = np.array(table.getIndependentColumn())
     mat = table.getMatrix().to_numpy()
     tool = {lab: mat[:, j] for j, lab in enumerate(table.getColumnLabels())}
-    times, ref = _ik(res.files["osim"], res.files["trc"], "slp_")
+    times, ref = _ik(res.files["osim"], res.files["trc"], "m7_")    # the setup tracks the chain markers
     idx = np.abs(times[:, None] - t[None, :]).argmin(axis=0)
     for c in COORDINATES:
         if c in ("hip_tx", "hip_ty"):
@@ -374,8 +374,6 @@ def test_ik_tool_from_the_exported_setup(one_sample, tmp_path):
 def _numpy_ik(res, h5, frames):
     """Independent IK: scipy least squares of the same chain on the slp_ markers (no OpenSim)."""
     from scipy.optimize import least_squares
-
-    from slippipe.export.opensim import _chain_points  # the exported chain (lengths from the .osim below)
 
     model = osim.Model(str(res.files["osim"]))
     model.initSystem()
@@ -400,14 +398,21 @@ def _numpy_ik(res, h5, frames):
         target = {n: data[f"slp_{n}"][i, :2] for n in names}
 
         def resid(x):
-            ang = {"hat": np.array([x[0]])}
+            # forward kinematics written here (model.md 1.1: e(beta) = (-sin beta, cos beta) points up a segment)
+            up = lambda b: np.array([-np.sin(b), np.cos(b)])  # noqa: E731
+            rot = lambda b, v: np.array([np.cos(b) * v[0] - np.sin(b) * v[1], np.sin(b) * v[0] + np.cos(b) * v[1]])  # noqa: E731,E501
+            hip = np.array([x[1], x[2]])
+            pts = {"mid_hip": hip, "trunk_top": hip + p.hat_length * up(x[0])}
             for j, s in enumerate(("left", "right")):
                 th = x[0] + x[3 + 3 * j]
                 sh = th - x[4 + 3 * j]
-                ang.update({f"{s}_thigh": np.array([th]), f"{s}_shank": np.array([sh]),
-                            f"{s}_foot": np.array([sh + x[5 + 3 * j]])})
-            pts = _chain_points(p, ang, np.array([[x[1], x[2]]]))
-            return np.concatenate([pts[n][0] - target[n] for n in names])
+                ft = sh + x[5 + 3 * j]
+                knee = hip - p.thigh_length * up(th)
+                ankle = knee - p.shank_length * up(sh)
+                pts.update({f"{s}_hip": hip, f"{s}_knee": knee, f"{s}_ankle": ankle,
+                            f"{s}_heel": ankle + rot(ft, (p.heel_x, p.heel_y)),
+                            f"{s}_toe": ankle + rot(ft, (p.toe_x, p.toe_y))})
+            return np.concatenate([pts[n] - target[n] for n in names])
 
         if x0 is None:
             x0 = np.r_[0.0, target["mid_hip"], np.zeros(6)]

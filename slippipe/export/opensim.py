@@ -52,12 +52,12 @@ Markers
 -------
 ``slp_<point>`` are slippipe's joint centres (``mid_hip``, ``<s>_hip``,
 ``<s>_knee``, ``<s>_ankle``, ``<s>_heel``, ``<s>_toe``, ``trunk_top``) as
-stored in the trial. ``m7_<point>`` are the same points of the 7-link chain
-posed by slippipe's segment angles (hip at the measured mid-hip, the model's
-lengths): slippipe's q are exactly the pose of that chain, so OpenSim IK on
-the ``m7_`` markers must return them (a check of the conventions), while IK
-on the ``slp_`` markers is OpenSim's own least-squares answer to the
-measured points. The tracked markers of the marker set (ASIS, PSIS, C7,
+stored in the trial. ``m7_<point>`` are the points of the 7-link chain laid
+along the measured segment directions (hip at the measured mid-hip, the
+model's lengths), built from the joint centres with vectors only: slippipe's
+q are defined as these directions, so OpenSim IK on the ``m7_`` markers (what
+the IK setup tracks by default) must return them, while IK on the ``slp_``
+markers is OpenSim's own least-squares answer to the measured points. The tracked markers of the marker set (ASIS, PSIS, C7,
 knee, ankle, heel, toe...) are placed on their bodies at their median
 position in the body frame over the trial; every raw marker is in the
 ``.trc``.
@@ -90,6 +90,7 @@ __all__ = [
 ]
 
 _SIDE = {"left": "l", "right": "r"}
+_IK_PREFIX = {"chain": "m7_", "joint-centres": "slp_", "markers": None}
 
 #: Coordinate names of the exported model, in joint order.
 COORDINATES = ("hat_tilt", "hip_tx", "hip_ty",
@@ -246,6 +247,7 @@ class _Kinematics:
         self.points = {k: self.apply(v) for k, v in sag.points.items()}
         self.has_trunk = "trunk_top" in self.points and bool(np.any(np.isfinite(self.angles.get("hat", [np.nan]))))
         self.markers_used = {k: list(v) for k, v in sag.resolved.labels.items()}
+        self.foot_offset_rad = tuple(float(x) for x in sag.params.foot_pitch_offset_rad)
 
     def apply(self, p: np.ndarray) -> np.ndarray:
         """Positions (n, 3) lab -> export frame, frame by frame."""
@@ -399,21 +401,43 @@ def build_model(params: BipedParams, *, name: str, hip_half_width_m: float = 0.0
         publications="Trkov, Chen, Yi (2019) J. Comput. Nonlinear Dyn. 14:101002")
 
 
-def _chain_points(params: BipedParams, angles: Mapping[str, np.ndarray], hip_xy: np.ndarray) -> dict[str, np.ndarray]:
-    """Points of the 7-link chain posed by segment angles, (n, 2) m."""
+def _unit_xy(v: np.ndarray) -> np.ndarray:
+    v = _xy(v)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+def _chain_points(params: BipedParams, points: Mapping[str, np.ndarray],
+                  foot_offset_rad: tuple[float, float] = (0.0, 0.0)) -> dict[str, np.ndarray]:
+    """The 7-link chain laid along the measured segment directions, (n, 2) m.
+
+    Built from the joint centres alone, with vectors and no angle: the chain
+    starts at the measured mid-hip, and each segment keeps the model's length
+    along the direction of its measured joint centres (thigh: side hip to knee;
+    shank: knee to ankle; HAT: mid-hip to trunk top; foot: heel to toe, turned
+    by the static foot-pitch offset, with the model's heel and toe points).
+    slippipe's q are defined as these directions, so OpenSim IK on these
+    markers must return slippipe's q whatever the segment lengths do; it checks
+    the angle conventions, the stance relabelling and the model's joints
+    without using slippipe's angle code.
+    """
     p = params
-    hip = np.asarray(hip_xy, dtype=float)
-    hat = np.asarray(angles["hat"], dtype=float)
-    out = {"mid_hip": hip, "trunk_top": hip + p.hat_length * _up(hat)}
-    for side in SIDES:
-        th, sh, ft = (np.asarray(angles[f"{side}_{k}"], dtype=float) for k in ("thigh", "shank", "foot"))
-        knee = hip - p.thigh_length * _up(th)
-        ankle = knee - p.shank_length * _up(sh)
+    hip = _xy(points["mid_hip"])
+    out = {"mid_hip": hip}
+    if "trunk_top" in points:
+        out["trunk_top"] = hip + p.hat_length * _unit_xy(points["trunk_top"] - points["mid_hip"])
+    for i, side in enumerate(SIDES):
+        knee = hip + p.thigh_length * _unit_xy(points[f"{side}_knee"] - points[f"{side}_hip"])
+        ankle = knee + p.shank_length * _unit_xy(points[f"{side}_ankle"] - points[f"{side}_knee"])
+        f = _unit_xy(points[f"{side}_toe"] - points[f"{side}_heel"])
+        c, s_ = math.cos(foot_offset_rad[i]), math.sin(foot_offset_rad[i])
+        f = np.column_stack([c * f[:, 0] - s_ * f[:, 1], s_ * f[:, 0] + c * f[:, 1]])   # forward axis of the foot
+        up = np.column_stack([-f[:, 1], f[:, 0]])
         out[f"{side}_hip"] = hip
         out[f"{side}_knee"] = knee
         out[f"{side}_ankle"] = ankle
-        out[f"{side}_heel"] = ankle + _rot2(ft, np.array([p.heel_x, p.heel_y]))
-        out[f"{side}_toe"] = ankle + _rot2(ft, np.array([p.toe_x, p.toe_y]))
+        out[f"{side}_heel"] = ankle + p.heel_x * f + p.heel_y * up
+        out[f"{side}_toe"] = ankle + p.toe_x * f + p.toe_y * up
     return out
 
 
@@ -587,7 +611,7 @@ def _finite_run(mask: np.ndarray) -> tuple[int, int] | None:
 
 def export_opensim(trial_path: str | os.PathLike, out_dir: str | os.PathLike, *, units: str = "m",
                    mass_kg: float | None = None, height_m: float | None = None,
-                   table: str = "winter", frame: str = "sagittal") -> ExportResult:
+                   table: str = "winter", frame: str = "sagittal", ik_markers: str = "chain") -> ExportResult:
     """Write a trial's OpenSim files.
 
     Files (``<id>`` the trial id): ``<id>_markers.trc``; ``<id>_model.osim``;
@@ -619,6 +643,13 @@ def export_opensim(trial_path: str | os.PathLike, out_dir: str | os.PathLike, *,
         the walking heading), which the planar model can follow; or the lab
         frame unrotated (for 3D models; the planar model then cannot follow
         a walk that is not along lab x).
+    ik_markers : {"chain", "joint-centres", "markers"}, default "chain"
+        The markers the IK setup tracks (weight 1): ``m7_`` (the measured
+        segment directions on the model's segment lengths: IK returns
+        slippipe's q1..q7), ``slp_`` (the measured joint centres: OpenSim's
+        least-squares fit of the rigid chain, which differs, see
+        docs/opensim.md), or the marker set's markers placed on the bodies
+        (the usual OpenSim workflow).
 
     Returns
     -------
@@ -635,6 +666,9 @@ def export_opensim(trial_path: str | os.PathLike, out_dir: str | os.PathLike, *,
         raise ParameterError(f"export: units: expected 'm' or 'mm', got {units!r}.")
     if frame not in ("sagittal", "lab"):
         raise ParameterError(f"export: frame: expected 'sagittal' or 'lab', got {frame!r}.")
+    if ik_markers not in _IK_PREFIX:
+        raise ParameterError(f"export: ik_markers: expected one of {', '.join(map(repr, _IK_PREFIX))}, "
+                             f"got {ik_markers!r}.")
     reader = TrialReader(trial_path)
     out = Path(out_dir)
     tid = reader.trial_id
@@ -649,9 +683,10 @@ def export_opensim(trial_path: str | os.PathLike, out_dir: str | os.PathLike, *,
     trc, placed, _ = _tracked_markers(reader, kin, z_half)
     model = build_model(params, name=f"slippipe_{tid}", hip_half_width_m=z_half, extra_markers=tuple(placed),
                         source=source)
-    # joint-centre markers: measured (slp_) and the chain posed by slippipe's angles (m7_)
+    # joint-centre markers: measured (slp_), and the chain along the measured directions (m7_)
     hip_xy = _xy(kin.points["mid_hip"])
-    chain = _chain_points(params, kin.angles, hip_xy)
+    chain = _chain_points(params, {k: v for k, v in kin.points.items() if k != "trunk_top" or kin.has_trunk},
+                          kin.foot_offset_rad)
     zloc = {m.name: m.location[2] + (z_half * (1 if "_r" in m.body[-2:] else -1) if m.body != "hat" else 0.0)
             for m in model.markers}
     z_mid = kin.points["mid_hip"][:, 2]
@@ -692,7 +727,11 @@ def export_opensim(trial_path: str | os.PathLike, out_dir: str | os.PathLike, *,
     else:
         res.problems.append("no synchronized shoe forces")
     # coordinates and tool setups
-    track = [n for n in markers if n.startswith("slp_") and (n != "slp_trunk_top" or kin.has_trunk)]
+    if ik_markers == "markers":
+        track = [m.name for m in placed if m.name in markers]
+    else:
+        prefix = _IK_PREFIX[ik_markers]
+        track = [n for n in markers if n.startswith(prefix) and (not n.endswith("_trunk_top") or kin.has_trunk)]
     ok_frames = np.all(np.isfinite(np.column_stack([markers[n] for n in track])), axis=1)
     run = _finite_run(ok_frames)
     if run is not None:

@@ -1,0 +1,52 @@
+"""Parameters of the commands that are not stages: ingest's raw reader, and export.
+
+They are declared like a stage's parameters (:func:`slippipe.stages.base.param`),
+so one declaration gives the command-line option, its ``--help`` text with
+the default, the value check, and the key of a ``[ingest]`` or ``[export]``
+table in ``slippipe.toml`` (:mod:`slippipe.config`). Subject data (mass,
+height) are not lab parameters and stay command-line options.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .stages.base import StageParams, param
+
+__all__ = ["ReaderParams", "ExportParams", "COMMAND_TABLES"]
+
+
+@dataclass(frozen=True)
+class ReaderParams(StageParams):
+    """How ``slippipe ingest`` reads and writes a trial (table ``[ingest]``).
+
+    Stored as the root attribute ``reader_params`` of every trial file.
+    """
+
+    fz_min_n: float = param(20.0, min=0.0, cli="--fz-min",
+                            help="Force-plate COP is NaN where |vertical force| is below this (N).")
+    forcelog_rate_hz: float | None = param(None, min=0.0, min_open=True, cli="--forcelog-rate",
+                                           help="Sampling rate of headerless force logs without a JSON "
+                                                "sidecar (Hz); none: from the sidecar.")
+    compress: bool = param(True, flag="--no-compress", help="LZF-compress large datasets (lossless).")
+
+
+@dataclass(frozen=True)
+class ExportParams(StageParams):
+    """What ``slippipe export`` writes (table ``[export]``)."""
+
+    units: str = param("m", choices=("m", "mm"), help="Length unit of the .trc markers (OpenSim only).")
+    frame: str = param("sagittal", choices=("sagittal", "lab"),
+                       help="Coordinates of the OpenSim files: slippipe's sagittal path frame (what the "
+                            "7-link model moves in), or the lab frame.")
+    table: str = param("winter", choices=("winter", "deleva_m", "deleva_f"),
+                       help="Anthropometric table of the .osim model when the trial has no /model/params.")
+    ik_markers: str = param("chain", choices=("chain", "joint-centres", "markers"),
+                            help="Markers the exported IK setup tracks: chain (m7_: the measured segment "
+                                 "directions on the model's lengths; IK returns slippipe's q), joint-centres "
+                                 "(slp_: the measured joint centres, OpenSim's least-squares fit), or markers "
+                                 "(the marker set's own markers placed on the bodies).")
+
+
+#: Configuration tables that are not stages: name -> parameters class.
+COMMAND_TABLES = {"ingest": ReaderParams, "export": ExportParams}
