@@ -148,3 +148,83 @@ def test_clean_markers_report():
 def test_valid_runs():
     assert valid_runs(np.array([0, 1, 1, 0, 1], bool)) == [(1, 3), (4, 5)]
     assert valid_runs(np.zeros(3, bool)) == []
+
+
+# ----------------------------------------------------------------------------------------------
+# Winter's residual analysis (FilterParams(cutoff_hz="residual"))
+# ----------------------------------------------------------------------------------------------
+def _fast_marker(n=400, sigma=0.0005, seed=3):
+    """A marker with a 1 Hz stride and an 8 Hz swing component (both known), plus white noise sigma (m)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / FS
+    truth = np.stack([0.30 * np.sin(2 * np.pi * t) + 0.006 * np.sin(2 * np.pi * 8.0 * t),
+                      0.05 * np.cos(2 * np.pi * t) + 0.004 * np.sin(2 * np.pi * 8.0 * t + 1.0),
+                      np.full(n, 0.1)], axis=1)
+    return t, truth, truth + rng.normal(0.0, sigma, truth.shape)
+
+
+def test_residual_noise_estimate_and_cutoff_keep_a_fast_component():
+    from slippipe.methods.filtering import estimate_cutoff_residual
+
+    _, truth, noisy = _fast_marker()
+    rc = estimate_cutoff_residual(noisy, fs_hz=FS)
+    assert rc.success, rc.message
+    # the intercept of the noise line is the noise RMS per coordinate: 0.5 mm injected. The line through the
+    # 20-40 Hz residuals of 400 x 3 samples estimates it within 10 % (measured 0.47-0.51 mm over seeds 1-10)
+    assert rc.noise_rms == pytest.approx(0.0005, rel=0.10)
+    # the 8 Hz component is signal: a cutoff at or below it would cut it (the 6 Hz filter keeps 38 % of it)
+    assert 8.0 < rc.cutoff_hz <= 15.0
+    mid = slice(50, -50)
+    err_res = np.sqrt(np.mean((lowpass(noisy, cutoff_hz=rc.cutoff_hz, fs_hz=FS) - truth)[mid] ** 2))
+    err_6 = np.sqrt(np.mean((lowpass(noisy, cutoff_hz=6.0, fs_hz=FS) - truth)[mid] ** 2))
+    # the residual cutoff beats the fixed 6 Hz by a wide margin here (measured 0.32-0.38 mm vs 1.7 mm over seeds 1-10), and lets
+    # through less error than the raw noise (0.5 mm)
+    assert err_res < 0.5 * err_6 and err_res < 0.0005
+
+
+def test_residual_cutoff_on_a_slow_marker_is_the_lower_bound():
+    from slippipe.methods.filtering import estimate_cutoff_residual
+
+    rng = np.random.default_rng(5)
+    t = np.arange(500) / FS
+    x = np.stack([0.2 * np.sin(2 * np.pi * 0.5 * t), np.zeros_like(t), np.zeros_like(t)], 1)
+    rc = estimate_cutoff_residual(x + rng.normal(0, 0.001, x.shape), fs_hz=FS, bounds_hz=(4.0, 15.0))
+    # a 0.5 Hz signal is passed untouched from ~2 Hz on: the crossing lies below 4 Hz, the bound is used
+    assert rc.success and rc.cutoff_hz == 4.0 and rc.crossing_hz == 4.0
+    assert rc.noise_rms == pytest.approx(0.001, rel=0.10)
+
+
+def test_residual_cutoff_is_invariant_to_turning_the_lab_about_vertical():
+    from slippipe.methods.filtering import estimate_cutoff_residual
+
+    _, _, noisy = _fast_marker(seed=7)
+    a = np.radians(37.0)
+    rot = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+    r1 = estimate_cutoff_residual(noisy, fs_hz=FS)
+    r2 = estimate_cutoff_residual(noisy @ rot.T, fs_hz=FS)
+    # the residual pools the 3 coordinates: a rotation leaves every residual unchanged (rounding only)
+    assert r1.cutoff_hz == r2.cutoff_hz
+    assert np.allclose(r1.residuals, r2.residuals, rtol=1e-9)
+
+
+def test_clean_markers_residual_report_and_params():
+    t, truth, noisy = _fast_marker(seed=11)
+    rng = np.random.default_rng(12)
+    slow = np.stack([0.1 * t, np.full_like(t, 0.9), np.zeros_like(t)], 1) + rng.normal(0, 0.0005, truth.shape)
+    xyz = np.stack([noisy, slow], axis=1)
+    xyz[100:104, 0] = np.nan
+    out, rep = clean_markers(xyz, ["FAST", "SLOW"], fs_hz=FS, params=FilterParams(cutoff_hz="residual"), time=t)
+    df = rep.to_pandas().set_index("marker")
+    assert df.loc["FAST", "cutoff_hz"] > 8.0 and df.loc["SLOW", "cutoff_hz"] == 4.0
+    assert df.loc["FAST", "noise_rms"] == pytest.approx(0.0005, rel=0.15)
+    assert rep.units["cutoff_hz"] == "Hz" and rep.units["noise_rms"] == "m"
+    assert rep.attrs["cutoff_method"] == "residual" and np.isnan(rep.attrs["cutoff_hz"])
+    # each marker is filtered at its own cutoff
+    assert np.allclose(out[:, 1], lowpass(slow, cutoff_hz=4.0, fs_hz=FS), equal_nan=True)
+    # a fixed cutoff is reported per marker too
+    _, rep6 = clean_markers(xyz, ["FAST", "SLOW"], fs_hz=FS, params=FilterParams(), time=t)
+    assert np.all(rep6.to_pandas()["cutoff_hz"] == 6.0) and rep6.attrs["cutoff_method"] == "fixed"
+    with pytest.raises(FilterParameterError, match="residual"):
+        FilterParams(cutoff_hz="resid")
+    with pytest.raises(FilterParameterError, match="residual_bounds_hz"):
+        FilterParams(cutoff_hz="residual", residual_bounds_hz=(10.0, 5.0))

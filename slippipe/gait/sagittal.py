@@ -257,8 +257,15 @@ class KinematicsParams:
         """
         f = filter_attrs or {}
         cutoff = f.get("cutoff_hz", 6.0)
+        if str(f.get("cutoff_method", "")) == "residual":
+            cutoff = "residual"
+        elif cutoff is None or not np.isfinite(float(cutoff)):
+            cutoff = None
+        else:
+            cutoff = float(cutoff)
+        bounds = f.get("residual_bounds_hz", FilterParams().residual_bounds_hz)
         filt = FilterParams(
-            cutoff_hz=None if cutoff is None or not np.isfinite(float(cutoff)) else float(cutoff),
+            cutoff_hz=cutoff, residual_bounds_hz=(float(bounds[0]), float(bounds[1])),
             order=int(f.get("order_total", 4)), n_passes=int(f.get("n_passes", 2)),
             max_gap=int(f.get("max_gap_frames", 10)), short_runs=str(f.get("short_runs", "nan")))
         fp = attrs.get("foot_pitch_offset_rad", {"left": 0.0, "right": 0.0})

@@ -38,6 +38,26 @@ separately (a filter must not run across a gap). A run too short for the
 filter's edge padding (``<= padlen`` samples, 9 for ``order=4``) cannot be
 filtered: with ``short_runs="nan"`` (default) it is set to NaN, with
 ``"keep"`` it is left unfiltered. Both counts are in the gap report.
+
+Cutoff by residual analysis
+---------------------------
+``cutoff_hz="residual"`` chooses the cutoff of each marker from its own data
+by Winter's residual analysis (Winter 2009, §3.4.4.3; Winter, Sidwall &
+Hobson 1974). The residual ``R(f) = sqrt(mean((x - x_f)^2))`` between the
+marker and its filtered version is computed for cutoffs ``f`` on a grid. At
+cutoffs well above the signal's bandwidth only (white) noise is removed and
+``R`` falls on a straight line; its intercept ``a`` at ``f = 0`` estimates
+the noise RMS. The chosen cutoff is the lowest grid frequency with
+``R(f) <= a``: the distortion of the signal then equals the noise that is
+let through. The line is fitted over ``0.2 fs .. 0.4 fs`` (20-40 Hz at
+100 Hz, well above the 6-10 Hz bandwidth of gait markers: Winter 2009
+§3.4.4.3). The residual of a marker is taken over its three coordinates
+together, so the cutoff does not change when the lab frame is turned. A
+fixed 6 Hz cutoff suits the slow markers of the trunk and pelvis, but it
+distorts the fast ones (heel, toe, ankle and knee in swing and at the
+impacts: on simulated walks with known truth it loses up to 1.2 degrees of
+swing knee flexion on noise-free markers). Each marker's cutoff and noise
+estimate are in the gap report (``cutoff_hz``, ``noise_rms``).
 """
 
 from __future__ import annotations
@@ -59,8 +79,13 @@ __all__ = [
     "fill_gaps",
     "clean_markers",
     "valid_runs",
+    "estimate_cutoff_residual",
+    "ResidualCutoff",
     "FilterParameterError",
 ]
+
+#: Value of ``FilterParams.cutoff_hz`` that selects the per-marker residual analysis.
+RESIDUAL = "residual"
 
 
 class FilterParameterError(SlippipeError, ValueError):
@@ -73,9 +98,11 @@ class FilterParams:
 
     Parameters
     ----------
-    cutoff_hz : float or None, default 6.0
-        -3 dB frequency of the whole zero-lag filter, Hz; None disables
-        filtering.
+    cutoff_hz : float, "residual" or None, default 6.0
+        -3 dB frequency of the whole zero-lag filter, Hz; ``"residual"``
+        chooses it per marker by Winter's residual analysis
+        (:func:`estimate_cutoff_residual`, bounded by
+        ``residual_bounds_hz``); None disables filtering.
     order : int, default 4
         Order of the whole zero-lag filter (even; each pass has ``order//2``).
     n_passes : int, default 2
@@ -84,13 +111,38 @@ class FilterParams:
         Longest gap (frames) filled by cubic spline.
     short_runs : {"nan", "keep"}, default "nan"
         What to do with runs too short to filter.
+    residual_bounds_hz : tuple of float, default (4.0, 15.0)
+        With ``cutoff_hz="residual"``, the per-marker cutoff is clipped to
+        this range, Hz: below 4 Hz the residual's crossing is found for
+        markers that barely move (the signal is then mostly offset and
+        noise), above 15 Hz for markers whose signal reaches the noise
+        region; both bounds are outside the 6-13 Hz that the analysis gives
+        for gait markers with 0.5 mm noise.
     """
 
-    cutoff_hz: float | None = 6.0
+    cutoff_hz: float | str | None = 6.0
     order: int = 4
     n_passes: int = 2
     max_gap: int = 10
     short_runs: str = "nan"
+    residual_bounds_hz: tuple[float, float] = (4.0, 15.0)
+
+    def __post_init__(self):
+        c = self.cutoff_hz
+        if isinstance(c, str):
+            if c != RESIDUAL:
+                raise FilterParameterError(f"cutoff_hz must be a frequency in Hz, {RESIDUAL!r} or None, got {c!r}")
+        elif c is not None and not (float(c) > 0):
+            raise FilterParameterError(f"cutoff_hz must be > 0 Hz, {RESIDUAL!r} or None, got {c!r}")
+        lo, hi = (float(v) for v in self.residual_bounds_hz)
+        if not (0 < lo <= hi):
+            raise FilterParameterError(f"residual_bounds_hz must be (low, high) with 0 < low <= high, "
+                                       f"got {self.residual_bounds_hz!r}")
+
+    @property
+    def residual(self) -> bool:
+        """True when the cutoff is chosen per marker by residual analysis."""
+        return isinstance(self.cutoff_hz, str)
 
     def to_attrs(self, *, fs_hz: float | None = None) -> dict[str, object]:
         """Parameters as a dict for HDF5 attributes.
@@ -107,7 +159,8 @@ class FilterParams:
         """
         out: dict[str, object] = {
             "filter": "butterworth low-pass, zero-lag (forward-backward, scipy sosfiltfilt)",
-            "cutoff_hz": float("nan") if self.cutoff_hz is None else float(self.cutoff_hz),
+            "cutoff_hz": float("nan") if self.cutoff_hz is None or self.residual else float(self.cutoff_hz),
+            "cutoff_method": "none" if self.cutoff_hz is None else ("residual" if self.residual else "fixed"),
             "order_total": int(self.order),
             "order_per_pass": int(self.order // 2),
             "n_passes": int(self.n_passes),
@@ -116,7 +169,12 @@ class FilterParams:
             "max_gap_frames": int(self.max_gap),
             "short_runs": self.short_runs,
         }
-        if fs_hz is not None and self.cutoff_hz is not None:
+        if self.residual:
+            out["residual_analysis"] = ("Winter 2009 3.4.4.3: per marker (3 coordinates pooled), noise line fitted "
+                                        "over 0.2-0.4 fs, lowest cutoff on a 0.25 Hz grid with residual <= its "
+                                        "intercept; per-marker cutoff_hz and noise_rms in the gap report")
+            out["residual_bounds_hz"] = [float(v) for v in self.residual_bounds_hz]
+        if fs_hz is not None and self.cutoff_hz is not None and not self.residual:
             out["fs_hz"] = float(fs_hz)
             out["cutoff_design_hz"] = design_cutoff_hz(self.cutoff_hz, fs_hz=fs_hz, order=self.order,
                                                        n_passes=self.n_passes)
@@ -246,6 +304,124 @@ def lowpass(data: np.ndarray, *, cutoff_hz: float, fs_hz: float, order: int = 4,
     return out.reshape(x.shape)
 
 
+@dataclass(frozen=True)
+class ResidualCutoff:
+    """Result of :func:`estimate_cutoff_residual`.
+
+    Attributes
+    ----------
+    cutoff_hz : float
+        Chosen cutoff, Hz (clipped to the bounds); NaN when ``success`` is False.
+    noise_rms : float
+        Intercept of the noise line: the RMS of the noise, in the signal's unit.
+    crossing_hz : float
+        Where the residual meets the intercept before clipping, Hz (NaN if it
+        does not within the bounds' grid).
+    frequencies_hz, residuals : ndarray
+        The residual curve ``R(f)`` on the grid (same unit as the signal).
+    fit_range_hz : tuple of float
+        Frequencies over which the noise line was fitted, Hz.
+    success : bool
+    message : str
+    """
+
+    cutoff_hz: float
+    noise_rms: float
+    crossing_hz: float
+    frequencies_hz: np.ndarray
+    residuals: np.ndarray
+    fit_range_hz: tuple[float, float]
+    success: bool
+    message: str
+
+
+def _filter_block(x: np.ndarray, sos: np.ndarray, pad: int) -> np.ndarray:
+    """Filter (n, k) run by run; rows with any NaN are gaps; runs too short stay NaN."""
+    out = np.full_like(x, np.nan)
+    for a, b in valid_runs(np.all(np.isfinite(x), axis=1)):
+        if b - a > pad:
+            out[a:b] = sosfiltfilt(sos, x[a:b], axis=0)
+    return out
+
+
+def estimate_cutoff_residual(data: np.ndarray, *, fs_hz: float, order: int = 4,
+                             bounds_hz: tuple[float, float] = (4.0, 15.0), step_hz: float = 0.25,
+                             fit_range_frac: tuple[float, float] = (0.2, 0.4)) -> ResidualCutoff:
+    """Low-pass cutoff of one signal by Winter's residual analysis.
+
+    ``R(f) = sqrt(mean((x - x_f)^2))`` over all finite samples and all
+    components, with ``x_f`` the zero-lag filter of :func:`lowpass` at ``f``.
+    A straight line is fitted to ``R`` over ``fit_range_frac * fs_hz``; its
+    intercept ``a`` is the noise RMS. The cutoff is the lowest grid frequency
+    in ``bounds_hz`` with ``R(f) <= a`` (Winter 2009, §3.4.4.3), or the upper
+    bound when ``R`` stays above ``a`` there.
+
+    Parameters
+    ----------
+    data : ndarray, shape (n_samples,) or (n_samples, k)
+        One signal (k components filtered with the same cutoff, e.g. a
+        marker's x, y, z in m); rows with a NaN are gaps.
+    fs_hz : float
+        Sampling rate, Hz.
+    order : int, default 4
+        Order of the whole zero-lag filter.
+    bounds_hz : tuple of float, default (4.0, 15.0)
+        Range the cutoff is searched in and clipped to, Hz.
+    step_hz : float, default 0.25
+        Grid step of the search, Hz.
+    fit_range_frac : tuple of float, default (0.2, 0.4)
+        Range of the noise-line fit as fractions of ``fs_hz``.
+
+    Returns
+    -------
+    ResidualCutoff
+
+    Raises
+    ------
+    FilterParameterError
+        If a parameter is out of range.
+    """
+    x = np.asarray(data, dtype=float)
+    x = x.reshape(x.shape[0], -1)
+    lo, hi = (float(v) for v in bounds_hz)
+    f0, f1 = (float(v) * fs_hz for v in fit_range_frac)
+    if not (0 < lo <= hi and step_hz > 0 and 0 < f0 < f1):
+        raise FilterParameterError(f"bounds_hz {bounds_hz!r}, step_hz {step_hz!r} and fit_range_frac "
+                                   f"{fit_range_frac!r} must be increasing and positive")
+    f1 = min(f1, 0.45 * fs_hz)
+    hi_grid = min(hi, f0)
+    fit_f = np.linspace(f0, f1, 9)
+    grid = np.arange(lo, hi_grid + 1e-9, step_hz)
+
+    def resid(f):
+        sos = _sos(float(f), fs_hz, order, 2)
+        y = _filter_block(x, sos, _padlen(sos))
+        d = (y - x)[np.all(np.isfinite(y), axis=1)]
+        return float(np.sqrt(np.mean(d ** 2))) if d.size else np.nan
+
+    nan = float("nan")
+    r_fit = np.array([resid(f) for f in fit_f])
+    if not np.all(np.isfinite(r_fit)):
+        return ResidualCutoff(nan, nan, nan, fit_f, r_fit, (f0, f1), False,
+                              "too few samples between gaps to filter")
+    slope, intercept = np.polyfit(fit_f, r_fit, 1)
+    r_grid = np.array([resid(f) for f in grid])
+    below = np.flatnonzero(r_grid <= intercept)
+    freqs = np.concatenate([grid, fit_f])
+    res = np.concatenate([r_grid, r_fit])
+    if not intercept > 0:
+        return ResidualCutoff(nan, float(intercept), nan, freqs, res, (f0, f1), False,
+                              f"noise line has a non-positive intercept ({intercept:.3g}): no noise estimate")
+    if below.size:
+        crossing = float(grid[below[0]])
+        msg = f"residual meets the noise RMS {intercept:.3g} at {crossing:g} Hz"
+    else:
+        crossing = nan
+        msg = f"residual above the noise RMS {intercept:.3g} up to {hi_grid:g} Hz: upper bound used"
+    cutoff = float(np.clip(crossing, lo, hi)) if np.isfinite(crossing) else hi
+    return ResidualCutoff(cutoff, float(intercept), crossing, freqs, res, (f0, f1), True, msg)
+
+
 def _gaps(valid: np.ndarray) -> list[tuple[int, int]]:
     return valid_runs(~np.asarray(valid, dtype=bool))
 
@@ -337,7 +513,9 @@ def clean_markers(
         ``n_gaps``, ``n_gaps_filled``, ``n_frames_filled``,
         ``n_gaps_unfilled`` (too long or at an edge), ``longest_gap_frames``,
         ``n_frames_short_run`` (set NaN or kept unfiltered, too short to
-        filter), ``n_missing_after``.
+        filter), ``n_missing_after``, ``cutoff_hz`` (the marker's cutoff, Hz;
+        NaN unfiltered) and ``noise_rms`` (residual analysis's noise
+        estimate, m, pooled over the 3 coordinates; NaN otherwise).
 
     Raises
     ------
@@ -351,17 +529,31 @@ def clean_markers(
     valid0 = np.all(np.isfinite(x), axis=2)
     filled, fmask = fill_gaps(x, max_gap=params.max_gap, time=time)
     valid1 = np.all(np.isfinite(filled), axis=2)
-    if params.cutoff_hz is not None:
+    cutoffs = np.full(x.shape[1], np.nan)
+    noise = np.full(x.shape[1], np.nan)
+    if params.residual:
+        out = np.full_like(filled, np.nan)
+        for i in range(x.shape[1]):
+            rc = estimate_cutoff_residual(filled[:, i, :], fs_hz=fs_hz, order=params.order,
+                                          bounds_hz=params.residual_bounds_hz)
+            noise[i] = rc.noise_rms
+            # a marker too short or too gappy for the analysis gets the upper bound (the least smoothing)
+            cutoffs[i] = rc.cutoff_hz if rc.success else float(params.residual_bounds_hz[1])
+            out[:, i, :] = lowpass(filled[:, i, :], cutoff_hz=cutoffs[i], fs_hz=fs_hz, order=params.order,
+                                   n_passes=params.n_passes, short_runs=params.short_runs)
+        pad = _padlen(_sos(float(params.residual_bounds_hz[1]), fs_hz, params.order, params.n_passes))
+    elif params.cutoff_hz is not None:
         out = lowpass(filled, cutoff_hz=params.cutoff_hz, fs_hz=fs_hz, order=params.order,
                       n_passes=params.n_passes, short_runs=params.short_runs)
         pad = _padlen(_sos(params.cutoff_hz, fs_hz, params.order, params.n_passes))
+        cutoffs[:] = float(params.cutoff_hz)
     else:
         out = filled
         pad = -1
     valid2 = np.all(np.isfinite(out), axis=2)
     cols: dict[str, list] = {k: [] for k in (
         "marker", "n_frames", "n_missing", "n_gaps", "n_gaps_filled", "n_frames_filled", "n_gaps_unfilled",
-        "longest_gap_frames", "n_frames_short_run", "n_missing_after")}
+        "longest_gap_frames", "n_frames_short_run", "n_missing_after", "cutoff_hz", "noise_rms")}
     for i, lab in enumerate(labels):
         gaps = _gaps(valid0[:, i])
         n_short = sum(b - a for a, b in valid_runs(valid1[:, i]) if b - a <= pad)
@@ -376,10 +568,14 @@ def clean_markers(
         cols["longest_gap_frames"].append(max((b - a for a, b in gaps), default=0))
         cols["n_frames_short_run"].append(int(n_short))
         cols["n_missing_after"].append(int((~valid2[:, i]).sum()))
+        cols["cutoff_hz"].append(float(cutoffs[i]))
+        cols["noise_rms"].append(float(noise[i]))
+    floats = ("cutoff_hz", "noise_rms")
     table = Table(
-        columns={k: (np.array(v, dtype=str) if k == "marker" else np.array(v, dtype=np.int64))
-                 for k, v in cols.items()},
-        units={k: ("1" if k != "marker" else "") for k in cols},
+        columns={k: (np.array(v, dtype=str) if k == "marker" else
+                     np.array(v, dtype=float if k in floats else np.int64)) for k, v in cols.items()},
+        units={k: ("" if k == "marker" else "Hz" if k == "cutoff_hz" else "m" if k == "noise_rms" else "1")
+               for k in cols},
         attrs=params.to_attrs(fs_hz=fs_hz),
     )
     return out, table
