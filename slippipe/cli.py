@@ -549,6 +549,7 @@ def export(paths, to, out_dir, mass_kg, height_m, jobs, scheduler, as_json, fail
     \b
     Examples:
       slippipe export processed/ --to opensim -o opensim/
+      slippipe export processed/ --to opensim -o opensim/ --run ik   # OpenSim IK, checked against q
       slippipe export processed/ --to csv -o tables/
     """
     from .export import export_dataset
@@ -560,9 +561,9 @@ def export(paths, to, out_dir, mass_kg, height_m, jobs, scheduler, as_json, fail
     options = {}
     if to == "opensim":
         options = {k: v for k, v in (("mass_kg", mass_kg), ("height_m", height_m)) if v is not None}
-        options.update(frame=params.frame, table=params.table, ik_markers=params.ik_markers)
-    elif mass_kg is not None or height_m is not None:
-        raise click.UsageError("--mass and --height apply to --to opensim only.")
+        options.update(frame=params.frame, table=params.table, ik_markers=params.ik_markers, run=params.run)
+    elif mass_kg is not None or height_m is not None or params.run != "none":
+        raise click.UsageError("--mass, --height and --run apply to --to opensim only.")
     tasks = [(p, out_dir, to, params.units, options) for p in files]
     results = _run_with_progress(f"export {len(files)} trial(s)", len(files),
                                  lambda cb: call_batch(export_job, tasks, describe=lambda t: (t[0], Path(t[0]).name),
@@ -572,8 +573,15 @@ def export(paths, to, out_dir, mass_kg, height_m, jobs, scheduler, as_json, fail
         written = export_dataset([r.payload for r in results if r.payload is not None], out_dir, to=to)
         if not as_json and written:
             click.echo("dataset tables: " + ", ".join(str(p) for p in written))
-    _finish(results, as_json, [], lambda r: f"{len(r.summary.get('files', {}))} files" +
-            (f"; {'; '.join(r.problems)}" if r.problems else ""))
+    def note(r):
+        text = f"{len(r.summary.get('files', {}))} files"
+        checks = r.summary.get("checks", {})
+        if "ik_q_max_abs_diff_deg" in checks:
+            text += (f"; OpenSim IK vs q1..q7: max {checks['ik_q_max_abs_diff_deg']:.2g} deg over "
+                     f"{checks['ik_frames']} frames")
+        return text + (f"; {'; '.join(r.problems)}" if r.problems else "")
+
+    _finish(results, as_json, [], note)
 
 
 # ------------------------------------------------------------------------------------------------

@@ -46,6 +46,10 @@ class ExportParams(StageParams):
                                  "directions on the model's lengths; IK returns slippipe's q), joint-centres "
                                  "(slp_: the measured joint centres, OpenSim's least-squares fit), or markers "
                                  "(the marker set's own markers placed on the bodies).")
+    run: str = param("none", choices=("none", "ik", "ik+id"),
+                     help="Run OpenSim's InverseKinematicsTool (ik), and InverseDynamicsTool (ik+id), on the "
+                          "exported files, and compare OpenSim's IK with slippipe's q1..q7 (needs the opensim "
+                          "package).")
 
 
 #: Configuration tables that are not stages: name -> parameters class.

@@ -882,7 +882,7 @@ def export_job(task) -> TrialResult:
         res.status = "ok" if er.status in ("ok", "skipped") else er.status
         res.output = ", ".join(str(p) for p in er.files.values())
         res.problems = list(er.problems)
-        res.summary = {"files": {k: str(v) for k, v in er.files.items()}}
+        res.summary = {"files": {k: str(v) for k, v in er.files.items()}, "checks": dict(er.checks)}
         res.payload = er
     except BaseException as exc:  # noqa: BLE001
         if isinstance(exc, (KeyboardInterrupt, SystemExit)):

@@ -611,3 +611,44 @@ def test_export_errors_name_the_file_and_field(one_sample, tmp_path):
     res = export_trial(no_mass, tmp_path / "m", to="opensim", mass_kg=61.0)
     model = osim.Model(str(res.files["osim"]))
     assert model.getTotalMass(model.initSystem()) == pytest.approx(61.0, rel=1e-12)
+
+
+# ----------------------------------------------------------------------------------------------
+# `slippipe export --run ik+id`: from a processed trial to OpenSim IK in one command
+# ----------------------------------------------------------------------------------------------
+@pytest.mark.slow
+def test_cli_run_ik_id_checks_q_and_keeps_json_clean(one_sample, tmp_path):
+    """OpenSim's tools run from the exported setups; the IK result is compared with /coordinates."""
+    import json
+    import subprocess
+    import sys
+
+    h5, _ = one_sample[0]
+    out = tmp_path / "osim"
+    proc = subprocess.run([sys.executable, "-m", "slippipe", "export", str(h5), "--to", "opensim", "-o", str(out),
+                           "--run", "ik+id", "--json", "--no-progress"], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)          # OpenSim's own printing does not reach stdout
+    (trial,) = summary["trials"]
+    checks = trial["summary"]["checks"]
+    # the tool's accuracy is 1e-8 and the .mot has 8 decimals (deg): the chain markers give q to < 1e-3 deg
+    assert checks["ik_q_max_abs_diff_deg"] < 1e-3 and checks["ik_frames"] > 100
+    files = trial["summary"]["files"]
+    assert Path(files["ik"]).is_file() and Path(files["id"]).is_file()
+    _, tau = _sto(files["id"])
+    assert {"knee_flexion_l_moment", "ankle_flexion_r_moment"} <= set(tau)
+
+
+@pytest.mark.slow
+def test_run_tool_failure_is_one_clear_error(one_sample, tmp_path):
+    from slippipe.errors import SlippipeError
+    from slippipe.export.opensim_run import run_opensim_tools
+
+    h5, _ = one_sample[0]
+    res = export_trial(h5, tmp_path / "o", to="opensim")
+    setup = res.files["ik_setup"]
+    text = setup.read_text()
+    start = text.index("<time_range>")
+    setup.write_text(text[:start] + "<time_range>100 200</time_range>" + text[text.index("</time_range>") + 13:])
+    with pytest.raises(SlippipeError, match=r"_ik_setup\.xml: OpenSim's InverseKinematicsTool failed"):
+        run_opensim_tools(res, run="ik")

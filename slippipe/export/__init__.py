@@ -44,7 +44,10 @@ def export_trial(trial_path: str | os.PathLike, out_dir: str | os.PathLike, *, t
         Length unit of the ``.trc`` (OpenSim only).
     **options
         Passed to :func:`slippipe.export.opensim.export_opensim` (``mass_kg``,
-        ``height_m``, ``table``) for ``to="opensim"``; unknown names raise.
+        ``height_m``, ``table``, ``frame``, ``ik_markers``) for
+        ``to="opensim"``; unknown names raise. ``run`` (``"none"``, ``"ik"``,
+        ``"ik+id"``) then runs OpenSim's tools on the files
+        (:func:`slippipe.export.opensim_run.run_opensim_tools`).
 
     Returns
     -------
@@ -53,8 +56,10 @@ def export_trial(trial_path: str | os.PathLike, out_dir: str | os.PathLike, *, t
     _check_to(to)
     if to == "opensim":
         from .opensim import export_opensim
+        from .opensim_run import run_opensim_tools
 
-        return export_opensim(trial_path, out_dir, units=units, **options)
+        run = options.pop("run", "none")
+        return run_opensim_tools(export_opensim(trial_path, out_dir, units=units, **options), run=run)
     if options:
         raise ParameterError(f"export: options {sorted(options)} apply to --to opensim only.")
     from .tables import export_tables

@@ -34,6 +34,9 @@ class ExportResult:
         the dataset-wide files).
     status : str
         ``"ok"`` or ``"skipped"`` (nothing to export).
+    checks : dict
+        Figures of checks made on the export (``--run ik``: OpenSim's IK
+        against slippipe's q, :func:`slippipe.export.opensim_run.run_opensim_tools`).
     """
 
     trial_id: str
@@ -43,6 +46,7 @@ class ExportResult:
     notes: list[str] = field(default_factory=list)
     tables: dict = field(default_factory=dict)
     status: str = "ok"
+    checks: dict = field(default_factory=dict)
 
 
 class TrialReader:

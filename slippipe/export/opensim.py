@@ -738,7 +738,7 @@ def export_opensim(trial_path: str | os.PathLike, out_dir: str | os.PathLike, *,
         t0, t1 = float(kin.time[run[0]]), float(kin.time[run[1] - 1])
         res.files["ik_setup"] = osio.write_ik_setup(
             out / f"{tid}_ik_setup.xml", model_file=res.files["osim"].name, marker_file=res.files["trc"].name,
-            output_motion_file=f"{tid}_ik.mot", weights={n: 1.0 for n in track}, time_range=(t0, t1))
+            output_motion_file=f"{tid}_ik.mot", weights={n: 1.0 for n in track}, time_range=(t0, t1), name=tid)
     if kin.has_trunk:
         coords = opensim_coordinates(kin.angles, hip_xy)
         finite = np.all(np.isfinite(np.column_stack(list(coords.values()))), axis=1)
