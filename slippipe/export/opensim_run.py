@@ -38,6 +38,7 @@ def _opensim():
         raise SlippipeError("export --run: OpenSim's Python package is not installed. "
                             "Install it with: pip install 'slippipe[opensim]'") from None
     opensim.Logger.setLevelString("error")
+    opensim.Logger.removeFileSink()  # no opensim.log in the user's working folder
     return opensim
 
 
