@@ -324,7 +324,13 @@ def test_stage_runs_on_a_model_group(gaits):
     problems = ctx.problems
     assert grp.attrs["stable"] and grp.attrs["recovery"] == "success"
     assert grp.attrs["multiplier"] == pytest.approx(0.8585, abs=1e-3)
-    assert any("hybrid invariant" in p for p in problems)
+    # the demonstration gaits are hybrid invariant already: "positions" leaves them unchanged
+    note = next(p for p in problems if "heel-strike configuration" in p)
+    assert float(note.split("up to ")[1].split(" rad")[0]) < 1e-9
+    ctx2 = StageContext(lambda name: model if name == "model" else None, {"trial_id": "synthetic"}, lambda: None)
+    out2 = HzdStage().run(ctx2, HzdParams(sweep="none", invariant="make"))
+    assert out2["hzd"].attrs["recovery"] == "success"
+    assert any("hybrid invariant" in p for p in ctx2.problems)
     sw, table = sweep_recovery(model, sweep="xi2", value_range=(0.4, 1.0), n=4)
     assert sw.boundaries.size == 1 and table.n_rows == 4
     with pytest.raises(ParameterError, match="Did you mean"):

@@ -150,12 +150,29 @@ class RecoveryChain:
     trailing : {"free", "auto"}, default "free"
         Trailing foot at every touchdown: "free" lifts off (paper Sec. 4); "auto" allows the
         model's 4-row impact when lifting off is impossible, followed at once by toe-off.
+    continuation : Gait, optional
+        Constraints that follow ``slip`` on the same stance leg (recorded S3 -> S1 without a
+        touchdown): starts at ``slip.theta_minus`` in the same position. At the junction the
+        zero-dynamics momenta are continuous (the joint impulses that put the state on the new
+        surface do not change ``xi2``, ``xi2s`` or ``x2s``); the recovery touchdown follows it.
+    grf_checks : bool, default True
+        Apply the force checks of the non-slip phases (``F_n > 0``, friction cone) and the stick
+        test. False (constraints fitted to data whose model GRF is not accurate enough to decide
+        them) notes the violations in the phase messages and goes on; the stick test is then
+        assumed passed. The slip phase's own ``F_n = 0`` event is always applied.
+    entry : (float, float, float), optional
+        ``(theta+, thetadot, xdot_s)`` (rad, rad/s, m/s) where a recorded slip enters the slip
+        single stance from double stance (S4 -> toe-off -> S3); see :meth:`evaluate_entry`.
     """
 
     def __init__(self, normal: Gait, slip: Gait, recovery: Gait, p: BipedParams, *, mu_slip: float,
                  mu_floor: float = 0.8, mu_slip_static: float | None = None, slip_sign: float = 1.0,
-                 n_grid: int = 801, trailing: str = "free"):
+                 n_grid: int = 801, trailing: str = "free", entry=None, continuation: Gait | None = None,
+                 grf_checks: bool = True):
         self.normal, self.slip, self.recovery = normal, slip, recovery
+        self.entry = None if entry is None else tuple(float(v) for v in entry)
+        if self.entry is not None and (len(self.entry) != 3 or not np.all(np.isfinite(self.entry))):
+            raise HzdError(f"entry: expected finite (theta, thetadot, xdot_s), got {entry!r}.")
         self.params = p
         self.mu_slip = float(mu_slip)
         self.mu_floor = float(mu_floor)
@@ -168,6 +185,20 @@ class RecoveryChain:
         self.zd_recovery = NonslipZeroDynamics(recovery, p, n_grid=n_grid)
         self.zd_slip_stick = NonslipZeroDynamics(slip, p, n_grid=n_grid)
         self.slip_zd = SlipZeroDynamics(slip, p, mu=self.mu_slip, slip_sign=self.slip_sign, n_grid=n_grid)
+        self.continuation = continuation
+        self.grf_checks = bool(grf_checks)
+        self.zd_cont = self.cont_slip_zd = None
+        if continuation is not None:
+            if abs(continuation.theta_plus - slip.theta_minus) > 1e-9:
+                raise HzdError(f"continuation: gait {continuation.name!r} starts at theta+ = "
+                               f"{continuation.theta_plus:.6g} rad, the slip gait ends at {slip.theta_minus:.6g} rad.")
+            gap = float(np.max(np.abs(continuation.q(continuation.theta_plus) - slip.q(slip.theta_minus))))
+            if gap > 1e-8:
+                raise HzdError(f"continuation: gait {continuation.name!r} starts {gap:.3g} rad away from the end of "
+                               f"{slip.name!r}; the junction must be continuous in position.")
+            self.zd_cont = NonslipZeroDynamics(continuation, p, n_grid=n_grid)
+            self.cont_slip_zd = SlipZeroDynamics(continuation, p, mu=self.mu_slip, slip_sign=self.slip_sign,
+                                                 n_grid=n_grid)
         self.periodic: PoincareResult = poincare_map(normal, p, mu=self.mu_floor, zd=self.zd_normal,
                                                      trailing=trailing)
 
@@ -191,6 +222,17 @@ class RecoveryChain:
         xi2 = sign * np.sqrt(2 * z)
         rec = dict(theta=th, xi2=xi2, x_s=np.zeros_like(th), time=np.full_like(th, np.nan))
         fx, fn = zd.ground_reaction(th, z)
+        note = ""
+        if not self.grf_checks:
+            bad_n = fn[:-1] <= 0
+            bad_x = np.abs(fx) > mu * fn
+            if bad_n.any() or bad_x.any():
+                pos = fn > 0
+                ratio = float(np.max(np.abs(fx[pos]) / fn[pos])) if pos.any() else np.nan
+                note = (f"; unchecked (grf_checks=False): min F_n {fn.min():.4g} N, max |F_x|/F_n {ratio:.3g} "
+                        f"where F_n > 0 (mu {mu:.3g})")
+            fn = np.abs(fn) + 1.0
+            fx = np.zeros_like(fx)
         if np.any(fn[:-1] <= 0):
             k = int(np.argmax(fn <= 0))
             return PhaseRecord(name, "S1", g.name, "lift_off", False,
@@ -202,8 +244,9 @@ class RecoveryChain:
                                        f"{th[k]:.4f} rad (the stance foot would slip)", **rec), None
         if not done:
             return PhaseRecord(name, "S1", g.name, "fall_back", False,
-                               message=f"thetadot reaches 0 at theta = {th_end:.4f} rad (falls back)", **rec), None
-        return PhaseRecord(name, "S1", g.name, "step", True, message="step completed", **rec), z_end
+                               message=f"thetadot reaches 0 at theta = {th_end:.4f} rad (falls back)" + note,
+                               **rec), None
+        return PhaseRecord(name, "S1", g.name, "step", True, message="step completed" + note, **rec), z_end
 
     def _impact(self, name, q9, qd9, gait_to, *, mu, leading):
         imp = impact_on_surface(q9, qd9, gait_to, self.params, mu=mu, leading=leading, trailing=self.trailing)
@@ -234,10 +277,8 @@ class RecoveryChain:
         -------
         RecoveryResult
         """
-        p = self.params
         phases: list[PhaseRecord] = []
-        zn, zr = self.zd_normal, self.zd_recovery
-        gn, gs, gr = self.normal, self.slip, self.recovery
+        zn, gn, gs = self.zd_normal, self.normal, self.slip
         if not (self.periodic.exists and self.periodic.stable):
             return self._fail(phases, PhaseRecord("region", "S1", gn.name, "unstable_gait", False,
                                                   message=self.periodic.message), xi2_minus, beta_b)
@@ -259,43 +300,136 @@ class RecoveryChain:
         q_plus = imp.q_plus.copy()
         q_plus[7] = 0.0  # Eq. 30: x_s+ = 0
         x0 = self.slip_zd.state_from_full(q_plus, imp.qdot_plus)
-        # 2. slip phase Psi_s (Eq. 31)
-        res = self.slip_zd.integrate(x0, dense_points=80 if dense else 0)
-        srec = dict(theta=res.theta, xi2=res.xi2s, x_s=res.x_s, time=res.time)
-        if res.event in ("fall_back", "lift_off", "timeout", "singular", "solver_failure"):
-            return self._fail(phases, PhaseRecord("slip", "S3", gs.name, res.event, False, message=res.message,
-                                                  **srec), xi2_minus, beta_b)
-        if res.event == "step":
-            phases.append(PhaseRecord("slip", "S3", gs.name, "step", True, message=res.message, **srec))
-            th_e, xi2s_e, xs_e, x2s_e = res.end_state
-            thd_e, xd_e = self.slip_zd.rates(th_e, xi2s_e, x2s_e)
-        else:  # stick: S1 on alpha_s from the stick point if the foot stays (static friction)
-            th_st = float(res.theta[-1])
-            thd_st = float(res.thetadot[-1])
-            xs_e = float(res.x_s[-1])
-            z0 = 0.5 * (self.zd_slip_stick.terms(th_st)[0] * thd_st) ** 2
-            fx, fn = self.zd_slip_stick.ground_reaction(th_st, z0)
-            if fn <= 0 or abs(fx) > self.mu_slip_static * fn:
-                return self._fail(phases, PhaseRecord(
-                    "slip", "S3", gs.name, "reverse_slip", False,
-                    message=f"the slip stops at t = {res.duration:.4f} s but the foot fails the stick test "
-                            f"(|F_x|/F_n = {abs(fx) / max(fn, 1e-9):.3g} > mu_s = {self.mu_slip_static:.3g}); "
-                            "a reversed slip is not modelled", **srec), xi2_minus, beta_b)
-            st_rec, z_end = self._nonslip_phase(self.zd_slip_stick, "slip", th_st, z0, self.mu_slip_static)
-            merged = dict(theta=np.concatenate([res.theta, st_rec.theta]),
-                          xi2=np.concatenate([res.xi2s, st_rec.xi2]),
-                          x_s=np.concatenate([res.x_s, np.full(st_rec.theta.size, xs_e)]),
-                          time=np.concatenate([res.time, st_rec.time]))
+        return self._from_slip(x0, phases, xi2_minus, beta_b, dense)
+
+    # ------------------------------------------------------- entry in S3
+    def slip_entry_state(self, scale: float = 1.0) -> np.ndarray:
+        """Slip zero-dynamics state ``(theta, xi2s, 0, x2s)`` of the recorded S3 entry, rates scaled by ``scale``.
+
+        Parameters
+        ----------
+        scale : float, default 1.0
+            Factor on ``(thetadot, xdot_s)`` of the entry (a faster or slower double-stance slip).
+
+        Returns
+        -------
+        ndarray, shape (4,)
+        """
+        if self.entry is None:
+            raise HzdError("slip_entry_state: the chain has no recorded S3 entry (entry=None).")
+        th, thd, xd = self.entry
+        xi2s, x2s = self.slip_zd.momenta(th, float(scale) * thd, float(scale) * xd)
+        return np.array([th, xi2s, 0.0, x2s])
+
+    def evaluate_entry(self, scale: float = 1.0, *, beta_b: float = 0.0, dense: bool = True) -> RecoveryResult:
+        """Run the chain from the recorded entry into the slip single stance (a slip that began in S4).
+
+        A slip that starts in double stance (S1 -> H -> S4 -> toe-off -> S3) has no zero
+        dynamics in S4 (6 DOF, 6 joint torques: fully actuated, paper Sec. 3.3), so the state at
+        the toe-off is the one of the recorded S4 constraints, whatever the pre-slip state. The
+        chain then starts in S3 on ``Z_s`` with ``(theta+, thetadot, x_s = 0, xdot_s)`` of the
+        entry (toe-off is the identity map, Eq. 8) and goes on as :meth:`evaluate`.
+
+        Parameters
+        ----------
+        scale : float, default 1.0
+            Factor on the entry's ``(thetadot, xdot_s)`` (the S4 phase run faster or slower in time:
+            the same path, rates times ``scale``).
+        beta_b : float, default 0.0
+            ``D_a b_n`` added at the recovery touchdown, kg*m^2/s.
+        dense : bool, default True
+            Sample the slip phase on 80 points.
+
+        Returns
+        -------
+        RecoveryResult
+            ``xi2_minus`` holds the entry's ``xi2s`` (kg*m^2/s).
+        """
+        x0 = self.slip_entry_state(scale)
+        phases: list[PhaseRecord] = []
+        if not (self.periodic.exists and self.periodic.stable):
+            return self._fail(phases, PhaseRecord("region", "S1", self.normal.name, "unstable_gait", False,
+                                                  message=self.periodic.message), x0[1], beta_b)
+        return self._from_slip(x0, phases, float(x0[1]), beta_b, dense)
+
+    def _from_slip(self, x0, phases, xi2_minus, beta_b, dense):
+        """Steps 2-6 of the chain from the slip zero-dynamics state ``x0`` just after the slip impact."""
+        p = self.params
+        zn, zr = self.zd_normal, self.zd_recovery
+        gn, gs, gr = self.normal, self.slip, self.recovery
+        # 2. slip stance Psi_s (Eq. 31): S3 on alpha_s (then on the same-leg continuation), S1 after a stick
+        pieces = [(gs, self.slip_zd, self.zd_slip_stick)]
+        if self.continuation is not None:
+            pieces.append((self.continuation, self.cont_slip_zd, self.zd_cont))
+        names = "+".join(g.name for g, _, _ in pieces)
+        acc = {k: [] for k in ("theta", "xi2", "x_s", "time")}
+        domains = []
+        t_acc = 0.0
+        sliding = True
+        x = np.asarray(x0, dtype=float).copy()
+        z_end = None
+        xs_e = 0.0
+        stick_note = ""
+
+        def portrait():
+            return {k: (np.concatenate(v) if v else np.zeros(0)) for k, v in acc.items()}
+
+        for k, (g, szd, nzd) in enumerate(pieces):
+            last = k == len(pieces) - 1
+            if sliding:
+                if k > 0:  # junction inside the stance: positions continuous, (xi2s, x2s) conserved (Eq. 23)
+                    x[0] = g.theta_plus
+                res = szd.integrate(x, dense_points=80 if dense else 0)
+                for key, val in (("theta", res.theta), ("xi2", res.xi2s), ("x_s", res.x_s),
+                                 ("time", res.time + t_acc)):
+                    acc[key].append(val)
+                domains.append("S3")
+                t_acc += res.duration
+                if res.event in ("fall_back", "lift_off", "timeout", "singular", "solver_failure"):
+                    return self._fail(phases, PhaseRecord("slip", "S3", g.name, res.event, False, message=res.message,
+                                                          **portrait()), xi2_minus, beta_b)
+                if res.event == "step":
+                    x = np.array(res.end_state, dtype=float)
+                    if not last:
+                        continue
+                    th_e, xi2s_e, xs_e, x2s_e = x
+                    thd_e, xd_e = szd.rates(th_e, xi2s_e, x2s_e)
+                    break
+                # stick: S1 on the same constraints from the stick point if the foot stays (static friction)
+                th_st = float(res.theta[-1])
+                thd_st = float(res.thetadot[-1])
+                xs_e = float(res.x_s[-1])
+                z0 = 0.5 * (nzd.terms(th_st)[0] * thd_st) ** 2
+                fx, fn = nzd.ground_reaction(th_st, z0)
+                if self.grf_checks and (fn <= 0 or abs(fx) > self.mu_slip_static * fn):
+                    return self._fail(phases, PhaseRecord(
+                        "slip", "S3", g.name, "reverse_slip", False,
+                        message=f"the slip stops at t = {t_acc:.4f} s but the foot fails the stick test "
+                                f"(|F_x|/F_n = {abs(fx) / max(fn, 1e-9):.3g} > mu_s = {self.mu_slip_static:.3g}); "
+                                "a reversed slip is not modelled", **portrait()), xi2_minus, beta_b)
+                sliding = False
+                stick_note = f"slip stopped at t = {t_acc:.4f} s, x_s = {xs_e:.4g} m; "
+                theta0 = th_st
+            else:  # junction without slip: xi2 (angular momentum about the contact point) is continuous
+                theta0, z0 = g.theta_plus, z_end
+            st_rec, z_end = self._nonslip_phase(nzd, "slip", theta0, z0, self.mu_slip_static)
+            acc["theta"].append(st_rec.theta)
+            acc["xi2"].append(st_rec.xi2)
+            acc["x_s"].append(np.full(st_rec.theta.size, xs_e))
+            acc["time"].append(st_rec.time)
+            domains.append("S1")
             if z_end is None:
-                return self._fail(phases, PhaseRecord("slip", "S3+S1", gs.name, st_rec.event, False,
-                                                      message=f"after sticking at t = {res.duration:.4f} s: "
-                                                              f"{st_rec.message}", **merged), xi2_minus, beta_b)
-            phases.append(PhaseRecord("slip", "S3+S1", gs.name, "step", True,
-                                      message=f"slip stopped at t = {res.duration:.4f} s, x_s = {xs_e:.4g} m; "
-                                              "step completed without slip", **merged))
-            th_e = gs.theta_minus
-            thd_e = np.sign(gs.delta_theta) * np.sqrt(2 * z_end) / abs(self.zd_slip_stick.I_minus)
-            xd_e = 0.0
+                return self._fail(phases, PhaseRecord("slip", "+".join(domains), g.name, st_rec.event, False,
+                                                      message=stick_note + st_rec.message, **portrait()),
+                                  xi2_minus, beta_b)
+            if last:
+                th_e = g.theta_minus
+                thd_e = np.sign(g.delta_theta) * np.sqrt(2 * z_end) / abs(nzd.I_minus)
+                xd_e = 0.0
+        phases.append(PhaseRecord("slip", "+".join(domains), names, "step", True,
+                                  message=stick_note + ("step completed without slip" if not sliding else
+                                                        "slip phase completed the step"), **portrait()))
+        gs = pieces[-1][0]
         # 3. recovery touchdown delta_s^n (Eq. 32) with b_n
         q9 = self._q9(gs.q(th_e), xs_e)
         qd9 = self._q9(gs.dq(th_e) * thd_e)

@@ -63,6 +63,10 @@ class HzdResult:
     message : str
     problems : tuple of str
         Notes for the trial's problem list.
+    chain_info : dict
+        How the recovery chain was built: ``chain`` (its phases), ``entry`` (a recorded
+        double-stance slip), ``mu_slip`` and ``mu_slip_source``, ``grf_checked`` (bool) and
+        ``grf_note``; written as ``recovery_*`` attributes.
     """
 
     periodic: PoincareResult
@@ -73,6 +77,7 @@ class HzdResult:
     success: bool = True
     message: str = "ok"
     problems: tuple = field(default_factory=tuple)
+    chain_info: dict = field(default_factory=dict)
 
     def to_group(self) -> Group:
         """The ``/hzd`` group: attributes and ``portrait``/``sweep`` children with the issue's names."""
@@ -104,6 +109,18 @@ class HzdResult:
             attrs["recovery_message"] = rec.message
             attrs["recovery_xi2_minus"] = float(rec.xi2_minus)
             attrs["recovery_zeta_final"] = float(rec.zeta_final)
+            info = self.chain_info or {}
+            if "chain" in info:
+                attrs["recovery_chain"] = str(info["chain"])
+            if "entry" in info:
+                attrs["recovery_entry"] = str(info["entry"])
+            if "mu_slip" in info:
+                attrs["recovery_mu_slip"] = float(info["mu_slip"])
+                attrs["recovery_mu_slip_source"] = str(info.get("mu_slip_source", ""))
+            if "grf_checked" in info:
+                attrs["recovery_grf_checked"] = bool(info["grf_checked"])
+                if not info["grf_checked"]:
+                    attrs["recovery_flag"] = str(info.get("grf_note", ""))
         items: dict = {}
         if self.measured is not None or self.predicted is not None:
             items["portrait"] = Group({

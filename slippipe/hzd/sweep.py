@@ -26,7 +26,8 @@ class SweepResult:
     value : ndarray, shape (n,)
         Swept values, kg*m^2/s.
     relative : ndarray, shape (n,)
-        ``value / |xi2*|`` of the normal gait's fixed point (``xi2``: ``value / xi2*``).
+        ``value / |xi2*|`` of the normal gait's fixed point (``xi2``: ``value / xi2*``; for a chain
+        with a recorded S3 entry, ``xi2``: ``value / xi2s`` of the entry).
     verdict : ndarray of str, shape (n,)
         ``"success"`` or ``"failure"``.
     failure_phase, failure_event : ndarray of str, shape (n,)
@@ -88,6 +89,13 @@ def sweep_chain(chain: RecoveryChain, *, kind: str = "xi2", value_range=None, n:
     xi2_minus : float, optional
         Pre-slip ``xi2-`` of a ``b_n`` sweep; default ``xi2*``.
 
+    Notes
+    -----
+    A chain with a recorded entry into the slip single stance (``chain.entry``, a slip that
+    began in double stance) has no pre-slip ``xi2-`` to vary: its ``xi2`` sweep varies the
+    entry's ``xi2s`` (rates ``thetadot``, ``xdot_s`` scaled together, relative to the recorded
+    value), and its ``b_n`` sweep starts from the recorded entry.
+
     Returns
     -------
     SweepResult
@@ -101,7 +109,11 @@ def sweep_chain(chain: RecoveryChain, *, kind: str = "xi2", value_range=None, n:
     if not per.exists:
         raise HzdError(f"sweep: the normal gait has no fixed point ({per.message}); nothing to scale the sweep by.")
     xs = per.fixed_point_xi2
-    scale = xs if kind == "xi2" else abs(xs)
+    entry = getattr(chain, "entry", None) is not None
+    # a chain entered from a recorded double-stance slip sweeps the entry momentum: xi2s of the S3 entry
+    # with its rates (thetadot, xdot_s) scaled together (the S4 phase run faster or slower)
+    xi2s_entry = float(chain.slip_entry_state(1.0)[1]) if entry else np.nan
+    scale = (xi2s_entry if entry else xs) if kind == "xi2" else abs(xs)
     if value_range is None:
         value_range = (0.3, 1.6) if kind == "xi2" else (-0.6, 0.6)
         relative = True
@@ -113,6 +125,13 @@ def sweep_chain(chain: RecoveryChain, *, kind: str = "xi2", value_range=None, n:
     x0 = xs if xi2_minus is None else float(xi2_minus)
 
     def run(v):
+        if entry:
+            if kind == "xi2":
+                if v * np.sign(xi2s_entry) <= 0:
+                    raise HzdError(f"range: xi2s = {v:.4g} kg*m^2/s has the sign opposite to the recorded entry "
+                                   f"({xi2s_entry:.4g}).")
+                return chain.evaluate_entry(v / xi2s_entry, dense=False)
+            return chain.evaluate_entry(1.0, beta_b=v, dense=False)
         if kind == "xi2":
             if v * np.sign(xs) <= 0:
                 raise HzdError(f"range: xi2- = {v:.4g} kg*m^2/s has the falling-back sign (xi2* = {xs:.4g}).")

@@ -33,7 +33,8 @@ from ..hzd.nonslip import NonslipZeroDynamics
 from ..hzd.portrait import measured_zero_dynamics
 from ..hzd.results import HzdResult, sweep_table
 from ..hzd.sweep import SWEEP_KINDS, SweepResult, sweep_chain
-from ..model import PARAM_NAMES, BipedParams, ModelParameterError
+from .. import model as _m
+from ..model import PARAM_NAMES, RELABEL_MATRIX, BipedParams, ModelParameterError
 from ..trial import Group
 from .base import Stage, StageContext, StageParams, StageSkipped, check_option, param
 
@@ -52,8 +53,18 @@ class HzdParams(StageParams):
     mu_slip: float = param(0.1, help="Kinetic friction of the slippery floor (slip impact and phase).", min=0.0)
     mu_slip_static: float = param(0.25, help="Static friction of the slippery floor (stick test).", min=0.0)
     mu_floor: float = param(0.8, help="Friction of the dry floor (touchdowns and non-slip phases).", min=0.0)
-    invariant: str = param("make", help="Make the fitted gaits hybrid invariant (model.md §3) or use them as "
-                           "fitted and report eta+.", choices=("make", "check"))
+    invariant: str = param("positions", help="Hybrid invariance of the fitted gaits: 'positions' sets alpha_0 and "
+                           "theta+ from the pre-impact configuration and keeps the fitted start slope (the six "
+                           "impulsive joint torques of every impact cancel eta2+); 'make' also replaces alpha_1 "
+                           "(model.md §3); 'check' uses them as fitted and reports eta+.",
+                           choices=("positions", "make", "check"))
+    mu_slip_source: str = param("measured", help="Kinetic friction of the slip: 'measured' = median |RCOF| of the "
+                                "sliding foot during the recorded slip (/slips, /kinetics; Coulomb: RCOF = mu), "
+                                "falling back to mu_slip; 'param' = mu_slip.", choices=("measured", "param"))
+    grf_tolerance_bw: float = param(0.05, help="Largest model F_n error on the recorded motion (validate's "
+                                    "fn_rmse_bw_id_ss, body weights) for which the recovery chain's force checks "
+                                    "(F_n > 0, friction cone, stick test) decide a verdict; above it they are "
+                                    "reported but not applied, and the verdict is flagged.", min=0.0)
     trailing: str = param("auto", help="Trailing foot at heel strike: 'free' lifts off (paper Sec. 4), 'auto' "
                           "uses the 4-row impact when lifting off is impossible, then toes off at once.",
                           choices=("auto", "free"))
@@ -138,6 +149,136 @@ def _invariant(gait: Gait, p, *, previous, leading, mu, xdot_s=0.0, problems=Non
     return new, info, change
 
 
+def _positions_invariant(gait: Gait, q_plus: np.ndarray) -> tuple[Gait, float]:
+    """``alpha_0 = H0 q+``, ``theta+ = c q+``, the fitted start slope ``h'(theta+)`` kept (alpha_1 moved with it).
+
+    The velocity part of hybrid invariance is left to the six impulsive joint torques of the
+    chain's impacts, which cancel ``eta2+`` for any ``alpha_1`` without changing ``xi2+``.
+    Returns the gait and the largest change of ``alpha_0``, ``alpha_1`` (rad).
+    """
+    from ..hzd.gait import H0
+
+    a = np.array(gait.alpha)
+    M = gait.order
+    theta_plus = float(gait.c @ np.asarray(q_plus, dtype=float)[:7])
+    if abs(gait.theta_minus - theta_plus) < 1e-6 or np.sign(gait.theta_minus - theta_plus) != np.sign(
+            gait.delta_theta):
+        raise HzdError(f"gait {gait.name!r}: the pre-impact configuration gives theta+ = {theta_plus:.4f} rad, "
+                       f"not before theta- = {gait.theta_minus:.4f} rad")
+    slope = (a[:, 1] - a[:, 0]) * M / gait.delta_theta
+    a[:, 0] = np.asarray(q_plus, dtype=float)[:7] @ H0.T
+    a[:, 1] = a[:, 0] + slope * (gait.theta_minus - theta_plus) / M
+    new = gait.replace(alpha=a, theta_plus=theta_plus)
+    return new, float(np.max(np.abs(a[:, :2] - gait.alpha[:, :2])))
+
+
+def _constraint_change(fitted: Gait, new: Gait) -> float:
+    """Largest output change (rad) between two constraints over the overlap of their theta ranges."""
+    lo = max(min(fitted.theta_plus, fitted.theta_minus), min(new.theta_plus, new.theta_minus))
+    hi = min(max(fitted.theta_plus, fitted.theta_minus), max(new.theta_plus, new.theta_minus))
+    if hi <= lo:
+        return float("inf")
+    th = np.linspace(lo, hi, 60)
+    return float(np.max(np.abs(new.outputs(th) - fitted.outputs(th))))
+
+
+def _touchdown(gait: Gait, p, problems):
+    """End the gait at the model's touchdown (or shift the swing knee so that it touches down)."""
+    td = touchdown_end(gait, p)
+    if td is None:
+        moved = touchdown_by_knee(gait, p)
+        if moved is None:
+            raise HzdError(f"gait {gait.name!r}: the model's swing foot does not reach the floor near the end of the "
+                           "phase; no heel strike to map")
+        gait, shift = moved
+        problems.append(f"hzd: gait {gait.name!r}: the model's swing foot misses the floor; swing-knee end "
+                        f"shifted by {shift:+.4f} rad to touch down at theta- = {gait.theta_minus:.4f} rad")
+        return gait
+    if abs(td - gait.theta_minus) > 1e-12:
+        problems.append(f"hzd: gait {gait.name!r} ends at the model's touchdown theta- = {td:.4f} rad "
+                        f"(fitted {gait.theta_minus:.4f} rad)")
+        gait = gait.restrict(td)
+    return gait
+
+
+def recorded_phases(constraints: Group) -> list[tuple[str, str]]:
+    """Every phase of ``/model/constraints`` in order: ``(name, kind)`` with kind S1..S4."""
+    out = []
+    for name in sorted(constraints.items, key=_phase_key):
+        node = constraints.items[name]
+        if isinstance(node, Group):
+            out.append((name, str(node.attrs.get("kind", name.split("_")[0]))))
+    return out
+
+
+def double_stance_exit(node: Group) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(q_a, qdot_a)`` (rad, rad/s; the phase's own labels) at the end of a time-parametrized phase.
+
+    Uses ``alpha_all`` (all seven coordinates, Bezier in ``s = (t - t0)/(t1 - t0)``,
+    ``theta_range = [t0, t1]`` in s). None if the phase is not time-parametrized or incomplete.
+    """
+    from ..hzd.gait import bezier_eval
+
+    a = node.attrs
+    if str(a.get("parametrization", "")) != "time" or "alpha_all" not in node:
+        return None
+    alpha = np.asarray(node["alpha_all"].data, dtype=float)
+    tr = np.asarray(a.get("theta_range", (np.nan, np.nan)), dtype=float).reshape(-1)
+    if alpha.ndim != 2 or alpha.shape[0] != 7 or tr.size != 2 or not np.all(np.isfinite(tr)) or tr[1] <= tr[0]:
+        return None
+    duration = float(tr[1] - tr[0])
+    return bezier_eval(alpha, 1.0), bezier_eval(alpha, 1.0, 1) / duration
+
+
+def measured_slip_friction(slips, kinetics, *, fn_min_bw: float = 0.1, body_weight_n: float) -> float | None:
+    """Median ``|RCOF|`` of the sliding foot over the recorded slip (Coulomb: ``|F_x| = mu F_n`` while sliding).
+
+    Parameters
+    ----------
+    slips : Table or Group or None
+        ``/slips`` (columns ``side``, ``t_start``, ``t_end`` in s).
+    kinetics : Group or None
+        ``/kinetics`` with ``<side>/time`` (s), ``<side>/rcof`` (1) and ``<side>/grf`` (N, vertical second).
+    fn_min_bw : float, default 0.1
+        Samples with a normal force below this fraction of body weight are ignored.
+    body_weight_n : float
+        Body weight, N.
+
+    Returns
+    -------
+    float or None
+        The estimate, or None without a slip with at least 5 loaded samples.
+    """
+    if slips is None or kinetics is None:
+        return None
+    cols = getattr(slips, "columns", None)
+    if cols is None:
+        return None
+    try:
+        sides = np.asarray(cols["side"]).astype(str)
+        t0s = np.asarray(cols["t_start"], dtype=float)
+        t1s = np.asarray(cols["t_end"], dtype=float)
+    except KeyError:
+        return None
+    values = []
+    for side, a, b in zip(sides, t0s, t1s):
+        key = f"{side}/rcof"
+        if key not in kinetics or f"{side}/time" not in kinetics:
+            continue
+        t = np.asarray(kinetics[f"{side}/time"].data, dtype=float)
+        r = np.asarray(kinetics[key].data, dtype=float).reshape(-1)
+        sel = (t >= a) & (t <= b) & np.isfinite(r)
+        if f"{side}/grf" in kinetics:
+            grf = np.asarray(kinetics[f"{side}/grf"].data, dtype=float)
+            if grf.ndim == 2 and grf.shape[0] == t.size and grf.shape[1] >= 2:
+                sel &= np.abs(grf[:, 1]) >= fn_min_bw * body_weight_n
+        values.append(np.abs(r[sel]))
+    v = np.concatenate(values) if values else np.zeros(0)
+    if v.size < 5:
+        return None
+    return float(np.median(v))
+
+
 def _parse_range(text: str):
     if text in ("auto", "", None):
         return None
@@ -149,7 +290,8 @@ def _parse_range(text: str):
     return a, b
 
 
-def analyze(phases, p: BipedParams, params: HzdParams, *, measured=None, problems=None) -> HzdResult:
+def analyze(phases, p: BipedParams, params: HzdParams, *, measured=None, problems=None, constraints=None,
+            mu_slip_measured: float | None = None, grf_error_bw: float | None = None) -> HzdResult:
     """The hzd analysis on gaits already read: periodic map, recovery chain, portraits, optional sweep.
 
     Parameters
@@ -164,6 +306,13 @@ def analyze(phases, p: BipedParams, params: HzdParams, *, measured=None, problem
         Measured portrait (:func:`slippipe.hzd.portrait.measured_zero_dynamics`).
     problems : list, optional
         Appended with notes.
+    constraints : Group, optional
+        ``/model/constraints`` (all recorded phases); needed to enter the chain from a
+        recorded double-stance slip (S4 before the S3).
+    mu_slip_measured : float, optional
+        Kinetic friction measured during the recorded slip (:func:`measured_slip_friction`).
+    grf_error_bw : float, optional
+        Model ``F_n`` error on the recorded motion, body weights (validate's ``fn_rmse_bw_id_ss``).
 
     Returns
     -------
@@ -176,25 +325,47 @@ def analyze(phases, p: BipedParams, params: HzdParams, *, measured=None, problem
         raise StageSkipped("/model/constraints: no theta-parametrized single-stance (S1) phase")
     before = [i for i in s1 if s3 and i < s3[0]]
     candidates = before[::-1] if before else s1  # nearest normal step before the slip, else every S1 in order
+    if constraints is not None and s3:
+        # prefer steps whose recorded heel strike was a normal one (not followed by the slip: S3 or S4)
+        order = [n for n, _ in recorded_phases(constraints)]
+        kinds = dict(recorded_phases(constraints))
+
+        def dry(i):
+            name = phases[i][0]
+            k = order.index(name) if name in order else -1
+            return not (0 <= k < len(order) - 1 and kinds[order[k + 1]] in ("S3", "S4"))
+        candidates = [i for i in candidates if dry(i)] + [i for i in candidates if not dry(i)]
     per = None
     reasons = []
+    tried = []  # (largest change of the fitted constraints, gait, map, problems) of every usable candidate
     for i_n in candidates:
         normal = phases[i_n][2]
         trial_problems: list[str] = []
+        change = 0.0
         try:
             if params.invariant == "make":
                 normal, info, change = _invariant(normal, p, previous=None, leading="stick", mu=params.mu_floor,
                                                   problems=trial_problems, trailing=params.trailing)
                 trial_problems.append(f"hzd: gait {normal.name!r} made hybrid invariant (alpha_0, alpha_1 changed "
                                       f"by up to {change:.3g} rad)")
+            elif params.invariant == "positions":
+                fitted = normal
+                normal = _touchdown(normal, p, trial_problems)
+                normal, _ = _positions_invariant(normal, RELABEL_MATRIX @ normal.q(normal.theta_minus))
+                change = _constraint_change(fitted, normal)
+                trial_problems.append(f"hzd: gait {normal.name!r}: alpha_0, theta+ set from its heel-strike "
+                                      f"configuration (q changed by up to {change:.3g} rad)")
             per = poincare_map(normal, p, mu=params.mu_floor, trailing=params.trailing)
         except HzdError as e:
             reasons.append(str(e))
             per = None
             continue
-        problems.extend(trial_problems)
+        tried.append((change, normal, per, trial_problems))
         break
-    if per is None:
+    if tried:
+        change, normal, per, trial_problems = tried[0]
+        problems.extend(trial_problems)
+    if per is None or not tried:
         return _failed("; ".join(reasons), measured, problems)
     if len(reasons):
         problems.append("hzd: single-stance phases skipped for the normal gait: " + "; ".join(reasons))
@@ -209,52 +380,156 @@ def analyze(phases, p: BipedParams, params: HzdParams, *, measured=None, problem
         predicted = {"theta": th, "xi2": xi2, "x_s": np.zeros_like(th)}
     recovery = None
     sweep = None
+    info: dict = {}
     if s3:
-        i_s = s3[0]
-        after = [i for i in s1 if i > i_s]
-        if not after:
-            problems.append("hzd: slip phase without a single-stance phase after it; no recovery chain")
-        else:
-            slip, rec_g = phases[i_s][2], phases[after[0]][2]
-            if abs(rec_g.theta_plus - slip.theta_minus) < 1e-6 and len(after) > 1:
-                # the slip stopped and the same stance leg went on without slip (S3 -> S1, no touchdown):
-                # one slip-step gait through both pieces (least-squares Bezier, endpoints kept)
-                th = np.concatenate([np.linspace(slip.theta_plus, slip.theta_minus, 40),
-                                     np.linspace(rec_g.theta_plus, rec_g.theta_minus, 60)[1:]])
-                y = np.vstack([slip.q(th[:40])[:, 1:], rec_g.q(th[40:])[:, 1:]])
-                merged = Gait.fit(th, y, order=max(slip.order, rec_g.order), name=f"{slip.name}+{rec_g.name}")
-                err = float(np.max(np.abs(merged.q(th)[:, 1:] - y)))
-                problems.append(f"hzd: {slip.name} stops slipping and continues as {rec_g.name} on the same leg; "
-                                f"one slip-step gait fitted through both (max error {err:.3g} rad)")
-                slip, rec_g = merged, phases[after[1]][2]
+        try:
+            chain, info = _recovery_chain(phases, s3[0], s1, normal, p, params, constraints=constraints,
+                                          mu_slip_measured=mu_slip_measured, grf_error_bw=grf_error_bw,
+                                          problems=problems)
+        except HzdError as e:
+            problems.append(f"hzd: recovery chain not evaluated: {e}")
+            chain = None
+        except _NotApplicable:
+            chain = None
+        if chain is not None and not per.exists:
+            problems.append(f"hzd: no recovery chain: {per.message}")
+        elif chain is not None:
             try:
-                if params.invariant == "make":
-                    slip, _, _ = _invariant(slip, p, previous=normal, leading="slide", mu=params.mu_slip,
-                                            problems=problems, trailing=params.trailing)
-                    rec_g, _, _ = _invariant(rec_g, p, previous=slip, leading="stick", mu=params.mu_floor,
-                                             problems=problems, trailing=params.trailing)
-                chain = RecoveryChain(normal, slip, rec_g, p, mu_slip=params.mu_slip, mu_floor=params.mu_floor,
-                                      mu_slip_static=params.mu_slip_static, trailing=params.trailing)
-                if per.exists:
-                    recovery = chain.evaluate(per.fixed_point_xi2)
-                    if (recovery.failure_phase, recovery.failure_event) == ("slip_impact", "invalid_impact"):
-                        # the model's slip touchdown is not the chain's (e.g. the trailing foot stays down: S4)
-                        problems.append(f"hzd: recovery chain not applicable: {recovery.message}")
-                        recovery = None
-                        raise _NotApplicable
+                recovery = chain.evaluate_entry(1.0) if chain.entry is not None else chain.evaluate(
+                    per.fixed_point_xi2)
+                if chain.entry is None and (recovery.failure_phase, recovery.failure_event) == (
+                        "slip_impact", "invalid_impact"):
+                    # the model's slip touchdown is not the chain's (e.g. the trailing foot stays down: S4)
+                    problems.append(f"hzd: recovery chain not applicable: {recovery.message}")
+                    recovery = None
+                else:
                     predicted = recovery.portrait()
+                    if not chain.grf_checks:
+                        problems.append("hzd: recovery verdict flagged: " + info["grf_note"])
                     if params.sweep != "none":
                         sweep = sweep_chain(chain, kind=params.sweep, value_range=_parse_range(params.range),
                                             n=params.n)
-                else:
-                    problems.append(f"hzd: no recovery chain: {per.message}")
             except HzdError as e:
                 problems.append(f"hzd: recovery chain not evaluated: {e}")
-            except _NotApplicable:
-                pass
+                recovery = None
     msg = per.message if recovery is None else f"{per.message}; recovery: {recovery.message}"
     return HzdResult(per, recovery, measured, predicted, sweep, success=True, message=msg,
-                     problems=tuple(problems))
+                     problems=tuple(problems), chain_info=info)
+
+
+def _recovery_chain(phases, i_s, s1, normal, p, params, *, constraints, mu_slip_measured, grf_error_bw, problems):
+    """The recovery chain of the trial's recorded slip: gaits, entry, friction and force-check policy."""
+    slip = phases[i_s][2]
+    after = [i for i in s1 if i > i_s]
+    if not after:
+        problems.append("hzd: slip phase without a single-stance phase after it; no recovery chain")
+        raise _NotApplicable
+    info: dict = {}
+    # kinetic friction of the slip
+    mu_slip = params.mu_slip
+    info["mu_slip_source"] = "param"
+    if params.mu_slip_source == "measured":
+        if mu_slip_measured is not None and np.isfinite(mu_slip_measured):
+            mu_slip = float(mu_slip_measured)
+            info["mu_slip_source"] = "measured |RCOF| of the sliding foot during the recorded slip (median)"
+        else:
+            problems.append(f"hzd: no measured friction of the slip (/slips, /kinetics); mu_slip = {mu_slip:g} "
+                            "(parameter)")
+    info["mu_slip"] = mu_slip
+    # force checks: only when the model's F_n on the recorded motion is accurate enough to decide them
+    grf_checks = True
+    if grf_error_bw is not None and np.isfinite(grf_error_bw) and grf_error_bw > params.grf_tolerance_bw:
+        grf_checks = False
+        info["grf_note"] = (f"the model's F_n on the recorded motion is off by {grf_error_bw:.3g} BW RMS "
+                            f"(> grf_tolerance_bw = {params.grf_tolerance_bw:g}), so the chain's force checks "
+                            "(F_n > 0, friction cone, stick test) are reported in the phase messages but do not "
+                            "decide the verdict")
+    info["grf_checked"] = grf_checks
+    # recorded phase before the slip single stance: a slip that began in double stance (S4)
+    entry = None
+    names = [n for n, _ in recorded_phases(constraints)] if constraints is not None else []
+    slip_name = phases[i_s][0]
+    prev_name = names[names.index(slip_name) - 1] if slip_name in names and names.index(slip_name) > 0 else None
+    prev_kind = str(constraints.items[prev_name].attrs.get("kind", prev_name.split("_")[0])) if prev_name else ""
+    if prev_kind in ("S2", "S4"):
+        ex = double_stance_exit(constraints.items[prev_name])
+        if ex is None:
+            problems.append(f"hzd: the slip single stance {slip_name} follows the double stance {prev_name}, whose "
+                            "constraints give no exit state; no recovery verdict")
+            raise _NotApplicable
+        if prev_kind == "S2":
+            problems.append(f"hzd: the slip single stance {slip_name} follows a double stance without slip "
+                            f"({prev_name}); the slip start is not recorded as a slip impact; no recovery verdict")
+            raise _NotApplicable
+        q9 = np.zeros(9)
+        qd9 = np.zeros(9)
+        q9[:7], qd9[:7] = ex
+        # toe-off of the trailing (sticking) stance foot: identity map, then the sliding foot is the stance (Eq. 8)
+        qn, qdn = _m.relabel(q9, qd9, p)
+        gap = float(np.max(np.abs(qn[:7] - slip.q(slip.theta_plus))))
+        slip, change = _positions_invariant(slip, qn[:7])
+        thd = float(slip.c @ qdn[:7])
+        xd = float(qdn[7])
+        entry = (slip.theta_plus, thd, xd)
+        info["entry"] = (f"recorded double-stance slip {prev_name} (S4, fully actuated: no zero dynamics) -> toe-off "
+                         f"-> {slip_name}: S3 entry thetadot = {thd:.4g} rad/s, xdot_s = {xd:.4g} m/s")
+        problems.append(f"hzd: the recorded slip starts in double stance ({prev_name}); the chain starts at its "
+                        f"toe-off state (thetadot = {thd:.4g} rad/s, xdot_s = {xd:.4g} m/s; {slip_name} start "
+                        f"{gap:.3g} rad away, alpha_0 moved by {change:.3g} rad)")
+        if xd == 0.0 or not np.isfinite(xd):
+            problems.append(f"hzd: the foot does not slide at the toe-off of {prev_name}; no recovery verdict")
+            raise _NotApplicable
+    slip_sign = 1.0 if entry is None or entry[2] > 0 else -1.0
+    # the same stance leg goes on without slip after the slip stops (S3 -> S1 without a touchdown)
+    continuation = None
+    rec_g = phases[after[0]][2]
+    if abs(rec_g.theta_plus - slip.theta_minus) < 1e-6:
+        if len(after) < 2:
+            problems.append(f"hzd: no single-stance phase after {rec_g.name}; no recovery chain")
+            raise _NotApplicable
+        cont = rec_g.replace(theta_plus=slip.theta_minus)
+        a = np.array(cont.alpha)
+        a[:, 0] = slip.outputs(slip.theta_minus)  # the junction: the same position (fits share the sample)
+        continuation = cont.replace(alpha=a)
+        problems.append(f"hzd: {slip.name} stops slipping and continues as {rec_g.name} on the same leg "
+                        f"(junction {float(np.max(np.abs(a[:, 0] - rec_g.alpha[:, 0]))):.3g} rad apart)")
+        rec_g = phases[after[1]][2]
+    last = continuation if continuation is not None else slip
+    if params.invariant == "make":
+        if entry is None:
+            slip, _, _ = _invariant(slip, p, previous=normal, leading="slide", mu=mu_slip, problems=problems,
+                                    trailing=params.trailing)
+            last = slip if continuation is None else last
+        if continuation is not None:
+            continuation = _touchdown(continuation, p, problems)
+            last = continuation
+        elif entry is not None:
+            slip = _touchdown(slip, p, problems)
+            last = slip
+        rec_g, _, _ = _invariant(rec_g, p, previous=last, leading="stick", mu=params.mu_floor, problems=problems,
+                                 trailing=params.trailing)
+    elif params.invariant == "positions":
+        if entry is None:
+            slip = _positions_invariant(slip, RELABEL_MATRIX @ normal.q(normal.theta_minus))[0]
+        if continuation is not None:
+            continuation = _touchdown(continuation, p, problems)
+            last = continuation
+        else:
+            slip = _touchdown(slip, p, problems)
+            last = slip
+        rec_g = _touchdown(rec_g, p, problems)
+        rec_g, change = _positions_invariant(rec_g, RELABEL_MATRIX @ last.q(last.theta_minus))
+        problems.append(f"hzd: gait {rec_g.name!r}: alpha_0, theta+ set from the recovery touchdown "
+                        f"(changed by up to {change:.3g} rad)")
+    chain = RecoveryChain(normal, slip, rec_g, p, mu_slip=mu_slip, mu_floor=params.mu_floor,
+                          mu_slip_static=params.mu_slip_static, trailing=params.trailing, entry=entry,
+                          continuation=continuation, grf_checks=grf_checks, slip_sign=slip_sign)
+    info["chain"] = " -> ".join(
+        (["S1 " + normal.name + " -> S4 (recorded) -> toe-off"] if entry is not None
+         else ["S1 " + normal.name, "slip impact"])
+        + ["S3 " + slip.name] + (["S1 " + continuation.name] if continuation is not None else [])
+        + ["recovery touchdown", "S1 " + rec_g.name, "touchdown", "S1 " + normal.name])
+    return chain, info
 
 
 def _failed(message: str, measured, problems) -> HzdResult:
@@ -306,13 +581,29 @@ def _measured(ctx: StageContext, p: BipedParams):
     return out
 
 
+def _grf_error(model: Group) -> float | None:
+    """Validate's model ``F_n`` error on the recorded motion (body weights), if stored."""
+    if "metrics" not in model:
+        return None
+    attrs = model["metrics"].attrs
+    for key in ("fn_rmse_bw_id_ss", "fn_rmse_bw_id"):
+        if key in attrs:
+            try:
+                v = float(attrs[key])
+            except (TypeError, ValueError):
+                continue
+            if np.isfinite(v):
+                return v
+    return None
+
+
 class HzdStage(Stage):
     """Hybrid zero dynamics of the fitted gait (issue 13)."""
 
     name = "hzd"
     version = 1
     reads = ("model",)
-    optional = ("coordinates",)
+    optional = ("coordinates", "slips", "kinetics")
     owns = ("hzd",)
     Params = HzdParams
 
@@ -325,8 +616,14 @@ class HzdStage(Stage):
         p = params_from_model(dict(model["params"].attrs))
         phases = gaits_from_model(model["constraints"])
         problems: list[str] = []
+        mu_meas = None
+        if params.mu_slip_source == "measured" and ctx.has("slips") and ctx.has("kinetics"):
+            mu_meas = measured_slip_friction(ctx.group("slips"), ctx.group("kinetics"),
+                                             body_weight_n=p.total_mass * p.gravity)
         try:
-            result = analyze(phases, p, params, measured=_measured(ctx, p), problems=problems)
+            result = analyze(phases, p, params, measured=_measured(ctx, p), problems=problems,
+                             constraints=model["constraints"], mu_slip_measured=mu_meas,
+                             grf_error_bw=_grf_error(model))
         except HzdError as e:
             raise StageSkipped(f"hzd: {e}") from None
         for text in result.problems:
@@ -372,7 +669,9 @@ def sweep_recovery(model: Group, *, sweep: str = "xi2", value_range=None, n: int
     p = params_from_model(dict(model["params"].attrs))
     phases = gaits_from_model(model["constraints"])
     rng = "auto" if value_range is None else f"{value_range[0]} {value_range[1]}"
-    result = analyze(phases, p, HzdParams(**{**params.__dict__, "sweep": sweep, "range": rng, "n": int(n)}))
+    problems: list[str] = []
+    result = analyze(phases, p, HzdParams(**{**params.__dict__, "sweep": sweep, "range": rng, "n": int(n)}),
+                     constraints=model["constraints"], grf_error_bw=_grf_error(model), problems=problems)
     if result.sweep is None:
         raise StageSkipped("hzd sweep: " + "; ".join(result.problems or ("no slip phase in /model",)))
     return result.sweep, sweep_table(result.sweep)
