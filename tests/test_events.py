@@ -439,3 +439,25 @@ def test_refine_foot_strikes_analytic():
     # nothing to refine from (no swing before the strike): Zeni's time is kept
     still = np.column_stack([np.zeros_like(t), np.full_like(t, 0.05), np.zeros_like(t)])
     assert refine_foot_strikes(t, still, [t_land])[0] == t_land
+
+
+def test_shoe_events_at_log_rate_replace_detection_on_the_frame_rate_force(tmp_path):
+    """``shoe_events`` (found at the log's rate) are used as given for their side, instead of a threshold on
+    the 100 Hz shoe force; the other side still uses its force. Plate contacts keep their own events."""
+    trial = _read_public("c3dorg/pyCGM2_lower_limb_CGM24_Walking01.c3d", tmp_path)
+    t = trial.points.time
+    plates = compute_events(trial, params=EventParams(source="force"))
+    plate_times = {(e.kind, e.side): e.time for e in plates.events if e.source == "force"}
+    t_on, t_off = float(t[0]) + 0.2034, float(t[0]) + 0.8127  # away from any plate contact of this trial
+    assert all(abs(tp - x) > 0.1 for tp in plate_times.values() for x in (t_on, t_off))
+    # a frame-rate force that says otherwise (loaded 0.05-0.95 s) for both feet
+    fn = np.where((t >= t[0] + 0.05) & (t < t[0] + 0.95), 500.0, 0.0)
+    ev = compute_events(trial, params=EventParams(source="force"),
+                        shoe_forces={"left": (t, fn), "right": (t, fn)},
+                        shoe_events={"left": (np.array([t_on]), np.array([t_off]))})
+    shoe = {(e.kind, e.side): e.time for e in ev.events if e.source == "shoe"}
+    assert shoe[("foot_strike", "left")] == t_on and shoe[("foot_off", "left")] == t_off
+    # the right foot's shoe events come from its force: the first frame at/above, and below, 20 N
+    assert shoe[("foot_strike", "right")] == pytest.approx(t[0] + 0.05, abs=1e-9)
+    assert shoe[("foot_off", "right")] == pytest.approx(t[0] + 0.95, abs=1e-9)
+    assert {(e.kind, e.side): e.time for e in ev.events if e.source == "force"} == plate_times

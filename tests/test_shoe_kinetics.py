@@ -410,3 +410,34 @@ def test_trial_without_plates_gets_shoe_kinetics(ingested):
         ctx2._get = (lambda get: (lambda name: None if name == "forces" else get(name)))(ctx2._get)
         with pytest.raises(StageSkipped, match="neither force plates nor"):
             stage(ctx2, KineticsStageParams(n_boot=0))
+
+
+def test_sample_shoe_contact_events_at_log_rate_match_the_plate(ingested):
+    """``/forces/<foot>/contact_events`` (log rate, mapped to the mocap clock) against the plate's contact.
+
+    The shoe carries the plate's wrench on the replayed contacts, so the same 20 N threshold on the same
+    vertical force must give the same strike and off. What separates them: the sync (< 1 ms on the sample
+    logs), one log sample (2 ms at 500 Hz), one plate sample and the foot frame interpolated between
+    frames: 4 ms. Measured: within 1.8 ms on the 6 replayed contacts and the 4 plate contacts of the simulated
+    trials (the frame-rate force detection misses by up to 2 frames: its 40 Hz anti-alias filter rings at a
+    fast unloading). On the sole-normal component instead of the vertical, offs came 9-21 ms early.
+    """
+    n = 0
+    for path in ingested:
+        with h5py.File(path, "r") as f:
+            if "plate_contacts" not in f or "forces" not in f:
+                continue
+            replayed = _replayed(f)
+            pc = f["plate_contacts"]
+            for j in range(pc["side"].shape[0]):
+                side = pc["side"].asstr()[j]
+                if not pc["clean"][j] or not any(s == side and abs(t - pc["t_on"][j]) < 0.02 for s, t in replayed):
+                    continue
+                ev = f[f"forces/{side}/contact_events"]
+                assert ev["time"].attrs["unit"] == "s" and ev.attrs["clock"] == "mocap"
+                t, kind = ev["time"][()], ev["kind"].asstr()[()]
+                for k, t_plate in (("foot_strike", pc["t_on"][j]), ("foot_off", pc["t_off"][j])):
+                    err = np.min(np.abs(t[kind == k] - t_plate))
+                    assert err <= 0.004, (path, side, k, float(t_plate), float(err))
+                n += 1
+    assert n >= 6

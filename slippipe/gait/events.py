@@ -1374,6 +1374,7 @@ def compute_events(
     params: EventParams = EventParams(),
     events: Sequence[Event] | None = None,
     shoe_forces: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None,
+    shoe_events: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None,
 ) -> EventsResult:
     """Gait events, slips, phases and steps of one trial.
 
@@ -1394,6 +1395,12 @@ def compute_events(
         and force (N); its events complete those of clean plate contacts
         (where both see a contact within ``match_window_s``, the plate's
         event is kept: it needs no clock synchronization).
+    shoe_events : mapping of side to (on_times, off_times), optional
+        In-shoe contact onsets and ends already found at the log's own rate
+        (s, motion clock: ``/forces/<foot>/contact_events`` of
+        :func:`slippipe.shoe.groups.forces_group`). For a side given here
+        they replace the detection on ``shoe_forces``, whose anti-alias
+        filter and frame sampling put a fast unloading up to two frames late.
 
     Returns
     -------
@@ -1441,11 +1448,15 @@ def compute_events(
                 if c.side == s and c.clean:
                     fs.append((c.t_on, "force"))
                     fo.append((c.t_off, "force"))
-            if shoe_forces and s in shoe_forces:
-                # a contact seen by a clean plate and by the shoe is one event: the plate's, which is on
-                # the motion-capture clock already (the shoe's carries the sync uncertainty)
+            on = off = None
+            if shoe_events and s in shoe_events:
+                on, off = (np.asarray(v, dtype=float) for v in shoe_events[s])
+            elif shoe_forces and s in shoe_forces:
                 t_sh, f_sh = shoe_forces[s]
                 on, off = detect_force_events(t_sh, f_sh, threshold_n=params.threshold_n)
+            if on is not None:
+                # a contact seen by a clean plate and by the shoe is one event: the plate's, which is on
+                # the motion-capture clock already (the shoe's carries the sync uncertainty)
                 fs += [(t, "shoe") for t in on if not any(abs(t - tp) <= params.match_window_s for tp, _ in fs)]
                 fo += [(t, "shoe") for t in off if not any(abs(t - tp) <= params.match_window_s for tp, _ in fo)]
             if params.source == "force":

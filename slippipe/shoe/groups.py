@@ -12,11 +12,12 @@ from ..trial import SIDES, Channel, Group, Table, Trial
 from .cop import compute_shoe_cop, estimate_sole, floor_height
 from .feet import foot_points
 from .resample import resample_to_mocap
+from ..gait.events import detect_force_events
 
 if TYPE_CHECKING:
     from .sync import SyncResult
 
-__all__ = ["forces_group", "raw_forcelog_group"]
+__all__ = ["forces_group", "raw_forcelog_group", "shoe_contact_events"]
 
 
 def _log_feet(log) -> list[str]:
@@ -35,7 +36,19 @@ def forces_group(trial: Trial, log, sync: "SyncResult", *, markers=None, cutoff_
     ``moment_ankle`` (about the ankle origin) and ``cop_ankle`` (ankle
     frame ``"ankle_<foot>"``), ``free_moment`` (N*m, about the sole normal
     at the COP) and ``filled`` (fraction of interpolated log samples in the
-    frame's neighbourhood, 1).
+    frame's neighbourhood, 1), and ``contact_events``: the foot's strikes and
+    offs found on the log at its own rate (see below).
+
+    Contact events are detected on the vertical load at the log's rate
+    (the ankle-frame force turned by the foot frame interpolated to the log
+    samples; threshold ``fz_min_n``,
+    :func:`slippipe.gait.events.detect_force_events`), with the log times
+    mapped to the mocap clock by the sync. The anti-alias
+    filter that the 100 Hz channels need spreads a fast unloading over
+    about one frame on each side and rings (a 400 N step at foot off gives
+    +-20 N of ringing at 40 Hz cutoff), so a threshold on the resampled
+    force puts the event up to two frames late; at the log's own rate it is
+    within a log sample plus the sync uncertainty.
 
     The ankle frame follows :func:`slippipe.frames.foot_frames` from the
     ankle, heel and toe points (:func:`foot_points`). Lab quantities:
@@ -118,6 +131,8 @@ def forces_group(trial: Trial, log, sync: "SyncResult", *, markers=None, cutoff_
         cop_lab = tr.apply(cop_a)
         frame = f"ankle_{foot}"
         xyz = ("x", "y", "z")
+        events = _contact_events(log.time, fa, sync, t_m, np.asarray(tr.rotation, dtype=float),
+                                 sole_pitch_rad=float(b) if np.isfinite(b) else 0.0, threshold_n=fz_min_n)
         items[foot] = Group(
             items={
                 "time": Channel(t_m.copy(), "s", None, (), {"clock": "mocap"}),
@@ -130,6 +145,7 @@ def forces_group(trial: Trial, log, sync: "SyncResult", *, markers=None, cutoff_
                                                                         f"b = {b:.4g} rad"}),
                 "free_moment": Channel(free, "N*m", None, (), {"axis": "sole normal"}),
                 "filled": Channel(fill_m, "1", None, (), {"description": "share of interpolated log samples"}),
+                "contact_events": events,
             },
             attrs={"sensors": log.foot_sensors(foot), "sole_height_m": float(h), "sole_height_source": h_src,
                    "sole_pitch_rad": float(b), "sole_pitch_source": b_src,
@@ -140,6 +156,39 @@ def forces_group(trial: Trial, log, sync: "SyncResult", *, markers=None, cutoff_
              "interpolation at the mapped frame times", "fz_min_n": fz_min_n, "floor_y_m": floor_y,
              "log_rate_hz": float(log.rate_hz), "mocap_rate_hz": rate_m, "source": str(log.path)}
     return Group(items=items, attrs=attrs)
+
+
+def _contact_events(t_log: np.ndarray, force_ankle: np.ndarray, sync, t_m: np.ndarray, rotation: np.ndarray, *,
+                    sole_pitch_rad: float, threshold_n: float) -> Table:
+    """Strikes and offs of one foot from its log-rate load, as a Table on the mocap clock.
+
+    The load is the lab-vertical component of the ankle-frame force, ``R(t)[1] . F_ankle``, with the ankle
+    frame's rotation interpolated from the frames to the log samples (the same vertical force a plate and
+    the frame-rate shoe force are thresholded on); where the foot's frame is unknown (marker gaps), the
+    component along the sole normal ``(sin b, cos b, 0)`` is used.
+    """
+    t = sync.to_mocap(np.asarray(t_log, dtype=float))
+    fa = np.asarray(force_ankle, dtype=float)
+    inside = (t >= t_m[0]) & (t <= t_m[-1]) if t_m.size else np.zeros(t.shape, bool)
+    t, fa = t[inside], fa[inside]
+    up = np.column_stack([np.interp(t, t_m, rotation[:, 1, c]) for c in range(3)]) if t.size else np.zeros((0, 3))
+    fn = np.sum(up * fa, axis=1)
+    normal = fa @ np.array([np.sin(sole_pitch_rad), np.cos(sole_pitch_rad), 0.0])
+    unknown = ~np.isfinite(fn)
+    fn[unknown] = normal[unknown]
+    on, off = detect_force_events(t, fn, threshold_n=threshold_n) if t.size > 1 else (np.array([]), np.array([]))
+    rows = sorted([(float(x), "foot_strike") for x in on] + [(float(x), "foot_off") for x in off])
+    rate = 1.0 / float(np.median(np.diff(t_log))) if len(t_log) > 1 else float("nan")
+    return Table({"time": np.array([r[0] for r in rows], dtype=float),
+                  "kind": np.array([r[1] for r in rows], dtype=str)},
+                 {"time": "s", "kind": ""},
+                 {"clock": "mocap", "threshold_n": float(threshold_n), "rate_hz": rate,
+                  "signal": "log-rate vertical load (ankle-frame force rotated by the frame-interpolated foot "
+                            "frame; sole-normal component where the foot frame is unknown), unfiltered",
+                  "n_samples_sole_normal": int(unknown.sum()),
+                  "time_definition": "strike: first log sample at or above the threshold; off: first sample below "
+                                     "it; contacts open at the capture's ends have no event there",
+                  "sync_offset_s": float(sync.offset_s), "sync_drift_ppm": float(sync.drift_ppm)})
 
 
 def _per_foot(value, foot: str):
@@ -188,3 +237,33 @@ def raw_forcelog_group(log) -> Group:
     attrs = {"source": str(log.path), "rate_hz": float(log.rate_hz), "n_samples_grid": int(log.n_samples),
              "problems": list(log.problems), "sidecar": dict(log.sidecar)}
     return Group(items=items, attrs=attrs)
+
+
+def shoe_contact_events(forces: Group | None) -> dict[str, tuple[np.ndarray, np.ndarray]] | None:
+    """Per foot (strike times, off times) from ``/forces/<foot>/contact_events``.
+
+    Parameters
+    ----------
+    forces : Group or None
+        The ``/forces`` group of :func:`forces_group` (in memory or read back).
+
+    Returns
+    -------
+    dict or None
+        ``{foot: (on_times, off_times)}`` in s on the mocap clock, for
+        :func:`slippipe.gait.events.compute_events` (``shoe_events``); None
+        when there is no group or no foot has the table (files written before
+        it existed).
+    """
+    if not isinstance(forces, Group):
+        return None
+    out = {}
+    for foot in SIDES:
+        g = forces.items.get(foot)
+        ev = g.items.get("contact_events") if isinstance(g, Group) else None
+        if not isinstance(ev, Table):
+            continue
+        t = np.asarray(ev.columns["time"], dtype=float)
+        kind = np.array([k.decode() if isinstance(k, bytes) else str(k) for k in ev.columns["kind"]])
+        out[foot] = (t[kind == "foot_strike"], t[kind == "foot_off"])
+    return out or None
