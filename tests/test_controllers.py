@@ -187,3 +187,97 @@ def test_torque_direction_finds_the_unused_direction():
     U -= np.outer(U @ n, n)  # the profiles never use n
     r = torque_direction(U)
     assert abs(abs(r @ n) - 1) < 1e-10
+
+
+# -- the contact-consistent least-squares law (law="qp") -----------------------------------------
+def _slsqp(H, g, G, h, x0):
+    from scipy.optimize import minimize
+
+    res = minimize(lambda u: 0.5 * u @ H @ u + g @ u, x0, jac=lambda u: H @ u + g, method="SLSQP",
+                   constraints=[{"type": "ineq", "fun": lambda u: h - G @ u, "jac": lambda u: -G}],
+                   options={"ftol": 1e-12, "maxiter": 500})
+    return res.x if res.success else None
+
+
+def test_solve_qp_equals_a_general_purpose_optimizer():
+    """The small active-set QP against scipy's SLSQP on random strictly convex problems with active constraints."""
+    from slippipe.control.controllers import solve_qp
+
+    rng = np.random.default_rng(7)
+    n_active = n_ref = 0
+    for _ in range(25):
+        A = rng.normal(size=(8, 6))
+        H = A.T @ A + 0.1 * np.eye(6)
+        g = rng.normal(size=6) * 5
+        G = rng.normal(size=(4, 6))
+        h = rng.normal(size=4)  # some constraints cut the unconstrained minimum off
+        u, act = solve_qp(H, g, G, h)
+        assert np.max(G @ u - h) < 1e-8
+        # KKT conditions, independent of the algorithm: H u + g + G_a^T lam = 0 with lam >= 0 on active rows
+        if act:
+            lam = np.linalg.lstsq(G[act].T, -(H @ u + g), rcond=None)[0]
+            assert lam.min() > -1e-8
+            np.testing.assert_allclose(G[act] @ u, h[act], atol=1e-8)
+            np.testing.assert_allclose(G[act].T @ lam, -(H @ u + g), atol=1e-7 * (1 + np.abs(g).max()))
+        else:
+            np.testing.assert_allclose(H @ u, -g, atol=1e-9 * (1 + np.abs(g).max()))
+        ref = _slsqp(H, g, G, h, np.linalg.lstsq(G, np.minimum(h, 0) - 1.0, rcond=None)[0])
+        if ref is not None and np.max(G @ ref - h) < 1e-8:
+            f = lambda x: 0.5 * x @ H @ x + g @ x  # noqa: E731
+            assert f(u) <= f(ref) + 1e-7 * (1 + abs(f(ref)))
+            np.testing.assert_allclose(u, ref, atol=1e-4 * (1 + np.abs(ref).max()))
+            n_ref += 1
+        n_active += len(act)
+    assert n_active >= 10  # the test exercised the constrained branch
+    assert n_ref >= 15
+
+
+def test_qp_law_without_active_contacts_is_the_exact_law():
+    """Where the contact forces are inside the cone, law="qp" with 5 outputs tracks exactly (residual ~ 0)."""
+    # a mirror-symmetric double stance (the COM between the feet), nearly at rest: both feet carry weight
+    q = np.r_[0.25, 0.1, 0.35, -0.35, 0.1, 0.45, -0.25, 0.0, 0.0]
+    qd = np.r_[-0.2, 0.05, -0.1, 0.1, -0.1, 0.1, 0.05, 0.0, 0.0]
+    q, qd = project_to_constraints(q, qd, P, mode="S2")
+    outs = list(OUTPUTS["S2"])
+    alpha = np.array([q[outs] + 0.002 * k * np.linspace(-1, 1, 5) for k in range(6)]).T
+    vc = VirtualConstraint(H0=selection_matrix(outs), c=DEFAULT_C, alpha=alpha, theta_plus=0.0, theta_minus=0.12,
+                           parametrization="time", phase="S2_t", mode="S2")
+    w = np.full(6, 1e-4)
+    exact = PhaseController(vc, P, mode="S2", torque_weights=w)
+    qp = PhaseController(vc, P, mode="S2", torque_weights=w, law="qp", damping=1e-4, mu_s=5.0)
+    for t in (0.0, 0.05):
+        a, b = exact.evaluate(t, q, qd), qp.evaluate(t, q, qd)
+        assert a.forces[1] > 0 and a.forces[3] > 0
+        assert b.active == "" and b.tracking_residual < 1e-6
+        np.testing.assert_allclose(b.qddot, a.qddot, atol=1e-5 * (1 + np.abs(a.qddot).max()))
+
+
+def test_qp_law_keeps_contact_forces_physical_with_seven_outputs():
+    """Seven outputs on the 5-DOF double stance: forces stay in the friction cone whatever the reference asks."""
+    q, qd = _ds_state()
+    H0 = np.eye(7)
+    T = 0.12
+    alpha = np.tile(q[:7, None], (1, 6))
+    alpha[4, 3:] += 0.6  # the trailing knee asked to flex by 0.6 rad in 0.12 s: not possible with both feet down
+    alpha[0, 3:] -= 0.3
+    vc = VirtualConstraint(H0=H0, c=DEFAULT_C, alpha=alpha, theta_plus=0.0, theta_minus=T, parametrization="time",
+                           phase="S2_t", mode="S2")
+    weight = P.total_mass * P.gravity
+    ctrl = PhaseController(vc, P, mode="S2", torque_weights=np.full(6, 1e-4), law="qp", mu_s=0.6)
+    actives = 0
+    for t in np.linspace(0.0, T, 7):
+        r = ctrl.evaluate(t, q, qd)
+        for i in (0, 1):
+            fx, fn = r.forces[2 * i], r.forces[2 * i + 1]
+            assert fn >= -1e-7 * weight
+            assert abs(fx) <= 0.6 * fn + 1e-7 * weight
+        # the contact constraints of the model hold: no acceleration of either contact point
+        aff = affine_dynamics(q, qd, P, mode="S2")
+        np.testing.assert_allclose(aff.E @ r.qddot + _edq(q, qd), 0.0, atol=1e-8)
+        actives += bool(r.active)
+        # the residual reported is the one of the accelerations returned
+        y, ydot, J = vc.output(q[:7], qd[:7], t)
+        v = -400 * y - 40 * ydot
+        res = J @ r.qddot[:7] - vc.h_all(t)[2] - v
+        assert r.tracking_residual == pytest.approx(np.sqrt(np.mean(res**2)), rel=1e-9, abs=1e-9)
+    assert actives >= 1  # the cone was active somewhere: the law did not simply track

@@ -23,6 +23,20 @@ so ``L_g L_f h = J_y A_u`` and ``L_f^2 h = J_y a0 + b``.
   the law above with ``A_u = S D_ext^{-1} B_ext`` and ``a0 = -S D_ext^{-1}[C qdot + G; Kdot qdot]``;
   it corrects the paper's sign and missing inverse (model.md §3, §8.4).
 
+- **Contact-consistent least squares (``law="qp"``; double stance on measured data)**: any number
+  of outputs ``k`` (7 in double stance: every joint coordinate, although the closed chain leaves
+  5 degrees of freedom), torques from the small quadratic program
+
+      min_u  |W_y^(1/2) (J_y qddot(u) + b - v)|^2 + damping^2 sum_j (u_j / u_ref_j)^2
+      s.t.   F_n,i(u) >= 0,  |F_x,i(u)| <= mu_s F_n,i(u)   (every sticking foot; F_n >= 0 for sliding)
+
+  so the model's contact forces are physical by construction and the output accelerations are
+  the best the closed chain allows; the residual ``J_y qddot + b - v`` is returned
+  (``ControlResult.tracking_residual``). In double stance the vertical split of the load
+  between the feet is fixed by the motion (angular momentum about a contact point), so a
+  measured motion that does not close the model's chain cannot be tracked exactly with
+  ``F_n >= 0``: the program trades output accuracy for physical forces, and says how much.
+
 The condition number of the square decoupling matrix is returned with every torque; the
 hybrid simulation stops at a singular one.
 """
@@ -43,7 +57,10 @@ from slippipe.model import INPUT_MATRIX, BipedParams, mode_matrices
 from slippipe.model import _kernels as _k
 
 __all__ = ["Gains", "AffineDynamics", "affine_dynamics", "ControlResult", "PhaseController",
-           "torque_direction", "torque_constraint_condition"]
+           "torque_direction", "torque_constraint_condition", "solve_qp", "contact_constraints", "LAWS"]
+
+#: Torque laws of :class:`PhaseController`.
+LAWS = ("exact", "qp")
 
 
 @dataclass(frozen=True)
@@ -153,9 +170,14 @@ class ControlResult:
     y, ydot : numpy.ndarray, shape (k,)
         Outputs (rad) and their rates (rad/s).
     condition : float
-        2-norm condition number of the square decoupling matrix.
+        2-norm condition number of the square decoupling matrix (``law="qp"``: of the
+        weighted, damped least-squares matrix).
     theta : float
         Phase variable.
+    tracking_residual : float
+        RMS over the outputs of ``J_y qddot + b - v`` (rad/s^2): 0 when the law tracks exactly.
+    active : str
+        Contact constraints active in the ``law="qp"`` solution (``"stance F_n"``, ...), or ``""``.
     """
 
     u: np.ndarray
@@ -165,6 +187,8 @@ class ControlResult:
     ydot: np.ndarray
     condition: float
     theta: float
+    tracking_residual: float = 0.0
+    active: str = ""
 
 
 def torque_direction(U) -> np.ndarray:
@@ -202,6 +226,133 @@ def torque_constraint_condition(M5, r_u) -> float:
     return float(abs(np.asarray(r_u, dtype=float) @ vt[-1]))
 
 
+def contact_constraints(f0, F_u, states, *, mu_s: float):
+    """Linear inequalities ``G u <= h`` that keep the contact forces ``F = f0 + F_u u`` physical.
+
+    A sticking foot gets the two sides of its friction cone, ``F_x - mu_s F_n <= 0`` and
+    ``-F_x - mu_s F_n <= 0`` (together they imply ``F_n >= 0``); a sliding foot, whose tangential
+    force is already ``-mu s F_n`` (Coulomb), gets ``-F_n <= 0``; a free foot nothing.
+
+    Parameters
+    ----------
+    f0 : numpy.ndarray, shape (4,)
+        Contact forces at ``u = 0`` (N), ``[F_x_st, F_n_st, F_x_sw, F_n_sw]``.
+    F_u : numpy.ndarray, shape (4, 6)
+        Their dependence on the torques (N per N*m).
+    states : tuple of str
+        ``(stance, swing)`` foot states, each ``"stick"``, ``"slide"`` or ``"free"``.
+    mu_s : float
+        Static friction coefficient (> 0).
+
+    Returns
+    -------
+    G : numpy.ndarray, shape (m, 6)
+    h : numpy.ndarray, shape (m,)
+    labels : list of str
+        What each row keeps (``"stance cone +"``, ``"swing F_n"`` ...).
+    """
+    G, h, labels = [], [], []
+    for i, (state, name) in enumerate(zip(states, ("stance", "swing"))):
+        ix, iy = 2 * i, 2 * i + 1
+        if state == "stick":
+            for sgn, tag in ((1.0, "+"), (-1.0, "-")):
+                G.append(sgn * F_u[ix] - mu_s * F_u[iy])
+                h.append(-(sgn * f0[ix] - mu_s * f0[iy]))
+                labels.append(f"{name} cone {tag}")
+        elif state == "slide":
+            G.append(-F_u[iy])
+            h.append(f0[iy])
+            labels.append(f"{name} F_n")
+    if not G:
+        return np.zeros((0, 6)), np.zeros(0), labels
+    return np.array(G), np.array(h), labels
+
+
+def solve_qp(H, g, G, h, *, tol: float = 1e-9, max_iter: int = 30):
+    """``min 1/2 u^T H u + g^T u`` subject to ``G u <= h`` (H positive definite; a few variables).
+
+    Dual active-set iterations from the unconstrained minimum (Goldfarb-Idnani order: add the
+    most violated constraint, drop constraints with negative multipliers); when they do not
+    settle, every active set of up to ``min(4, n)`` constraints is tried and the KKT point kept.
+
+    Parameters
+    ----------
+    H : numpy.ndarray, shape (n, n)
+        Positive-definite Hessian.
+    g : numpy.ndarray, shape (n,)
+    G : numpy.ndarray, shape (m, n)
+    h : numpy.ndarray, shape (m,)
+    tol : float, default 1e-9
+        Feasibility tolerance relative to ``max(1, |h|_inf, |G u|_inf)``.
+    max_iter : int, default 30
+
+    Returns
+    -------
+    u : numpy.ndarray, shape (n,)
+        The minimizer, or NaN when the constraints admit no point.
+    active : list of int
+        Indices of the active constraints.
+    """
+    import itertools
+
+    H = np.asarray(H, dtype=float)
+    g = np.asarray(g, dtype=float)
+    Hi_g = np.linalg.solve(H, g)
+    u = -Hi_g
+    m = G.shape[0]
+    if m == 0:
+        return u, []
+    Hi_Gt = np.linalg.solve(H, G.T)
+    scale = max(1.0, float(np.max(np.abs(h))), float(np.max(np.abs(G @ u))))
+    eps = tol * scale
+
+    def kkt(act):
+        if not act:
+            return -Hi_g, np.zeros(0)
+        S = G[act] @ Hi_Gt[:, act]
+        rhs = -(h[act] + G[act] @ Hi_g)
+        try:
+            if np.linalg.cond(S) > 1e12:
+                return None, None
+            lam = np.linalg.solve(S, rhs)
+        except np.linalg.LinAlgError:
+            return None, None
+        return -(Hi_g + Hi_Gt[:, act] @ lam), lam
+
+    active: list = []
+    for _ in range(max_iter):
+        viol = G @ u - h
+        if active:
+            viol[active] = -np.inf
+        j = int(np.argmax(viol))
+        if viol[j] <= eps:
+            return u, active
+        trial = active + [j]
+        while True:
+            uu, lam = kkt(trial)
+            if uu is None:
+                break
+            if lam.size == 0 or lam.min() >= -eps:
+                break
+            trial.pop(int(np.argmin(lam)))
+        if uu is None:
+            break
+        active, u = trial, uu
+    # fallback: enumerate active sets (strictly convex: the KKT point is unique)
+    best = None
+    for size in range(0, min(4, G.shape[1], m) + 1):
+        for act in itertools.combinations(range(m), size):
+            uu, lam = kkt(list(act))
+            if uu is None or (lam.size and lam.min() < -eps) or np.max(G @ uu - h) > eps:
+                continue
+            val = 0.5 * uu @ H @ uu + g @ uu
+            if best is None or val < best[0]:
+                best = (val, uu, list(act))
+        if best is not None:
+            return best[1], best[2]
+    return np.full(H.shape[0], np.nan), []
+
+
 class PhaseController:
     """Output-tracking controller of one phase.
 
@@ -228,12 +379,25 @@ class PhaseController:
         ``min sum_j w_j u_j^2`` subject to the output equations instead of ``r_u^T u = 0``
         (model.md §3 fallback). It is the same as the constraint ``r^T u = 0`` with the
         state-dependent ``r = W n_w``, ``n_w`` the ``W``-weighted null vector of ``J_y A_u``,
-        which is always well posed; ``r_u`` is then not needed.
+        which is always well posed; ``r_u`` is then not needed. With ``law="qp"``: the torque
+        regularization ``damping^2 sum_j w_j u_j^2`` (default: all 1/(100 N*m)^2).
+    law : {"exact", "qp"}, default "exact"
+        ``"exact"``: the decoupling laws above (exact output tracking; at most 6 outputs).
+        ``"qp"``: the contact-consistent least-squares law of the module docstring (any number
+        of outputs; ``F_n >= 0`` and the friction cone of sticking feet held by construction).
+    output_weights : array_like, shape (k,), optional
+        ``W_y`` of ``law="qp"`` (default all 1).
+    damping : float, default 1.0
+        Torque regularization of ``law="qp"``, rad/s^2 of output acceleration per unit of
+        ``sqrt(w_j) u_j`` (small: the outputs win wherever the closed chain allows them).
+    mu_s : float, default 0.8
+        Static friction coefficient of the friction cone in ``law="qp"``.
     """
 
     def __init__(self, constraint: VirtualConstraint, p: BipedParams, *, mode, gains: Gains = Gains(),
                  mu: float = 0.0, slip_sign_st: float = 0.0, slip_sign_sw: float = 0.0, r_u=None,
-                 time_offset: float = 0.0, torque_weights=None):
+                 time_offset: float = 0.0, torque_weights=None, law: str = "exact", output_weights=None,
+                 damping: float = 1.0, mu_s: float = 0.8):
         self.constraint = constraint
         self.p = p
         self.mode = mode
@@ -243,8 +407,32 @@ class PhaseController:
         self.slip_sign_sw = float(slip_sign_sw)
         self.time_offset = float(time_offset)
         k = constraint.H0.shape[0]
+        if law not in LAWS:
+            raise ParameterError(f"PhaseController: law must be one of {LAWS}, got {law!r}")
+        self.law = law
+        self.damping = float(damping)
+        self.mu_s = float(mu_s)
+        if law == "qp":
+            if not (math.isfinite(self.damping) and self.damping > 0):
+                raise ParameterError(f"PhaseController: damping must be > 0, got {damping!r}")
+            if not (math.isfinite(self.mu_s) and self.mu_s > 0):
+                raise ParameterError(f"PhaseController: mu_s must be > 0, got {mu_s!r}")
+            wy = np.ones(k) if output_weights is None else np.asarray(output_weights, dtype=float).reshape(-1)
+            if wy.shape != (k,) or not np.all(np.isfinite(wy)) or np.any(wy < 0):
+                raise ParameterError(f"PhaseController: output_weights must be {k} numbers >= 0, got {wy}")
+            self.output_weights = wy
+            wu = np.full(6, 1e-4) if torque_weights is None else np.asarray(torque_weights, dtype=float).reshape(-1)
+            if wu.shape != (6,) or not np.all(np.isfinite(wu)) or np.any(wu <= 0):
+                raise ParameterError(f"PhaseController: torque_weights must be 6 positive numbers, got {wu}")
+            self.torque_weights = wu
+            self.r_u = np.zeros((0, 6))
+            self._J9 = np.zeros((k, 9))
+            self._states = _resolve(mode)
+            self._matrices = mode_matrices(mode, mu=self.mu, slip_sign_st=self.slip_sign_st,
+                                           slip_sign_sw=self.slip_sign_sw)
+            return
         if k > 6:
-            raise ParameterError(f"PhaseController: {k} outputs exceed the 6 actuators")
+            raise ParameterError(f"PhaseController: {k} outputs exceed the 6 actuators (use law='qp')")
         self.torque_weights = None
         if torque_weights is not None and k < 6:
             w = np.asarray(torque_weights, dtype=float).reshape(-1)
@@ -293,6 +481,8 @@ class PhaseController:
         v = -self.gains.kp * y - self.gains.kd * ydot
         M = J9 @ aff.A_u
         rhs = v - J9 @ aff.a0 - b
+        if self.law == "qp":
+            return self._evaluate_qp(aff, M, rhs, y, ydot, theta, condition)
         if self.torque_weights is not None:
             Winv = 1.0 / self.torque_weights
             AW = M * Winv  # A W^-1
@@ -316,3 +506,28 @@ class PhaseController:
                 cond = float("inf")
         return ControlResult(u=u, qddot=aff.a0 + aff.A_u @ u, forces=aff.f0 + aff.F_u @ u, y=y, ydot=ydot,
                              condition=cond, theta=theta)
+
+    def _evaluate_qp(self, aff: AffineDynamics, M, rhs, y, ydot, theta, condition) -> ControlResult:
+        """The contact-consistent least-squares law (``law="qp"``)."""
+        wy = self.output_weights
+        Mw = M * wy[:, None]
+        H = M.T @ Mw + self.damping**2 * np.diag(self.torque_weights)
+        g = -(Mw.T @ rhs)
+        G, h, labels = contact_constraints(aff.f0, aff.F_u, self._states, mu_s=self.mu_s)
+        u, act = solve_qp(H, g, G, h)
+        cond = float(np.sqrt(np.linalg.cond(H))) if condition else float("nan")
+        if not np.all(np.isfinite(u)):
+            return ControlResult(u=u, qddot=np.full(9, np.nan), forces=np.full(4, np.nan), y=y, ydot=ydot,
+                                 condition=float("inf"), theta=theta, tracking_residual=float("nan"),
+                                 active="infeasible: no torques keep the contact forces in the friction cone")
+        res = M @ u - rhs
+        return ControlResult(u=u, qddot=aff.a0 + aff.A_u @ u, forces=aff.f0 + aff.F_u @ u, y=y, ydot=ydot,
+                             condition=cond, theta=theta,
+                             tracking_residual=float(np.sqrt(np.mean(res**2))) if res.size else 0.0,
+                             active=", ".join(labels[i] for i in act))
+
+
+def _resolve(mode):
+    from slippipe.model import resolve_mode
+
+    return resolve_mode(mode)

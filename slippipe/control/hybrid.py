@@ -82,7 +82,15 @@ class PhaseSpec:
     alternatives : tuple of VirtualConstraint
         Tried in order when the phase fails with ``constraint`` (``--gamma auto``).
     torque_weights : numpy.ndarray, shape (6,), optional
-        Weighted minimum-norm torques instead of ``r_u`` (see ``PhaseController``).
+        Weighted minimum-norm torques instead of ``r_u`` (see ``PhaseController``); with
+        ``law="qp"`` the weights of its torque regularization.
+    law : {"exact", "qp"}, default "exact"
+        Torque law of the phase (see ``PhaseController``): ``"qp"`` is the contact-consistent
+        least-squares law (double stance on measured data).
+    output_weights : numpy.ndarray, optional
+        Output weights of ``law="qp"``.
+    damping : float, default 1.0
+        Torque regularization of ``law="qp"``.
     refit : callable, optional
         ``refit(vc, q_a, qdot_a) -> VirtualConstraint``: the constraint re-fitted with its
         start tied to the state entering the phase (``y = 0``, ``ydot = 0``); applied to every
@@ -106,6 +114,9 @@ class PhaseSpec:
     alternatives: tuple = ()
     refit: object = None
     torque_weights: np.ndarray | None = None
+    law: str = "exact"
+    output_weights: np.ndarray | None = None
+    damping: float = 1.0
 
     @property
     def candidates(self) -> tuple:
@@ -188,6 +199,8 @@ class PhaseRecord:
     end_reason: str = ""
     candidate: int = 0
     tried: str = ""
+    tracking_rms: float = float("nan")
+    output_rms: float = float("nan")
 
     @property
     def duration_ratio(self) -> float:
@@ -213,8 +226,10 @@ class HybridResult:
         Joint torques, N*m.
     forces : numpy.ndarray, shape (n, 4)
         ``[F_x_st, F_n_st, F_x_sw, F_n_sw]``, N (on the feet, world frame).
-    y : numpy.ndarray, shape (n, 6)
+    y : numpy.ndarray, shape (n, 7)
         Outputs (padded with NaN for phases with fewer), rad.
+    tracking_residual : numpy.ndarray, shape (n,)
+        RMS output-acceleration residual of the torque law (rad/s^2; 0 for exact tracking).
     condition : numpy.ndarray, shape (n,)
     contact_x : numpy.ndarray, shape (n, 2)
         Abscissa of the stance and swing contact points (``g_st,x``, ``g_sw,x``), m.
@@ -236,6 +251,7 @@ class HybridResult:
     phase_index: np.ndarray
     phases: list
     constraints: list = field(default_factory=list)
+    tracking_residual: np.ndarray | None = None
 
     @property
     def ok(self) -> bool:
@@ -279,9 +295,13 @@ class _Integrator:
         if sw_state == "slide":
             s_sw = math.copysign(1.0, v[2]) if abs(v[2]) > 1e-3 else (spec.slip_sign_sw or 1.0)
         offset = (spec.t_start - t0) if vc.parametrization == "time" else 0.0
-        ctrl = PhaseController(vc, p, mode=(st_state, sw_state), gains=opts.gains, mu=spec.mu,
-                               slip_sign_st=s_st, slip_sign_sw=s_sw, r_u=spec.r_u, time_offset=offset,
-                               torque_weights=spec.torque_weights)
+        def make_controller(states):
+            return PhaseController(vc, p, mode=states, gains=opts.gains, mu=spec.mu, slip_sign_st=s_st,
+                                   slip_sign_sw=s_sw, r_u=spec.r_u, time_offset=offset,
+                                   torque_weights=spec.torque_weights, law=spec.law,
+                                   output_weights=spec.output_weights, damping=spec.damping, mu_s=opts.mu_s)
+
+        ctrl = make_controller((st_state, sw_state))
         T = spec.duration
         guards = opts.switch == "guards"
         theta_phase = vc.parametrization == "theta"
@@ -318,10 +338,12 @@ class _Integrator:
         def record(tt, xx, r):
             g, _, _ = _k.contact_terms(xx[:9], xx[9:], p.array, phi0_st, phi0_sw)
             out.append((tt, xx[:9].copy(), xx[9:].copy(), r.u.copy(), r.forces.copy(),
-                        np.pad(r.y, (0, 6 - r.y.size), constant_values=np.nan), r.condition,
-                        np.array([g[0], g[2]])))
+                        np.pad(r.y, (0, 7 - r.y.size), constant_values=np.nan), r.condition,
+                        np.array([g[0], g[2]]), r.tracking_residual))
 
         def check(tt, xx, r):
+            if r.active.startswith("infeasible"):
+                return r.active
             if not (np.all(np.isfinite(xx)) and np.all(np.isfinite(r.u))):
                 return "non-finite state or torques (singular decoupling matrix)"
             if not np.isfinite(r.condition) or r.condition > opts.max_condition:
@@ -385,8 +407,7 @@ class _Integrator:
                     break
                 # events mode, S3: the foot sticks for the rest of the phase (S3 -> S1 dynamics)
                 st_state = "stick"
-                ctrl = PhaseController(vc, p, mode=(st_state, sw_state), gains=opts.gains, mu=spec.mu,
-                                       r_u=spec.r_u, time_offset=offset, torque_weights=spec.torque_weights)
+                ctrl = make_controller((st_state, sw_state))
                 g_ref, _, _ = _k.contact_terms(x[:9], x[9:], p.array, phi0_st, phi0_sw)
                 x = project(x)
                 rec.transition += "; slip stopped (model) at t = %.3f s" % t
@@ -405,6 +426,10 @@ class _Integrator:
                     break
             gprev = gv
         rec.t_start, rec.t_end = t0, t
+        res_all = np.array([o[8] for o in out], dtype=float)
+        y_all = np.array([o[5] for o in out], dtype=float)
+        rec.tracking_rms = float(np.sqrt(np.nanmean(res_all**2))) if res_all.size else float("nan")
+        rec.output_rms = float(np.sqrt(np.nanmean(y_all**2))) if np.isfinite(y_all).any() else float("nan")
         if vc.parametrization == "theta" and theta0 is not None:
             th_end = vc.theta(x[:7])
             rec.theta_progress = (th_end - theta0) / vc.dtheta
@@ -602,4 +627,4 @@ def simulate_hybrid(phases, p: BipedParams, *, options: HybridOptions = HybridOp
     return HybridResult(time=np.array(cols[0]), q=np.array(cols[1]), qdot=np.array(cols[2]), u=np.array(cols[3]),
                         forces=np.array(cols[4]), y=np.array(cols[5]), condition=np.array(cols[6]),
                         contact_x=np.array(cols[7]), phase_index=np.array(idx, dtype=int), phases=records,
-                        constraints=used)
+                        constraints=used, tracking_residual=np.array(cols[8]))

@@ -51,6 +51,10 @@ class ValidateParams(StageParams):
     hat: str = param("auto", help="HAT (trunk) angle for q3, q4: measured, or the pelvis angle when the trial has "
                      "no trunk markers (auto), or always the pelvis.", choices=("auto", "measured", "pelvis"),
                      cli="--hat-angle")
+    ds_law: str = param("weighted", help="Double-stance torques: weighted minimum norm tracking q_di exactly, the "
+                        "paper's r_u^T u = 0, or qp: all seven joints tracked as well as the closed chain allows "
+                        "with F_n >= 0 and the friction cone held (completes on real walks; tracking residual "
+                        "reported).", choices=("weighted", "r_u", "qp"))
     hybrid_invariant: bool = param(False, help="Hybrid-invariant fits: each phase starts where the simulated "
                                    "previous one ended (not yet available: refused).")
 
@@ -237,7 +241,7 @@ class ValidateStage(Stage):
         if subject.sources["foot"].startswith("paper") and params.foot == "auto":
             ctx.problem(f"validate: foot geometry from the paper ({subject.sources['foot']})")
         opts = ValidateOptions(order=params.order, gamma=gamma, kp=params.kp, kd=params.kd, switch=params.switch,
-                               mu=params.mu, mu_s=params.mu_s, dt=params.dt)
+                               mu=params.mu, mu_s=params.mu_s, dt=params.dt, ds_law=params.ds_law)
         try:
             val = validate_trial(data, subject, opts)
         except ParameterError as exc:

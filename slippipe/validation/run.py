@@ -98,9 +98,22 @@ class ValidateOptions:
         trial's single-stance phases.
     restart : bool
         Restart from the measured state after a failed phase.
-    ds_law : {"weighted", "r_u"}
+    ds_law : {"weighted", "r_u", "qp"}
         Double-stance torques: minimum ``sum (u_j / u_rms_j)^2`` with the RMS single-stance
-        inverse-dynamics torques (always well posed), or the paper's ``r_u^T u = 0``.
+        inverse-dynamics torques (always well posed), or the paper's ``r_u^T u = 0`` (both track
+        the 5 outputs ``q_di`` exactly), or ``"qp"``: the contact-consistent least-squares law of
+        :mod:`slippipe.control.controllers` on all seven joint coordinates (the measured double
+        stance does not close the model's chain), with ``F_n >= 0`` and the friction cone
+        (``mu_s``) held; its output-acceleration residual is reported per phase.
+    ds_damping : float
+        Torque regularization of the ``"qp"`` law (rad/s^2 per RMS single-stance torque).
+    ss_law : {"exact", "qp"}
+        Single-stance torques: feedback linearization, or the ``"qp"`` law (tracking relaxed
+        where the friction cone binds; experimental, see docs/validate.md).
+    touchdown_end : bool
+        End each single stance followed by a double stance on the touchdown surface: the smallest
+        swing-leg change that puts the model's swing circle on the floor at the recorded strike
+        (:func:`touchdown_end_point`), instead of the measured end point.
     tie_start : bool
         Re-fit each phase entered through a transition with ``alpha_0`` and ``alpha_1`` tied to
         the simulated state (``y = 0``, ``ydot = 0`` at its start; Eq. 9 for the rest, end point
@@ -120,6 +133,9 @@ class ValidateOptions:
     restart: bool = True
     tie_start: bool = True
     ds_law: str = "weighted"
+    ds_damping: float = 1.0
+    ss_law: str = "exact"
+    touchdown_end: bool = False
 
     def to_attrs(self) -> dict:
         return {k: (v if not isinstance(v, tuple) else list(v)) for k, v in self.__dict__.items()}
@@ -280,7 +296,58 @@ def _phase_samples(ph: _Phase, data: TrialData):
     return t, q
 
 
-def _fit_phase(ph: _Phase, data: TrialData, *, order: int, gamma: float, start=None):
+def _outputs(kind: str, ds_law: str) -> tuple:
+    """Controlled outputs (0-based indices into q_a) of a phase kind under a double-stance law."""
+    if kind == "S2" and ds_law == "qp":
+        return tuple(range(7))
+    return OUTPUTS[kind]
+
+
+def touchdown_end_point(q_end, p, *, joints=(3, 4, 5), tol: float = 1e-10, max_iter: int = 20):
+    """The measured end of a single stance moved onto the touchdown surface ``g_sw,y = 0``.
+
+    The recorded strike is where the real foot touched; the model's circular swing foot is
+    then generally above or below the floor (its geometry is not the shoe's). The smallest
+    change of the swing-leg joints ``joints`` (0-based; default swing hip, knee and ankle,
+    q4..q6) that puts the swing circle on the floor is applied (minimum-norm Gauss-Newton on
+    the single constraint), so the simulated touchdown happens at the end of the phase without
+    a jump of the stance leg or trunk.
+
+    Parameters
+    ----------
+    q_end : numpy.ndarray, shape (7,)
+        Joint coordinates at the end of the phase, rad.
+    p : BipedParams
+    joints : tuple of int, default (3, 4, 5)
+    tol : float, default 1e-10
+        Height residual, m.
+    max_iter : int, default 20
+
+    Returns
+    -------
+    q : numpy.ndarray, shape (7,)
+        Adjusted coordinates, rad.
+    clearance : float
+        Swing-foot clearance of ``q_end`` before the adjustment, m.
+    """
+    q = np.zeros(9)
+    q[:7] = q_end
+    idx = list(joints)
+    g, _, _ = _k.contact_terms(q, np.zeros(9), p.array, 0.0, 0.0)
+    clearance = float(g[3])
+    for _ in range(max_iter):
+        g, E, _ = _k.contact_terms(q, np.zeros(9), p.array, 0.0, 0.0)
+        if abs(g[3]) <= tol:
+            break
+        row = E[3, idx]
+        nn = float(row @ row)
+        if nn < 1e-12:
+            raise ParameterError("touchdown_end_point: the swing-leg joints do not move the swing foot vertically")
+        q[idx] -= row * g[3] / nn
+    return q[:7].copy(), clearance
+
+
+def _fit_phase(ph: _Phase, data: TrialData, *, order: int, gamma: float, start=None, outputs=None, end=None):
     """Eq. 9 fit of all seven coordinates of a phase; ``start = (q_a, qdot_a)`` ties alpha_0 (and alpha_1)."""
     t, q = _phase_samples(ph, data)
     w = trapezoid_weights(t)
@@ -306,8 +373,9 @@ def _fit_phase(ph: _Phase, data: TrialData, *, order: int, gamma: float, start=N
         if start is not None:
             fixed[0] = start[0]
             fixed[1] = start[0] + (tm - tp) / order * start[1]
-    fit = fit_eq9(s, q, order=order, gamma=gamma, weights=w, fix_start=True, fixed=fixed)
-    outs = OUTPUTS[kind]
+    fit = fit_eq9(s, q, order=order, gamma=gamma, weights=w, fix_start=True, fixed=fixed,
+                  fix_end=True if end is None else np.asarray(end, dtype=float))
+    outs = OUTPUTS[kind] if outputs is None else tuple(outputs)
     vc = VirtualConstraint(H0=selection_matrix(outs), c=DEFAULT_C, alpha=fit.alpha[list(outs)], theta_plus=tp,
                            theta_minus=tm, phase=ph.name, mode=str(_mode_of(ph)), parametrization=par,
                            alpha_all=fit.alpha)
@@ -374,15 +442,21 @@ def build_phases(data: TrialData, subject: SubjectModel, options: ValidateOption
     w_u = 1.0 / rms**2
     fits: dict = {}
     chains: dict = {}
+    touchdown_adjust: dict = {}
     prev_vc = None
     prev_chain = None
-    for ph in phases:
+    for k_ph, ph in enumerate(phases):
         start = None
-        if options.hybrid_invariant and prev_vc is not None and prev_chain == ph.chain:
-            start = None  # see the module docstring of control.fit: continuity is imposed below
+        end = None
+        nxt = phases[k_ph + 1] if k_ph + 1 < len(phases) else None
+        if options.touchdown_end and ph.kind in SS_KINDS and nxt is not None and nxt.chain == ph.chain \
+                and nxt.kind in DS_KINDS:
+            end, clearance = touchdown_end_point(_phase_samples(ph, data)[1][-1], p)
+            touchdown_adjust[ph.name] = clearance
         cands = []
+        outs = _outputs(ph.kind, options.ds_law)
         for g in gammas:
-            vc, fit = _fit_phase(ph, data, order=options.order, gamma=g, start=start)
+            vc, fit = _fit_phase(ph, data, order=options.order, gamma=g, start=start, outputs=outs, end=end)
             cands.append((g, vc, fit))
         fits[ph.name] = cands
         t = data.time[ph.idx]
@@ -404,19 +478,21 @@ def build_phases(data: TrialData, subject: SubjectModel, options: ValidateOption
         mu = options.mu
         gamma_of = {id(c[1]): c[0] for c in cands}
 
-        def refit(vc, q_a, qdot_a, ph=ph, gamma_of=gamma_of):
+        def refit(vc, q_a, qdot_a, ph=ph, gamma_of=gamma_of, outs=outs, end=end):
             return _fit_phase(ph, data, order=options.order, gamma=gamma_of.get(id(vc), gammas[0]),
-                              start=(np.asarray(q_a, float), np.asarray(qdot_a, float)))[0]
+                              start=(np.asarray(q_a, float), np.asarray(qdot_a, float)), outputs=outs,
+                              end=end)[0]
 
         spec = PhaseSpec(name=ph.name, kind=ph.kind, mode=_mode_of(ph), t_start=ph.t0, t_end=ph.t1,
                          stance_side=ph.side, constraint=cands[0][1], q0=q0, qdot0=qd0, mu=mu,
                          slip_sign_st=1.0 if ph.kind in ("S3", "S4") else 0.0,
                          slip_sign_sw=1.0 if ph.kind == "S4" else 0.0,
-                         r_u=r_u[None, :] if len(OUTPUTS[ph.kind]) < 6 else None,
+                         r_u=r_u[None, :] if len(outs) < 6 else None,
                          alternatives=tuple(c[1] for c in cands[1:]),
                          refit=refit if options.tie_start else None,
-                         torque_weights=w_u if (options.ds_law == "weighted" and len(OUTPUTS[ph.kind]) < 6)
-                         else None)
+                         torque_weights=w_u if ((options.ds_law in ("weighted", "qp") and len(outs) != 6)
+                                                or options.ss_law == "qp") else None, law="qp" if (len(outs) > 6 or options.ss_law == "qp") else "exact",
+                         damping=options.ds_damping)
         chains.setdefault(ph.chain, []).append(spec)
         prev_vc, prev_chain = cands[0][1], ph.chain
     return list(chains.values()), fits, r_u, r_src, U, phases, deriv, w_u
@@ -585,6 +661,10 @@ def validate_trial(data: TrialData, subject: SubjectModel, options: ValidateOpti
     -------
     Validation
     """
+    if options.ds_law not in ("weighted", "r_u", "qp"):
+        raise ParameterError(f"ds_law: expected 'weighted', 'r_u' or 'qp', got {options.ds_law!r}")
+    if options.ss_law not in ("exact", "qp"):
+        raise ParameterError(f"ss_law: expected 'exact' or 'qp', got {options.ss_law!r}")
     if options.gamma != "auto":
         g = float(options.gamma)
         if not (math.isfinite(g) and g >= 0):
@@ -611,7 +691,7 @@ def validate_trial(data: TrialData, subject: SubjectModel, options: ValidateOpti
         constraints[ph.name] = {
             "alpha": vc.alpha_all[1:], "alpha_all": vc.alpha_all, "theta_range": (vc.theta_plus, vc.theta_minus),
             "gamma": gamma, "rmse_rad": fit.rmse, "parametrization": vc.parametrization,
-            "outputs": [Q_LABELS[i] for i in OUTPUTS[ph.kind]], "kind": ph.kind, "mode": vc.mode, "order": vc.order}
+            "outputs": [Q_LABELS[i] for i in _outputs(ph.kind, options.ds_law)], "kind": ph.kind, "mode": vc.mode, "order": vc.order}
     # --- predicted series
     pieces = {k: [] for k in ("time", "q", "qdot", "grf", "phase", "stance_side", "u", "x_s", "condition", "cx")}
     spec_by_name = {s.name: s for chain in chains for s in chain}
@@ -838,7 +918,8 @@ def validate_trial(data: TrialData, subject: SubjectModel, options: ValidateOpti
                           "max_condition": rec.max_condition, "gamma": constraints[rec.name]["gamma"],
                           "restarted": float(rec.restarted), "failure": rec.failure,
                           "failure_time": rec.failure_time, "transition": rec.transition,
-                          "touchdown_clearance_m": rec.touchdown_clearance_m, "end_reason": rec.end_reason})
+                          "touchdown_clearance_m": rec.touchdown_clearance_m, "end_reason": rec.end_reason,
+                          "tracking_rms": rec.tracking_rms, "output_rms_rad": rec.output_rms})
     ss = [r for r in table if r["kind"] in SS_KINDS]
     completed = min((r["completed_fraction"] for r in table), default=float("nan"))
     ss_ok = float(np.mean([r["completed_fraction"] >= 0.9 for r in ss])) if ss else float("nan")
