@@ -15,6 +15,18 @@ shape it:
 - with ``mu = 0`` ``x2s`` is conserved: the fixed points form a family
   parametrized by ``x2s`` (one multiplier is exactly 1), and the map of
   ``xi2s`` at given ``x2s`` decides stability.
+
+The first point holds for either sign ``s``: over one step ``x2s`` changes by
+``-mu s M g T_step`` and the impact keeps it, so a gait that slides in one
+direction during the whole step has no fixed point for any ``mu > 0`` (the
+horizontal impulse balance of a period, ``sum F_x = -mu s sum F_n = -mu s M g T``,
+cannot vanish). :func:`skating_fixed_point` refuses that case with the reason.
+A periodic slip gait with friction needs the slip to stop within the step:
+with ``mu_static`` the slip phase may end in a stick, the step goes on in S1 on
+the same constraints (static friction checked), and the next touchdown slides
+again (paper Sec. 5: "both slipping and walking gaits"). Its return map is
+effectively one-dimensional (the state after a stick is ``xi2`` alone), so one
+multiplier is 0 and the other decides stability.
 """
 
 from __future__ import annotations
@@ -22,10 +34,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.integrate import trapezoid
 
 from ..model import BipedParams
 from .gait import Gait, HzdError
 from .impacts import impact_on_surface
+from .nonslip import NonslipZeroDynamics
 from .slip import SlipZeroDynamics
 
 __all__ = ["SkatingResult", "skating_step", "skating_fixed_point"]
@@ -66,7 +80,8 @@ class SkatingResult:
     message: str
 
 
-def skating_step(szd: SlipZeroDynamics, state: np.ndarray, p: BipedParams):
+def skating_step(szd: SlipZeroDynamics, state: np.ndarray, p: BipedParams, *, mu_static: float | None = None,
+                 nonslip: NonslipZeroDynamics | None = None):
     """One skating step: slip phase from ``(theta+, xi2s, 0, x2s)`` then a sliding touchdown.
 
     Parameters
@@ -77,6 +92,13 @@ def skating_step(szd: SlipZeroDynamics, state: np.ndarray, p: BipedParams):
         ``(xi2s+, x2s+)`` after the previous impact.
     p : BipedParams
         Model parameters.
+    mu_static : float, optional
+        Static friction after the slip stops. None (default): the foot must slide until the
+        touchdown (a stick ends the step in failure). Otherwise the stick test
+        ``|F_x| <= mu_static F_n`` is applied, the step goes on in S1 on the same constraints
+        (every sample checked against ``mu_static`` and ``F_n > 0``) and ends in a sliding touchdown.
+    nonslip : NonslipZeroDynamics, optional
+        Non-slip tables of the gait (built if needed).
 
     Returns
     -------
@@ -88,11 +110,34 @@ def skating_step(szd: SlipZeroDynamics, state: np.ndarray, p: BipedParams):
     g = szd.gait
     x0 = np.array([g.theta_plus, state[0], 0.0, state[1]])
     res = szd.integrate(x0)
-    if res.event != "step":
+    if res.event == "stick" and mu_static is not None:
+        nzd = NonslipZeroDynamics(g, p) if nonslip is None else nonslip
+        th_st, thd_st = float(res.theta[-1]), float(res.thetadot[-1])
+        z0 = 0.5 * (nzd.terms(th_st)[0] * thd_st) ** 2
+        fx, fn = nzd.ground_reaction(th_st, z0)
+        if fn <= 0 or abs(fx) > mu_static * fn:
+            return None, res, (f"the slip stops at t = {res.duration:.4g} s but the foot fails the stick test "
+                               f"(|F_x|/F_n = {abs(fx) / max(fn, 1e-9):.3g} > mu_static = {mu_static:.3g})")
+        done, th_end, z_end = nzd.phase_end(z0, th_st)
+        if not done:
+            return None, res, f"after the stick: thetadot reaches 0 at theta = {th_end:.4f} rad (falls back)"
+        th = np.linspace(th_st, g.theta_minus, 200)
+        fx, fn = nzd.ground_reaction(th, nzd.zeta_from(th, th_st, z0))
+        if np.any(fn[:-1] <= 0) or np.any(np.abs(fx) > mu_static * fn):
+            return None, res, (f"after the stick: F_n > 0 or |F_x| <= mu_static F_n fails (min F_n {fn.min():.4g} N, "
+                               f"max |F_x|/F_n {np.max(np.abs(fx) / np.maximum(fn, 1e-9)):.3g})")
+        thd_e = np.sign(g.delta_theta) * np.sqrt(2.0 * z_end) / abs(nzd.I_minus)
+        q = np.zeros(9)
+        qd = np.zeros(9)
+        q[:7] = g.q(g.theta_minus)
+        q[7] = float(res.x_s[-1])
+        qd[:7] = g.dq(g.theta_minus) * thd_e
+    elif res.event != "step":
         return None, res, f"slip phase ended by {res.event}: {res.message}"
-    th, xi2s, xs, x2s = res.end_state
-    thd, xd = szd.rates(th, xi2s, x2s)
-    q, qd = szd.full_state(th, thd, xs, xd)
+    else:
+        th, xi2s, xs, x2s = res.end_state
+        thd, xd = szd.rates(th, xi2s, x2s)
+        q, qd = szd.full_state(th, thd, xs, xd)
     imp = impact_on_surface(q, qd, g, p, mu=szd.mu, leading="slide")
     if not imp.valid:
         return None, res, f"touchdown: {imp.message}"
@@ -106,7 +151,7 @@ def skating_step(szd: SlipZeroDynamics, state: np.ndarray, p: BipedParams):
 
 def skating_fixed_point(gait: Gait, p: BipedParams, *, mu: float, slip_sign: float = 1.0,
                         guess: np.ndarray, tol: float = 1e-9, max_iter: int = 20,
-                        szd: SlipZeroDynamics | None = None) -> SkatingResult:
+                        szd: SlipZeroDynamics | None = None, mu_static: float | None = None) -> SkatingResult:
     """Fixed point of the skating return map by Newton's method (finite-difference Jacobian).
 
     Parameters
@@ -126,18 +171,28 @@ def skating_fixed_point(gait: Gait, p: BipedParams, *, mu: float, slip_sign: flo
     max_iter : int, default 20
     szd : SlipZeroDynamics, optional
         Tables (built if omitted).
+    mu_static : float, optional
+        Static friction after a stop: the slip may end within the step (:func:`skating_step`).
+        Without it and with ``mu > 0`` there is no periodic orbit and the result says why.
 
     Returns
     -------
     SkatingResult
     """
-    szd = SlipZeroDynamics(gait, p, mu=mu, slip_sign=slip_sign) if szd is None else szd
-    x = np.asarray(guess, dtype=float).copy()
     nan2 = np.full(2, np.nan)
-    neutral = mu == 0.0
+    if mu > 0 and mu_static is None:
+        return SkatingResult(nan2, np.full((2, 2), np.nan), nan2, False, np.nan, np.nan, 0, False,
+                             f"no periodic orbit can slide in one direction through the whole step with mu = {mu:g} "
+                             "> 0: x2s changes by -mu s M g T_step each step and the sliding impact keeps it "
+                             "(horizontal impulse of a period -mu s M g T != 0); give mu_static to let the slip "
+                             "stop within the step")
+    szd = SlipZeroDynamics(gait, p, mu=mu, slip_sign=slip_sign) if szd is None else szd
+    nzd = NonslipZeroDynamics(gait, p) if mu_static is not None else None
+    x = np.asarray(guess, dtype=float).copy()
+    neutral = mu == 0.0 and mu_static is None
 
     def F(v):
-        nxt, _, msg = skating_step(szd, v, p)
+        nxt, _, msg = skating_step(szd, v, p, mu_static=mu_static, nonslip=nzd)
         if nxt is None:
             raise HzdError(msg)
         return nxt
@@ -167,7 +222,14 @@ def skating_fixed_point(gait: Gait, p: BipedParams, *, mu: float, slip_sign: flo
         stable = bool(abs(J[0, 0]) < 1.0)
     else:
         stable = bool(np.all(np.abs(ev) < 1.0))
-    _, res, _ = skating_step(szd, x, p)
-    return SkatingResult(x, J, ev, stable, res.duration, float(res.x_s[-1]), it, True,
+    _, res, _ = skating_step(szd, x, p, mu_static=mu_static, nonslip=nzd)
+    step_time = float(res.duration)
+    if res.event == "stick":  # + the non-slip rest of the step, t = integral dtheta / thetadot
+        th_st, thd_st = float(res.theta[-1]), float(res.thetadot[-1])
+        z0 = 0.5 * (nzd.terms(th_st)[0] * thd_st) ** 2
+        th = np.linspace(th_st, gait.theta_minus, 2001)
+        thd = np.sqrt(2.0 * np.maximum(nzd.zeta_from(th, th_st, z0), 1e-300)) / np.abs(nzd.terms(th)[0])
+        step_time += float(trapezoid(1.0 / thd, th) * np.sign(gait.delta_theta))
+    return SkatingResult(x, J, ev, stable, step_time, float(res.x_s[-1]), it, True,
                          f"periodic skating orbit: multipliers {np.round(ev, 6)}"
                          + (" (mu = 0: x2s is conserved, the xi2s multiplier decides)" if neutral else ""))
