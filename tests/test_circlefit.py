@@ -308,3 +308,68 @@ def test_irls_replicate_fit_equals_least_squares(loss):
     assert ok
     # both stop at the same stationary point; least_squares' default tolerances (1e-8 relative) bound it
     assert np.allclose(c, [*ref.center_m, ref.radius_m], atol=2e-6)
+
+
+# ----------------------------------------------------------------------------------------------
+# the foot circle needs a foot-fixed origin (slippipe.gait.kinetics.foot_fixed_ankle)
+# ----------------------------------------------------------------------------------------------
+def _rolling_foot(n=300, marker_offset_shank=(0.0, 0.003)):
+    """A circular foot (R, C in the foot frame: origin ankle, x heel->toe) rolling without slip on y = 0.
+
+    Returns the lab COP (the contact point), the true ankle centre, heel and toe markers, and an ankle
+    estimate that carries a static offset in the *shank* frame (as a malleolus marker's skin offset does),
+    the shank turning 0.4 rad relative to the foot over the stance.
+    """
+    phi = np.linspace(0.35, -0.45, n)  # foot pitch, toes up positive: heel strike to push-off
+    x_c = 0.5 - R * (phi - phi[0])     # rolling: the circle centre advances by R per radian
+    centre = np.column_stack([x_c, np.full(n, R), np.zeros(n)])
+    cop = np.column_stack([x_c, np.zeros(n), np.zeros(n)])
+
+    def rot(a, v):
+        v = np.asarray(v, dtype=float)
+        return np.column_stack([np.cos(a) * v[0] - np.sin(a) * v[1], np.sin(a) * v[0] + np.cos(a) * v[1],
+                                np.full(np.shape(a), v[2] if v.size > 2 else 0.0)])
+
+    ankle = centre - rot(phi, (C[0], C[1], 0.0))
+    heel = ankle + rot(phi, (-0.07, -0.05, 0.0))
+    toe = ankle + rot(phi, (0.17, -0.05, 0.0))
+    shank = phi * 0.5 + np.linspace(-0.2, 0.2, n)  # shank angle: the ankle flexes by 0.4 rad over stance
+    ankle_est = ankle + rot(shank, (*marker_offset_shank, 0.0))
+    return cop, ankle, heel, toe, ankle_est
+
+
+def _radius_in_foot_frame(cop, ankle, heel, toe):
+    from slippipe.frames import foot_frames, to_local
+
+    return fit_circle(to_local(foot_frames(ankle, heel, toe), cop)[:, :2]).radius_m
+
+
+def test_foot_circle_with_a_foot_fixed_ankle_is_exact_despite_a_shank_borne_offset():
+    from slippipe.gait.kinetics import foot_fixed_ankle
+
+    cop, ankle, heel, toe, est = _rolling_foot()
+    # the true centre gives the circle exactly (noise-free: rounding and the fit's tolerance only)
+    assert _radius_in_foot_frame(cop, ankle, heel, toe) == pytest.approx(R, abs=1e-6)
+    # a 3 mm offset along the shank, riding on it, used as the foot's origin, stretches the COP path: +3.0 mm
+    r_est = _radius_in_foot_frame(cop, est, heel, toe)
+    assert abs(r_est - R) > 0.002
+    # the same estimate made foot-fixed (its median in the heel-toe frame): a rigid frame, the exact radius
+    fixed = foot_fixed_ankle(est, heel, toe)
+    assert _radius_in_foot_frame(cop, fixed, heel, toe) == pytest.approx(R, abs=1e-6)
+    # the fixed point lies within the offset (3 mm) of the true centre, and is the truth when there is none
+    assert np.max(np.linalg.norm(fixed - ankle, axis=1)) <= 0.003 + 1e-9
+    _, ankle0, heel0, toe0, est0 = _rolling_foot(marker_offset_shank=(0.0, 0.0))
+    assert np.allclose(foot_fixed_ankle(est0, heel0, toe0), ankle0, atol=1e-12)
+
+
+def test_foot_fixed_ankle_gaps_and_shapes():
+    from slippipe.gait.kinetics import foot_fixed_ankle
+
+    _, ankle, heel, toe, est = _rolling_foot(n=50)
+    est[10:20] = np.nan  # the ankle estimate is missing: the fixed point still exists where heel and toe do
+    heel[40:] = np.nan
+    out = foot_fixed_ankle(est, heel, toe)
+    assert np.all(np.isfinite(out[:40])) and np.all(np.isnan(out[40:]))
+    assert np.all(np.isnan(foot_fixed_ankle(np.full_like(est, np.nan), heel, toe)))
+    with pytest.raises(ShapeError):
+        foot_fixed_ankle(est[:, :2], heel, toe)

@@ -139,6 +139,7 @@ __all__ = [
     "compute_cop_ankle",
     "resample_transform",
     "shank_frames",
+    "foot_fixed_ankle",
     "compute_stance_kinetics",
     "estimate_body_weight_n",
     "split_steps",
@@ -360,6 +361,55 @@ def _orthonormalize(rot: np.ndarray) -> np.ndarray:
         y = y / np.linalg.norm(y, axis=1, keepdims=True)
     z = np.cross(x, y)
     return np.stack([x, y, z], axis=-1)
+
+
+def foot_fixed_ankle(ankle: np.ndarray, heel: np.ndarray, toe: np.ndarray) -> np.ndarray:
+    """The ankle joint centre carried rigidly by the foot, for foot frames.
+
+    The ankle centre of the kinematics comes from the malleolus marker(s),
+    which sit on the shank: an error of the estimate (a skin offset of the
+    marker, a joint width that is not the subject's) turns with the shank,
+    so in the foot's heel-toe frame the estimated centre moves along a small
+    arc as the ankle flexes. A foot frame with that origin is not rigid on
+    the foot, and the COP path in it is distorted: on simulated walks a 3 mm
+    offset of the ankle marker in the shank's sagittal plane changed the
+    fitted foot circle by 3-10 mm (25 degrees of ankle motion over stance).
+    Here the centre is expressed in the heel-toe frame of
+    :func:`slippipe.frames.foot_frames`, its median over the frames is taken
+    (a fixed point of the foot, within the estimate's error of the true
+    centre, and equal to it when the estimate is exact) and mapped back to
+    the lab in every frame.
+
+    Parameters
+    ----------
+    ankle : ndarray, shape (n, 3)
+        Ankle joint centre estimate in m, lab frame (NaN where unknown).
+    heel, toe : ndarray, shape (n, 3)
+        Heel and toe markers in m, lab frame.
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+        Foot-fixed ankle centre in m, lab frame; NaN where the heel or toe is
+        missing, or everywhere when the ankle is never seen with them.
+
+    Raises
+    ------
+    ShapeError
+        If the three arrays are not all (n, 3).
+    """
+    from ..frames import foot_frames
+
+    tf = foot_frames(ankle, heel, toe)  # checks the shapes; its rotation is the heel-toe frame's
+    heel = np.asarray(heel, dtype=float)
+    rot = np.asarray(tf.rotation, dtype=float)
+    # the centre relative to the heel marker, in the heel-toe frame (rotation columns are its axes)
+    rel = np.einsum("nji,nj->ni", rot, np.asarray(ankle, dtype=float) - heel)
+    ok = np.all(np.isfinite(rel), axis=1)
+    if not ok.any():
+        return np.full_like(heel, np.nan)
+    fixed = np.median(rel[ok], axis=0)
+    return heel + np.einsum("nij,j->ni", rot, fixed)
 
 
 def shank_frames(ankle: np.ndarray, knee: np.ndarray, heel: np.ndarray, toe: np.ndarray, *,
