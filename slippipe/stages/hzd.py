@@ -12,10 +12,22 @@ Reads the validate stage's ``/model`` (``constraints/<phase>`` with ``alpha``
 - ``/hzd/portrait/{measured,predicted}/{theta,xi2,x_s}``;
 - ``/hzd/sweep/{value,verdict,zeta_final}`` when a sweep is asked for.
 
-Fitted constraints are not hybrid invariant; with ``invariant = "make"``
-(default) each gait keeps its fitted control points 2..M and gets the
-invariant ``alpha_0``, ``alpha_1`` and ankle impulses of model.md §3
-(:func:`slippipe.hzd.hybrid_invariant_gait`); the largest change is recorded.
+Fitted constraints are not hybrid invariant. With ``invariant = "positions"``
+(default) each gait gets ``alpha_0``, ``theta+`` from the pre-impact
+configuration and keeps its fitted start slope; the six impulsive joint
+torques of every impact cancel ``eta2+`` (they do not change ``xi2+``).
+``"make"`` also replaces ``alpha_1`` (Westervelt's formula with ankle impulses,
+model.md §3); ``"check"`` uses the fits as they are.
+
+Slip trials are mapped onto their recorded phases: a slip that began in
+double stance (S4 before the S3) enters the chain at the toe-off state of the
+fitted S4 constraints (S4 is fully actuated: no zero dynamics); the S1 that
+continues the same stance after the slip stops is the chain's continuation;
+the next S1 is the recovery gait. The slip's kinetic friction is the measured
+median ``|RCOF|`` of the sliding foot (``/slips``, ``/kinetics``), and the
+chain's force checks decide the verdict only when validate's model ``F_n``
+error on the recorded motion is within ``grf_tolerance_bw`` (else the verdict
+is flagged: ``recovery_grf_checked = False``, ``recovery_flag``).
 The science is in :mod:`slippipe.hzd`.
 """
 
@@ -632,7 +644,7 @@ class HzdStage(Stage):
 
 
 def sweep_recovery(model: Group, *, sweep: str = "xi2", value_range=None, n: int = 100,
-                   params: HzdParams | None = None) -> tuple[SweepResult, Group]:
+                   params: HzdParams | None = None, slips=None, kinetics=None) -> tuple[SweepResult, Group]:
     """The recovery boundary of a trial's fitted gaits (``slippipe hzd PATH --sweep ... --range A B --n N``).
 
     Parameters
@@ -647,6 +659,9 @@ def sweep_recovery(model: Group, *, sweep: str = "xi2", value_range=None, n: int
         Number of values.
     params : HzdParams, optional
         Friction and invariance options; default :class:`HzdParams` ().
+    slips, kinetics : Table, Group, optional
+        The trial's ``/slips`` and ``/kinetics``: with ``mu_slip_source = "measured"`` the slip's
+        kinetic friction is measured from them as in the stage (else ``mu_slip`` is used).
 
     Returns
     -------
@@ -670,8 +685,12 @@ def sweep_recovery(model: Group, *, sweep: str = "xi2", value_range=None, n: int
     phases = gaits_from_model(model["constraints"])
     rng = "auto" if value_range is None else f"{value_range[0]} {value_range[1]}"
     problems: list[str] = []
+    mu_meas = None
+    if params.mu_slip_source == "measured" and slips is not None and kinetics is not None:
+        mu_meas = measured_slip_friction(slips, kinetics, body_weight_n=p.total_mass * p.gravity)
     result = analyze(phases, p, HzdParams(**{**params.__dict__, "sweep": sweep, "range": rng, "n": int(n)}),
-                     constraints=model["constraints"], grf_error_bw=_grf_error(model), problems=problems)
+                     constraints=model["constraints"], grf_error_bw=_grf_error(model), problems=problems,
+                     mu_slip_measured=mu_meas)
     if result.sweep is None:
         raise StageSkipped("hzd sweep: " + "; ".join(result.problems or ("no slip phase in /model",)))
     return result.sweep, sweep_table(result.sweep)
