@@ -10,6 +10,8 @@ Prints (best of ``repeat`` rounds):
 - one slip-phase integration (``SlipZeroDynamics.integrate``, tables) vs the same
   integration on the model at every step (``rhs_direct``);
 - a 100-point recovery sweep (``sweep_chain``, no bisection) and one chain evaluation;
+- the same sweep for a chain entered from a recorded double-stance slip (``entry``: S3 entry
+  state scaled), and the slip-stick periodic gait's fixed point (``skating_fixed_point``);
 - the one-off set-up: tables of the three gaits (``RecoveryChain``).
 
 Goals (issue 13): rho < 1 ms, one slip phase < 50 ms, 100-point sweep < 10 s.
@@ -23,6 +25,8 @@ import time
 from scipy.integrate import solve_ivp
 
 from slippipe.hzd import RecoveryChain, check_invariance, demo_gaits
+from slippipe.hzd.skating import skating_fixed_point
+from slippipe.hzd.slip import SlipZeroDynamics
 from slippipe.hzd.sweep import sweep_chain
 from slippipe.model import from_height_mass
 
@@ -80,6 +84,24 @@ def main(argv=None):
     sw = sweep_chain(chain, kind="xi2", value_range=(0.4, 1.4), n=100, refine=False)
     t_sweep = time.perf_counter() - t0
 
+    # chain entered in S3 (a recorded double-stance slip): the state the slip impact gives at 0.8 xi2*
+    r8 = check_invariance(G.normal, G.slip, p, thetadot_minus=x0 / zd.I_minus, mu=0.1, leading="slide")
+    entry = (G.slip.theta_plus, float(G.slip.c @ r8.qdot_plus[:7]), float(r8.qdot_plus[7]))
+    echain = RecoveryChain(G.normal, G.slip, G.recovery, p, mu_slip=0.1, mu_floor=0.8, mu_slip_static=0.25,
+                           entry=entry)
+    t0 = time.perf_counter()
+    esw = sweep_chain(echain, kind="xi2", value_range=(0.4, 1.4), n=100, refine=False)
+    t_esweep = time.perf_counter() - t0
+    # slip-stick periodic gait (every touchdown slides, mu 0.05; static 0.4)
+    kzd = SlipZeroDynamics(G.normal, p, mu=0.05)
+    rk = check_invariance(G.normal, G.normal, p, thetadot_minus=0.72, mu=0.05, leading="slide")
+    qk = rk.q_plus.copy()
+    qk[7] = 0.0
+    guess = kzd.state_from_full(qk, rk.qdot_plus)[[1, 3]]
+    t0 = time.perf_counter()
+    sk = skating_fixed_point(G.normal, p, mu=0.05, mu_static=0.4, guess=guess, szd=kzd)
+    t_skate = time.perf_counter() - t0
+
     print(f"slippipe.hzd benchmark (demonstration gaits; best of {args.repeat})")
     print(f"  set-up (tables of 3 gaits + periodic map): {t_setup * 1e3:8.1f} ms")
     print(f"  rho once (after tabulation):               {t_rho * 1e6:8.1f} us   goal < 1000 us")
@@ -92,6 +114,9 @@ def main(argv=None):
     print(f"  one recovery chain evaluation:             {t_chain * 1e3:8.1f} ms")
     print(f"  100-point sweep:                           {t_sweep:8.2f} s     goal < 10 s "
           f"({sw.message})")
+    print(f"  100-point sweep, chain entered in S3:      {t_esweep:8.2f} s     goal < 10 s ({esw.message})")
+    print(f"  slip-stick periodic gait, Newton:          {t_skate * 1e3:8.1f} ms   ({sk.message}, "
+          f"{sk.n_iter} iterations)")
 
 
 if __name__ == "__main__":
