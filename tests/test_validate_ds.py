@@ -67,3 +67,67 @@ def test_touchdown_end_point_puts_the_swing_circle_on_the_floor():
         np.testing.assert_array_equal(adj[[0, 1, 2, 6]], qq[[0, 1, 2, 6]])  # stance leg and trunk untouched
         if abs(clearance) > 1e-9:
             assert np.linalg.norm(adj - qq) > 0
+
+
+def test_trailing_foot_unloads_by_the_recorded_toe_off():
+    """unload_swing: the trailing foot's F_n stays below m g (1 - s) and vanishes at the recorded lift-off."""
+    import dataclasses
+
+    q0, qd0 = _symmetric_ds()
+    T = 0.12
+    alpha = np.tile(q0[:7, None], (1, 6)) + np.outer(qd0[:7], np.linspace(0, T, 6))
+    spec = dataclasses.replace(_ds_spec(alpha, q0, qd0, T), unload_swing=True)
+    res = simulate_hybrid([spec], P, options=HybridOptions(dt=2e-3, mu_s=0.8))
+    assert res.phases[0].status == "ok", res.phases[0].failure
+    s = (res.time - res.time[0]) / T
+    assert np.all(res.forces[:, 3] <= WEIGHT * (1 - s) + 1e-6 * WEIGHT)
+    assert abs(res.forces[-1, 3]) < 1e-6 * WEIGHT
+    free = simulate_hybrid([_ds_spec(alpha, q0, qd0, T)], P, options=HybridOptions(dt=2e-3, mu_s=0.8))
+    assert free.forces[-1, 3] > 0.05 * WEIGHT  # without the cap the trailing foot is still loaded at s = 1
+
+
+def test_touchdown_impulses_stay_in_the_friction_cone():
+    """A single stance ending in a strike, then a double stance: the ankle impulses keep both feet's impulses
+    physical (normal >= 0, inside the cone), so the impact map reports a consistent outcome."""
+    import dataclasses
+
+    from .test_hybrid import ss_spec
+
+    a = ss_spec(thetadot=1.4)
+    q0, qd0 = _symmetric_ds()
+    T = 0.1
+    alpha = np.tile(q0[:7, None], (1, 6))
+    b = dataclasses.replace(_ds_spec(alpha, q0, qd0 * 3.0, T), name="S2_01", t_start=0.4, t_end=0.4 + T,
+                            stance_side="right")
+
+    def refit(vc, q_a, qdot_a):  # start the double stance at the post-impact state
+        al = np.tile(np.asarray(q_a)[:, None], (1, 6)) + np.outer(qdot_a, np.linspace(0, T, 6)) / 1.0
+        al[:, 1] = al[:, 0] + T / 5 * np.asarray(qdot_a)
+        return dataclasses.replace(vc, alpha=al)
+
+    b = dataclasses.replace(b, refit=refit)
+    res = simulate_hybrid([a, b], P, options=HybridOptions(dt=2e-3, mu_s=0.8))
+    assert res.phases[0].status == "ok"
+    assert res.phases[1].transition.startswith("impact (stick/stick): ok"), res.phases[1].transition
+    assert "ankle impulses" in res.phases[1].transition
+
+
+def test_a_failed_transition_fails_the_phase(monkeypatch):
+    """A phase restarted after a transition that has no solution is reported failed (the chain broke there)."""
+    import dataclasses
+
+    from slippipe.control import hybrid
+    from slippipe.errors import ParameterError
+
+    from .test_hybrid import ss_spec
+
+    def broken(self, *args, **kwargs):
+        raise ParameterError("no consistent impact")
+
+    monkeypatch.setattr(hybrid._Integrator, "transition", broken)
+    a = ss_spec()
+    b = dataclasses.replace(ss_spec(name="S1_01", side="right", t0=0.4), refit=None)
+    res = simulate_hybrid([a, b], P, options=HybridOptions(dt=2e-3))
+    assert res.phases[0].status == "ok"
+    assert res.phases[1].status == "failed" and res.phases[1].restarted
+    assert "transition failed" in res.phases[1].failure and not res.ok

@@ -392,12 +392,17 @@ class PhaseController:
         ``sqrt(w_j) u_j`` (small: the outputs win wherever the closed chain allows them).
     mu_s : float, default 0.8
         Static friction coefficient of the friction cone in ``law="qp"``.
+    unload_swing : bool, default False
+        ``law="qp"``, time-parametrized double stance: also ``F_n,sw <= m g (1 - s)``. The swing
+        label is the trailing foot (relabelled at the strike); its recorded lift-off at ``s = 1``
+        is where its load must have vanished (complementarity at the lift-off event), so the
+        load leaves it by the recorded toe-off instead of jumping onto the stance foot there.
     """
 
     def __init__(self, constraint: VirtualConstraint, p: BipedParams, *, mode, gains: Gains = Gains(),
                  mu: float = 0.0, slip_sign_st: float = 0.0, slip_sign_sw: float = 0.0, r_u=None,
                  time_offset: float = 0.0, torque_weights=None, law: str = "exact", output_weights=None,
-                 damping: float = 1.0, mu_s: float = 0.8):
+                 damping: float = 1.0, mu_s: float = 0.8, unload_swing: bool = False):
         self.constraint = constraint
         self.p = p
         self.mode = mode
@@ -412,6 +417,7 @@ class PhaseController:
         self.law = law
         self.damping = float(damping)
         self.mu_s = float(mu_s)
+        self.unload_swing = bool(unload_swing) and constraint.parametrization == "time"
         if law == "qp":
             if not (math.isfinite(self.damping) and self.damping > 0):
                 raise ParameterError(f"PhaseController: damping must be > 0, got {damping!r}")
@@ -514,6 +520,12 @@ class PhaseController:
         H = M.T @ Mw + self.damping**2 * np.diag(self.torque_weights)
         g = -(Mw.T @ rhs)
         G, h, labels = contact_constraints(aff.f0, aff.F_u, self._states, mu_s=self.mu_s)
+        if self.unload_swing and self._states[1] != "free":
+            s = min(max((theta - self.constraint.theta_plus) / self.constraint.dtheta, 0.0), 1.0)
+            cap = self.p.total_mass * self.p.gravity * (1.0 - s)
+            G = np.vstack([G, aff.F_u[3]])
+            h = np.append(h, cap - aff.f0[3])
+            labels = labels + ["swing unloading"]
         u, act = solve_qp(H, g, G, h)
         cond = float(np.sqrt(np.linalg.cond(H))) if condition else float("nan")
         if not np.all(np.isfinite(u)):

@@ -91,6 +91,8 @@ class PhaseSpec:
         Output weights of ``law="qp"``.
     damping : float, default 1.0
         Torque regularization of ``law="qp"``.
+    unload_swing : bool, default False
+        ``law="qp"`` double stance: the trailing foot's load capped by ``m g (1 - s)``.
     refit : callable, optional
         ``refit(vc, q_a, qdot_a) -> VirtualConstraint``: the constraint re-fitted with its
         start tied to the state entering the phase (``y = 0``, ``ydot = 0``); applied to every
@@ -117,6 +119,7 @@ class PhaseSpec:
     law: str = "exact"
     output_weights: np.ndarray | None = None
     damping: float = 1.0
+    unload_swing: bool = False
 
     @property
     def candidates(self) -> tuple:
@@ -299,7 +302,8 @@ class _Integrator:
             return PhaseController(vc, p, mode=states, gains=opts.gains, mu=spec.mu, slip_sign_st=s_st,
                                    slip_sign_sw=s_sw, r_u=spec.r_u, time_offset=offset,
                                    torque_weights=spec.torque_weights, law=spec.law,
-                                   output_weights=spec.output_weights, damping=spec.damping, mu_s=opts.mu_s)
+                                   output_weights=spec.output_weights, damping=spec.damping, mu_s=opts.mu_s,
+                                   unload_swing=spec.unload_swing)
 
         ctrl = make_controller((st_state, sw_state))
         T = spec.duration
@@ -455,8 +459,7 @@ class _Integrator:
         return x[:9].copy(), x[9:].copy(), t, phi0_st, phi0_sw, not failure
 
     # -- transitions -----------------------------------------------------------------------
-    @staticmethod
-    def ankle_impulse(res, qd_minus, nxt: PhaseSpec, swap: bool):
+    def ankle_impulse(self, res, qd_minus, nxt: PhaseSpec, swap: bool):
         """Impulsive ankle torques (the paper's ``M``, model.md §3) that give both ankles the next phase's rates.
 
         ``qdot^+ = delta qdot^- + delta_tau tau`` is linear in ``tau``; the two ankle torques
@@ -478,6 +481,26 @@ class _Integrator:
             return None
         tau = np.zeros(6)
         tau[4:6] = x
+        # both feet stay down through the impact only with impulses inside their friction cones (the
+        # normal impulse >= 0): the ankle impulses are the ones closest to the measured ankle rates for
+        # which both impulses are physical (a 2-variable QP; unconstrained it is the solve above)
+        if res.trailing == "stick" and res.leading == "stick" and res.impulse_map is not None:
+            from slippipe.control.controllers import solve_qp
+
+            mu = self.opts.mu_s
+            imp0 = res.impulse_map[:, :9] @ qd_minus
+            Ji = res.impulse_map[:, 9 + 4:9 + 6]
+            G, h = [], []
+            for ix, iy in ((0, 1), (2, 3)):
+                for sgn in (1.0, -1.0):
+                    G.append(sgn * Ji[ix] - mu * Ji[iy])
+                    h.append(-(sgn * imp0[ix] - mu * imp0[iy]))
+            H = A.T @ A
+            H = H + 1e-12 * np.trace(H) * np.eye(2)
+            x2, _ = solve_qp(H, -(A.T @ b), np.array(G), np.array(h))
+            if np.all(np.isfinite(x2)):
+                tau[4:6] = x2
+        return tau
         return tau
 
     def transition(self, prev: PhaseSpec, nxt: PhaseSpec, q, qd, phi0_st, phi0_sw, rec: PhaseRecord):
@@ -616,6 +639,11 @@ def simulate_hybrid(phases, p: BipedParams, *, options: HybridOptions = HybridOp
                 best = (trial_rec, buf, res)
                 break
         rec, buf, (q, qd, t, phi0_st, phi0_sw, alive) = best
+        if rec.failure.startswith("transition failed") and rec.status == "ok":
+            # the phase ran (from its measured state) but the chain broke at its transition: not a success
+            rec.status = "failed"
+            rec.failure_time = rec.t_start
+            rec.failure += "; the phase was restarted from its measured state"
         used.append(cands[rec.candidate])
         rec.tried = ", ".join(tried) if len(spec.candidates) > 1 else ""
         out.extend(buf)

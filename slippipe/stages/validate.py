@@ -27,7 +27,9 @@ _FOOT = ("auto", "circle", "rollover", "paper")
 class ValidateParams(StageParams):
     """Parameters of the validate stage (``slippipe validate --help``)."""
 
-    order: int = param(5, help="Bezier order of the virtual constraints.", min=1, max=12)
+    order: int = param(9, help="Bezier order of the virtual constraints (order 5 fits miss the measured accelerations "
+                       "at the phase ends by 400-570 rad/s^2, which fails the friction cone at the start of single "
+                       "stance; docs/validate.md).", min=1, max=12)
     gamma: str = param("3e-5", help="Acceleration weight of the Eq. 9 fit (mean squared error in rad^2 plus gamma "
                        "times the mean squared d2h/ds2), or 'auto': the smallest of 1e-6..1e-3 for which "
                        "each phase completes.")

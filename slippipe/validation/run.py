@@ -107,9 +107,6 @@ class ValidateOptions:
         (``mu_s``) held; its output-acceleration residual is reported per phase.
     ds_damping : float
         Torque regularization of the ``"qp"`` law (rad/s^2 per RMS single-stance torque).
-    ss_law : {"exact", "qp"}
-        Single-stance torques: feedback linearization, or the ``"qp"`` law (tracking relaxed
-        where the friction cone binds; experimental, see docs/validate.md).
     touchdown_end : bool
         End each single stance followed by a double stance on the touchdown surface: the smallest
         swing-leg change that puts the model's swing circle on the floor at the recorded strike
@@ -120,7 +117,7 @@ class ValidateOptions:
         still the data); False keeps the data end points (pure Eq. 9 data mode).
     """
 
-    order: int = 5
+    order: int = 9
     gamma: object = DEFAULT_GAMMA
     kp: float = 400.0
     kd: float = 40.0
@@ -134,7 +131,6 @@ class ValidateOptions:
     tie_start: bool = True
     ds_law: str = "weighted"
     ds_damping: float = 1.0
-    ss_law: str = "exact"
     touchdown_end: bool = False
 
     def to_attrs(self) -> dict:
@@ -348,7 +344,12 @@ def touchdown_end_point(q_end, p, *, joints=(3, 4, 5), tol: float = 1e-10, max_i
 
 
 def _fit_phase(ph: _Phase, data: TrialData, *, order: int, gamma: float, start=None, outputs=None, end=None):
-    """Eq. 9 fit of all seven coordinates of a phase; ``start = (q_a, qdot_a)`` ties alpha_0 (and alpha_1)."""
+    """Eq. 9 fit of all seven coordinates of a phase.
+
+    ``start = (q_a, qdot_a)``: the simulated state entering the phase; alpha_0 and alpha_1 are
+    tied to it (``y = ydot = 0`` at the start). ``end``: a fixed end point (7,) instead of the
+    last sample. ``outputs``: the controlled coordinates (default ``OUTPUTS[kind]``).
+    """
     t, q = _phase_samples(ph, data)
     w = trapezoid_weights(t)
     kind = ph.kind
@@ -490,9 +491,9 @@ def build_phases(data: TrialData, subject: SubjectModel, options: ValidateOption
                          r_u=r_u[None, :] if len(outs) < 6 else None,
                          alternatives=tuple(c[1] for c in cands[1:]),
                          refit=refit if options.tie_start else None,
-                         torque_weights=w_u if ((options.ds_law in ("weighted", "qp") and len(outs) != 6)
-                                                or options.ss_law == "qp") else None, law="qp" if (len(outs) > 6 or options.ss_law == "qp") else "exact",
-                         damping=options.ds_damping)
+                         torque_weights=w_u if (options.ds_law in ("weighted", "qp") and len(outs) != 6)
+                         else None, law="qp" if len(outs) > 6 else "exact",
+                         damping=options.ds_damping, unload_swing=ph.kind == "S2")
         chains.setdefault(ph.chain, []).append(spec)
         prev_vc, prev_chain = cands[0][1], ph.chain
     return list(chains.values()), fits, r_u, r_src, U, phases, deriv, w_u
@@ -663,8 +664,6 @@ def validate_trial(data: TrialData, subject: SubjectModel, options: ValidateOpti
     """
     if options.ds_law not in ("weighted", "r_u", "qp"):
         raise ParameterError(f"ds_law: expected 'weighted', 'r_u' or 'qp', got {options.ds_law!r}")
-    if options.ss_law not in ("exact", "qp"):
-        raise ParameterError(f"ss_law: expected 'exact' or 'qp', got {options.ss_law!r}")
     if options.gamma != "auto":
         g = float(options.gamma)
         if not (math.isfinite(g) and g >= 0):
