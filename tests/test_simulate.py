@@ -255,6 +255,21 @@ def test_scenarios_have_descriptions():
     assert all(isinstance(v, str) and 20 < len(v) < 120 for v in SCENARIOS.values())
 
 
+def test_skating_is_refused_with_its_reason(tmp_path):
+    """The walking controller has no skating gait: a clear refusal, no files (raw/README.md, Skating)."""
+    with pytest.raises(SimulationError, match=r"skating: not generated.*gait profile"):
+        simulate_trial("skating", tmp_path)
+    assert not any(tmp_path.iterdir())
+
+
+def test_duration_is_a_walk_option(tmp_path):
+    with pytest.raises(SimulationError, match="duration_s: only the walk"):
+        simulate_trial("slip-recovery", tmp_path, duration_s=25.0)
+    with pytest.raises(SimulationError, match=r"duration_s: .* outside \[2, 120\]"):
+        simulate_trial("walk", tmp_path, duration_s=500.0)
+    assert not any(tmp_path.iterdir())
+
+
 def test_bad_options_are_refused_with_a_hint(tmp_path):
     with pytest.raises(SimulationError, match="Did you mean 'slip-fall'"):
         simulate_trial("slip-fal", tmp_path)
@@ -266,10 +281,156 @@ def test_bad_options_are_refused_with_a_hint(tmp_path):
 
 
 @pytest.mark.slow
-def test_same_seed_gives_byte_identical_files(tmp_path):
-    a = simulate_trial("walk", tmp_path / "a", n_steps=3, seed=7)
-    b = simulate_trial("walk", tmp_path / "b", n_steps=3, seed=7)
-    c = simulate_trial("walk", tmp_path / "c", n_steps=3, seed=8)
-    for fa, fb, fc in zip((a.c3d, a.forcelog, a.truth), (b.c3d, b.forcelog, b.truth), (c.c3d, c.forcelog, c.truth)):
+@pytest.mark.parametrize("scenario,opts", [("walk", {"n_steps": 3}), ("slip-recovery", {"slip_step": 2, "n_steps": 3}),
+                                           ("slip-fall", {"slip_step": 2})])
+def test_same_seed_gives_byte_identical_files(tmp_path, scenario, opts):
+    """Every scenario: the same seed gives byte-identical files, with the closed loop simulated afresh."""
+    from slippipe.simulate import scenarios
+
+    files = {}
+    for name, seed in (("a", 7), ("b", 7), ("c", 8)):
+        scenarios._CACHE.clear()  # re-run the simulation itself, not only the recording noise
+        tr = simulate_trial(scenario, tmp_path / name, seed=seed, **opts)
+        files[name] = (tr.c3d, tr.forcelog, tr.forcelog.with_suffix(".json"), tr.truth)
+    for fa, fb, fc in zip(files["a"], files["b"], files["c"]):
         assert fa.read_bytes() == fb.read_bytes(), fa.name
-        assert fa.read_bytes() != fc.read_bytes(), fa.name
+        if fa.suffix != ".json" or fa.name.endswith("_truth.json"):
+            assert fa.read_bytes() != fc.read_bytes(), fa.name
+
+
+# ---------------------------------------------------------------------------------------------------
+# the walk: symmetric and periodic at the paper's figures
+# ---------------------------------------------------------------------------------------------------
+
+def _walk_truth():
+    walks = [tr for _, tr in _truths() if tr["scenario"] == "walk"]
+    if not walks:
+        pytest.skip("no walk trial committed")
+    return walks[0]
+
+
+@needs_trials
+def test_walk_has_the_papers_speed_and_double_stance():
+    """About 1.2 m/s and about 28 % double stance (the paper's subject); measured 1.19 m/s and 27.9 %."""
+    g = _walk_truth()["gait"]
+    assert 1.12 <= g["speed_m_s"] <= 1.28, g
+    assert 0.25 <= g["double_stance_fraction"] <= 0.31, g
+    # the speed from the step lengths agrees with the centre of mass's own progression
+    tr = _walk_truth()
+    t, com, _, _ = _frames(tr)
+    v_com = (com[-1, 0] - com[0, 0]) / (t[-1] - t[0])
+    assert abs(v_com - g["speed_m_s"]) < 0.03, (v_com, g["speed_m_s"])
+
+
+@needs_trials
+def test_walk_is_symmetric_and_periodic():
+    """Left and right steps and double stances equal within 2 ms; every step within 3 ms of the mean."""
+    sides = _walk_truth()["gait"]["after_strike"]
+    assert set(sides) == {"left", "right"}
+    steps = {k: np.array(v["step_time_s"]) for k, v in sides.items()}
+    ds = {k: np.array(v["double_stance_s"]) for k, v in sides.items()}
+    assert all(a.size >= 2 for a in steps.values())
+    assert abs(steps["left"].mean() - steps["right"].mean()) < 0.002, steps
+    assert abs(ds["left"].mean() - ds["right"].mean()) < 0.002, ds
+    allsteps = np.concatenate(list(steps.values()))
+    assert np.max(np.abs(allsteps - allsteps.mean())) < 0.003, allsteps
+
+
+@needs_trials
+def test_walk_trailing_foot_unloads_before_it_lifts():
+    """Weight transfer: the trailing foot's normal force falls to zero at toe-off (no loaded foot is lifted)."""
+    tr = _walk_truth()
+    t, _, fl, fr = _frames(tr)
+    n = 0
+    for e in tr["events"]:
+        if e["kind"] != "foot_off":
+            continue
+        f = fl if e["side"] == "left" else fr
+        before = (t < e["time_s"]) & (t > e["time_s"] - 0.0101)
+        if not before.any():
+            continue
+        n += 1
+        mg = 9.81 * sum(tr["model_parameters"][k] * (1 if k == "hat_mass" else 2)
+                        for k in ("hat_mass", "thigh_mass", "shank_mass", "foot_mass"))
+        # in the last motion frame before toe-off the foot carries under 40 % of body weight (measured about
+        # 32 %: the weight transfer is a least-squares trade against the trailing knee's tracking, see
+        # hybrid.LOAD_SIGMA_FRACTION; without it 65-80 %)
+        assert np.all(f[before, 1][-1:] < 0.40 * mg), (e, f[before, 1])
+    assert n >= 3
+
+
+# ---------------------------------------------------------------------------------------------------
+# the failed recovery and the long walk (generated at run time)
+# ---------------------------------------------------------------------------------------------------
+
+@pytest.mark.slow
+def test_slip_fall_is_a_failed_recovery_recorded_through_the_harness_catch(tmp_path):
+    from slippipe.io.c3d import read_trial
+
+    tr = simulate_trial("slip-fall", tmp_path, seed=3)
+    d = tr.truth_data
+    assert d["outcome"] == "fall" and d["hzd_verdict"] == "fall"
+    fail = d["failure"]
+    slip = next(s for s in d["slips"] if s["in_capture"])
+    # the heel slipped first; the recovery failed later, in a slipping phase, for a physical reason
+    assert slip["onset_s"] < fail["time_s"] < slip["onset_s"] + 0.6
+    assert fail["phase"] in ("S3", "S4i", "S4ii")
+    assert any(k in fail["reason"] for k in ("joint strength", "falls back", "hip height"))
+    # the body then falls: the hip drops by the harness's slack before the catch ends the recording
+    assert fail["end_reason"].startswith("harness catch")
+    assert fail["hip_drop_to_end_m"] >= 0.14
+    kinds = [e["kind"] for e in d["events"]]
+    assert "fall" in kinds and kinds[-1] == "harness_catch"
+    # the C3D covers the fall to the catch (not cut at the failure)
+    c3d = read_trial(tr.c3d)
+    t_last = c3d.points.time[-1] - c3d.points.time[0]
+    assert t_last > fail["time_s"] + 0.1
+    assert abs(t_last - fail["end_s"]) < 0.011
+    # the centre of mass drops with the hip (the truth of the frames in the C3D)
+    t, com, _, _ = _frames(d)
+    at_fail = np.argmin(np.abs(t - fail["time_s"]))
+    assert com[at_fail, 1] - com[-1, 1] > 0.08, (com[at_fail, 1], com[-1, 1])
+
+
+@pytest.mark.slow
+def test_long_walk_for_the_drift_check_carries_its_clock_drift(tmp_path):
+    """A walk of 20+ s (issue: drift within 20 ppm on trials of 20 s or longer): the log's clock drift is in the
+    data. Heel strikes seen in the shoe log, mapped to motion time with the truth's offset and drift, agree
+    with the truth's strikes at the start and at the end of the trial; with the drift ignored they slide by
+    drift x duration (300 ppm x 20 s = 6 ms)."""
+    from slippipe.io.forcelog import read_forcelog
+
+    tr = simulate_trial("walk", tmp_path, duration_s=21.0, clock_drift_ppm=300.0, seed=5)
+    d = tr.truth_data
+    n = d["capture"]["n_frames"]
+    assert 20.0 <= n / d["capture"]["rate_hz"] <= 21.05
+    assert d["clock"]["drift_ppm"] == 300.0 and d["outcome"] == "walking"
+    log = read_forcelog(tr.forcelog)
+    c = d["clock"]
+    errs_true, errs_nodrift, times = [], [], []
+    for e in d["events"]:
+        if e["kind"] != "foot_strike":
+            continue
+        F, _ = log.foot_wrench(e["side"])
+        mag = np.linalg.norm(F, axis=1)
+        t_m = (1 + c["drift_ppm"] * 1e-6) * log.time + c["offset_s"]
+        t_m0 = log.time + c["offset_s"]
+        # first logger sample above 100 N after the foot was unloaded (the strike loads it within 2 ms)
+        win = np.flatnonzero((t_m > e["time_s"] - 0.05) & (t_m < e["time_s"] + 0.05))
+        above = win[mag[win] > 100.0]
+        if above.size == 0 or mag[win[0]] > 100.0:
+            continue
+        i = above[0]
+        errs_true.append(t_m[i] - e["time_s"])
+        errs_nodrift.append(t_m0[i] - e["time_s"])
+        times.append(e["time_s"])
+    times, errs_true, errs_nodrift = map(np.array, (times, errs_true, errs_nodrift))
+    assert times.size >= 30 and times[-1] - times[0] > 18.0
+    early, late = times < times[0] + 3.0, times > times[-1] - 3.0
+    # with the truth clock the detection delay is the same at both ends (sampling, within 1 ms)
+    assert abs(errs_true[late].mean() - errs_true[early].mean()) < 1e-3, errs_true
+    assert np.all(np.abs(errs_true) < 3e-3), errs_true
+    # ignoring the drift moves the late strikes by about drift x elapsed time
+    slide = errs_nodrift[late].mean() - errs_nodrift[early].mean()
+    expected = -300e-6 * (times[late].mean() - times[early].mean()) / (1 + 300e-6)
+    assert abs(slide - expected) < 1e-3, (slide, expected)

@@ -22,6 +22,18 @@ controllers):
   trailing foot lifts off when its normal force reaches 0 (force-based
   guard, model.md §2.4).
 
+Weight transfer (S2): the trailing knee is traded, in least squares, against a smooth ramp of the trailing
+foot's normal force from its post-impact value to zero at the end of the template double stance, so that
+the foot unloads before it lifts. Double-stance slip (S4): the torque direction left over keeps the
+slipping heel loaded (at least 5 % of body weight).
+
+Failure (a failed recovery): the controller's torques exceed the subject's strength
+(``TORQUE_LIMIT_NM_PER_KG``) for ``SATURATION_FAIL_S``, the hip drops below the fall height, the phase
+rate becomes <= 0 (the walker falls back; the paper's xi2 crossing zero) or the controller diverges.
+The failure is recorded (time, reason, contact mode) and the simulation goes on with viscous joints only:
+the body collapses until the hip has dropped ``HARNESS_DROP_M`` (the safety harness catches the subject),
+which ends the recording.
+
 Mode switches: touchdown when the swing clearance reaches 0 while the swing
 contact point moves down, in the second half of the step (phase s > 0.5); a sticking foot slides when its friction margin
 ``mu F_n - |F_x|`` reaches 0 (``s = -sign F_x``); a sliding foot is tested
@@ -175,6 +187,22 @@ class VirtualConstraints:
 
 
 DS_OUTPUTS = (0, 1, 2, 4, 6)
+#: Weight transfer in double stance: scale of the trailing normal-force error (fraction of body weight) and
+#: of the trailing-knee acceleration error (rad/s^2) in the least-squares trade-off of ``_Plant._control``.
+LOAD_SIGMA_FRACTION = 0.05
+KNEE_SIGMA_RAD_S2 = 20.0
+#: Joint strength: every joint torque saturates at this limit times body mass, N*m/kg (peak isometric
+#: hip and knee extension torques of adults are about 2.5-4 N*m/kg; the closed-loop walk needs at most
+#: about 3.1 N*m/kg, in its mode-switch transients).
+TORQUE_LIMIT_NM_PER_KG = 5.0
+#: Viscous joint damping of the collapsing body after a failed recovery, N*m*s/rad per kg of body mass.
+COLLAPSE_DAMPING_NMS_PER_KG = 0.05
+#: Hip drop (m) below its height at the failure at which the safety harness catches the subject.
+HARNESS_DROP_M = 0.15
+#: A recovery fails when the controller's torques stay saturated for this long, s.
+SATURATION_FAIL_S = 0.004
+#: Least load of a slipping leading heel in double-stance slip, fraction of body weight.
+HEEL_LOAD_FRACTION = 0.05
 #: Phase variable of single stance, ``theta = PHASE_VECTOR @ q``.
 PHASE_VECTOR = np.array([-1.0, -0.5, 0, 0, 0, 0, 0, 0, 0])
 
@@ -273,6 +301,7 @@ class _Mode:
     mus_sw: float = 0.8
     e0: np.ndarray | None = None  # double-stance output error and rate just after touchdown
     de0: np.ndarray | None = None
+    fn0: float | None = None  # trailing normal force just after touchdown (weight-transfer ramp), N
 
 
 @dataclass
@@ -324,11 +353,14 @@ _H0[:, 1:7] = np.eye(6)
 
 
 class _Plant:
-    def __init__(self, p: BipedParams, vc: VirtualConstraints, kp: float, kd: float):
+    def __init__(self, p: BipedParams, vc: VirtualConstraints, kp: float, kd: float, load_transfer: bool = True):
         self.p = p
         self.vc = vc
         self.kp = kp
         self.kd = kd
+        self.load_transfer = load_transfer
+        self.u_max = TORQUE_LIMIT_NM_PER_KG * p.total_mass
+        self.collapsed = False
         self._memo = None
 
     def affine(self, q, qd, m: _Mode):
@@ -360,6 +392,12 @@ class _Plant:
     def _control(self, t, q, qd, m: _Mode):
         a0, A, f0, Fu = self.affine(q, qd, m)
         vc = self.vc
+        if self.collapsed:
+            # after a failed recovery the subject no longer holds a posture: the joints are only viscous
+            # (COLLAPSE_DAMPING_NMS_PER_KG times body mass) and the body falls until the harness catches it
+            u = -COLLAPSE_DAMPING_NMS_PER_KG * self.p.total_mass * qd[1:7]
+            u = np.clip(u, -self.u_max, self.u_max)
+            return u, a0 + A @ u, f0 + Fu @ u
         if m.sw == "free":
             th = float(vc.c @ q)
             dth = float(vc.c @ qd)
@@ -395,6 +433,24 @@ class _Plant:
             Qm, Rm = np.linalg.qr(M5.T, mode="complete")
             u_p = Qm[:, :5] @ np.linalg.solve(Rm[:5].T, b5)
             n = Qm[:, 5]  # the torque direction that moves nothing: internal floor force
+            if m.lead_is_stance and m.st == "stick" and m.sw == "stick" and self.load_transfer:
+                # weight transfer: along the torque direction that moves only the trailing knee (q5 in
+                # leading-leg labels; orthogonal to the internal-force direction n) trade the knee's tracking
+                # against a smooth ramp of the trailing foot's normal force from its post-impact value to zero
+                # at the end of the template double stance (least squares, scales LOAD_SIGMA_N and
+                # KNEE_SIGMA_RAD_S2), so that the foot unloads gradually and lifts by the force guard
+                F5 = f0 + Fu @ u_p
+                if m.fn0 is None:
+                    m.fn0 = float(F5[3])
+                Q4, _ = np.linalg.qr(M5[[0, 1, 2, 4]].T, mode="complete")
+                k = _perp(Q4[:, 4:], n)
+                x_ds = (t - m.t_td) / vc.double_stance_s
+                target = max(m.fn0, 0.0) * (1.0 - x_ds * x_ds)  # crosses zero with a finite slope at T_ds
+                dF = float((Fu @ k)[3]) / (LOAD_SIGMA_FRACTION * self.p.total_mass * self.p.gravity)
+                da = float((M5 @ k)[3]) / KNEE_SIGMA_RAD_S2
+                r_f = (target - float(F5[3])) / (LOAD_SIGMA_FRACTION * self.p.total_mass * self.p.gravity)
+                if dF * dF + da * da > 1e-18:
+                    u_p = u_p + (dF * r_f / (dF * dF + da * da)) * k
             # share the tangential load between the feet in proportion to their normal loads (equal RCOF)
             F_p = f0 + Fu @ u_p
             dF = Fu @ n
@@ -404,14 +460,30 @@ class _Plant:
             den = dF[2] - r * (dF[0] + dF[2])
             if m.st == "stick" and m.sw == "stick" and abs(den) > 1e-12:
                 u = u_p - (num / den) * n
-            else:  # a sliding foot: its friction is fixed by Coulomb's law; take the least torque
+            else:
+                # a sliding foot: its friction is fixed by Coulomb's law, and the torque direction n moves the
+                # sliding foot; take the least torque, but press the leading (slipping) heel onto the floor with
+                # at least HEEL_LOAD_FRACTION of body weight (the weight is being accepted on it)
                 u = u_p
+                ld = 1 if m.lead_is_stance else 3
+                f_min = HEEL_LOAD_FRACTION * self.p.total_mass * self.p.gravity
+                if F_p[ld] < f_min and abs(dF[ld]) > 1e-9:
+                    u = u_p + ((f_min - F_p[ld]) / dF[ld]) * n
         qdd = a0 + A @ u
         F = f0 + Fu @ u
         return u, qdd, F
 
 
 _MODE_CACHE: dict = {}
+
+
+def _perp(N: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """The unit vector of span(N) orthogonal to ``n`` (``n`` lies in span(N); N has orthonormal columns)."""
+    c = N.T @ n
+    # in the 2-D span, the orthogonal complement of c
+    d = np.array([-c[1], c[0]])
+    v = N @ d
+    return v / np.linalg.norm(v)
 
 
 def _mode_mats(m: _Mode):
@@ -503,8 +575,9 @@ def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *,
     Returns
     -------
     HybridLog
-        Stops early with ``outcome="fall"`` when the walker falls or the
-        contact mode becomes invalid.
+        ``outcome="fall"`` after a failed recovery: the ``fall`` event
+        (time, reason, contact mode, touchdowns so far, hip height) and, at
+        the end of the collapse, a ``harness_catch`` event.
     """
     plant = _Plant(p, vc, kp, kd)
     leg = p.thigh_length + p.shank_length
@@ -555,10 +628,12 @@ def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *,
         if mm.sw == "free":
             _, g_sw = contact_vectors(q, p, phi0_st=mm.phi0_st, phi0_sw=mm.phi0_sw)
             s = (float(vc.c @ q) - vc.theta_plus) / (vc.theta_minus - vc.theta_plus)
-            out["touchdown"] = g_sw[1] if (s > 0.5 and v[3] < 0) else 1.0
+            out["touchdown"] = g_sw[1] if ((s > 0.5 or plant.collapsed) and v[3] < 0) else 1.0
         else:
-            tr = 3 if mm.lead_is_stance else 1
-            out["liftoff"] = F[tr] if (tt - mm.t_td) > 0.2 * vc.double_stance_s else 1.0
+            # either foot lifts when its normal force reaches zero: the trailing one at toe-off, the
+            # leading one if a landing or slipping heel is unloaded again
+            out["liftoff_st"] = F[1]
+            out["liftoff_sw"] = F[3]
         xc = _contact_x(q, p, mm)
         for i, (state, edge) in enumerate(((mm.st, mm.edge_st), (mm.sw, mm.edge_sw))):
             if state != "free" and math.isfinite(edge):
@@ -573,7 +648,7 @@ def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *,
     x_prev_guard, _ = guards(t, x, m)
     # a starting contact that already needs more than its friction slides at once
     for _ in range(3):
-        late = [n for n in ("slip0", "slip1") if x_prev_guard.get(n, 1.0) < 0]
+        late = [n for n in ("liftoff_sw", "liftoff_st", "slip0", "slip1") if x_prev_guard.get(n, 1.0) < 0]
         if not late:
             break
         x, m, evs = _transition(late[0], t, x, m, p, plant, floor, n_td, tp)
@@ -582,6 +657,24 @@ def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *,
     record(t, x, m)
     n_steps = int(round(duration_s / dt_s))
     k = 0
+    failure: dict = {}
+    n_sat = 0
+
+    def fail(tt, xx, mm, reason):
+        """The recovery has failed: record why and where, and let the body collapse into the harness."""
+        nonlocal outcome, message
+        outcome, message = "fall", f"{reason} at t = {tt:.3f} s"
+        failure.update(time=tt, hip_m=_hip_height(xx[:9], p, mm))
+        events.append({"time": tt, "kind": "fall", "side": "", "reason": reason, "mode": mode_name((mm.st, mm.sw)),
+                       "stance_side": mm.stance_side, "touchdowns": n_td,
+                       "hip_height_m": failure["hip_m"]})
+        plant.collapsed = True
+
+    def stop(tt, reason):
+        nonlocal message
+        events.append({"time": tt, "kind": "harness_catch" if failure else "end", "side": "", "reason": reason})
+        message = f"{message}; {reason}" if message else reason
+
     while k < n_steps:
         t_next = (k + 1) * dt_s
         h = t_next - t
@@ -590,52 +683,70 @@ def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *,
                 x_new = _rk4(plant, t, x, h, m)
                 g_new, F_new = guards(t_next, x_new, m)
         except (np.linalg.LinAlgError, OverflowError, FloatingPointError) as exc:
-            outcome, message = "fall", f"controller singular in mode {mode_name((m.st, m.sw))} ({exc}) at t = {t:.3f} s"
-            events.append({"time": t, "kind": "fall", "side": "", "reason": message})
-            break
+            if failure:
+                stop(t, f"the collapsing model leaves its valid range ({exc}) at t = {t:.3f} s")
+                break
+            fail(t, x, m, f"the controller's posture demand diverges in mode {mode_name((m.st, m.sw))} ({exc})")
+            x_prev_guard, _ = guards(t, x, m)
+            continue
         fired = [name for name in g_new if name in x_prev_guard and x_prev_guard[name] > 0 >= g_new[name]]
         if not fired:
             t, x = t_next, x_new
             k += 1
             hip_y = _hip_height(x[:9], p, m)
-            if hip_y < fall_h:
-                outcome, message = "fall", f"hip height {hip_y:.3f} m < {fall_h:.3f} m at t = {t:.3f} s"
-                events.append({"time": t, "kind": "fall", "side": "", "reason": message})
-                record(t, x, m)
-                break
-            if m.sw == "free" and float(vc.c @ x[9:]) <= 0.0:
-                outcome, message = "fall", f"the walker stops and falls back (theta rate <= 0) at t = {t:.3f} s"
-                events.append({"time": t, "kind": "fall", "side": "", "reason": message})
-                record(t, x, m)
-                break
-            if F_new[1] < -1e-6 * p.total_mass * p.gravity:
-                outcome, message = "fall", f"stance normal force {F_new[1]:.1f} N < 0 (flight) at t = {t:.3f} s"
-                events.append({"time": t, "kind": "fall", "side": "", "reason": message})
-                record(t, x, m)
-                break
             x_prev_guard = g_new
             record(t, x, m)
+            if failure:
+                if hip_y < failure["hip_m"] - HARNESS_DROP_M:
+                    stop(t, f"harness catch: hip {hip_y:.3f} m, {HARNESS_DROP_M:.2f} m below its height at the failure")
+                    break
+                if F_new[1] < -1e-6 * p.total_mass * p.gravity and (m.sw == "free" or F_new[3] < 0):
+                    stop(t, f"harness catch: the body leaves the floor at t = {t:.3f} s")
+                    break
+                continue
+            u_now = us[-1]
+            n_sat = n_sat + 1 if np.any(np.abs(u_now) > plant.u_max) else 0
+            if n_sat * dt_s >= SATURATION_FAIL_S - 1e-12:
+                j = int(np.argmax(np.abs(u_now)))
+                fail(t, x, m, f"the recovery needs more than the subject's joint strength (q{j + 2} torque above "
+                     f"{plant.u_max:.0f} N*m = {TORQUE_LIMIT_NM_PER_KG:g} N*m/kg for {SATURATION_FAIL_S * 1e3:.0f} ms)")
+            elif hip_y < fall_h:
+                fail(t, x, m, f"hip height {hip_y:.3f} m < {fall_h:.3f} m")
+            elif m.sw == "free" and float(vc.c @ x[9:]) <= 0.0:
+                fail(t, x, m, "the walker stops and falls back (theta rate <= 0)")
+            elif F_new[1] < -1e-6 * p.total_mass * p.gravity and m.sw == "free":
+                fail(t, x, m, f"stance normal force {F_new[1]:.1f} N < 0 (the stance foot is pulled off the floor)")
+                stop(t, "the model cannot continue without a stance foot")
+                break
             continue
         # locate the earliest event by bisection on the step length
         lo, hi = 0.0, h
-        for _ in range(40):
-            mid = 0.5 * (lo + hi)
-            xm = _rk4(plant, t, x, mid, m)
-            gm, _ = guards(t + mid, xm, m)
-            if any(x_prev_guard[n] > 0 >= gm[n] for n in fired if n in gm):
-                hi = mid
-            else:
-                lo = mid
-        xe = _rk4(plant, t, x, hi, m)
-        te = t + hi
-        ge, _ = guards(te, xe, m)
+        try:
+            with np.errstate(over="raise", invalid="raise"):
+                for _ in range(40):
+                    mid = 0.5 * (lo + hi)
+                    xm = _rk4(plant, t, x, mid, m)
+                    gm, _ = guards(t + mid, xm, m)
+                    if any(x_prev_guard[n] > 0 >= gm[n] for n in fired if n in gm):
+                        hi = mid
+                    else:
+                        lo = mid
+                xe = _rk4(plant, t, x, hi, m)
+                te = t + hi
+                ge, _ = guards(te, xe, m)
+        except (np.linalg.LinAlgError, OverflowError, FloatingPointError) as exc:
+            if not failure:
+                fail(t, x, m, f"the controller's posture demand diverges in mode {mode_name((m.st, m.sw))} ({exc})")
+            stop(t, f"the model leaves its valid range while locating an event ({exc}) at t = {t:.3f} s")
+            break
         name = min(fired, key=lambda n: ge.get(n, 1.0))
         name = next((n for n in fired if ge.get(n, 1.0) <= 0), name)
         try:
             x, m, evs = _transition(name, te, xe, m, p, plant, floor, n_td, tp)
         except SimulationFailed as exc:
-            outcome, message = "fall", f"{exc} at t = {te:.4f} s"
-            events.append({"time": te, "kind": "fall", "side": "", "reason": message})
+            if not failure:
+                fail(te, xe, m, str(exc))
+            stop(te, f"no consistent contact outcome ({exc})")
             break
         if name == "touchdown":
             n_td += 1
@@ -644,7 +755,7 @@ def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *,
         x_prev_guard, _ = guards(t, x, m)
         # a new mode whose sticking foot already needs more than its friction slides at once
         for _ in range(3):
-            late = [n for n in ("slip0", "slip1") if x_prev_guard.get(n, 1.0) < 0]
+            late = [n for n in ("liftoff_sw", "liftoff_st", "slip0", "slip1") if x_prev_guard.get(n, 1.0) < 0]
             if not late:
                 break
             x, m, evs = _transition(late[0], t, x, m, p, plant, floor, n_td, tp)
@@ -690,26 +801,32 @@ def _transition(name, t, x, m: _Mode, p, plant, floor: Floor, n_td: int, tp):
             return impact_map(q, qd, p, mu=mu_new, mu_s=m.mus_st, leading=leading, trailing="stick",
                               phi0_st=m.phi0_st, tau_imp=tau)
 
-        res = solve("stick")
-        if abs(res.impulses[2]) > mu_new * res.impulses[3]:
-            sliding = solve("slide")
-            # a sliding outcome that reverses the foot means the friction impulse stops it within the
-            # impact: keep the sticking map (the cone check right after touchdown then starts the slip)
-            if sliding.valid or "slides against" not in sliding.message:
-                res = sliding
-        # the trailing foot stays down through the impact (double stance follows): a small impulsive
-        # push-off torque at its ankle (the paper's M, model.md §3) keeps its normal impulse at 10 % of
-        # the landing one when the plastic impact alone would leave it slightly negative
-        target = 0.1 * max(res.impulses[3], 0.0)
-        if res.impulses[1] < target:
-            coef = res.impulse_map[1, 9 + 5]
-            if abs(coef) > 1e-9:
-                tau = np.zeros(6)
-                tau[5] = (target - res.impulses[1]) / coef
-                res = solve(res.leading, tau)
-        if not res.valid:
-            raise SimulationFailed(f"touchdown: no consistent impact outcome with the trailing foot down "
-                                   f"({res.message})")
+        if plant.collapsed:
+            # the collapsing body: whatever outcome the impact allows (the trailing foot may lift or slide)
+            res = impact_map(q, qd, p, mu=mu_new, mu_s=mu_new, leading="auto", trailing="auto", phi0_st=m.phi0_st)
+            if not res.valid:
+                raise SimulationFailed(f"touchdown of the collapsing body: {res.message}")
+        else:
+            res = solve("stick")
+            if abs(res.impulses[2]) > mu_new * res.impulses[3]:
+                sliding = solve("slide")
+                # a sliding outcome that reverses the foot means the friction impulse stops it within the
+                # impact: keep the sticking map (the cone check right after touchdown then starts the slip)
+                if sliding.valid or "slides against" not in sliding.message:
+                    res = sliding
+            # the trailing foot stays down through the impact (double stance follows): a small impulsive
+            # push-off torque at its ankle (the paper's M, model.md §3) keeps its normal impulse at 10 % of
+            # the landing one when the plastic impact alone would leave it slightly negative
+            target = 0.1 * max(res.impulses[3], 0.0)
+            if res.impulses[1] < target:
+                coef = res.impulse_map[1, 9 + 5]
+                if abs(coef) > 1e-9:
+                    tau = np.zeros(6)
+                    tau[5] = (target - res.impulses[1]) / coef
+                    res = solve(res.leading, tau)
+            if not res.valid:
+                raise SimulationFailed(f"touchdown: no consistent impact outcome with the trailing foot down "
+                                       f"({res.message})")
         landing = other[m.stance_side]
         E, _ = contact_jacobians(q, qd, p)
         evs.append({"time": t, "kind": "foot_strike", "side": landing, "x_contact_m": float(x_land), "mu": mu_new,
@@ -718,6 +835,10 @@ def _transition(name, t, x, m: _Mode, p, plant, floor: Floor, n_td: int, tp):
         lead_state = res.leading
         if lead_state == "slide":
             evs.append({"time": t, "kind": "slip_start", "side": landing})
+        if res.trailing == "free":  # (collapse only) the impact lifts the old stance foot
+            evs.append({"time": t, "kind": "foot_off", "side": m.stance_side})
+        elif res.trailing == "slide" and m.st != "slide":
+            evs.append({"time": t, "kind": "slip_start", "side": m.stance_side})
         if res.relabeled:
             nm = _Mode(st=lead_state, sw=res.trailing, s_st=float(res.slip_sign[1]), s_sw=float(res.slip_sign[0]),
                        lead_is_stance=True, t_td=t, stance_side=landing, phi0_st=res.phi0_st_after,
@@ -730,14 +851,16 @@ def _transition(name, t, x, m: _Mode, p, plant, floor: Floor, n_td: int, tp):
                        edge_sw=edge_new, mus_st=m.mus_st, mus_sw=mu_new)
         _set_transition(nm, res.q_plus, res.qdot_plus, plant.vc)
         return np.concatenate([res.q_plus, res.qdot_plus]), nm, evs
-    if name == "liftoff":
-        if m.lead_is_stance:
-            # trailing = swing label lifts; stance unchanged
+    if name == "liftoff":  # the trailing foot
+        name = "liftoff_sw" if m.lead_is_stance else "liftoff_st"
+    if name.startswith("liftoff"):
+        if name == "liftoff_sw":
+            # the swing label lifts; stance unchanged
             evs.append({"time": t, "kind": "foot_off", "side": other[m.stance_side]})
             nm = _copy(m)
             nm.sw, nm.s_sw, nm.edge_sw = "free", 0.0, math.inf
             return x.copy(), nm, evs
-        # trailing = stance label lifts (double-stance slip): the sliding leading foot becomes the stance foot
+        # the stance label lifts: the other foot becomes the stance foot
         evs.append({"time": t, "kind": "foot_off", "side": m.stance_side})
         q2, qd2 = relabel(q, qd, p, phi0_st=m.phi0_st, phi0_sw=m.phi0_sw)
         nm = _Mode(st=m.sw, sw="free", s_st=m.s_sw, lead_is_stance=True, t_td=m.t_td, stance_side=other[m.stance_side],
@@ -782,6 +905,15 @@ def _transition(name, t, x, m: _Mode, p, plant, floor: Floor, n_td: int, tp):
         s = -math.copysign(1.0, F[2 * i])
         side = m.stance_side if i == 0 else other[m.stance_side]
         evs.append({"time": t, "kind": "slip_start", "side": side})
+        if i == 0 and m.sw == "stick":
+            # the stance label slides while the other foot sticks: relabel so that the non-slipping foot is
+            # the stance leg (paper Sec. 3.3, S4(i)); the double-stance references are in leading-leg labels
+            q2, qd2 = relabel(q, qd, p, phi0_st=m.phi0_st, phi0_sw=m.phi0_sw)
+            nm = _Mode(st="stick", sw="slide", s_st=0.0, s_sw=s, lead_is_stance=not m.lead_is_stance, t_td=m.t_td,
+                       stance_side=other[m.stance_side], phi0_st=m.phi0_sw, phi0_sw=m.phi0_st, mu_st=m.mu_sw,
+                       mu_sw=m.mu_st, edge_st=m.edge_sw, edge_sw=m.edge_st, mus_st=m.mus_sw, mus_sw=m.mus_st,
+                       e0=m.e0, de0=m.de0, fn0=m.fn0)
+            return np.concatenate([q2, qd2]), nm, evs
         nm = _copy(m)
         if i == 0:
             nm.st, nm.s_st = "slide", s

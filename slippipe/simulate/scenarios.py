@@ -29,11 +29,34 @@ __all__ = ["SCENARIOS", "SimulatedTrial", "simulate_trial", "SimulationError"]
 
 #: Scenario name -> one-line description.
 SCENARIOS = {
-    "walk": "level walking on a dry floor (mu 0.8), about 1.1 m/s, several steps, two force plates",
+    "walk": "level walking on a dry floor (mu 0.8), about 1.2 m/s and 28 % double stance, two force plates",
     "slip-recovery": "heel strike on a slippery patch (mu about 0.05): S1 -> S4 -> S3 -> S1, recovered",
-    "slip-fall": "heel strike on a long, very slippery patch (mu about 0.02): the recovery fails and the walker falls",
-    "skating": "walking on ice (mu 0.05 everywhere): every touchdown slides (the periodic slip gait)",
+    "slip-fall": "heel strike on a long, very slippery patch (mu about 0.02): the recovery fails, harness catch",
+    "skating": "walking on ice (mu 0.05 everywhere): not generated, the walking controller has no skating gait",
 }
+
+#: Template design of each scenario at the paper's subject (1.75 m). The template is kinematic; the closed
+#: loop walks slower than it (impact losses, zero dynamics of single stance), so its speed and double-stance
+#: fraction are chosen so that the *measured* walk has the paper's figures: walk 1.19 m/s, 27.9 % double
+#: stance, left and right steps within 1 ms (2026-12-15). The slip scenarios use a slightly slower design
+#: (1.16 m/s, 24.9 %) whose recovery from the mu 0.05 slip stays within the subject's joint strength (the
+#: walk design's recovery needs more, see hybrid.TORQUE_LIMIT_NM_PER_KG). Speeds scale with sqrt(height/1.75)
+#: (the same Froude number for every subject).
+_DESIGNS = {
+    "walk": dict(speed_m_s=1.32, double_stance_fraction=0.31, hip_offset=-0.5),
+    "slip-recovery": dict(speed_m_s=1.30, double_stance_fraction=0.28, hip_offset=-0.5),
+    "slip-fall": dict(speed_m_s=1.30, double_stance_fraction=0.28, hip_offset=-0.5),
+}
+
+#: Why the skating scenario is refused (measured 2026-12-15; raw/README.md, "Skating").
+SKATING_REFUSAL = (
+    "skating: not generated. The simulator's controller is the walking one (virtual constraints in the "
+    "stance-leg phase, time-based double stance); on a floor of uniform mu <= 0.3 it fails within the first "
+    "step (mu 0.3: no consistent impact; 0.2: falls back at 0.23 s; 0.05: the single-stance slip zero dynamics "
+    "diverge, theta'' = 46 rad/s^2 and x_s'' = -39 m/s^2 at the onset of a backward slide). A periodic slip "
+    "gait needs its own gait profile (the paper's alpha_s, whose coefficients are not published); see "
+    "raw/README.md, section Skating."
+)
 
 _DEFAULT_MU = {"walk": None, "slip-recovery": 0.05, "slip-fall": 0.02, "skating": 0.05}
 _DRY_MU = 0.8
@@ -73,7 +96,7 @@ def _bids_stem(subject: str, task: str, run: int) -> str:
 
 
 def simulate_trial(scenario: str, out_dir, *, height_m: float = 1.75, mass_kg: float = 70.0,
-                   mu: float | None = None, slip_step: int = 3, n_steps: int = 6,
+                   mu: float | None = None, slip_step: int = 3, n_steps: int = 6, duration_s: float | None = None,
                    marker_noise_m: float = 0.0005, skin_offset_m: float = 0.002, soft_tissue_m: float = 0.0,
                    n_gaps: int = 3, force_noise_n: float = 0.5, shoe_noise_n: float = 0.8,
                    clock_offset_s: float | None = None, clock_drift_ppm: float | None = None,
@@ -100,6 +123,10 @@ def simulate_trial(scenario: str, out_dir, *, height_m: float = 1.75, mass_kg: f
         on the slippery patch.
     n_steps : int, default 6
         Steps to simulate (walk: all in the capture window).
+    duration_s : float, optional
+        Walk only: length of the capture window, s (2-120; overrides
+        ``n_steps``), e.g. 25 for a trial on which the logger's clock drift
+        can be estimated. The committed sample trials are short.
     marker_noise_m : float, default 0.0005
         Standard deviation of white marker noise per axis, m.
     skin_offset_m : float, default 0.002
@@ -152,12 +179,22 @@ def simulate_trial(scenario: str, out_dir, *, height_m: float = 1.75, mass_kg: f
         raise SimulationError(f"slip_step: {slip_step!r} must be between 2 and 8 (touchdown number).")
     if not (3 <= int(n_steps) <= 12):
         raise SimulationError(f"n_steps: {n_steps!r} must be between 3 and 12.")
+    if duration_s is not None:
+        if scenario != "walk":
+            raise SimulationError(f"duration_s: only the walk scenario has a duration option (got {scenario!r}); "
+                                  "use n_steps.")
+        if not (2.0 <= float(duration_s) <= 120.0):
+            raise SimulationError(f"duration_s: {duration_s!r} is outside [2, 120] s.")
     mu_slip = _DEFAULT_MU[scenario] if mu is None else float(mu)
     if mu_slip is not None and not (0.0 <= mu_slip <= 0.5):
         raise SimulationError(f"mu: {mu_slip!r} must be in [0, 0.5] (slippery floor).")
+    if scenario == "skating":
+        raise SimulationError(SKATING_REFUSAL)
     rng = np.random.default_rng(seed)
     p = from_height_mass(height_m, mass_kg)
-    design = GaitDesign()
+    kw = dict(_DESIGNS[scenario])
+    kw["speed_m_s"] *= math.sqrt(height_m / 1.75)
+    design = GaitDesign(**kw)
     tp = design_template(p, design, height_m=height_m)
     vc = build_constraints(tp)
     dt = 1.0 / SIM_RATE_HZ
@@ -165,11 +202,14 @@ def simulate_trial(scenario: str, out_dir, *, height_m: float = 1.75, mass_kg: f
     # floor: a probe on the dry floor finds where the slip step lands, then the patch is put there
     floor = Floor(mu=_DRY_MU)
     if scenario == "walk":
-        duration = (n_steps + 1.5) * tp.step_time_s * 1.12
+        if duration_s is not None:  # the capture starts after about one step and ends 0.15 s before the end
+            duration = float(duration_s) + 0.5 + 2.5 * tp.step_time_s
+        else:
+            duration = (n_steps + 1.5) * tp.step_time_s * 1.12
     else:
         duration = (max(n_steps, slip_step + 3) + 1.0) * tp.step_time_s * 1.12
     if scenario in ("slip-recovery", "slip-fall"):
-        probe = _simulate_cached(p, vc, tp, floor, (slip_step + 0.5) * tp.step_time_s * 1.15, dt)
+        probe = _simulate_cached(p, vc, tp, floor, (slip_step + 0.5) * tp.step_time_s * 1.15, dt, design)
         strikes = [e for e in probe.events if e["kind"] == "foot_strike"]
         if len(strikes) < slip_step:
             raise SimulationError(f"slip_step: the walk did not reach touchdown {slip_step} ({probe.message}).")
@@ -179,13 +219,22 @@ def simulate_trial(scenario: str, out_dir, *, height_m: float = 1.75, mass_kg: f
             # the dry coefficient (see hybrid.Floor)
             floor = Floor(mu=_DRY_MU, patches=((x_td - 0.06, x_td + 0.20, mu_slip, _DRY_MU),))
         else:  # a long patch that stays slippery: the slip does not stop
-            floor = Floor(mu=_DRY_MU, patches=((x_td - 0.06, x_td + 1.5, mu_slip, mu_slip),))
+            floor = Floor(mu=_DRY_MU, patches=((x_td - 0.06, x_td + 2.0, mu_slip, mu_slip),))
     elif scenario == "skating":
         floor = Floor(mu=_DRY_MU, patches=((-math.inf, math.inf, mu_slip, mu_slip),))
-    log = _simulate_cached(p, vc, tp, floor, duration, dt)
+    log = _simulate_cached(p, vc, tp, floor, duration, dt, design)
+    if scenario == "walk" and log.outcome != "completed":
+        raise SimulationError(f"walk: the closed loop did not complete for these options ({log.message}); "
+                              "try a height nearer 1.75 m")
+    if scenario == "slip-fall" and log.outcome != "fall":
+        raise SimulationError(f"slip-fall: the walker recovered from this slip (mu {mu_slip}); lower mu")
+    if scenario == "slip-recovery" and log.outcome != "completed":
+        raise SimulationError(f"slip-recovery: the recovery failed for these options ({log.message}); "
+                              "use the slip-fall scenario or a larger mu")
     return _write_trial(scenario, Path(out_dir), p=p, tp=tp, log=log, floor=floor, rng=rng, design=design,
                         options=dict(height_m=height_m, mass_kg=mass_kg, mu=mu_slip, slip_step=slip_step,
-                                     n_steps=n_steps, marker_noise_m=marker_noise_m, skin_offset_m=skin_offset_m,
+                                     n_steps=n_steps, duration_s=duration_s, marker_noise_m=marker_noise_m,
+                                     skin_offset_m=skin_offset_m,
                                      soft_tissue_m=soft_tissue_m, n_gaps=n_gaps, force_noise_n=force_noise_n,
                                      shoe_noise_n=shoe_noise_n, dropped_packets=dropped_packets, seed=seed),
                         clock_offset_s=clock_offset_s, clock_drift_ppm=clock_drift_ppm, subject=subject, run=run,
@@ -195,9 +244,9 @@ def simulate_trial(scenario: str, out_dir, *, height_m: float = 1.75, mass_kg: f
 _CACHE: dict = {}
 
 
-def _simulate_cached(p, vc, tp, floor, duration, dt) -> HybridLog:
+def _simulate_cached(p, vc, tp, floor, duration, dt, design) -> HybridLog:
     """simulate_hybrid, memoized in this process (the simulation is deterministic; noise comes later)."""
-    key = (tuple(p.to_array()), floor, round(duration, 9), dt)
+    key = (tuple(p.to_array()), design, floor, round(duration, 9), dt)
     if key not in _CACHE:
         if len(_CACHE) > 8:
             _CACHE.clear()
@@ -242,8 +291,10 @@ def _write_trial(scenario, out_dir: Path, *, p, tp, log: HybridLog, floor, rng, 
     offs = [e["time"] for e in log.events if e["kind"] == "foot_off" and e["time"] > 0.5]
     t_cap0 = math.floor((offs[0] if offs else 0.5) * 100) / 100 + 0.02
     fall = next((e for e in log.events if e["kind"] == "fall"), None)
-    t_end = t_all[-1] if fall is None else fall["time"]
-    t_cap1 = min(t_end - (0.15 if fall is None else 0.0), t_all[-1])
+    # a fall is recorded through the collapse until the harness catches the subject (the end of the simulation)
+    t_cap1 = t_all[-1] - (0.15 if fall is None else 0.0)
+    if options.get("duration_s") is not None:
+        t_cap1 = min(t_cap1, t_cap0 + float(options["duration_s"]))
     step = int(round(SIM_RATE_HZ / MOCAP_RATE_HZ))
     i0 = int(round(t_cap0 * SIM_RATE_HZ))
     i1 = int(math.floor(t_cap1 * SIM_RATE_HZ / step)) * step
@@ -478,15 +529,15 @@ def _truth(scenario, *, p, tp, log, floor, design, options, frames, t_cap0, offs
     t_lo, t_hi = t_all[frames[0]], t_all[frames[-1]]
     events = [{"time_s": round(tm(e["time"]), 6), "kind": e["kind"], "side": e["side"]}
               for e in log.events if t_lo - 1e-9 <= e["time"] <= t_hi + 1e-9
-              and e["kind"] in ("foot_strike", "foot_off", "slip_start", "slip_end", "fall")]
+              and e["kind"] in ("foot_strike", "foot_off", "slip_start", "slip_end", "fall", "harness_catch")]
     xs = _slip_coordinate(log, p)
     slips = []
     open_slip = {}
     for e in log.events:
         if e["kind"] == "slip_start":
             open_slip[e["side"]] = e
-        elif e["kind"] in ("slip_end", "foot_off", "fall") and e["side"] in open_slip or (
-                e["kind"] == "fall" and open_slip):
+        elif e["kind"] in ("slip_end", "foot_off") and e["side"] in open_slip or (
+                e["kind"] in ("fall", "harness_catch") and open_slip):
             sides = [e["side"]] if e["side"] in open_slip else list(open_slip)
             for side in sides:
                 s0 = open_slip.pop(side)
@@ -526,6 +577,29 @@ def _truth(scenario, *, p, tp, log, floor, design, options, frames, t_cap0, offs
     ds = [e["time"] - s["time"] for s in strikes for e in log.events
           if e["kind"] == "foot_off" and 0 < e["time"] - s["time"] < 0.4]
     cycle = 2 * float(np.mean(np.diff([e["time"] for e in strikes]))) if len(strikes) > 1 else float("nan")
+    # symmetry: step time and double stance after each side's heel strike (steps inside the capture)
+    by_side = {}
+    for a, b in zip(strikes[:-1], strikes[1:]):
+        if a["time"] < t_lo:
+            continue
+        d = by_side.setdefault(a["side"], {"step_time_s": [], "double_stance_s": []})
+        d["step_time_s"].append(round(b["time"] - a["time"], 6))
+        off = [e["time"] - a["time"] for e in log.events if e["kind"] == "foot_off" and 0 < e["time"] - a["time"] <
+               b["time"] - a["time"]]
+        if off:
+            d["double_stance_s"].append(round(off[0], 6))
+    failure = None
+    if fall is not None:
+        catch = next((e for e in log.events if e["kind"] in ("harness_catch", "end")), None)
+        i_f = int(np.searchsorted(t_all, fall["time"]))
+        hip = segment_poses(log.q[i_f:], log.stance_right[i_f:], log.phi0[i_f:, 0], p)["hat"][0][:, 1]
+        failure = {"time_s": round(tm(fall["time"]), 6), "reason": fall["reason"], "phase": str(fall["mode"]),
+                   "stance_side": fall["stance_side"], "touchdowns_before": fall["touchdowns"],
+                   "hip_height_at_failure_m": round(float(fall["hip_height_m"]), 4),
+                   "end_s": round(tm(t_all[-1]), 6), "end_reason": catch["reason"] if catch else log.message,
+                   "hip_drop_to_end_m": round(float(hip[0] - hip[-1]), 4),
+                   "note": "after the failure the joints are only viscous (the subject no longer holds a posture) "
+                           "and the body falls until the safety harness catches it; the recording ends there"}
     return {
         "format": "slippipe-simulated-truth",
         "format_version": 1,
@@ -544,7 +618,9 @@ def _truth(scenario, *, p, tp, log, floor, design, options, frames, t_cap0, offs
         "template": {"speed_m_s": design.speed_m_s, "step_length_m": tp.step_length_m,
                      "step_time_s": tp.step_time_s, "double_stance_s": tp.double_stance_s},
         "gait": {"speed_m_s": round(speed, 4), "cycle_s": round(cycle, 4),
-                 "double_stance_fraction": round(2 * float(np.mean(ds)) / cycle, 4) if ds else None},
+                 "double_stance_fraction": round(2 * float(np.mean(ds)) / cycle, 4) if ds else None,
+                 "after_strike": by_side},
+        "failure": failure,
         "floor": {"mu_dry": floor.mu,
                   "patches": [{"x_start_m": a if math.isfinite(a) else None, "x_end_m": b if math.isfinite(b) else None,
                                "mu_kinetic": pt[0], "mu_static_after_rest": pt[1] if len(pt) > 1 else pt[0]}
