@@ -44,7 +44,7 @@ def test_flatfoot_walk_through_the_stage(tmp_path):
         assert g["predicted/q"].attrs["unit"] == "rad" and g["predicted/grf"].attrs["unit"] == "N"
         cons = g["constraints"]
         first = cons[sorted(cons)[0]]
-        assert first["alpha"].shape == (6, 6)
+        assert first["alpha"].shape == (6, 10)  # order 9 by default
         for a in ("theta_range", "gamma", "rmse_rad"):
             assert a in first.attrs
         m = dict(g["metrics"].attrs)
@@ -73,6 +73,45 @@ def test_refuses_a_trial_without_mass(tmp_path):
     assert "--mass" in str(res.to_dict())
 
 
+def _validate_all(tmp_path, **params):
+    rows = []
+    for rel in WALKS:
+        if not (PUBLIC / rel).is_file():
+            continue
+        out, res = _ingest_and_validate(tmp_path, rel, **params)
+        if res.status != "ok":
+            continue
+        with h5py.File(out, "r") as f:
+            m = dict(f["model/metrics"].attrs)
+            table = {k: f["model/phases"][k][()] for k in ("kind", "completed_fraction", "status")}
+            pred = {k: f["model/predicted"][k][()] for k in ("grf", "phase")}
+        rows.append((rel, m, table, pred))
+    return rows
+
+
+@pytest.mark.slow
+def test_public_walks_double_stance_with_the_contact_consistent_law(tmp_path):
+    """--ds-law qp: every recorded double stance completes, with both feet's forces physical on every sample."""
+    rows = _validate_all(tmp_path, ds_law="qp")
+    assert len(rows) >= 8
+    n_ds = 0
+    for rel, m, table, pred in rows:
+        kinds = np.asarray(table["kind"]).astype(str)
+        status = np.asarray(table["status"]).astype(str)
+        ds = np.isin(kinds, ["S2"])
+        n_ds += int(ds.sum())
+        assert np.all(status[ds] == "ok"), rel  # measured: 46 of 46 double stances complete
+        names = np.asarray(pred["phase"]).astype(str)
+        grf = pred["grf"]
+        weight = np.nanmax(grf[:, 1] + grf[:, 3])  # at least one body weight
+        in_ds = np.array([n.startswith("S2") for n in names])
+        fx_st, fn_st, fx_sw, fn_sw = grf[in_ds].T
+        assert np.all(fn_st >= -1e-6 * weight) and np.all(fn_sw >= -1e-6 * weight), rel
+        assert np.all(np.abs(fx_st) <= 0.8 * fn_st + 1e-6 * weight), rel
+        assert np.all(np.abs(fx_sw) <= 0.8 * fn_sw + 1e-6 * weight), rel
+    assert n_ds >= 40
+
+
 @pytest.mark.slow
 def test_public_walks_meet_the_goals(tmp_path):
     rows = []
@@ -98,7 +137,10 @@ def test_public_walks_meet_the_goals(tmp_path):
     fn = np.array([m["fn_rmse_bw"] for _, m, _ in rows], dtype=float)
     fn_id = np.array([m["fn_rmse_bw_id"] for _, m, _ in rows], dtype=float)
     ok = np.isfinite(fn) & np.isfinite(fn_id)
-    assert frac_ss >= 0.85  # issue goal 0.9: measured 0.87 (docs/validate.md)
+    # the issue's goals (measured with the defaults, docs/validate.md): 0.957 of single stances reach 90 %
+    # (45 of 47), median mean q RMSE 0.55 deg, worst joint 2.1 deg, median real-time q1 5.0 deg, median
+    # duration ratio 0.80, median Fn RMSE 0.243 BW against the inverse dynamics' 0.189 BW
+    assert frac_ss >= 0.9
     assert np.nanmedian(q_mean) <= 4.0
     assert np.nanmax(q_max) <= 15.0
     assert np.nanmedian(q1) <= 6.0
