@@ -50,12 +50,10 @@ _DESIGNS = {
 
 #: Why the skating scenario is refused (measured 2026-12-15; raw/README.md, "Skating").
 SKATING_REFUSAL = (
-    "skating: not generated. The simulator's controller is the walking one (virtual constraints in the "
-    "stance-leg phase, time-based double stance); on a floor of uniform mu <= 0.3 it fails within the first "
-    "step (mu 0.3: no consistent impact; 0.2: falls back at 0.23 s; 0.05: the single-stance slip zero dynamics "
-    "diverge, theta'' = 46 rad/s^2 and x_s'' = -39 m/s^2 at the onset of a backward slide). A periodic slip "
-    "gait needs its own gait profile (the paper's alpha_s, whose coefficients are not published); see "
-    "raw/README.md, section Skating."
+    "skating: not generated: the simulator has only the walking controller, which needs a friction "
+    "coefficient of up to 0.36 under a loaded foot and fails within the first step on a uniform floor of "
+    "mu 0.05 to 0.4; a periodic slip gait needs its own gait profile (the paper's alpha_s, whose coefficients "
+    "are not published). The measurements are in raw/README.md, section Skating."
 )
 
 _DEFAULT_MU = {"walk": None, "slip-recovery": 0.05, "slip-fall": 0.02, "skating": 0.05}
@@ -528,7 +526,7 @@ def _truth(scenario, *, p, tp, log, floor, design, options, frames, t_cap0, offs
     tm = lambda t: float(t - t_cap0)  # noqa: E731  sim time -> mocap time
     t_lo, t_hi = t_all[frames[0]], t_all[frames[-1]]
     events = [{"time_s": round(tm(e["time"]), 6), "kind": e["kind"], "side": e["side"]}
-              for e in log.events if t_lo - 1e-9 <= e["time"] <= t_hi + 1e-9
+              for e in log.events if (t_lo - 1e-9 <= e["time"] <= t_hi + 1e-9 or e["kind"] == "harness_catch")
               and e["kind"] in ("foot_strike", "foot_off", "slip_start", "slip_end", "fall", "harness_catch")]
     xs = _slip_coordinate(log, p)
     slips = []
