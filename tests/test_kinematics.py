@@ -499,3 +499,67 @@ def test_groups_write_to_hdf5(tmp_path):
         assert [k.decode() for k in f["events/kind"][()]][:2] == ["foot_strike", "foot_off"]
         assert f["steps/side"].shape == (2,) and f["phases/phase"].shape == (n,)
         assert json.loads(f["kinematics"].attrs["params"])["filter"]["max_gap_frames"] == 10
+
+
+# ----------------------------------------------------------------------------------------------
+# functional hip centres (KinematicsParams(hip_centre="functional"))
+# ----------------------------------------------------------------------------------------------
+def _misplaced_pelvis(beta, *, asis_fwd=0.004, psis_up=0.003):
+    """build_markers with the ASIS markers 4 mm anterior and the PSIS markers 3 mm superior of their places,
+    static in the pelvis frame (as a skin offset is). The true hips are the regression's of the true markers."""
+    m = build_markers(beta)
+    bp = beta["pelvis"]
+    fwd = np.stack([np.cos(bp), np.sin(bp), np.zeros_like(bp)], axis=1)
+    up = np.stack([-np.sin(bp), np.cos(bp), np.zeros_like(bp)], axis=1)
+    true = hip_joint_centres(m["LASI"], m["RASI"], 0.5 * (m["LPSI"] + m["RPSI"]))
+    for k in ("LASI", "RASI"):
+        m[k] = m[k] + asis_fwd * fwd
+    for k in ("LPSI", "RPSI"):
+        m[k] = m[k] + psis_up * up
+    return m, true
+
+
+def test_functional_hip_centre_is_immune_to_misplaced_pelvis_markers():
+    from slippipe.gait.sagittal import functional_hip_centres
+
+    beta = random_betas(200, seed=21)
+    m, true = _misplaced_pelvis(beta)
+    post = 0.5 * (m["LPSI"] + m["RPSI"])
+    knees = {"left": 0.5 * (m["LKNE"] + m["LKNM"]), "right": 0.5 * (m["RKNE"] + m["RKNM"])}
+    reg = hip_joint_centres(m["LASI"], m["RASI"], post)
+    fh = functional_hip_centres(m["LASI"], m["RASI"], post, knees)
+    for side in ("left", "right"):
+        # the regression follows the misplaced markers: mm off (1.8 mm here: the pelvis turns and moves)
+        assert np.median(np.linalg.norm(reg[side] - true[side], axis=1)) > 0.0015
+        # the knee's sphere about the hip does not move: the fit finds the true centre (noise-free: solver
+        # tolerance); the lateral position is the regression's, unchanged here (PW is unchanged)
+        assert fh["info"][side]["used"] == "functional"
+        assert np.max(np.linalg.norm(fh[side] - true[side], axis=1)) < 1e-6
+        assert fh["info"][side]["thigh_radius_m"] == pytest.approx(0.43, abs=1e-6)
+    # through compute_sagittal: the thigh angles are exact with the functional centre, biased with the regression
+    trial = make_trial(m)
+    sag_f = compute_sagittal(trial, params=KinematicsParams(filter=NOFILTER, hip_centre="functional"))
+    sag_r = compute_sagittal(trial, params=KinematicsParams(filter=NOFILTER))
+    for side in ("left", "right"):
+        assert np.max(np.abs(sag_f.angles[f"{side}_thigh"] - beta[f"{side}_thigh"])) < 1e-6
+        assert np.max(np.abs(sag_r.angles[f"{side}_thigh"] - beta[f"{side}_thigh"])) > 1e-3
+    assert sag_f.info["hip_centre"]["method"] == "functional" and sag_r.info["hip_centre"]["method"] == "harrington"
+
+
+def test_functional_hip_centre_keeps_the_regression_on_a_short_arc():
+    from slippipe.gait.sagittal import functional_hip_centres
+
+    beta = random_betas(200, seed=22)
+    beta["pelvis"] = np.full(200, -0.1)  # the arc that counts is the thigh's relative to the pelvis
+    for side in ("left", "right"):
+        beta[f"{side}_thigh"] = np.random.default_rng(23).uniform(-0.1, 0.2, 200)  # 17 deg of flexion only
+    m, _ = _misplaced_pelvis(beta)
+    post = 0.5 * (m["LPSI"] + m["RPSI"])
+    knees = {"left": 0.5 * (m["LKNE"] + m["LKNM"]), "right": 0.5 * (m["RKNE"] + m["RKNM"])}
+    fh = functional_hip_centres(m["LASI"], m["RASI"], post, knees)
+    reg = hip_joint_centres(m["LASI"], m["RASI"], post)
+    for side in ("left", "right"):
+        assert fh["info"][side]["used"].startswith("harrington: knee arc")
+        assert np.array_equal(fh[side], reg[side])
+    with pytest.raises(KinematicsParameterError, match="hip_centre"):
+        KinematicsParams(hip_centre="davis")

@@ -110,6 +110,7 @@ __all__ = [
     "Sagittal",
     "KinematicsResult",
     "hip_joint_centres",
+    "functional_hip_centres",
     "pelvis_frame",
     "segment_angle_up",
     "segment_angle_forward",
@@ -134,6 +135,7 @@ _HARRINGTON = {"x": (-0.24, -0.0099), "y": (-0.30, -0.0109), "z": (0.33, 0.0073)
 
 
 _PLANES = ("body", "lab", "progression")
+_HIP_CENTRES = ("harrington", "functional")
 
 
 def check_option(name: str, value, allowed) -> None:
@@ -191,6 +193,12 @@ class KinematicsParams:
     calibration_source : str, default ""
         Where the calibration values above came from (the static trial's id),
         empty without one.
+    hip_centre : {"harrington", "functional"}, default "harrington"
+        Hip joint centres: the Harrington et al. (2007) regression on the
+        pelvis markers, or its sagittal position refined per side by the
+        knee centre's arc about the hip in the pelvis frame
+        (:func:`functional_hip_centres`; the regression is kept, with the
+        reason, where the arc does not determine it).
     """
 
     markerset: "MarkerSet | str | Mapping | None" = None
@@ -205,9 +213,11 @@ class KinematicsParams:
     marker_diameter_m: float = 0.014
     foot_pitch_offset_rad: tuple[float, float] = (0.0, 0.0)
     calibration_source: str = ""
+    hip_centre: str = "harrington"
 
     def __post_init__(self):
         check_option("plane", self.plane, _PLANES)
+        check_option("hip_centre", self.hip_centre, _HIP_CENTRES)
         for name in ("knee_width_m", "ankle_width_m", "marker_diameter_m"):
             if not getattr(self, name) >= 0:
                 raise KinematicsParameterError(f"{name} must be >= 0, got {getattr(self, name)!r}")
@@ -234,7 +244,10 @@ class KinematicsParams:
             "foot_pitch_offset_rad": {"left": float(self.foot_pitch_offset_rad[0]),
                                       "right": float(self.foot_pitch_offset_rad[1])},
             "calibration_source": self.calibration_source,
-            "hip_joint_centre": "Harrington et al. 2007 (PW, PD regression)",
+            "hip_centre": self.hip_centre,
+            "hip_joint_centre": ("Harrington et al. 2007 (PW, PD regression)" if self.hip_centre == "harrington" else
+                                 "functional: Harrington's lateral position, sagittal position from the knee "
+                                 "centre's arc in the pelvis frame (functional_hip_centres)"),
         }
 
     @classmethod
@@ -280,7 +293,8 @@ class KinematicsParams:
                    ankle_width_m=float(attrs.get("ankle_width_m", 0.070)),
                    marker_diameter_m=float(attrs.get("marker_diameter_m", 0.014)),
                    foot_pitch_offset_rad=(float(fp["left"]), float(fp["right"])),
-                   calibration_source=str(attrs.get("calibration_source", "")))
+                   calibration_source=str(attrs.get("calibration_source", "")),
+                   hip_centre=str(attrs.get("hip_centre", "harrington")))
 
 
 class KinematicsParameterError(SlippipeError, ValueError):
@@ -409,6 +423,102 @@ def hip_joint_centres(asis_left: np.ndarray, asis_right: np.ndarray, posterior: 
             sz * (_HARRINGTON["z"][0] * pw + _HARRINGTON["z"][1]),
         ])
         out[side] = origin + np.einsum("nij,j->ni", axes, local)
+    return out
+
+
+def functional_hip_centres(asis_left: np.ndarray, asis_right: np.ndarray, posterior: np.ndarray,
+                           knee: Mapping[str, np.ndarray], *, min_arc_rad: float = float(np.radians(25.0)),
+                           max_rms_m: float = 0.005, max_shift_m: float = 0.025) -> dict[str, object]:
+    """Hip joint centres whose sagittal position comes from the knee centre's arc about them.
+
+    In the pelvis frame of :func:`pelvis_frame` (origin mid-ASIS) the knee
+    centre moves on a sphere about the hip centre. Per side, the centre
+    ``(x, y, z_H)`` and the radius are fitted to the knee centres of all
+    frames by least squares on the distances, with ``z_H`` (the lateral
+    position) fixed at the Harrington value: walking swings the thigh
+    through 40-50 degrees of flexion but little abduction, which fixes the
+    centre's sagittal position and hardly its lateral one. Because the fit
+    is made in the pelvis frame that the markers define, a static
+    misplacement of the pelvis markers (which biases the regression) does
+    not move the fitted centre relative to the thigh; a static offset of the
+    knee marker does not either (the offset point still moves on a sphere).
+
+    The fit replaces the regression's sagittal position only when the arc
+    determines it: the knee's arc spans at least ``min_arc_rad``, the RMS
+    distance residual is at most ``max_rms_m`` (soft-tissue artefact beyond
+    that breaks the rigid-thigh assumption) and the result lies within
+    ``max_shift_m`` of the regression (about the regression's own error in
+    the literature, Harrington et al. 2007). Otherwise that side keeps the
+    regression and ``info[side]["used"]`` says why.
+
+    Parameters
+    ----------
+    asis_left, asis_right, posterior : ndarray, shape (n, 3)
+        LASI, RASI and mid-PSIS (or SACR), m, lab frame.
+    knee : mapping of str to ndarray, shape (n, 3)
+        ``"left"``, ``"right"``: knee joint centres, m, lab frame.
+    min_arc_rad : float, default 0.436 (25 deg)
+        Smallest arc of the knee about the fitted centre, rad.
+    max_rms_m : float, default 0.005
+        Largest RMS residual of the fit, m.
+    max_shift_m : float, default 0.025
+        Largest distance from the regression's centre, m.
+
+    Returns
+    -------
+    dict
+        ``"left"``, ``"right"``: ndarray (n, 3), m, lab frame; ``"pw_m"``,
+        ``"pd_m"`` as :func:`hip_joint_centres`; ``"info"``: per side the
+        regression and fitted centres in the pelvis frame (m), the arc (rad),
+        the RMS residual (m), the thigh radius (m) and ``used``
+        (``"functional"`` or ``"harrington: <reason>"``).
+    """
+    from scipy.optimize import least_squares
+
+    reg = hip_joint_centres(asis_left, asis_right, posterior)
+    axes = pelvis_frame(asis_left, asis_right, posterior)
+    origin = 0.5 * (asis_left + asis_right)
+    out: dict[str, object] = {"pw_m": reg["pw_m"], "pd_m": reg["pd_m"]}
+    info: dict[str, dict] = {}
+    for side in SIDES:
+        loc_h = np.einsum("nji,nj->ni", axes, reg[side] - origin)
+        c_reg = np.nanmedian(loc_h, axis=0) if np.any(np.isfinite(loc_h)) else np.full(3, np.nan)
+        p = np.einsum("nji,nj->ni", axes, np.asarray(knee[side], dtype=float) - origin)
+        p = p[np.all(np.isfinite(p), axis=1)]
+        rec: dict[str, object] = {"regression_centre_pelvis_m": [float(v) for v in c_reg]}
+        out[side] = reg[side]
+        if p.shape[0] < 20 or not np.all(np.isfinite(c_reg)):
+            rec["used"] = f"harrington: {p.shape[0]} frames with the knee and pelvis seen (20 needed)"
+            info[side] = rec
+            continue
+        z_h = float(c_reg[2])
+
+        def resid(x):
+            return np.linalg.norm(p - np.array([x[0], x[1], z_h]), axis=1) - x[2]
+
+        r0 = float(np.median(np.linalg.norm(p - c_reg, axis=1)))
+        fit = least_squares(resid, [float(c_reg[0]), float(c_reg[1]), r0], x_scale=0.01)
+        c = np.array([fit.x[0], fit.x[1], z_h])
+        rms = float(np.sqrt(np.mean(fit.fun ** 2)))
+        ang = np.unwrap(np.arctan2(p[:, 0] - c[0], -(p[:, 1] - c[1])))
+        arc = float(np.ptp(ang))
+        shift = float(np.linalg.norm(c - c_reg))
+        rec.update({"fitted_centre_pelvis_m": [float(v) for v in c], "arc_rad": arc, "rms_m": rms,
+                    "thigh_radius_m": float(fit.x[2]), "shift_m": shift})
+        if not fit.success:
+            rec["used"] = f"harrington: the fit did not converge ({fit.message})"
+        elif arc < min_arc_rad:
+            rec["used"] = f"harrington: knee arc {np.degrees(arc):.1f} deg < {np.degrees(min_arc_rad):.0f} deg"
+        elif rms > max_rms_m:
+            rec["used"] = f"harrington: fit RMS {rms * 1e3:.1f} mm > {max_rms_m * 1e3:.1f} mm (thigh not rigid)"
+        elif shift > max_shift_m:
+            rec["used"] = (f"harrington: fitted centre {shift * 1e3:.0f} mm from the regression's "
+                           f"(> {max_shift_m * 1e3:.0f} mm)")
+        else:
+            rec["used"] = "functional"
+            out[side] = origin + np.einsum("nij,j->ni", axes, c)
+        info[side] = rec
+    out["info"] = info
     return out
 
 
@@ -815,10 +925,16 @@ def compute_sagittal(trial: Trial, *, params: KinematicsParams = KinematicsParam
     has_trunk = resolved.has("trunk.top")
     if has_trunk:
         pts["trunk_top"] = pos["trunk.top"]
+    hip_info: dict[str, object] = {"method": "harrington"}
+    if params.hip_centre == "functional":
+        fh = functional_hip_centres(lasi, rasi, post, {sd: pts[f"{sd}_knee"] for sd in SIDES})
+        pts["left_hip"], pts["right_hip"] = fh["left"], fh["right"]
+        pts["mid_hip"] = 0.5 * (fh["left"] + fh["right"])
+        hip_info = {"method": "functional", **fh["info"]}
 
     n = time.size
     flags: dict[str, np.ndarray] = {}
-    info: dict[str, object] = {"plane": params.plane,
+    info: dict[str, object] = {"plane": params.plane, "hip_centre": hip_info,
                                "markerset_choice": resolved.choice.to_attrs() if resolved.choice is not None else
                                {"name": resolved.markerset.name, "reason": f"given: {resolved.markerset.source}"}}
     plane = params.plane
