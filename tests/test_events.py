@@ -457,6 +457,8 @@ def test_shoe_events_at_log_rate_replace_detection_on_the_frame_rate_force(tmp_p
                         shoe_events={"left": (np.array([t_on]), np.array([t_off]))})
     shoe = {(e.kind, e.side): e.time for e in ev.events if e.source == "shoe"}
     assert shoe[("foot_strike", "left")] == t_on and shoe[("foot_off", "left")] == t_off
+    assert ev.shoe_event_rate == {"left": "log", "right": "frames"}
+    assert ev.events_table().attrs["shoe_events_detected_at"] == {"left": "log", "right": "frames"}
     # the right foot's shoe events come from its force: the first frame at/above, and below, 20 N
     assert shoe[("foot_strike", "right")] == pytest.approx(t[0] + 0.05, abs=1e-9)
     assert shoe[("foot_off", "right")] == pytest.approx(t[0] + 0.95, abs=1e-9)

@@ -15,8 +15,9 @@ compared with the trial's ``*_truth.json``:
 * kinetics: foot circle radius within 5 mm, RCOF during the slip within 0.01
   of mu.
 
-Validate/HZD checks (the HZD verdict equal to the scenario's truth) run only
-when those stages exist (``pytest.importorskip``).
+* HZD: ``slippipe validate`` (the model fit and its HZD stage) on copies of
+  the ingested trials; the verdict (``stable``, or ``recovered``/``fall`` for
+  a slip's recovery chain) equal to the scenario's truth (slow).
 """
 
 from __future__ import annotations
@@ -39,28 +40,71 @@ STEMS = [t.name.replace("_truth.json", "") for t in TRUTHS]
 
 pytestmark = pytest.mark.skipif(not TRUTHS, reason="no simulated trials in raw/ (run tools/make_sim_trials.py)")
 
-#: Stage results that miss the issue's tolerance on the committed trials, measured 2026-12-15 (strict: a
-#: fix makes the test XPASS and fail, so the entry must then be removed). See the issue-14 report.
+#: Stage results that miss the issue's tolerance on the committed trials (strict: a fix makes the test XPASS
+#: and fail, so the entry must then be removed). Each entry is (reason, applies): ``applies(f)`` reads the
+#: trial file and says whether the pipeline that wrote it still has the cause of the miss, so an entry turns
+#: itself off when the fix is in the ingest (the check must then pass). Measured 2026-12-15.
+def _filter_cutoff_method(f) -> str:
+    return str(json.loads(f["kinematics"].attrs["params"])["filter"].get("cutoff_method", "fixed"))
+
+
+def _shoe_events_at_frame_rate(f) -> bool:
+    rate = json.loads(f["events"].attrs["shoe_events_detected_at"]) if "shoe_events_detected_at" in \
+        f["events"].attrs else {}
+    return not rate or "frames" in rate.values()
+
+
+def _always(f) -> bool:
+    return True
+
+
 KNOWN_MISSES = {
+    # with the fixed 6 Hz marker filter; Winter's residual analysis per marker (FilterParams(cutoff_hz="residual"))
+    # gives q1..q7 0.38 0.65 0.41 0.38 0.64 0.39 0.39 deg on sim01
     ("q", "sub-sim01_ses-01_task-walk_run-01"):
-        "q5 (swing knee) RMSE 1.05 deg > 1 deg (q1..q7: 0.42 0.71 0.43 0.56 1.05 0.60 0.46)",
+        ("q5 (swing knee) RMSE 1.05 deg > 1 deg with the fixed 6 Hz filter (q1..q7: 0.42 0.71 0.43 0.56 1.05 0.60 "
+         "0.46)", lambda f: _filter_cutoff_method(f) == "fixed"),
+    # with the residual filter q1..q7 are 0.31 0.99 1.17 1.20 1.06 0.60 0.56 deg: q2..q5 are a constant bias.
+    # The 2 mm (s.d.) static skin offsets of the pelvis markers put the Harrington hip centre 4.3 mm behind the
+    # model's hip (measured against the same trial without offsets), which tilts both thighs by +0.7 deg and
+    # the HAT by -0.5 deg. No regression hip centre can see a static offset of the ASIS/PSIS markers.
     ("q", "sub-sim02_ses-01_task-sliprecovery_run-01"):
-        "q3, q4, q5 RMSE 1.17, 1.36, 1.63 deg > 1 deg (q1..q7: 0.32 0.97 1.17 1.36 1.63 0.91 0.59)",
+        ("q3, q4, q5 RMSE 1.17, 1.20, 1.06 deg > 1 deg: constant bias of the regression hip centre from the "
+         "pelvis markers' static skin offsets (mid-hip 4.3 mm behind the model's)", _always),
     ("events", "sub-sim01_ses-01_task-walk_run-01"):
-        "shoe-based left foot off 16.7 ms late at 0.673 s and 14.6 ms at 2.965 s (others within 7 ms)",
+        ("shoe-based left foot off 16.7 ms late at 0.673 s and 14.6 ms at 2.965 s: threshold on the 40 Hz-filtered "
+         "100 Hz shoe force, which rings at the model's abrupt unloading (at the log's rate: within 4 ms)",
+         _shoe_events_at_frame_rate),
     ("events", "sub-sim02_ses-01_task-sliprecovery_run-01"):
-        "shoe-based left foot off 16.7 ms late at 0.673 s (others within 7 ms)",
+        ("shoe-based left foot off 16.7 ms late at 0.673 s (at the log's rate: within 4 ms)",
+         _shoe_events_at_frame_rate),
+    # the foot frame's origin is the ankle marker's centre, which rides on the shank: a static offset of it
+    # turns with the ankle angle inside the foot frame (slippipe.gait.kinetics.foot_fixed_ankle). With the
+    # foot-fixed origin and the residual filter: 0.2191 / 0.2227 (sim01), 0.2184 / 0.2209 (sim02)
     ("circle", "sub-sim01_ses-01_task-walk_run-01"):
-        "plate circle fit: left 0.2149 m, right 0.2320 m (truth 0.22 m)",
+        ("plate circle fit: left 0.2149 m, right 0.2320 m (truth 0.22 m): foot-frame origin on the shank-borne "
+         "ankle estimate", _always),
     ("circle", "sub-sim02_ses-01_task-sliprecovery_run-01"):
-        "plate circle fit: left (slipping foot) 0.2456 m, right 0.2212 m (truth 0.22 m)",
+        ("plate circle fit: left (slipping foot) 0.2456 m, right 0.2212 m (truth 0.22 m): foot-frame origin on the "
+         "shank-borne ankle estimate, and the 6 Hz filter", _always),
+    # validate's HZD stage: with the 6 Hz marker filter the recovery chain succeeds ("recovered", the truth); on
+    # the residual-filtered trial (q closer to the truth: q5 1.06 instead of 1.63 deg) it fails at the recovery
+    # touchdown ("swing contact point moves up (0.1066 m/s): no impact", its force checks flagged: model F_n off
+    # by 0.093 BW RMS > 0.05): "fall". The verdict is that sensitive to the measured q.
+    ("hzd", "sub-sim02_ses-01_task-sliprecovery_run-01"):
+        ("HZD recovery chain on the residual-filtered trial: failure at recovery_impact (swing contact point moves "
+         "up, 0.107 m/s: no impact), verdict fall; truth recovered (6 Hz filter: recovered)",
+         lambda f: _filter_cutoff_method(f) == "residual"),
 }
 
 
-def _known(request, check, stem):
-    reason = KNOWN_MISSES.get((check, stem))
-    if reason:
-        request.applymarker(pytest.mark.xfail(strict=True, reason=reason))
+_INGESTED_DIR: list[Path] = []
+
+
+def _known(request, check, stem, f=None):
+    entry = KNOWN_MISSES.get((check, stem))
+    if entry and (f is None or entry[1](f)):
+        request.applymarker(pytest.mark.xfail(strict=True, reason=entry[0]))
 
 
 @pytest.fixture(scope="module")
@@ -79,6 +123,7 @@ def ingested(tmp_path_factory):
         main(["ingest", str(raw), "-o", str(out), "--force", "--no-progress"])
     except SystemExit as exc:  # main() may exit with the batch status
         assert exc.code in (0, None), f"ingest failed with exit code {exc.code}"
+    _INGESTED_DIR.append(out)
     result = {}
     for t in TRUTHS:
         stem = t.name.replace("_truth.json", "")
@@ -135,8 +180,8 @@ def _pipeline_q(f):
 
 @pytest.mark.parametrize("stem", STEMS)
 def test_joint_angles_rmse_below_one_degree(ingested, stem, request):
-    _known(request, "q", stem)
     for stem, (truth, f) in _trials(ingested, stem=stem):
+        _known(request, "q", stem, f)
         if truth["options"]["soft_tissue_m"] > 0:
             continue
         q = _pipeline_q(f)
@@ -159,8 +204,8 @@ def _events(f):
 
 @pytest.mark.parametrize("stem", STEMS)
 def test_events_within_one_frame(ingested, stem, request):
-    _known(request, "events", stem)
     for stem, (truth, f) in _trials(ingested, stem=stem):
+        _known(request, "events", stem, f)
         found = _events(f)
         t_end = truth["capture"]["n_frames"] / truth["capture"]["rate_hz"]
         for e in truth["events"]:
@@ -174,8 +219,8 @@ def test_events_within_one_frame(ingested, stem, request):
 
 @pytest.mark.parametrize("stem", STEMS)
 def test_slip_onset_and_distance(ingested, stem, request):
-    _known(request, "slip", stem)
     for stem, (truth, f) in _trials(ingested, slips=True, stem=stem):
+        _known(request, "slip", stem, f)
         side = _text(f["slips/side"][()])
         t0 = f["slips/t_start"][()]
         dist = f["slips/distance_xs"][()]
@@ -191,9 +236,9 @@ def test_slip_onset_and_distance(ingested, stem, request):
 
 @pytest.mark.parametrize("stem", STEMS)
 def test_foot_circle_radius_within_5mm(ingested, stem, request):
-    _known(request, "circle", stem)
     n = 0
     for stem, (truth, f) in _trials(ingested, stem=stem):
+        _known(request, "circle", stem, f)
         for side in ("left", "right"):
             g = f.get(f"kinetics/{side}/circle")
             if g is None or not bool(g.attrs.get("success", False)) or int(g.attrs.get("n_samples", 0)) == 0:
@@ -206,8 +251,8 @@ def test_foot_circle_radius_within_5mm(ingested, stem, request):
 
 @pytest.mark.parametrize("stem", STEMS)
 def test_rcof_during_slip_equals_mu(ingested, stem, request):
-    _known(request, "rcof", stem)
     for stem, (truth, f) in _trials(ingested, slips=True, stem=stem):
+        _known(request, "rcof", stem, f)
         for s in truth["slips"]:
             if not s["in_capture"] or s["mu"] is None or s["end_s"] - s["onset_s"] < 0.05:
                 continue
@@ -219,16 +264,52 @@ def test_rcof_during_slip_equals_mu(ingested, stem, request):
             assert abs(np.median(np.abs(rcof[inside])) - s["mu"]) <= 0.01, (stem, np.median(np.abs(rcof[inside])))
 
 
+@pytest.fixture(scope="module")
+def validated(ingested, tmp_path_factory):
+    """``slippipe validate`` (model fit and its HZD stage) on copies of the ingested trials: stem -> /hzd attrs."""
+    from slippipe.cli import main
+
+    work = tmp_path_factory.mktemp("validated")
+    for stem in ingested:
+        src = next(_INGESTED_DIR[0].rglob(f"{stem}_desc-slippipe_trial.h5"))
+        shutil.copy2(src, work / src.name)
+    try:
+        main(["validate", str(work), "--force"])
+    except SystemExit as exc:  # 0 ok; 3 would mean validate found errors in a trial
+        assert exc.code in (0, None), f"validate exited with {exc.code}"
+    out = {}
+    for stem in ingested:
+        with h5py.File(work / f"{stem}_desc-slippipe_trial.h5", "r") as f:
+            out[stem] = dict(f["hzd"].attrs) if "hzd" in f else None
+    return out
+
+
+def hzd_verdict(attrs, *, slip: bool) -> str:
+    """The truth's vocabulary from the /hzd attributes.
+
+    A trial with a slip: "recovered" or "fall" from its recovery chain (``recovery`` "success" or "failure"),
+    "no recovery chain" when the stage did not build one. Without a slip: "stable" or "unstable" (the periodic
+    gait's ``stable``).
+    """
+    if slip:
+        if "recovery" not in attrs:
+            return "no recovery chain"
+        rec = attrs["recovery"]
+        rec = rec.decode() if isinstance(rec, bytes) else str(rec)
+        return "recovered" if rec == "success" else "fall"
+    return "stable" if bool(attrs["stable"]) else "unstable"
+
+
+@pytest.mark.slow  # validate with its HZD stage: about 15 s for the two trials
 @pytest.mark.parametrize("stem", STEMS)
-def test_hzd_verdict_matches_truth(ingested, stem, request):
-    _known(request, "hzd", stem)
-    pytest.importorskip("slippipe.stages.validate")
-    pytest.importorskip("slippipe.hzd")
+def test_hzd_verdict_matches_truth(ingested, validated, stem, request):
     for stem, (truth, f) in _trials(ingested, stem=stem):
-        if "hzd" not in f:
-            pytest.skip("trial files carry no /hzd group (run validate first)")
-        verdict = f["hzd"].attrs.get("verdict")
-        assert verdict == truth["hzd_verdict"], (stem, verdict, truth["hzd_verdict"])
+        _known(request, "hzd", stem, f)
+        attrs = validated[stem]
+        assert attrs is not None, f"{stem}: validate wrote no /hzd group"
+        slip = any(sl["in_capture"] for sl in truth["slips"])
+        verdict = hzd_verdict(attrs, slip=slip)
+        assert verdict == truth["hzd_verdict"], (stem, verdict, truth["hzd_verdict"], attrs.get("message"))
 
 
 @pytest.mark.slow
@@ -257,3 +338,55 @@ def test_joint_angles_with_soft_tissue_artefact_reported(tmp_path, record_proper
     record_property("q_rmse_deg_soft_tissue_5mm", [round(float(r), 3) for r in rmse])
     print("q1..q7 RMSE with 5 mm soft-tissue artefact (deg):", np.round(rmse, 3))
     assert np.all(rmse < 3.0), rmse
+
+
+def _sync_evidence_span_s(f) -> float:
+    """Time spanned by the sync's evidence (its /sync/matches), s on the mocap clock."""
+    if "matches" not in f["sync"] or f["sync/matches/t_mocap"].shape[0] == 0:
+        return 0.0
+    t = f["sync/matches/t_mocap"][()]
+    return float(np.max(t) - np.min(t))
+
+
+#: The long walk of ``test_sync_drift_on_a_long_trial_within_20_ppm`` (not committed: generated in tmp_path).
+LONG_STEM = "sub-simlong_ses-01_task-walk_run-01"
+KNOWN_MISSES[("drift", LONG_STEM)] = (
+    "22 s walk, plates under two consecutive strikes only (10.4 and 10.9 s): the sync's evidence spans 0.49 s, "
+    "so a drift is not identifiable from it (+-1850 ppm; the drift is fixed at 0 with 200 ppm uncertainty, "
+    "which covers the truth's 20.5 ppm). The 84 shoe-vs-kinematic events (rms 3.9 ms over 22 s) would give "
+    "+-70 ppm. Needs evidence near both ends: plates early and late in the walk, or a trigger line.",
+    lambda f: _sync_evidence_span_s(f) < 10.0)
+
+
+@pytest.mark.slow  # about 90 s: a 22 s closed-loop walk and its ingest
+def test_sync_drift_on_a_long_trial_within_20_ppm(tmp_path, request):
+    """A walk of 20 s or more: the shoe clock's drift estimated within 20 ppm of the truth (issue 14).
+
+    Whatever the drift estimate, the offset is within one frame and the stated uncertainties cover the truth
+    (the short-trial rule). Needs the walk scenario's duration option (``simulate_trial(..., duration_s=...)``).
+    """
+    import inspect
+
+    from slippipe.cli import main
+    from slippipe.simulate import simulate_trial
+
+    if "duration_s" not in inspect.signature(simulate_trial).parameters:
+        pytest.skip("slippipe.simulate.simulate_trial has no duration_s option yet (n_steps stops at 12 steps, ~6 s)")
+    tr = simulate_trial("walk", tmp_path / "raw", duration_s=22.0, seed=1420, subject="simlong")
+    truth = tr.truth_data
+    assert truth["capture"]["n_frames"] / truth["capture"]["rate_hz"] >= 20.0
+    try:
+        main(["ingest", str(tmp_path / "raw"), "-o", str(tmp_path / "out"), "--force", "--no-progress"])
+    except SystemExit as exc:
+        assert exc.code in (0, None)
+    with h5py.File(next((tmp_path / "out").rglob(f"{LONG_STEM}_desc-slippipe_trial.h5")), "r") as f:
+        s = f["sync"].attrs
+        assert bool(s["success"]), s["message"]
+        err = float(s["offset_s"]) - truth["clock"]["offset_s"]
+        assert abs(err) <= FRAME_S and abs(err) <= float(s["offset_uncertainty_s"]), err
+        d_err = float(s["drift_ppm"]) - truth["clock"]["drift_ppm"]
+        u = float(s["drift_uncertainty_ppm"])
+        assert abs(d_err) <= (u if not bool(s["drift_estimated"]) else 2.0 * u), (d_err, u)
+        _known(request, "drift", LONG_STEM, f)
+        assert bool(s["drift_estimated"]), f"drift not estimated on a 20 s trial: {s['message']}"
+        assert abs(d_err) <= 20.0, (float(s["drift_ppm"]), truth["clock"]["drift_ppm"])

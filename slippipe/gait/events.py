@@ -1103,6 +1103,10 @@ class EventsResult:
         the same trial (signed errors kinematic - plate, within
         ``match_window_s``): the kinematic detector's bias in this trial.
         None without both.
+    shoe_event_rate : mapping of side to str or None, default None
+        Per foot with a shoe, where its shoe events were detected: ``"log"``
+        (the log's own rate, ``shoe_events``) or ``"frames"`` (the
+        frame-rate shoe force).
     """
 
     events: tuple[Event, ...]
@@ -1118,6 +1122,7 @@ class EventsResult:
     params: EventParams
     q: np.ndarray | None = None
     kinematic_check: EventScore | None = None
+    shoe_event_rate: Mapping[str, str] | None = None
 
     def params_attrs(self) -> dict[str, object]:
         """Parameters as a JSON-able dict."""
@@ -1154,7 +1159,8 @@ class EventsResult:
                    "kinematic_vs_plate": (self.kinematic_check.to_attrs() if self.kinematic_check is not None
                                           else "not checked: no accepted plate contact or no kinematic events"),
                    "sources": "force (plate), shoe (in-shoe sensor), kinematic (markers), c3d (the file's own "
-                              "events, labels as read)"},
+                              "events, labels as read)",
+                   "shoe_events_detected_at": dict(self.shoe_event_rate or {})},
         )
 
     def to_groups(self) -> dict[str, object]:
@@ -1432,6 +1438,7 @@ def compute_events(
 
     foot_events: list[Event] = []
     kin_events: list[Event] = []
+    shoe_rate: dict[str, str] = {}
     given_slips = [e for e in (events or ()) if e.kind in ("slip_start", "slip_end")]
     if events is not None:
         foot_events = [e for e in events if e.kind in ("foot_strike", "foot_off")]
@@ -1451,9 +1458,11 @@ def compute_events(
             on = off = None
             if shoe_events and s in shoe_events:
                 on, off = (np.asarray(v, dtype=float) for v in shoe_events[s])
+                shoe_rate[s] = "log"
             elif shoe_forces and s in shoe_forces:
                 t_sh, f_sh = shoe_forces[s]
                 on, off = detect_force_events(t_sh, f_sh, threshold_n=params.threshold_n)
+                shoe_rate[s] = "frames"
             if on is not None:
                 # a contact seen by a clean plate and by the shoe is one event: the plate's, which is on
                 # the motion-capture clock already (the shoe's carries the sync uncertainty)
@@ -1526,4 +1535,4 @@ def compute_events(
     q = q_from_segment_angles(sag.angles, stance)
     return EventsResult(events=all_events, c3d_events=c3d_events, plate_contacts=contacts, slips=tuple(slips),
                         time=time, phase=phase, phase_code=code, stance=stance, x_s=x_s, steps=steps,
-                        params=params, q=q, kinematic_check=kinematic_check)
+                        params=params, q=q, kinematic_check=kinematic_check, shoe_event_rate=shoe_rate)
