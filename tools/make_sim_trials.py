@@ -19,7 +19,8 @@ import sys
 import time
 from pathlib import Path
 
-#: (subject, scenario, options) of the committed set.
+#: (subject, scenario, options) of the committed set. Kept small (about 1.5 MB): the slip-fall scenario and
+#: long walks (``duration_s``) are generated at run time by tests/test_simulate.py.
 TRIALS = (
     ("sim01", "walk", {"n_steps": 6, "seed": 1401}),
     ("sim02", "slip-recovery", {"mu": 0.05, "slip_step": 3, "n_steps": 6, "seed": 1402}),

@@ -19,6 +19,12 @@ would record is then synthesized from the simulated state (:mod:`.record`):
   frame, events, slips (onset, end, model-consistent distance), contact
   forces, the clock offset and drift.
 
+Scenarios (:data:`SCENARIOS`): ``walk`` (1.19 m/s, 27.9 % double stance, symmetric; ``duration_s`` gives
+trials of 20 s and more for the clock-drift check), ``slip-recovery`` (S1 -> S4 -> S3 -> S1), ``slip-fall``
+(a failed recovery: the subject's joint strength is exceeded, the body collapses and is recorded until the
+safety harness catches it) and ``skating``, which is refused with its reason (the walking controller has no
+skating gait; raw/README.md, Skating).
+
 This package is a test-data generator: it imports only :mod:`slippipe.model`
 (the physics), py-c3d and the force-log writer, and no stage imports it.
 """
