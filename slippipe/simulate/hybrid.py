@@ -803,7 +803,12 @@ def _transition(name, t, x, m: _Mode, p, plant, floor: Floor, n_td: int, tp):
 
         if plant.collapsed:
             # the collapsing body: whatever outcome the impact allows (the trailing foot may lift or slide)
-            res = impact_map(q, qd, p, mu=mu_new, mu_s=mu_new, leading="auto", trailing="auto", phi0_st=m.phi0_st)
+            # (both feet down if the impact allows it, so that the collapse does not bounce between the feet)
+            for trail in ("stick", "slide", "auto"):
+                res = impact_map(q, qd, p, mu=mu_new, mu_s=mu_new, leading="auto", trailing=trail,
+                                 phi0_st=m.phi0_st)
+                if res.valid:
+                    break
             if not res.valid:
                 raise SimulationFailed(f"touchdown of the collapsing body: {res.message}")
         else:
