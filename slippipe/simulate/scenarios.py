@@ -161,7 +161,11 @@ def simulate_trial(scenario: str, out_dir, *, height_m: float = 1.75, mass_kg: f
     Raises
     ------
     SimulationError
-        For an unknown scenario or an out-of-range option.
+        For an unknown scenario or an out-of-range option; for ``skating``
+        (not generated, :data:`SKATING_REFUSAL`); when the closed loop does
+        not give the scenario for these options (a walk that does not
+        complete, a slip-recovery whose recovery fails, a slip-fall that
+        recovers), with the simulation's reason. Nothing is written then.
     """
     if scenario not in SCENARIOS:
         import difflib
