@@ -88,7 +88,9 @@ def _subject():
 @pytest.mark.slow
 def test_round_trip_normal_walk():
     data, _ = generate_walk()
-    v = validate_trial(data, _subject(), ValidateOptions(gamma=1e-6, dt=1e-3, mu_s=MU_S))
+    # order 5: the generator's own constraints are order-5 Bezier curves (the default, 9, fits them too, at
+    # q1 real time 2.2 deg instead of 1.6 deg)
+    v = validate_trial(data, _subject(), ValidateOptions(gamma=1e-6, dt=1e-3, mu_s=MU_S, order=5))
     assert v.status == "ok", v.metrics["failure"]
     assert v.metrics["n_phases"] == 3 and v.metrics["completed_fraction"] == 1.0
     assert max(v.metrics["q_rmse_deg"]) < 0.5

@@ -93,6 +93,10 @@ class PhaseSpec:
         Torque regularization of ``law="qp"``.
     unload_swing : bool, default False
         ``law="qp"`` double stance: the trailing foot's load capped by ``m g (1 - s)``.
+    impulse_gain : numpy.ndarray, shape (6,), optional
+        Impulsive joint torques of the strike entering this phase from a single stance (trailing
+        foot free), per rad/s of pre-impact ``thetadot = -q1dot``: ``tau = impulse_gain thetadot^-``
+        (N*m*s; the hybrid-invariant ankle torques of :mod:`slippipe.validation.invariant`).
     refit : callable, optional
         ``refit(vc, q_a, qdot_a) -> VirtualConstraint``: the constraint re-fitted with its
         start tied to the state entering the phase (``y = 0``, ``ydot = 0``); applied to every
@@ -120,6 +124,7 @@ class PhaseSpec:
     output_weights: np.ndarray | None = None
     damping: float = 1.0
     unload_swing: bool = False
+    impulse_gain: np.ndarray | None = None
 
     @property
     def candidates(self) -> tuple:
@@ -530,9 +535,14 @@ class _Integrator:
             # a step without recorded double stance: plastic impact, trailing foot free
             q_td, _ = project_to_constraints(q, qd, p, mode=("stick", "stick"), phi0_st=phi0_st, phi0_sw=phi0_sw)
             lead = "slide" if _mode_states(nxt.mode)[0] == "slide" else "stick"
+            tau = None
+            if nxt.impulse_gain is not None:
+                tau = np.asarray(nxt.impulse_gain, dtype=float) * float(-qd[0])
             res = impact_map(q_td, qd, p, mu=nxt.mu, mu_s=self.opts.mu_s, leading=lead, trailing="free",
-                             relabel=True, phi0_st=phi0_st)
+                             relabel=True, phi0_st=phi0_st, tau_imp=tau)
             rec.transition = f"impact (free/{res.leading}): {res.message}"
+            if tau is not None:
+                rec.transition += f"; invariant ankle impulses {tau[4]:.3g}, {tau[5]:.3g} N*m*s"
             return res.q_plus, res.qdot_plus, res.phi0_st_after, res.phi0_sw_after
         if swap:
             q2, qd2 = relabel(q, qd, p, phi0_st=phi0_st, phi0_sw=phi0_sw)

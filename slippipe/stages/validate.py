@@ -57,8 +57,10 @@ class ValidateParams(StageParams):
                         "paper's r_u^T u = 0, or qp: all seven joints tracked as well as the closed chain allows "
                         "with F_n >= 0 and the friction cone held (completes on real walks; tracking residual "
                         "reported).", choices=("weighted", "r_u", "qp"))
-    hybrid_invariant: bool = param(False, help="Hybrid-invariant fits: each phase starts where the simulated "
-                                   "previous one ended (not yet available: refused).")
+    hybrid_invariant: bool = param(False, help="Hybrid-invariant fits: the single stances fitted together with "
+                                   "their end points tied to the impact map and impulsive ankle torques (nonlinear "
+                                   "least squares), simulated with instantaneous double support (the recorded double "
+                                   "stances are dropped).")
 
 
 def _gamma(value: str):
@@ -233,9 +235,6 @@ class ValidateStage(Stage):
         check_option("switch", params.switch, ("events", "guards"))
         check_option("anthropometry", params.table, _TABLES)
         check_option("foot-geometry", params.foot, _FOOT)
-        if params.hybrid_invariant:
-            raise ParameterError("validate: --hybrid-invariant is not implemented yet (the data mode with fixed "
-                                 "end points is); run without it")
         gamma = _gamma(params.gamma)
         data, inputs = trial_data_from_context(ctx, hat=params.hat)
         subject = build_subject(mass_kg=params.mass_kg, height_m=params.height_m, table=params.table,
@@ -243,7 +242,8 @@ class ValidateStage(Stage):
         if subject.sources["foot"].startswith("paper") and params.foot == "auto":
             ctx.problem(f"validate: foot geometry from the paper ({subject.sources['foot']})")
         opts = ValidateOptions(order=params.order, gamma=gamma, kp=params.kp, kd=params.kd, switch=params.switch,
-                               mu=params.mu, mu_s=params.mu_s, dt=params.dt, ds_law=params.ds_law)
+                               mu=params.mu, mu_s=params.mu_s, dt=params.dt, ds_law=params.ds_law,
+                               hybrid_invariant=params.hybrid_invariant)
         try:
             val = validate_trial(data, subject, opts)
         except ParameterError as exc:

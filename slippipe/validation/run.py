@@ -91,8 +91,9 @@ class ValidateOptions:
     dt : float
         Integration step, s.
     hybrid_invariant : bool
-        Tie each phase's start point and slope to the end of the previous phase (see
-        :func:`build_phases`).
+        Fit the single stances of each chain together, hybrid invariant (end points tied to the
+        impact map, impulsive ankle torques; :mod:`slippipe.validation.invariant`), and simulate
+        them the HZD way: the recorded double stances are dropped (instantaneous double support).
     r_u : tuple of 6 float, optional
         Double-stance torque direction; default from the inverse-dynamics torques of the
         trial's single-stance phases.
@@ -496,7 +497,67 @@ def build_phases(data: TrialData, subject: SubjectModel, options: ValidateOption
                          damping=options.ds_damping, unload_swing=ph.kind == "S2")
         chains.setdefault(ph.chain, []).append(spec)
         prev_vc, prev_chain = cands[0][1], ph.chain
-    return list(chains.values()), fits, r_u, r_src, U, phases, deriv, w_u
+    chain_list = list(chains.values())
+    if options.hybrid_invariant:
+        chain_list, phases = _hybrid_invariant_chains(chain_list, phases, data, p, options, fits, deriv)
+    return chain_list, fits, r_u, r_src, U, phases, deriv, w_u
+
+
+def _hybrid_invariant_chains(chains, phases, data, p, options, fits, deriv):
+    """``--hybrid-invariant``: the single stances of each chain fitted together (slippipe.validation.invariant).
+
+    The model walks the HZD way: the recorded double stances are dropped (instantaneous double support,
+    the trailing foot leaves the floor at the strike), each strike applies the impact map with the fitted
+    invariant ankle impulses, and each phase after a strike starts on its constraint surface.
+    """
+    import dataclasses
+
+    from slippipe.control.fit import Eq9Fit
+    from slippipe.validation.invariant import fit_hybrid_invariant
+
+    gamma = float(options.gamma) if options.gamma != "auto" else GAMMA_GRID[2]
+    by_name = {ph.name: ph for ph in phases}
+    new_chains, keep = [], []
+    for chain in chains:
+        ss = [sp for sp in chain if sp.kind == "S1"]
+        # consecutive single stances alternate legs: split the chain where they do not (or where a slip is)
+        groups, cur = [], []
+        for sp in ss:
+            if cur and (sp.stance_side == cur[-1].stance_side
+                        or by_name[sp.name].chain != by_name[cur[-1].name].chain):
+                groups.append(cur)
+                cur = []
+            cur.append(sp)
+        if cur:
+            groups.append(cur)
+        for grp in groups:
+            samples = []
+            for sp in grp:
+                t, q = _phase_samples(by_name[sp.name], data)
+                samples.append((q @ DEFAULT_C, q, trapezoid_weights(t)))
+            fit = fit_hybrid_invariant(samples, p, order=options.order, gamma=gamma, mu=options.mu_s)
+            specs = []
+            for k, (sp, g) in enumerate(zip(grp, fit.gaits)):
+                M = g.alpha.shape[1] - 1
+                q1_row = -(g.theta_plus + np.arange(M + 1) / M * (g.theta_minus - g.theta_plus))
+                alpha_all = np.vstack([q1_row, g.alpha])
+                vc = VirtualConstraint(H0=selection_matrix(OUTPUTS["S1"]), c=DEFAULT_C, alpha=g.alpha,
+                                       theta_plus=g.theta_plus, theta_minus=g.theta_minus, phase=sp.name,
+                                       mode=str(sp.mode), parametrization="theta", alpha_all=alpha_all)
+                q0, qd0 = sp.q0.copy(), sp.qdot0.copy()
+                thetadot = float(DEFAULT_C @ deriv[sp.name][0][0])
+                q0[:7] = vc.manifold_point(vc.theta_plus)
+                qd0[:7] = vc.manifold_velocity(vc.theta_plus, thetadot)
+                specs.append(dataclasses.replace(sp, constraint=vc, alternatives=(), refit=None, q0=q0, qdot0=qd0,
+                                                 impulse_gain=fit.tau_gain[k]))
+                fits[sp.name] = [(gamma, vc, Eq9Fit(alpha=alpha_all, gamma=gamma, rmse=fit.rmse[k],
+                                                    accel_rms=np.full(7, np.nan), cost=np.full(7, np.nan),
+                                                    residuals=np.zeros((0, 7)), fixed=(), condition=float("nan")))]
+                keep.append(sp.name)
+            new_chains.append(specs)
+    if not new_chains:
+        raise ParameterError(f"{data.trial_id}: --hybrid-invariant needs single stances (S1) with q")
+    return new_chains, [ph for ph in phases if ph.name in keep]
 
 
 # ---------------------------------------------------------------------------------------------
