@@ -324,13 +324,15 @@ def test_stage_runs_on_a_model_group(gaits):
     problems = ctx.problems
     assert grp.attrs["stable"] and grp.attrs["recovery"] == "success"
     assert grp.attrs["multiplier"] == pytest.approx(0.8585, abs=1e-3)
-    # the demonstration gaits are hybrid invariant already: "positions" leaves them unchanged
-    note = next(p for p in problems if "heel-strike configuration" in p)
-    assert float(note.split("up to ")[1].split(" rad")[0]) < 1e-9
+    assert any("hybrid invariant" in p for p in problems)
+    # the other construction ("positions") agrees on these gaits, which are hybrid invariant already
+    assert grp.attrs["verdict_robust"] and "invariant = 'positions'" in grp.attrs["verdict_alternative"]
     ctx2 = StageContext(lambda name: model if name == "model" else None, {"trial_id": "synthetic"}, lambda: None)
-    out2 = HzdStage().run(ctx2, HzdParams(sweep="none", invariant="make"))
+    out2 = HzdStage().run(ctx2, HzdParams(sweep="none", invariant="positions"))
     assert out2["hzd"].attrs["recovery"] == "success"
-    assert any("hybrid invariant" in p for p in ctx2.problems)
+    assert out2["hzd"].attrs["multiplier"] == pytest.approx(grp.attrs["multiplier"], rel=1e-9)
+    note = next(p for p in ctx2.problems if "heel-strike configuration" in p)
+    assert float(note.split("up to ")[1].split(" rad")[0]) < 1e-9
     sw, table = sweep_recovery(model, sweep="xi2", value_range=(0.4, 1.0), n=4)
     assert sw.boundaries.size == 1 and table.n_rows == 4
     with pytest.raises(ParameterError, match="Did you mean"):

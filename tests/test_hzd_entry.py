@@ -7,6 +7,9 @@ The full-order reference is the independent closed loop of ``tests/test_hzd_full
 
 from __future__ import annotations
 
+from pathlib import Path
+
+import h5py
 import numpy as np
 import pytest
 
@@ -240,3 +243,86 @@ def test_measured_slip_friction_is_the_median_rcof_while_sliding():
                                  "grf": Channel(np.column_stack([grf[:, 0], fn2, grf[:, 2]]), "N", "lab",
                                                 ("x", "y", "z"))})})
     assert measured_slip_friction(slips, kin2, body_weight_n=686.0) is None
+
+
+# ----------------------------------------------------------------------------- the sample slip trial
+RAW_SLIP = Path(__file__).resolve().parents[1] / "raw" / "sub-sim02"
+
+
+@pytest.mark.slow
+def test_sample_slip_trial_verdict_and_boundary_checked_by_full_order(tmp_path):
+    """raw/sub-sim02 (truth: recovered): when the pipeline detects its slip, the stored recovery verdict is
+    the truth or is flagged as not robust; the entry sweep's boundary (of the construction that recovers)
+    separates a full-order slip that falls back (below) from one that does not (above)."""
+    if not RAW_SLIP.is_dir():
+        pytest.skip("raw/sub-sim02 absent")
+    import json
+
+    from slippipe.cli import main
+    from slippipe.io.hdf5 import read_group
+    from slippipe.stages.hzd import _grf_error, analyze, gaits_from_model, params_from_model
+
+    import tests.test_hzd_fullorder as ref
+
+    out = tmp_path / "processed"
+    for args in (["ingest", str(RAW_SLIP), "-o", str(out)], ["validate", str(out)]):
+        try:
+            main(args)
+        except SystemExit as exc:
+            assert exc.code in (0, None), (args, exc.code)
+    path = next(out.rglob("*_trial.h5"))
+    truth = json.loads(next(RAW_SLIP.rglob("*_truth.json")).read_text())
+    assert truth["hzd_verdict"] == "recovered"
+    with h5py.File(path, "r") as f:
+        attrs = dict(f["hzd"].attrs)
+        kinds = [str(f["model/constraints"][n].attrs.get("kind", "")) for n in f["model/constraints"]]
+        n_slips = f["slips/side"].shape[0] if "slips/side" in f else 0
+    if "S3" not in kinds:
+        pytest.skip(f"the pipeline detects no slip single stance in this trial ({n_slips} slips in /slips, "
+                    f"phases {kinds}): no recovery chain to check")
+    assert "recovery" in attrs, attrs.get("message")
+    assert attrs["recovery"] == "success" or not attrs["verdict_robust"], attrs.get("recovery_message")
+    assert "S4 (recorded)" in str(attrs["recovery_chain"])
+    # the slip's friction is the measured one (simulated patch: mu 0.05)
+    assert abs(float(attrs["recovery_mu_slip"]) - 0.05) < 0.005
+    model = read_group(path, "model")
+    p = params_from_model(dict(model["params"].attrs))
+    res = [analyze(gaits_from_model(model["constraints"]), p,
+                   HzdParams(mu_slip=float(attrs["recovery_mu_slip"]), mu_slip_source="param", invariant=mode),
+                   constraints=model["constraints"], grf_error_bw=_grf_error(model), cross_check=False)
+           for mode in ("make", "positions")]
+    res = [r for r in res if r.recovery is not None and r.recovery.success]
+    assert res, "neither construction recovers"
+    chain = res[0].chain
+    assert chain.entry is not None
+    sw = sweep_chain(chain, kind="xi2", value_range=(0.2, 1.0), n=9)
+    assert sw.boundaries.size >= 1, sw.message
+    lam = float(sw.boundaries[0] / chain.slip_entry_state(1.0)[1])
+    assert chain.evaluate_entry(0.98 * lam).failure_event == "fall_back"
+    assert chain.evaluate_entry(1.02 * lam).success
+    saved = ref.MU_SLIP, ref.P
+    ref.MU_SLIP, ref.P = chain.mu_slip, p  # the reference loop reads friction and parameters from its module
+    try:
+        con = RefConstraint(chain.slip)
+        sols = []
+        for scale in (0.98 * lam, 1.02 * lam):
+            th, thd, xd = chain.entry
+            q0, qd0 = con.surface(th, scale * thd)
+            qd0[7] = scale * xd
+
+            def ev_fall(t, x):
+                return -x[9]
+            ev_fall.terminal = True
+            ev_fall.direction = -1.0
+
+            def ev_stick(t, x):
+                return x[16]
+            ev_stick.terminal = True
+            ev_stick.direction = -chain.slip_sign
+            sols.append(simulate_phase(con, q0, qd0, mode="S3", slip_sign=chain.slip_sign, t_max=0.5,
+                                       events=(ev_fall, ev_stick)))
+    finally:
+        ref.MU_SLIP, ref.P = saved
+    assert sols[0].t_events[1].size == 1  # below the boundary: thetadot reaches 0 in the slip
+    assert sols[1].t_events[1].size == 0  # above: no fall back in the slip phase (it sticks or ends the step)
+    assert sols[1].t_events[0].size + sols[1].t_events[2].size == 1

@@ -67,6 +67,8 @@ class HzdResult:
         How the recovery chain was built: ``chain`` (its phases), ``entry`` (a recorded
         double-stance slip), ``mu_slip`` and ``mu_slip_source``, ``grf_checked`` (bool) and
         ``grf_note``; written as ``recovery_*`` attributes.
+    chain : RecoveryChain or None
+        The chain evaluated (not stored in the file).
     """
 
     periodic: PoincareResult
@@ -78,6 +80,7 @@ class HzdResult:
     message: str = "ok"
     problems: tuple = field(default_factory=tuple)
     chain_info: dict = field(default_factory=dict)
+    chain: object = None
 
     def to_group(self) -> Group:
         """The ``/hzd`` group: attributes and ``portrait``/``sweep`` children with the issue's names."""
@@ -121,6 +124,10 @@ class HzdResult:
                 attrs["recovery_grf_checked"] = bool(info["grf_checked"])
                 if not info["grf_checked"]:
                     attrs["recovery_flag"] = str(info.get("grf_note", ""))
+        info = self.chain_info or {}
+        if "verdict_robust" in info:
+            attrs["verdict_robust"] = bool(info["verdict_robust"])
+            attrs["verdict_alternative"] = str(info.get("alternative", ""))
         items: dict = {}
         if self.measured is not None or self.predicted is not None:
             items["portrait"] = Group({

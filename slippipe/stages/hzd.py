@@ -65,10 +65,12 @@ class HzdParams(StageParams):
     mu_slip: float = param(0.1, help="Kinetic friction of the slippery floor (slip impact and phase).", min=0.0)
     mu_slip_static: float = param(0.25, help="Static friction of the slippery floor (stick test).", min=0.0)
     mu_floor: float = param(0.8, help="Friction of the dry floor (touchdowns and non-slip phases).", min=0.0)
-    invariant: str = param("positions", help="Hybrid invariance of the fitted gaits: 'positions' sets alpha_0 and "
+    invariant: str = param("make", help="Hybrid invariance of the fitted gaits: 'positions' sets alpha_0 and "
                            "theta+ from the pre-impact configuration and keeps the fitted start slope (the six "
-                           "impulsive joint torques of every impact cancel eta2+); 'make' also replaces alpha_1 "
-                           "(model.md §3); 'check' uses them as fitted and reports eta+.",
+                           "impulsive joint torques of every impact cancel eta2+); 'make' (model.md §3) also "
+                           "replaces alpha_1 (Westervelt, ankle impulses); 'check' uses them as fitted and reports "
+                           "eta+. With 'make' or 'positions' the other construction is run too and a verdict that "
+                           "differs between them is flagged (verdict_robust = False).",
                            choices=("positions", "make", "check"))
     mu_slip_source: str = param("measured", help="Kinetic friction of the slip: 'measured' = median |RCOF| of the "
                                 "sliding foot during the recorded slip (/slips, /kinetics; Coulomb: RCOF = mu), "
@@ -303,7 +305,8 @@ def _parse_range(text: str):
 
 
 def analyze(phases, p: BipedParams, params: HzdParams, *, measured=None, problems=None, constraints=None,
-            mu_slip_measured: float | None = None, grf_error_bw: float | None = None) -> HzdResult:
+            mu_slip_measured: float | None = None, grf_error_bw: float | None = None,
+            cross_check: bool = True) -> HzdResult:
     """The hzd analysis on gaits already read: periodic map, recovery chain, portraits, optional sweep.
 
     Parameters
@@ -325,6 +328,9 @@ def analyze(phases, p: BipedParams, params: HzdParams, *, measured=None, problem
         Kinetic friction measured during the recorded slip (:func:`measured_slip_friction`).
     grf_error_bw : float, optional
         Model ``F_n`` error on the recorded motion, body weights (validate's ``fn_rmse_bw_id_ss``).
+    cross_check : bool, default True
+        With ``invariant`` "make" or "positions", also run the other construction and flag a
+        verdict (periodic ``stable``, ``recovery``) that differs (``chain_info["verdict_robust"]``).
 
     Returns
     -------
@@ -425,8 +431,25 @@ def analyze(phases, p: BipedParams, params: HzdParams, *, measured=None, problem
                 problems.append(f"hzd: recovery chain not evaluated: {e}")
                 recovery = None
     msg = per.message if recovery is None else f"{per.message}; recovery: {recovery.message}"
+    if cross_check and params.invariant in ("make", "positions"):
+        other = "positions" if params.invariant == "make" else "make"
+        alt = analyze(phases, p, HzdParams(**{**params.__dict__, "invariant": other, "sweep": "none"}),
+                      constraints=constraints, mu_slip_measured=mu_slip_measured, grf_error_bw=grf_error_bw,
+                      problems=[], cross_check=False)
+        mine = (bool(per.stable), None if recovery is None else recovery.verdict)
+        theirs = (bool(alt.periodic.stable), None if alt.recovery is None else alt.recovery.verdict)
+        info["verdict_robust"] = mine == theirs
+        info["alternative"] = (f"invariant = {other!r}: stable = {theirs[0]}"
+                               + ("" if theirs[1] is None else f", recovery = {theirs[1]}")
+                               + ("" if alt.recovery is None or alt.recovery.success else
+                                  f" ({alt.recovery.failure_phase}: {alt.recovery.failure_event})"))
+        if mine != theirs:
+            problems.append(f"hzd: verdict not robust: with invariant = {params.invariant!r} stable = {mine[0]}"
+                            + ("" if mine[1] is None else f", recovery = {mine[1]}") + "; with "
+                            + info["alternative"] + " (the two hybrid-invariant constructions of the fitted "
+                            "constraints disagree; the data do not decide)")
     return HzdResult(per, recovery, measured, predicted, sweep, success=True, message=msg,
-                     problems=tuple(problems), chain_info=info)
+                     problems=tuple(problems), chain_info=info, chain=chain if s3 else None)
 
 
 def _recovery_chain(phases, i_s, s1, normal, p, params, *, constraints, mu_slip_measured, grf_error_bw, problems):
@@ -690,7 +713,7 @@ def sweep_recovery(model: Group, *, sweep: str = "xi2", value_range=None, n: int
         mu_meas = measured_slip_friction(slips, kinetics, body_weight_n=p.total_mass * p.gravity)
     result = analyze(phases, p, HzdParams(**{**params.__dict__, "sweep": sweep, "range": rng, "n": int(n)}),
                      constraints=model["constraints"], grf_error_bw=_grf_error(model), problems=problems,
-                     mu_slip_measured=mu_meas)
+                     mu_slip_measured=mu_meas, cross_check=False)
     if result.sweep is None:
         raise StageSkipped("hzd sweep: " + "; ".join(result.problems or ("no slip phase in /model",)))
     return result.sweep, sweep_table(result.sweep)
