@@ -2,6 +2,7 @@
 
 1. Public walks (one to a few gait cycles): ``ingest_file`` then ``apply_stages([... "validate"])``
    on the same file; both wall times, and validate seconds per second of trial.
+   The 30 s treadmill walk (added to the public set on 2026-12-15) gives the long-trial figure directly.
 2. A walk simulated by the model itself (8 single stances joined by impacts, about 2.2 s: the
    round-trip generator of tests/test_validate.py; its hand-made gait is not periodic and slows down
    after ~9 steps, so a true 10 s model walk is not available), validated from arrays; the time per
@@ -24,7 +25,8 @@ ROOT = Path(__file__).resolve().parents[1]
 PUBLIC = ROOT.parent / "shared" / "data" / "public"
 sys.path.insert(0, str(ROOT))
 
-WALKS = ["btkdata/PiG_Motion-FlatFoot-Full.c3d", "biomechzoo/HC002D06.c3d", "c3dorg/PlugInC3D.c3d"]
+WALKS = ["btkdata/PiG_Motion-FlatFoot-Full.c3d", "biomechzoo/HC002D06.c3d", "c3dorg/PlugInC3D.c3d",
+         "gaitkit/fukuchi_WBDS19walkT01.c3d"]  # the last: a real 30 s treadmill walk (31 double stances)
 
 
 def bench_public():
