@@ -20,6 +20,15 @@ keeps ``F_n > 0`` and ``|F_x| <= mu F_n``, and (iii) the final ``zeta-`` lies
 in the invariant region R of the normal gait (which must have a stable
 fixed point). Otherwise the first failing phase and its event are reported.
 
+Recorded slips (stage ``hzd`` on fitted constraints) may differ from Eq. 28 in
+two ways that the chain follows: a slip that begins in double stance (S4 is
+fully actuated, so the chain starts in S3 at the recorded toe-off state,
+``entry`` / :meth:`RecoveryChain.evaluate_entry`), and a stance that goes on
+without slip on other constraints after the slip stops (``continuation``; the
+momenta are continuous at the junction). ``grf_checks=False`` reports the force
+checks without letting them decide (constraints whose model GRF is not
+accurate enough).
+
 The paper's ``b_n`` (Eq. 7, "a constant vector related to M") is modelled as
 a velocity jump along the recovery surface at ``H_s^n``,
 ``b_n = q'_r(theta+) beta_b / I_r(theta+)``, so ``xi2+ = D_a (Delta qdot^- ) + beta_b``
