@@ -49,7 +49,7 @@ cutoffs well above the signal's bandwidth only (white) noise is removed and
 ``R`` falls on a straight line; its intercept ``a`` at ``f = 0`` estimates
 the noise RMS. The chosen cutoff is the lowest grid frequency with
 ``R(f) <= a``: the distortion of the signal then equals the noise that is
-let through. The line is fitted over ``0.2 fs .. 0.4 fs`` (20-40 Hz at
+let through (found by bisection on a 0.25 Hz grid). The line is fitted over ``0.2 fs .. 0.4 fs`` (20-40 Hz at
 100 Hz, well above the 6-10 Hz bandwidth of gait markers: Winter 2009
 §3.4.4.3). The residual of a marker is taken over its three coordinates
 together, so the cutoff does not change when the lab frame is turned. A
@@ -62,6 +62,7 @@ estimate are in the gap report (``cutoff_hz``, ``noise_rms``).
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -228,6 +229,11 @@ def design_cutoff_hz(cutoff_hz: float, *, fs_hz: float, order: int = 4, n_passes
 
 
 def _sos(cutoff_hz: float, fs_hz: float, order: int, n_passes: int) -> np.ndarray:
+    return _sos_cached(float(cutoff_hz), float(fs_hz), int(order), int(n_passes)).copy()
+
+
+@functools.lru_cache(maxsize=512)
+def _sos_cached(cutoff_hz: float, fs_hz: float, order: int, n_passes: int) -> np.ndarray:
     fd = design_cutoff_hz(cutoff_hz, fs_hz=fs_hz, order=order, n_passes=n_passes)
     return butter(order // 2, fd, btype="low", fs=fs_hz, output="sos")
 
@@ -318,7 +324,8 @@ class ResidualCutoff:
         Where the residual meets the intercept before clipping, Hz (NaN if it
         does not within the bounds' grid).
     frequencies_hz, residuals : ndarray
-        The residual curve ``R(f)`` on the grid (same unit as the signal).
+        The residual ``R(f)`` where it was evaluated: the grid points the
+        search visited and the noise-line fit (same unit as the signal).
     fit_range_hz : tuple of float
         Frequencies over which the noise line was fitted, Hz.
     success : bool
@@ -353,8 +360,9 @@ def estimate_cutoff_residual(data: np.ndarray, *, fs_hz: float, order: int = 4,
     components, with ``x_f`` the zero-lag filter of :func:`lowpass` at ``f``.
     A straight line is fitted to ``R`` over ``fit_range_frac * fs_hz``; its
     intercept ``a`` is the noise RMS. The cutoff is the lowest grid frequency
-    in ``bounds_hz`` with ``R(f) <= a`` (Winter 2009, §3.4.4.3), or the upper
-    bound when ``R`` stays above ``a`` there.
+    in ``bounds_hz`` with ``R(f) <= a`` (Winter 2009, §3.4.4.3), found by
+    bisection (``R`` falls as ``f`` rises), or the upper bound when ``R``
+    stays above ``a`` there.
 
     Parameters
     ----------
@@ -405,10 +413,28 @@ def estimate_cutoff_residual(data: np.ndarray, *, fs_hz: float, order: int = 4,
         return ResidualCutoff(nan, nan, nan, fit_f, r_fit, (f0, f1), False,
                               "too few samples between gaps to filter")
     slope, intercept = np.polyfit(fit_f, r_fit, 1)
-    r_grid = np.array([resid(f) for f in grid])
-    below = np.flatnonzero(r_grid <= intercept)
-    freqs = np.concatenate([grid, fit_f])
-    res = np.concatenate([r_grid, r_fit])
+    # R(f) falls as f rises (less is filtered away): the lowest grid frequency with R <= a by bisection
+    cache: dict[int, float] = {}
+
+    def r_at(i):
+        if i not in cache:
+            cache[i] = resid(grid[i])
+        return cache[i]
+
+    lo_i, hi_i = 0, grid.size - 1
+    if grid.size == 0 or r_at(hi_i) > intercept:
+        below = np.array([], dtype=int)
+    else:
+        while lo_i < hi_i:
+            mid = (lo_i + hi_i) // 2
+            if r_at(mid) <= intercept:
+                hi_i = mid
+            else:
+                lo_i = mid + 1
+        below = np.array([lo_i])
+    idx = np.array(sorted(cache), dtype=int)
+    freqs = np.concatenate([grid[idx], fit_f])
+    res = np.concatenate([np.array([cache[i] for i in idx]), r_fit])
     if not intercept > 0:
         return ResidualCutoff(nan, float(intercept), nan, freqs, res, (f0, f1), False,
                               f"noise line has a non-positive intercept ({intercept:.3g}): no noise estimate")
