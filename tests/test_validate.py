@@ -98,6 +98,9 @@ def test_round_trip_normal_walk():
     # GRF: the template's impacts leave 5 BW transients that decay in 20 ms; a re-simulation that lands
     # a few ms off them gives 0.2 BW RMSE (measured 0.21; issue goal 0.02 not reached, see docs/validate.md)
     assert v.metrics["fn_rmse_bw"] < 0.3 and v.metrics["fx_rmse_bw"] < 0.1
+    # compared through impulses over tenths of each phase, both feet (every sample counted): measured 0.021 BW,
+    # against the issue's 0.02 BW (just missed: the re-simulated phases also run 5 % long, duration ratio 1.05)
+    assert v.metrics["fn_window_rmse_bw"] < 0.03
     assert v.metrics["fn_r"] > 0.9
     # the model's inverse dynamics of its own sampled trajectory gives its own forces back
     assert v.metrics["fn_rmse_bw_id"] < 0.05

@@ -261,5 +261,6 @@ def summarize(groups: dict) -> dict:
     m = g["metrics"].attrs
     keys = ("status", "completed_fraction", "ss_completed_fraction_ok", "q_mean_rmse_deg", "q1_rmse_time_deg",
             "duration_ratio", "fn_rmse_bw", "fn_r", "fn_rmse_bw_id", "fn_r_id", "fn_rmse_bw_com", "fn_r_com",
+            "fn_window_rmse_bw",
             "fx_rmse_bw", "rcof_peak_error", "slip_distance_error_m", "failure")
     return {k: m.get(k) for k in keys}

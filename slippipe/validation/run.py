@@ -613,6 +613,7 @@ class Validation:
             "q1_rmse_time_deg": m["q1_rmse_time_deg"], "duration_ratio": m["duration_ratio"],
             "fn_rmse_bw": m["fn_rmse_bw"], "fn_r": m["fn_r"], "fn_rmse_bw_id": m["fn_rmse_bw_id"],
             "fn_r_id": m["fn_r_id"], "fn_rmse_bw_com": m["fn_rmse_bw_com"], "fn_r_com": m["fn_r_com"],
+            "fn_window_rmse_bw": m["fn_window_rmse_bw"],
             "fx_rmse_bw": m["fx_rmse_bw"], "rcof_peak_error": m["rcof_peak_error"],
             "slip_distance_error_m": m["slip_distance_error_m"], "failure": m["failure"],
         }
@@ -920,6 +921,33 @@ def validate_trial(data: TrialData, subject: SubjectModel, options: ValidateOpti
     else:
         fn_com = fn_r_com = float("nan")
 
+    # --- impulses over tenths of each simulated phase (recorded clock): the mean F_n over each window, model
+    # against plates, for both feet; every sample is in a window, and an impact transient a few ms off in time
+    # is compared through its impulse instead of sample by sample
+    from scipy.integrate import trapezoid as _trapz
+
+    win_err = []
+    for nm in names_in_order:
+        rows = phase_rows[nm]
+        if rows.size < 3:
+            continue
+        spec = spec_by_name[nm]
+        other = "left" if spec.stance_side == "right" else "right"
+        tt = t_rec[rows]
+        edges = np.linspace(tt[0], tt[-1], 11)
+        for side, col in ((spec.stance_side, 1), (other, 3)):
+            if side not in data.grf:
+                continue
+            tg, _, fn_p = (np.asarray(a, dtype=float) for a in data.grf[side])
+            for a, b in zip(edges[:-1], edges[1:]):
+                g = np.linspace(a, b, 33)
+                meas = np.interp(g, tg, fn_p, left=np.nan, right=np.nan)
+                if b <= a or not np.all(np.isfinite(meas)):
+                    continue
+                model = np.interp(g, tt, predicted["grf"][rows, col])
+                win_err.append(float(_trapz(model - meas, g)) / (b - a) / weight)
+    fn_window = float(np.sqrt(np.mean(np.square(win_err)))) if win_err else float("nan")
+
     # --- RCOF over early stance (strike to 25 % of the plate contact), per plate contact
     rcof_err, rcof_rows = [], []
     for s, (tg, fx, fn) in data.grf.items():
@@ -995,7 +1023,7 @@ def validate_trial(data: TrialData, subject: SubjectModel, options: ValidateOpti
         "fn_rmse_bw_id": fn_id, "fn_r_id": fn_r_id, "fx_rmse_bw_id": fx_id, "fx_r_id": fx_r_id,
         "fn_rmse_bw_ss": fn_ss, "fn_r_ss": fn_r_ss, "fn_rmse_bw_id_ss": fn_id_ss, "fn_r_id_ss": fn_r_id_ss,
         "fn_rmse_bw_all": fn_all, "fn_r_all": fn_r_all,
-        "fn_rmse_bw_com": fn_com, "fn_r_com": fn_r_com,
+        "fn_rmse_bw_com": fn_com, "fn_r_com": fn_r_com, "fn_window_rmse_bw": fn_window,
         "rcof_peak_error": float(np.mean(rcof_err)) if rcof_err else float("nan"),
         "rcof": {"contacts": rcof_rows},
         "slip_distance_error_m": float(np.mean(slip_err)) if slip_err else float("nan"),
