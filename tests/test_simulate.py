@@ -352,10 +352,10 @@ def test_walk_trailing_foot_unloads_before_it_lifts():
         n += 1
         mg = 9.81 * sum(tr["model_parameters"][k] * (1 if k == "hat_mass" else 2)
                         for k in ("hat_mass", "thigh_mass", "shank_mass", "foot_mass"))
-        # in the last motion frame before toe-off the foot carries under 40 % of body weight (measured about
-        # 32 %: the weight transfer is a least-squares trade against the trailing knee's tracking, see
-        # hybrid.LOAD_SIGMA_FRACTION; without it 65-80 %)
-        assert np.all(f[before, 1][-1:] < 0.40 * mg), (e, f[before, 1])
+        # in the last motion frame before toe-off the foot carries under 15 % of body weight (measured 3-10 %:
+        # the weight transfer is a least-squares trade against the trailing knee's tracking, see
+        # hybrid.LOAD_SIGMA_FRACTION; with a constant force scale 30 %, without weight transfer 65-80 %)
+        assert np.all(f[before, 1][-1:] < 0.15 * mg), (e, f[before, 1])
     assert n >= 3
 
 

@@ -35,9 +35,10 @@ the body collapses until the hip has dropped ``HARNESS_DROP_M`` (the safety harn
 which ends the recording.
 
 Mode switches: touchdown when the swing clearance reaches 0 while the swing
-contact point moves down, in the second half of the step (phase s > 0.5); a sticking foot slides when its friction margin
-``mu F_n - |F_x|`` reaches 0 (``s = -sign F_x``); a sliding foot is tested
-with :func:`~slippipe.model.stick_test` when its slip velocity reaches 0.
+contact point moves down, in the second half of the step (phase s > 0.5); a
+sticking foot slides when its friction margin ``mu F_n - |F_x|`` reaches 0
+(``s = -sign F_x``); a sliding foot is tested with
+:func:`~slippipe.model.stick_test` when its slip velocity reaches 0.
 Events are located by bisection of the RK4 step to 1e-9 of a step.
 """
 
@@ -190,6 +191,8 @@ DS_OUTPUTS = (0, 1, 2, 4, 6)
 #: Weight transfer in double stance: scale of the trailing normal-force error (fraction of body weight) and
 #: of the trailing-knee acceleration error (rad/s^2) in the least-squares trade-off of ``_Plant._control``.
 LOAD_SIGMA_FRACTION = 0.05
+#: ... shrinking to this fraction of it at the end of the template double stance.
+LOAD_SIGMA_END = 0.1
 KNEE_SIGMA_RAD_S2 = 20.0
 #: Joint strength: every joint torque saturates at this limit times body mass, N*m/kg (peak isometric
 #: hip and knee extension torques of adults are about 2.5-4 N*m/kg; the closed-loop walk needs at most
@@ -353,12 +356,14 @@ _H0[:, 1:7] = np.eye(6)
 
 
 class _Plant:
-    def __init__(self, p: BipedParams, vc: VirtualConstraints, kp: float, kd: float, load_transfer: bool = True):
+    def __init__(self, p: BipedParams, vc: VirtualConstraints, kp: float, kd: float, load_transfer: bool = True,
+                 load_sigma_end: float = None):
         self.p = p
         self.vc = vc
         self.kp = kp
         self.kd = kd
         self.load_transfer = load_transfer
+        self.load_sigma_end = LOAD_SIGMA_END if load_sigma_end is None else float(load_sigma_end)
         self.u_max = TORQUE_LIMIT_NM_PER_KG * p.total_mass
         self.collapsed = False
         self._memo = None
@@ -437,8 +442,9 @@ class _Plant:
                 # weight transfer: along the torque direction that moves only the trailing knee (q5 in
                 # leading-leg labels; orthogonal to the internal-force direction n) trade the knee's tracking
                 # against a smooth ramp of the trailing foot's normal force from its post-impact value to zero
-                # at the end of the template double stance (least squares, scales LOAD_SIGMA_N and
-                # KNEE_SIGMA_RAD_S2), so that the foot unloads gradually and lifts by the force guard
+                # at the end of the template double stance (least squares, scales LOAD_SIGMA_FRACTION,
+                # LOAD_SIGMA_END and KNEE_SIGMA_RAD_S2), so that the foot unloads gradually and lifts by the
+                # force guard
                 F5 = f0 + Fu @ u_p
                 if m.fn0 is None:
                     m.fn0 = float(F5[3])
@@ -446,9 +452,14 @@ class _Plant:
                 k = _perp(Q4[:, 4:], n)
                 x_ds = (t - m.t_td) / vc.double_stance_s
                 target = max(m.fn0, 0.0) * (1.0 - x_ds * x_ds)  # crosses zero with a finite slope at T_ds
-                dF = float((Fu @ k)[3]) / (LOAD_SIGMA_FRACTION * self.p.total_mass * self.p.gravity)
+                # the force scale tightens towards toe-off (x^4), so that the foot is nearly unloaded when it lifts
+                # while the knee tracks its reference through most of double stance
+                end = self.load_sigma_end
+                sigma = LOAD_SIGMA_FRACTION * max(end, 1.0 - (1.0 - end) * x_ds**4)
+                sigma *= self.p.total_mass * self.p.gravity
+                dF = float((Fu @ k)[3]) / sigma
                 da = float((M5 @ k)[3]) / KNEE_SIGMA_RAD_S2
-                r_f = (target - float(F5[3])) / (LOAD_SIGMA_FRACTION * self.p.total_mass * self.p.gravity)
+                r_f = (target - float(F5[3])) / sigma
                 if dF * dF + da * da > 1e-18:
                     u_p = u_p + (dF * r_f / (dF * dF + da * da)) * k
             # share the tangential load between the feet in proportion to their normal loads (equal RCOF)
@@ -548,7 +559,7 @@ def _rk4(plant, t, x, h, m):
 
 def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *, floor: Floor, duration_s: float,
                     dt_s: float = 1e-3, kp: float = 400.0, kd: float = 40.0, fall_hip_height_m: float | None = None,
-                    start_side: str = "right") -> HybridLog:
+                    start_side: str = "right", load_sigma_end: float | None = None) -> HybridLog:
     """Run the closed loop from the template's touchdown state.
 
     Parameters
@@ -571,6 +582,10 @@ def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *,
         A fall is declared when the hip drops below this height (default 0.6 of the leg length).
     start_side : {"right", "left"}, default "right"
         Stance leg of the first double stance.
+    load_sigma_end : float, optional
+        Weight transfer: the trailing foot's force scale at the end of double
+        stance as a fraction of ``LOAD_SIGMA_FRACTION`` (default
+        ``LOAD_SIGMA_END``; 1 keeps it constant, a gentler transfer).
 
     Returns
     -------
@@ -579,7 +594,7 @@ def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *,
         (time, reason, contact mode, touchdowns so far, hip height) and, at
         the end of the collapse, a ``harness_catch`` event.
     """
-    plant = _Plant(p, vc, kp, kd)
+    plant = _Plant(p, vc, kp, kd, load_sigma_end=load_sigma_end)
     leg = p.thigh_length + p.shank_length
     fall_h = 0.6 * leg if fall_hip_height_m is None else fall_hip_height_m
     # initial state: template touchdown, double stance (velocity from the template's differences)

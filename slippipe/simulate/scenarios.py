@@ -11,7 +11,7 @@ import numpy as np
 
 from ..errors import SlippipeError
 from ..model import BipedParams, contact_vectors, from_height_mass
-from .hybrid import Floor, HybridLog, build_constraints, simulate_hybrid
+from .hybrid import LOAD_SIGMA_END, Floor, HybridLog, build_constraints, simulate_hybrid
 from .record import (
     ANKLE_WIDTH,
     MARKER_RADIUS,
@@ -210,21 +210,34 @@ def simulate_trial(scenario: str, out_dir, *, height_m: float = 1.75, mass_kg: f
             duration = (n_steps + 1.5) * tp.step_time_s * 1.12
     else:
         duration = (max(n_steps, slip_step + 3) + 1.0) * tp.step_time_s * 1.12
-    if scenario in ("slip-recovery", "slip-fall"):
-        probe = _simulate_cached(p, vc, tp, floor, (slip_step + 0.5) * tp.step_time_s * 1.15, dt, design)
-        strikes = [e for e in probe.events if e["kind"] == "foot_strike"]
-        if len(strikes) < slip_step:
+    # weight transfer: the firm one (the trailing foot nearly unloaded at toe-off) unless the closed loop does
+    # not sustain it for this subject (the walk does not complete, or the dry walk before the slip falls);
+    # then the gentler, constant one. The choice never looks at the slip's outcome.
+    tried = []
+    for sigma_end in (LOAD_SIGMA_END, 1.0):
+        tried.append(sigma_end)
+        if scenario in ("slip-recovery", "slip-fall"):
+            probe = _simulate_cached(p, vc, tp, Floor(mu=_DRY_MU), (slip_step + 0.5) * tp.step_time_s * 1.15, dt,
+                                     design, sigma_end)
+            strikes = [e for e in probe.events if e["kind"] == "foot_strike"]
+            if len(strikes) < slip_step or probe.outcome != "completed":
+                continue
+            x_td = strikes[slip_step - 1]["x_contact_m"]
+            if scenario == "slip-recovery":
+                # the heel lands in the lubricated regime; once the foot stops, the squeezed-out film leaves
+                # the dry coefficient (see hybrid.Floor)
+                floor = Floor(mu=_DRY_MU, patches=((x_td - 0.06, x_td + 0.20, mu_slip, _DRY_MU),))
+            else:  # a long patch that stays slippery: the slip does not stop
+                floor = Floor(mu=_DRY_MU, patches=((x_td - 0.06, x_td + 2.0, mu_slip, mu_slip),))
+            log = _simulate_cached(p, vc, tp, floor, duration, dt, design, sigma_end)
+            break
+        log = _simulate_cached(p, vc, tp, floor, duration, dt, design, sigma_end)
+        if log.outcome == "completed":
+            break
+    else:
+        if scenario != "walk":
             raise SimulationError(f"slip_step: the walk did not reach touchdown {slip_step} ({probe.message}).")
-        x_td = strikes[slip_step - 1]["x_contact_m"]
-        if scenario == "slip-recovery":
-            # the heel lands in the lubricated regime; once the foot stops, the squeezed-out film leaves
-            # the dry coefficient (see hybrid.Floor)
-            floor = Floor(mu=_DRY_MU, patches=((x_td - 0.06, x_td + 0.20, mu_slip, _DRY_MU),))
-        else:  # a long patch that stays slippery: the slip does not stop
-            floor = Floor(mu=_DRY_MU, patches=((x_td - 0.06, x_td + 2.0, mu_slip, mu_slip),))
-    elif scenario == "skating":
-        floor = Floor(mu=_DRY_MU, patches=((-math.inf, math.inf, mu_slip, mu_slip),))
-    log = _simulate_cached(p, vc, tp, floor, duration, dt, design)
+    controller = {"weight_transfer_force_scale_end": sigma_end, "tried": tried}
     if scenario == "walk" and log.outcome != "completed":
         raise SimulationError(f"walk: the closed loop did not complete for these options ({log.message}); "
                               "try a height nearer 1.75 m")
@@ -240,19 +253,19 @@ def simulate_trial(scenario: str, out_dir, *, height_m: float = 1.75, mass_kg: f
                                      soft_tissue_m=soft_tissue_m, n_gaps=n_gaps, force_noise_n=force_noise_n,
                                      shoe_noise_n=shoe_noise_n, dropped_packets=dropped_packets, seed=seed),
                         clock_offset_s=clock_offset_s, clock_drift_ppm=clock_drift_ppm, subject=subject, run=run,
-                        slip_step=slip_step)
+                        slip_step=slip_step, controller=controller)
 
 
 _CACHE: dict = {}
 
 
-def _simulate_cached(p, vc, tp, floor, duration, dt, design) -> HybridLog:
+def _simulate_cached(p, vc, tp, floor, duration, dt, design, sigma_end) -> HybridLog:
     """simulate_hybrid, memoized in this process (the simulation is deterministic; noise comes later)."""
-    key = (tuple(p.to_array()), design, floor, round(duration, 9), dt)
+    key = (tuple(p.to_array()), design, floor, round(duration, 9), dt, sigma_end)
     if key not in _CACHE:
         if len(_CACHE) > 8:
             _CACHE.clear()
-        _CACHE[key] = simulate_hybrid(p, vc, tp, floor=floor, duration_s=duration, dt_s=dt)
+        _CACHE[key] = simulate_hybrid(p, vc, tp, floor=floor, duration_s=duration, dt_s=dt, load_sigma_end=sigma_end)
     return _CACHE[key]
 
 
@@ -277,7 +290,7 @@ def _r(a, nd=6):
 
 
 def _write_trial(scenario, out_dir: Path, *, p, tp, log: HybridLog, floor, rng, design, options, clock_offset_s,
-                 clock_drift_ppm, subject, run, slip_step):
+                 clock_drift_ppm, subject, run, slip_step, controller):
     from ..io.forcelog import write_forcelog
 
     task = scenario.replace("-", "")
@@ -446,6 +459,7 @@ def _write_trial(scenario, out_dir: Path, *, p, tp, log: HybridLog, floor, rng, 
                                                   "seed": options["seed"], "truth": truth_path.name}})
 
     truth = _truth(scenario, p=p, tp=tp, log=log, floor=floor, design=design, options=options, frames=frames,
+                   controller=controller,
                    t_cap0=t_cap0, offset=offset, drift_ppm=drift_ppm, plates=plates, layout=layout, fforces=fforces,
                    x_offset=x_offset, n_log=n_log, dropped=int((~keep).sum()), c3d_name=c3d_path.name,
                    log_name=log_path.name)
@@ -524,8 +538,8 @@ def _scalar(group, name, desc, value, dtype):
                     bytes=np.array(value, dtype=dtype).tobytes(), dimensions=[])
 
 
-def _truth(scenario, *, p, tp, log, floor, design, options, frames, t_cap0, offset, drift_ppm, plates, layout,
-           fforces, x_offset, n_log, dropped, c3d_name, log_name):
+def _truth(scenario, *, p, tp, log, floor, design, options, frames, controller, t_cap0, offset, drift_ppm, plates,
+           layout, fforces, x_offset, n_log, dropped, c3d_name, log_name):
     t_all = log.time
     tm = lambda t: float(t - t_cap0)  # noqa: E731  sim time -> mocap time
     t_lo, t_hi = t_all[frames[0]], t_all[frames[-1]]
@@ -617,6 +631,7 @@ def _truth(scenario, *, p, tp, log, floor, design, options, frames, t_cap0, offs
         "outcome_message": log.message,
         "model_parameters": p.to_dict(),
         "foot_circle": {"radius_m": p.foot_radius, "centre_model_foot_frame_m": [p.foot_centre_x, p.foot_centre_y]},
+        "controller": controller,
         "template": {"speed_m_s": design.speed_m_s, "step_length_m": tp.step_length_m,
                      "step_time_s": tp.step_time_s, "double_stance_s": tp.double_stance_s},
         "gait": {"speed_m_s": round(speed, 4), "cycle_s": round(cycle, 4),
