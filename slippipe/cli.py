@@ -442,6 +442,8 @@ def hzd(path, force, as_json, config_file, **stage_kwargs):
         if "model" in t.stale:
             raise SlippipeError(f"{path}: /model: stale ({t.stale['model']}). Run `slippipe validate --force`.")
         model = t.group("model")
+        slips = t.group("slips") if t.has("slips") else None        # the measured slip friction
+        kinetics = t.group("kinetics") if t.has("kinetics") else None
         with h5py.File(path) as f:
             exists = "hzd/sweep" in f
     if exists and not force:
@@ -454,7 +456,8 @@ def hzd(path, force, as_json, config_file, **stage_kwargs):
             value_range = ()
         if len(value_range) != 2:
             raise click.UsageError(f"--range: {params.range!r} is not two numbers 'A B'.")
-    result, group = sweep_recovery(model, sweep=params.sweep, value_range=value_range, n=params.n, params=params)
+    result, group = sweep_recovery(model, sweep=params.sweep, value_range=value_range, n=params.n, params=params,
+                                   slips=slips, kinetics=kinetics)
     write_groups(path, {"hzd/sweep": group}, force=True)
     cols = group.columns if hasattr(group, "columns") else {k: v.data for k, v in group.items.items()}
     values = np.asarray(cols["value"], dtype=float)
