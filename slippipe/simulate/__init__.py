@@ -19,7 +19,7 @@ would record is then synthesized from the simulated state (:mod:`.record`):
   frame, events, slips (onset, end, model-consistent distance), contact
   forces, the clock offset and drift.
 
-Scenarios (:data:`SCENARIOS`): ``walk`` (1.19 m/s, 27.9 % double stance, symmetric; ``duration_s`` gives
+Scenarios (:data:`SCENARIOS`): ``walk`` (1.19 m/s, 28.0 % double stance, symmetric; ``duration_s`` gives
 trials of 20 s and more for the clock-drift check), ``slip-recovery`` (S1 -> S4 -> S3 -> S1), ``slip-fall``
 (a failed recovery: the subject's joint strength is exceeded, the body collapses and is recorded until the
 safety harness catches it) and ``skating``, which is refused with its reason (the walking controller has no

@@ -37,9 +37,9 @@ SCENARIOS = {
 
 #: Template design of each scenario at the paper's subject (1.75 m). The template is kinematic; the closed
 #: loop walks slower than it (impact losses, zero dynamics of single stance), so its speed and double-stance
-#: fraction are chosen so that the *measured* walk has the paper's figures: walk 1.19 m/s, 27.9 % double
+#: fraction are chosen so that the *measured* walk has the paper's figures: walk 1.19 m/s, 28.0 % double
 #: stance, left and right steps within 1 ms (2026-12-15). The slip scenarios use a slightly slower design
-#: (1.16 m/s, 24.9 %) whose recovery from the mu 0.05 slip stays within the subject's joint strength (the
+#: whose recovery from the mu 0.05 slip stays within the subject's joint strength (the
 #: walk design's recovery needs more, see hybrid.TORQUE_LIMIT_NM_PER_KG). Speeds scale with sqrt(height/1.75)
 #: (the same Froude number for every subject).
 _DESIGNS = {
@@ -51,7 +51,7 @@ _DESIGNS = {
 #: Why the skating scenario is refused (measured 2026-12-15; raw/README.md, "Skating").
 SKATING_REFUSAL = (
     "skating: not generated: the simulator has only the walking controller, which needs a friction "
-    "coefficient of up to 0.36 under a loaded foot and fails within the first step on a uniform floor of "
+    "coefficient of up to 0.5 under a loaded foot and fails within the first step on a uniform floor of "
     "mu 0.05 to 0.4; a periodic slip gait needs its own gait profile (the paper's alpha_s, whose coefficients "
     "are not published). The measurements are in raw/README.md, section Skating."
 )
