@@ -48,12 +48,6 @@ def _filter_cutoff_method(f) -> str:
     return str(json.loads(f["kinematics"].attrs["params"])["filter"].get("cutoff_method", "fixed"))
 
 
-def _shoe_events_at_frame_rate(f) -> bool:
-    rate = json.loads(f["events"].attrs["shoe_events_detected_at"]) if "shoe_events_detected_at" in \
-        f["events"].attrs else {}
-    return not rate or "frames" in rate.values()
-
-
 def _always(f) -> bool:
     return True
 
@@ -65,37 +59,34 @@ def _foot_frame_origin_on_shank(f) -> bool:
 
 KNOWN_MISSES = {
     # with the fixed 6 Hz marker filter; Winter's residual analysis per marker (FilterParams(cutoff_hz="residual"))
-    # gives q1..q7 0.41 0.68 0.40 0.40 0.67 0.42 0.40 deg on sim01
+    # gives q1..q7 0.41 0.68 0.40 0.40 0.66 0.41 0.40 deg on sim01
     ("q", "sub-sim01_ses-01_task-walk_run-01"):
-        ("q5 (swing knee) RMSE 1.15 deg > 1 deg with the fixed 6 Hz filter (q1..q7: 0.49 0.80 0.44 0.66 1.15 0.60 "
+        ("q5 (swing knee) RMSE 1.14 deg > 1 deg with the fixed 6 Hz filter (q1..q7: 0.49 0.81 0.44 0.66 1.14 0.60 "
          "0.51)", lambda f: _filter_cutoff_method(f) == "fixed"),
-    # 6 Hz filter: q1..q7 0.34 1.00 1.17 1.33 1.49 0.88 0.60 deg; with the residual filter 0.33 1.00 1.17 1.18
+    # 6 Hz filter: q1..q7 0.34 1.00 1.17 1.34 1.50 0.88 0.60 deg; with the residual filter 0.33 1.01 1.17 1.18
     # 1.06 0.67 0.55: q2..q5 are then a constant bias.
     # The 2 mm (s.d.) static skin offsets of the pelvis markers put the Harrington hip centre 4.3 mm behind the
     # model's hip (measured against the same trial without offsets), which tilts both thighs by +0.7 deg and
     # the HAT by -0.5 deg. No regression hip centre can see a static offset of the ASIS/PSIS markers; the
-    # functional centre (KinematicsParams(hip_centre="functional")) gives 0.33 0.49 0.25 0.28 0.53 0.67 0.55 here
+    # functional centre (KinematicsParams(hip_centre="functional")) gives 0.33 0.49 0.26 0.29 0.54 0.67 0.55 here
     # but lands 26-174 mm from the regression on 7 of the 12 sides of the public PiG walks, so it is not the
     # default.
     ("q", "sub-sim02_ses-01_task-sliprecovery_run-01"):
-        ("q2..q5 RMSE 1.00, 1.17, 1.33, 1.49 deg (residual filter: 1.00, 1.17, 1.18, 1.06) >= 1 deg: constant bias of "
+        ("q2..q5 RMSE 1.00, 1.17, 1.34, 1.50 deg (residual filter: 1.01, 1.17, 1.18, 1.06) >= 1 deg: constant bias of "
          "the regression hip centre from the pelvis markers' static skin offsets (mid-hip 4.3 mm behind the "
          "model's)", _always),
-    ("events", "sub-sim01_ses-01_task-walk_run-01"):
-        ("shoe-based left foot off 10.0 ms late at 0.490 s and 11.5 ms at 2.509 s: threshold on the 40 Hz-filtered "
-         "100 Hz shoe force, which rings at the model's abrupt unloading (at the log's rate: within 2.0 ms)",
-         _shoe_events_at_frame_rate),
-    ("events", "sub-sim02_ses-01_task-sliprecovery_run-01"):
-        ("shoe-based left foot off 12.5 ms late at 0.508 s (at the log's rate: within 1.8 ms)",
-         _shoe_events_at_frame_rate),
+    # (events: on the trials of f791925 the generator released the trailing foot at about 400 N and the shoe
+    # force resampled at 100 Hz rang, so the frame-rate detection put left offs 10.0-12.5 ms late; the current
+    # trials unload gradually and it is within 7.5 ms. /forces/<foot>/contact_events at the log's rate: within
+    # 2.0 ms on both.)
     # the foot frame's origin is the ankle marker's centre, which rides on the shank: a static offset of it
     # turns with the ankle angle inside the foot frame (slippipe.gait.kinetics.foot_fixed_ankle). With the
-    # foot-fixed origin and the residual filter: 0.2213 / 0.2186 (sim01), 0.2197 / 0.2196 (sim02)
+    # foot-fixed origin and the residual filter: 0.2216 / 0.2190 (sim01), 0.2203 / 0.2199 (sim02)
     ("circle", "sub-sim01_ses-01_task-walk_run-01"):
-        ("plate circle fit: left 0.2117 m, right 0.2226 m (truth 0.22 m): foot-frame origin on the shank-borne "
+        ("plate circle fit: left 0.2118 m, right 0.2220 m (truth 0.22 m): foot-frame origin on the shank-borne "
          "ankle estimate", _foot_frame_origin_on_shank),
     ("circle", "sub-sim02_ses-01_task-sliprecovery_run-01"):
-        ("plate circle fit: left (slipping foot) 0.2406 m, right 0.2214 m (truth 0.22 m): foot-frame origin on the "
+        ("plate circle fit: left (slipping foot) 0.2395 m, right 0.2220 m (truth 0.22 m): foot-frame origin on the "
          "shank-borne ankle estimate, and the 6 Hz filter", _foot_frame_origin_on_shank),
     # validate's HZD stage on the regenerated trials (f791925): with the 6 Hz filter the slip is not found (see
     # the slip entry), so no recovery chain is built; on the residual-filtered trial the slip is found but the
@@ -105,12 +96,12 @@ KNOWN_MISSES = {
     ("hzd", "sub-sim02_ses-01_task-sliprecovery_run-01"):
         ("HZD: no recovery chain (6 Hz: slip not detected; residual filter: no admissible fixed point of the "
          "periodic gait); truth recovered", _always),
-    # the slip of the regenerated sim02 is 3.08 cm long, at the detector's 3 cm minimum (EventParams.min_distance_m,
-    # the microslip limit); the 6 Hz filter's x_s gives 2.89 cm, so it is not reported; with the residual filter
-    # 3.05 cm, onset +3.7 ms
+    # the slip of the regenerated sim02 is 3.04 cm long, at the detector's 3 cm minimum (EventParams.min_distance_m,
+    # the microslip limit); the 6 Hz filter's x_s gives 2.87 cm, so it is not reported; with the residual filter
+    # 3.04 cm, onset +2.6 ms
     ("slip", "sub-sim02_ses-01_task-sliprecovery_run-01"):
-        ("left slip at 0.896 s (3.08 cm) not detected: its 6 Hz-filtered x_s distance is 2.89 cm < the 3 cm "
-         "minimum", lambda f: _filter_cutoff_method(f) == "fixed"),
+        ("left slip at 0.887 s (3.04 cm) not detected: its 6 Hz-filtered x_s distance is 2.87 cm < the 3 cm minimum",
+         lambda f: _filter_cutoff_method(f) == "fixed"),
 }
 
 
