@@ -228,3 +228,18 @@ def test_clean_markers_residual_report_and_params():
         FilterParams(cutoff_hz="resid")
     with pytest.raises(FilterParameterError, match="residual_bounds_hz"):
         FilterParams(cutoff_hz="residual", residual_bounds_hz=(10.0, 5.0))
+
+
+def test_residual_cutoff_on_already_smoothed_markers_is_the_upper_bound():
+    """Markers a lab's software has already smoothed carry no white noise: the noise line's intercept is ~0 (or
+    below), and the analysis must not invent a noise level: the least smoothing (the upper bound) is used."""
+    from slippipe.methods.filtering import estimate_cutoff_residual
+
+    _, truth, _ = _fast_marker()
+    smooth = lowpass(truth, cutoff_hz=10.0, fs_hz=FS)
+    rc = estimate_cutoff_residual(smooth, fs_hz=FS, bounds_hz=(4.0, 15.0))
+    # m: nothing to remove above 20 Hz; the line through the falling tail of a smooth signal meets 0 Hz at 0.02 mm
+    assert rc.noise_rms < 5e-5
+    assert rc.cutoff_hz == 15.0
+    _, rep = clean_markers(smooth[:, None, :], ["M"], fs_hz=FS, params=FilterParams(cutoff_hz="residual"))
+    assert rep.to_pandas()["cutoff_hz"].iloc[0] == 15.0

@@ -283,8 +283,9 @@ def _assert_sagittal_equal(a, b):
         assert ta[k] == tb[k] or (np.isnan(ta[k]) and np.isnan(tb[k])), k
 
 
+@pytest.mark.parametrize("options", [(8.0, "harrington"), ("residual", "functional")])
 @pytest.mark.parametrize("through_file", [False, True])
-def test_sagittal_group_round_trip_exact(through_file, tmp_path):
+def test_sagittal_group_round_trip_exact(through_file, options, tmp_path):
     """Sagittal.from_group(to_group()) is exact to float64, in memory and through the HDF5 writer/reader."""
     from slippipe.gait.events import compute_events
     from slippipe.gait.sagittal import Sagittal
@@ -293,7 +294,9 @@ def test_sagittal_group_round_trip_exact(through_file, tmp_path):
     markers = build_markers(random_betas(n, seed=7))
     markers["LKNE"][5:9] = np.nan  # a gap: NaN must round-trip too
     trial = make_trial(markers)
-    sag = compute_sagittal(trial, params=KinematicsParams(filter=FilterParams(cutoff_hz=8.0, max_gap=3)))
+    cutoff, hip = options
+    sag = compute_sagittal(trial, params=KinematicsParams(filter=FilterParams(cutoff_hz=cutoff, max_gap=3),
+                                                          hip_centre=hip))
     g = sag.to_group()
     if through_file:
         from slippipe.io import hdf5
@@ -301,6 +304,7 @@ def test_sagittal_group_round_trip_exact(through_file, tmp_path):
         g = hdf5.read_group(path, "kinematics")
     back = Sagittal.from_group(g, trial=trial)
     _assert_sagittal_equal(sag, back)
+    assert back.params.filter == sag.params.filter and back.params.hip_centre == hip
     # the events stage run on the rebuilt object gives the same result as on the original
     ev0 = compute_events(trial, sagittal=sag, events=EVENTS)
     ev1 = compute_events(trial, sagittal=back, events=EVENTS)
