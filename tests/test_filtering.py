@@ -243,3 +243,14 @@ def test_residual_cutoff_on_already_smoothed_markers_is_the_upper_bound():
     assert rc.cutoff_hz == 15.0
     _, rep = clean_markers(smooth[:, None, :], ["M"], fs_hz=FS, params=FilterParams(cutoff_hz="residual"))
     assert rep.to_pandas()["cutoff_hz"].iloc[0] == 15.0
+
+
+def test_parse_cutoff():
+    from slippipe.methods.filtering import parse_cutoff
+
+    assert parse_cutoff("Residual") == "residual" and parse_cutoff("6") == 6.0 and parse_cutoff(8.5) == 8.5
+    assert parse_cutoff(None) is None and parse_cutoff("none") is None
+    with pytest.raises(FilterParameterError, match="expected 'residual'"):
+        parse_cutoff("auto")
+    with pytest.raises(FilterParameterError, match="> 0 Hz"):
+        parse_cutoff("-3")

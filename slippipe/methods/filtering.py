@@ -81,6 +81,7 @@ __all__ = [
     "clean_markers",
     "valid_runs",
     "estimate_cutoff_residual",
+    "parse_cutoff",
     "ResidualCutoff",
     "FilterParameterError",
 ]
@@ -180,6 +181,43 @@ class FilterParams:
             out["cutoff_design_hz"] = design_cutoff_hz(self.cutoff_hz, fs_hz=fs_hz, order=self.order,
                                                        n_passes=self.n_passes)
         return out
+
+
+def parse_cutoff(value) -> float | str | None:
+    """A cutoff option as given on a command line or in a config file, for ``FilterParams(cutoff_hz=...)``.
+
+    Parameters
+    ----------
+    value : str, float or None
+        ``"residual"`` (any case), a positive frequency in Hz (number or
+        text), or None / ``"none"`` for no filtering.
+
+    Returns
+    -------
+    float, "residual" or None
+
+    Raises
+    ------
+    FilterParameterError
+        If `value` is none of these, with the allowed forms.
+    """
+    if value is None:
+        return None
+    if isinstance(value, str):
+        v = value.strip().lower()
+        if v == RESIDUAL:
+            return RESIDUAL
+        if v == "none":
+            return None
+        try:
+            value = float(v)
+        except ValueError:
+            raise FilterParameterError(f"cutoff: expected {RESIDUAL!r}, a frequency in Hz (e.g. 6) or 'none', "
+                                       f"got {value!r}") from None
+    f = float(value)
+    if not (np.isfinite(f) and f > 0):
+        raise FilterParameterError(f"cutoff: a frequency must be > 0 Hz, got {value!r}; or use {RESIDUAL!r}")
+    return f
 
 
 def _check(cutoff_hz: float, fs_hz: float, order: int, n_passes: int) -> None:
