@@ -84,7 +84,8 @@ def _validate_all(tmp_path, **params):
         with h5py.File(out, "r") as f:
             m = dict(f["model/metrics"].attrs)
             table = {k: f["model/phases"][k][()] for k in ("kind", "completed_fraction", "status")}
-            pred = {k: f["model/predicted"][k][()] for k in ("grf", "phase")}
+            pred = {k: f["model/predicted"][k][()] for k in ("grf", "phase", "tracking_residual")}
+            assert f["model/predicted/tracking_residual"].attrs["unit"] == "rad/s^2"
         rows.append((rel, m, table, pred))
     return rows
 
@@ -94,7 +95,7 @@ def test_public_walks_double_stance_with_the_contact_consistent_law(tmp_path):
     """--ds-law qp: every recorded double stance completes, with both feet's forces physical on every sample."""
     rows = _validate_all(tmp_path, ds_law="qp")
     assert len(rows) >= 8
-    n_ds = 0
+    n_ds = n_res = 0
     for rel, m, table, pred in rows:
         kinds = np.asarray(table["kind"]).astype(str)
         status = np.asarray(table["status"]).astype(str)
@@ -109,7 +110,11 @@ def test_public_walks_double_stance_with_the_contact_consistent_law(tmp_path):
         assert np.all(fn_st >= -1e-6 * weight) and np.all(fn_sw >= -1e-6 * weight), rel
         assert np.all(np.abs(fx_st) <= 0.8 * fn_st + 1e-6 * weight), rel
         assert np.all(np.abs(fx_sw) <= 0.8 * fn_sw + 1e-6 * weight), rel
+        res = pred["tracking_residual"][in_ds]
+        assert np.all(np.isfinite(res)) and np.all(res >= 0)
+        n_res += int(np.sum(res > 1.0))  # the measured double stance cannot be tracked exactly: it is reported
     assert n_ds >= 40
+    assert n_res > 0
 
 
 @pytest.mark.slow

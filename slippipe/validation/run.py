@@ -667,6 +667,9 @@ class Validation:
             "x_s": Channel(pr["x_s"], "m", "sagittal", ("x_s", "y_s")),
             "condition": Channel(pr["condition"], "1", attrs={"description": "condition number of the "
                                                                               "decoupling matrix"}),
+            "tracking_residual": Channel(pr["tracking_residual"], "rad/s^2", attrs={
+                "description": "RMS output-acceleration residual of the torque law (0: exact tracking; "
+                               "--ds-law qp where the contact constraints bind)"}),
         }, attrs={"description": "closed-loop hybrid simulation (docs/validate.md)"})
         metrics = {k: v for k, v in self.metrics.items() if not isinstance(v, (dict, list)) or k in _METRIC_LISTS}
         metrics = {k: (json.dumps(v) if isinstance(v, dict) else v) for k, v in metrics.items()}
@@ -754,7 +757,8 @@ def validate_trial(data: TrialData, subject: SubjectModel, options: ValidateOpti
             "gamma": gamma, "rmse_rad": fit.rmse, "parametrization": vc.parametrization,
             "outputs": [Q_LABELS[i] for i in _outputs(ph.kind, options.ds_law)], "kind": ph.kind, "mode": vc.mode, "order": vc.order}
     # --- predicted series
-    pieces = {k: [] for k in ("time", "q", "qdot", "grf", "phase", "stance_side", "u", "x_s", "condition", "cx")}
+    pieces = {k: [] for k in ("time", "q", "qdot", "grf", "phase", "stance_side", "u", "x_s", "condition", "cx",
+                              "tracking_residual")}
     spec_by_name = {s.name: s for chain in chains for s in chain}
     chains_first = {chain[0].name: chain[0] for chain in chains}
     for sim in sims:
@@ -768,6 +772,8 @@ def validate_trial(data: TrialData, subject: SubjectModel, options: ValidateOpti
         pieces["u"].append(sim.u)
         pieces["x_s"].append(sim.q[:, 7:9])
         pieces["condition"].append(sim.condition)
+        pieces["tracking_residual"].append(sim.tracking_residual if sim.tracking_residual is not None
+                                           else np.zeros(sim.time.size))
         pieces["cx"].append(sim.contact_x)
     predicted = {k: np.concatenate(v) for k, v in pieces.items()}
     cx = predicted.pop("cx")
