@@ -29,7 +29,8 @@ MEASURED = {
     "biomechzoo/HC002D06.c3d": (11, 11, 12, 16.9, 23.2, (1.8, 1.9, 1.3)),
     "biomechzoo/HC002D25.c3d": (10, 10, 11, 17.2, 22.0, (1.5, 1.7, 1.7)),
     "ezc3d/Qualisys.c3d": (7, 6, 7, 10.0, 5.4, None),
-    "gaitkit/fukuchi_WBDS19walkT01.c3d": (61, 61, 61, 10.2, 10.8, None),
+    # 62 C3D events since the reader reads events coded in EVENT:CONTEXTS (82b567b; 61 before)
+    "gaitkit/fukuchi_WBDS19walkT01.c3d": (62, 62, 62, 10.3, 11.0, None),
 }
 
 
