@@ -194,29 +194,36 @@ def simulate_trial(scenario: str, out_dir, *, height_m: float = 1.75, mass_kg: f
         raise SimulationError(SKATING_REFUSAL)
     rng = np.random.default_rng(seed)
     p = from_height_mass(height_m, mass_kg)
-    kw = dict(_DESIGNS[scenario])
-    kw["speed_m_s"] *= math.sqrt(height_m / 1.75)
-    design = GaitDesign(**kw)
-    tp = design_template(p, design, height_m=height_m)
-    vc = build_constraints(tp)
     dt = 1.0 / SIM_RATE_HZ
 
-    # floor: a probe on the dry floor finds where the slip step lands, then the patch is put there
-    floor = Floor(mu=_DRY_MU)
-    if scenario == "walk":
-        if duration_s is not None:  # the capture starts after about one step and ends 0.15 s before the end
-            duration = float(duration_s) + 0.5 + 2.5 * tp.step_time_s
+    def setup(name):
+        kw = dict(_DESIGNS[name])
+        kw["speed_m_s"] *= math.sqrt(height_m / 1.75)
+        design = GaitDesign(**kw)
+        tp = design_template(p, design, height_m=height_m)
+        if scenario == "walk":
+            if duration_s is not None:  # the capture starts after about one step and ends 0.15 s before the end
+                duration = float(duration_s) + 0.5 + 2.5 * tp.step_time_s
+            else:
+                duration = (n_steps + 1.5) * tp.step_time_s * 1.12
         else:
-            duration = (n_steps + 1.5) * tp.step_time_s * 1.12
-    else:
-        duration = (max(n_steps, slip_step + 3) + 1.0) * tp.step_time_s * 1.12
-    # weight transfer: the firm one (the trailing foot nearly unloaded at toe-off) unless the closed loop does
-    # not sustain it for this subject (the walk does not complete, or the dry walk before the slip falls);
-    # then the gentler, constant one. The choice never looks at the slip's outcome.
+            duration = (max(n_steps, slip_step + 3) + 1.0) * tp.step_time_s * 1.12
+        return design, tp, build_constraints(tp), duration
+
+    # the controller: the scenario's template with the firm weight transfer (the trailing foot nearly unloaded
+    # at toe-off) unless the closed loop does not sustain it for this subject on the dry floor (the walk does
+    # not complete, or the dry walk before the slip falls); then the gentler, constant transfer, and for the
+    # slips the walk's template. The choice is made on the dry walk and never looks at the slip's outcome.
+    candidates = [(scenario, LOAD_SIGMA_END), (scenario, 1.0)]
+    if scenario != "walk":
+        candidates += [("walk", LOAD_SIGMA_END), ("walk", 1.0)]
     tried = []
-    for sigma_end in (LOAD_SIGMA_END, 1.0):
-        tried.append(sigma_end)
+    floor = Floor(mu=_DRY_MU)
+    for name, sigma_end in candidates:
+        tried.append({"template": name, "weight_transfer_force_scale_end": sigma_end})
+        design, tp, vc, duration = setup(name)
         if scenario in ("slip-recovery", "slip-fall"):
+            # a probe on the dry floor finds where the slip step lands, then the patch is put there
             probe = _simulate_cached(p, vc, tp, Floor(mu=_DRY_MU), (slip_step + 0.5) * tp.step_time_s * 1.15, dt,
                                      design, sigma_end)
             strikes = [e for e in probe.events if e["kind"] == "foot_strike"]
@@ -237,7 +244,7 @@ def simulate_trial(scenario: str, out_dir, *, height_m: float = 1.75, mass_kg: f
     else:
         if scenario != "walk":
             raise SimulationError(f"slip_step: the walk did not reach touchdown {slip_step} ({probe.message}).")
-    controller = {"weight_transfer_force_scale_end": sigma_end, "tried": tried}
+    controller = {"template": name, "weight_transfer_force_scale_end": sigma_end, "tried": tried}
     if scenario == "walk" and log.outcome != "completed":
         raise SimulationError(f"walk: the closed loop did not complete for these options ({log.message}); "
                               "try a height nearer 1.75 m")
