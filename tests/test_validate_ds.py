@@ -1,4 +1,4 @@
-"""Double stance that completes on measured data: the contact-consistent law in the hybrid loop, the touchdown end point.
+"""Double stance that completes on measured data: the contact-consistent law in the hybrid loop; touchdown helpers.
 
 docs/validate.md ("Double stance") has the measurement on the public walks behind these choices.
 """

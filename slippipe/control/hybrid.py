@@ -465,7 +465,8 @@ class _Integrator:
 
     # -- transitions -----------------------------------------------------------------------
     def ankle_impulse(self, res, qd_minus, nxt: PhaseSpec, swap: bool):
-        """Impulsive ankle torques (the paper's ``M``, model.md §3) that give both ankles the next phase's rates.
+        """Impulsive ankle torques (the paper's ``M``, model.md §3): both ankles at the next phase's rates, or as near
+        as the friction cones of both feet's impulses allow (trailing foot kept down).
 
         ``qdot^+ = delta qdot^- + delta_tau tau`` is linear in ``tau``; the two ankle torques
         (``u6``, ``u7``, conjugate to q6, q7) are solved so that the post-impact ankle rates

@@ -755,7 +755,8 @@ def validate_trial(data: TrialData, subject: SubjectModel, options: ValidateOpti
         constraints[ph.name] = {
             "alpha": vc.alpha_all[1:], "alpha_all": vc.alpha_all, "theta_range": (vc.theta_plus, vc.theta_minus),
             "gamma": gamma, "rmse_rad": fit.rmse, "parametrization": vc.parametrization,
-            "outputs": [Q_LABELS[i] for i in _outputs(ph.kind, options.ds_law)], "kind": ph.kind, "mode": vc.mode, "order": vc.order}
+            "outputs": [Q_LABELS[i] for i in _outputs(ph.kind, options.ds_law)], "kind": ph.kind, "mode": vc.mode,
+            "order": vc.order}
     # --- predicted series
     pieces = {k: [] for k in ("time", "q", "qdot", "grf", "phase", "stance_side", "u", "x_s", "condition", "cx",
                               "tracking_residual")}
