@@ -118,8 +118,8 @@ class FilterParams:
         this range, Hz: below 4 Hz the residual's crossing is found for
         markers that barely move (the signal is then mostly offset and
         noise), above 15 Hz for markers whose signal reaches the noise
-        region; both bounds are outside the 6-13 Hz that the analysis gives
-        for gait markers with 0.5 mm noise.
+        region; both bounds are outside the 5.5-12.5 Hz that the analysis gives
+        for the markers of the simulated walks (0.5 mm noise).
     """
 
     cutoff_hz: float | str | None = 6.0
