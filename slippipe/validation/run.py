@@ -991,7 +991,8 @@ def validate_trial(data: TrialData, subject: SubjectModel, options: ValidateOpti
         tt = predicted["time"][m]
         xs = x_foot[m]
         d_model = float(np.nanmax(np.abs(xs - xs[0]))) if xs.size else float("nan")
-        v = np.gradient(xs, tt) if xs.size > 2 else np.array([np.nan])
+        step = np.r_[True, np.diff(tt) > 0]  # a phase boundary repeats its time: differentiate over distinct times
+        v = np.gradient(xs[step], tt[step]) if step.sum() > 2 else np.array([np.nan])
         row = {"side": s, "t_strike": t_td, "distance_exp_m": sl.get("distance_m", np.nan),
                "distance_model_m": d_model, "peak_velocity_exp_m_s": sl.get("peak_velocity_m_s", np.nan),
                "peak_velocity_model_m_s": float(np.nanmax(np.abs(v))), "onset_exp": sl["t_start"],
