@@ -651,10 +651,13 @@ def _scenario_help() -> str:
               help="Body mass (kg).")
 @click.option("--mu", type=click.FloatRange(min=0.0, min_open=True), default=None,
               help="Friction coefficient of the slippery floor.  [default: 0.05, 0.02 for slip-fall]")
-@click.option("--slip-step", type=click.IntRange(min=1), default=3, show_default=True,
+@click.option("--slip-step", type=click.IntRange(2, 8), default=3, show_default=True,
               help="Touchdown (from the first of the simulation) that lands on the slippery patch.")
-@click.option("--steps", "n_steps", type=click.IntRange(min=2, max=40), default=6, show_default=True,
+@click.option("--steps", "n_steps", type=click.IntRange(3, 12), default=6, show_default=True,
               help="Steps to simulate.")
+@click.option("--duration", "duration_s", type=click.FloatRange(2.0, 120.0), default=None,
+              help="Walk only: capture length (s), overrides --steps; 20 s or more for the clock-drift check.  "
+                   "[default: from --steps]")
 @click.option("--marker-noise", "marker_noise_m", type=click.FloatRange(min=0.0), default=0.0005,
               show_default=True, help="Standard deviation of white marker noise per axis (m).")
 @click.option("--skin-offset", "skin_offset_m", type=click.FloatRange(min=0.0), default=0.002, show_default=True,
