@@ -62,6 +62,8 @@ def _field_type(f: dataclasses.Field):
         return click.Choice([str(c) for c in meta["choices"]])
     if isinstance(default, bool) or ann.startswith("bool"):
         return None
+    if "float" in ann and "str" in ann:   # a number or a keyword: the parameters dataclass checks it
+        return str
     lo, hi = meta.get("min"), meta.get("max")
     if isinstance(default, int) or ann.startswith("int"):
         return click.IntRange(min=lo, max=hi) if (lo is not None or hi is not None) else int

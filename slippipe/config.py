@@ -176,6 +176,8 @@ def _field_kind(f: dataclasses.Field) -> tuple[str, bool, int | None]:
     ann = str(f.type).replace(" ", "")
     optional = "None" in ann.split("|") or f.default is None
     parts = [p for p in ann.split("|") if p != "None"]
+    if {"float", "str"} <= set(parts):   # a number or a keyword (cutoff_hz = 8.0 or "residual")
+        return "float|str", optional, None
     base = parts[0] if parts else ""
     if base.startswith(("tuple", "Tuple")):
         n = f.metadata.get("nargs") or (len(f.default) if isinstance(f.default, tuple) else None)
@@ -222,6 +224,10 @@ def _convert(value: Any, kind: str, where: str, path: Path, key: str, n: int | N
         if not isinstance(value, str):
             bad("a string")
         return value
+    if kind == "float|str":
+        if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+            bad("a number or a string")
+        return float(value) if isinstance(value, (int, float)) else value
     return value
 
 

@@ -82,7 +82,8 @@ def test_load_real_stages_and_conversions(tmp_path):
     ('[kinematics]\nmax_gap = 2.5\n', r"\[kinematics\]: max_gap = 2.5: expected an integer, got float"),
     ('[sync]\nmethod = "xcor"\n', r"\[sync\]: .*'xcor' is not allowed.*Did you mean 'xcorr'"),
     ('[kinetics]\nthreshold_bw = 3.0\n', r"\[kinetics\]: .*out of range"),
-    ('[kinematics]\ncutoff_hz = true\n', r"cutoff_hz = True: expected a number, got bool"),
+    ('[kinematics]\ncutoff_hz = true\n', r"cutoff_hz = True: expected a number or a string, got bool"),
+    ('[kinematics]\ncutoff_hz = "fast"\n', r"\[kinematics\]: kinematics cutoff_hz: cutoff: expected 'residual', a frequency"),
     ('cutoff_hz = 6.0\n', r"slippipe.toml: cutoff_hz: top-level key 'cutoff_hz' is not a stage table"),
     ('[kinematics\n', r"slippipe.toml: TOML: syntax error"),
 ])
@@ -147,6 +148,8 @@ def _two_values(f: dataclasses.Field):
         if hi is not None:
             a, b = min(a, 0.9 * hi), min(b, 0.8 * hi)
         return float(a), float(b)
+    if kind == "float|str":     # a frequency or a keyword
+        return 8.0, 10.0
     if kind.startswith("tuple"):
         n = meta.get("nargs") or len(d)
         return tuple(float(i + 1) for i in range(n)), tuple(float(i + 2) for i in range(n))

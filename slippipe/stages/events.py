@@ -34,7 +34,7 @@ class EventsStage(Stage):
     """Foot strikes and offs (plates, shoes, kinematics), slips, phases S1-S4, steps, q1..q7."""
 
     name = "events"
-    version = 2
+    version = 3
     reads = ("raw", "kinematics")
     optional = ("forces",)
     owns = ("events", "plate_contacts", "slips", "phases", "steps", "coordinates")
@@ -48,11 +48,14 @@ class EventsStage(Stage):
         kin = ctx.group("kinematics")
         trial = ctx.trial
         sag = ctx.extras.get("sagittal") or Sagittal.from_group(kin, trial=trial)
-        shoe = shoe_normal_forces(ctx.optional("forces"))
+        from ..shoe.groups import shoe_contact_events
+
+        forces = ctx.optional("forces")
+        shoe = shoe_normal_forces(forces)
         evr = compute_events(trial, sagittal=sag, params=EventParams(source=params.source,
                                                                      threshold_n=params.threshold_n,
                                                                      kinematic_method=params.kinematic_method),
-                             shoe_forces=shoe)
+                             shoe_forces=shoe, shoe_events=shoe_contact_events(forces))
         groups = evr.to_groups()
         n_steps = groups["steps"].n_rows if "steps" in groups else 0
         ctx.extras["n_steps"] = int(n_steps)

@@ -47,7 +47,7 @@ class KineticsStage(Stage):
     """Ground reaction forces per foot, ankle-frame COP, RCOF and rollover circles, from plates and shoes."""
 
     name = "kinetics"
-    version = 2
+    version = 3
     reads = ("raw", "kinematics", "events", "plate_contacts")
     optional = ("forces",)
     owns = ("kinetics",)
@@ -57,7 +57,7 @@ class KineticsStage(Stage):
     def run(self, ctx: StageContext, params: KineticsStageParams) -> dict:
         from ..frames import foot_frames
         from ..gait.events import PlateContact
-        from ..gait.kinetics import GRAVITY_M_S2, compute_kinetics, compute_shoe_kinetics, shank_frames
+        from ..gait.kinetics import GRAVITY_M_S2, compute_kinetics, compute_shoe_kinetics, foot_fixed_ankle, shank_frames
         from ..gait.sagittal import Sagittal
 
         trial = ctx.trial
@@ -70,7 +70,9 @@ class KineticsStage(Stage):
         sag = ctx.extras.get("sagittal") or Sagittal.from_group(kin, trial=trial)
         pts = sag.points
         sides = [s for s in ("left", "right") if all(f"{s}_{k}" in pts for k in ("ankle", "heel", "toe", "knee"))]
-        foot = {s: foot_frames(pts[f"{s}_ankle"], pts[f"{s}_heel"], pts[f"{s}_toe"], name=f"ankle_{s}") for s in sides}
+        # the foot frame's origin must be fixed to the foot: the ankle estimate rides on the shank's malleolus marker
+        foot = {s: foot_frames(foot_fixed_ankle(pts[f"{s}_ankle"], pts[f"{s}_heel"], pts[f"{s}_toe"]), pts[f"{s}_heel"],
+                               pts[f"{s}_toe"], name=f"ankle_{s}") for s in sides}
         shank = {s: shank_frames(pts[f"{s}_ankle"], pts[f"{s}_knee"], pts[f"{s}_heel"], pts[f"{s}_toe"])
                  for s in sides}
         if trial.forceplates:
@@ -88,6 +90,7 @@ class KineticsStage(Stage):
                           n_boot=params.n_boot, contact_threshold_n=params.contact_threshold_n)
             g.items["shoe"] = _two_frames(lambda **kw: compute_shoe_kinetics(forces, **kw), foot, shank, ctx,
                                           "kinetics (shoe)", **common)
+        g.attrs["foot_frame_origin"] = "foot_fixed_ankle"
         return {"kinetics": g}
 
 
