@@ -192,6 +192,63 @@ def test_slip_recovery_follows_the_paper_sequence():
         pytest.skip("no slip-recovery trial committed")
 
 
+def _paper_sequence(modes):
+    """Contact modes with S4i/S4ii/(...) named S4, consecutive repeats merged."""
+    names = ["S4" if m.startswith("(") or m.startswith("S4") else m for m in modes]
+    seq = [names[0]]
+    for m in names[1:]:
+        if m != seq[-1]:
+            seq.append(m)
+    return seq
+
+
+def _main_slip(truth):
+    """The largest slip inside the capture."""
+    slips = [s for s in truth["slips"] if s["in_capture"]]
+    assert slips, "no slip in the capture"
+    return max(slips, key=lambda s: abs(s["distance_m"]))
+
+
+def _check_clear_slip(truth):
+    """The slip-recovery goal: an unmistakable, recovered slip (lab slips that are recovered: 5-20 cm, peak
+    0.5-1.5 m/s; the events stage's minimum is 3 cm)."""
+    s = _main_slip(truth)
+    assert truth["outcome"] == "recovered" and truth["failure"] is None
+    assert 0.05 <= s["distance_m"] <= 0.15, s
+    assert 0.5 <= s["peak_velocity_m_s"] <= 1.5, s
+    assert s["end_kind"] == "slip_end" and s["mu"] == truth["options"]["mu"], s
+    seq = _paper_sequence(truth["frames"]["mode"])
+    i = seq.index("S4")
+    assert seq[i - 1:i + 3] == ["S1", "S4", "S3", "S1"], seq
+    # after the recovery the walker goes on: at least two more steps after the slip, no other slip
+    strikes = [e for e in truth["events"] if e["kind"] == "foot_strike" and e["time_s"] > s["end_s"]]
+    assert len(strikes) >= 2, strikes
+    others = [o for o in truth["slips"] if o is not s and o["in_capture"]]
+    assert all(abs(o["distance_m"]) < 0.002 for o in others), others
+
+
+@needs_trials
+def test_committed_slip_recovery_slips_clearly_and_recovers():
+    """raw/sub-sim02: measured 6.96 cm at 0.72 m/s peak over 0.21 s on mu 0.04 (was 3.0 cm before the
+    double-stance-slip weight transfer, at the events stage's 3 cm minimum)."""
+    found = [tr for _, tr in _truths() if tr["scenario"] == "slip-recovery"]
+    if not found:
+        pytest.skip("no slip-recovery trial committed")
+    for truth in found:
+        _check_clear_slip(truth)
+
+
+@pytest.mark.slow  # about 15 s: the closed loop simulated afresh
+def test_default_slip_recovery_slips_clearly_and_recovers(tmp_path):
+    """The scenario's defaults (not only the committed file) give the clear, recovered slip, from another
+    slip step; without the weight transfer in double-stance slip the heel slid 3.1 cm (measured)."""
+    from slippipe.simulate import scenarios
+
+    scenarios._CACHE.clear()
+    tr = simulate_trial("slip-recovery", tmp_path, slip_step=4, seed=11)
+    _check_clear_slip(tr.truth_data)
+
+
 # ---------------------------------------------------------------------------------------------------
 # file round trips (reading is allowed in tests)
 # ---------------------------------------------------------------------------------------------------
@@ -404,6 +461,11 @@ def test_long_walk_for_the_drift_check_carries_its_clock_drift(tmp_path):
     d = tr.truth_data
     n = d["capture"]["n_frames"]
     assert 20.0 <= n / d["capture"]["rate_hz"] <= 21.05
+    # a long walkway: a plate pair near each end of the capture, so that the sync's evidence spans the trial
+    t_fp = sorted(pl["strike_time_s"] for pl in d["force_plates"])
+    assert len(t_fp) == 4 and t_fp[1] < 2.5 and t_fp[2] > n / d["capture"]["rate_hz"] - 2.5, t_fp
+    xc = sorted(pl["centre_lab_m"][0] for pl in d["force_plates"])
+    assert np.all(np.diff(xc) > 0.508), xc  # the plates (0.508 m long) do not overlap
     assert d["clock"]["drift_ppm"] == 300.0 and d["outcome"] == "walking"
     log = read_forcelog(tr.forcelog)
     c = d["clock"]

@@ -23,7 +23,7 @@ from pathlib import Path
 #: long walks (``duration_s``) are generated at run time by tests/test_simulate.py.
 TRIALS = (
     ("sim01", "walk", {"n_steps": 6, "seed": 1401}),
-    ("sim02", "slip-recovery", {"mu": 0.05, "slip_step": 3, "n_steps": 6, "seed": 1402}),
+    ("sim02", "slip-recovery", {"mu": 0.04, "slip_step": 3, "n_steps": 6, "seed": 1402}),
 )
 
 

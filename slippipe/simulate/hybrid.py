@@ -24,8 +24,13 @@ controllers):
 
 Weight transfer (S2): the trailing knee is traded, in least squares, against a smooth ramp of the trailing
 foot's normal force from its post-impact value to zero at the end of the template double stance, so that
-the foot unloads before it lifts. Double-stance slip (S4): the torque direction left over keeps the
-slipping heel loaded (at least 5 % of body weight).
+the foot unloads before it lifts. Double-stance slip (S4i, the leading heel slides while the trailing foot
+sticks): the same least-squares trade goes on (``SLIP_WEIGHT_TRANSFER``; the subject keeps transferring the
+weight until the response to the slip), which lets the slipping heel run on; the torque direction left over
+keeps the slipping heel loaded (at least 5 % of body weight). Measured at 1.75 m, 70 kg, mu 0.04: the heel
+slides 7.0 cm (3.1 cm with the least-torque choice alone), the recovery needs at most 3.9 N*m/kg; the trailing
+knee's tracking limits the trade, and the trailing foot still carries about one body weight when it lifts at
+the end of S4i.
 
 Failure (a failed recovery): the controller's torques exceed the subject's strength
 (``TORQUE_LIMIT_NM_PER_KG``) for ``SATURATION_FAIL_S``, the hip drops below the fall height, the phase
@@ -206,6 +211,9 @@ HARNESS_DROP_M = 0.15
 SATURATION_FAIL_S = 0.004
 #: Least load of a slipping leading heel in double-stance slip, fraction of body weight.
 HEEL_LOAD_FRACTION = 0.05
+#: Double-stance slip (S4i): the weight-transfer trade of S2 (trailing knee against the ramp of the trailing
+#: foot's normal force) goes on while the leading heel slides (module docstring, "Weight transfer").
+SLIP_WEIGHT_TRANSFER = True
 #: Phase variable of single stance, ``theta = PHASE_VECTOR @ q``.
 PHASE_VECTOR = np.array([-1.0, -0.5, 0, 0, 0, 0, 0, 0, 0])
 
@@ -438,8 +446,14 @@ class _Plant:
             Qm, Rm = np.linalg.qr(M5.T, mode="complete")
             u_p = Qm[:, :5] @ np.linalg.solve(Rm[:5].T, b5)
             n = Qm[:, 5]  # the torque direction that moves nothing: internal floor force
-            if m.lead_is_stance and m.st == "stick" and m.sw == "stick" and self.load_transfer:
-                # weight transfer: along the torque direction that moves only the trailing knee (q5 in
+            trail_sticks = (m.sw if m.lead_is_stance else m.st) == "stick"
+            both_stick = m.st == "stick" and m.sw == "stick"
+            lead_slides = (m.st if m.lead_is_stance else m.sw) == "slide"
+            it = 3 if m.lead_is_stance else 1  # the trailing foot's normal-force row of F
+            if self.load_transfer and trail_sticks and ((m.lead_is_stance and both_stick)
+                                                         or (SLIP_WEIGHT_TRANSFER and lead_slides)):
+                # weight transfer (S2, and S4i with SLIP_WEIGHT_TRANSFER, where the leading heel slides and the
+                # trailing foot is the stance label): along the torque direction that moves only the trailing knee (q5 in
                 # leading-leg labels; orthogonal to the internal-force direction n) trade the knee's tracking
                 # against a smooth ramp of the trailing foot's normal force from its post-impact value to zero
                 # at the end of the template double stance (least squares, scales LOAD_SIGMA_FRACTION,
@@ -447,7 +461,7 @@ class _Plant:
                 # force guard
                 F5 = f0 + Fu @ u_p
                 if m.fn0 is None:
-                    m.fn0 = float(F5[3])
+                    m.fn0 = float(F5[it])
                 Q4, _ = np.linalg.qr(M5[[0, 1, 2, 4]].T, mode="complete")
                 k = _perp(Q4[:, 4:], n)
                 x_ds = (t - m.t_td) / vc.double_stance_s
@@ -457,9 +471,9 @@ class _Plant:
                 end = self.load_sigma_end
                 sigma = LOAD_SIGMA_FRACTION * max(end, 1.0 - (1.0 - end) * x_ds**4)
                 sigma *= self.p.total_mass * self.p.gravity
-                dF = float((Fu @ k)[3]) / sigma
+                dF = float((Fu @ k)[it]) / sigma
                 da = float((M5 @ k)[3]) / KNEE_SIGMA_RAD_S2
-                r_f = (target - float(F5[3])) / sigma
+                r_f = (target - float(F5[it])) / sigma
                 if dF * dF + da * da > 1e-18:
                     u_p = u_p + (dF * r_f / (dF * dF + da * da)) * k
             # share the tangential load between the feet in proportion to their normal loads (equal RCOF)

@@ -30,7 +30,7 @@ __all__ = ["SCENARIOS", "SimulatedTrial", "simulate_trial", "SimulationError"]
 #: Scenario name -> one-line description.
 SCENARIOS = {
     "walk": "level walking on a dry floor (mu 0.8), about 1.2 m/s and 28 % double stance, two force plates",
-    "slip-recovery": "heel strike on a slippery patch (mu about 0.05): S1 -> S4 -> S3 -> S1, recovered",
+    "slip-recovery": "heel strike on a slippery patch (mu 0.04): the heel slides about 7 cm, S1 -> S4 -> S3 -> S1, recovered",
     "slip-fall": "heel strike on a long, very slippery patch (mu about 0.02): the recovery fails, harness catch",
     "skating": "walking on ice (mu 0.05 everywhere): not generated, the walking controller has no skating gait",
 }
@@ -38,13 +38,14 @@ SCENARIOS = {
 #: Template design of each scenario at the paper's subject (1.75 m). The template is kinematic; the closed
 #: loop walks slower than it (impact losses, zero dynamics of single stance), so its speed and double-stance
 #: fraction are chosen so that the *measured* walk has the paper's figures: walk 1.19 m/s, 28.0 % double
-#: stance, left and right steps within 1 ms (2026-12-15). The slip scenarios use a slightly slower design
-#: whose recovery from the mu 0.05 slip stays within the subject's joint strength (the
-#: walk design's recovery needs more, see hybrid.TORQUE_LIMIT_NM_PER_KG). Speeds scale with sqrt(height/1.75)
-#: (the same Froude number for every subject).
+#: stance, left and right steps within 1 ms (2026-12-15). The slip-recovery design (1.34 m/s, 28 %) gives a
+#: clear slip that the closed loop recovers from: on mu 0.04 the heel slides 7.0 cm at up to 0.72 m/s and the
+#: recovery needs at most 3.9 N*m/kg (1.30 m/s: 5.4 cm on mu 0.05, fails on 0.04; 1.36 m/s needs 5.4 N*m/kg;
+#: the walk design pulls the stance foot off the floor; measured 2026-12-15). The slip-fall keeps the slower
+#: 1.30 m/s design. Speeds scale with sqrt(height/1.75) (the same Froude number for every subject).
 _DESIGNS = {
     "walk": dict(speed_m_s=1.32, double_stance_fraction=0.31, hip_offset=-0.5),
-    "slip-recovery": dict(speed_m_s=1.30, double_stance_fraction=0.28, hip_offset=-0.5),
+    "slip-recovery": dict(speed_m_s=1.34, double_stance_fraction=0.28, hip_offset=-0.5),
     "slip-fall": dict(speed_m_s=1.30, double_stance_fraction=0.28, hip_offset=-0.5),
 }
 
@@ -56,11 +57,14 @@ SKATING_REFUSAL = (
     "are not published). The measurements are in raw/README.md, section Skating."
 )
 
-_DEFAULT_MU = {"walk": None, "slip-recovery": 0.05, "slip-fall": 0.02, "skating": 0.05}
+_DEFAULT_MU = {"walk": None, "slip-recovery": 0.04, "slip-fall": 0.02, "skating": 0.05}
 _DRY_MU = 0.8
 SIM_RATE_HZ = 500.0
 MOCAP_RATE_HZ = 100.0
 LOG_RATE_HZ = 1000.0
+#: A walk captured for at least this long (s) is recorded on a long walkway with a force-plate pair near each
+#: end (four plates) instead of one pair in the middle, so that the clock sync has evidence at both ends.
+LONG_WALKWAY_S = 10.0
 
 
 class SimulationError(SlippipeError, ValueError):
@@ -115,7 +119,8 @@ def simulate_trial(scenario: str, out_dir, *, height_m: float = 1.75, mass_kg: f
         Body mass, kg.
     mu : float, optional
         Friction coefficient of the slippery floor (slip scenarios); default
-        0.05 (slip-recovery, skating) or 0.02 (slip-fall). The dry floor has 0.8.
+        0.04 (slip-recovery), 0.05 (skating) or 0.02 (slip-fall). The dry floor
+        has 0.8.
     slip_step : int, default 3
         Touchdown (counted from the first one of the simulation) that lands
         on the slippery patch.
@@ -360,6 +365,11 @@ def _write_trial(scenario, out_dir: Path, *, p, tp, log: HybridLog, floor, rng, 
         chosen = [e for e in all_strikes if e is target or (target is not None and all_strikes.index(e) ==
                                                                all_strikes.index(target) - 1)]
         chosen = [e for e in chosen if t_cap0 + 0.05 < e["time"] < t_cap1]
+    elif t_cap1 - t_cap0 >= LONG_WALKWAY_S and len(strikes) >= 4:
+        # a long walkway (a lab built for long walks): a plate pair near each end, under the first two and the
+        # last two clean strikes of the capture, so that force-plate evidence for the clock sync spans the
+        # trial (a drift is identifiable only from evidence far apart in time)
+        chosen = strikes[:2] + strikes[-2:]
     else:
         mid = len(strikes) // 2
         chosen = strikes[max(mid - 1, 0):mid + 1]
