@@ -19,11 +19,13 @@ import sys
 import time
 from pathlib import Path
 
-#: (subject, scenario, options) of the committed set. Kept small (about 1.5 MB): the slip-fall scenario and
+#: (subject, scenario, options) of the committed set. Kept small (about 1.8 MB): the slip-fall scenario and
 #: long walks (``duration_s``) are generated at run time by tests/test_simulate.py.
 TRIALS = (
     ("sim01", "walk", {"n_steps": 6, "seed": 1401}),
-    ("sim02", "slip-recovery", {"mu": 0.04, "slip_step": 3, "n_steps": 6, "seed": 1402}),
+    # 8 steps: five normal steps after the recovery, enough for validate's periodic map of the normal gait
+    # (with 6 it had no admissible fixed point and the HZD recovery chain was not evaluated)
+    ("sim02", "slip-recovery", {"mu": 0.04, "slip_step": 3, "n_steps": 8, "seed": 1402}),
 )
 
 
