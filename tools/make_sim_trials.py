@@ -23,8 +23,8 @@ from pathlib import Path
 #: long walks (``duration_s``) are generated at run time by tests/test_simulate.py.
 TRIALS = (
     ("sim01", "walk", {"n_steps": 6, "seed": 1401}),
-    # 8 steps: five normal steps after the recovery, enough for validate's periodic map of the normal gait
-    # (with 6 it had no admissible fixed point and the HZD recovery chain was not evaluated)
+    # 8 steps: five normal steps after the recovery for validate's periodic map of the normal gait (with the
+    # ingest of 2026-12-15 09:37 the HZD recovery chain was then evaluated, with 6 steps it was not; raw/README)
     ("sim02", "slip-recovery", {"mu": 0.04, "slip_step": 3, "n_steps": 8, "seed": 1402}),
 )
 
