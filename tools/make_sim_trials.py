@@ -24,7 +24,7 @@ from pathlib import Path
 TRIALS = (
     ("sim01", "walk", {"n_steps": 6, "seed": 1401}),
     # 8 steps: five normal steps after the recovery for validate's periodic map of the normal gait (with the
-    # ingest of 2026-12-15 09:37 the HZD recovery chain was then evaluated, with 6 steps it was not; raw/README)
+    # residual marker filter the HZD recovery chain is then evaluated, with 6 steps it was not; raw/README)
     ("sim02", "slip-recovery", {"mu": 0.04, "slip_step": 3, "n_steps": 8, "seed": 1402}),
 )
 
