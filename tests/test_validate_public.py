@@ -59,9 +59,7 @@ def test_flatfoot_walk_through_the_stage(tmp_path):
     ss = m["ss_completed_fraction_ok"]
     assert ss >= 0.9
     assert m["q_mean_rmse_deg"] <= 4.0 and max(m["q_rmse_deg"]) <= 15.0
-    # issue goal 6 deg, missed on this trial since the per-marker residual-analysis filter (5.9 deg at 6 Hz):
-    # the model's single stance runs 37 % fast (duration ratio 0.63) and q1 drifts ahead within the phase
-    assert m["q1_rmse_time_deg"] <= 6.5
+    assert m["q1_rmse_time_deg"] <= 6.0   # 5.88 deg measured (6.26 with --cutoff residual)
     # Fn: the issue's 0.25 BW is a goal for the median over trials; this trial gives 0.15-0.27 BW depending
     # on the upstream foot-circle fit (0.26 with R = 0.20 m), and stays within 0.1 BW of inverse dynamics
     assert m["fn_rmse_bw"] <= 0.35
