@@ -265,7 +265,9 @@ def test_sample_slip_trial_verdict_and_boundary_checked_by_full_order(tmp_path):
     import tests.test_hzd_fullorder as ref
 
     out = tmp_path / "processed"
-    for args in (["ingest", str(RAW_SLIP), "-o", str(out)], ["validate", str(out)]):
+    # with the residual-analysis marker filter: with the default 6 Hz the normal gait fitted before the slip has
+    # no admissible fixed point and no chain is built (a strict known miss of tests/test_truth_regression.py)
+    for args in (["ingest", str(RAW_SLIP), "-o", str(out), "--cutoff", "residual"], ["validate", str(out)]):
         try:
             main(args)
         except SystemExit as exc:
@@ -283,8 +285,9 @@ def test_sample_slip_trial_verdict_and_boundary_checked_by_full_order(tmp_path):
     assert "recovery" in attrs, attrs.get("message")
     assert attrs["recovery"] == "success" or not attrs["verdict_robust"], attrs.get("recovery_message")
     assert "S4 (recorded)" in str(attrs["recovery_chain"])
-    # the slip's friction is the measured one (simulated patch: mu 0.05)
-    assert abs(float(attrs["recovery_mu_slip"]) - 0.05) < 0.005
+    # the slip's friction is the measured one (the simulated patch's mu, from the truth)
+    mu_true = max((s for s in truth["slips"] if s["in_capture"]), key=lambda s: abs(s["distance_m"]))["mu"]
+    assert abs(float(attrs["recovery_mu_slip"]) - mu_true) < 0.005
     model = read_group(path, "model")
     p = params_from_model(dict(model["params"].attrs))
     res = [analyze(gaits_from_model(model["constraints"]), p,

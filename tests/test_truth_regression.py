@@ -72,7 +72,7 @@ KNOWN_MISSES = {
     # but lands 26-174 mm from the regression on 7 of the 12 sides of the public PiG walks, so it is not the
     # default.
     ("q", "sub-sim02_ses-01_task-sliprecovery_run-01"):
-        ("q2..q5 RMSE 1.00, 1.17, 1.34, 1.50 deg (residual filter: 1.01, 1.17, 1.18, 1.06) >= 1 deg: constant bias of "
+        ("q2..q5 RMSE 1.00, 1.17, 1.31, 1.43 deg (fb49d48 trial, 6 Hz) >= 1 deg: constant bias of "
          "the regression hip centre from the pelvis markers' static skin offsets (mid-hip 4.3 mm behind the "
          "model's)", _always),
     # (events: on the trials of f791925 the generator released the trailing foot at about 400 N and the shoe
@@ -85,23 +85,19 @@ KNOWN_MISSES = {
     ("circle", "sub-sim01_ses-01_task-walk_run-01"):
         ("plate circle fit: left 0.2118 m, right 0.2220 m (truth 0.22 m): foot-frame origin on the shank-borne "
          "ankle estimate", _foot_frame_origin_on_shank),
+    # sub-sim02 of fb49d48 with the foot-fixed origin: left (slipping foot) 0.2373 m with the 6 Hz filter,
+    # 0.2224 m with --cutoff residual
     ("circle", "sub-sim02_ses-01_task-sliprecovery_run-01"):
-        ("plate circle fit: left (slipping foot) 0.2395 m, right 0.2220 m (truth 0.22 m): foot-frame origin on the "
-         "shank-borne ankle estimate, and the 6 Hz filter", _foot_frame_origin_on_shank),
-    # validate's HZD stage on the regenerated trials (f791925): with the 6 Hz filter the slip is not found (see
-    # the slip entry), so no recovery chain is built; on the residual-filtered trial the slip is found but the
-    # periodic gait has "no admissible fixed point (zeta* <= 0 or delta^2 zeta* <= V_max)" and no chain is built
-    # either. (On the previous trials the chain ran: 6 Hz "recovered", residual "fall" at the recovery touchdown,
-    # "swing contact point moves up (0.107 m/s): no impact": the verdict is that sensitive to the measured q.)
+        ("plate circle fit: left (slipping foot) 0.2373 m (truth 0.22 m) with the 6 Hz filter (0.2224 m with the "
+         "residual filter)", lambda f: _foot_frame_origin_on_shank(f) or _filter_cutoff_method(f) == "fixed"),
+    # validate's HZD stage on sub-sim02 as regenerated in fb49d48 (7.0 cm slip, mu 0.04): the slip is found, but
+    # with the 6 Hz filter the normal gait fitted before the slip has "no admissible fixed point" (zeta* 1390 <
+    # V_max 1621; sim01 2544 > 1573), so no recovery chain is built; with --cutoff residual the chain is built and
+    # its verdict is "success" (the truth), but not robust (the 'positions' construction disagrees). The verdict
+    # is that sensitive to the measured q.
     ("hzd", "sub-sim02_ses-01_task-sliprecovery_run-01"):
-        ("HZD: no recovery chain (6 Hz: slip not detected; residual filter: no admissible fixed point of the "
-         "periodic gait); truth recovered", _always),
-    # the slip of the regenerated sim02 is 3.04 cm long, at the detector's 3 cm minimum (EventParams.min_distance_m,
-    # the microslip limit); the 6 Hz filter's x_s gives 2.87 cm, so it is not reported; with the residual filter
-    # 3.04 cm, onset +2.6 ms
-    ("slip", "sub-sim02_ses-01_task-sliprecovery_run-01"):
-        ("left slip at 0.887 s (3.04 cm) not detected: its 6 Hz-filtered x_s distance is 2.87 cm < the 3 cm minimum",
-         lambda f: _filter_cutoff_method(f) == "fixed"),
+        ("HZD: no recovery chain with the 6 Hz filter (the periodic gait before the slip has no admissible fixed "
+         "point: zeta* 1390 < V_max 1621); truth recovered", lambda f: _filter_cutoff_method(f) == "fixed"),
 }
 
 
@@ -357,12 +353,6 @@ def _sync_evidence_span_s(f) -> float:
 
 #: The long walk of ``test_sync_drift_on_a_long_trial_within_20_ppm`` (not committed: generated in tmp_path).
 LONG_STEM = "sub-simlong_ses-01_task-walk_run-01"
-KNOWN_MISSES[("drift", LONG_STEM)] = (
-    "22 s walk, plates under two consecutive strikes only (10.4 and 10.9 s): the sync's evidence spans 0.49 s, "
-    "so a drift is not identifiable from it (+-1850 ppm; the drift is fixed at 0 with 200 ppm uncertainty, "
-    "which covers the truth's 20.5 ppm). The 84 shoe-vs-kinematic events (rms 3.9 ms over 22 s) would give "
-    "+-70 ppm. Needs evidence near both ends: plates early and late in the walk, or a trigger line.",
-    lambda f: _sync_evidence_span_s(f) < 10.0)
 
 
 @pytest.mark.slow  # about 90 s: a 22 s closed-loop walk and its ingest
@@ -394,6 +384,6 @@ def test_sync_drift_on_a_long_trial_within_20_ppm(tmp_path, request):
         d_err = float(s["drift_ppm"]) - truth["clock"]["drift_ppm"]
         u = float(s["drift_uncertainty_ppm"])
         assert abs(d_err) <= (u if not bool(s["drift_estimated"]) else 2.0 * u), (d_err, u)
-        _known(request, "drift", LONG_STEM, f)
+        assert _sync_evidence_span_s(f) >= 10.0   # plates near both ends of the walkway (simulate: >= 10 s walks)
         assert bool(s["drift_estimated"]), f"drift not estimated on a 20 s trial: {s['message']}"
         assert abs(d_err) <= 20.0, (float(s["drift_ppm"]), truth["clock"]["drift_ppm"])
