@@ -458,8 +458,15 @@ def hzd(path, force, as_json, config_file, **stage_kwargs):
             value_range = ()
         if len(value_range) != 2:
             raise click.UsageError(f"--range: {params.range!r} is not two numbers 'A B'.")
-    result, group = sweep_recovery(model, sweep=params.sweep, value_range=value_range, n=params.n, params=params,
-                                   slips=slips, kinetics=kinetics)
+    from .stages.base import StageSkipped
+
+    try:
+        result, group = sweep_recovery(model, sweep=params.sweep, value_range=value_range, n=params.n, params=params,
+                                       slips=slips, kinetics=kinetics)
+    except StageSkipped as exc:   # no chain to sweep: say why in one line (the last of the stage's notes)
+        reason = str(exc).rsplit("; hzd: ", 1)[-1].removeprefix("hzd sweep: ").removeprefix("hzd: ")
+        raise SlippipeError(f"{path}: /hzd/sweep: not computed: {reason}. `slippipe info` lists the trial's "
+                            "/hzd notes.") from None
     write_groups(path, {"hzd/sweep": group}, force=True)
     cols = group.columns if hasattr(group, "columns") else {k: v.data for k, v in group.items.items()}
     values = np.asarray(cols["value"], dtype=float)

@@ -20,9 +20,9 @@ class KinematicsStageParams(StageParams):
 
     markerset: str | None = param(None, help="Marker set: a built-in name or a JSON/TOML mapping file "
                                   "(default: chosen from the labels, Plug-in Gait first).", cli="--markerset")
-    cutoff_hz: float | str | None = param(6.0, help="Marker low-pass cutoff, zero-lag Butterworth, order 4, "
-                                          "two-pass corrected: a frequency in Hz, or 'residual' (per marker by "
-                                          "Winter's residual analysis, 4-15 Hz).", cli="--cutoff", flag="--no-filter")
+    cutoff_hz: float | str | None = param("residual", help="Marker low-pass cutoff, zero-lag Butterworth, order 4, "
+                                          "two-pass corrected: 'residual' (per marker by Winter's residual analysis, "
+                                          "4-15 Hz) or a frequency in Hz.", cli="--cutoff", flag="--no-filter")
     max_gap: int = param(10, help="Longest marker gap filled by cubic spline (frames); longer gaps stay NaN.",
                          min=0)
     plane: str = param("body", help="Sagittal plane: follow the body's heading frame by frame (body), the lab x-y "
