@@ -72,7 +72,7 @@ KNOWN_MISSES = {
     # but lands 26-174 mm from the regression on 7 of the 12 sides of the public PiG walks, so it is not the
     # default.
     ("q", "sub-sim02_ses-01_task-sliprecovery_run-01"):
-        ("q2..q5 RMSE 1.00, 1.17, 1.31, 1.43 deg (fb49d48 trial, 6 Hz) >= 1 deg: constant bias of "
+        ("q2..q5 RMSE 1.01, 1.17, 1.17, 1.05 deg (fb49d48 trial; 6 Hz: 1.00, 1.17, 1.31, 1.43) >= 1 deg: constant bias of "
          "the regression hip centre from the pelvis markers' static skin offsets (mid-hip 4.3 mm behind the "
          "model's)", _always),
     # (events: on the trials of f791925 the generator released the trailing foot at about 400 N and the shoe
