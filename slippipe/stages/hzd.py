@@ -141,22 +141,7 @@ def gaits_from_model(constraints: Group) -> list[tuple[str, str, Gait]]:
 def _invariant(gait: Gait, p, *, previous, leading, mu, xdot_s=0.0, problems=None, trailing="free"):
     if gait.order < 3:
         raise HzdError(f"gait {gait.name!r}: order {gait.order} < 3 cannot be made invariant")
-    td = touchdown_end(gait, p)
-    if td is None:
-        moved = touchdown_by_knee(gait, p)
-        if moved is None:
-            raise HzdError(f"gait {gait.name!r}: the model's swing foot does not reach the floor near the end of the "
-                           "phase; no heel strike to map")
-        gait, shift = moved
-        td = gait.theta_minus
-        if problems is not None:
-            problems.append(f"hzd: gait {gait.name!r}: the model's swing foot misses the floor; swing-knee end "
-                            f"shifted by {shift:+.4f} rad to touch down at theta- = {td:.4f} rad")
-    if abs(td - gait.theta_minus) > 1e-12:
-        if problems is not None:
-            problems.append(f"hzd: gait {gait.name!r} ends at the model's touchdown theta- = {td:.4f} rad "
-                            f"(fitted {gait.theta_minus:.4f} rad)")
-        gait = gait.restrict(td)
+    gait = _touchdown(gait, p, problems if problems is not None else [])
     new, info = hybrid_invariant_gait(gait.alpha, theta_minus=gait.theta_minus, p=p, mu=mu, previous=previous,
                                       previous_xdot_s=xdot_s, leading=leading, name=gait.name, trailing=trailing)
     change = float(np.max(np.abs(new.alpha[:, :2] - gait.alpha[:, :2])))
