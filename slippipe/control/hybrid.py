@@ -164,6 +164,11 @@ class HybridOptions:
         (the RCOF threshold of model.md §5; at touchdown and toe-off ``F_x/F_n`` is undefined).
     ankle_impulse : bool, default True
         Impulsive ankle torques at touchdown (see ``_Integrator.ankle_impulse``).
+    start_measured : tuple of str, default ()
+        Phase kinds (``"S1"``, ``"S3"``, ...) that always start from their measured state
+        instead of the simulated end of the previous phase (phase-by-phase validation: each such
+        phase is a prediction from the recording; its ``restarted`` flag is set and its
+        ``transition`` says so). The transition into the other kinds is still simulated.
     """
 
     gains: Gains = field(default_factory=Gains)
@@ -176,6 +181,7 @@ class HybridOptions:
     fn_tol_bw: float = 1e-6
     ankle_impulse: bool = True
     cone_min_fn_bw: float = 0.1
+    start_measured: tuple = ()
 
     def __post_init__(self):
         if self.switch not in ("events", "guards"):
@@ -609,7 +615,13 @@ def simulate_hybrid(phases, p: BipedParams, *, options: HybridOptions = HybridOp
         rec = PhaseRecord(name=spec.name, kind=spec.kind, mode=_mode_name(spec.mode),
                           t_start_recorded=spec.t_start, t_end_recorded=spec.t_end, t_start=t, t_end=t,
                           completed_fraction=0.0, status="skipped")
-        if i > 0:
+        if i > 0 and spec.kind in options.start_measured:
+            q, qd, phi0_st, phi0_sw = _start_state(spec, p)
+            t = spec.t_start
+            rec.restarted = True
+            rec.transition = "started from its measured state (start_measured)"
+            alive = True
+        elif i > 0:
             if alive:
                 try:
                     q, qd, phi0_st, phi0_sw = integ.transition(phases[i - 1], spec, q, qd, phi0_st, phi0_sw, rec)

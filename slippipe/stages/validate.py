@@ -57,6 +57,10 @@ class ValidateParams(StageParams):
                         "paper's r_u^T u = 0, or qp: all seven joints tracked as well as the closed chain allows "
                         "with F_n >= 0 and the friction cone held (completes on real walks; tracking residual "
                         "reported).", choices=("weighted", "r_u", "qp"))
+    start: str = param("chain", help="Where each phase starts: chain (the simulated end of the previous phase through "
+                       "the transition maps; the measured state only after a failure), or single-stance (every "
+                       "single stance from its measured state at toe-off: phase-by-phase prediction).",
+                       choices=("chain", "single-stance"))
     hybrid_invariant: bool = param(False, help="Hybrid-invariant fits: the single stances fitted together with "
                                    "their end points tied to the impact map and impulsive ankle torques (nonlinear "
                                    "least squares), simulated with instantaneous double support (the recorded double "
@@ -243,7 +247,7 @@ class ValidateStage(Stage):
             ctx.problem(f"validate: foot geometry from the paper ({subject.sources['foot']})")
         opts = ValidateOptions(order=params.order, gamma=gamma, kp=params.kp, kd=params.kd, switch=params.switch,
                                mu=params.mu, mu_s=params.mu_s, dt=params.dt, ds_law=params.ds_law,
-                               hybrid_invariant=params.hybrid_invariant)
+                               hybrid_invariant=params.hybrid_invariant, start=params.start)
         try:
             val = validate_trial(data, subject, opts)
         except ParameterError as exc:

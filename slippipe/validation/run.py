@@ -133,6 +133,7 @@ class ValidateOptions:
     ds_law: str = "weighted"
     ds_damping: float = 1.0
     touchdown_end: bool = False
+    start: str = "chain"
 
     def to_attrs(self) -> dict:
         return {k: (v if not isinstance(v, tuple) else list(v)) for k, v in self.__dict__.items()}
@@ -738,7 +739,8 @@ def validate_trial(data: TrialData, subject: SubjectModel, options: ValidateOpti
     problems: list = []
     chains, fits, r_u, r_src, U, phases, deriv, w_u = build_phases(data, subject, options)
     hopts = HybridOptions(gains=Gains(options.kp, options.kd), switch=options.switch, dt=options.dt,
-                          mu_s=options.mu_s, restart=options.restart)
+                          mu_s=options.mu_s, restart=options.restart,
+                          start_measured=("S1", "S3") if options.start == "single-stance" else ())
     sims = []
     for chain in chains:
         sims.append(simulate_hybrid(chain, p, options=hopts))
