@@ -53,11 +53,11 @@ class ValidateParams(StageParams):
     hat: str = param("auto", help="HAT (trunk) angle for q3, q4: measured, or the pelvis angle when the trial has "
                      "no trunk markers (auto), or always the pelvis.", choices=("auto", "measured", "pelvis"),
                      cli="--hat-angle")
-    ds_law: str = param("weighted", help="Double-stance torques: weighted minimum norm tracking q_di exactly, the "
+    ds_law: str = param("qp", help="Double-stance torques: weighted minimum norm tracking q_di exactly, the "
                         "paper's r_u^T u = 0, or qp: all seven joints tracked as well as the closed chain allows "
                         "with F_n >= 0 and the friction cone held (completes on real walks; tracking residual "
                         "reported).", choices=("weighted", "r_u", "qp"))
-    start: str = param("chain", help="Where each phase starts: chain (the simulated end of the previous phase through "
+    start: str = param("single-stance", help="Where each phase starts: chain (the simulated end of the previous phase through "
                        "the transition maps; the measured state only after a failure), or single-stance (every "
                        "single stance from its measured state at toe-off: phase-by-phase prediction).",
                        choices=("chain", "single-stance"))

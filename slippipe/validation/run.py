@@ -116,6 +116,14 @@ class ValidateOptions:
         Re-fit each phase entered through a transition with ``alpha_0`` and ``alpha_1`` tied to
         the simulated state (``y = 0``, ``ydot = 0`` at its start; Eq. 9 for the rest, end point
         still the data); False keeps the data end points (pure Eq. 9 data mode).
+    start : {"single-stance", "chain"}
+        ``"single-stance"`` (default): every single stance starts from its measured state at
+        toe-off (or slip stop), each double stance from the impact map of the simulated single
+        stance before it: phase-by-phase prediction. On real walks the model's double stance
+        cannot hand the measured state on (its circular feet cannot reproduce heel rise, see
+        docs/validate.md), so a chained single stance validates the double stance's error, not
+        itself. The hybrid-invariant mode always chains. ``"chain"``: each phase starts from the simulated end of the previous one through
+        the transition maps, and from its measured state only after a failure (``restart``).
     """
 
     order: int = 9
@@ -130,10 +138,10 @@ class ValidateOptions:
     r_u: tuple | None = None
     restart: bool = True
     tie_start: bool = True
-    ds_law: str = "weighted"
+    ds_law: str = "qp"
     ds_damping: float = 1.0
     touchdown_end: bool = False
-    start: str = "chain"
+    start: str = "single-stance"
 
     def to_attrs(self) -> dict:
         return {k: (v if not isinstance(v, tuple) else list(v)) for k, v in self.__dict__.items()}
@@ -728,6 +736,8 @@ def validate_trial(data: TrialData, subject: SubjectModel, options: ValidateOpti
     -------
     Validation
     """
+    if options.start not in ("single-stance", "chain"):
+        raise ParameterError(f"start: expected 'single-stance' or 'chain', got {options.start!r}")
     if options.ds_law not in ("weighted", "r_u", "qp"):
         raise ParameterError(f"ds_law: expected 'weighted', 'r_u' or 'qp', got {options.ds_law!r}")
     if options.gamma != "auto":
@@ -740,7 +750,8 @@ def validate_trial(data: TrialData, subject: SubjectModel, options: ValidateOpti
     chains, fits, r_u, r_src, U, phases, deriv, w_u = build_phases(data, subject, options)
     hopts = HybridOptions(gains=Gains(options.kp, options.kd), switch=options.switch, dt=options.dt,
                           mu_s=options.mu_s, restart=options.restart,
-                          start_measured=("S1", "S3") if options.start == "single-stance" else ())
+                          start_measured=("S1", "S3") if options.start == "single-stance"
+                          and not options.hybrid_invariant else ())
     sims = []
     for chain in chains:
         sims.append(simulate_hybrid(chain, p, options=hopts))
