@@ -686,7 +686,8 @@ class Validation:
         if self.phase_table:
             for key in self.phase_table[0]:
                 vals = [row[key] for row in self.phase_table]
-                table_cols[key] = Channel(np.array(vals, dtype=float if not isinstance(vals[0], str) else str), "1")
+                table_cols[key] = Channel(np.array(vals, dtype=float if not isinstance(vals[0], str) else str),
+                                          _PHASE_UNITS.get(key, "1"))
         return Group({
             "params": Group({}, attrs={**self.subject.to_attrs(), **{f"option_{k}": (json.dumps(v) if isinstance(
                 v, (list, dict)) or v is None else v) for k, v in self.options.to_attrs().items()},
@@ -697,6 +698,11 @@ class Validation:
             "phases": Group(table_cols, attrs={"description": "one row per simulated phase"}),
         }, attrs={"trial_id": self.trial_id, "status": self.status, "problems": json.dumps(self.problems)})
 
+
+#: Units of the ``/model/phases`` columns that are not dimensionless or text.
+_PHASE_UNITS = {"t_start_recorded": "s", "t_end_recorded": "s", "t_start": "s", "t_end": "s", "timing_error_s": "s",
+                "failure_time": "s", "touchdown_clearance_m": "m", "tracking_rms": "rad/s^2", "output_rms_rad": "rad",
+                "gamma": "1"}
 
 _METRIC_LISTS = ("q_rmse_deg", "q_r", "q_nrmse", "q_peak_timing_pct", "r_u", "q_rmse_deg_ss", "q_rmse_deg_ds")
 
