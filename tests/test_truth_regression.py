@@ -120,7 +120,8 @@ def ingested(tmp_path_factory):
     for t in TRUTHS:
         dst = raw / t.relative_to(RAW).parent
         dst.mkdir(parents=True, exist_ok=True)
-        for f in t.parent.glob(t.name.replace("_truth.json", "") + "*"):
+        # the trial and its session's hip range-of-motion calibration trial (task-hiprom), as a lab's session
+        for f in [*t.parent.glob(t.name.replace("_truth.json", "") + "*"), *t.parent.glob("*_task-hiprom_*")]:
             shutil.copy2(f, dst / f.name)
     try:
         main(["ingest", str(raw), "-o", str(out), "--force", "--no-progress"])

@@ -6,9 +6,16 @@ a Vicon-style C3D file with Plug-in Gait markers and two force plates, an
 in-shoe force log on its own clock, and a ``*_truth.json`` with everything the
 files were made from. The same seed always gives byte-identical files.
 
+Each session also gets a hip range-of-motion calibration trial
+(``task-hiprom``, :mod:`slippipe.simulate.calibration`): the same subject and
+marker layout with the same static skin offsets as the session's walk (drawn
+from the walk's seed and checked against its truth), standing on one leg and
+swinging the other thigh from -20 to +60 degrees. ``slippipe ingest`` fits the
+functional hip centres on it and applies them to the session's walks.
+
 Usage::
 
-    .venv/bin/python tools/make_sim_trials.py            # writes raw/sub-sim01, raw/sub-sim02
+    .venv/bin/python tools/make_sim_trials.py            # writes raw/sub-sim01, raw/sub-sim02 (+ hip ROM trials)
     .venv/bin/python tools/make_sim_trials.py -o /tmp/x  # elsewhere
 """
 
@@ -27,6 +34,9 @@ TRIALS = (
     # residual marker filter the HZD recovery chain is then evaluated, with 6 steps it was not; raw/README)
     ("sim02", "slip-recovery", {"mu": 0.04, "slip_step": 3, "n_steps": 8, "seed": 1402}),
 )
+#: Subjects whose session gets a hip range-of-motion calibration trial, and the seed of its marker noise
+#: (the layout and its skin offsets come from the walk's seed).
+HIP_ROM = {"sim01": 2401, "sim02": 2402}
 
 
 def main(argv=None) -> int:
@@ -36,6 +46,7 @@ def main(argv=None) -> int:
                     help="raw BIDS folder to write into (default: the repository's raw/)")
     args = ap.parse_args(argv)
     from slippipe.simulate import simulate_trial
+    from slippipe.simulate.calibration import write_hip_rom_trial
 
     total = 0
     for subject, scenario, opts in TRIALS:
@@ -45,6 +56,14 @@ def main(argv=None) -> int:
             total += f.stat().st_size
             print(f"{f.relative_to(args.out)}  {f.stat().st_size / 1e6:.2f} MB")
         print(f"  {scenario}: outcome {tr.truth_data['outcome']}, {time.time() - t0:.0f} s", file=sys.stderr)
+        if subject in HIP_ROM:
+            o = tr.truth_data["options"]
+            rom = write_hip_rom_trial(args.out, subject=subject, walk_seed=opts["seed"], seed=HIP_ROM[subject],
+                                      height_m=o["height_m"], mass_kg=o["mass_kg"], skin_offset_m=o["skin_offset_m"],
+                                      marker_noise_m=o["marker_noise_m"], walk_truth=tr.truth)
+            for f in (rom["c3d"], rom["truth"]):
+                total += f.stat().st_size
+                print(f"{f.relative_to(args.out)}  {f.stat().st_size / 1e6:.2f} MB")
     print(f"total {total / 1e6:.2f} MB")
     return 0
 

@@ -135,7 +135,16 @@ _HARRINGTON = {"x": (-0.24, -0.0099), "y": (-0.30, -0.0109), "z": (0.33, 0.0073)
 
 
 _PLANES = ("body", "lab", "progression")
-_HIP_CENTRES = ("harrington", "functional")
+_HIP_DEFINITION = {
+    "harrington": "Harrington et al. 2007 (PW, PD regression)",
+    "functional": ("functional: Harrington's lateral position, sagittal position from the knee centre's arc in the "
+                   "pelvis frame (functional_hip_centres)"),
+    "calibrated": ("calibrated: centres fixed in the pelvis-marker frame (hip_centre_pelvis_m, origin mid-ASIS, x "
+                   "anterior, y superior, z right), from the session's hip range-of-motion calibration trial "
+                   "(hip_calibration; slippipe.gait.static.compute_hip_calibration); a side without one keeps "
+                   "Harrington et al. 2007"),
+}
+_HIP_CENTRES = ("harrington", "functional", "calibrated")
 
 
 def check_option(name: str, value, allowed) -> None:
@@ -193,12 +202,26 @@ class KinematicsParams:
     calibration_source : str, default ""
         Where the calibration values above came from (the static trial's id),
         empty without one.
-    hip_centre : {"harrington", "functional"}, default "harrington"
+    hip_centre : {"harrington", "functional", "calibrated"}, default "harrington"
         Hip joint centres: the Harrington et al. (2007) regression on the
-        pelvis markers, or its sagittal position refined per side by the
-        knee centre's arc about the hip in the pelvis frame
+        pelvis markers; or its sagittal position refined per side by the
+        knee centre's arc about the hip in the pelvis frame of this trial
         (:func:`functional_hip_centres`; the regression is kept, with the
-        reason, where the arc does not determine it).
+        reason, where the arc does not determine it); or ``"calibrated"``:
+        the centres ``hip_centre_pelvis_m`` fixed in the pelvis-marker frame,
+        found on the session's hip range-of-motion calibration trial
+        (:func:`slippipe.gait.static.compute_hip_calibration`, applied by
+        :meth:`slippipe.gait.static.Calibration.apply`).
+    hip_centre_pelvis_m : tuple or None, default None
+        ``(left, right)`` hip centres in the pelvis frame of
+        :func:`pelvis_frame` (origin mid-ASIS; x anterior, y superior,
+        z right), m, each a 3-tuple or None (that side keeps the
+        regression). Required with ``hip_centre="calibrated"``, ignored
+        otherwise.
+    hip_calibration : mapping or None, default None
+        JSON-able record of where ``hip_centre_pelvis_m`` comes from (the
+        calibration trial, its quality figures, or why a side was refused);
+        stored in the ``/kinematics`` parameters.
     """
 
     markerset: "MarkerSet | str | Mapping | None" = None
@@ -214,10 +237,20 @@ class KinematicsParams:
     foot_pitch_offset_rad: tuple[float, float] = (0.0, 0.0)
     calibration_source: str = ""
     hip_centre: str = "harrington"
+    hip_centre_pelvis_m: "tuple | None" = None
+    hip_calibration: "Mapping | None" = None
 
     def __post_init__(self):
         check_option("plane", self.plane, _PLANES)
         check_option("hip_centre", self.hip_centre, _HIP_CENTRES)
+        if self.hip_centre == "calibrated":
+            c = self.hip_centre_pelvis_m
+            if c is None or len(c) != 2 or not all(
+                    v is None or (len(v) == 3 and all(np.isfinite(float(x)) for x in v)) for v in c):
+                raise KinematicsParameterError(
+                    "hip_centre='calibrated' needs hip_centre_pelvis_m = (left, right), each a finite "
+                    f"(x, y, z) in m in the pelvis frame or None, got {c!r}. Compute it with "
+                    "slippipe.gait.static.compute_hip_calibration.")
         for name in ("knee_width_m", "ankle_width_m", "marker_diameter_m"):
             if not getattr(self, name) >= 0:
                 raise KinematicsParameterError(f"{name} must be >= 0, got {getattr(self, name)!r}")
@@ -245,10 +278,11 @@ class KinematicsParams:
                                       "right": float(self.foot_pitch_offset_rad[1])},
             "calibration_source": self.calibration_source,
             "hip_centre": self.hip_centre,
-            "hip_joint_centre": ("Harrington et al. 2007 (PW, PD regression)" if self.hip_centre == "harrington" else
-                                 "functional: Harrington's lateral position, sagittal position from the knee "
-                                 "centre's arc in the pelvis frame (functional_hip_centres)"),
-        }
+            "hip_joint_centre": _HIP_DEFINITION[self.hip_centre],
+        } | ({} if self.hip_centre != "calibrated" else {
+            "hip_centre_pelvis_m": {side: None if c is None else [float(x) for x in c]
+                                    for side, c in zip(SIDES, self.hip_centre_pelvis_m)},
+            "hip_calibration": dict(self.hip_calibration or {})})
 
     @classmethod
     def from_attrs(cls, attrs: Mapping[str, object], *, filter_attrs: Mapping[str, object] | None = None,
@@ -294,7 +328,16 @@ class KinematicsParams:
                    marker_diameter_m=float(attrs.get("marker_diameter_m", 0.014)),
                    foot_pitch_offset_rad=(float(fp["left"]), float(fp["right"])),
                    calibration_source=str(attrs.get("calibration_source", "")),
-                   hip_centre=str(attrs.get("hip_centre", "harrington")))
+                   hip_centre=str(attrs.get("hip_centre", "harrington")),
+                   hip_centre_pelvis_m=_hip_centres_from_attrs(attrs.get("hip_centre_pelvis_m")),
+                   hip_calibration=dict(attrs["hip_calibration"]) if attrs.get("hip_calibration") else None)
+
+
+def _hip_centres_from_attrs(v) -> "tuple | None":
+    """``{"left": [x, y, z] | None, "right": ...}`` (to_attrs) back to ``(left, right)`` tuples."""
+    if not v:
+        return None
+    return tuple(None if v.get(side) is None else tuple(float(x) for x in v[side]) for side in SIDES)
 
 
 class KinematicsParameterError(SlippipeError, ValueError):
@@ -734,7 +777,8 @@ class Sagittal:
                              attrs={"definition": "hip = thigh - pelvis, knee = thigh - shank, ankle = foot - shank "
                                                   "(sagittal segment angles)"}),
             "joint_centres": Group({k: Channel(v, "m", "lab", ("x", "y", "z")) for k, v in self.points.items()},
-                                   attrs={"hip": "Harrington et al. 2007",
+                                   attrs={"hip": ("Harrington et al. 2007" if self.params.hip_centre == "harrington"
+                                                  else _HIP_DEFINITION[self.params.hip_centre]),
                                           "pelvis_width_m": float(self.pelvis_size_m.get("pw_m", np.nan)),
                                           "pelvis_depth_m": float(self.pelvis_size_m.get("pd_m", np.nan))}),
             "gap_report": self.gap_report,
@@ -931,6 +975,19 @@ def compute_sagittal(trial: Trial, *, params: KinematicsParams = KinematicsParam
         pts["left_hip"], pts["right_hip"] = fh["left"], fh["right"]
         pts["mid_hip"] = 0.5 * (fh["left"] + fh["right"])
         hip_info = {"method": "functional", **fh["info"]}
+    elif params.hip_centre == "calibrated":
+        # centres fixed in the pelvis-marker frame (found on the session's calibration trial): the same static
+        # marker placement gives the same frame in every trial of the session
+        origin = pts["mid_asis"]
+        used = {}
+        for side, c in zip(SIDES, params.hip_centre_pelvis_m):
+            if c is None:
+                used[side] = "harrington: no calibrated centre for this side"
+                continue
+            pts[f"{side}_hip"] = origin + np.einsum("nij,j->ni", axes, np.asarray(c, dtype=float))
+            used[side] = "calibrated"
+        pts["mid_hip"] = 0.5 * (pts["left_hip"] + pts["right_hip"])
+        hip_info = {"method": "calibrated", "used": used, "calibration": dict(params.hip_calibration or {})}
 
     n = time.size
     flags: dict[str, np.ndarray] = {}
