@@ -218,7 +218,8 @@ SLIP_WEIGHT_TRANSFER = True
 PHASE_VECTOR = np.array([-1.0, -0.5, 0, 0, 0, 0, 0, 0, 0])
 
 
-def build_constraints(tp: GaitTemplate, *, degree_single: int = 8, degree_double: int = 6) -> VirtualConstraints:
+def build_constraints(tp: GaitTemplate, *, degree_single: int = 8, degree_double: int = 6,
+                      phase_slip_gain_rad_per_m: float = 0.0) -> VirtualConstraints:
     """Fit the virtual constraints to a template step.
 
     Parameters
@@ -227,6 +228,15 @@ def build_constraints(tp: GaitTemplate, *, degree_single: int = 8, degree_double
         Template step.
     degree_single, degree_double : int, default 8, 6
         Bezier degrees of the single- and double-stance constraints.
+    phase_slip_gain_rad_per_m : float, default 0.0
+        ``k`` of the phase ``theta = -(q1 + q2/2) + k (x_s - x_s,lift-off)``,
+        rad/m. 0 is the walking phase. With ``k`` about one over the leg
+        length the phase follows the hip's progress over the floor, and the
+        single-stance decoupling matrix stays regular while the stance foot
+        slides (S3): with ``k = 0`` its determinant changes sign in
+        mid-stance on the walking templates (the zero dynamics of a sliding
+        stance are singular there; raw/README.md, Skating). In S1 the slip
+        term is constant (0) and the phase is the walking one.
 
     Returns
     -------
@@ -235,6 +245,9 @@ def build_constraints(tp: GaitTemplate, *, degree_single: int = 8, degree_double
     ds = tp.time <= tp.double_stance_s + 1e-12
     ss = tp.time >= tp.double_stance_s - 1e-12
     c = PHASE_VECTOR
+    if phase_slip_gain_rad_per_m != 0.0:
+        c = PHASE_VECTOR.copy()
+        c[7] = float(phase_slip_gain_rad_per_m)
     th = tp.q[ss] @ c
     if np.any(np.diff(th) <= 0):
         raise ValueError("template: theta = -(q1 + q2/2) is not increasing through single stance")
@@ -313,6 +326,10 @@ class _Mode:
     e0: np.ndarray | None = None  # double-stance output error and rate just after touchdown
     de0: np.ndarray | None = None
     fn0: float | None = None  # trailing normal force just after touchdown (weight-transfer ramp), N
+    t_lo: float = 0.0  # time of the latest lift-off (single-stance blend, skating controller)
+    e_ss0: np.ndarray | None = None  # single-stance output error and rate just after lift-off (skating controller)
+    de_ss0: np.ndarray | None = None
+    xs_ref: float = 0.0  # stance slip coordinate at the latest lift-off (phase with a slip term), m
 
 
 @dataclass
@@ -365,8 +382,11 @@ _H0[:, 1:7] = np.eye(6)
 
 class _Plant:
     def __init__(self, p: BipedParams, vc: VirtualConstraints, kp: float, kd: float, load_transfer: bool = True,
-                 load_sigma_end: float = None):
+                 load_sigma_end: float = None, liftoff_blend_s: float | None = None,
+                 trailing_slide_impacts: bool = False):
         self.p = p
+        self.liftoff_blend_s = liftoff_blend_s
+        self.trailing_slide_impacts = trailing_slide_impacts
         self.vc = vc
         self.kp = kp
         self.kd = kd
@@ -412,7 +432,7 @@ class _Plant:
             u = np.clip(u, -self.u_max, self.u_max)
             return u, a0 + A @ u, f0 + Fu @ u
         if m.sw == "free":
-            th = float(vc.c @ q)
+            th = float(vc.c @ q) - vc.c[7] * m.xs_ref
             dth = float(vc.c @ qd)
             span = vc.theta_minus - vc.theta_plus
             s = (th - vc.theta_plus) / span
@@ -421,7 +441,18 @@ class _Plant:
             J = _H0 - np.outer(hp, vc.c)
             y = q[1:7] - h
             dy = J @ qd
-            v = -self.kp * y - self.kd * dy
+            extra = 0.0
+            if self.liftoff_blend_s is not None and m.e_ss0 is not None:
+                # skating controller: the single-stance reference starts at the post-lift-off outputs and
+                # rates and blends into h(theta) over liftoff_blend_s (as the double-stance reference does
+                # after a touchdown), instead of a PD step on the lift-off error
+                tau = t - m.t_lo
+                w, dw, ddw = _blend(tau, self.liftoff_blend_s)
+                g, dg = m.e_ss0 + m.de_ss0 * tau, m.de_ss0
+                y = y - g * w
+                dy = dy - (dg * w + g * dw)
+                extra = 2 * dg * dw + g * ddw
+            v = -self.kp * y - self.kd * dy + extra
             M = J @ A
             b = v + hpp * dth**2 - J @ a0
             u = np.linalg.solve(M, b)
@@ -541,6 +572,22 @@ def _blend(tau, T):
     return 1.0 - S, -dS, -ddS
 
 
+def _set_liftoff(m: "_Mode", t, q, qd, vc: VirtualConstraints):
+    """Single-stance output error and rate just after a lift-off (the lift-off blend of ``liftoff_blend_s``).
+
+    The blended reference matches position and rate at the lift-off, not acceleration (matching the
+    double-stance acceleration too was tried: the first lift-off of the walking template then needed
+    39 N*m/kg; measured 2026-12-15).
+    """
+    th = float(vc.c @ q) - vc.c[7] * m.xs_ref
+    span = vc.theta_minus - vc.theta_plus
+    h, hs, _ = _bezier_extrap(vc.single, (th - vc.theta_plus) / span)
+    J = _H0 - np.outer(hs / span, vc.c)
+    m.t_lo = t
+    m.e_ss0 = q[1:7] - h
+    m.de_ss0 = J @ qd
+
+
 def _set_transition(m: "_Mode", q, qd, vc: VirtualConstraints):
     T = _I9 if m.lead_is_stance else _T9
     S = T[list(DS_OUTPUTS)]
@@ -573,7 +620,8 @@ def _rk4(plant, t, x, h, m):
 
 def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *, floor: Floor, duration_s: float,
                     dt_s: float = 1e-3, kp: float = 400.0, kd: float = 40.0, fall_hip_height_m: float | None = None,
-                    start_side: str = "right", load_sigma_end: float | None = None) -> HybridLog:
+                    start_side: str = "right", load_sigma_end: float | None = None,
+                    liftoff_blend_s: float | None = None, trailing_slide_impacts: bool = False) -> HybridLog:
     """Run the closed loop from the template's touchdown state.
 
     Parameters
@@ -600,6 +648,16 @@ def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *,
         Weight transfer: the trailing foot's force scale at the end of double
         stance as a fraction of ``LOAD_SIGMA_FRACTION`` (default
         ``LOAD_SIGMA_END``; 1 keeps it constant, a gentler transfer).
+    liftoff_blend_s : float, optional
+        If given, the single-stance reference starts at the outputs and rates
+        just after each lift-off and blends into ``h(theta)`` over this time
+        (s), as the double-stance reference does after a touchdown; None (the
+        walking scenarios) tracks ``h(theta)`` with the PD loop from the
+        lift-off on.
+    trailing_slide_impacts : bool, default False
+        Let the trailing foot slide under a touchdown impact when no outcome
+        with it sticking is consistent (a uniformly slippery floor); False
+        refuses such a touchdown.
 
     Returns
     -------
@@ -608,7 +666,8 @@ def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *,
         (time, reason, contact mode, touchdowns so far, hip height) and, at
         the end of the collapse, a ``harness_catch`` event.
     """
-    plant = _Plant(p, vc, kp, kd, load_sigma_end=load_sigma_end)
+    plant = _Plant(p, vc, kp, kd, load_sigma_end=load_sigma_end, liftoff_blend_s=liftoff_blend_s,
+                   trailing_slide_impacts=trailing_slide_impacts)
     leg = p.thigh_length + p.shank_length
     fall_h = 0.6 * leg if fall_hip_height_m is None else fall_hip_height_m
     # initial state: template touchdown, double stance (velocity from the template's differences)
@@ -656,7 +715,7 @@ def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *,
         out = {}
         if mm.sw == "free":
             _, g_sw = contact_vectors(q, p, phi0_st=mm.phi0_st, phi0_sw=mm.phi0_sw)
-            s = (float(vc.c @ q) - vc.theta_plus) / (vc.theta_minus - vc.theta_plus)
+            s = (float(vc.c @ q) - vc.c[7] * mm.xs_ref - vc.theta_plus) / (vc.theta_minus - vc.theta_plus)
             out["touchdown"] = g_sw[1] if ((s > 0.5 or plant.collapsed) and v[3] < 0) else 1.0
         else:
             # either foot lifts when its normal force reaches zero: the trailing one at toe-off, the
@@ -858,6 +917,14 @@ def _transition(name, t, x, m: _Mode, p, plant, floor: Floor, n_td: int, tp):
                     tau = np.zeros(6)
                     tau[5] = (target - res.impulses[1]) / coef
                     res = solve(res.leading, tau)
+            if not res.valid and plant.trailing_slide_impacts:
+                # a uniformly slippery floor: the trailing foot may slide under the impact
+                for lead in ("stick", "slide"):
+                    alt = impact_map(q, qd, p, mu=mu_new, mu_s=m.mus_st, leading=lead, trailing="slide",
+                                     phi0_st=m.phi0_st)
+                    if alt.valid:
+                        res = alt
+                        break
             if not res.valid:
                 raise SimulationFailed(f"touchdown: no consistent impact outcome with the trailing foot down "
                                        f"({res.message})")
@@ -893,13 +960,18 @@ def _transition(name, t, x, m: _Mode, p, plant, floor: Floor, n_td: int, tp):
             evs.append({"time": t, "kind": "foot_off", "side": other[m.stance_side]})
             nm = _copy(m)
             nm.sw, nm.s_sw, nm.edge_sw = "free", 0.0, math.inf
+            nm.xs_ref = float(q[7])
+            if plant.liftoff_blend_s is not None:
+                _set_liftoff(nm, t, q, qd, plant.vc)
             return x.copy(), nm, evs
         # the stance label lifts: the other foot becomes the stance foot
         evs.append({"time": t, "kind": "foot_off", "side": m.stance_side})
         q2, qd2 = relabel(q, qd, p, phi0_st=m.phi0_st, phi0_sw=m.phi0_sw)
         nm = _Mode(st=m.sw, sw="free", s_st=m.s_sw, lead_is_stance=True, t_td=m.t_td, stance_side=other[m.stance_side],
                    phi0_st=m.phi0_sw, phi0_sw=m.phi0_st, mu_st=m.mu_sw, mu_sw=m.mu_st, edge_st=m.edge_sw,
-                   mus_st=m.mus_sw, mus_sw=m.mus_st)
+                   mus_st=m.mus_sw, mus_sw=m.mus_st, xs_ref=float(q2[7]))
+        if plant.liftoff_blend_s is not None:
+            _set_liftoff(nm, t, q2, qd2, plant.vc)
         return np.concatenate([q2, qd2]), nm, evs
     if name.startswith("edge"):
         i = int(name[-1])

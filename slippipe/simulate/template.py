@@ -58,6 +58,14 @@ class GaitDesign:
         Ankle velocity at touchdown in excess of the rolling velocity of
         early stance (forward, vertical), m/s: the contact point still slides
         forward and moves down when the heel lands.
+    leg_reach : float, default 0.985
+        Largest hip-ankle distance of a supporting leg, fraction of the leg
+        length (sets the mean hip height).
+    swing_reach : float or None, default None
+        If given, the swing leg's hip-ankle distance must stay below this
+        fraction of the leg length too (short, slow steps whose early swing
+        would otherwise stretch the swing leg straight); None checks the
+        supporting legs only.
     """
 
     speed_m_s: float = 1.2
@@ -71,6 +79,8 @@ class GaitDesign:
     hip_offset: float = -0.45
     pitch_rate_strike_rad_s: float | None = None
     heel_velocity_m_s: tuple = (0.10, -0.10)
+    leg_reach: float = 0.985
+    swing_reach: float | None = None
 
 
 def _smoothstep(u):
@@ -224,7 +234,10 @@ def design_template(p: BipedParams, design: GaitDesign = GaitDesign(), *, n: int
         y_h = y0 - design.hip_bob_m * np.cos(phase)
         hip = np.stack([x_h, y_h], axis=-1)
         ext = max(np.max(np.linalg.norm(hip - a_st, axis=-1)), np.max(np.linalg.norm(hip[ds] - a_sw[ds], axis=-1)))
-        if ext <= 0.985 * leg:
+        ok = ext <= design.leg_reach * leg
+        if ok and design.swing_reach is not None:
+            ok = np.max(np.linalg.norm(hip[~ds] - a_sw[~ds], axis=-1)) <= design.swing_reach * leg
+        if ok:
             best = hip
     if best is None:
         raise ValueError("design: no hip height lets both legs reach the floor; shorten the step")
