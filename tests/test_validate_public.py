@@ -46,7 +46,7 @@ def test_flatfoot_walk_through_the_stage(tmp_path):
         assert g["predicted/q"].attrs["unit"] == "rad" and g["predicted/grf"].attrs["unit"] == "N"
         cons = g["constraints"]
         first = cons[sorted(cons)[0]]
-        assert first["alpha"].shape == (6, 10)  # order 9 by default
+        assert first["alpha"].shape == (6, 13)  # order 12 by default
         for a in ("theta_range", "gamma", "rmse_rad"):
             assert a in first.attrs
         m = dict(g["metrics"].attrs)
@@ -61,9 +61,11 @@ def test_flatfoot_walk_through_the_stage(tmp_path):
     ss = m["ss_completed_fraction_ok"]
     assert ss >= 0.9
     assert m["q_mean_rmse_deg"] <= 4.0 and max(m["q_rmse_deg"]) <= 15.0
-    # issue goal 6 deg, missed on this trial with the residual-analysis marker filter (6.26 deg; 5.88 at 6 Hz): the
-    # model's single stance runs 37 % fast here (duration ratio 0.63) and q1 drifts ahead within the phase
-    assert m["q1_rmse_time_deg"] <= 6.5
+    # measured 5.58 deg and 0.76 (order 12, gamma auto); with the old default fit (order 9, gamma 3e-5) the
+    # smoothed constraints made the model's single stance run 37 % fast here: 6.26 deg and 0.63
+    assert m["q1_rmse_time_deg"] <= 6.0
+    assert 0.7 <= m["duration_ratio"] <= 1.3
+    assert m["status"] == "ok", m["failure"]
     # Fn: the issue's 0.25 BW is a goal for the median over trials; this trial gives 0.15-0.27 BW depending
     # on the upstream foot-circle fit (0.26 with R = 0.20 m), and stays within 0.1 BW of inverse dynamics
     assert m["fn_rmse_bw"] <= 0.35
@@ -96,8 +98,8 @@ def _validate_all(tmp_path, **params):
 
 @pytest.mark.slow
 def test_public_walks_double_stance_with_the_contact_consistent_law(tmp_path):
-    """--ds-law qp: every recorded double stance completes, with both feet's forces physical on every sample."""
-    rows = _validate_all(tmp_path, ds_law="qp")
+    """The default --ds-law qp: every recorded double stance completes, with both feet's forces physical on every sample."""
+    rows = _validate_all(tmp_path)  # the default law is "qp"
     assert len(rows) >= 8
     n_ds = n_res = 0
     for rel, m, table, pred in rows:
@@ -146,14 +148,16 @@ def test_public_walks_meet_the_goals(tmp_path):
     fn = np.array([m["fn_rmse_bw"] for _, m, _ in rows], dtype=float)
     fn_id = np.array([m["fn_rmse_bw_id"] for _, m, _ in rows], dtype=float)
     ok = np.isfinite(fn) & np.isfinite(fn_id)
-    # the issue's goals (measured with the defaults, docs/validate.md): 0.957 of single stances reach 90 %
-    # (45 of 47), median mean q RMSE 0.55 deg, worst joint 2.1 deg, median real-time q1 5.0 deg, median
-    # duration ratio 0.80, median Fn RMSE 0.243 BW against the inverse dynamics' 0.189 BW
+    # the issue's goals, per trial where the issue's wording allows (measured with the defaults, order 12 and
+    # gamma auto, docs/validate.md): 43 of 43 single stances reach 90 %, median mean q RMSE 1.3 deg, worst
+    # joint 4.5 deg, real-time q1 2.1-5.7 deg per trial, duration ratio 0.76-1.13 per trial, median Fn RMSE
+    # 0.185 BW against the inverse dynamics' 0.172 BW, status ok on 8 of 9
     assert frac_ss >= 0.9
     assert np.nanmedian(q_mean) <= 4.0
     assert np.nanmax(q_max) <= 15.0
-    assert np.nanmedian(q1) <= 6.0
-    assert 0.7 <= np.nanmedian(dur) <= 1.3
+    assert np.nanmax(q1) <= 6.0
+    assert np.all((dur >= 0.7) & (dur <= 1.3))
     assert np.median(fn[ok]) <= 0.25
     assert abs(np.median(fn[ok]) - np.median(fn_id[ok])) <= 0.1
+    assert sum(m["status"] == "ok" for _, m, _ in rows) >= 7
     assert all(math.isfinite(m["completed_fraction"]) for _, m, _ in rows)

@@ -17,7 +17,7 @@ import numpy as np
 
 from slippipe.control.constraints import DEFAULT_C, OUTPUTS, Q_LABELS, VirtualConstraint, selection_matrix
 from slippipe.control.controllers import Gains, torque_direction
-from slippipe.control.fit import DEFAULT_GAMMA, GAMMA_GRID, fit_eq9, trapezoid_weights
+from slippipe.control.fit import GAMMA_GRID, fit_eq9, trapezoid_weights
 from slippipe.control.hybrid import DS_KINDS, SS_KINDS, HybridOptions, HybridResult, PhaseSpec, simulate_hybrid
 from slippipe.errors import ParameterError
 from slippipe.model import INPUT_MATRIX
@@ -77,7 +77,7 @@ class ValidateOptions:
     Parameters
     ----------
     order : int
-        Bezier order.
+        Bezier order (default 12: see docs/validate.md, "Order and gamma").
     gamma : float or "auto"
         Eq. 9 acceleration weight (see :mod:`slippipe.control.fit`), or the smallest of
         :data:`~slippipe.control.fit.GAMMA_GRID` for which the phase completes.
@@ -126,8 +126,8 @@ class ValidateOptions:
         the transition maps, and from its measured state only after a failure (``restart``).
     """
 
-    order: int = 9
-    gamma: object = DEFAULT_GAMMA
+    order: int = 12
+    gamma: object = "auto"
     kp: float = 400.0
     kd: float = 40.0
     switch: str = "events"
