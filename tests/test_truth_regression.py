@@ -9,7 +9,10 @@ compared with the trial's ``*_truth.json``:
   20 s or more, otherwise "not estimated" with uncertainties that cover the
   truth;
 * kinematics: q1..q7 RMSE below 1 degree (marker noise and static skin
-  offsets; no soft-tissue artefact in the committed set);
+  offsets; no soft-tissue artefact in the committed set), with the hip
+  centres of the session's hip range-of-motion calibration trial
+  (``task-hiprom``, copied with each trial; the figure without it is in
+  ``tests/test_hip_calibration.py``);
 * events: every foot strike and foot off within one frame;
 * slips: onset within one frame, model-consistent slip distance within 1 cm;
 * kinetics: foot circle radius within 5 mm, RCOF during the slip within 0.01
@@ -48,8 +51,9 @@ def _filter_cutoff_method(f) -> str:
     return str(json.loads(f["kinematics"].attrs["params"])["filter"].get("cutoff_method", "fixed"))
 
 
-def _always(f) -> bool:
-    return True
+def _hip_centre_method(f) -> str:
+    """Which hip centre /kinematics used ("harrington", "functional" or "calibrated")."""
+    return str(json.loads(f["kinematics"].attrs["info"]).get("hip_centre", {}).get("method", "harrington"))
 
 
 def _foot_frame_origin_on_shank(f) -> bool:
@@ -63,18 +67,20 @@ KNOWN_MISSES = {
     ("q", "sub-sim01_ses-01_task-walk_run-01"):
         ("q5 (swing knee) RMSE 1.14 deg > 1 deg with the fixed 6 Hz filter (q1..q7: 0.49 0.81 0.44 0.66 1.14 0.60 "
          "0.51)", lambda f: _filter_cutoff_method(f) == "fixed"),
-    # 6 Hz filter: q1..q7 0.34 1.00 1.17 1.34 1.50 0.88 0.60 deg; with the residual filter 0.33 1.01 1.17 1.18
-    # 1.06 0.67 0.55: q2..q5 are then a constant bias.
-    # The 2 mm (s.d.) static skin offsets of the pelvis markers put the Harrington hip centre 4.3 mm behind the
-    # model's hip (measured against the same trial without offsets), which tilts both thighs by +0.7 deg and
-    # the HAT by -0.5 deg. No regression hip centre can see a static offset of the ASIS/PSIS markers; the
-    # functional centre (KinematicsParams(hip_centre="functional")) gives 0.33 0.49 0.26 0.29 0.54 0.67 0.55 here
-    # but lands 26-174 mm from the regression on 7 of the 12 sides of the public PiG walks, so it is not the
-    # default.
+    # 6 Hz filter: q1..q7 0.34 1.00 1.17 1.34 1.50 0.88 0.60 deg; with the residual filter 0.33 1.01 1.17 1.17
+    # 1.05 0.65 0.57: q2..q5 are then a constant bias.
+    # The 2 mm (s.d.) static skin offsets of the pelvis markers put the Harrington hip centre 4.6 / 3.5 mm (left /
+    # right) behind the model's hip (the simulated task-hiprom trial's truth), which tilts both thighs by +0.7 deg
+    # and the HAT by -0.5 deg. No regression hip centre can see a static offset of the ASIS/PSIS markers. The
+    # session's hip range-of-motion calibration trial (raw/sub-sim02/.../task-hiprom, slippipe.gait.static.
+    # compute_hip_calibration) finds the centres within 0.2 mm; applied to the walk: q1..q7 0.33 0.51 0.25 0.27
+    # 0.55 0.65 0.57 deg (2026-12-15). The entry applies while the ingest does not apply that calibration (the
+    # runner's session discovery of the calibration trial is a separate change; test_hip_calibration.py checks
+    # the calibrated figure through the library either way).
     ("q", "sub-sim02_ses-01_task-sliprecovery_run-01"):
-        ("q2..q5 RMSE 1.01, 1.17, 1.17, 1.05 deg (fb49d48 trial; 6 Hz: 1.00, 1.17, 1.31, 1.43) >= 1 deg: constant bias of "
-         "the regression hip centre from the pelvis markers' static skin offsets (mid-hip 4.3 mm behind the "
-         "model's)", _always),
+        ("q2..q5 RMSE 1.01, 1.17, 1.17, 1.05 deg >= 1 deg with the regression hip centre: constant bias from the "
+         "pelvis markers' static skin offsets (hip 3.5-4.6 mm behind the model's); the session's hip calibration "
+         "trial was not applied", lambda f: _hip_centre_method(f) != "calibrated"),
     # (events: on the trials of f791925 the generator released the trailing foot at about 400 N and the shoe
     # force resampled at 100 Hz rang, so the frame-rate detection put left offs 10.0-12.5 ms late; the current
     # trials unload gradually and it is within 7.5 ms. /forces/<foot>/contact_events at the log's rate: within

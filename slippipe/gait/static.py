@@ -571,7 +571,15 @@ def _thigh_points_pelvis(sag, side: str, axes: np.ndarray, origin: np.ndarray, p
 
 
 def _fit_sphere(p: np.ndarray, c0: np.ndarray, *, fit_lateral: bool, n_eff: float):
-    """Least-squares sphere centre (and radius) through points p (n, 3); z fixed at c0[2] unless fit_lateral.
+    """Least-squares centre of rotation of points p (n, 3) in the pelvis frame.
+
+
+    A sphere: centre (x, y, z) and radius, with z fixed at c0[2] unless ``fit_lateral``. A planar swing
+    whose plane is tilted by a few degrees from the pelvis's x-y plane (the ASIS markers' skin offsets
+    tilt the pelvis z axis) leaves the centre anywhere on the rotation axis; fixing z at a value that is
+    mm off moves x, y by that error times the tilt (0.03 mm for 2.5 mm at 0.7 deg). A circle fitted to
+    the projections on the x-y plane would instead be off by the marker's lateral distance times the tilt
+    (0.5-0.8 mm).
 
     Returns (centre (3,), radius, rms, standard error of the centre (m, the largest over the fitted
     coordinates), success, message). The standard error scales the Gauss-Newton covariance by the
