@@ -372,3 +372,29 @@ def test_slip_trial_q_with_and_without_the_session_calibration():
     assert np.all(rmse["calibrated"] < 1.0), rmse["calibrated"]
     assert rmse["regression"][2] > 1.0 and rmse["regression"][3] > 1.0, rmse["regression"]  # the miss it removes
     assert np.all(rmse["calibrated"][1:5] < rmse["regression"][1:5] - 0.3)
+
+
+# ----------------------------------------------------------------------------------------------
+# real trials: the public data has no functional calibration trial; walks are refused
+# ----------------------------------------------------------------------------------------------
+PUBLIC = REPO.parent / "shared" / "data" / "public"
+
+
+@pytest.mark.parametrize("rel, why", [
+    ("btkdata/FunctionalWalk.c3d", "travels"),  # a walk despite its name (BTKData sample)
+    ("gaitkit/vanderzee_p10_trial3.c3d", "too small a range"),  # split-belt treadmill: no travel, 42 / 50 deg
+])
+def test_public_walks_are_refused_as_calibration_trials(rel, why):
+    import warnings
+
+    from slippipe.io.c3d import read_trial
+
+    if not (PUBLIC / rel).exists():
+        pytest.skip(f"public data not found: {PUBLIC / rel}")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # reader notes about vendor files are not under test here
+        trial = read_trial(PUBLIC / rel)
+        assert not hip_rom_name_reason(rel)
+        assert not is_hip_rom_trial(trial)[0]
+        hip = compute_hip_calibration(trial)
+    assert not hip.success and why in hip.message, hip.message

@@ -43,7 +43,7 @@ rigid with the thigh moves on a sphere about the hip centre; the fitted
 centre is fixed in that frame, so the same marker placement puts it right in
 every walk of the session. :func:`is_hip_rom_trial` recognises such a trial
 (name: ``ROM``, ``hipROM``, ``functional``, ``star``, ``SCoRE``...; or
-data: no travel, a thigh arc of at least 45 degrees relative to the pelvis),
+data: no travel, a hip flexion range of at least 60 degrees),
 :func:`compute_hip_calibration` fits the centres with quality checks and
 refuses a side (keeping the regression) with the reason:
 
@@ -748,13 +748,15 @@ def compute_hip_calibration(
 
 
 def is_hip_rom_trial(trial: Trial, *, params: KinematicsParams = KinematicsParams(),
-                     min_arc_rad: float = float(np.radians(45.0)), max_travel_m: float = 0.30) -> tuple[bool, str]:
+                     min_arc_rad: float = float(np.radians(60.0)), max_travel_m: float = 0.30) -> tuple[bool, str]:
     """Whether a trial is a hip range-of-motion calibration trial, and why.
 
     By name (:func:`hip_rom_name_reason`), else by its data: the pelvis stays
     within ``max_travel_m`` of its median position and one thigh swings
     through at least ``min_arc_rad`` relative to the pelvis (a static trial
-    does not, a walk travels).
+    does not, an overground walk travels, and a treadmill walk flexes the hip
+    through 35-50 degrees: 46 degrees on the public split-belt treadmill trial
+    gaitkit/vanderzee_p10_trial3, which a 45-degree threshold took for one).
 
     Parameters
     ----------
@@ -762,8 +764,9 @@ def is_hip_rom_trial(trial: Trial, *, params: KinematicsParams = KinematicsParam
         Any trial.
     params : KinematicsParams, default KinematicsParams()
         Marker set and filter (for the data test).
-    min_arc_rad : float, default 0.785 (45 deg)
-        Smallest thigh arc relative to the pelvis, rad.
+    min_arc_rad : float, default 1.047 (60 deg)
+        Smallest hip flexion range, rad (that :func:`compute_hip_calibration`
+        needs).
     max_travel_m : float, default 0.30
         Largest horizontal excursion of the pelvis, m.
 
