@@ -409,13 +409,17 @@ class _Integrator:
             _, E_new, _ = _k.contact_terms(x_new[:9], x_new[9:], p.array, 0.0, 0.0)
             vel = E_new @ x_new[9:]
             stopped = (st_state == "slide" and s_st * vel[0] <= 0) or (sw_state == "slide" and s_sw * vel[2] <= 0)
+            failure = check(t_new, x_new, r)
+            if failure:
+                # the failing sample is not recorded: its forces (and after a diverged step, its state) are
+                # not a motion of the model, and would enter the metrics (a step through a singularity
+                # once gave q1 = 9000 rad); the phase ends at its last valid sample
+                t = t_new
+                break
             x, t = x_new, t_new
             k += 1
             record(t, x, r)
             rec.max_condition = max(rec.max_condition, r.condition)
-            failure = check(t, x, r)
-            if failure:
-                break
             if stopped:
                 if guards or st_state != "slide" or sw_state != "free":
                     end_reason = "guard" if guards else "slip_stop"

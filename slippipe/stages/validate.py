@@ -58,10 +58,11 @@ class ValidateParams(StageParams):
                         "paper's r_u^T u = 0, or qp: all seven joints tracked as well as the closed chain allows "
                         "with F_n >= 0 and the friction cone held (completes on real walks; tracking residual "
                         "reported).", choices=("weighted", "r_u", "qp"))
-    start: str = param("single-stance", help="Where each phase starts: chain (the simulated end of the previous phase through "
-                       "the transition maps; the measured state only after a failure), or single-stance (every "
-                       "single stance from its measured state at toe-off: phase-by-phase prediction).",
-                       choices=("chain", "single-stance"))
+    start: str = param("recorded", help="Where each phase starts: recorded (every single stance and slip phase "
+                       "from its recorded state, each double stance through the impact map of the simulated single "
+                       "stance before it: phase-by-phase prediction), or chain (every phase from the simulated end "
+                       "of the one before, through the transition maps; the recorded state only after a failure).",
+                       choices=("recorded", "chain"))
     hybrid_invariant: bool = param(False, help="Hybrid-invariant fits: the single stances fitted together with "
                                    "their end points tied to the impact map and impulsive ankle torques (nonlinear "
                                    "least squares), simulated with instantaneous double support (the recorded double "

@@ -116,14 +116,17 @@ class ValidateOptions:
         Re-fit each phase entered through a transition with ``alpha_0`` and ``alpha_1`` tied to
         the simulated state (``y = 0``, ``ydot = 0`` at its start; Eq. 9 for the rest, end point
         still the data); False keeps the data end points (pure Eq. 9 data mode).
-    start : {"single-stance", "chain"}
-        ``"single-stance"`` (default): every single stance starts from its measured state at
-        toe-off (or slip stop), each double stance from the impact map of the simulated single
-        stance before it: phase-by-phase prediction. On real walks the model's double stance
-        cannot hand the measured state on (its circular feet cannot reproduce heel rise, see
-        docs/validate.md), so a chained single stance validates the double stance's error, not
-        itself. The hybrid-invariant mode always chains. ``"chain"``: each phase starts from the simulated end of the previous one through
-        the transition maps, and from its measured state only after a failure (``restart``).
+    start : {"recorded", "chain"}
+        ``"recorded"`` (default): every single stance and every slip phase (S1, S3, S4) starts from
+        its recorded state; each double stance (S2) from the impact map of the simulated single
+        stance before it. Each phase is then a prediction of the model from the recording. On real
+        walks the model's double stance cannot hand the measured state on (its circular feet cannot
+        reproduce heel rise, docs/validate.md), so a chained single stance would measure the double
+        stance's error, not its own; and the impact of a heel on a slippery floor has no consistent
+        outcome on measured states (the trailing foot's normal impulse comes out negative), so a
+        slip is predicted from its recorded onset. The hybrid-invariant mode always chains.
+        ``"chain"``: each phase starts from the simulated end of the previous one through the
+        transition maps, and from its recorded state only after a failure (``restart``).
     """
 
     order: int = 12
@@ -141,7 +144,7 @@ class ValidateOptions:
     ds_law: str = "qp"
     ds_damping: float = 1.0
     touchdown_end: bool = False
-    start: str = "single-stance"
+    start: str = "recorded"
 
     def to_attrs(self) -> dict:
         return {k: (v if not isinstance(v, tuple) else list(v)) for k, v in self.__dict__.items()}
@@ -230,6 +233,7 @@ class _Phase:
     idx: np.ndarray
     chain: int
     slipping: tuple = ()
+    mu_source: str = ""
 
 
 def _phase_list(data: TrialData):
@@ -264,8 +268,17 @@ def _phase_list(data: TrialData):
             chain += 1
         prev_end = t1
         counters[kind] = counters.get(kind, 0) + 1
-        slipping = tuple(s["side"] for s in data.slips
-                         if s.get("t_start", np.nan) < t1 and s.get("t_end", np.nan) > t0)
+        # a foot slides in this phase when its recorded slip covers at least half of it (a trailing foot that
+        # slides for the last few ms before its toe-off does not make the double stance a two-foot slide);
+        # a slip phase keeps at least the foot whose slip covers most of it
+        cover = {}
+        for sl in data.slips:
+            ov = min(t1, sl.get("t_end", np.nan)) - max(t0, sl.get("t_start", np.nan))
+            if np.isfinite(ov) and ov > 0:
+                cover[sl["side"]] = max(cover.get(sl["side"], 0.0), ov)
+        slipping = tuple(sd for sd, ov in cover.items() if ov >= 0.5 * (t1 - t0))
+        if not slipping and cover and kind in ("S3", "S4"):
+            slipping = (max(cover, key=cover.get),)
         phases.append(_Phase(name=f"{kind}_{len(phases):02d}", kind=kind, t0=float(t0), t1=float(t1), side=side,
                              idx=sel, chain=chain, slipping=slipping))
     return phases
@@ -353,6 +366,10 @@ def touchdown_end_point(q_end, p, *, joints=(3, 4, 5), tol: float = 1e-10, max_i
     return q[:7].copy(), clearance
 
 
+#: Lowest Bezier order used for a short phase (see :func:`_fit_phase`).
+MIN_ORDER = 4
+
+
 def _fit_phase(ph: _Phase, data: TrialData, *, order: int, gamma: float, start=None, outputs=None, end=None):
     """Eq. 9 fit of all seven coordinates of a phase.
 
@@ -364,6 +381,10 @@ def _fit_phase(ph: _Phase, data: TrialData, *, order: int, gamma: float, start=N
     w = trapezoid_weights(t)
     kind = ph.kind
     fixed = {}
+    # a Bezier curve of order M with fixed ends has M - 1 free coefficients per coordinate: keep at least two
+    # samples per free coefficient, so that a short phase (a slip's double stance spans 10-15 frames at 100 Hz)
+    # is fitted, not interpolated (an interpolating order-12 curve through 13 samples asks for 10^4 N)
+    order = int(min(order, max(MIN_ORDER, (t.size + 1) // 2)))
     if kind in SS_KINDS:
         theta = q @ DEFAULT_C
         tp, tm, par = theta[0], theta[-1], "theta"
@@ -393,6 +414,31 @@ def _fit_phase(ph: _Phase, data: TrialData, *, order: int, gamma: float, start=N
     return vc, fit
 
 
+#: Fewest force samples of a sliding foot from which its kinetic friction coefficient is taken.
+MIN_SLIP_FORCE_SAMPLES = 5
+
+
+def _slip_friction(ph: _Phase, data: TrialData, weight: float, default: float) -> tuple[float, str]:
+    """Kinetic friction coefficient of a slip phase from the trial's forces, and its source.
+
+    While a foot slides, Coulomb friction gives ``|F_x| = mu F_n``, so the median of ``|F_x| / F_n``
+    of the sliding foot over the recorded slip (where ``F_n`` > 0.1 body weight) is its kinetic
+    friction. Without such forces (no plate or shoe under it) ``default`` is used.
+    """
+    vals = []
+    for sl in data.slips:
+        side = sl.get("side")
+        if side not in ph.slipping or side not in data.grf:
+            continue
+        tg, fx, fn = (np.asarray(a, dtype=float) for a in data.grf[side])
+        t0, t1 = max(ph.t0, float(sl.get("t_start", ph.t0))), min(ph.t1, float(sl.get("t_end", ph.t1)))
+        m = (tg >= t0) & (tg <= t1) & np.isfinite(fx) & np.isfinite(fn) & (fn > 0.1 * weight)
+        vals.extend(np.abs(fx[m]) / fn[m])
+    if len(vals) >= MIN_SLIP_FORCE_SAMPLES:
+        return float(np.median(vals)), f"measured: median |F_x|/F_n of the sliding foot ({len(vals)} samples)"
+    return float(default), f"option mu (the trial has {len(vals)} force samples of the sliding foot)"
+
+
 def build_phases(data: TrialData, subject: SubjectModel, options: ValidateOptions):
     """Recorded phases -> :class:`~slippipe.control.hybrid.PhaseSpec` chains, fits, ``r_u`` and ID torques.
 
@@ -417,7 +463,15 @@ def build_phases(data: TrialData, subject: SubjectModel, options: ValidateOption
     # phase ends get central differences where the data continue (toe-off, slip start/stop)
     st = np.asarray(data.stance).astype(str)
     ok = np.all(np.isfinite(data.q), axis=1) & (st != "")
-    run_id = np.cumsum(np.r_[True, (st[1:] != st[:-1]) | (ok[1:] != ok[:-1])])
+    # a foot strike is an impact (the velocities jump): never difference across one, also where the stance
+    # label does not change there (a double-stance slip keeps the trailing leg as stance, paper Sec. 3.3)
+    strike = np.zeros(st.size, dtype=bool)
+    for kind, t0, _ in data.intervals:
+        if str(kind) in DS_KINDS:
+            i = int(np.searchsorted(data.time, t0 - 1e-9))
+            if 0 < i < st.size:
+                strike[i] = True
+    run_id = np.cumsum(np.r_[True, (st[1:] != st[:-1]) | (ok[1:] != ok[:-1]) | strike[1:]])
     qd_all = np.full_like(data.q, np.nan)
     qdd_all = np.full_like(data.q, np.nan)
     for r in np.unique(run_id[ok]):
@@ -486,7 +540,9 @@ def build_phases(data: TrialData, subject: SubjectModel, options: ValidateOption
             d = np.gradient(xs, data.time)
             if np.isfinite(d[ph.idx[0]]):
                 qd0[7] = d[ph.idx[0]] if ph.kind == "S3" else 0.0
-        mu = options.mu
+        mu, mu_src = (_slip_friction(ph, data, p.total_mass * p.gravity, options.mu)
+                      if ph.kind in ("S3", "S4") else (options.mu, "option"))
+        ph.mu_source = mu_src if ph.kind in ("S3", "S4") else ""
         gamma_of = {id(c[1]): c[0] for c in cands}
 
         def refit(vc, q_a, qdot_a, ph=ph, gamma_of=gamma_of, outs=outs, end=end):
@@ -742,8 +798,8 @@ def validate_trial(data: TrialData, subject: SubjectModel, options: ValidateOpti
     -------
     Validation
     """
-    if options.start not in ("single-stance", "chain"):
-        raise ParameterError(f"start: expected 'single-stance' or 'chain', got {options.start!r}")
+    if options.start not in ("recorded", "chain"):
+        raise ParameterError(f"start: expected 'recorded' or 'chain', got {options.start!r}")
     if options.ds_law not in ("weighted", "r_u", "qp"):
         raise ParameterError(f"ds_law: expected 'weighted', 'r_u' or 'qp', got {options.ds_law!r}")
     if options.gamma != "auto":
@@ -756,7 +812,7 @@ def validate_trial(data: TrialData, subject: SubjectModel, options: ValidateOpti
     chains, fits, r_u, r_src, U, phases, deriv, w_u = build_phases(data, subject, options)
     hopts = HybridOptions(gains=Gains(options.kp, options.kd), switch=options.switch, dt=options.dt,
                           mu_s=options.mu_s, restart=options.restart,
-                          start_measured=("S1", "S3") if options.start == "single-stance"
+                          start_measured=("S1", "S3", "S4") if options.start == "recorded"
                           and not options.hybrid_invariant else ())
     sims = []
     for chain in chains:
@@ -780,6 +836,7 @@ def validate_trial(data: TrialData, subject: SubjectModel, options: ValidateOpti
     pieces = {k: [] for k in ("time", "q", "qdot", "grf", "phase", "stance_side", "u", "x_s", "condition", "cx",
                               "tracking_residual")}
     spec_by_name = {s.name: s for chain in chains for s in chain}
+    mu_source = {ph.name: ph.mu_source for ph in phases}
     chains_first = {chain[0].name: chain[0] for chain in chains}
     for sim in sims:
         names = np.array([sim.phases[i].name for i in sim.phase_index])
@@ -1000,26 +1057,36 @@ def validate_trial(data: TrialData, subject: SubjectModel, options: ValidateOpti
     side_of_sample = predicted["stance_side"]
     for sl in data.slips:
         s = sl["side"]
-        x_foot = np.where(side_of_sample == s, cx[:, 0], cx[:, 1])
         t_td = sl.get("strike_time", sl.get("t_start"))
         in_slip = [nm for nm, sp in spec_by_name.items() if sp.kind in ("S3", "S4") and sp.t_start < sl["t_end"] + 0.05
                    and sp.t_end > sl["t_start"] - 0.05]
-        if not in_slip:
+        # the foot's contact point over the simulated slip phases in which it is on the floor (both feet in
+        # S4; the stance foot in S3), phase by phase: a phase restarted from its measured state starts its
+        # own contact abscissa, so the slide is the sum of the displacements within the phases
+        d_model, v_peak, t_on, t_off = 0.0, 0.0, np.nan, np.nan
+        for nm in in_slip:
+            m = predicted["phase"] == nm
+            both = spec_by_name[nm].kind == "S4"
+            on = m & ((side_of_sample == s) | both)
+            if on.sum() < 2:
+                continue
+            x_foot = np.where(side_of_sample[on] == s, cx[on, 0], cx[on, 1])
+            tt = predicted["time"][on]
+            d_model += float(x_foot[-1] - x_foot[0])
+            step = np.r_[True, np.diff(tt) > 0]
+            if step.sum() > 2:
+                v_peak = max(v_peak, float(np.nanmax(np.abs(np.gradient(x_foot[step], tt[step])))))
+            t_on = tt[0] if not np.isfinite(t_on) else t_on
+            t_off = tt[-1]
+        if not np.isfinite(t_on):
             continue
-        m = np.isin(predicted["phase"], in_slip)
-        tt = predicted["time"][m]
-        xs = x_foot[m]
-        d_model = float(np.nanmax(np.abs(xs - xs[0]))) if xs.size else float("nan")
-        step = np.r_[True, np.diff(tt) > 0]  # a phase boundary repeats its time: differentiate over distinct times
-        v = np.gradient(xs[step], tt[step]) if step.sum() > 2 else np.array([np.nan])
         row = {"side": s, "t_strike": t_td, "distance_exp_m": sl.get("distance_m", np.nan),
-               "distance_model_m": d_model, "peak_velocity_exp_m_s": sl.get("peak_velocity_m_s", np.nan),
-               "peak_velocity_model_m_s": float(np.nanmax(np.abs(v))), "onset_exp": sl["t_start"],
-               "stop_exp": sl["t_end"], "onset_model": float(tt[0]) if tt.size else np.nan,
-               "stop_model": float(tt[-1]) if tt.size else np.nan}
+               "distance_model_m": abs(d_model), "peak_velocity_exp_m_s": sl.get("peak_velocity_m_s", np.nan),
+               "peak_velocity_model_m_s": v_peak, "onset_exp": sl["t_start"],
+               "stop_exp": sl["t_end"], "onset_model": float(t_on), "stop_model": float(t_off)}
         slip_rows.append(row)
         if np.isfinite(row["distance_exp_m"]):
-            slip_err.append(d_model - row["distance_exp_m"])
+            slip_err.append(row["distance_model_m"] - row["distance_exp_m"])
 
     # --- phases table
     table = []
@@ -1034,7 +1101,9 @@ def validate_trial(data: TrialData, subject: SubjectModel, options: ValidateOpti
                           "restarted": float(rec.restarted), "failure": rec.failure,
                           "failure_time": rec.failure_time, "transition": rec.transition,
                           "touchdown_clearance_m": rec.touchdown_clearance_m, "end_reason": rec.end_reason,
-                          "tracking_rms": rec.tracking_rms, "output_rms_rad": rec.output_rms})
+                          "tracking_rms": rec.tracking_rms, "output_rms_rad": rec.output_rms,
+                          "mu": spec_by_name[rec.name].mu if rec.kind in ("S3", "S4") else float("nan"),
+                          "mu_source": mu_source.get(rec.name, "")})
     ss = [r for r in table if r["kind"] in SS_KINDS]
     completed = min((r["completed_fraction"] for r in table), default=float("nan"))
     ss_ok = float(np.mean([r["completed_fraction"] >= 0.9 for r in ss])) if ss else float("nan")
