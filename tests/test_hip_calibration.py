@@ -398,3 +398,33 @@ def test_public_walks_are_refused_as_calibration_trials(rel, why):
         assert not is_hip_rom_trial(trial)[0]
         hip = compute_hip_calibration(trial)
     assert not hip.success and why in hip.message, hip.message
+
+
+@needs_roms
+def test_session_discovery_applies_the_calibration_to_the_walk(tmp_path):
+    """The batch's session discovery (slippipe.runner.session_calibrations) finds task-hiprom and calibrates the walk.
+
+    Needs the runner change that calls :func:`compute_hip_calibration` for a session's hip range-of-motion trial
+    (requested from the runner's owner, 2026-12-15); until then the discovery returns no calibration for this
+    session, and the test is an expected failure with that reason.
+    """
+    import shutil
+
+    from slippipe.io.paths import unique_trial_ids
+    from slippipe.runner import session_calibrations
+
+    src = RAW / "sub-sim02" / "ses-01" / "motion"
+    dst = tmp_path / "sub-sim02" / "ses-01" / "motion"
+    dst.mkdir(parents=True)
+    for f in src.glob("*_tracksys-vicon_motion.c3d"):
+        shutil.copy2(f, dst / f.name)
+    paths = sorted(dst.glob("*.c3d"))
+    cals = session_calibrations(unique_trial_ids(paths))
+    walk = next(str(p) for p in paths if "sliprecovery" in p.name)
+    if walk not in cals:
+        pytest.xfail("the runner's session discovery does not look for hip calibration trials yet")
+    cal = cals[walk].calibration
+    assert cal is not None and cal.hip is not None and cal.hip.success, cals[walk]
+    assert "task-hiprom" in cal.hip.source
+    kp = cal.apply(KinematicsParams())
+    assert kp.hip_centre == "calibrated"
