@@ -211,9 +211,17 @@ def test_refused_on_a_walk_range_and_on_a_walk():
     for side in ("left", "right"):
         assert hip.sides[side]["used"].startswith("refused: thigh arc 40.") and "too small a range" in \
             hip.sides[side]["used"], hip.sides[side]
-    kp = Calibration.from_hip(hip).apply(KinematicsParams())
+    kp = Calibration.from_hip(hip).apply(KinematicsParams(filter=FilterParams(cutoff_hz=None)))
     assert kp.hip_centre == "harrington" and kp.hip_calibration["success"] is False
     assert kp.hip_calibration["source"] == "S01_hipROM.c3d"
+    # the refusal is recorded in /kinematics, and the regression is used
+    sag = compute_sagittal(rom, params=kp)
+    g = sag.to_group()
+    assert g.attrs["params"]["kinematics"]["hip_calibration"]["sides"]["left"]["used"].startswith("refused")
+    assert g.attrs["info"]["hip_centre"]["method"] == "harrington"
+    assert g.attrs["info"]["hip_centre"]["calibration"]["success"] is False
+    reg = compute_sagittal(rom, params=KinematicsParams(filter=FilterParams(cutoff_hz=None)))
+    assert np.array_equal(sag.points["left_hip"], reg.points["left_hip"], equal_nan=True)
     # a walk is not a calibration trial, whatever its name
     walk, _ = _rom_trial(300, travel_m_per_frame=0.012)
     hip_w = compute_hip_calibration(walk)

@@ -74,7 +74,11 @@ Joint centres
   SACR), in the pelvis frame (origin mid-ASIS; x anterior, y superior,
   z right; ISB): ``x = -0.24 PD - 9.9 mm``, ``y = -0.30 PW - 10.9 mm``,
   ``z = ±(0.33 PW + 7.3 mm)`` (+ right, - left). PW and PD are the trial
-  medians (the pelvis is rigid).
+  medians (the pelvis is rigid). With a hip range-of-motion calibration
+  trial in the session (:func:`slippipe.gait.static.compute_hip_calibration`)
+  the centres are instead fixed in the pelvis-marker frame where that trial
+  put them (``KinematicsParams(hip_centre="calibrated")``): a static
+  misplacement of the pelvis markers then no longer biases them.
 * Knee and ankle: the mid-point of the lateral and medial markers when the
   medial marker is there. With only the lateral marker (Plug-in Gait), the
   centre is the lateral marker moved medially by half the joint width plus
@@ -281,8 +285,8 @@ class KinematicsParams:
             "hip_joint_centre": _HIP_DEFINITION[self.hip_centre],
         } | ({} if self.hip_centre != "calibrated" else {
             "hip_centre_pelvis_m": {side: None if c is None else [float(x) for x in c]
-                                    for side, c in zip(SIDES, self.hip_centre_pelvis_m)},
-            "hip_calibration": dict(self.hip_calibration or {})})
+                                    for side, c in zip(SIDES, self.hip_centre_pelvis_m)}}) | (
+            {} if self.hip_calibration is None else {"hip_calibration": dict(self.hip_calibration)})
 
     @classmethod
     def from_attrs(cls, attrs: Mapping[str, object], *, filter_attrs: Mapping[str, object] | None = None,
@@ -970,6 +974,9 @@ def compute_sagittal(trial: Trial, *, params: KinematicsParams = KinematicsParam
     if has_trunk:
         pts["trunk_top"] = pos["trunk.top"]
     hip_info: dict[str, object] = {"method": "harrington"}
+    if params.hip_calibration is not None and params.hip_centre != "calibrated":
+        # a calibration trial was there but gave no centre: say so, with its reasons
+        hip_info["calibration"] = dict(params.hip_calibration)
     if params.hip_centre == "functional":
         fh = functional_hip_centres(lasi, rasi, post, {sd: pts[f"{sd}_knee"] for sd in SIDES})
         pts["left_hip"], pts["right_hip"] = fh["left"], fh["right"]
