@@ -50,11 +50,14 @@ refuses a side (keeping the regression) with the reason:
 * the thigh's arc relative to the pelvis spans at least ``min_arc_rad``
   (default 60 degrees; a walk swings the thigh through 40-50 degrees, which
   leaves the centre poorly determined along the thigh);
-* the RMS distance residual is at most ``max_rms_m`` (3 mm: a rigid thigh
-  with marker noise; soft-tissue artefact beyond it breaks the sphere);
+* the RMS distance residual is at most ``max_rms_m`` (5 mm, as for the
+  walk-trial fit :func:`slippipe.gait.sagittal.functional_hip_centres`: a
+  rigid thigh with marker noise gives well under 1 mm; soft-tissue artefact
+  of the knee marker beyond it breaks the sphere);
 * the centre's standard error is at most ``max_se_m`` (3 mm);
-* the centre lies within ``max_shift_m`` (30 mm) of the regression's (about
-  three times the regression's own RMS error, Harrington et al. 2007).
+* the centre lies within ``max_shift_m`` (30 mm) of the regression's: the
+  regression is a population average, but a centre further from it than
+  this is more likely a failed fit or mislabelled markers than anatomy.
 
 The lateral (z) position is fitted only when the thigh also abducts through
 ``min_abduction_rad`` (15 degrees); otherwise it is the regression's.
@@ -619,7 +622,7 @@ def compute_hip_calibration(
     reason: str = "",
     min_arc_rad: float = float(np.radians(60.0)),
     min_abduction_rad: float = float(np.radians(15.0)),
-    max_rms_m: float = 0.003,
+    max_rms_m: float = 0.005,
     max_se_m: float = 0.003,
     max_shift_m: float = 0.030,
     max_travel_m: float = 0.30,
@@ -653,7 +656,7 @@ def compute_hip_calibration(
         Smallest flexion-extension arc of the thigh relative to the pelvis, rad.
     min_abduction_rad : float, default 0.262 (15 deg)
         Smallest abduction-adduction arc for a fitted lateral position, rad.
-    max_rms_m : float, default 0.003
+    max_rms_m : float, default 0.005
         Largest RMS distance residual of the sphere, m.
     max_se_m : float, default 0.003
         Largest standard error of a fitted centre coordinate, m.
