@@ -59,6 +59,15 @@ refuses a side (keeping the regression) with the reason:
   regression is a population average, but a centre further from it than
   this is more likely a failed fit or mislabelled markers than anatomy.
 
+Limitation (measured 2026-12-15 on synthetic trials, -20..+60 degrees, 0.5 mm
+noise): a soft-tissue artefact of the knee marker that follows the flexion
+(a displacement linear in the hip angle, +-5 mm along a random direction)
+moves the fitted centre by 9 mm (median over 10 sides; 15 mm at +-10 mm)
+while the sphere's RMS residual stays 0.2-0.3 mm: the checks above cannot see
+a systematic artefact, which is why labs calibrate with thigh clusters. On
+a marker set with only the knee marker on the thigh, the centre is as good
+as that marker's artefact allows.
+
 The lateral (z) position is fitted only when the thigh also abducts through
 ``min_abduction_rad`` (15 degrees); otherwise it is the regression's.
 :meth:`Calibration.apply` then sets ``KinematicsParams(hip_centre=
