@@ -331,6 +331,9 @@ def ingest_file(path: str | os.PathLike, out_path: str | os.PathLike, *, trial_i
         root = _root_attrs(trial, path, trial.provenance.get("sha256") or sha256_file(path), entities or {}, log_path)
         root["reader_params"] = {"fz_min_n": float(options.fz_min_n), "forcelog_rate_hz": options.forcelog_rate_hz,
                                  "compress": bool(options.compress)}
+        role = _calibration_role(path, calibration)
+        if role:
+            root["calibration_role"] = role
         if calibration is not None:
             applied, note = calibration.applies_to(trial, path)
             if applied:
@@ -659,8 +662,14 @@ class SessionCalibration:
     def group(self) -> Group:
         """The ``/calibration`` group."""
         g = self.calibration.to_group()
-        g.attrs.update({"static_trial": self.static_path, "static_reason": self.reason,
-                        "applied": "foot pitch offsets (kinematics); mass and height for validate"})
+        applied = []
+        if getattr(self.calibration, "has_static", True):
+            applied.append("foot pitch offsets (kinematics); mass and height for validate")
+        hip = getattr(self.calibration, "hip", None)
+        if hip is not None:
+            applied.append("hip centres (kinematics)" if hip.success else f"no hip centres ({hip.message})")
+        g.attrs.update({"static_trial": self.static_path if getattr(self.calibration, "has_static", True) else "",
+                        "static_reason": self.reason, "applied": "; ".join(applied)})
         return g
 
     def applies_to(self, trial, path: Path) -> tuple[bool, str]:
@@ -674,6 +683,22 @@ class SessionCalibration:
             return False, (f"static calibration not applied: the session's static trial {self.static_path} is of "
                            f"subject {self.subject_name!r}, this trial of {name!r}")
         return True, ""
+
+
+def _calibration_role(path: Path, calibration) -> str:
+    """What calibration a trial is for its session ("" for a walk): its file's root ``calibration_role``.
+
+    Gait stages after ingest (validate, and those that read it) skip such trials.
+    """
+    from .gait.static import hip_rom_name_reason
+
+    why = hip_rom_name_reason(Path(path).name)
+    if why:
+        return f"hip range of motion ({why})"
+    if calibration is not None and str(path) == calibration.static_path and getattr(
+            calibration.calibration, "has_static", True):
+        return f"static ({calibration.reason})"
+    return ""
 
 
 _STATIC_TOKENS = ("static", "cal", "calib", "calibration", "standing", "stand")
@@ -712,7 +737,8 @@ def session_calibrations(tps, *, markerset=None, on_problem: Callable[[str], Non
         static trial are absent.
     """
     from .gait.sagittal import KinematicsParams
-    from .gait.static import compute_static_calibration, is_static_trial
+    from .gait.static import (Calibration, HipCalibration, compute_hip_calibration, compute_static_calibration,
+                              hip_rom_name_reason, is_static_trial)
     from .io.c3d import read_trial
 
     sessions: dict = {}
@@ -722,12 +748,27 @@ def session_calibrations(tps, *, markerset=None, on_problem: Callable[[str], Non
         sessions.setdefault(key, []).append(tp)
     out = {}
     for key, members in sessions.items():
-        named = [(tp, why) for tp in members if (why := _named_static(tp))]
+        # the session's hip range-of-motion calibration trial (by name: task-hiprom, ROM, functional, star...)
+        roms = [(tp, why) for tp in members if (why := hip_rom_name_reason(tp.source.name))]
+        hip, rom_subject = None, ""
+        if roms:
+            rom_tp, rom_why = roms[0]
+            try:
+                rom_trial = read_trial(rom_tp.source, trial_id=rom_tp.trial_id)
+                rom_subject = str(rom_trial.subject.name or "")
+                hip = compute_hip_calibration(rom_trial, params=KinematicsParams(markerset=markerset),
+                                              source=str(rom_tp.source), reason=rom_why)
+            except Exception as exc:  # noqa: BLE001 - a bad calibration trial is a note, not a failure of the walks
+                hip = HipCalibration.refused(str(rom_tp.source), rom_why, str(exc) if isinstance(exc, SlippipeError)
+                                             else f"{type(exc).__name__}: {exc}")
+        rom_paths = {str(tp.source) for tp, _ in roms}
+        named = [(tp, why) for tp in members if str(tp.source) not in rom_paths and (why := _named_static(tp))]
         static, reason, trial = (named[0][0], named[0][1], None) if named else (None, "", None)
         if static is None and len(members) > 1:
             # a static recording is short: read only the three smallest files (the batch must not read
             # every trial twice in this process before dispatching them)
-            by_size = sorted(members, key=lambda tp: tp.source.stat().st_size if tp.source.exists() else 0)
+            by_size = sorted((tp for tp in members if str(tp.source) not in rom_paths),
+                             key=lambda tp: tp.source.stat().st_size if tp.source.exists() else 0)
             for tp in by_size[:3]:
                 try:
                     t = read_trial(tp.source, trial_id=tp.trial_id)
@@ -738,12 +779,18 @@ def session_calibrations(tps, *, markerset=None, on_problem: Callable[[str], Non
                     if ok:
                         static, reason, trial = tp, why, t
                         break
-        if static is None:
+        if static is None and hip is None:
+            continue
+        if static is None:  # only a hip calibration trial: its centres for the session's walks
+            cal = Calibration.from_hip(hip)
+            sc = SessionCalibration(hip.source, hip.reason, cal, rom_subject, key[0] == "bids")
+            for tp in members:
+                out[str(tp.source)] = sc
             continue
         try:
             if trial is None:
                 trial = read_trial(static.source, trial_id=static.trial_id)
-            cal = compute_static_calibration(trial, params=KinematicsParams(markerset=markerset))
+            cal = compute_static_calibration(trial, params=KinematicsParams(markerset=markerset)).with_hip(hip)
             sc = SessionCalibration(str(static.source), reason, cal, str(trial.subject.name or ""), key[0] == "bids")
         except Exception as exc:  # noqa: BLE001 - a bad static trial is a note, not a failure of the walks
             sc = SessionCalibration(str(static.source), reason, None, "", key[0] == "bids",

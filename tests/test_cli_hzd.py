@@ -22,7 +22,7 @@ def _validated(tmp_path, subject):
     out = tmp_path / "processed"
     assert main(["ingest", str(raw), "-o", str(out), "--no-progress"]) == 0
     assert main(["validate", str(out), "--no-progress"]) == 0
-    return next(out.rglob("*_trial.h5"))
+    return next(p for p in out.rglob("*_trial.h5") if "_task-hiprom_" not in p.name)
 
 
 @pytest.mark.slow

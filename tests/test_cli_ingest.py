@@ -37,15 +37,25 @@ def test_ingest_bundled_samples_and_raw_untouched(tmp_path):
     r = _run(["ingest", str(RAW), "-o", str(out), "--json", "--no-progress"])
     assert r.exit_code == 0, r.output
     summary = json.loads(r.stdout)
-    assert summary["n_ok"] == 5 and summary["n_failed"] == 0
+    assert summary["n_ok"] == 7 and summary["n_failed"] == 0
     files = sorted(out.rglob("*_desc-slippipe_trial.h5"))
     assert [f.name for f in files] == [
         "sub-btk01_ses-01_task-walk_run-01_desc-slippipe_trial.h5",
         "sub-btk02_ses-01_task-walk_run-01_desc-slippipe_trial.h5",
+        "sub-sim01_ses-01_task-hiprom_run-01_desc-slippipe_trial.h5",
         "sub-sim01_ses-01_task-walk_run-01_desc-slippipe_trial.h5",
+        "sub-sim02_ses-01_task-hiprom_run-01_desc-slippipe_trial.h5",
         "sub-sim02_ses-01_task-sliprecovery_run-01_desc-slippipe_trial.h5",
         "sub-zoo01_ses-01_task-walk_run-01_desc-slippipe_trial.h5"]
     assert files[0].parent == out / "sub-btk01" / "ses-01"
+    # the hip range-of-motion trials are ingested, marked as calibration trials, and calibrate their session's walk
+    for f in files:
+        with h5py.File(f, "r") as h:
+            role = str(h.attrs.get("calibration_role", ""))
+            assert role.startswith("hip range of motion") == ("_task-hiprom_" in f.name), f.name
+            if f.name.startswith("sub-sim") and "_task-hiprom_" not in f.name:
+                hip = json.loads(h["kinematics"].attrs["params"])["kinematics"]["hip_centre"]
+                assert hip == "calibrated", (f.name, hip)
     assert _sha(RAW) == before
     assert {p: p.stat().st_mtime_ns for p in RAW.rglob("*") if p.is_file()} == mtimes
     assert not any(p.name.endswith(".tmp") for p in out.rglob("*"))

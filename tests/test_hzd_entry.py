@@ -272,7 +272,7 @@ def test_sample_slip_trial_verdict_and_boundary_checked_by_full_order(tmp_path):
             main(args)
         except SystemExit as exc:
             assert exc.code in (0, None), (args, exc.code)
-    path = next(out.rglob("*_trial.h5"))
+    path = next(p for p in out.rglob("*_trial.h5") if "_task-hiprom_" not in p.name)
     truth = json.loads(next(RAW_SLIP.rglob("*_truth.json")).read_text())
     assert truth["hzd_verdict"] == "recovered"
     with h5py.File(path, "r") as f:

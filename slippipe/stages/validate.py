@@ -47,7 +47,8 @@ class ValidateParams(StageParams):
                                   "the plates.", min=5.0, max=400.0, cli="--mass")
     height_m: float | None = param(None, help="Body height (m); default from the trial or the markers.", min=0.5,
                                    max=2.5, cli="--height")
-    mu: float = param(0.3, help="Kinetic friction coefficient of sliding feet (slip phases).", min=0.0)
+    mu: float = param(0.3, help="Kinetic friction coefficient of sliding feet where the trial has no force under the "
+                      "sliding foot (otherwise the median |F_x|/F_n over its recorded slip is used).", min=0.0)
     mu_s: float = param(0.8, help="Static friction coefficient of the friction-cone failure check.", min=0.0)
     dt: float = param(0.004, help="Integration step (s); 0.002 changes the metrics by < 0.05 deg, 0.001 BW.",
                       min=1e-4, max=0.01)
@@ -238,6 +239,9 @@ class ValidateStage(Stage):
         from ..validation.run import ValidateOptions, validate_trial
         from ..validation.subject import build_subject
 
+        role = str(ctx.root.get("calibration_role", ""))
+        if role:
+            raise StageSkipped(f"a calibration trial ({role}): not a walk to validate")
         check_option("switch", params.switch, ("events", "guards"))
         check_option("anthropometry", params.table, _TABLES)
         check_option("foot-geometry", params.foot, _FOOT)
