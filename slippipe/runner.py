@@ -461,6 +461,10 @@ def apply_stages(path: str | os.PathLike, names: Sequence[str], *, params: Mappi
             run_stages(names, ctx, params, groups, res)
         if not groups:
             reasons = "; ".join(f"{k}: {v}" for k, v in res.skipped_stages.items())
+            if root.get("calibration_role"):  # a session's calibration trial: nothing to do is not a failure
+                res.status, res.error = "skipped", f"{path}: calibration trial ({root['calibration_role']})"
+                res.seconds = time.perf_counter() - t0
+                return res
             raise StageInputError(f"{path}: nothing computed ({reasons or 'no stage ran'}).")
         write_groups(path, groups, force=True, compress=compress, finalize=_record_digests)
         res.status, res.output, res.problems = "ok", str(path), list(ctx.problems)

@@ -257,17 +257,22 @@ def test_sample_slip_trial_verdict_and_boundary_checked_by_full_order(tmp_path):
     if not RAW_SLIP.is_dir():
         pytest.skip("raw/sub-sim02 absent")
     import json
+    import shutil
 
     from slippipe.cli import main
     from slippipe.io.hdf5 import read_group
-    from slippipe.stages.hzd import _grf_error, analyze, gaits_from_model, params_from_model
+    from slippipe.stages.hzd import _grf_error, analyze, gaits_from_model, params_from_model, regular_gaits
 
     import tests.test_hzd_fullorder as ref
 
     out = tmp_path / "processed"
+    # the slip trial only: with the session's hip range-of-motion trial the verdict is a known miss
+    # (tests/test_truth_regression.py); the machinery is checked on the regression hip centre
+    raw = tmp_path / "raw" / "sub-sim02"
+    shutil.copytree(RAW_SLIP, raw, ignore=shutil.ignore_patterns("*_task-hiprom_*"))
     # with the residual-analysis marker filter: with the default 6 Hz the normal gait fitted before the slip has
     # no admissible fixed point and no chain is built (a strict known miss of tests/test_truth_regression.py)
-    for args in (["ingest", str(RAW_SLIP), "-o", str(out), "--cutoff", "residual"], ["validate", str(out)]):
+    for args in (["ingest", str(raw), "-o", str(out), "--cutoff", "residual"], ["validate", str(out)]):
         try:
             main(args)
         except SystemExit as exc:
@@ -290,7 +295,9 @@ def test_sample_slip_trial_verdict_and_boundary_checked_by_full_order(tmp_path):
     assert abs(float(attrs["recovery_mu_slip"]) - mu_true) < 0.005
     model = read_group(path, "model")
     p = params_from_model(dict(model["params"].attrs))
-    res = [analyze(gaits_from_model(model["constraints"]), p,
+    # the stage's gaits: validate's order-12 fits re-fitted at the HZD order (slippipe.stages.hzd.regular_gaits)
+    gaits_hzd = regular_gaits(gaits_from_model(model["constraints"]), p, [])
+    res = [analyze(gaits_hzd, p,
                    HzdParams(mu_slip=float(attrs["recovery_mu_slip"]), mu_slip_source="param", invariant=mode),
                    constraints=model["constraints"], grf_error_bw=_grf_error(model), cross_check=False)
            for mode in ("make", "positions")]

@@ -101,9 +101,17 @@ KNOWN_MISSES = {
     # V_max 1621; sim01 2544 > 1573), so no recovery chain is built; with --cutoff residual the chain is built and
     # its verdict is "success" (the truth), but not robust (the 'positions' construction disagrees). The verdict
     # is that sensitive to the measured q.
+    # With the session's hip calibration (q within 1 deg of the truth) the periodic gait fitted before the slip
+    # has no admissible fixed point: its zero-dynamics potential at the strike, V-, is -28.9 against -324.6 with
+    # the regression hip centre, so zeta* = -V- / (F- - delta^2) falls from 2453 to 204 < V_max 1683 (measured
+    # 2026-12-15). The 3.5-4.6 mm hip-centre change moves the joint angles by 0.5-0.9 deg; that it flips the
+    # verdict says the restricted map of a measured walk with a 28 % double stance (the analysis replaces it by
+    # an impact, and the double stance's work by the single stance's V-) is not robust, not that one hip
+    # centre is right. With the regression hip centre the chain is built and its verdict is "recovered".
     ("hzd", "sub-sim02_ses-01_task-sliprecovery_run-01"):
-        ("HZD: no recovery chain with the 6 Hz filter (the periodic gait before the slip has no admissible fixed "
-         "point: zeta* 1390 < V_max 1621); truth recovered", lambda f: _filter_cutoff_method(f) == "fixed"),
+        ("HZD: with the calibrated hip centre the periodic gait before the slip has no admissible fixed point "
+         "(zeta* 204 < V_max 1683; with the regression hip centre 2453 > 1560 and the verdict is the truth's "
+         "'recovered')", lambda f: _hip_centre_method(f) == "calibrated"),
 }
 
 

@@ -138,6 +138,96 @@ def gaits_from_model(constraints: Group) -> list[tuple[str, str, Gait]]:
     return out
 
 
+#: The gait of the HZD analysis: each fitted single-stance constraint re-fitted by Eq. 9 to its own curve at
+#: this order and weight (the fit that the analysis was validated with, second session: order 9, gamma 3e-5).
+#: validate fits its constraints for tracking, with as little smoothing as its closed loop allows (order 12,
+#: gamma ``auto``, docs/validate.md); the closed-form zero dynamics need ``I(theta) = D_s[0,:] q'(theta)`` of one
+#: sign, and hybrid invariance sets ``alpha_1`` from the impact, which bends the first ``1/M`` of the phase: on
+#: the simulated walks validate's own constraints gave ``I(theta)`` sign changes at the start of single stance.
+HZD_ORDER = 9
+HZD_GAMMA = 3e-5
+
+#: Larger Eq. 9 weights tried, in order, where a gait's zero dynamics are still singular (a necessary condition
+#: of the analysis, not a choice of outcome).
+SMOOTHING_GAMMAS = (1e-4, 3e-4, 1e-3)
+
+
+def regular_gaits(phases, p: BipedParams, problems: list, *, gamma: float = HZD_GAMMA) -> list:
+    """The HZD gaits of the fitted single-stance constraints (:data:`HZD_ORDER`, :data:`HZD_GAMMA`).
+
+    Each non-slip gait of order above :data:`HZD_ORDER` is re-fitted by Eq. 9
+    (:func:`slippipe.control.fit.fit_eq9`) to its own curve, same end points, at that order and ``gamma``
+    (a lower-order gait is used as fitted); one whose zero dynamics are still singular
+    (``I(theta)`` changes sign, model.md §4.1) gets the next of :data:`SMOOTHING_GAMMAS` that makes them
+    regular. The largest change of each curve goes to ``problems``. Slip gaits (S3) are kept as fitted.
+    """
+    from ..control.fit import fit_eq9
+    from ..hzd.gait import bezier_eval
+
+    s = np.linspace(0.0, 1.0, 401)
+    out = []
+    for name, mode, gait in phases:
+        if mode != "S1":
+            out.append((name, mode, gait))
+            continue
+        curve = bezier_eval(gait.alpha, s)
+        order = min(gait.order, HZD_ORDER)
+        new = None
+        first = (gamma,) if gait.order > HZD_ORDER or gamma != HZD_GAMMA else (None,)
+        for g in first + tuple(x for x in SMOOTHING_GAMMAS if x > gamma):
+            if g is None:  # a gait of order <= HZD_ORDER is used as fitted when its zero dynamics are regular
+                try:
+                    NonslipZeroDynamics(gait, p)
+                except HzdError:
+                    continue
+                new = gait
+                break
+            cand = gait.replace(alpha=fit_eq9(s, curve, order=order, gamma=g).alpha)
+            try:
+                NonslipZeroDynamics(cand, p)
+            except HzdError:
+                continue
+            new = cand
+            break
+        if new is None:
+            out.append((name, mode, gait))  # the analysis reports the singularity
+            continue
+        if new is gait:
+            out.append((name, mode, gait))
+            continue
+        change = float(np.max(np.abs(bezier_eval(new.alpha, s) - curve)))
+        problems.append(f"hzd: gait {name!r}: re-fitted at order {order}, gamma {g:g} (largest change "
+                        f"{math.degrees(change):.2f} deg)")
+        out.append((name, mode, new))
+    return out
+
+
+_SINGULAR = "changes sign"
+
+
+def _analyze_regular(raw_phases, p: BipedParams, params, **kw):
+    """:func:`analyze` on :func:`regular_gaits`; where a gait made hybrid invariant (its ``alpha_1`` set by
+    the impact) has singular zero dynamics, again with the gaits smoothed by the next of
+    :data:`SMOOTHING_GAMMAS` (the smoothing used is in the problems)."""
+    last = None
+    for gamma in (HZD_GAMMA,) + SMOOTHING_GAMMAS:
+        problems: list[str] = []
+        phases = regular_gaits(raw_phases, p, problems, gamma=gamma)
+        try:
+            result = analyze(phases, p, params, problems=problems, **kw)
+        except HzdError as e:
+            if _SINGULAR not in str(e):
+                raise
+            last = e
+            continue
+        if not any(_SINGULAR in t and "no restricted Poincare map" in t for t in result.problems):
+            return result
+        last = result
+    if isinstance(last, Exception):
+        raise last
+    return last
+
+
 def _invariant(gait: Gait, p, *, previous, leading, mu, xdot_s=0.0, problems=None, trailing="free"):
     if gait.order < 3:
         raise HzdError(f"gait {gait.name!r}: order {gait.order} < 3 cannot be made invariant")
@@ -635,15 +725,14 @@ class HzdStage(Stage):
             raise StageSkipped("/model: no 'params' or 'constraints' group; rerun the validate stage")
         p = params_from_model(dict(model["params"].attrs))
         phases = gaits_from_model(model["constraints"])
-        problems: list[str] = []
         mu_meas = None
         if params.mu_slip_source == "measured" and ctx.has("slips") and ctx.has("kinetics"):
             mu_meas = measured_slip_friction(ctx.group("slips"), ctx.group("kinetics"),
                                              body_weight_n=p.total_mass * p.gravity)
         try:
-            result = analyze(phases, p, params, measured=_measured(ctx, p), problems=problems,
-                             constraints=model["constraints"], mu_slip_measured=mu_meas,
-                             grf_error_bw=_grf_error(model))
+            result = _analyze_regular(phases, p, params, measured=_measured(ctx, p),
+                                      constraints=model["constraints"], mu_slip_measured=mu_meas,
+                                      grf_error_bw=_grf_error(model))
         except HzdError as e:
             raise StageSkipped(f"hzd: {e}") from None
         for text in result.problems:
@@ -692,13 +781,12 @@ def sweep_recovery(model: Group, *, sweep: str = "xi2", value_range=None, n: int
     p = params_from_model(dict(model["params"].attrs))
     phases = gaits_from_model(model["constraints"])
     rng = "auto" if value_range is None else f"{value_range[0]} {value_range[1]}"
-    problems: list[str] = []
     mu_meas = None
     if params.mu_slip_source == "measured" and slips is not None and kinetics is not None:
         mu_meas = measured_slip_friction(slips, kinetics, body_weight_n=p.total_mass * p.gravity)
-    result = analyze(phases, p, HzdParams(**{**params.__dict__, "sweep": sweep, "range": rng, "n": int(n)}),
-                     constraints=model["constraints"], grf_error_bw=_grf_error(model), problems=problems,
-                     mu_slip_measured=mu_meas, cross_check=False)
+    result = _analyze_regular(phases, p, HzdParams(**{**params.__dict__, "sweep": sweep, "range": rng, "n": int(n)}),
+                              constraints=model["constraints"], grf_error_bw=_grf_error(model),
+                              mu_slip_measured=mu_meas, cross_check=False)
     if result.sweep is None:
         raise StageSkipped("hzd sweep: " + "; ".join(result.problems or ("no slip phase in /model",)))
     return result.sweep, sweep_table(result.sweep)
