@@ -113,9 +113,16 @@ class ValidateOptions:
         swing-leg change that puts the model's swing circle on the floor at the recorded strike
         (:func:`touchdown_end_point`), instead of the measured end point.
     tie_start : bool
-        Re-fit each phase entered through a transition with ``alpha_0`` and ``alpha_1`` tied to
-        the simulated state (``y = 0``, ``ydot = 0`` at its start; Eq. 9 for the rest, end point
-        still the data); False keeps the data end points (pure Eq. 9 data mode).
+        Tie ``alpha_0`` and ``alpha_1`` of each phase to the state it starts from (``y = 0``,
+        ``ydot = 0`` at its start; Eq. 9 for the rest, end point still the data): a phase entered
+        through a transition is re-fitted to the simulated state, a single stance started from
+        its recorded state (``start="recorded"``, the first phase of a chain, a restart) is
+        fitted through the measured ``q`` and ``qdot`` at its first frame. Without the tie the
+        measured start is moved onto the constraint surface with the constraint's own slope
+        (``qdot = h'(theta+) thetadot``), which on real walks changes the stance knee rate by up
+        to 3 rad/s and the momentum of the unactuated q1 (median +16 %, up to +85 % at order 9,
+        gamma 3e-5; +4 %, up to +37 % at order 12, gamma auto): the single stance then runs up to
+        50 % fast (docs/validate.md). False keeps the data end points (pure Eq. 9 data mode).
     start : {"recorded", "chain"}
         ``"recorded"`` (default): every single stance and every slip phase (S1, S3, S4) starts from
         its recorded state; each double stance (S2) from the impact map of the simulated single
@@ -255,8 +262,10 @@ def _phase_list(data: TrialData):
         side = str(sides[int(np.argmax(counts))])  # an event between frames leaves one frame of the other label
         sel = np.flatnonzero(win & (stance == side) & np.all(np.isfinite(q), axis=1))
         complete = t0 > t[0] + 0.5 * dt_frame and t1 < t[-1] - 0.5 * dt_frame
+        # the samples must cover the phase (to within a frame at each end): q that stops early (a marker gap
+        # before the event) would be extrapolated over the gap by _phase_samples
         if not complete or side == "" or sel.size < MIN_PHASE_SAMPLES or sel[0] > i0 + 1 \
-                or np.any(np.diff(sel) != 1):
+                or np.any(np.diff(sel) != 1) or t[sel[-1]] < t1 - 1.5 * dt_frame:
             prev_end = None
             continue
         # include the sample at t1 when the labels do not change there (toe-off, slip start/stop)
@@ -368,6 +377,42 @@ def touchdown_end_point(q_end, p, *, joints=(3, 4, 5), tol: float = 1e-10, max_i
 
 #: Lowest Bezier order used for a short phase (see :func:`_fit_phase`).
 MIN_ORDER = 4
+
+
+def surface_velocity(vc: VirtualConstraint, q, qdot, p) -> np.ndarray:
+    """Joint rates on the constraint surface at ``theta+`` with the generalized momentum of q1 of ``qdot``.
+
+    A single stance starts on its zero-dynamics surface (``y = 0``, ``ydot = 0``):
+    ``qdot_a = q'(theta+) thetadot``. Joint torques (even impulsive ones) cannot change the
+    momentum conjugate to the unactuated q1, ``xi2 = D_e[0, :] qdot_e`` (``B_e`` has a zero first
+    row and the contact forces act on ``x_s``, ``y_s`` only; model.md §2.1, §4.1), so ``thetadot``
+    is chosen to keep it: ``thetadot = xi2 / (D_e[0, :7] q'(theta+))``. When the constraint's
+    slope at ``theta+`` is tied to ``qdot`` (``tie_start``) the result is ``qdot`` itself.
+
+    Parameters
+    ----------
+    vc : VirtualConstraint
+        Theta-parametrized constraint of the phase (6 outputs).
+    q, qdot : numpy.ndarray, shape (9,)
+        Start coordinates (on the surface; rad, m) and measured rates (rad/s, m/s).
+    p : BipedParams
+
+    Returns
+    -------
+    numpy.ndarray, shape (7,)
+        ``qdot_a`` on the surface, rad/s (``q'(theta+)`` times the measured ``thetadot`` when the
+        momentum does not give a forward rate).
+    """
+    q = np.asarray(q, dtype=float)
+    qdot = np.asarray(qdot, dtype=float)
+    dq = vc.manifold_velocity(vc.theta_plus, 1.0)
+    D = _k.dhg(q, np.zeros(9), p.array)[0]
+    inertia = float(D[0, :7] @ dq)
+    thetadot = float(vc.c @ qdot[:7])
+    xi2 = float(D[0] @ qdot)
+    if math.isfinite(xi2) and abs(inertia) > 1e-9 and np.sign(xi2 / inertia) == np.sign(thetadot):
+        thetadot = xi2 / inertia
+    return dq * thetadot
 
 
 def _fit_phase(ph: _Phase, data: TrialData, *, order: int, gamma: float, start=None, outputs=None, end=None):
@@ -520,6 +565,12 @@ def build_phases(data: TrialData, subject: SubjectModel, options: ValidateOption
             touchdown_adjust[ph.name] = clearance
         cands = []
         outs = _outputs(ph.kind, options.ds_law)
+        qd_first = deriv[ph.name][0][0]
+        if options.tie_start and ph.kind in SS_KINDS and np.all(np.isfinite(qd_first)):
+            # a single stance starts from its recorded state (always with start="recorded", else at a chain's
+            # start or a restart; one entered through a transition is re-fitted by ``refit``): its constraint
+            # passes through the measured q and qdot at the first frame
+            start = (_phase_samples(ph, data)[1][0], qd_first)
         for g in gammas:
             vc, fit = _fit_phase(ph, data, order=options.order, gamma=g, start=start, outputs=outs, end=end)
             cands.append((g, vc, fit))
@@ -532,9 +583,11 @@ def build_phases(data: TrialData, subject: SubjectModel, options: ValidateOption
         qd0[:7] = qd[0]
         if ph.kind in SS_KINDS:
             vc0 = cands[0][1]
-            thetadot = float(DEFAULT_C @ qd[0])
             q0[:7] = vc0.manifold_point(vc0.theta_plus)
-            qd0[:7] = vc0.manifold_velocity(vc0.theta_plus, thetadot)
+            if ph.kind == "S1":
+                qd0[:7] = surface_velocity(vc0, q0, qd0, p)
+            else:  # S3: q1 and x_s unactuated; thetadot kept (with tie_start the start is the measured state)
+                qd0[:7] = vc0.manifold_velocity(vc0.theta_plus, float(DEFAULT_C @ qd[0]))
         if ph.kind in ("S3", "S4") and ph.side in data.x_s:
             xs = np.asarray(data.x_s[ph.side], dtype=float)
             d = np.gradient(xs, data.time)
