@@ -1,7 +1,7 @@
 """The skating scenario of ``slippipe simulate`` (issue 14) and the controller pieces built for it.
 
-No closed-loop gait on ice was found (``scenarios.SKATING_REFUSAL``, raw/README.md "Skating"), so the
-scenario is refused, for every mu, without writing anything. What was built and is checked here:
+No periodic closed-loop gait on ice was found (``scenarios.SKATING_REFUSAL``, raw/README.md "Skating"), so
+the scenario is refused, for every mu, without writing anything. What was built and is checked here:
 
 * the phase with a slip term, ``theta = -(q1 + q2/2) + k (x_s - x_s,lift-off)``: the single-stance
   decoupling matrix ``L_g L_f h`` of a sliding stance foot (S3) changes sign in mid-stance on the walking
@@ -9,7 +9,10 @@ scenario is refused, for every mu, without writing anything. What was built and 
   (about one over the leg length: the phase follows the hip over the floor);
 * while the stance foot sticks the slip term is the constant 0: the closed loop with ``k = 1.16`` is the
   walking one to rounding (the lift-off reference ``x_s,lift-off`` is bookkept per stance);
-* the lift-off blend of the single-stance reference keeps the dry walk completing (slow).
+* the speed feedback's swing-hip offset and its phase derivatives (finite differences);
+* closed-loop consistent slip outcomes: on ice, without them a sliding foot keeps its slip sign after its
+  velocity has reversed (friction then pushes along the slide); with them it does not (slow);
+* the lift-off blend with the slip phase still walks on the dry floor (slow).
 """
 
 from __future__ import annotations
@@ -38,7 +41,8 @@ def walk():
 
 @pytest.mark.parametrize("mu", [None, 0.03, 0.05, 0.1])
 def test_skating_is_refused_with_the_measured_reason_and_writes_nothing(tmp_path, mu):
-    with pytest.raises(SimulationError, match=r"^skating: not generated: no closed-loop gait on ice.*S4ii"):
+    with pytest.raises(SimulationError, match=r"^skating: not generated: no periodic closed-loop gait on ice.*"
+                                              r"S4ii.*not regulated.*gait profile"):
         simulate_trial("skating", tmp_path, mu=mu)
     assert not any(tmp_path.iterdir())
 
@@ -124,3 +128,70 @@ def test_liftoff_blend_with_the_slip_phase_walks_on_the_dry_floor(walk):
     assert np.ptp(steps) < 0.003, steps
     assert np.max(np.abs(log.u)) < H.TORQUE_LIMIT_NM_PER_KG * p.total_mass
     assert not any(e["kind"] == "slip_start" for e in log.events)
+
+
+def test_speed_feedback_offset_and_its_phase_derivatives():
+    """h + dq4 S(s) on the swing hip only; S rises smoothly from s = 0.2 to 1; the derivatives agree with
+    central differences (1e-6 and 1e-4)."""
+    h0, z = np.arange(6.0), np.zeros(6)
+    dq4 = 0.17
+    eps = 1e-5
+    for s in (0.1, 0.35, 0.6, 0.93, 1.2):
+        h, hs, hss = H._add_swing_offset(h0, z, z, s, dq4)
+        assert np.all(np.delete(h - h0, 2) == 0) and np.all(np.delete(hs, 2) == 0) and np.all(np.delete(hss, 2) == 0)
+        hp = H._add_swing_offset(h0, z, z, s + eps, dq4)
+        hm = H._add_swing_offset(h0, z, z, s - eps, dq4)
+        np.testing.assert_allclose(hs[2], (hp[0][2] - hm[0][2]) / (2 * eps), atol=1e-6)
+        np.testing.assert_allclose(hss[2], (hp[1][2] - hm[1][2]) / (2 * eps), atol=1e-4)
+    assert H._add_swing_offset(h0, z, z, 0.2, dq4)[0][2] == h0[2]
+    assert H._add_swing_offset(h0, z, z, 1.0, dq4)[0][2] == pytest.approx(h0[2] + dq4)
+
+
+#: A slow, short-stepped design of the skating search (raw/README.md, Skating) and its controller.
+ICE = dict(speed_m_s=0.5694, step_length_m=0.3838, double_stance_fraction=0.4073, hip_offset=-0.6383,
+           pitch_strike_rad=0.1771, pitch_off_rad=-0.2359, hip_bob_m=0.0049, clearance_m=0.0684,
+           heel_velocity_m_s=(-0.0577, -0.05), trunk_lean_rad=-0.0169)
+ICE_CONTROL = dict(liftoff_blend_s=0.1325, trailing_slide_impacts=True, glide_double_stance=True,
+                   speed_feedback=(0.62, -0.3))
+
+_STATES = {"S1": ("stick", "free"), "S3": ("slide", "free"), "S2": ("stick", "stick"), "S4i": ("stick", "slide"),
+           "S4ii": ("slide", "slide"), "('slide', 'stick')": ("slide", "stick")}
+
+
+def _friction_along_slide(log, p):
+    """(sliding samples, samples whose friction force points along the slip velocity, largest such |v|)."""
+    from slippipe.model import contact_jacobians
+
+    n = along = 0
+    worst = 0.0
+    for q, qd, F, m in zip(log.q, log.qdot, log.forces, log.mode):
+        E, _ = contact_jacobians(q, qd, p)
+        v = E @ qd
+        for j, state in enumerate(_STATES[m]):
+            if state == "slide" and abs(v[2 * j]) > 1e-3 and F[2 * j + 1] > 1.0:
+                n += 1
+                if F[2 * j] * v[2 * j] > 0:
+                    along += 1
+                    worst = max(worst, abs(v[2 * j]))
+    return n, along, worst
+
+
+@pytest.mark.slow  # about 30 s: two 2 s closed loops on ice
+def test_consistent_slip_outcomes_keep_friction_against_the_slide():
+    """Coulomb: on a sliding foot F_x opposes the slip velocity. Measured on uniform mu 0.05, 2 s: with the
+    open-loop slip outcomes 350 of 998 sliding samples (|v| > 1 mm/s) have F_x along the slide, up to
+    0.67 m/s (a foot whose velocity reversed keeps its slip sign, and the friction then drives it); with
+    consistent_slip_sign 5 of 438, all below 1.6 mm/s (one RK step at a mode switch). Asserted: more than
+    10 % without; at most 2 % and below 1 cm/s with."""
+    p = from_height_mass(1.75, 70.0)
+    tp = design_template(p, GaitDesign(**ICE))
+    vc = H.build_constraints(tp, phase_slip_gain_rad_per_m=0.8987)
+    out = {}
+    for css in (False, True):
+        log = H.simulate_hybrid(p, vc, tp, floor=H.Floor(mu=0.05), duration_s=2.0, dt_s=0.002,
+                                consistent_slip_sign=css, **ICE_CONTROL)
+        out[css] = _friction_along_slide(log, p)
+    n, along, _ = out[False]
+    assert n > 300 and along > 0.1 * n, out[False]
+    n, along, worst = out[True]
+    assert n > 300 and along <= 0.02 * n and worst < 0.01, out[True]

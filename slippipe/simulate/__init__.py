@@ -24,8 +24,9 @@ trials of 20 s and more for the clock-drift check), ``slip-recovery`` (S1 -> S4 
 (a failed recovery: the subject's joint strength is exceeded, the body collapses and is recorded until the
 safety harness catches it) and ``skating``, which is refused with its measured reason (no closed-loop gait on
 ice was found, :data:`.scenarios.SKATING_REFUSAL`; raw/README.md, Skating). The controller pieces tried for it
-are opt-in (:func:`.hybrid.build_constraints` ``phase_slip_gain_rad_per_m``, :func:`.hybrid.simulate_hybrid`
-``liftoff_blend_s`` and ``trailing_slide_impacts``) and leave the other scenarios unchanged.
+are opt-in (:func:`.hybrid.build_constraints` ``phase_slip_gain_rad_per_m``; :func:`.hybrid.simulate_hybrid`
+``liftoff_blend_s``, ``trailing_slide_impacts``, ``glide_double_stance``, ``speed_feedback`` and
+``consistent_slip_sign``) and leave the other scenarios unchanged.
 
 This package is a test-data generator: it imports only :mod:`slippipe.model`
 (the physics), py-c3d and the force-log writer, and no stage imports it.

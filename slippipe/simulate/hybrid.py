@@ -45,6 +45,16 @@ sticking foot slides when its friction margin ``mu F_n - |F_x|`` reaches 0
 (``s = -sign F_x``); a sliding foot is tested with
 :func:`~slippipe.model.stick_test` when its slip velocity reaches 0.
 Events are located by bisection of the RK4 step to 1e-9 of a step.
+
+Slippery-floor pieces (opt-in; the walking scenarios use none of them, tried for the skating gait, which is
+not generated: scenarios.SKATING_REFUSAL): a phase with a slip term (``build_constraints(
+phase_slip_gain_rad_per_m=)``; the S3 decoupling matrix of the walking phase is singular in mid-stance), a
+blend of the single-stance reference after each lift-off (``liftoff_blend_s``), sliding or lifting trailing
+feet under a touchdown impact (``trailing_slide_impacts``), the stride tracked when both feet slide
+(``glide_double_stance``), a step-to-step speed feedback on the swing hip (``speed_feedback``) and
+closed-loop consistent slip outcomes (``consistent_slip_sign``: without it a sliding foot whose velocity
+reverses right after a mode switch keeps its slip sign, and its friction then pushes along the slide; the
+walking scenarios are not affected, their friction opposes every slide).
 """
 
 from __future__ import annotations
@@ -190,6 +200,7 @@ class VirtualConstraints:
     double: Bezier
     double_stance_s: float
     c: np.ndarray
+    double_q4: Bezier | None = None
 
 
 DS_OUTPUTS = (0, 1, 2, 4, 6)
@@ -255,7 +266,8 @@ def build_constraints(tp: GaitTemplate, *, degree_single: int = 8, degree_double
     single = fit_bezier(s_ss, tp.q[ss, 1:7], degree_single)
     s_ds = tp.time[ds] / tp.double_stance_s
     double = fit_bezier(s_ds, tp.q[ds][:, DS_OUTPUTS], degree_double)
-    return VirtualConstraints(single, float(th[0]), float(th[-1]), double, tp.double_stance_s, c)
+    double_q4 = fit_bezier(s_ds, tp.q[ds][:, [3]], degree_double)
+    return VirtualConstraints(single, float(th[0]), float(th[-1]), double, tp.double_stance_s, c, double_q4)
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -329,6 +341,9 @@ class _Mode:
     t_lo: float = 0.0  # time of the latest lift-off (single-stance blend, skating controller)
     e_ss0: np.ndarray | None = None  # single-stance output error and rate just after lift-off (skating controller)
     de_ss0: np.ndarray | None = None
+    e0_4: float = 0.0  # leading-leg q4 error and rate just after touchdown (gliding double stance)
+    de0_4: float = 0.0
+    dq4: float = 0.0  # speed feedback: swing-hip offset at the end of this single stance, rad
     xs_ref: float = 0.0  # stance slip coordinate at the latest lift-off (phase with a slip term), m
 
 
@@ -383,8 +398,12 @@ _H0[:, 1:7] = np.eye(6)
 class _Plant:
     def __init__(self, p: BipedParams, vc: VirtualConstraints, kp: float, kd: float, load_transfer: bool = True,
                  load_sigma_end: float = None, liftoff_blend_s: float | None = None,
-                 trailing_slide_impacts: bool = False):
+                 trailing_slide_impacts: bool = False, glide_double_stance: bool = False,
+                 speed_feedback: tuple | None = None, consistent_slip_sign: bool = False):
         self.p = p
+        self.consistent_slip_sign = consistent_slip_sign
+        self.speed_feedback = speed_feedback
+        self.glide_double_stance = glide_double_stance
         self.liftoff_blend_s = liftoff_blend_s
         self.trailing_slide_impacts = trailing_slide_impacts
         self.vc = vc
@@ -437,6 +456,8 @@ class _Plant:
             span = vc.theta_minus - vc.theta_plus
             s = (th - vc.theta_plus) / span
             h, hs, hss = _bezier_extrap(vc.single, s)
+            if m.dq4 != 0.0:
+                h, hs, hss = _add_swing_offset(h, hs, hss, s, m.dq4)
             hp, hpp = hs / span, hss / span**2
             J = _H0 - np.outer(hp, vc.c)
             y = q[1:7] - h
@@ -525,6 +546,22 @@ class _Plant:
                 f_min = HEEL_LOAD_FRACTION * self.p.total_mass * self.p.gravity
                 if F_p[ld] < f_min and abs(dF[ld]) > 1e-9:
                     u = u_p + ((f_min - F_p[ld]) / dF[ld]) * n
+                if self.glide_double_stance and m.st == "slide" and m.sw == "slide" and vc.double_q4 is not None:
+                    # both feet slide (S4ii, one degree of freedom more than torques): the torque direction n
+                    # left over tracks the trailing hip q4 (leading labels) too, so that the stride keeps the
+                    # template's and the body glides on both feet instead of doing the splits
+                    y4, y4s, y4ss = vc.double_q4(s)
+                    y4, y4s, y4ss = y4[0], y4s[0] / vc.double_stance_s, y4ss[0] / vc.double_stance_s**2
+                    tau, Tb = t - m.t_td, vc.double_stance_s
+                    w, dw, ddw = _blend(tau, Tb)
+                    g, dg = m.e0_4 + m.de0_4 * tau, m.de0_4
+                    y4, y4s, y4ss = y4 + g * w, y4s + dg * w + g * dw, y4ss + 2 * dg * dw + g * ddw
+                    S6 = T[[0, 1, 2, 3, 4, 6]]
+                    yd6 = np.insert(yd, 3, y4)
+                    ys6 = np.insert(ys, 3, y4s)
+                    yss6 = np.insert(yss, 3, y4ss)
+                    v6 = yss6 - self.kp * (S6 @ q - yd6) - self.kd * (S6 @ qd - ys6)
+                    u = np.linalg.solve(S6 @ A, v6 - S6 @ a0)
         qdd = a0 + A @ u
         F = f0 + Fu @ u
         return u, qdd, F
@@ -572,6 +609,34 @@ def _blend(tau, T):
     return 1.0 - S, -dS, -ddS
 
 
+def _add_swing_offset(h, hs, hss, s, dq4):
+    """h(s) + dq4 * S(s) on the swing hip (q4), S a smoothstep from s = 0.2 to 1, and its s-derivatives."""
+    x = (s - 0.2) / 0.8
+    h, hs, hss = h.copy(), hs.copy(), hss.copy()
+    if x <= 0.0:
+        return h, hs, hss
+    if x >= 1.0:
+        h[2] += dq4
+        return h, hs, hss
+    S = x**3 * (10 - 15 * x + 6 * x * x)
+    dS = 30 * x**2 * (1 - x) ** 2 / 0.8
+    ddS = 60 * x * (1 - x) * (1 - 2 * x) / 0.8**2
+    h[2] += dq4 * S
+    hs[2] += dq4 * dS
+    hss[2] += dq4 * ddS
+    return h, hs, hss
+
+
+def _speed_offset(plant, q, qd) -> float:
+    """Swing-hip offset of the speed feedback (rad) from the phase rate at a lift-off."""
+    if plant.speed_feedback is None:
+        return 0.0
+    v_ref, gain = plant.speed_feedback
+    leg = plant.p.thigh_length + plant.p.shank_length
+    v = float(plant.vc.c @ qd) * leg  # the phase follows the hip over the floor (slip term k ~ 1 / leg)
+    return float(np.clip(gain * (v - v_ref), -0.3, 0.3))
+
+
 def _set_liftoff(m: "_Mode", t, q, qd, vc: VirtualConstraints):
     """Single-stance output error and rate just after a lift-off (the lift-off blend of ``liftoff_blend_s``).
 
@@ -581,7 +646,10 @@ def _set_liftoff(m: "_Mode", t, q, qd, vc: VirtualConstraints):
     """
     th = float(vc.c @ q) - vc.c[7] * m.xs_ref
     span = vc.theta_minus - vc.theta_plus
-    h, hs, _ = _bezier_extrap(vc.single, (th - vc.theta_plus) / span)
+    s = (th - vc.theta_plus) / span
+    h, hs, hss = _bezier_extrap(vc.single, s)
+    if m.dq4 != 0.0:
+        h, hs, hss = _add_swing_offset(h, hs, hss, s, m.dq4)
     J = _H0 - np.outer(hs / span, vc.c)
     m.t_lo = t
     m.e_ss0 = q[1:7] - h
@@ -595,6 +663,10 @@ def _set_transition(m: "_Mode", q, qd, vc: VirtualConstraints):
     ys = ys / vc.double_stance_s
     m.e0 = S @ q - yd
     m.de0 = S @ qd - ys
+    if vc.double_q4 is not None:
+        y4, y4s, _ = vc.double_q4(0.0)
+        m.e0_4 = float(T[3] @ q - y4[0])
+        m.de0_4 = float(T[3] @ qd - y4s[0] / vc.double_stance_s)
 
 
 def _bezier_extrap(bz: Bezier, s: float):
@@ -621,7 +693,9 @@ def _rk4(plant, t, x, h, m):
 def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *, floor: Floor, duration_s: float,
                     dt_s: float = 1e-3, kp: float = 400.0, kd: float = 40.0, fall_hip_height_m: float | None = None,
                     start_side: str = "right", load_sigma_end: float | None = None,
-                    liftoff_blend_s: float | None = None, trailing_slide_impacts: bool = False) -> HybridLog:
+                    liftoff_blend_s: float | None = None, trailing_slide_impacts: bool = False,
+                    glide_double_stance: bool = False, speed_feedback: tuple | None = None,
+                    consistent_slip_sign: bool = False) -> HybridLog:
     """Run the closed loop from the template's touchdown state.
 
     Parameters
@@ -658,6 +732,24 @@ def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *,
         Let the trailing foot slide under a touchdown impact when no outcome
         with it sticking is consistent (a uniformly slippery floor); False
         refuses such a touchdown.
+    glide_double_stance : bool, default False
+        With both feet sliding in double stance (S4ii) also track the trailing
+        hip, so that the stride keeps the template's; False leaves that degree
+        of freedom to the least-torque choice.
+    speed_feedback : (float, float), optional
+        ``(v_ref_m_s, gain_rad_per_m_s)``: at each lift-off the swing hip's
+        end-of-step angle is offset by ``gain (v - v_ref)`` (clipped to 0.3 rad;
+        ``v`` = phase rate x leg length), a longer step when faster (foot
+        placement, which brakes a sliding gait); None: no offset.
+    consistent_slip_sign : bool, default False
+        Choose the outcome of a slip onset or of a sliding foot coming to rest
+        so that it is consistent with the closed loop (the controller's
+        torques change with the contact mode): a sliding foot accelerates in
+        its slip direction, a sticking one stays in its friction cone. False
+        keeps the open-loop choice (``s = -sign F_x`` of the sticking
+        solution, :func:`~slippipe.model.stick_test` with the torques of the
+        moment), which on a uniformly slippery floor can leave a foot sliding
+        against its friction.
 
     Returns
     -------
@@ -667,7 +759,8 @@ def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *,
         the end of the collapse, a ``harness_catch`` event.
     """
     plant = _Plant(p, vc, kp, kd, load_sigma_end=load_sigma_end, liftoff_blend_s=liftoff_blend_s,
-                   trailing_slide_impacts=trailing_slide_impacts)
+                   trailing_slide_impacts=trailing_slide_impacts, glide_double_stance=glide_double_stance,
+                   speed_feedback=speed_feedback, consistent_slip_sign=consistent_slip_sign)
     leg = p.thigh_length + p.shank_length
     fall_h = 0.6 * leg if fall_hip_height_m is None else fall_hip_height_m
     # initial state: template touchdown, double stance (velocity from the template's differences)
@@ -778,6 +871,26 @@ def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *,
             x_prev_guard, _ = guards(t, x, m)
             continue
         fired = [name for name in g_new if name in x_prev_guard and x_prev_guard[name] > 0 >= g_new[name]]
+        if plant.consistent_slip_sign and not fired:
+            # a sliding foot that entered its mode at rest (guard 0) and moves against its slip sign at once:
+            # its reversal is taken at the end of this step (no zero crossing to bisect)
+            fired = [name for name in g_new if name.startswith("stop") and name in x_prev_guard
+                     and x_prev_guard[name] <= 0 and g_new[name] < -1e-6]
+            if fired:
+                t, x = t_next, x_new
+                k += 1
+                record(t, x, m)
+                name = fired[0]
+                try:
+                    x, m, evs = _transition(name, t, x, m, p, plant, floor, n_td, tp)
+                except SimulationFailed as exc:
+                    if not failure:
+                        fail(t, x, m, str(exc))
+                    stop(t, f"no consistent contact outcome ({exc})")
+                    break
+                events.extend(evs)
+                x_prev_guard, _ = guards(t, x, m)
+                continue
         if not fired:
             t, x = t_next, x_new
             k += 1
@@ -918,13 +1031,26 @@ def _transition(name, t, x, m: _Mode, p, plant, floor: Floor, n_td: int, tp):
                     tau[5] = (target - res.impulses[1]) / coef
                     res = solve(res.leading, tau)
             if not res.valid and plant.trailing_slide_impacts:
-                # a uniformly slippery floor: the trailing foot may slide under the impact
+                # a uniformly slippery floor: the trailing foot may slide under the impact (with the same
+                # push-off impulse as above when its normal impulse would be negative), or, when no outcome
+                # with it down is consistent, the impact lifts it
                 for lead in ("stick", "slide"):
                     alt = impact_map(q, qd, p, mu=mu_new, mu_s=m.mus_st, leading=lead, trailing="slide",
                                      phi0_st=m.phi0_st)
+                    target = 0.1 * max(alt.impulses[3], 0.0)
+                    if alt.impulses[1] < target and abs(alt.impulse_map[1, 9 + 5]) > 1e-9:
+                        tau = np.zeros(6)
+                        tau[5] = (target - alt.impulses[1]) / alt.impulse_map[1, 9 + 5]
+                        alt = impact_map(q, qd, p, mu=mu_new, mu_s=m.mus_st, leading=lead, trailing="slide",
+                                         phi0_st=m.phi0_st, tau_imp=tau)
                     if alt.valid:
                         res = alt
                         break
+                else:
+                    alt = impact_map(q, qd, p, mu=mu_new, mu_s=mu_new, leading="auto", trailing="free",
+                                     phi0_st=m.phi0_st)
+                    if alt.valid:
+                        res = alt
             if not res.valid:
                 raise SimulationFailed(f"touchdown: no consistent impact outcome with the trailing foot down "
                                        f"({res.message})")
@@ -951,6 +1077,12 @@ def _transition(name, t, x, m: _Mode, p, plant, floor: Floor, n_td: int, tp):
                        phi0_sw=res.phi0_sw_after, mu_st=m.mu_st, mu_sw=mu_new, edge_st=m.edge_st,
                        edge_sw=edge_new, mus_st=m.mus_st, mus_sw=mu_new)
         _set_transition(nm, res.q_plus, res.qdot_plus, plant.vc)
+        if nm.sw == "free" and not plant.collapsed:
+            # the impact lifted the trailing foot (trailing_slide_impacts): single stance starts at once
+            nm.xs_ref = float(res.q_plus[7])
+            nm.dq4 = _speed_offset(plant, res.q_plus, res.qdot_plus)
+            if plant.liftoff_blend_s is not None:
+                _set_liftoff(nm, t, res.q_plus, res.qdot_plus, plant.vc)
         return np.concatenate([res.q_plus, res.qdot_plus]), nm, evs
     if name == "liftoff":  # the trailing foot
         name = "liftoff_sw" if m.lead_is_stance else "liftoff_st"
@@ -961,6 +1093,7 @@ def _transition(name, t, x, m: _Mode, p, plant, floor: Floor, n_td: int, tp):
             nm = _copy(m)
             nm.sw, nm.s_sw, nm.edge_sw = "free", 0.0, math.inf
             nm.xs_ref = float(q[7])
+            nm.dq4 = _speed_offset(plant, q, qd)
             if plant.liftoff_blend_s is not None:
                 _set_liftoff(nm, t, q, qd, plant.vc)
             return x.copy(), nm, evs
@@ -969,7 +1102,7 @@ def _transition(name, t, x, m: _Mode, p, plant, floor: Floor, n_td: int, tp):
         q2, qd2 = relabel(q, qd, p, phi0_st=m.phi0_st, phi0_sw=m.phi0_sw)
         nm = _Mode(st=m.sw, sw="free", s_st=m.s_sw, lead_is_stance=True, t_td=m.t_td, stance_side=other[m.stance_side],
                    phi0_st=m.phi0_sw, phi0_sw=m.phi0_st, mu_st=m.mu_sw, mu_sw=m.mu_st, edge_st=m.edge_sw,
-                   mus_st=m.mus_sw, mus_sw=m.mus_st, xs_ref=float(q2[7]))
+                   mus_st=m.mus_sw, mus_sw=m.mus_st, xs_ref=float(q2[7]), dq4=_speed_offset(plant, q2, qd2))
         if plant.liftoff_blend_s is not None:
             _set_liftoff(nm, t, q2, qd2, plant.vc)
         return np.concatenate([q2, qd2]), nm, evs
@@ -1011,21 +1144,33 @@ def _transition(name, t, x, m: _Mode, p, plant, floor: Floor, n_td: int, tp):
         s = -math.copysign(1.0, F[2 * i])
         side = m.stance_side if i == 0 else other[m.stance_side]
         evs.append({"time": t, "kind": "slip_start", "side": side})
-        if i == 0 and m.sw == "stick":
-            # the stance label slides while the other foot sticks: relabel so that the non-slipping foot is
-            # the stance leg (paper Sec. 3.3, S4(i)); the double-stance references are in leading-leg labels
-            q2, qd2 = relabel(q, qd, p, phi0_st=m.phi0_st, phi0_sw=m.phi0_sw)
-            nm = _Mode(st="stick", sw="slide", s_st=0.0, s_sw=s, lead_is_stance=not m.lead_is_stance, t_td=m.t_td,
-                       stance_side=other[m.stance_side], phi0_st=m.phi0_sw, phi0_sw=m.phi0_st, mu_st=m.mu_sw,
-                       mu_sw=m.mu_st, edge_st=m.edge_sw, edge_sw=m.edge_st, mus_st=m.mus_sw, mus_sw=m.mus_st,
-                       e0=m.e0, de0=m.de0, fn0=m.fn0)
-            return np.concatenate([q2, qd2]), nm, evs
-        nm = _copy(m)
-        if i == 0:
-            nm.st, nm.s_st = "slide", s
-        else:
-            nm.sw, nm.s_sw = "slide", s
-        return x.copy(), nm, evs
+
+        def start_slide(sign):
+            if i == 0 and m.sw == "stick":
+                # the stance label slides while the other foot sticks: relabel so that the non-slipping foot is
+                # the stance leg (paper Sec. 3.3, S4(i)); the double-stance references are in leading-leg labels
+                q2, qd2 = relabel(q, qd, p, phi0_st=m.phi0_st, phi0_sw=m.phi0_sw)
+                nm = _Mode(st="stick", sw="slide", s_st=0.0, s_sw=sign, lead_is_stance=not m.lead_is_stance,
+                           t_td=m.t_td, stance_side=other[m.stance_side], phi0_st=m.phi0_sw, phi0_sw=m.phi0_st,
+                           mu_st=m.mu_sw, mu_sw=m.mu_st, edge_st=m.edge_sw, edge_sw=m.edge_st, mus_st=m.mus_sw,
+                           mus_sw=m.mus_st, e0=m.e0, de0=m.de0, fn0=m.fn0)
+                return np.concatenate([q2, qd2]), nm, 1
+            nm = _copy(m)
+            if i == 0:
+                nm.st, nm.s_st = "slide", sign
+            else:
+                nm.sw, nm.s_sw = "slide", sign
+            return x.copy(), nm, i
+
+        x2, nm, j = start_slide(s)
+        if plant.consistent_slip_sign and _slip_accel(plant, t, x2, nm, j) * s <= 0.0:
+            # closed-loop consistency (the controller's torques depend on the mode): a foot that starts to slide
+            # accelerates in its slip direction; if it does not with s = -sign(F_x) of the sticking solution,
+            # take the other direction when that one is consistent
+            x3, nm3, j3 = start_slide(-s)
+            if _slip_accel(plant, t, x3, nm3, j3) * (-s) > 0.0:
+                x2, nm = x3, nm3
+        return x2, nm, evs
     if name.startswith("stop"):
         i = int(name[-1])
         u, _, _ = plant.control(t, q, qd, m)
@@ -1037,6 +1182,8 @@ def _transition(name, t, x, m: _Mode, p, plant, floor: Floor, n_td: int, tp):
                               slip_sign_sw=m.s_sw if m.sw == "slide" else None)
         side = m.stance_side if i == 0 else other[m.stance_side]
         nm = _copy(m)
+        if plant.consistent_slip_sign:
+            state, s = _consistent_stop(plant, t, x, m, i, mus_i, state, s)
         if state == "stick":
             evs.append({"time": t, "kind": "slip_end", "side": side})
             E, _ = contact_jacobians(q, qd, p)
@@ -1053,6 +1200,47 @@ def _transition(name, t, x, m: _Mode, p, plant, floor: Floor, n_td: int, tp):
             evs.append({"time": t, "kind": "slip_reversal", "side": side})
         return x.copy(), nm, evs
     raise ValueError(name)
+
+
+def _slip_accel(plant, t, x, m: _Mode, j: int) -> float:
+    """Tangential acceleration of contact ``j`` (0 stance, 1 swing label) under the controller in mode m, m/s^2."""
+    q, qd = x[:9], x[9:]
+    _, qdd, _ = plant.control(t, q, qd, m)
+    E, edq = contact_jacobians(q, qd, plant.p)
+    return float((E @ qdd + edq)[2 * j])
+
+
+def _consistent_stop(plant, t, x, m: _Mode, i: int, mus_i: float, state: str, s: float):
+    """The closed-loop consistent outcome of a foot whose slip velocity reaches zero.
+
+    Sticking is consistent when the controller's force in the sticking mode is inside the friction cone
+    (``mus_i``); sliding with sign ``s`` when the foot then accelerates in direction ``s``. The open-loop
+    :func:`~slippipe.model.stick_test` answer is kept when it is consistent, else the first consistent of
+    stick, slide -sign(F_x), slide +sign(F_x); if none is, the open-loop answer.
+    """
+    def with_state(st, sign):
+        nm = _copy(m)
+        if i == 0:
+            nm.st, nm.s_st = st, (sign if st == "slide" else 0.0)
+        else:
+            nm.sw, nm.s_sw = st, (sign if st == "slide" else 0.0)
+        return nm
+
+    def ok(st, sign):
+        nm = with_state(st, sign)
+        if st == "stick":
+            _, _, F = plant.control(t, x[:9], x[9:], nm)
+            return abs(F[2 * i]) <= mus_i * F[2 * i + 1] + 1e-9
+        return _slip_accel(plant, t, x, nm, i) * sign > 0.0
+
+    if ok(state, s):
+        return state, s
+    _, _, F = plant.control(t, x[:9], x[9:], with_state("stick", 0.0))
+    s0 = -math.copysign(1.0, F[2 * i])
+    for st, sign in (("stick", 0.0), ("slide", s0), ("slide", -s0)):
+        if ok(st, sign):
+            return st, sign
+    return state, s
 
 
 def _copy(m: _Mode) -> _Mode:

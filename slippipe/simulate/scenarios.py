@@ -49,21 +49,22 @@ _DESIGNS = {
     "slip-fall": dict(speed_m_s=1.30, double_stance_fraction=0.28, hip_offset=-0.5),
 }
 
-#: Why the skating scenario is refused (measured 2026-12-15, 1.75 m, 70 kg; raw/README.md, "Skating"). The
-#: walking controller's sliding single stance (S3) was singular (the decoupling matrix changes sign in
-#: mid-stance); with the slip term in the phase (``build_constraints(phase_slip_gain_rad_per_m=1.16)``) it is
-#: regular and the walk still completes on the dry floor, but no gait on ice was found: on a uniform mu 0.05
-#: floor both feet slide in the first double stance (S4ii), the walker loses its speed, stands in S1 and its
-#: stance foot slides backward with no touchdown (0.8 m/s, 0.4 m steps); walking onto ice (mu 0.05 or 0.1)
-#: after two dry steps, the first step on ice fails for 0.8-1.32 m/s and 0.4-0.6 m steps (S4i -> S4ii -> S3
-#: needs up to 390 N*m/kg, or the trailing impulse ratio 1.21 has no consistent impact even with the trailing
-#: foot sliding, or the walker stalls and its stance foot slides backward).
+#: Why the skating scenario is refused (measured 2026-12-15, 1.75 m, 70 kg, uniform mu 0.05; raw/README.md,
+#: "Skating"). The walking controller fails in its first step on ice (both feet slide in double stance, S4ii;
+#: its sliding single stance S3 is singular in mid-stance). With the opt-in skating pieces of
+#: :func:`.hybrid.simulate_hybrid` (slip term in the phase, lift-off blend, sliding trailing impacts, gliding
+#: double stance, closed-loop consistent slip outcomes, step-to-step speed feedback) a random search of 78
+#: short, slow, long-double-stance designs found gaits that slide every stance 15-30 cm forward and 6-17 cm
+#: backward for 7-15 steps, but none periodic: without speed feedback the speed drifts from 0.34 to 0.71 m/s
+#: in 10 steps and the walker falls; with it (gains -0.3 to -0.45 rad per m/s) it completes 13-15 steps with
+#: step times of 0.65-1.05 s (spread 16-44 %); other gains stall or fall within 8 steps.
 SKATING_REFUSAL = (
-    "skating: not generated: no closed-loop gait on ice was found; on a uniform floor of mu 0.05-0.1 the "
-    "walking controller (also with a slip-aware phase and a lift-off blend) fails in its first step on ice "
-    "(both feet slide in double stance, S4ii, and the walker stalls or needs more than 5 N*m/kg); a periodic "
-    "slip gait needs its own gait profile (the paper's alpha_s, whose coefficients are not published) and a "
-    "controller for double stance with both feet sliding. The measurements are in raw/README.md, section Skating."
+    "skating: not generated: no periodic closed-loop gait on ice was found; on a uniform floor of mu 0.05 the "
+    "walking controller fails in its first step (both feet slide in double stance, S4ii), and the best skating "
+    "designs slide every stance 6-30 cm both ways for 7-15 steps but their speed is not regulated (step times "
+    "vary by 16-44 %, the walker stalls or falls); a periodic skating gait needs its own gait profile (the "
+    "paper's alpha_s, not published) and a ground-speed regulator. The measurements are in raw/README.md, "
+    "section Skating."
 )
 
 _DEFAULT_MU = {"walk": None, "slip-recovery": 0.04, "slip-fall": 0.02, "skating": 0.05}
