@@ -19,7 +19,13 @@ def ingested(tmp_path_factory):
     out = tmp_path_factory.mktemp("processed")
     results = ingest_batch(find_c3d_files([RAW]), out, options=IngestOptions())
     assert all(r.status == "ok" for r in results), [r.error for r in results]
-    return {r.source: r for r in results}
+    return {r.source: r for r in results if not _calibration(r.output)}
+
+
+def _calibration(path) -> bool:
+    """A session's calibration trial (raw/sub-sim*/.../task-hiprom): ingested, but it has no shoe log."""
+    with h5py.File(path, "r") as f:
+        return bool(f.attrs.get("calibration_role", ""))
 
 
 def test_sample_logs_are_paired_and_synchronized(ingested):

@@ -202,7 +202,12 @@ def ingested(tmp_path_factory):
     results = ingest_batch(find_c3d_files([RAW]), out,
                            options=IngestOptions(params={"kinetics": KineticsStageParams(n_boot=20)}))
     assert all(r.status == "ok" for r in results), [r.error for r in results]
-    return [r.output for r in results]
+    out = []
+    for r in results:  # a session's calibration trial (task-hiprom) is ingested but has no shoe log
+        with h5py.File(r.output, "r") as f:
+            if not f.attrs.get("calibration_role", ""):
+                out.append(r.output)
+    return out
 
 
 def _replayed(f) -> list[tuple[str, float]]:
