@@ -57,7 +57,8 @@ _DESIGNS = {
 #: short, slow, long-double-stance designs found gaits that slide every stance 15-30 cm forward and 6-17 cm
 #: backward for 7-15 steps, but none periodic: without speed feedback the speed drifts from 0.34 to 0.71 m/s
 #: in 10 steps and the walker falls; with it (gains -0.3 to -0.45 rad per m/s) it completes 13-15 steps with
-#: step times of 0.65-1.05 s (spread 16-44 %); other gains stall or fall within 8 steps.
+#: step times of 0.65-1.05 s (spread 16-44 %); other gains, and a feedback on the hip's mean speed over the
+#: previous step (gains -1.5 to +0.5), stall or fall within 8 steps.
 SKATING_REFUSAL = (
     "skating: not generated: no periodic closed-loop gait on ice was found; on a uniform floor of mu 0.05 the "
     "walking controller fails in its first step (both feet slide in double stance, S4ii), and the best skating "
