@@ -61,8 +61,8 @@ def test_flatfoot_walk_through_the_stage(tmp_path):
     ss = m["ss_completed_fraction_ok"]
     assert ss >= 0.9
     assert m["q_mean_rmse_deg"] <= 4.0 and max(m["q_rmse_deg"]) <= 15.0
-    # measured 5.58 deg and 0.76 (order 12, gamma auto); with the old default fit (order 9, gamma 3e-5) the
-    # smoothed constraints made the model's single stance run 37 % fast here: 6.26 deg and 0.63
+    # measured 3.22 deg and 0.93; before single stances kept their recorded rates at the start (order 9, gamma
+    # 3e-5) the model's single stance ran 37 % fast here: 6.26 deg and 0.63
     assert m["q1_rmse_time_deg"] <= 6.0
     assert 0.7 <= m["duration_ratio"] <= 1.3
     assert m["status"] == "ok", m["failure"]
@@ -149,9 +149,9 @@ def test_public_walks_meet_the_goals(tmp_path):
     fn_id = np.array([m["fn_rmse_bw_id"] for _, m, _ in rows], dtype=float)
     ok = np.isfinite(fn) & np.isfinite(fn_id)
     # the issue's goals, per trial where the issue's wording allows (measured with the defaults, order 12 and
-    # gamma auto, docs/validate.md): 43 of 43 single stances reach 90 %, median mean q RMSE 1.3 deg, worst
-    # joint 4.5 deg, real-time q1 2.1-5.7 deg per trial, duration ratio 0.76-1.13 per trial, median Fn RMSE
-    # 0.185 BW against the inverse dynamics' 0.172 BW, status ok on 8 of 9
+    # gamma auto, single stances from their recorded rates, docs/validate.md): 42 of 42 single stances reach
+    # 90 %, median mean q RMSE 1.32 deg, worst joint 4.6 deg, real-time q1 1.4-5.6 deg per trial, duration ratio
+    # 0.89-1.12 per trial, median Fn RMSE 0.174 BW against the inverse dynamics' 0.172 BW, status ok on 9 of 9
     assert frac_ss >= 0.9
     assert np.nanmedian(q_mean) <= 4.0
     assert np.nanmax(q_max) <= 15.0
@@ -159,5 +159,5 @@ def test_public_walks_meet_the_goals(tmp_path):
     assert np.all((dur >= 0.7) & (dur <= 1.3))
     assert np.median(fn[ok]) <= 0.25
     assert abs(np.median(fn[ok]) - np.median(fn_id[ok])) <= 0.1
-    assert sum(m["status"] == "ok" for _, m, _ in rows) >= 7
+    assert sum(m["status"] == "ok" for _, m, _ in rows) >= 8
     assert all(math.isfinite(m["completed_fraction"]) for _, m, _ in rows)
