@@ -57,13 +57,14 @@ _DESIGNS = {
 #: short, slow, long-double-stance designs found gaits that slide every stance 15-30 cm forward and 6-17 cm
 #: backward for 7-15 steps, but none periodic: without speed feedback the speed drifts from 0.34 to 0.71 m/s
 #: in 10 steps and the walker falls; with it (gains -0.3 to -0.45 rad per m/s) it completes 13-15 steps with
-#: step times of 0.65-1.05 s (spread 16-44 %); other gains, and a feedback on the hip's mean speed over the
+#: step times of 0.65-1.07 s (max - min after the first two steps: 35-51 % of the mean; 23-40 % over the last
+#: six); other gains, and a feedback on the hip's mean speed over the
 #: previous step (gains -1.5 to +0.5), stall or fall within 8 steps.
 SKATING_REFUSAL = (
     "skating: not generated: no periodic closed-loop gait on ice was found; on a uniform floor of mu 0.05 the "
     "walking controller fails in its first step (both feet slide in double stance, S4ii), and the best skating "
     "designs slide every stance 6-30 cm both ways for 7-15 steps but their speed is not regulated (step times "
-    "vary by 16-44 %, the walker stalls or falls); a periodic skating gait needs its own gait profile (the "
+    "vary by 35-51 %, or the walker stalls or falls); a periodic skating gait needs its own gait profile (the "
     "paper's alpha_s, not published) and a ground-speed regulator. The measurements are in raw/README.md, "
     "section Skating."
 )
