@@ -32,8 +32,7 @@ class ValidateParams(StageParams):
                        "phase ends by 400-570 rad/s^2; docs/validate.md).", min=1, max=20)
     gamma: str = param("auto", help="Acceleration weight of the Eq. 9 fit (mean squared error in rad^2 plus gamma "
                        "times the mean squared d2h/ds2), or 'auto': per phase, the smallest of 1e-6, 3e-6, ..., "
-                       "1e-3 for which the phase completes (the gamma used is stored per phase). Smoothing changes "
-                       "the model's zero dynamics: with 3e-5 single stance runs 10-37 % fast on real walks.")
+                       "1e-3 for which the phase completes (the gamma used is stored per phase).")
     kp: float = param(400.0, help="Proportional gain of the output dynamics (1/s^2).", min=0.0)
     kd: float = param(40.0, help="Derivative gain of the output dynamics (1/s).", min=0.0)
     switch: str = param("events", help="Phase switching: at the recorded events, or at the model's own guards.",
