@@ -136,6 +136,7 @@ def test_round_trip_slip_recovery(slip):
     assert q[5] < 4.0
     heel = max(data.slips, key=lambda s: s["distance_m"])
     row = next(r for r in m["slips"]["slips"] if r["side"] == heel["side"] and r["t_strike"] == heel["strike_time"])
-    # the model slides 11.0 cm where the simulator slid 7.0 cm (measured; not explained: docs/validate.md)
+    # the model's heel moves 11.0 cm where the simulator's moved 7.0 cm: in the double-stance slip the foot rolls
+    # about 20 deg further on its circle (the q6 degeneracy above); the single-stance slip slides 5.1 cm in both
     assert abs(row["distance_model_m"] - heel["distance_m"]) < 0.05
     assert m["fn_rmse_bw"] < 0.1
