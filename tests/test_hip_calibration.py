@@ -412,9 +412,7 @@ def test_public_walks_are_refused_as_calibration_trials(rel, why):
 def test_session_discovery_applies_the_calibration_to_the_walk(tmp_path):
     """The batch's session discovery (slippipe.runner.session_calibrations) finds task-hiprom and calibrates the walk.
 
-    Needs the runner change that calls :func:`compute_hip_calibration` for a session's hip range-of-motion trial
-    (requested from the runner's owner, 2026-12-15); until then the discovery returns no calibration for this
-    session, and the test is an expected failure with that reason.
+    The runner calls :func:`compute_hip_calibration` for the session's hip range-of-motion trial.
     """
     import shutil
 
@@ -429,8 +427,7 @@ def test_session_discovery_applies_the_calibration_to_the_walk(tmp_path):
     paths = sorted(dst.glob("*.c3d"))
     cals = session_calibrations(unique_trial_ids(paths))
     walk = next(str(p) for p in paths if "sliprecovery" in p.name)
-    if walk not in cals:
-        pytest.xfail("the runner's session discovery does not look for hip calibration trials yet")
+    assert walk in cals, sorted(cals)
     cal = cals[walk].calibration
     assert cal is not None and cal.hip is not None and cal.hip.success, cals[walk]
     assert "task-hiprom" in cal.hip.source
