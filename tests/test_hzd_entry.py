@@ -121,9 +121,10 @@ def test_continuation_split_reproduces_the_unsplit_chain(gaits, chain, fraction,
                       continuation=second.replace(theta_plus=th_j + 0.01))
 
 
-def _entry_full_order(gaits, entry, scale, t_max=1.0):
-    """Full-order S3 closed loop from the entry state with its rates scaled; events thetadot = 0, xdot_s = 0."""
-    con_s = RefConstraint(gaits.slip)
+def _entry_full_order(slip, entry, scale, t_max=1.0, slip_sign=1.0):
+    """Full-order S3 closed loop of gait ``slip`` from the entry state with its rates scaled; events
+    thetadot = 0, xdot_s = 0 (the slip stops)."""
+    con_s = RefConstraint(slip)
     th, thd, xd = entry
     q0, qd0 = con_s.surface(th, scale * thd)
     qd0[7] = scale * xd
@@ -136,8 +137,8 @@ def _entry_full_order(gaits, entry, scale, t_max=1.0):
     def ev_stick(t, x):
         return x[16]
     ev_stick.terminal = True
-    ev_stick.direction = -1.0
-    return simulate_phase(con_s, q0, qd0, mode="S3", slip_sign=1.0, t_max=t_max, events=(ev_fall, ev_stick))
+    ev_stick.direction = -slip_sign
+    return simulate_phase(con_s, q0, qd0, mode="S3", slip_sign=slip_sign, t_max=t_max, events=(ev_fall, ev_stick))
 
 
 @pytest.mark.slow
@@ -153,8 +154,8 @@ def test_entry_sweep_boundary_agrees_with_full_order(gaits, chain):
     assert sw.relative[0] == pytest.approx(0.4) and sw.verdict[0] == "failure" and sw.verdict[-1] == "success"
     assert ch.evaluate_entry(0.98 * lam).failure_event == "fall_back"
     assert ch.evaluate_entry(1.02 * lam).success
-    below = _entry_full_order(gaits, entry, 0.98 * lam)
-    above = _entry_full_order(gaits, entry, 1.02 * lam)
+    below = _entry_full_order(gaits.slip, entry, 0.98 * lam)
+    above = _entry_full_order(gaits.slip, entry, 1.02 * lam)
     assert below.t_events[1].size == 1 and below.t_events[2].size == 0  # falls back
     assert above.t_events[2].size == 1 and above.t_events[1].size == 0  # sticks
 
@@ -313,24 +314,8 @@ def test_sample_slip_trial_verdict_and_boundary_checked_by_full_order(tmp_path):
     saved = ref.MU_SLIP, ref.P
     ref.MU_SLIP, ref.P = chain.mu_slip, p  # the reference loop reads friction and parameters from its module
     try:
-        con = RefConstraint(chain.slip)
-        sols = []
-        for scale in (0.98 * lam, 1.02 * lam):
-            th, thd, xd = chain.entry
-            q0, qd0 = con.surface(th, scale * thd)
-            qd0[7] = scale * xd
-
-            def ev_fall(t, x):
-                return -x[9]
-            ev_fall.terminal = True
-            ev_fall.direction = -1.0
-
-            def ev_stick(t, x):
-                return x[16]
-            ev_stick.terminal = True
-            ev_stick.direction = -chain.slip_sign
-            sols.append(simulate_phase(con, q0, qd0, mode="S3", slip_sign=chain.slip_sign, t_max=0.5,
-                                       events=(ev_fall, ev_stick)))
+        sols = [_entry_full_order(chain.slip, chain.entry, scale, t_max=0.5, slip_sign=chain.slip_sign)
+                for scale in (0.98 * lam, 1.02 * lam)]
     finally:
         ref.MU_SLIP, ref.P = saved
     assert sols[0].t_events[1].size == 1  # below the boundary: thetadot reaches 0 in the slip
