@@ -18,7 +18,7 @@ import numpy as np
 from slippipe.control.constraints import DEFAULT_C, OUTPUTS, Q_LABELS, VirtualConstraint, selection_matrix
 from slippipe.control.controllers import Gains, torque_direction
 from slippipe.control.fit import GAMMA_GRID, fit_eq9, trapezoid_weights
-from slippipe.control.hybrid import DS_KINDS, SS_KINDS, HybridOptions, HybridResult, PhaseSpec, simulate_hybrid
+from slippipe.control.hybrid import DS_KINDS, SS_KINDS, HybridOptions, PhaseSpec, simulate_hybrid
 from slippipe.errors import ParameterError
 from slippipe.model import INPUT_MATRIX
 from slippipe.model import _kernels as _k  # compiled D, C qdot, G, E (see control/controllers.py)
@@ -553,8 +553,6 @@ def build_phases(data: TrialData, subject: SubjectModel, options: ValidateOption
     fits: dict = {}
     chains: dict = {}
     touchdown_adjust: dict = {}
-    prev_vc = None
-    prev_chain = None
     for k_ph, ph in enumerate(phases):
         start = None
         end = None
@@ -575,7 +573,6 @@ def build_phases(data: TrialData, subject: SubjectModel, options: ValidateOption
             vc, fit = _fit_phase(ph, data, order=options.order, gamma=g, start=start, outputs=outs, end=end)
             cands.append((g, vc, fit))
         fits[ph.name] = cands
-        t = data.time[ph.idx]
         qd, _ = deriv[ph.name]
         q0 = np.zeros(9)
         qd0 = np.zeros(9)
@@ -614,7 +611,6 @@ def build_phases(data: TrialData, subject: SubjectModel, options: ValidateOption
                          else None, law="qp" if len(outs) > 6 else "exact",
                          damping=options.ds_damping, unload_swing=ph.kind == "S2")
         chains.setdefault(ph.chain, []).append(spec)
-        prev_vc, prev_chain = cands[0][1], ph.chain
     chain_list = list(chains.values())
     if options.hybrid_invariant:
         chain_list, phases = _hybrid_invariant_chains(chain_list, phases, data, p, options, fits, deriv)
@@ -741,7 +737,7 @@ class Validation:
         lines = [f"Validation of {self.trial_id}: {s['status']} ({s['phases']} phases, single stance completed "
                  f"{s['ss_completed']:.0%})"]
         lines.append("  q RMSE deg (q1..q7): " + " ".join(f"{v:.2f}" for v in self.metrics["q_rmse_deg"])
-                     + f"   r: " + " ".join(f"{v:.2f}" for v in self.metrics["q_r"]))
+                     + "   r: " + " ".join(f"{v:.2f}" for v in self.metrics["q_r"]))
         lines.append(f"  q1 real-time RMSE {s['q1_rmse_time_deg']:.2f} deg, duration ratio {s['duration_ratio']:.2f}")
         lines.append(f"  Fn RMSE {s['fn_rmse_bw']:.3f} BW (r {s['fn_r']:.2f}); inverse dynamics "
                      f"{s['fn_rmse_bw_id']:.3f} BW (r {s['fn_r_id']:.2f}); marker COM {s['fn_rmse_bw_com']:.3f} BW "
