@@ -243,7 +243,7 @@ class _Phase:
     mu_source: str = ""
 
 
-def _phase_list(data: TrialData):
+def _phase_list(data: TrialData, notes: list | None = None):
     t, q, stance = data.time, data.q, np.asarray(data.stance).astype(str)
     dt_frame = float(np.median(np.diff(t))) if t.size > 1 else 0.0
     phases = []
@@ -266,6 +266,12 @@ def _phase_list(data: TrialData):
         # before the event) would be extrapolated over the gap by _phase_samples
         if not complete or side == "" or sel.size < MIN_PHASE_SAMPLES or sel[0] > i0 + 1 \
                 or np.any(np.diff(sel) != 1) or t[sel[-1]] < t1 - 1.5 * dt_frame:
+            if complete and notes is not None:  # a recorded phase inside the trial that is not validated: say why
+                why = ("no stance side" if side == "" else
+                       f"{sel.size} frames with q (need {MIN_PHASE_SAMPLES})" if sel.size < MIN_PHASE_SAMPLES else
+                       "q has a gap in the phase" if sel[0] > i0 + 1 or np.any(np.diff(sel) != 1) else
+                       f"q stops {t1 - t[sel[-1]]:.3f} s before the phase ends")
+                notes.append(f"recorded {kind} {t0:.3f}-{t1:.3f} s not validated: {why}")
             prev_end = None
             continue
         # include the sample at t1 when the labels do not change there (toe-off, slip start/stop)
@@ -484,8 +490,11 @@ def _slip_friction(ph: _Phase, data: TrialData, weight: float, default: float) -
     return float(default), f"option mu (the trial has {len(vals)} force samples of the sliding foot)"
 
 
-def build_phases(data: TrialData, subject: SubjectModel, options: ValidateOptions):
+def build_phases(data: TrialData, subject: SubjectModel, options: ValidateOptions, notes: list | None = None):
     """Recorded phases -> :class:`~slippipe.control.hybrid.PhaseSpec` chains, fits, ``r_u`` and ID torques.
+
+    ``notes`` (optional list) receives one line per recorded phase inside the trial that is not validated,
+    with the reason.
 
     Returns
     -------
@@ -497,7 +506,7 @@ def build_phases(data: TrialData, subject: SubjectModel, options: ValidateOption
     phases : list of _Phase
     """
     p = subject.params
-    phases = _phase_list(data)
+    phases = _phase_list(data, notes)
     if not phases:
         raise ParameterError(f"{data.trial_id}: no complete recorded phase with q (need stance side, "
                              f"{MIN_PHASE_SAMPLES}+ frames, not touching the trial ends)")
@@ -858,7 +867,7 @@ def validate_trial(data: TrialData, subject: SubjectModel, options: ValidateOpti
     p = subject.params
     weight = p.total_mass * p.gravity
     problems: list = []
-    chains, fits, r_u, r_src, U, phases, deriv, w_u = build_phases(data, subject, options)
+    chains, fits, r_u, r_src, U, phases, deriv, w_u = build_phases(data, subject, options, problems)
     hopts = HybridOptions(gains=Gains(options.kp, options.kd), switch=options.switch, dt=options.dt,
                           mu_s=options.mu_s, restart=options.restart,
                           start_measured=("S1", "S3", "S4") if options.start == "recorded"
