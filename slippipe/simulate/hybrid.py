@@ -81,7 +81,7 @@ from ..model import (
 from .template import GaitTemplate
 
 __all__ = ["Bezier", "fit_bezier", "VirtualConstraints", "build_constraints", "Floor", "HybridLog",
-           "simulate_hybrid", "SimulationFailed"]
+           "simulate_hybrid", "SimulationFailed", "SectionStart", "section_state"]
 
 
 class SimulationFailed(RuntimeError):
@@ -386,6 +386,8 @@ class HybridLog:
     events: list = field(default_factory=list)
     outcome: str = "completed"
     message: str = ""
+    section: np.ndarray | None = None
+    section_mode: tuple | None = None
 
 
 _T9 = np.zeros((9, 9))
@@ -399,8 +401,10 @@ class _Plant:
     def __init__(self, p: BipedParams, vc: VirtualConstraints, kp: float, kd: float, load_transfer: bool = True,
                  load_sigma_end: float = None, liftoff_blend_s: float | None = None,
                  trailing_slide_impacts: bool = False, glide_double_stance: bool = False,
-                 speed_feedback: tuple | None = None, consistent_slip_sign: bool = False):
+                 speed_feedback: tuple | None = None, consistent_slip_sign: bool = False, step_control=None):
         self.p = p
+        self.step_control = step_control
+        self.next_dq4 = 0.0  # the step-to-step controller's swing-hip offset for the next single stance, rad
         self.consistent_slip_sign = consistent_slip_sign
         self.speed_feedback = speed_feedback
         self.glide_double_stance = glide_double_stance
@@ -627,6 +631,25 @@ def _add_swing_offset(h, hs, hss, s, dq4):
     return h, hs, hss
 
 
+def _liftoff_offset(plant, q, qd) -> float:
+    """Swing-hip offset (rad) of the single stance that starts at this lift-off: the step-to-step
+    controller's value (decided at the touchdown before it) if there is one, else the speed feedback's."""
+    if plant.step_control is not None:
+        return float(plant.next_dq4)
+    return _speed_offset(plant, q, qd)
+
+
+def section_state(q: np.ndarray, qd: np.ndarray, xs_ref: float) -> np.ndarray:
+    """State on the Poincare section just before a touchdown, in the stance labels of the ending step.
+
+    ``[q1..q7 (rad), x_s - x_s,lift-off (m), q1dot..q7dot (rad/s), x_s dot (m/s)]``, shape (16,). The
+    floor is uniform, so the absolute stance abscissa does not enter the closed loop (the model's
+    ``D, C, G`` do not depend on ``x_s``; the phase only on its change since the lift-off); ``y_s`` and
+    its rate are 0 on the floor.
+    """
+    return np.concatenate([q[:7], [q[7] - xs_ref], qd[:7], [qd[7]]])
+
+
 def _speed_offset(plant, q, qd) -> float:
     """Swing-hip offset of the speed feedback (rad) from the phase rate at a lift-off."""
     if plant.speed_feedback is None:
@@ -695,8 +718,9 @@ def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *,
                     start_side: str = "right", load_sigma_end: float | None = None,
                     liftoff_blend_s: float | None = None, trailing_slide_impacts: bool = False,
                     glide_double_stance: bool = False, speed_feedback: tuple | None = None,
-                    consistent_slip_sign: bool = False) -> HybridLog:
-    """Run the closed loop from the template's touchdown state.
+                    consistent_slip_sign: bool = False, start=None, stop_at_touchdown: int | None = None,
+                    step_control=None) -> HybridLog:
+    """Run the closed loop from the template's touchdown state (or from a state just before a touchdown).
 
     Parameters
     ----------
@@ -750,6 +774,21 @@ def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *,
         solution, :func:`~slippipe.model.stick_test` with the torques of the
         moment), which on a uniformly slippery floor can leave a foot sliding
         against its friction.
+    start : SectionStart, optional
+        Start just before a touchdown from this state on the Poincare section
+        (:func:`section_state`; the touchdown impact is applied at t = 0)
+        instead of from the template's touchdown state. The uniform floor
+        ``floor.mu`` is assumed (no patches).
+    stop_at_touchdown : int, optional
+        End the simulation just before the n-th touchdown after the start
+        (not counting the one applied to ``start``); the state there is in
+        ``HybridLog.section`` (:func:`section_state`) with the contact mode
+        of the stance foot in ``HybridLog.section_mode``.
+    step_control : callable, optional
+        Step-to-step (event-based) controller: called with the section state
+        just before every touchdown (:func:`section_state`); it returns the
+        swing-hip offset (rad, :func:`_add_swing_offset`) of the single
+        stance after that touchdown. Replaces ``speed_feedback``.
 
     Returns
     -------
@@ -760,7 +799,8 @@ def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *,
     """
     plant = _Plant(p, vc, kp, kd, load_sigma_end=load_sigma_end, liftoff_blend_s=liftoff_blend_s,
                    trailing_slide_impacts=trailing_slide_impacts, glide_double_stance=glide_double_stance,
-                   speed_feedback=speed_feedback, consistent_slip_sign=consistent_slip_sign)
+                   speed_feedback=speed_feedback, consistent_slip_sign=consistent_slip_sign,
+                   step_control=step_control)
     leg = p.thigh_length + p.shank_length
     fall_h = 0.6 * leg if fall_hip_height_m is None else fall_hip_height_m
     # initial state: template touchdown, double stance (velocity from the template's differences)
@@ -787,6 +827,10 @@ def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *,
     times, qs, qds, us, fs, sides, modes, phis = [], [], [], [], [], [], [], []
     events: list[dict] = []
     outcome, message = "completed", ""
+    section, section_mode = None, None
+    if start is not None:
+        x, m, evs = _start_at_section(start, p, plant, floor, tp)
+        events.extend(evs)
 
     def record(tt, xx, mm):
         u, _, F = plant.control(tt, xx[:9], xx[9:], mm)
@@ -942,6 +986,15 @@ def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *,
             break
         name = min(fired, key=lambda n: ge.get(n, 1.0))
         name = next((n for n in fired if ge.get(n, 1.0) <= 0), name)
+        if name == "touchdown" and not failure:
+            z_sec = section_state(xe[:9], xe[9:], m.xs_ref)
+            if stop_at_touchdown is not None and n_td + 1 >= stop_at_touchdown:
+                section, section_mode = z_sec, (m.st, m.s_st)
+                record(te, xe, m)
+                stop(te, f"section: just before touchdown {n_td + 1}")
+                break
+            if plant.step_control is not None:
+                plant.next_dq4 = float(plant.step_control(z_sec))
         try:
             x, m, evs = _transition(name, te, xe, m, p, plant, floor, n_td, tp)
         except SimulationFailed as exc:
@@ -965,9 +1018,45 @@ def simulate_hybrid(p: BipedParams, vc: VirtualConstraints, tp: GaitTemplate, *,
     log = HybridLog(
         time=np.array(times), q=np.array(qs), qdot=np.array(qds), u=np.array(us), forces=np.array(fs),
         stance_right=np.array(sides), mode=modes, phi0=np.array(phis), events=events, outcome=outcome,
-        message=message or "ok",
+        message=message or "ok", section=section, section_mode=section_mode,
     )
     return log
+
+
+@dataclass(frozen=True)
+class SectionStart:
+    """A closed-loop state just before a touchdown (the Poincare section of :mod:`.periodic`).
+
+    Attributes
+    ----------
+    z : ndarray, shape (16,)
+        :func:`section_state`: ``[q1..q7, x_s - x_s,lift-off, q1dot..q7dot, x_s dot]`` (rad, m, rad/s, m/s).
+    stance : {"stick", "slide"}
+        Contact state of the stance foot.
+    slip_sign : float
+        Slip direction of a sliding stance foot (+1 forward), else 0.
+    stance_side : {"right", "left"}, default "right"
+        Physical side of the stance leg.
+    """
+
+    z: np.ndarray
+    stance: str
+    slip_sign: float
+    stance_side: str = "right"
+
+
+def _start_at_section(start: SectionStart, p, plant, floor: Floor, tp):
+    """State and mode just after the touchdown that follows ``start`` (the impact applied at t = 0)."""
+    z = np.asarray(start.z, dtype=float)
+    q = np.concatenate([z[:7], [z[7], 0.0]])
+    qd = np.concatenate([z[8:15], [z[15], 0.0]])
+    mu = floor.mu
+    m = _Mode(st=start.stance, sw="free", s_st=float(start.slip_sign) if start.stance == "slide" else 0.0,
+              lead_is_stance=True, t_td=-10.0, stance_side=start.stance_side, phi0_st=0.0, phi0_sw=0.0,
+              mu_st=mu, mu_sw=mu, mus_st=mu, mus_sw=mu, t_lo=-10.0, xs_ref=0.0)
+    if plant.step_control is not None:
+        plant.next_dq4 = float(plant.step_control(z))
+    return _transition("touchdown", 0.0, np.concatenate([q, qd]), m, p, plant, floor, 0, tp)
 
 
 def _contact_x(q, p, m: _Mode):
@@ -1080,7 +1169,7 @@ def _transition(name, t, x, m: _Mode, p, plant, floor: Floor, n_td: int, tp):
         if nm.sw == "free" and not plant.collapsed:
             # the impact lifted the trailing foot (trailing_slide_impacts): single stance starts at once
             nm.xs_ref = float(res.q_plus[7])
-            nm.dq4 = _speed_offset(plant, res.q_plus, res.qdot_plus)
+            nm.dq4 = _liftoff_offset(plant, res.q_plus, res.qdot_plus)
             if plant.liftoff_blend_s is not None:
                 _set_liftoff(nm, t, res.q_plus, res.qdot_plus, plant.vc)
         return np.concatenate([res.q_plus, res.qdot_plus]), nm, evs
@@ -1093,7 +1182,7 @@ def _transition(name, t, x, m: _Mode, p, plant, floor: Floor, n_td: int, tp):
             nm = _copy(m)
             nm.sw, nm.s_sw, nm.edge_sw = "free", 0.0, math.inf
             nm.xs_ref = float(q[7])
-            nm.dq4 = _speed_offset(plant, q, qd)
+            nm.dq4 = _liftoff_offset(plant, q, qd)
             if plant.liftoff_blend_s is not None:
                 _set_liftoff(nm, t, q, qd, plant.vc)
             return x.copy(), nm, evs
@@ -1102,7 +1191,7 @@ def _transition(name, t, x, m: _Mode, p, plant, floor: Floor, n_td: int, tp):
         q2, qd2 = relabel(q, qd, p, phi0_st=m.phi0_st, phi0_sw=m.phi0_sw)
         nm = _Mode(st=m.sw, sw="free", s_st=m.s_sw, lead_is_stance=True, t_td=m.t_td, stance_side=other[m.stance_side],
                    phi0_st=m.phi0_sw, phi0_sw=m.phi0_st, mu_st=m.mu_sw, mu_sw=m.mu_st, edge_st=m.edge_sw,
-                   mus_st=m.mus_sw, mus_sw=m.mus_st, xs_ref=float(q2[7]), dq4=_speed_offset(plant, q2, qd2))
+                   mus_st=m.mus_sw, mus_sw=m.mus_st, xs_ref=float(q2[7]), dq4=_liftoff_offset(plant, q2, qd2))
         if plant.liftoff_blend_s is not None:
             _set_liftoff(nm, t, q2, qd2, plant.vc)
         return np.concatenate([q2, qd2]), nm, evs

@@ -11,7 +11,8 @@ import numpy as np
 
 from ..errors import SlippipeError
 from ..model import BipedParams, contact_vectors, from_height_mass
-from .hybrid import LOAD_SIGMA_END, Floor, HybridLog, build_constraints, simulate_hybrid
+from .hybrid import LOAD_SIGMA_END, Floor, HybridLog, SectionStart, build_constraints, simulate_hybrid
+from .periodic import ClosedLoop, StepMap, fixed_point, linearize
 from .record import (
     ANKLE_WIDTH,
     MARKER_RADIUS,
@@ -25,14 +26,15 @@ from .record import (
 )
 from .template import GaitDesign, design_template
 
-__all__ = ["SCENARIOS", "SimulatedTrial", "simulate_trial", "SimulationError"]
+__all__ = ["SCENARIOS", "SimulatedTrial", "simulate_trial", "SimulationError", "skating_orbit", "stance_slides"]
 
 #: Scenario name -> one-line description.
 SCENARIOS = {
     "walk": "level walking on a dry floor (mu 0.8), about 1.2 m/s and 28 % double stance, two force plates",
     "slip-recovery": "heel strike on a slippery patch (mu 0.04): the heel slides about 7 cm, S1 -> S4 -> S3 -> S1, recovered",
     "slip-fall": "heel strike on a long, very slippery patch (mu about 0.02): the recovery fails, harness catch",
-    "skating": "walking on ice (mu 0.05 everywhere): not generated, the walking controller has no skating gait",
+    "skating": "walking on ice (mu 0.05 everywhere): the periodic orbit of the slippery-floor closed loop, every stance "
+               "sliding back in push-off, a step-to-step controller on the swing hip",
 }
 
 #: Template design of each scenario at the paper's subject (1.75 m). The template is kinematic; the closed
@@ -49,24 +51,47 @@ _DESIGNS = {
     "slip-fall": dict(speed_m_s=1.30, double_stance_fraction=0.28, hip_offset=-0.5),
 }
 
-#: Why the skating scenario is refused (measured 2026-12-15, 1.75 m, 70 kg, uniform mu 0.05; raw/README.md,
-#: "Skating"). The walking controller fails in its first step on ice (both feet slide in double stance, S4ii;
-#: its sliding single stance S3 is singular in mid-stance). With the opt-in skating pieces of
-#: :func:`.hybrid.simulate_hybrid` (slip term in the phase, lift-off blend, sliding trailing impacts, gliding
-#: double stance, closed-loop consistent slip outcomes, step-to-step speed feedback) a random search of 78
-#: short, slow, long-double-stance designs found gaits that slide every stance 15-30 cm forward and 6-17 cm
-#: backward for 7-15 steps, but none periodic: without speed feedback the speed drifts from 0.34 to 0.71 m/s
-#: in 10 steps and the walker falls; with it (gains -0.3 to -0.45 rad per m/s) it completes 13-15 steps with
-#: step times of 0.65-1.07 s (max - min after the first two steps: 35-51 % of the mean; 23-40 % over the last
-#: six); other gains, and a feedback on the hip's mean speed over the
-#: previous step (gains -1.5 to +0.5), stall or fall within 8 steps.
+#: The skating gait (1.75 m; speeds scale with sqrt(height / 1.75 m), lengths with height). The template is one
+#: of the slow, short, long-double-stance designs of the previous session's search (raw/README.md, Skating); its
+#: closed loop on a uniform mu 0.05 has a periodic orbit, computed in :mod:`.periodic` (fixed point of the
+#: step-to-step map by least squares, multipliers by finite differences).
+SKATING_DESIGN = dict(speed_m_s=0.5893833162056707, step_length_m=0.3176515609401761,
+                      double_stance_fraction=0.37526296573246176, hip_offset=-0.7030218321627313,
+                      pitch_strike_rad=0.18650167635584866, pitch_off_rad=-0.15395621581716157,
+                      hip_bob_m=0.008001288872431067, clearance_m=0.06296291859774515,
+                      heel_velocity_m_s=(0.13660624435360516, -0.05), trunk_lean_rad=-0.07977602622000879)
+#: Slippery-floor controller of the skating gait: slip term of the phase (rad/m) and lift-off blend (s).
+SKATING_CONTROL = dict(phase_slip_gain_rad_per_m=1.264615176884683, liftoff_blend_s=0.13565170020897543)
+#: The orbit as computed on 2026-12-15 for 1.75 m, 70 kg, mu 0.05 (``periodic.fixed_point`` from the section
+#: state before the 8th touchdown of the closed loop started from the template: residual 1.7e-12, 138 map
+#: evaluations; ``periodic.linearize``: multipliers 0.3706, 0.0057, the rest below 1e-7: stable without a
+#: step-to-step controller). ``z`` is the initial guess of the fixed-point solve and is checked at run time (one
+#: map evaluation: a residual above ``SKATING_FIXED_POINT_TOL`` re-solves); the multipliers are used as stored
+#: for this subject and floor and recomputed (linearization, about a minute) for any other.
+#: tests/test_simulate_skating.py recomputes both (slow). A step-to-step controller on the swing hip
+#: (``periodic.place_multiplier`` to 0.1 on the linearized map) is not used: the offset reaches the pre-impact
+#: swing rates with about 150 rad/s per rad, its linear range is below 0.004 rad, and with it the walker falls
+#: within three steps of a 1 % perturbation of the section rates (measured 2026-12-15); the open loop
+#: contracts a 1 % and a 5 % perturbation at 0.35-0.4 per step.
+SKATING_ORBIT = {
+    "height_m": 1.75, "mass_kg": 70.0, "mu": 0.05, "mode": ("slide", -1.0),
+    "z": [-0.3935500611562834, 0.638443434583007, 0.32626517632444746, 0.5265434884450043, 0.34754988321401303,
+          0.09390030273498504, 0.34887660920994396, -0.001261864751800216, -0.8559819387299433, 0.41662292303627363,
+          -0.3056730405284806, 0.05228490134433458, 0.631049366524829, -0.46451895458754644, 0.0763902138129616,
+          -0.10571281496087334],
+    "multipliers": [0.3705796249831096, 0.005662452397863508],
+}
+#: Fixed-point tolerance (weighted section units, :func:`.periodic.section_weights`).
+SKATING_FIXED_POINT_TOL = 1e-7
+#: Perturbation of the trial's start: the section rates of the fixed point times (1 + this).
+SKATING_START_PERTURBATION = 0.05
+#: A skating trial is written only if the closed loop has converged: the weighted section state of each of the
+#: last three steps within this of the fixed point (:func:`.periodic.section_weights`; the RK4 grid of the trial
+#: does not restart at each touchdown as the map's does, which leaves about 1e-3).
+SKATING_CONVERGED_TOL = 1e-2
+#: Why a skating trial is refused when its orbit is not found (the reason of the failed step is appended).
 SKATING_REFUSAL = (
-    "skating: not generated: no periodic closed-loop gait on ice was found; on a uniform floor of mu 0.05 the "
-    "walking controller fails in its first step (both feet slide in double stance, S4ii), and the best skating "
-    "designs slide every stance 6-30 cm both ways for 7-15 steps but their speed is not regulated (step times "
-    "vary by 35-51 %, or the walker stalls or falls); a periodic skating gait needs its own gait profile (the "
-    "paper's alpha_s, not published) and a ground-speed regulator. The measurements are in raw/README.md, "
-    "section Skating."
+    "skating: not generated: the slippery-floor closed loop has no periodic orbit for these options"
 )
 
 _DEFAULT_MU = {"walk": None, "slip-recovery": 0.04, "slip-fall": 0.02, "skating": 0.05}
@@ -207,11 +232,20 @@ def simulate_trial(scenario: str, out_dir, *, height_m: float = 1.75, mass_kg: f
     mu_slip = _DEFAULT_MU[scenario] if mu is None else float(mu)
     if mu_slip is not None and not (0.0 <= mu_slip <= 0.5):
         raise SimulationError(f"mu: {mu_slip!r} must be in [0, 0.5] (slippery floor).")
-    if scenario == "skating":
-        raise SimulationError(SKATING_REFUSAL)
     rng = np.random.default_rng(seed)
     p = from_height_mass(height_m, mass_kg)
     dt = 1.0 / SIM_RATE_HZ
+    options = dict(height_m=height_m, mass_kg=mass_kg, mu=mu_slip, slip_step=slip_step, n_steps=n_steps,
+                   duration_s=duration_s, marker_noise_m=marker_noise_m, skin_offset_m=skin_offset_m,
+                   soft_tissue_m=soft_tissue_m, n_gaps=n_gaps, force_noise_n=force_noise_n,
+                   shoe_noise_n=shoe_noise_n, dropped_packets=dropped_packets, seed=seed)
+    if scenario == "skating":
+        orbit = skating_orbit(height_m=height_m, mass_kg=mass_kg, mu=mu_slip)
+        log, summary = _skate(orbit, n_steps=n_steps)
+        return _write_trial(scenario, Path(out_dir), p=p, tp=orbit["map"].tp, log=log, floor=Floor(mu=mu_slip),
+                            rng=rng, design=orbit["map"].loop.design, options=options,
+                            clock_offset_s=clock_offset_s, clock_drift_ppm=clock_drift_ppm, subject=subject,
+                            run=run, slip_step=slip_step, controller=summary["controller"], orbit=summary)
 
     def setup(name):
         kw = dict(_DESIGNS[name])
@@ -271,13 +305,163 @@ def simulate_trial(scenario: str, out_dir, *, height_m: float = 1.75, mass_kg: f
         raise SimulationError(f"slip-recovery: the recovery failed for these options ({log.message}); "
                               "use the slip-fall scenario or a larger mu")
     return _write_trial(scenario, Path(out_dir), p=p, tp=tp, log=log, floor=floor, rng=rng, design=design,
-                        options=dict(height_m=height_m, mass_kg=mass_kg, mu=mu_slip, slip_step=slip_step,
-                                     n_steps=n_steps, duration_s=duration_s, marker_noise_m=marker_noise_m,
-                                     skin_offset_m=skin_offset_m,
-                                     soft_tissue_m=soft_tissue_m, n_gaps=n_gaps, force_noise_n=force_noise_n,
-                                     shoe_noise_n=shoe_noise_n, dropped_packets=dropped_packets, seed=seed),
+                        options=options,
                         clock_offset_s=clock_offset_s, clock_drift_ppm=clock_drift_ppm, subject=subject, run=run,
                         slip_step=slip_step, controller=controller)
+
+
+_ORBITS: dict = {}
+
+
+def skating_orbit(*, height_m: float = 1.75, mass_kg: float = 70.0, mu: float = 0.05) -> dict:
+    """The periodic orbit of the skating closed loop and its step-to-step controller (memoized per process).
+
+    Parameters
+    ----------
+    height_m, mass_kg : float, default 1.75, 70.0
+        Subject (m, kg).
+    mu : float, default 0.05
+        Friction coefficient of the uniform floor.
+
+    Returns
+    -------
+    dict
+        ``map`` (:class:`.periodic.StepMap`), ``fixed_point`` (:class:`.periodic.FixedPoint`),
+        ``multipliers`` (the two largest moduli of ``eig(dP/dz)``), ``source`` (how the fixed point was found).
+
+    Raises
+    ------
+    SimulationError
+        :data:`SKATING_REFUSAL` with the measured reason: the closed loop from the template does not reach
+        its 8th touchdown, the fixed-point residual does not vanish, or the orbit is unstable.
+    """
+    key = (round(float(height_m), 9), round(float(mass_kg), 9), round(float(mu), 12))
+    if key in _ORBITS:
+        return _ORBITS[key]
+    p = from_height_mass(height_m, mass_kg)
+    kw = dict(SKATING_DESIGN)
+    kw["speed_m_s"] *= math.sqrt(height_m / 1.75)
+    kw["step_length_m"] *= height_m / 1.75
+    loop = ClosedLoop(GaitDesign(**kw), mu=float(mu), height_m=height_m, **SKATING_CONTROL)
+    P = StepMap(loop, p)
+    stored = key == (SKATING_ORBIT["height_m"], SKATING_ORBIT["mass_kg"], SKATING_ORBIT["mu"])
+    if stored:
+        z0, mode = np.array(SKATING_ORBIT["z"]), tuple(SKATING_ORBIT["mode"])
+        source = "the stored orbit of this subject and floor (SKATING_ORBIT), verified by one map evaluation"
+    else:
+        # the initial guess: the closed loop started from the template, just before its 8th touchdown
+        guess = simulate_hybrid(p, P.vc, P.tp, duration_s=12 * P.tp.step_time_s, stop_at_touchdown=8,
+                                **loop.options())
+        if guess.section is None:
+            raise SimulationError(f"{SKATING_REFUSAL} (height {height_m} m, mass {mass_kg} kg, mu {mu}): the closed "
+                                  f"loop from the template does not reach its 8th touchdown ({guess.message})")
+        z0, mode = guess.section, tuple(guess.section_mode)
+        source = "least squares from the section state before the 8th touchdown of the closed loop"
+    fp = fixed_point(P, z0, mode, tol=SKATING_FIXED_POINT_TOL)
+    if not fp.success and stored:  # the stored guess does not hold (code changed): solve from it
+        fp = fixed_point(P, fp.z, mode, tol=SKATING_FIXED_POINT_TOL)
+        source = "least squares from the stored orbit (SKATING_ORBIT did not verify)"
+        stored = False
+    if not fp.success:
+        raise SimulationError(f"{SKATING_REFUSAL} (height {height_m} m, mass {mass_kg} kg, mu {mu}): the fixed-point "
+                              f"residual does not vanish ({fp.message})")
+    if stored:
+        multipliers = list(SKATING_ORBIT["multipliers"])
+    else:
+        A, _ = linearize(P, fp)
+        multipliers = sorted(np.abs(np.linalg.eigvals(A)).tolist(), reverse=True)[:2]
+    if multipliers[0] >= 1.0:
+        raise SimulationError(f"{SKATING_REFUSAL} (height {height_m} m, mass {mass_kg} kg, mu {mu}): the orbit is "
+                              f"unstable (multiplier {multipliers[0]:.3f})")
+    out = {"map": P, "fixed_point": fp, "multipliers": multipliers, "source": source}
+    if len(_ORBITS) > 4:
+        _ORBITS.clear()
+    _ORBITS[key] = out
+    return out
+
+
+def stance_slides(log: HybridLog, p: BipedParams) -> list[dict]:
+    """Slide of every stance foot from its strike to its lift-off (m; +forward, model-consistent slip coordinate).
+
+    ``forward_m``: the largest forward excursion from the strike position; ``backward_m``: how far the foot then
+    slides back from there; ``net_m``: lift-off minus strike position; ``complete``: the stance ends in the log.
+    """
+    xs = _slip_coordinate(log, p)
+    out = []
+    strikes = [e for e in log.events if e["kind"] == "foot_strike"]
+    for e in strikes:
+        off = next((f for f in log.events if f["kind"] == "foot_off" and f["side"] == e["side"]
+                    and f["time"] > e["time"]), None)
+        i0 = int(np.searchsorted(log.time, e["time"]))
+        i1 = int(np.searchsorted(log.time, off["time"])) if off is not None else len(log.time)
+        seg = xs[e["side"]][i0:i1]
+        seg = seg[np.isfinite(seg)]
+        if seg.size < 3:
+            continue
+        d = seg - seg[0]
+        k = int(np.argmax(d))
+        out.append({"side": e["side"], "strike_s": round(e["time"], 6),
+                    "off_s": None if off is None else round(off["time"], 6),
+                    "forward_m": round(float(d[k]), 6), "backward_m": round(float(d[k] - d[k:].min()), 6),
+                    "net_m": round(float(d[-1]), 6), "complete": off is not None})
+    return out
+
+
+def _skate(orbit: dict, *, n_steps: int) -> tuple[HybridLog, dict]:
+    """The skating trial's closed loop: from the perturbed fixed point (no step-to-step controller)."""
+    P, fp = orbit["map"], orbit["fixed_point"]
+    W = P.weights
+    z0 = fp.z.copy()
+    z0[8:] *= 1.0 + SKATING_START_PERTURBATION
+    z0 = P.project(z0)
+    zs = []
+
+    def control(z):  # records the section states; no offset
+        zs.append(np.array(z, dtype=float))
+        return 0.0
+
+    n_sim = max(int(n_steps), 8) + 2
+    log = simulate_hybrid(P.p, P.vc, P.tp, duration_s=(n_sim + 0.6) * fp.step_time_s,
+                          start=SectionStart(z0, fp.mode[0], fp.mode[1], "right"), step_control=control,
+                          **P.loop.options())
+    if log.outcome != "completed":
+        raise SimulationError(f"{SKATING_REFUSAL}: the trial's closed loop from the perturbed orbit fails "
+                              f"({log.message})")
+    dist = [float(np.max(np.abs(W * (z - fp.z)))) for z in zs]
+    change = [float(np.max(np.abs(W * (b - a)))) for a, b in zip(zs[:-1], zs[1:])]
+    if len(dist) < 4 or max(dist[-3:]) > SKATING_CONVERGED_TOL:
+        raise SimulationError(f"{SKATING_REFUSAL}: the closed loop does not converge to the orbit (weighted section "
+                              f"distance per step {', '.join(f'{d:.2g}' for d in dist)}; limit "
+                              f"{SKATING_CONVERGED_TOL:g})")
+    slides = stance_slides(log, P.p)
+    strikes = [e for e in log.events if e["kind"] == "foot_strike"]
+    steps = np.diff([e["time"] for e in strikes])
+    lengths = np.diff([e["x_contact_m"] for e in strikes])
+    summary = {
+        "method": "fixed point of the step-to-step map of the closed loop (slippipe.simulate.periodic): section "
+                  "just before a touchdown, 16 section coordinates (hybrid.section_state), least squares on the "
+                  "weighted residual W (P(z) - z); multipliers eig(dP/dz) by central differences",
+        "source": orbit["source"],
+        "section_state": {"z": _r(fp.z, 10), "stance_contact": list(fp.mode),
+                          "coordinates": "q1..q7 rad, x_s - x_s,lift-off m, q1dot..q7dot rad/s, x_s dot m/s",
+                          "weights": _r(W, 6)},
+        "fixed_point_residual_weighted": fp.residual,
+        "fixed_point_map_evaluations": fp.n_eval,
+        "step_time_s": round(fp.step_time_s, 6),
+        "multipliers": orbit["multipliers"],
+        "step_controller": None,
+        "start": f"the fixed point with its section rates {100 * SKATING_START_PERTURBATION:g} % faster",
+        "section_distance_per_step": _r(dist, 8),
+        "section_change_per_step": _r(change, 8),
+        "converged_tolerance": SKATING_CONVERGED_TOL,
+        "step_times_s": _r(steps, 6),
+        "step_lengths_m": _r(lengths, 6),
+        "stance_slides": slides,
+        "controller": {"template": "skating", "slippery_floor": dict(SKATING_CONTROL, trailing_slide_impacts=True,
+                                                                     glide_double_stance=True,
+                                                                     consistent_slip_sign=True)},
+    }
+    return log, summary
 
 
 _CACHE: dict = {}
@@ -314,7 +498,7 @@ def _r(a, nd=6):
 
 
 def _write_trial(scenario, out_dir: Path, *, p, tp, log: HybridLog, floor, rng, design, options, clock_offset_s,
-                 clock_drift_ppm, subject, run, slip_step, controller):
+                 clock_drift_ppm, subject, run, slip_step, controller, orbit=None):
     from ..io.forcelog import write_forcelog
 
     task = scenario.replace("-", "")
@@ -488,7 +672,7 @@ def _write_trial(scenario, out_dir: Path, *, p, tp, log: HybridLog, floor, rng, 
                                                   "seed": options["seed"], "truth": truth_path.name}})
 
     truth = _truth(scenario, p=p, tp=tp, log=log, floor=floor, design=design, options=options, frames=frames,
-                   controller=controller,
+                   controller=controller, orbit=orbit,
                    t_cap0=t_cap0, offset=offset, drift_ppm=drift_ppm, plates=plates, layout=layout, fforces=fforces,
                    x_offset=x_offset, n_log=n_log, dropped=int((~keep).sum()), c3d_name=c3d_path.name,
                    log_name=log_path.name)
@@ -567,7 +751,7 @@ def _scalar(group, name, desc, value, dtype):
                     bytes=np.array(value, dtype=dtype).tobytes(), dimensions=[])
 
 
-def _truth(scenario, *, p, tp, log, floor, design, options, frames, controller, t_cap0, offset, drift_ppm, plates,
+def _truth(scenario, *, p, tp, log, floor, design, options, frames, controller, orbit=None, t_cap0, offset, drift_ppm, plates,
            layout, fforces, x_offset, n_log, dropped, c3d_name, log_name):
     t_all = log.time
     tm = lambda t: float(t - t_cap0)  # noqa: E731  sim time -> mocap time
@@ -605,6 +789,8 @@ def _truth(scenario, *, p, tp, log, floor, design, options, frames, controller, 
     fall = next((e for e in log.events if e["kind"] == "fall"), None)
     if fall is not None:
         outcome = "fall"
+    elif scenario == "skating":
+        outcome = "skating"
     elif any(s["distance_m"] != 0 for s in slips):
         outcome = "recovered"
     else:
@@ -645,7 +831,7 @@ def _truth(scenario, *, p, tp, log, floor, design, options, frames, controller, 
                    "hip_drop_to_end_m": round(float(hip[0] - hip[-1]), 4),
                    "note": "after the failure the joints are only viscous (the subject no longer holds a posture) "
                            "and the body falls until the safety harness catches it; the recording ends there"}
-    return {
+    out = {
         "format": "slippipe-simulated-truth",
         "format_version": 1,
         "scenario": scenario,
@@ -694,3 +880,6 @@ def _truth(scenario, *, p, tp, log, floor, design, options, frames, controller, 
             "torque_Nm": _r(log.u[frames], 3),
         },
     }
+    if orbit is not None:  # the skating scenario only (the other truth files keep their keys)
+        out["periodic_orbit"] = {k: v for k, v in orbit.items() if k != "controller"}
+    return out
