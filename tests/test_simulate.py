@@ -312,13 +312,6 @@ def test_scenarios_have_descriptions():
     assert all(isinstance(v, str) and 20 < len(v) < 120 for v in SCENARIOS.values())
 
 
-def test_skating_is_refused_with_its_reason(tmp_path):
-    """The walking controller has no skating gait: a clear refusal, no files (raw/README.md, Skating)."""
-    with pytest.raises(SimulationError, match=r"skating: not generated.*gait profile"):
-        simulate_trial("skating", tmp_path)
-    assert not any(tmp_path.iterdir())
-
-
 def test_duration_is_a_walk_option(tmp_path):
     with pytest.raises(SimulationError, match="duration_s: only the walk"):
         simulate_trial("slip-recovery", tmp_path, duration_s=25.0)

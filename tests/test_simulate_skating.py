@@ -1,7 +1,12 @@
-"""The skating scenario of ``slippipe simulate`` (issue 14) and the controller pieces built for it.
+"""The skating scenario of ``slippipe simulate`` (issue 14): its periodic orbit and trial, and the controller
+pieces built for it.
 
-No periodic closed-loop gait on ice was found (``scenarios.SKATING_REFUSAL``, raw/README.md "Skating"), so
-the scenario is refused, for every mu, without writing anything. What was built and is checked here:
+The orbit (:mod:`slippipe.simulate.periodic`, second half of this file): the fixed point's residual and
+multipliers, convergence from a perturbed start, every steady stance sliding, the horizontal impulse balance,
+Coulomb's law on the feet, same-seed byte-identical files, ingest of the trial against its truth, the
+refusal where the closed loop has no orbit, and the solver reproducing the dry walk's periodic orbit (slow).
+
+The controller pieces:
 
 * the phase with a slip term, ``theta = -(q1 + q2/2) + k (x_s - x_s,lift-off)``: the single-stance
   decoupling matrix ``L_g L_f h`` of a sliding stance foot (S3) changes sign in mid-stance on the walking
@@ -37,14 +42,6 @@ def walk():
     p = from_height_mass(1.75, 70.0)
     tp = design_template(p, GaitDesign(**WALK))
     return p, tp
-
-
-@pytest.mark.parametrize("mu", [None, 0.03, 0.05, 0.1])
-def test_skating_is_refused_with_the_measured_reason_and_writes_nothing(tmp_path, mu):
-    with pytest.raises(SimulationError, match=r"^skating: not generated: no periodic closed-loop gait on ice.*"
-                                              r"S4ii.*not regulated.*gait profile"):
-        simulate_trial("skating", tmp_path, mu=mu)
-    assert not any(tmp_path.iterdir())
 
 
 def _decoupling_dets(p, tp, k):
@@ -195,3 +192,258 @@ def test_consistent_slip_outcomes_keep_friction_against_the_slide():
     assert n > 300 and along > 0.1 * n, out[False]
     n, along, worst = out[True]
     assert n > 300 and along <= 0.02 * n and worst < 0.01, out[True]
+
+
+# ---------------------------------------------------------------------------------------------------
+# the periodic orbit and the skating trial
+# ---------------------------------------------------------------------------------------------------
+
+from slippipe.model import center_of_mass, contact_jacobians  # noqa: E402
+from slippipe.simulate import periodic as PO  # noqa: E402
+from slippipe.simulate import scenarios as SC  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def orbit():
+    """The stored orbit of 1.75 m, 70 kg, mu 0.05, verified by one map evaluation (about 4 s)."""
+    return SC.skating_orbit()
+
+
+@pytest.fixture(scope="module")
+def skate(orbit):
+    """The skating trial's closed loop (the one simulate_trial writes; memoized) and its summary (about 20 s)."""
+    return SC._skate(orbit, n_steps=6)
+
+
+@pytest.fixture(scope="module")
+def trial(tmp_path_factory, skate):
+    """Two writes with seed 7 and one with seed 8 (the closed loop is memoized: writing only)."""
+    a = simulate_trial("skating", tmp_path_factory.mktemp("a"), seed=7, subject="sk01")
+    b = simulate_trial("skating", tmp_path_factory.mktemp("b"), seed=7, subject="sk01")
+    c = simulate_trial("skating", tmp_path_factory.mktemp("c"), seed=8, subject="sk01")
+    return a, b, c
+
+
+def test_fixed_point_residual_and_multipliers(orbit):
+    """z* = P(z*): the weighted residual of the stored fixed point, evaluated now, is at most 1e-9 (computed
+    1.7e-12 when it was solved); the stance foot slides backward on the section (-0.106 m/s) and the step takes
+    0.6134 s. The multipliers as computed (0.3706, 0.0057; recomputed in the slow test below) are inside the
+    unit circle."""
+    fp = orbit["fixed_point"]
+    assert fp.success and fp.residual <= 1e-9, fp
+    assert fp.mode == ("slide", -1.0)
+    assert fp.z[15] == pytest.approx(-0.1057, abs=1e-3)
+    assert fp.step_time_s == pytest.approx(0.6134, abs=1e-3)
+    assert orbit["multipliers"][0] == pytest.approx(0.3706, abs=1e-3) and orbit["multipliers"][0] < 1.0
+
+
+def test_trial_converges_to_the_orbit_from_a_perturbed_start(skate):
+    """Start: the section rates 5 % faster than the fixed point's (weighted distance 4.3e-3). The continuous
+    closed loop (one RK4 grid through the touchdowns, unlike the map's) comes within 1e-3 of the orbit from the
+    4th step on and stays there (measured 1e-4 to 8e-4: the grid's phase at each touchdown moves the section
+    state by about that); step times settle at 0.6134-0.6144 s (0.6243 s in the first step)."""
+    _, summary = skate
+    dist = np.array(summary["section_distance_per_step"])
+    assert dist[0] > 3e-3
+    assert np.all(dist[4:] < 1.5e-3), dist
+    T = np.array(summary["step_times_s"])
+    assert T[0] - T[-1] > 0.005
+    assert np.ptp(T[4:]) < 0.002 and abs(np.mean(T[4:]) - summary["step_time_s"]) < 0.002, T
+
+
+def test_map_iterates_contract_at_the_dominant_multiplier(orbit):
+    """The map itself (RK4 grid restarted at every touchdown): from a 1 % faster start the weighted distance to
+    z* shrinks by about the dominant multiplier per step (measured 0.35, 0.37, 0.36 after the first step;
+    multiplier 0.3706)."""
+    P, fp = orbit["map"], orbit["fixed_point"]
+    z0 = fp.z.copy()
+    z0[8:] *= 1.01
+    rs = PO.iterate(P, P.project(z0), fp.mode, 4)
+    assert all(r.ok for r in rs)
+    d = np.array([np.max(np.abs(P.weights * (r.z - fp.z))) for r in rs])
+    ratios = d[1:] / d[:-1]
+    assert np.all(np.abs(ratios - orbit["multipliers"][0]) < 0.06), (d, ratios)
+
+
+def test_every_steady_stance_slides(skate):
+    """Every stance after the first two slides back in push-off by 2.98-3.08 cm (measured; 2.5-3.5 cm asserted)
+    and forward after the strike by 0.63-0.67 mm (measured; 0.2-2 mm asserted: the forward slide is small, the
+    braking is done mostly while the foot sticks); net 1.07-1.20 cm backward per stance."""
+    _, summary = skate
+    steady = [s for s in summary["stance_slides"][2:] if s["complete"]]
+    assert len(steady) >= 6
+    for s in steady:
+        assert 0.025 <= s["backward_m"] <= 0.035, s
+        assert 0.0002 < s["forward_m"] < 0.002, s
+        assert -0.016 < s["net_m"] < -0.009, s
+
+
+def _com_velocity(log, i, p):
+    return center_of_mass(log.q[i], log.qdot[i], p, phi0_st=log.phi0[i, 0])[1]
+
+
+def test_horizontal_impulse_balance_over_whole_periods(skate, orbit):
+    """Newton on the whole body: the floor's horizontal impulse (sum of F_x dt on both feet, trapezoid at
+    500 Hz, plus the touchdown impulses, 0.29 N*s) over two periods (four steps, mid-stance to mid-stance)
+    equals M times the change of the COM's horizontal velocity within 0.3 N*s (the trapezoid across the mode
+    switches; measured 0.06-0.08 N*s, of a momentum M v = 35.9 N*s). On the converged orbit the change itself
+    is below 0.5 % of M v (measured 0.015 N*s from the 5th step): the braking (26.8 N*s; the foot ahead of the
+    body, sticking and sliding) and propulsive (26.4 N*s; the backward push-off slide) impulses cancel."""
+    log, summary = skate
+    p = orbit["map"].p
+    M = p.total_mass
+    strikes = [e for e in log.events if e["kind"] == "foot_strike"]
+    t_a = strikes[4]["time"] + 0.4
+    t_b = strikes[8]["time"] + 0.4
+    i_a, i_b = int(np.searchsorted(log.time, t_a)), int(np.searchsorted(log.time, t_b))
+    fx = log.forces[:, 0] + log.forces[:, 2]
+    impulse = float(np.trapezoid(fx[i_a:i_b + 1], log.time[i_a:i_b + 1]))
+    impacts = sum(e["impulses_N_s"][0] + e["impulses_N_s"][2] for e in strikes
+                  if log.time[i_a] < e["time"] < log.time[i_b])
+    dv = _com_velocity(log, i_b, p)[0] - _com_velocity(log, i_a, p)[0]
+    assert abs(impulse + impacts - M * dv) < 0.3, (impulse, impacts, M * dv)
+    v = np.mean([_com_velocity(log, i, p)[0] for i in range(i_a, i_b)])
+    assert abs(M * dv) < 0.005 * M * v, (M * dv, M * v)
+    brake = -float(np.trapezoid(np.minimum(fx[i_a:i_b + 1], 0.0), log.time[i_a:i_b + 1]))
+    assert brake > 20 * abs(M * dv)
+
+
+_STATE_OF = {"S1": ("stick", "free"), "S3": ("slide", "free"), "S2": ("stick", "stick"),
+             "S4i": ("stick", "slide"), "S4ii": ("slide", "slide"), "('slide', 'stick')": ("slide", "stick")}
+
+
+def test_coulomb_on_both_feet(skate, orbit):
+    """|F_x| <= mu F_n on every loaded foot (sticking: inside the cone; sliding: on it) within 1e-6 of body
+    weight, and on a sliding foot moving faster than 1 mm/s friction opposes the slip velocity (measured: on
+    all of them)."""
+    log, _ = skate
+    p = orbit["map"].p
+    mu = orbit["map"].loop.mu
+    tol = 1e-6 * p.total_mass * p.gravity
+    n_slide = 0
+    for q, qd, F, m in zip(log.q, log.qdot, log.forces, log.mode):
+        v = contact_jacobians(q, qd, p)[0] @ qd
+        for j, state in enumerate(_STATE_OF[m]):
+            if state == "free":
+                continue
+            assert F[2 * j + 1] > -tol
+            assert abs(F[2 * j]) <= mu * F[2 * j + 1] + tol, (m, F)
+            if state == "slide" and abs(v[2 * j]) > 1e-3:
+                n_slide += 1
+                assert F[2 * j] * v[2 * j] < 0, (m, F, v)
+    assert n_slide > 500
+
+
+def test_same_seed_same_bytes_and_truth(trial):
+    """Same seed: byte-identical C3D, shoe log and truth; another seed: other noise, the same closed loop. The
+    truth names the orbit (residual, multipliers, convergence, slides) and the verdict 'stable'."""
+    a, b, c = trial
+    for fa, fb in ((a.c3d, b.c3d), (a.forcelog, b.forcelog), (a.truth, b.truth)):
+        assert fa.read_bytes() == fb.read_bytes()
+    assert a.c3d.read_bytes() != c.c3d.read_bytes()
+    t = a.truth_data
+    assert t["scenario"] == "skating" and t["outcome"] == "skating" and t["hzd_verdict"] == "stable"
+    assert t["frames"]["q_rad"] == c.truth_data["frames"]["q_rad"]
+    o = t["periodic_orbit"]
+    assert o["fixed_point_residual_weighted"] <= 1e-9
+    assert max(o["section_distance_per_step"][-3:]) < SC.SKATING_CONVERGED_TOL
+    assert o["step_controller"] is None
+    assert t["floor"]["mu_dry"] == 0.05 and not t["floor"]["patches"]
+    assert t["gait"]["speed_m_s"] == pytest.approx(0.512, abs=0.01)
+    assert len(t["force_plates"]) == 2
+
+
+def test_skating_is_refused_where_the_closed_loop_has_no_orbit(tmp_path):
+    """mu 0 (frictionless): the closed loop from the template falls back in its first step (measured at
+    0.55 s), so there is no initial guess; a one-line refusal with the reason, nothing written."""
+    with pytest.raises(SimulationError, match=r"^skating: not generated: the slippery-floor closed loop has no "
+                                              r"periodic orbit .*mu 0.0.*8th touchdown.*falls back"):
+        simulate_trial("skating", tmp_path, mu=0.0)
+    assert not any(tmp_path.iterdir())
+
+
+def test_project_puts_the_swing_foot_on_the_floor(orbit):
+    """The section projection changes only q1 and leaves the swing foot on the floor to 1e-12 m."""
+    from slippipe.model import contact_vectors
+
+    P, fp = orbit["map"], orbit["fixed_point"]
+    z = fp.z.copy()
+    z[[1, 4, 9]] += (0.02, -0.03, 0.5)
+    zp = P.project(z)
+    assert np.all(np.delete(zp - z, 0) == 0)
+    q = np.concatenate([zp[:7], [zp[7], 0.0]])
+    assert abs(contact_vectors(q, P.p)[1][1]) < 1e-12
+    np.testing.assert_allclose(P.project(fp.z), fp.z, atol=1e-10)
+
+
+def test_place_multiplier_moves_only_the_dominant_one():
+    """Brauer: on a random 6x6 map with a dominant real multiplier 1.3 the gain moves it to 0.2 and keeps the
+    others (1e-9); the LQR gain makes the same unstable map stable and satisfies its Riccati equation."""
+    rng = np.random.default_rng(4)
+    V = rng.normal(size=(6, 6))
+    lam = np.array([1.3, 0.5, -0.4, 0.3, 0.1, 0.05])
+    A = V @ np.diag(lam) @ np.linalg.inv(V)
+    B = rng.normal(size=6)
+    K = PO.place_multiplier(A, B, target=0.2)
+    ev = np.sort(np.linalg.eigvals(A + np.outer(B, K)).real)
+    np.testing.assert_allclose(ev, np.sort(np.r_[0.2, lam[1:]]), atol=1e-9)
+    K2 = PO.lqr_gain(A, B, state_weights=np.ones(6), input_weight=0.1)
+    assert np.max(np.abs(np.linalg.eigvals(A + np.outer(B, K2)))) < 1.0
+
+
+def test_step_controller_clips_its_correction():
+    ctl = PO.StepController(np.zeros(16), np.r_[1.0, np.zeros(15)], 0.01, limit_rad=0.1)
+    assert ctl(np.r_[0.05, np.zeros(15)]) == pytest.approx(0.06)
+    assert ctl(np.r_[5.0, np.zeros(15)]) == pytest.approx(0.11)
+    assert ctl(np.r_[-5.0, np.zeros(15)]) == pytest.approx(-0.09)
+
+
+@pytest.mark.slow  # about 3 s
+def test_section_restart_reproduces_the_continuous_closed_loop(walk):
+    """Dry walk: the closed loop restarted from its section state before touchdown 2 reaches the section of
+    touchdown 3 of the continuous run to 5e-4 rad in the angles and 0.06 rad/s in the rates at dt 2 ms (the
+    RK4 grid's phase at the touchdown; measured 0.036 rad/s, 0.016 at 1 ms, 0.002 at 0.5 ms)."""
+    p, tp = walk
+    vc = H.build_constraints(tp)
+    a = H.simulate_hybrid(p, vc, tp, floor=H.Floor(), duration_s=5, dt_s=0.002, stop_at_touchdown=2)
+    b = H.simulate_hybrid(p, vc, tp, floor=H.Floor(), duration_s=5, dt_s=0.002, stop_at_touchdown=3)
+    c = H.simulate_hybrid(p, vc, tp, floor=H.Floor(), duration_s=5, dt_s=0.002,
+                          start=H.SectionStart(a.section, *a.section_mode, "left"), stop_at_touchdown=1)
+    d = c.section - b.section
+    assert np.max(np.abs(d[:8])) < 5e-4 and np.max(np.abs(d[8:])) < 0.06, d
+
+
+@pytest.mark.slow  # about 60 s
+def test_orbit_solver_reproduces_the_dry_walk(walk):
+    """The solver on the walking controller on the dry floor (mu 0.8): from the section state before the 3rd
+    touchdown of the closed loop, least squares finds a fixed point with a weighted residual below 1e-9; it is
+    where the continuous walk goes (the 6th touchdown's section within 0.01, the grid-phase level) and its
+    step time is the walk's (0.5047 s within 2 ms); the multipliers are inside the unit circle."""
+    p, tp = walk
+    loop = PO.ClosedLoop(GaitDesign(**WALK), mu=0.8, slippery=False)
+    P = PO.StepMap(loop, p)
+    g = H.simulate_hybrid(p, P.vc, P.tp, duration_s=5, stop_at_touchdown=3, **loop.options())
+    fp = PO.fixed_point(P, g.section, g.section_mode, tol=1e-9)
+    assert fp.success, fp.message
+    late = H.simulate_hybrid(p, P.vc, P.tp, duration_s=5, stop_at_touchdown=6, **loop.options())
+    assert np.max(np.abs(P.weights * (late.section - fp.z))) < 0.01
+    assert fp.step_time_s == pytest.approx(0.5047, abs=0.002)
+    A, _ = PO.linearize(P, fp)
+    assert np.max(np.abs(np.linalg.eigvals(A))) < 1.0
+
+
+@pytest.mark.slow  # about 6 min: 130-140 map evaluations of least squares and 34 of the linearization
+def test_stored_orbit_is_recomputed_from_the_closed_loop():
+    """The stored skating orbit (scenarios.SKATING_ORBIT) is what the solver finds from the closed loop started
+    at the template: the section state before its 8th touchdown, least squares to 1e-9; z* within 1e-6
+    (weighted) of the stored one, and the multipliers of the central-difference Jacobian within 1e-3."""
+    p = from_height_mass(1.75, 70.0)
+    loop = PO.ClosedLoop(GaitDesign(**SC.SKATING_DESIGN), mu=0.05, **SC.SKATING_CONTROL)
+    P = PO.StepMap(loop, p)
+    g = H.simulate_hybrid(p, P.vc, P.tp, duration_s=12 * P.tp.step_time_s, stop_at_touchdown=8, **loop.options())
+    fp = PO.fixed_point(P, g.section, g.section_mode, tol=1e-9)
+    assert fp.success, fp.message
+    assert np.max(np.abs(P.weights * (fp.z - np.array(SC.SKATING_ORBIT["z"])))) < 1e-6
+    A, _ = PO.linearize(P, fp)
+    mult = sorted(np.abs(np.linalg.eigvals(A)), reverse=True)[:2]
+    np.testing.assert_allclose(mult, SC.SKATING_ORBIT["multipliers"], atol=1e-3)

@@ -33,8 +33,8 @@ SCENARIOS = {
     "walk": "level walking on a dry floor (mu 0.8), about 1.2 m/s and 28 % double stance, two force plates",
     "slip-recovery": "heel strike on a slippery patch (mu 0.04): the heel slides about 7 cm, S1 -> S4 -> S3 -> S1, recovered",
     "slip-fall": "heel strike on a long, very slippery patch (mu about 0.02): the recovery fails, harness catch",
-    "skating": "walking on ice (mu 0.05 everywhere): the periodic orbit of the slippery-floor closed loop, every stance "
-               "sliding back in push-off, a step-to-step controller on the swing hip",
+    "skating": "walking on ice (mu 0.05 everywhere): the periodic orbit of the slippery-floor closed loop, every "
+               "stance slides",
 }
 
 #: Template design of each scenario at the paper's subject (1.75 m). The template is kinematic; the closed
@@ -89,6 +89,8 @@ SKATING_START_PERTURBATION = 0.05
 #: last three steps within this of the fixed point (:func:`.periodic.section_weights`; the RK4 grid of the trial
 #: does not restart at each touchdown as the map's does, which leaves about 1e-3).
 SKATING_CONVERGED_TOL = 1e-2
+#: Every stance of a skating trial after the first two slides (its backward slide in push-off) at least this, m.
+SKATING_MIN_SLIDE_M = 0.01
 #: Why a skating trial is refused when its orbit is not found (the reason of the failed step is appended).
 SKATING_REFUSAL = (
     "skating: not generated: the slippery-floor closed loop has no periodic orbit for these options"
@@ -408,7 +410,19 @@ def stance_slides(log: HybridLog, p: BipedParams) -> list[dict]:
 
 
 def _skate(orbit: dict, *, n_steps: int) -> tuple[HybridLog, dict]:
-    """The skating trial's closed loop: from the perturbed fixed point (no step-to-step controller)."""
+    """The skating trial's closed loop: from the perturbed fixed point (no step-to-step controller; memoized)."""
+    key = (id(orbit), int(n_steps))
+    if key not in _SKATES:
+        if len(_SKATES) > 4:
+            _SKATES.clear()
+        _SKATES[key] = _skate_uncached(orbit, n_steps=n_steps)
+    return _SKATES[key]
+
+
+_SKATES: dict = {}
+
+
+def _skate_uncached(orbit: dict, *, n_steps: int) -> tuple[HybridLog, dict]:
     P, fp = orbit["map"], orbit["fixed_point"]
     W = P.weights
     z0 = fp.z.copy()
@@ -434,6 +448,11 @@ def _skate(orbit: dict, *, n_steps: int) -> tuple[HybridLog, dict]:
                               f"distance per step {', '.join(f'{d:.2g}' for d in dist)}; limit "
                               f"{SKATING_CONVERGED_TOL:g})")
     slides = stance_slides(log, P.p)
+    steady = [sl for sl in slides[2:] if sl["complete"]]
+    least = min((sl["backward_m"] for sl in steady), default=0.0)
+    if not steady or least < SKATING_MIN_SLIDE_M:
+        raise SimulationError(f"{SKATING_REFUSAL}: the orbit's stance feet do not slide (least backward slide of a "
+                              f"steady stance {100 * least:.2f} cm < {100 * SKATING_MIN_SLIDE_M:g} cm)")
     strikes = [e for e in log.events if e["kind"] == "foot_strike"]
     steps = np.diff([e["time"] for e in strikes])
     lengths = np.diff([e["x_contact_m"] for e in strikes])
