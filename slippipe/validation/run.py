@@ -805,7 +805,11 @@ class Validation:
         return Group({
             "params": Group({}, attrs={**self.subject.to_attrs(), **{f"option_{k}": (json.dumps(v) if isinstance(
                 v, (list, dict)) or v is None else v) for k, v in self.options.to_attrs().items()},
-                "r_u": list(map(float, self.metrics["r_u"])), "r_u_source": self.metrics["r_u_source"]}),
+                "r_u": list(map(float, self.metrics["r_u"])), "r_u_source": self.metrics["r_u_source"],
+                # the double-stance torque law's weights (1 / RMS single-stance torque^2, (N*m)^-2): the hzd
+                # stage re-runs validate's double stance in its Poincare map (slippipe.hzd.double_stance)
+                **({"ds_torque_weights": list(map(float, self.metrics["ds_torque_weights"])),
+                    "ds_torque_weights_unit": "1/(N*m)^2"} if "ds_torque_weights" in self.metrics else {})}),
             "constraints": Group(cons),
             "predicted": predicted,
             "metrics": Group({}, attrs=metrics),
@@ -818,7 +822,8 @@ _PHASE_UNITS = {"t_start_recorded": "s", "t_end_recorded": "s", "t_start": "s", 
                 "failure_time": "s", "touchdown_clearance_m": "m", "tracking_rms": "rad/s^2", "output_rms_rad": "rad",
                 "gamma": "1"}
 
-_METRIC_LISTS = ("q_rmse_deg", "q_r", "q_nrmse", "q_peak_timing_pct", "r_u", "q_rmse_deg_ss", "q_rmse_deg_ds")
+_METRIC_LISTS = ("q_rmse_deg", "q_r", "q_nrmse", "q_peak_timing_pct", "r_u", "q_rmse_deg_ss", "q_rmse_deg_ds",
+                 "ds_torque_weights")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1184,6 +1189,7 @@ def validate_trial(data: TrialData, subject: SubjectModel, options: ValidateOpti
         "slips": {"slips": slip_rows},
         "status": "ok" if not failures else "failed", "failure": "; ".join(failures),
         "n_phases": len(table), "r_u": list(map(float, r_u)), "r_u_source": r_src,
+        "ds_torque_weights": list(map(float, w_u)),
         "q_fit_rmse_deg": float(np.degrees(np.mean([np.mean(c["rmse_rad"]) for c in constraints.values()]))),
     }
     if not meas_side:
