@@ -96,22 +96,12 @@ KNOWN_MISSES = {
     ("circle", "sub-sim02_ses-01_task-sliprecovery_run-01"):
         ("plate circle fit: left (slipping foot) 0.2373 m (truth 0.22 m) with the 6 Hz filter (0.2224 m with the "
          "residual filter)", lambda f: _foot_frame_origin_on_shank(f) or _filter_cutoff_method(f) == "fixed"),
-    # validate's HZD stage on sub-sim02 as regenerated in fb49d48 (7.0 cm slip, mu 0.04): the slip is found, but
-    # with the 6 Hz filter the normal gait fitted before the slip has "no admissible fixed point" (zeta* 1390 <
-    # V_max 1621; sim01 2544 > 1573), so no recovery chain is built; with --cutoff residual the chain is built and
-    # its verdict is "success" (the truth), but not robust (the 'positions' construction disagrees). The verdict
-    # is that sensitive to the measured q.
-    # With the session's hip calibration (q within 1 deg of the truth) the periodic gait fitted before the slip
-    # has no admissible fixed point: its zero-dynamics potential at the strike, V-, is -28.9 against -324.6 with
-    # the regression hip centre, so zeta* = -V- / (F- - delta^2) falls from 2453 to 204 < V_max 1683 (measured
-    # 2026-12-15). The 3.5-4.6 mm hip-centre change moves the joint angles by 0.5-0.9 deg; that it flips the
-    # verdict says the restricted map of a measured walk with a 28 % double stance (the analysis replaces it by
-    # an impact, and the double stance's work by the single stance's V-) is not robust, not that one hip
-    # centre is right. With the regression hip centre the chain is built and its verdict is "recovered".
-    ("hzd", "sub-sim02_ses-01_task-sliprecovery_run-01"):
-        ("HZD: with the calibrated hip centre the periodic gait before the slip has no admissible fixed point "
-         "(zeta* 204 < V_max 1683; with the regression hip centre 2453 > 1560 and the verdict is the truth's "
-         "'recovered')", lambda f: _hip_centre_method(f) == "calibrated"),
+    # (hzd: until 2026-12-15 the stage's periodic map was the paper's restricted map, the double stance replaced
+    # by the heel-strike impact; with the calibrated hip centre sub-sim02's gait before the slip had no admissible
+    # fixed point there (zeta* 204 < V_max 1683), so no recovery chain was built. The map through the recorded
+    # double stance (slippipe.hzd.double_stance, hzd periodic_map = "double stance") gives a stable fixed point,
+    # multiplier 0.51, and the chain's verdict is the truth's "recovered"; the impact map's disagreement is kept
+    # as verdict_robust = False.)
 }
 
 
@@ -328,6 +318,30 @@ def test_hzd_verdict_matches_truth(ingested, validated, stem, request):
         slip = any(sl["in_capture"] for sl in truth["slips"])
         verdict = hzd_verdict(attrs, slip=slip)
         assert verdict == truth["hzd_verdict"], (stem, verdict, truth["hzd_verdict"], attrs.get("message"))
+        # the periodic map went through the recorded double stance (the paper's impact map is the cross-check)
+        assert str(attrs["periodic_model"]) == "double stance", attrs.get("problems")
+
+
+@pytest.mark.slow  # about 40 s: a failed recovery simulated, ingested and validated
+def test_hzd_verdict_of_a_failed_recovery(tmp_path):
+    """The other side of the HZD check: a simulated slip the walker does not recover from (harness catch) is
+    predicted as a fall. The recording has no recovery step, so the chain tries the normal gait as the recovery
+    step; the model's slip phase fails first (measured 2026-12-15: the sliding foot's F_n reaches 0)."""
+    from slippipe.cli import main
+    from slippipe.simulate import simulate_trial
+
+    tr = simulate_trial("slip-fall", tmp_path / "raw", seed=3, subject="simfall")
+    assert tr.truth_data["hzd_verdict"] == "fall"
+    for cmd in (["ingest", str(tmp_path / "raw"), "-o", str(tmp_path / "out"), "--no-progress"],
+                ["validate", str(tmp_path / "out"), "--no-progress"]):
+        try:
+            main(cmd)
+        except SystemExit as exc:
+            assert exc.code in (0, None), (cmd[0], exc.code)
+    with h5py.File(next((tmp_path / "out").rglob("*_desc-slippipe_trial.h5")), "r") as f:
+        attrs = dict(f["hzd"].attrs)
+    assert hzd_verdict(attrs, slip=True) == "fall", attrs.get("recovery_message")
+    assert str(attrs["periodic_model"]) == "double stance"
 
 
 @pytest.mark.slow

@@ -172,12 +172,25 @@ class RecoveryChain:
     entry : (float, float, float), optional
         ``(theta+, thetadot, xdot_s)`` (rad, rad/s, m/s) where a recorded slip enters the slip
         single stance from double stance (S4 -> toe-off -> S3); see :meth:`evaluate_entry`.
+    double_stances : dict, optional
+        Recorded double stances (:class:`~slippipe.hzd.double_stance.DoubleStance`) that follow the
+        ``"recovery"`` touchdown (before ``recovery``) and the ``"normal"`` touchdown (before
+        ``normal``). A touchdown with one is the heel strike with both feet down, the closed-loop
+        double stance and toe-off (:func:`~slippipe.hzd.double_stance.double_stance_step`); the next
+        gait must start at that double stance's recorded exit configuration. Without one the
+        touchdown is the impact of Eq. 32-33.
+    ds_law : DoubleStanceLaw, optional
+        The double stances' closed loop.
+    periodic : PoincareResult, optional
+        The normal gait's map to use (e.g. :func:`~slippipe.hzd.double_stance.poincare_map_ds` when the
+        normal touchdown has a double stance); default :func:`~.poincare.poincare_map`.
     """
 
     def __init__(self, normal: Gait, slip: Gait, recovery: Gait, p: BipedParams, *, mu_slip: float,
                  mu_floor: float = 0.8, mu_slip_static: float | None = None, slip_sign: float = 1.0,
                  n_grid: int = 801, trailing: str = "free", entry=None, continuation: Gait | None = None,
-                 grf_checks: bool = True):
+                 grf_checks: bool = True, double_stances: dict | None = None, ds_law=None,
+                 periodic: PoincareResult | None = None):
         self.normal, self.slip, self.recovery = normal, slip, recovery
         self.entry = None if entry is None else tuple(float(v) for v in entry)
         if self.entry is not None and (len(self.entry) != 3 or not np.all(np.isfinite(self.entry))):
@@ -208,8 +221,13 @@ class RecoveryChain:
             self.zd_cont = NonslipZeroDynamics(continuation, p, n_grid=n_grid)
             self.cont_slip_zd = SlipZeroDynamics(continuation, p, mu=self.mu_slip, slip_sign=self.slip_sign,
                                                  n_grid=n_grid)
-        self.periodic: PoincareResult = poincare_map(normal, p, mu=self.mu_floor, zd=self.zd_normal,
-                                                     trailing=trailing)
+        self.double_stances = {k: v for k, v in (double_stances or {}).items() if v is not None}
+        unknown = set(self.double_stances) - {"recovery", "normal"}
+        if unknown:
+            raise HzdError(f"double_stances: expected keys 'recovery' and 'normal', got {sorted(unknown)}.")
+        self.ds_law = ds_law
+        self.periodic: PoincareResult = periodic if periodic is not None else poincare_map(
+            normal, p, mu=self.mu_floor, zd=self.zd_normal, trailing=trailing)
 
     # --------------------------------------------------------------- helpers
     @staticmethod
@@ -262,6 +280,30 @@ class RecoveryChain:
         rec = PhaseRecord(name, "impact", gait_to.name, "ok" if imp.valid else "invalid_impact", imp.valid,
                           message=imp.message)
         return rec, imp
+
+    def _touchdown(self, name, which, q9, qd9, gait_to):
+        """A touchdown into ``gait_to``: ``(record, theta0, xi2+)`` or ``(record, None, None)`` if it fails.
+
+        With a recorded double stance for ``which`` the touchdown is the heel strike, the closed-loop
+        double stance and toe-off; else the impact of Eq. 32-33 with hybrid-invariant torques.
+        """
+        ds = self.double_stances.get(which)
+        if ds is None:
+            rec, imp = self._impact(name, q9, qd9, gait_to, mu=self.mu_floor, leading="stick")
+            if not rec.success:
+                return rec, None, None
+            return rec, gait_to.theta_plus, xi2_after_impact(imp.q_plus, imp.qdot_plus, self.params)
+        from .double_stance import double_stance_step
+
+        st = double_stance_step(q9, qd9, ds, self.params, law=self.ds_law)
+        ok = bool(st.valid and np.all(np.isfinite(st.q_exit)))
+        rec = PhaseRecord(name, "impact+S2", f"{ds.name}->{gait_to.name}", "ok" if ok else "invalid_impact", ok,
+                          message=(f"heel strike, double stance {ds.name} ({ds.duration_s:.3f} s) and toe-off: "
+                                   f"xi2 = {st.xi2_exit:.4g} kg*m^2/s, exit {st.exit_error:.3g} rad from the "
+                                   "recorded" if ok else st.message))
+        if not ok:
+            return rec, None, None
+        return rec, float(gait_to.c @ st.q_exit), st.xi2_exit
 
     def _fail(self, phases, rec, xi2_minus, beta_b):
         phases.append(rec)
@@ -443,17 +485,17 @@ class RecoveryChain:
         q9 = self._q9(gs.q(th_e), xs_e)
         qd9 = self._q9(gs.dq(th_e) * thd_e)
         qd9[7] = xd_e
-        rec, imp = self._impact("recovery_impact", q9, qd9, gr, mu=self.mu_floor, leading="stick")
-        if not rec.success:
+        rec, th_r0, xi2_p = self._touchdown("recovery_impact", "recovery", q9, qd9, gr)
+        if th_r0 is None:
             return self._fail(phases, rec, xi2_minus, beta_b)
         phases.append(rec)
-        xi2_p = xi2_after_impact(imp.q_plus, imp.qdot_plus, p) + float(beta_b)
-        if xi2_p / zr.terms(gr.theta_plus)[0] * np.sign(gr.delta_theta) <= 0:
+        xi2_p = xi2_p + float(beta_b)
+        if xi2_p / zr.terms(th_r0)[0] * np.sign(gr.delta_theta) <= 0:
             return self._fail(phases, PhaseRecord("recovery", "S1", gr.name, "fall_back", False,
                                                   message=f"xi2+ = {xi2_p:.4g} kg*m^2/s after the touchdown has the "
                                                           "falling-back sign"), xi2_minus, beta_b)
         # 4. recovery step Phi_alpha_r
-        rrec, z_end = self._nonslip_phase(zr, "recovery", gr.theta_plus, 0.5 * xi2_p**2, self.mu_floor)
+        rrec, z_end = self._nonslip_phase(zr, "recovery", th_r0, 0.5 * xi2_p**2, self.mu_floor)
         if z_end is None:
             return self._fail(phases, rrec, xi2_minus, beta_b)
         phases.append(rrec)
@@ -461,22 +503,27 @@ class RecoveryChain:
         thd_r = np.sign(gr.delta_theta) * np.sqrt(2 * z_end) / abs(zr.I_minus)
         q9 = self._q9(gr.q(gr.theta_minus))
         qd9 = self._q9(gr.dq(gr.theta_minus) * thd_r)
-        rec, imp = self._impact("normal_impact", q9, qd9, gn, mu=self.mu_floor, leading="stick")
-        if not rec.success:
+        rec, th_n0, xi2_p = self._touchdown("normal_impact", "normal", q9, qd9, gn)
+        if th_n0 is None:
             return self._fail(phases, rec, xi2_minus, beta_b)
         phases.append(rec)
-        xi2_p = xi2_after_impact(imp.q_plus, imp.qdot_plus, p)
+        if xi2_p / zn.terms(th_n0)[0] * np.sign(gn.delta_theta) <= 0:
+            return self._fail(phases, PhaseRecord("normal", "S1", gn.name, "fall_back", False,
+                                                  message=f"xi2+ = {xi2_p:.4g} kg*m^2/s after the touchdown has the "
+                                                          "falling-back sign"), xi2_minus, beta_b)
         # 6. first normal step Phi_alpha_n
-        nrec, z_end = self._nonslip_phase(zn, "normal", gn.theta_plus, 0.5 * xi2_p**2, self.mu_floor)
+        nrec, z_end = self._nonslip_phase(zn, "normal", th_n0, 0.5 * xi2_p**2, self.mu_floor)
         if z_end is None:
             return self._fail(phases, nrec, xi2_minus, beta_b)
         phases.append(nrec)
         xi2_final = float(np.sign(zn.I_minus) * np.sign(gn.delta_theta) * np.sqrt(2 * z_end))
         zmin = self.periodic.invariant_region_zeta_min
-        if not z_end > zmin:
+        zmax = self.periodic.invariant_region_zeta_max
+        region = f"R (zeta- > {zmin:.6g})" if not np.isfinite(zmax) else f"R ({zmin:.6g} < zeta- < {zmax:.6g})"
+        if not zmin < z_end < zmax:
             phases.append(PhaseRecord("region", "S1", gn.name, "outside_region", False,
-                                      message=f"zeta- = {z_end:.6g} is outside R (zeta- > {zmin:.6g})"))
+                                      message=f"zeta- = {z_end:.6g} is outside {region}"))
             return RecoveryResult(False, "failure", "region", "outside_region", phases[-1].message,
                                   float(xi2_minus), float(beta_b), xi2_final, float(z_end), tuple(phases))
-        return RecoveryResult(True, "success", "", "", f"recovered: zeta- = {z_end:.6g} in R (> {zmin:.6g})",
+        return RecoveryResult(True, "success", "", "", f"recovered: zeta- = {z_end:.6g} in {region}",
                               float(xi2_minus), float(beta_b), xi2_final, float(z_end), tuple(phases))

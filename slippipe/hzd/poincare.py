@@ -72,6 +72,13 @@ class PoincareResult:
     success : bool
         ``exists and stable and grf_ok``.
     message : str
+    model : {"impact", "double stance"}, default "impact"
+        The map: the paper's, with the double stance replaced by the heel-strike impact, or the map
+        through the recorded double stance (:func:`.double_stance.poincare_map_ds`).
+    invariant_region_zeta_max : float, default inf
+        Upper bound of the admissible ``zeta-`` (kg^2*m^4/s^2; the double-stance map's force checks).
+    double_stance : str, default ""
+        Recorded double stance of the map (``model = "double stance"``).
     """
 
     delta: float
@@ -91,13 +98,23 @@ class PoincareResult:
     eta_plus: float
     success: bool
     message: str
+    model: str = "impact"
+    invariant_region_zeta_max: float = float("inf")
+    double_stance: str = ""
+
+    def _impact_model_only(self, what):
+        if self.model != "impact":
+            raise HzdError(f"{what}: the closed-form map is the impact model's; this result is the map through "
+                           f"the double stance {self.double_stance!r} (slippipe.hzd.double_stance).")
 
     def rho(self, zeta):
-        """``rho(zeta-) = (delta^2 zeta- - V-) / F-`` (kg^2*m^4/s^2)."""
+        """``rho(zeta-) = (delta^2 zeta- - V-) / F-`` (kg^2*m^4/s^2); the impact model only."""
+        self._impact_model_only("rho")
         return (self.delta**2 * np.asarray(zeta, dtype=float) - self.V_minus) / self.F_minus
 
     def rho_xi2(self, xi2, beta_b: float = 0.0):
         """The map in ``xi2``: ``xi2-_next = sign * sqrt(2 rho)``, with an optional ``beta_b`` (NaN if the step fails)."""
+        self._impact_model_only("rho_xi2")
         xi2 = np.asarray(xi2, dtype=float)
         xp = self.delta * xi2 + beta_b
         z = (0.5 * xp**2 - self.V_minus) / self.F_minus

@@ -100,9 +100,14 @@ class HzdResult:
             "fixed_point_zeta": float(per.fixed_point_zeta),
             "step_time_s": float(per.step_time),
             "periodic_message": per.message,
+            "periodic_model": per.model,
+            "invariant_region_zeta_max": float(per.invariant_region_zeta_max),
+            "invariant_region_zeta_max_unit": "kg^2*m^4/s^2",
             "success": bool(self.success),
             "message": self.message,
         }
+        if per.double_stance:
+            attrs["periodic_double_stance"] = per.double_stance
         if self.recovery is not None:
             rec = self.recovery
             attrs["recovery"] = rec.verdict
@@ -128,6 +133,14 @@ class HzdResult:
         if "verdict_robust" in info:
             attrs["verdict_robust"] = bool(info["verdict_robust"])
             attrs["verdict_alternative"] = str(info.get("alternative", ""))
+        other = info.get("crosscheck_map")
+        if other is not None:  # the other periodic map (impact or through the recorded double stance)
+            attrs.update({
+                "crosscheck_map_model": other.model, "crosscheck_map_exists": bool(other.exists),
+                "crosscheck_map_stable": bool(other.stable),
+                "crosscheck_map_fixed_point_xi2": float(other.fixed_point_xi2),
+                "crosscheck_map_fixed_point_xi2_unit": "kg*m^2/s", "crosscheck_map_multiplier": float(other.multiplier),
+                "crosscheck_map_step_time_s": float(other.step_time), "crosscheck_map_message": other.message})
         items: dict = {}
         if self.measured is not None or self.predicted is not None:
             items["portrait"] = Group({

@@ -50,7 +50,8 @@ from ..model import PARAM_NAMES, RELABEL_MATRIX, BipedParams, ModelParameterErro
 from ..trial import Group
 from .base import Stage, StageContext, StageParams, StageSkipped, check_option, param
 
-__all__ = ["HzdStage", "HzdParams", "sweep_recovery", "gaits_from_model", "params_from_model", "analyze"]
+__all__ = ["HzdStage", "HzdParams", "sweep_recovery", "gaits_from_model", "params_from_model", "analyze",
+           "double_stance_law", "double_stance_map"]
 
 
 @dataclass(frozen=True)
@@ -82,6 +83,14 @@ class HzdParams(StageParams):
     trailing: str = param("auto", help="Trailing foot at heel strike: 'free' lifts off (paper Sec. 4), 'auto' "
                           "uses the 4-row impact when lifting off is impossible, then toes off at once.",
                           choices=("auto", "free"))
+    periodic_map: str = param("double stance", help="Map of the normal gait and of the chain's touchdowns: "
+                              "'double stance' goes through the recorded double stance that precedes the gait "
+                              "(heel strike with both feet down, validate's double-stance closed loop, toe-off; "
+                              "slippipe.hzd.double_stance) where one is recorded, else the impact; 'impact' is the "
+                              "paper's restricted map (Eq. 35-37), the double stance replaced by the heel-strike "
+                              "impact. The other map is computed too (crosscheck_map_* attributes) and a stable "
+                              "verdict on which they disagree is flagged (verdict_robust = False).",
+                              choices=("double stance", "impact"))
 
 
 class _NotApplicable(Exception):
@@ -381,7 +390,7 @@ def _parse_range(text: str):
 
 def analyze(phases, p: BipedParams, params: HzdParams, *, measured=None, problems=None, constraints=None,
             mu_slip_measured: float | None = None, grf_error_bw: float | None = None,
-            cross_check: bool = True) -> HzdResult:
+            cross_check: bool = True, ds_law=None, ds_result=None) -> HzdResult:
     """The hzd analysis on gaits already read: periodic map, recovery chain, portraits, optional sweep.
 
     Parameters
@@ -405,7 +414,13 @@ def analyze(phases, p: BipedParams, params: HzdParams, *, measured=None, problem
         Model ``F_n`` error on the recorded motion, body weights (validate's ``fn_rmse_bw_id_ss``).
     cross_check : bool, default True
         With ``invariant`` "make" or "positions", also run the other construction and flag a
-        verdict (periodic ``stable``, ``recovery``) that differs (``chain_info["verdict_robust"]``).
+        verdict (periodic ``stable``, ``recovery``) that differs (``chain_info["verdict_robust"]``);
+        the periodic ``stable`` of the impact map and of the map through the recorded double stance
+        (:func:`double_stance_map`) are compared too.
+    ds_law : slippipe.hzd.double_stance.DoubleStanceLaw, optional
+        Validate's double-stance closed loop (:func:`double_stance_law`); default its defaults.
+    ds_result : tuple, optional
+        :func:`double_stance_map` of the normal gait, already computed (the cross-check reuses it).
 
     Returns
     -------
@@ -453,10 +468,10 @@ def analyze(phases, p: BipedParams, params: HzdParams, *, measured=None, problem
             reasons.append(str(e))
             per = None
             continue
-        tried.append((change, normal, per, trial_problems))
+        tried.append((change, normal, per, trial_problems, i_n))
         break
     if tried:
-        change, normal, per, trial_problems = tried[0]
+        change, normal, per, trial_problems, i_n = tried[0]
         problems.extend(trial_problems)
     if per is None or not tried:
         return _failed("; ".join(reasons), measured, problems)
@@ -465,6 +480,20 @@ def analyze(phases, p: BipedParams, params: HzdParams, *, measured=None, problem
     if per.eta_plus > 1e-8:
         problems.append(f"hzd: the heel strike of {normal.name!r} leaves |eta+| = {per.eta_plus:.3g} "
                         "(not hybrid invariant); the restricted map is approximate")
+    # the map through the recorded double stance: the chosen map (periodic_map = "double stance") or the check
+    per_impact = per
+    ds_map = ds_result if ds_result is not None else (
+        double_stance_map(phases[i_n], p, constraints, mu=params.mu_floor, law=ds_law, problems=problems)
+        if (cross_check or params.periodic_map == "double stance") else None)
+    double_stances = None
+    if params.periodic_map == "double stance" and ds_map is not None:
+        per, normal, ds_normal = ds_map
+        double_stances = {"normal": ds_normal}
+        problems.append(f"hzd: normal gait {normal.name!r}: Poincare map through the recorded double stance "
+                        f"{ds_normal.name} ({per.message})")
+    elif params.periodic_map == "double stance":
+        problems.append(f"hzd: normal gait {normal.name!r}: no recorded double stance before it; the restricted "
+                        "map of Eq. 35-37 (double stance as an impact) is used")
     zd = NonslipZeroDynamics(normal, p)
     predicted = None
     if per.exists:
@@ -478,7 +507,8 @@ def analyze(phases, p: BipedParams, params: HzdParams, *, measured=None, problem
         try:
             chain, info = _recovery_chain(phases, s3[0], s1, normal, p, params, constraints=constraints,
                                           mu_slip_measured=mu_slip_measured, grf_error_bw=grf_error_bw,
-                                          problems=problems)
+                                          problems=problems, double_stances=double_stances, periodic=per,
+                                          ds_law=ds_law)
         except HzdError as e:
             problems.append(f"hzd: recovery chain not evaluated: {e}")
             chain = None
@@ -510,7 +540,7 @@ def analyze(phases, p: BipedParams, params: HzdParams, *, measured=None, problem
         other = "positions" if params.invariant == "make" else "make"
         alt = analyze(phases, p, HzdParams(**{**params.__dict__, "invariant": other, "sweep": "none"}),
                       constraints=constraints, mu_slip_measured=mu_slip_measured, grf_error_bw=grf_error_bw,
-                      problems=[], cross_check=False)
+                      problems=[], cross_check=False, ds_law=ds_law, ds_result=ds_map)
         mine = (bool(per.stable), None if recovery is None else recovery.verdict)
         theirs = (bool(alt.periodic.stable), None if alt.recovery is None else alt.recovery.verdict)
         info["verdict_robust"] = mine == theirs
@@ -523,17 +553,101 @@ def analyze(phases, p: BipedParams, params: HzdParams, *, measured=None, problem
                             + ("" if mine[1] is None else f", recovery = {mine[1]}") + "; with "
                             + info["alternative"] + " (the two hybrid-invariant constructions of the fitted "
                             "constraints disagree; the data do not decide)")
+    if cross_check and ds_map is not None:
+        other_map = per_impact if per is not per_impact else ds_map[0]
+        info["crosscheck_map"] = other_map
+        if bool(other_map.stable) != bool(per.stable):
+            info["verdict_robust"] = False
+            problems.append(f"hzd: verdict not robust: the map {per.model!r} gives stable = {bool(per.stable)}, the "
+                            f"map {other_map.model!r} gives stable = {bool(other_map.stable)} ({other_map.message})")
     return HzdResult(per, recovery, measured, predicted, sweep, success=True, message=msg,
                      problems=tuple(problems), chain_info=info, chain=chain if s3 else None)
 
 
-def _recovery_chain(phases, i_s, s1, normal, p, params, *, constraints, mu_slip_measured, grf_error_bw, problems):
-    """The recovery chain of the trial's recorded slip: gaits, entry, friction and force-check policy."""
+def double_stance_law(params_attrs: dict):
+    """Validate's double-stance closed loop from ``/model/params`` (``ds_torque_weights``, ``option_*``)."""
+    from ..hzd.double_stance import DoubleStanceLaw
+
+    def opt(name, default):
+        try:
+            v = float(params_attrs.get(f"option_{name}", default))
+        except (TypeError, ValueError):
+            return default
+        return v if math.isfinite(v) and v > 0 else default
+
+    w = params_attrs.get("ds_torque_weights")
+    w = None if w is None else np.asarray(w, dtype=float)
+    return DoubleStanceLaw(torque_weights=w, damping=opt("ds_damping", 1.0), kp=opt("kp", 400.0),
+                           kd=opt("kd", 40.0), dt=opt("dt", 4e-3), mu_s=opt("mu_s", 0.8))
+
+
+def double_stance_map(phase, p: BipedParams, constraints: Group | None, *, mu: float, law=None, problems=None):
+    """The map through the recorded double stance before a normal gait (:mod:`slippipe.hzd.double_stance`).
+
+    ``phase`` is ``(name, mode, Gait)`` as fitted (before any hybrid-invariant construction). The gait is
+    ended at the model's touchdown and started at the double stance's recorded exit configuration.
+
+    Returns
+    -------
+    (PoincareResult, Gait, DoubleStance) or None
+        The map, the gait it was computed on and the double stance; None (with a note in ``problems``)
+        where the trial has no such double stance or the map cannot run.
+    """
+    from ..hzd.double_stance import poincare_map_ds
+
+    problems = [] if problems is None else problems
+    name, _, gait = phase
+    ds = _double_stance_before(constraints, name, problems)
+    if ds is None:
+        return None
+    try:
+        g = _touchdown(gait, p, [])
+        g, _ = _positions_invariant(g, ds.exit_state[0])
+        return poincare_map_ds(g, ds, p, mu=mu, law=law, n_bisect=4), g, ds
+    except HzdError as e:
+        problems.append(f"hzd: the map through the double stance {ds.name} was not computed: {e}")
+        return None
+
+
+def _double_stance_before(constraints: Group | None, name: str, problems: list | None = None):
+    """The fitted double stance without slip (S2, time-parametrized) recorded just before phase ``name``."""
+    from ..hzd.double_stance import DoubleStance
+
+    problems = [] if problems is None else problems
+    if constraints is None:
+        return None
+    order = [n for n, _ in recorded_phases(constraints)]
+    k = order.index(name) if name in order else -1
+    if k < 1:
+        problems.append(f"hzd: no double stance recorded before {name}; no map through the double stance")
+        return None
+    prev = constraints.items[order[k - 1]]
+    kind = str(prev.attrs.get("kind", order[k - 1].split("_")[0]))
+    tr = np.asarray(prev.attrs.get("theta_range", (np.nan, np.nan)), dtype=float).reshape(-1)
+    if kind != "S2" or "alpha_all" not in prev or str(prev.attrs.get("parametrization", "")) != "time" \
+            or tr.size != 2 or not np.all(np.isfinite(tr)):
+        problems.append(f"hzd: the phase before {name} ({order[k - 1]}) is not a fitted double stance without "
+                        "slip; no map through the double stance")
+        return None
+    try:
+        return DoubleStance(np.asarray(prev["alpha_all"].data, dtype=float), float(tr[1] - tr[0]), name=order[k - 1])
+    except HzdError as e:
+        problems.append(f"hzd: double stance {order[k - 1]}: {e}")
+        return None
+
+
+def _recovery_chain(phases, i_s, s1, normal, p, params, *, constraints, mu_slip_measured, grf_error_bw, problems,
+                    double_stances=None, periodic=None, ds_law=None):
+    """The recovery chain of the trial's recorded slip: gaits, entry, friction and force-check policy.
+
+    ``double_stances`` (``{"normal": DoubleStance}``, the map through the recorded double stance) also
+    sends the recovery touchdown through the double stance recorded before the recovery gait, if any.
+    """
     slip = phases[i_s][2]
     after = [i for i in s1 if i > i_s]
-    if not after:
-        problems.append("hzd: slip phase without a single-stance phase after it; no recovery chain")
-        raise _NotApplicable
+    # without a recorded recovery step (the trial ends, or the walker fell and was caught) the chain asks
+    # whether the normal gait would have recovered: the recovery gait is the normal one
+    no_recovery_step = "the recording has no recovery step after the slip (the trial ends or the walker falls)"
     info: dict = {}
     # kinetic friction of the slip
     mu_slip = params.mu_slip
@@ -592,19 +706,23 @@ def _recovery_chain(phases, i_s, s1, normal, p, params, *, constraints, mu_slip_
     slip_sign = 1.0 if entry is None or entry[2] > 0 else -1.0
     # the same stance leg goes on without slip after the slip stops (S3 -> S1 without a touchdown)
     continuation = None
-    rec_g = phases[after[0]][2]
-    if abs(rec_g.theta_plus - slip.theta_minus) < 1e-6:
-        if len(after) < 2:
-            problems.append(f"hzd: no single-stance phase after {rec_g.name}; no recovery chain")
-            raise _NotApplicable
+    rec_g = phases[after[0]][2] if after else normal
+    recovery_is_normal = not after
+    if after and abs(rec_g.theta_plus - slip.theta_minus) < 1e-6:
         cont = rec_g.replace(theta_plus=slip.theta_minus)
         a = np.array(cont.alpha)
         a[:, 0] = slip.outputs(slip.theta_minus)  # the junction: the same position (fits share the sample)
         continuation = cont.replace(alpha=a)
         problems.append(f"hzd: {slip.name} stops slipping and continues as {rec_g.name} on the same leg "
                         f"(junction {float(np.max(np.abs(a[:, 0] - rec_g.alpha[:, 0]))):.3g} rad apart)")
-        rec_g = phases[after[1]][2]
+        rec_g = phases[after[1]][2] if len(after) > 1 else normal
+        recovery_is_normal = len(after) < 2
+    if recovery_is_normal:
+        problems.append(f"hzd: {no_recovery_step}; the recovery chain tries the normal gait {normal.name!r} as the "
+                        "recovery step (a prediction of the model, not a recorded step)")
+        info["recovery_gait"] = "normal (no recovery step recorded)"
     last = continuation if continuation is not None else slip
+    rec_fitted = rec_g
     if params.invariant == "make":
         if entry is None:
             slip, _, _ = _invariant(slip, p, previous=normal, leading="slide", mu=mu_slip, problems=problems,
@@ -631,14 +749,31 @@ def _recovery_chain(phases, i_s, s1, normal, p, params, *, constraints, mu_slip_
         rec_g, change = _positions_invariant(rec_g, RELABEL_MATRIX @ last.q(last.theta_minus))
         problems.append(f"hzd: gait {rec_g.name!r}: alpha_0, theta+ set from the recovery touchdown "
                         f"(changed by up to {change:.3g} rad)")
+    ds_rec = None
+    if double_stances is not None:
+        double_stances = dict(double_stances)
+        ds_rec = (double_stances.get("normal") if recovery_is_normal
+                  else _double_stance_before(constraints, rec_fitted.name))
+        if ds_rec is not None:
+            # the recovery touchdown goes through the recorded double stance: the gait starts at its exit
+            rec_g, change = _positions_invariant(_touchdown(rec_fitted, p, problems), ds_rec.exit_state[0])
+            double_stances["recovery"] = ds_rec
+            problems.append(f"hzd: gait {rec_g.name!r}: the recovery touchdown goes through the recorded double "
+                            f"stance {ds_rec.name}; alpha_0, theta+ set from its exit (changed by up to "
+                            f"{change:.3g} rad)")
     chain = RecoveryChain(normal, slip, rec_g, p, mu_slip=mu_slip, mu_floor=params.mu_floor,
                           mu_slip_static=params.mu_slip_static, trailing=params.trailing, entry=entry,
-                          continuation=continuation, grf_checks=grf_checks, slip_sign=slip_sign)
+                          continuation=continuation, grf_checks=grf_checks, slip_sign=slip_sign,
+                          double_stances=double_stances, ds_law=ds_law,
+                          periodic=periodic if double_stances is not None else None)
     info["chain"] = " -> ".join(
         (["S1 " + normal.name + " -> S4 (recorded) -> toe-off"] if entry is not None
          else ["S1 " + normal.name, "slip impact"])
         + ["S3 " + slip.name] + (["S1 " + continuation.name] if continuation is not None else [])
-        + ["recovery touchdown", "S1 " + rec_g.name, "touchdown", "S1 " + normal.name])
+        + ["recovery touchdown" + (f" -> S2 {ds_rec.name} (recorded)" if ds_rec is not None else ""),
+           "S1 " + rec_g.name,
+           "touchdown" + (f" -> S2 {double_stances['normal'].name} (recorded)" if double_stances else ""),
+           "S1 " + normal.name])
     return chain, info
 
 
@@ -732,7 +867,8 @@ class HzdStage(Stage):
         try:
             result = _analyze_regular(phases, p, params, measured=_measured(ctx, p),
                                       constraints=model["constraints"], mu_slip_measured=mu_meas,
-                                      grf_error_bw=_grf_error(model))
+                                      grf_error_bw=_grf_error(model),
+                                      ds_law=double_stance_law(dict(model["params"].attrs)))
         except HzdError as e:
             raise StageSkipped(f"hzd: {e}") from None
         for text in result.problems:

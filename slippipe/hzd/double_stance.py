@@ -1,0 +1,437 @@
+"""The recorded double stance in the Poincaré map of walking (model.md §4.2, extended).
+
+The paper's restricted map (Sec. 4, Eq. 35-37; :mod:`.poincare`) replaces the
+double stance by an instantaneous impact after which the trailing foot leaves
+the floor. A human walk spends about a quarter of its cycle in double stance,
+and that phase does work (the trailing leg's push-off): on the simulated walk
+of issue 14 the instantaneous map's fixed-point step takes 1.2 s where the
+recorded single stance takes 0.37 s, and on the simulated slip trial (with the
+calibrated hip centre) the instantaneous map has no admissible fixed point.
+Here the double stance stays in the map.
+
+In double stance both feet stick (4 contact constraints on 9 coordinates, 5
+degrees of freedom) and the six joint torques act on them: the phase is fully
+actuated and has no zero dynamics (paper Sec. 3.3 says the same of S4). Its
+closed loop is the fitted model's, as validate simulates it: the recorded
+time-parametrized path of all seven coordinates
+(``/model/constraints/S2_*/alpha_all``) tracked with the output dynamics
+``yddot = -kp y - kd ydot`` by the contact-consistent least-squares torque law
+(``--ds-law qp``: both feet inside their friction cones with ``F_n >= 0``, the
+trailing foot's load capped by ``m g (1 - s)``, validate's torque weights and
+regularization from ``/model/params``) of
+:class:`slippipe.control.controllers.PhaseController`, integrated by
+:func:`slippipe.control.hybrid.simulate_hybrid`. One step of the map is
+
+    xi2-  --heel strike, both feet stick (4-row impact, Eq. 6-7)-->  (q+, qdot+)
+          --double stance, duration T (closed loop, numerical)-->   (q_e, qdot_e)
+          --toe-off (no impulse; xi2 continuous)-->                 xi2_e = D_s[0, :7](q_e) qdot_e
+          --single stance from theta_e (closed form, §4.1)-->       xi2- of the next step.
+
+The single stance ends on its constraint surface, so its end state is fixed
+by ``xi2-`` and the map stays one-dimensional; its fixed point is bracketed on
+a grid and found by Brent's method, its multiplier by central differences.
+A heel strike whose 4-row impact would pull the nearly unloaded trailing foot
+(a normal impulse below zero; of order 0.01 N*s on the simulated walks) gets
+the least-norm impulsive joint torques that make that foot's impulse zero.
+
+At toe-off the state is generally off the single-stance surface
+(``eta2 != 0``). No impulse acts there, so the angular momentum about the
+stance contact ``xi2`` is continuous; the restricted map starts the single
+stance on the surface with that ``xi2``, as validate's ``surface_velocity``
+does, and reports the largest ``|eta2|`` at the fixed point (``eta_plus``).
+
+The verdict depends on how the double stance absorbs the heel strike. With
+``replan=True`` the path is first re-fitted through the post-impact state
+(``alpha_0``, ``alpha_1`` tied to it, validate's ``refit``), so the entry
+rates persist through the phase instead of decaying with the output dynamics.
+On the simulated slip trial sub-sim02 that turns a stable fixed point
+(multiplier 0.8) into a map without one: every step is 1-3 % slower than the
+one before. The hzd stage runs both and flags a verdict that differs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import trapezoid
+from scipy.optimize import brentq
+
+from .. import model as _m
+from ..model import BipedParams
+from .gait import Gait, HzdError, bezier_eval
+from .nonslip import NonslipZeroDynamics
+from .poincare import PoincareResult
+
+__all__ = ["DoubleStance", "DoubleStanceLaw", "DoubleStanceStep", "double_stance_step", "poincare_map_ds",
+           "single_stance_from"]
+
+#: Frame rate at which the recorded double-stance path is sampled for the re-plan, Hz (the fitted curve
+#: stands in for the recording's frames; validate fits at the mocap rate, 100 Hz on the sample trials).
+SAMPLE_RATE_HZ = 100.0
+#: Second-derivative weight of the re-plan (Eq. 9); validate's default ``gamma``.
+REPLAN_GAMMA = 3e-5
+
+
+@dataclass(frozen=True)
+class DoubleStance:
+    """A recorded double stance: Bezier path of the seven coordinates in normalized time.
+
+    Parameters
+    ----------
+    alpha : ndarray, shape (7, M + 1)
+        Bezier coefficients of ``q1..q7`` in ``s = (t - t0) / T`` (rad), labels of the
+        single stance that follows (stance = leading foot).
+    duration_s : float
+        ``T``, s.
+    name : str, default ""
+        Recorded phase (``"S2_00"``).
+    """
+
+    alpha: np.ndarray
+    duration_s: float
+    name: str = ""
+
+    def __post_init__(self):
+        a = np.array(self.alpha, dtype=float)
+        if a.ndim != 2 or a.shape[0] != 7 or a.shape[1] < 3 or not np.all(np.isfinite(a)):
+            raise HzdError(f"double stance {self.name!r}: alpha: expected finite shape (7, M+1) with M >= 2, "
+                           f"got {a.shape}.")
+        T = float(self.duration_s)
+        if not (np.isfinite(T) and T > 0):
+            raise HzdError(f"double stance {self.name!r}: duration_s must be > 0, got {self.duration_s!r}.")
+        a.flags.writeable = False
+        object.__setattr__(self, "alpha", a)
+        object.__setattr__(self, "duration_s", T)
+
+    @property
+    def order(self) -> int:
+        """Bezier order M."""
+        return self.alpha.shape[1] - 1
+
+    def state(self, s: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(q_a, qdot_a)`` at normalized time ``s`` (rad, rad/s)."""
+        return bezier_eval(self.alpha, float(s)), bezier_eval(self.alpha, float(s), 1) / self.duration_s
+
+    @property
+    def exit_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Recorded toe-off state ``(q_a, qdot_a)``."""
+        return self.state(1.0)
+
+    def replan(self, q_start: np.ndarray, qdot_start: np.ndarray | None = None, *,
+               gamma: float = REPLAN_GAMMA) -> "DoubleStance":
+        """The path re-planned to start at ``q_start`` (rad), and with ``qdot_start`` (rad/s) also at those rates
+        (``alpha_1 = alpha_0 + T qdot / M``, validate's ``refit``); same order, duration and exit point."""
+        from ..control.fit import fit_eq9, trapezoid_weights
+
+        M, T = self.order, self.duration_s
+        n = max(M + 2, int(round(T * SAMPLE_RATE_HZ)) + 1)
+        s = np.linspace(0.0, 1.0, n)
+        q0 = np.asarray(q_start, dtype=float)[:7]
+        fixed = None if qdot_start is None else {1: q0 + T / M * np.asarray(qdot_start, dtype=float)[:7]}
+        fit = fit_eq9(s, bezier_eval(self.alpha, s), order=M, gamma=gamma, weights=trapezoid_weights(s),
+                      fix_start=q0, fix_end=True, fixed=fixed)
+        return DoubleStance(fit.alpha, T, name=self.name)
+
+
+
+def _q9(q_a) -> np.ndarray:
+    q = np.zeros(9)
+    q[:7] = np.asarray(q_a, dtype=float)[:7]
+    return q
+
+
+@dataclass(frozen=True)
+class DoubleStanceLaw:
+    """The double stance's closed loop (validate's options, ``/model/params``).
+
+    Parameters
+    ----------
+    torque_weights : ndarray, shape (6,), optional
+        Weights of the torque regularization, 1/(N*m)^2 (validate's ``ds_torque_weights``: 1 / RMS
+        single-stance torque^2 per joint pair); default 1/(100 N*m)^2 on every joint.
+    damping : float, default 1.0
+        Scale of the regularization (validate's ``ds_damping``).
+    kp, kd : float, default 400, 40
+        Output gains, 1/s^2 and 1/s.
+    dt : float, default 4e-3
+        Integration step, s.
+    mu_s : float, default 0.8
+        Static friction of both feet.
+    replan : bool, default False
+        Re-fit the path through the post-impact state first (module docstring).
+    """
+
+    torque_weights: np.ndarray | None = None
+    damping: float = 1.0
+    kp: float = 400.0
+    kd: float = 40.0
+    dt: float = 4e-3
+    mu_s: float = 0.8
+    replan: bool = False
+
+    def __post_init__(self):
+        w = np.full(6, 1e-4) if self.torque_weights is None else np.asarray(self.torque_weights,
+                                                                           dtype=float).reshape(-1)
+        if w.shape != (6,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
+            raise HzdError(f"torque_weights: expected 6 positive weights, got {self.torque_weights!r}.")
+        w.flags.writeable = False
+        object.__setattr__(self, "torque_weights", w)
+        for name in ("damping", "kp", "kd", "dt", "mu_s"):
+            v = float(getattr(self, name))
+            if not (np.isfinite(v) and v > 0):
+                raise HzdError(f"{name}: expected a positive number, got {getattr(self, name)!r}.")
+            object.__setattr__(self, name, v)
+
+    def replace(self, **changes) -> "DoubleStanceLaw":
+        """A copy with some fields changed."""
+        return DoubleStanceLaw(**{**self.__dict__, **changes})
+
+
+@dataclass(frozen=True)
+class DoubleStanceStep:
+    """Heel strike and closed-loop double stance from one pre-impact state.
+
+    Attributes
+    ----------
+    valid : bool
+        The heel strike is a valid impact of the model and the double stance completed (its torque
+        law found admissible contact forces throughout).
+    message : str
+    q_exit, qdot_exit : ndarray, shape (7,)
+        Toe-off state (rad, rad/s), labels of the next single stance.
+    xi2_exit : float
+        ``D_s[0, :7] qdot_exit``, kg*m^2/s.
+    exit_error : float
+        Largest ``|q_exit - recorded exit|``, rad.
+    tau_imp : ndarray, shape (6,)
+        Impulsive joint torques at the heel strike, N*m*s (zero unless the trailing foot had to be held
+        on the floor).
+    impulses : ndarray, shape (4,)
+        ``[dF_x, dF_n]`` of the trailing then the leading foot, N*s.
+    fn_min : ndarray, shape (2,)
+        Least normal force of the trailing and the leading foot in the double stance, N.
+    """
+
+    valid: bool
+    message: str
+    q_exit: np.ndarray
+    qdot_exit: np.ndarray
+    xi2_exit: float
+    exit_error: float
+    tau_imp: np.ndarray
+    impulses: np.ndarray
+    fn_min: np.ndarray
+
+
+def _strike(q9, qd9, p, *, mu_s):
+    """4-row heel strike (both feet stick, relabelled to the leading foot), holding the trailing foot down."""
+    imp = _m.impact_map(q9, qd9, p, mu=mu_s, mu_s=mu_s, leading="stick", trailing="stick", relabel=True)
+    tau = np.zeros(6)
+    if not imp.valid and imp.impulses[1] < 0:
+        B = imp.impulse_map[0:2, 9:]  # the trailing foot's (dF_x, dF_n) per unit impulsive joint torque
+        tau = -np.linalg.pinv(B) @ np.asarray(imp.impulses[0:2], dtype=float)
+        imp = _m.impact_map(q9, qd9, p, mu=mu_s, mu_s=mu_s, tau_imp=tau, leading="stick", trailing="stick",
+                            relabel=True)
+    return imp, tau
+
+
+def double_stance_step(q9_minus: np.ndarray, qd9_minus: np.ndarray, ds: DoubleStance, p: BipedParams, *,
+                       law: DoubleStanceLaw | None = None) -> DoubleStanceStep:
+    """Heel strike with both feet sticking, then the closed-loop double stance ``ds`` (module docstring).
+
+    Parameters
+    ----------
+    q9_minus, qd9_minus : ndarray, shape (9,)
+        Pre-impact state (rad, m; rad/s, m/s) in the labels of the single stance that ends; the
+        swing foot touches the floor.
+    ds : DoubleStance
+        Recorded double stance (labels of the next single stance: the touching-down foot is the stance).
+    p : BipedParams
+        Model parameters.
+    law : DoubleStanceLaw, optional
+        The closed loop; default :class:`DoubleStanceLaw` ().
+
+    Returns
+    -------
+    DoubleStanceStep
+    """
+    from ..control.constraints import DEFAULT_C, VirtualConstraint
+    from ..control.controllers import Gains
+    from ..control.hybrid import HybridOptions, PhaseSpec, simulate_hybrid
+    from ..errors import ParameterError
+
+    law = DoubleStanceLaw() if law is None else law
+    imp, tau = _strike(np.asarray(q9_minus, float), np.asarray(qd9_minus, float), p, mu_s=law.mu_s)
+    problems = [] if imp.valid else [f"heel strike: {imp.message}"]
+    path = ds.replan(imp.q_plus, imp.qdot_plus) if law.replan else ds
+    name = ds.name or "S2"
+    vc = VirtualConstraint(H0=np.eye(7), c=DEFAULT_C, alpha=path.alpha, theta_plus=0.0, theta_minus=ds.duration_s,
+                           phase=name, mode="S2", parametrization="time", alpha_all=path.alpha)
+    spec = PhaseSpec(name=name, kind="S2", mode="S2", t_start=0.0, t_end=ds.duration_s, stance_side="left",
+                     constraint=vc, q0=imp.q_plus, qdot0=imp.qdot_plus, law="qp", torque_weights=law.torque_weights,
+                     damping=law.damping, unload_swing=True)
+    opts = HybridOptions(gains=Gains(law.kp, law.kd), dt=law.dt, mu_s=law.mu_s, restart=False)
+    nan7 = np.full(7, np.nan)
+    try:
+        res = simulate_hybrid([spec], p, options=opts)
+    except (ParameterError, np.linalg.LinAlgError) as e:
+        problems.append(f"double stance {name!r}: the closed loop did not run: {e}")
+        return DoubleStanceStep(False, "; ".join(problems), nan7, nan7, np.nan, np.nan, tau,
+                                np.asarray(imp.impulses), np.full(2, np.nan))
+    rec = res.phases[0]
+    if rec.status != "ok":
+        problems.append(f"double stance {name!r}: {rec.failure or rec.status} (at {rec.completed_fraction:.0%} of it)")
+    q_e, qd_e = res.q[-1], res.qdot[-1]
+    return DoubleStanceStep(
+        valid=not problems, message="; ".join(problems) if problems else "ok", q_exit=q_e[:7].copy(),
+        qdot_exit=qd_e[:7].copy(), xi2_exit=float(_m.mass_matrix(q_e, p)[0, :7] @ qd_e[:7]),
+        exit_error=float(np.max(np.abs(q_e[:7] - ds.exit_state[0]))), tau_imp=tau,
+        impulses=np.asarray(imp.impulses), fn_min=np.array([np.min(res.forces[:, 3]), np.min(res.forces[:, 1])]))
+
+
+def single_stance_from(zd: NonslipZeroDynamics, step: DoubleStanceStep) -> tuple[bool, float, float, float]:
+    """The single stance after a double stance: ``(completed, theta_e, theta_end, xi2-)`` (closed form from
+    ``theta_e = c q_exit`` with ``zeta = xi2_exit^2 / 2``; ``xi2-`` NaN if it does not complete)."""
+    g = zd.gait
+    sign = float(np.sign(zd.I_minus) * np.sign(g.delta_theta))
+    if not (np.all(np.isfinite(step.q_exit)) and np.sign(step.xi2_exit) == sign):
+        return False, float("nan"), float("nan"), float("nan")
+    th_e = float(g.c @ step.q_exit)
+    done, th_end, z_end = zd.phase_end(0.5 * step.xi2_exit**2, th_e)
+    return bool(done), th_e, float(th_end), float(sign * np.sqrt(2.0 * z_end)) if done else float("nan")
+
+
+def poincare_map_ds(gait: Gait, ds: DoubleStance, p: BipedParams, *, mu: float,
+                    zd: NonslipZeroDynamics | None = None, law: DoubleStanceLaw | None = None,
+                    xi2_range=(0.4, 2.0), n_grid: int = 9, n_bisect: int = 6) -> PoincareResult:
+    """Poincaré map of walking through its recorded double stance: ``S1 -> strike -> S2 -> toe-off -> S1``.
+
+    Parameters
+    ----------
+    gait : Gait
+        Single-stance constraints from the double stance's recorded exit configuration
+        (``theta+ = c q_e``, ``alpha_0 = H0 q_e``) to the model's touchdown.
+    ds : DoubleStance
+        The double stance between two steps of ``gait``.
+    p : BipedParams
+        Model parameters.
+    mu : float
+        Floor friction of the single stance's force check.
+    zd : NonslipZeroDynamics, optional
+        Tables of ``gait``.
+    law : DoubleStanceLaw, optional
+        The double stance's closed loop; default :class:`DoubleStanceLaw` ().
+    xi2_range : (float, float), default (0.4, 2.0)
+        Where the fixed point is bracketed and the invariant region searched, in multiples of the
+        recorded toe-off ``|xi2|``.
+    n_grid : int, default 9
+        Points of the geometric grid on ``xi2_range``.
+    n_bisect : int, default 6
+        Bisection steps at each end of the invariant region (``2^-6`` of a grid cell, about 0.3 %).
+
+    Returns
+    -------
+    PoincareResult
+        ``model = "double stance"``; ``delta = xi2_e / xi2-`` at the fixed point (strike and double
+        stance together); ``F_minus``, ``V_minus``, ``V_max`` are the single stance's from ``theta+``;
+        ``multiplier`` is ``d xi2-' / d xi2-`` (central differences, step ``1e-3 |xi2*|``); ``step_time``
+        is single plus double stance; ``tau_gain`` the strike's impulsive torques per rad/s of
+        ``thetadot-``; ``eta_plus`` the largest ``|eta2|`` at toe-off per rad/s of ``thetadot``;
+        ``invariant_region_zeta_min`` / ``_max`` the ends of the interval of ``zeta-`` around the
+        fixed point whose strike, double stance and single stance are admissible and complete
+        (``0`` / ``inf`` where the grid ends inside it). ``stable`` is ``|multiplier| < 1`` with an
+        admissible fixed point.
+    """
+    zd = NonslipZeroDynamics(gait, p) if zd is None else zd
+    law = DoubleStanceLaw() if law is None else law
+    sign = float(np.sign(zd.I_minus) * np.sign(gait.delta_theta))  # sign of forward xi2
+    I_m = zd.I_minus
+    q9m = _q9(gait.q(gait.theta_minus))
+    w = _q9(gait.dq(gait.theta_minus))
+    cache: dict = {}
+
+    def step(xi2m: float):
+        key = float(xi2m)
+        if key not in cache:
+            st = double_stance_step(q9m, w * (key / I_m), ds, p, law=law)
+            done, th_e, _, nxt = single_stance_from(zd, st)
+            cache[key] = (nxt if st.valid else np.nan, st, th_e, bool(done and st.valid))
+        return cache[key]
+
+    q_e, qd_e = ds.exit_state
+    xi2_rec = abs(float(_m.mass_matrix(_q9(q_e), p)[0, :7] @ qd_e))
+    if not xi2_rec > 0:
+        raise HzdError(f"double stance {ds.name!r}: the recorded toe-off has no angular momentum about the "
+                       "stance contact")
+    mags = xi2_rec * np.geomspace(xi2_range[0], xi2_range[1], int(n_grid))
+    vals = [step(sign * a) for a in mags]
+    msgs = []
+    xi2_star = np.nan
+    for k in range(len(mags) - 1):
+        x0, x1 = sign * mags[k], sign * mags[k + 1]
+        n0, n1 = vals[k][0], vals[k + 1][0]
+        if np.isfinite(n0) and np.isfinite(n1) and (n0 - x0) * (n1 - x1) <= 0:
+            xi2_star = brentq(lambda x: step(x)[0] - x, x0, x1, xtol=1e-8 * xi2_rec, rtol=1e-10)
+            break
+    exists = bool(np.isfinite(xi2_star))
+    mult = delta = step_time = z_star = thd = eta = np.nan
+    grf_ok = False
+    tau_gain = np.full(6, np.nan)
+    zmin = zmax = np.nan
+    if exists:
+        _, st, th_e, _ = step(xi2_star)
+        h = 1e-3 * abs(xi2_star)
+        mult = (step(xi2_star + h)[0] - step(xi2_star - h)[0]) / (2 * h)
+        delta = st.xi2_exit / xi2_star
+        z_star = 0.5 * xi2_star**2
+        thd = xi2_star / I_m
+        tau_gain = st.tau_imp / abs(thd)
+        th = np.linspace(th_e, gait.theta_minus, 801)
+        z = zd.zeta_from(th, th_e, 0.5 * st.xi2_exit**2)
+        thdot = np.sqrt(2 * np.maximum(z, 1e-300)) / np.abs(zd.terms(th)[0])
+        step_time = float(abs(trapezoid(1.0 / thdot, th))) + ds.duration_s
+        fx, fn = zd.ground_reaction(th, z)
+        grf_ok = bool(np.all(fn > 0) and np.all(np.abs(fx) <= law.mu_s * fn))
+        eta = float(np.max(np.abs(gait.eta(st.q_exit, st.qdot_exit)[1])) / max(abs(float(gait.c @ st.qdot_exit)),
+                                                                               1e-12))
+        if not grf_ok:
+            msgs.append(f"the fixed-point single stance violates F_n > 0 or the friction cone (min F_n "
+                        f"{fn.min():.4g} N, max |F_x|/F_n {np.max(np.abs(fx) / np.maximum(fn, 1e-9)):.3g} vs mu_s "
+                        f"{law.mu_s:.3g})")
+        if not abs(mult) < 1.0:
+            msgs.append(f"the fixed point is unstable (|d xi2-'/d xi2-| = {abs(mult):.4g} >= 1)")
+        ok = [v[3] for v in vals]
+        k = int(np.argmin(np.abs(mags - abs(xi2_star))))
+        lo, hi = k, k
+        while lo > 0 and ok[lo - 1]:
+            lo -= 1
+        while hi < len(ok) - 1 and ok[hi + 1]:
+            hi += 1
+
+        def edge(a_ok, a_bad):
+            for _ in range(int(n_bisect)):
+                m = 0.5 * (a_ok + a_bad)
+                a_ok, a_bad = (m, a_bad) if step(sign * m)[3] else (a_ok, m)
+            return a_ok
+
+        a_lo = 0.0 if lo == 0 else edge(mags[lo], mags[lo - 1])
+        a_hi = np.inf if hi == len(ok) - 1 else edge(mags[hi], mags[hi + 1])
+        zmin, zmax = 0.5 * a_lo**2, 0.5 * a_hi**2
+    else:
+        done = [v for v in vals if np.isfinite(v[0])]
+        trend = ""
+        if done:
+            r = [abs(v[0]) / abs(sign * a) for v, a in zip(vals, mags) if np.isfinite(v[0])]
+            trend = f"; |xi2-'| / |xi2-| = {min(r):.3f}-{max(r):.3f} where the step completes"
+        msgs.append("no fixed point of the map through the double stance for |xi2-| within "
+                    f"{xi2_range[0]:g}-{xi2_range[1]:g} times the recorded toe-off ({xi2_rec:.4g} kg*m^2/s)" + trend)
+    stable = bool(exists and abs(mult) < 1.0)
+    return PoincareResult(
+        delta=float(delta), F_minus=zd.F_minus, V_minus=zd.V_minus, V_max=zd.V_max, fixed_point_zeta=float(z_star),
+        fixed_point_xi2=float(xi2_star), multiplier=float(mult), stable=stable, exists=exists,
+        invariant_region_zeta_min=float(zmin), fixed_point_thetadot=float(thd), step_time=float(step_time),
+        grf_ok=grf_ok, tau_gain=np.asarray(tau_gain, dtype=float), eta_plus=float(eta),
+        success=bool(stable and grf_ok),
+        message="; ".join(msgs) if msgs else "stable period-one gait through the recorded double stance",
+        model="double stance", invariant_region_zeta_max=float(zmax), double_stance=ds.name)

@@ -1,0 +1,180 @@
+"""The Poincaré map through the recorded double stance (slippipe.hzd.double_stance).
+
+The gaits are built from the truth of the committed simulated walk (raw/sub-sim01: the closed-loop model's
+own trajectories at 100 Hz, no markers, no ingest), so the tests check the map, not the pipeline.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from slippipe import model as _m
+from slippipe.control.fit import fit_eq9, trapezoid_weights
+from slippipe.hzd.double_stance import (DoubleStance, DoubleStanceLaw, double_stance_step, poincare_map_ds,
+                                        single_stance_from)
+from slippipe.hzd.gait import Gait, HzdError
+from slippipe.hzd.nonslip import NonslipZeroDynamics
+from slippipe.model import BipedParams
+from slippipe.stages import hzd as H
+
+TRUTH = (Path(__file__).resolve().parents[1] / "raw" / "sub-sim01" / "ses-01" / "motion"
+         / "sub-sim01_ses-01_task-walk_run-01_truth.json")
+
+pytestmark = pytest.mark.skipif(not TRUTH.exists(), reason="the simulated walk is not in raw/")
+
+
+def _steps():
+    """``(p, [(DoubleStance, Gait, t_ds0, t_ss0, t_ss1)])``: each recorded double stance and the single stance after it."""
+    d = json.loads(TRUTH.read_text())
+    p = BipedParams.from_dict(d["model_parameters"])
+    f = d["frames"]
+    t, q = np.array(f["time_s"]), np.array(f["q_rad"])
+    key = np.array([f"{m}/{s}" for m, s in zip(f["mode"], f["stance_side"])])
+    cut = np.r_[0, np.nonzero(key[1:] != key[:-1])[0] + 1, key.size]
+    runs = list(zip(key[cut[:-1]], cut[:-1], cut[1:]))
+    out = []
+    for (kp, a0, _), (k, a, b) in zip(runs[:-1], runs[1:]):
+        if not (kp.startswith("S2") and k.startswith("S1")) or b - a < 12 or a0 == 0:
+            continue
+        tt = t[a0:a + 1]  # the double stance and its exit sample (the first single-stance frame)
+        s = (tt - tt[0]) / (tt[-1] - tt[0])
+        fit = fit_eq9(s, q[a0:a + 1], order=7, gamma=3e-5, weights=trapezoid_weights(s))
+        ds = DoubleStance(fit.alpha, float(tt[-1] - tt[0]), name=f"S2@{tt[0]:.2f}")
+        g = Gait.fit(-q[a:b, 0], q[a:b, 1:7], order=9, name=f"S1@{t[a]:.2f}")
+        g = H._touchdown(g, p, [])
+        g, _ = H._positions_invariant(g, ds.exit_state[0])
+        out.append((ds, g, float(t[a0]), float(t[a]), float(t[b])))
+    return p, out
+
+
+@pytest.fixture(scope="module")
+def walk():
+    return _steps()
+
+
+@pytest.fixture(scope="module")
+def first_map(walk):
+    p, steps = walk
+    ds, g, *_ = steps[0]
+    return p, ds, g, poincare_map_ds(g, ds, p, mu=0.8)
+
+
+def test_replan_starts_where_asked_and_keeps_the_exit(walk):
+    _, steps = walk
+    ds = steps[0][0]
+    q0 = ds.state(0.0)[0] + 0.01
+    plan = ds.replan(q0)
+    assert plan.order == ds.order and plan.duration_s == ds.duration_s
+    np.testing.assert_allclose(plan.state(0.0)[0], q0, atol=1e-12)
+    np.testing.assert_allclose(plan.exit_state[0], ds.exit_state[0], atol=1e-12)
+    # beyond the first fifth the path stays within a third of the 0.01 rad shift of the recorded one (Eq. 9 least
+    # squares on its 15 samples; measured 0.0022 rad); re-planned through the recorded start state it is the
+    # recorded path up to the Eq. 9 smoothing (gamma 3e-5 on 15 samples: measured 0.0032 rad, 0.19 deg)
+    err = max(np.max(np.abs(plan.state(v)[0] - ds.state(v)[0])) for v in np.linspace(0.2, 1.0, 17))
+    assert err < 0.0033, err
+    same = ds.replan(*ds.state(0.0))
+    assert max(np.max(np.abs(same.state(v)[0] - ds.state(v)[0])) for v in np.linspace(0, 1, 21)) < 0.005
+
+
+def test_fixed_point_maps_to_itself(first_map):
+    """``P(xi2*) = xi2*`` with the step recomputed by the public functions, and the multiplier by a ten times
+    wider central difference. The map is only piecewise smooth (the double stance's least-squares law changes
+    its active contact constraints), so the two differences agree to 0.05, not to the step's O(h^2)
+    (measured: -0.172 with h = 1e-3 |xi2*|, -0.135 with 1e-2)."""
+    p, ds, g, r = first_map
+    assert r.model == "double stance" and r.exists and r.double_stance == ds.name
+    zd = NonslipZeroDynamics(g, p)
+    law = DoubleStanceLaw()
+
+    def P(x):
+        q9 = np.zeros(9)
+        qd9 = np.zeros(9)
+        q9[:7] = g.q(g.theta_minus)
+        qd9[:7] = g.dq(g.theta_minus) * (x / zd.I_minus)
+        st = double_stance_step(q9, qd9, ds, p, law=law)
+        assert st.valid, st.message
+        done, _, _, nxt = single_stance_from(zd, st)
+        assert done
+        return nxt
+
+    x = r.fixed_point_xi2
+    assert abs(P(x) - x) <= 1e-6 * abs(x)
+    h = 1e-2 * abs(x)
+    assert abs((P(x + h) - P(x - h)) / (2 * h) - r.multiplier) < 0.05
+    assert r.stable == (abs(r.multiplier) < 1.0)
+    # the invariant region contains the fixed point; the step time is single plus double stance
+    assert r.invariant_region_zeta_min < r.fixed_point_zeta < r.invariant_region_zeta_max
+    assert r.step_time > ds.duration_s
+
+
+def test_single_stance_after_toe_off_matches_the_ode(first_map):
+    """The closed form (tabulated F, V) against ``solve_ivp`` of the 2-D zero dynamics from the model's terms."""
+    p, ds, g, r = first_map
+    zd = NonslipZeroDynamics(g, p)
+    q9 = np.zeros(9)
+    qd9 = np.zeros(9)
+    q9[:7] = g.q(g.theta_minus)
+    qd9[:7] = g.dq(g.theta_minus) * (r.fixed_point_xi2 / zd.I_minus)
+    st = double_stance_step(q9, qd9, ds, p)
+    done, th_e, th_end, xi2_closed = single_stance_from(zd, st)
+    assert done and th_end == pytest.approx(g.theta_minus)
+
+    def end(t, x):
+        return x[0] - g.theta_minus
+    end.terminal = True
+    sol = solve_ivp(zd.rhs_direct, (0.0, 3.0), [th_e, st.xi2_exit], events=end, rtol=1e-10, atol=1e-10)
+    assert sol.status == 1
+    assert sol.y_events[0][0][1] == pytest.approx(xi2_closed, rel=2e-4)
+
+
+def test_strike_keeps_the_trailing_foot_down(first_map):
+    p, ds, g, r = first_map
+    zd = NonslipZeroDynamics(g, p)
+    q9 = np.zeros(9)
+    qd9 = np.zeros(9)
+    q9[:7] = g.q(g.theta_minus)
+    qd9[:7] = g.dq(g.theta_minus) * (r.fixed_point_xi2 / zd.I_minus)
+    st = double_stance_step(q9, qd9, ds, p)
+    assert st.impulses[1] >= -1e-9 and st.impulses[3] > 0  # trailing, leading normal impulses (N*s)
+    # the trailing foot unloads to toe-off (validate's cap) and the leading foot carries the body
+    assert st.fn_min[0] >= -1e-6 and st.fn_min[1] >= -1e-6
+    assert np.all(np.isfinite(st.q_exit)) and st.exit_error < 0.05
+
+
+def test_law_options_are_checked():
+    with pytest.raises(HzdError, match="torque_weights"):
+        DoubleStanceLaw(torque_weights=[1.0, 2.0])
+    with pytest.raises(HzdError, match="damping"):
+        DoubleStanceLaw(damping=0.0)
+    with pytest.raises(HzdError, match="alpha"):
+        DoubleStance(np.zeros((6, 5)), 0.1)
+
+
+@pytest.mark.slow  # about 20 s: the map on every step of the simulated walk
+def test_every_step_of_the_exact_walk(walk):
+    """On the model's own walk (truth trajectories) the map through the double stance is computed on every step
+    and finds the truth's stable gait on most; the paper's impact map is singular on all of them (measured
+    2026-12-15: stable on 3 of 5 steps, multipliers -0.29 to 1.23; impact map: I(theta) changes sign on 5 of 5)."""
+    from slippipe.hzd.poincare import poincare_map
+
+    p, steps = walk
+    assert len(steps) >= 5
+    stable = 0
+    singular = 0
+    for ds, g, t_ds, t_ss, t_next in steps:
+        r = poincare_map_ds(g, ds, p, mu=0.8)
+        stable += bool(r.stable)
+        if r.stable:  # a stable fixed point is a step of about the recorded length
+            assert 0.8 < r.step_time / (t_next - t_ds) < 1.2, (g.name, r.step_time, t_next - t_ds)
+        try:
+            gi, _, _ = H._invariant(g, p, previous=None, leading="stick", mu=0.8, problems=[], trailing="auto")
+            poincare_map(gi, p, mu=0.8, trailing="auto")
+        except HzdError as e:
+            singular += "changes sign" in str(e)
+    assert stable >= 3, stable
+    assert singular == len(steps)
