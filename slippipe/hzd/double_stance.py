@@ -44,9 +44,10 @@ The verdict depends on how the double stance absorbs the heel strike. With
 ``replan=True`` the path is first re-fitted through the post-impact state
 (``alpha_0``, ``alpha_1`` tied to it, validate's ``refit``), so the entry
 rates persist through the phase instead of decaying with the output dynamics.
-On the simulated slip trial sub-sim02 that turns a stable fixed point
-(multiplier 0.8) into a map without one: every step is 1-3 % slower than the
-one before. The hzd stage runs both and flags a verdict that differs.
+On the simulated slip trial sub-sim02 that turns the stable fixed point
+(multiplier 0.51, step 0.56 s) into an unstable one (1.12, 0.65 s); on the
+simulated walk sub-sim01 both are stable (0.54 and -0.04). The hzd stage runs
+both and flags a verdict that differs (measured 2026-12-15).
 """
 
 from __future__ import annotations

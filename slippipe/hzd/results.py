@@ -141,6 +141,11 @@ class HzdResult:
                 "crosscheck_map_fixed_point_xi2": float(other.fixed_point_xi2),
                 "crosscheck_map_fixed_point_xi2_unit": "kg*m^2/s", "crosscheck_map_multiplier": float(other.multiplier),
                 "crosscheck_map_step_time_s": float(other.step_time), "crosscheck_map_message": other.message})
+        rp = info.get("crosscheck_replan")
+        if rp is not None:  # the map through the double stance with the strike absorbed the other way
+            attrs.update({"crosscheck_replan_stable": bool(rp.stable), "crosscheck_replan_multiplier": float(rp.multiplier),
+                          "crosscheck_replan_fixed_point_xi2": float(rp.fixed_point_xi2),
+                          "crosscheck_replan_message": rp.message})
         items: dict = {}
         if self.measured is not None or self.predicted is not None:
             items["portrait"] = Group({

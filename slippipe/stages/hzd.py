@@ -560,6 +560,21 @@ def analyze(phases, p: BipedParams, params: HzdParams, *, measured=None, problem
             info["verdict_robust"] = False
             problems.append(f"hzd: verdict not robust: the map {per.model!r} gives stable = {bool(per.stable)}, the "
                             f"map {other_map.model!r} gives stable = {bool(other_map.stable)} ({other_map.message})")
+        # the double stance's other way of absorbing the heel strike (re-planned through the post-impact state,
+        # validate's refit, or tracked from it): the map through the double stance must not hinge on it
+        from ..hzd.double_stance import DoubleStanceLaw
+
+        law = ds_law if ds_law is not None else DoubleStanceLaw()
+        alt_ds = double_stance_map(phases[i_n], p, constraints, mu=params.mu_floor,
+                                   law=law.replace(replan=not law.replan), problems=[])
+        if alt_ds is not None:
+            info["crosscheck_replan"] = alt_ds[0]
+            if bool(alt_ds[0].stable) != bool(ds_map[0].stable):
+                info["verdict_robust"] = False
+                how = "re-planned through the post-impact state" if not law.replan else "tracked from it"
+                problems.append(f"hzd: verdict not robust: with the double stance {how} the map through it gives "
+                                f"stable = {bool(alt_ds[0].stable)} ({alt_ds[0].message}); the double stance's "
+                                "controller decides, not the data")
     return HzdResult(per, recovery, measured, predicted, sweep, success=True, message=msg,
                      problems=tuple(problems), chain_info=info, chain=chain if s3 else None)
 
