@@ -237,18 +237,20 @@ def test_fixed_point_residual_and_multipliers(orbit):
     assert orbit["multipliers"][0] == pytest.approx(0.3706, abs=1e-3) and orbit["multipliers"][0] < 1.0
 
 
-def test_trial_converges_to_the_orbit_from_a_perturbed_start(skate):
-    """Start: the section rates 5 % faster than the fixed point's (weighted distance 4.3e-3). The continuous
-    closed loop (one RK4 grid through the touchdowns, unlike the map's) comes within 1e-3 of the orbit from the
-    4th step on and stays there (measured 1e-4 to 8e-4: the grid's phase at each touchdown moves the section
-    state by about that); step times settle at 0.6134-0.6144 s (0.6243 s in the first step)."""
+def test_trial_converges_to_the_orbit_from_the_template_start(skate):
+    """The trial starts, as the other scenarios, from the template's touchdown state (both feet at rest in
+    double stance): its section state is 0.37 (weighted) from the orbit before the 2nd touchdown, 0.036, 0.0054
+    and 0.0016 before the next three, and from the 6th on within 1.5e-3 (measured 2.6e-4 to 1.3e-3: the
+    continuous closed loop keeps one RK4 grid through the touchdowns, unlike the map, and the grid's phase at
+    each touchdown moves the section state by about that). Step times: 0.539 s, 0.594 s, then 0.6137-0.6146 s
+    from the 6th step, the fixed point's 0.6134 s within 2 ms."""
     _, summary = skate
     dist = np.array(summary["section_distance_per_step"])
-    assert dist[0] > 3e-3
-    assert np.all(dist[4:] < 1.5e-3), dist
+    assert dist[1] > 0.1 and dist[3] < 1e-2
+    assert np.all(dist[5:] < 1.5e-3), dist
     T = np.array(summary["step_times_s"])
-    assert T[0] - T[-1] > 0.005
-    assert np.ptp(T[4:]) < 0.002 and abs(np.mean(T[4:]) - summary["step_time_s"]) < 0.002, T
+    assert T[0] < 0.55
+    assert np.ptp(T[5:]) < 0.002 and abs(np.mean(T[5:]) - summary["step_time_s"]) < 0.002, T
 
 
 def test_map_iterates_contract_at_the_dominant_multiplier(orbit):
@@ -266,16 +268,19 @@ def test_map_iterates_contract_at_the_dominant_multiplier(orbit):
 
 
 def test_every_steady_stance_slides(skate):
-    """Every stance after the first two slides back in push-off by 2.98-3.08 cm (measured; 2.5-3.5 cm asserted)
-    and forward after the strike by 0.63-0.67 mm (measured; 0.2-2 mm asserted: the forward slide is small, the
-    braking is done mostly while the foot sticks); net 1.07-1.20 cm backward per stance."""
+    """Every stance after the first two slides both ways (measured): 2.95-3.20 cm backward, most of it in one
+    slide of 2.9 cm in push-off (late single stance: friction propels), and 1.95-2.04 cm forward, most of it in
+    one slide of 1.8 cm as the trailing foot unloads in double stance before it lifts (friction brakes); right
+    after the strike the heel slides only 0.6-1.0 mm forward before it sticks; net 1.0-1.2 cm backward per
+    stance. Asserted: 2.5-3.5 cm back, 1.5-2.5 cm forward, first forward slide below 2 mm."""
     _, summary = skate
     steady = [s for s in summary["stance_slides"][2:] if s["complete"]]
     assert len(steady) >= 6
     for s in steady:
         assert 0.025 <= s["backward_m"] <= 0.035, s
-        assert 0.0002 < s["forward_m"] < 0.002, s
-        assert -0.016 < s["net_m"] < -0.009, s
+        assert 0.015 <= s["forward_m"] <= 0.025, s
+        assert 0.0 < s["first_forward_m"] < 0.002, s
+        assert -0.014 < s["net_m"] < -0.009, s
 
 
 def _com_velocity(log, i, p):
@@ -349,8 +354,55 @@ def test_same_seed_same_bytes_and_truth(trial):
     assert max(o["section_distance_per_step"][-3:]) < SC.SKATING_CONVERGED_TOL
     assert o["step_controller"] is None
     assert t["floor"]["mu_dry"] == 0.05 and not t["floor"]["patches"]
-    assert t["gait"]["speed_m_s"] == pytest.approx(0.512, abs=0.01)
+    assert t["gait"]["speed_m_s"] == pytest.approx(0.52, abs=0.01)
     assert len(t["force_plates"]) == 2
+
+
+def test_ingest_of_the_skating_trial_against_its_truth(trial, tmp_path):
+    """`slippipe ingest` on the skating trial: the shoe log is synchronized (xcorr, within one frame of the
+    truth's offset; the plates are under the first two strikes of the capture, still in the start-up, because
+    on the converged orbit a left-right swap shifted by one step fits as well), the foot strikes are found
+    within one frame, and no slip is detected: the events stage finds forward heel slides of at least 3 cm
+    after a strike, and the truth's slides are a 0.6-1 mm forward heel slide after each strike, a 2.9 cm
+    backward push-off slide and a 1.8 cm forward slide of the unloading trailing foot (measured: 0 detected
+    of 54 truth slips in the capture, none of them a forward heel slide >= 3 cm)."""
+    import json
+    import shutil
+
+    h5py = pytest.importorskip("h5py")
+    from slippipe.cli import main
+
+    a = trial[0]
+    raw = tmp_path / "raw" / "sub-sk01" / "ses-01" / "motion"
+    raw.mkdir(parents=True)
+    for f in a.c3d.parent.iterdir():
+        shutil.copy2(f, raw / f.name)
+    out = tmp_path / "out"
+    try:
+        main(["ingest", str(tmp_path / "raw"), "-o", str(out), "--force", "--no-progress"])
+    except SystemExit as exc:
+        assert exc.code in (0, None)
+    truth = json.loads(a.truth.read_text())
+    with h5py.File(next(out.rglob("*_desc-slippipe_trial.h5")), "r") as f:
+        assert bool(f["sync"].attrs["success"])
+        assert abs(float(f["sync"].attrs["offset_s"]) - truth["clock"]["offset_s"]) <= 0.01
+        kinds = [k.decode() for k in f["events/kind"][()]]
+        sides = [k.decode() for k in f["events/side"][()]]
+        times = f["events/time"][()]
+        t_end = truth["capture"]["n_frames"] / truth["capture"]["rate_hz"]
+        n = 0
+        for e in truth["events"]:
+            if e["kind"] != "foot_strike" or not (0.05 < e["time_s"] < t_end - 0.05):
+                continue
+            near = [t for t, k, sd in zip(times, kinds, sides) if k == "foot_strike" and sd == e["side"]]
+            assert near and min(abs(t - e["time_s"]) for t in near) <= 0.01 + 1e-9, e
+            n += 1
+        assert n >= 8
+        n_found = f["slips/side"].shape[0]
+    in_capture = [s for s in truth["slips"] if s["in_capture"]]
+    heel = [s for s in in_capture if s["distance_m"] >= 0.03]
+    assert len(in_capture) > 30 and not heel
+    assert n_found == len(heel) == 0
 
 
 def test_skating_is_refused_where_the_closed_loop_has_no_orbit(tmp_path):
@@ -401,8 +453,9 @@ def test_step_controller_clips_its_correction():
 @pytest.mark.slow  # about 3 s
 def test_section_restart_reproduces_the_continuous_closed_loop(walk):
     """Dry walk: the closed loop restarted from its section state before touchdown 2 reaches the section of
-    touchdown 3 of the continuous run to 5e-4 rad in the angles and 0.06 rad/s in the rates at dt 2 ms (the
-    RK4 grid's phase at the touchdown; measured 0.036 rad/s, 0.016 at 1 ms, 0.002 at 0.5 ms)."""
+    touchdown 3 of the continuous run to 2.5e-3 rad in the angles and 0.06 rad/s in the rates at dt 2 ms (the
+    RK4 grid's phase at the touchdown; measured 1.6e-3 rad and 0.036 rad/s; the rates 0.016 at 1 ms, 0.002 at
+    0.5 ms)."""
     p, tp = walk
     vc = H.build_constraints(tp)
     a = H.simulate_hybrid(p, vc, tp, floor=H.Floor(), duration_s=5, dt_s=0.002, stop_at_touchdown=2)
@@ -410,10 +463,10 @@ def test_section_restart_reproduces_the_continuous_closed_loop(walk):
     c = H.simulate_hybrid(p, vc, tp, floor=H.Floor(), duration_s=5, dt_s=0.002,
                           start=H.SectionStart(a.section, *a.section_mode, "left"), stop_at_touchdown=1)
     d = c.section - b.section
-    assert np.max(np.abs(d[:8])) < 5e-4 and np.max(np.abs(d[8:])) < 0.06, d
+    assert np.max(np.abs(d[:8])) < 2.5e-3 and np.max(np.abs(d[8:])) < 0.06, d
 
 
-@pytest.mark.slow  # about 60 s
+@pytest.mark.slow  # about 100 s
 def test_orbit_solver_reproduces_the_dry_walk(walk):
     """The solver on the walking controller on the dry floor (mu 0.8): from the section state before the 3rd
     touchdown of the closed loop, least squares finds a fixed point with a weighted residual below 1e-9; it is

@@ -22,11 +22,13 @@ would record is then synthesized from the simulated state (:mod:`.record`):
 Scenarios (:data:`SCENARIOS`): ``walk`` (1.19 m/s, 28.0 % double stance, symmetric; ``duration_s`` gives
 trials of 20 s and more for the clock-drift check), ``slip-recovery`` (S1 -> S4 -> S3 -> S1), ``slip-fall``
 (a failed recovery: the subject's joint strength is exceeded, the body collapses and is recorded until the
-safety harness catches it) and ``skating``, which is refused with its measured reason (no closed-loop gait on
-ice was found, :data:`.scenarios.SKATING_REFUSAL`; raw/README.md, Skating). The controller pieces tried for it
-are opt-in (:func:`.hybrid.build_constraints` ``phase_slip_gain_rad_per_m``; :func:`.hybrid.simulate_hybrid`
-``liftoff_blend_s``, ``trailing_slide_impacts``, ``glide_double_stance``, ``speed_feedback`` and
-``consistent_slip_sign``) and leave the other scenarios unchanged.
+safety harness catches it) and ``skating`` (mu 0.05 everywhere: the periodic orbit of the slippery-floor closed
+loop, computed by :mod:`.periodic` as the fixed point of its step-to-step map, multipliers 0.371 and 0.006;
+every stance slides about 3 cm back and 2 cm forward; raw/README.md, Skating). The slippery-floor controller
+pieces are opt-in (:func:`.hybrid.build_constraints` ``phase_slip_gain_rad_per_m``; :func:`.hybrid.simulate_hybrid`
+``liftoff_blend_s``, ``trailing_slide_impacts``, ``glide_double_stance``, ``speed_feedback``,
+``consistent_slip_sign``, ``start``, ``stop_at_touchdown``, ``step_control``) and leave the other scenarios
+unchanged.
 
 This package is a test-data generator: it imports only :mod:`slippipe.model`
 (the physics), py-c3d and the force-log writer, and no stage imports it.

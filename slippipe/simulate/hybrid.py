@@ -46,8 +46,9 @@ sticking foot slides when its friction margin ``mu F_n - |F_x|`` reaches 0
 :func:`~slippipe.model.stick_test` when its slip velocity reaches 0.
 Events are located by bisection of the RK4 step to 1e-9 of a step.
 
-Slippery-floor pieces (opt-in; the walking scenarios use none of them, tried for the skating gait, which is
-not generated: scenarios.SKATING_REFUSAL): a phase with a slip term (``build_constraints(
+Slippery-floor pieces (opt-in; the walking scenarios use none of them; the skating scenario uses the slip phase,
+the lift-off blend, the sliding trailing impacts, the gliding double stance and the consistent slip outcomes):
+a phase with a slip term (``build_constraints(
 phase_slip_gain_rad_per_m=)``; the S3 decoupling matrix of the walking phase is singular in mid-stance), a
 blend of the single-stance reference after each lift-off (``liftoff_blend_s``), sliding or lifting trailing
 feet under a touchdown impact (``trailing_slide_impacts``), the stride tracked when both feet slide
@@ -55,6 +56,11 @@ feet under a touchdown impact (``trailing_slide_impacts``), the stride tracked w
 closed-loop consistent slip outcomes (``consistent_slip_sign``: without it a sliding foot whose velocity
 reverses right after a mode switch keeps its slip sign, and its friction then pushes along the slide; the
 walking scenarios are not affected, their friction opposes every slide).
+
+Periodic orbits (:mod:`.periodic`): ``simulate_hybrid(start=SectionStart(...))`` starts just before a touchdown
+from a state on the Poincare section (:func:`section_state`), ``stop_at_touchdown`` ends just before the n-th
+touchdown with the section state in the log, and ``step_control`` is an event-based controller called with the
+section state at every touchdown (the swing-hip offset of the next single stance).
 """
 
 from __future__ import annotations

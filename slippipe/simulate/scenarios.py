@@ -11,7 +11,7 @@ import numpy as np
 
 from ..errors import SlippipeError
 from ..model import BipedParams, contact_vectors, from_height_mass
-from .hybrid import LOAD_SIGMA_END, Floor, HybridLog, SectionStart, build_constraints, simulate_hybrid
+from .hybrid import LOAD_SIGMA_END, Floor, HybridLog, build_constraints, simulate_hybrid
 from .periodic import ClosedLoop, StepMap, fixed_point, linearize
 from .record import (
     ANKLE_WIDTH,
@@ -83,13 +83,11 @@ SKATING_ORBIT = {
 }
 #: Fixed-point tolerance (weighted section units, :func:`.periodic.section_weights`).
 SKATING_FIXED_POINT_TOL = 1e-7
-#: Perturbation of the trial's start: the section rates of the fixed point times (1 + this).
-SKATING_START_PERTURBATION = 0.05
-#: A skating trial is written only if the closed loop has converged: the weighted section state of each of the
-#: last three steps within this of the fixed point (:func:`.periodic.section_weights`; the RK4 grid of the trial
+#: A skating trial (started, as the others, from the template's touchdown state) is written only if the closed
+#: loop has converged to the orbit: the weighted section state of each of the last three steps within this of it (:func:`.periodic.section_weights`; the RK4 grid of the trial
 #: does not restart at each touchdown as the map's does, which leaves about 1e-3).
 SKATING_CONVERGED_TOL = 1e-2
-#: Every stance of a skating trial after the first two slides (its backward slide in push-off) at least this, m.
+#: Every stance of a skating trial after the first two slides at least this forward and this backward, m.
 SKATING_MIN_SLIDE_M = 0.01
 #: Why a skating trial is refused when its orbit is not found (the reason of the failed step is appended).
 SKATING_REFUSAL = (
@@ -164,7 +162,8 @@ def simulate_trial(scenario: str, out_dir, *, height_m: float = 1.75, mass_kg: f
         Touchdown (counted from the first one of the simulation) that lands
         on the slippery patch.
     n_steps : int, default 6
-        Steps to simulate (walk: all in the capture window).
+        Steps to simulate (walk: all in the capture window; skating: at
+        least 8, plus 2).
     duration_s : float, optional
         Walk only: length of the capture window, s (2-120; overrides
         ``n_steps``), e.g. 25 for a trial on which the logger's clock drift
@@ -206,7 +205,9 @@ def simulate_trial(scenario: str, out_dir, *, height_m: float = 1.75, mass_kg: f
     ------
     SimulationError
         For an unknown scenario or an out-of-range option; for ``skating``
-        (not generated, :data:`SKATING_REFUSAL`); when the closed loop does
+        when its closed loop has no stable periodic orbit with sliding
+        stances for these options, or does not converge to it
+        (:data:`SKATING_REFUSAL` and the measured reason); when the closed loop does
         not give the scenario for these options (a walk that does not
         complete, a slip-recovery whose recovery fails, a slip-fall that
         recovers), with the simulation's reason. Nothing is written then.
@@ -385,8 +386,10 @@ def skating_orbit(*, height_m: float = 1.75, mass_kg: float = 70.0, mu: float = 
 def stance_slides(log: HybridLog, p: BipedParams) -> list[dict]:
     """Slide of every stance foot from its strike to its lift-off (m; +forward, model-consistent slip coordinate).
 
-    ``forward_m``: the largest forward excursion from the strike position; ``backward_m``: how far the foot then
-    slides back from there; ``net_m``: lift-off minus strike position; ``complete``: the stance ends in the log.
+    ``forward_m`` and ``backward_m``: the distances slid forward and backward over the stance (sums of the
+    positive and of the negative increments of the slip coordinate); ``first_forward_m``: the forward excursion
+    right after the strike, before the foot first moves back; ``net_m``: lift-off minus strike position;
+    ``complete``: the stance ends in the log.
     """
     xs = _slip_coordinate(log, p)
     out = []
@@ -400,12 +403,14 @@ def stance_slides(log: HybridLog, p: BipedParams) -> list[dict]:
         seg = seg[np.isfinite(seg)]
         if seg.size < 3:
             continue
-        d = seg - seg[0]
-        k = int(np.argmax(d))
+        inc = np.diff(seg)
+        back = np.flatnonzero(inc < 0)
+        first = float(seg[back[0]] - seg[0]) if back.size else float(seg[-1] - seg[0])
         out.append({"side": e["side"], "strike_s": round(e["time"], 6),
                     "off_s": None if off is None else round(off["time"], 6),
-                    "forward_m": round(float(d[k]), 6), "backward_m": round(float(d[k] - d[k:].min()), 6),
-                    "net_m": round(float(d[-1]), 6), "complete": off is not None})
+                    "forward_m": round(float(inc[inc > 0].sum()), 6), "backward_m": round(float(-inc[inc < 0].sum()), 6),
+                    "first_forward_m": round(first, 6), "net_m": round(float(seg[-1] - seg[0]), 6),
+                    "complete": off is not None})
     return out
 
 
@@ -425,9 +430,6 @@ _SKATES: dict = {}
 def _skate_uncached(orbit: dict, *, n_steps: int) -> tuple[HybridLog, dict]:
     P, fp = orbit["map"], orbit["fixed_point"]
     W = P.weights
-    z0 = fp.z.copy()
-    z0[8:] *= 1.0 + SKATING_START_PERTURBATION
-    z0 = P.project(z0)
     zs = []
 
     def control(z):  # records the section states; no offset
@@ -435,11 +437,11 @@ def _skate_uncached(orbit: dict, *, n_steps: int) -> tuple[HybridLog, dict]:
         return 0.0
 
     n_sim = max(int(n_steps), 8) + 2
-    log = simulate_hybrid(P.p, P.vc, P.tp, duration_s=(n_sim + 0.6) * fp.step_time_s,
-                          start=SectionStart(z0, fp.mode[0], fp.mode[1], "right"), step_control=control,
+    # from the template's touchdown state, as the other scenarios: a start-up that converges to the orbit
+    log = simulate_hybrid(P.p, P.vc, P.tp, duration_s=(n_sim + 1.0) * fp.step_time_s, step_control=control,
                           **P.loop.options())
     if log.outcome != "completed":
-        raise SimulationError(f"{SKATING_REFUSAL}: the trial's closed loop from the perturbed orbit fails "
+        raise SimulationError(f"{SKATING_REFUSAL}: the trial's closed loop from the template fails "
                               f"({log.message})")
     dist = [float(np.max(np.abs(W * (z - fp.z)))) for z in zs]
     change = [float(np.max(np.abs(W * (b - a)))) for a, b in zip(zs[:-1], zs[1:])]
@@ -449,9 +451,9 @@ def _skate_uncached(orbit: dict, *, n_steps: int) -> tuple[HybridLog, dict]:
                               f"{SKATING_CONVERGED_TOL:g})")
     slides = stance_slides(log, P.p)
     steady = [sl for sl in slides[2:] if sl["complete"]]
-    least = min((sl["backward_m"] for sl in steady), default=0.0)
+    least = min((min(sl["forward_m"], sl["backward_m"]) for sl in steady), default=0.0)
     if not steady or least < SKATING_MIN_SLIDE_M:
-        raise SimulationError(f"{SKATING_REFUSAL}: the orbit's stance feet do not slide (least backward slide of a "
+        raise SimulationError(f"{SKATING_REFUSAL}: the orbit's stance feet do not slide both ways (least slide of a "
                               f"steady stance {100 * least:.2f} cm < {100 * SKATING_MIN_SLIDE_M:g} cm)")
     strikes = [e for e in log.events if e["kind"] == "foot_strike"]
     steps = np.diff([e["time"] for e in strikes])
@@ -469,7 +471,8 @@ def _skate_uncached(orbit: dict, *, n_steps: int) -> tuple[HybridLog, dict]:
         "step_time_s": round(fp.step_time_s, 6),
         "multipliers": orbit["multipliers"],
         "step_controller": None,
-        "start": f"the fixed point with its section rates {100 * SKATING_START_PERTURBATION:g} % faster",
+        "start": "the template's touchdown state (double stance, both feet at rest); section states from the 1st "
+                 "touchdown on",
         "section_distance_per_step": _r(dist, 8),
         "section_change_per_step": _r(change, 8),
         "converged_tolerance": SKATING_CONVERGED_TOL,
@@ -580,6 +583,11 @@ def _write_trial(scenario, out_dir: Path, *, p, tp, log: HybridLog, floor, rng, 
         chosen = [e for e in all_strikes if e is target or (target is not None and all_strikes.index(e) ==
                                                                all_strikes.index(target) - 1)]
         chosen = [e for e in chosen if t_cap0 + 0.05 < e["time"] < t_cap1]
+    elif scenario == "skating" and len(strikes) >= 2:
+        # the first two clean strikes of the capture, still in the start-up: on the converged orbit the left and
+        # right steps are alike, and a left-right swap of the shoe log shifted by one step would fit the plates
+        # as well as the true labels (the sync then refuses it: "feet swapped?")
+        chosen = strikes[:2]
     elif t_cap1 - t_cap0 >= LONG_WALKWAY_S and len(strikes) >= 4:
         # a long walkway (a lab built for long walks): a plate pair near each end, under the first two and the
         # last two clean strikes of the capture, so that force-plate evidence for the clock sync spans the
