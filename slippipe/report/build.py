@@ -584,9 +584,18 @@ def _all_sections(view: TrialView, missing: dict, only) -> list[_Section]:
         else:
             s3.note = "no portrait stored under /hzd/portrait"
         secs.append(s3)
+        ds_map = str(a.get("periodic_model", "impact")) == "double stance"
+        robust = "" if "verdict_robust" not in a or bool(a["verdict_robust"]) else (
+            " The verdict is flagged as not robust: another legitimate map disagrees (see the trial's problems).")
         s4 = _Section("poincare", "Poincaré map and fixed point (Eqs. 35-37)",
-                      "Restricted Poincaré map in zeta = xi2^2 / 2 (affine without impact input, model.md §4.2), "
-                      "its fixed point and iterates from the measured pre-impact state; shaded: invariant region R.")
+                      ("Poincaré map through the recorded double stance "
+                       f"{a.get('periodic_double_stance', '')} (heel strike, validate's closed-loop double stance, "
+                       "toe-off; docs/hzd.md), drawn linearized at its fixed point (slope = multiplier), with "
+                       "iterates from the measured pre-impact state; shaded: its invariant region."
+                       if ds_map else
+                       "Restricted Poincaré map in zeta = xi2^2 / 2 (affine without impact input, model.md §4.2), "
+                       "its fixed point and iterates from the measured pre-impact state; shaded: invariant region R.")
+                      + robust)
         if math.isfinite(fp) and math.isfinite(mult):
             start = None
             if "measured" in ports and len(ports["measured"]["xi2"]):
@@ -594,7 +603,10 @@ def _all_sections(view: TrialView, missing: dict, only) -> list[_Section]:
                 start = float(xi[np.isfinite(xi)][-1]) if np.isfinite(xi).any() else None
             s4.figure = None if not want(s4.key) else F.plot_poincare_map(
                 fixed_point_xi2=fp, multiplier=mult, zeta_min=zmin if math.isfinite(zmin) else None, xi2_start=start,
-                delta=_f(a.get("delta")), F_minus=_f(a.get("F_minus")), V_minus=_f(a.get("V_minus")))
+                # the closed form (delta^2 zeta - V-) / F- is the impact map's; the double-stance map is drawn from
+                # its fixed point and multiplier
+                **({} if ds_map else dict(delta=_f(a.get("delta")), F_minus=_f(a.get("F_minus")),
+                                          V_minus=_f(a.get("V_minus")))))
         else:
             s4.note = ("no periodic orbit: /hzd has no finite fixed_point_xi2 and multiplier"
                        + (f" ({a['periodic_message']})" if a.get("periodic_message") else ""))
