@@ -70,9 +70,10 @@ SKATING_CONTROL = dict(phase_slip_gain_rad_per_m=1.264615176884683, liftoff_blen
 #: for this subject and floor and recomputed (linearization, about a minute) for any other.
 #: tests/test_simulate_skating.py recomputes both (slow). A step-to-step controller on the swing hip
 #: (``periodic.place_multiplier`` to 0.1 on the linearized map) is not used: the offset reaches the pre-impact
-#: swing rates with about 150 rad/s per rad, its linear range is below 0.004 rad, and with it the walker falls
-#: within three steps of a 1 % perturbation of the section rates (measured 2026-12-15); the open loop
-#: contracts a 1 % and a 5 % perturbation at 0.35-0.4 per step.
+#: swing rates with about 150 rad/s per rad (also when it is complete by mid-swing: it moves the touchdown of a
+#: grazing landing in time, where the swing leg's rates change fast), its linear range is below 0.004 rad, and
+#: with it the walker falls within three steps of a 1 % perturbation of the section rates (measured
+#: 2026-12-15); the open loop contracts a 1 % and a 5 % perturbation at 0.35-0.4 per step.
 SKATING_ORBIT = {
     "height_m": 1.75, "mass_kg": 70.0, "mu": 0.05, "mode": ("slide", -1.0),
     "z": [-0.3935500611562834, 0.638443434583007, 0.32626517632444746, 0.5265434884450043, 0.34754988321401303,
