@@ -40,6 +40,9 @@ FRAME_S = 0.01  # one motion frame at 100 Hz
 TRUTHS = sorted(RAW.glob("sub-sim*/ses-01/motion/*_truth.json"))
 
 STEMS = [t.name.replace("_truth.json", "") for t in TRUTHS]
+#: The trials whose truth has a slip inside the capture (the slip checks run on these only).
+SLIP_STEMS = [t.name.replace("_truth.json", "") for t in TRUTHS
+              if any(s["in_capture"] for s in json.loads(t.read_text())["slips"])]
 
 pytestmark = pytest.mark.skipif(not TRUTHS, reason="no simulated trials in raw/ (run tools/make_sim_trials.py)")
 
@@ -225,7 +228,15 @@ def test_events_within_one_frame(ingested, stem, request):
             assert abs(err) <= FRAME_S + 1e-9, f"{stem}: {e['side']} {e['kind']} at {e['time_s']:.4f} s off by {err * 1e3:.1f} ms"
 
 
-@pytest.mark.parametrize("stem", STEMS)
+@pytest.mark.parametrize("stem", [s for s in STEMS if s not in SLIP_STEMS])
+def test_no_slip_detected_without_one(ingested, stem):
+    """A walk whose truth has no slip gets no slip from the events stage (no false positive)."""
+    truth, f = ingested[stem]
+    n = f["slips/side"].shape[0] if "slips" in f and "side" in f["slips"] else 0
+    assert n == 0, f"{stem}: {n} slips detected on a walk without slip"
+
+
+@pytest.mark.parametrize("stem", SLIP_STEMS)
 def test_slip_onset_and_distance(ingested, stem, request):
     for stem, (truth, f) in _trials(ingested, slips=True, stem=stem):
         _known(request, "slip", stem, f)
@@ -257,7 +268,7 @@ def test_foot_circle_radius_within_5mm(ingested, stem, request):
     assert n > 0, "no circle fit to compare"
 
 
-@pytest.mark.parametrize("stem", STEMS)
+@pytest.mark.parametrize("stem", SLIP_STEMS)
 def test_rcof_during_slip_equals_mu(ingested, stem, request):
     for stem, (truth, f) in _trials(ingested, slips=True, stem=stem):
         _known(request, "rcof", stem, f)
