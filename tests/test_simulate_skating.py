@@ -466,7 +466,7 @@ def test_section_restart_reproduces_the_continuous_closed_loop(walk):
     assert np.max(np.abs(d[:8])) < 2.5e-3 and np.max(np.abs(d[8:])) < 0.06, d
 
 
-@pytest.mark.slow  # about 100 s
+@pytest.mark.slow  # about 55 s
 def test_orbit_solver_reproduces_the_dry_walk(walk):
     """The solver on the walking controller on the dry floor (mu 0.8): from the section state before the 3rd
     touchdown of the closed loop, least squares finds a fixed point with a weighted residual below 1e-9; it is
@@ -485,7 +485,7 @@ def test_orbit_solver_reproduces_the_dry_walk(walk):
     assert np.max(np.abs(np.linalg.eigvals(A))) < 1.0
 
 
-@pytest.mark.slow  # about 6 min: 130-140 map evaluations of least squares and 34 of the linearization
+@pytest.mark.slow  # about 135 s: least squares (trust region) and 34 map evaluations of the linearization
 def test_stored_orbit_is_recomputed_from_the_closed_loop():
     """The stored skating orbit (scenarios.SKATING_ORBIT) is what the solver finds from the closed loop started
     at the template: the section state before its 8th touchdown, least squares to 1e-9; z* within 1e-6

@@ -15,8 +15,9 @@ as the periodic-orbit problem it is (Westervelt/Grizzle style, applied to the fu
   RK4 grid starting at the touchdown (so that ``P`` is a deterministic function of ``z``). ``u_k`` is a
   constant offset of the swing-hip reference over the single stance of that step (rad,
   :func:`.hybrid._add_swing_offset`): foot placement, the input of the event-based controller.
-* **Fixed point** (:func:`fixed_point`): ``scipy.optimize.least_squares`` on ``W (P(z) - z)`` with
-  finite-difference Jacobians; ``W`` makes the components comparable (:func:`section_weights`).
+* **Fixed point** (:func:`fixed_point`): ``scipy.optimize.least_squares`` (trust-region reflective) on
+  ``W (P(z) - z)`` with finite-difference Jacobians; ``W`` makes the components comparable
+  (:func:`section_weights`).
 * **Linearization** (:func:`linearize`): central differences ``A = dP/dz``, ``B = dP/du`` at the fixed
   point; the multipliers are ``eig(A)``. One eigenvalue is 0 by construction (``P`` lands on the
   section), and the output coordinates contract with the controller's PD loop.
@@ -249,7 +250,8 @@ def fixed_point(P: StepMap, z0: np.ndarray, mode: tuple, *, offset_rad: float = 
     tol : float, default 1e-7
         Success when ``max |W (P(z) - z)|`` is at most this (weighted units, :func:`section_weights`).
     max_nfev : int, default 12
-        Iterations of least_squares (each costs 17 map evaluations for its Jacobian).
+        Residual evaluations of least_squares (trust-region reflective; each also costs 16 map evaluations for
+        its finite-difference Jacobian); it stops as soon as ``sqrt(2 cost) <= tol``.
     diff_step : float, default 1e-6
         Finite-difference step in the weighted variables.
 
@@ -275,10 +277,15 @@ def fixed_point(P: StepMap, z0: np.ndarray, mode: tuple, *, offset_rad: float = 
         y = y0
         msg = "the initial guess is a fixed point to the tolerance"
     else:
-        sol = least_squares(fun, y0, method="lm", diff_step=diff_step, xtol=1e-12, ftol=1e-14, gtol=1e-14,
-                            max_nfev=max_nfev * 17)
+        def done(intermediate_result):
+            # max |r| <= sqrt(2 cost): stop as soon as that bound is within the tolerance
+            if np.sqrt(2.0 * intermediate_result.cost) <= tol:
+                raise StopIteration
+
+        sol = least_squares(fun, y0, method="trf", diff_step=diff_step, xtol=1e-14, ftol=1e-15, gtol=1e-15,
+                            max_nfev=max_nfev, callback=done)
         y = sol.x
-        msg = sol.message
+        msg = "the residual is within the tolerance" if sol.status == -2 else sol.message
     z = P.project(y / W)
     r = P.step(z, mode, offset_rad=offset_rad)
     if not r.ok or r.mode[0] != mode[0] or (mode[0] == "slide" and r.mode[1] != mode[1]):

@@ -64,7 +64,8 @@ SKATING_DESIGN = dict(speed_m_s=0.5893833162056707, step_length_m=0.317651560940
 SKATING_CONTROL = dict(phase_slip_gain_rad_per_m=1.264615176884683, liftoff_blend_s=0.13565170020897543)
 #: The orbit as computed on 2026-12-15 for 1.75 m, 70 kg, mu 0.05 (``periodic.fixed_point`` from the section
 #: state before the 8th touchdown of the closed loop started from the template: residual 1.7e-12, 138 map
-#: evaluations; ``periodic.linearize``: multipliers 0.3706, 0.0057, the rest below 1e-7: stable without a
+#: evaluations with Levenberg-Marquardt; the trust-region solver now in ``fixed_point`` stops at its tolerance
+#: and recomputes it in about 100 s; ``periodic.linearize``: multipliers 0.3706, 0.0057, the rest below 1e-7: stable without a
 #: step-to-step controller). ``z`` is the initial guess of the fixed-point solve and is checked at run time (one
 #: map evaluation: a residual above ``SKATING_FIXED_POINT_TOL`` re-solves); the multipliers are used as stored
 #: for this subject and floor and recomputed (linearization, about a minute) for any other.
