@@ -378,7 +378,7 @@ def skating_orbit(*, height_m: float = 1.75, mass_kg: float = 70.0, mu: float = 
     if multipliers[0] >= 1.0:
         raise SimulationError(f"{SKATING_REFUSAL} (height {height_m} m, mass {mass_kg} kg, mu {mu}): the orbit is "
                               f"unstable (multiplier {multipliers[0]:.3f})")
-    out = {"map": P, "fixed_point": fp, "multipliers": multipliers, "source": source}
+    out = {"map": P, "fixed_point": fp, "multipliers": multipliers, "source": source, "key": key}
     if len(_ORBITS) > 4:
         _ORBITS.clear()
     _ORBITS[key] = out
@@ -418,7 +418,7 @@ def stance_slides(log: HybridLog, p: BipedParams) -> list[dict]:
 
 def _skate(orbit: dict, *, n_steps: int) -> tuple[HybridLog, dict]:
     """The skating trial's closed loop: from the perturbed fixed point (no step-to-step controller; memoized)."""
-    key = (id(orbit), int(n_steps))
+    key = (orbit["key"], int(n_steps))
     if key not in _SKATES:
         if len(_SKATES) > 4:
             _SKATES.clear()
