@@ -407,11 +407,25 @@ def test_ingest_of_the_skating_trial_against_its_truth(trial, tmp_path):
 
 def test_skating_is_refused_where_the_closed_loop_has_no_orbit(tmp_path):
     """mu 0 (frictionless): the closed loop from the template falls back in its first step (measured at
-    0.55 s), so there is no initial guess; a one-line refusal with the reason, nothing written."""
+    0.55 s), and the stored orbit scaled to the subject, the second initial guess, has no consistent touchdown
+    (both impulses outside a cone of mu 0): a one-line refusal with both reasons (about 4 s), nothing written."""
     with pytest.raises(SimulationError, match=r"^skating: not generated: the slippery-floor closed loop has no "
-                                              r"periodic orbit .*mu 0.0.*8th touchdown.*falls back"):
+                                              r"periodic orbit .*mu 0.0\): the fixed-point residual does not "
+                                              r"vanish .*touchdown.*8th touchdown.*falls back[^\n]*$"):
         simulate_trial("skating", tmp_path, mu=0.0)
     assert not any(tmp_path.iterdir())
+
+
+def test_stored_orbit_scales_with_the_subject():
+    """The second initial guess: the stored section state at another height keeps the angles, scales the slide
+    with height, the angular rates with sqrt(1.75 / h) and the slip velocity with sqrt(h / 1.75)."""
+    z = np.array(SC.SKATING_ORBIT["z"])
+    np.testing.assert_array_equal(SC._scaled_stored_orbit(1.75), z)
+    z2 = SC._scaled_stored_orbit(1.75 * 1.21)
+    np.testing.assert_allclose(z2[:7], z[:7], rtol=0, atol=0)
+    np.testing.assert_allclose(z2[7], 1.21 * z[7], rtol=1e-12)
+    np.testing.assert_allclose(z2[8:15], z[8:15] / 1.1, rtol=1e-12)
+    np.testing.assert_allclose(z2[15], 1.1 * z[15], rtol=1e-12)
 
 
 def test_project_puts_the_swing_foot_on_the_floor(orbit):

@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..model import BipedParams, contact_vectors
-from .hybrid import Floor, HybridLog, SectionStart, build_constraints, simulate_hybrid
+from .hybrid import Floor, HybridLog, SectionStart, SimulationFailed, build_constraints, simulate_hybrid
 from .template import GaitDesign, design_template
 
 __all__ = ["ClosedLoop", "StepMap", "StepResult", "FixedPoint", "StepController", "section_weights",
@@ -109,15 +109,19 @@ class StepResult:
         Step time, s (touchdown to touchdown).
     offset_rad : float
         Swing-hip offset used in this step, rad.
-    log : HybridLog
-        The closed loop of the step (time from the touchdown).
+    log : HybridLog or None
+        The closed loop of the step (time from the touchdown); None when its first touchdown has no consistent
+        impact outcome.
+    message : str
+        The simulation's message (why the step failed).
     """
 
     z: np.ndarray | None
     mode: tuple | None
     duration_s: float
     offset_rad: float
-    log: HybridLog = field(repr=False)
+    log: HybridLog | None = field(repr=False)
+    message: str = ""
 
     @property
     def ok(self) -> bool:
@@ -182,12 +186,15 @@ class StepMap:
         z = self.project(z)
         ctl = control if control is not None else (lambda _z: offset_rad)
         start = SectionStart(np.asarray(z, dtype=float), mode[0], float(mode[1]), stance_side)
-        log = simulate_hybrid(self.p, self.vc, self.tp, duration_s=self.max_step_s, start=start,
-                              stop_at_touchdown=1, step_control=ctl, **self.loop.options())
         u = float(ctl(np.asarray(z, dtype=float)))
+        try:
+            log = simulate_hybrid(self.p, self.vc, self.tp, duration_s=self.max_step_s, start=start,
+                                  stop_at_touchdown=1, step_control=ctl, **self.loop.options())
+        except SimulationFailed as exc:  # the touchdown from z has no consistent impact outcome
+            return StepResult(None, None, 0.0, u, None, f"touchdown at the start: {exc}")
         if log.section is None:
-            return StepResult(None, None, float(log.time[-1]), u, log)
-        return StepResult(log.section.copy(), log.section_mode, float(log.time[-1]), u, log)
+            return StepResult(None, None, float(log.time[-1]), u, log, log.message)
+        return StepResult(log.section.copy(), log.section_mode, float(log.time[-1]), u, log, log.message)
 
     def __call__(self, z: np.ndarray, mode: tuple, offset_rad: float = 0.0) -> np.ndarray | None:
         """``P(z, u)``, or None when the step fails or ends in another stance contact state."""
@@ -289,7 +296,7 @@ def fixed_point(P: StepMap, z0: np.ndarray, mode: tuple, *, offset_rad: float = 
     z = P.project(y / W)
     r = P.step(z, mode, offset_rad=offset_rad)
     if not r.ok or r.mode[0] != mode[0] or (mode[0] == "slide" and r.mode[1] != mode[1]):
-        why = r.log.message if not r.ok else f"the stance contact changes to {r.mode}"
+        why = r.message if not r.ok else f"the stance contact changes to {r.mode}"
         return FixedPoint(z, mode, offset_rad, float("inf"), np.full(16, np.nan), False, P.n_eval - n0,
                           f"the step from the solution fails: {why} ({msg})", r.duration_s)
     raw = r.z - z

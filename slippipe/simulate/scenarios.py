@@ -11,7 +11,7 @@ import numpy as np
 
 from ..errors import SlippipeError
 from ..model import BipedParams, contact_vectors, from_height_mass
-from .hybrid import LOAD_SIGMA_END, Floor, HybridLog, build_constraints, simulate_hybrid
+from .hybrid import LOAD_SIGMA_END, Floor, HybridLog, SectionStart, build_constraints, simulate_hybrid
 from .periodic import ClosedLoop, StepMap, fixed_point, linearize
 from .record import (
     ANKLE_WIDTH,
@@ -89,6 +89,9 @@ SKATING_FIXED_POINT_TOL = 1e-7
 #: loop has converged to the orbit: the weighted section state of each of the last three steps within this of it (:func:`.periodic.section_weights`; the RK4 grid of the trial
 #: does not restart at each touchdown as the map's does, which leaves about 1e-3).
 SKATING_CONVERGED_TOL = 1e-2
+#: A skating trial whose start-up from the template fails starts on the orbit with its section rates times
+#: (1 + this).
+SKATING_START_PERTURBATION = 0.05
 #: Every stance of a skating trial after the first two slides at least this forward and this backward, m.
 SKATING_MIN_SLIDE_M = 0.01
 #: Why a skating trial is refused when its orbit is not found (the reason of the failed step is appended).
@@ -343,6 +346,7 @@ def skating_orbit(*, height_m: float = 1.75, mass_kg: float = 70.0, mu: float = 
     key = (round(float(height_m), 9), round(float(mass_kg), 9), round(float(mu), 12))
     if key in _ORBITS:
         return _ORBITS[key]
+    template_start = None  # why the start-up from the template fails, if it does
     p = from_height_mass(height_m, mass_kg)
     kw = dict(SKATING_DESIGN)
     kw["speed_m_s"] *= math.sqrt(height_m / 1.75)
@@ -357,19 +361,26 @@ def skating_orbit(*, height_m: float = 1.75, mass_kg: float = 70.0, mu: float = 
         # the initial guess: the closed loop started from the template, just before its 8th touchdown
         guess = simulate_hybrid(p, P.vc, P.tp, duration_s=12 * P.tp.step_time_s, stop_at_touchdown=8,
                                 **loop.options())
-        if guess.section is None:
-            raise SimulationError(f"{SKATING_REFUSAL} (height {height_m} m, mass {mass_kg} kg, mu {mu}): the closed "
-                                  f"loop from the template does not reach its 8th touchdown ({guess.message})")
-        z0, mode = guess.section, tuple(guess.section_mode)
-        source = "least squares from the section state before the 8th touchdown of the closed loop"
+        if guess.section is not None:
+            z0, mode = guess.section, tuple(guess.section_mode)
+            source = "least squares from the section state before the 8th touchdown of the closed loop"
+        else:
+            # the start-up from the template fails for this subject or floor: continue from the stored orbit,
+            # scaled to the subject (lengths with height, rates with sqrt(g / height): the same Froude number)
+            template_start = guess.message
+            z0, mode = _scaled_stored_orbit(height_m), tuple(SKATING_ORBIT["mode"])
+            source = ("least squares from the stored orbit scaled to this subject (the closed loop from the template "
+                      f"does not reach its 8th touchdown: {guess.message})")
     fp = fixed_point(P, z0, mode, tol=SKATING_FIXED_POINT_TOL)
     if not fp.success and stored:  # the stored guess does not hold (code changed): solve from it
         fp = fixed_point(P, fp.z, mode, tol=SKATING_FIXED_POINT_TOL)
         source = "least squares from the stored orbit (SKATING_ORBIT did not verify)"
         stored = False
     if not fp.success:
+        why = f"; the closed loop from the template does not reach its 8th touchdown ({template_start})" \
+            if template_start else ""
         raise SimulationError(f"{SKATING_REFUSAL} (height {height_m} m, mass {mass_kg} kg, mu {mu}): the fixed-point "
-                              f"residual does not vanish ({fp.message})")
+                              f"residual does not vanish ({fp.message}){why}")
     if stored:
         multipliers = list(SKATING_ORBIT["multipliers"])
     else:
@@ -378,11 +389,23 @@ def skating_orbit(*, height_m: float = 1.75, mass_kg: float = 70.0, mu: float = 
     if multipliers[0] >= 1.0:
         raise SimulationError(f"{SKATING_REFUSAL} (height {height_m} m, mass {mass_kg} kg, mu {mu}): the orbit is "
                               f"unstable (multiplier {multipliers[0]:.3f})")
-    out = {"map": P, "fixed_point": fp, "multipliers": multipliers, "source": source, "key": key}
+    out = {"map": P, "fixed_point": fp, "multipliers": multipliers, "source": source, "key": key,
+           "template_start_fails": template_start}
     if len(_ORBITS) > 4:
         _ORBITS.clear()
     _ORBITS[key] = out
     return out
+
+
+def _scaled_stored_orbit(height_m: float) -> np.ndarray:
+    """SKATING_ORBIT's section state for another height: angles kept, the slide scaled with height, the angular
+    rates with sqrt(1.75 m / height) and the slip velocity with sqrt(height / 1.75 m) (same Froude number)."""
+    z = np.array(SKATING_ORBIT["z"], dtype=float)
+    r = float(height_m) / SKATING_ORBIT["height_m"]
+    z[7] *= r
+    z[8:15] /= math.sqrt(r)
+    z[15] *= math.sqrt(r)
+    return z
 
 
 def stance_slides(log: HybridLog, p: BipedParams) -> list[dict]:
@@ -439,12 +462,23 @@ def _skate_uncached(orbit: dict, *, n_steps: int) -> tuple[HybridLog, dict]:
         return 0.0
 
     n_sim = max(int(n_steps), 8) + 2
-    # from the template's touchdown state, as the other scenarios: a start-up that converges to the orbit
-    log = simulate_hybrid(P.p, P.vc, P.tp, duration_s=(n_sim + 1.0) * fp.step_time_s, step_control=control,
-                          **P.loop.options())
+    if orbit["template_start_fails"] is None:
+        # from the template's touchdown state, as the other scenarios: a start-up that converges to the orbit
+        log = simulate_hybrid(P.p, P.vc, P.tp, duration_s=(n_sim + 1.0) * fp.step_time_s, step_control=control,
+                              **P.loop.options())
+        start = ("the template's touchdown state (double stance, both feet at rest); section states from the 1st "
+                 "touchdown on")
+    else:
+        # the start-up from the template fails for this subject: start on the orbit, perturbed
+        z0 = fp.z.copy()
+        z0[8:] *= 1.0 + SKATING_START_PERTURBATION
+        log = simulate_hybrid(P.p, P.vc, P.tp, duration_s=(n_sim + 0.6) * fp.step_time_s,
+                              start=SectionStart(P.project(z0), fp.mode[0], fp.mode[1], "right"),
+                              step_control=control, **P.loop.options())
+        start = (f"the fixed point with its section rates {100 * SKATING_START_PERTURBATION:g} % faster (the "
+                 f"start-up from the template fails: {orbit['template_start_fails']})")
     if log.outcome != "completed":
-        raise SimulationError(f"{SKATING_REFUSAL}: the trial's closed loop from the template fails "
-                              f"({log.message})")
+        raise SimulationError(f"{SKATING_REFUSAL}: the trial's closed loop fails ({log.message})")
     dist = [float(np.max(np.abs(W * (z - fp.z)))) for z in zs]
     change = [float(np.max(np.abs(W * (b - a)))) for a, b in zip(zs[:-1], zs[1:])]
     if len(dist) < 4 or max(dist[-3:]) > SKATING_CONVERGED_TOL:
@@ -473,8 +507,7 @@ def _skate_uncached(orbit: dict, *, n_steps: int) -> tuple[HybridLog, dict]:
         "step_time_s": round(fp.step_time_s, 6),
         "multipliers": orbit["multipliers"],
         "step_controller": None,
-        "start": "the template's touchdown state (double stance, both feet at rest); section states from the 1st "
-                 "touchdown on",
+        "start": start,
         "section_distance_per_step": _r(dist, 8),
         "section_change_per_step": _r(change, 8),
         "converged_tolerance": SKATING_CONVERGED_TOL,
