@@ -178,3 +178,19 @@ def test_every_step_of_the_exact_walk(walk):
             singular += "changes sign" in str(e)
     assert stable >= 3, stable
     assert singular == len(steps)
+
+
+def test_stage_falls_back_to_the_impact_map_without_a_recorded_double_stance():
+    """No /model/constraints to find a double stance in: the stage says so and uses the paper's map
+    (the demonstration gait's fixed point, docs/hzd.md: xi2* = -104.49 kg*m^2/s, multiplier 0.8585)."""
+    from slippipe.hzd import demo_gaits
+    from slippipe.model import from_height_mass
+
+    p = from_height_mass(1.75, 70.0)
+    g = demo_gaits(p).normal
+    problems: list = []
+    res = H.analyze([("S1_01", "S1", g)], p, H.HzdParams(invariant="check"), problems=problems, constraints=None)
+    assert res.periodic.model == "impact"
+    assert res.periodic.fixed_point_xi2 == pytest.approx(-104.49, abs=0.01)
+    assert res.periodic.multiplier == pytest.approx(0.8585, abs=1e-4)
+    assert any("no recorded double stance" in t for t in res.problems)
