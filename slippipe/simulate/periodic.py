@@ -23,7 +23,9 @@ as the periodic-orbit problem it is (Westervelt/Grizzle style, applied to the fu
   section), and the output coordinates contract with the controller's PD loop.
 * **Event-based controller** (:class:`StepController`): ``u_k = K (z_k - z*)`` with ``K`` from pole
   placement of the dominant multiplier (:func:`place_multiplier`) or the discrete LQR of ``(A, B)``
-  (:func:`lqr_gain`), so that all ``|eig(A + B K)| < 1``.
+  (:func:`lqr_gain`), so that all ``|eig(A + B K)| < 1``. The skating scenario does not use one: its open
+  loop is stable (multiplier 0.371), and the swing-hip input moves a grazing touchdown in time, so its
+  linear range is below 0.004 rad (``scenarios.SKATING_ORBIT``, measured).
 
 Units: SI (rad, m, s); the weights of the residual are documented in :func:`section_weights`.
 """
