@@ -514,3 +514,19 @@ def test_stored_orbit_is_recomputed_from_the_closed_loop():
     A, _ = PO.linearize(P, fp)
     mult = sorted(np.abs(np.linalg.eigvals(A)), reverse=True)[:2]
     np.testing.assert_allclose(mult, SC.SKATING_ORBIT["multipliers"], atol=1e-3)
+
+
+@pytest.mark.slow  # about 20 s
+def test_trial_from_the_perturbed_orbit_converges(orbit):
+    """The start used when the template's start-up fails for a subject (1.60 m and 1.85 m, raw/README.md):
+    on the orbit with its section rates 5 % faster (weighted distance 4.3e-3). Forced here for the stored
+    subject: within 1.5e-3 of the orbit from the 5th section on (measured 1e-4 to 8e-4), every steady stance
+    sliding both ways by more than 1 cm."""
+    forced = dict(orbit, template_start_fails="forced by the test", key=("forced",))
+    _, summary = SC._skate(forced, n_steps=6)
+    assert summary["start"].startswith("the fixed point with its section rates 5 % faster")
+    dist = np.array(summary["section_distance_per_step"])
+    assert 3e-3 < dist[0] < 6e-3 and np.all(dist[4:] < 1.5e-3), dist
+    for s in summary["stance_slides"][2:]:
+        if s["complete"]:
+            assert s["forward_m"] > 0.01 and s["backward_m"] > 0.01, s
