@@ -444,6 +444,7 @@ def analyze(phases, p: BipedParams, params: HzdParams, *, measured=None, problem
             return not (0 <= k < len(order) - 1 and kinds[order[k + 1]] in ("S3", "S4"))
         candidates = [i for i in candidates if dry(i)] + [i for i in candidates if not dry(i)]
     per = None
+    impact_failure = ""
     reasons = []
     tried = []  # (largest change of the fitted constraints, gait, map, problems) of every usable candidate
     for i_n in candidates:
@@ -465,21 +466,36 @@ def analyze(phases, p: BipedParams, params: HzdParams, *, measured=None, problem
                                       f"configuration (q changed by up to {change:.3g} rad)")
             per = poincare_map(normal, p, mu=params.mu_floor, trailing=params.trailing)
         except HzdError as e:
-            reasons.append(str(e))
             per = None
+            if params.periodic_map == "double stance":
+                # the impact map needs the fitted gait made hybrid invariant for a heel strike; the map through
+                # the recorded double stance does not: it may still exist for this gait
+                if ds_result is not None:
+                    ds_try = ds_result if ds_result[1].name == phases[i_n][0] else None
+                else:
+                    ds_try = double_stance_map(phases[i_n], p, constraints, mu=params.mu_floor, law=ds_law,
+                                               problems=[])
+                if ds_try is not None:
+                    impact_failure = str(e)
+                    ds_result = ds_try
+                    tried.append((0.0, phases[i_n][2], None, trial_problems, i_n))
+                    break
+            reasons.append(str(e))
             continue
         tried.append((change, normal, per, trial_problems, i_n))
         break
     if tried:
         change, normal, per, trial_problems, i_n = tried[0]
         problems.extend(trial_problems)
-    if per is None or not tried:
+    if not tried or (per is None and ds_result is None):
         return _failed("; ".join(reasons), measured, problems)
     if len(reasons):
         problems.append("hzd: single-stance phases skipped for the normal gait: " + "; ".join(reasons))
-    if per.eta_plus > 1e-8:
+    if per is not None and per.eta_plus > 1e-8:
         problems.append(f"hzd: the heel strike of {normal.name!r} leaves |eta+| = {per.eta_plus:.3g} "
                         "(not hybrid invariant); the restricted map is approximate")
+    if per is None:
+        problems.append(f"hzd: the impact map (Eq. 35-37) of {phases[i_n][0]} was not computed: {impact_failure}")
     # the map through the recorded double stance: the chosen map (periodic_map = "double stance") or the check
     per_impact = per
     ds_map = ds_result if ds_result is not None else (
@@ -555,8 +571,9 @@ def analyze(phases, p: BipedParams, params: HzdParams, *, measured=None, problem
                             "constraints disagree; the data do not decide)")
     if cross_check and ds_map is not None:
         other_map = per_impact if per is not per_impact else ds_map[0]
-        info["crosscheck_map"] = other_map
-        if bool(other_map.stable) != bool(per.stable):
+        if other_map is not None:
+            info["crosscheck_map"] = other_map
+        if other_map is not None and bool(other_map.stable) != bool(per.stable):
             info["verdict_robust"] = False
             problems.append(f"hzd: verdict not robust: the map {per.model!r} gives stable = {bool(per.stable)}, the "
                             f"map {other_map.model!r} gives stable = {bool(other_map.stable)} ({other_map.message})")
