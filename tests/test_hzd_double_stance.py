@@ -52,6 +52,15 @@ def _steps():
     return p, out
 
 
+def _pre_strike(g: Gait, zd: NonslipZeroDynamics, xi2_minus: float):
+    """The 9-coordinate state at the end of single stance ``g`` on its surface with ``xi2-`` (rad, rad/s)."""
+    q9 = np.zeros(9)
+    qd9 = np.zeros(9)
+    q9[:7] = g.q(g.theta_minus)
+    qd9[:7] = g.dq(g.theta_minus) * (xi2_minus / zd.I_minus)
+    return q9, qd9
+
+
 @pytest.fixture(scope="module")
 def walk():
     return _steps()
@@ -92,11 +101,7 @@ def test_fixed_point_maps_to_itself(first_map):
     law = DoubleStanceLaw()
 
     def P(x):
-        q9 = np.zeros(9)
-        qd9 = np.zeros(9)
-        q9[:7] = g.q(g.theta_minus)
-        qd9[:7] = g.dq(g.theta_minus) * (x / zd.I_minus)
-        st = double_stance_step(q9, qd9, ds, p, law=law)
+        st = double_stance_step(*_pre_strike(g, zd, x), ds, p, law=law)
         assert st.valid, st.message
         done, _, _, nxt = single_stance_from(zd, st)
         assert done
@@ -116,11 +121,7 @@ def test_single_stance_after_toe_off_matches_the_ode(first_map):
     """The closed form (tabulated F, V) against ``solve_ivp`` of the 2-D zero dynamics from the model's terms."""
     p, ds, g, r = first_map
     zd = NonslipZeroDynamics(g, p)
-    q9 = np.zeros(9)
-    qd9 = np.zeros(9)
-    q9[:7] = g.q(g.theta_minus)
-    qd9[:7] = g.dq(g.theta_minus) * (r.fixed_point_xi2 / zd.I_minus)
-    st = double_stance_step(q9, qd9, ds, p)
+    st = double_stance_step(*_pre_strike(g, zd, r.fixed_point_xi2), ds, p)
     done, th_e, th_end, xi2_closed = single_stance_from(zd, st)
     assert done and th_end == pytest.approx(g.theta_minus)
 
@@ -135,11 +136,7 @@ def test_single_stance_after_toe_off_matches_the_ode(first_map):
 def test_strike_keeps_the_trailing_foot_down(first_map):
     p, ds, g, r = first_map
     zd = NonslipZeroDynamics(g, p)
-    q9 = np.zeros(9)
-    qd9 = np.zeros(9)
-    q9[:7] = g.q(g.theta_minus)
-    qd9[:7] = g.dq(g.theta_minus) * (r.fixed_point_xi2 / zd.I_minus)
-    st = double_stance_step(q9, qd9, ds, p)
+    st = double_stance_step(*_pre_strike(g, zd, r.fixed_point_xi2), ds, p)
     assert st.impulses[1] >= -1e-9 and st.impulses[3] > 0  # trailing, leading normal impulses (N*s)
     # the trailing foot unloads to toe-off (validate's cap) and the leading foot carries the body
     assert st.fn_min[0] >= -1e-6 and st.fn_min[1] >= -1e-6
