@@ -265,12 +265,32 @@ def test_cli_config_show_equals_format_config(tmp_path, capsys):
     path = _write(tmp_path, '[kinematics]\ncutoff_hz = 8.0\n[sync]\nmethod = "xcorr"\n')
     assert main(["config", "--show", "--config", str(path), "--max-gap", "3"]) == 0
     out = capsys.readouterr().out
-    names = [n for n in ("ingest", "kinematics", "sync", "events", "subject", "kinetics", "validate", "hzd", "export")
-             if n in cfg.params_classes()]
+    names = [n for n in ("ingest", "kinematics", "sync", "events", "subject", "kinetics", "validate", "hzd", "export",
+                         "summary") if n in cfg.params_classes()]
     expect = format_config(cfg.resolve_all(names, file_values=load_config(path),
                                            cli_values={"kinematics": {"max_gap": 3}}, file_path=path))
     assert out.strip() == expect.strip()
     assert "max_gap = 3" in out and "# option" in out and f"# file:{path}" in out
+
+
+def test_cli_config_show_has_the_summary_table(tmp_path, capsys):
+    """`[summary]` is shown with its defaults, a file's values and the options, and reads back as TOML."""
+    from slippipe.cli import main
+    from slippipe.params import SummaryParams
+
+    assert main(["config", "--show", "--config", str(_write(tmp_path, "[kinematics]\n"))]) == 0
+    shown = tomllib.loads(capsys.readouterr().out)
+    defaults = {f.name: f.default for f in dataclasses.fields(SummaryParams) if f.metadata}
+    assert set(defaults) == {"condition", "spm_variables", "spm_unit", "alpha", "normative"}
+    assert shown["summary"] == defaults
+    path = _write(tmp_path, '[summary]\ncondition = "group"\nnormative = "norms.csv"\n', "lab.toml")
+    assert main(["config", "--show", "--config", str(path), "--spm-unit", "trial", "--alpha", "0.01"]) == 0
+    out = capsys.readouterr().out
+    table = out[out.index("[summary]"):]
+    assert 'condition = "group"' in table and f"# file:{path}" in table
+    assert 'spm_unit = "trial"' in table and "alpha = 0.01" in table and "# option" in table
+    assert tomllib.loads(out)["summary"] == {**defaults, "condition": "group", "normative": "norms.csv",
+                                             "spm_unit": "trial", "alpha": 0.01}
 
 
 def test_cli_config_unknown_key_exit_1_names_the_file(tmp_path, capsys):

@@ -17,7 +17,8 @@ from .parameters import _option_name, _params_class, _strip_label, stage_options
               "(what the command does with or without this flag; kept for scripts).")
 @click.option("--config", "config_file", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None,
               help="Lab configuration file (TOML).  [default: slippipe.toml of the dataset of PATHS, if any]")
-@stage_options(("ingest", "kinematics", "sync", "events", "subject", "kinetics", "validate", "hzd", "export"))
+@stage_options(("ingest", "kinematics", "sync", "events", "subject", "kinetics", "validate", "hzd", "export",
+                "summary"))
 def config(paths, show, config_file, **stage_kwargs):
     """Show the effective per-stage configuration: defaults, slippipe.toml, options.
 
@@ -33,7 +34,7 @@ def config(paths, show, config_file, **stage_kwargs):
     from ..stages import stage_names
 
     names = ["ingest"] + [n for n in ("kinematics", "sync", "events", "subject", "kinetics", "validate", "hzd")
-                          if n in stage_names()] + ["export"]
+                          if n in stage_names()] + ["export", "summary"]
     file_values, file_path = _load_config(list(paths) or [Path.cwd()], config_file)
     cli_values: dict = {}
     for name in names:
