@@ -31,11 +31,7 @@ ROOT = Path(__file__).resolve().parents[1] / "slippipe"
 
 #: Edges that close a circle today, each with why and who clears it (issue 24, "The house"). The test
 #: removes these edges and then requires the graph to have no circle.
-ALLOWED_CYCLE_EDGES = {
-    # report.index lazily imports ReportResult from report.build, which imports build_index from report.index.
-    # Owner: report (issue 24): move ReportResult to a module both import (e.g. report/results.py).
-    ("slippipe.report.index", "slippipe.report.build"): "lazy import of ReportResult (issue 24, report owner)",
-}
+ALLOWED_CYCLE_EDGES: dict[tuple[str, str], str] = {}
 
 #: Imports against the layers that exist today: ``(importing module, imported module) -> reason / owner``.
 ALLOWED_LAYER_IMPORTS: dict[tuple[str, str], str] = {}

@@ -15,6 +15,7 @@ from .facts import KEY_FIGURES, data_value, format_value
 from .figures import plot_dataset_rcof, plot_dataset_rollover
 from .html import SORT_JS, atomic_write, esc, figure_png, img_tag, page, write_svg
 from .page import cell_flag, cell_star
+from .results import ReportResult
 
 __all__ = ["build_index", "dataset_rollover"]
 
@@ -22,8 +23,6 @@ _UNKNOWN = "participant unknown"
 
 
 def _as_result(r):
-    from .build import ReportResult
-
     if isinstance(r, ReportResult):
         return r
     if isinstance(r, dict):
