@@ -168,11 +168,9 @@ def _check_upfront(stage_params: dict, c3d_files=None) -> None:
                                        "'residual'.")
     val = stage_params.get("validate")
     if val is not None and hasattr(val, "gamma"):
+        from ..validation.measured import parse_gamma
+
         try:
-            from ..stages.validate import _gamma
-        except ImportError:
-            return
-        try:
-            _gamma(val.gamma)
+            parse_gamma(val.gamma)
         except SlippipeError as exc:
             raise click.UsageError(f"--gamma {val.gamma!r}: {_strip_label(str(exc))}") from None

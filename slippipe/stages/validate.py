@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ParameterError
+from ..validation.measured import marker_com, parse_gamma, sagittal_grf
 from .base import Stage, StageContext, StageParams, StageSkipped, check_option, param
 
 __all__ = ["ValidateStage", "ValidateParams", "trial_data_from_context"]
@@ -70,22 +71,6 @@ class ValidateParams(StageParams):
                                    "their end points tied to the impact map and impulsive ankle torques (nonlinear "
                                    "least squares), simulated with instantaneous double support (the recorded double "
                                    "stances are dropped).")
-
-
-def _gamma(value: str):
-    if str(value).strip().lower() == "auto":
-        return "auto"
-    try:
-        g = float(value)
-    except ValueError:
-        raise ParameterError(f"validate: gamma: expected a number >= 0 or 'auto', got {value!r}") from None
-    if not (math.isfinite(g) and g >= 0):
-        raise ParameterError(f"validate: gamma: expected a number >= 0 or 'auto', got {value!r}")
-    return g
-
-
-def _col(table, name):
-    return np.asarray(table.columns[name]) if name in table.columns else None
 
 
 def trial_data_from_context(ctx: StageContext, *, hat: str = "auto"):
@@ -156,55 +141,22 @@ def trial_data_from_context(ctx: StageContext, *, hat: str = "auto"):
             if side in kinetics and "grf" in kinetics[side]:
                 tg = np.asarray(kinetics[side]["time"].data, dtype=float)
                 F = np.asarray(kinetics[side]["grf"].data, dtype=float)
-                h = np.interp(tg, kin_time, np.unwrap(heading))
-                fx = F[:, 0] * np.cos(h) - F[:, 2] * np.sin(h)
-                grf[side] = (tg, fx, F[:, 1])
+                grf[side] = sagittal_grf(tg, F, kin_time, heading)
             shoe = kinetics["shoe"] if "shoe" in kinetics else None
             if shoe is not None and side in shoe and "grf" in shoe[side]:  # in-shoe sensors, same frames
                 tg, F = (np.asarray(shoe[side][k].data, dtype=float) for k in ("time", "grf"))
-                h = np.interp(tg, kin_time, np.unwrap(heading))
-                grf_shoe[side] = (tg, F[:, 0] * np.cos(h) - F[:, 2] * np.sin(h), F[:, 1])
+                grf_shoe[side] = sagittal_grf(tg, F, kin_time, heading)
         for name in ("circle", "rollover"):
             if name in kinetics:
                 foot_fits[name] = dict(kinetics[name].attrs)
     # marker-COM in the sagittal frame
-    com = _marker_com(points, rot, kin, time) if points else None
+    sa = ({k: np.asarray(v.data, dtype=float) for k, v in kin["segment_angles"].items.items()}
+          if "segment_angles" in kin else None)
+    com = marker_com(points, rot, sa, time.size) if points else None
     data = TrialData(trial_id=str(ctx.root.get("trial_id", "trial")), time=time, q=q, stance=stance,
                      intervals=intervals, grf=grf, grf_shoe=grf_shoe, slips=tuple(slips), x_s=x_s, com=com)
     inputs = {"points": points, "foot_fits": foot_fits}
     return data, inputs
-
-
-def _marker_com(points, rot, kin, time):
-    """Whole-body COM from joint centres with Winter's segment fractions (sagittal x, y; m); None if incomplete."""
-    need = [f"{s}_{k}" for s in ("left", "right") for k in ("hip", "knee", "ankle", "heel", "toe")]
-    if not all(k in points for k in need) or rot is None:
-        return None
-    sag = {k: np.einsum("nij,nj->ni", rot, v)[:, :2] for k, v in points.items()}
-    mid_hip = 0.5 * (sag["left_hip"] + sag["right_hip"])
-    if "trunk_top" in sag:
-        hat_dir = sag["trunk_top"] - mid_hip
-        hat_dir /= np.linalg.norm(hat_dir, axis=1, keepdims=True)
-        hat_len = np.nanmedian(np.linalg.norm(sag["trunk_top"] - mid_hip, axis=1))
-    elif "segment_angles" in kin and ("hat" in kin["segment_angles"] or "pelvis" in kin["segment_angles"]):
-        sa = kin["segment_angles"]
-        b = np.asarray(sa["hat"].data, dtype=float) if "hat" in sa else np.full(time.size, np.nan)
-        if not np.isfinite(b).any() and "pelvis" in sa:
-            b = np.asarray(sa["pelvis"].data, dtype=float)  # no trunk markers: the pelvis as the HAT
-        hat_dir = np.c_[-np.sin(b), np.cos(b)]
-        hat_len = 0.288 / 0.491 * np.nanmedian(np.linalg.norm(sag["left_hip"] - sag["left_ankle"], axis=1))
-    else:
-        return None
-    # Winter (2009) Table 4.1 fractions: HAT 0.678 (COM 0.626 from the hip), thigh 0.100 (0.433 from the hip),
-    # shank 0.0465 (0.433 from the knee), foot 0.0145 (0.5 heel-toe)
-    com = 0.678 * (mid_hip + 0.626 * hat_len * hat_dir)
-    for s in ("left", "right"):
-        hip, knee, ankle = sag[f"{s}_hip"], sag[f"{s}_knee"], sag[f"{s}_ankle"]
-        com = com + 0.100 * (hip + 0.433 * (knee - hip)) + 0.0465 * (knee + 0.433 * (ankle - knee))
-        com = com + 0.0145 * 0.5 * (sag[f"{s}_heel"] + sag[f"{s}_toe"])
-    if com.shape[0] != time.size:
-        return None
-    return com
 
 
 def subject_mass_height(ctx: StageContext, mass_kg: float | None, height_m: float | None):
@@ -270,7 +222,7 @@ class ValidateStage(Stage):
         check_option("switch", params.switch, ("events", "guards"))
         check_option("anthropometry", params.table, _TABLES)
         check_option("foot-geometry", params.foot, _FOOT)
-        gamma = _gamma(params.gamma)
+        gamma = parse_gamma(params.gamma)
         data, inputs = trial_data_from_context(ctx, hat=params.hat)
         mass, height, sources = subject_mass_height(ctx, params.mass_kg, params.height_m)
         subject = build_subject(mass_kg=mass, height_m=height, mass_source=sources["mass"],
