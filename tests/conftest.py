@@ -1,4 +1,4 @@
-"""Shared fixtures: the public C3D set in ../shared (skipped when absent) and the bundled samples."""
+"""Shared fixtures: the public C3D set in ../shared (skipped when absent), its reader, and the bundled samples."""
 
 from __future__ import annotations
 
@@ -6,6 +6,8 @@ import json
 import os
 import sys
 import tempfile
+import warnings
+import zipfile
 from pathlib import Path
 
 import pytest
@@ -50,3 +52,23 @@ def public_file(rel: str) -> Path:
     if not p.exists():
         pytest.skip(f"{p} not available")
     return p
+
+
+def read_public_trial(rel: str, tmp_path: Path | None = None):
+    """The :class:`~slippipe.trial.Trial` of public file ``rel`` (skipped when absent), reader warnings ignored.
+
+    A ``.zip`` (one C3D inside) is extracted into ``tmp_path`` first; the reader's notes about the
+    vendors' files are not what these tests check (``test_c3d_public.py`` tests the reader).
+    """
+    from slippipe.io import c3d as c3d_io
+
+    path = public_file(rel)
+    if path.suffix == ".zip":
+        if tmp_path is None:
+            raise ValueError(f"read_public_trial({rel!r}): a .zip needs tmp_path to extract into")
+        with zipfile.ZipFile(path) as z:
+            z.extractall(tmp_path)
+            path = tmp_path / z.namelist()[0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return c3d_io.read_trial(path)

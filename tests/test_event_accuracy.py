@@ -4,20 +4,16 @@ Thresholds are the measured values (benchmarks/bench_events.py, December 2026) w
 """
 
 import warnings
-import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import read_public_trial
 
 from slippipe.errors import SlippipeWarning
 from slippipe.gait.events import EventParams, _normalise_c3d_event, compute_events
 from slippipe.gait.eventscore import match_events
 from slippipe.gait.sagittal import compute_sagittal
-from slippipe.io import c3d as c3d_io
 from slippipe.trial import Event
-
-PUBLIC = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "public"
 
 # trial: (events matched by --events auto within 60 ms, by kinematic, of n; mean |error| ms auto, kinematic;
 #         centred hip/knee/ankle RMSE against Plug-in Gait in deg, mean of both sides, or None)
@@ -32,19 +28,6 @@ MEASURED = {
     # 62 C3D events since the reader reads events coded in EVENT:CONTEXTS (82b567b; 61 before)
     "gaitkit/fukuchi_WBDS19walkT01.c3d": (62, 62, 62, 10.3, 11.0, None),
 }
-
-
-def _read(rel, tmp_path):
-    path = PUBLIC / rel
-    if not PUBLIC.exists():
-        pytest.skip(f"public data not found: {PUBLIC}")
-    if path.suffix == ".zip":
-        with zipfile.ZipFile(path) as z:
-            z.extractall(tmp_path)
-            path = tmp_path / z.namelist()[0]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # reader notes about vendor files are not under test here
-        return c3d_io.read_trial(path)
 
 
 def _reference(trial):
@@ -74,7 +57,7 @@ def test_match_events_greedy_one_to_one():
 @pytest.mark.parametrize("rel", list(MEASURED))
 def test_event_and_angle_accuracy(rel, tmp_path):
     n_auto, n_kin, n_ref, mae_auto, mae_kin, rmse = MEASURED[rel]
-    trial = _read(rel, tmp_path)
+    trial = read_public_trial(rel, tmp_path)
     ref = _reference(trial)
     assert len(ref) == n_ref
     with warnings.catch_warnings():
@@ -104,7 +87,7 @@ def test_event_and_angle_accuracy(rel, tmp_path):
 
 
 def test_kinematic_vs_plate_bias_is_reported(tmp_path):
-    trial = _read("biomechzoo/HC002D06.c3d", tmp_path)
+    trial = read_public_trial("biomechzoo/HC002D06.c3d", tmp_path)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SlippipeWarning)
         ev = compute_events(trial, sagittal=compute_sagittal(trial))

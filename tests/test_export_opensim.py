@@ -16,13 +16,18 @@ import pytest
 
 osim = pytest.importorskip("opensim")
 
+from conftest import SHARED_PUBLIC as PUBLIC
+
 from slippipe.export import export_trial  # noqa: E402
-from slippipe.export.opensim import COORDINATES, q_from_opensim, segment_angles_from_opensim  # noqa: E402
+from slippipe.export.opensim import (  # noqa: E402
+    COORDINATES,
+    q_from_opensim,
+    segment_angles_from_opensim,
+)
 from slippipe.runner import IngestOptions, ingest_batch  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 RAW = REPO / "raw"
-PUBLIC = REPO.parent / "shared" / "data" / "public"
 # Public Plug-in Gait walks that are not among the samples: Vicon Workstation 120 Hz lower body (no trunk:
 # q3, q4 undefined), and a turning walk (full body) that exercises the per-frame heading.
 PIG_WALKS = (PUBLIC / "btkdata" / "FunctionalWalk.c3d", PUBLIC / "biomechzoo" / "HC002D25.c3d")

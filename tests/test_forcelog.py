@@ -7,13 +7,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import SHARED_PUBLIC as PUBLIC
 
 from slippipe.errors import InputFileError
 from slippipe.frames import Transform
-from slippipe.io.forcelog import COMPONENTS, find_forcelog, read_forcelog, write_forcelog
+from slippipe.io.forcelog import (
+    COMPONENTS,
+    find_forcelog,
+    read_forcelog,
+    write_forcelog,
+)
 from slippipe.shoe.sync import raw_forcelog_group
 
-PUBLIC = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "public"
 ASC = PUBLIC / "btkdata" / "Trial1-FxFyFzMxMyMz.asc"
 
 

@@ -1,32 +1,24 @@
 """Tests of slippipe.gait.heading and the body-following sagittal plane of compute_sagittal."""
 
 import warnings
-import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import read_public_trial
 
 from slippipe.errors import SlippipeWarning
-from slippipe.gait.heading import estimate_heading, feet_heading, heading_from_vectors, pelvis_heading
-from slippipe.gait.sagittal import KinematicsParams, compute_sagittal, rotation_about_vertical
-from slippipe.io import c3d as c3d_io
+from slippipe.gait.heading import (
+    estimate_heading,
+    feet_heading,
+    heading_from_vectors,
+    pelvis_heading,
+)
+from slippipe.gait.sagittal import (
+    KinematicsParams,
+    compute_sagittal,
+    rotation_about_vertical,
+)
 from slippipe.trial import Channel, Stream, Trial
-
-PUBLIC = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "public"
-
-
-def _read(rel, tmp_path):
-    path = PUBLIC / rel
-    if not PUBLIC.exists():
-        pytest.skip(f"public data not found: {PUBLIC}")
-    if path.suffix == ".zip":
-        with zipfile.ZipFile(path) as z:
-            z.extractall(tmp_path)
-            path = tmp_path / z.namelist()[0]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # reader notes about vendor files are not under test here
-        return c3d_io.read_trial(path)
 
 
 def _with_points(trial, xyz):
@@ -106,7 +98,7 @@ def test_estimate_heading_unwraps_fills_and_filters():
 @pytest.mark.parametrize("kind", ["constant", "varying"])
 def test_rotated_trial_gives_the_same_angles(rel, kind, tmp_path):
     """A public walk rotated about the vertical by a constant, or a slowly varying, heading (a curved walk)."""
-    trial = _read(rel, tmp_path)
+    trial = read_public_trial(rel, tmp_path)
     xyz = trial.points.channels["xyz"].data
     t = trial.points.time
     if kind == "constant":
@@ -137,7 +129,7 @@ def test_rotated_trial_gives_the_same_angles(rel, kind, tmp_path):
 def test_turn_trial_angles_and_flags(tmp_path):
     """HC002D25 ends in a 90-degree turn: the lab plane gives hip flexion errors of ~90 deg, the body plane
     stays within a few degrees of Plug-in Gait, and the fast part of the turn is flagged."""
-    trial = _read("biomechzoo/HC002D25.c3d", tmp_path)
+    trial = read_public_trial("biomechzoo/HC002D25.c3d", tmp_path)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SlippipeWarning)
         body = compute_sagittal(trial)

@@ -13,11 +13,26 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import read_public_trial
 
-from slippipe.gait.sagittal import KinematicsParams, KinematicsParameterError, Sagittal, compute_sagittal, \
-    hip_joint_centres, q_from_segment_angles
-from slippipe.gait.static import Calibration, HipCalibration, compute_hip_calibration, compute_static_calibration, \
-    find_hip_rom_trial, hip_rom_name_reason, is_hip_rom_trial, is_static_trial
+from slippipe.gait.sagittal import (
+    KinematicsParameterError,
+    KinematicsParams,
+    Sagittal,
+    compute_sagittal,
+    hip_joint_centres,
+    q_from_segment_angles,
+)
+from slippipe.gait.static import (
+    Calibration,
+    HipCalibration,
+    compute_hip_calibration,
+    compute_static_calibration,
+    find_hip_rom_trial,
+    hip_rom_name_reason,
+    is_hip_rom_trial,
+    is_static_trial,
+)
 from slippipe.methods.filtering import FilterParams
 from tests.test_kinematics import make_trial
 
@@ -385,7 +400,6 @@ def test_slip_trial_q_with_and_without_the_session_calibration():
 # ----------------------------------------------------------------------------------------------
 # real trials: the public data has no functional calibration trial; walks are refused
 # ----------------------------------------------------------------------------------------------
-PUBLIC = REPO.parent / "shared" / "data" / "public"
 
 
 @pytest.mark.parametrize("rel, why", [
@@ -395,13 +409,9 @@ PUBLIC = REPO.parent / "shared" / "data" / "public"
 def test_public_walks_are_refused_as_calibration_trials(rel, why):
     import warnings
 
-    from slippipe.io.c3d import read_trial
-
-    if not (PUBLIC / rel).exists():
-        pytest.skip(f"public data not found: {PUBLIC / rel}")
+    trial = read_public_trial(rel)
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # reader notes about vendor files are not under test here
-        trial = read_trial(PUBLIC / rel)
+        warnings.simplefilter("ignore")  # the calibration's notes about a walk are not under test here
         assert not hip_rom_name_reason(rel)
         assert not is_hip_rom_trial(trial)[0]
         hip = compute_hip_calibration(trial)

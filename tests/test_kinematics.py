@@ -2,17 +2,17 @@
 
 import json
 import warnings
-import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import read_public_trial
 
 from slippipe.errors import InputFileError, MarkerSetError, SlippipeWarning
-from slippipe.methods.filtering import FilterParams
+from slippipe.gait.markersets import find_label, load_markerset, resolve_markers
+from slippipe.gait.pipeline import compute_kinematics
 from slippipe.gait.sagittal import (
-    KinematicsParams,
     KinematicsParameterError,
+    KinematicsParams,
     compute_sagittal,
     hip_joint_centres,
     q_from_segment_angles,
@@ -20,11 +20,9 @@ from slippipe.gait.sagittal import (
     segment_angle_up,
     wrap_angle,
 )
-from slippipe.gait.pipeline import compute_kinematics
-from slippipe.gait.markersets import find_label, load_markerset, resolve_markers
+from slippipe.methods.filtering import FilterParams
 from slippipe.trial import Channel, Event, Stream, Subject, Trial
 
-PUBLIC = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "public"
 RATE = 100.0
 NOFILTER = FilterParams(cutoff_hz=None)
 
@@ -416,20 +414,6 @@ PIG_FILES = [
 PIG_FILES_NO_HEEL = ["c3dorg/gait-pig.c3d", "c3dorg/gait-pig-nz.c3d", "c3dorg/2198928.c3d"]
 
 
-def _read_public(rel, tmp_path):
-    path = PUBLIC / rel
-    if not path.exists():
-        pytest.skip(f"public data not found: {path}")
-    from slippipe.io import c3d as c3d_mod
-    if path.suffix == ".zip":
-        with zipfile.ZipFile(path) as z:
-            z.extractall(tmp_path)
-            path = tmp_path / z.namelist()[0]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # reader notes about these vendor files are not under test here
-        return c3d_mod.read_trial(path)
-
-
 def _pig_rmse(trial, res, joints):
     ch = trial.points.channels["angles"]
     labels = [lab.rsplit(":", 1)[-1] for lab in ch.attrs["labels"]]
@@ -450,7 +434,7 @@ def _pig_rmse(trial, res, joints):
 
 @pytest.mark.parametrize("rel", PIG_FILES)
 def test_pig_sagittal_flexion(rel, tmp_path):
-    trial = _read_public(rel, tmp_path)
+    trial = read_public_trial(rel, tmp_path)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SlippipeWarning)
         res = compute_kinematics(trial)
@@ -470,7 +454,7 @@ def test_pig_sagittal_flexion(rel, tmp_path):
 
 @pytest.mark.parametrize("rel", PIG_FILES_NO_HEEL)
 def test_pig_sagittal_flexion_no_heel(rel, tmp_path):
-    trial = _read_public(rel, tmp_path)
+    trial = read_public_trial(rel, tmp_path)
     mapping = {
         "name": "pig-ankle-as-heel",
         "pelvis": {"asis_left": "LASI", "asis_right": "RASI", "posterior": [["LPSI", "RPSI"], ["SACR"]]},

@@ -3,17 +3,15 @@
 from __future__ import annotations
 
 import re
-
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import SHARED_PUBLIC as DATA
 
-from slippipe.methods.circlefit import fit_circle_pooled
 from slippipe.errors import FrameError, ShapeError, SlippipeError, SlippipeWarning
-from slippipe.gait.events import PlateContact
 from slippipe.frames import Transform, foot_frames, rotation_about_y
+from slippipe.gait.events import PlateContact
 from slippipe.gait.kinetics import (
     GRAVITY_M_S2,
     compute_cop_ankle,
@@ -26,9 +24,8 @@ from slippipe.gait.kinetics import (
     resample_transform,
     split_steps,
 )
+from slippipe.methods.circlefit import fit_circle_pooled
 from slippipe.trial import Channel, ForcePlate, Group, Stream, Subject, Table, Trial
-
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "public"
 
 # Paper Fig. 4(a) foot: R = 0.22 m, centre (0.015, 0.096) m in the ankle frame.
 R_TRUE = 0.22
@@ -489,11 +486,11 @@ REAL_TRIALS = (
 def real_results():
     if not DATA.is_dir():
         pytest.skip(f"public test data not found at {DATA}")
-    from slippipe.gait.events import assign_plate_contacts
-    from slippipe.io.c3d import read_trial
-    from slippipe.gait.sagittal import compute_sagittal
-    from slippipe.gait.kinetics import shank_frames
     from slippipe.frames import to_local
+    from slippipe.gait.events import assign_plate_contacts
+    from slippipe.gait.kinetics import shank_frames
+    from slippipe.gait.sagittal import compute_sagittal
+    from slippipe.io.c3d import read_trial
 
     out = {}
     for name in REAL_TRIALS:

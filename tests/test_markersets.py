@@ -1,11 +1,10 @@
 """Built-in marker sets, automatic choice and label matching (slippipe.gait.markersets, slippipe.io.markersets)."""
 
 import warnings
-import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import read_public_trial
 
 from slippipe.errors import InputFileError, MarkerSetError, SlippipeWarning
 from slippipe.gait.markersets import (
@@ -17,26 +16,11 @@ from slippipe.gait.markersets import (
     resolve_markers,
 )
 from slippipe.gait.sagittal import KinematicsParams, compute_sagittal
-from slippipe.io import c3d as c3d_io
 from slippipe.io.markersets import read_builtin_markerset, read_markerset
 from slippipe.methods.filtering import FilterParams
 from tests.test_kinematics import build_markers, make_trial, random_betas
 
-PUBLIC = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "public"
 NOFILTER = FilterParams(cutoff_hz=None)
-
-
-def _read(rel, tmp_path):
-    path = PUBLIC / rel
-    if not PUBLIC.exists():
-        pytest.skip(f"public data not found: {PUBLIC}")
-    if path.suffix == ".zip":
-        with zipfile.ZipFile(path) as z:
-            z.extractall(tmp_path)
-            path = tmp_path / z.namelist()[0]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # reader notes about vendor files are not under test here
-        return c3d_io.read_trial(path)
 
 
 def test_every_builtin_set_loads_and_defines_the_required_keys():
@@ -140,7 +124,7 @@ def test_read_markerset_file_errors(tmp_path):
     ("btkdata/PiG_Motion-FlatFoot-Full.c3d", "plug-in-gait"),
 ])
 def test_public_trials_choose_their_set(rel, expected, tmp_path):
-    trial = _read(rel, tmp_path)
+    trial = read_public_trial(rel, tmp_path)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SlippipeWarning)
         sag = compute_sagittal(trial)

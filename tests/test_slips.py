@@ -2,44 +2,25 @@
 
 import dataclasses
 import warnings
-import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import SHARED_PUBLIC, read_public_trial
 
 from slippipe.errors import MarkerSetError, SlippipeError, SlippipeWarning
 from slippipe.gait.events import compute_events
 from slippipe.gait.sagittal import compute_sagittal
-from slippipe.io import c3d as c3d_io
 from slippipe.trial import Channel, Stream, Trial
 from tests.test_treadmill import emulate_treadmill
 
-PUBLIC = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "public"
 SLIP_TRIALS = ["btkdata/FunctionalWalk.c3d", "c3dorg/pyCGM2_lower_limb_CGM24_Walking01.c3d", "ktk/walk.c3d.zip",
                "biomechzoo/HC002D06.c3d"]
 
 
-def _read(path, tmp_path):
-    if path.suffix == ".zip":
-        with zipfile.ZipFile(path) as z:
-            z.extractall(tmp_path)
-            path = tmp_path / z.namelist()[0]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # reader notes about vendor files are not under test here
-        return c3d_io.read_trial(path)
-
-
-def _public(rel, tmp_path):
-    if not PUBLIC.exists():
-        pytest.skip(f"public data not found: {PUBLIC}")
-    return _read(PUBLIC / rel, tmp_path)
-
-
 def _walks():
-    if not PUBLIC.exists():
+    if not SHARED_PUBLIC.exists():
         return []
-    return sorted(str(p.relative_to(PUBLIC)) for p in PUBLIC.rglob("*") if p.suffix.lower() in (".c3d", ".zip"))
+    return sorted(str(p.relative_to(SHARED_PUBLIC)) for p in SHARED_PUBLIC.rglob("*") if p.suffix.lower() in (".c3d", ".zip"))
 
 
 def simulate_slip(trial, sag, *, side, t0, distance_m=0.10, duration_s=0.20):
@@ -71,7 +52,7 @@ def simulate_slip(trial, sag, *, side, t0, distance_m=0.10, duration_s=0.20):
 @pytest.mark.parametrize("rel", SLIP_TRIALS)
 @pytest.mark.parametrize("belt", [False, True])
 def test_simulated_slip_found_at_heel_strike(rel, belt, tmp_path):
-    trial = _public(rel, tmp_path)
+    trial = read_public_trial(rel, tmp_path)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SlippipeWarning)
         sag = compute_sagittal(trial)
@@ -113,7 +94,7 @@ def test_simulated_slip_found_at_heel_strike(rel, belt, tmp_path):
 def test_no_slip_in_the_normal_walks_sampled(tmp_path):
     """A fast subset of the slow test below."""
     for rel in ("btkdata/PiG_Motion3_FF.c3d", "gaitkit/fukuchi_WBDS19walkT01.c3d", "biomechzoo/HC002D25.c3d"):
-        trial = _public(rel, tmp_path)
+        trial = read_public_trial(rel, tmp_path)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", SlippipeWarning)
             sag = compute_sagittal(trial)
@@ -137,7 +118,7 @@ def test_no_slip_in_any_public_walk(rel, tmp_path):
     """Every public trial slippipe can compute kinematics for (the normal walks, the treadmill trials, the turn,
     the gait termination and the static trials) has no slip."""
     try:
-        trial = _read(PUBLIC / rel, tmp_path)
+        trial = read_public_trial(rel, tmp_path)
     except SlippipeError:
         pytest.skip("unreadable file (reader errors are tested in test_c3d_public.py)")
     try:

@@ -5,27 +5,23 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import SHARED_PUBLIC, read_public_trial
 
 from slippipe.errors import SlippipeWarning
 from slippipe.gait.sagittal import KinematicsParams, compute_sagittal
-from slippipe.gait.static import Calibration, compute_static_calibration, find_static_trial, is_static_trial
-from slippipe.io import c3d as c3d_io
+from slippipe.gait.static import (
+    Calibration,
+    compute_static_calibration,
+    find_static_trial,
+    is_static_trial,
+)
 from slippipe.io.hdf5 import read_group, write_trial_file
 from slippipe.methods.filtering import FilterParams
 from tests.test_kinematics import build_markers, make_trial, random_betas
 
-PUBLIC = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "public"
 # (static trial, walks of the same session)
 SESSIONS = [("btkdata/PiG_Calibration-FlatFoot-Full.c3d", ["btkdata/PiG_Motion-FlatFoot-Full.c3d"]),
             ("biomechzoo/HC002D02.c3d", ["biomechzoo/HC002D06.c3d", "biomechzoo/HC002D25.c3d"])]
-
-
-def _read(rel):
-    if not PUBLIC.exists():
-        pytest.skip(f"public data not found: {PUBLIC}")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # reader notes about vendor files are not under test here
-        return c3d_io.read_trial(PUBLIC / rel)
 
 
 def _standing(n=30, *, trial_id="synthetic"):
@@ -91,7 +87,7 @@ def test_calibration_group_round_trip(tmp_path):
 
 @pytest.mark.parametrize("static_rel, walks", SESSIONS)
 def test_public_session_calibration(static_rel, walks):
-    static = _read(static_rel)
+    static = read_public_trial(static_rel)
     assert is_static_trial(static)[0]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SlippipeWarning)
@@ -105,7 +101,7 @@ def test_public_session_calibration(static_rel, walks):
     # height from the head markers within 2 cm of the C3D's (measured +1.4 and -1.4 cm)
     assert abs(cal.height_m - subj.height_m) < 0.02
     for w in walks:
-        trial = _read(w)
+        trial = read_public_trial(w)
         assert not is_static_trial(trial)[0]
         ch = trial.points.channels["angles"]
         labels = [lab.rsplit(":", 1)[-1] for lab in ch.attrs["labels"]]
@@ -132,7 +128,7 @@ def test_public_session_calibration(static_rel, walks):
 # ----------------------------------------------------------------------------------------------
 # The session's static trial, searched across its folders (slippipe.runner.session_calibrations)
 # ----------------------------------------------------------------------------------------------
-ZOO = PUBLIC / "biomechzoo"
+ZOO = SHARED_PUBLIC / "biomechzoo"
 
 
 def _zoo_layout(root: Path) -> dict:

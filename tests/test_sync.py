@@ -19,21 +19,26 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import public_file
+from generators.shoelog import add_trigger_channel, repeat_gait, synthesize_forcelog
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy import signal
 
 from slippipe.errors import SyncError
-from slippipe.gait.events import assign_plate_contacts
 from slippipe.frames import Transform
+from slippipe.gait.events import assign_plate_contacts
 from slippipe.io.forcelog import read_forcelog, write_forcelog
-from slippipe.shoe.sync import (SyncResult, compute_shoe_cop, estimate_sync, find_trigger_edges, forces_group,
-                           raw_forcelog_group, resample_to_mocap)
+from slippipe.shoe.sync import (
+    SyncResult,
+    compute_shoe_cop,
+    estimate_sync,
+    find_trigger_edges,
+    forces_group,
+    raw_forcelog_group,
+    resample_to_mocap,
+)
 from slippipe.trial import Trial
-
-from generators.shoelog import add_trigger_channel, repeat_gait, synthesize_forcelog
-
-PUBLIC = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "public"
 
 # gait-pig has no heel markers (PiG-LB 12/16): its foot frames use ankle -> toe
 NOHEEL = {"name": "pig-noheel",
@@ -57,10 +62,7 @@ TRIALS = {
 def _load(rel: str):
     from slippipe.io.c3d import read_trial
 
-    path = PUBLIC / rel
-    if not path.exists():
-        pytest.skip(f"{path} not available")
-    trial = read_trial(path)
+    trial = read_trial(public_file(rel))
     markers = TRIALS[rel][0]
     return trial, assign_plate_contacts(trial, markers=markers), markers
 

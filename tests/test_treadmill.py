@@ -2,35 +2,19 @@
 
 import dataclasses
 import warnings
-import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import read_public_trial
 
 from slippipe.errors import SlippipeWarning
 from slippipe.gait.events import EventParams, compute_events
 from slippipe.gait.sagittal import KinematicsParams, compute_sagittal
 from slippipe.gait.treadmill import TreadmillResult, belt_velocity, treadmill_plates
-from slippipe.io import c3d as c3d_io
 from slippipe.trial import Channel, ForcePlate, Stream, Trial
 
-PUBLIC = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "public"
 EMULATED = ["btkdata/FunctionalWalk.c3d", "c3dorg/pyCGM2_lower_limb_CGM24_Walking01.c3d",
             "btkdata/PiG_Motion-FlatFoot-Full.c3d"]
-
-
-def _read(rel, tmp_path):
-    path = PUBLIC / rel
-    if not PUBLIC.exists():
-        pytest.skip(f"public data not found: {PUBLIC}")
-    if path.suffix == ".zip":
-        with zipfile.ZipFile(path) as z:
-            z.extractall(tmp_path)
-            path = tmp_path / z.namelist()[0]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # reader notes about vendor files are not under test here
-        return c3d_io.read_trial(path)
 
 
 def emulate_treadmill(trial, speed_m_s):
@@ -71,7 +55,7 @@ def _pelvis_speed(trial):
 
 @pytest.mark.parametrize("rel", EMULATED)
 def test_treadmill_emulation_of_an_overground_walk(rel, tmp_path):
-    trial = _read(rel, tmp_path)
+    trial = read_public_trial(rel, tmp_path)
     speed = round(_pelvis_speed(trial), 2)  # the belt runs at the walking speed: the walker stays in place
     belt_trial, _ = emulate_treadmill(trial, speed)
     with warnings.catch_warnings():
@@ -135,7 +119,7 @@ def test_treadmill_emulation_of_an_overground_walk(rel, tmp_path):
 
 
 def test_overground_override_and_treadmill_override(tmp_path):
-    trial = _read("btkdata/FunctionalWalk.c3d", tmp_path)
+    trial = read_public_trial("btkdata/FunctionalWalk.c3d", tmp_path)
     belt_trial, _ = emulate_treadmill(trial, 1.2)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SlippipeWarning)
@@ -191,7 +175,7 @@ def test_lab_frame_forward_axis_on_a_treadmill(turn, tmp_path):
     """Net travel cannot give the walking direction on a treadmill: the feet's fast forward swings do."""
     from slippipe.methods.labframe import detect_lab_frame
 
-    trial = _read("c3dorg/pyCGM2_lower_limb_CGM24_Walking01.c3d", tmp_path)
+    trial = read_public_trial("c3dorg/pyCGM2_lower_limb_CGM24_Walking01.c3d", tmp_path)
     belt_trial, u = emulate_treadmill(trial, round(_pelvis_speed(trial), 2))
     xyz = belt_trial.points.channels["xyz"].data
     if turn:  # the same treadmill recording with the C3D axes turned 180 degrees about the vertical
@@ -237,7 +221,7 @@ def test_treadmill_walk_contacts_are_clean(rel, tmp_path):
     """
     from slippipe.gait.contacts import assign_plate_contacts
 
-    trial = _read(rel, tmp_path)
+    trial = read_public_trial(rel, tmp_path)
     contacts = assign_plate_contacts(trial)
     clean = [c for c in contacts if c.clean]
     assert len(clean) >= 0.8 * len(contacts) and len(contacts) >= 30
@@ -251,7 +235,7 @@ def test_both_feet_on_one_belt_are_refused_with_the_reason(tmp_path):
     both feet load it in every double stance, and its contacts are refused as two feet's load."""
     from slippipe.gait.contacts import assign_plate_contacts
 
-    trial = _read("gaitkit/vanderzee_p10_trial3.c3d", tmp_path)
+    trial = read_public_trial("gaitkit/vanderzee_p10_trial3.c3d", tmp_path)
     p1, p2 = trial.forceplates
     f1, f2 = np.asarray(p1.force, dtype=float), np.asarray(p2.force, dtype=float)
     w1, w2 = np.clip(f1[:, 1:2], 1.0, None), np.clip(f2[:, 1:2], 1.0, None)

@@ -11,8 +11,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from conftest import SHARED_PUBLIC as PUBLIC
 
-PUBLIC = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "public"
 pytestmark = pytest.mark.skipif(not PUBLIC.is_dir(), reason="shared public data not available")
 
 #: Walking trials with force plates whose ingest gives sagittal kinematics (q) and recorded phases, one file
