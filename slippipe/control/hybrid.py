@@ -305,176 +305,203 @@ def _mode_states(mode):
     return resolve_mode(mode)
 
 
-class _Integrator:
-    def __init__(self, p: BipedParams, opts: HybridOptions):
-        self.p = p
-        self.opts = opts
-        self.weight = p.total_mass * p.gravity
-        self.leg = p.thigh_length + p.shank_length
-        self.last_impact = None  # the impact of the last transition that had one (see HybridResult.impacts)
+class _PhaseRun:
+    """The state of one phase being integrated (:meth:`_Integrator.run_phase`): its contact mode, controller,
+    contact references, clock and samples, and the steps of the integration as methods."""
 
-    # -- one phase -----------------------------------------------------------------------
-    def run_phase(self, spec: PhaseSpec, q, qd, t0, phi0_st, phi0_sw, rec: PhaseRecord, out, vc=None):
-        p, opts = self.p, self.opts
-        vc = spec.constraint if vc is None else vc
-        st_state, sw_state = _mode_states(spec.mode)
+    def __init__(self, integ, spec: PhaseSpec, q, qd, t0, phi0_st, phi0_sw, rec: PhaseRecord, out, vc):
+        p, opts = integ.p, integ.opts
+        self.p, self.opts, self.weight, self.leg = p, opts, integ.weight, integ.leg
+        self.spec, self.rec, self.out = spec, rec, out
+        self.phi0_st, self.phi0_sw = phi0_st, phi0_sw
+        self.vc = vc = spec.constraint if vc is None else vc
+        self.st_state, self.sw_state = _mode_states(spec.mode)
         # slip signs from the state (or the recording when at rest)
         _, E, _ = _k.contact_terms(q, qd, p.array, 0.0, 0.0)
         v = E @ qd
-        s_st = s_sw = 0.0
-        if st_state == "slide":
-            s_st = math.copysign(1.0, v[0]) if abs(v[0]) > 1e-3 else (spec.slip_sign_st or 1.0)
-        if sw_state == "slide":
-            s_sw = math.copysign(1.0, v[2]) if abs(v[2]) > 1e-3 else (spec.slip_sign_sw or 1.0)
-        offset = (spec.t_start - t0) if vc.parametrization == "time" else 0.0
-        def make_controller(states):
-            return PhaseController(vc, p, mode=states, gains=opts.gains, mu=spec.mu, slip_sign_st=s_st,
-                                   slip_sign_sw=s_sw, r_u=spec.r_u, time_offset=offset,
-                                   torque_weights=spec.torque_weights, law=spec.law,
-                                   output_weights=spec.output_weights, damping=spec.damping, mu_s=opts.mu_s,
-                                   unload_swing=spec.unload_swing, force_target=spec.force_target,
-                                   force_weight=spec.force_weight)
+        self.s_st = self.s_sw = 0.0
+        if self.st_state == "slide":
+            self.s_st = math.copysign(1.0, v[0]) if abs(v[0]) > 1e-3 else (spec.slip_sign_st or 1.0)
+        if self.sw_state == "slide":
+            self.s_sw = math.copysign(1.0, v[2]) if abs(v[2]) > 1e-3 else (spec.slip_sign_sw or 1.0)
+        self.offset = (spec.t_start - t0) if vc.parametrization == "time" else 0.0
+        self.ctrl = self.make_controller()
+        self.T = spec.duration
+        self.guards = opts.switch == "guards"
+        self.theta_phase = vc.parametrization == "theta"
+        t_max = t0 + (opts.guard_time_factor * self.T if (self.guards or self.theta_phase) else self.T)
+        self.n_steps = max(1, int(math.ceil((t_max - t0) / opts.dt - 1e-9)))
+        self.h = (t_max - t0) / self.n_steps
+        self.g_ref, _, _ = _k.contact_terms(q, qd, p.array, phi0_st, phi0_sw)
+        self.theta0 = vc.theta(q[:7], t0 + self.offset) if vc.parametrization == "theta" else None
+        self.t0 = self.t = t0
+        self.x = np.concatenate([q, qd])
+        self.failed = False
 
-        ctrl = make_controller((st_state, sw_state))
-        T = spec.duration
-        guards = opts.switch == "guards"
-        theta_phase = vc.parametrization == "theta"
-        t_max = t0 + (opts.guard_time_factor * T if (guards or theta_phase) else T)
-        n_steps = max(1, int(math.ceil((t_max - t0) / opts.dt - 1e-9)))
-        h = (t_max - t0) / n_steps
-        g_ref, _, _ = _k.contact_terms(q, qd, p.array, phi0_st, phi0_sw)
-        theta0 = vc.theta(q[:7], t0 + offset) if vc.parametrization == "theta" else None
-        t = t0
-        x = np.concatenate([q, qd])
+    def make_controller(self):
+        spec, opts = self.spec, self.opts
+        return PhaseController(self.vc, self.p, mode=(self.st_state, self.sw_state), gains=opts.gains, mu=spec.mu,
+                               slip_sign_st=self.s_st, slip_sign_sw=self.s_sw, r_u=spec.r_u,
+                               time_offset=self.offset, torque_weights=spec.torque_weights, law=spec.law,
+                               output_weights=spec.output_weights, damping=spec.damping, mu_s=opts.mu_s,
+                               unload_swing=spec.unload_swing, force_target=spec.force_target,
+                               force_weight=spec.force_weight)
 
-        def rhs(tt, xx):
-            r = ctrl.evaluate(tt, xx[:9], xx[9:], condition=False)
-            return np.concatenate([xx[9:], r.qddot])
+    def rhs(self, tt, xx):
+        r = self.ctrl.evaluate(tt, xx[:9], xx[9:], condition=False)
+        return np.concatenate([xx[9:], r.qddot])
 
-        def project(xx):
-            qq, qv = xx[:9].copy(), xx[9:].copy()
-            if st_state == "stick" and sw_state == "free":
-                qq[7:9] = g_ref[0:2]
-                qv[7:9] = 0.0
-            elif st_state == "slide" and sw_state == "free":
-                qq[8] = 0.0
-                qv[8] = 0.0
-            else:
-                tgt = np.full(4, np.nan)
-                if st_state == "stick":
-                    tgt[0] = g_ref[0]
-                if sw_state == "stick":
-                    tgt[2] = g_ref[2]
-                qq, qv = project_to_constraints(qq, qv, p, mode=(st_state, sw_state), phi0_st=phi0_st,
-                                                phi0_sw=phi0_sw, g_target=tgt, tol=1e-11)
-            return np.concatenate([qq, qv])
+    def rk4(self, t, x):
+        """One classical Runge-Kutta step of ``h`` from ``(t, x)``, re-projected on the constraints."""
+        h = self.h
+        k1 = self.rhs(t, x)
+        k2 = self.rhs(t + h / 2, x + h / 2 * k1)
+        k3 = self.rhs(t + h / 2, x + h / 2 * k2)
+        k4 = self.rhs(t + h, x + h * k3)
+        return self.project(x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
 
-        def record(tt, xx, r):
-            g, _, _ = _k.contact_terms(xx[:9], xx[9:], p.array, phi0_st, phi0_sw)
-            out.append((tt, xx[:9].copy(), xx[9:].copy(), r.u.copy(), r.forces.copy(),
-                        np.pad(r.y, (0, 7 - r.y.size), constant_values=np.nan), r.condition,
-                        np.array([g[0], g[2]]), r.tracking_residual))
+    def project(self, xx):
+        st_state, sw_state, g_ref = self.st_state, self.sw_state, self.g_ref
+        qq, qv = xx[:9].copy(), xx[9:].copy()
+        if st_state == "stick" and sw_state == "free":
+            qq[7:9] = g_ref[0:2]
+            qv[7:9] = 0.0
+        elif st_state == "slide" and sw_state == "free":
+            qq[8] = 0.0
+            qv[8] = 0.0
+        else:
+            tgt = np.full(4, np.nan)
+            if st_state == "stick":
+                tgt[0] = g_ref[0]
+            if sw_state == "stick":
+                tgt[2] = g_ref[2]
+            qq, qv = project_to_constraints(qq, qv, self.p, mode=(st_state, sw_state), phi0_st=self.phi0_st,
+                                            phi0_sw=self.phi0_sw, g_target=tgt, tol=1e-11)
+        return np.concatenate([qq, qv])
 
-        def check(tt, xx, r):
-            if r.active.startswith("infeasible"):
-                return r.active
-            if not (np.all(np.isfinite(xx)) and np.all(np.isfinite(r.u))):
-                return "non-finite state or torques (singular decoupling matrix)"
-            if not np.isfinite(r.condition) or r.condition > opts.max_condition:
-                return f"singular decoupling matrix (condition {r.condition:.3g} > {opts.max_condition:.3g})"
-            tol = opts.fn_tol_bw * self.weight
-            for i, (state, label) in enumerate(((st_state, "stance"), (sw_state, "swing"))):
-                if state == "free":
-                    continue
-                fx, fn = r.forces[2 * i], r.forces[2 * i + 1]
-                if fn < -tol:
-                    return f"{label} foot F_n = {fn:.4g} N < 0 (lifts off)"
-                if state == "stick" and fn > opts.cone_min_fn_bw * self.weight and abs(fx) > opts.mu_s * fn + tol:
-                    return (f"{label} foot friction cone violated: |F_x|/F_n = {abs(fx) / max(fn, 1e-300):.3g} "
-                            f"> mu_s = {opts.mu_s:.3g}")
-            hip_y = _hip_height(xx[:9], p)
-            if abs(xx[0]) > 1.2:
-                return f"fall: |q1| = {abs(xx[0]):.3g} rad > 1.2 rad"
-            if np.isfinite(hip_y) and hip_y < 0.5 * self.leg:
-                return f"fall: hip {hip_y:.3f} m above the floor (< half the leg length)"
-            return ""
+    def record(self, tt, xx, r):
+        g, _, _ = _k.contact_terms(xx[:9], xx[9:], self.p.array, self.phi0_st, self.phi0_sw)
+        self.out.append((tt, xx[:9].copy(), xx[9:].copy(), r.u.copy(), r.forces.copy(),
+                         np.pad(r.y, (0, 7 - r.y.size), constant_values=np.nan), r.condition,
+                         np.array([g[0], g[2]]), r.tracking_residual))
 
-        def guard_value(xx, r):
-            if not guards:
-                return None
-            if sw_state == "free":
-                g, _, _ = _k.contact_terms(xx[:9], xx[9:], p.array, phi0_st, phi0_sw)
-                return g[3]
-            if sw_state != "free" and st_state != "free":
-                return r.forces[3] if spec.kind == "S2" else r.forces[1]
+    def check(self, tt, xx, r) -> str:
+        """Why the sample fails (a lifting or out-of-cone foot, a singularity, a fall), or ``""``."""
+        opts = self.opts
+        if r.active.startswith("infeasible"):
+            return r.active
+        if not (np.all(np.isfinite(xx)) and np.all(np.isfinite(r.u))):
+            return "non-finite state or torques (singular decoupling matrix)"
+        if not np.isfinite(r.condition) or r.condition > opts.max_condition:
+            return f"singular decoupling matrix (condition {r.condition:.3g} > {opts.max_condition:.3g})"
+        tol = opts.fn_tol_bw * self.weight
+        for i, (state, label) in enumerate(((self.st_state, "stance"), (self.sw_state, "swing"))):
+            if state == "free":
+                continue
+            fx, fn = r.forces[2 * i], r.forces[2 * i + 1]
+            if fn < -tol:
+                return f"{label} foot F_n = {fn:.4g} N < 0 (lifts off)"
+            if state == "stick" and fn > opts.cone_min_fn_bw * self.weight and abs(fx) > opts.mu_s * fn + tol:
+                return (f"{label} foot friction cone violated: |F_x|/F_n = {abs(fx) / max(fn, 1e-300):.3g} "
+                        f"> mu_s = {opts.mu_s:.3g}")
+        hip_y = _hip_height(xx[:9], self.p)
+        if abs(xx[0]) > 1.2:
+            return f"fall: |q1| = {abs(xx[0]):.3g} rad > 1.2 rad"
+        if np.isfinite(hip_y) and hip_y < 0.5 * self.leg:
+            return f"fall: hip {hip_y:.3f} m above the floor (< half the leg length)"
+        return ""
+
+    def guard_value(self, xx, r):
+        if not self.guards:
             return None
+        if self.sw_state == "free":
+            g, _, _ = _k.contact_terms(xx[:9], xx[9:], self.p.array, self.phi0_st, self.phi0_sw)
+            return g[3]
+        if self.sw_state != "free" and self.st_state != "free":
+            return r.forces[3] if self.spec.kind == "S2" else r.forces[1]
+        return None
 
-        r = ctrl.evaluate(t, x[:9], x[9:])
-        record(t, x, r)
-        failure = check(t, x, r)
-        rec.max_condition = r.condition
-        gprev = guard_value(x, r)
-        end_reason = "events"
+    def stopped(self, x_new) -> bool:
+        """A sliding foot that stopped at ``x_new`` (its slip velocity reached zero)."""
+        _, E_new, _ = _k.contact_terms(x_new[:9], x_new[9:], self.p.array, 0.0, 0.0)
+        vel = E_new @ x_new[9:]
+        return ((self.st_state == "slide" and self.s_st * vel[0] <= 0)
+                or (self.sw_state == "slide" and self.s_sw * vel[2] <= 0))
+
+    def stick_stance(self):
+        """Events mode, S3: the stance foot sticks for the rest of the phase (S3 -> S1 dynamics)."""
+        self.st_state = "stick"
+        self.ctrl = self.make_controller()
+        x = self.x
+        self.g_ref, _, _ = _k.contact_terms(x[:9], x[9:], self.p.array, self.phi0_st, self.phi0_sw)
+        self.x = self.project(x)
+        self.rec.transition += "; slip stopped (model) at t = %.3f s" % self.t
+
+    def guard_crossed(self, gprev, gv) -> bool:
+        """The guard went from positive to at most zero after 30 % of the phase (a swing foot ahead of the stance)."""
+        x = self.x
+        if not (self.guards and gv is not None and gprev is not None and (self.t - self.t0) > 0.3 * self.T):
+            return False
+        ahead = True
+        if self.sw_state == "free":
+            pts = _k.body_states(x[:9], np.zeros(9), self.p.array, self.phi0_st)[0]
+            O = _k.circle_centre(x[:9], self.p.array, self.phi0_st)
+            ahead = pts[7, 0] - O[0] > 0
+        return gprev > 0 >= gv and ahead
+
+    def integrate(self) -> tuple[str, str]:
+        """Step to the phase's end; returns (failure or "", end reason)."""
+        t0, vc = self.t0, self.vc
+        r = self.ctrl.evaluate(self.t, self.x[:9], self.x[9:])
+        self.record(self.t, self.x, r)
+        failure = self.check(self.t, self.x, r)
+        self.rec.max_condition = r.condition
+        gprev = self.guard_value(self.x, r)
         k = 0
-        while not failure and k < n_steps:
-            k1 = rhs(t, x)
-            k2 = rhs(t + h / 2, x + h / 2 * k1)
-            k3 = rhs(t + h / 2, x + h / 2 * k2)
-            k4 = rhs(t + h, x + h * k3)
-            x_new = project(x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
-            t_new = t0 + (k + 1) * h
-            r = ctrl.evaluate(t_new, x_new[:9], x_new[9:])
+        while not failure and k < self.n_steps:
+            x_new = self.rk4(self.t, self.x)
+            t_new = t0 + (k + 1) * self.h
+            r = self.ctrl.evaluate(t_new, x_new[:9], x_new[9:])
             # a sliding foot that stops: slip ends (S3 -> stick; in S4 the phase ends)
-            _, E_new, _ = _k.contact_terms(x_new[:9], x_new[9:], p.array, 0.0, 0.0)
-            vel = E_new @ x_new[9:]
-            stopped = (st_state == "slide" and s_st * vel[0] <= 0) or (sw_state == "slide" and s_sw * vel[2] <= 0)
-            failure = check(t_new, x_new, r)
+            stopped = self.stopped(x_new)
+            failure = self.check(t_new, x_new, r)
             if failure:
                 # the failing sample is not recorded: its forces (and after a diverged step, its state) are
                 # not a motion of the model, and would enter the metrics (a step through a singularity
                 # once gave q1 = 9000 rad); the phase ends at its last valid sample
-                t = t_new
+                self.t = t_new
                 break
-            x, t = x_new, t_new
+            self.x, self.t = x_new, t_new
             k += 1
-            record(t, x, r)
-            rec.max_condition = max(rec.max_condition, r.condition)
+            self.record(self.t, self.x, r)
+            self.rec.max_condition = max(self.rec.max_condition, r.condition)
             if stopped:
-                if guards or st_state != "slide" or sw_state != "free":
-                    end_reason = "guard" if guards else "slip_stop"
-                    break
-                # events mode, S3: the foot sticks for the rest of the phase (S3 -> S1 dynamics)
-                st_state = "stick"
-                ctrl = make_controller((st_state, sw_state))
-                g_ref, _, _ = _k.contact_terms(x[:9], x[9:], p.array, phi0_st, phi0_sw)
-                x = project(x)
-                rec.transition += "; slip stopped (model) at t = %.3f s" % t
-            if theta_phase and not guards and (vc.theta(x[:7]) - vc.theta_plus) / vc.dtheta >= 1.0:
-                end_reason = "theta"
-                break
-            gv = guard_value(x, r)
-            if guards and gv is not None and gprev is not None and (t - t0) > 0.3 * T:
-                ahead = True
-                if sw_state == "free":
-                    pts = _k.body_states(x[:9], np.zeros(9), p.array, phi0_st)[0]
-                    O = _k.circle_centre(x[:9], p.array, phi0_st)
-                    ahead = pts[7, 0] - O[0] > 0
-                if gprev > 0 >= gv and ahead:
-                    end_reason = "guard"
-                    break
+                if self.guards or self.st_state != "slide" or self.sw_state != "free":
+                    return failure, "guard" if self.guards else "slip_stop"
+                self.stick_stance()
+            if self.theta_phase and not self.guards and (vc.theta(self.x[:7]) - vc.theta_plus) / vc.dtheta >= 1.0:
+                return failure, "theta"
+            gv = self.guard_value(self.x, r)
+            if self.guard_crossed(gprev, gv):
+                return failure, "guard"
             gprev = gv
+        return failure, "events"
+
+    def finish(self, failure: str, end_reason: str):
+        """The phase record: times, tracking, progress, status and completed fraction."""
+        rec, out, vc, x, t, t0, T = self.rec, self.out, self.vc, self.x, self.t, self.t0, self.T
         rec.t_start, rec.t_end = t0, t
         res_all = np.array([o[8] for o in out], dtype=float)
         y_all = np.array([o[5] for o in out], dtype=float)
         rec.tracking_rms = float(np.sqrt(np.nanmean(res_all**2))) if res_all.size else float("nan")
         rec.output_rms = float(np.sqrt(np.nanmean(y_all**2))) if np.isfinite(y_all).any() else float("nan")
-        if vc.parametrization == "theta" and theta0 is not None:
+        if vc.parametrization == "theta" and self.theta0 is not None:
             th_end = vc.theta(x[:7])
-            rec.theta_progress = (th_end - theta0) / vc.dtheta
+            rec.theta_progress = (th_end - self.theta0) / vc.dtheta
         elif vc.parametrization == "time":
             rec.theta_progress = (t - t0) / T
-        if not failure and end_reason == "events" and (theta_phase or guards):
-            failure = (f"did not complete within {opts.guard_time_factor:g} x the recorded duration "
+        if not failure and end_reason == "events" and (self.theta_phase or self.guards):
+            failure = (f"did not complete within {self.opts.guard_time_factor:g} x the recorded duration "
                        f"({rec.theta_progress:.0%} of the phase variable range)")
         if failure:
             rec.status = "failed"
@@ -486,11 +513,32 @@ class _Integrator:
             rec.end_reason = end_reason
         if rec.status == "ok":
             rec.completed_fraction = 1.0
-        elif theta_phase and np.isfinite(rec.theta_progress):
+        elif self.theta_phase and np.isfinite(rec.theta_progress):
             rec.completed_fraction = float(min(1.0, max(0.0, rec.theta_progress)))
         else:
             rec.completed_fraction = min(1.0, (t - t0) / T) if T > 0 else 1.0
-        return x[:9].copy(), x[9:].copy(), t, phi0_st, phi0_sw, not failure
+        self.failed = bool(failure)
+
+
+class _Integrator:
+    def __init__(self, p: BipedParams, opts: HybridOptions):
+        self.p = p
+        self.opts = opts
+        self.weight = p.total_mass * p.gravity
+        self.leg = p.thigh_length + p.shank_length
+        self.last_impact = None  # the impact of the last transition that had one (see HybridResult.impacts)
+
+    # -- one phase -----------------------------------------------------------------------
+    def run_phase(self, spec: PhaseSpec, q, qd, t0, phi0_st, phi0_sw, rec: PhaseRecord, out, vc=None):
+        """Integrate one phase from ``(q, qd)`` at ``t0``; samples are appended to ``out``, the outcome to ``rec``.
+
+        Returns ``(q, qd, t, phi0_st, phi0_sw, ok)`` at the phase's last valid sample.
+        """
+        run = _PhaseRun(self, spec, q, qd, t0, phi0_st, phi0_sw, rec, out, vc)
+        failure, end_reason = run.integrate()
+        run.finish(failure, end_reason)
+        x = run.x
+        return x[:9].copy(), x[9:].copy(), run.t, phi0_st, phi0_sw, not run.failed
 
     # -- transitions -----------------------------------------------------------------------
     def ankle_impulse(self, res, qd_minus, nxt: PhaseSpec, swap: bool):
@@ -535,7 +583,6 @@ class _Integrator:
             x2, _ = solve_qp(H, -(A.T @ b), np.array(G), np.array(h))
             if np.all(np.isfinite(x2)):
                 tau[4:6] = x2
-        return tau
         return tau
 
     def _keep_impact(self, q_td, qd_minus, res, tau, swap, prev: PhaseSpec, nxt: PhaseSpec):

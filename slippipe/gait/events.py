@@ -579,6 +579,163 @@ def _minus_belt(p: np.ndarray, time: np.ndarray, v: float, t_ref: float) -> np.n
     return out
 
 
+@dataclass(frozen=True)
+class _Feet:
+    """The sagittal markers the events stage reads (m), lab and belt-relative, and the belt speeds (m/s)."""
+
+    time: np.ndarray
+    direction: float
+    heel: dict
+    toe: dict
+    ankle: dict
+    pelvis: np.ndarray
+    belt: dict
+    t_ref: float
+    treadmill: bool
+    heel_belt: dict
+    toe_belt: dict
+    ankle_belt: dict
+
+
+def _feet(sag) -> _Feet:
+    """The markers of :func:`compute_events`; on a treadmill, slips, slip coordinates and speeds are measured
+    relative to each foot's belt."""
+    time = sag.time
+    heel = {s: sag.in_plane(f"{s}_heel") for s in SIDES}
+    toe = {s: sag.in_plane(f"{s}_toe") for s in SIDES}
+    ankle = {s: sag.in_plane(f"{s}_ankle") for s in SIDES}
+    tm = getattr(sag, "treadmill", None)
+    belt = {s: (float(tm.belt_velocity_m_s[s]) if tm is not None and tm.treadmill else 0.0) for s in SIDES}
+    t_ref = float(time[0]) if time.size else 0.0
+    return _Feet(time=time, direction=sag.direction, heel=heel, toe=toe, ankle=ankle,
+                 pelvis=sag.in_plane("pelvis_centre"), belt=belt, t_ref=t_ref,
+                 treadmill=bool(tm is not None and tm.treadmill),
+                 heel_belt={s: _minus_belt(heel[s], time, belt[s], t_ref) for s in SIDES},
+                 toe_belt={s: _minus_belt(toe[s], time, belt[s], t_ref) for s in SIDES},
+                 ankle_belt={s: _minus_belt(ankle[s], time, belt[s], t_ref) for s in SIDES})
+
+
+def _side_events(s: str, feet: _Feet, params: EventParams, contacts, shoe_forces, shoe_events,
+                 kin_events: list[Event], shoe_rate: dict[str, str]) -> list[Event]:
+    """One foot's strikes and offs from its clean plate contacts, its shoe and (unless ``source`` is "force")
+    Zeni's kinematics; its kinematic events are appended to ``kin_events``, its shoe's rate to ``shoe_rate``."""
+    fs: list[tuple[float, str]] = []
+    fo: list[tuple[float, str]] = []
+    for c in contacts:
+        if c.side == s and c.clean:
+            fs.append((c.t_on, "force"))
+            fo.append((c.t_off, "force"))
+    on = off = None
+    if shoe_events and s in shoe_events:
+        on, off = (np.asarray(v, dtype=float) for v in shoe_events[s])
+        shoe_rate[s] = "log"
+    elif shoe_forces and s in shoe_forces:
+        t_sh, f_sh = shoe_forces[s]
+        on, off = detect_force_events(t_sh, f_sh, threshold_n=params.threshold_n)
+        shoe_rate[s] = "frames"
+    if on is not None:
+        # a contact seen by a clean plate and by the shoe is one event: the plate's, which is on
+        # the motion-capture clock already (the shoe's carries the sync uncertainty)
+        fs += [(t, "shoe") for t in on if not any(abs(t - tp) <= params.match_window_s for tp, _ in fs)]
+        fo += [(t, "shoe") for t in off if not any(abs(t - tp) <= params.match_window_s for tp, _ in fo)]
+    if params.source == "force":
+        strikes, offs = sorted(fs), sorted(fo)
+    else:
+        ks, ko = detect_kinematic_events(feet.time, feet.heel[s], feet.toe[s], feet.pelvis,
+                                         min_separation_s=params.zeni_min_separation_s,
+                                         min_prominence_m=params.zeni_min_prominence_m, direction=feet.direction)
+        if params.kinematic_method == "zeni-velocity":
+            ks = refine_foot_strikes(feet.time, feet.heel_belt[s], ks)
+        kin_events += [Event(t, "foot_strike", s, "kinematic") for t in ks]
+        kin_events += [Event(t, "foot_off", s, "kinematic") for t in ko]
+        if params.source == "kinematic":
+            fs, fo = [], []
+        strikes = _merge(ks, sorted(fs), params.match_window_s)
+        offs = _merge(ko, sorted(fo), params.match_window_s)
+    strikes, offs = _alternate(strikes, offs)
+    return [Event(t, "foot_strike", s, src) for t, src in strikes] + [Event(t, "foot_off", s, src) for t, src in offs]
+
+
+def _foot_events(feet: _Feet, params: EventParams, events, c3d_events, contacts, shoe_forces, shoe_events):
+    """Foot strikes and offs (given, from the C3D, or detected per foot), the kinematic ones, the shoe rates."""
+    kin_events: list[Event] = []
+    shoe_rate: dict[str, str] = {}
+    time = feet.time
+    if events is not None:
+        return [e for e in events if e.kind in ("foot_strike", "foot_off")], kin_events, shoe_rate
+    if params.source == "c3d":
+        # C3D files keep unset events at t = 0 (before the first frame): only events inside the recording
+        t_lo, t_hi = (float(time[0]), float(time[-1])) if time.size else (0.0, 0.0)
+        return ([ne for e in c3d_events if (ne := _normalise_c3d_event(e)) is not None and t_lo <= ne.time <= t_hi],
+                kin_events, shoe_rate)
+    foot_events: list[Event] = []
+    for s in SIDES:
+        foot_events += _side_events(s, feet, params, contacts, shoe_forces, shoe_events, kin_events, shoe_rate)
+    return foot_events, kin_events, shoe_rate
+
+
+def _slip_coordinates(feet: _Feet, sag, kinds, params: EventParams) -> dict[str, np.ndarray]:
+    """x_s of each foot over each of its stances (strike to its next off), NaN elsewhere."""
+    time = feet.time
+    x_s: dict[str, np.ndarray] = {}
+    for s in SIDES:
+        xs = np.full(time.size, np.nan)
+        phi = sag.angles[f"{s}_foot"]
+        strikes = kinds.get(("foot_strike", s), np.array([]))
+        offs = kinds.get(("foot_off", s), np.array([]))
+        for j, ts in enumerate(strikes):
+            k0 = int(np.searchsorted(time, ts))
+            later = offs[offs > ts]
+            te = later[0] if later.size else (strikes[j + 1] if j + 1 < strikes.size else np.inf)
+            k1 = int(np.searchsorted(time, te)) if np.isfinite(te) else time.size
+            if k0 >= time.size:
+                continue
+            seg = slice(k0, max(k0 + 1, k1))
+            xs[seg] = slip_coordinate(feet.ankle_belt[s][seg, 0], phi[seg], phi0=float(phi[k0]),
+                                      radius_m=params.foot_radius_m, centre_m=params.foot_centre_m)
+        x_s[s] = xs
+    return x_s
+
+
+def _slips_and_slides(trial, feet: _Feet, sag, kinds, x_s, params: EventParams, given_slips):
+    """The model's slips, the two-way slides (rows of ``/slips``) and the slip events (given ones are kept)."""
+    slips: list[SlipResult] = []
+    slides: list = []
+    if given_slips:
+        return slips, slides, list(given_slips)
+    time, direction = feet.time, feet.direction
+    for s in SIDES:
+        slips += detect_slips(time, feet.heel_belt[s], kinds.get(("foot_strike", s), []),
+                              kinds.get(("foot_off", s), []),
+                              side=s, direction=direction, x_s=x_s[s], heel_lift_m=params.heel_lift_m,
+                              stop_velocity_m_s=params.stop_velocity_m_s,
+                              slip_velocity_m_s=params.slip_velocity_m_s, min_distance_m=params.min_distance_m)
+    if params.two_way_slides:
+        slides, promoted = _two_way_slides(trial, time, sag, kinds, x_s, feet.heel_belt, feet.toe_belt,
+                                           feet.ankle_belt, direction, params, slips)
+        slips = sorted(slips + promoted, key=lambda m: (m.t_start, m.side))
+    else:
+        slides = [(None, True, m) for m in slips]
+    slip_events = []
+    for sl in slips:
+        slip_events.append(Event(sl.t_start, "slip_start", sl.side, "kinematic"))
+        slip_events.append(Event(sl.t_end, "slip_end", sl.side, "kinematic"))
+    return slips, slides, slip_events
+
+
+def _belt_steps(feet: _Feet, all_events, slips) -> Table:
+    """The per-step table, with the belt speeds (speeds and slips relative to the belt)."""
+    time, belt = feet.time, feet.belt
+    steps = _steps_table(time, all_events, feet.heel,
+                         _minus_belt(feet.pelvis, time, float(np.mean(list(belt.values()))), feet.t_ref)[:, 0],
+                         feet.direction, slips)
+    return Table(steps.columns, steps.units, {**steps.attrs, "treadmill": feet.treadmill,
+                                              **{f"belt_velocity_{s}_m_s": belt[s] for s in SIDES},
+                                              "belt": "speeds, slip distances and slip velocities are relative to "
+                                                      "the belt (x - v_belt t); step_length is heel to heel at the "
+                                                      "strike, which is the belt-relative footprint distance"})
+
+
 def compute_events(
     trial: Trial,
     *,
@@ -624,128 +781,27 @@ def compute_events(
         If markers needed are missing.
     """
     sag = sagittal if sagittal is not None else compute_sagittal(trial)
-    time = sag.time
-    direction = sag.direction
-    heel = {s: sag.in_plane(f"{s}_heel") for s in SIDES}
-    toe = {s: sag.in_plane(f"{s}_toe") for s in SIDES}
-    ankle = {s: sag.in_plane(f"{s}_ankle") for s in SIDES}
-    pelvis = sag.in_plane("pelvis_centre")
-    # on a treadmill, slips, slip coordinates and speeds are measured relative to each foot's belt
-    tm = getattr(sag, "treadmill", None)
-    belt = {s: (float(tm.belt_velocity_m_s[s]) if tm is not None and tm.treadmill else 0.0) for s in SIDES}
-    t_ref = float(time[0]) if time.size else 0.0
-    heel_belt = {s: _minus_belt(heel[s], time, belt[s], t_ref) for s in SIDES}
-    ankle_belt = {s: _minus_belt(ankle[s], time, belt[s], t_ref) for s in SIDES}
+    feet = _feet(sag)
+    time = feet.time
     c3d_events = tuple(trial.events)
     contacts: tuple[PlateContact, ...] = ()
     if trial.forceplates and trial.analog is not None:
         contacts = tuple(assign_plate_contacts(trial, threshold_n=params.threshold_n,
                                                markers=sag.resolved.markerset))
-
-    foot_events: list[Event] = []
-    kin_events: list[Event] = []
-    shoe_rate: dict[str, str] = {}
     given_slips = [e for e in (events or ()) if e.kind in ("slip_start", "slip_end")]
-    if events is not None:
-        foot_events = [e for e in events if e.kind in ("foot_strike", "foot_off")]
-    elif params.source == "c3d":
-        # C3D files keep unset events at t = 0 (before the first frame): only events inside the recording
-        t_lo, t_hi = (float(time[0]), float(time[-1])) if time.size else (0.0, 0.0)
-        foot_events = [ne for e in c3d_events if (ne := _normalise_c3d_event(e)) is not None
-                       and t_lo <= ne.time <= t_hi]
-    else:
-        for s in SIDES:
-            fs: list[tuple[float, str]] = []
-            fo: list[tuple[float, str]] = []
-            for c in contacts:
-                if c.side == s and c.clean:
-                    fs.append((c.t_on, "force"))
-                    fo.append((c.t_off, "force"))
-            on = off = None
-            if shoe_events and s in shoe_events:
-                on, off = (np.asarray(v, dtype=float) for v in shoe_events[s])
-                shoe_rate[s] = "log"
-            elif shoe_forces and s in shoe_forces:
-                t_sh, f_sh = shoe_forces[s]
-                on, off = detect_force_events(t_sh, f_sh, threshold_n=params.threshold_n)
-                shoe_rate[s] = "frames"
-            if on is not None:
-                # a contact seen by a clean plate and by the shoe is one event: the plate's, which is on
-                # the motion-capture clock already (the shoe's carries the sync uncertainty)
-                fs += [(t, "shoe") for t in on if not any(abs(t - tp) <= params.match_window_s for tp, _ in fs)]
-                fo += [(t, "shoe") for t in off if not any(abs(t - tp) <= params.match_window_s for tp, _ in fo)]
-            if params.source == "force":
-                strikes, offs = sorted(fs), sorted(fo)
-            else:
-                ks, ko = detect_kinematic_events(time, heel[s], toe[s], pelvis,
-                                                 min_separation_s=params.zeni_min_separation_s,
-                                                 min_prominence_m=params.zeni_min_prominence_m, direction=direction)
-                if params.kinematic_method == "zeni-velocity":
-                    ks = refine_foot_strikes(time, heel_belt[s], ks)
-                kin_events += [Event(t, "foot_strike", s, "kinematic") for t in ks]
-                kin_events += [Event(t, "foot_off", s, "kinematic") for t in ko]
-                if params.source == "kinematic":
-                    fs, fo = [], []
-                strikes = _merge(ks, sorted(fs), params.match_window_s)
-                offs = _merge(ko, sorted(fo), params.match_window_s)
-            strikes, offs = _alternate(strikes, offs)
-            foot_events += [Event(t, "foot_strike", s, src) for t, src in strikes]
-            foot_events += [Event(t, "foot_off", s, src) for t, src in offs]
-
+    foot_events, kin_events, shoe_rate = _foot_events(feet, params, events, c3d_events, contacts, shoe_forces,
+                                                      shoe_events)
     plate_events = [Event(t, k, c.side, "force") for c in contacts if c.clean
                     for t, k in ((c.t_on, "foot_strike"), (c.t_off, "foot_off"))]
     kinematic_check = match_events(kin_events, plate_events, tolerance_s=params.match_window_s) \
         if kin_events and plate_events else None
     kinds = events_by_kind(foot_events)
-    x_s: dict[str, np.ndarray] = {}
-    for i, s in enumerate(SIDES):
-        xs = np.full(time.size, np.nan)
-        phi = sag.angles[f"{s}_foot"]
-        strikes = kinds.get(("foot_strike", s), np.array([]))
-        offs = kinds.get(("foot_off", s), np.array([]))
-        for j, ts in enumerate(strikes):
-            k0 = int(np.searchsorted(time, ts))
-            later = offs[offs > ts]
-            te = later[0] if later.size else (strikes[j + 1] if j + 1 < strikes.size else np.inf)
-            k1 = int(np.searchsorted(time, te)) if np.isfinite(te) else time.size
-            if k0 >= time.size:
-                continue
-            seg = slice(k0, max(k0 + 1, k1))
-            xs[seg] = slip_coordinate(ankle_belt[s][seg, 0], phi[seg], phi0=float(phi[k0]),
-                                      radius_m=params.foot_radius_m, centre_m=params.foot_centre_m)
-        x_s[s] = xs
-    slips: list[SlipResult] = []
-    slides: list = []
-    toe_belt = {s: _minus_belt(toe[s], time, belt[s], t_ref) for s in SIDES}
-    if given_slips:
-        slip_events = list(given_slips)
-    else:
-        for s in SIDES:
-            slips += detect_slips(time, heel_belt[s], kinds.get(("foot_strike", s), []),
-                                  kinds.get(("foot_off", s), []),
-                                  side=s, direction=direction, x_s=x_s[s], heel_lift_m=params.heel_lift_m,
-                                  stop_velocity_m_s=params.stop_velocity_m_s,
-                                  slip_velocity_m_s=params.slip_velocity_m_s, min_distance_m=params.min_distance_m)
-        slip_events = []
-        if params.two_way_slides:
-            slides, promoted = _two_way_slides(trial, time, sag, kinds, x_s, heel_belt, toe_belt, ankle_belt,
-                                               direction, params, slips)
-            slips = sorted(slips + promoted, key=lambda m: (m.t_start, m.side))
-        else:
-            slides = [(None, True, m) for m in slips]
-        for sl in slips:
-            slip_events.append(Event(sl.t_start, "slip_start", sl.side, "kinematic"))
-            slip_events.append(Event(sl.t_end, "slip_end", sl.side, "kinematic"))
+    x_s = _slip_coordinates(feet, sag, kinds, params)
+    slips, slides, slip_events = _slips_and_slides(trial, feet, sag, kinds, x_s, params, given_slips)
     all_events = tuple(sorted(foot_events + slip_events, key=lambda e: (e.time, e.kind, e.side)))
     phase, code = compute_phases(time, all_events)
     stance = stance_side(time, all_events)
-    steps = _steps_table(time, all_events, heel, _minus_belt(pelvis, time, float(np.mean(list(belt.values()))),
-                                                             t_ref)[:, 0], direction, slips)
-    steps = Table(steps.columns, steps.units, {**steps.attrs, "treadmill": bool(tm is not None and tm.treadmill),
-                                               **{f"belt_velocity_{s}_m_s": belt[s] for s in SIDES},
-                                               "belt": "speeds, slip distances and slip velocities are relative to "
-                                                       "the belt (x - v_belt t); step_length is heel to heel at the "
-                                                       "strike, which is the belt-relative footprint distance"})
+    steps = _belt_steps(feet, all_events, slips)
     q = q_from_segment_angles(sag.angles, stance)
     return EventsResult(events=all_events, c3d_events=c3d_events, plate_contacts=contacts, slips=tuple(slips),
                         time=time, phase=phase, phase_code=code, stance=stance, x_s=x_s, steps=steps,

@@ -192,12 +192,7 @@ def detect_slips(
         raise ShapeError(f"heel must be ({n}, 2 or 3), got {heel.shape}")
     if n < 3:
         return []
-    x = direction * heel[:, 0]
-    y = heel[:, 1]
-    v = np.gradient(x, time)
-    dt = np.diff(time)
-    vf = np.append(np.diff(x) / dt, np.nan)   # forward difference: velocity after frame k
-    vyf = np.append(np.diff(y) / dt, np.nan)
+    h = _HeelSignals.of(time, heel, direction)
     strikes = np.sort(np.asarray(strikes, dtype=float))
     offs = np.sort(np.asarray(offs, dtype=float))
     out: list[SlipResult] = []
@@ -206,71 +201,122 @@ def detect_slips(
         te = later_offs[0] if later_offs.size else np.inf
         if j + 1 < strikes.size:
             te = min(te, strikes[j + 1])
-        k0 = int(np.searchsorted(time, ts))
-        k1 = int(np.searchsorted(time, te)) if np.isfinite(te) else n
-        if k1 - k0 < 3:
+        window = _heel_window(h, ts, te, heel_lift_m, gap_trim_frames)
+        if window is None:
             continue
-        yw = y[k0:k1]
-        if not np.any(np.isfinite(yw)):
-            continue
-        with np.errstate(invalid="ignore"):
-            ground = yw <= np.nanmin(yw) + heel_lift_m
-            landed = ground & (vyf[k0:k1] >= 0.0)
-        # touchdown of the heel: the first grounded frame where it no longer descends
-        first = int(np.argmax(landed)) if landed.any() else int(np.argmax(ground))
-        run_end = first + int(np.argmax(~ground[first:])) if not ground[first:].all() else ground.size
-        a, b = k0 + first, k0 + run_end  # grounded run [a, b)
-        # a run cut short by a marker gap (or the end of the data) is not trusted up to its end: the last
-        # reconstructed frames before a dropout are often off, and the filter rings there
-        gap_end = b >= n or not np.isfinite(y[b]) or not np.isfinite(x[b])
-        if gap_end:
-            b = max(a, b - gap_trim_frames)
-        seg_v = v[a:b]
-        if b - a < 2 or not np.any(np.isfinite(seg_v)):
-            continue
-        found: list[tuple[int, int]] = []
-        with np.errstate(invalid="ignore"):
-            stopped = np.flatnonzero(seg_v <= stop_velocity_m_s)
-        if stopped.size == 0:
-            if not gap_end:
-                found.append((a, b - 1))
-            k = b
-        else:
-            k_set = a + int(stopped[0])
-            if x[k_set] - x[a] >= min_distance_m:
-                found.append((a, k_set))
-            k = k_set
-        while k < b - 1:
-            with np.errstate(invalid="ignore"):
-                go = np.flatnonzero(v[k + 1:b] > slip_velocity_m_s)
-            if go.size == 0:
-                break
-            k_go = k + 1 + int(go[0])
-            # back up along the rise of the forward-difference velocity to its last minimum: the heel
-            # is last at rest at the frame after it
-            on = min(k_go, b - 2)
-            while on - 1 >= k and vf[on - 1] < vf[on]:
-                on -= 1
-            on = min(on + 1, k_go) if on < k_go else on
-            with np.errstate(invalid="ignore"):
-                stop = np.flatnonzero(v[k_go + 1:b] <= stop_velocity_m_s)
-            if not stop.size and gap_end:
-                break  # the slide runs into a marker gap: its end and distance are unknown
-            end = k_go + 1 + int(stop[0]) if stop.size else b - 1
-            found.append((on, end))
-            k = end
+        k0, a, b, gap_end = window
+        found = _heel_slides(h, a, b, gap_end, stop_velocity_m_s, slip_velocity_m_s, min_distance_m)
         for on, end in found:
-            dist = float(x[end] - x[on])
-            if not (dist >= min_distance_m):
-                continue
-            dxs = float(direction * (x_s[end] - x_s[k0])) if x_s is not None else float("nan")
-            if x_s is not None and np.isfinite(dxs) and not dxs >= min_distance_m:
-                continue  # the heel moved, but the contact point did not: the foot rolled, it did not slide
-            vs = v[on:end + 1]
-            peak = float(np.max(vs[np.isfinite(vs)])) if np.any(np.isfinite(vs)) else float("nan")
-            out.append(SlipResult(side, float(ts), int(on), int(end), float(time[on]), float(time[end]), dist,
-                                  dxs, peak))
+            m = _slip_result(h, side, float(ts), k0, on, end, direction, x_s, min_distance_m)
+            if m is not None:
+                out.append(m)
     return out
+
+
+@dataclass(frozen=True)
+class _HeelSignals:
+    """The heel's forward position ``x`` and height ``y`` (m) and their velocities (m/s) for :func:`detect_slips`."""
+
+    time: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    v: np.ndarray    # central differences of x
+    vf: np.ndarray   # forward difference: velocity after frame k (NaN at the last frame)
+    vyf: np.ndarray  # the same of y
+
+    @classmethod
+    def of(cls, time: np.ndarray, heel: np.ndarray, direction: float) -> _HeelSignals:
+        x = direction * heel[:, 0]
+        y = heel[:, 1]
+        dt = np.diff(time)
+        return cls(time, x, y, np.gradient(x, time), np.append(np.diff(x) / dt, np.nan),
+                   np.append(np.diff(y) / dt, np.nan))
+
+
+def _heel_window(h: _HeelSignals, ts: float, te: float, heel_lift_m: float,
+                 gap_trim_frames: int) -> tuple[int, int, int, bool] | None:
+    """The heel's grounded run ``[a, b)`` in the stance from ``ts`` to ``te`` (s): ``(k0, a, b, gap_end)`` with
+    ``k0`` the strike's frame and ``gap_end`` whether the run ends in a marker gap or the recording's end; None
+    when the stance has no usable heel data."""
+    time, x, y = h.time, h.x, h.y
+    n = time.size
+    k0 = int(np.searchsorted(time, ts))
+    k1 = int(np.searchsorted(time, te)) if np.isfinite(te) else n
+    if k1 - k0 < 3:
+        return None
+    yw = y[k0:k1]
+    if not np.any(np.isfinite(yw)):
+        return None
+    with np.errstate(invalid="ignore"):
+        ground = yw <= np.nanmin(yw) + heel_lift_m
+        landed = ground & (h.vyf[k0:k1] >= 0.0)
+    # touchdown of the heel: the first grounded frame where it no longer descends
+    first = int(np.argmax(landed)) if landed.any() else int(np.argmax(ground))
+    run_end = first + int(np.argmax(~ground[first:])) if not ground[first:].all() else ground.size
+    a, b = k0 + first, k0 + run_end  # grounded run [a, b)
+    # a run cut short by a marker gap (or the end of the data) is not trusted up to its end: the last
+    # reconstructed frames before a dropout are often off, and the filter rings there
+    gap_end = b >= n or not np.isfinite(y[b]) or not np.isfinite(x[b])
+    if gap_end:
+        b = max(a, b - gap_trim_frames)
+    seg_v = h.v[a:b]
+    if b - a < 2 or not np.any(np.isfinite(seg_v)):
+        return None
+    return k0, a, b, gap_end
+
+
+def _heel_slides(h: _HeelSignals, a: int, b: int, gap_end: bool, stop_velocity_m_s: float,
+                 slip_velocity_m_s: float, min_distance_m: float) -> list[tuple[int, int]]:
+    """Candidate (onset, end) frames of forward heel slides in the grounded run ``[a, b)`` (:func:`detect_slips`)."""
+    x, v, vf = h.x, h.v, h.vf
+    found: list[tuple[int, int]] = []
+    with np.errstate(invalid="ignore"):
+        stopped = np.flatnonzero(v[a:b] <= stop_velocity_m_s)
+    if stopped.size == 0:
+        if not gap_end:
+            found.append((a, b - 1))
+        k = b
+    else:
+        k_set = a + int(stopped[0])
+        if x[k_set] - x[a] >= min_distance_m:
+            found.append((a, k_set))
+        k = k_set
+    while k < b - 1:
+        with np.errstate(invalid="ignore"):
+            go = np.flatnonzero(v[k + 1:b] > slip_velocity_m_s)
+        if go.size == 0:
+            break
+        k_go = k + 1 + int(go[0])
+        # back up along the rise of the forward-difference velocity to its last minimum: the heel
+        # is last at rest at the frame after it
+        on = min(k_go, b - 2)
+        while on - 1 >= k and vf[on - 1] < vf[on]:
+            on -= 1
+        on = min(on + 1, k_go) if on < k_go else on
+        with np.errstate(invalid="ignore"):
+            stop = np.flatnonzero(v[k_go + 1:b] <= stop_velocity_m_s)
+        if not stop.size and gap_end:
+            break  # the slide runs into a marker gap: its end and distance are unknown
+        end = k_go + 1 + int(stop[0]) if stop.size else b - 1
+        found.append((on, end))
+        k = end
+    return found
+
+
+def _slip_result(h: _HeelSignals, side: str, ts: float, k0: int, on: int, end: int, direction: float,
+                 x_s: np.ndarray | None, min_distance_m: float) -> SlipResult | None:
+    """The slip from frame ``on`` to ``end``, or None when the heel or the contact point slid less than
+    ``min_distance_m``."""
+    x, v, time = h.x, h.v, h.time
+    dist = float(x[end] - x[on])
+    if not (dist >= min_distance_m):
+        return None
+    dxs = float(direction * (x_s[end] - x_s[k0])) if x_s is not None else float("nan")
+    if x_s is not None and np.isfinite(dxs) and not dxs >= min_distance_m:
+        return None  # the heel moved, but the contact point did not: the foot rolled, it did not slide
+    vs = v[on:end + 1]
+    peak = float(np.max(vs[np.isfinite(vs)])) if np.any(np.isfinite(vs)) else float("nan")
+    return SlipResult(side, ts, int(on), int(end), float(time[on]), float(time[end]), dist, dxs, peak)
 
 
 
@@ -528,133 +574,219 @@ def detect_slides(
     list of Slide
         In time order.
     """
-    time = np.asarray(time, dtype=float)
-    n = time.size
-    x_s = np.asarray(x_s, dtype=float)
-    heel = np.asarray(heel, dtype=float)
-    toe = np.asarray(toe, dtype=float)
-    phi = np.asarray(phi, dtype=float)
-    for name, a in (("x_s", x_s), ("phi", phi)):
-        if a.shape != (n,):
-            raise ShapeError(f"{name} must be ({n},), got {a.shape}")
-    for name, a in (("heel", heel), ("toe", toe)):
-        if a.ndim != 2 or a.shape[0] != n or a.shape[1] < 2:
-            raise ShapeError(f"{name} must be ({n}, 2 or 3), got {a.shape}")
-    thresholds = check_class_thresholds(class_thresholds_m)
-    if n < 3:
+    d = _SlideSetup.of(time, x_s, heel, toe, phi, strikes, other_strikes, other_offs, direction=direction,
+                       side=side, heel_lift_m=heel_lift_m, stop_velocity_m_s=stop_velocity_m_s,
+                       slide_velocity_m_s=slide_velocity_m_s, join_gap_s=join_gap_s, report_min_m=report_min_m,
+                       toe_check=toe_check, onset_backup_frames=onset_backup_frames, signal=signal,
+                       floor_y=floor_y, edge_frames=edge_frames, class_thresholds_m=class_thresholds_m)
+    if d.n < 3:
         return []
     if signal not in ("contact", "x_s"):
         raise ValueError(f"signal must be 'contact' or 'x_s', got {signal!r}")
-    x = direction * x_s
-    hx, tx = direction * heel[:, 0], direction * toe[:, 0]
-    hy, ty = heel[:, 1], toe[:, 1]
-    v = np.full(n, np.nan)
-    c = np.full(n, np.nan)   # the contact coordinate: the integral of the contact velocity, per contact
-    hv = np.gradient(hx, time)
-    strikes = np.sort(np.asarray(strikes, dtype=float))
-    offs = np.sort(np.asarray(offs, dtype=float))
-    o_str = np.sort(np.asarray(other_strikes, dtype=float))
-    o_off = np.sort(np.asarray(other_offs, dtype=float))
     out: list[Slide] = []
+    for a, b, y_min in _slide_contacts(d, toe_bend_rad):
+        if b - a < 3:
+            continue
+        _contact_signal(d, a, b, y_min)
+        ts = d.strike_before(a)
+        for g in _join_fragments(d, _fragments(d, a, b)):
+            sl = _slide_of(d, g, ts, y_min)
+            if sl is not None:
+                out.append(sl)
+    out.sort(key=lambda s: s.onset_s)
+    return out
+
+
+@dataclass(frozen=True)
+class _SlideSetup:
+    """The signals and settings of :func:`detect_slides`, positions along the walking direction (m).
+
+    ``v`` and ``c`` (the contact velocity, m/s, and its integral per contact, m) are filled contact by contact.
+    """
+
+    time: np.ndarray
+    x: np.ndarray    # direction * x_s
+    hx: np.ndarray
+    tx: np.ndarray
+    hy: np.ndarray
+    ty: np.ndarray
+    phi: np.ndarray
+    hv: np.ndarray   # heel-marker velocity (central differences)
+    v: np.ndarray
+    c: np.ndarray
+    strikes: np.ndarray
+    o_str: np.ndarray
+    o_off: np.ndarray
+    direction: float
+    side: str
+    heel_lift_m: float
+    stop_velocity_m_s: float
+    slide_velocity_m_s: float
+    join_gap_s: float
+    report_min_m: float
+    toe_check: bool
+    onset_backup_frames: int
+    signal: str
+    floor_y: float
+    edge_frames: int
+    thresholds: tuple[float, float, float]
+
+    @property
+    def n(self) -> int:
+        return self.time.size
+
+    @classmethod
+    def of(cls, time, x_s, heel, toe, phi, strikes, other_strikes, other_offs, *, direction: float,
+           **settings) -> _SlideSetup:
+        """Checked arrays (:class:`ShapeError` naming the argument) and the settings (the class thresholds checked by
+        :func:`check_class_thresholds`)."""
+        time = np.asarray(time, dtype=float)
+        n = time.size
+        x_s = np.asarray(x_s, dtype=float)
+        heel = np.asarray(heel, dtype=float)
+        toe = np.asarray(toe, dtype=float)
+        phi = np.asarray(phi, dtype=float)
+        for name, a in (("x_s", x_s), ("phi", phi)):
+            if a.shape != (n,):
+                raise ShapeError(f"{name} must be ({n},), got {a.shape}")
+        for name, a in (("heel", heel), ("toe", toe)):
+            if a.ndim != 2 or a.shape[0] != n or a.shape[1] < 2:
+                raise ShapeError(f"{name} must be ({n}, 2 or 3), got {a.shape}")
+        thresholds = check_class_thresholds(settings.pop("class_thresholds_m"))
+        hx = direction * heel[:, 0]
+        return cls(time=time, x=direction * x_s, hx=hx, tx=direction * toe[:, 0], hy=heel[:, 1], ty=toe[:, 1],
+                   phi=phi, hv=np.gradient(hx, time) if n >= 2 else np.full(n, np.nan), v=np.full(n, np.nan),
+                   c=np.full(n, np.nan), strikes=np.sort(np.asarray(strikes, dtype=float)),
+                   o_str=np.sort(np.asarray(other_strikes, dtype=float)),
+                   o_off=np.sort(np.asarray(other_offs, dtype=float)), direction=direction, thresholds=thresholds,
+                   **settings)
+
+    def strike_before(self, a: int) -> float:
+        """The strike of the stance that frame ``a`` is in (the frame's time without one before it), s."""
+        before = self.strikes[self.strikes <= self.time[a] + 1e-9]
+        return float(before[-1]) if before.size else float(self.time[a])
+
+
+def _slide_contacts(d: _SlideSetup, toe_bend_rad: float | None) -> list[tuple[int, int, float]]:
+    """The analysed runs ``[a, b)`` of each contact (x_s defined) with the heel's lowest height in the contact:
+    without the forefoot rocker, where the foot is plantarflexed more than ``toe_bend_rad`` from flat."""
+    x, hy, phi = d.x, d.hy, d.phi
     contacts = []
     for a0, b0 in _runs(np.isfinite(x)):
         seg0 = slice(a0, b0)
         with np.errstate(invalid="ignore"):
             y_min0 = np.nanmin(hy[seg0]) if np.any(np.isfinite(hy[seg0])) else np.nan
-            down0 = hy[seg0] <= y_min0 + heel_lift_m
+            down0 = hy[seg0] <= y_min0 + d.heel_lift_m
         # the forefoot rocker: plantarflexed more than toe_bend_rad from flat, the foot bends at the toes and is no
         # longer one rigid body on the floor (the contact velocity would show the toes rolling as a slide)
         keep = np.ones(b0 - a0, dtype=bool)
         if toe_bend_rad is not None and np.any(down0 & np.isfinite(phi[seg0])):
             phi_flat = float(np.nanmedian(phi[seg0][down0 & np.isfinite(phi[seg0])]))
             with np.errstate(invalid="ignore"):
-                keep = ~(direction * (phi[seg0] - phi_flat) < -toe_bend_rad)
+                keep = ~(d.direction * (phi[seg0] - phi_flat) < -toe_bend_rad)
         contacts += [(a0 + r0, a0 + r1, y_min0) for r0, r1 in _runs(keep)]
-    for a, b, y_min in contacts:
-        if b - a < 3:
-            continue
-        seg = slice(a, b)
-        before = strikes[strikes <= time[a] + 1e-9]
-        ts = float(before[-1]) if before.size else float(time[a])
-        if signal == "x_s":
-            c[seg] = x[seg]
-        else:
-            # the contact point's velocity from a foot marker M (rigid-body kinematics, any sole shape):
-            # v_C = v_M + phidot (y_M - y_floor); M the heel while it is down, else the toe marker
-            with np.errstate(invalid="ignore"):
-                down = hy[seg] <= y_min + heel_lift_m
-            # increments from frame k-1 to k with the marker of frame k-1: dx_M + dphi (mean y_M - floor)
-            d0 = down[:-1]
-            dx = np.where(d0, np.diff(hx[seg]), np.diff(tx[seg]))
-            ym = np.where(d0, 0.5 * (hy[seg][1:] + hy[seg][:-1]), 0.5 * (ty[seg][1:] + ty[seg][:-1])) - floor_y
-            dc = dx + direction * np.diff(phi[seg]) * ym
-            dc = np.where(np.isfinite(dc), dc, 0.0)  # a marker gap: no motion counted over it
-            c[seg] = np.concatenate(([0.0], np.cumsum(dc)))
-        v[seg] = np.gradient(c[seg], time[seg])
-        # fragments: runs of one sign above the rest speed that reach the sliding speed
-        frags: list[tuple[int, int, int]] = []  # (onset, end, sign)
-        for sign in (1.0, -1.0):
-            with np.errstate(invalid="ignore"):
-                moving = sign * v[seg] > stop_velocity_m_s
-            for r0, r1 in _runs(moving):
-                i0, i1 = a + r0, a + r1  # moving frames [i0, i1)
-                if not np.nanmax(sign * v[i0:i1]) >= slide_velocity_m_s:
-                    continue
-                # the last frame at rest before it: back from the first moving frame along the fall of the speed
-                # to its minimum (the marker filter spreads a slow start over several frames below the rest speed)
-                on = max(a, i0 - 1)
-                while on - 1 >= a and on > i0 - 1 - onset_backup_frames and 0.0 < sign * v[on - 1] < sign * v[on]:
-                    on -= 1
-                if on - a <= onset_backup_frames and np.all(sign * v[a:on + 1] > 0.0):
-                    on = a  # moving this way since the contact began: a slide from touchdown
-                end = min(b - 1, i1)  # the first frame at rest after it
-                frags.append((on, end, int(sign)))
-        frags.sort()
-        # join the fragments of one sign separated by short stops (stick-slip)
-        groups: list[list[tuple[int, int, int]]] = []
-        for f in frags:
-            g = groups[-1] if groups else None
-            # (sorted by onset: a fragment of the other sign in between has started a group of its own)
-            if g is not None and g[-1][2] == f[2] and time[f[0]] - time[g[-1][1]] <= join_gap_s + 1e-9:
-                g.append(f)
-            else:
-                groups.append([f])
-        for g in groups:
-            on, end, sign = g[0][0], g[-1][1], g[0][2]
-            if on <= edge_frames or end >= n - 1 - edge_frames:
-                continue  # at the recording's ends: the filter's edge, and an onset or end outside the data
-            dist = float(c[end] - c[on])
-            if not (abs(dist) >= report_min_m) or np.sign(dist) != sign:
+    return contacts
+
+
+def _contact_signal(d: _SlideSetup, a: int, b: int, y_min: float) -> None:
+    """Fill ``d.c`` (the contact coordinate, from 0 at ``a``) and ``d.v`` (its velocity) over ``[a, b)``."""
+    seg = slice(a, b)
+    if d.signal == "x_s":
+        d.c[seg] = d.x[seg]
+    else:
+        hx, tx, hy, ty = d.hx, d.tx, d.hy, d.ty
+        # the contact point's velocity from a foot marker M (rigid-body kinematics, any sole shape):
+        # v_C = v_M + phidot (y_M - y_floor); M the heel while it is down, else the toe marker
+        with np.errstate(invalid="ignore"):
+            down = hy[seg] <= y_min + d.heel_lift_m
+        # increments from frame k-1 to k with the marker of frame k-1: dx_M + dphi (mean y_M - floor)
+        d0 = down[:-1]
+        dx = np.where(d0, np.diff(hx[seg]), np.diff(tx[seg]))
+        ym = np.where(d0, 0.5 * (hy[seg][1:] + hy[seg][:-1]), 0.5 * (ty[seg][1:] + ty[seg][:-1])) - d.floor_y
+        dc = dx + d.direction * np.diff(d.phi[seg]) * ym
+        dc = np.where(np.isfinite(dc), dc, 0.0)  # a marker gap: no motion counted over it
+        d.c[seg] = np.concatenate(([0.0], np.cumsum(dc)))
+    d.v[seg] = np.gradient(d.c[seg], d.time[seg])
+
+
+def _fragments(d: _SlideSetup, a: int, b: int) -> list[tuple[int, int, int]]:
+    """(onset, end, sign) of the runs of one sign above the rest speed that reach the sliding speed in ``[a, b)``,
+    sorted by onset."""
+    v = d.v
+    frags: list[tuple[int, int, int]] = []
+    for sign in (1.0, -1.0):
+        with np.errstate(invalid="ignore"):
+            moving = sign * v[a:b] > d.stop_velocity_m_s
+        for r0, r1 in _runs(moving):
+            i0, i1 = a + r0, a + r1  # moving frames [i0, i1)
+            if not np.nanmax(sign * v[i0:i1]) >= d.slide_velocity_m_s:
                 continue
-            t_on = float(time[on])
-            heel_down = bool(np.isfinite(hy[on]) and np.isfinite(y_min) and hy[on] <= y_min + heel_lift_m)
-            dtoe = float(tx[end] - tx[on])
-            if toe_check and not heel_down and not (np.isfinite(dtoe) and np.sign(dtoe) == sign):
-                continue  # the heel is up and the toes did not move this way: the foot pivoted, it did not slide
-            oo = o_off[(o_off > ts - 1e-9)]
-            os_ = o_str[(o_str > ts + 1e-9)]
-            if not heel_down:
-                phase = "push-off"
-            elif t_on < (oo[0] if oo.size else -np.inf) or t_on - ts <= 1.5 * float(np.median(np.diff(time))):
-                phase = "strike"
-            elif os_.size and t_on >= os_[0]:
-                phase = "double stance"
-            else:
-                phase = "stance"
-            seg_v = sign * v[on:end + 1]
-            ip = on + int(np.nanargmax(seg_v)) if np.any(np.isfinite(seg_v)) else on
-            fragments = tuple(SlideFragment(int(f0), int(f1), float(time[f0]), float(time[f1]),
-                                            float(c[f1] - c[f0])) for f0, f1, _ in g)
-            out.append(Slide(side=side, strike_time=ts, i_onset=int(on), i_end=int(end), onset_s=t_on,
-                             end_s=float(time[end]), direction="forward" if sign > 0 else "backward", phase=phase,
-                             contact="heel" if heel_down else "toe", distance_m=dist,
-                             distance_xs_m=float(x[end] - x[on]),
-                             distance_heel_m=float(hx[end] - hx[on]), distance_toe_m=dtoe,
-                             duration_s=float(time[end] - time[on]), i_peak=int(ip), peak_velocity_s=float(time[ip]),
-                             peak_velocity_m_s=float(v[ip]), heel_speed_at_onset_m_s=float(hv[on]),
-                             heel_speed_at_peak_m_s=float(hv[ip]),
-                             foot_angle_deg_at_onset=float(np.degrees(phi[on])),
-                             foot_angle_deg_at_peak=float(np.degrees(phi[ip])),
-                             slip_class=slip_class(dist, thresholds), fragments=fragments))
-    out.sort(key=lambda s: s.onset_s)
-    return out
+            # the last frame at rest before it: back from the first moving frame along the fall of the speed
+            # to its minimum (the marker filter spreads a slow start over several frames below the rest speed)
+            on = max(a, i0 - 1)
+            while on - 1 >= a and on > i0 - 1 - d.onset_backup_frames and 0.0 < sign * v[on - 1] < sign * v[on]:
+                on -= 1
+            if on - a <= d.onset_backup_frames and np.all(sign * v[a:on + 1] > 0.0):
+                on = a  # moving this way since the contact began: a slide from touchdown
+            end = min(b - 1, i1)  # the first frame at rest after it
+            frags.append((on, end, int(sign)))
+    frags.sort()
+    return frags
+
+
+def _join_fragments(d: _SlideSetup, frags: list[tuple[int, int, int]]) -> list[list[tuple[int, int, int]]]:
+    """The fragments of one sign separated by stops of at most ``join_gap_s`` joined (stick-slip)."""
+    groups: list[list[tuple[int, int, int]]] = []
+    for f in frags:
+        g = groups[-1] if groups else None
+        # (sorted by onset: a fragment of the other sign in between has started a group of its own)
+        if g is not None and g[-1][2] == f[2] and d.time[f[0]] - d.time[g[-1][1]] <= d.join_gap_s + 1e-9:
+            g.append(f)
+        else:
+            groups.append([f])
+    return groups
+
+
+def _slide_phase(d: _SlideSetup, t_on: float, ts: float, heel_down: bool) -> str:
+    """The phase of the stance starting at ``ts`` that a slide starting at ``t_on`` is in (docs/slips.md)."""
+    oo = d.o_off[(d.o_off > ts - 1e-9)]
+    os_ = d.o_str[(d.o_str > ts + 1e-9)]
+    if not heel_down:
+        return "push-off"
+    if t_on < (oo[0] if oo.size else -np.inf) or t_on - ts <= 1.5 * float(np.median(np.diff(d.time))):
+        return "strike"
+    if os_.size and t_on >= os_[0]:
+        return "double stance"
+    return "stance"
+
+
+def _slide_of(d: _SlideSetup, g: list[tuple[int, int, int]], ts: float, y_min: float) -> Slide | None:
+    """The slide of a group of fragments, or None when it is not reported (at the recording's ends, shorter than
+    ``report_min_m``, against its sign, or a pivot over the toes)."""
+    time, c, v, hx, hy, tx, phi = d.time, d.c, d.v, d.hx, d.hy, d.tx, d.phi
+    on, end, sign = g[0][0], g[-1][1], g[0][2]
+    if on <= d.edge_frames or end >= d.n - 1 - d.edge_frames:
+        return None  # at the recording's ends: the filter's edge, and an onset or end outside the data
+    dist = float(c[end] - c[on])
+    if not (abs(dist) >= d.report_min_m) or np.sign(dist) != sign:
+        return None
+    t_on = float(time[on])
+    heel_down = bool(np.isfinite(hy[on]) and np.isfinite(y_min) and hy[on] <= y_min + d.heel_lift_m)
+    dtoe = float(tx[end] - tx[on])
+    if d.toe_check and not heel_down and not (np.isfinite(dtoe) and np.sign(dtoe) == sign):
+        return None  # the heel is up and the toes did not move this way: the foot pivoted, it did not slide
+    seg_v = sign * v[on:end + 1]
+    ip = on + int(np.nanargmax(seg_v)) if np.any(np.isfinite(seg_v)) else on
+    fragments = tuple(SlideFragment(int(f0), int(f1), float(time[f0]), float(time[f1]),
+                                    float(c[f1] - c[f0])) for f0, f1, _ in g)
+    return Slide(side=d.side, strike_time=ts, i_onset=int(on), i_end=int(end), onset_s=t_on,
+                 end_s=float(time[end]), direction="forward" if sign > 0 else "backward",
+                 phase=_slide_phase(d, t_on, ts, heel_down), contact="heel" if heel_down else "toe", distance_m=dist,
+                 distance_xs_m=float(d.x[end] - d.x[on]),
+                 distance_heel_m=float(hx[end] - hx[on]), distance_toe_m=dtoe,
+                 duration_s=float(time[end] - time[on]), i_peak=int(ip), peak_velocity_s=float(time[ip]),
+                 peak_velocity_m_s=float(v[ip]), heel_speed_at_onset_m_s=float(d.hv[on]),
+                 heel_speed_at_peak_m_s=float(d.hv[ip]),
+                 foot_angle_deg_at_onset=float(np.degrees(phi[on])),
+                 foot_angle_deg_at_peak=float(np.degrees(phi[ip])),
+                 slip_class=slip_class(dist, d.thresholds), fragments=fragments)
