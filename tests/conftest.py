@@ -72,3 +72,12 @@ def read_public_trial(rel: str, tmp_path: Path | None = None):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return c3d_io.read_trial(path)
+
+
+def ingest_one(c3d: Path, out: Path) -> Path:
+    """Ingest one C3D with the command line (no progress bar, no bootstrap) into ``out``; its one trial file."""
+    from slippipe.cli import main
+
+    assert main(["ingest", str(c3d), "-o", str(out), "--no-progress", "--n-boot", "0"]) == 0
+    (path,) = list(out.rglob("*_trial.h5"))
+    return path

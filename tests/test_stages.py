@@ -10,6 +10,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from conftest import ingest_one
 
 from slippipe.cli import main
 from slippipe.errors import ParameterError, StageInputError
@@ -60,10 +61,7 @@ def toy_registered(monkeypatch):
 
 @pytest.fixture(scope="module")
 def ingested(tmp_path_factory):
-    out = tmp_path_factory.mktemp("ingested")
-    assert main(["ingest", str(SAMPLE), "-o", str(out), "--no-progress", "--n-boot", "0"]) == 0
-    (path,) = list(out.rglob("*_trial.h5"))
-    return path
+    return ingest_one(SAMPLE, tmp_path_factory.mktemp("ingested"))
 
 
 def test_reingest_keeps_foreign_group_and_marks_it_stale_only_when_inputs_change(ingested, tmp_path, toy_registered):
@@ -128,8 +126,7 @@ def test_same_inputs_give_same_ids_paths_and_digests(ingested, tmp_path):
     ids2 = [tp.trial_id for tp in unique_trial_ids([d1 / "walk.c3d", d2 / "walk.c3d"])]
     assert ids1 == ids2 and len(set(ids1)) == 2
     out2 = tmp_path / "again"
-    assert main(["ingest", str(SAMPLE), "-o", str(out2), "--no-progress", "--n-boot", "0"]) == 0
-    (p2,) = list(out2.rglob("*_trial.h5"))
+    p2 = ingest_one(SAMPLE, out2)
     with h5py.File(ingested) as f1, h5py.File(p2) as f2:
         for g in f1:
             assert group_digest(f1[g]) == group_digest(f2[g]), g

@@ -9,6 +9,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from conftest import ingest_one
 
 from slippipe.cli import main
 
@@ -18,10 +19,7 @@ SAMPLE = ROOT / "raw/sub-btk02/ses-01/motion/sub-btk02_ses-01_task-walk_run-01_t
 
 @pytest.fixture(scope="module")
 def good(tmp_path_factory):
-    out = tmp_path_factory.mktemp("good")
-    assert main(["ingest", str(SAMPLE), "-o", str(out), "--no-progress", "--n-boot", "0"]) == 0
-    (path,) = list(out.rglob("*_trial.h5"))
-    return path
+    return ingest_one(SAMPLE, tmp_path_factory.mktemp("good"))
 
 
 def _corrupt_metadata(f):
