@@ -162,3 +162,154 @@ def test_conditions_from_tsv_and_entities(tmp_path):
     assert set(assign_conditions(trials, "none")[0].values()) == {"all"}
     with pytest.raises(ParameterError, match="not a BIDS entity"):
         assign_conditions(trials, "floor", parts, sess)
+
+
+def _h5py():
+    """h5py able to read slippipe's compressed datasets (Blosc through hdf5plugin, when installed)."""
+    try:
+        import hdf5plugin  # noqa: F401 - registers the Blosc filter
+    except ImportError:
+        pass
+    return h5py
+
+
+@pytest.fixture(scope="module")
+def validated(processed, tmp_path_factory):
+    """sub-btk01 ingested and validated (the model's closed-loop prediction in /model/predicted)."""
+    out = tmp_path_factory.mktemp("v")
+    shutil.copytree(processed, out / "p")
+    subprocess.run([sys.executable, "-m", "slippipe", "validate", str(out / "p"), "--no-progress"], check=True,
+                   cwd=ROOT, capture_output=True)
+    res = __import__("slippipe.summary", fromlist=["summarise_dataset"]).summarise_dataset(
+        [out / "p"], out / "s", page=False, spm_variables="")
+    return next((out / "p").rglob("*_trial.h5")), res
+
+
+def test_model_curve_equals_numpy_interp_of_the_stored_prediction(validated):
+    """model_q3 (knee) and model_grf_normal: a direct numpy.interp of /model/predicted between the stored strikes."""
+    path, res = validated
+    with _h5py().File(path) as f:
+        g = f["model/predicted"]
+        order = np.argsort(g["time"][()], kind="stable")      # phases are stored one after the other
+        t = g["time"][()][order]
+        q = np.degrees(g["q"][()][order])
+        stance_side = g["stance_side"].asstr()[()][order]
+        grf = g["grf"][()][order]
+        mass = float(f["subject"].attrs["mass_kg"])
+        s = f["steps"]
+        side = s["side"].asstr()[()]
+        strike, off = s["strike_time"][()], s["off_time"][()]
+    c = res.curves
+    got = c[(c.variable == "model_q3") & (c.phase == "cycle")]
+    assert got.groupby(["side", "cycle"]).ngroups >= 2, "no model cycle to check"
+    n_checked = 0
+    for (foot, cyc), curve in got.groupby(["side", "cycle"]):
+        k = np.argsort(strike[side == foot])
+        t0, t1 = strike[side == foot][k][cyc], strike[side == foot][k][cyc + 1]
+        expected = np.interp(np.linspace(t0, t1, 101), t, q[:, 2])
+        rms = float(np.sqrt(np.mean((curve["value"].to_numpy() - expected) ** 2)))
+        assert rms < 1e-9, (foot, cyc, rms)         # the issue's bar is 1 deg RMS; same samples: exact
+        n_checked += 1
+    # the model's normal force on the stance foot, in body weights of /subject's mass, over the stance
+    fn = np.where(stance_side == "left", grf[:, 1], grf[:, 3]) / (mass * 9.80665)
+    k = np.argsort(strike[side == "left"])
+    t0, t_off = strike[side == "left"][k][0], off[side == "left"][k][0]
+    stance = c[(c.variable == "model_grf_normal") & (c.phase == "stance") & (c.side == "left") & (c.cycle == 0)]
+    assert len(stance) == 101
+    np.testing.assert_allclose(stance["value"], np.interp(np.linspace(t0, t_off, 101), t, fn), atol=1e-9)
+    assert 0.9 < np.nanmax(stance["value"]) < 1.6        # a walking stance's peak: about 1.0-1.3 body weights
+    assert n_checked >= 2
+
+
+# walk, slip-recovery, slip-fall (with hip calibration trials), and a real walk with microslips and slides under 1 cm
+SIMS = ("sub-sim01", "sub-sim02", "sub-sim04", "sub-btk02")
+
+
+@pytest.fixture(scope="module")
+def sims(tmp_path_factory):
+    """The simulated walk, slip-recovery and slip-fall and btk02 ingested, and their summary (issue 26 item 6)."""
+    if not all((ROOT / "raw" / s).exists() for s in SIMS):
+        pytest.skip("raw/sub-sim01, sub-sim02 or sub-sim04 is absent")
+    from slippipe.summary import summarise_dataset
+
+    out = tmp_path_factory.mktemp("sims")
+    subprocess.run([sys.executable, "-m", "slippipe", "ingest", *[str(ROOT / "raw" / s) for s in SIMS], "-o",
+                    str(out / "p"), "--no-progress"], check=True, cwd=ROOT, capture_output=True)
+    return out / "p", summarise_dataset([out / "p"], out / "s", spm_variables="knee_flexion"), out / "s"
+
+
+def test_slip_tables_count_the_slips_tables(sims):
+    """dataset_slips / dataset_slip_trials equal counts made directly from each trial's /slips and /outcome."""
+    processed, res, out = sims
+    expect = {}
+    for path in sorted(processed.rglob("*_trial.h5")):
+        with _h5py().File(path) as f:
+            if f.attrs.get("calibration_role"):
+                continue
+            g = f["slips"]
+            cls = g["class"].asstr()[()] if "class" in g else np.array([], dtype=str)
+            dist = np.abs(g["distance_m"][()]) if "distance_m" in g else np.zeros(0)
+            speed = np.abs(g["peak_velocity_m_s"][()]) if "peak_velocity_m_s" in g else np.zeros(0)
+            real = np.isin(cls, ["microslip", "slide", "slip"])
+            expect[str(f.attrs["trial_id"])] = {
+                "n": {c: int((cls == c).sum()) for c in ("microslip", "slide", "slip")}, "dist": dist[real],
+                "speed": speed[real], "outcome": f["outcome"].attrs["outcome"]}
+    assert len(expect) == 4, sorted(expect)                  # the two hip calibration trials are left out
+    tr = pd.read_parquet(out / "dataset_slip_trials.parquet").set_index("trial")
+    for tid, e in expect.items():
+        row = tr.loc[tid]
+        assert {c: int(row[f"n_{c}"]) for c in e["n"]} == e["n"], tid
+        assert int(row["n_slips"]) == e["dist"].size and row["outcome"] == e["outcome"]
+        if e["dist"].size:
+            assert row["max_distance_m"] == pytest.approx(e["dist"].max(), abs=1e-12)
+            assert row["max_peak_speed_m_s"] == pytest.approx(e["speed"].max(), abs=1e-12)
+    # the truth of the samples: the walk has no slip, the recovery one slide, the fall ends in a fall
+    by_task = {tid.split("_task-")[1].split("_")[0]: tid for tid in expect if "sim" in tid}
+    assert sum(expect[by_task["walk"]]["n"].values()) == 0
+    assert expect[by_task["sliprecovery"]]["n"]["slide"] >= 1
+    assert [expect[by_task[k]]["outcome"] for k in ("walk", "sliprecovery", "slipfall")] == \
+        ["no slip", "slip, recovered", "fall"]
+    btk = tr.loc[next(tid for tid in expect if "btk02" in tid)]
+    assert btk["n_microslip"] >= 1 and btk["n_no_slip_rows"] >= 1      # the sub-1-cm slides are counted apart
+    assert btk["n_rows"] == btk["n_slips"] + btk["n_no_slip_rows"]
+    ds = pd.read_parquet(out / "dataset_slips.parquet")
+    csv = pd.read_csv(out / "dataset_slips.csv")
+    assert list(csv.columns) == list(ds.columns) and len(csv) == len(ds)
+    np.testing.assert_allclose(csv["median_distance_m"], ds["median_distance_m"], rtol=1e-12)
+    per = ds[ds.level == "participant"].set_index("participant")
+    for tid, e in expect.items():
+        pid = tid.split("_")[0].removeprefix("sub-")
+        row = per.loc[pid]
+        assert row["n_trials"] == 1 and row["n_slips"] == e["dist"].size
+        assert row["slips_per_trial"] == pytest.approx(e["dist"].size)
+        assert row["trials_with_any_slip"] == int(e["dist"].size > 0)
+        for c, n in e["n"].items():
+            assert row[f"n_{c}"] == n and row[f"trials_with_{c}"] == int(n > 0)
+        if e["dist"].size:
+            assert row["median_distance_m"] == pytest.approx(np.median(e["dist"]), abs=1e-12)
+            assert row["max_peak_speed_m_s"] == pytest.approx(e["speed"].max(), abs=1e-12)
+        else:
+            assert np.isnan(row["median_distance_m"])
+    # observed against predicted: every trial counted once; ingest only, so no prediction yet, and it says why
+    conf = pd.read_parquet(out / "dataset_outcomes.parquet")
+    assert conf["n_trials"].sum() == 4
+    got = {(r.observed, r.predicted): r.n_trials for r in conf.itertuples() if r.n_trials}
+    from collections import Counter
+
+    assert got == dict(Counter((e["outcome"], "not predicted") for e in expect.values()))
+    cond = ds[ds.level == "condition"].set_index("condition")     # per condition (the BIDS task): walk has two trials
+    assert cond.loc["walk", "n_trials"] == 2 and cond.loc["walk", "n_microslip"] == btk["n_microslip"]
+    assert (tr["predicted_source"] == "no /hzd (run slippipe validate)").all()
+    assert "dataset_slips" in res.files.get("dataset_slips.parquet", Path()).name
+
+
+def test_predicted_outcome_from_the_hzd_recovery_chain():
+    from slippipe.summary.slips import predicted_outcome
+
+    assert predicted_outcome({}, {"recovery": "success"}) == ("slip, recovered", "/hzd attr recovery = success")
+    assert predicted_outcome({}, {"recovery": "failure"})[0] == "fall"
+    assert predicted_outcome({"predicted_outcome": "fall"}, {"recovery": "success"})[0] == "fall"
+    got, why = predicted_outcome({}, {"verdict": "no fixed point",
+                                      "problems": ["hzd: other", "hzd: no recovery chain: no fixed point"]})
+    assert got == "not predicted" and why == "no recovery chain: no fixed point"
+    assert predicted_outcome({}, {}) == ("not predicted", "no /hzd (run slippipe validate)")

@@ -91,6 +91,9 @@ class TrialData:
     source_c3d: str = ""
     has_model: bool = False
     notes: list = field(default_factory=list)
+    slips: object = None                  # pandas.DataFrame of /slips (joined with /kinetics/slips) or None
+    outcome: dict = field(default_factory=dict)       # /outcome attrs (outcome, outcome_source, predicted_outcome...)
+    hzd: dict = field(default_factory=dict)           # /hzd attrs of the prediction (recovery, verdict, problems)
 
 
 def _entities(trial_id: str, root: dict) -> dict:
@@ -219,6 +222,21 @@ def _read_kinematics(t, data: TrialData) -> Group | None:
     return kin
 
 
+_HZD_KEYS = ("recovery", "recovery_verdict", "recovery_message", "failure_phase", "failure_event", "verdict",
+             "problems")
+
+
+def _read_slips(t, data: TrialData) -> None:
+    """``/slips`` (with ``/kinetics/slips``), ``/outcome``'s attributes and ``/hzd``'s prediction into `data`."""
+    if t.has("slips"):
+        data.slips = t.slips
+    if t.has("outcome"):
+        data.outcome = dict(t.attrs("outcome"))
+    if t.has("hzd"):
+        a = t.attrs("hzd")
+        data.hzd = {k: a[k] for k in _HZD_KEYS if k in a}
+
+
 def read_trial_data(path: str | os.PathLike) -> TrialData:
     """Read one trial file for the dataset summary.
 
@@ -262,6 +280,7 @@ def read_trial_data(path: str | os.PathLike) -> TrialData:
                 _contact_series(kinetics["shoe"], kin, weight, "shoe", data.series)
         if t.has("plate_contacts"):
             data.contacts = t.group("plate_contacts").to_pandas()
+        _read_slips(t, data)
         if t.has("model") and "model" not in t.stale:
             _model_series(t.group("model"), weight, data.series)
             data.has_model = True

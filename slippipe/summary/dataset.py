@@ -21,6 +21,7 @@ from ..errors import InputFileError, ParameterError, SlippipeError
 from ..io.tables import write_table
 from . import conditions as cond
 from .cycles import trial_curves
+from .slips import SLIP_UNITS, slip_tables
 from .spatiotemporal import SPATIOTEMPORAL_UNITS, summarise_spatiotemporal, trial_spatiotemporal
 from .spm import choose_unit, compare_curves, observations, spm_available
 
@@ -36,6 +37,10 @@ _DESCRIPTIONS = {
                                       "condition, and per condition",
     "dataset_exclusions": "cycles left out of the curves, with the reason",
     "dataset_spm_clusters": "supra-threshold clusters of the SPM{t} comparisons",
+    "dataset_slips": "slip incidence and severity per participant and condition, and per condition "
+                     "(/slips classes; docs/summary.md)",
+    "dataset_slip_trials": "slips by class, the severest slip, and observed and predicted outcome, one row per trial",
+    "dataset_outcomes": "observed (/outcome) against predicted (/hzd) outcome: number of trials per pair",
 }
 
 
@@ -57,6 +62,10 @@ class SummaryResult:
     spatiotemporal: object = None
     spatiotemporal_summary: object = None
     excluded: object = None
+    slips: object = None
+    slip_trials: object = None
+    outcomes: object = None
+    slip_rows: object = None
 
 
 def find_trial_files(paths) -> list[Path]:
@@ -244,12 +253,15 @@ def summarise_dataset(paths, out_dir: str | os.PathLike, *, condition: str = "au
     live = [res.conditions[t.trial_id] for t in trials if not t.calibration_role]
     res.comparisons, res.spm_note = _spm_comparisons(curves, live, parse_spm_variables(spm_variables),
                                                      spm_unit, alpha)
+    res.slips, res.slip_trials, res.outcomes, res.slip_rows = slip_tables(trials, res.conditions)
     tables = {"dataset_curves": curves, "dataset_spatiotemporal": st, "dataset_spatiotemporal_summary": st_summary,
-              "dataset_exclusions": excluded, "dataset_spm_clusters": _cluster_table(res.comparisons)}
+              "dataset_exclusions": excluded, "dataset_spm_clusters": _cluster_table(res.comparisons),
+              "dataset_slips": res.slips, "dataset_slip_trials": res.slip_trials, "dataset_outcomes": res.outcomes}
     units = {"dataset_curves": {"percent": "%", "value": "see the unit column"},
              "dataset_spatiotemporal": st_units, "dataset_spatiotemporal_summary": {"mean": "see unit",
                                                                                    "sd": "see unit"},
-             "dataset_spm_clusters": {"start_pct": "%", "end_pct": "%", "t_critical": "1", "p": "1"}}
+             "dataset_spm_clusters": {"start_pct": "%", "end_pct": "%", "t_critical": "1", "p": "1"},
+             "dataset_slips": SLIP_UNITS, "dataset_slip_trials": SLIP_UNITS, "dataset_outcomes": {"n_trials": "1"}}
     _write_tables(res, out_dir, tables, units)
     res.curves, res.spatiotemporal, res.spatiotemporal_summary, res.excluded = curves, st, st_summary, excluded
     if page:

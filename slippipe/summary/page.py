@@ -180,6 +180,70 @@ def _overview(res) -> str:
     return "".join(out)
 
 
+_CLASS_COLORS = {"microslip": "#9ecae1", "slide": "#fd8d3c", "slip": "#d62728"}
+_OUTCOME_MARKERS = {"no slip": "o", "slip, recovered": "s", "fall": "X"}
+
+
+def _slip_figure(slips_table, slip_rows):
+    """Slips per trial by class per participant and condition (bars), and each slip's severity (scatter)."""
+    import matplotlib.pyplot as plt
+
+    from .slips import SLIP_CLASSES
+
+    per = slips_table[slips_table["level"] == "participant"]
+    if per.empty:
+        return None
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11.0, 3.8))
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.28, top=0.9, wspace=0.3)
+    x = np.arange(len(per))
+    bottom = np.zeros(len(per))
+    for c in SLIP_CLASSES:
+        h = per[f"n_{c}"].to_numpy(float) / per["n_trials"].to_numpy(float)
+        ax1.bar(x, h, bottom=bottom, color=_CLASS_COLORS[c], label=c)
+        bottom += h
+    ax1.set_xticks(x, [f"{p}\n{c} (n={n})" for p, c, n in zip(per["participant"], per["condition"], per["n_trials"])],
+                   fontsize=7, rotation=30, ha="right")
+    ax1.set_ylabel("slips per trial", fontsize=8)
+    ax1.set_title("slip incidence per participant and condition, by class", fontsize=9)
+    ax1.legend(fontsize=7)
+    conds = sorted(slip_rows["condition"].astype(str).unique()) if len(slip_rows) else []
+    for k, cond in enumerate(conds):
+        part = slip_rows[slip_rows["condition"].astype(str) == cond]
+        ax2.scatter(np.abs(part["distance_m"]) * 100, np.abs(part["peak_velocity_m_s"]), color=f"C{k % 10}",
+                    s=18, label=cond)
+    ax2.set_xlabel("|slip distance| (cm)", fontsize=8)
+    ax2.set_ylabel("|peak sliding speed| (m/s)", fontsize=8)
+    ax2.set_title("severity: each slip (microslip, slide, slip)", fontsize=9)
+    if conds:
+        ax2.legend(fontsize=7)
+    for ax in (ax1, ax2):
+        ax.tick_params(labelsize=7)
+    return fig
+
+
+def _slip_section(res) -> str:
+    import pandas as pd
+
+    if res.slips is None or not len(res.slips):
+        return "<h2>Slips and outcomes</h2>\n<p class='note'>No trial with /slips (non-calibration).</p>\n"
+    parts = ["<h2>Slips and outcomes</h2>\n<p class='note'>Slips are the /slips rows of class microslip (1-3 cm), "
+             "slide (3-10 cm) or slip (10 cm or more); distances and peak speeds in absolute value, either "
+             "direction (docs/summary.md).</p>\n"]
+    fig = _slip_figure(res.slips, res.slip_rows)
+    if fig is not None:
+        parts.append(_img(fig, "slips-figure", "slip incidence per participant and condition, and each slip's "
+                                               "distance against its peak sliding speed"))
+    parts.append(_table(res.slips, "slips"))
+    conf = res.outcomes.pivot(index="observed", columns="predicted", values="n_trials")
+    conf = conf.reindex(index=list(dict.fromkeys(res.outcomes["observed"])),
+                        columns=list(dict.fromkeys(res.outcomes["predicted"])))
+    conf = pd.concat([pd.DataFrame({"observed \\ predicted": conf.index}), conf.reset_index(drop=True)], axis=1)
+    parts += ["<h3>Observed (/outcome) against predicted (/hzd) outcome, number of trials</h3>\n",
+              _table(conf, "outcome-confusion", sortable=False),
+              "<h3>Per trial</h3>\n", _table(res.slip_trials, "slip-trials")]
+    return "".join(parts)
+
+
 def write_summary_page(res, path, *, normative=None) -> Path:
     """Write ``summary.html`` for a :class:`slippipe.summary.dataset.SummaryResult`.
 
@@ -215,6 +279,7 @@ def write_summary_page(res, path, *, normative=None) -> Path:
                  "header to sort.</p>\n")
     if len(res.spatiotemporal):
         parts.append(_table(res.spatiotemporal, "spatiotemporal"))
+    parts.append(_slip_section(res))
     parts.append("<h2>Conditions compared: SPM{t}</h2>\n")
     if res.spm_note:
         parts.append(f"<p class='note' id='spm-note'>{html.escape(res.spm_note)}</p>\n")
