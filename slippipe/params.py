@@ -28,7 +28,9 @@ class ReaderParams(StageParams):
     forcelog_rate_hz: float | None = param(None, min=0.0, min_open=True, cli="--forcelog-rate",
                                            help="Sampling rate of headerless force logs without a JSON "
                                                 "sidecar (Hz); none: from the sidecar.")
-    compress: bool = param(True, flag="--no-compress", help="LZF-compress large datasets (lossless).")
+    compress: bool = param(True, flag="--no-compress", help="Compress large numeric datasets, losslessly: Blosc (zstd, "
+                           "bit-shuffle) through hdf5plugin, or LZF + shuffle when hdf5plugin cannot be imported. "
+                           "Plain h5py readers must `import hdf5plugin` first (docs/hdf5.md, Storage).")
 
 
 @dataclass(frozen=True)

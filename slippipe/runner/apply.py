@@ -133,7 +133,8 @@ def apply_stages(path: str | os.PathLike, names: Sequence[str], *, params: Mappi
     allow_stale : bool, default False
         Use stale input groups (implied by `force`).
     compress : bool, default True
-        LZF-compress large datasets.
+        Compress large numeric datasets losslessly (:data:`slippipe.io.hdf5.CODEC`: Blosc zstd through
+        ``hdf5plugin``, or LZF when it cannot be imported).
     summarize : callable, optional
         ``summarize(groups) -> dict`` of key figures for the batch summary.
 

@@ -31,7 +31,8 @@ class IngestOptions:
     force : bool, default False
         Replace the groups ingest writes in existing trial files.
     compress : bool, default True
-        LZF-compress large datasets (lossless; ``--no-compress`` turns it off).
+        Compress large numeric datasets losslessly (:data:`slippipe.io.hdf5.CODEC`: Blosc zstd through
+        ``hdf5plugin``, or LZF when it cannot be imported; ``--no-compress`` turns it off).
     debug : bool, default False
         Keep tracebacks of internal errors in the result.
     forcelog_rate_hz : float or None, default None
