@@ -243,3 +243,42 @@ def test_pinned_law_follows_the_table_and_only_with_use_forces(walk):
     with pytest.raises(HzdError, match="forces"):
         DoubleStance(ds.alpha, ds.duration_s, forces=tab[::-1])
     assert measured_forces_of(object()) is None
+
+
+def _constraints(measured: dict):
+    """A ``/model/constraints`` group S2_00 S1_01 S4_02 S3_03 S1_04 S2_05 S1_06 S2_07: S2 ``k`` exits at q = k/100 rad
+    (every coordinate), with a ``grf_measured`` table where ``measured[name]`` is True."""
+    from slippipe.trial import Channel, Group
+
+    tab = np.column_stack([np.linspace(0, 1, 5), np.zeros(5), np.full(5, 600.0), np.zeros(5), np.full(5, 100.0)])
+    items = {}
+    for name in ("S2_00", "S1_01", "S4_02", "S3_03", "S1_04", "S2_05", "S1_06", "S2_07"):
+        kind, k = name.split("_")
+        if kind in ("S2", "S4"):
+            sub = {"alpha_all": Channel(np.full((7, 5), int(k) / 100.0), unit="rad")}
+            if measured.get(name):
+                sub["grf_measured"] = Channel(tab, unit="N")
+            items[name] = Group(sub, attrs={"kind": kind, "parametrization": "time", "theta_range": [0.0, 0.1]})
+        else:
+            items[name] = Group({}, attrs={"kind": kind, "parametrization": "theta"})
+    return Group(items)
+
+
+def test_map_goes_through_a_measured_double_stance_when_there_is_one():
+    """Issue 25: the normal gait's map through a double stance with both feet measured (pinned), said in the note;
+    the one nearest before the slip first, else the measured one whose exit is nearest to the gait's start; the
+    unmeasured double stance before the gait only without one, and then the note says the law was assumed."""
+    from slippipe.hzd.trial_model import NOT_PINNED, double_stance_for_map
+
+    ds, note = double_stance_for_map(_constraints({}), "S1_01", np.zeros(7))
+    assert ds.name == "S2_00" and ds.forces is None and note == f"S2_00: {NOT_PINNED}"
+    ds, note = double_stance_for_map(_constraints({"S2_00": True, "S2_05": True}), "S1_01", np.full(7, 0.05))
+    assert ds.name == "S2_00" and ds.forces is not None and "nearest before the slip" in note
+    # none measured before the slip: the measured one whose recorded exit is nearest to the gait's start
+    for q0, want in ((0.05, "S2_05"), (0.07, "S2_07"), (0.062, "S2_07")):
+        ds, note = double_stance_for_map(_constraints({"S2_05": True, "S2_07": True}), "S1_01", np.full(7, q0))
+        assert ds.name == want and ds.forces is not None, (q0, ds.name)
+        assert note.startswith(f"{want}: pinned by both feet's measured forces") and "none before the slip" in note
+    law = A.double_stance_law({"option_ds_forces": "off", "option_ds_force_weight": 250.0})
+    assert not law.use_forces and law.force_weight == 250.0
+    assert A.double_stance_law({}).use_forces and A.double_stance_law({}).force_weight == 100.0

@@ -36,7 +36,7 @@ from .poincare import PoincareResult, poincare_map
 from .recovery import NotApplicable, recovery_chain
 from .results import HzdResult, sweep_table
 from .sweep import SWEEP_KINDS, SweepResult, sweep_chain
-from .trial_model import (HzdSkipped, double_stance_before, double_stance_law, gaits_from_model, grf_error,
+from .trial_model import (HzdSkipped, double_stance_for_map, double_stance_law, gaits_from_model, grf_error,
                           measured_portrait, measured_slip_friction, recorded_phases, recorded_step_time,
                           trial_params)
 from .verdict import periodic_verdict
@@ -591,17 +591,23 @@ def double_stance_map(phase, p: BipedParams, constraints: Group | None, *, mu: f
     -------
     (PoincareResult, Gait, DoubleStance) or None
         The map, the gait it was computed on and the double stance; None (with a note in ``problems``)
-        where the trial has no such double stance or the map cannot run.
+        where the trial has no such double stance or the map cannot run. The double stance is
+        :func:`~slippipe.hzd.trial_model.double_stance_for_map`'s (a measured one, pinned, where the trial has
+        one); the map's ``double_stance_note`` says which and why.
     """
     problems = [] if problems is None else problems
     name, _, gait = phase
-    ds = double_stance_before(constraints, name, problems)
+    ds, note = double_stance_for_map(constraints, name, gait.q(gait.theta_plus), problems)
     if ds is None:
         return None
+    law = DoubleStanceLaw() if law is None else law
+    if ds.forces is not None and not law.use_forces:
+        note = f"{ds.name}: assumed: torque-weight law (validate's ds_forces off)"
     try:
         g = end_at_touchdown(gait, p, [])
         g, _ = positions_invariant(g, ds.exit_state[0])
-        return poincare_map_ds(g, ds, p, mu=mu, law=law, n_bisect=DS_N_BISECT), g, ds
+        per = poincare_map_ds(g, ds, p, mu=mu, law=law, n_bisect=DS_N_BISECT)
+        return dataclasses.replace(per, double_stance_note=note), g, ds
     except HzdError as e:
         problems.append(f"hzd: the map through the double stance {ds.name} was not computed: {e}")
         return None

@@ -480,4 +480,4 @@ def poincare_map_ds(gait: Gait, ds: DoubleStance, p: BipedParams, *, mu: float,
         message="; ".join(msgs) if msgs else "stable period-one gait through the recorded double stance",
         model="double stance", invariant_region_zeta_max=float(zmax), double_stance=ds.name,
         theta_start=float(th_start), xi2_start=float(xi2_start), min_fn=float(fn_min), max_friction_ratio=float(ratio),
-        friction_mu=float(law.mu_s))
+        friction_mu=float(law.mu_s), double_stance_pinned=bool(ds.forces is not None and law.use_forces))

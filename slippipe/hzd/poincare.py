@@ -100,6 +100,10 @@ class PoincareResult:
         Largest ``|F_x| / F_n`` of that single stance over the samples with ``F_n > 0`` (1; ``inf`` if none).
     friction_mu : float, default NaN
         The friction coefficient the force check assumed (``grf_ok``).
+    double_stance_pinned : bool, default False
+        The map's double stance ran validate's pinned law (both feet's measured forces, ``DoubleStance.forces``).
+    double_stance_note : str, default ""
+        Which recorded double stance the map went through, and why (:func:`.trial_model.double_stance_for_map`).
     """
 
     delta: float
@@ -127,6 +131,8 @@ class PoincareResult:
     min_fn: float = float("nan")
     max_friction_ratio: float = float("nan")
     friction_mu: float = float("nan")
+    double_stance_pinned: bool = False
+    double_stance_note: str = ""
 
     def _impact_model_only(self, what):
         if self.model != "impact":

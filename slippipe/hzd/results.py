@@ -87,11 +87,15 @@ def gait_group(record: dict) -> Group:
         attrs["refit_gamma"] = float(record["refit_gamma"])
     ds = record.get("double_stance")
     if ds is not None:
-        items["double_stance"] = Group(
-            {"alpha_all": Channel(np.asarray(ds.alpha, dtype=float), unit="rad",
-                                  attrs={"description": "Bezier control points of q1..q7 in s = (t - t0) / T, "
-                                                        "labels of the single stance that follows"})},
-            attrs={"duration_s": float(ds.duration_s), "duration_s_unit": "s", "name": str(ds.name)})
+        ds_items = {"alpha_all": Channel(np.asarray(ds.alpha, dtype=float), unit="rad",
+                                         attrs={"description": "Bezier control points of q1..q7 in s = (t - t0) / T, "
+                                                               "labels of the single stance that follows"})}
+        if ds.forces is not None:  # validate's grf_measured: DoubleStance(..., forces=) pins the law
+            ds_items["grf_measured"] = Channel(np.asarray(ds.forces, dtype=float), unit="N",
+                                               attrs={"description": "both feet's measured forces: s, F_x_st, "
+                                                                     "F_n_st, F_x_sw, F_n_sw (s in 1)"})
+        items["double_stance"] = Group(ds_items, attrs={"duration_s": float(ds.duration_s), "duration_s_unit": "s",
+                                                        "name": str(ds.name)})
         attrs["n_bisect"] = int(record.get("n_bisect", 4))
     law = record.get("law")
     if law is not None:
@@ -99,7 +103,8 @@ def gait_group(record: dict) -> Group:
                       "law_torque_weights_unit": "1/(N*m)^2", "law_damping": float(law.damping),
                       "law_kp": float(law.kp), "law_kp_unit": "1/s^2", "law_kd": float(law.kd), "law_kd_unit": "1/s",
                       "law_dt": float(law.dt), "law_dt_unit": "s", "law_mu_s": float(law.mu_s),
-                      "law_replan": bool(law.replan)})
+                      "law_replan": bool(law.replan), "law_force_weight": float(law.force_weight),
+                      "law_use_forces": bool(law.use_forces)})
     return Group(items, attrs=attrs)
 
 
@@ -195,6 +200,8 @@ class HzdResult:
         })
         if per.double_stance:
             attrs["periodic_double_stance"] = per.double_stance
+            attrs["periodic_double_stance_pinned"] = bool(per.double_stance_pinned)
+            attrs["periodic_double_stance_note"] = str(per.double_stance_note)
         if self.recovery is not None:
             rec = self.recovery
             attrs["recovery"] = rec.verdict

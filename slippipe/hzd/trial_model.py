@@ -17,12 +17,12 @@ import numpy as np
 from ..errors import SlippipeError
 from ..model import PARAM_NAMES, BipedParams, ModelParameterError
 from ..trial import Group
-from .double_stance import DoubleStance, DoubleStanceLaw
+from .double_stance import DoubleStance, DoubleStanceLaw, measured_forces_of
 from .gait import Gait, HzdError, bezier_eval
 from .portrait import measured_zero_dynamics
 
 __all__ = ["HzdSkipped", "trial_params", "params_from_model", "gaits_from_model", "recorded_phases",
-           "double_stance_exit", "double_stance_before", "double_stance_law", "recorded_step_time", "grf_error",
+           "double_stance_exit", "double_stance_before", "double_stance_for_map", "double_stance_law", "recorded_step_time", "grf_error",
            "measured_slip_friction", "measured_portrait"]
 
 
@@ -142,15 +142,82 @@ def double_stance_before(constraints: Group | None, name: str, problems: list | 
         problems.append(f"hzd: the phase before {name} ({order[k - 1]}) is not a fitted double stance without "
                         "slip; no map through the double stance")
         return None
+    return _double_stance_of(prev, order[k - 1], problems)
+
+
+def _double_stance_of(node: Group, name: str, problems: list):
+    """``DoubleStance`` of a fitted S2 group, with its measured forces (``grf_measured``) where validate had them."""
+    tr = np.asarray(node.attrs.get("theta_range", (np.nan, np.nan)), dtype=float).reshape(-1)
     try:
-        return DoubleStance(np.asarray(prev["alpha_all"].data, dtype=float), float(tr[1] - tr[0]), name=order[k - 1])
+        return DoubleStance(np.asarray(node["alpha_all"].data, dtype=float), float(tr[1] - tr[0]), name=name,
+                            forces=measured_forces_of(node))
     except HzdError as e:
-        problems.append(f"hzd: double stance {order[k - 1]}: {e}")
+        problems.append(f"hzd: double stance {name}: {e}")
         return None
 
 
+def _fitted_s2(constraints: Group, order: list) -> list[int]:
+    """Indices (in ``order``) of the fitted double stances without slip (S2, time-parametrized, ``alpha_all``)."""
+    out = []
+    for k, n in enumerate(order):
+        node = constraints.items[n]
+        tr = np.asarray(node.attrs.get("theta_range", (np.nan, np.nan)), dtype=float).reshape(-1)
+        if str(node.attrs.get("kind", n.split("_")[0])) == "S2" and "alpha_all" in node \
+                and str(node.attrs.get("parametrization", "")) == "time" and tr.size == 2 and np.all(np.isfinite(tr)):
+            out.append(k)
+    return out
+
+
+#: The ``/hzd`` reason's clause when the map's double stance is not pinned by measured forces.
+NOT_PINNED = "assumed: torque-weight law, no double stance with both feet measured"
+
+
+def double_stance_for_map(constraints: Group | None, name: str, q_start=None, problems: list | None = None):
+    """The recorded double stance the normal gait's periodic map goes through, and why it was chosen.
+
+    A double stance with both feet's forces measured (``grf_measured``: validate pinned it) when the trial has
+    one: the one nearest before the first slip phase (S3/S4); without one before the slip, the measured one
+    whose recorded exit configuration is nearest to ``q_start`` (the normal gait's start, rad; the phase's
+    labels), i.e. the same walking. Without a measured one, the double stance recorded just before ``name``
+    (:func:`double_stance_before`), whose squeeze between the feet the torque weights set.
+
+    Returns
+    -------
+    (DoubleStance or None, str)
+        The double stance and a one-line note (which one, pinned or assumed, and why).
+    """
+    problems = [] if problems is None else problems
+    if constraints is None:
+        return None, ""
+    phases = recorded_phases(constraints)
+    order = [n for n, _ in phases]
+    slip = next((k for k, (_, kind) in enumerate(phases) if kind in ("S3", "S4")), len(order))
+    measured = [k for k in _fitted_s2(constraints, order) if measured_forces_of(constraints.items[order[k]])
+                is not None]
+    before = [k for k in measured if k < slip < len(order)]
+
+    def distance(k):
+        ds = _double_stance_of(constraints.items[order[k]], order[k], [])
+        return float(np.max(np.abs(ds.exit_state[0] - np.asarray(q_start, dtype=float)[:7]))) \
+            if ds is not None and q_start is not None else float(k)
+    pick = why = None
+    if before:
+        pick, why = before[-1], "the measured double stance nearest before the slip"
+    elif measured:
+        pick = min(measured, key=lambda k: (distance(k), k))
+        why = ("the measured double stance whose exit is nearest to the gait's start, "
+               f"{distance(pick):.3g} rad{'; none before the slip' if slip < len(order) else ''}"
+               if q_start is not None else "the first measured double stance")
+    if pick is None:
+        ds = double_stance_before(constraints, name, problems)
+        return ds, ("" if ds is None else f"{ds.name}: {NOT_PINNED}")
+    ds = _double_stance_of(constraints.items[order[pick]], order[pick], problems)
+    return ds, ("" if ds is None else f"{ds.name}: pinned by both feet's measured forces, {why}")
+
+
 def double_stance_law(params_attrs: dict):
-    """Validate's double-stance closed loop from ``/model/params`` (``ds_torque_weights``, ``option_*``)."""
+    """Validate's double-stance closed loop from ``/model/params`` (``ds_torque_weights``, ``option_*``, with
+    ``option_ds_forces`` and ``option_ds_force_weight`` of the pinned double stance)."""
     def opt(name, default):
         try:
             v = float(params_attrs.get(f"option_{name}", default))
@@ -160,8 +227,11 @@ def double_stance_law(params_attrs: dict):
 
     w = params_attrs.get("ds_torque_weights")
     w = None if w is None else np.asarray(w, dtype=float)
+    # validate's pinned double stance (option_ds_forces "measured" | "off", option_ds_force_weight rad/s^2 per BW)
+    use = str(params_attrs.get("option_ds_forces", "measured")).strip('"') != "off"
     return DoubleStanceLaw(torque_weights=w, damping=opt("ds_damping", 1.0), kp=opt("kp", 400.0),
-                           kd=opt("kd", 40.0), dt=opt("dt", 4e-3), mu_s=opt("mu_s", 0.8))
+                           kd=opt("kd", 40.0), dt=opt("dt", 4e-3), mu_s=opt("mu_s", 0.8),
+                           force_weight=opt("ds_force_weight", 100.0), use_forces=use)
 
 
 def recorded_step_time(model: Group, phase: str) -> float:

@@ -114,6 +114,18 @@ def admissibility(per: PoincareResult, recorded_step_time_s: float = float("nan"
 
 def periodic_verdict(per: PoincareResult | None, *, recorded_step_time_s: float = float("nan"),
                      analysed: bool = True, why: str = "") -> PeriodicVerdict:
+    """The verdict on the periodic walking orbit of a map (:func:`_verdict`), its reason saying whether the map's
+    double stance was pinned by measured forces (``PoincareResult.double_stance_note``)."""
+    v = _verdict(per, recorded_step_time_s=recorded_step_time_s, analysed=analysed, why=why)
+    if analysed and per is not None and per.model == "double stance" and per.double_stance_note:
+        note = per.double_stance_note.split(": ", 1)[-1]
+        v = PeriodicVerdict(v.verdict, f"{v.reason.rstrip('.')} (double stance {per.double_stance}: {note}).",
+                            v.admissible, v.violations, v.step_time_ratio)
+    return v
+
+
+def _verdict(per: PoincareResult | None, *, recorded_step_time_s: float = float("nan"),
+             analysed: bool = True, why: str = "") -> PeriodicVerdict:
     """The verdict on the periodic walking orbit of a map (module docstring for the rules).
 
     Parameters
