@@ -126,7 +126,8 @@ def trial_data_from_context(ctx: StageContext, *, hat: str = "auto"):
             slips.append({"side": str(sl.columns["side"][i]), "strike_time": float(sl.columns["strike_time"][i]),
                           "t_start": float(sl.columns["t_start"][i]), "t_end": float(sl.columns["t_end"][i]),
                           "distance_m": float(sl.columns["distance_xs"][i]),
-                          "peak_velocity_m_s": float(sl.columns["peak_velocity"][i])})
+                          "peak_velocity_m_s": float(sl.columns["peak_velocity"][i]),
+                          "direction": str(sl.columns["direction"][i]) if "direction" in sl.columns else ""})
     jc = kin["joint_centres"] if "joint_centres" in kin else (kin["points"] if "points" in kin else None)
     points = {k: np.asarray(v.data, dtype=float) for k, v in jc.items.items()} if jc is not None else {}
     heading = np.asarray(kin["heading"].data, dtype=float) if "heading" in kin else np.zeros(time.size)

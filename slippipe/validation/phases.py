@@ -524,6 +524,21 @@ def _slip_friction(ph: _Phase, data: TrialData, weight: float, default: float) -
 
 
 
+def check_slip_directions(data: TrialData) -> None:
+    """Refuse a model slip that slides backward: the S3/S4 zero dynamics model a forward slide only.
+
+    ``data.slips`` rows with ``direction == "backward"`` (``/slips``), or without a direction a negative
+    ``distance_m``, raise :class:`~slippipe.errors.ParameterError` naming the side, onset and distance.
+    """
+    for sl in data.slips:
+        d = float(sl.get("distance_m", np.nan))
+        direction = str(sl.get("direction", "") or "")
+        if direction == "backward" or (not direction and np.isfinite(d) and d < 0):
+            raise ParameterError(f"validate: the {sl.get('side', '?')} slip at {float(sl.get('t_start', np.nan)):.3f} s "
+                                 f"slides backward (distance {d:+.3f} m); the S3 zero dynamics model a forward slide "
+                                 "only (docs/slips.md)")
+
+
 def build_phases(data: TrialData, subject: SubjectModel, options: ValidateOptions, notes: list | None = None):
     """Recorded phases -> :class:`~slippipe.control.hybrid.PhaseSpec` chains, fits, ``r_u`` and ID torques.
 
@@ -540,6 +555,7 @@ def build_phases(data: TrialData, subject: SubjectModel, options: ValidateOption
     phases : list of _Phase
     """
     p = subject.params
+    check_slip_directions(data)
     phases = _phase_list(data, notes)
     if not phases:
         raise ParameterError(f"{data.trial_id}: no complete recorded phase with q (need stance side, "
