@@ -106,6 +106,11 @@ class TrialView:
         return self._t.events if self._t.has("events") else None
 
     @property
+    def slips(self):
+        """``/slips`` joined with ``/kinetics/slips`` (see ``TrialFile.slips``), or None."""
+        return self._t.slips if self._t.has("slips") else None
+
+    @property
     def steps(self):
         """The steps table joined with the per-step RCOF (see ``TrialFile.steps``), or None."""
         if self._steps is None and self._t.has("steps"):

@@ -183,7 +183,9 @@ def _write_pdf(page: Path, view: TrialView, res: ReportResult, secs, *, fig_dir:
         captions.append(f"Figure {k}. {s.title}. " + "".join(t for _, t in s.caption_parts(fig)))
     for s in secs:
         if s.draw is None and s.note:
-            captions.append(f"{s.title}: not drawn: {s.note}")
+            captions.append(f"{s.title}: {s.note_prefix}{s.note}")
+        if s.text is not None:
+            captions += [f"{s.title}:"] + s.text()
     files = {}
     tmp = page.with_name(page.name + f".{os.getpid()}.tmp")
     with PdfPages(tmp, metadata={"Title": f"slippipe report {res.trial_id}", "Creator": f"slippipe {__version__}"}) as pdf:

@@ -19,7 +19,8 @@ __all__ = ["trial_page", "cell_flag", "cell_star", "calibration_block"]
 
 #: The group whose staleness a figure shows.
 _STALE_FIGURE = {"cop_circle": "kinetics", "joint_angles": "coordinates", "grf": "kinetics", "rcof": "kinetics",
-                 "plate_forces": "raw", "slip_distance": "coordinates", "stick_figures": "kinematics", "sync": "sync",
+                 "plate_forces": "raw", "slip_distance": "coordinates", "slips": "slips", "stick_figures": "kinematics",
+                 "sync": "sync",
                  "events": "events", "hzd_portrait_2d": "hzd", "hzd_portrait_3d": "hzd", "poincare": "hzd",
                  "recovery_sweep": "hzd"}
 #: Figures that draw the model too (stale when /model is).
@@ -82,10 +83,19 @@ def _figure_blocks(view: TrialView, secs: list, fig_dir: Path, svg: bool, files:
     """The figures of the page; panels without data that share a reason say it once."""
     by_reason: dict[str, list] = {}
     for s in secs:
-        if s.draw is None and s.note:
+        if s.draw is None and s.note and s.html is None:
             by_reason.setdefault(s.note, []).append(s)
     parts = []
     for s in secs:
+        if s.html is not None:          # a section with its own tables: its note is its own, never shared
+            parts.append(f"<h2 id=\"{s.key}\">{esc(s.title)}</h2>")
+            parts += _stale_notes(view, s.key)
+            if s.draw is not None:
+                parts.append(_figure_block(view, s, fig_dir, svg, files))
+            elif s.note:
+                parts.append(f"<div class=\"note\" data-note=\"{s.key}\">{esc(s.note_prefix + s.note)}</div>")
+            parts.append(s.html())
+            continue
         if s.draw is None and s.note:
             group = by_reason[s.note]
             if group[0] is s:
@@ -94,14 +104,18 @@ def _figure_blocks(view: TrialView, secs: list, fig_dir: Path, svg: bool, files:
                              f"data-panels=\"{' '.join(x.key for x in group)}\">not drawn: {esc(s.note)}</div>")
             continue
         parts.append(f"<h2 id=\"{s.key}\">{esc(s.title)}</h2>")
-        for g in (_STALE_FIGURE.get(s.key), "model" if s.key in _MODEL_FIGURES else None):
-            if g and g in view.stale:
-                parts.append(f"<div class=\"stale\">stale: /{esc(g)} \u2014 {esc(view.stale[g])}</div>")
+        parts += _stale_notes(view, s.key)
         if s.draw is not None:
             parts.append(_figure_block(view, s, fig_dir, svg, files))
         if s.key == "events":
             parts.append(_agreement_table(event_agreement(view.events)))
     return parts
+
+
+def _stale_notes(view: TrialView, key: str) -> list[str]:
+    """A line per stale group a figure shows (its stage's, and /model's for a figure that draws the model)."""
+    return [f"<div class=\"stale\">stale: /{esc(g)} \u2014 {esc(view.stale[g])}</div>"
+            for g in (_STALE_FIGURE.get(key), "model" if key in _MODEL_FIGURES else None) if g and g in view.stale]
 
 
 def trial_page(view: TrialView, trial_id: str, subject: str, row: dict, secs: list, missing: dict, *,

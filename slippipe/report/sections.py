@@ -11,13 +11,14 @@ import numpy as np
 from . import figures as F
 from ._access import TrialView, num, truthy
 from .facts import available_cof, hzd_verdict, kinetics_base, no_contact_reason, sides
+from .slips import slip_section_parts, slip_text, slips_html
 from .series import (detected_slips, model_breaks, model_per_side, model_rcof, model_slip_distance, slip_points,
                      snapshots, stance_slip_distances)
 
 __all__ = ["Section", "FIGURE_KEYS", "trial_sections"]
 
 #: Figures of a trial page, in page order.
-FIGURE_KEYS = ("cop_circle", "joint_angles", "grf", "plate_forces", "rcof", "slip_distance", "stick_figures",
+FIGURE_KEYS = ("cop_circle", "joint_angles", "grf", "plate_forces", "rcof", "slip_distance", "slips", "stick_figures",
                "hzd_portrait_2d", "hzd_portrait_3d", "poincare", "recovery_sweep", "sync", "events")
 
 #: How a caption names each phase shading.
@@ -47,6 +48,9 @@ class Section:
     note: str = ""                 # why the figure (or a part of it) is missing
     phrases: dict = field(default_factory=dict)   # element drawn -> how the caption names it
     extra: list = field(default_factory=list)     # sentences after the list (citations, not-drawn reasons)
+    html: Callable | None = None   # () -> HTML shown after the figure (or the note), e.g. the slip tables
+    note_prefix: str = "not drawn: "   # how the page introduces ``note`` when nothing is drawn
+    text: Callable | None = None   # () -> list of str: ``html``'s content as plain lines (the PDF)
 
     def caption_parts(self, fig) -> list[tuple[str, str]]:
         """The caption of ``fig`` as (element or "", text) pieces: an element names something drawn on it."""
@@ -284,6 +288,36 @@ def _slip_distance(tr: _Trial, slips: list) -> Section:
     return s
 
 
+def _slips(tr: _Trial) -> Section:
+    """Every slide of /slips: marker tracks with SS and PSS, the slide table, friction use, the outcome."""
+    view = tr.view
+    s = Section("slips", "Slips: every slide, its class, friction use and the outcome",
+                "Each slide of /slips around its extent, the slipping marker along the walking direction "
+                "(left: from its position at slip start, cm; right: its velocity, m/s)",
+                phrases={"slip_extent": "red shading: the slide, from slip start (onset_s) to its end (end_s)",
+                         "heel_track": "heel marker", "toe_track": "toe marker (solid for a toe slide; the heel "
+                                                                    "dashed)",
+                         "heel_velocity": "heel velocity", "toe_velocity": "toe velocity",
+                         "slip_start": "black triangles: slip start SS (onset_s)",
+                         "peak_speed": "red stars: peak sliding speed PSS (peak_velocity_s), on the slipping marker",
+                         "contact_peak": "black cross: the contact point's peak sliding speed peak_velocity_m_s, "
+                                         "which the distance and the class are measured on",
+                         "fragments": "black bars: the stick-slip fragments joined into the slide"},
+                extra=["Marker tracks in the sagittal path frame the detector uses (relative to the belt on a "
+                       "treadmill); SS and PSS after Iraqi et al. (2018)", "Slides: docs/slips.md"],
+                note_prefix="")
+    drawn, rows, note = slip_section_parts(view, tr.missing)
+    s.html = lambda: slips_html(view, rows, tr.missing)
+    s.text = lambda: slip_text(view, rows, tr.missing)
+    if drawn:
+        s.draw = lambda: F.plot_slips(drawn)
+        if note:
+            s.extra.append(note)
+    else:
+        s.note = note or "no slide could be drawn"
+    return s
+
+
 def _stick_figures(tr: _Trial, slips: list) -> Section:
     s = Section("stick_figures", "Stick figures at key instants (Fig. 6)",
                 "Poses at the foot strikes, foot offs and slip onsets, numbered as in the table below",
@@ -509,6 +543,6 @@ def trial_sections(view: TrialView, missing: dict, only=None) -> list[Section]:
         return []
     tr = _Trial.read(view, missing)
     slips = detected_slips(view)
-    secs = [_cop_circle(tr), _joint_angles(tr), *_grf(tr), _rcof(tr), _slip_distance(tr, slips),
+    secs = [_cop_circle(tr), _joint_angles(tr), *_grf(tr), _rcof(tr), _slip_distance(tr, slips), _slips(tr),
             _stick_figures(tr, slips), *_hzd(tr), *_sync(tr), _events(tr)]
     return [s for s in secs if only is None or s.key in only]

@@ -9,7 +9,7 @@ caller renders it with Agg, see :mod:`slippipe.report.build`).
 The figures follow the paper (Trkov, Chen & Yi 2019): COP path and rolling
 circle in the ankle frame (Fig. 4a), joint angles q1..q7 (Figs. 4, 7, 9),
 normal and tangential GRF (Figs. 5, 8a-b), RCOF (Fig. 8c), slip distance
-(Fig. 7h), stick figures (Fig. 6), zero-dynamics phase portraits and the
+(Fig. 7h), each slide's marker track and velocity (docs/slips.md), stick figures (Fig. 6), zero-dynamics phase portraits and the
 Poincaré map (Figs. 10-11); plus sync diagnostics and a gait-event timeline.
 """
 
@@ -20,6 +20,7 @@ from .diagnostics import plot_event_timeline, plot_sync
 from .hzd import plot_phase_portrait_2d, plot_phase_portrait_3d, plot_poincare_map, plot_recovery_sweep
 from .kinematics import model_pose, plot_joint_angles, plot_slip_distance, plot_stick_figures
 from .kinetics import plot_cop_circle, plot_grf, plot_plate_forces, plot_rcof
+from .slips import plot_slips
 
 __all__ = [
     "STYLE",
@@ -33,6 +34,7 @@ __all__ = [
     "plot_plate_forces",
     "plot_rcof",
     "plot_slip_distance",
+    "plot_slips",
     "plot_stick_figures",
     "plot_phase_portrait_2d",
     "plot_phase_portrait_3d",
