@@ -62,6 +62,18 @@ def _img(fig, ident: str, alt: str) -> str:
     return f'<img id="{ident}" class="fig" alt="{html.escape(alt)}" src="data:image/png;base64,{_png(fig)}">\n'
 
 
+def _el(key: str, text: str) -> str:
+    """A caption's name of one drawn element (the browser test checks it against ``data-drawn``)."""
+    return f'<span data-element="{html.escape(key)}">{html.escape(text)}</span>'
+
+
+def _figure(fig, ident: str, alt: str, caption: str, drawn) -> str:
+    """A figure with its caption (HTML) and ``data-drawn``: the keys of what the figure draws."""
+    keys = " ".join(html.escape(str(k)) for k in drawn)
+    return (f'<figure data-figure="{ident}" data-drawn="{keys}">{_img(fig, ident, alt)}'
+            f"<figcaption>{caption}</figcaption></figure>\n")
+
+
 def _band(ax, wide, color, label, *, dashed=False) -> None:
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)    # percents without data (RCOF at the stance ends)
@@ -81,7 +93,8 @@ def _curve_figure(curves, phase: str, variables, group: str, normative):
 
     present = [v for v in variables if ((curves["variable"] == v) & (curves["phase"] == phase)).any()]
     if not present:
-        return None
+        return None, {}
+    drawn = {"variables": present, "levels": {}, "pig": [], "normative": []}
     n = len(present)
     ncol = min(n, 3)
     fig, axes = plt.subplots((n + ncol - 1) // ncol, ncol, figsize=(4.2 * ncol, 3.0 * ((n + ncol - 1) // ncol)),
@@ -96,14 +109,18 @@ def _curve_figure(curves, phase: str, variables, group: str, normative):
             if len(nb):
                 ax.fill_between(nb["percent"], nb["mean"] - nb["sd"], nb["mean"] + nb["sd"], color="0.75",
                                 alpha=0.6, lw=0, label="normative")
+                drawn["normative"].append(var)
         for k, lev in enumerate(levels):
             part = sel[sel[group].astype(str) == lev]
             if len(part):
-                _band(ax, _wide(part), colors(k % 10), f"{lev} (n={part.groupby(['trial', 'side', 'cycle']).ngroups})")
+                n_cyc = part.groupby(["trial", "side", "cycle"]).ngroups
+                _band(ax, _wide(part), colors(k % 10), f"{lev} (n={n_cyc})")
+                drawn["levels"].setdefault(lev, {})[var] = n_cyc
             pig = curves[(curves["variable"] == "pig_" + var) & (curves["phase"] == phase)
                          & (curves[group].astype(str) == lev)]
             if len(pig):
                 _band(ax, _wide(pig), colors(k % 10), f"{lev}: Plug-in Gait (C3D)", dashed=True)
+                drawn["pig"].append(var)
         ax.set_title(_LABELS.get(var, var), fontsize=9)
         ax.set_xlabel(f"% of {'gait cycle' if phase == 'cycle' else 'stance'}", fontsize=8)
         ax.set_ylabel(str(sel["unit"].iloc[0]), fontsize=8)
@@ -111,7 +128,49 @@ def _curve_figure(curves, phase: str, variables, group: str, normative):
         ax.legend(fontsize=6)
     for ax in list(axes.flat)[n:]:
         ax.set_visible(False)
-    return fig
+    return fig, drawn
+
+
+def _counts(per: dict) -> str:
+    """``n = 4 cycles`` when every variable has the same number of cycles, else one count per variable."""
+    if len(set(per.values())) == 1:
+        return f"n = {next(iter(per.values()))} cycles"
+    return ", ".join(f"{_LABELS.get(v, v)} n = {n}" for v, n in per.items()) + " cycles"
+
+
+def _curve_caption(drawn: dict, phase: str, group: str) -> tuple[str, list]:
+    """The caption of a curve figure from what it drew, and the keys of the drawn elements."""
+    keys = [f"var:{v}" for v in drawn["variables"]] + [f"level:{lev}" for lev in drawn["levels"]]
+    names = ", ".join(_el(f"var:{v}", _LABELS.get(v, v)) for v in drawn["variables"])
+    levels = "; ".join(_el(f"level:{lev}", str(lev)) + " (" + _counts(per) + ")" for lev, per in drawn["levels"].items())
+    text = (f"Mean ± SD over the {'gait cycle (strike to strike)' if phase == 'cycle' else 'stance (strike to off)'}"
+            f", normalised to 101 points, of {names}, per {group}: {levels}.")
+    if drawn["pig"]:
+        keys.append("pig")
+        text += " Dashed: " + _el("pig", "the Plug-in Gait angles stored in the C3D") + " (" + ", ".join(
+            sorted(set(drawn["pig"]))) + ")."
+    if drawn["normative"]:
+        keys.append("normative")
+        text += " Grey: " + _el("normative", "the lab's normative band (mean ± SD)") + " (" + ", ".join(
+            sorted(set(drawn["normative"]))) + ")."
+    return text, keys
+
+
+def _spm_caption(c) -> tuple[str, list]:
+    r = c["result"]
+    keys = ["mean:a", "mean:b", "t", "threshold"] + (["cluster"] if r.clusters else [])
+    var = _LABELS.get(c["variable"], c["variable"])
+    text = (f"{html.escape(var)} ({c['phase']}): top, {_el('mean:a', c['condition_a'])} (n = {r.n_a}) and "
+            f"{_el('mean:b', c['condition_b'])} (n = {r.n_b}) mean ± SD ({html.escape(c['observation'])} as "
+            f"observations); bottom, {_el('t', 'the SPM{t} of ' + r.test)} with "
+            f"{_el('threshold', f'the critical threshold t* = {r.t_critical:.3f}')} (alpha {r.alpha:g}, "
+            f"{'two' if r.two_tailed else 'one'}-tailed, random field theory)")
+    if r.clusters:
+        spans = ", ".join(f"{cl['start_pct']:.1f}-{cl['end_pct']:.1f} % (p = {cl['p']:.3g})" for cl in r.clusters)
+        text += f"; {_el('cluster', f'{len(r.clusters)} supra-threshold cluster(s) shaded')}: {spans}."
+    else:
+        text += "; no supra-threshold cluster."
+    return text, keys
 
 
 def _spm_figure(c):
@@ -192,7 +251,8 @@ def _slip_figure(slips_table, slip_rows):
 
     per = slips_table[slips_table["level"] == "participant"]
     if per.empty:
-        return None
+        return None, []
+    drawn = []
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11.0, 3.8))
     fig.subplots_adjust(left=0.07, right=0.98, bottom=0.28, top=0.9, wspace=0.3)
     x = np.arange(len(per))
@@ -201,6 +261,8 @@ def _slip_figure(slips_table, slip_rows):
         h = per[f"n_{c}"].to_numpy(float) / per["n_trials"].to_numpy(float)
         ax1.bar(x, h, bottom=bottom, color=_CLASS_COLORS[c], label=c)
         bottom += h
+        if (h > 0).any():
+            drawn.append(f"class:{c}")
     ax1.set_xticks(x, [f"{p}\n{c} (n={n})" for p, c, n in zip(per["participant"], per["condition"], per["n_trials"])],
                    fontsize=7, rotation=30, ha="right")
     ax1.set_ylabel("slips per trial", fontsize=8)
@@ -211,6 +273,7 @@ def _slip_figure(slips_table, slip_rows):
         part = slip_rows[slip_rows["condition"].astype(str) == cond]
         ax2.scatter(np.abs(part["distance_m"]) * 100, np.abs(part["peak_velocity_m_s"]), color=f"C{k % 10}",
                     s=18, label=cond)
+        drawn.append(f"slips:{cond}")
     ax2.set_xlabel("|slip distance| (cm)", fontsize=8)
     ax2.set_ylabel("|peak sliding speed| (m/s)", fontsize=8)
     ax2.set_title("severity: each slip (microslip, slide, slip)", fontsize=9)
@@ -218,7 +281,22 @@ def _slip_figure(slips_table, slip_rows):
         ax2.legend(fontsize=7)
     for ax in (ax1, ax2):
         ax.tick_params(labelsize=7)
-    return fig
+    return fig, drawn
+
+
+def _slip_caption(res, drawn) -> str:
+    per = res.slips[res.slips["level"] == "participant"]
+    classes = ", ".join(_el(k, k.split(":", 1)[1]) for k in drawn if k.startswith("class:")) or "none"
+    conds = [k for k in drawn if k.startswith("slips:")]
+    n = int(len(res.slip_rows))
+    text = (f"Left: slips per trial, stacked by class ({classes}), for each of the {len(per)} participant and "
+            f"condition pairs (n = number of trials). Right: ")
+    if conds:
+        text += (f"each of the {n} slips, |distance| against |peak sliding speed|, by condition: "
+                 + ", ".join(_el(k, k.split(":", 1)[1]) for k in conds) + ".")
+    else:
+        text += "no slip to draw."
+    return text
 
 
 def _slip_section(res) -> str:
@@ -229,10 +307,11 @@ def _slip_section(res) -> str:
     parts = ["<h2>Slips and outcomes</h2>\n<p class='note'>Slips are the /slips rows of class microslip (1-3 cm), "
              "slide (3-10 cm) or slip (10 cm or more); distances and peak speeds in absolute value, either "
              "direction (docs/summary.md).</p>\n"]
-    fig = _slip_figure(res.slips, res.slip_rows)
+    fig, drawn = _slip_figure(res.slips, res.slip_rows)
     if fig is not None:
-        parts.append(_img(fig, "slips-figure", "slip incidence per participant and condition, and each slip's "
-                                               "distance against its peak sliding speed"))
+        parts.append(_figure(fig, "slips-figure", "slip incidence per participant and condition, and each slip's "
+                                                  "distance against its peak sliding speed",
+                             _slip_caption(res, drawn), drawn))
     parts.append(_table(res.slips, "slips"))
     conf = res.outcomes.pivot(index="observed", columns="predicted", values="n_trials")
     conf = conf.reindex(index=list(dict.fromkeys(res.outcomes["observed"])),
@@ -272,9 +351,11 @@ def write_summary_page(res, path, *, normative=None) -> Path:
         for k, (name, (phase, variables)) in enumerate(PANELS.items()):
             if group == "participant" and k > 1:      # participants: the angles and the forces only
                 continue
-            fig = _curve_figure(curves, phase, variables, group, normative) if len(curves) else None
+            fig, drawn = _curve_figure(curves, phase, variables, group, normative) if len(curves) else (None, {})
             if fig is not None:
-                parts.append(f"<h3>{html.escape(name)}</h3>\n" + _img(fig, f"curves-{group}-{k}", name))
+                caption, keys = _curve_caption(drawn, phase, group)
+                parts.append(f"<h3>{html.escape(name)}</h3>\n" + _figure(fig, f"curves-{group}-{k}", name, caption,
+                                                                          keys))
     parts.append("<h2>Spatiotemporal parameters</h2>\n<p class='note'>One row per trial and side; click a "
                  "header to sort.</p>\n")
     if len(res.spatiotemporal):
@@ -285,7 +366,8 @@ def write_summary_page(res, path, *, normative=None) -> Path:
         parts.append(f"<p class='note' id='spm-note'>{html.escape(res.spm_note)}</p>\n")
     for k, c in enumerate(res.comparisons):
         if "result" in c:
-            parts.append(_img(_spm_figure(c), f"spm-{k}", f"SPM {c['variable']}"))
+            caption, keys = _spm_caption(c)
+            parts.append(_figure(_spm_figure(c), f"spm-{k}", f"SPM {c['variable']}", caption, keys))
         else:
             parts.append(f"<p class='note'>{html.escape(c['condition_a'])} vs {html.escape(c['condition_b'])}, "
                          f"{html.escape(c['variable'])} ({c['phase']}): not tested: "
