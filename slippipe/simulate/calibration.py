@@ -151,7 +151,7 @@ def _plate_under_feet(p, poses, time, *, x_room: float, rng, force_noise_n: floa
     y = lab z, z down).
     """
     from .record import lab_to_c3d
-    from .scenarios import SIM_RATE_HZ
+    from .common import SIM_RATE_HZ
 
     def e(b):
         return np.column_stack([-np.sin(b), np.cos(b)])
@@ -257,7 +257,8 @@ def write_hip_rom_trial(out_dir, *, subject: str, walk_seed: int, seed: int, hei
     ValueError
         If the layout differs from the walk's truth.
     """
-    from .scenarios import _bids_stem, _write_c3d  # the simulator's C3D writer (scenarios owns it)
+    from .common import _bids_stem
+    from .writers import _write_c3d  # the simulator's C3D writer (writers owns it)
 
     p = from_height_mass(height_m, mass_kg)
     layout = default_layout(p, skin_offset_m=skin_offset_m, rng=np.random.default_rng(walk_seed))
