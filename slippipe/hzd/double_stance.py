@@ -67,6 +67,8 @@ from .poincare import PoincareResult, friction_summary
 __all__ = ["DoubleStance", "DoubleStanceLaw", "DoubleStanceStep", "double_stance_step", "poincare_map_ds",
            "single_stance_from", "measured_forces_of"]
 
+#: Start of the clause of a map without fixed point that says which phase of the step loses ``xi2``.
+PHASE_SHARES = "per phase at |xi2-| ="
 #: Frame rate at which the recorded double-stance path is sampled for the re-plan, Hz (the fitted curve
 #: stands in for the recording's frames; validate fits at the mocap rate, 100 Hz on the sample trials).
 SAMPLE_RATE_HZ = 100.0
@@ -468,6 +470,18 @@ def poincare_map_ds(gait: Gait, ds: DoubleStance, p: BipedParams, *, mu: float,
         if done:
             r = [abs(v[0]) / abs(sign * a) for v, a in zip(vals, mags) if np.isfinite(v[0])]
             trend = f"; |xi2-'| / |xi2-| = {min(r):.3f}-{max(r):.3f} where the step completes"
+            # where the momentum goes, at the completed step nearest to the recorded toe-off xi2
+            k = min((i for i, v in enumerate(vals) if np.isfinite(v[0])), key=lambda i: abs(np.log(mags[i] / xi2_rec)))
+            st_k = vals[k][1]
+            trend += (f"; {PHASE_SHARES} {mags[k]:.4g}: the heel strike and double stance {ds.name} keep "
+                      f"{100 * st_k.xi2_exit / (sign * mags[k]):.1f} %, the single stance "
+                      f"{100 * vals[k][0] / st_k.xi2_exit:.1f} % of xi2")
+        if not done:  # why no step completes, at the grid point nearest to the recorded toe-off xi2
+            k = int(np.argmin(np.abs(np.log(mags / xi2_rec))))
+            st_k = vals[k][1]
+            trend = (f"; no step completes: at |xi2-| = {mags[k]:.4g}, "
+                     + (st_k.message if not st_k.valid else "the single stance does not reach the touchdown from "
+                        f"the double stance's toe-off (xi2 {st_k.xi2_exit:.4g} kg*m^2/s)"))
         msgs.append("no fixed point of the map through the double stance for |xi2-| within "
                     f"{xi2_range[0]:g}-{xi2_range[1]:g} times the recorded toe-off ({xi2_rec:.4g} kg*m^2/s)" + trend)
     stable = bool(exists and abs(mult) < 1.0)

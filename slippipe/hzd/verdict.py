@@ -162,8 +162,12 @@ def _verdict(per: PoincareResult | None, *, recorded_step_time_s: float = float(
                 trend = ": every step that completes ends with less angular momentum than it began with"
             elif m and float(m.group(1)) > 1.0:
                 trend = ": every step that completes ends with more angular momentum than it began with"
+            share = re.search(r"per phase at \|xi2-\| = ([0-9.eE+-]+): ([^;]*)", per.message or "")
+            where = (f" (at |xi2-| = {share.group(1)} kg*m^2/s {share.group(2)})" if share else "")
+            none = re.search(r"no step completes: ([^;]*)", per.message or "")
+            where += f": no step completes ({none.group(1)})" if none else ""
             return PeriodicVerdict("no fixed point", f"The periodic map ({name}) has no fixed point in the range "
-                                   f"searched{trend}, so the fitted gait is not a periodic walk of the model.")
+                                   f"searched{trend}{where}, so the fitted gait is not a periodic walk of the model.")
         return PeriodicVerdict("no fixed point", f"The periodic map ({name}) has no fixed point whose step completes "
                                "(zeta* <= 0 or below the potential barrier), so the fitted gait is not a periodic "
                                "walk of the model.")
