@@ -363,6 +363,85 @@ def test_bootstrap_draws_are_those_of_the_replicate_loop():
     np.testing.assert_array_equal(_draw_counts(4, 50, 9), loop)
 
 
+def _arc_steps(n_steps, seed=11, n=300):
+    rng = np.random.default_rng(seed)
+    return [arc(rng, span_deg=60.0, n=n, noise=0.001) + rng.normal(0, 0.003, 2) for _ in range(n_steps)]
+
+
+@pytest.mark.parametrize("n_steps", [3, 4])
+def test_exact_bootstrap_is_the_limit_of_the_drawn_one(n_steps):
+    """With C(2K-1, K) <= n_boot every distinct replicate is fitted once, with its multinomial probability:
+    the interval is where 40000 drawn replicates' percentiles go (their Monte-Carlo error, 0.68 / sqrt(B)
+    of the width for a smooth distribution, is 0.3 %; 3 % allowed), and it does not depend on the seed."""
+    from slippipe.methods.circlefit.bootstrap import _draw_counts, _fit_multisets
+
+    pts = _arc_steps(n_steps)
+    exact = bootstrap_circle_ci(pts, n_boot=200, seed=1)
+    n_distinct = {3: 10, 4: 35}[n_steps]
+    assert exact["exact"] and exact["n_distinct"] == n_distinct and exact["n_boot"] == 200
+    assert "exact percentile bootstrap" in exact["message"]
+    np.testing.assert_array_equal(bootstrap_circle_ci(pts, n_boot=200, seed=2)["radius_ci_m"], exact["radius_ci_m"])
+    full = fit_circle_steps(pts, n_boot=0)
+    x0 = np.array([*full.center_m, full.radius_m])
+    counts = _draw_counts(n_steps, 40000, 0)
+    unique, inverse = np.unique(counts, axis=0, return_inverse=True)
+    fits, ok = _fit_multisets(pts, x0, unique, loss="soft_l1", f_scale_m=0.002, start="pratt", max_nfev=200)
+    assert ok.all()
+    drawn = np.percentile(fits[inverse.ravel()], [2.5, 97.5], axis=0)   # (2, 3): radius, cx, cy
+    width = np.diff(exact["radius_ci_m"])[0]
+    assert width > 0
+    np.testing.assert_allclose(exact["radius_ci_m"], drawn[:, 0], rtol=0, atol=0.03 * width)
+    np.testing.assert_allclose(exact["center_ci_m"], drawn[:, 1:].T, rtol=0, atol=0.03 * width)
+    # one more replicate than there are distinct ones is needed for the exact case
+    mc = bootstrap_circle_ci(pts, n_boot=n_distinct - 1, seed=1)
+    assert not mc["exact"] and mc["n_boot"] == n_distinct - 1
+
+
+def test_exact_quantile_of_a_discrete_distribution():
+    """inf{v: F(v) >= q}, as np.percentile of draws in the same proportions; the midpoint where F = q."""
+    from slippipe.methods.circlefit.bootstrap import _exact_quantile
+
+    v, p = np.array([3.0, 1.0, 2.0]), np.array([0.48, 0.02, 0.5])
+    sample = np.repeat(v, (p * 10000).astype(int))
+    for q in (0.025, 0.5, 0.975):
+        assert _exact_quantile(v, p, q) == np.percentile(sample, 100 * q)
+    assert _exact_quantile(v, p, 0.01) == 1.0
+    assert _exact_quantile(v, np.array([0.5, 0.025, 0.475]), 0.025) == 1.5   # F(1) = q exactly
+    assert np.isnan(_exact_quantile(np.array([1.0, np.nan]), np.array([0.5, 0.5]), 0.025))
+
+
+@pytest.mark.parametrize("loss", ["linear", "soft_l1", "huber", "cauchy", "arctan"])
+def test_compiled_derivatives_equal_the_numpy_ones(loss):
+    """The kernel sums what _derivatives sums (count-weighted samples, undrawn steps skipped): 1e-12 relative."""
+    from slippipe.methods.circlefit._kernels import LOSS_CODES, step_derivatives
+    from slippipe.methods.circlefit.bootstrap import _derivatives, _draw_counts
+
+    pts = _arc_steps(6, seed=3, n=150)
+    p = np.concatenate(pts)
+    step_of = np.repeat(np.arange(6), 150)
+    counts = _draw_counts(6, 40, 0)
+    c = np.array([0.015, 0.096, 0.22]) + np.random.default_rng(0).normal(0, 0.003, (40, 3))
+    ref = _derivatives(p[:, 0], p[:, 1], counts[:, step_of].astype(float), c, loss=loss, f_scale_m=0.002)
+    got = step_derivatives(p[:, 0].copy(), p[:, 1].copy(), np.arange(0, 901, 150), counts, c, LOSS_CODES[loss],
+                           0.002)
+    for a, b in zip(got, ref):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * np.max(np.abs(b)))
+
+
+def test_compiled_and_numpy_bootstraps_agree(monkeypatch):
+    """Same draws and minima whether the derivatives are compiled or not (both stop at tol 1e-10 on the step)."""
+    import slippipe.methods.circlefit.bootstrap as boot
+
+    pts = _arc_steps(7)
+    monkeypatch.setattr(boot, "_KERNEL_MIN_ELEMENTS", 0)
+    compiled = boot.bootstrap_circle_ci(pts, n_boot=60, seed=4)
+    monkeypatch.setattr(boot, "_KERNEL_MIN_ELEMENTS", 10**15)
+    plain = boot.bootstrap_circle_ci(pts, n_boot=60, seed=4)
+    assert not compiled["exact"] and compiled["n_boot"] == plain["n_boot"] == 60
+    np.testing.assert_allclose(compiled["radius_ci_m"], plain["radius_ci_m"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(compiled["center_ci_m"], plain["center_ci_m"], rtol=0, atol=1e-9)
+
+
 # ----------------------------------------------------------------------------------------------
 # conditioning: flat arcs store NaN, short arcs are flagged, the standard error grows like 1/span^2
 # ----------------------------------------------------------------------------------------------

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
 
@@ -28,22 +30,39 @@ def bootstrap_circle_ci(steps: Sequence[np.ndarray], *, n_boot: int = 200, ci_le
                         max_nfev: int = 200) -> dict:
     """Percentile bootstrap confidence intervals of a circle fit, resampling steps.
 
-    Each replicate draws ``len(steps)`` steps with replacement
-    (``np.random.default_rng(seed)``), pools their samples and refits the same
-    robust geometric cost, started at the full-sample fit: all replicates at
-    once by Newton steps (each distinct multiset of steps once), and
-    ``least_squares`` for any that fails.
+    A replicate draws ``K = len(steps)`` steps with replacement, pools their samples and refits the
+    same robust geometric cost, started at the full-sample fit. It depends only on how often it drew
+    each step, so there are ``C(2K - 1, K)`` distinct replicates (3 for K = 2, 10 for 3, 35 for 4,
+    126 for 5, 462 for 6), each with its multinomial probability ``K! / (prod k_i! K^K)``.
+
+    * When ``C(2K - 1, K) <= n_boot`` (K <= 5 at the default 200), every distinct replicate is fitted
+      once and the interval is the exact percentile interval of that discrete distribution: the
+      limit of the Monte-Carlo percentiles as the number of draws grows (lower quantile
+      ``inf{v: F(v) >= q}``, the midpoint where F meets q exactly). No Monte-Carlo error, fewer fits
+      than draws, and `seed` is not used.
+    * Otherwise ``n_boot`` replicates are drawn (``np.random.default_rng(seed)``, the stream of the
+      former per-replicate loop) and the interval is ``np.percentile`` of their circles.
+
+    The fits are Newton steps on all replicates at once (:func:`_newton_batch`); with more than
+    :data:`_KERNEL_MIN_ELEMENTS` samples x replicates the derivatives are compiled
+    (:mod:`._kernels`); ``least_squares`` refits any replicate that fails.
+
+    **n_boot = 200.** The Monte-Carlo standard error of a 2.5 % percentile from B draws is
+    ``sqrt(p (1 - p) / B) / f(q_p)``; for a normal shape that is ``0.68 / sqrt(B)`` of the 95 %
+    width: 4.8 % of the width at B = 200 (2.2 % at 1000), below the 5 % asked of it. Measured over
+    20 seeds on 15-step treadmill fits: docs/performance.md, "kinetics".
 
     Parameters
     ----------
     steps : sequence of ndarray, each shape (n_i, 2)
         COP path of each stance in m, one frame for all (e.g. ankle frame).
     n_boot : int, default 200
-        Number of bootstrap replicates.
+        Number of bootstrap replicates drawn (the Monte-Carlo case); also the largest number of
+        distinct replicates enumerated exactly.
     ci_level : float, default 0.95
         Confidence level, in (0, 1).
     seed : int, default 0
-        Seed of the random generator.
+        Seed of the random generator (Monte-Carlo case only).
     loss : str, default "soft_l1"
         Robust loss (see :func:`fit_circle`).
     f_scale_m : float, default 0.002
@@ -57,8 +76,10 @@ def bootstrap_circle_ci(steps: Sequence[np.ndarray], *, n_boot: int = 200, ci_le
     -------
     dict
         ``radius_ci_m`` (2,), ``center_ci_m`` (2, 2) (rows x, y; columns
-        lower, upper), ``n_boot`` (replicates that converged), ``ci_level``,
-        ``message``. Intervals are NaN with fewer than 2 non-empty steps.
+        lower, upper), ``n_boot`` (replicates that converged; in the exact case `n_boot` times the
+        probability of the converged ones), ``ci_level``, ``message``, ``exact`` (bool),
+        ``n_distinct`` (distinct replicates fitted). Intervals are NaN with fewer than 2 non-empty
+        steps.
 
     Raises
     ------
@@ -79,8 +100,12 @@ def bootstrap_circle_ci(steps: Sequence[np.ndarray], *, n_boot: int = 200, ci_le
     full = _fit_core(np.concatenate(pts), loss=loss, f_scale_m=f_scale_m, start=start, max_nfev=max_nfev,
                      min_arc_rad=0.0, min_samples=3)
     x0 = None if not full.success else np.array([*full.center_m, full.radius_m])
-    draws = _replicate_circles(pts, x0, n_boot=int(n_boot), seed=seed, loss=loss, f_scale_m=f_scale_m,
-                               start=start, max_nfev=max_nfev)
+    kw = dict(loss=loss, f_scale_m=f_scale_m, start=start, max_nfev=max_nfev)
+    if math.comb(2 * len(pts) - 1, len(pts)) <= int(n_boot):
+        counts, prob = _all_multisets(len(pts))
+        fits, ok = _fit_multisets(pts, x0, counts, **kw)
+        return _exact_ci(fits[ok], prob[ok], level, len(pts), int(n_boot), counts.shape[0])
+    draws = _replicate_circles(pts, x0, n_boot=int(n_boot), seed=seed, **kw)
     return _percentile_ci(draws, level, len(pts), int(n_boot))
 
 
@@ -89,6 +114,11 @@ _NEWTON_RATIO = 10.0
 
 #: Points x replicates evaluated at once by the batched Gauss-Newton (bounds its memory to ~10 arrays of 8 MB).
 _BATCH_ELEMENTS = 1_000_000
+
+#: From this many samples x distinct replicates on, the derivatives are compiled (``_kernels``: no (m, n)
+#: temporaries, steps not drawn skipped; ~10-20 x faster on a 15-step treadmill fit). Below it numpy
+#: is as fast and numba is not imported.
+_KERNEL_MIN_ELEMENTS = 200_000
 
 
 def _draw_counts(n_steps: int, n_boot: int, seed: int) -> np.ndarray:
@@ -103,42 +133,85 @@ def _draw_counts(n_steps: int, n_boot: int, seed: int) -> np.ndarray:
     return counts
 
 
+def _all_multisets(n_steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every distinct replicate of `n_steps` steps drawn `n_steps` times: counts (C(2K-1, K), K) and probabilities."""
+    rows = [np.bincount(c, minlength=n_steps) for c in
+            itertools.combinations_with_replacement(range(n_steps), n_steps)]
+    counts = np.asarray(rows, dtype=np.int64)
+    log_p = (math.lgamma(n_steps + 1) - np.sum([[math.lgamma(k + 1) for k in r] for r in rows], axis=1)
+             - n_steps * math.log(n_steps))
+    return counts, np.exp(log_p)
+
+
 def _replicate_circles(pts: list[np.ndarray], x0, *, n_boot: int, seed: int, loss: str, f_scale_m: float,
                        start: str, max_nfev: int) -> np.ndarray:
-    """(radius, cx, cy) of each converged replicate, in draw order, (n_ok, 3).
+    """(radius, cx, cy) of each converged drawn replicate, in draw order, (n_ok, 3).
 
-    A replicate depends only on how often it drew each step, and with few steps most replicates repeat
-    one of the few multisets there are (3 for 2 steps, 10 for 3, 35 for 4): each distinct multiset is fitted
-    once. The fits are the robust cost started at the full-sample circle, by Gauss-Newton on all distinct
-    multisets at once (:func:`_newton_batch`, the samples weighted by how often their step was drawn, which
-    is the cost of the pooled resample); ``least_squares`` (:func:`_fit_core`) where that fails.
+    Each distinct multiset among the draws is fitted once (:func:`_fit_multisets`) and the draws are
+    expanded back in order.
     """
     counts = _draw_counts(len(pts), n_boot, seed)
     unique, inverse = np.unique(counts, axis=0, return_inverse=True)
+    fits, ok = _fit_multisets(pts, x0, unique, loss=loss, f_scale_m=f_scale_m, start=start, max_nfev=max_nfev)
+    return fits[inverse.ravel()][ok[inverse.ravel()]]
+
+
+def _fit_multisets(pts: list[np.ndarray], x0, unique: np.ndarray, *, loss: str, f_scale_m: float, start: str,
+                   max_nfev: int) -> tuple[np.ndarray, np.ndarray]:
+    """(radius, cx, cy) of the resample of each row of step counts `unique`, (u, 3), and which converged.
+
+    The fits are the robust cost started at the full-sample circle, by Newton steps on all rows at
+    once (:func:`_newton_batch`, the samples weighted by how often their step was drawn, which is the
+    cost of the pooled resample); ``least_squares`` (:func:`_fit_core`) where that fails.
+    """
     fits = np.full((unique.shape[0], 3), np.nan)
     ok = np.zeros(unique.shape[0], dtype=bool)
     if x0 is not None:
         p = np.concatenate(pts)
         step_of = np.repeat(np.arange(len(pts)), [s.shape[0] for s in pts])
-        chunk = max(1, _BATCH_ELEMENTS // p.shape[0])
-        for lo in range(0, unique.shape[0], chunk):
-            mult = unique[lo:lo + chunk][:, step_of].astype(float)
-            starts = _one_step_starts(p[:, 0], p[:, 1], step_of, unique[lo:lo + chunk], x0, loss=loss,
+        if p.shape[0] * unique.shape[0] >= _KERNEL_MIN_ELEMENTS:
+            chunks = [slice(0, unique.shape[0])]
+            offsets = np.concatenate([[0], np.cumsum([s.shape[0] for s in pts])]).astype(np.int64)
+        else:
+            chunk = max(1, _BATCH_ELEMENTS // p.shape[0])
+            chunks = [slice(lo, lo + chunk) for lo in range(0, unique.shape[0], chunk)]
+            offsets = None
+        for rows in chunks:
+            starts = _one_step_starts(p[:, 0], p[:, 1], step_of, unique[rows], x0, loss=loss,
                                       f_scale_m=f_scale_m)
-            c, good = _newton_batch(p[:, 0], p[:, 1], mult, starts, loss=loss, f_scale_m=f_scale_m)
-            fits[lo:lo + chunk] = c[:, [2, 0, 1]]
-            ok[lo:lo + chunk] = good
+            if offsets is None:
+                mult = unique[rows][:, step_of].astype(float)
+                c, good = _newton_batch(p[:, 0], p[:, 1], mult, starts, loss=loss, f_scale_m=f_scale_m)
+            else:
+                c, good = _newton_batch(p[:, 0], p[:, 1], None, starts, loss=loss, f_scale_m=f_scale_m,
+                                        deriv=_kernel_deriv(p, offsets, unique[rows], loss, f_scale_m))
+            fits[rows] = c[:, [2, 0, 1]]
+            ok[rows] = good
     for u in np.flatnonzero(~ok):
         sample = np.concatenate([np.repeat(s, k, axis=0) for s, k in zip(pts, unique[u]) if k])
         fit = _fit_core(sample, loss=loss, f_scale_m=f_scale_m, start=start, max_nfev=max_nfev, min_arc_rad=0.0,
                         min_samples=3, x0=x0)
         if fit.success:
             fits[u], ok[u] = (fit.radius_m, *fit.center_m), True
-    return fits[inverse.ravel()][ok[inverse.ravel()]]
+    return fits, ok
 
 
-def _newton_batch(x: np.ndarray, y: np.ndarray, mult: np.ndarray, x0: np.ndarray, *, loss: str, f_scale_m: float,
-                  max_iter: int = 100, tol: float = 1e-10) -> tuple[np.ndarray, np.ndarray]:
+def _kernel_deriv(p: np.ndarray, offsets: np.ndarray, counts: np.ndarray, loss: str, f_scale_m: float):
+    """The derivatives of rows `rows` of `counts` at circles `c`, by the compiled kernel (numba imported here)."""
+    from ._kernels import LOSS_CODES, step_derivatives
+
+    x, y = np.ascontiguousarray(p[:, 0]), np.ascontiguousarray(p[:, 1])
+    code = LOSS_CODES[loss]
+
+    def deriv(rows, c):
+        return step_derivatives(x, y, offsets, np.ascontiguousarray(counts[rows]), np.ascontiguousarray(c),
+                                code, float(f_scale_m))
+    return deriv
+
+
+def _newton_batch(x: np.ndarray, y: np.ndarray, mult: np.ndarray | None, x0: np.ndarray, *, loss: str,
+                  f_scale_m: float, max_iter: int = 100, tol: float = 1e-10,
+                  deriv=None) -> tuple[np.ndarray, np.ndarray]:
     """The robust geometric circle fit of many resamples at once, by safeguarded Newton steps from `x0` ((3,) or (m, 3)).
 
     `mult` (m, n) holds how often each of the n samples is in each of the m resamples: row j's cost
@@ -149,9 +222,14 @@ def _newton_batch(x: np.ndarray, y: np.ndarray, mult: np.ndarray, x0: np.ndarray
     sample's term turns negative) and the residual curvature ``rho' r d²r``, so it converges in a few
     steps where IRLS, linear, takes 15-40; a Newton step that does not lower a row's cost is replaced
     by that row's IRLS step (the step of ``_fit_irls``). Same stopping rule as ``_fit_irls``
-    (step <= tol (1 + |c|)), per row. Returns ((m, 3) circles (cx, cy, R), (m,) converged with R > 0).
+    (step <= tol (1 + |c|)), per row. `deriv(rows, c)`, when given, replaces `mult`: the derivatives
+    of rows `rows` at circles `c` (the compiled kernel). Returns ((m, 3) circles (cx, cy, R), (m,)
+    converged with R > 0).
     """
-    m = mult.shape[0]
+    if deriv is None:
+        def deriv(rows, c):
+            return _derivatives(x, y, mult[rows], c, loss=loss, f_scale_m=f_scale_m)
+    m = np.shape(x0)[0] if np.ndim(x0) == 2 else mult.shape[0]
     c = np.broadcast_to(np.asarray(x0, dtype=float), (m, 3)).copy()
     ok = np.zeros(m, dtype=bool)
     back = np.full((m, 3), np.nan)       # each row's previous circle plus its IRLS step there
@@ -160,15 +238,14 @@ def _newton_batch(x: np.ndarray, y: np.ndarray, mult: np.ndarray, x0: np.ndarray
     for _ in range(max_iter):
         if active.size == 0:
             break
-        ca, mu = c[active], mult[active]
-        newton, irls, cost, solved = _steps(x, y, mu, ca, loss=loss, f_scale_m=f_scale_m)
+        ca = c[active]
+        newton, irls, cost, solved = _steps(deriv(active, ca))
         # the last Newton step raised the cost: take the IRLS step from the previous circle instead
         uphill = np.flatnonzero(~(cost <= last_cost[active]))
         if uphill.size:
             rows = active[uphill]
             c[rows], last_cost[rows] = back[rows], np.inf
-            newton[uphill], irls[uphill], cost[uphill], solved[uphill] = _steps(
-                x, y, mu[uphill], back[rows], loss=loss, f_scale_m=f_scale_m)
+            newton[uphill], irls[uphill], cost[uphill], solved[uphill] = _steps(deriv(rows, back[rows]))
             newton[uphill] = irls[uphill]
             ca = c[active]
         last_cost[active] = cost
@@ -212,9 +289,9 @@ def _derivatives(x, y, mult, c, *, loss: str, f_scale_m: float):
     return newton, gauss, grad, _rowdot(_LOSS_RHO[loss](z), mult)
 
 
-def _steps(x, y, mult, c, *, loss: str, f_scale_m: float):
-    """(Newton step, IRLS step, cost / (0.5 f²), IRLS system solved) of each row at its circle `c`."""
-    newton, gauss, grad, cost = _derivatives(x, y, mult, c, loss=loss, f_scale_m=f_scale_m)
+def _steps(derivatives):
+    """(Newton step, IRLS step, cost / (0.5 f²), IRLS system solved) of each row, from its `derivatives`."""
+    newton, gauss, grad, cost = derivatives
     irls_step, solved = _solve3(gauss, grad)
     newton_step, _ = _solve3(newton, grad)
     return newton_step, irls_step, cost, solved
@@ -266,7 +343,7 @@ def _solve3(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _percentile_ci(draws: np.ndarray, level: float, n_steps: int, n_boot: int) -> dict:
     """The result dict of :func:`bootstrap_circle_ci` from the replicates' (radius, cx, cy)."""
     out = {"radius_ci_m": np.array(_NAN2), "center_ci_m": np.full((2, 2), np.nan), "n_boot": 0,
-           "ci_level": level, "message": ""}
+           "ci_level": level, "message": "", "exact": False, "n_distinct": 0}
     if n_steps < 2:
         out["message"] = f"bootstrap over steps needs at least 2 non-empty steps, got {n_steps}"
         return out
@@ -279,6 +356,40 @@ def _percentile_ci(draws: np.ndarray, level: float, n_steps: int, n_boot: int) -
     out["center_ci_m"] = lo_hi[:, 1:].T.copy()
     out["n_boot"] = int(draws.shape[0])
     out["message"] = f"percentile bootstrap over {n_steps} steps, {draws.shape[0]}/{n_boot} replicates converged"
+    out["n_distinct"] = int(np.unique(draws, axis=0).shape[0])
+    return out
+
+
+def _exact_quantile(values: np.ndarray, prob: np.ndarray, q: float) -> float:
+    """The q-quantile of a discrete distribution: ``inf{v: F(v) >= q}``, the midpoint of the two atoms where F = q.
+
+    That is the limit of ``np.percentile`` (linear) of B draws from it as B grows; NaN when a value
+    is NaN (as ``np.percentile``: a replicate whose fit came out flat has no radius).
+    """
+    if np.isnan(values).any():
+        return float("nan")
+    order = np.argsort(values, kind="stable")
+    v, cdf = values[order], np.cumsum(prob[order]) / np.sum(prob)
+    i = min(int(np.searchsorted(cdf, q - 1e-12)), v.size - 1)
+    if abs(cdf[i] - q) <= 1e-12 and i + 1 < v.size:
+        return 0.5 * (v[i] + v[i + 1])
+    return float(v[i])
+
+
+def _exact_ci(fits: np.ndarray, prob: np.ndarray, level: float, n_steps: int, n_boot: int, n_distinct: int) -> dict:
+    """The result dict of :func:`bootstrap_circle_ci` from every distinct replicate's (radius, cx, cy) and probability."""
+    out = _percentile_ci(np.empty((0, 3)), level, n_steps, n_boot)
+    out["exact"], out["n_distinct"] = True, int(n_distinct)
+    if fits.shape[0] == 0:
+        return out
+    q = [(1.0 - level) / 2.0, (1.0 + level) / 2.0]
+    lo_hi = np.array([[_exact_quantile(fits[:, j], prob, qq) for j in range(3)] for qq in q])  # (2, 3)
+    out["radius_ci_m"] = lo_hi[:, 0].copy()
+    out["center_ci_m"] = lo_hi[:, 1:].T.copy()
+    mass = float(np.sum(prob))
+    out["n_boot"] = int(round(n_boot * mass))
+    out["message"] = (f"exact percentile bootstrap over {n_steps} steps: all {n_distinct} distinct replicates, "
+                      f"{fits.shape[0]}/{n_distinct} converged ({100 * mass:.1f} % of the probability)")
     return out
 
 
