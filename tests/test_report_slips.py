@@ -146,12 +146,12 @@ def test_predicted_outcome_is_read_from_hzd(tmp_path):
         f["hzd"].attrs["failure_phase"] = "recovery"
         f["hzd"].attrs["failure_event"] = "fall_back"
     with open_view(path) as view:
-        out, detail = predicted_outcome(view, missing_reasons(view))
-    assert out == "fall (the chain failed in recovery at fall_back)" and "recovery = 'failure'" in detail
+        out, source, _ = predicted_outcome(view, missing_reasons(view))
+    assert out == "fall (the chain failed in recovery at fall_back)" and source == "/hzd attr recovery = 'failure'"
     with h5py.File(path, "r+") as f:
         del f["hzd"].attrs["recovery"]
     with open_view(path) as view:
-        out, _ = predicted_outcome(view, missing_reasons(view))
+        out = predicted_outcome(view, missing_reasons(view))[0]
     assert out.startswith("not predicted: /hzd holds no recovery verdict")
 
 
@@ -169,3 +169,21 @@ def test_older_slips_table_and_friction_against_available_cof(tmp_path):
     vals = [float(v) for v in re.findall(r'data-value="([^"]+)"', body)]
     np.testing.assert_allclose(vals[1::2], np.abs(peaks) / mu, rtol=1e-12)   # utilisation = |RCOF| / mu
     assert "no /outcome in the file" in html
+
+
+def test_stick_slip_fragments_are_drawn():
+    """A joined stick-slip slide draws its fragments (bars at their stored times); a one-fragment slide none."""
+    from slippipe.report.figures import plot_slips
+
+    t = np.arange(0.0, 1.0, 0.01)
+    x = np.where(t < 0.3, 0.0, 0.1 * (t - 0.3))
+    base = {"side": "left", "contact": "heel", "direction": "forward", "phase": "strike", "class": "slide",
+            "distance_m": 0.05, "onset_s": 0.3, "end_s": 0.8, "peak_velocity_s": 0.5, "peak_velocity_m_s": 0.4,
+            "time": t, "heel_x": x, "toe_x": x + 0.2, "heel_v": np.gradient(x, t), "toe_v": np.gradient(x, t)}
+    frags = [(0.3, 0.5, 0.02), (0.58, 0.8, 0.03)]
+    fig = plot_slips([{**base, "fragments": frags}])
+    bars = [a for a in fig.findobj(lambda a: a.get_gid() == "el:fragments")]
+    starts = sorted({round(float(np.min(np.atleast_2d(b.get_xy())[:, 0])), 9) for b in bars})
+    assert "fragments" in drawn_elements(fig) and starts == [0.3, 0.58]
+    one = plot_slips([{**base, "fragments": frags[:1]}])
+    assert "fragments" not in drawn_elements(one)

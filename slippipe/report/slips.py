@@ -125,12 +125,12 @@ def predicted_outcome(view: TrialView, missing: dict) -> tuple[str, str]:
 
     Returns
     -------
-    (outcome, detail)
-        ``outcome`` is ``"slip, recovered"``, ``"fall"`` or ``"not predicted: <reason>"``; ``detail`` names the
-        attribute read and the stored message.
+    (outcome, source, message)
+        ``outcome`` is ``"slip, recovered"``, ``"fall"`` or ``"not predicted: <reason>"``; ``source`` the attribute
+        read (with its value), ``message`` the stored message ("" when none).
     """
     if not view.has("hzd"):
-        return "not predicted: " + missing.get("hzd", "no /hzd in the file"), ""
+        return "not predicted: " + missing.get("hzd", "no /hzd in the file"), "", ""
     a = view.attrs("hzd")
     for key in ("recovery_verdict", "recovery"):
         v = str(a.get(key, "") or "").strip()
@@ -138,11 +138,11 @@ def predicted_outcome(view: TrialView, missing: dict) -> tuple[str, str]:
             out = _RECOVERY_OUTCOME.get(v, v)
             if v == "failure" and a.get("failure_phase"):
                 out += f" (the chain failed in {a['failure_phase']} at {a.get('failure_event', '?')})"
-            return out, f"/hzd attr {key} = {v!r}" + (f": {a['recovery_message']}" if a.get("recovery_message") else "")
+            return out, f"/hzd attr {key} = {v!r}", str(a.get("recovery_message", "") or "")
     verdict = str(a.get("verdict", "") or "").strip()
     why = str(a.get("verdict_reason", "") or a.get("message", "") or "").strip()
     return ("not predicted: /hzd holds no recovery verdict (no slip-recovery chain was run"
-            + (f"; periodic verdict '{verdict}'" if verdict else "") + ")"), why
+            + (f"; periodic verdict '{verdict}'" if verdict else "") + ")"), "", why
 
 
 def slip_section_parts(view: TrialView, missing: dict):
@@ -259,7 +259,7 @@ def _friction_html(view: TrialView, rows) -> str:
 
 def _outcome_html(view: TrialView, missing: dict) -> str:
     """The observed outcome (/outcome) beside the model's predicted one (/hzd)."""
-    pred, detail = predicted_outcome(view, missing)
+    pred, source, detail = predicted_outcome(view, missing)
     if view.has("outcome"):
         a = view.attrs("outcome")
         obs, src, why = (str(a.get(k, "") or "") for k in ("outcome", "outcome_source", "outcome_reason"))
@@ -276,7 +276,7 @@ def _outcome_html(view: TrialView, missing: dict) -> str:
             f"<tr data-row=\"observed\"><th>observed (/outcome)</th><td data-outcome=\"{esc(obs)}\">{esc(obs or 'n/a')}"
             f"</td><td>{esc(src)}</td><td>{esc(why)}</td><td class=\"num\">{esc(harness)}</td></tr>"
             f"<tr data-row=\"predicted\"><th>predicted (/hzd)</th><td data-outcome=\"{esc(pred)}\">{esc(pred)}</td>"
-            f"<td>{esc(detail.split(':')[0] if detail else '')}</td><td>{esc(detail)}</td><td></td></tr>"
+            f"<td>{esc(source)}</td><td>{esc(detail)}</td><td></td></tr>"
             f"</tbody></table><p data-agreement=\"{agree}\">Observed against predicted: {agree}.</p>")
 
 
@@ -301,7 +301,7 @@ def slip_text(view: TrialView, rows, missing: dict) -> list[str]:
                      f"peak {num(r['peak_velocity_m_s']):.2f} m/s")
     mu = available_cof(view)
     lines.append(f"  available COF: {mu:.3f}" if math.isfinite(mu) else "  no available COF was given")
-    pred, _ = predicted_outcome(view, missing)
+    pred = predicted_outcome(view, missing)[0]
     obs = str(view.attrs("outcome").get("outcome", "") or "n/a") if view.has("outcome") else "no /outcome"
     lines.append(f"  observed outcome (/outcome): {obs}; predicted (/hzd): {pred}")
     return lines
