@@ -522,6 +522,24 @@ def test_stale_stage_is_shown_as_stale(tmp_path):
     assert "stale: /model" in idx.read_text()
 
 
+def test_report_job_hashes_the_inputs_once(tmp_path, monkeypatch):
+    """`slippipe report`'s stale check (runner) and the page (report) share one find_stale of the file."""
+    import slippipe.io.trialfile as trialfile
+    from slippipe.runner import report_job
+
+    path = write_synthetic(tmp_path / "sub-syn03_task-walk_run-01_desc-slippipe_trial.h5", stale_model=True)
+    with h5py.File(path, "r") as f:
+        expected = trialfile.find_stale(f)
+    calls = []
+    real = trialfile.find_stale
+    monkeypatch.setattr(trialfile, "find_stale", lambda f: calls.append(1) or real(f))
+    res = report_job((path, tmp_path / "rep", "html", True))            # --force: a stale trial is reported
+    assert res.status == "ok", res.error
+    assert len(calls) == 1
+    assert res.payload.stale == expected and "model" in expected        # the page's stale groups, as computed
+    assert parse(res.output).stages["model"] == "stale"
+
+
 def test_not_stale_when_digest_matches(tmp_path):
     """Control for the stale test: the true digest of /kinetics does not mark /model stale."""
     from slippipe.io.hdf5 import group_digest

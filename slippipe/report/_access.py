@@ -43,12 +43,13 @@ class TrialView:
         Stale groups with the reason (from the stage API).
     """
 
-    def __init__(self, path):
+    def __init__(self, path, stale: dict | None = None):
         self.path = Path(path)
         self._t = open_trial(self.path)
         self.root = dict(self._t.root)
         self.top = tuple(self._t.groups)
-        self.stale = dict(self._t.stale)
+        # the caller's find_stale of this file when it has one (slippipe report: the runner's), else computed here
+        self.stale = dict(self._t.stale if stale is None else stale)
         self._steps = None
         self._groups: dict = {}          # groups read once (a page asks for the same group many times)
 

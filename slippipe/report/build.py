@@ -25,7 +25,7 @@ import numpy as np
 from .. import __version__
 from ..errors import ParameterError
 from ..io.hdf5 import utc_now
-from ._access import TrialView, jsonable, num, open_view, truthy
+from ._access import TrialView, jsonable, num, truthy
 from .facts import (KEY_FIGURES, STAGE_GROUPS, available_cof, calibration_info, format_value, key_figures,
                     missing_reasons, participant, rollover_fits, stage_state)
 from .html import PNG_DPI, atomic_write, safe_name, write_svg
@@ -42,7 +42,8 @@ FORMATS = ("html", "pdf")
 _PNG_DPI = PNG_DPI   # the name the tests and older callers use
 
 
-def build_trial_report(trial_path, out_dir, *, fmt: str = "html", figures=None, svg: bool = False) -> ReportResult:
+def build_trial_report(trial_path, out_dir, *, fmt: str = "html", figures=None, svg: bool = False,
+                       stale: dict | None = None) -> ReportResult:
     """Write the report of one trial.
 
     Parameters
@@ -58,6 +59,10 @@ def build_trial_report(trial_path, out_dir, *, fmt: str = "html", figures=None, 
         Draw only these figures (names in :data:`FIGURE_KEYS`); None: every figure the file allows.
     svg : bool, default False
         Also write each figure as SVG, ``<out_dir>/<trial_id>/<figure>.svg`` (``slippipe report --svg``).
+    stale : dict or None, default None
+        The file's stale groups and why (:func:`slippipe.io.trialfile.find_stale`) when the caller has
+        them already (``slippipe report``: the runner's check), so the inputs are hashed once; None:
+        computed here.
 
     Returns
     -------
@@ -82,7 +87,7 @@ def build_trial_report(trial_path, out_dir, *, fmt: str = "html", figures=None, 
             only.add(name)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    with open_view(trial_path) as view:
+    with TrialView(trial_path, stale=stale) as view:
         res = _result(view, trial_path)
         secs = trial_sections(view, res.missing, only)
         name = safe_name(res.trial_id)

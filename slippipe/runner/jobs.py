@@ -72,7 +72,7 @@ def report_job(task) -> TrialResult:
     def make(path, root, stale):
         from ..report.build import build_trial_report
 
-        return build_trial_report(path, out_dir, fmt=fmt, svg=svg)
+        return build_trial_report(path, out_dir, fmt=fmt, svg=svg, stale=stale)   # the inputs hashed once
 
     def record(res, rr, root, stale, caught):
         res.trial_id = rr.trial_id or res.trial_id
