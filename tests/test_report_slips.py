@@ -187,3 +187,35 @@ def test_stick_slip_fragments_are_drawn():
     assert "fragments" in drawn_elements(fig) and starts == [0.3, 0.58]
     one = plot_slips([{**base, "fragments": frags[:1]}])
     assert "fragments" not in drawn_elements(one)
+
+
+def test_two_way_row_on_a_kinematics_without_the_sagittal_frame(tmp_path):
+    """/kinematics without its sagittal rotation (an older file): the lab x is drawn, and the caption says so."""
+    from slippipe.io.hdf5 import write_trial_file
+    from slippipe.trial import Table
+    from tests.test_report import MASS, build_groups
+
+    groups = build_groups()
+    row = {"side": ["right"], "strike_time": [0.75], "onset_s": [0.95], "end_s": [1.2], "direction": ["forward"],
+           "phase": ["strike"], "contact": ["heel"], "distance_m": [0.036], "duration_s": [0.25],
+           "peak_velocity_m_s": [0.3], "peak_velocity_s": [1.05], "class": ["slide"], "model_phase": [True],
+           "fragments": ["[[0.95, 1.2, 0.036]]"], "t_start": [0.95], "t_end": [1.2]}
+    groups["slips"] = Table({k: np.array(v, dtype=object if isinstance(v[0], str) else None) for k, v in row.items()},
+                            attrs={"class_thresholds_m": [0.01, 0.03, 0.10]})
+    path = write_trial_file(tmp_path / "sub-syn08_task-walk_run-01_desc-slippipe_trial.h5", groups,
+                            root_attrs={"trial_id": "syn08", "subject_mass_kg": MASS})
+    view, sec = _slip_section(path)
+    try:
+        fig = sec.draw()
+        assert _marker_x(fig, "slip_start") == [0.95, 0.95] and _marker_x(fig, "peak_speed") == [1.05, 1.05]
+        caption = "".join(t for _, t in sec.caption_parts(fig))
+        assert "marker tracks are lab x (the sagittal frame could not be rebuilt from /kinematics" in caption
+        # the drawn heel track is the lab heel x from its value at SS, in cm
+        (line,) = [a for a in fig.axes[0].get_lines() if a.get_gid() == "el:heel_track"]
+        t, y = (np.asarray(z, float) for z in line.get_data())
+        with h5py.File(path, "r") as f:
+            tt, hx = f["kinematics/time"][()], f["kinematics/joint_centres/right_heel"][()][:, 0]
+        i = np.searchsorted(tt, t[0])
+        np.testing.assert_allclose(y, (hx[i:i + len(t)] - np.interp(0.95, tt, hx)) * 100, atol=1e-9)
+    finally:
+        view.close()

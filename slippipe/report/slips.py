@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from ..errors import SlippipeError
 from ._access import TrialView, json_list, num, truthy
 from .facts import available_cof, data_value
 from .html import esc
@@ -84,7 +85,7 @@ def foot_tracks(view: TrialView) -> tuple[dict, str]:
             for m in ("heel", "toe"):
                 x = np.asarray(sag.in_plane(f"{side}_{m}"), dtype=float)[:, 0] - belt * (t - t[0])
                 pos[f"{side}_{m}"] = sag.direction * x
-    except Exception as exc:                             # noqa: BLE001  an older /kinematics layout
+    except (SlippipeError, KeyError, ValueError, TypeError) as exc:    # an older or partial /kinematics layout
         direction = num(view.attrs("kinematics").get("direction", 1.0))
         direction = direction if math.isfinite(direction) else 1.0
         pos = {f"{s}_{m}": direction * np.asarray(view.data(f"kinematics/joint_centres/{s}_{m}"), float)[:, 0]
