@@ -278,3 +278,50 @@ def test_large_arrays_are_compressed_losslessly_and_plain_h5py_reads_them(tmp_pa
         assert np.array_equal(ds[()], x, equal_nan=True) and ds.dtype == x.dtype
         assert ds.id.get_storage_size() < x.nbytes
         assert CODEC in ("blosc-zstd", "lzf")
+
+
+def test_text_arrays_are_fixed_length_utf8_and_read_back_exactly(tmp_path):
+    """A per-frame text column is one compressed block of fixed-length UTF-8 (no heap object per string:
+    a 30 s trial's 4500-frame column took 120 kB as variable-length strings); the strings come back
+    exactly through read_group and h5py's asstr(), empty, non-ASCII and embedded-NUL ones included
+    (variable-length strings refuse NUL). A string ending in NUL would lose it to the padding: such an
+    array is refused, as before."""
+    frames = np.asarray(["S1", "DS", "", "S2ü"] * 1000, dtype=object)
+    nul = np.asarray(["a\x00b", "c"], dtype=object)
+    short = np.asarray(["left", "right"], dtype=object)
+    g = Group({"phase": Channel(frames, "1"), "nul": Channel(nul, "1"), "short": Channel(short, "1")}, {})
+    path = write_trial_file(tmp_path / "t.h5", {"g": g}, root_attrs={})
+    back = read_group(path, "g")
+    for name, values in (("phase", frames), ("nul", nul), ("short", short)):
+        assert back[name].data.tolist() == values.tolist(), name
+    with h5py.File(path, "r") as f:
+        ph = f["g/phase"]
+        info = h5py.check_string_dtype(ph.dtype)
+        assert info.encoding == "utf-8" and info.length == len("S2ü".encode())
+        assert ph.chunks is not None and ph.id.get_storage_size() < 2000   # 4000 strings: compressed
+        assert ph.asstr()[()].tolist() == frames.tolist()
+        assert h5py.check_string_dtype(f["g/short"].dtype).length == 5 and f["g/short"].chunks is None
+
+
+def test_trial_files_use_the_hdf5_1_10_formats_and_compact_attributes(tmp_path):
+    """Objects in the 1.10 formats (compact chunk indexes: readable by HDF5 >= 1.10), and a group's
+    attributes in its header up to ATTR_MAX_COMPACT (HDF5's default moves more than 8 to a heap and two
+    B-trees, several kB per group): the same content, a smaller file."""
+    from slippipe.io.hdf5 import ATTR_MAX_COMPACT
+
+    attrs = {f"a{k:02d}": float(k) for k in range(20)}
+    groups = {f"g{k}": Group({"x": Channel(np.linspace(0, 1, 2000), "m")}, dict(attrs)) for k in range(10)}
+    path = write_trial_file(tmp_path / "t.h5", groups, root_attrs={})
+    with h5py.File(path, "r") as f:
+        assert f.id.get_create_plist().get_version()[0] == 3   # superblock version 3: the 1.10 formats
+        assert f["g0"].id.get_create_plist().get_attr_phase_change()[0] == ATTR_MAX_COMPACT
+        assert read_group(path, "g3").attrs == attrs
+    with h5py.File(tmp_path / "default.h5", "w", track_order=True) as f:   # h5py's defaults, same content
+        for name in groups:
+            g = f.create_group(name, track_order=True)
+            g.attrs.update(attrs)
+            g.create_dataset("x", data=np.linspace(0, 1, 2000), chunks=True, compression="lzf")
+    assert path.stat().st_size < 0.8 * (tmp_path / "default.h5").stat().st_size
+    with pytest.raises(ValueError, match="NUL"):
+        write_trial_file(tmp_path / "n.h5", {"g": Group({"t": Channel(np.asarray(["a\x00"], dtype=object), "1")},
+                                                        {})}, root_attrs={})

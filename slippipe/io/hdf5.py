@@ -295,23 +295,47 @@ def _codec() -> tuple[str, dict]:
                                                shuffle=hdf5plugin.Blosc.BITSHUFFLE))
 
 
-#: zstd level of the Blosc codec: 1 is as small as 3-5 on trial data (bit-shuffled floats) and faster.
-BLOSC_CLEVEL = 1
+#: zstd level of the Blosc codec. On a walk's trial file (raw/sub-btk01) level 1 gives 1736 kB of
+#: datasets, 2 gives 1571 kB (-10 %: marker coordinates 675 -> 500 kB) for ~15 ms more per file,
+#: 3 gives 1546 kB for ~50 ms more (benchmarks/bench_filesize.py; docs/performance.md, "file size").
+BLOSC_CLEVEL = 2
 CODEC, _CODEC_KWARGS = _codec()
 
 
 def _write_array(parent: h5py.Group, name: str, data, *, compress: bool):
     """Write one dataset; returns it and the values as written (numeric array, or the list of strings)."""
     arr = np.asarray(data)
+    big = compress and arr.size >= COMPRESS_MIN_SIZE and arr.ndim >= 1
     if arr.dtype.kind in "UOS":
         flat = [v.decode("utf-8") if isinstance(v, bytes) else str(v) for v in arr.ravel()]
-        ds = parent.create_dataset(name, data=np.asarray(flat, dtype=object).reshape(arr.shape),
-                                   dtype=h5py.string_dtype())
+        fixed = _fixed_strings(flat) if arr.ndim >= 1 else None
+        if fixed is None:
+            ds = parent.create_dataset(name, data=np.asarray(flat, dtype=object).reshape(arr.shape),
+                                       dtype=h5py.string_dtype())
+        else:
+            utf8 = h5py.string_dtype("utf-8", fixed.dtype.itemsize)   # a view: h5py converts no bytes
+            ds = parent.create_dataset(name, data=fixed.view(utf8).reshape(arr.shape),
+                                       **(dict(_CODEC_KWARGS, chunks=True) if big else {}))
         return ds, (arr.shape, flat)
-    kwargs = {}
-    if compress and arr.size >= COMPRESS_MIN_SIZE and arr.ndim >= 1:
-        kwargs = dict(_CODEC_KWARGS, chunks=True)
+    kwargs = dict(_CODEC_KWARGS, chunks=True) if big else {}
     return parent.create_dataset(name, data=arr, **kwargs), arr
+
+
+def _fixed_strings(flat: list[str]) -> np.ndarray | None:
+    """The strings as one fixed-length UTF-8 array (NUL-padded), or None when that would not read back exactly.
+
+    Variable-length strings cost HDF5 a global-heap object each (16 bytes of pointer in the dataset and
+    ~30 in the heap, none of it compressible): a per-frame text column of a 30 s trial took 120 kB that
+    way. Fixed-length strings are one compressible block and read back the same through ``asstr()``
+    (embedded NULs included); a string ending in NUL would lose it to the padding, so such an array
+    goes the variable-length way, which refuses it (as before).
+    """
+    if not flat:
+        return None
+    enc = [v.encode("utf-8") for v in flat]
+    if any(e.endswith(b"\x00") for e in enc):
+        return None
+    return np.array(enc, dtype=f"S{max(1, max(map(len, enc)))}")
 
 
 # A written node's mirror, for its content digest without reading the file back:
@@ -326,11 +350,31 @@ def _write_channel(parent: h5py.Group, name: str, ch: Channel, *, compress: bool
     return ("d", ds, _set_attrs(ds, attrs, fresh=True), values)
 
 
+#: Attributes an object keeps in its header before HDF5 moves them to "dense" storage (a fractal heap
+#: and two B-trees, several kB per object): HDF5's default is 8; the stage groups carry 10-20.
+ATTR_MAX_COMPACT = 64
+#: File-format bounds of the trial files: objects in the HDF5 1.10 formats (compact chunk indexes and
+#: object headers; any HDF5 >= 1.10, h5py >= 2.8, reads them), not the 1.8 ones that h5py picks by default.
+LIBVER = ("v110", "v110")
+
+
+def _new_group(parent: h5py.Group, name: str) -> h5py.Group:
+    """``parent.create_group(name, track_order=True)`` with up to :data:`ATTR_MAX_COMPACT` compact attributes."""
+    gcpl = h5py.h5p.create(h5py.h5p.GROUP_CREATE)
+    order = h5py.h5p.CRT_ORDER_TRACKED | h5py.h5p.CRT_ORDER_INDEXED
+    gcpl.set_link_creation_order(order)
+    gcpl.set_attr_creation_order(order)
+    gcpl.set_attr_phase_change(ATTR_MAX_COMPACT, ATTR_MAX_COMPACT - 8)
+    lcpl = h5py.h5p.create(h5py.h5p.LINK_CREATE)
+    lcpl.set_char_encoding(h5py.h5t.CSET_UTF8)
+    return h5py.Group(h5py.h5g.create(parent.id, name.encode("utf-8"), lcpl=lcpl, gcpl=gcpl))
+
+
 def _write_node(parent: h5py.Group, name: str, node, *, compress: bool):
     if isinstance(node, Channel):
         return _write_channel(parent, name, node, compress=compress)
     if isinstance(node, Table):
-        g = parent.create_group(name, track_order=True)
+        g = _new_group(parent, name)
         children = {}
         for col, values in node.columns.items():
             ds, written = _write_array(g, col, values, compress=False)
@@ -340,7 +384,7 @@ def _write_node(parent: h5py.Group, name: str, node, *, compress: bool):
         attrs.update(node.attrs)
         return ("g", g, _set_attrs(g, attrs, fresh=True), children)
     if isinstance(node, Group):
-        g = parent.create_group(name, track_order=True)
+        g = _new_group(parent, name)
         decoded = _set_attrs(g, node.attrs, fresh=True)
         children = {key: _write_node(g, key, child, compress=compress) for key, child in node.items.items()}
         return ("g", g, decoded, children)
@@ -578,7 +622,7 @@ def write_trial_file(path: str | os.PathLike, groups: dict[str, Group], *, root_
                                     "Move it away or choose another output folder.")
     tmp = _tmp_path(path)
     try:
-        with h5py.File(tmp, "w", track_order=True) as f:
+        with h5py.File(tmp, "w", track_order=True, libver=LIBVER) as f:
             attrs = {"format": FORMAT, "format_version": FORMAT_VERSION, "slippipe_version": __version__,
                      "created": utc_now()}
             attrs.update(root_attrs)
@@ -651,7 +695,7 @@ def write_groups(path: str | os.PathLike, groups: dict[str, Group], *, force: bo
     try:
         shutil.copyfile(path, tmp)
         os.chmod(tmp, 0o666 & ~_umask())
-        with h5py.File(tmp, "a") as f:
+        with h5py.File(tmp, "a", libver=LIBVER) as f:
             try:
                 _put_all(f, groups, compress=compress)
                 f.attrs["modified"] = utc_now()

@@ -1,0 +1,68 @@
+"""Bytes per dataset of trial files after compression (which datasets take the space; issue 28).
+
+Usage: ``python benchmarks/h5_sizes.py FILE.h5 [FILE.h5 ...] [--top 25] [--by-group]``
+
+For every dataset: its stored bytes (``get_storage_size``, after the filter), its raw bytes, shape,
+dtype and filter; sorted by stored bytes, with the file's total, the sum of the datasets and the
+C3D size when the file's ``source`` attribute names a readable file. ``--by-group`` sums the stored
+bytes per top-level group instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+import h5py
+
+
+def dataset_sizes(path: Path) -> list[tuple[str, int, int, tuple, str, str]]:
+    """(name, stored bytes, raw bytes, shape, dtype, filter) of every dataset in `path`."""
+    rows = []
+
+    def visit(name, obj):
+        if isinstance(obj, h5py.Dataset):
+            filt = obj.compression or ("blosc" if "32001" in str(obj._filters) else "")
+            rows.append((name, obj.id.get_storage_size(), obj.size * obj.dtype.itemsize, obj.shape,
+                         str(obj.dtype), filt or "-"))
+
+    with h5py.File(path, "r") as f:
+        f.visititems(visit)
+    return rows
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("files", nargs="+", type=Path)
+    ap.add_argument("--top", type=int, default=25)
+    ap.add_argument("--by-group", action="store_true")
+    args = ap.parse_args(argv)
+    import hdf5plugin  # noqa: F401 - the Blosc filter
+
+    for path in args.files:
+        rows = dataset_sizes(path)
+        total = path.stat().st_size
+        stored = sum(r[1] for r in rows)
+        with h5py.File(path, "r") as f:
+            src = Path(str(f.attrs.get("source", "")))
+        c3d = src.stat().st_size if src.is_file() else None
+        print(f"{path.name}: file {total / 1e3:.1f} kB, datasets {stored / 1e3:.1f} kB "
+              f"({len(rows)} datasets; the rest is metadata: {(total - stored) / 1e3:.1f} kB)"
+              + (f", C3D {c3d / 1e3:.1f} kB, ratio {total / c3d:.2f}" if c3d else ""))
+        if args.by_group:
+            groups = defaultdict(int)
+            for r in rows:
+                groups["/".join(r[0].split("/")[:2])] += r[1]
+            for g, b in sorted(groups.items(), key=lambda kv: -kv[1])[:args.top]:
+                print(f"  {b / 1e3:9.1f} kB  {100 * b / total:5.1f} %  {g}")
+        else:
+            for name, b, raw, shape, dt, filt in sorted(rows, key=lambda r: -r[1])[:args.top]:
+                print(f"  {b / 1e3:9.1f} kB  {100 * b / total:5.1f} %  raw {raw / 1e3:9.1f} kB  {filt:6s} "
+                      f"{dt:8s} {str(shape):16s} {name}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
