@@ -12,9 +12,12 @@ The copy (``<trial_id>_slippipe.c3d``) is written with py-c3d's writer and holds
   ``L/RAnkleFlexion`` (``/kinematics/flexion``) and ``q1``..``q7`` (``/coordinates/q``);
 * the joint centres as virtual markers (``SLP_<name>``: ``SLP_left_hip``...), in the C3D's
   frame and point unit;
-* each foot's GRF in % of body weight (``/subject`` mass x 9.80665) at the point rate, in the
+* each foot's GRF in % of body weight (``/subject`` mass x 9.80665) at the point rate (the mean
+  over the frame period centred on each frame, as Nexus averages the analog samples), in the
   C3D's frame, as Nexus writes ``LNormalisedGRF`` / ``RNormalisedGRF`` (``POINT:FORCES``); a label
-  the file already has gets the suffix ``_slp`` (the originals are never touched).
+  the file already has gets the suffix ``_slp`` (the originals are never touched);
+* the points' labels and descriptions past the 255th (``LABELS2``, ``DESCRIPTIONS2``...) kept, so
+  a file of more than 255 points (a full-body Plug-in Gait model) keeps every label on its point.
 
 Added points are valid (residual 0) where finite and invalid (residual -1) elsewhere. Non-Intel
 files (DEC, MIPS) are refused: py-c3d writes Intel only, and their stored numbers would change.
@@ -107,10 +110,28 @@ def _writer_class():
     return _CopyWriter
 
 
+def _point_labels(point_group, n_points: int) -> list[str]:
+    """The labels of the file's `n_points` points: ``POINT:LABELS``, ``LABELS2``...; unnamed ones ``POINT<k>``."""
+    labels = _get_str_array(point_group, "LABELS")[:n_points]
+    return labels + [f"POINT{k + 1}" for k in range(len(labels), n_points)]
+
+
 def _point_unit_scale(reader) -> float:
     p = reader.get("POINT:UNITS")
     unit = (p.string_value.strip().lower() if p is not None else "mm") or "mm"
     return _LENGTH.get(unit, 1000.0)
+
+
+def _get_str_array(group, name: str) -> list[str]:
+    """A string-array parameter with its continuations NAME2, NAME3... (C3D's 255-entry limit; py-c3d's
+    ``point_labels`` reads ``LABELS`` only, so a file with more than 255 points has ``LABELS2``)."""
+    out: list[str] = []
+    for k in range(1, 100):
+        p = group.get(name if k == 1 else f"{name}{k}")
+        if p is None:
+            break
+        out += [str(x).strip() for x in p.string_array]
+    return out
 
 
 def _put_str_array(group, name: str, values: list[str], desc: str) -> None:
@@ -200,6 +221,22 @@ def _added_points(reader: TrialReader, ptime: np.ndarray, rot: np.ndarray, lengt
     return out
 
 
+def _frame_means(ptime: np.ndarray, time: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """`values` (sampled at `time`, e.g. 1000 Hz) averaged over the point frame centred on each of `ptime`.
+
+    Nexus' Plug-in Gait writes a frame's ``NormalisedGRF`` as the mean of the analog samples of a
+    window one frame period long centred on the frame (on ``sub-zoo01`` this reproduces its right
+    foot within 0.11 % BW; a point sample at the frame time differs by up to 20 % BW at the strike,
+    where the force rises by that much in 10 ms). NaN where the window is not covered by finite samples.
+    """
+    dt_point = float(np.median(np.diff(ptime))) if len(ptime) > 1 else 0.0
+    dt = float(np.median(np.diff(time))) if len(time) > 1 else 0.0
+    n_sub = max(int(round(dt_point / dt)), 1) if dt > 0 and dt_point > 0 else 1
+    offsets = (np.arange(n_sub) - 0.5 * (n_sub - 1)) * dt
+    return np.stack([np.mean([np.interp(ptime + o, time, values[:, k], left=np.nan, right=np.nan) for o in offsets],
+                             axis=0) for k in range(values.shape[1])], axis=1)
+
+
 def _grf_points(reader: TrialReader, ptime: np.ndarray, rot: np.ndarray) -> tuple[list, str]:
     sub = reader.group("subject").attrs if reader.has("subject") else {}
     mass = float(sub.get("mass_kg", np.nan))
@@ -211,8 +248,7 @@ def _grf_points(reader: TrialReader, ptime: np.ndarray, rot: np.ndarray) -> tupl
     for side, p in (("left", "L"), ("right", "R")):
         if side in kin.items and "grf" in kin[side].items:
             g = kin[side]
-            grf = np.stack([np.interp(ptime, g["time"].data, g["grf"].data[:, k], left=np.nan, right=np.nan)
-                            for k in range(3)], axis=1)
+            grf = _frame_means(ptime, g["time"].data, g["grf"].data)
             out.append((f"{p}NormalisedGRF", "force", 100.0 * (grf @ rot) / weight,
                         f"slippipe GRF on the {side} foot, % of body weight ({mass:g} kg, {sub.get('mass_source', '')})"))
     return out, ""
@@ -234,15 +270,13 @@ def _append_points(writer, frames: list, added: list, existing: list[str]) -> li
         new[~ok, 3] = -1.0
         frames[i] = (np.concatenate([points, new]), analog)
     pg = writer.point_group
-    desc = [str(d) for d in (writer.get("POINT:DESCRIPTIONS").string_array if writer.get("POINT:DESCRIPTIONS")
-                             is not None else [])][:len(existing)]
+    desc = _get_str_array(pg, "DESCRIPTIONS")[:len(existing)]
     desc += [""] * (len(existing) - len(desc)) + [d for _, _, _, d in added]
     _put_str_array(pg, "LABELS", labels, "point labels")
     _put_str_array(pg, "DESCRIPTIONS", desc, "point descriptions")
     for key, kind, unit in (("ANGLES", "angle", "deg"), ("FORCES", "force", "%BW")):
         if kinds[kind]:
-            old = [str(x).strip() for x in pg.get(key).string_array] if pg.get(key) is not None else []
-            _put_str_array(pg, key, old + kinds[kind], f"{kind} outputs")
+            _put_str_array(pg, key, _get_str_array(pg, key) + kinds[kind], f"{kind} outputs")
             if pg.get(f"{key[:-1]}_UNITS") is None:
                 pg.add_str(f"{key[:-1]}_UNITS", f"{kind} units", unit, len(unit))
     return labels
@@ -278,8 +312,8 @@ def export_c3d(trial_path: str | os.PathLike, out_dir: str | os.PathLike) -> Exp
         if r._dtypes.proc_type != "INTEL":
             raise InputFileError(src, "processor", f"{r._dtypes.proc_type} files cannot be copied bit for bit "
                                  "(py-c3d writes Intel only).", "Convert it to Intel in Nexus or Mokka first.")
-        existing = [str(x).strip() for x in r.point_labels]
         frames = [(p, a) for _, p, a in r.read_frames(copy=True, analog_transform=False, check_nan=False)]
+        existing = _point_labels(r.get("POINT"), frames[0][0].shape[0] if frames else r.point_used)
         length = _point_unit_scale(r)
         subj = r.get("SUBJECTS:NAMES")
         subject = str(subj.string_array[0]).strip() if subj is not None and len(subj.string_array) else ""
