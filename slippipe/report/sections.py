@@ -304,7 +304,10 @@ def _slips(tr: _Trial) -> Section:
                                          "which the distance and the class are measured on",
                          "fragments": "black bars: the stick-slip fragments joined into the slide"},
                 extra=["Marker tracks in the sagittal path frame the detector uses (relative to the belt on a "
-                       "treadmill); SS and PSS after Iraqi et al. (2018)", "Slides: docs/slips.md"],
+                       "treadmill); SS and PSS after Iraqi et al. (2018)",
+                       "The distance, the peak speed and the class are the contact point's (v_C = dx_M/dt + "
+                       "dphi/dt (y_M - y_floor)), which moves unlike the marker when the foot turns",
+                       "Slides: docs/slips.md#the-contact-points-slide"],
                 note_prefix="")
     drawn, rows, note = slip_section_parts(view, tr.missing)
     s.html = lambda: slips_html(view, rows, tr.missing)

@@ -87,6 +87,6 @@ def plot_slips(slips: Sequence[dict]) -> Figure:
     for k, s in enumerate(slips):     # a legend on the first row, and on each row whose markers differ
         if s["contact"] != shown:
             h, lab = axes[k, 1].get_legend_handles_labels()
-            axes[k, 1].legend(h, lab, loc="best", frameon=False, fontsize=6)
+            axes[k, 1].legend(h, lab, loc="upper left", frameon=False, fontsize=6)
             shown = s["contact"]
     return fig
