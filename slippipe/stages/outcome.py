@@ -3,7 +3,7 @@
 The science is in :mod:`slippipe.gait.outcome`. The harness channel is read from the C3D's
 analog channels (label from ``--harness-channel``, or any label that names a harness or a load
 cell); without one the kinematic criterion is used and said. The model's predicted outcome is
-the hzd stage's (``/hzd`` attr ``recovery_verdict``), written after ``slippipe validate``: this
+the hzd stage's (``/hzd`` attr ``recovery``: ``success``/``failure``), written after ``slippipe validate``: this
 group records where to find it.
 """
 
@@ -86,7 +86,7 @@ class OutcomeStage(Stage):
                  "harness_threshold_bw": float(params.harness_threshold_bw),
                  "hip_min_fraction": float(res.hip_min_fraction),
                  "trunk_max_lean_deg": float(res.trunk_max_lean_deg),
-                 "predicted_outcome": "", "predicted_outcome_source": "/hzd attr recovery_verdict (slippipe validate)",
+                 "predicted_outcome": "", "predicted_outcome_source": "/hzd attr recovery (slippipe validate)",
                  "units": {"harness_peak_bw": "1 (body weights)", "hip_min_fraction": "1",
                            "trunk_max_lean_deg": "deg"}}
         return {"outcome": Group({}, attrs)}
