@@ -235,7 +235,7 @@ def sims(tmp_path_factory):
     out = tmp_path_factory.mktemp("sims")
     subprocess.run([sys.executable, "-m", "slippipe", "ingest", *[str(ROOT / "raw" / s) for s in SIMS], "-o",
                     str(out / "p"), "--no-progress"], check=True, cwd=ROOT, capture_output=True)
-    return out / "p", summarise_dataset([out / "p"], out / "s", spm_variables="knee_flexion"), out / "s"
+    return out / "p", summarise_dataset([out / "p"], out / "s", spm_variables="knee_flexion", page=False), out / "s"
 
 
 def test_slip_tables_count_the_slips_tables(sims):
@@ -313,3 +313,70 @@ def test_predicted_outcome_from_the_hzd_recovery_chain():
                                       "problems": ["hzd: other", "hzd: no recovery chain: no fixed point"]})
     assert got == "not predicted" and why == "no recovery chain: no fixed point"
     assert predicted_outcome({}, {}) == ("not predicted", "no /hzd (run slippipe validate)")
+
+
+ZOO_PUBLIC = Path("/work/shared/data/public/biomechzoo")
+ZOO_TRIALS = {"static": "HC002D02.c3d", "straight": "HC002D06.c3d", "turn": "HC002D25.c3d"}
+
+
+@pytest.fixture(scope="module")
+def zoo_straight_turn(tmp_path_factory):
+    """biomechzoo's HC002D: a straight walk and a turning walk (and the static), as BIDS tasks of one session."""
+    from conftest import public_dir  # noqa: F401 - the public set's location rules
+
+    src = Path(__import__("os").environ.get("SLIPPIPE_PUBLIC", "")) / "biomechzoo"
+    src = src if src.is_dir() else ZOO_PUBLIC
+    if not all((src / f).exists() for f in ZOO_TRIALS.values()):
+        pytest.skip("the public biomechzoo trials are absent")
+    from slippipe.summary import summarise_dataset
+
+    out = tmp_path_factory.mktemp("zoo")
+    motion = out / "raw" / "sub-HC002D" / "ses-01" / "motion"
+    motion.mkdir(parents=True)
+    for task, name in ZOO_TRIALS.items():
+        shutil.copy(src / name, motion / f"sub-HC002D_ses-01_task-{task}_run-01_tracksys-vicon_motion.c3d")
+    subprocess.run([sys.executable, "-m", "slippipe", "ingest", str(out / "raw"), "-o", str(out / "p"),
+                    "--no-progress"], check=True, cwd=ROOT, capture_output=True)
+    res = summarise_dataset([out / "p"], out / "s", condition="task", spm_variables="knee_flexion,grf_normal:stance",
+                            page=False)
+    return res
+
+
+def test_biomechzoo_straight_against_turn(zoo_straight_turn):
+    """Turning against walking straight (one trial each): slower, shorter strides, same cadence; SPM = spm1d."""
+    spm1d = pytest.importorskip("spm1d")
+    res = zoo_straight_turn
+    live = {c for t, c in res.conditions.items() if "static" not in t}
+    assert live == {"straight", "turn"} and res.conditions["sub-HC002D_ses-01_task-static_run-01"] == "static"
+    st = res.spatiotemporal.set_index(["condition", "side"])
+    for side in ("left", "right"):
+        s, t = st.loc[("straight", side)], st.loc[("turn", side)]
+        # measured: speed 1.32/1.31 -> 1.13/1.13 m/s (-14 %), stride 1.18/1.17 -> 1.03/1.01 m (-13 %),
+        # cadence 134.5/134.1 -> 132.0/134.4 steps/min, stance 58.2/58.4 -> 59.0/59.0 %
+        assert t["walking_speed_m_s"] < 0.92 * s["walking_speed_m_s"], side
+        assert t["stride_length_m"] < 0.92 * s["stride_length_m"], side
+        assert t["cadence_steps_min"] == pytest.approx(s["cadence_steps_min"], rel=0.03), side
+        assert t["stance_pct"] == pytest.approx(s["stance_pct"], abs=2.0), side
+    # the left step of the turn is twice as wide (0.138 against 0.067 m); the right one is not (0.065, 0.065)
+    assert st.loc[("turn", "left"), "step_width_m"] > 1.5 * st.loc[("straight", "left"), "step_width_m"]
+    assert st.loc[("turn", "right"), "step_width_m"] == pytest.approx(st.loc[("straight", "right"),
+                                                                              "step_width_m"], abs=0.01)
+    # SPM: the same arrays given to spm1d directly (the cycles are the observations: one trial per condition)
+    done = 0
+    for c in res.comparisons:
+        assert "result" in c, c
+        r = c["result"]
+        assert c["observation"] == "cycle" and (c["condition_a"], c["condition_b"]) == ("straight", "turn")
+        sel = res.curves[(res.curves.variable == c["variable"]) & (res.curves.phase == c["phase"])]
+        wide = {k: np.stack([cyc.sort_values("percent")["value"].to_numpy() for _, cyc in
+                             g.groupby(["trial", "side", "cycle"])]) for k, g in sel.groupby("condition")}
+        a, b = wide["straight"], wide["turn"]
+        keep = np.all(np.isfinite(a), axis=0) & np.all(np.isfinite(b), axis=0)
+        ref = spm1d.stats.ttest2(a[:, keep], b[:, keep]).inference(0.05, two_tailed=True)
+        assert (r.n_a, r.n_b) == (len(a), len(b))
+        np.testing.assert_allclose(r.t, ref.z, rtol=0, atol=1e-10)
+        assert r.t_critical == pytest.approx(ref.zstar, rel=1e-10)
+        assert [(cl["start_pct"], cl["end_pct"]) for cl in r.clusters] == [
+            tuple(float(np.arange(101.0)[keep][0] + e) for e in cl.endpoints) for cl in ref.clusters]
+        done += 1
+    assert done == 2
