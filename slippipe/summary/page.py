@@ -142,7 +142,7 @@ def _curve_caption(drawn: dict, phase: str, group: str) -> tuple[str, list]:
     """The caption of a curve figure from what it drew, and the keys of the drawn elements."""
     keys = [f"var:{v}" for v in drawn["variables"]] + [f"level:{lev}" for lev in drawn["levels"]]
     names = ", ".join(_el(f"var:{v}", _LABELS.get(v, v)) for v in drawn["variables"])
-    levels = "; ".join(_el(f"level:{lev}", str(lev)) + " (" + _counts(per) + ")" for lev, per in drawn["levels"].items())
+    levels = "; ".join(f"{_el(f'level:{lev}', str(lev))} ({_counts(per)})" for lev, per in drawn["levels"].items())
     text = (f"Mean ± SD over the {'gait cycle (strike to strike)' if phase == 'cycle' else 'stance (strike to off)'}"
             f", normalised to 101 points, of {names}, per {group}: {levels}.")
     if drawn["pig"]:

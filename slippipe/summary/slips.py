@@ -66,8 +66,9 @@ def predicted_outcome(outcome_attrs: dict, hzd_attrs: dict) -> tuple[str, str]:
     if isinstance(probs, str):
         probs = [probs]
     why = [p for p in map(str, probs) if "recovery chain" in p]
-    reason = why[-1].removeprefix("hzd: ") if why else f"no recovery chain (periodic verdict: {hzd_attrs.get('verdict', '?')})"
-    return _NOT_PREDICTED, reason
+    if why:
+        return _NOT_PREDICTED, why[-1].removeprefix("hzd: ")
+    return _NOT_PREDICTED, f"no recovery chain (periodic verdict: {hzd_attrs.get('verdict', '?')})"
 
 
 def _slip_rows(slips):
@@ -181,6 +182,6 @@ def _confusion(per_trial):
     rows = []
     for o in observed:
         for p in predicted:
-            n = int(((per_trial["outcome"] == o) & (per_trial["predicted_outcome"] == p)).sum()) if len(per_trial) else 0
-            rows.append({"observed": o, "predicted": p, "n_trials": n})
+            hit = (per_trial["outcome"] == o) & (per_trial["predicted_outcome"] == p) if len(per_trial) else []
+            rows.append({"observed": o, "predicted": p, "n_trials": int(sum(hit))})
     return pd.DataFrame(rows, columns=["observed", "predicted", "n_trials"])
