@@ -17,7 +17,7 @@ from .markersets import KEYS_FEET, MarkerSet, resolve_markers
 from .treadmill import treadmill_plates
 from ..trial import SIDES, Trial
 
-__all__ = ["PlateContact", "assign_plate_contacts", "detect_force_events", "true_runs"]
+__all__ = ["PlateContact", "assign_plate_contacts", "belt_corrected_trial", "detect_force_events", "true_runs"]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -208,6 +208,7 @@ def assign_plate_contacts(
     standing_height_m: float = 0.03,
     min_stance_s: float = 0.2,
     belts: "Sequence[str] | None" = None,
+    belt_correction: bool = True,
 ) -> list[PlateContact]:
     """Find the foot contacts on every force plate and say whose foot it was.
 
@@ -281,6 +282,10 @@ def assign_plate_contacts(
     belts : sequence of str, optional
         Names of the plates that are treadmill belts; default: the pair
         :func:`slippipe.gait.treadmill.treadmill_plates` finds by geometry.
+    belt_correction : bool, default True
+        Test the belts' contacts on their corrected wrench and COP
+        (:func:`belt_corrected_trial`: vibration filtered, unloaded level
+        removed, the COP offset and sensor depth estimated from the feet).
 
     Returns
     -------
@@ -292,9 +297,68 @@ def assign_plate_contacts(
     MarkerSetError
         If the heel and toe markers of both feet are not in the trial.
     """
-    contacts: list[PlateContact] = []
     if not trial.forceplates or trial.analog is None:
-        return contacts
+        return []
+    belts = list(treadmill_plates(trial.forceplates) if belts is None else belts)
+    tests = dict(threshold_n=threshold_n, markers=markers, min_contact_s=min_contact_s, min_gap_s=min_gap_s,
+                 edge_margin_m=edge_margin_m, cop_tolerance_m=cop_tolerance_m, other_foot_m=other_foot_m,
+                 cop_inside_m=cop_inside_m, standing_speed_m_s=standing_speed_m_s,
+                 standing_height_m=standing_height_m, min_stance_s=min_stance_s)
+    if belts and belt_correction:
+        trial, _ = belt_corrected_trial(trial, belts=belts, threshold_n=threshold_n, markers=markers)
+    return _assign(trial, belts=belts, **tests)
+
+
+def belt_corrected_trial(trial: Trial, *, belts: "Sequence[str] | None" = None, threshold_n: float = 20.0,
+                         markers: "MarkerSet | str | Mapping | None" = None) -> tuple[Trial, dict]:
+    """The trial with its treadmill belts corrected (:func:`slippipe.gait.belts.correct_belts`), and what was done.
+
+    The COP offset is estimated from the clean contacts of the belts after the filter and the zeroing,
+    tested as :func:`assign_plate_contacts` tests them; overground plates are unchanged. Deterministic:
+    the events and the kinetics stages get the same plates from the same trial.
+
+    Parameters
+    ----------
+    trial : Trial
+        With force plates and foot markers.
+    belts : sequence of str, optional
+        Belt plate names; default :func:`slippipe.gait.treadmill.treadmill_plates`.
+    threshold_n : float, default 20.0
+        Contact threshold, N.
+    markers : MarkerSet, str, mapping or None, default None
+        Marker set of the heel and toe markers.
+
+    Returns
+    -------
+    trial : Trial
+        The corrected copy (the same object without belts).
+    corrections : dict of str to BeltCorrection
+        Per belt plate.
+    """
+    from .belts import correct_belts
+
+    belts = list(treadmill_plates(trial.forceplates) if belts is None else belts) if trial.forceplates else []
+    if not belts or trial.analog is None:
+        return trial, {}
+
+    def stances(tr):
+        atime, ptime = np.asarray(tr.analog.time, dtype=float), np.asarray(tr.points.time, dtype=float)
+        out = []
+        for c in _assign(tr, belts=belts, threshold_n=threshold_n, markers=markers):
+            if c.clean and c.plate in belts:
+                k = np.flatnonzero((ptime >= c.t_on) & (ptime < c.t_off))
+                out.append((c.plate_index, c.side, k, np.clip(np.searchsorted(atime, ptime[k]), c.i_on, c.i_off - 1)))
+        return out
+
+    return correct_belts(trial, belts, stances, threshold_n=threshold_n)
+
+
+def _assign(trial: Trial, *, belts, threshold_n: float = 20.0, markers=None, min_contact_s: float = 0.05,
+            min_gap_s: float = 0.01, edge_margin_m: float = 0.06, cop_tolerance_m: float = 0.08,
+            other_foot_m: float = 0.05, cop_inside_m: float = 0.01, standing_speed_m_s: float = 0.5,
+            standing_height_m: float = 0.03, min_stance_s: float = 0.2) -> list[PlateContact]:
+    """:func:`assign_plate_contacts` on the plates as they are."""
+    contacts: list[PlateContact] = []
     atime = np.asarray(trial.analog.time, dtype=float)
     ptime = np.asarray(trial.points.time, dtype=float)
     feet = _foot_points(trial, markers)
@@ -305,7 +369,7 @@ def assign_plate_contacts(
     tol = dict(cop_tolerance_m=cop_tolerance_m, other_foot_m=other_foot_m, cop_inside_m=cop_inside_m,
                standing_speed_m_s=standing_speed_m_s, standing_height_m=standing_height_m, min_stance_s=min_stance_s,
                edge_margin_m=edge_margin_m)
-    belts = set(treadmill_plates(trial.forceplates) if belts is None else belts)
+    belts = set(belts)
     raw: list[tuple[PlateContact, list[str], np.ndarray, np.ndarray]] = []
     for ip, plate in enumerate(trial.forceplates):
         fy = np.asarray(plate.force, dtype=float)[:, 1]
@@ -326,6 +390,7 @@ def assign_plate_contacts(
             raw.append((PlateContact(side, plate.name, int(i_on), int(i_off), t_on, t_off, False, ip, ""), notes, k,
                         cop_xz))
     _straddle_notes(raw, feet, cop_tolerance_m)
+    _belt_peak_notes(raw, trial.forceplates, belts)
     for pc, notes, _, _ in raw:
         contacts.append(PlateContact(pc.side, pc.plate, pc.i_on, pc.i_off, pc.t_on, pc.t_off, not notes,
                                      pc.plate_index, "; ".join(notes)))
@@ -473,6 +538,29 @@ def _belt_tests(ctx: _FootContext, corners_xz, kr, d_side, side, other, plate, *
     if np.any(np.isfinite(d_side)) and np.nanmedian(d_side) > cop_tolerance_m:
         notes.append(f"COP a median {np.nanmedian(d_side):.2f} m from the {side} foot (> {cop_tolerance_m:g} m)")
     return notes
+
+
+#: Largest stance peak on a belt, as a multiple of the median peak of its clean stances.
+BELT_MAX_PEAK_RATIO = 1.5
+
+
+def _belt_peak_notes(raw, plates, belts) -> None:
+    """A belt stance whose vertical peak is beyond what a walking body gives is refused: a spike or two feet.
+
+    Walking loads one foot to 1.0-1.3 body weights; the median peak of a belt's otherwise clean
+    stances stands for it (vanderzee_p10_trial3: 0.99-1.00 BW), and a stance above
+    ``BELT_MAX_PEAK_RATIO`` times it (up to 2.9 BW there) is not one foot's walking load.
+    """
+    peaks = [float(np.nanmax(np.asarray(plates[pc.plate_index].force, dtype=float)[pc.i_on:pc.i_off, 1]))
+             if pc.plate in belts else np.nan for pc, _, _, _ in raw]
+    ref = [p for p, (pc, notes, _, _) in zip(peaks, raw) if np.isfinite(p) and not notes]
+    if len(ref) < 5:
+        return
+    med = float(np.median(ref))
+    for p, (pc, notes, _, _) in zip(peaks, raw):
+        if np.isfinite(p) and p > BELT_MAX_PEAK_RATIO * med:
+            notes.append(f"vertical force peak {p:.0f} N, {p / med:.1f} x the belt's median stance peak ({med:.0f} N): "
+                         "more than one walking foot loads")
 
 
 def _straddle_notes(raw, feet, cop_tolerance_m) -> None:

@@ -234,6 +234,8 @@ def treadmill_plates(plates, *, min_length_m: float = 1.5, min_aspect: float = 2
         c = np.asarray(p.corners, dtype=float)[:, [0, 2]]
         e1, e2 = c[1] - c[0], c[2] - c[1]
         l1, l2 = np.hypot(*e1), np.hypot(*e2)
+        if not (l1 > 0 and l2 > 0):   # degenerate corners (a synthetic plate): no treadmill belt
+            continue
         long_axis, length, width = (e1 / l1, l1, l2) if l1 >= l2 else (e2 / l2, l2, l1)
         if width > 0 and length >= min_length_m and length / width >= min_aspect:
             info.append((p.name, c.mean(axis=0), long_axis, length, width))

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from ...errors import ShapeError, SlippipeError
+from ...errors import ShapeError, SlippipeError, SlippipeWarning
 from ...frames import Transform
 from ...trial import SIDES, Group, Trial
 from .assemble import KineticsOptions, SourceLabels, StanceSpan, stage_attrs, stances_to_items
@@ -145,8 +146,10 @@ def compute_kinetics(trial: Trial, *, contacts: Sequence, ankle_frames: Mapping[
         ``warn_poorly_conditioned=False``); the text holds limits and counts,
         no fitted number.
     """
+    repeat = "fit_window" in options   # the stage's rollover run repeats the same plates: one problem line is enough
     opts = KineticsOptions.from_options(options, ankle_frames, function="compute_kinetics")
     contacts = list(contacts)
+    trial, belts = _corrected_belts(trial, warn=not repeat)
     if trial.analog is None:
         if contacts:
             raise SlippipeError(f"{trial.trial_id}: {len(contacts)} plate contacts but no analog stream")
@@ -161,4 +164,21 @@ def compute_kinetics(trial: Trial, *, contacts: Sequence, ankle_frames: Mapping[
                              frames=frames, fn_min=fn_min, opts=opts, labels=PLATE_LABELS)
     attrs = stage_attrs(opts, items, params=opts.params(body_mass_kg=body_mass_kg), bw=bw, bw_source=bw_source,
                         fn_min=fn_min, n_contacts=len(contacts), n_clean_contacts=n_clean)
+    for corr in belts.values():
+        attrs.update(corr.attrs())
     return Group(items=items, attrs=attrs)
+
+
+def _corrected_belts(trial: Trial, *, warn: bool) -> tuple[Trial, dict]:
+    """The trial with its treadmill belts corrected as the contacts saw them, and one warning per belt saying how."""
+    from ..contacts import belt_corrected_trial
+
+    if not trial.forceplates or trial.analog is None:
+        return trial, {}
+    trial, belts = belt_corrected_trial(trial)
+    if warn:
+        for name, c in belts.items():
+            warnings.warn(f"treadmill belt {name}: low-passed at {c.cutoff_hz:g} Hz, unloaded level "
+                          f"{np.linalg.norm(c.level_n):.1f} N / {np.linalg.norm(c.level_n_m):.2f} N*m removed "
+                          f"({c.n_unloaded} samples); {c.reason}", SlippipeWarning, stacklevel=3)
+    return trial, belts
