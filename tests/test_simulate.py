@@ -691,3 +691,47 @@ def test_long_walk_for_the_drift_check_carries_its_clock_drift(tmp_path):
     slide = errs_nodrift[late].mean() - errs_nodrift[early].mean()
     expected = -300e-6 * (times[late].mean() - times[early].mean()) / (1 + 300e-6)
     assert abs(slide - expected) < 1e-3, (slide, expected)
+
+
+def test_harness_is_adjusted_to_the_subject():
+    """The rope's slack and stretch are 0.15 m and 0.10 m at 1.75 m exactly (the committed trials unchanged) and in
+    proportion to the leg otherwise, so that every subject's rope is taut after the same drop in leg lengths and
+    the catch has the same time in sqrt(l / g)."""
+    from slippipe.simulate.body import harness_slack_m, harness_stretch_m
+    from slippipe.simulate.hybrid import _hip_height, harness_force
+
+    for m in (45.0, 110.0):
+        p = from_height_mass(1.75, m)
+        assert harness_slack_m(p) == 0.15 and harness_stretch_m(p) == 0.10
+    for h in (1.55, 1.95):
+        p = from_height_mass(h, 70.0)
+        leg = p.thigh_length + p.shank_length
+        assert harness_slack_m(p) / leg == pytest.approx(0.15 / (0.491 * 1.75), rel=1e-8)
+        assert harness_slack_m(p) == pytest.approx(0.15 * h / 1.75, rel=1e-8)  # Winter's leg is 0.491 H
+        # 5 cm of stretch at rest: k d with k = M g / stretch
+        q, qd = design_template(p, height_m=h).q[0].copy(), np.zeros(9)
+        y = _hip_height(q, p, None)
+        k = p.total_mass * p.gravity / (0.10 * h / 1.75)
+        assert harness_force(q, qd, p, y + 0.05) == pytest.approx(k * 0.05, rel=1e-8)
+
+
+def test_template_and_gains_are_dynamically_similar_across_subjects():
+    """Lengths of the design scale with the height, speeds with its square root, the PD gains with g / l and
+    sqrt(g / l); at 1.75 m every factor is exactly 1 (the committed trials unchanged)."""
+    from slippipe.simulate.scenarios import _DESIGNS, _gains, _scaled_design
+    from slippipe.simulate.template import GaitDesign
+
+    for name in _DESIGNS:
+        assert _scaled_design(name, 1.75) == GaitDesign(**_DESIGNS[name])
+    assert _gains(1.75) == (400.0, 40.0)
+    d = _scaled_design("slip-recovery", 1.95)
+    r = 1.95 / 1.75
+    assert d.speed_m_s == pytest.approx(1.34 * np.sqrt(r), rel=1e-12)
+    assert d.hip_bob_m == pytest.approx(0.02 * r, rel=1e-12)
+    assert d.clearance_m == pytest.approx(0.035 * r, rel=1e-12)
+    assert d.heel_velocity_m_s == pytest.approx((0.10 * np.sqrt(r), -0.10 * np.sqrt(r)), rel=1e-12)
+    kp, kd = _gains(1.55)
+    assert kp == pytest.approx(400.0 * 1.75 / 1.55, rel=1e-12)
+    assert kd == pytest.approx(40.0 * np.sqrt(1.75 / 1.55), rel=1e-12)
+    # the same damping ratio kd / (2 sqrt(kp)) = 1 for everyone
+    assert kd / (2 * np.sqrt(kp)) == pytest.approx(1.0, rel=1e-12)

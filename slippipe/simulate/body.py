@@ -14,19 +14,41 @@ if TYPE_CHECKING:
     from .plant import _Mode
 
 __all__ = ["Floor", "hip_jacobian", "harness_force", "harness_generalized_force", "HARNESS_DROP_M",
-           "HARNESS_STRETCH_M", "HARNESS_DAMPING_RATIO", "HARNESS_DAMPING_RAMP_M", "HARNESS_HOLD_S"]
+           "HARNESS_STRETCH_M", "HARNESS_DAMPING_RATIO", "HARNESS_DAMPING_RAMP_M", "HARNESS_HOLD_S",
+           "HARNESS_LEG_M", "harness_slack_m", "harness_stretch_m"]
 
-#: Hip drop (m) below its height at the failure at which the harness rope becomes taut (its slack).
+#: Hip drop (m) below its height at the failure at which the harness rope becomes taut (its slack), for the leg
+#: length ``HARNESS_LEG_M``; a subject's is :func:`harness_slack_m`.
 HARNESS_DROP_M = 0.15
-#: Stretch of the taut harness (rope, straps and the soft tissue under them) under one body weight, m: the rope's
-#: stiffness is body weight / this.
+#: Stretch of the taut harness (rope, straps and the soft tissue under them) under one body weight, m, for the leg
+#: length ``HARNESS_LEG_M``: the rope's stiffness is body weight / :func:`harness_stretch_m`.
 HARNESS_STRETCH_M = 0.10
+#: Leg length (thigh + shank, m) of the paper's subject (Winter's 0.245 + 0.246 of 1.75 m), at which the harness has
+#: ``HARNESS_DROP_M`` and ``HARNESS_STRETCH_M``. A lab adjusts the harness to the subject: the rope's length (its
+#: slack) and the stretch of rope and straps scale with the leg, so that every subject's collapse reaches the taut
+#: rope after the same drop in leg lengths (0.155 l) and the catch has the same natural time in sqrt(l / g).
+HARNESS_LEG_M = (0.245 + 0.246) * 1.75
 #: Damping ratio of the taut harness with the whole body mass (its damping ramps in over the first
 #: ``HARNESS_DAMPING_RAMP_M`` of stretch, so that the rope force starts from 0 when it becomes taut).
 HARNESS_DAMPING_RATIO = 0.3
 HARNESS_DAMPING_RAMP_M = 0.01
 #: The recording goes on this long after the rope becomes taut (unless the feet leave the floor first), s.
 HARNESS_HOLD_S = 0.4
+
+
+def _leg_ratio(p) -> float:
+    """The subject's leg length over ``HARNESS_LEG_M``, rounded to 1e-9 (exactly 1 for the paper's subject)."""
+    return round((p.thigh_length + p.shank_length) / HARNESS_LEG_M, 9)
+
+
+def harness_slack_m(p) -> float:
+    """The subject's harness slack: the hip drop below its height at the failure at which the rope is taut, m."""
+    return HARNESS_DROP_M * _leg_ratio(p)
+
+
+def harness_stretch_m(p) -> float:
+    """The subject's harness stretch under one body weight, m (stiffness = body weight / this)."""
+    return HARNESS_STRETCH_M * _leg_ratio(p)
 
 
 @dataclass(frozen=True)
@@ -118,7 +140,7 @@ def harness_force(q, qd, p, taut_y: float | None) -> float:
     Notes
     -----
     ``F = k d + c min(1, d / HARNESS_DAMPING_RAMP_M) d'`` for the stretch ``d = taut_y - y_hip > 0``,
-    ``k = M g / HARNESS_STRETCH_M``, ``c = 2 HARNESS_DAMPING_RATIO sqrt(k M)``; a rope only pulls (``F >= 0``).
+    ``k = M g / harness_stretch_m(p)``, ``c = 2 HARNESS_DAMPING_RATIO sqrt(k M)``; a rope only pulls (``F >= 0``).
     """
     if taut_y is None:
         return 0.0
@@ -127,7 +149,7 @@ def harness_force(q, qd, p, taut_y: float | None) -> float:
     if d <= 0.0:
         return 0.0
     M = p.total_mass
-    k = M * p.gravity / HARNESS_STRETCH_M
+    k = M * p.gravity / harness_stretch_m(p)
     c = 2.0 * HARNESS_DAMPING_RATIO * math.sqrt(k * M)
     dd = -float(hip_jacobian(q, p)[1] @ qd)
     return max(0.0, k * d + c * min(1.0, d / HARNESS_DAMPING_RAMP_M) * dd)

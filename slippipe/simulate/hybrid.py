@@ -37,8 +37,9 @@ Failure (a failed recovery): the controller's torques exceed the subject's stren
 (``TORQUE_LIMIT_NM_PER_KG``) for ``SATURATION_FAIL_S``, the hip drops below the fall height, the phase
 rate becomes <= 0 (the walker falls back; the paper's xi2 crossing zero) or the controller diverges.
 The failure is recorded (time, reason, contact mode) and the simulation goes on with viscous joints only:
-the body collapses until the hip has dropped ``HARNESS_DROP_M`` below its height at the failure, where the
-harness rope becomes taut (``harness_catch``). From then on the rope pulls the hip up (vertically: the rope
+the body collapses until the hip has dropped the harness slack (``HARNESS_DROP_M`` at 1.75 m, in proportion to
+the leg: :func:`~.body.harness_slack_m`) below its height at the failure, where the harness rope becomes taut
+(``harness_catch``). From then on the rope pulls the hip up (vertically: the rope
 runs to a trolley on an overhead rail that follows the subject) as a stiff spring-damper
 (``HARNESS_STRETCH_M``, ``HARNESS_DAMPING_RATIO``; :func:`harness_force`), a generalized force
 ``J_hip^T (0, F)`` in the dynamics, for ``HARNESS_HOLD_S`` or until the feet leave the floor (the body hangs
@@ -106,6 +107,8 @@ from .body import (  # noqa: F401 - re-exported: importers use slippipe.simulate
     _hip_height,
     harness_force,
     harness_generalized_force,
+    harness_slack_m,
+    harness_stretch_m,
     hip_jacobian,
 )
 from .constraints import (  # noqa: F401 - re-exported
@@ -163,6 +166,13 @@ __all__ = ["Bezier", "fit_bezier", "VirtualConstraints", "build_constraints", "F
 #: The collapse after a failure is given up when a rate exceeds this, rad/s or m/s (the model has left its valid
 #: range: measured 2026-12-24, a slip-fall at 1.65 m on mu 0.1 slid 4e11 m without this bound).
 COLLAPSE_MAX_RATE = 50.0
+#: ... or when a foot's floor force exceeds this many body weights. A rigid sliding foot under Coulomb friction
+#: can jam (Painleve's paradox: the normal force that keeps it on the floor grows without bound as the
+#: contact's normal compliance through the friction tends to 0), and the force of that jam is not one a shoe
+#: sensor would record: measured 2026-12-25, a slip-fall at 1.95 m, 52 kg, mu 0.03 (seed 3019), 0.27 s into its
+#: collapse, a flailing foot that landed on the dry floor slid with 31.9 body weights (20 kN in the shoe log)
+#: for 4 ms. The largest foot force of an accepted walk, slip or collapse is 3.3 body weights (2026-12-25).
+COLLAPSE_MAX_FOOT_FORCE_BW = 6.0
 #: A recovery fails when the controller's torques stay saturated for this long, s.
 SATURATION_FAIL_S = 0.004
 
@@ -568,6 +578,13 @@ class _Run:
 
     def _advance(self, t_next, x_new, g_new, F_new) -> bool:
         """Take a step without an event, then check the collapse (after a failure) or for a failure."""
+        bw = self.p.total_mass * self.p.gravity
+        if self.failure and float(np.max(np.abs(F_new))) > COLLAPSE_MAX_FOOT_FORCE_BW * bw:
+            # the jam of a rigid sliding foot (Painleve): the sample is not recorded, the collapse ends here
+            self.stop(self.t, f"the collapsing model leaves its valid range (a foot force of "
+                      f"{float(np.max(np.abs(F_new))) / bw:.1f} body weights, above {COLLAPSE_MAX_FOOT_FORCE_BW:g}: "
+                      f"the jam of a rigid sliding foot) at t = {t_next:.3f} s")
+            return False
         self.t, self.x = t_next, x_new
         self.k += 1
         hip_y = _hip_height(self.x[:9], self.p, self.m)
@@ -584,13 +601,14 @@ class _Run:
             self.stop(t, f"the collapsing model leaves its valid range (a rate above {COLLAPSE_MAX_RATE:g} rad/s "
                       f"or m/s) at t = {t:.3f} s")
             return False
-        if plant.harness_y is None and hip_y < failure["hip_m"] - HARNESS_DROP_M:
+        slack = harness_slack_m(p)
+        if plant.harness_y is None and hip_y < failure["hip_m"] - slack:
             # the rope becomes taut: from here on it pulls the hip up (harness_force)
-            plant.harness_y = failure["hip_m"] - HARNESS_DROP_M
+            plant.harness_y = failure["hip_m"] - slack
             failure["t_taut"] = t
             self.events.append({"time": t, "kind": "harness_catch", "side": "",
                                 "reason": f"harness catch: the rope is taut at hip {hip_y:.3f} m, "
-                                          f"{HARNESS_DROP_M:.2f} m below its height at the failure"})
+                                          f"{slack:.2f} m below its height at the failure"})
             self.x_prev_guard, _ = self.guards(t, x, m)
             return True
         if F_new[1] < -1e-6 * p.total_mass * p.gravity and (m.sw == "free" or F_new[3] < 0):

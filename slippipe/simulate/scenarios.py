@@ -175,8 +175,8 @@ def simulate_trial(scenario: str, out_dir, *, height_m: float = 1.75, mass_kg: f
                             clock_offset_s=clock_offset_s, clock_drift_ppm=clock_drift_ppm, subject=subject,
                             run=run, slip_step=slip_step, controller=summary["controller"], orbit=summary)
     ask = _Ask(scenario, p, height_m, mass_kg, mu_slip, slip_step, n_steps, duration_s, dt)
-    design, tp, floor, log, controller = _find_controller(ask)
-    _check_outcome(ask, log)
+    design, tp, floor, log, controller, probe = _find_controller(ask)
+    _check_outcome(ask, log, probe)
     return _write_trial(scenario, Path(out_dir), p=p, tp=tp, log=log, floor=floor, rng=rng, design=design,
                         options=options,
                         clock_offset_s=clock_offset_s, clock_drift_ppm=clock_drift_ppm, subject=subject, run=run,
@@ -228,11 +228,38 @@ class _Ask:
     dt: float
 
 
+#: The output PD gains of the controller at the paper's subject (1.75 m), 1/s^2 and 1/s (simulate_hybrid's
+#: defaults); a subject's are scaled by :func:`_gains` to the same values in the time unit sqrt(l / g).
+_GAINS_175 = (400.0, 40.0)
+
+
+def _scaled_design(name: str, height_m: float) -> GaitDesign:
+    """The template design ``name`` for a subject of ``height_m``: dynamically similar to the 1.75 m one.
+
+    Lengths scale with the height (the step length 0.343 H in :func:`design_template`, the hip bob and the swing
+    clearance here), speeds with sqrt(H / 1.75 m) (the same Froude number v^2 / (g l)), angles and fractions of the
+    cycle not at all. At 1.75 m every factor is exactly 1.
+    """
+    r = height_m / 1.75
+    kw = dict(_DESIGNS[name])
+    kw["speed_m_s"] *= math.sqrt(r)
+    base = GaitDesign()
+    kw["hip_bob_m"] = base.hip_bob_m * r
+    kw["clearance_m"] = base.clearance_m * r
+    kw["heel_velocity_m_s"] = tuple(v * math.sqrt(r) for v in base.heel_velocity_m_s)
+    return GaitDesign(**kw)
+
+
+def _gains(height_m: float) -> tuple:
+    """Output PD gains (kp 1/s^2, kd 1/s) of a subject of ``height_m``: the 1.75 m gains in the time unit
+    sqrt(l / g) (kp ~ g / l, kd ~ sqrt(g / l)); the same closed-loop damping ratio and, in step times, bandwidth."""
+    r = height_m / 1.75
+    return _GAINS_175[0] / r, _GAINS_175[1] / math.sqrt(r)
+
+
 def _setup(ask: _Ask, name: str):
     """Design, template, virtual constraints and simulated time (s) of the template ``name`` for this trial."""
-    kw = dict(_DESIGNS[name])
-    kw["speed_m_s"] *= math.sqrt(ask.height_m / 1.75)
-    design = GaitDesign(**kw)
+    design = _scaled_design(name, ask.height_m)
     tp = design_template(ask.p, design, height_m=ask.height_m)
     if ask.scenario == "walk":
         if ask.duration_s is not None:  # the capture starts after about one step and ends 0.15 s before the end
@@ -245,8 +272,8 @@ def _setup(ask: _Ask, name: str):
 
 
 def _find_controller(ask: _Ask):
-    """The controller of a walk or slip trial and its closed loop: design, template, floor, log and the truth's
-    ``controller`` (with every controller tried and its result).
+    """The controller of a walk or slip trial and its closed loop: design, template, floor, log, the truth's
+    ``controller`` (with every controller tried and its result) and the dry-floor probe of a slip (else None).
 
     The scenario's template with the firm weight transfer (the trailing foot nearly unloaded at toe-off) unless
     the closed loop does not sustain it for this subject on the dry floor (the dry walk of the whole trial does
@@ -261,6 +288,7 @@ def _find_controller(ask: _Ask):
         candidates += [("walk", LOAD_SIGMA_END), ("walk", 1.0)]
     tried = []
     floor = Floor(mu=_DRY_MU)
+    gains = _gains(ask.height_m)
     log = probe = None
     for name, sigma_end in candidates:
         tried.append({"template": name, "weight_transfer_force_scale_end": sigma_end})
@@ -269,13 +297,13 @@ def _find_controller(ask: _Ask):
             # a probe on the dry floor finds where the slip step lands, then the patch is put there; the
             # controller must walk the whole trial on the dry floor (a template that does not for this subject is
             # not the subject's walk: the next candidate is tried)
-            probe = _simulate_cached(p, vc, tp, Floor(mu=_DRY_MU), duration, dt, design, sigma_end)
+            probe = _simulate_cached(p, vc, tp, Floor(mu=_DRY_MU), duration, dt, design, sigma_end, gains)
             patched = _patch_floor(ask, probe)
             if patched is None:
                 tried[-1]["result"] = f"the dry walk does not complete ({probe.message})"
                 continue
             floor = patched
-            log = _simulate_cached(p, vc, tp, floor, duration, dt, design, sigma_end)
+            log = _simulate_cached(p, vc, tp, floor, duration, dt, design, sigma_end, gains)
             if scenario == "slip-recovery" and log.outcome != "completed":
                 # the recovery failed with this controller: the subject's next controller that walks the dry floor
                 # is tried on the same slip (the truth's controller.tried lists each and its result)
@@ -283,13 +311,13 @@ def _find_controller(ask: _Ask):
                 continue
             tried[-1]["result"] = "recovered" if log.outcome == "completed" else f"fall ({log.message})"
             break
-        log = _simulate_cached(p, vc, tp, floor, duration, dt, design, sigma_end)
+        log = _simulate_cached(p, vc, tp, floor, duration, dt, design, sigma_end, gains)
         if log.outcome == "completed":
             break
     else:
         _refuse_without_controller(ask, log, probe, tried)
     controller = {"template": name, "weight_transfer_force_scale_end": sigma_end, "tried": tried}
-    return design, tp, floor, log, controller
+    return design, tp, floor, log, controller, probe
 
 
 def _patch_floor(ask: _Ask, probe: HybridLog) -> Floor | None:
@@ -322,7 +350,7 @@ def _refuse_without_controller(ask: _Ask, log: HybridLog | None, probe: HybridLo
                               f"{probe.message})")
 
 
-def _check_outcome(ask: _Ask, log: HybridLog) -> None:
+def _check_outcome(ask: _Ask, log: HybridLog, probe: HybridLog | None = None) -> None:
     """Raise :class:`SimulationError` when the closed loop does not give the scenario (a walk that does not complete,
     a slip-recovery without a clear slip, a slip-fall that recovers or whose collapse ends outside the harness)."""
     scenario, p, height_m, mass_kg, mu_slip = ask.scenario, ask.p, ask.height_m, ask.mass_kg, ask.mu
@@ -335,9 +363,10 @@ def _check_outcome(ask: _Ask, log: HybridLog) -> None:
     if scenario == "slip-recovery":
         slid = _heel_slide_m(log, p, ask.slip_step)
         if slid < MIN_RECOVERY_SLIP_M:
+            rcof = "" if probe is None else _rcof_clause(strike_rcof(probe, ask.slip_step, p), mu_slip)
             raise SimulationError(f"slip-recovery: not generated for {height_m} m, {mass_kg} kg, mu {mu_slip}: the heel "
                                   f"slides only {slid * 100:.2f} cm on the patch (no slip to recover from; at least "
-                                  f"{MIN_RECOVERY_SLIP_M * 100:g} cm); lower mu")
+                                  f"{MIN_RECOVERY_SLIP_M * 100:g} cm){rcof}; lower mu")
     if scenario == "slip-fall" and not any(e["kind"] == "harness_catch" for e in log.events):
         # the collapse ended before the rope was taut (the feet leave the floor: the model has no flight phase), so
         # the harness channel would not show the catch of this fall
@@ -351,13 +380,14 @@ def _check_outcome(ask: _Ask, log: HybridLog) -> None:
 _CACHE: dict = {}
 
 
-def _simulate_cached(p, vc, tp, floor, duration, dt, design, sigma_end) -> HybridLog:
+def _simulate_cached(p, vc, tp, floor, duration, dt, design, sigma_end, gains=_GAINS_175) -> HybridLog:
     """simulate_hybrid, memoized in this process (the simulation is deterministic; noise comes later)."""
-    key = (tuple(p.to_array()), design, floor, round(duration, 9), dt, sigma_end)
+    key = (tuple(p.to_array()), design, floor, round(duration, 9), dt, sigma_end, gains)
     if key not in _CACHE:
         if len(_CACHE) > 8:
             _CACHE.clear()
-        _CACHE[key] = simulate_hybrid(p, vc, tp, floor=floor, duration_s=duration, dt_s=dt, load_sigma_end=sigma_end)
+        _CACHE[key] = simulate_hybrid(p, vc, tp, floor=floor, duration_s=duration, dt_s=dt, load_sigma_end=sigma_end,
+                                      kp=gains[0], kd=gains[1])
     return _CACHE[key]
 
 
@@ -375,3 +405,40 @@ def _heel_slide_m(log: HybridLog, p: BipedParams, slip_step: int) -> float:
     seg = xs[sel]
     seg = seg[np.isfinite(seg)]
     return float(np.max(np.abs(seg - seg[0]))) if seg.size else 0.0
+
+
+#: The weight-acceptance window of :func:`strike_rcof`: the first this fraction of the step time after the strike, and
+#: the least normal force (fraction of body weight) at which the ratio counts.
+RCOF_WINDOW_STEPS = 0.5
+RCOF_MIN_LOAD_BW = 0.1
+
+
+def strike_rcof(probe: HybridLog, slip_step: int, p: BipedParams) -> float:
+    """Peak required coefficient of friction |F_x| / F_n of the foot of touchdown ``slip_step`` on the dry floor.
+
+    The gait's friction demand at weight acceptance: the largest ratio over the first ``RCOF_WINDOW_STEPS`` step
+    times after the strike while the foot carries at least ``RCOF_MIN_LOAD_BW`` body weights (below that the ratio
+    of a landing heel is that of a few newtons). A patch whose mu is above it is not slippery for this gait. NaN when
+    the probe does not reach the touchdown.
+    """
+    from .record import foot_forces
+
+    strikes = [e for e in probe.events if e["kind"] == "foot_strike"]
+    if len(strikes) < slip_step or len(strikes) < 2:
+        return math.nan
+    td = strikes[slip_step - 1]
+    step = float(np.median(np.diff([e["time"] for e in strikes])))
+    f = foot_forces(probe.forces, probe.stance_right, probe.mode)[td["side"]]
+    sel = (probe.time >= td["time"]) & (probe.time <= td["time"] + RCOF_WINDOW_STEPS * step)
+    sel &= f[:, 1] >= RCOF_MIN_LOAD_BW * p.total_mass * p.gravity
+    return float(np.max(np.abs(f[sel, 0]) / f[sel, 1])) if np.any(sel) else math.nan
+
+
+def _rcof_clause(rcof: float, mu: float) -> str:
+    """The refusal's clause on the gait's friction demand at the slip step (empty when it is unknown)."""
+    if not math.isfinite(rcof):
+        return ""
+    if rcof < mu:
+        return (f"; this floor is not slippery for this gait: the required coefficient of friction at weight "
+                f"acceptance peaks at {rcof:.3f} on the dry floor, below the patch's mu")
+    return f"; the required coefficient of friction at weight acceptance peaks at {rcof:.3f} on the dry floor"

@@ -16,7 +16,8 @@ from .common import (
     _r,
     _slip_coordinate,
 )
-from .hybrid import HARNESS_DAMPING_RATIO, HARNESS_DROP_M, HARNESS_STRETCH_M, SATURATION_FAIL_S, torque_limit_nm
+from .body import harness_slack_m, harness_stretch_m
+from .hybrid import HARNESS_DAMPING_RATIO, SATURATION_FAIL_S, torque_limit_nm
 from .record import segment_poses
 
 
@@ -26,7 +27,7 @@ def _decided_by(scenario, *, log, outcome, verdict, slips, failure, harness_bw, 
     if outcome == "fall":
         fall = next(e for e in log.events if e["kind"] == "fall")
         how = (f"{fall['reason']} at t = {tm(fall['time']):.3f} s in {fall['mode']} (a fall: the recovery failed); "
-               f"the body then collapsed {HARNESS_DROP_M:.2f} m into the harness, which carried "
+               f"the body then collapsed {harness_slack_m(p):.2f} m into the harness, which carried "
                f"{harness_bw:.2f} body weights at its peak")
     elif outcome == "recovered":
         main = max(slips, key=lambda s: abs(s["distance_m"]))
@@ -227,7 +228,7 @@ def _truth_harness(log, p, harness: dict, tm) -> dict:
         "peak_n": round(harness["peak_n"], 3), "peak_bw": round(harness["peak_n"] / bw, 4),
         "peak_time_s": None if harness["peak_time_sim_s"] is None else round(tm(harness["peak_time_sim_s"]), 6),
         "taut_time_s": next((round(tm(e["time"]), 6) for e in log.events if e["kind"] == "harness_catch"), None),
-        "slack_m": HARNESS_DROP_M, "stiffness_n_per_m": round(bw / HARNESS_STRETCH_M, 3),
+        "slack_m": harness_slack_m(p), "stiffness_n_per_m": round(bw / harness_stretch_m(p), 3),
         "damping_ratio": HARNESS_DAMPING_RATIO,
         "model": "a rope to an overhead trolley: slack until the hip has dropped slack_m below its height at the "
                  "failure, then a vertical spring-damper on the hip (hybrid.harness_force); the channel is its "
