@@ -176,12 +176,13 @@ def _h5py():
 @pytest.fixture(scope="module")
 def validated(processed, tmp_path_factory):
     """sub-btk01 ingested and validated (the model's closed-loop prediction in /model/predicted)."""
+    from slippipe.summary import summarise_dataset
+
     out = tmp_path_factory.mktemp("v")
     shutil.copytree(processed, out / "p")
     subprocess.run([sys.executable, "-m", "slippipe", "validate", str(out / "p"), "--no-progress"], check=True,
                    cwd=ROOT, capture_output=True)
-    res = __import__("slippipe.summary", fromlist=["summarise_dataset"]).summarise_dataset(
-        [out / "p"], out / "s", page=False, spm_variables="")
+    res = summarise_dataset([out / "p"], out / "s", page=False, spm_variables="")
     return next((out / "p").rglob("*_trial.h5")), res
 
 
@@ -315,17 +316,14 @@ def test_predicted_outcome_from_the_hzd_recovery_chain():
     assert predicted_outcome({}, {}) == ("not predicted", "no /hzd (run slippipe validate)")
 
 
-ZOO_PUBLIC = Path("/work/shared/data/public/biomechzoo")
+ZOO_PUBLIC = ROOT.parent / "shared" / "data" / "public" / "biomechzoo"     # the developers' public C3D set
 ZOO_TRIALS = {"static": "HC002D02.c3d", "straight": "HC002D06.c3d", "turn": "HC002D25.c3d"}
 
 
 @pytest.fixture(scope="module")
 def zoo_straight_turn(tmp_path_factory):
     """biomechzoo's HC002D: a straight walk and a turning walk (and the static), as BIDS tasks of one session."""
-    from conftest import public_dir  # noqa: F401 - the public set's location rules
-
-    src = Path(__import__("os").environ.get("SLIPPIPE_PUBLIC", "")) / "biomechzoo"
-    src = src if src.is_dir() else ZOO_PUBLIC
+    src = ZOO_PUBLIC
     if not all((src / f).exists() for f in ZOO_TRIALS.values()):
         pytest.skip("the public biomechzoo trials are absent")
     from slippipe.summary import summarise_dataset
