@@ -217,7 +217,8 @@ def test_treadmill_walk_contacts_are_clean(rel, tmp_path):
 
     Before the belt rules none was (every contact: "COP up to 0.10-0.22 m from the foot"; the right belt of
     vanderzee_p10_trial3 one 60 s contact). Measured after: fukuchi 21/32 -> with the 50 % COP frames 30/32,
-    vanderzee 112/119; the refused ones are loaded at the record's ends or shorter than a stance.
+    vanderzee 112/119; the refused ones are loaded at the record's ends or shorter than a stance (and, since the
+    belt correction of slippipe.gait.belts, vanderzee's 4 stances with a 1.8-2.9 x median peak).
     """
     from slippipe.gait.contacts import assign_plate_contacts
 

@@ -31,20 +31,22 @@ def _synthetic_belt(offset, depth, n_stances=20, seed=0):
 
 
 @pytest.mark.parametrize("offset,depth", [((0.09, -0.01), 0.06), ((-0.05, 0.02), 0.0), ((0.0, 0.0), 0.15)])
-def test_cop_offset_and_sensor_depth_recovered(offset, depth):
-    """A planted horizontal offset is found within 2 cm, and the corrected COP lies within 1 cm + 0.2 z0 of the true
+def test_cop_offset_recovered_and_the_depth_error_bounded(offset, depth):
+    """A planted horizontal offset is found within 1 cm, and the corrected COP lies within 1 cm + 0.2 z0 of the true
     COP (less the planted 5 mm noise) in 99 % of the frames. The COP runs 10 % behind the heel marker and 25 % past
-    the toe marker, as a real COP does. The sensor depth z0 is NOT identified by the COP-to-foot distance: with
-    |F_x / F_y| <= 0.2 it moves the COP by at most 0.2 z0 along the foot, inside the heel-toe segment (planted 0.06
-    and 0.15 m: fitted 0.00 m); that is the COP error it leaves (measured 1.7 cm at the 99th percentile for 6 cm).
-    A planted bug (the depth term's sign in _shifted, or no offset applied) fails the offset or the error check."""
-    cop, force, heel, toe, stance, truth = _synthetic_belt(np.array(offset), depth)
+    the toe marker, as a real COP does. The sensor depth z0 is not applied (the feet do not identify it, see
+    slippipe.gait.belts): the error it leaves is z0 |F_x / F_y| <= 0.2 z0 (measured 99th percentiles 1.7, 0.5 and
+    3.6 cm; the depth fit reports 0.00 for a planted 0.06 and 0.15 m). A planted bug (the offset's sign
+    flipped) fails it."""
+    cop, force, heel, toe, stance, _ = _synthetic_belt(np.array(offset), depth)
     est = estimate_cop_offset(cop, force, heel, toe, stance)
-    assert est["applied"], est["reason"]
-    assert np.all(np.abs(est["offset_m"] - offset) < 0.02), est["reason"]
-    fixed = cop + est["offset_m"] + est["depth_m"] * force[:, [0, 2]] / force[:, 1:2]
+    assert est["applied"] and est["depth_m"] == 0.0, est["reason"]
+    assert np.all(np.abs(est["offset_m"] - offset) < 0.01), est["reason"]
+    assert 0.0 <= est["depth_fitted_m"] <= 0.2
+    fixed = cop + est["offset_m"]
     ideal = cop + np.array(offset) + depth * force[:, [0, 2]] / force[:, 1:2]   # the truth with the 5 mm noise
     err = np.hypot(*(fixed - ideal).T)
+    print(f"offset {est['offset_m']}, depth fitted {est['depth_fitted_m']:.3f}, err99 {np.percentile(err, 99):.4f}")
     assert np.percentile(err, 99) < 0.01 + 0.2 * depth, (np.percentile(err, 99), est["reason"])
 
 
@@ -79,6 +81,7 @@ def test_treadmill_steps_have_kinetics(rel, ingested):
     import h5py
     import hdf5plugin  # noqa: F401  (the trial files' Blosc filter)
 
+
     if rel not in ingested:
         pytest.skip(f"{rel} absent")
     with h5py.File(ingested[rel], "r") as h:
@@ -105,7 +108,12 @@ def test_belt_cop_lies_under_the_foot(rel, tmp_path):
     median distance from the heel-toe segment <= 3 cm per stance, and 90 % of the stances within 6 cm at worst.
     Before the correction: per-stance worst 15-22 cm (median), 33 cm at most; measured after: 2.4-2.9 cm (median),
     8.9 cm at most (vanderzee's toe marker is the lateral 5th metatarsal head)."""
-    from slippipe.gait.contacts import _foot_points, _segment_distance, assign_plate_contacts, belt_corrected_trial
+    from slippipe.gait.contacts import (
+        _foot_points,
+        _segment_distance,
+        assign_plate_contacts,
+        belt_corrected_trial,
+    )
 
     trial = read_public_trial(rel, tmp_path)
     fixed, corr = belt_corrected_trial(trial)

@@ -17,11 +17,17 @@ foot, and :func:`correct_belts` removes each when the data show it:
 3. **Sensor position.** The COP comes from the moments about the sensor origin, which
    FORCE_PLATFORM:ORIGIN places relative to the belt surface. An ORIGIN that is missing (all zero on
    vanderzee) or wrong puts the COP at a constant horizontal offset (its x, y) and at a height below
-   the belt surface (its z, the depth z0: the COP then misses ``z0 F_h / F_v``). The offset and z0
-   are estimated per belt by least squares: the distance of the COP from the stance foot's heel-toe
-   segment, over the frames of the clean single-foot stances where the load is at least 20 % of the
-   stance's peak, robust (soft-L1, 2 cm scale), with bounds :data:`OFFSET_BOUND_M` and
-   :data:`DEPTH_BOUNDS_M`. It is applied only when the evidence holds (:func:`estimate_cop_offset`).
+   the belt surface (its z, the depth z0: the COP then misses ``z0 F_h / F_v``). The horizontal
+   offset is estimated per belt by least squares: the distance of the COP from the stance foot's
+   heel-toe segment, over the frames of the clean single-foot stances where the load is at least 20 %
+   of the stance's peak, robust (soft-L1, 2 cm scale), within :data:`OFFSET_BOUND_M`; it is applied
+   only when the evidence holds (:func:`estimate_cop_offset`). The depth is fitted the same way
+   (within :data:`DEPTH_BOUNDS_M`) and reported, but **never applied**: the feet do not identify it.
+   A depth moves the COP by ``z0 F_x / F_y`` (at most 0.2 z0 in walking), forwards at the strike and
+   backwards at push-off, i.e. it squeezes the COP path; a real COP path starts behind the heel
+   marker's contact and ends past the toe marker, so the segment distance prefers a depth that
+   squeezes it inside the markers (planted 0.06 and 0.15 m: fitted 0.00,
+   ``tests/test_treadmill_kinetics.py``). The COP error a missing depth leaves is at most 0.2 z0.
 
 Overground plates are not touched.
 """
@@ -36,7 +42,7 @@ import numpy as np
 
 from ..trial import ForcePlate, Trial
 
-__all__ = ["BeltCorrection", "correct_belts", "estimate_cop_offset", "filter_belt", "cop_on_surface"]
+__all__ = ["BeltCorrection", "cop_on_surface", "correct_belts", "estimate_cop_offset", "filter_belt"]
 
 #: Low-pass cutoff of a belt's force and moment, Hz (walking GRF content is below 15 Hz).
 BELT_CUTOFF_HZ = 20.0
@@ -46,7 +52,7 @@ OFFSET_BOUND_M = 0.15
 DEPTH_BOUNDS_M = (0.0, 0.2)
 #: Fewest clean single-foot stances an offset is estimated from.
 MIN_STANCES = 8
-#: Largest difference of the offset (and the depth) fitted on the odd and on the even stances, m.
+#: Largest difference of the offset fitted on the odd and on the even stances, m.
 MAX_HALF_DIFFERENCE_M = 0.03
 #: Unloaded samples this close (s) to a loaded one are not used for the belt's level.
 GUARD_S = 0.05
@@ -69,15 +75,17 @@ class BeltCorrection:
     offset_m : ndarray, shape (2,)
         Horizontal COP offset estimated (lab x, z), m; zeros when not applied.
     depth_m : float
-        Sensor depth z0 below the belt surface estimated, m; 0 when not applied.
+        Sensor depth applied, m: always 0 (the stated ORIGIN's); see the module docstring.
+    depth_fitted_m : float
+        Sensor depth the COP-to-foot fit gives, m (reported, not applied; NaN when not fitted).
     n_stances, n_frames : int
         Clean single-foot stances and frames the estimate comes from.
     rms_before_m, rms_after_m : float
         RMS distance of the COP from the heel-toe segment before and after the offset, m.
     half_difference_m : float
-        Largest difference of offset and depth fitted on odd and even stances, m.
+        Largest difference of the offset fitted on odd and on even stances, m.
     applied : bool
-        Whether the offset and depth were applied.
+        Whether the offset was applied.
     reason : str
         One line: the estimate and its evidence, or why it was not applied.
     """
@@ -89,6 +97,7 @@ class BeltCorrection:
     n_unloaded: int
     offset_m: np.ndarray
     depth_m: float
+    depth_fitted_m: float = float("nan")
     n_stances: int = 0
     n_frames: int = 0
     rms_before_m: float = float("nan")
@@ -103,6 +112,7 @@ class BeltCorrection:
         return {p + "cutoff_hz": self.cutoff_hz, p + "level_n": self.level_n.tolist(),
                 p + "level_n_m": self.level_n_m.tolist(), p + "n_unloaded": self.n_unloaded,
                 p + "cop_offset_m": self.offset_m.tolist(), p + "sensor_depth_m": self.depth_m,
+                p + "sensor_depth_fitted_m": self.depth_fitted_m,
                 p + "n_stances": self.n_stances, p + "rms_before_m": self.rms_before_m,
                 p + "rms_after_m": self.rms_after_m, p + "half_difference_m": self.half_difference_m,
                 p + "applied": self.applied, p + "reason": self.reason}
@@ -136,7 +146,7 @@ def filter_belt(plate: ForcePlate, rate_hz: float, threshold_n: float,
     f = lowpass(force, cutoff_hz=cutoff_hz, fs_hz=rate_hz)
     m = lowpass(moment, cutoff_hz=cutoff_hz, fs_hz=rate_hz)
     loaded = f[:, 1] >= belt_threshold_n(f[:, 1], threshold_n)
-    g = max(1, int(round(GUARD_S * rate_hz)))
+    g = max(1, round(GUARD_S * rate_hz))
     near = np.convolve(loaded.astype(float), np.ones(2 * g + 1), mode="same") > 0
     unloaded = ~near
     n0 = int(unloaded.sum())
@@ -183,7 +193,7 @@ def _fit_halves(cop_xz, force, heel, toe, stance, ids, depth):
 
 def estimate_cop_offset(cop_xz: np.ndarray, force: np.ndarray, heel_xz: np.ndarray, toe_xz: np.ndarray,
                         stance: np.ndarray) -> dict:
-    """COP offset (x, z) and sensor depth of one belt from its single-foot stances, and the evidence.
+    """COP offset (x, z) of one belt from its single-foot stances, the evidence, and the depth fit (reported).
 
     Parameters
     ----------
@@ -199,43 +209,41 @@ def estimate_cop_offset(cop_xz: np.ndarray, force: np.ndarray, heel_xz: np.ndarr
     Returns
     -------
     dict
-        ``offset_m`` (2,), ``depth_m``, ``rms_before_m``, ``rms_after_m``, ``half_difference_m``,
-        ``n_stances``, ``n_frames``, ``applied`` and ``reason``. The estimate is applied when it
-        comes from at least :data:`MIN_STANCES` stances, the fits on the odd and on the even stances
-        agree within :data:`MAX_HALF_DIFFERENCE_M`, no horizontal component sits at its bound and
-        the RMS distance falls.
+        ``offset_m`` (2,), ``depth_m`` (0: applied), ``depth_fitted_m`` (reported), ``rms_before_m``,
+        ``rms_after_m``, ``half_difference_m``, ``n_stances``, ``n_frames``, ``applied`` and ``reason``.
+        The offset is applied when it comes from at least :data:`MIN_STANCES` stances, the fits on the
+        odd and on the even stances agree within :data:`MAX_HALF_DIFFERENCE_M`, no component sits at
+        its bound and the RMS distance falls.
     """
     from .contacts import _segment_distance
 
     ok = np.all(np.isfinite(np.column_stack([cop_xz, force, heel_xz, toe_xz])), axis=1) & (force[:, 1] > 0)
     cop_xz, force, heel_xz, toe_xz, stance = cop_xz[ok], force[ok], heel_xz[ok], toe_xz[ok], stance[ok]
     ids = np.unique(stance)
-    out = dict(offset_m=np.zeros(2), depth_m=0.0, rms_before_m=float("nan"), rms_after_m=float("nan"),
-               half_difference_m=float("nan"), n_stances=int(ids.size), n_frames=int(stance.size), applied=False)
+    out = {"offset_m": np.zeros(2), "depth_m": 0.0, "depth_fitted_m": float("nan"), "rms_before_m": float("nan"),
+           "rms_after_m": float("nan"), "half_difference_m": float("nan"), "n_stances": int(ids.size),
+           "n_frames": int(stance.size), "applied": False}
     if ids.size < MIN_STANCES:
         out["reason"] = f"{ids.size} clean single-foot stances, fewer than {MIN_STANCES}: no COP offset estimated"
         return out
-    q, d_off, d_depth = _fit_halves(cop_xz, force, heel_xz, toe_xz, stance, ids, True)
-    depth_note = ""
-    if max(d_off, d_depth) > MAX_HALF_DIFFERENCE_M:   # the depth trades off with the offset: keep the stated 0
-        depth_note = (f"sensor depth {q[2]:.3f} m not kept (odd/even stances {max(d_off, d_depth):.3f} m apart, "
-                      f"> {MAX_HALF_DIFFERENCE_M:g} m), 0 used; ")
-        q, d_off, d_depth = _fit_halves(cop_xz, force, heel_xz, toe_xz, stance, ids, False)
+    depth = float(_fit(cop_xz, force, heel_xz, toe_xz, True)[2])   # reported only: the feet do not identify it
+    q, d_off, _ = _fit_halves(cop_xz, force, heel_xz, toe_xz, stance, ids, False)
     d0 = _segment_distance(cop_xz, heel_xz, toe_xz)
-    d1 = _segment_distance(_shifted(cop_xz, force, q), heel_xz, toe_xz)
+    d1 = _segment_distance(cop_xz + q[:2], heel_xz, toe_xz)
     out.update(rms_before_m=float(np.sqrt(np.mean(d0 ** 2))), rms_after_m=float(np.sqrt(np.mean(d1 ** 2))),
-               half_difference_m=max(d_off, d_depth))
-    what = (f"{depth_note}COP offset ({q[0]:+.3f}, {q[1]:+.3f}) m (lab x, z) and sensor depth {q[2]:.3f} m from "
-            f"{ids.size} single-foot stances ({stance.size} frames): COP-to-foot RMS {out['rms_before_m']:.3f} -> "
-            f"{out['rms_after_m']:.3f} m, odd/even stances agree within {out['half_difference_m']:.3f} m")
-    if out["half_difference_m"] > MAX_HALF_DIFFERENCE_M:
-        out["reason"] = what + f" (> {MAX_HALF_DIFFERENCE_M:g} m): not applied"
+               half_difference_m=d_off, depth_fitted_m=depth)
+    what = (f"COP offset ({q[0]:+.3f}, {q[1]:+.3f}) m (lab x, z) from {ids.size} single-foot stances "
+            f"({stance.size} frames): COP-to-foot RMS {out['rms_before_m']:.3f} -> {out['rms_after_m']:.3f} m, "
+            f"odd/even stances agree within {d_off:.3f} m; sensor depth fitted {depth:.3f} m, not applied "
+            "(not identified by the feet), 0 used")
+    if d_off > MAX_HALF_DIFFERENCE_M:
+        out["reason"] = what + f"; offset halves > {MAX_HALF_DIFFERENCE_M:g} m apart: not applied"
     elif np.any(np.abs(q[:2]) >= OFFSET_BOUND_M - 1e-6):
-        out["reason"] = what + f": at the {OFFSET_BOUND_M:g} m bound, not applied"
+        out["reason"] = what + f"; offset at the {OFFSET_BOUND_M:g} m bound: not applied"
     elif not out["rms_after_m"] < out["rms_before_m"]:
-        out["reason"] = what + ": no improvement, not applied"
+        out["reason"] = what + "; no improvement: offset not applied"
     else:
-        out.update(offset_m=q[:2].copy(), depth_m=float(q[2]), applied=True, reason=what + ": applied")
+        out.update(offset_m=q[:2].copy(), applied=True, reason=what + "; offset applied")
     return out
 
 
@@ -297,13 +305,12 @@ def correct_belts(trial: Trial, belts: Sequence[str], stances: Callable, *, thre
                                     zip(cols[:4], (2, 3, 2, 2))],
                                   np.concatenate(cols[4]) if cols[4] else np.empty(0, dtype=int))
         if est["applied"]:
-            q = np.array([*est["offset_m"], est["depth_m"]])
             cop = p.cop.copy()
-            with np.errstate(invalid="ignore", divide="ignore"):
-                cop[:, [0, 2]] = _shifted(cop[:, [0, 2]], p.force, q)
+            cop[:, [0, 2]] += est["offset_m"]
             plates[i] = dataclasses.replace(p, cop=cop)
         lf, lm, n0 = levels[p.name]
-        out[p.name] = BeltCorrection(p.name, cutoff_hz, lf, lm, n0, est["offset_m"], est["depth_m"],
-                                     est["n_stances"], est["n_frames"], est["rms_before_m"], est["rms_after_m"],
-                                     est["half_difference_m"], est["applied"], est["reason"])
+        out[p.name] = BeltCorrection(
+            p.name, cutoff_hz, lf, lm, n0, est["offset_m"], est["depth_m"], est["depth_fitted_m"], est["n_stances"],
+            est["n_frames"], est["rms_before_m"], est["rms_after_m"], est["half_difference_m"], est["applied"],
+            est["reason"])
     return dataclasses.replace(trial, forceplates=tuple(plates)), out

@@ -249,7 +249,9 @@ def assign_plate_contacts(
     belt's unloaded level, the COP is tested where the load is at least half its peak and by its
     median distance from the foot, and a contact during which the other foot is down on the same
     belt is refused ("both feet on belt ..."): the belt's load is then the two feet's together (see
-    ``docs/performance.md`` and ``tests/test_treadmill.py`` for why it is not split).
+    ``docs/performance.md`` and ``tests/test_treadmill.py`` for why it is not split), and so is a
+    contact whose vertical peak exceeds 1.5 times the belt's median stance peak (a spike, or more
+    than one foot). The belts are tested on their corrected wrench (`belt_correction`).
 
     Parameters
     ----------
@@ -300,10 +302,10 @@ def assign_plate_contacts(
     if not trial.forceplates or trial.analog is None:
         return []
     belts = list(treadmill_plates(trial.forceplates) if belts is None else belts)
-    tests = dict(threshold_n=threshold_n, markers=markers, min_contact_s=min_contact_s, min_gap_s=min_gap_s,
-                 edge_margin_m=edge_margin_m, cop_tolerance_m=cop_tolerance_m, other_foot_m=other_foot_m,
-                 cop_inside_m=cop_inside_m, standing_speed_m_s=standing_speed_m_s,
-                 standing_height_m=standing_height_m, min_stance_s=min_stance_s)
+    tests = {"threshold_n": threshold_n, "markers": markers, "min_contact_s": min_contact_s,
+             "min_gap_s": min_gap_s, "edge_margin_m": edge_margin_m, "cop_tolerance_m": cop_tolerance_m,
+             "other_foot_m": other_foot_m, "cop_inside_m": cop_inside_m, "standing_speed_m_s": standing_speed_m_s,
+             "standing_height_m": standing_height_m, "min_stance_s": min_stance_s}
     if belts and belt_correction:
         trial, _ = belt_corrected_trial(trial, belts=belts, threshold_n=threshold_n, markers=markers)
     return _assign(trial, belts=belts, **tests)
@@ -516,13 +518,13 @@ def _belt_tests(ctx: _FootContext, corners_xz, kr, d_side, side, other, plate, *
     marker is down (within ``standing_height_m`` of its lowest height) inside the belt's outline. It is
     refused when that holds in at least ``BELT_SHARED_FRACTION`` of the reliable frames: the belt's
     load is then the two feet's together. The COP is checked by its median distance from the foot's
-    heel-toe segment, not its largest: on the public treadmill walks the belts' baselines are not
-    removed (the unloaded level of ``belt_threshold_n``, and its moments), so the COP of a single foot
-    strays 10-20 cm at moderate loads while its median stays within 1-6 cm. For the same reason the
-    COP frames of a belt are those at ``BELT_RELIABLE`` (half) of the contact's peak force, not 20 %:
-    on fukuchi_WBDS19walkT01 (slow walk, the foot carried 0.7 m back over a 1.4 s stance) the COP at
-    20-25 % of the peak, at push-off, lay up to 9 cm behind the left belt's outline in 10 of 16
-    contacts, and inside it (by 1-6 cm) wherever the load was at least half the peak.
+    heel-toe segment, not its largest, and the COP frames of a belt are those at ``BELT_RELIABLE``
+    (half) of the contact's peak force, not 20 %. These rules date from before the belt correction
+    (:func:`belt_corrected_trial`), when the belts' vibration, unloaded level and COP offset put the
+    COP of a single foot 10-33 cm from it at moderate loads; they also select the stances the
+    correction is estimated from. After it, on the public treadmill walks, the COP at >= 20 % of the
+    peak lies within 3.4 cm (fukuchi) and 9 cm (vanderzee, whose toe marker is the lateral 5th
+    metatarsal head) of the foot, median 0.5-0.7 cm (``tests/test_treadmill_kinetics.py``).
     """
     notes = []
     with np.errstate(invalid="ignore"):
