@@ -66,9 +66,11 @@ test-all: $(STAMP)
 fuzz: $(STAMP)
 	SLIPPIPE_FUZZ=long $(BIN)/python -m pytest tests/fuzz -q -s
 
-## bench: speed figures as ratios against baselines measured in the same run
+## bench: issue 28's goals as ratios against baselines measured in the same run, each with its noise and
+## PASS/FAIL (exit 1 when one misses by more than its noise or regresses); BENCH_ARGS=--quick for raw/ only.
+## The other benchmarks (bench_model, bench_hzd, bench_events...): python benchmarks/<name>.py
 bench: $(MAIN_STAMP)
-	@for b in benchmarks/bench_*.py; do $(BIN)/python $$b || exit 1; done
+	$(BIN)/python benchmarks/goals.py $(BENCH_ARGS)
 
 clean-venv:
 	rm -rf $(VENV)
