@@ -735,3 +735,56 @@ def test_template_and_gains_are_dynamically_similar_across_subjects():
     assert kd == pytest.approx(40.0 * np.sqrt(1.75 / 1.55), rel=1e-12)
     # the same damping ratio kd / (2 sqrt(kp)) = 1 for everyone
     assert kd / (2 * np.sqrt(kp)) == pytest.approx(1.0, rel=1e-12)
+
+
+def _shoe_peak_bw(tr) -> float:
+    """Largest force component of the trial's shoe log, body weights."""
+    import pandas as pd
+
+    df = pd.read_csv(tr.forcelog, comment="#")
+    cols = [c for c in df.columns if c.endswith(("_Fx", "_Fy", "_Fz"))]
+    return float(df[cols].abs().to_numpy().max()) / (tr.truth_data["options"]["mass_kg"] * 9.81)
+
+
+#: (height m, mass kg, slip-recovery mu, slip-fall mu) of a light short and a heavy tall subject; measured
+#: 2026-12-25 (raw/README.md, "Other subjects").
+_SUBJECTS = [(1.55, 45.0, 0.02, 0.02), (1.95, 110.0, 0.05, 0.05)]
+
+
+@pytest.mark.slow  # about 4 min: four closed loops
+@pytest.mark.parametrize("height,mass,mu_rec,mu_fall", _SUBJECTS)
+def test_light_short_and_heavy_tall_subjects_recover_and_fall(tmp_path, height, mass, mu_rec, mu_fall):
+    """Each subject's slip-recovery is recovered with a slack rope (the load cell's noise: 0.005 BW measured) and its
+    slip-fall a fall whose harness catch is above the outcome stage's 30 % body weight; the truth says so and how,
+    the harness is the subject's (slack 0.15 m x H / 1.75 m) and no shoe records a rigid-contact jam."""
+    rec = simulate_trial("slip-recovery", tmp_path, height_m=height, mass_kg=mass, mu=mu_rec, seed=61, subject="r")
+    fall = simulate_trial("slip-fall", tmp_path, height_m=height, mass_kg=mass, mu=mu_fall, seed=62, subject="f")
+    r, f = rec.truth_data, fall.truth_data
+    assert (r["outcome"], r["hzd_verdict"], r["failure"]) == ("recovered", "recovered", None)
+    assert (f["outcome"], f["hzd_verdict"]) == ("fall", "fall")
+    assert _main_slip(r)["distance_m"] >= 0.01
+    assert r["harness"]["peak_bw"] < 0.05 and r["harness"]["taut_time_s"] is None
+    assert f["harness"]["peak_bw"] > 0.30 and f["harness"]["taut_time_s"] is not None
+    assert f["harness"]["slack_m"] == pytest.approx(0.15 * height / 1.75, rel=1e-8)
+    for d in (r, f):
+        assert d["verdict_criteria"]["harness_agrees_with_outcome"] is True
+        assert d["outcome_decided_by"] and d["hzd_verdict_decided_by"]
+    assert f["verdict_criteria"]["harness_peak_above_threshold"] is True
+    # the largest foot load of a walk, slip or collapse is 1.4-3.3 BW (raw/README); a jam was 32 BW
+    for tr in (rec, fall):
+        assert _shoe_peak_bw(tr) < 6.0
+
+
+@pytest.mark.slow  # about 40 s
+def test_a_collapse_with_a_jammed_foot_leaves_the_valid_range(tmp_path, monkeypatch):
+    """A collapse whose foot force exceeds COLLAPSE_MAX_FOOT_FORCE_BW ends there and the slip-fall is refused in
+    one line (lowered to 0.1 BW here so that the fall of sim04 reaches it: its feet carry 0.11-0.14 BW in the first
+    ms of the collapse, measured 2026-12-25)."""
+    from slippipe.simulate import hybrid
+
+    monkeypatch.setattr(hybrid, "COLLAPSE_MAX_FOOT_FORCE_BW", 0.1)
+    with pytest.raises(SimulationError, match=r"^slip-fall: .*valid range \(a foot force of [0-9.]+ body weights, "
+                                              r"above 0\.1: the jam of a rigid sliding foot\)") as exc:
+        simulate_trial("slip-fall", tmp_path, mu=0.02, slip_step=5, seed=7)
+    assert "\n" not in str(exc.value)
+    assert not any(tmp_path.iterdir())

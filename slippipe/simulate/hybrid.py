@@ -579,11 +579,17 @@ class _Run:
     def _advance(self, t_next, x_new, g_new, F_new) -> bool:
         """Take a step without an event, then check the collapse (after a failure) or for a failure."""
         bw = self.p.total_mass * self.p.gravity
-        if self.failure and float(np.max(np.abs(F_new))) > COLLAPSE_MAX_FOOT_FORCE_BW * bw:
-            # the jam of a rigid sliding foot (Painleve): the sample is not recorded, the collapse ends here
-            self.stop(self.t, f"the collapsing model leaves its valid range (a foot force of "
-                      f"{float(np.max(np.abs(F_new))) / bw:.1f} body weights, above {COLLAPSE_MAX_FOOT_FORCE_BW:g}: "
-                      f"the jam of a rigid sliding foot) at t = {t_next:.3f} s")
+        f_max = float(np.max(np.abs(F_new))) / bw
+        if self.failure and f_max > COLLAPSE_MAX_FOOT_FORCE_BW:
+            # the jam of a rigid sliding foot (Painleve): the sample is not recorded, the collapse ends here; in
+            # the catch (the rope taut) the recording ends with it, before the rope, the catch so far recorded
+            jam = f"a foot force of {f_max:.1f} body weights, above {COLLAPSE_MAX_FOOT_FORCE_BW:g}: the jam of a rigid sliding foot"
+            if self.plant.harness_y is not None:
+                self.stop(self.t, f"harness catch: the recording ends {self.t - self.failure['t_taut']:.3f} s after "
+                          f"the rope became taut, where the collapse leaves the model's range ({jam}) at "
+                          f"t = {t_next:.3f} s")
+            else:
+                self.stop(self.t, f"the collapsing model leaves its valid range ({jam}) at t = {t_next:.3f} s")
             return False
         self.t, self.x = t_next, x_new
         self.k += 1

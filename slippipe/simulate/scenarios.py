@@ -69,6 +69,9 @@ _DESIGNS = {
     "slip-fall": dict(speed_m_s=1.30, double_stance_fraction=0.28, hip_offset=-0.5),
 }
 
+#: A slip-fall whose catch the recording ends early (a jammed foot in the collapse, hybrid.COLLAPSE_MAX_FOOT_FORCE_BW)
+#: is kept when the rope has carried more than this many body weights (the outcome stage calls a fall above 0.3).
+CATCH_MIN_BW = 0.5
 #: A slip-recovery trial whose heel slides less than this on the patch is refused (no slip to recover from), m.
 MIN_RECOVERY_SLIP_M = 0.01
 #: The slip-recovery patch: mu 0.03 since the friction-sign fix of a sliding foot whose velocity reverses (commits
@@ -372,7 +375,16 @@ def _check_outcome(ask: _Ask, log: HybridLog, probe: HybridLog | None = None) ->
         # the harness channel would not show the catch of this fall
         raise SimulationError(f"slip-fall: not generated for {height_m} m, {mass_kg} kg, mu {mu_slip}: the recovery "
                               f"fails but the collapse ends before the harness rope is taut ({log.message})")
-    if scenario == "slip-fall" and not any(k in log.message for k in ("harness holds the body", "hangs in the harness")):
+    caught = ("harness holds the body", "hangs in the harness")
+    if scenario == "slip-fall" and "the recording ends" in log.message and "harness catch" in log.message:
+        # the catch ended by a jam of a sliding foot: kept when the rope has already carried a fall's catch
+        peak_bw = float(np.max(log.harness)) / (p.total_mass * p.gravity)
+        if peak_bw > CATCH_MIN_BW:
+            return
+        raise SimulationError(f"slip-fall: not generated for {height_m} m, {mass_kg} kg, mu {mu_slip}: the catch ends "
+                              f"before the rope carries {CATCH_MIN_BW:g} body weights (peak {peak_bw:.2f}; "
+                              f"{log.message})")
+    if scenario == "slip-fall" and not any(k in log.message for k in caught):
         raise SimulationError(f"slip-fall: not generated for {height_m} m, {mass_kg} kg, mu {mu_slip}: the collapse "
                               f"into the harness leaves the model's valid range ({log.message})")
 

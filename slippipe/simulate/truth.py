@@ -53,6 +53,31 @@ def _decided_by(scenario, *, log, outcome, verdict, slips, failure, harness_bw, 
     return {"outcome_decided_by": how, "hzd_verdict_decided_by": vhow}
 
 
+#: The outcome stage's fall threshold on the harness peak, body weights (slippipe.gait.outcome.harness_outcome).
+OUTCOME_FALL_THRESHOLD_BW = 0.30
+
+
+def _verdict_criteria(p, floor, harness_peak_bw: float, outcome: str) -> dict:
+    """The criteria the outcome and verdict were decided by, with this subject's numbers: the failure rules of the
+    closed loop, the harness slack, the slippery patch, and where the harness peak lies against the outcome stage's
+    fall threshold (a fall's catch above it, a walk's or recovery's slack rope below)."""
+    leg = p.thigh_length + p.shank_length
+    patches = [{"length_m": round(b - a, 6) if math.isfinite(b - a) else None, "mu": pt[0]}
+               for a, b, *pt in floor.patches]
+    above = harness_peak_bw > OUTCOME_FALL_THRESHOLD_BW
+    return {
+        "failure": "a fall when a joint torque stays above the strength for saturation_s, the hip drops below "
+                   "fall_hip_height_m, or the theta rate (the paper's xi2) reaches 0 in single stance; else recovered "
+                   "(a slip) or walking (none)",
+        "strength_nm_per_kg": round(torque_limit_nm(p) / p.total_mass, 6), "saturation_s": SATURATION_FAIL_S,
+        "fall_hip_height_m": round(0.6 * leg, 6), "harness_slack_m": round(harness_slack_m(p), 6),
+        "slippery_patches": patches,
+        "outcome_stage_fall_threshold_bw": OUTCOME_FALL_THRESHOLD_BW,
+        "harness_peak_above_threshold": bool(above),
+        "harness_agrees_with_outcome": bool(above == (outcome == "fall")),
+    }
+
+
 def _truth(scenario, *, p, tp, log, floor, design, options, frames, controller, orbit=None, harness=None, t_cap0, offset, drift_ppm, plates,
            layout, fforces, x_offset, n_log, dropped, c3d_name, log_name):
     """The truth file's contents (a dict for JSON): times in mocap time, ``t_cap0`` the sim time of frame 1."""
@@ -114,6 +139,7 @@ def _truth(scenario, *, p, tp, log, floor, design, options, frames, controller, 
     out["harness"] = _truth_harness(log, p, harness, tm)
     out.update(_decided_by(scenario, log=log, outcome=outcome, verdict=out["hzd_verdict"], slips=slips,
                            failure=failure, harness_bw=harness["peak_n"] / bw, tm=tm, p=p))
+    out["verdict_criteria"] = _verdict_criteria(p, floor, out["harness"]["peak_bw"], outcome)
     if orbit is not None:  # the skating scenario only (the other truth files keep their keys)
         out["periodic_orbit"] = {k: v for k, v in orbit.items() if k != "controller"}
     return out
