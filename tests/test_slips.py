@@ -1,4 +1,4 @@
-"""The slip detector on real walks: silent on normal walking, exact on a simulated slip."""
+"""The slip detector on real walks (silent on normal walking, exact on a simulated slip) and its onsets."""
 
 import dataclasses
 import warnings
@@ -129,3 +129,91 @@ def test_no_slip_in_any_public_walk(rel, tmp_path):
         pytest.skip("no marker set fits")
     ev = compute_events(trial, sagittal=sag)
     assert ev.slips == (), ev.slips
+
+
+# ----------------------------------------------------------------------------------------------
+# Onsets (issue 26): the rest speed, and the onset after a reversal from the less filtered markers
+# ----------------------------------------------------------------------------------------------
+def _lowpass(x, fc, fs=100.0):
+    """Zero-lag low-pass (scipy's filtfilt of a 4th-order Butterworth, its design cutoff raised so that the -3 dB
+    point of the two passes is near fc): the test's own filter, not the pipeline's."""
+    from scipy.signal import butter, filtfilt
+
+    b, a = butter(4, fc / (fs / 2) / 0.802, "low")
+    return filtfilt(b, a, x, axis=0)
+
+
+def _reversal_trial(seed, back_on, fwd_on, fs=100.0):
+    """A heel-down foot (heel and toe 6 cm up, 20 cm apart) at rest, sliding 29 mm backwards from `back_on` over
+    0.13 s (speed 0.45 m/s peak, starting at zero acceleration: the simulator's skating slides), at rest again, then
+    18 mm forwards from `fwd_on` over 85 ms (half-sine speed, 0.33 m/s peak). Markers with 0.5 mm white noise, filtered
+    at 8 Hz (what the kinematics' residual analysis chose on the simulated skating trials) and at 20 Hz (onset markers).
+    """
+    t = np.arange(0.0, 2.0, 1.0 / fs)
+
+    def bump(t0, dur, dist, slow):
+        tau = np.clip((t - t0) / dur, 0.0, 1.0)
+        return dist * (tau - np.sin(2 * np.pi * tau) / (2 * np.pi)) if slow else dist * (1 - np.cos(np.pi * tau)) / 2
+
+    x = 0.3 + bump(back_on, 0.13, -0.029, True) + bump(fwd_on, 0.085, 0.018, False)
+    rng = np.random.default_rng(seed)
+    heel = np.stack([x, np.full_like(t, 0.06)], axis=1) + rng.normal(0.0, 0.0005, (t.size, 2))
+    toe = np.stack([x + 0.2, np.full_like(t, 0.06)], axis=1) + rng.normal(0.0, 0.0005, (t.size, 2))
+
+    def phi(h, tt):
+        return np.arctan2(tt[:, 1] - h[:, 1], tt[:, 0] - h[:, 0])
+
+    fh, ft = _lowpass(heel, 8.0), _lowpass(toe, 8.0)
+    oh, ot = _lowpass(heel, 20.0), _lowpass(toe, 20.0)
+    x_s = np.where((t > 0.3) & (t < 1.7), fh[:, 0], np.nan)
+    return t, x_s, fh, ft, phi(fh, ft), (oh, ot, phi(oh, ot))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_onset_after_a_reversal_within_one_frame(seed):
+    from slippipe.gait.slips import detect_slides
+
+    back_on = 0.8 + 0.0069 * seed          # onsets between frames, at several phases
+    fwd_on = back_on + 0.16 + 0.001 * seed  # after a 30 ms stop
+    t, x_s, heel, toe, phi, onset = _reversal_trial(seed, back_on, fwd_on)
+    dt = 0.01
+    plain = detect_slides(t, x_s, heel, toe, phi, [0.3], [1.7])
+    fixed = detect_slides(t, x_s, heel, toe, phi, [0.3], [1.7], onset_markers=onset)
+    assert [s.direction for s in plain] == [s.direction for s in fixed] == ["backward", "forward"]
+    # the slow start from rest: the last frame at rest is found on the filtered speed alone
+    for s in (plain[0], fixed[0]):
+        assert abs(s.onset_s - back_on) <= dt + 1e-9
+        assert abs(s.distance_m + 0.029) <= 0.003
+    # the 8 Hz filter fills the 30 ms stop: the filtered speed's zero crossing, 16-24 ms before the forward onset
+    # (measured), is where the plain detector starts the forward slide
+    assert plain[1].onset_s - fwd_on < -dt
+    # the 20 Hz onset markers see the stop: the last frame within 1 mm of the turning point (measured -8 to +10 ms)
+    assert abs(fixed[1].onset_s - fwd_on) <= dt + 1e-9
+    assert abs(fixed[1].distance_m - 0.018) <= 0.003  # measured 17.1-18.8 mm
+
+
+def test_onset_backs_up_only_while_the_speed_is_above_rest():
+    """A start whose speed falls slowly towards the past (0.039, 0.0195, 0.0075, 0.0025 m/s before the first moving
+    frame, central differences): the onset is the last frame at or below the rest speed (0.02 m/s), not 3 frames
+    back along the fall (the rule before issue 26's fix, 20-24 ms early on the simulated skating)."""
+    from slippipe.gait.slips import detect_slides
+
+    fs = 100.0
+    t = np.arange(0.0, 1.0, 1.0 / fs)
+    v = np.zeros(t.size)
+    k = 50
+    v[k - 4:k + 1] = [0.002, 0.006, 0.016, 0.04, 0.06]
+    v[k + 1:k + 15] = 0.3
+    x = np.concatenate(([0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) / fs)))
+    heel = np.stack([x, np.full_like(t, 0.06)], axis=1)
+    toe = heel + [0.2, 0.0]
+    phi = np.zeros(t.size)
+    x_s = np.where((t > 0.1) & (t < 0.9), x, np.nan)
+    kw = {"signal": "x_s", "onset_backup_frames": 3}
+    new = detect_slides(t, x_s, heel, toe, phi, [0.1], [0.9], **kw)
+    old = detect_slides(t, x_s, heel, toe, phi, [0.1], [0.9], rest_velocity_m_s=float("-inf"), **kw)
+    gv = np.gradient(x, t)
+    assert len(new) == len(old) == 1
+    i_new, i_old = new[0].i_onset, old[0].i_onset
+    assert gv[i_new] <= 0.02 < gv[i_new + 1]
+    assert i_old == i_new - 2  # without the rest speed: back to the third frame before the first moving one

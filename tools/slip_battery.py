@@ -5,11 +5,22 @@ trials'), ``slippipe simulate`` writes it, ``slippipe ingest`` processes it, and
 of at least 1 cm whose onset is inside the capture is matched with the ``/slips`` row (or one of
 its stick-slip fragments) of the same foot nearest in onset (within 0.2 s). The table gives, per
 scenario and overall: the truth slides, the share found with the right direction, the share with
-|signed distance error| <= 1 cm, and the share with the onset within one frame (and two).
+|signed distance error| <= 1 cm, and the share with the onset within one frame (and two). The slides
+after a slip-fall's fall (the collapse into the harness) are scored apart, and the last row leaves them out.
 
     .venv/bin/python tools/slip_battery.py              # the small default battery (4 trials)
     .venv/bin/python tools/slip_battery.py --n 20       # 20 trials over the four scenarios
     .venv/bin/python tools/slip_battery.py --ingested DIR   # re-score trials simulated and ingested in DIR
+
+Fresh subjects and friction (issue 26): ``--set A`` (24 trials, seeds 2001-2024) and ``--set B``
+(13 trials, seeds 3001-3013, disjoint: a detector tuned on A is checked on B) draw each trial's
+height (1.55-1.95 m), mass (45-110 kg) and friction (0.02-0.1; the walks have none) from the set's
+own generator. ``--simulate-only`` writes the trials to ``WORK/raw`` (a trial already there is reused); ``--processed NAME``
+ingests (or, with ``--ingested``, re-scores) ``WORK/NAME`` instead of ``WORK/processed``, so one
+simulated battery is scored with two versions of the detector:
+
+    .venv/bin/python tools/slip_battery.py --set A --work /tmp/bat --simulate-only
+    .venv/bin/python tools/slip_battery.py --set A --work /tmp/bat --processed proc_new
 """
 
 from __future__ import annotations
@@ -41,6 +52,35 @@ def battery(n: int) -> list[tuple[str, int, str, float | None]]:
     return out
 
 
+#: The fresh sets: (first seed, trials). Their seeds are disjoint from each other, from battery()'s
+#: (101-) and from the committed trials' (1401-1404).
+#: The third number: the scenarios cycle over the first that many trials, and skating (a periodic orbit to find
+#: first: several minutes a trial) is left out of the cycle after them.
+SETS = {"A": (2001, 24, 8), "B": (3001, 10, 10)}
+
+
+#: Trials added to a set by hand: set B's three drawn skating trials (mu 0.084, 0.078, 0.035) have no periodic
+#: orbit, so B gets skating trials near the subjects and friction that have one (the committed 1.75 m, 70 kg,
+#: 0.05; set A's 1.72 m, 58.2 kg, 0.058): 1.70 m, 65 kg, 0.05 has an unstable orbit (multiplier 10.4).
+EXTRA = {"B": [("skating", 3011, "setb10", 0.05, 1.70, 65.0), ("skating", 3012, "setb11", 0.06, 1.74, 58.0),
+               ("skating", 3013, "setb12", 0.055, 1.75, 70.0)]}
+
+
+def battery_set(name: str) -> list[tuple[str, int, str, float | None, float, float]]:
+    """The trials of a fresh set: (scenario, seed, subject, mu, height m, mass kg), cycling the scenarios (skating
+    only among the first ``SETS[name][2]``)."""
+    seed0, n, n_cycle = SETS[name]
+    rng = np.random.default_rng(seed0)
+    out = []
+    for i in range(n):
+        sc = SCENARIOS[i % len(SCENARIOS)] if i < n_cycle else SCENARIOS[1 + (i - n_cycle) % (len(SCENARIOS) - 1)]
+        height = round(float(rng.uniform(1.55, 1.95)), 2)
+        mass = round(float(rng.uniform(45.0, 110.0)), 1)
+        mu = round(float(rng.uniform(0.02, 0.10)), 3)
+        out.append((sc, seed0 + i, f"set{name.lower()}{i:02d}", None if sc == "walk" else mu, height, mass))
+    return out + list(EXTRA.get(name, ()))
+
+
 def _text(a):
     return np.array([x.decode() if isinstance(x, bytes) else str(x) for x in a])
 
@@ -63,12 +103,17 @@ def score(h5_path: Path, truth: dict, *, frame_s: float) -> list[dict]:
                 if len(fr) > 1:
                     rows += [(side[i], float(a), float(d)) for a, _, d in fr]
         t_end = truth["capture"]["n_frames"] / truth["capture"]["rate_hz"]
+    # after a fall the joints are only viscous and the body collapses into the harness (the truth file's failure
+    # note): its feet's contacts chatter (strikes and offs 0.01-30 ms apart, slip speeds up to 47 m/s), which is no
+    # gait; these slides are scored apart
+    fall_s = (truth.get("failure") or {}).get("time_s")
     out = []
     for s in truth["slips"]:
         if not s["in_capture"] or abs(s["distance_m"]) < 0.01 or s["onset_s"] > t_end - 0.05:
             continue
         cands = [r for r in rows if r[0] == s["side"] and abs(r[1] - s["onset_s"]) <= 0.2]
-        rec = {"scenario": truth["scenario"], "side": s["side"], "onset_s": s["onset_s"], "distance_m": s["distance_m"],
+        after = fall_s is not None and s["onset_s"] > fall_s
+        rec = {"scenario": truth["scenario"] + (" after fall" if after else ""), "side": s["side"], "onset_s": s["onset_s"], "distance_m": s["distance_m"],
                "found": False, "direction": False, "distance_ok": False, "onset_1": False, "onset_2": False,
                "distance_error_m": np.nan, "onset_error_s": np.nan}
         if cands:
@@ -87,11 +132,12 @@ def score(h5_path: Path, truth: dict, *, frame_s: float) -> list[dict]:
 
 def table(records: list[dict]) -> str:
     """The per-scenario and overall table."""
-    lines = ["scenario        truth>=1cm  found+dir  |d err|<=1cm  onset<=1fr  onset<=2fr  median|d err| mm",
-             "-" * 96]
-    groups = sorted({r["scenario"] for r in records}) + ["all"]
+    lines = ["scenario              truth>=1cm  found+dir  |d err|<=1cm  onset<=1fr  onset<=2fr  median|d err| mm",
+             "-" * 102]
+    groups = sorted({r["scenario"] for r in records}) + ["all", "all before a fall"]
     for sc in groups:
-        rs = [r for r in records if sc == "all" or r["scenario"] == sc]
+        rs = [r for r in records if sc == "all" or r["scenario"] == sc
+              or (sc == "all before a fall" and not r["scenario"].endswith("after fall"))]
         if not rs:
             continue
         n = len(rs)
@@ -101,7 +147,7 @@ def table(records: list[dict]) -> str:
 
         err = [abs(r["distance_error_m"]) * 1e3 for r in rs if r["found"] and r["direction"]]
         med = f"{np.median(err):.1f}" if err else "-"
-        lines.append(f"{sc:<15} {n:>10}  {pct('found'):>9}  {pct('distance_ok'):>12}  {pct('onset_1'):>10}  "
+        lines.append(f"{sc:<21} {n:>10}  {pct('found'):>9}  {pct('distance_ok'):>12}  {pct('onset_1'):>10}  "
                      f"{pct('onset_2'):>10}  {med:>8}")
     return "\n".join(lines)
 
@@ -113,19 +159,34 @@ def main(argv=None) -> int:
     ap.add_argument("--ingested", type=Path, default=None,
                     help="score the trials already simulated (raw/) and ingested (processed/) in this folder")
     ap.add_argument("--json", action="store_true", help="print the per-slide records as JSON too")
+    ap.add_argument("--set", choices=sorted(SETS), default=None,
+                    help="a fresh set of trials (subjects, friction drawn per trial) instead of --n")
+    ap.add_argument("--simulate-only", action="store_true", help="write the trials to WORK/raw, do not ingest")
+    ap.add_argument("--processed", default="processed", help="name of the processed folder in WORK")
     a = ap.parse_args(argv)
     exe = Path(sys.executable).parent / "slippipe"
     work = a.ingested or a.work or Path(tempfile.mkdtemp(prefix="slip_battery_"))
-    raw, out = work / "raw", work / "processed"
+    raw, out = work / "raw", work / a.processed
+    trials = battery_set(a.set) if a.set else [t + (None, None) for t in battery(a.n)]
     if a.ingested is None:
-        for sc, seed, subj, mu in battery(a.n):
+        for sc, seed, subj, mu, height, mass in trials:
+            refused = work / f"sub-{subj}.refused"
+            if any((raw / f"sub-{subj}").rglob("*_truth.json")) or refused.exists():
+                continue  # simulated (or refused) already: the same seed gives the same files
             cmd = [str(exe), "simulate", sc, "-o", str(raw), "--seed", str(seed), "--subject", subj]
             if mu is not None:
                 cmd += ["--mu", str(mu)]
+            if height is not None:
+                cmd += ["--height", str(height), "--mass", str(mass)]
             r = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
             if r.returncode:  # the simulator refuses options without a gait (e.g. no periodic orbit): say so, go on
-                print(f"{sc} seed {seed} mu {mu}: not simulated: {r.stderr.strip().splitlines()[-1][:200]}",
-                      file=sys.stderr)
+                why = (r.stderr.strip().splitlines() or [f"exit status {r.returncode}"])[-1][:200]
+                print(f"{sc} seed {seed} mu {mu} height {height} mass {mass}: not simulated: {why}", file=sys.stderr)
+                if a.set:
+                    refused.write_text(why + "\n")
+    if a.simulate_only:
+        return 0
+    if a.ingested is None:
         subprocess.run([str(exe), "ingest", str(raw), "-o", str(out), "--no-progress"], check=True,
                        stdout=subprocess.DEVNULL)
     records = []

@@ -58,6 +58,7 @@ from .eventscore import EventScore, match_events
 from .kinematic_events import detect_kinematic_events, refine_foot_strikes
 from .phases import PHASES, compute_phases, events_by_kind, other_side, stance_side
 from .sagittal import Q_NAMES, compute_sagittal, q_from_segment_angles
+from .slide_markers import onset_markers
 from .slips import (DEFAULT_CLASS_THRESHOLDS_M, Slide, SlipResult, check_class_thresholds,
                     detect_slides, detect_slips, slip_class, slip_coordinate)
 from ..trial import EVENT_KINDS, SIDES, Channel, Event, Group, Table, Trial
@@ -711,8 +712,12 @@ def _slips_and_slides(trial, feet: _Feet, sag, kinds, x_s, params: EventParams, 
                               stop_velocity_m_s=params.stop_velocity_m_s,
                               slip_velocity_m_s=params.slip_velocity_m_s, min_distance_m=params.min_distance_m)
     if params.two_way_slides:
+        om = onset_markers(trial, sag)
+        onset = None if om is None else {
+            s: (_minus_belt(h, time, feet.belt[s], feet.t_ref), _minus_belt(t, time, feet.belt[s], feet.t_ref), phi)
+            for s, (h, t, phi) in om.items()}
         slides, promoted = _two_way_slides(trial, time, sag, kinds, x_s, feet.heel_belt, feet.toe_belt,
-                                           feet.ankle_belt, direction, params, slips)
+                                           feet.ankle_belt, direction, params, slips, onset=onset)
         slips = sorted(slips + promoted, key=lambda m: (m.t_start, m.side))
     else:
         slides = [(None, True, m) for m in slips]
@@ -837,13 +842,16 @@ def _floor_height(sag) -> float:
     return 0.0 if -0.005 <= low <= 0.15 else low - FOOT_MARKER_HEIGHT_M
 
 
-def _two_way_slides(trial, time, sag, kinds, x_s, heel, toe, ankle, direction, params, slips):
+def _two_way_slides(trial, time, sag, kinds, x_s, heel, toe, ankle, direction, params, slips, onset=None):
     """The slides of both feet (:func:`detect_slides`), each with whether it is a model slip and which.
 
     A model slip is one of ``slips`` (:func:`detect_slips`), or a two-way slide forwards from the strike of at least
     ``min_distance_m`` both as slid (``distance_m``) and on x_s: the heel criterion of :func:`detect_slips` ends its
     window when the heel marker has risen 2 cm, which a foot rolling forwards on its circle while it slides (the
     simulated slip-fall) does before its contact point has slid 3 cm. Returns the rows and these added model slips.
+
+    ``onset``: per foot, the onset markers (:func:`slippipe.gait.slide_markers.onset_markers`, belt-relative) or
+    None.
 
     The slip coordinate is also taken over a contact under way when the recording starts (before
     the foot's first strike, when its first event is a foot off; ``phi0`` its first foot angle):
@@ -871,7 +879,8 @@ def _two_way_slides(trial, time, sag, kinds, x_s, heel, toe, ankle, direction, p
                               heel_lift_m=params.heel_lift_m, stop_velocity_m_s=params.stop_velocity_m_s,
                               slide_velocity_m_s=params.slide_velocity_m_s, join_gap_s=params.join_gap_s,
                               report_min_m=params.slide_report_min_m, toe_check=params.toe_check,
-                              class_thresholds_m=params.slip_classes_m)
+                              class_thresholds_m=params.slip_classes_m,
+                              onset_markers=None if onset is None else onset[s])
         model = [m for m in slips if m.side == s]
         used: set[int] = set()
         for sd in found:

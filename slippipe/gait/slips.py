@@ -483,6 +483,9 @@ def detect_slides(
     report_min_m: float = 0.005,
     toe_check: bool = True,
     onset_backup_frames: int = 3,
+    rest_velocity_m_s: float = 0.02,
+    onset_markers: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    reversal_rest_m: float = 0.001,
     signal: str = "contact",
     floor_y: float = 0.0,
     toe_bend_rad: float | None = 0.5,
@@ -505,11 +508,8 @@ def detect_slides(
     * a slide is reported when ``|x_s(end) - x_s(onset)| >= report_min_m``, with its class
       (:func:`slip_class`).
 
-    On real feet the circle is wrong once the heel has lifted: the foot pivots about the toes,
-    and ``x_s`` drifts backwards by 1-4 cm over a push-off without any slide (measured on the
-    public walks, docs/slips.md). So with ``toe_check`` a slide starting with the heel lifted
-    (``push-off``) counts only when the toe marker moved the same way over it: a toe slide
-    carries the toes with it, while a pivot over the toes moves the toe marker forwards.
+    With ``toe_check`` a slide starting with the heel lifted (``push-off``) counts only when the
+    toe marker moved the same way: a toe slide carries the toes, a pivot over them does not.
 
     Parameters
     ----------
@@ -553,19 +553,27 @@ def detect_slides(
         Floor height in the frame of ``heel`` and ``toe``, m.
     toe_bend_rad : float or None, default 0.5
         Frames where the foot is plantarflexed more than this from its flat angle (the median
-        foot angle with the heel down) are not analysed: in the forefoot rocker the foot bends
-        at the toes and is no longer one rigid body on the floor. On the public walks the
-        contact velocity shows 1-2 cm forward "slides" in the last 40-50 ms before every foot
-        off, all beyond 0.46 rad (docs/slips.md). None: no limit.
+        foot angle with the heel down) are not analysed: the forefoot rocker (docs/slips.md).
+        None: no limit.
     edge_frames : int, default 2
         A slide starting within this many frames of the recording's first frame, or ending
         within them of its last, is not reported (its onset or end is outside the data, and
         the marker filter rings there).
     onset_backup_frames : int, default 3
         The onset is backed up from the frame before the first moving frame along the decreasing
-        speed, by at most this many frames (to the speed's minimum or its change of sign); a
-        fragment that starts this close to the contact's first frame and moves the same way since
-        then starts at the contact's first frame (a slide from touchdown).
+        speed while it is above ``rest_velocity_m_s``, by at most this many frames; a fragment
+        that starts this close to the contact's first frame and moves the same way since then
+        starts at the contact's first frame (a slide from touchdown).
+    rest_velocity_m_s : float, default 0.02
+        Contact speed at or below which a frame before a fragment is at rest (the onset), m/s.
+    onset_markers : (heel, toe, phi) or None, default None
+        The same markers and foot angle filtered less (:func:`slippipe.gait.slide_markers.onset_markers`).
+        A fragment that reverses a motion the other way starts, on the filtered speed, at its
+        zero crossing, inside the stop; with these its onset is the last frame (at most 4
+        after it) at which their contact coordinate is within ``reversal_rest_m`` of its
+        turning point. None: the zero crossing.
+    reversal_rest_m : float, default 0.001
+        See ``onset_markers``, m (3 noise sigmas of the less filtered contact coordinate).
     class_thresholds_m : sequence of 3 float, default (0.01, 0.03, 0.10)
         See :func:`slip_class`.
 
@@ -578,7 +586,9 @@ def detect_slides(
                        side=side, heel_lift_m=heel_lift_m, stop_velocity_m_s=stop_velocity_m_s,
                        slide_velocity_m_s=slide_velocity_m_s, join_gap_s=join_gap_s, report_min_m=report_min_m,
                        toe_check=toe_check, onset_backup_frames=onset_backup_frames, signal=signal,
-                       floor_y=floor_y, edge_frames=edge_frames, class_thresholds_m=class_thresholds_m)
+                       floor_y=floor_y, edge_frames=edge_frames, class_thresholds_m=class_thresholds_m,
+                       rest_velocity_m_s=rest_velocity_m_s, onset_markers=onset_markers,
+                       reversal_rest_m=reversal_rest_m)
     if d.n < 3:
         return []
     if signal not in ("contact", "x_s"):
@@ -630,6 +640,11 @@ class _SlideSetup:
     floor_y: float
     edge_frames: int
     thresholds: tuple[float, float, float]
+    rest_velocity_m_s: float = 0.02
+    reversal_rest_m: float = 0.001
+    #: the onset markers (direction * heel x, direction * toe x, heel y, toe y, phi) and their contact coordinate
+    onset: tuple[np.ndarray, ...] | None = None
+    oc: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -653,13 +668,23 @@ class _SlideSetup:
             if a.ndim != 2 or a.shape[0] != n or a.shape[1] < 2:
                 raise ShapeError(f"{name} must be ({n}, 2 or 3), got {a.shape}")
         thresholds = check_class_thresholds(settings.pop("class_thresholds_m"))
+        om = settings.pop("onset_markers")
+        onset = None
+        if om is not None:
+            oh, ot, ophi = (np.asarray(x, dtype=float) for x in om)
+            for name, a in (("onset_markers heel", oh), ("onset_markers toe", ot)):
+                if a.ndim != 2 or a.shape[0] != n or a.shape[1] < 2:
+                    raise ShapeError(f"{name} must be ({n}, 2 or 3), got {a.shape}")
+            if ophi.shape != (n,):
+                raise ShapeError(f"onset_markers phi must be ({n},), got {ophi.shape}")
+            onset = (direction * oh[:, 0], direction * ot[:, 0], oh[:, 1], ot[:, 1], ophi)
         hx = direction * heel[:, 0]
         return cls(time=time, x=direction * x_s, hx=hx, tx=direction * toe[:, 0], hy=heel[:, 1], ty=toe[:, 1],
                    phi=phi, hv=np.gradient(hx, time) if n >= 2 else np.full(n, np.nan), v=np.full(n, np.nan),
                    c=np.full(n, np.nan), strikes=np.sort(np.asarray(strikes, dtype=float)),
                    o_str=np.sort(np.asarray(other_strikes, dtype=float)),
                    o_off=np.sort(np.asarray(other_offs, dtype=float)), direction=direction, thresholds=thresholds,
-                   **settings)
+                   onset=onset, oc=None if onset is None else np.full(n, np.nan), **settings)
 
     def strike_before(self, a: int) -> float:
         """The strike of the stance that frame ``a`` is in (the frame's time without one before it), s."""
@@ -688,25 +713,32 @@ def _slide_contacts(d: _SlideSetup, toe_bend_rad: float | None) -> list[tuple[in
     return contacts
 
 
+def _contact_coordinate(d: _SlideSetup, markers: tuple[np.ndarray, ...], seg: slice, down: np.ndarray) -> np.ndarray:
+    """The contact coordinate over ``seg`` from 0: the integral of ``v_C = v_M + phidot (y_M - y_floor)``
+    (rigid-body kinematics, any sole shape), M the heel while it is ``down``, else the toe marker."""
+    hx, tx, hy, ty, phi = markers
+    # increments from frame k-1 to k with the marker of frame k-1: dx_M + dphi (mean y_M - floor)
+    d0 = down[:-1]
+    dx = np.where(d0, np.diff(hx[seg]), np.diff(tx[seg]))
+    ym = np.where(d0, 0.5 * (hy[seg][1:] + hy[seg][:-1]), 0.5 * (ty[seg][1:] + ty[seg][:-1])) - d.floor_y
+    dc = dx + d.direction * np.diff(phi[seg]) * ym
+    dc = np.where(np.isfinite(dc), dc, 0.0)  # a marker gap: no motion counted over it
+    return np.concatenate(([0.0], np.cumsum(dc)))
+
+
 def _contact_signal(d: _SlideSetup, a: int, b: int, y_min: float) -> None:
-    """Fill ``d.c`` (the contact coordinate, from 0 at ``a``) and ``d.v`` (its velocity) over ``[a, b)``."""
+    """Fill ``d.c`` (the contact coordinate, from 0 at ``a``) and ``d.v`` (its velocity) over ``[a, b)``, and
+    ``d.oc`` from the onset markers (the heel or toe chosen as for ``d.c``)."""
     seg = slice(a, b)
+    with np.errstate(invalid="ignore"):
+        down = d.hy[seg] <= y_min + d.heel_lift_m
     if d.signal == "x_s":
         d.c[seg] = d.x[seg]
     else:
-        hx, tx, hy, ty = d.hx, d.tx, d.hy, d.ty
-        # the contact point's velocity from a foot marker M (rigid-body kinematics, any sole shape):
-        # v_C = v_M + phidot (y_M - y_floor); M the heel while it is down, else the toe marker
-        with np.errstate(invalid="ignore"):
-            down = hy[seg] <= y_min + d.heel_lift_m
-        # increments from frame k-1 to k with the marker of frame k-1: dx_M + dphi (mean y_M - floor)
-        d0 = down[:-1]
-        dx = np.where(d0, np.diff(hx[seg]), np.diff(tx[seg]))
-        ym = np.where(d0, 0.5 * (hy[seg][1:] + hy[seg][:-1]), 0.5 * (ty[seg][1:] + ty[seg][:-1])) - d.floor_y
-        dc = dx + d.direction * np.diff(d.phi[seg]) * ym
-        dc = np.where(np.isfinite(dc), dc, 0.0)  # a marker gap: no motion counted over it
-        d.c[seg] = np.concatenate(([0.0], np.cumsum(dc)))
+        d.c[seg] = _contact_coordinate(d, (d.hx, d.tx, d.hy, d.ty, d.phi), seg, down)
     d.v[seg] = np.gradient(d.c[seg], d.time[seg])
+    if d.oc is not None:
+        d.oc[seg] = _contact_coordinate(d, d.onset, seg, down)
 
 
 def _fragments(d: _SlideSetup, a: int, b: int) -> list[tuple[int, int, int]]:
@@ -724,14 +756,33 @@ def _fragments(d: _SlideSetup, a: int, b: int) -> list[tuple[int, int, int]]:
             # the last frame at rest before it: back from the first moving frame along the fall of the speed
             # to its minimum (the marker filter spreads a slow start over several frames below the rest speed)
             on = max(a, i0 - 1)
-            while on - 1 >= a and on > i0 - 1 - d.onset_backup_frames and 0.0 < sign * v[on - 1] < sign * v[on]:
+            while (on - 1 >= a and on > i0 - 1 - d.onset_backup_frames and sign * v[on] > d.rest_velocity_m_s
+                   and 0.0 < sign * v[on - 1] < sign * v[on]):
                 on -= 1
+            on = _after_reversal(d, a, on, i1, sign)
             if on - a <= d.onset_backup_frames and np.all(sign * v[a:on + 1] > 0.0):
                 on = a  # moving this way since the contact began: a slide from touchdown
             end = min(b - 1, i1)  # the first frame at rest after it
             frags.append((on, end, int(sign)))
     frags.sort()
     return frags
+
+
+def _after_reversal(d: _SlideSetup, a: int, on: int, i1: int, sign: float, max_frames: int = 4) -> int:
+    """The onset of a fragment that reverses a motion the other way (faster than the stop speed in the 3 frames
+    before ``on``): the last frame, at most ``max_frames`` after ``on`` and before ``i1``, at which the onset
+    markers' contact coordinate is within ``reversal_rest_m`` of its turning point (its extreme the other way
+    since 2 frames before ``on``). ``on`` itself without onset markers or a reversal."""
+    if d.oc is None or on <= a or not np.any(sign * d.v[max(a, on - 3):on] < -d.stop_velocity_m_s):
+        return on
+    oc = sign * d.oc
+    k = on
+    while k + 1 < min(i1, on + 1 + max_frames):
+        turn = np.nanmin(oc[max(a, on - 2):k + 2])
+        if not (oc[k + 1] - turn <= d.reversal_rest_m):
+            break
+        k += 1
+    return k
 
 
 def _join_fragments(d: _SlideSetup, frags: list[tuple[int, int, int]]) -> list[list[tuple[int, int, int]]]:
