@@ -260,9 +260,12 @@ def _gains(height_m: float) -> tuple:
     return _GAINS_175[0] / r, _GAINS_175[1] / math.sqrt(r)
 
 
-def _setup(ask: _Ask, name: str):
-    """Design, template, virtual constraints and simulated time (s) of the template ``name`` for this trial."""
-    design = _scaled_design(name, ask.height_m)
+def _setup(ask: _Ask, name: str, similar: bool = True):
+    """Design, template, virtual constraints and simulated time (s) of the template ``name`` for this trial
+    (``similar``: dynamically similar to the 1.75 m design, else its lengths with the speed scaled only)."""
+    design = _scaled_design(name, ask.height_m) if similar else _scaled_design(name, 1.75)
+    if not similar:
+        design = GaitDesign(**{**design.__dict__, "speed_m_s": design.speed_m_s * math.sqrt(ask.height_m / 1.75)})
     tp = design_template(ask.p, design, height_m=ask.height_m)
     if ask.scenario == "walk":
         if ask.duration_s is not None:  # the capture starts after about one step and ends 0.15 s before the end
@@ -286,16 +289,24 @@ def _find_controller(ask: _Ask):
     1.75 m on mu 0.1 recovers with the constant transfer, not with the firm one).
     """
     scenario, p, dt = ask.scenario, ask.p, ask.dt
-    candidates = [(scenario, LOAD_SIGMA_END), (scenario, 1.0)]
+    candidates = [(scenario, LOAD_SIGMA_END, True), (scenario, 1.0, True)]
     if scenario != "walk":
-        candidates += [("walk", LOAD_SIGMA_END), ("walk", 1.0)]
+        candidates += [("walk", LOAD_SIGMA_END, True), ("walk", 1.0, True)]
+    if scenario in ("slip-recovery", "slip-fall") and ask.height_m != 1.75:
+        # then the scenario's template with the 1.75 m proportions and gains (the speed scaled only): the recovery
+        # and the catch are marginal near the ends of the range (measured 2026-12-25: 1.95 m, 110 kg on mu 0.05
+        # recovers with it and fails with the lengths or the gains scaled, each alone or both; 1.55 m slip-falls
+        # on mu 0.05 and 0.1 reach the catch with it, not with the scaled template)
+        candidates += [(scenario, LOAD_SIGMA_END, False), (scenario, 1.0, False)]
     tried = []
     floor = Floor(mu=_DRY_MU)
-    gains = _gains(ask.height_m)
-    log = probe = None
-    for name, sigma_end in candidates:
+    log = probe = uncaught = None
+    for name, sigma_end, similar in candidates:
         tried.append({"template": name, "weight_transfer_force_scale_end": sigma_end})
-        design, tp, vc, duration = _setup(ask, name)
+        if not similar:
+            tried[-1]["dynamically_similar"] = False
+        gains = _gains(ask.height_m) if similar else _GAINS_175
+        design, tp, vc, duration = _setup(ask, name, similar)
         if scenario in ("slip-recovery", "slip-fall"):
             # a probe on the dry floor finds where the slip step lands, then the patch is put there; the
             # controller must walk the whole trial on the dry floor (a template that does not for this subject is
@@ -313,13 +324,23 @@ def _find_controller(ask: _Ask):
                 tried[-1]["result"] = f"the recovery fails ({log.message})"
                 continue
             tried[-1]["result"] = "recovered" if log.outcome == "completed" else f"fall ({log.message})"
+            if scenario == "slip-fall" and log.outcome == "fall" and not _caught(log, p):
+                # the collapse of this controller's fall ends outside the harness catch (the feet leave the floor
+                # first, or the model leaves its range): the next controller that walks the dry floor is tried
+                uncaught = uncaught or (design, tp, floor, log, probe, name, sigma_end, similar)
+                continue
             break
         log = _simulate_cached(p, vc, tp, floor, duration, dt, design, sigma_end, gains)
         if log.outcome == "completed":
             break
     else:
-        _refuse_without_controller(ask, log, probe, tried)
+        if uncaught is None:
+            _refuse_without_controller(ask, log, probe, tried)
+        # no controller's fall reaches the catch: the first one is refused by _check_outcome with its reason
+        design, tp, floor, log, probe, name, sigma_end, similar = uncaught
     controller = {"template": name, "weight_transfer_force_scale_end": sigma_end, "tried": tried}
+    if not similar:
+        controller["dynamically_similar"] = False
     return design, tp, floor, log, controller, probe
 
 
@@ -379,7 +400,7 @@ def _check_outcome(ask: _Ask, log: HybridLog, probe: HybridLog | None = None) ->
     if scenario == "slip-fall" and "the recording ends" in log.message and "harness catch" in log.message:
         # the catch ended by a jam of a sliding foot: kept when the rope has already carried a fall's catch
         peak_bw = float(np.max(log.harness)) / (p.total_mass * p.gravity)
-        if peak_bw > CATCH_MIN_BW:
+        if _caught(log, p):
             return
         raise SimulationError(f"slip-fall: not generated for {height_m} m, {mass_kg} kg, mu {mu_slip}: the catch ends "
                               f"before the rope carries {CATCH_MIN_BW:g} body weights (peak {peak_bw:.2f}; "
@@ -387,6 +408,18 @@ def _check_outcome(ask: _Ask, log: HybridLog, probe: HybridLog | None = None) ->
     if scenario == "slip-fall" and not any(k in log.message for k in caught):
         raise SimulationError(f"slip-fall: not generated for {height_m} m, {mass_kg} kg, mu {mu_slip}: the collapse "
                               f"into the harness leaves the model's valid range ({log.message})")
+
+
+def _caught(log: HybridLog, p: BipedParams) -> bool:
+    """The fall's collapse reached the harness catch and the recording shows it: the rope became taut and then held
+    the body for HARNESS_HOLD_S, the body hung in it, or a jammed foot ended it after the rope had carried more than
+    CATCH_MIN_BW."""
+    if not any(e["kind"] == "harness_catch" for e in log.events):
+        return False
+    if any(k in log.message for k in ("harness holds the body", "hangs in the harness")):
+        return True
+    return ("the recording ends" in log.message
+            and float(np.max(log.harness)) > CATCH_MIN_BW * p.total_mass * p.gravity)
 
 
 _CACHE: dict = {}
