@@ -116,9 +116,12 @@ def trial_data_from_context(ctx: StageContext, *, hat: str = "auto"):
     iv = ph["intervals"]
     intervals = tuple(zip(np.asarray(iv.columns["phase"]).astype(str), np.asarray(iv.columns["t_start"], float),
                           np.asarray(iv.columns["t_end"], float)))
-    slips = []
+    slips, slides = [], []
     sl = ctx.optional("slips")
     if sl is not None and hasattr(sl, "columns") and sl.n_rows:
+        slides = [{"side": str(sl.columns["side"][i]), "t_start": float(sl.columns["t_start"][i]),
+                   "t_end": float(sl.columns["t_end"][i]), "distance_m": float(sl.columns["distance_xs"][i])}
+                  for i in range(sl.n_rows)]
         # /slips lists every slide; the model's slips (S3/S4) are the rows with model_phase
         model = (np.asarray(sl.columns["model_phase"], dtype=bool) if "model_phase" in sl.columns
                  else np.ones(sl.n_rows, dtype=bool))
@@ -155,9 +158,27 @@ def trial_data_from_context(ctx: StageContext, *, hat: str = "auto"):
           if "segment_angles" in kin else None)
     com = marker_com(points, rot, sa, time.size) if points else None
     data = TrialData(trial_id=str(ctx.root.get("trial_id", "trial")), time=time, q=q, stance=stance,
-                     intervals=intervals, grf=grf, grf_shoe=grf_shoe, slips=tuple(slips), x_s=x_s, com=com)
+                     intervals=intervals, grf=grf, grf_shoe=grf_shoe, slips=tuple(slips), x_s=x_s, com=com,
+                     harness=_harness(ctx), slides=tuple(slides))
     inputs = {"points": points, "foot_fits": foot_fits}
     return data, inputs
+
+
+def _harness(ctx: StageContext):
+    """The harness load cell ``(time, force)`` of the raw analog data (s, N), or None (none, or not in N)."""
+    from ..gait.outcome import find_harness_channel
+
+    if not ctx.has("raw"):
+        return None
+    analog = ctx.trial.analog
+    if analog is None:
+        return None
+    labels = list(analog.attrs.get("labels", ()))
+    units = list(analog.attrs.get("units", ()))
+    i = find_harness_channel(labels)
+    if i is None or (i < len(units) and units[i] not in ("N", "n", "")):
+        return None
+    return np.asarray(analog.time, dtype=float), np.asarray(analog.channels["data"].data, dtype=float)[:, i]
 
 
 def subject_mass_height(ctx: StageContext, mass_kg: float | None, height_m: float | None):

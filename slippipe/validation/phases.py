@@ -23,6 +23,7 @@ from slippipe.model import fast as _k  # unchecked fast path (slippipe.model.fas
 from slippipe.validation.subject import SubjectModel
 
 from slippipe.validation.ds_forces import measured_contact_forces
+from slippipe.validation.ds_start import DS_START_FRAMES, momentum_line_start, sliding_foot  # noqa: F401 (re-exported)
 
 __all__ = ["TrialData", "ValidateOptions", "inverse_dynamics_grf", "build_phases", "surface_velocity",
            "touchdown_end_point", "MIN_PHASE_SAMPLES", "FN_LIMIT_BW", "FN_PEAK_RATIO_MAX", "RCOF_FN_MIN_BW"]
@@ -70,6 +71,13 @@ class TrialData:
     grf_shoe : dict of str to (time, fx, fn), optional
         Per side, the in-shoe sensors' sagittal force on the foot (N), as ``grf``: with the plates it
         pins the double-stance law (:func:`measured_contact_forces`); the force metrics use the plates.
+    harness : (time, force), optional
+        The harness load cell (s, N; the C3D analog channel the outcome stage reads): from the first time it
+        carries load the recorded body is held by a force the model does not have
+        (:func:`slippipe.validation.falls.harness_catch_time`).
+    slides : sequence of dict, optional
+        Every slide of ``/slips`` (``side``, ``t_start``, ``t_end``, ``distance_m``), also those below the
+        model-slip threshold: a double stance with one is not pinned by the measured forces (:func:`sliding_foot`).
     """
 
     trial_id: str
@@ -82,6 +90,8 @@ class TrialData:
     x_s: dict = field(default_factory=dict)
     com: np.ndarray | None = None
     grf_shoe: dict = field(default_factory=dict)
+    harness: tuple | None = None
+    slides: tuple = ()
 
 
 @dataclass(frozen=True)
@@ -158,6 +168,13 @@ class ValidateOptions:
         ``m g (1 - s)``. What each phase used is in ``/model/phases`` (``force_source``).
     ds_force_weight : float
         rad/s^2 of output acceleration per body weight of force error in the pinned law.
+    ds_start : {"momentum-line", "gradient"}
+        The rates an S2 starts from (``start="recorded"``). ``"gradient"``: the one-sided second-order
+        difference at the strike frame (the rates of every other phase). ``"momentum-line"`` (default):
+        the same joint rates, with the q1 rate set so that ``xi2`` is the momentum of a straight line
+        through the phase's first :data:`DS_START_FRAMES` frames (:func:`momentum_line_start`): the
+        ingest's low-pass filter blurs the strike's velocity jump over those frames, and the line's
+        momentum is 2-4 times nearer the truth's (docs/validate.md, "The double stance's start state").
     """
 
     order: int = 12
@@ -178,6 +195,7 @@ class ValidateOptions:
     start: str = "recorded"
     ds_forces: str = "measured"
     ds_force_weight: float = 100.0
+    ds_start: str = "momentum-line"
 
     def to_attrs(self) -> dict:
         return {k: (v if not isinstance(v, tuple) else list(v)) for k, v in self.__dict__.items()}
@@ -644,6 +662,8 @@ def build_phases(data: TrialData, subject: SubjectModel, options: ValidateOption
                 qd0[:7] = surface_velocity(vc0, q0, qd0, p)
             else:  # S3: q1 and x_s unactuated; thetadot kept (with tie_start the start is the measured state)
                 qd0[:7] = vc0.manifold_velocity(vc0.theta_plus, float(DEFAULT_C @ qd[0]))
+        if ph.kind == "S2" and options.ds_start == "momentum-line":
+            qd0[:7] = momentum_line_start(data.time[ph.idx], data.q[ph.idx], qd0[:7], p)
         if ph.kind in ("S3", "S4") and ph.side in data.x_s:
             xs = np.asarray(data.x_s[ph.side], dtype=float)
             d = np.gradient(xs, data.time)
@@ -654,6 +674,10 @@ def build_phases(data: TrialData, subject: SubjectModel, options: ValidateOption
         ph.mu_source = mu_src if ph.kind in ("S3", "S4") else ""
         gamma_of = {id(c[1]): c[0] for c in cands}
         table, ph.force_source = (measured_contact_forces(ph, data) if ph.kind in DS_KINDS else (None, ""))
+        slide = sliding_foot(ph, data) if ph.kind == "S2" else ""
+        if table is not None and slide:
+            table, ph.force_source = None, (f"assumed: {slide}; the sticking law is not pinned by a sliding foot's "
+                                            "force (the squeeze from the torque weights, the trailing load capped)")
         if options.ds_forces != "measured" and table is not None:
             table, ph.force_source = None, ("assumed (--ds-forces off): the squeeze between the feet from the torque "
                                             "weights, the trailing load capped by m g (1 - s)")

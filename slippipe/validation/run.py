@@ -23,6 +23,7 @@ from slippipe.validation.metrics import (N_NORMALIZED, force_metrics, q_metrics,
 from slippipe.validation.subject import SubjectModel
 from slippipe.validation.compare import _NO_PEAK, _frame_average, phase_force_peaks, slip_distance_series
 from slippipe.validation.ds_forces import _NO_XI2, ds_momentum_balance
+from slippipe.validation.falls import CAUGHT, FELL, NOT_FAILED, harness_catch_time, judge_falls
 from slippipe.validation.phases import (FN_LIMIT_BW, FN_PEAK_RATIO_MAX, MIN_PHASE_SAMPLES, RCOF_FN_MIN_BW, TrialData,
                                         ValidateOptions, _derivatives, _outputs, build_phases, inverse_dynamics_grf,
                                         surface_velocity, touchdown_end_point)
@@ -66,6 +67,8 @@ def _check_options(options: ValidateOptions) -> None:
         raise ParameterError(f"ds_forces: expected 'measured' or 'off', got {options.ds_forces!r}")
     if not (math.isfinite(float(options.ds_force_weight)) and float(options.ds_force_weight) > 0):
         raise ParameterError(f"ds_force_weight: must be > 0, got {options.ds_force_weight!r}")
+    if options.ds_start not in ("momentum-line", "gradient"):
+        raise ParameterError(f"ds_start: expected 'momentum-line' or 'gradient', got {options.ds_start!r}")
     if options.ds_law not in ("weighted", "r_u", "qp"):
         raise ParameterError(f"ds_law: expected 'weighted', 'r_u' or 'qp', got {options.ds_law!r}")
     if options.gamma != "auto":
@@ -97,6 +100,10 @@ def _step_simulate(state) -> None:
     sims = []
     for chain in chains:
         sims.append(simulate_hybrid(chain, p, options=hopts))
+    # a model fall (|q1| guard) where the recording falls too is the model agreeing with it, not a failure
+    # (and a failure after the harness caught the recorded body: the model has no harness)
+    state.t_catch = harness_catch_time(data.harness, weight)
+    state.fall_notes = judge_falls(sims, data.time, np.asarray(data.q, dtype=float)[:, 0], t_catch=state.t_catch)
     state.chains, state.deriv, state.fits, state.p = chains, deriv, fits, p
     state.phases, state.problems, state.r_src, state.r_u = phases, problems, r_src, r_u
     state.sims, state.w_u, state.weight = sims, w_u, weight
@@ -159,6 +166,8 @@ def _step_predicted_series(state) -> None:
             seg += 1
         dur_sim = max(rec.t_end - rec.t_start, 1e-12)
         frac = 1.0 if rec.status == "ok" else rec.completed_fraction
+        if rec.status in (FELL, CAUGHT):  # the model's clock is the recording's up to the fall (both start together)
+            frac = dur_sim / max(rec.t_end_recorded - rec.t_start_recorded, 1e-12)
         t_rec[m] = rec.t_start_recorded + (predicted["time"][m] - rec.t_start) / dur_sim * frac * (
             rec.t_end_recorded - rec.t_start_recorded)
         segment[m] = seg
@@ -468,7 +477,10 @@ def _step_momentum_balance(state) -> None:
     balance = {}
     for ph in phases:
         rows = phase_rows.get(ph.name)
-        if ph.kind in DS_KINDS and rows is not None and rows.size >= 2 and records[ph.name].status == "ok":
+        # not across the harness catch: the recorded exit is then held by a force the model does not have
+        caught = ph.t0 < state.t_catch < ph.t1
+        if ph.kind in DS_KINDS and rows is not None and rows.size >= 2 and records[ph.name].status == "ok" \
+                and not caught:
             balance[ph.name] = ds_momentum_balance(ph, data, deriv[ph.name][0], t_rec[rows], predicted["q"][rows],
                                                    predicted["qdot"][rows], p)
     state.balance, state.by_phase = balance, by_phase
@@ -513,10 +525,12 @@ def _step_metrics(state) -> Validation:
     sims, slip_err, slip_rows, subject = state.sims, state.slip_err, state.slip_rows, state.subject
     table, w_u = state.table, state.w_u
     ss = [r for r in table if r["kind"] in SS_KINDS]
-    completed = min((r["completed_fraction"] for r in table), default=float("nan"))
+    completed = min((r["completed_fraction"] for r in table if r["status"] != CAUGHT or
+                     np.isfinite(r["completed_fraction"])), default=float("nan"))
     ss_ok = float(np.mean([r["completed_fraction"] >= 0.9 for r in ss])) if ss else float("nan")
     dr = [r["duration_ratio"] for r in ss if np.isfinite(r["duration_ratio"])]
-    failures = [f for sim in sims for f in sim.failures]
+    failures = [f"{r.name} at t = {r.failure_time:.3f} s: {r.failure}" for sim in sims for r in sim.phases
+                if r.status not in NOT_FAILED]
     metrics = {
         "q_rmse_deg": qm["q_rmse_deg"], "q_r": qm["q_r"], "q_nrmse": qm["q_nrmse"],
         "q_peak_timing_pct": qm["q_peak_timing_pct"], "q_mean_rmse_deg": qm["q_mean_rmse_deg"],
@@ -533,6 +547,8 @@ def _step_metrics(state) -> Validation:
         "slip_distance_error_m": float(np.mean(slip_err)) if slip_err else float("nan"),
         "slips": {"slips": slip_rows},
         "status": "ok" if not failures else "failed", "failure": "; ".join(failures),
+        "falls": "; ".join(state.fall_notes), "n_phases_fell": sum(r["status"] == FELL for r in table),
+        "n_phases_caught": sum(r["status"] == CAUGHT for r in table), "harness_catch_time": state.t_catch,
         "n_phases": len(table), "r_u": list(map(float, r_u)), "r_u_source": r_src,
         "ds_torque_weights": list(map(float, w_u)),
         "q_fit_rmse_deg": float(np.degrees(np.mean([np.mean(c["rmse_rad"]) for c in constraints.values()]))),
