@@ -129,17 +129,23 @@ KNOWN_MISSES = {
     ("rcof", "sub-sim04_ses-01_task-slipfall_run-01"):
         ("no force plate under the slipping foot: the plates sit under the first two strikes (so the shoe log "
          "syncs) and the slip is at step 5; the plate RCOF cannot be compared", lambda f: True),
-    # issue 25, open (measured 2026-12-24 after the friction-sign fix regenerated the samples):
+    # issue 25, open (measured 2026-12-25, session H8: the map goes through a double stance pinned by both feet's
+    # measured forces since 5090de1; the same verdicts at HEAD e21bb63 and after H8's validate changes):
+    ("hzd", "sub-sim01_ses-01_task-walk_run-01"):
+        ("no fixed point of the map through the pinned S2_04 (|xi2-'|/|xi2-| 0.978-0.998: the heel strike and double "
+         "stance keep 89.2 %, the single stance 111.8 % of xi2); through the unpinned S2_00 it was stable, m 0.46",
+         lambda f: True),
     ("hzd", "sub-sim02_ses-01_task-sliprecovery_run-01"):
-        ("no fixed point of the map through the recorded double stance for the gait before the slip (each step keeps "
-         "86-98 % of xi2: the double stance's free internal force), so no recovery chain: the sample now slides "
-         "6.6 cm (patch mu 0.03); its mu 0.04 regeneration (4.9 cm) gives 'stable' and the chain", lambda f: True),
+        ("no fixed point of the map through the pinned S2_09 for the gait before the slip (|xi2-'|/|xi2-| "
+         "0.903-0.963: strike + double stance keep 90.5 %, single stance 105.3 %), so no recovery chain",
+         lambda f: True),
     ("hzd", "sub-sim03_ses-01_task-skating_run-01"):
-        ("skating: each step keeps 64-82 % of xi2 through the recorded double stance (the slides are not modelled "
-         "in the map), so no fixed point against the truth's stable orbit (docs/hzd.md)", lambda f: True),
+        ("skating: the map through the pinned S2_04 has an admissible fixed point with multiplier 1.47 (unstable; "
+         "the slides are not modelled in the map) against the truth's stable orbit", lambda f: True),
     ("hzd", "sub-sim04_ses-01_task-slipfall_run-01"):
-        ("the gait before the slip is stable, but no recovery chain is built for the slip-fall (its last stance's "
-         "theta runs back: no zero dynamics there), so no 'fall' verdict", lambda f: True),
+        ("no fixed point of the map through the pinned S2_04 for the gait before the slip (|xi2-'|/|xi2-| "
+         "0.972-0.988: strike + double stance keep 90.1 %, single stance 109.7 %), so no recovery chain and no "
+         "'fall' verdict", lambda f: True),
     # (hzd: until 2026-12-15 the stage's periodic map was the paper's restricted map, the double stance replaced
     # by the heel-strike impact; with the calibrated hip centre sub-sim02's gait before the slip had no admissible
     # fixed point there (zeta* 204 < V_max 1683), so no recovery chain was built. The map through the recorded

@@ -120,12 +120,13 @@ def table(rows) -> str:
     comp = [r["completed_fraction"] for r in rows if np.isfinite(r["completed_fraction"])]
     s4 = [d for r in rows for d in r["s4"]]
     s4_ok = sum(d["status"] == "ok" for d in s4)
+    s4_with = sum(d["status"] in ("fell", "caught") for d in s4)  # ended with the recording: a fall or the catch
     gave = sum(r["hzd_recovery"] in ("success", "failure") for r in rows)
     right = sum(r["hzd_recovery"] == TRUTH_TO_HZD.get(r["truth"], "?") for r in rows)
     lines = [f"trials: {n}", f"validate ok: {ok}/{n} ({100 * ok / max(n, 1):.0f} %)",
              f"completion (min over phases): median {np.median(comp) if comp else float('nan'):.2f}, "
              f"min {min(comp) if comp else float('nan'):.2f}",
-             f"S4 phases ok: {s4_ok}/{len(s4)}",
+             f"S4 phases ok: {s4_ok}/{len(s4)}" + (f" (+ {s4_with} fell or caught with the recording)" if s4_with else ""),
              f"HZD recovery verdict given: {gave}/{n} ({100 * gave / max(n, 1):.0f} %); truth's verdict: {right}/{n} "
              f"({100 * right / max(n, 1):.0f} %)", ""]
     truths = sorted({r["truth"] for r in rows})
@@ -181,7 +182,11 @@ def run_battery(out: Path, plan, *, reuse: bool = False, validate_args=(), log=N
         _run(SLIPPIPE + ["ingest", raw, "-o", proc], log)
     _run((validate_cmd or SLIPPIPE) + ["validate", proc, "--force", "--no-progress", *validate_args], log, cwd=out)
     rows = []
-    for subject, _, _, _ in plan:
+    subjects = [subject for subject, _, _, _ in plan]
+    if reuse and not any((proc / f"sub-{s}").exists() for s in subjects):
+        # --reuse without the plan the trials were made with: every trial already in OUT
+        subjects = sorted(d.name[4:] for d in proc.glob("sub-*") if d.is_dir())
+    for subject in subjects:
         for h5 in sorted(proc.glob(f"sub-{subject}/**/*_desc-slippipe_trial.h5")):
             truth = next(iter(sorted(raw.glob(f"sub-{subject}/**/*{h5.name.split('_desc-')[0]}*_truth.json"))), None)
             if truth is None:
@@ -199,7 +204,8 @@ def main(argv=None) -> int:
     ap.add_argument("--heights", default="", help="cycled body heights, m (comma-separated; default the simulator's)")
     ap.add_argument("--masses", default="", help="cycled body masses, kg")
     ap.add_argument("--mu", default="", help="cycled friction coefficients of the slippery floor")
-    ap.add_argument("--reuse", action="store_true", help="validate the trials already in OUT without generating")
+    ap.add_argument("--reuse", action="store_true", help="validate the trials already in OUT without generating "
+                    "(the table: the plan's trials, or every trial in OUT when none of the plan's is there)")
     ap.add_argument("--validate-args", default="", help="extra options of slippipe validate (one string)")
     ap.add_argument("--validate-cmd", default="", help="command that runs slippipe for the validate step (e.g. an "
                     "older tree: 'env PYTHONPATH=/tmp/base .venv/bin/python -m slippipe.cli'); default this tree's")
