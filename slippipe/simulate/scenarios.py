@@ -286,7 +286,10 @@ def _find_controller(ask: _Ask):
     not complete); then the gentler, constant transfer, and for the slips the walk's template. A slip-fall takes
     the first controller that walks the dry floor, whatever the slip does; a slip-recovery (a recovered slip asked
     for) goes on to the next controller that walks the dry floor when the recovery fails (measured 2026-12-24:
-    1.75 m on mu 0.1 recovers with the constant transfer, not with the firm one).
+    1.75 m on mu 0.1 recovers with the constant transfer, not with the firm one), and a slip-fall when its
+    collapse misses the harness catch (:func:`_caught`). The templates and gains are dynamically similar to the
+    1.75 m ones (:func:`_scaled_design`, :func:`_gains`); away from 1.75 m the slips then try the scenario's
+    template with the 1.75 m proportions and gains (the speed scaled only; ``dynamically_similar: false``).
     """
     scenario, p, dt = ask.scenario, ask.p, ask.dt
     candidates = [(scenario, LOAD_SIGMA_END, True), (scenario, 1.0, True)]
