@@ -13,7 +13,7 @@ foot, and :func:`correct_belts` removes each when the data show it:
    samples are quiet (SD below 5 N); a belt never is, so its level (-20 and +34 N on
    vanderzee_p10_trial3) and its moment stay in the COP (``M0 / F``: 5 cm at 100 N for 5 N*m). After
    the filter, the mean force and moment over the belt's unloaded samples (its swing phases, below
-   :func:`slippipe.gait.contacts.belt_threshold_n`, 50 ms away from a loaded sample) are removed.
+   :func:`belt_threshold_n`, 50 ms away from a loaded sample) are removed.
 3. **Sensor position.** The COP comes from the moments about the sensor origin, which
    FORCE_PLATFORM:ORIGIN places relative to the belt surface. An ORIGIN that is missing (all zero on
    vanderzee) or wrong puts the COP at a constant horizontal offset (its x, y) and at a height below
@@ -41,6 +41,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..trial import ForcePlate, Trial
+from .footline import foot_points as _foot_points
+from .footline import segment_distance as _segment_distance
 
 __all__ = ["BeltCorrection", "cop_on_surface", "correct_belts", "estimate_cop_offset", "filter_belt"]
 
@@ -133,11 +135,42 @@ def cop_on_surface(force: np.ndarray, moment: np.ndarray, centre: np.ndarray, *,
     return cop
 
 
+#: Largest unloaded level (N) and noise SD (N) of a belt that :func:`belt_threshold_n` corrects for.
+BELT_MAX_OFFSET_N, BELT_MAX_NOISE_N = 50.0, 20.0
+
+
+def belt_threshold_n(fy: np.ndarray, threshold_n: float) -> float:
+    """Contact threshold of a treadmill belt: `threshold_n` above its unloaded level, and above its noise.
+
+    A belt is unloaded while its foot swings (35-40 % of a walk), so the lowest 15 % of its vertical
+    force samples are unloaded ones, the lower tail of the unloaded cluster: starting from their median
+    and MAD, the cluster is the samples within ``max(4 s, threshold_n)`` of the level, three times, and
+    its median is the belt's unloaded level b and 1.4826 x its MAD the noise SD s. The threshold is
+    ``b + max(threshold_n, 5 s)``. The public split-belt walk (vanderzee_p10_trial3, 12-bit analog,
+    baseline not removed) has levels near -20 and +34 N: with 20 N above zero its right belt counted
+    one 60 s contact. A level beyond
+    ``BELT_MAX_OFFSET_N`` or noise beyond ``BELT_MAX_NOISE_N`` (a belt never unloaded) leaves
+    `threshold_n`.
+    """
+    f = fy[np.isfinite(fy)]
+    if f.size < 10:
+        return threshold_n
+    low = f[f <= np.percentile(f, 15)]
+    b = float(np.median(low))
+    sd = 1.4826 * float(np.median(np.abs(low - b)))
+    for _ in range(3):   # the lowest 15 % are the unloaded cluster's lower tail: re-centre on the whole cluster
+        cluster = f[np.abs(f - b) <= max(4.0 * sd, threshold_n)]
+        b = float(np.median(cluster))
+        sd = 1.4826 * float(np.median(np.abs(cluster - b)))
+    if not (abs(b) <= BELT_MAX_OFFSET_N and sd <= BELT_MAX_NOISE_N):
+        return threshold_n
+    return b + max(threshold_n, 5.0 * sd)
+
+
 def filter_belt(plate: ForcePlate, rate_hz: float, threshold_n: float,
                 cutoff_hz: float = BELT_CUTOFF_HZ) -> tuple[ForcePlate, np.ndarray, np.ndarray, int]:
     """The belt low-passed, its unloaded level removed and its COP recomputed; (plate, level N, level N*m, n)."""
     from ..methods.filtering import lowpass
-    from .contacts import belt_threshold_n
 
     force = np.asarray(plate.force, dtype=float)
     moment = np.asarray(plate.moment, dtype=float)
@@ -166,7 +199,6 @@ def _fit(cop_xz, f, heel, toe, depth: bool = True):
     """(x offset, z offset, depth) minimising the robust COP-to-segment distance; depth 0 when not fitted."""
     from scipy.optimize import least_squares
 
-    from .contacts import _segment_distance
 
     b = OFFSET_BOUND_M
     if depth:
@@ -215,7 +247,6 @@ def estimate_cop_offset(cop_xz: np.ndarray, force: np.ndarray, heel_xz: np.ndarr
         odd and on the even stances agree within :data:`MAX_HALF_DIFFERENCE_M`, no component sits at
         its bound and the RMS distance falls.
     """
-    from .contacts import _segment_distance
 
     ok = np.all(np.isfinite(np.column_stack([cop_xz, force, heel_xz, toe_xz])), axis=1) & (force[:, 1] > 0)
     cop_xz, force, heel_xz, toe_xz, stance = cop_xz[ok], force[ok], heel_xz[ok], toe_xz[ok], stance[ok]
@@ -272,7 +303,6 @@ def correct_belts(trial: Trial, belts: Sequence[str], stances: Callable, *, thre
         A copy with the corrected belt plates (the same object when there is no belt).
     corrections : dict of str to BeltCorrection
     """
-    from .contacts import _foot_points
 
     names = set(belts)
     if not names or trial.analog is None:

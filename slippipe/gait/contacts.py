@@ -13,7 +13,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ShapeError
-from .markersets import KEYS_FEET, MarkerSet, resolve_markers
+from .belts import BELT_MAX_NOISE_N, BELT_MAX_OFFSET_N, belt_threshold_n, correct_belts  # noqa: F401 - re-exported
+from .footline import foot_points as _foot_points
+from .footline import segment_distance as _segment_distance
+from .markersets import MarkerSet
 from .treadmill import treadmill_plates
 from ..trial import SIDES, Trial
 
@@ -171,21 +174,6 @@ def _polygon_signed_distance(corners_xz: np.ndarray, pts_xz: np.ndarray) -> np.n
     return d
 
 
-def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance of points ``p`` (n, 2) to segments ``a``-``b`` (n, 2), NaN-propagating."""
-    ab = b - a
-    with np.errstate(invalid="ignore", divide="ignore"):
-        t = np.clip(np.sum((p - a) * ab, axis=1) / np.sum(ab * ab, axis=1), 0.0, 1.0)
-    proj = a + t[:, None] * ab
-    return np.hypot(*(p - proj).T)
-
-
-def _foot_points(trial: Trial, markers) -> dict[str, dict[str, np.ndarray]]:
-    xyz = trial.points.channels["xyz"].data
-    res = resolve_markers(trial.marker_labels, markers, keys=KEYS_FEET, xyz=xyz, trial_id=trial.trial_id)
-    return {s: {"heel": res.position(xyz, f"{s}.heel"), "toe": res.position(xyz, f"{s}.toe")} for s in SIDES}
-
-
 def _speed_xz(pos: np.ndarray, time: np.ndarray) -> np.ndarray:
     if pos.shape[0] < 2:
         return np.zeros(pos.shape[0])
@@ -337,7 +325,6 @@ def belt_corrected_trial(trial: Trial, *, belts: "Sequence[str] | None" = None, 
     corrections : dict of str to BeltCorrection
         Per belt plate.
     """
-    from .belts import correct_belts
 
     belts = list(treadmill_plates(trial.forceplates) if belts is None else belts) if trial.forceplates else []
     if not belts or trial.analog is None:
@@ -409,38 +396,6 @@ class _FootContext:
     n_an: int           # analog samples
     speeds: dict        # side -> marker -> horizontal speed, m/s
     lowest: dict        # side -> marker -> lowest height, m
-
-
-#: Largest unloaded level (N) and noise SD (N) of a belt that :func:`belt_threshold_n` corrects for.
-BELT_MAX_OFFSET_N, BELT_MAX_NOISE_N = 50.0, 20.0
-
-
-def belt_threshold_n(fy: np.ndarray, threshold_n: float) -> float:
-    """Contact threshold of a treadmill belt: `threshold_n` above its unloaded level, and above its noise.
-
-    A belt is unloaded while its foot swings (35-40 % of a walk), so the lowest 15 % of its vertical
-    force samples are unloaded ones, the lower tail of the unloaded cluster: starting from their median
-    and MAD, the cluster is the samples within ``max(4 s, threshold_n)`` of the level, three times, and
-    its median is the belt's unloaded level b and 1.4826 x its MAD the noise SD s. The threshold is
-    ``b + max(threshold_n, 5 s)``. The public split-belt walk (vanderzee_p10_trial3, 12-bit analog,
-    baseline not removed) has levels near -20 and +34 N: with 20 N above zero its right belt counted
-    one 60 s contact. A level beyond
-    ``BELT_MAX_OFFSET_N`` or noise beyond ``BELT_MAX_NOISE_N`` (a belt never unloaded) leaves
-    `threshold_n`.
-    """
-    f = fy[np.isfinite(fy)]
-    if f.size < 10:
-        return threshold_n
-    low = f[f <= np.percentile(f, 15)]
-    b = float(np.median(low))
-    sd = 1.4826 * float(np.median(np.abs(low - b)))
-    for _ in range(3):   # the lowest 15 % are the unloaded cluster's lower tail: re-centre on the whole cluster
-        cluster = f[np.abs(f - b) <= max(4.0 * sd, threshold_n)]
-        b = float(np.median(cluster))
-        sd = 1.4826 * float(np.median(np.abs(cluster - b)))
-    if not (abs(b) <= BELT_MAX_OFFSET_N and sd <= BELT_MAX_NOISE_N):
-        return threshold_n
-    return b + max(threshold_n, 5.0 * sd)
 
 
 def _contact_tests(ctx: _FootContext, plate, fy, atime, i_on, i_off, k, *, belt: bool, cop_tolerance_m, other_foot_m,

@@ -1,17 +1,13 @@
-"""The floor, contact-point and hip geometry and the safety harness of the hybrid simulation."""
+"""The contact mode, the floor, contact-point and hip geometry and the safety harness of the hybrid simulation."""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..model import A_MATRIX, contact_vectors
-
-if TYPE_CHECKING:
-    from .plant import _Mode
 
 __all__ = ["Floor", "hip_jacobian", "harness_force", "harness_generalized_force", "HARNESS_DROP_M",
            "HARNESS_STRETCH_M", "HARNESS_DAMPING_RATIO", "HARNESS_DAMPING_RAMP_M", "HARNESS_HOLD_S",
@@ -35,6 +31,35 @@ HARNESS_DAMPING_RAMP_M = 0.01
 #: The recording goes on this long after the rope becomes taut (unless the feet leave the floor first), s.
 HARNESS_HOLD_S = 0.4
 
+
+
+@dataclass
+class _Mode:
+    st: str  # "stick" / "slide"
+    sw: str  # "stick" / "slide" / "free"
+    s_st: float = 0.0
+    s_sw: float = 0.0
+    lead_is_stance: bool = True  # in double stance: the stance label is the leading (latest) foot
+    t_td: float = 0.0  # time of the latest touchdown
+    stance_side: str = "right"
+    phi0_st: float = 0.0
+    phi0_sw: float = 0.0
+    mu_st: float = 0.8
+    mu_sw: float = 0.8
+    edge_st: float = math.inf  # next patch edge ahead of each contact point (m)
+    edge_sw: float = math.inf
+    mus_st: float = 0.8  # sticking limits (static coefficients in effect)
+    mus_sw: float = 0.8
+    e0: np.ndarray | None = None  # double-stance output error and rate just after touchdown
+    de0: np.ndarray | None = None
+    fn0: float | None = None  # trailing normal force just after touchdown (weight-transfer ramp), N
+    t_lo: float = 0.0  # time of the latest lift-off (single-stance blend, skating controller)
+    e_ss0: np.ndarray | None = None  # single-stance output error and rate just after lift-off (skating controller)
+    de_ss0: np.ndarray | None = None
+    e0_4: float = 0.0  # leading-leg q4 error and rate just after touchdown (gliding double stance)
+    de0_4: float = 0.0
+    dq4: float = 0.0  # speed feedback: swing-hip offset at the end of this single stance, rad
+    xs_ref: float = 0.0  # stance slip coordinate at the latest lift-off (phase with a slip term), m
 
 def _leg_ratio(p) -> float:
     """The subject's leg length over ``HARNESS_LEG_M``, rounded to 1e-9 (exactly 1 for the paper's subject)."""

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,8 +14,14 @@ from ..model import (
     dynamics_vectors,
     mode_matrices,
 )
-from .body import harness_generalized_force
-from .constraints import DS_OUTPUTS, VirtualConstraints, _add_swing_offset, _bezier_extrap, _blend
+from .body import _Mode, harness_generalized_force
+from .constraints import (
+    DS_OUTPUTS,
+    VirtualConstraints,
+    _add_swing_offset,
+    _bezier_extrap,
+    _blend,
+)
 
 __all__ = ["SimulationFailed", "torque_limit_nm", "TORQUE_LIMIT_NM_PER_KG", "LOAD_SIGMA_END"]
 
@@ -56,35 +61,6 @@ HEEL_LOAD_FRACTION = 0.05
 #: Double-stance slip (S4i): the weight-transfer trade of S2 (trailing knee against the ramp of the trailing
 #: foot's normal force) goes on while the leading heel slides (module docstring, "Weight transfer").
 SLIP_WEIGHT_TRANSFER = True
-
-
-@dataclass
-class _Mode:
-    st: str  # "stick" / "slide"
-    sw: str  # "stick" / "slide" / "free"
-    s_st: float = 0.0
-    s_sw: float = 0.0
-    lead_is_stance: bool = True  # in double stance: the stance label is the leading (latest) foot
-    t_td: float = 0.0  # time of the latest touchdown
-    stance_side: str = "right"
-    phi0_st: float = 0.0
-    phi0_sw: float = 0.0
-    mu_st: float = 0.8
-    mu_sw: float = 0.8
-    edge_st: float = math.inf  # next patch edge ahead of each contact point (m)
-    edge_sw: float = math.inf
-    mus_st: float = 0.8  # sticking limits (static coefficients in effect)
-    mus_sw: float = 0.8
-    e0: np.ndarray | None = None  # double-stance output error and rate just after touchdown
-    de0: np.ndarray | None = None
-    fn0: float | None = None  # trailing normal force just after touchdown (weight-transfer ramp), N
-    t_lo: float = 0.0  # time of the latest lift-off (single-stance blend, skating controller)
-    e_ss0: np.ndarray | None = None  # single-stance output error and rate just after lift-off (skating controller)
-    de_ss0: np.ndarray | None = None
-    e0_4: float = 0.0  # leading-leg q4 error and rate just after touchdown (gliding double stance)
-    de0_4: float = 0.0
-    dq4: float = 0.0  # speed feedback: swing-hip offset at the end of this single stance, rad
-    xs_ref: float = 0.0  # stance slip coordinate at the latest lift-off (phase with a slip term), m
 
 
 @dataclass(frozen=True)
