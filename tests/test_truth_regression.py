@@ -129,23 +129,20 @@ KNOWN_MISSES = {
     ("rcof", "sub-sim04_ses-01_task-slipfall_run-01"):
         ("no force plate under the slipping foot: the plates sit under the first two strikes (so the shoe log "
          "syncs) and the slip is at step 5; the plate RCOF cannot be compared", lambda f: True),
-    # issue 25, open (measured 2026-12-25, session H8: the map goes through a double stance pinned by both feet's
-    # measured forces since 5090de1; the same verdicts at HEAD e21bb63 and after H8's validate changes):
-    ("hzd", "sub-sim01_ses-01_task-walk_run-01"):
-        ("no fixed point of the map through the pinned S2_04 (|xi2-'|/|xi2-| 0.978-0.998: the heel strike and double "
-         "stance keep 89.2 %, the single stance 111.8 % of xi2); through the unpinned S2_00 it was stable, m 0.46",
-         lambda f: True),
+    # issue 25, open (measured 2026-12-25 at the hzd default map_double_stance = "recorded": the map goes through
+    # the double stance recorded just before the gait with the torque-weight law; sub-sim01's walk is stable there,
+    # m 0.46, and passes; through the pinned S2_04 it had no fixed point):
     ("hzd", "sub-sim02_ses-01_task-sliprecovery_run-01"):
-        ("no fixed point of the map through the pinned S2_09 for the gait before the slip (|xi2-'|/|xi2-| "
-         "0.903-0.963: strike + double stance keep 90.5 %, single stance 105.3 %), so no recovery chain",
+        ("no fixed point of the map through S2_00 for the gait before the slip (at |xi2-| = 98.2 kg*m^2/s the heel "
+         "strike and double stance keep 91.7 %, the single stance 105.6 % of xi2), so no recovery chain",
          lambda f: True),
     ("hzd", "sub-sim03_ses-01_task-skating_run-01"):
-        ("skating: the map through the pinned S2_04 has an admissible fixed point with multiplier 1.47 (unstable; "
-         "the slides are not modelled in the map) against the truth's stable orbit", lambda f: True),
+        ("skating: no fixed point of the map through S2_02 (strike + double stance keep 84.8 %, single stance "
+         "92.2 %; the slides are not modelled in the map) against the truth's stable orbit", lambda f: True),
     ("hzd", "sub-sim04_ses-01_task-slipfall_run-01"):
-        ("no fixed point of the map through the pinned S2_04 for the gait before the slip (|xi2-'|/|xi2-| "
-         "0.972-0.988: strike + double stance keep 90.1 %, single stance 109.7 %), so no recovery chain and no "
-         "'fall' verdict", lambda f: True),
+        ("the normal gait is stable (m 0.29, through S2_02) and S1_10 after the fall is not a step (theta does not "
+         "increase), so the chain tries the normal gait as the recovery step, but the slip gait S3_07's "
+         "I(theta) changes sign near theta = 0.2874 rad: no 'fall' verdict", lambda f: True),
     # (hzd: until 2026-12-15 the stage's periodic map was the paper's restricted map, the double stance replaced
     # by the heel-strike impact; with the calibrated hip centre sub-sim02's gait before the slip had no admissible
     # fixed point there (zeta* 204 < V_max 1683), so no recovery chain was built. The map through the recorded

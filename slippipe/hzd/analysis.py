@@ -36,7 +36,7 @@ from .poincare import PoincareResult, poincare_map
 from .recovery import NotApplicable, recovery_chain
 from .results import HzdResult, sweep_table
 from .sweep import SWEEP_KINDS, SweepResult, sweep_chain
-from .trial_model import (HzdSkipped, double_stance_for_map, double_stance_law, gaits_from_model, grf_error,
+from .trial_model import (HzdSkipped, double_stance_before, double_stance_for_map, double_stance_law, gaits_from_model, grf_error,
                           measured_portrait, measured_slip_friction, recorded_phases, recorded_step_time,
                           trial_params)
 from .verdict import periodic_verdict
@@ -73,6 +73,11 @@ class AnalysisOptions:
         Trailing foot at heel strike.
     periodic_map : {"double stance", "impact"}, default "double stance"
         Map of the normal gait and of the chain's touchdowns.
+    map_double_stance : {"recorded", "measured"}, default "recorded"
+        The double stance of the normal gait's map: the one recorded just before the gait, with the
+        torque-weight law, or a measured one pinned by both feet's forces
+        (:func:`~slippipe.hzd.trial_model.double_stance_for_map`). The default is the one that gave the
+        truth's verdict more often on fresh batteries (docs/hzd.md, "Which double stance the map goes through").
     """
 
     sweep: str = "none"
@@ -86,6 +91,7 @@ class AnalysisOptions:
     grf_tolerance_bw: float = 0.05
     trailing: str = "auto"
     periodic_map: str = "double stance"
+    map_double_stance: str = "recorded"
 
 
 def analyze_trial(model: Group, options, *, coordinates: Group | None = None, slips=None,
@@ -318,7 +324,8 @@ def analyze(phases, p: BipedParams, params, *, measured=None, problems=None, con
     # the map through the recorded double stance: the chosen map (periodic_map = "double stance") or the check
     per_impact = per
     ds_map = ds_result if ds_result is not None else (
-        double_stance_map(phases[i_n], p, constraints, mu=params.mu_floor, law=ds_law, problems=problems)
+        double_stance_map(phases[i_n], p, constraints, mu=params.mu_floor, law=ds_law, problems=problems,
+                          choice=params.map_double_stance)
         if (cross_check or params.periodic_map == "double stance") else None)
     per, normal, double_stances = chosen_map(per, normal, ds_map, params, problems)
     zd = NonslipZeroDynamics(normal, p)
@@ -418,7 +425,7 @@ def first_normal_map(candidates: list, phases, p: BipedParams, params, *, constr
                     ds_try = ds_result if ds_result[1].name == phases[i_n][0] else None
                 else:
                     ds_try = double_stance_map(phases[i_n], p, constraints, mu=params.mu_floor, law=ds_law,
-                                               problems=[])
+                                               problems=[], choice=params.map_double_stance)
                 if ds_try is not None:
                     return (0.0, phases[i_n][2], None, trial_problems, i_n), reasons, str(e), ds_try
             reasons.append(str(e))
@@ -552,7 +559,7 @@ def cross_check_maps(phase, p: BipedParams, params, *, per, per_impact, ds_map, 
                         f"({info['crosscheck_map_verdict'].reason})")
     law = ds_law if ds_law is not None else DoubleStanceLaw()
     alt_ds = double_stance_map(phase, p, constraints, mu=params.mu_floor, law=law.replace(replan=not law.replan),
-                               problems=[])
+                               problems=[], choice=params.map_double_stance)
     if alt_ds is not None:
         info["crosscheck_replan"] = alt_ds[0]
         info["crosscheck_replan_verdict"] = periodic_verdict(alt_ds[0], recorded_step_time_s=t_rec)
@@ -581,7 +588,8 @@ def periodic_portrait(zd: NonslipZeroDynamics, per: PoincareResult, n: int = 801
     return {"theta": th, "xi2": xi2, "x_s": np.zeros_like(th)}
 
 
-def double_stance_map(phase, p: BipedParams, constraints: Group | None, *, mu: float, law=None, problems=None):
+def double_stance_map(phase, p: BipedParams, constraints: Group | None, *, mu: float, law=None, problems=None,
+                      choice: str = "recorded"):
     """The map through the recorded double stance before a normal gait (:mod:`slippipe.hzd.double_stance`).
 
     ``phase`` is ``(name, mode, Gait)`` as fitted (before any hybrid-invariant construction). The gait is
@@ -597,12 +605,18 @@ def double_stance_map(phase, p: BipedParams, constraints: Group | None, *, mu: f
     """
     problems = [] if problems is None else problems
     name, _, gait = phase
-    ds, note = double_stance_for_map(constraints, name, gait.q(gait.theta_plus), problems)
+    law = DoubleStanceLaw() if law is None else law
+    if choice == "measured":
+        ds, note = double_stance_for_map(constraints, name, gait.q(gait.theta_plus), problems)
+    else:   # the double stance recorded just before the gait, its squeeze set by the torque weights
+        ds = double_stance_before(constraints, name, problems)
+        law = law.replace(use_forces=False)
+        note = "" if ds is None else (f"{ds.name}: recorded just before the gait, torque-weight law "
+                                      "(hzd map_double_stance 'recorded')")
     if ds is None:
         return None
-    law = DoubleStanceLaw() if law is None else law
     if ds.forces is not None and not law.use_forces:
-        note = f"{ds.name}: assumed: torque-weight law (validate's ds_forces off)"
+        note = note or f"{ds.name}: assumed: torque-weight law (validate's ds_forces off)"
     try:
         g = end_at_touchdown(gait, p, [])
         g, _ = positions_invariant(g, ds.exit_state[0])

@@ -60,7 +60,7 @@ def recovery_chain(phases, i_s, s1, normal, p: BipedParams, params, *, constrain
     grf_checks = force_check_policy(params, grf_error_bw, info)
     slip, entry = recorded_entry(phases, i_s, p, constraints, problems, info)
     slip_sign = 1.0 if entry is None or entry[2] > 0 else -1.0
-    after = [i for i in s1 if i > i_s]
+    after = steps_after(phases, [i for i in s1 if i > i_s], problems)
     continuation, rec_g, recovery_is_normal = continuation_and_recovery(phases, after, slip, normal, problems, info)
     rec_fitted = rec_g
     slip, continuation, rec_g = invariant_chain_gaits(params, p, normal, slip, continuation, rec_g, entry=entry,
@@ -152,6 +152,27 @@ def recorded_entry(phases, i_s, p: BipedParams, constraints, problems: list, inf
         problems.append(f"hzd: the foot does not slide at the toe-off of {prev_name}; no recovery verdict")
         raise NotApplicable
     return slip, entry
+
+
+def steps_after(phases, after: list, problems: list) -> list:
+    """The recorded single stances after the slip that are steps: up to the first over which theta does not increase.
+
+    A stance whose fitted ``theta-`` is not beyond its ``theta+`` is not a step of the walker: after a fall
+    the body collapses over the stance foot (sub-sim04: S1_10 from 1.550 to 1.539 rad, the trunk near the
+    horizontal) and theta is no phase variable there. That stance and the ones after it are left out, so the
+    chain tries the normal gait as the recovery step (:func:`continuation_and_recovery`), as for a slip with no
+    recorded step after it.
+    """
+    steps = []
+    for i in after:
+        name, _, g = phases[i]
+        if not g.theta_minus > g.theta_plus:
+            problems.append(f"hzd: {name} after the slip is not a step (theta from {g.theta_plus:.4g} to "
+                            f"{g.theta_minus:.4g} rad does not increase: the walker has fallen); it is not the "
+                            "recovery step")
+            break
+        steps.append(i)
+    return steps
 
 
 def continuation_and_recovery(phases, after: list, slip: Gait, normal: Gait, problems: list, info: dict):

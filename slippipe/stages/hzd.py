@@ -96,6 +96,10 @@ class HzdParams(StageParams):
                               "impact. The other map is computed too (crosscheck_map_* attributes) and a stable "
                               "verdict on which they disagree is flagged (verdict_robust = False).",
                               choices=("double stance", "impact"))
+    map_double_stance: str = param(_DEFAULT.map_double_stance, help="The double stance of the normal gait's map: "
+                                   "'recorded', the one recorded just before the gait with the torque-weight law; "
+                                   "'measured', a double stance with both feet's forces measured, pinned by them "
+                                   "(docs/hzd.md).", choices=("recorded", "measured"))
 
 
 class HzdStage(Stage):
