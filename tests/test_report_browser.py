@@ -25,7 +25,9 @@ DRIVER = next((p for p in (shutil.which("chromedriver"), "/usr/bin/chromedriver"
                if p and Path(p).exists()), None)
 
 
-def _driver():
+def _driver(console_log: bool = False):
+    """Headless Debian Chromium through its chromium-driver (skip without them, fail in CI); ``console_log`` keeps
+    the browser console for the test to read."""
     try:
         from selenium import webdriver
         from selenium.webdriver.chrome.service import Service
@@ -43,6 +45,8 @@ def _driver():
     for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--window-size=1200,900",
               "--allow-file-access-from-files"):
         opts.add_argument(a)
+    if console_log:
+        opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
     # an explicit driver path: selenium never tries to download one
     return webdriver.Chrome(service=Service(DRIVER), options=opts)
 

@@ -9,7 +9,6 @@ so the page has SPM figures), with a normative band for the knee.
 
 from __future__ import annotations
 
-import os
 import re
 import subprocess
 import sys
@@ -19,33 +18,15 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tests.test_report_browser import CHROMIUM, DRIVER
+from tests.test_report_browser import _driver as report_driver
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = ("sub-sim01", "sub-sim02")
 
 
 def _driver():
-    """Headless Chromium with the browser console log kept (the report test's options, plus the log)."""
-    try:
-        from selenium import webdriver
-        from selenium.webdriver.chrome.service import Service
-    except ImportError:
-        webdriver = None
-    if webdriver is None or CHROMIUM is None or DRIVER is None:
-        missing = [n for n, ok in (("selenium", webdriver is not None), ("chromium", CHROMIUM),
-                                   ("chromium-driver", DRIVER)) if not ok]
-        if os.environ.get("CI"):
-            pytest.fail(f"browser test needs {', '.join(missing)} in CI (apt-get install chromium chromium-driver; "
-                        "pip install selenium)")
-        pytest.skip(f"{', '.join(missing)} not installed")
-    opts = webdriver.ChromeOptions()
-    opts.binary_location = CHROMIUM
-    for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--window-size=1200,900",
-              "--allow-file-access-from-files"):
-        opts.add_argument(a)
-    opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
-    return webdriver.Chrome(service=Service(DRIVER), options=opts)
+    """Headless Chromium with the browser console log kept (the report test's driver)."""
+    return report_driver(console_log=True)
 
 
 @pytest.fixture(scope="module")
