@@ -106,8 +106,9 @@ def test_harness_channel_in_the_c3d_decides(tmp_path, monkeypatch):
     shutil.copy(SIM01, src / SIM01.name)
     a = _outcome(_ingest(src, tmp_path / "p", "--harness-channel", "Catch rope"))
     assert a["outcome"] == "fall" and a["outcome_source"] == "harness" and a["harness_channel"] == "Catch rope"
-    # the body weight is /subject's (70 kg in the sample's C3D)
-    assert a["harness_peak_bw"] == pytest.approx(0.4, abs=0.01)
+    # the body weight is /subject's (70 kg in the sample's C3D); the peak is the load held for 20 ms (the stage's
+    # harness_min_hold_s): of this Gaussian, its value 10 ms either side of the top
+    assert a["harness_peak_bw"] == pytest.approx(0.4 * np.exp(-(0.01 / 0.04) ** 2), abs=0.005)
 
 
 @pytest.mark.slow

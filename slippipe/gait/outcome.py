@@ -6,7 +6,9 @@ Three sources, in this order:
    peak harness force exceeds a fraction of body weight, 30 % by default: the peak-force
    criterion of Yang & Pai (2011, *J Biomech* 44:2243-2249, harness load-cell criteria for falls
    in gait-slip training, validated against video). The label and the fraction are the lab's
-   (``[outcome] harness_channel``, ``harness_threshold_bw``).
+   (``[outcome] harness_channel``, ``harness_threshold_bw``). The peak is the largest load held for
+   ``harness_min_hold_s`` (20 ms, slippipe's choice): a caught body loads the harness for tenths of a
+   second, a knock on the rope or an electrical spike for a few ms, which is no fall.
 2. **kinematic** (no harness channel): slippipe's criterion, stated as such: the hip-joint-centre
    midpoint drops below ``hip_drop_fraction`` (85 %) of its median height over the first second
    of the trial, or descends faster than ``hip_descent_m_s`` (0.8 m/s), or the trunk leans more
@@ -89,7 +91,7 @@ def find_harness_channel(labels, wanted: str = "auto") -> int | None:
 
 
 def harness_outcome(force_n, body_weight_n: float, *, threshold_bw: float = 0.30, slipped: bool,
-                    channel: str = "") -> TrialOutcome:
+                    channel: str = "", min_samples: int = 1) -> TrialOutcome:
     """The outcome from a harness load-cell force.
 
     Parameters
@@ -104,6 +106,10 @@ def harness_outcome(force_n, body_weight_n: float, *, threshold_bw: float = 0.30
         The events stage found a slip.
     channel : str
         For the record.
+    min_samples : int, default 1
+        The peak is the largest load held for this many consecutive samples (the body caught by the harness
+        loads it for tenths of a second; a knock on the rope or an electrical spike for a few ms); 1: the
+        largest sample.
     """
     f = np.asarray(force_n, dtype=float)
     f = f[np.isfinite(f)]
@@ -111,7 +117,12 @@ def harness_outcome(force_n, body_weight_n: float, *, threshold_bw: float = 0.30
         raise ValueError("harness force or body weight missing")
     base = float(np.median(f))             # an unloaded harness reads its offset most of the time
     excursion = f - base
-    peak = float(max(excursion.max(), -excursion.min()))
+    if excursion.max() < -excursion.min():
+        excursion = -excursion             # a load cell wired in compression
+    k = int(min(max(min_samples, 1), excursion.size))
+    if k > 1:                              # the largest load held for k samples: the peak of a moving minimum
+        excursion = np.lib.stride_tricks.sliding_window_view(excursion, k).min(axis=1)
+    peak = float(excursion.max())
     peak_bw = peak / body_weight_n
     if peak_bw > threshold_bw:
         return TrialOutcome("fall", "harness", f"the harness carried {peak_bw:.0%} of body weight (above "

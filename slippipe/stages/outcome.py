@@ -27,6 +27,9 @@ class OutcomeParams(StageParams):
                                  "naming a harness, load cell, catch or tether.")
     harness_threshold_bw: float = param(0.30, help="A fall: the harness carries more than this fraction of body "
                                         "weight (Yang & Pai 2011).", min=0.0, min_open=True, max=2.0)
+    harness_min_hold_s: float = param(0.02, help="The harness peak is the largest load held this long (s): a "
+                                      "knock on the rope or an electrical spike shorter than this is no fall.",
+                                      min=0.0, max=1.0)
     hip_drop_fraction: float = param(0.85, help="Without a harness, a fall: the hips drop below this fraction of "
                                      "their initial height (slippipe's kinematic criterion).", min=0.0,
                                      min_open=True, max=1.0)
@@ -40,7 +43,7 @@ class OutcomeStage(Stage):
     """No slip, slip and recovery, or fall: from a harness load cell, else from the hip and trunk."""
 
     name = "outcome"
-    version = 1
+    version = 2
     reads = ("raw",)
     optional = ("kinematics", "slips", "subject")
     owns = ("outcome",)
@@ -74,8 +77,13 @@ class OutcomeStage(Stage):
                     from ..gait.kinetics import GRAVITY_M_S2
 
                     f = np.asarray(trial.analog.channels["data"].data, dtype=float)[:, i]
-                    res = harness_outcome(f, mass * GRAVITY_M_S2, threshold_bw=params.harness_threshold_bw,
-                                          slipped=slipped, channel=labels[i])
+                    hold = max(1, int(round(params.harness_min_hold_s * float(trial.analog.rate_hz))))
+                    if np.isfinite(f).sum() < hold:
+                        ctx.problem(f"outcome: harness channel {labels[i]!r} has no samples (all missing); the "
+                                    "kinematic criterion is used")
+                    else:
+                        res = harness_outcome(f, mass * GRAVITY_M_S2, threshold_bw=params.harness_threshold_bw,
+                                              slipped=slipped, channel=labels[i], min_samples=hold)
         if res is None:
             hip, trunk, t = _hip_and_trunk(ctx.optional("kinematics"))
             res = kinematic_fall(t, hip, trunk, hip_drop_fraction=params.hip_drop_fraction,
@@ -84,6 +92,7 @@ class OutcomeStage(Stage):
         attrs = {"outcome": res.outcome, "outcome_source": res.source, "outcome_reason": res.reason,
                  "harness_peak_bw": float(res.harness_peak_bw), "harness_channel": res.harness_channel,
                  "harness_threshold_bw": float(params.harness_threshold_bw),
+                 "harness_min_hold_s": float(params.harness_min_hold_s),
                  "hip_min_fraction": float(res.hip_min_fraction),
                  "trunk_max_lean_deg": float(res.trunk_max_lean_deg),
                  "predicted_outcome": "", "predicted_outcome_source": "/hzd attr recovery (slippipe validate)",
