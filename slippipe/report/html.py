@@ -35,10 +35,11 @@ def figure_png(fig) -> bytes:
     dither) keep it visually identical to the RGBA image at about a third of the bytes, and the
     RGBA buffer is quantized directly (no intermediate PNG).
     """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from PIL import Image
 
-    canvas = FigureCanvasAgg(fig)
+    from ._agg import ReportCanvas
+
+    canvas = ReportCanvas(fig)          # Agg, each text laid out and rasterized once per process
     dpi = fig.dpi
     fig.dpi = PNG_DPI
     try:

@@ -1,0 +1,117 @@
+"""The Agg canvas of the report's PNGs: each text laid out once and each glyph rasterized once per process.
+
+Matplotlib's Agg renderer lays out every string (HarfBuzz shaping) and rasterizes every glyph each
+time a text is drawn, and its cache of text extents lives with one renderer, i.e. one figure. A
+report draws the same strings (axis labels, titles, legend entries, tick labels) on every page, so
+:class:`ReportRenderer` keeps three process-wide caches:
+
+* the extent (width, height, descent) of a string in a font at a resolution;
+* the glyphs of a string in a font at a resolution (its layout);
+* the bitmap of a glyph in a font, size, resolution and rotation, at a sub-pixel offset (the 1/64
+  pixel fraction of its position: FreeType renders a glyph translated by whole pixels to the same
+  bitmap, shifted).
+
+The images are identical to Agg's own, pixel for pixel (``tests/test_report_agg.py``): only the
+repeated work is skipped. Mathtext and TeX strings go through Agg unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+
+import matplotlib as mpl
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg, get_hinting_flag
+from matplotlib.ft2font import RenderMode
+
+__all__ = ["ReportCanvas", "ReportRenderer", "clear_text_caches"]
+
+#: Entries kept per cache before it is emptied (a report uses a few thousand).
+_MAX_ENTRIES = 50_000
+
+_EXTENTS: dict = {}
+_LAYOUTS: dict = {}
+_GLYPHS: dict = {}
+
+
+def clear_text_caches() -> None:
+    """Empty the text caches (e.g. after the fonts or ``text.hinting`` change)."""
+    for c in (_EXTENTS, _LAYOUTS, _GLYPHS):
+        c.clear()
+
+
+def _put(cache: dict, key, value):
+    if len(cache) >= _MAX_ENTRIES:
+        cache.clear()
+    cache[key] = value
+    return value
+
+
+def _hashable(v):
+    """A text's font features or language as a dict key (lists become tuples)."""
+    if isinstance(v, list):
+        return tuple(_hashable(x) for x in v)
+    return v
+
+
+class ReportRenderer(RendererAgg):
+    """:class:`~matplotlib.backends.backend_agg.RendererAgg` with process-wide text caches (module docstring)."""
+
+    def get_text_width_height_descent(self, s, prop, ismath):
+        if ismath:
+            return super().get_text_width_height_descent(s, prop, ismath)
+        key = (s, prop.copy(), self.dpi, mpl.rcParams["text.hinting"], mpl.rcParams["text.hinting_factor"])
+        hit = _EXTENTS.get(key)
+        return hit if hit is not None else _put(_EXTENTS, key, super().get_text_width_height_descent(s, prop, ismath))
+
+    def draw_text(self, gc, x, y, s, prop, angle, ismath=False, mtext=None):
+        if ismath:
+            return super().draw_text(gc, x, y, s, prop, angle, ismath=ismath, mtext=mtext)
+        features = mtext.get_fontfeatures() if mtext is not None else None
+        language = mtext.get_language() if mtext is not None else None
+        flags = get_hinting_flag()
+        key = (s, prop.copy(), self.dpi, flags, mpl.rcParams["text.hinting_factor"], _hashable(features),
+               _hashable(language))
+        items = _LAYOUTS.get(key)
+        if items is None:
+            font = self._prepare_font(prop)
+            items = _put(_LAYOUTS, key, tuple((it.ft_object, it.glyph_index, it.x, it.y) for it in
+                                              font._layout(s, flags=flags, features=features, language=language)))
+        self._draw_glyphs(gc, x, y, angle, prop.get_size_in_points(), items, flags)
+
+    def _draw_glyphs(self, gc, x, y, angle, size, items, flags) -> None:
+        """Agg's ``_draw_text_glyphs_and_boxes`` (no boxes, no slant) with each glyph bitmap rasterized once."""
+        cos, sin = math.cos(math.radians(angle)), math.sin(math.radians(angle))
+        matrix = (0x10000 * np.array([[cos, -sin], [sin, cos]])).round().astype(int)
+        mkey = tuple(matrix.ravel().tolist())
+        aa = bool(gc.get_antialiased())
+        height = self.height
+        for font, glyph_index, dx, dy in items:               # dy is upwards
+            px = round(0x40 * (x + dx * cos - dy * sin))        # 26.6 fixed point; FreeType's y is upwards
+            py = round(0x40 * (height - y + dx * sin + dy * cos))
+            key = (font, size, self.dpi, glyph_index, mkey, px & 63, py & 63, flags, aa)
+            hit = _GLYPHS.get(key)
+            if hit is None:
+                font.set_size(size, self.dpi)
+                font._set_transform(matrix, [px & 63, py & 63])   # the sub-pixel part only
+                bitmap = font._render_glyph(glyph_index, flags, RenderMode.NORMAL if aa else RenderMode.MONO)
+                buf = np.array(bitmap.buffer, copy=True)
+                if not aa:
+                    buf *= 0xff
+                hit = _put(_GLYPHS, key, (buf, bitmap.left, bitmap.top))
+            buf, left, top = hit
+            # draw_text_image's y is downwards and names the bitmap's bottom side
+            self._renderer.draw_text_image(buf, left + (px >> 6), int(height) - (top + (py >> 6)) + buf.shape[0],
+                                           0, gc)
+
+
+class ReportCanvas(FigureCanvasAgg):
+    """An Agg canvas drawing with :class:`ReportRenderer`."""
+
+    def get_renderer(self):
+        w, h = self.get_width_height(physical=True)
+        key = w, h, self.figure.dpi
+        if self._lastKey != key:
+            self.renderer = ReportRenderer(w, h, self.figure.dpi)
+            self._lastKey = key
+        return self.renderer

@@ -1,0 +1,74 @@
+"""The report's Agg canvas (report/_agg.py) draws every figure pixel for pixel as matplotlib's own Agg canvas."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from slippipe.report import _agg
+from slippipe.report._access import TrialView
+from slippipe.report.facts import missing_reasons
+from slippipe.report.html import PNG_DPI
+from slippipe.report.sections import trial_sections
+
+from .test_report import write_synthetic
+
+
+def _rgba(fig, canvas_class) -> np.ndarray:
+    canvas = canvas_class(fig)
+    fig.dpi = PNG_DPI
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba()).copy()
+
+
+def _text_figure() -> Figure:
+    """Texts the page figures have, and harder ones: rotated, off the canvas, not anti-aliased, mathtext."""
+    fig = Figure(figsize=(3.0, 2.0))
+    ax = fig.subplots()
+    ax.plot([0, 1], [0, 1], label="line (m/s)")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("F_n (BW)")
+    ax.set_title("(a) q1 stance shank", loc="left")
+    ax.legend()
+    ax.set_xticks([0, 0.5, 1], ["left foot", "right foot", "pooled"], rotation=35, ha="right")
+    fig.text(-0.02, 0.5, "half outside", fontsize=9)
+    for aa in (False, True):                                # the same glyphs at the same place, (not) smoothed
+        fig.text(0.5, 0.95, "aliased 0123456789", antialiased=aa, fontsize=6)
+    for angle in (0, 90, 180):                              # the same glyphs at the same place, turned
+        fig.text(0.3, 0.1, "turned", rotation=angle, rotation_mode="anchor")
+    ax.text(0.2, 0.8, r"$\zeta = \xi_2^2 / 2$")
+    return fig
+
+
+def test_text_figure_is_identical_cold_and_warm():
+    _agg.clear_text_caches()
+    ref = _rgba(_text_figure(), FigureCanvasAgg)
+    cold = _rgba(_text_figure(), _agg.ReportCanvas)
+    warm = _rgba(_text_figure(), _agg.ReportCanvas)      # every string and glyph from the caches
+    assert len(_agg._GLYPHS) > 50 and len(_agg._LAYOUTS) > 10
+    # exact: the caches only skip repeated work, they must not move a pixel
+    np.testing.assert_array_equal(cold, ref)
+    np.testing.assert_array_equal(warm, ref)
+
+
+@pytest.fixture(scope="module")
+def synthetic(tmp_path_factory):
+    path = tmp_path_factory.mktemp("agg") / "sub-syn01_ses-01_task-walk_run-01_desc-slippipe_trial.h5"
+    write_synthetic(path)
+    return path
+
+
+def test_every_page_figure_is_identical(synthetic):
+    _agg.clear_text_caches()
+    n = 0
+    with TrialView(synthetic) as view:
+        for s in trial_sections(view, missing_reasons(view)):
+            if s.draw is None:
+                continue
+            ref = _rgba(s.draw(), FigureCanvasAgg)
+            for _ in range(2):                               # cold, then warm caches
+                np.testing.assert_array_equal(_rgba(s.draw(), _agg.ReportCanvas), ref, err_msg=s.key)
+            n += 1
+    assert n >= 10                                           # the synthetic trial has every figure but a few
