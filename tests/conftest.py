@@ -1,9 +1,12 @@
-"""Shared fixtures: the public C3D set in ../shared (skipped when absent), its reader, and the bundled samples."""
+"""Shared fixtures: the public C3D set in ../shared (skipped when absent), its reader, and the bundled samples
+(ingested once per session)."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+import shutil
 import sys
 import tempfile
 import warnings
@@ -81,3 +84,52 @@ def ingest_one(c3d: Path, out: Path) -> Path:
     assert main(["ingest", str(c3d), "-o", str(out), "--no-progress", "--n-boot", "0"]) == 0
     (path,) = list(out.rglob("*_trial.h5"))
     return path
+
+
+@pytest.fixture(scope="session")
+def samples_ingested(tmp_path_factory):
+    """Every trial of raw/ ingested once per session with the default options: ``(folder, results)``.
+
+    Many modules need the bundled samples ingested the same way (``slippipe ingest raw`` with the defaults);
+    ingesting them once saves the suite a minute. The folder is shared: a test that writes to a trial file
+    (validate, hzd, ``h5py`` in ``r+``) works on :func:`copy_samples` instead. Every file is hashed here and
+    again at the end of the session, and a change fails the run (tests run as root in CI, where read-only
+    permissions would not stop a write).
+    """
+    from slippipe import __version__
+    from slippipe.io.paths import find_c3d_files, write_dataset_description
+    from slippipe.runner import IngestOptions, ingest_batch
+
+    if not RAW.exists():
+        pytest.skip("raw/ (the bundled sample trials) is absent")
+    out = tmp_path_factory.mktemp("samples_ingested")
+    results = ingest_batch(find_c3d_files([RAW]), out, options=IngestOptions())
+    assert all(r.status == "ok" for r in results), [(r.trial_id, r.error) for r in results]
+    write_dataset_description(out, version=__version__)   # as `slippipe ingest` does
+    before = _hashes(out)
+    yield out, results
+    changed = sorted(k for k, v in _hashes(out).items() if before.get(k) != v)
+    assert not changed, f"a test wrote into the shared samples_ingested folder (use copy_samples): {changed}"
+
+
+def _hashes(folder: Path) -> dict[str, str]:
+    return {str(p.relative_to(folder)): hashlib.sha1(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def copy_samples(samples_ingested, dest: Path, subjects=None) -> Path:
+    """A writable copy of the session's ingested samples in ``dest``: every subject, or only ``subjects``.
+
+    ``subjects`` are the folder names under raw/ (``"sub-sim01"``...); the dataset files at the top of the
+    processed folder are copied too. Returns ``dest``.
+    """
+    src = samples_ingested[0]
+    keep = None if subjects is None else set(subjects)
+
+    def ignore(folder, names):
+        if keep is None or Path(folder) != src:
+            return []
+        return [n for n in names if n.startswith("sub-") and n not in keep]
+
+    shutil.copytree(src, dest, ignore=ignore)
+    return dest

@@ -16,12 +16,22 @@ import pytest
 
 from slippipe.io.hdf5 import PROVENANCE_ATTRS, _read_attrs
 from slippipe.io.paths import find_c3d_files
-from slippipe.runner import (DaskExecutor, IngestOptions, InProcessExecutor, ProcessExecutor, TrialResult,
-                             ingest_batch, run_batch)
-from slippipe.stages.kinetics import KineticsStageParams
+from slippipe.runner import (
+    DaskExecutor,
+    IngestOptions,
+    InProcessExecutor,
+    ProcessExecutor,
+    TrialResult,
+    ingest_batch,
+    run_batch,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
-OPTIONS = IngestOptions(params={"kinetics": KineticsStageParams(n_boot=0)})
+RAW = ROOT / "raw"
+OPTIONS = IngestOptions()  # the defaults: the reference is the session's ingest of raw/ (conftest)
+# the Dask cluster ingests a slip with its shoe log and its session's calibration trial, and a real walk with
+# plates: its two workers' start-up (imports) costs more than the trials, so the whole set is the slow test's
+SUBSET = ("sub-sim02", "sub-btk01")
 VOLATILE = set(PROVENANCE_ATTRS) - {"stage", "stage_version", "stage_params"}
 
 
@@ -59,16 +69,17 @@ def _summary(results):
 
 
 @pytest.fixture(scope="module")
-def reference(tmp_path_factory):
-    out = tmp_path_factory.mktemp("jobs1")
-    files = find_c3d_files([ROOT / "raw"])
-    results = ingest_batch(files, out, options=OPTIONS, jobs=1)
-    assert all(r.status == "ok" for r in results)
-    return files, out, results
+def reference(samples_ingested):
+    """raw/ ingested in-process with the defaults (``--jobs 1``): the session's shared ingest."""
+    out, results = samples_ingested
+    return find_c3d_files([RAW]), out, results
 
 
 def _check_same(reference, out, results):
-    files, ref_out, ref_results = reference
+    """``results`` (and their files) equal the reference's trials of the same sources."""
+    ref_results = reference[2]
+    by_source = {r.source: r for r in ref_results}
+    ref_results = [by_source[r.source] for r in results]
     assert _summary(results) == _summary(ref_results)
     for r_ref, r in zip(ref_results, results):
         _same_files(Path(r_ref.output), Path(r.output))
@@ -83,7 +94,8 @@ def test_processes_give_the_same_files_and_summary(reference, tmp_path):
 
 def test_dask_local_cluster_gives_the_same_files_and_summary(reference, tmp_path):
     pytest.importorskip("dask.distributed")  # an optional extra of slippipe, installed for the tests
-    files, _, _ = reference
+    files = [f for f in reference[0] if f.relative_to(RAW).parts[0] in SUBSET]
+    assert len(files) == 3
     ex = DaskExecutor("local", n_workers=2)
     try:
         results = ingest_batch(files, tmp_path, options=OPTIONS, executor=ex)

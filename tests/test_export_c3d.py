@@ -9,18 +9,18 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from conftest import copy_samples
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "raw/sub-btk01/ses-01/motion/sub-btk01_ses-01_task-walk_run-01_tracksys-vicon_motion.c3d"
 
 
 @pytest.fixture(scope="module")
-def exported(tmp_path_factory):
+def exported(samples_ingested, tmp_path_factory):
     if not SRC.exists():
         pytest.skip("raw/sub-btk01 is absent")
     out = tmp_path_factory.mktemp("c3d")
-    subprocess.run([sys.executable, "-m", "slippipe", "ingest", str(SRC.parents[2]), "-o", str(out / "p"),
-                    "--no-progress"], check=True, cwd=ROOT, capture_output=True)
+    copy_samples(samples_ingested, out / "p", ["sub-btk01"])          # the session's ingest of raw/
     subprocess.run([sys.executable, "-m", "slippipe", "export", str(out / "p"), "--to", "c3d", "-o", str(out / "x"),
                     "--no-progress"], check=True, cwd=ROOT, capture_output=True)
     return next((out / "p").rglob("*_trial.h5")), next((out / "x").glob("*_slippipe.c3d"))
@@ -83,13 +83,12 @@ ZOO = ROOT / "raw/sub-zoo01/ses-01/motion/sub-zoo01_ses-01_task-walk_run-01_trac
 
 
 @pytest.fixture(scope="module")
-def zoo(tmp_path_factory):
+def zoo(samples_ingested, tmp_path_factory):
     """sub-zoo01 (biomechzoo, Nexus 2.2.3 full-body Plug-in Gait: 286 points, labels in LABELS and LABELS2)."""
     if not ZOO.exists():
         pytest.skip("raw/sub-zoo01 is absent")
     out = tmp_path_factory.mktemp("zoo")
-    subprocess.run([sys.executable, "-m", "slippipe", "ingest", str(ZOO.parents[2]), "-o", str(out / "p"),
-                    "--no-progress"], check=True, cwd=ROOT, capture_output=True)
+    copy_samples(samples_ingested, out / "p", ["sub-zoo01"])          # the session's ingest of raw/
     subprocess.run([sys.executable, "-m", "slippipe", "export", str(out / "p"), "--to", "c3d", "-o", str(out / "x"),
                     "--no-progress"], check=True, cwd=ROOT, capture_output=True)
     return next((out / "p").rglob("*_trial.h5")), next((out / "x").glob("*_slippipe.c3d"))

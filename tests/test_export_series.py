@@ -10,16 +10,15 @@ import h5py
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import copy_samples
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_series_rows_are_the_stored_samples(tmp_path):
-    raw = ROOT / "raw" / "sub-btk01"
-    if not raw.exists():
+def test_series_rows_are_the_stored_samples(samples_ingested, tmp_path):
+    if not (ROOT / "raw" / "sub-btk01").exists():
         pytest.skip("raw/sub-btk01 is absent")
-    subprocess.run([sys.executable, "-m", "slippipe", "ingest", str(raw), "-o", str(tmp_path / "p"), "--no-progress"],
-                   check=True, cwd=ROOT, capture_output=True)
+    copy_samples(samples_ingested, tmp_path / "p", ["sub-btk01"])      # the session's ingest of raw/
     subprocess.run([sys.executable, "-m", "slippipe", "export", str(tmp_path / "p"), "--to", "parquet", "--series",
                     "-o", str(tmp_path / "x"), "--no-progress"], check=True, cwd=ROOT, capture_output=True)
     s = pd.read_parquet(next((tmp_path / "x").glob("*_series.parquet")))

@@ -8,18 +8,16 @@ import shutil
 import h5py
 import numpy as np
 import pytest
-
 from conftest import RAW
+
 from slippipe.io.paths import find_c3d_files
 from slippipe.runner import IngestOptions, ingest_batch
 
 
 @pytest.fixture(scope="module")
-def ingested(tmp_path_factory):
-    out = tmp_path_factory.mktemp("processed")
-    results = ingest_batch(find_c3d_files([RAW]), out, options=IngestOptions())
-    assert all(r.status == "ok" for r in results), [r.error for r in results]
-    return {r.source: r for r in results if not _calibration(r.output)}
+def ingested(samples_ingested):
+    """raw/ ingested with the default options (the session's shared, read-only copy)."""
+    return {r.source: r for r in samples_ingested[1] if not _calibration(r.output)}
 
 
 def _calibration(path) -> bool:

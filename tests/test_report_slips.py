@@ -15,10 +15,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from conftest import RAW
-from slippipe.cli import cli
 from slippipe.report import build_trial_report
 from slippipe.report._access import open_view
 from slippipe.report.facts import missing_reasons
@@ -31,13 +28,9 @@ TRIALS = {"recovery": "sub-sim02_ses-01_task-sliprecovery_run-01", "fall": "sub-
 
 
 @pytest.fixture(scope="module")
-def samples(tmp_path_factory) -> dict[str, Path]:
-    """The three sample trials, ingested (about 40 s on one core)."""
-    out = tmp_path_factory.mktemp("slip_samples")
-    c3d = [next(RAW.rglob(f"{stem}_tracksys-vicon_motion.c3d")) for stem in TRIALS.values()]
-    res = CliRunner().invoke(cli, ["ingest", *map(str, c3d), "-o", str(out), "--n-boot", "0", "--no-progress"],
-                             catch_exceptions=False)
-    assert res.exit_code == 0, res.output
+def samples(samples_ingested) -> dict[str, Path]:
+    """The three sample trials, from the session's ingest of raw/ (read-only: the report does not write them)."""
+    out = samples_ingested[0]
     return {k: next(out.rglob(f"{stem}_desc-slippipe_trial.h5")) for k, stem in TRIALS.items()}
 
 

@@ -10,14 +10,16 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from conftest import RAW
 from slippipe.errors import FrameError, ShapeError, SlippipeError
 from slippipe.frames import Transform
-from slippipe.io.paths import find_c3d_files
-from slippipe.gait.kinetics import (GRAVITY_M_S2, KineticsOptions, compute_kinetics, compute_shoe_kinetics,
-                                    compute_stance_kinetics)
+from slippipe.gait.kinetics import (
+    GRAVITY_M_S2,
+    KineticsOptions,
+    compute_kinetics,
+    compute_shoe_kinetics,
+    compute_stance_kinetics,
+)
 from slippipe.io.trialfile import join_step_kinetics, open_trial
-from slippipe.runner import IngestOptions, ingest_batch
 from slippipe.stages.kinetics import KineticsStageParams
 from slippipe.trial import Channel, Group
 from tests.test_kinetics import C_TRUE, R_TRUE, rolling_trial
@@ -217,14 +219,10 @@ def test_shoe_option_errors():
 
 
 @pytest.fixture(scope="module")
-def ingested(tmp_path_factory):
-    out = tmp_path_factory.mktemp("processed")
-    # n_boot only sets the circle-fit intervals, which these tests do not check: 20 keeps the ingest quick
-    results = ingest_batch(find_c3d_files([RAW]), out,
-                           options=IngestOptions(params={"kinetics": KineticsStageParams(n_boot=20)}))
-    assert all(r.status == "ok" for r in results), [r.error for r in results]
+def ingested(samples_ingested):
+    """The trial files of raw/ ingested with the default options (the session's shared, read-only copy)."""
     out = []
-    for r in results:  # a session's calibration trial (task-hiprom) is ingested but has no shoe log
+    for r in samples_ingested[1]:  # a session's calibration trial (task-hiprom) is ingested but has no shoe log
         with h5py.File(r.output, "r") as f:
             if not f.attrs.get("calibration_role", ""):
                 out.append(r.output)

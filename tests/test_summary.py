@@ -12,20 +12,18 @@ import h5py
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import copy_samples
 
 ROOT = Path(__file__).resolve().parents[1]
 BTK = ROOT / "raw" / "sub-btk01"
 
 
 @pytest.fixture(scope="module")
-def processed(tmp_path_factory):
+def processed(samples_ingested, tmp_path_factory):
     """The sample walk sub-btk01 ingested (real trial: Vicon Nexus, Plug-in Gait, two plates)."""
     if not BTK.exists():
         pytest.skip("raw/sub-btk01 is absent")
-    out = tmp_path_factory.mktemp("p")
-    subprocess.run([sys.executable, "-m", "slippipe", "ingest", str(BTK), "-o", str(out), "--no-progress"],
-                   check=True, cwd=ROOT, capture_output=True)
-    return out
+    return copy_samples(samples_ingested, tmp_path_factory.mktemp("p") / "p", ["sub-btk01"])
 
 
 @pytest.fixture(scope="module")
@@ -227,15 +225,14 @@ SIMS = ("sub-sim01", "sub-sim02", "sub-sim04", "sub-btk02")
 
 
 @pytest.fixture(scope="module")
-def sims(tmp_path_factory):
+def sims(samples_ingested, tmp_path_factory):
     """The simulated walk, slip-recovery and slip-fall and btk02 ingested, and their summary (issue 26 item 6)."""
     if not all((ROOT / "raw" / s).exists() for s in SIMS):
         pytest.skip("raw/sub-sim01, sub-sim02 or sub-sim04 is absent")
     from slippipe.summary import summarise_dataset
 
     out = tmp_path_factory.mktemp("sims")
-    subprocess.run([sys.executable, "-m", "slippipe", "ingest", *[str(ROOT / "raw" / s) for s in SIMS], "-o",
-                    str(out / "p"), "--no-progress"], check=True, cwd=ROOT, capture_output=True)
+    copy_samples(samples_ingested, out / "p", SIMS)
     return out / "p", summarise_dataset([out / "p"], out / "s", spm_variables="knee_flexion", page=False), out / "s"
 
 

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import copy_samples
 
 from tests.test_report_browser import _driver as report_driver
 
@@ -30,14 +31,13 @@ def _driver():
 
 
 @pytest.fixture(scope="module")
-def page(tmp_path_factory):
+def page(samples_ingested, tmp_path_factory):
     """`slippipe summary` of two sample trials in two conditions, with a normative knee band."""
     if not all((ROOT / "raw" / s).exists() for s in SAMPLES):
         pytest.skip("raw/sub-sim01 or raw/sub-sim02 is absent")
     pytest.importorskip("spm1d")
     out = tmp_path_factory.mktemp("summary")
-    subprocess.run([sys.executable, "-m", "slippipe", "ingest", *[str(ROOT / "raw" / s) for s in SAMPLES], "-o",
-                    str(out / "p"), "--no-progress"], check=True, cwd=ROOT, capture_output=True)
+    copy_samples(samples_ingested, out / "p", SAMPLES)
     pct = np.arange(101.0)
     pd.DataFrame({"variable": "knee_flexion", "phase": "cycle", "percent": pct,
                   "mean": 30 + 25 * np.sin(pct / 100 * 2 * np.pi), "sd": 5.0}).to_csv(out / "norms.csv", index=False)

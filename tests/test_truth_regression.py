@@ -1,9 +1,9 @@
 """Every ingest stage against the truth that generated its input (issue 14).
 
 The simulated trials committed under ``raw/sub-sim*`` (made by
-``tools/make_sim_trials.py`` with :mod:`slippipe.simulate`) are copied to a
-temporary raw folder and ingested in-process; each stage's output is then
-compared with the trial's ``*_truth.json``:
+``tools/make_sim_trials.py`` with :mod:`slippipe.simulate`) are taken from the
+session's one in-process ingest of raw/ (``conftest.samples_ingested``); each
+stage's output is then compared with the trial's ``*_truth.json``:
 
 * sync: offset within one motion frame; drift within 20 ppm on trials of
   20 s or more, otherwise "not estimated" with uncertainties that cover the
@@ -11,7 +11,7 @@ compared with the trial's ``*_truth.json``:
 * kinematics: q1..q7 RMSE below 1 degree (marker noise and static skin
   offsets; no soft-tissue artefact in the committed set), with the hip
   centres of the session's hip range-of-motion calibration trial
-  (``task-hiprom``, copied with each trial; the figure without it is in
+  (``task-hiprom``, in each trial's session; the figure without it is in
   ``tests/test_hip_calibration.py``);
 * events: every foot strike and foot off within one frame;
 * slips: onset within one frame, model-consistent slip distance within 1 cm; every truth slide of 1 cm or
@@ -162,22 +162,10 @@ def _known(request, check, stem, f=None):
 
 
 @pytest.fixture(scope="module")
-def ingested(tmp_path_factory):
-    """Ingest the simulated trials once; map trial stem -> (truth dict, h5py.File)."""
-    from slippipe.cli import main
-
-    raw = tmp_path_factory.mktemp("raw")
-    out = tmp_path_factory.mktemp("processed")
-    for t in TRUTHS:
-        dst = raw / t.relative_to(RAW).parent
-        dst.mkdir(parents=True, exist_ok=True)
-        # the trial and its session's hip range-of-motion calibration trial (task-hiprom), as a lab's session
-        for f in [*t.parent.glob(t.name.replace("_truth.json", "") + "*"), *t.parent.glob("*_task-hiprom_*")]:
-            shutil.copy2(f, dst / f.name)
-    try:
-        main(["ingest", str(raw), "-o", str(out), "--force", "--no-progress"])
-    except SystemExit as exc:  # main() may exit with the batch status
-        assert exc.code in (0, None), f"ingest failed with exit code {exc.code}"
+def ingested(samples_ingested):
+    """The simulated trials, from the session's one ingest of raw/ (each with its session's hip range-of-motion
+    calibration trial, task-hiprom, as a lab's session): trial stem -> (truth dict, h5py.File)."""
+    out = samples_ingested[0]
     _INGESTED_DIR.append(out)
     result = {}
     for t in TRUTHS:
