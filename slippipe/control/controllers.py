@@ -214,6 +214,7 @@ def force_target_of(table):
     def target(s: float) -> np.ndarray:
         return np.array([np.interp(s, s_grid, F[:, j]) for j in range(4)])
 
+    target.table = (s_grid, np.ascontiguousarray(F))  # for the compiled law (PhaseController(compiled=True))
     return target
 
 
@@ -436,13 +437,17 @@ class PhaseController:
     force_weight : float, default 100.0
         rad/s^2 of output acceleration per body weight of force error (``law="qp"`` with
         ``force_target``).
+    compiled : bool, default False
+        ``law="qp"``: evaluate with the compiled kernel (:mod:`slippipe.control._qp_kernel`; the same
+        numbers up to rounding, several times faster). Used for a ``force_target`` only when it comes
+        from :func:`force_target_of`; a non-finite state takes the numpy path.
     """
 
     def __init__(self, constraint: VirtualConstraint, p: BipedParams, *, mode, gains: Gains = Gains(),
                  mu: float = 0.0, slip_sign_st: float = 0.0, slip_sign_sw: float = 0.0, r_u=None,
                  time_offset: float = 0.0, torque_weights=None, law: str = "exact", output_weights=None,
                  damping: float = 1.0, mu_s: float = 0.8, unload_swing: bool = False, force_target=None,
-                 force_weight: float = 100.0):
+                 force_weight: float = 100.0, compiled: bool = False):
         self.constraint = constraint
         self.p = p
         self.mode = mode
@@ -480,6 +485,7 @@ class PhaseController:
             self._states = _resolve(mode)
             self._matrices = mode_matrices(mode, mu=self.mu, slip_sign_st=self.slip_sign_st,
                                            slip_sign_sw=self.slip_sign_sw)
+            self._kernel_args = self._compiled_args() if compiled else None
             return
         if k > 6:
             raise ParameterError(f"PhaseController: {k} outputs exceed the 6 actuators (use law='qp')")
@@ -504,13 +510,55 @@ class PhaseController:
         self._matrices = mode_matrices(mode, mu=self.mu, slip_sign_st=self.slip_sign_st,
                                        slip_sign_sw=self.slip_sign_sw)
 
+    def _compiled_args(self):
+        """The constant arguments of the compiled ``law="qp"`` kernel, or None where it does not apply."""
+        from slippipe.control import _qp_kernel
+
+        if self.force_target is not None and getattr(self.force_target, "table", None) is None:
+            return None
+        vc = self.constraint
+        c0, c1, c2 = vc._power
+        s_tab, F_tab = (np.zeros(0), np.zeros((0, 4))) if self.force_target is None else self.force_target.table
+        rows, Cf = self._matrices
+        states = np.array([_qp_kernel.STATE_CODES[x] for x in self._states], dtype=np.int64)
+        _, _, labels = contact_constraints(np.zeros(4), np.zeros((4, 6)), self._states, mu_s=self.mu_s)
+        self._labels = labels + ["swing unloading"]
+        return (np.ascontiguousarray(rows, dtype=np.int64), np.ascontiguousarray(Cf, dtype=float),
+                vc.parametrization == "time", np.ascontiguousarray(vc.c), np.ascontiguousarray(vc.H0),
+                np.ascontiguousarray(c0), np.ascontiguousarray(c1), np.ascontiguousarray(c2), vc.theta_plus,
+                vc.dtheta, self.gains.kp, self.gains.kd, np.ascontiguousarray(self.output_weights),
+                np.ascontiguousarray(self.torque_weights), self.damping, states, self.mu_s,
+                self.p.total_mass * self.p.gravity, self.unload_swing, np.ascontiguousarray(s_tab, dtype=float),
+                np.ascontiguousarray(F_tab, dtype=float), self.force_weight)
+
+    def _evaluate_compiled(self, t: float, q, qdot, condition: bool) -> ControlResult:
+        """``law="qp"`` with the compiled kernel (same numbers as :meth:`_evaluate_qp` up to rounding)."""
+        from slippipe.control._qp_kernel import qp_law
+
+        a = self._kernel_args
+        theta = self.constraint.theta(q[:7], t + self.time_offset)
+        return self.result_of_kernel(theta, qp_law(q, qdot, self.p.array, a[0], a[1], theta, *a[2:], condition))
+
+    def result_of_kernel(self, theta: float, out) -> ControlResult:
+        """The :class:`ControlResult` of the compiled kernel's outputs ``out`` (:func:`~slippipe.control._qp_kernel.qp_law`)
+        at the phase variable ``theta``."""
+        u, qddot, forces, y, ydot, cond, resid, act, na, _ = out
+        if not np.all(np.isfinite(u)):
+            return ControlResult(u=u, qddot=np.full(9, np.nan), forces=np.full(4, np.nan), y=y, ydot=ydot,
+                                 condition=float("inf"), theta=theta, tracking_residual=float("nan"),
+                                 active="infeasible: no torques keep the contact forces in the friction cone")
+        return ControlResult(u=u, qddot=qddot, forces=forces, y=y, ydot=ydot, condition=float(cond), theta=theta,
+                             tracking_residual=float(resid), active=", ".join(self._labels[i] for i in act[:na]))
+
     def evaluate(self, t: float, q, qdot, *, condition: bool = True) -> ControlResult:
         """Torques at time ``t`` (s) and state ``(q, qdot)`` (9 each).
 
         ``condition=False`` skips the condition number (NaN; an SVD costs more than the rest).
         """
-        q = np.asarray(q, dtype=float)
-        qdot = np.asarray(qdot, dtype=float)
+        q = np.ascontiguousarray(q, dtype=float)
+        qdot = np.ascontiguousarray(qdot, dtype=float)
+        if getattr(self, "_kernel_args", None) is not None and np.isfinite(q).all() and np.isfinite(qdot).all():
+            return self._evaluate_compiled(t, q, qdot, condition)
         vc = self.constraint
         tc = t + self.time_offset
         aff = affine_dynamics(q, qdot, self.p, mode=self.mode, _matrices=self._matrices)

@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from slippipe.control import _qp_kernel
 from slippipe.control.constraints import VirtualConstraint
 from slippipe.control.controllers import Gains, PhaseController
 from slippipe.errors import ParameterError
@@ -176,6 +177,9 @@ class HybridOptions:
         instead of the simulated end of the previous phase (phase-by-phase validation: each such
         phase is a prediction from the recording; its ``restarted`` flag is set and its
         ``transition`` says so). The transition into the other kinds is still simulated.
+    compiled_qp : bool, default False
+        Evaluate the ``law="qp"`` phases with the compiled kernel (``PhaseController(compiled=True)``: the
+        same numbers up to rounding, several times faster; the hzd stage's double stance uses it).
     """
 
     gains: Gains = field(default_factory=Gains)
@@ -189,6 +193,7 @@ class HybridOptions:
     ankle_impulse: bool = True
     cone_min_fn_bw: float = 0.1
     start_measured: tuple = ()
+    compiled_qp: bool = False
 
     def __post_init__(self):
         if self.switch not in ("events", "guards"):
@@ -345,20 +350,59 @@ class _PhaseRun:
                                time_offset=self.offset, torque_weights=spec.torque_weights, law=spec.law,
                                output_weights=spec.output_weights, damping=spec.damping, mu_s=opts.mu_s,
                                unload_swing=spec.unload_swing, force_target=spec.force_target,
-                               force_weight=spec.force_weight)
+                               force_weight=spec.force_weight, compiled=opts.compiled_qp)
 
     def rhs(self, tt, xx):
         r = self.ctrl.evaluate(tt, xx[:9], xx[9:], condition=False)
         return np.concatenate([xx[9:], r.qddot])
 
-    def rk4(self, t, x):
-        """One classical Runge-Kutta step of ``h`` from ``(t, x)``, re-projected on the constraints."""
+    def step(self, k: int, qddot):
+        """Step ``k`` (from ``self.t``, ``self.x``): the new state, its time and the controller's sample there.
+
+        ``qddot``: the controller's accelerations at ``(self.t, self.x)`` when already evaluated there (the
+        sample just recorded; the condition number does not change them), else None. With ``compiled_qp``
+        and both feet down, the step and the sample are one compiled call.
+        """
+        t_new = self.t0 + (k + 1) * self.h
+        if qddot is not None and self.ctrl_args() is not None and np.all(np.isfinite(self.x)):
+            try:
+                x_new, theta, out = _qp_kernel.rk4_qp(self.t, self.x, self.h, qddot, t_new, *self.ctrl_args())
+                return x_new, t_new, self.ctrl.result_of_kernel(float(theta), out)
+            except (np.linalg.LinAlgError, ZeroDivisionError, ValueError):  # a diverging step: the numpy path
+                pass
+        x_new = self.rk4(self.t, self.x, qddot)
+        return x_new, t_new, self.ctrl.evaluate(t_new, x_new[:9], x_new[9:])
+
+    def rk4(self, t, x, qddot=None):
+        """One classical Runge-Kutta step of ``h`` from ``(t, x)``, re-projected on the constraints.
+
+        ``qddot``: the controller's accelerations at ``(t, x)`` when already evaluated there, else None.
+        """
         h = self.h
-        k1 = self.rhs(t, x)
+        k1 = self.rhs(t, x) if qddot is None else np.concatenate([x[9:], qddot])
         k2 = self.rhs(t + h / 2, x + h / 2 * k1)
         k3 = self.rhs(t + h / 2, x + h / 2 * k2)
         k4 = self.rhs(t + h, x + h * k3)
         return self.project(x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
+
+    def ctrl_args(self):
+        """The compiled step's arguments (``compiled_qp``, ``law="qp"``, both feet on the floor), or None."""
+        ka = getattr(self.ctrl, "_kernel_args", None)
+        if ka is None or "free" in (self.st_state, self.sw_state):
+            return None
+        if getattr(self, "_ctrl_args_for", None) is not self.ctrl:
+            from slippipe.model import mode_matrices
+
+            tgt = np.full(4, np.nan)
+            if self.st_state == "stick":
+                tgt[0] = self.g_ref[0]
+            if self.sw_state == "stick":
+                tgt[2] = self.g_ref[2]
+            prow, _ = mode_matrices((self.st_state, self.sw_state), slip_sign_st=1.0, slip_sign_sw=1.0)
+            self._ctrl_args = (self.p.array, np.ascontiguousarray(prow, dtype=np.int64), float(self.phi0_st),
+                               float(self.phi0_sw), tgt, float(self.ctrl.time_offset)) + ka
+            self._ctrl_args_for = self.ctrl
+        return self._ctrl_args
 
     def project(self, xx):
         st_state, sw_state, g_ref = self.st_state, self.sw_state, self.g_ref
@@ -382,7 +426,7 @@ class _PhaseRun:
     def record(self, tt, xx, r):
         g, _, _ = _k.contact_terms(xx[:9], xx[9:], self.p.array, self.phi0_st, self.phi0_sw)
         self.out.append((tt, xx[:9].copy(), xx[9:].copy(), r.u.copy(), r.forces.copy(),
-                         np.pad(r.y, (0, 7 - r.y.size), constant_values=np.nan), r.condition,
+                         np.concatenate([r.y, np.full(7 - r.y.size, np.nan)]), r.condition,
                          np.array([g[0], g[2]]), r.tracking_residual))
 
     def check(self, tt, xx, r) -> str:
@@ -423,6 +467,8 @@ class _PhaseRun:
 
     def stopped(self, x_new) -> bool:
         """A sliding foot that stopped at ``x_new`` (its slip velocity reached zero)."""
+        if "slide" not in (self.st_state, self.sw_state):
+            return False
         _, E_new, _ = _k.contact_terms(x_new[:9], x_new[9:], self.p.array, 0.0, 0.0)
         vel = E_new @ x_new[9:]
         return ((self.st_state == "slide" and self.s_st * vel[0] <= 0)
@@ -458,10 +504,9 @@ class _PhaseRun:
         self.rec.max_condition = r.condition
         gprev = self.guard_value(self.x, r)
         k = 0
+        qddot = r.qddot  # the controller at (t, x), reused by the step's first stage
         while not failure and k < self.n_steps:
-            x_new = self.rk4(self.t, self.x)
-            t_new = t0 + (k + 1) * self.h
-            r = self.ctrl.evaluate(t_new, x_new[:9], x_new[9:])
+            x_new, t_new, r = self.step(k, qddot)
             # a sliding foot that stops: slip ends (S3 -> stick; in S4 the phase ends)
             stopped = self.stopped(x_new)
             failure = self.check(t_new, x_new, r)
@@ -472,6 +517,7 @@ class _PhaseRun:
                 self.t = t_new
                 break
             self.x, self.t = x_new, t_new
+            qddot = r.qddot
             k += 1
             self.record(self.t, self.x, r)
             self.rec.max_condition = max(self.rec.max_condition, r.condition)
@@ -479,6 +525,7 @@ class _PhaseRun:
                 if self.guards or self.st_state != "slide" or self.sw_state != "free":
                     return failure, "guard" if self.guards else "slip_stop"
                 self.stick_stance()
+                qddot = None  # new controller and re-projected state
             if self.theta_phase and not self.guards and (vc.theta(self.x[:7]) - vc.theta_plus) / vc.dtheta >= 1.0:
                 return failure, "theta"
             gv = self.guard_value(self.x, r)

@@ -328,7 +328,7 @@ def analyze(phases, p: BipedParams, params, *, measured=None, problems=None, con
                           choice=params.map_double_stance)
         if (cross_check or params.periodic_map == "double stance") else None)
     per, normal, double_stances = chosen_map(per, normal, ds_map, params, problems)
-    zd = NonslipZeroDynamics(normal, p)
+    zd = zero_dynamics_of(normal, p)
     predicted = periodic_portrait(zd, per)
     record = gait_record(phases[i_n], p, per, normal, params, double_stances=double_stances, ds_law=ds_law)
     t_rec = float(step_time_of(phases[i_n][0])) if step_time_of is not None else float("nan")
@@ -386,7 +386,7 @@ def normal_gait(gait, p: BipedParams, params, problems: list):
                         f"by up to {change:.3g} rad)")
     elif params.invariant == "positions":
         fitted = gait
-        gait = end_at_touchdown(gait, p, problems)
+        gait = ended_at_touchdown(gait, p, problems)
         gait, _ = positions_invariant(gait, RELABEL_MATRIX @ gait.q(gait.theta_minus))
         change = constraint_change(fitted, gait)
         problems.append(f"hzd: gait {gait.name!r}: alpha_0, theta+ set from its heel-strike "
@@ -459,7 +459,7 @@ def gait_record(phase, p: BipedParams, per, normal, params, *, double_stances, d
     record = {"phase": phase[0], "refit": phase[2], "model": per.model, "analysed": normal,
               "mu": params.mu_floor, "trailing": params.trailing}
     try:
-        record["restricted"] = end_at_touchdown(phase[2], p, [])
+        record["restricted"] = ended_at_touchdown(phase[2], p, [])
     except HzdError:
         pass
     if per.model == "double stance" and double_stances is not None:
@@ -559,7 +559,7 @@ def cross_check_maps(phase, p: BipedParams, params, *, per, per_impact, ds_map, 
                         f"({info['crosscheck_map_verdict'].reason})")
     law = ds_law if ds_law is not None else DoubleStanceLaw()
     alt_ds = double_stance_map(phase, p, constraints, mu=params.mu_floor, law=law.replace(replan=not law.replan),
-                               problems=[], choice=params.map_double_stance)
+                               problems=[], choice=params.map_double_stance, reuse=ds_map)
     if alt_ds is not None:
         info["crosscheck_replan"] = alt_ds[0]
         info["crosscheck_replan_verdict"] = periodic_verdict(alt_ds[0], recorded_step_time_s=t_rec)
@@ -569,6 +569,42 @@ def cross_check_maps(phase, p: BipedParams, params, *, per, per_impact, ds_map, 
             problems.append(f"hzd: verdict not robust: with the double stance {how} the map through it gives "
                             f"stable = {bool(alt_ds[0].stable)} ({alt_ds[0].message}); the double stance's "
                             "controller decides, not the data")
+
+
+_ZD_CACHE: list = []  # (gait, params, NonslipZeroDynamics), most recent last; holds the gaits (identity keys)
+
+
+def zero_dynamics_of(gait, p: BipedParams) -> NonslipZeroDynamics:
+    """``NonslipZeroDynamics(gait, p)``, the same object again for the same gait and parameter objects (the map
+    through the double stance, its cross-check and the portrait tabulate one gait; the tables are deterministic)."""
+    for g, pp, zd in _ZD_CACHE:
+        if g is gait and pp is p:
+            return zd
+    zd = NonslipZeroDynamics(gait, p)
+    _ZD_CACHE.append((gait, p, zd))
+    del _ZD_CACHE[:-4]
+    return zd
+
+
+_END_CACHE: list = []  # (gait, params, ended gait, its notes), most recent last
+
+
+def ended_at_touchdown(gait, p: BipedParams, problems: list):
+    """:func:`~slippipe.hzd.construction.end_at_touchdown`, computed once per gait and parameter objects (the map
+    through the double stance, ``/hzd/gait`` and the "positions" construction all end the same fitted gait); its
+    notes are appended to ``problems`` each time."""
+    for g, pp, ended, notes in _END_CACHE:
+        if g is gait and pp is p:
+            problems.extend(notes)
+            return ended
+    notes: list[str] = []
+    try:
+        ended = end_at_touchdown(gait, p, notes)
+    finally:
+        problems.extend(notes)
+    _END_CACHE.append((gait, p, ended, tuple(notes)))
+    del _END_CACHE[:-8]
+    return ended
 
 
 def periodic_portrait(zd: NonslipZeroDynamics, per: PoincareResult, n: int = 801) -> dict | None:
@@ -589,7 +625,7 @@ def periodic_portrait(zd: NonslipZeroDynamics, per: PoincareResult, n: int = 801
 
 
 def double_stance_map(phase, p: BipedParams, constraints: Group | None, *, mu: float, law=None, problems=None,
-                      choice: str = "recorded"):
+                      choice: str = "recorded", reuse=None):
     """The map through the recorded double stance before a normal gait (:mod:`slippipe.hzd.double_stance`).
 
     ``phase`` is ``(name, mode, Gait)`` as fitted (before any hybrid-invariant construction). The gait is
@@ -602,6 +638,9 @@ def double_stance_map(phase, p: BipedParams, constraints: Group | None, *, mu: f
         where the trial has no such double stance or the map cannot run. The double stance is
         :func:`~slippipe.hzd.trial_model.double_stance_for_map`'s (a measured one, pinned, where the trial has
         one); the map's ``double_stance_note`` says which and why.
+
+    ``reuse``: a result of this function for the same ``phase`` and ``choice`` (another law): its gait is
+    used instead of constructing it again when its double stance is the one chosen here.
     """
     problems = [] if problems is None else problems
     name, _, gait = phase
@@ -618,9 +657,13 @@ def double_stance_map(phase, p: BipedParams, constraints: Group | None, *, mu: f
     if ds.forces is not None and not law.use_forces:
         note = note or f"{ds.name}: assumed: torque-weight law (validate's ds_forces off)"
     try:
-        g = end_at_touchdown(gait, p, [])
-        g, _ = positions_invariant(g, ds.exit_state[0])
-        per = poincare_map_ds(g, ds, p, mu=mu, law=law, n_bisect=DS_N_BISECT)
+        if reuse is not None and reuse[2].name == ds.name and np.array_equal(reuse[2].alpha, ds.alpha) \
+                and reuse[2].duration_s == ds.duration_s:
+            g = reuse[1]  # the same gait construction, already done for the map `reuse`
+        else:
+            g = ended_at_touchdown(gait, p, [])
+            g, _ = positions_invariant(g, ds.exit_state[0])
+        per = poincare_map_ds(g, ds, p, mu=mu, law=law, n_bisect=DS_N_BISECT, zd=zero_dynamics_of(g, p))
         return dataclasses.replace(per, double_stance_note=note), g, ds
     except HzdError as e:
         problems.append(f"hzd: the map through the double stance {ds.name} was not computed: {e}")

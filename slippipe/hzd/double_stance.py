@@ -315,7 +315,7 @@ def double_stance_step(q9_minus: np.ndarray, qd9_minus: np.ndarray, ds: DoubleSt
                      damping=law.damping, unload_swing=True,
                      force_target=force_target_of(path.forces) if law.use_forces else None,
                      force_weight=law.force_weight)
-    opts = HybridOptions(gains=Gains(law.kp, law.kd), dt=law.dt, mu_s=law.mu_s, restart=False)
+    opts = HybridOptions(gains=Gains(law.kp, law.kd), dt=law.dt, mu_s=law.mu_s, restart=False, compiled_qp=True)
     nan7 = np.full(7, np.nan)
     try:
         res = simulate_hybrid([spec], p, options=opts)

@@ -28,8 +28,8 @@ import numpy as np
 from scipy.integrate import cumulative_simpson
 from scipy.interpolate import CubicSpline
 
-from .. import model as _m
 from ..model import BipedParams
+from ._kernels import zero_dynamics_rows as _zd_rows
 from .gait import Gait, HzdError
 
 __all__ = ["zero_dynamics_terms", "NonslipZeroDynamics", "surface_state"]
@@ -68,19 +68,18 @@ def zero_dynamics_terms(gait: Gait, p: BipedParams, theta) -> tuple[np.ndarray, 
 
 
 def _terms(gait, p, th):
-    qs = gait.q(th)
-    dqs = gait.dq(th)
+    qs = np.ascontiguousarray(gait.q(th), dtype=float)
+    dqs = np.ascontiguousarray(gait.dq(th), dtype=float)
+    # the model's rows on the whole grid in one compiled loop (the kernels of dynamics_vectors and
+    # kinetic_energy_gradient, without their per-call checks); the products stay numpy's
+    D0, D7, D8, dT1, G0 = _zd_rows(qs, dqs, np.ascontiguousarray(p.array, dtype=float))
     out = np.empty((5, th.size))
-    zero = np.zeros(9)
     for i in range(th.size):
-        q = _qe(qs[i])
-        qd = _qe(dqs[i])
-        D, _, G = _m.dynamics_vectors(q, zero, p)
-        out[0, i] = D[0, :7] @ dqs[i]
-        out[1, i] = 2.0 * _m.kinetic_energy_gradient(q, qd, p)[0]
-        out[2, i] = G[0]
-        out[3, i] = D[7, :7] @ dqs[i]  # M xdot_com per rad/s of thetadot
-        out[4, i] = D[8, :7] @ dqs[i]  # M ydot_com per rad/s of thetadot
+        out[0, i] = D0[i] @ dqs[i]
+        out[3, i] = D7[i] @ dqs[i]  # M xdot_com per rad/s of thetadot
+        out[4, i] = D8[i] @ dqs[i]  # M ydot_com per rad/s of thetadot
+    out[1] = 2.0 * dT1
+    out[2] = G0
     return out
 
 
