@@ -16,7 +16,7 @@ import numpy as np
 from ..control.fit import fit_eq9
 from ..model import BipedParams
 from .gait import H0, Gait, HzdError, bezier_eval
-from .impacts import hybrid_invariant_gait, touchdown_by_knee, touchdown_end
+from .impacts import TOUCHDOWN_WINDOW, hybrid_invariant_gait, touchdown_at_end, touchdown_by_knee, touchdown_end
 from .nonslip import NonslipZeroDynamics
 
 __all__ = ["HZD_ORDER", "HZD_GAMMA", "SMOOTHING_GAMMAS", "regular_gaits", "make_invariant", "positions_invariant",
@@ -127,8 +127,26 @@ def constraint_change(fitted: Gait, new: Gait) -> float:
 
 
 def end_at_touchdown(gait: Gait, p, problems):
-    """End the gait at the model's touchdown (or shift the swing knee so that it touches down)."""
+    """End the gait at the model's heel strike.
+
+    At the model's first touchdown when it is within :data:`~slippipe.hzd.impacts.TOUCHDOWN_WINDOW` of the fitted end
+    (the recorded strike); else at the fitted end with the swing leg moved so that the foot touches
+    (:func:`~slippipe.hzd.impacts.touchdown_at_end`, clearances up to
+    :data:`~slippipe.hzd.impacts.TOUCHDOWN_MAX_CLEARANCE_M`): a touchdown further away comes from a clearance error
+    of a few mm (filtered kinematics, the fitted foot circle) while the foot lands slowly, and moving the end there
+    extrapolates the fitted curve (measured on the simulated walks, docs/hzd.md "The heel strike at the recorded
+    end"); else at the model's first touchdown, or with the swing knee shifted so that it touches down.
+    """
     td = touchdown_end(gait, p)
+    near = td is not None and abs(td - gait.theta_minus) <= TOUCHDOWN_WINDOW * abs(gait.delta_theta)
+    at_end = None if near else touchdown_at_end(gait, p)
+    if at_end is not None:
+        moved, shift, clearance = at_end
+        if abs(clearance) > 1e-9:
+            problems.append(f"hzd: gait {gait.name!r}: the model's swing foot is {1e3 * clearance:+.1f} mm from the floor "
+                            f"at the recorded heel strike; swing hip, knee, ankle ends shifted by "
+                            f"{', '.join(f'{v:+.4f}' for v in shift)} rad to touch down there")
+        return moved
     if td is None:
         moved = touchdown_by_knee(gait, p)
         if moved is None:

@@ -46,6 +46,9 @@ __all__ = [
     "ANKLE_JOINTS",
     "touchdown_end",
     "touchdown_by_knee",
+    "touchdown_at_end",
+    "TOUCHDOWN_MAX_CLEARANCE_M",
+    "TOUCHDOWN_WINDOW",
 ]
 
 #: Indices in ``u`` / ``tau_imp`` of the swing (q6) and stance (q7) ankle torques.
@@ -484,6 +487,85 @@ def touchdown_end(gait: Gait, p: BipedParams, *, extend: float = 0.3, n: int = 4
         return None
     k = int(down[0])
     return float(brentq(height, th[k], th[k + 1], xtol=1e-13)) if h[k + 1] < 0 else float(th[k + 1])
+
+
+#: Largest swing-foot clearance (m, either sign) at the fitted end of a phase that :func:`touchdown_at_end` closes by
+#: moving the swing leg instead of moving the end. The fitted end is the recorded heel strike; there the model's swing
+#: circle is within +-8 mm of the floor on the simulated batteries (filtered kinematics and the fitted foot circle), and
+#: the foot comes down slowly (a few cm/s), so a 3 mm clearance moves the first crossing by about 10 % of the phase.
+TOUCHDOWN_MAX_CLEARANCE_M = 0.015
+#: Largest distance (fraction of the phase) between the fitted end and the model's first touchdown within which the
+#: end is moved to the touchdown (:func:`slippipe.hzd.construction.end_at_touchdown`): about one mocap frame of a
+#: 0.37 s single stance at 100 Hz. On the truth trajectories of the simulated walk (fit ending at the last frame
+#: before the strike) the touchdown is 0.2-1.1 % beyond the fitted end; on the fitted constraints of the simulated
+#: batteries it is -13 % to +12 % away.
+TOUCHDOWN_WINDOW = 0.02
+#: Output rows (``H0 q = q2..q7``) that :func:`touchdown_at_end` moves: swing hip q4, swing knee q5, swing ankle q6.
+SWING_ROWS = (2, 3, 4)
+
+
+def touchdown_at_end(gait: Gait, p: BipedParams, *, max_clearance: float = TOUCHDOWN_MAX_CLEARANCE_M,
+                     max_change: float = 0.1, rows=SWING_ROWS) -> tuple[Gait, np.ndarray, float] | None:
+    """Put the swing foot on the floor at the fitted ``theta-`` (the recorded heel strike) with the least swing-leg change.
+
+    The last two control points of the swing hip, knee and ankle rows are shifted together (end slopes kept) by
+    the least-norm ``d`` with ``g_sw,y(q(theta-)) = 0`` (Gauss-Newton). The phase keeps its recorded end, so the
+    heel strike happens in the recorded configuration, where the recorded double stance that follows starts.
+    (:func:`touchdown_end` moves the end instead; with the foot landing slowly a clearance of a few mm moves it by
+    10 % of the phase, beyond the fitted data when the foot is above the floor.)
+
+    Parameters
+    ----------
+    gait : Gait
+        Constraints of the phase (ending at a recorded heel strike).
+    p : BipedParams
+        Model parameters.
+    max_clearance : float, default :data:`TOUCHDOWN_MAX_CLEARANCE_M`
+        Largest ``|g_sw,y|`` at ``theta-`` that is closed, m.
+    max_change : float, default 0.1
+        Largest shift of one row, rad.
+    rows : tuple of int, default :data:`SWING_ROWS`
+        Output rows moved.
+
+    Returns
+    -------
+    (Gait, ndarray, float) or None
+        The gait, the shifts (rad, one per row) and the clearance closed (m); None where the clearance is larger,
+        the shift does not converge within ``max_change``, the foot would not be moving down at ``theta-``, or it
+        would cross the floor earlier in the second half of the phase.
+    """
+    idx = list(rows)
+
+    def shifted(d):
+        a = np.array(gait.alpha)
+        a[idx, -2:] += np.asarray(d)[:, None]
+        return gait.replace(alpha=a)
+
+    def height(g, th=None):
+        return float(_m.contact_vectors(_qe(g.q(g.theta_minus if th is None else th)), p)[1][1])
+
+    h0 = height(gait)
+    if not abs(h0) <= max_clearance:
+        return None
+    d = np.zeros(len(idx))
+    h, eps = h0, 1e-6
+    for _ in range(20):
+        if abs(h) < 1e-11:
+            break
+        J = np.array([(height(shifted(d + eps * e)) - h) / eps for e in np.eye(len(idx))])
+        if not np.any(J):
+            return None
+        d = d - h * J / float(J @ J)
+        h = height(shifted(d))
+    if abs(h) >= 1e-9 or np.max(np.abs(d)) > max_change:
+        return None
+    g = shifted(d)
+    # the foot comes down at theta- and does not cross the floor before it in the second half of the phase
+    th = g.theta_plus + g.delta_theta * np.linspace(0.5, 1.0, 201)[:-1]
+    hs = np.array([height(g, t) for t in th])
+    if hs[-1] <= 0 or np.any((hs[:-1] > 0) & (hs[1:] <= 0)):
+        return None
+    return g, d, h0
 
 
 def touchdown_by_knee(gait: Gait, p: BipedParams, *, max_change: float = 0.3) -> tuple[Gait, float] | None:
