@@ -1,4 +1,5 @@
-"""The report's Agg canvas (report/_agg.py) draws every figure pixel for pixel as matplotlib's own Agg canvas."""
+"""The report's shortcuts give what matplotlib's plain way gives: its Agg canvas (report/_agg.py) draws every figure
+pixel for pixel as Agg does, and its search of the marked artists finds what ``Figure.findobj`` finds."""
 
 from __future__ import annotations
 
@@ -8,6 +9,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from slippipe.report import _agg
+from slippipe.report import figures as F
+from slippipe.report.figures._base import _has_data
 from slippipe.report._access import TrialView
 from slippipe.report.facts import missing_reasons
 from slippipe.report.html import PNG_DPI
@@ -72,3 +75,24 @@ def test_every_page_figure_is_identical(synthetic):
                 np.testing.assert_array_equal(_rgba(s.draw(), _agg.ReportCanvas), ref, err_msg=s.key)
             n += 1
     assert n >= 10                                           # the synthetic trial has every figure but a few
+
+
+def _drawn_by_findobj(fig) -> list[str]:
+    """``drawn_elements`` the plain way: every artist of the figure searched."""
+    out = []
+    for a in fig.findobj(lambda a: isinstance(a.get_gid(), str) and a.get_gid().startswith("el:")):
+        if a.get_gid()[3:] not in out and _has_data(a):
+            out.append(a.get_gid()[3:])
+    return out
+
+
+def test_drawn_elements_are_those_findobj_finds(synthetic):
+    seen = set()
+    with TrialView(synthetic) as view:
+        for s in trial_sections(view, missing_reasons(view)):
+            if s.draw is not None:
+                fig = s.draw()
+                drawn = F.drawn_elements(fig)
+                assert drawn == _drawn_by_findobj(fig), s.key          # the same names in the same order
+                seen.update(drawn)
+    assert len(seen) >= 20

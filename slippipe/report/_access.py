@@ -12,6 +12,7 @@ import json
 import math
 from pathlib import Path
 
+import h5py
 import numpy as np
 
 from ..io.trialfile import open_trial
@@ -51,7 +52,9 @@ class TrialView:
         # the caller's find_stale of this file when it has one (slippipe report: the runner's), else computed here
         self.stale = dict(self._t.stale if stale is None else stale)
         self._steps = None
-        self._groups: dict = {}          # groups read once (a page asks for the same group many times)
+        self._nodes: dict = {}           # nodes read, by path: each dataset read once, and only when asked for
+        self._kinds: dict = {}           # path -> "dataset", "table", "group" or "" (absent)
+        self._attrs: dict = {}           # path -> attributes of a group (read without its datasets)
 
     def __enter__(self) -> "TrialView":
         return self
@@ -69,30 +72,64 @@ class TrialView:
         return self._t.has(name)
 
     def node(self, name: str):
-        """Group, Table or Channel at ``name``; None when absent."""
+        """Group, Table or Channel at ``name``; None when absent (or inside a table or a dataset).
+
+        Read when first asked for and kept: a dataset is read alone, a table or a group whole (with
+        everything under it); a node inside a group read whole already is taken from it.
+        """
         key = name.strip("/")
-        if not self._t.has(key):
-            return None
+        if key in self._nodes:
+            return self._nodes[key]
         parts = key.split("/")
-        # read one top-level group at once (raw subtrees one by one: raw is large)
-        depth = 2 if parts[0] == "raw" and len(parts) > 1 else 1
-        top = "/".join(parts[:depth])
-        node = self._groups.get(top)
-        if node is None:
-            node = self._groups[top] = self._t.group(top)
-        for part in parts[depth:]:
-            if not isinstance(node, Group) or part not in node.items:
-                return None
-            node = node.items[part]
+        node = None
+        if all(self._kind("/".join(parts[:i])) == "group" for i in range(1, len(parts))) and self._kind(key):
+            node = self._from_read_group(parts)
+            if node is None:
+                node = self._t.group(key)
+        self._nodes[key] = node
         return node
+
+    def _kind(self, key: str) -> str:
+        """``"dataset"``, ``"table"``, ``"group"``, or ``""`` when the file has no ``key``."""
+        kind = self._kinds.get(key)
+        if kind is None:
+            h = self._t._f.get(key) if self._t.has(key) else None    # the open h5py file of the stage API's reader
+            if h is None:
+                kind = ""
+            elif isinstance(h, h5py.Dataset):
+                kind = "dataset"
+            else:
+                a = self._attrs[key] = self._t.attrs(key)
+                kind = "table" if a.get("kind") == "table" else "group"
+            self._kinds[key] = kind
+        return kind
+
+    def _from_read_group(self, parts: list[str]):
+        """The node at ``parts`` from an ancestor read whole already (here or by the reader: ``steps``), else None."""
+        for i in range(len(parts) - 1, 0, -1):
+            top = "/".join(parts[:i])
+            node = self._nodes.get(top)
+            if node is None:
+                node = self._t._cache.get(top)      # the reader's own cache (``TrialFile.group``)
+            if isinstance(node, Group):
+                for part in parts[i:]:
+                    node = node.items.get(part) if isinstance(node, Group) else None
+                return node
+        return None
 
     def data(self, name: str):
         """Array of the dataset ``name``; None when absent or not a dataset."""
+        if self._kind(name.strip("/")) != "dataset":
+            return None
         n = self.node(name)
         return n.data if isinstance(n, Channel) else None
 
     def attrs(self, name: str) -> dict:
-        """Attributes of a group, table or dataset (``{}`` when absent)."""
+        """Attributes of a group, table or dataset (``{}`` when absent); a group's without reading its datasets."""
+        key = name.strip("/")
+        if key not in self._nodes and self._kind(key) == "group" and all(
+                self._kind("/".join(key.split("/")[:i])) == "group" for i in range(1, key.count("/") + 1)):
+            return dict(self._attrs[key])
         n = self.node(name)
         return dict(n.attrs) if n is not None else {}
 

@@ -70,9 +70,10 @@ def _figure_block(view: TrialView, s: Section, fig_dir: Path, svg: bool, files: 
     fig = s.draw()       # no pyplot: the figure is freed with its last reference, when this returns
     png = figure_png(fig)
     files[s.key] = [write_svg(fig, fig_dir / f"{s.key}.svg")] if svg else []
-    drawn = " ".join(drawn_elements(fig))
+    elements = drawn_elements(fig)
+    drawn = " ".join(elements)
     caption = "".join(f"<span data-element=\"{esc(el)}\">{esc(t)}</span>" if el else esc(t)
-                      for el, t in s.caption_parts(fig))
+                      for el, t in s.caption_parts(fig, elements))
     link = (f"<div class=\"links\"><a href=\"{esc(fig_dir.name)}/{s.key}.svg\">SVG</a></div>" if svg else "")
     return (f"<figure class=\"figure\" data-figure=\"{s.key}\" data-drawn=\"{esc(drawn)}\">"
             f"{img_tag(s.key, s.title, fig.get_figwidth(), png)}{link}"

@@ -52,9 +52,12 @@ class Section:
     note_prefix: str = "not drawn: "   # how the page introduces ``note`` when nothing is drawn
     text: Callable | None = None   # () -> list of str: ``html``'s content as plain lines (the PDF)
 
-    def caption_parts(self, fig) -> list[tuple[str, str]]:
-        """The caption of ``fig`` as (element or "", text) pieces: an element names something drawn on it."""
-        drawn = F.drawn_elements(fig)
+    def caption_parts(self, fig, drawn: list | None = None) -> list[tuple[str, str]]:
+        """The caption of ``fig`` as (element or "", text) pieces: an element names something drawn on it.
+
+        ``drawn``: ``drawn_elements(fig)`` when the caller has it already.
+        """
+        drawn = F.drawn_elements(fig) if drawn is None else drawn
         named = [(el, ph) for el, ph in self.phrases.items() if el in drawn]
         parts: list[tuple[str, str]] = [("", self.intro)]
         if named:

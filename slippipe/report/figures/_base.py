@@ -88,10 +88,28 @@ def drawn_elements(fig: Figure) -> list[str]:
         Element names without repetition (e.g. ``["measured_portrait", "fixed_point"]``).
     """
     out: list[str] = []
-    for a in fig.findobj(lambda a: isinstance(a.get_gid(), str) and a.get_gid().startswith("el:")):
+    for a in _marked(fig):
         name = a.get_gid()[3:]
         if name not in out and _has_data(a):
             out.append(name)
+    return out
+
+
+def _marked(artist) -> list:
+    """The artists marked by :func:`_el` under ``artist``, in ``findobj`` order (children first, then itself).
+
+    The axis objects (ticks, tick labels, grid lines: most of a figure's artists) are not searched: the
+    figures mark data artists only, which are children of an axes, never of its axis.
+    """
+    from matplotlib.axis import Axis
+
+    out = []
+    for c in artist.get_children():
+        if not isinstance(c, Axis):
+            out += _marked(c)
+    gid = artist.get_gid()
+    if isinstance(gid, str) and gid.startswith("el:"):
+        out.append(artist)
     return out
 
 
