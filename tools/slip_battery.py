@@ -6,7 +6,15 @@ of at least 1 cm whose onset is inside the capture is matched with the ``/slips`
 its stick-slip fragments) of the same foot nearest in onset (within 0.2 s). The table gives, per
 scenario and overall: the truth slides, the share found with the right direction, the share with
 |signed distance error| <= 1 cm, and the share with the onset within one frame (and two). The slides
-after a slip-fall's fall (the collapse into the harness) are scored apart, and the last row leaves them out.
+after a slip-fall's fall (the collapse into the harness: the truth's ``after_fall``; ``through_fall``, under way at
+the failure; ``after_catch``, once the rope is taut) are scored apart: the rows "all before a fall" (slides that
+end before the failure) and "all after a fall".
+
+The trial outcome: every trial's ``/outcome`` (``outcome``, ``outcome_source``, ``harness_peak_bw``) against its
+truth, as a confusion table (truth scenario / outcome x observed outcome, with the sources) and a count of the
+trials that get what their scenario must (:data:`EXPECTED`: a slip-fall is a ``fall`` from its harness, a walk or
+a recovered slip is no fall). The reported slides of 1 cm or more with no truth slide near them are listed.
+``--json`` prints ``{"slides": [...], "outcomes": [...], "unmatched": [...]}``.
 
     .venv/bin/python tools/slip_battery.py              # the small default battery (4 trials)
     .venv/bin/python tools/slip_battery.py --n 20       # 20 trials over the four scenarios
@@ -104,16 +112,20 @@ def score(h5_path: Path, truth: dict, *, frame_s: float) -> list[dict]:
                     rows += [(side[i], float(a), float(d)) for a, _, d in fr]
         t_end = truth["capture"]["n_frames"] / truth["capture"]["rate_hz"]
     # after a fall the joints are only viscous and the body collapses into the harness (the truth file's failure
-    # note): its feet's contacts chatter (strikes and offs 0.01-30 ms apart, slip speeds up to 47 m/s), which is no
-    # gait; these slides are scored apart
+    # note): no gait; these slides, and a slide under way at the failure, are scored apart. The truth flags them
+    # (after_fall, through_fall, after_catch); a truth file written before the flags: the onset after the failure
     fall_s = (truth.get("failure") or {}).get("time_s")
     out = []
     for s in truth["slips"]:
         if not s["in_capture"] or abs(s["distance_m"]) < 0.01 or s["onset_s"] > t_end - 0.05:
             continue
         cands = [r for r in rows if r[0] == s["side"] and abs(r[1] - s["onset_s"]) <= 0.2]
-        after = fall_s is not None and s["onset_s"] > fall_s
-        rec = {"scenario": truth["scenario"] + (" after fall" if after else ""), "side": s["side"], "onset_s": s["onset_s"], "distance_m": s["distance_m"],
+        after = s.get("after_fall", fall_s is not None and s["onset_s"] > fall_s) or s.get("through_fall", False)
+        tag = " after catch" if s.get("after_catch") else " through fall" if s.get("through_fall") else \
+            " after fall" if after else ""
+        rec = {"scenario": truth["scenario"] + tag, "after_fall": bool(after), "side": s["side"],
+               "mean_normal_force_bw": s.get("mean_normal_force_bw", np.nan),
+               "onset_s": s["onset_s"], "distance_m": s["distance_m"], "peak_velocity_m_s": s["peak_velocity_m_s"],
                "found": False, "direction": False, "distance_ok": False, "onset_1": False, "onset_2": False,
                "distance_error_m": np.nan, "onset_error_s": np.nan}
         if cands:
@@ -130,14 +142,34 @@ def score(h5_path: Path, truth: dict, *, frame_s: float) -> list[dict]:
     return out
 
 
+def unmatched(h5_path: Path, truth: dict) -> list[dict]:
+    """The ``/slips`` rows of 1 cm or more with no truth slide of the same foot (any distance) within 0.2 s of
+    their onset: slides the detector reports that the simulator did not make."""
+    import h5py
+
+    with h5py.File(h5_path, "r") as f:
+        g = f.get("slips")
+        if g is None or "side" not in g or not g["side"].shape[0]:
+            return []
+        side, onset, dist = _text(g["side"][()]), g["onset_s"][()], g["distance_m"][()]
+    out = []
+    for i in range(side.size):
+        if abs(dist[i]) < 0.01:
+            continue
+        if not any(s["side"] == side[i] and abs(s["onset_s"] - onset[i]) <= 0.2 for s in truth["slips"]):
+            out.append({"trial": h5_path.name.split("_desc-")[0], "scenario": truth["scenario"], "side": str(side[i]),
+                        "onset_s": float(onset[i]), "distance_m": float(dist[i])})
+    return out
+
+
 def table(records: list[dict]) -> str:
     """The per-scenario and overall table."""
-    lines = ["scenario              truth>=1cm  found+dir  |d err|<=1cm  onset<=1fr  onset<=2fr  median|d err| mm",
-             "-" * 102]
-    groups = sorted({r["scenario"] for r in records}) + ["all", "all before a fall"]
+    lines = ["scenario                truth>=1cm  found+dir  |d err|<=1cm  onset<=1fr  onset<=2fr  median|d err| mm"
+             "  median load BW", "-" * 120]
+    groups = sorted({r["scenario"] for r in records}) + ["all", "all before a fall", "all after a fall"]
     for sc in groups:
         rs = [r for r in records if sc == "all" or r["scenario"] == sc
-              or (sc == "all before a fall" and not r["scenario"].endswith("after fall"))]
+              or (sc == "all before a fall" and not r["after_fall"]) or (sc == "all after a fall" and r["after_fall"])]
         if not rs:
             continue
         n = len(rs)
@@ -147,8 +179,62 @@ def table(records: list[dict]) -> str:
 
         err = [abs(r["distance_error_m"]) * 1e3 for r in rs if r["found"] and r["direction"]]
         med = f"{np.median(err):.1f}" if err else "-"
-        lines.append(f"{sc:<21} {n:>10}  {pct('found'):>9}  {pct('distance_ok'):>12}  {pct('onset_1'):>10}  "
-                     f"{pct('onset_2'):>10}  {med:>8}")
+        load = np.array([r.get("mean_normal_force_bw", np.nan) for r in rs], dtype=float)
+        load_s = f"{np.nanmedian(load):.3f}" if np.isfinite(load).any() else "-"
+        lines.append(f"{sc:<23} {n:>10}  {pct('found'):>9}  {pct('distance_ok'):>12}  {pct('onset_1'):>10}  "
+                     f"{pct('onset_2'):>10}  {med:>14}  {load_s:>14}")
+    return "\n".join(lines)
+
+
+#: The outcome each scenario must get (issue 26): a slip-fall is a ``fall`` from its harness; a walk or a recovered
+#: slip is never a fall (a walk is ``no slip``; a recovered slip of 1 cm or more ``slip, recovered`` or, under 3 cm,
+#: ``no slip``: microslips are not slips); skating (slides of 2-3 cm) is no fall.
+EXPECTED = {"walk": ({"no slip"}, None), "slip-recovery": ({"slip, recovered", "no slip"}, None),
+            "slip-fall": ({"fall"}, "harness"), "skating": ({"no slip", "slip, recovered"}, None)}
+OUTCOMES = ("no slip", "slip, recovered", "fall")
+
+
+def score_outcome(h5_path: Path, truth: dict) -> dict:
+    """The trial's ``/outcome`` against its truth: observed outcome and source, harness peaks, and whether it is
+    what the scenario must get (:data:`EXPECTED`)."""
+    import h5py
+
+    with h5py.File(h5_path, "r") as f:
+        a = dict(f["outcome"].attrs) if "outcome" in f else {}
+    txt = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in a.items()}
+    obs, src = str(txt.get("outcome", "(none)")), str(txt.get("outcome_source", "(none)"))
+    want, want_src = EXPECTED[truth["scenario"]]
+    ok = obs in want and (want_src is None or src == want_src)
+    harness = truth.get("harness") or {}
+    return {"trial": h5_path.name.split("_desc-")[0], "scenario": truth["scenario"], "truth_outcome": truth["outcome"],
+            "outcome": obs, "outcome_source": src, "reason": str(txt.get("outcome_reason", "")),
+            "harness_peak_bw": float(txt.get("harness_peak_bw", np.nan)),
+            "truth_harness_peak_bw": float(harness.get("peak_bw", np.nan)), "ok": bool(ok)}
+
+
+def outcome_table(rows: list[dict]) -> str:
+    """Confusion table: truth scenario / outcome x observed outcome (source), then the wrong trials."""
+    lines = [f"{'truth scenario / outcome':<28} {'trials':>6}  " + "  ".join(f"{o:>16}" for o in OUTCOMES)
+             + "  sources                     as required", "-" * 124]
+    for sc in sorted({r["scenario"] for r in rows}):
+        rs = [r for r in rows if r["scenario"] == sc]
+        label = f"{sc} / {'/'.join(sorted({r['truth_outcome'] for r in rs}))}"
+        cells = "  ".join(f"{sum(r['outcome'] == o for r in rs):>16}" for o in OUTCOMES)
+        srcs = ", ".join(f"{k} {sum(r['outcome_source'] == k for r in rs)}"
+                         for k in sorted({r["outcome_source"] for r in rs}))
+        lines.append(f"{label:<28} {len(rs):>6}  {cells}  {srcs:<27} {sum(r['ok'] for r in rs)}/{len(rs)}")
+    bad = [r for r in rows if not r["ok"]]
+    lines.append(f"as required: {len(rows) - len(bad)} of {len(rows)} trials")
+    lines += [f"  WRONG {r['trial']} ({r['scenario']}): {r['outcome']} from {r['outcome_source']} "
+              f"(harness {r['harness_peak_bw']:.3f} BW, truth {r['truth_harness_peak_bw']:.3f} BW): {r['reason']}"
+              for r in bad]
+    falls = [r for r in rows if r["scenario"] == "slip-fall"]
+    if falls:
+        err = [abs(r["harness_peak_bw"] - r["truth_harness_peak_bw"]) for r in falls]
+        lines.append(f"slip-fall harness peak, observed - truth: at most {max(err):.3f} BW over {len(falls)} trials")
+    calm = [r["harness_peak_bw"] for r in rows if r["scenario"] != "slip-fall"]
+    if calm:
+        lines.append(f"harness peak of the other trials: at most {np.nanmax(calm):.3f} BW (fall above 0.30)")
     return "\n".join(lines)
 
 
@@ -189,7 +275,7 @@ def main(argv=None) -> int:
     if a.ingested is None:
         subprocess.run([str(exe), "ingest", str(raw), "-o", str(out), "--no-progress"], check=True,
                        stdout=subprocess.DEVNULL)
-    records = []
+    records, outcomes, extra = [], [], []
     for t in sorted(raw.rglob("*_truth.json")):
         truth = json.loads(t.read_text())
         stem = t.name.replace("_truth.json", "")
@@ -198,10 +284,17 @@ def main(argv=None) -> int:
             print(f"{stem}: not ingested", file=sys.stderr)
             continue
         records += score(h5, truth, frame_s=1.0 / truth["capture"]["rate_hz"])
+        outcomes.append(score_outcome(h5, truth))
+        extra += unmatched(h5, truth)
     print(f"{len(list(raw.rglob('*_truth.json')))} trials in {work}")
     print(table(records))
+    print(f"reported slides >= 1 cm with no truth slide of the foot within 0.2 s: {len(extra)}")
+    for r in extra:
+        print(f"  {r['trial']} ({r['scenario']}) {r['side']} at {r['onset_s']:.2f} s: {100 * r['distance_m']:+.1f} cm")
+    print()
+    print(outcome_table(outcomes))
     if a.json:
-        print(json.dumps(records, indent=1, default=float))
+        print(json.dumps({"slides": records, "outcomes": outcomes, "unmatched": extra}, indent=1, default=float))
     return 0
 
 

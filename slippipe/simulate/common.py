@@ -67,17 +67,33 @@ def _bids_stem(subject: str, task: str, run: int) -> str:
 
 
 def _slip_coordinate(log: HybridLog, p: BipedParams) -> dict:
-    """Model-consistent slip coordinate of each physical foot per sample (m; NaN in swing)."""
+    """Model-consistent slip coordinate of each physical foot per sample (m; NaN in swing).
+
+    A foot that stays on the floor from one sample to the next keeps a continuous coordinate: when its rolling
+    reference ``phi0`` changes meanwhile (the collapse after a failure, where a foot lifts under the other's impact
+    and lands again within a sample, and its landing impact resets ``phi0``), ``foot_radius * (phi0 - phi0_before)``
+    is added from there on. Without it the coordinate jumps by ``foot_radius`` times the change while the contact
+    point stays put (measured 2026-12-25: 9.4 cm in 2 ms, "47 m/s", on a 1.95 m slip-fall whose contact points
+    moved at most 1.9 m/s). A foot back on the floor after a swing starts afresh.
+    """
     n = len(log.time)
     out = {"left": np.full(n, np.nan), "right": np.full(n, np.nan)}
+    phi0 = {"left": np.full(n, np.nan), "right": np.full(n, np.nan)}
     for i in range(n):
         q = log.q[i]
         _, g_sw = contact_vectors(q, p, phi0_st=log.phi0[i, 0], phi0_sw=log.phi0[i, 1])
         st = "right" if log.stance_right[i] else "left"
         sw = "left" if st == "right" else "right"
-        out[st][i] = q[7]
+        out[st][i], phi0[st][i] = q[7], log.phi0[i, 0]
         if log.mode[i] not in ("S1", "S3"):
-            out[sw][i] = g_sw[0]
+            out[sw][i], phi0[sw][i] = g_sw[0], log.phi0[i, 1]
+    for side in out:
+        step = np.diff(phi0[side])
+        jump = np.flatnonzero(np.isfinite(step) & (step != 0.0))
+        for j in jump:
+            k = np.flatnonzero(~np.isfinite(out[side][j + 1:]))
+            end = j + 1 + (k[0] if k.size else n)
+            out[side][j + 1:end] += p.foot_radius * step[j]
     return out
 
 

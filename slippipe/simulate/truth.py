@@ -18,7 +18,7 @@ from .common import (
 )
 from .body import harness_slack_m, harness_stretch_m
 from .hybrid import HARNESS_DAMPING_RATIO, SATURATION_FAIL_S, torque_limit_nm
-from .record import segment_poses
+from .record import foot_forces, segment_poses
 
 
 def _decided_by(scenario, *, log, outcome, verdict, slips, failure, harness_bw, tm, p) -> dict:
@@ -145,20 +145,68 @@ def _truth(scenario, *, p, tp, log, floor, design, options, frames, controller, 
     return out
 
 
+#: A foot that lifts and lands again within this time (s; one simulation sample) did not leave the floor: in the
+#: collapse after a failure the rigid feet's impacts lift the other foot for 0.01-0.2 ms ("contact flickers"), under
+#: the resolution of any lab system; a slide goes on through them (truth slide key ``contact_flickers``).
+FLICKER_S = 1.0 / SIM_RATE_HZ
+
+
+def _flickers(events) -> set:
+    """Indices of the ``foot_off`` events of ``events`` whose foot lands again within ``FLICKER_S``."""
+    out = set()
+    for k, e in enumerate(events):
+        if e["kind"] != "foot_off":
+            continue
+        nxt = next((f for f in events[k + 1:] if f["side"] == e["side"] and f["kind"] in ("foot_strike", "foot_off")),
+                   None)
+        if nxt is not None and nxt["kind"] == "foot_strike" and nxt["time"] - e["time"] < FLICKER_S:
+            out.add(k)
+    return out
+
+
 def _truth_slips(log, p, tm, t_lo, t_hi) -> list:
     """Every slip: onset and end (mocap time, s), distance, peak distance and velocity on the model-consistent
-    slip coordinate (m, m/s), the patch's mu and whether its onset is in the capture."""
+    slip coordinate (m, m/s), the patch's mu, whether its onset is in the capture, and whether it starts after a
+    failure (``after_fall``: the collapse with viscous joints) or after the harness rope became taut
+    (``after_catch``). A slide goes on through a contact flicker (:data:`FLICKER_S`; counted in
+    ``contact_flickers``) and through the failure (the foot does not know of it: ``through_fall`` and
+    ``distance_at_fall_m``); a slide still under way when a fall's recording ends ends there (``end_kind`` "end").
+    ``mean_normal_force_bw``: the foot's mean normal force over the slide, body weights (the feet of a body hanging
+    in the harness drag over the floor under a few per cent).
+    Without a failure a slide still under way at the end is left out, as before."""
     t_all = log.time
     xs = _slip_coordinate(log, p)
+    t_fall = next((e["time"] for e in log.events if e["kind"] == "fall"), math.inf)
+    t_taut = next((e["time"] for e in log.events if e["kind"] == "harness_catch"), math.inf)
+    events = log.events
+    flick = _flickers(events)
+    fn = {k: np.asarray(v, dtype=float)[:, 1] for k, v in foot_forces(log.forces, log.stance_right, log.mode).items()}
+    bw = p.total_mass * p.gravity
     slips = []
     open_slip = {}
-    for e in log.events:
+    n_flick = {}
+    skip_start = set()   # sides whose slide goes on through a flicker: the re-landing's slip_start is not a new one
+    for k, e in enumerate(events):
+        if k in flick and e["side"] in open_slip:
+            n_flick[e["side"]] = n_flick.get(e["side"], 0) + 1
+            skip_start.add(e["side"])
+            continue
+        if e["kind"] == "foot_strike" and e["side"] in skip_start:
+            if e.get("outcome") == "slide":
+                continue                     # lands sliding: the slide goes on
+            skip_start.discard(e["side"])
+            e = dict(e, kind="slip_end")     # lands sticking: the slide ends at the landing
         if e["kind"] == "slip_start":
+            if e["side"] in skip_start:
+                skip_start.discard(e["side"])
+                continue
             open_slip[e["side"]] = e
+            n_flick[e["side"]] = 0
         elif e["kind"] in ("slip_end", "foot_off") and e["side"] in open_slip or (
-                e["kind"] in ("fall", "harness_catch") and open_slip):
+                e["kind"] == "end" and open_slip and math.isfinite(t_fall)):
             sides = [e["side"]] if e["side"] in open_slip else list(open_slip)
             for side in sides:
+                skip_start.discard(side)
                 s0 = open_slip.pop(side)
                 i_a = int(round(s0["time"] * SIM_RATE_HZ))
                 i_b = min(int(round(e["time"] * SIM_RATE_HZ)), len(t_all) - 1)
@@ -175,7 +223,13 @@ def _truth_slips(log, p, tm, t_lo, t_hi) -> list:
                               "end_kind": e["kind"], "distance_m": round(float(dx[-1]), 6),
                               "peak_distance_m": round(float(dx[np.argmax(np.abs(dx))]), 6),
                               "peak_velocity_m_s": round(float(vel[np.argmax(np.abs(vel))]), 5), "mu": mu_here,
-                              "in_capture": bool(t_lo <= s0["time"] <= t_hi)})
+                              "in_capture": bool(t_lo <= s0["time"] <= t_hi),
+                              "after_fall": bool(s0["time"] > t_fall), "after_catch": bool(s0["time"] >= t_taut),
+                              "through_fall": bool(s0["time"] <= t_fall < e["time"]),
+                              "distance_at_fall_m": (round(float(xs[side][int(round(t_fall * SIM_RATE_HZ))] - seg[0]), 6)
+                                                     if s0["time"] <= t_fall < e["time"] else None),
+                              "contact_flickers": n_flick.get(side, 0),
+                              "mean_normal_force_bw": round(float(np.mean(fn[side][i_a:i_b + 1])) / bw, 4)})
     return slips
 
 
@@ -222,7 +276,12 @@ def _truth_failure(log, p, fall: dict, tm) -> dict:
             "hip_drop_to_end_m": round(float(hip[0] - hip[-1]), 4),
             "note": "after the failure the joints are only viscous (the subject no longer holds a posture) "
                     "and the body falls until the harness rope is taut; the rope then catches the hip "
-                    "(harness) and the recording ends when it holds the body"}
+                    "(harness) and the recording ends when it holds the body",
+            "slides_note": "slides with after_fall start after the failure (the collapse: no gait, the joints viscous) "
+                           "and those with after_catch after the rope became taut; in the collapse an impact of one "
+                           "rigid foot can lift the other for under a sample (a contact flicker, 0.01-0.2 ms), which "
+                           "no lab system resolves: a slide goes on through it (contact_flickers), and its slip "
+                           "coordinate is kept continuous through the landing's reset of the rolling reference"}
 
 
 def _truth_frames(log, p, frames, t_cap0, fforces) -> dict:
