@@ -66,9 +66,9 @@ def test_no_samples_is_an_error_not_a_verdict():
 
 def _ingest_with_harness(tmp_path, monkeypatch, load_fn, *args):
     """Ingest the committed walk sim01 with its harness channel replaced by ``load_fn(time)``; the /outcome attrs."""
-    import slippipe.io.c3d as c3dmod
     from click.testing import CliRunner
 
+    import slippipe.io.c3d as c3dmod
     from slippipe import open_trial
     from slippipe.cli import cli
     from slippipe.trial import Channel, Stream

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import itertools
 import json
 from pathlib import Path
 
@@ -82,5 +83,5 @@ def test_fresh_slip_fall_truth_collapse_slides_are_flagged_and_physical(fresh):
     # a slide through flickers is one slide: no slide of a foot starts within a sample of its previous slide's end
     for side in ("left", "right"):
         ss = sorted((s for s in truth["slips"] if s["side"] == side), key=lambda s: s["onset_s"])
-        gaps = np.array([b["onset_s"] - a["end_s"] for a, b in zip(ss[:-1], ss[1:]) if a["end_kind"] == "foot_off"])
+        gaps = np.array([b["onset_s"] - a["end_s"] for a, b in itertools.pairwise(ss) if a["end_kind"] == "foot_off"])
         assert not (gaps < 0.002).any(), (side, gaps)

@@ -164,8 +164,8 @@ def unmatched(h5_path: Path, truth: dict) -> list[dict]:
 
 def table(records: list[dict]) -> str:
     """The per-scenario and overall table."""
-    lines = ["scenario                truth>=1cm  found+dir  |d err|<=1cm  onset<=1fr  onset<=2fr  median|d err| mm"
-             "  median load BW", "-" * 120]
+    lines = [("scenario                truth>=1cm  found+dir  |d err|<=1cm  onset<=1fr  onset<=2fr  median|d err| mm"
+              "  median load BW"), "-" * 120]
     groups = sorted({r["scenario"] for r in records}) + ["all", "all before a fall", "all after a fall"]
     for sc in groups:
         rs = [r for r in records if sc == "all" or r["scenario"] == sc

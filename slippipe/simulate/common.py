@@ -87,13 +87,13 @@ def _slip_coordinate(log: HybridLog, p: BipedParams) -> dict:
         out[st][i], phi0[st][i] = q[7], log.phi0[i, 0]
         if log.mode[i] not in ("S1", "S3"):
             out[sw][i], phi0[sw][i] = g_sw[0], log.phi0[i, 1]
-    for side in out:
+    for side, xs in out.items():
         step = np.diff(phi0[side])
         jump = np.flatnonzero(np.isfinite(step) & (step != 0.0))
         for j in jump:
-            k = np.flatnonzero(~np.isfinite(out[side][j + 1:]))
+            k = np.flatnonzero(~np.isfinite(xs[j + 1:]))
             end = j + 1 + (k[0] if k.size else n)
-            out[side][j + 1:end] += p.foot_radius * step[j]
+            xs[j + 1:end] += p.foot_radius * step[j]
     return out
 
 

@@ -226,7 +226,7 @@ def _truth_slips(log, p, tm, t_lo, t_hi) -> list:
                               "in_capture": bool(t_lo <= s0["time"] <= t_hi),
                               "after_fall": bool(s0["time"] > t_fall), "after_catch": bool(s0["time"] >= t_taut),
                               "through_fall": bool(s0["time"] <= t_fall < e["time"]),
-                              "distance_at_fall_m": (round(float(xs[side][int(round(t_fall * SIM_RATE_HZ))] - seg[0]), 6)
+                              "distance_at_fall_m": (round(float(xs[side][round(t_fall * SIM_RATE_HZ)] - seg[0]), 6)
                                                      if s0["time"] <= t_fall < e["time"] else None),
                               "contact_flickers": n_flick.get(side, 0),
                               "mean_normal_force_bw": round(float(np.mean(fn[side][i_a:i_b + 1])) / bw, 4)})

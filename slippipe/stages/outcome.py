@@ -77,7 +77,7 @@ class OutcomeStage(Stage):
                     from ..gait.kinetics import GRAVITY_M_S2
 
                     f = np.asarray(trial.analog.channels["data"].data, dtype=float)[:, i]
-                    hold = max(1, int(round(params.harness_min_hold_s * float(trial.analog.rate_hz))))
+                    hold = max(1, round(params.harness_min_hold_s * float(trial.analog.rate_hz)))
                     if np.isfinite(f).sum() < hold:
                         ctx.problem(f"outcome: harness channel {labels[i]!r} has no samples (all missing); the "
                                     "kinematic criterion is used")
