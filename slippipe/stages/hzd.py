@@ -41,9 +41,11 @@ adapter: the stage's parameters, the groups it reads, the skip, the groups it re
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 from ..hzd import SWEEP_KINDS, AnalysisOptions, HzdError, HzdSkipped, analyze_trial, trial_params
+from ..hzd.microslip import microslip_recovery
 from ..trial import Group
 from .base import Stage, StageContext, StageParams, StageSkipped, check_option, param
 
@@ -102,6 +104,19 @@ class HzdParams(StageParams):
                                    "(docs/hzd.md).", choices=("recorded", "measured"))
 
 
+def with_microslip_verdict(result, model: Group, slips):
+    """``result`` with the recovery verdict of a trial whose slides are all under the model-slip threshold
+    (:func:`slippipe.hzd.microslip.microslip_recovery`: the normal gait decides), when it has one."""
+    problems = list(result.problems)
+    got = microslip_recovery(result, model, slips, trial_params(model), problems)
+    if got is None:
+        return dataclasses.replace(result, problems=tuple(problems))
+    rec, chain = got
+    problems.append(f"hzd: recovery verdict {rec.verdict} by the normal gait: {rec.message}")
+    return dataclasses.replace(result, recovery=rec, chain_info={**(result.chain_info or {}), "chain": chain},
+                               problems=tuple(problems))
+
+
 class HzdStage(Stage):
     """Hybrid zero dynamics of the fitted gait (issue 13)."""
 
@@ -123,6 +138,7 @@ class HzdStage(Stage):
             kinetics = ctx.group("kinetics") if friction else None
             coordinates = ctx.group("coordinates") if ctx.has("coordinates") else None
             result = analyze_trial(model, params, coordinates=coordinates, slips=slips, kinetics=kinetics)
+            result = with_microslip_verdict(result, model, ctx.group("slips") if ctx.has("slips") else None)
         except HzdSkipped as e:
             raise StageSkipped(str(e)) from None
         except HzdError as e:

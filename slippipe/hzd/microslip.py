@@ -1,0 +1,149 @@
+"""The recovery verdict of a slide too short to be a model slip: the normal gait decides (issue 26, "say which").
+
+The events stage makes an S3/S4 phase only from a forward heel slide of ``min_distance_m`` (3 cm by default,
+``/slips`` attr ``params``); shorter slides are kept in ``/slips`` as their class (``microslip``: 1-3 cm) with
+``model_phase`` False. On the simulated batteries these slides begin at the heel strike and end within about
+25 ms of the trailing toe-off: they happen in the double stance, which the model has no zero dynamics for (both
+feet down, six joint torques: fully actuated), so the single stance after them is a step of the normal gait.
+
+:func:`microslip_recovery` then gives the recovery verdict from the normal gait's map through the double stance
+(:mod:`.double_stance`): the recorded angular momentum about the stance contact at the end of the slid double
+stance (validate's ``xi2_end_rec``) starts the normal gait's single stance at the recorded toe-off ``theta``;
+``success`` when that step reaches the heel strike with ``zeta-`` inside the invariant region of the stable
+fixed point, ``failure`` when it falls back or ends outside it. No verdict (and the reason in the problems) when
+the normal gait has no stable admissible orbit, or the slide did not start in a recorded double stance.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..trial import Group
+from .chain import RecoveryResult
+from .gait import HzdError
+from .nonslip import NonslipZeroDynamics
+from .trial_model import double_stance_exit, recorded_phases
+
+__all__ = ["microslip_recovery", "MICROSLIP_CHAIN"]
+
+#: ``chain_info["chain"]`` (``/hzd`` attr ``recovery_chain``) of a verdict decided by the normal gait.
+MICROSLIP_CHAIN = "microslip: normal gait (no model slip phase)"
+#: Slack on the slide onset against the recorded double stance's start, s (the strike is found at the mocap rate).
+ONSET_SLACK_S = 0.02
+
+
+def _columns(node) -> dict:
+    """The columns of a table node: a :class:`~slippipe.trial.Table` or a group of channels (as read back)."""
+    cols = getattr(node, "columns", None)
+    if cols is None:
+        cols = {k: v.data for k, v in node.items.items()}
+    return {k: np.asarray(v) for k, v in cols.items()}
+
+
+def _slides(slips) -> list[dict]:
+    """The ``/slips`` rows that are not model slips and reach the first class threshold (1 cm by default)."""
+    col = _columns(slips) if slips is not None else {}
+    n = len(col.get("distance_m", ()))
+    if not n:
+        return []
+    t0 = float(np.asarray(slips.attrs.get("class_thresholds_m", [0.01]), dtype=float).reshape(-1)[0])
+    model = np.asarray(col.get("model_phase", np.zeros(n, bool)), dtype=bool)
+    classes = col.get("class", np.full(n, ""))
+    out = []
+    for i in range(n):
+        d = float(col["distance_m"][i])
+        if not model[i] and np.isfinite(d) and abs(d) >= t0:
+            out.append({"side": str(col["side"][i]), "onset_s": float(col["onset_s"][i]),
+                        "end_s": float(col["end_s"][i]), "distance_m": d, "class": str(classes[i])})
+    return out
+
+
+def _slid_double_stance(model: Group, onset_s: float):
+    """``(name, xi2_start_rec, xi2_end_rec)`` of the recorded S2 in which the slide began, or None."""
+    if "phases" not in model:
+        return None
+    col = _columns(model["phases"])
+    if "xi2_end_rec" not in col:
+        return None
+    for k in range(col["name"].size):
+        if str(col["kind"][k]) != "S2":
+            continue
+        a, b = float(col["t_start_recorded"][k]), float(col["t_end_recorded"][k])
+        if a - ONSET_SLACK_S <= onset_s < b:
+            return str(col["name"][k]), float(col["xi2_start_rec"][k]), float(col["xi2_end_rec"][k])
+    return None
+
+
+def microslip_recovery(result, model: Group, slips, p, problems: list) -> tuple[RecoveryResult, str] | None:
+    """The recovery verdict of a trial whose slides are all under the model-slip threshold (module docstring).
+
+    Parameters
+    ----------
+    result : HzdResult
+        The trial's analysis (its periodic map and ``gait_record["analysed"]``, the normal gait).
+    model : Group
+        ``/model`` (``phases`` with validate's ``xi2_*_rec``, ``constraints``).
+    slips : Table or None
+        ``/slips``.
+    p : BipedParams
+    problems : list
+        Appended with the reason where no verdict is given.
+
+    Returns
+    -------
+    (RecoveryResult, str) or None
+        The verdict and the chain's one-line description; None where the trial has a model slip phase, no slide of
+        the first class threshold, or no verdict can be given (reason in ``problems``).
+    """
+    if result.recovery is not None or any(k in ("S3", "S4") for _, k in recorded_phases(model["constraints"])):
+        return None
+    slides = _slides(slips)
+    if not slides:
+        return None
+    sl = max(slides, key=lambda s: abs(s["distance_m"]))
+    limit = float((slips.attrs.get("params") or {}).get("min_distance_m", 0.03))
+    what = (f"the {sl['side']} foot slid {100 * sl['distance_m']:+.1f} cm ({sl['class'] or 'slide'}, under the "
+            f"{100 * limit:g} cm model-slip threshold of the events stage: no S3/S4 phase)")
+    v = result.verdict()
+    gait = (result.gait_record or {}).get("analysed")
+    per = result.periodic
+    if v.verdict != "stable" or gait is None or per.model != "double stance":
+        problems.append(f"hzd: no recovery verdict: {what}; the normal gait decides a slide this short, and its "
+                        f"periodic map has no stable admissible orbit (verdict {v.verdict!r})")
+        return None
+    ds = _slid_double_stance(model, sl["onset_s"])
+    if ds is None or not np.isfinite(ds[2]):
+        problems.append(f"hzd: no recovery verdict: {what}; it did not start in a recorded double stance with "
+                        "validate's xi2 (the normal gait decides only a slide within the double stance)")
+        return None
+    name, xi2_in, xi2_e = ds
+    exit_state = double_stance_exit(model["constraints"].items[name]) if name in model["constraints"] else None
+    theta_e = float(gait.c @ exit_state[0]) if exit_state is not None else float(per.theta_start)
+    lo, hi = sorted((gait.theta_plus, gait.theta_minus))
+    theta_e = min(max(theta_e, lo), hi)  # the recorded toe-off on the normal gait's range
+    sign = float(np.sign(per.fixed_point_xi2))
+    try:
+        zd = NonslipZeroDynamics(gait, p)
+        done, _, z_end = zd.phase_end(0.5 * xi2_e**2, theta_e) if np.sign(xi2_e) == sign else (False, 0.0, 0.0)
+    except HzdError as e:
+        problems.append(f"hzd: no recovery verdict: {what}; the normal gait's single stance failed: {e}")
+        return None
+    zmin, zmax = float(per.invariant_region_zeta_min), float(per.invariant_region_zeta_max)
+    head = (f"{what} in the double stance {name} (fully actuated in the model: no zero dynamics), so the step "
+            f"after it is the normal gait's: from the recorded toe-off xi2 = {xi2_e:.4g} kg*m^2/s at theta = "
+            f"{theta_e:.3f} rad its single stance ")
+    if not done:
+        ok, event = False, "fall_back"
+        msg = head + "falls back before the heel strike"
+        z_end = float("nan")
+    else:
+        ok = bool(zmin <= z_end <= zmax)
+        event = "" if ok else "outside_region"
+        msg = head + (f"reaches the heel strike with zeta- = {z_end:.4g} kg^2*m^4/s^2, "
+                      f"{'inside' if ok else 'outside'} the invariant region [{zmin:.4g}, {zmax:.4g}] of its stable "
+                      f"fixed point (xi2* = {per.fixed_point_xi2:.4g} kg*m^2/s)")
+    xi2_final = sign * float(np.sqrt(2.0 * z_end)) if done else float("nan")
+    rec = RecoveryResult(success=ok, verdict="success" if ok else "failure", failure_phase="" if ok else "normal",
+                         failure_event=event, message=msg, xi2_minus=float(xi2_in), beta_b=0.0, xi2_final=xi2_final,
+                         zeta_final=float(z_end), phases=())
+    return rec, f"{MICROSLIP_CHAIN}: {name} -> {gait.name}"

@@ -1,0 +1,94 @@
+"""The recovery verdict of a slide under the model-slip threshold, decided by the normal gait (slippipe.hzd.microslip).
+
+The normal gait is the demonstration gait (docs/hzd.md "Demonstration gaits": fixed point xi2* = -104.49 kg*m^2/s,
+delta = 0.9216, R = {zeta- > 1732}); the trial's groups are the few columns the verdict reads.
+"""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from slippipe.hzd.demo import demo_gaits
+from slippipe.hzd.microslip import MICROSLIP_CHAIN, microslip_recovery
+from slippipe.hzd.poincare import poincare_map
+from slippipe.hzd.verdict import PeriodicVerdict
+from slippipe.model import from_height_mass
+from slippipe.trial import Group, Table
+
+P = from_height_mass(1.75, 70.0)
+
+
+@pytest.fixture(scope="module")
+def normal():
+    g = demo_gaits(P).normal
+    return g, poincare_map(g, P, mu=0.8)
+
+
+def _result(normal, verdict="stable"):
+    g, per = normal
+    periodic = SimpleNamespace(model="double stance", fixed_point_xi2=per.fixed_point_xi2, theta_start=g.theta_plus,
+                               invariant_region_zeta_min=per.invariant_region_zeta_min,
+                               invariant_region_zeta_max=float("inf"))
+    return SimpleNamespace(recovery=None, periodic=periodic, gait_record={"analysed": g},
+                           verdict=lambda: PeriodicVerdict(verdict, "test"))
+
+
+def _model(xi2_exit, kinds=("S2", "S1", "S2", "S1")):
+    names = [f"{k}_{i:02d}" for i, k in enumerate(kinds)]
+    t = np.arange(len(names) + 1) * 0.25
+    phases = Table({"name": np.array(names), "kind": np.array(kinds), "t_start_recorded": t[:-1],
+                    "t_end_recorded": t[1:], "xi2_start_rec": np.full(len(names), -100.0),
+                    "xi2_end_rec": np.full(len(names), float(xi2_exit))})
+    constraints = Group({n: Group(attrs={"kind": k}) for n, k in zip(names, kinds)})
+    return Group({"phases": phases, "constraints": constraints})
+
+
+def _slips(distance_m=0.025, onset_s=0.51, model_phase=False):
+    return Table({"side": np.array(["left"]), "onset_s": np.array([onset_s]), "end_s": np.array([onset_s + 0.15]),
+                  "distance_m": np.array([distance_m]), "class": np.array(["microslip"]),
+                  "model_phase": np.array([model_phase])},
+                 attrs={"class_thresholds_m": [0.01, 0.03, 0.10], "params": {"min_distance_m": 0.03}})
+
+
+def test_a_microslip_on_the_orbit_is_recovered_by_the_normal_gait(normal):
+    """Toe-off at the orbit's xi2+ = delta xi2*: the step ends at the fixed point, zeta- = zeta* (inside R)."""
+    g, per = normal
+    xi2_plus = per.delta * per.fixed_point_xi2
+    problems = []
+    rec, chain = microslip_recovery(_result(normal), _model(xi2_plus), _slips(), P, problems)
+    assert rec.verdict == "success" and rec.success and rec.failure_event == ""
+    # the single stance from the orbit's toe-off closes the orbit: zeta- = zeta* (closed form, tabulated: 1e-6)
+    assert rec.zeta_final == pytest.approx(per.fixed_point_zeta, rel=1e-6)
+    assert chain.startswith(MICROSLIP_CHAIN) and "S2_02" in chain
+    assert "+2.5 cm" in rec.message and "under the 3 cm model-slip threshold" in rec.message and "inside" in rec.message
+
+
+def test_a_slow_toe_off_falls_back_or_leaves_the_region(normal):
+    """A toe-off with 30 % of the orbit's momentum cannot pass the potential barrier: failure."""
+    _, per = normal
+    rec, _ = microslip_recovery(_result(normal), _model(0.3 * per.delta * per.fixed_point_xi2), _slips(), P, [])
+    assert rec.verdict == "failure" and rec.failure_event in ("fall_back", "outside_region")
+    assert not rec.success and rec.failure_phase == "normal"
+
+
+@pytest.mark.parametrize("case", ["model slip", "no slide", "unstable", "not in double stance"])
+def test_no_verdict_where_the_normal_gait_does_not_decide(normal, case):
+    _, per = normal
+    xi2 = per.delta * per.fixed_point_xi2
+    problems = []
+    if case == "model slip":  # an S3/S4 phase: the recovery chain decides, not this rule
+        got = microslip_recovery(_result(normal), _model(xi2, kinds=("S2", "S1", "S4", "S3")), _slips(), P, problems)
+    elif case == "no slide":  # under the first class threshold (1 cm): no slip to recover from
+        got = microslip_recovery(_result(normal), _model(xi2), _slips(distance_m=0.005), P, problems)
+    elif case == "unstable":
+        got = microslip_recovery(_result(normal, "unstable"), _model(xi2), _slips(), P, problems)
+    else:  # the slide starts in single stance (S1_01 spans 0.25-0.5 s)
+        got = microslip_recovery(_result(normal), _model(xi2), _slips(onset_s=0.35), P, problems)
+    assert got is None
+    if case in ("unstable", "not in double stance"):
+        assert len(problems) == 1 and "no recovery verdict" in problems[0]
+    else:
+        assert problems == []
