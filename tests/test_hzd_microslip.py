@@ -92,3 +92,21 @@ def test_no_verdict_where_the_normal_gait_does_not_decide(normal, case):
         assert len(problems) == 1 and "no recovery verdict" in problems[0]
     else:
         assert problems == []
+
+
+@pytest.mark.parametrize("fn_bw, event", [(-2.0, "lift_off"), (-0.5, "step")])
+def test_unchecked_forces_still_fail_a_gross_pull_on_the_floor(fn_bw, event):
+    """With the force checks off (grf_checks=False) a single stance needing F_n below -1 BW (chain.GROSS_FN_BW) fails;
+    a smaller violation is only noted (the model's F_n error on the recording decides that it cannot be trusted)."""
+    from slippipe.hzd.chain import GROSS_FN_BW, RecoveryChain
+
+    gaits = demo_gaits(P)
+    chain = RecoveryChain(gaits.normal, gaits.slip, gaits.recovery, P, mu_slip=0.1, mu_floor=0.8, grf_checks=False)
+    zd = chain.zd_recovery
+    bw = P.total_mass * P.gravity
+    zd.ground_reaction = lambda th, z: (np.zeros_like(th), np.where(th > 0.1, fn_bw * bw, bw))  # planted forces
+    rec, z_end = chain._nonslip_phase(zd, "recovery", gaits.recovery.theta_plus, 0.5 * 100.0**2, 0.8)
+    assert rec.event == event, rec.message
+    assert (z_end is None) == (fn_bw < -GROSS_FN_BW)
+    if event == "step":
+        assert "unchecked" in rec.message

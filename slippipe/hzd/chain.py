@@ -54,6 +54,11 @@ __all__ = ["PhaseRecord", "RecoveryResult", "RecoveryChain", "FAILURE_EVENTS", "
 
 #: Phase names of the chain, in order.
 PHASES = ("slip_impact", "slip", "recovery_impact", "recovery", "normal_impact", "normal", "region")
+#: With the force checks off (``grf_checks=False``: validate's model F_n error on the recorded motion above
+#: ``grf_tolerance_bw``, 0.05 BW) a single stance that needs ``F_n`` below minus this many body weights still fails
+#: (``lift_off``): 20 times the tolerance, not an error of the fits' second derivatives. Measured 2026-12-25 on a
+#: fresh slip-fall (1.55 m, 45 kg, mu 0.03) whose recovery step needs F_n = -2.1e5 N (-470 BW) and was "recovered".
+GROSS_FN_BW = 1.0
 #: Events that can end a chain in failure.
 FAILURE_EVENTS = ("fall_back", "lift_off", "friction", "invalid_impact", "reverse_slip", "timeout",
                   "singular", "solver_failure", "outside_region", "unstable_gait")
@@ -250,6 +255,14 @@ class RecoveryChain:
         rec = dict(theta=th, xi2=xi2, x_s=np.zeros_like(th), time=np.full_like(th, np.nan))
         fx, fn = zd.ground_reaction(th, z)
         note = ""
+        bw = self.params.total_mass * self.params.gravity
+        if not self.grf_checks and np.any(fn[:-1] < -GROSS_FN_BW * bw):
+            k = int(np.argmax(fn[:-1] < -GROSS_FN_BW * bw))
+            return PhaseRecord(name, "S1", g.name, "lift_off", False,
+                               message=f"F_n = {fn[k]:.4g} N ({fn[k] / bw:.3g} body weights) at theta = {th[k]:.4f} "
+                                       f"rad: a pull on the floor beyond {GROSS_FN_BW:g} body weight, far outside the "
+                                       "model's F_n error that turned the force checks off (decided anyway)",
+                               **rec), None
         if not self.grf_checks:
             bad_n = fn[:-1] <= 0
             bad_x = np.abs(fx) > mu * fn
