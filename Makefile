@@ -26,11 +26,13 @@ $(STAMP): pyproject.toml | $(VENV)/bin/python
 ## install: the pipeline only (no test extras): pip install -e .
 install: $(MAIN_STAMP)
 
-## demo: install the pipeline only, then ingest -> validate -> report on the bundled sample trials in raw/
+## demo: install the pipeline only, then ingest -> validate -> report on the bundled sample trials in raw/,
+## JOBS trials at a time (default: the machine's cores, at most 4; `make demo JOBS=1` for one process)
+JOBS ?= $(shell n=$$(nproc 2>/dev/null || echo 1); [ $$n -gt 4 ] && n=4; echo $$n)
 demo: $(MAIN_STAMP)
-	$(BIN)/slippipe ingest raw/ -o processed/ --force
-	$(BIN)/slippipe validate processed/ --force
-	$(BIN)/slippipe report processed/ -o reports/ --force
+	$(BIN)/slippipe ingest raw/ -o processed/ --force --jobs $(JOBS)
+	$(BIN)/slippipe validate processed/ --force --jobs $(JOBS)
+	$(BIN)/slippipe report processed/ -o reports/ --force --jobs $(JOBS)
 	@echo "report: $(CURDIR)/reports/index.html"
 
 ## test: install, then run the default test suite (slow tests excluded)

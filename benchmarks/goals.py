@@ -205,14 +205,18 @@ def measure_validate(repeat: int, out: dict) -> None:
 
 
 def measure_demo(out: dict) -> None:
-    """``make demo``'s ingest, validate and report of raw/ into a temporary folder, against 60 s (one run)."""
+    """``make demo``'s ingest, validate and report of raw/ into a temporary folder, against 60 s (one run).
+
+    As the Makefile: ``--jobs`` the machine's cores, at most 4.
+    """
     exe = str(Path(PY).with_name("slippipe"))
+    jobs = str(min(os.cpu_count() or 1, 4))
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         for cmd in (["ingest", "raw/", "-o", f"{tmp}/processed", "--force"],
                     ["validate", f"{tmp}/processed", "--force"],
                     ["report", f"{tmp}/processed", "-o", f"{tmp}/reports", "--force"]):
-            proc = subprocess.run([exe, *cmd], capture_output=True, text=True, cwd=ROOT)
+            proc = subprocess.run([exe, *cmd, "--jobs", jobs], capture_output=True, text=True, cwd=ROOT)
             if proc.returncode not in (0, 1):   # 1: some trial refused or not analysable, as in the demo
                 print(f"  demo: slippipe {cmd[0]} exit {proc.returncode}: {proc.stderr.strip()[-300:]}")
                 return
