@@ -12,7 +12,10 @@ Prints (best of ``repeat`` rounds):
 - a 100-point recovery sweep (``sweep_chain``, no bisection) and one chain evaluation;
 - the same sweep for a chain entered from a recorded double-stance slip (``entry``: S3 entry
   state scaled), and the slip-stick periodic gait's fixed point (``skating_fixed_point``);
-- the one-off set-up: tables of the three gaits (``RecoveryChain``).
+- the one-off set-up: tables of the three gaits (``RecoveryChain``);
+- one closed-loop double stance of the map through the double stance (the ``law="qp"`` controller, RK4 steps
+  of 4 ms; the first recorded double stance of raw/sub-sim01's truth), compiled (``compiled_qp=True``, what the
+  map uses) vs the numpy path (what validate uses), interleaved.
 
 Goals (issue 13): rho < 1 ms, one slip phase < 50 ms, 100-point sweep < 10 s.
 """
@@ -39,6 +42,48 @@ def best(fn, repeat, number=1):
             fn()
         times.append((time.perf_counter() - t0) / number)
     return min(times)
+
+
+def double_stance_times(repeat: int):
+    """(compiled, numpy) seconds of one closed-loop double stance (best of ``repeat``), or None without raw/."""
+    import json
+    from pathlib import Path
+
+    import numpy as np
+
+    from slippipe.control.constraints import DEFAULT_C, VirtualConstraint
+    from slippipe.control.fit import fit_eq9, trapezoid_weights
+    from slippipe.control.hybrid import HybridOptions, PhaseSpec, simulate_hybrid
+    from slippipe.model import BipedParams
+
+    truth = (Path(__file__).resolve().parents[1] / "raw" / "sub-sim01" / "ses-01" / "motion"
+             / "sub-sim01_ses-01_task-walk_run-01_truth.json")
+    if not truth.exists():
+        return None
+    d = json.loads(truth.read_text())
+    p = BipedParams.from_dict(d["model_parameters"])
+    t, q, mode = (np.array(d["frames"][k]) for k in ("time_s", "q_rad", "mode"))
+    i0 = int(np.argmax(mode == "S2"))
+    i1 = i0 + int(np.argmax(mode[i0:] != "S2"))
+    s = (t[i0:i1 + 1] - t[i0]) / (t[i1] - t[i0])
+    alpha = fit_eq9(s, q[i0:i1 + 1, :7], order=7, gamma=3e-5, weights=trapezoid_weights(s)).alpha
+    T = float(t[i1] - t[i0])
+    vc = VirtualConstraint(H0=np.eye(7), c=DEFAULT_C, alpha=alpha, theta_plus=0.0, theta_minus=T, phase="S2",
+                           mode="S2", parametrization="time", alpha_all=alpha)
+    q0, qd0 = np.zeros(9), np.zeros(9)
+    q0[:7], qd0[:7] = vc.h_d(0.0), vc.dh_d(0.0)
+    spec = PhaseSpec(name="S2", kind="S2", mode="S2", t_start=0.0, t_end=T, stance_side="left", constraint=vc,
+                     q0=q0, qdot0=qd0, law="qp", torque_weights=np.full(6, 1e-4), unload_swing=True)
+    runs = {c: (lambda c=c: simulate_hybrid([spec], p, options=HybridOptions(dt=4e-3, restart=False,
+                                                                             compiled_qp=c))) for c in (True, False)}
+    runs[True]()  # compilation or the numba cache
+    times = {True: [], False: []}
+    for _ in range(repeat):
+        for c in (True, False):
+            t0 = time.perf_counter()
+            runs[c]()
+            times[c].append(time.perf_counter() - t0)
+    return min(times[True]), min(times[False])
 
 
 def main(argv=None):
@@ -117,6 +162,10 @@ def main(argv=None):
     print(f"  100-point sweep, chain entered in S3:      {t_esweep:8.2f} s     goal < 10 s ({esw.message})")
     print(f"  slip-stick periodic gait, Newton:          {t_skate * 1e3:8.1f} ms   ({sk.message}, "
           f"{sk.n_iter} iterations)")
+    ds = double_stance_times(args.repeat)
+    if ds is not None:
+        print(f"  one closed-loop double stance, compiled:   {ds[0] * 1e3:8.1f} ms   "
+              f"(numpy path {ds[1] * 1e3:.1f} ms, ratio {ds[1] / ds[0]:.1f}x)")
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ import math
 import numpy as np
 from numba import njit
 
-from slippipe.model import _kernels as _mk
+from slippipe.model import fast as _mk  # the model's compiled kernels (fast.dhg, fast.contact_terms_kernel)
 
 #: Codes of the foot states in the kernel.
 STATE_CODES = {"stick": 0, "slide": 1, "free": 2}
@@ -77,7 +77,7 @@ def _fallback(H, g, G, h, Hi_g, Hi_Gt, eps):
         while True:
             ok, uu, lam = _kkt(G, h, Hi_g, Hi_Gt, idx, size)
             if ok and not (lam.size > 0 and _min(lam) < -eps) and np.max(G @ uu - h) <= eps:
-                val = 0.5 * uu @ H @ uu + g @ uu
+                val = 0.5 * (uu @ (H @ uu)) + g @ uu
                 if best_na < 0 or val < best_val:
                     best_val, best_u, best_na = val, uu, size
                     best_act[:size] = idx
@@ -219,11 +219,11 @@ def qp_law(q, qd, pa, rows, Cf, theta, time_param, c, H0, p0, p1, p2, theta_plus
         ``unloading``: the swing-unloading row was added (last constraint index).
     """
     D, hq, Gv = _mk.dhg(q, qd, pa)
-    _, E, edq = _mk.contact_terms(q, qd, pa, 0.0, 0.0)
+    _, E, edq = _mk.contact_terms_kernel(q, qd, pa, 0.0, 0.0)
     k = rows.shape[0]
     K = np.zeros((9 + k, 9 + k))
     K[:9, :9] = D
-    K[:9, 9:] = -E.T @ Cf
+    K[:9, 9:] = -(np.ascontiguousarray(E.T) @ Cf)
     for i in range(k):
         K[9 + i, :9] = E[rows[i]]
     R = np.zeros((9 + k, 7))
@@ -245,8 +245,8 @@ def qp_law(q, qd, pa, rows, Cf, theta, time_param, c, H0, p0, p1, p2, theta_plus
     M = J @ A7
     rhs = v - J @ np.ascontiguousarray(a0[:7]) - b
     Mw = M * wy.reshape(-1, 1)
-    H = M.T @ Mw + damping**2 * np.diag(wu)
-    g = -(Mw.T @ rhs)
+    H = np.ascontiguousarray(M.T) @ Mw + damping**2 * np.diag(wu)
+    g = -(np.ascontiguousarray(Mw.T) @ rhs)
     s = min(max((theta - theta_plus) / dtheta, 0.0), 1.0)
     pinned = False
     if s_tab.shape[0] > 0:
@@ -276,7 +276,7 @@ def project_kernel(q, qd, pa, rows, phi0_st, phi0_sw, g_target, tol, max_iter):
     q = q.copy()
     qd = qd.copy()
     k = rows.shape[0]
-    g0, _, _ = _mk.contact_terms(q, qd, pa, phi0_st, phi0_sw)
+    g0, _, _ = _mk.contact_terms_kernel(q, qd, pa, phi0_st, phi0_sw)
     target = g0.copy()
     target[1] = 0.0
     target[3] = 0.0
@@ -286,16 +286,17 @@ def project_kernel(q, qd, pa, rows, phi0_st, phi0_sw, g_target, tol, max_iter):
     r = np.empty(k)
     K = np.empty((k, 9))
     for _ in range(max_iter):
-        g, E, _ = _mk.contact_terms(q, qd, pa, phi0_st, phi0_sw)
+        g, E, _ = _mk.contact_terms_kernel(q, qd, pa, phi0_st, phi0_sw)
         for i in range(k):
             r[i] = g[rows[i]] - target[rows[i]]
         if np.max(np.abs(r)) <= tol:
             break
         for i in range(k):
             K[i] = E[rows[i]]
-        q -= K.T @ np.linalg.solve(K @ K.T, r)
+        KT = np.ascontiguousarray(K.T)
+        q -= KT @ np.linalg.solve(K @ KT, r)
     D, _, _ = _mk.dhg(q, qd, pa)
-    _, E, _ = _mk.contact_terms(q, qd, pa, phi0_st, phi0_sw)
+    _, E, _ = _mk.contact_terms_kernel(q, qd, pa, phi0_st, phi0_sw)
     for i in range(k):
         K[i] = E[rows[i]]
     DinvKt = np.linalg.solve(D, np.ascontiguousarray(K.T))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from slippipe.model import _kernels as _mk
+from slippipe.model import fast as _mk  # the model's compiled kernels
 
 
 @njit(cache=True)

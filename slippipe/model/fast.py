@@ -26,7 +26,16 @@ import numpy as np
 
 from . import _kernels as _k
 
-__all__ = ["dynamics_terms", "contact_terms", "absolute_angles", "body_states", "circle_centre"]
+__all__ = ["dynamics_terms", "contact_terms", "absolute_angles", "body_states", "circle_centre", "dhg",
+           "contact_terms_kernel", "kinetic_gradient"]
+
+#: The compiled kernels themselves, for other compiled (numba) code, which cannot call the wrappers below
+#: (same caller guarantees): ``dhg(q, qdot, pa)`` is :func:`dynamics_terms`, ``contact_terms_kernel(q, qdot, pa,
+#: phi0_st, phi0_sw)`` is :func:`contact_terms` (``phi0`` floats), ``kinetic_gradient(q, qdot, pa)`` is
+#: :func:`slippipe.model.kinetic_energy_gradient`.
+dhg = _k.dhg
+contact_terms_kernel = _k.contact_terms
+kinetic_gradient = _k.kinetic_gradient
 
 
 def dynamics_terms(q: np.ndarray, qdot: np.ndarray, pa: np.ndarray):
