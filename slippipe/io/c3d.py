@@ -159,7 +159,8 @@ def _event_kind_side(label: str, context: str) -> tuple[str, str]:
     return lab, side
 
 
-def read_trial(path: str | os.PathLike, *, fz_min_n: float = 20.0, trial_id: str | None = None):
+def read_trial(path: str | os.PathLike, *, fz_min_n: float = 20.0, trial_id: str | None = None,
+               plates: bool = True):
     """Read a C3D file as a :class:`~slippipe.trial.Trial` in SI units and the standard lab frame.
 
     Parameters
@@ -170,6 +171,9 @@ def read_trial(path: str | os.PathLike, *, fz_min_n: float = 20.0, trial_id: str
         COP is NaN where the vertical plate force is below this, N.
     trial_id : str, optional
         Identity; default from the file name (BIDS entities or the stem).
+    plates : bool, default True
+        False skips the analog channels and the force plates (a quick look at the markers: the plates'
+        geometry still orients the lab frame, so the points are the same).
 
     Returns
     -------
@@ -203,11 +207,11 @@ def read_trial(path: str | os.PathLike, *, fz_min_n: float = 20.0, trial_id: str
     R = lab.rotation
     problems = list(c.problems) + lab.notes
     points = _points_stream(c, R)
-    analog, plates = None, []
-    if c.analog.size:
+    analog, fps = None, []
+    if c.analog.size and plates:
         analog = _analog_stream(c)
         guard = max(1, int(round(_ZERO_GUARD_S * c.analog_rate_hz)))
-        plates = [_force_plate(c, k, t, idx, g, R, fz_min_n, guard, problems) for k, t, idx, g in geoms]
+        fps = [_force_plate(c, k, t, idx, g, R, fz_min_n, guard, problems) for k, t, idx, g in geoms]
     provenance = {
         "source_file": str(path),
         "processor": c.processor,
@@ -221,7 +225,7 @@ def read_trial(path: str | os.PathLike, *, fz_min_n: float = 20.0, trial_id: str
         "manufacturer": " ".join((c.get_strings("MANUFACTURER:COMPANY") or []) +
                                  (c.get_strings("MANUFACTURER:SOFTWARE") or [])).strip(),
     }
-    return Trial(tid, points, analog, tuple(plates), _events(c), _subject(c), R, provenance, tuple(refused))
+    return Trial(tid, points, analog, tuple(fps), _events(c), _subject(c), R, provenance, tuple(refused))
 
 
 def _points_stream(c: C3DContents, R: np.ndarray):

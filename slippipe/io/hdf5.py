@@ -119,6 +119,22 @@ def _attr_types(dtype: np.dtype, key):
     return types
 
 
+#: Dataspaces of attributes and of datasets by shape, made once (HDF5 copies a dataspace it is given).
+_ATTR_SPACES: dict = {}
+_DSET_SPACES: dict = {}
+
+
+def _attr_space(shape: tuple):
+    """The dataspace h5py gives an attribute of this shape (scalar for ``()``), cached."""
+    space = _ATTR_SPACES.get(shape)
+    if space is None:
+        if len(_ATTR_SPACES) > 256:
+            _ATTR_SPACES.clear()
+        space = _ATTR_SPACES[shape] = (h5py.h5s.create(h5py.h5s.SCALAR) if shape == ()
+                                       else h5py.h5s.create_simple(shape))
+    return space
+
+
 def _write_attr(obj, key: str, value, *, fresh: bool) -> None:
     """``obj.attrs[key] = value`` through the low-level API for the common values.
 
@@ -144,8 +160,7 @@ def _write_attr(obj, key: str, value, *, fresh: bool) -> None:
     oid, name = obj.id, key.encode("utf-8")
     if not fresh and h5py.h5a.exists(oid, name):
         h5py.h5a.delete(oid, name)
-    space = h5py.h5s.create(h5py.h5s.SCALAR) if arr.shape == () else h5py.h5s.create_simple(arr.shape)
-    attr = h5py.h5a.create(oid, name, htype, space)
+    attr = h5py.h5a.create(oid, name, htype, _attr_space(arr.shape))
     try:
         attr.write(arr, mtype=mtype)
     finally:
@@ -176,8 +191,8 @@ def _set_attrs(obj, attrs: dict, *, fresh: bool = False) -> dict:
     if fresh:
         json_keys, list_keys = set(), set()
     else:
-        json_keys = set(_decode_json_keys(obj.attrs.get(_JSON_KEY)))
-        list_keys = set(_decode_json_keys(obj.attrs.get(_LIST_KEY)))
+        json_keys = set(_decode_json_keys(_attr_or_none(obj, _JSON_KEY)))
+        list_keys = set(_decode_json_keys(_attr_or_none(obj, _LIST_KEY)))
     decoded = {}
     for key, value in attrs.items():
         key = str(key)
@@ -258,18 +273,86 @@ def _decode_scalar(value: Any):
     return value
 
 
+#: Memory types of attribute values read, made once per kind of value (what ``h5t.py_create`` gives for the
+#: attribute's dtype: h5py's ``attrs[key]`` makes it again on every read).
+_READ_TYPES: dict = {}
+
+
+def _attr_names(oid) -> list[bytes]:
+    """Attribute names of an object in h5py's order: creation order when it is tracked, else by name."""
+    cpl = oid.get_create_plist()
+    try:
+        tracked = cpl.get_attr_creation_order() & h5py.h5p.CRT_ORDER_TRACKED
+    finally:
+        cpl.close()
+    names: list[bytes] = []
+    h5py.h5a.iterate(oid, lambda name, *_: names.append(name),
+                     index_type=h5py.h5.INDEX_CRT_ORDER if tracked else h5py.h5.INDEX_NAME)
+    return names
+
+
+def _attr_value(obj, name: bytes):
+    """``obj.attrs[name]`` through the low-level API: the same value and type for numbers, numeric arrays and
+    variable-length strings (h5py's own reading for anything else)."""
+    attr = h5py.h5a.open(obj.id, name)
+    try:
+        shape = attr.shape
+        dtype = attr.dtype if shape is not None else None
+        vlen = False
+        if dtype is None or dtype.subdtype is not None:
+            key = None
+        elif dtype.metadata is None and dtype.kind in "biuf":
+            key = dtype.str
+        else:
+            info = h5py.h5t.check_string_dtype(dtype)
+            vlen = info is not None and info.length is None and dtype.kind == "O"
+            key = ("vlen", info.encoding) if vlen else None
+        if key is None:
+            return obj.attrs[_decode_name(name)]
+        mtype = _READ_TYPES.get(key)
+        if mtype is None:
+            mtype = _READ_TYPES[key] = h5py.h5t.py_create(dtype)
+        arr = np.zeros(shape, dtype=dtype, order="C")
+        attr.read(arr, mtype=mtype)
+    finally:
+        attr.close()
+    if vlen:
+        arr = np.array([b.decode("utf-8", "surrogateescape") for b in arr.flat], dtype=dtype).reshape(arr.shape)
+    return arr[()] if arr.ndim == 0 else arr
+
+
+def _decode_name(name: bytes):
+    try:
+        return name.decode("utf8")
+    except UnicodeDecodeError:
+        return name
+
+
+def _attr_or_none(obj, key: str):
+    """``obj.attrs.get(key)`` (see :func:`_attr_value`)."""
+    if isinstance(obj, h5py.File):
+        obj = obj["/"]
+    name = key.encode("utf-8")
+    return _attr_value(obj, name) if h5py.h5a.exists(obj.id, name) else None
+
+
 def _read_attrs(obj) -> dict:
-    json_keys = set(_decode_json_keys(obj.attrs.get(_JSON_KEY)))
-    list_keys = set(_decode_json_keys(obj.attrs.get(_LIST_KEY)))
-    out = {}
-    for key in obj.attrs.keys():
-        if key in (_JSON_KEY, _LIST_KEY):
-            continue
+    if isinstance(obj, h5py.File):
+        obj = obj["/"]
+    raw = {}
+    for name in _attr_names(obj.id):
+        key = _decode_name(name)
         try:
-            value = obj.attrs[key]
+            raw[key] = _attr_value(obj, name)
         except (OSError, TypeError, ValueError) as exc:  # an attribute HDF5 cannot decode
             raise InputFileError(obj.file.filename, f"{obj.name} attribute {key!r}",
                                  f"cannot be read ({exc}).", "The file is damaged; re-create it.") from None
+    json_keys = set(_decode_json_keys(raw.get(_JSON_KEY)))
+    list_keys = set(_decode_json_keys(raw.get(_LIST_KEY)))
+    out = {}
+    for key, value in raw.items():
+        if key in (_JSON_KEY, _LIST_KEY):
+            continue
         value = _decode_scalar(value)
         if key in json_keys and isinstance(value, str):
             try:
@@ -317,8 +400,76 @@ def _write_array(parent: h5py.Group, name: str, data, *, compress: bool):
             ds = parent.create_dataset(name, data=fixed.view(utf8).reshape(arr.shape),
                                        **(dict(_CODEC_KWARGS, chunks=True) if big else {}))
         return ds, (arr.shape, flat)
+    if arr.dtype.kind in "biuf" and arr.dtype.metadata is None and arr.dtype.byteorder != ">" and \
+            (not big or CODEC == "blosc-zstd"):
+        return _new_dataset(parent, name, arr, big), arr
     kwargs = dict(_CODEC_KWARGS, chunks=True) if big else {}
     return parent.create_dataset(name, data=arr, **kwargs), arr
+
+
+#: Dataset creation property lists (by chunk shape; None: contiguous) and HDF5 types (by dtype), made once.
+_DCPLS: dict = {}
+_DSET_TYPES: dict = {}
+
+
+def _dcpl(chunks: tuple | None):
+    """The creation property list h5py's ``create_dataset`` makes for a numeric dataset: no time stamps, no
+    attribute creation order; with `chunks`, the Blosc filter of :data:`_CODEC_KWARGS` (optional)."""
+    dcpl = _DCPLS.get(chunks)
+    if dcpl is None:
+        if len(_DCPLS) > 256:
+            _DCPLS.clear()
+        dcpl = h5py.h5p.create(h5py.h5p.DATASET_CREATE)
+        if chunks is not None:
+            dcpl.set_chunk(chunks)
+            dcpl.set_filter(_CODEC_KWARGS["compression"], h5py.h5z.FLAG_OPTIONAL, _CODEC_KWARGS["compression_opts"])
+        dcpl.set_obj_track_times(False)
+        dcpl.set_attr_creation_order(0)
+        _DCPLS[chunks] = dcpl
+    return dcpl
+
+
+def _new_dataset(parent, name: str, arr: np.ndarray, big: bool) -> _Written:
+    """``parent.create_dataset(name, data=arr, **compression if big)`` through the low-level API.
+
+    The same HDF5 type, dataspace, layout (h5py's chunk guess), filter and creation properties as h5py
+    gives a native-endian numeric array, without its per-call argument checks and property building.
+    """
+    from h5py._hl.filters import guess_chunk
+
+    data = np.asarray(arr, order="C")
+    tid = _DSET_TYPES.get(data.dtype.str)
+    if tid is None:
+        tid = _DSET_TYPES[data.dtype.str] = h5py.h5t.py_create(data.dtype, logical=1)
+    space = _DSET_SPACES.get(data.shape)
+    if space is None:
+        if len(_DSET_SPACES) > 256:
+            _DSET_SPACES.clear()
+        space = _DSET_SPACES[data.shape] = h5py.h5s.create_simple(data.shape)
+    chunks = guess_chunk(data.shape, None, data.dtype.itemsize) if big else None
+    dsid = h5py.h5d.create(parent.id, name.encode("utf-8"), tid, space, dcpl=_dcpl(chunks))
+    dsid.write(h5py.h5s.ALL, h5py.h5s.ALL, data)
+    return _Written(dsid)
+
+
+class _Written:
+    """A dataset just created, by its low-level id (what the attribute writer needs); its ``h5py.Dataset``
+    is made only when something else is asked for."""
+
+    __slots__ = ("_ds", "id")
+
+    def __init__(self, dsid):
+        self.id = dsid
+        self._ds = None
+
+    @property
+    def dataset(self) -> h5py.Dataset:
+        if self._ds is None:
+            self._ds = h5py.Dataset(self.id)
+        return self._ds
+
+    def __getattr__(self, name):
+        return getattr(self.dataset, name)
 
 
 def _fixed_strings(flat: list[str]) -> np.ndarray | None:
@@ -486,6 +637,8 @@ def _visit_mirror(h, mirror, name: str) -> None:
 
 
 def _visit_file_data(h, ds) -> None:
+    if isinstance(ds, _Written):
+        ds = ds.dataset
     h.update(str(ds.shape).encode())
     data = np.ascontiguousarray(ds[()])
     h.update(data.dtype.str.encode())

@@ -86,6 +86,7 @@ __all__ = [
     "clean_markers",
     "valid_runs",
     "estimate_cutoff_residual",
+    "estimate_cutoffs_residual",
     "parse_cutoff",
     "ResidualCutoff",
     "FilterParameterError",
@@ -377,18 +378,33 @@ def lowpass(data: np.ndarray, *, cutoff_hz: float, fs_hz: float, order: int = 4,
     if short_runs not in ("nan", "keep"):
         raise FilterParameterError(f"short_runs must be 'nan' or 'keep', got {short_runs!r}")
     x = np.asarray(data, dtype=float)
-    sos = _sos(cutoff_hz, fs_hz, order, n_passes)
-    pad = _padlen(sos)
+    _sos(cutoff_hz, fs_hz, order, n_passes)   # checks the parameters
     flat = x.reshape(x.shape[0], -1)
-    out = np.full_like(flat, np.nan)
-    for j in range(flat.shape[1]):
-        col = flat[:, j]
-        for a, b in valid_runs(np.isfinite(col)):
-            if b - a > pad:
-                out[a:b, j] = _filtfilt(sos, col[a:b])
-            elif short_runs == "keep":
-                out[a:b, j] = col[a:b]
+    out = _lowpass_columns(flat, np.full(flat.shape[1], float(cutoff_hz)), fs_hz=fs_hz, order=order,
+                           n_passes=n_passes, short_runs=short_runs)
     return out.reshape(x.shape)
+
+
+def _lowpass_columns(flat: np.ndarray, cutoffs_hz: np.ndarray, *, fs_hz: float, order: int, n_passes: int,
+                     short_runs: str) -> np.ndarray:
+    """:func:`lowpass` of each column ``j`` of `flat` (n, c) at ``cutoffs_hz[j]``, run by run.
+
+    Columns with the same cutoff and the same gaps are filtered together (one :func:`_filtfilt` per run):
+    each column gets exactly the numbers it gets alone.
+    """
+    out = np.full_like(flat, np.nan)
+    batches: dict[tuple, list[int]] = {}
+    for j in range(flat.shape[1]):
+        batches.setdefault((float(cutoffs_hz[j]), tuple(valid_runs(np.isfinite(flat[:, j])))), []).append(j)
+    for (cutoff, runs), cols in batches.items():
+        sos = _sos(cutoff, fs_hz, order, n_passes)
+        pad = _padlen(sos)
+        for a, b in runs:
+            if b - a > pad:
+                out[a:b, cols] = _filtfilt(sos, flat[a:b, cols])
+            elif short_runs == "keep":
+                out[a:b, cols] = flat[a:b, cols]
+    return out
 
 
 @dataclass(frozen=True)
@@ -423,12 +439,50 @@ class ResidualCutoff:
     message: str
 
 
-def _filter_block(x: np.ndarray, sos: np.ndarray, pad: int) -> np.ndarray:
-    """Filter (n, k) run by run; rows with any NaN are gaps; runs too short stay NaN."""
-    out = np.full_like(x, np.nan)
-    for a, b in valid_runs(np.all(np.isfinite(x), axis=1)):
+def _residuals(x: np.ndarray, members: list[int], runs: list[tuple], f: float, fs_hz: float,
+               order: int) -> dict[int, float]:
+    """``R(f)`` of the signals ``x[:, i, :]`` for ``i`` in `members`, whose rows with a NaN are the same (`runs`).
+
+    They are filtered together (one :func:`_filtfilt` per run, a column per component): each column gets
+    exactly the numbers it gets alone, and each residual is reduced on its own, as for one signal.
+    """
+    sos = _sos(float(f), fs_hz, order, 2)
+    pad = _padlen(sos)
+    xs = x[:, members, :]
+    y = np.full_like(xs, np.nan)
+    for a, b in runs:
         if b - a > pad:
-            out[a:b] = _filtfilt(sos, x[a:b])
+            y[a:b] = _filtfilt(sos, xs[a:b].reshape(b - a, -1)).reshape(xs[a:b].shape)
+    # the rows filtered are the same for every member: each member's residuals as one contiguous block, reduced
+    # over its block's rows and components together (the same sum, in the same order, as np.mean of the
+    # member's own (rows, k) array)
+    finite = np.all(np.isfinite(y), axis=2)
+    rows = np.all(finite, axis=1)
+    if not np.array_equal(finite, np.broadcast_to(rows[:, None], finite.shape)):   # a filter overflowed
+        return {i: _residual(y[:, j, :], xs[:, j, :]) for j, i in enumerate(members)}
+    d = np.ascontiguousarray((y - xs)[rows].transpose(1, 0, 2))
+    if not d[0].size:
+        return {i: np.nan for i in members}
+    r = np.sqrt(np.sum(d ** 2, axis=(1, 2)) / d[0].size)
+    return {i: float(r[j]) for j, i in enumerate(members)}
+
+
+def _residual(y: np.ndarray, x: np.ndarray) -> float:
+    """``R`` of one signal `x` (n, k) from its filtered `y`, over the rows where `y` is finite."""
+    d = (y - x)[np.all(np.isfinite(y), axis=1)]
+    return float(np.sqrt(np.mean(d ** 2))) if d.size else np.nan
+
+
+def _residuals_at(x: np.ndarray, runs_of: list[tuple], wanted: dict[int, float], fs_hz: float,
+                  order: int) -> dict[int, float]:
+    """``R`` of signal ``i`` at ``wanted[i]`` Hz for every ``i``: signals wanting the same frequency and
+    having the same gaps in one batch."""
+    batches: dict[tuple, list[int]] = {}
+    for i, f in wanted.items():
+        batches.setdefault((f, runs_of[i]), []).append(i)
+    out: dict[int, float] = {}
+    for (f, runs), members in batches.items():
+        out.update(_residuals(x, members, list(runs), f, fs_hz, order))
     return out
 
 
@@ -471,7 +525,39 @@ def estimate_cutoff_residual(data: np.ndarray, *, fs_hz: float, order: int = 4,
         If a parameter is out of range.
     """
     x = np.asarray(data, dtype=float)
-    x = x.reshape(x.shape[0], -1)
+    return estimate_cutoffs_residual(x.reshape(x.shape[0], 1, -1), fs_hz=fs_hz, order=order, bounds_hz=bounds_hz,
+                                     step_hz=step_hz, fit_range_frac=fit_range_frac)[0]
+
+
+def estimate_cutoffs_residual(signals: np.ndarray, *, fs_hz: float, order: int = 4,
+                              bounds_hz: tuple[float, float] = (4.0, 15.0), step_hz: float = 0.25,
+                              fit_range_frac: tuple[float, float] = (0.2, 0.4)) -> list[ResidualCutoff]:
+    """:func:`estimate_cutoff_residual` of many signals at once, with the same results bit for bit.
+
+    The signals are searched in step: at each frequency, the signals that need it and have the same
+    gaps are filtered together, which saves the per-call cost of many short filters (issue 28).
+
+    Parameters
+    ----------
+    signals : ndarray, shape (n_samples, n_signals, k)
+        ``signals[:, i, :]`` is one signal of k components (a marker's x, y, z in m); rows with a
+        NaN are its gaps.
+    fs_hz, order, bounds_hz, step_hz, fit_range_frac
+        As for :func:`estimate_cutoff_residual`.
+
+    Returns
+    -------
+    list of ResidualCutoff
+        One per signal, in order.
+
+    Raises
+    ------
+    FilterParameterError
+        If a parameter is out of range.
+    """
+    x = np.asarray(signals, dtype=float)
+    if x.ndim != 3:
+        raise ShapeError(f"signals must be (n_samples, n_signals, k), got shape {x.shape}")
     lo, hi = (float(v) for v in bounds_hz)
     f0, f1 = (float(v) * fs_hz for v in fit_range_frac)
     if not (0 < lo <= hi and step_hz > 0 and 0 < f0 < f1):
@@ -481,52 +567,94 @@ def estimate_cutoff_residual(data: np.ndarray, *, fs_hz: float, order: int = 4,
     hi_grid = min(hi, f0)
     fit_f = np.linspace(f0, f1, 9)
     grid = np.arange(lo, hi_grid + 1e-9, step_hz)
+    m = x.shape[1]
+    runs_of = [tuple(valid_runs(np.all(np.isfinite(x[:, i, :]), axis=1))) for i in range(m)]
+    r_fit = np.full((m, fit_f.size), np.nan)
+    for q, f in enumerate(fit_f):
+        for i, r in _residuals_at(x, runs_of, {i: f for i in range(m)}, fs_hz, order).items():
+            r_fit[i, q] = r
+    fitted = [i for i in range(m) if np.all(np.isfinite(r_fit[i]))]
+    intercepts = {i: np.polyfit(fit_f, r_fit[i], 1)[1] for i in fitted}
+    caches, below = _bisect_in_step(x, runs_of, grid, intercepts, fs_hz, order)
+    return [_residual_result(r_fit[i].copy(), fit_f, (f0, f1), grid, hi_grid, lo, hi, intercepts.get(i),
+                             caches.get(i, {}), below.get(i)) for i in range(m)]
 
-    def resid(f):
-        sos = _sos(float(f), fs_hz, order, 2)
-        y = _filter_block(x, sos, _padlen(sos))
-        d = (y - x)[np.all(np.isfinite(y), axis=1)]
-        return float(np.sqrt(np.mean(d ** 2))) if d.size else np.nan
 
-    nan = float("nan")
-    r_fit = np.array([resid(f) for f in fit_f])
-    if not np.all(np.isfinite(r_fit)):
-        return ResidualCutoff(nan, nan, nan, fit_f, r_fit, (f0, f1), False,
-                              "too few samples between gaps to filter")
-    slope, intercept = np.polyfit(fit_f, r_fit, 1)
-    # R(f) falls as f rises (less is filtered away): the lowest grid frequency with R <= a by bisection
-    cache: dict[int, float] = {}
-
-    def r_at(i):
-        if i not in cache:
-            cache[i] = resid(grid[i])
-        return cache[i]
-
-    lo_i, hi_i = 0, grid.size - 1
-    if grid.size == 0 or r_at(hi_i) > intercept:
-        below = np.array([], dtype=int)
-    else:
-        while lo_i < hi_i:
-            mid = (lo_i + hi_i) // 2
-            if r_at(mid) <= intercept:
-                hi_i = mid
+def _bisect_in_step(x: np.ndarray, runs_of: list[tuple], grid: np.ndarray, intercepts: dict[int, float],
+                    fs_hz: float, order: int) -> tuple[dict[int, dict], dict[int, int | None]]:
+    """For each signal ``i`` of `intercepts`: the lowest grid index with ``R <= intercepts[i]`` (None when
+    ``R`` stays above it at the top of the grid), by bisection (``R`` falls as ``f`` rises), and the ``R``
+    evaluated on the way (``{grid index: R}``). The signals bisect together, one step each per round."""
+    caches: dict[int, dict] = {i: {} for i in intercepts}
+    below: dict[int, int | None] = {}
+    # per signal: [lo, hi, started]; a signal starts by evaluating the top of the grid
+    state = {i: [0, grid.size - 1, False] for i in intercepts} if grid.size else {}
+    for i in intercepts:
+        if not grid.size:
+            below[i] = None
+    while state:
+        wanted: dict[int, int] = {}
+        for i in list(state):
+            idx = _next_index(state[i], caches[i], intercepts[i], below, i)
+            if idx is None:
+                del state[i]
             else:
-                lo_i = mid + 1
-        below = np.array([lo_i])
+                wanted[i] = idx
+        if not wanted:
+            break
+        got = _residuals_at(x, runs_of, {i: float(grid[k]) for i, k in wanted.items()}, fs_hz, order)
+        for i, k in wanted.items():
+            caches[i][k] = got[i]
+    return caches, below
+
+
+def _next_index(st: list, cache: dict, intercept: float, below: dict, i: int) -> int | None:
+    """Advance one signal's bisection through what is known; the next grid index to evaluate, or None
+    when it is done (its answer then in ``below[i]``)."""
+    lo_i, hi_i, started = st
+    if not started:
+        if hi_i not in cache:
+            return hi_i
+        st[2] = True
+        if cache[hi_i] > intercept:
+            below[i] = None
+            return None
+    while lo_i < hi_i:
+        mid = (lo_i + hi_i) // 2
+        if mid not in cache:
+            st[0], st[1] = lo_i, hi_i
+            return mid
+        if cache[mid] <= intercept:
+            hi_i = mid
+        else:
+            lo_i = mid + 1
+    st[0], st[1] = lo_i, hi_i
+    below[i] = lo_i
+    return None
+
+
+def _residual_result(r_fit: np.ndarray, fit_f: np.ndarray, fit_range: tuple[float, float], grid: np.ndarray,
+                     hi_grid: float, lo: float, hi: float, intercept: float | None, cache: dict,
+                     below: int | None) -> ResidualCutoff:
+    """One signal's :class:`ResidualCutoff` from its noise line and its bisection."""
+    nan = float("nan")
+    if intercept is None:
+        return ResidualCutoff(nan, nan, nan, fit_f, r_fit, fit_range, False,
+                              "too few samples between gaps to filter")
     idx = np.array(sorted(cache), dtype=int)
     freqs = np.concatenate([grid[idx], fit_f])
     res = np.concatenate([np.array([cache[i] for i in idx]), r_fit])
     if not intercept > 0:
-        return ResidualCutoff(nan, float(intercept), nan, freqs, res, (f0, f1), False,
+        return ResidualCutoff(nan, float(intercept), nan, freqs, res, fit_range, False,
                               f"noise line has a non-positive intercept ({intercept:.3g}): no noise estimate")
-    if below.size:
-        crossing = float(grid[below[0]])
+    if below is not None:
+        crossing = float(grid[below])
         msg = f"residual meets the noise RMS {intercept:.3g} at {crossing:g} Hz"
     else:
         crossing = nan
         msg = f"residual above the noise RMS {intercept:.3g} up to {hi_grid:g} Hz: upper bound used"
     cutoff = float(np.clip(crossing, lo, hi)) if np.isfinite(crossing) else hi
-    return ResidualCutoff(cutoff, float(intercept), crossing, freqs, res, (f0, f1), True, msg)
+    return ResidualCutoff(cutoff, float(intercept), crossing, freqs, res, fit_range, True, msg)
 
 
 def _gaps(valid: np.ndarray) -> list[tuple[int, int]]:
@@ -639,15 +767,14 @@ def clean_markers(
     cutoffs = np.full(x.shape[1], np.nan)
     noise = np.full(x.shape[1], np.nan)
     if params.residual:
-        out = np.full_like(filled, np.nan)
-        for i in range(x.shape[1]):
-            rc = estimate_cutoff_residual(filled[:, i, :], fs_hz=fs_hz, order=params.order,
-                                          bounds_hz=params.residual_bounds_hz)
+        rcs = estimate_cutoffs_residual(filled, fs_hz=fs_hz, order=params.order, bounds_hz=params.residual_bounds_hz)
+        for i, rc in enumerate(rcs):
             noise[i] = rc.noise_rms
             # a marker too short or too gappy for the analysis gets the upper bound (the least smoothing)
             cutoffs[i] = rc.cutoff_hz if rc.success else float(params.residual_bounds_hz[1])
-            out[:, i, :] = lowpass(filled[:, i, :], cutoff_hz=cutoffs[i], fs_hz=fs_hz, order=params.order,
-                                   n_passes=params.n_passes, short_runs=params.short_runs)
+        out = _lowpass_columns(filled.reshape(n, -1), np.repeat(cutoffs, x.shape[2]), fs_hz=fs_hz,
+                               order=params.order, n_passes=params.n_passes,
+                               short_runs=params.short_runs).reshape(filled.shape)
         pad = _padlen(_sos(float(params.residual_bounds_hz[1]), fs_hz, params.order, params.n_passes))
     elif params.cutoff_hz is not None:
         out = lowpass(filled, cutoff_hz=params.cutoff_hz, fs_hz=fs_hz, order=params.order,

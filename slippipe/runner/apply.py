@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Mapping, Sequence
+from functools import partial
 from pathlib import Path
 
 from .._version import __version__
@@ -64,14 +65,23 @@ def run_stages(names: Sequence[str], ctx: StageContext, params: Mapping[str, Sta
         res.stages.append(name)
 
 
-def _record_digests(f) -> None:
-    """Fill the digests of every stage group's ``inputs`` from the file about to be committed."""
+def _record_digests(f, groups: Mapping | None = None) -> None:
+    """Fill the digests of every stage group's ``inputs`` from the file about to be committed.
+
+    `groups`, when given, are the groups just written into `f` (``{name: Group}``): their ``inputs`` are taken
+    from memory instead of being read back (the same values: the writer stores them losslessly); the other
+    groups of the file are read.
+    """
     from ..io.hdf5 import DIGEST_VERSION, _read_attrs, _set_attrs, group_digest
 
+    written = {k.strip("/"): v for k, v in (groups or {}).items() if "/" not in k.strip("/")}
+    if len(written) != len(groups or {}):   # a subgroup path was written: its top group changed in the file
+        written = {}
     cache: dict[str, str] = {}
     for key in f.keys():
-        attrs = _read_attrs(f[key])
-        inputs = attrs.get("inputs")
+        node = written.get(key)
+        inputs = node.attrs.get("inputs") if node is not None and hasattr(node, "attrs") \
+            else _read_attrs(f[key]).get("inputs")
         if not isinstance(inputs, list) or not any(i.get("digest") is None for i in inputs if isinstance(i, dict)):
             continue
         new = []
@@ -154,7 +164,7 @@ def apply_stages(path: str | os.PathLike, names: Sequence[str], *, params: Mappi
         if not groups:
             _nothing_computed(path, root, res)
             return res
-        write_groups(path, groups, force=True, compress=compress, finalize=_record_digests)
+        write_groups(path, groups, force=True, compress=compress, finalize=partial(_record_digests, groups=groups))
         res.status, res.output, res.problems = "ok", str(path), list(ctx.problems)
         if summarize is not None:
             res.summary = summarize(groups)

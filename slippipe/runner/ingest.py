@@ -7,6 +7,7 @@ import math
 import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 from ..errors import OutputExistsError, SlippipeError, capture_warnings
@@ -171,7 +172,7 @@ def ingest_file(path: str | os.PathLike, out_path: str | os.PathLike, *, trial_i
             res.sync = ctx.extras.get("sync_summary", "")
             root["problems"] = list(ctx.problems)
             write_trial_file(out_path, groups, root_attrs=root, force=options.force, compress=options.compress,
-                             keep=_kept_groups(out_path), finalize=_record_digests)
+                             keep=_kept_groups(out_path), finalize=partial(_record_digests, groups=groups))
             _record_ingest(res, path, out_path, ctx, extras, role, caught)
         finally:
             if cw is not None:

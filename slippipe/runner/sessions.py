@@ -193,10 +193,12 @@ def _session_trials(folders: list[Path], members) -> list:
     from ..io.paths import parse_trial_path
 
     files = _session_files(folders)
+    resolved = [str(f.resolve()) for f in files]
     by_path = {str(Path(tp.source).resolve()): tp for tp in members}
-    tps = [by_path.get(str(f.resolve())) or parse_trial_path(f) for f in files]
+    tps = [by_path.get(r) or parse_trial_path(f) for f, r in zip(files, resolved)]
+    scanned = set(resolved)
     for tp in members:  # a batch member outside the scanned folders (a file given directly)
-        if str(Path(tp.source).resolve()) not in {str(f.resolve()) for f in files}:
+        if str(Path(tp.source).resolve()) not in scanned:
             tps.append(tp)
     return tps
 
@@ -242,19 +244,23 @@ def _find_static(tps, rom_paths: set, own: Path, bids: bool):
     if named:
         named.sort(key=lambda x: (x[0], x[1]))
         return named[0][2], named[0][3], None
-    # by data: a static recording is short; only the three smallest files of the session are read
+    # by data: a static recording is short; only the three smallest files of the session are read, their
+    # markers only (the one found is read whole for its calibration)
     cands = [tp for tp in tps if str(tp.source) not in rom_paths]
     if len(cands) > 1:
         by_size = sorted(cands, key=lambda tp: tp.source.stat().st_size if tp.source.exists() else 0)
         for tp in by_size[:3]:
             try:
-                t = read_trial(tp.source, trial_id=tp.trial_id)
+                t = read_trial(tp.source, trial_id=tp.trial_id, plates=False)
             except Exception:  # noqa: BLE001 - the trial's own ingest reports it
                 continue
             if t.points.n_samples and float(t.points.time[-1] - t.points.time[0]) < 60.0:
                 ok, why = is_static_trial(t)
                 if ok:
-                    return tp, why, t
+                    try:
+                        return tp, why, read_trial(tp.source, trial_id=tp.trial_id)
+                    except Exception:  # noqa: BLE001 - as above
+                        continue
     return None, "", None
 
 
