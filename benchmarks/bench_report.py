@@ -78,6 +78,12 @@ def _ingest(sources: list[Path], out: Path) -> tuple[float, list]:
 def _report(files: list[Path], out: Path) -> tuple[float, int]:
     from slippipe.report import build_index, build_trial_report
 
+    try:                            # cold text caches, as in a fresh ``slippipe report`` (not the warm-up's)
+        from slippipe.report._agg import clear_text_caches
+    except ImportError:             # older code: no caches
+        clear_text_caches = None
+    if clear_text_caches is not None:
+        clear_text_caches()
     shutil.rmtree(out, ignore_errors=True)
     t0 = time.perf_counter()
     results = [build_trial_report(f, out) for f in files]
@@ -119,6 +125,7 @@ def main(argv=None) -> int:
         from slippipe.report import build_trial_report
 
         build_trial_report(files[0], tmp / "warm")          # imports and font cache outside the timing
+        # (the report's own text caches are emptied before each timed report: see _report)
         if args.plant_sleep:
             _plant_sleep(args.plant_sleep)
             print(f"PLANTED: every figure sleeps {args.plant_sleep} s")
