@@ -2,8 +2,8 @@
 
 The events stage makes an S3/S4 phase only from a forward heel slide of ``min_distance_m`` (3 cm by default,
 ``/slips`` attr ``params``); shorter slides are kept in ``/slips`` as their class (``microslip``: 1-3 cm) with
-``model_phase`` False. On the simulated batteries these slides begin at the heel strike and end within about
-25 ms of the trailing toe-off: they happen in the double stance, which the model has no zero dynamics for (both
+``model_phase`` False. On the simulated batteries these slides begin at the heel strike and end 20-50 ms after
+the trailing toe-off: they happen in the double stance, which the model has no zero dynamics for (both
 feet down, six joint torques: fully actuated), so the single stance after them is a step of the normal gait.
 
 :func:`microslip_recovery` then gives the recovery verdict from the normal gait's map through the double stance
