@@ -77,6 +77,7 @@ def _close(a, b, rtol=RTOL):
     assert np.max(np.abs(a[m] - b[m]), initial=0.0) <= rtol * scale, (a, b)
 
 
+@pytest.mark.slow  # compiles the qp kernels: about 75 s of CPU on a fresh checkout
 @pytest.mark.parametrize("pinned", [False, True])
 def test_compiled_qp_law_matches_numpy(ds_path, pinned):
     p, alpha, T = ds_path
@@ -100,6 +101,7 @@ def test_compiled_qp_law_matches_numpy(ds_path, pinned):
     assert len(actives) > 1  # the states reach different active sets (else the QP's logic is not exercised)
 
 
+@pytest.mark.slow  # compiles the qp kernels: about 75 s of CPU on a fresh checkout
 def test_compiled_qp_law_single_stance_theta_phase(ds_path):
     """A theta-parametrized phase with one foot down (two cone rows, the ``c qdot`` term of ``b``)."""
     p, alpha, T = ds_path
@@ -138,6 +140,7 @@ def test_solve_qp_kernel_matches_solve_qp():
     assert "nan" in kinds and len(kinds) >= 4
 
 
+@pytest.mark.slow  # compiles the qp kernels: about 75 s of CPU on a fresh checkout
 def test_compiled_double_stance_matches_numpy(ds_path):
     """A closed-loop double stance (RK4 steps and projections compiled) ends where the numpy loop ends."""
     p, alpha, T = ds_path

@@ -52,6 +52,7 @@ both and flags a verdict that differs (measured 2026-12-15).
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -63,6 +64,18 @@ from ..model import BipedParams
 from .gait import Gait, HzdError, bezier_eval
 from .nonslip import NonslipZeroDynamics
 from .poincare import PoincareResult, friction_summary
+
+
+#: Environment variable that turns on the compiled (numba) closed loop of the map through the double stance.
+#: Measured on the validated sample slip (docs/performance.md, "HZD stage"): the stage takes 2-2.5x less time
+#: per trial, but the first use on a machine compiles the kernels, about 75 s of CPU, before numba caches them.
+#: Off by default, so that a fresh install's first runs (and a 9-trial demo) are not slower; "1" for large batches.
+COMPILED_ENV = "SLIPPIPE_COMPILED_HZD"
+
+
+def compiled_double_stance() -> bool:
+    """Whether the map through the double stance uses the compiled closed loop (``SLIPPIPE_COMPILED_HZD=1``)."""
+    return os.environ.get(COMPILED_ENV, "").strip() == "1"
 
 __all__ = ["DoubleStance", "DoubleStanceLaw", "DoubleStanceStep", "double_stance_step", "poincare_map_ds",
            "single_stance_from", "measured_forces_of"]
@@ -315,7 +328,8 @@ def double_stance_step(q9_minus: np.ndarray, qd9_minus: np.ndarray, ds: DoubleSt
                      damping=law.damping, unload_swing=True,
                      force_target=force_target_of(path.forces) if law.use_forces else None,
                      force_weight=law.force_weight)
-    opts = HybridOptions(gains=Gains(law.kp, law.kd), dt=law.dt, mu_s=law.mu_s, restart=False, compiled_qp=True)
+    opts = HybridOptions(gains=Gains(law.kp, law.kd), dt=law.dt, mu_s=law.mu_s, restart=False,
+                         compiled_qp=compiled_double_stance())
     nan7 = np.full(7, np.nan)
     try:
         res = simulate_hybrid([spec], p, options=opts)
