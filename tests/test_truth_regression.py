@@ -132,10 +132,8 @@ KNOWN_MISSES = {
     # issue 25, open (measured 2026-12-25 at the hzd default map_double_stance = "recorded": the map goes through
     # the double stance recorded just before the gait with the torque-weight law; sub-sim01's walk is stable there,
     # m 0.46, and passes; through the pinned S2_04 it had no fixed point):
-    ("hzd", "sub-sim02_ses-01_task-sliprecovery_run-01"):
-        ("no fixed point of the map through S2_00 for the gait before the slip (at |xi2-| = 98.2 kg*m^2/s the heel "
-         "strike and double stance keep 91.7 %, the single stance 105.6 % of xi2), so no recovery chain",
-         lambda f: True),
+    # (sub-sim02 passes since the heel strike stays at the recorded end, docs/hzd.md "The heel strike at the recorded
+    # end": the gait before the slip is stable and the chain's verdict is the truth's "recovered")
     ("hzd", "sub-sim03_ses-01_task-skating_run-01"):
         ("skating: no fixed point of the map through S2_02 (strike + double stance keep 84.8 %, single stance "
          "92.2 %; the slides are not modelled in the map) against the truth's stable orbit", lambda f: True),
