@@ -562,7 +562,27 @@ def _digest_attrs(h, attrs: dict) -> None:
         if key in PROVENANCE_ATTRS:
             continue
         h.update(b"@" + key.encode())
-        h.update(json.dumps(_jsonable(attrs[key]), sort_keys=True, allow_nan=True, default=str).encode())
+        h.update(_json_text(attrs[key]).encode())
+
+
+def _json_text(value) -> str:
+    """``json.dumps(_jsonable(value), sort_keys=True, allow_nan=True, default=str)``, the common scalars directly
+    (the same text: json's own string encoder, ``repr`` of ints and floats, its names of NaN and infinities)."""
+    t = type(value)
+    if t is str:
+        return _encode_str(value)
+    if t is float:
+        return value.__repr__() if value == value and value not in (_INF, -_INF) else \
+            ("NaN" if value != value else "Infinity" if value > 0 else "-Infinity")
+    if t is int:
+        return int.__repr__(value)
+    if t is bool:
+        return "true" if value else "false"
+    return json.dumps(_jsonable(value), sort_keys=True, allow_nan=True, default=str)
+
+
+_encode_str = json.encoder.encode_basestring_ascii
+_INF = float("inf")
 
 
 def group_digest(obj: h5py.Group | h5py.Dataset) -> str:
