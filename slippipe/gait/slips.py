@@ -594,13 +594,13 @@ def detect_slides(
     if signal not in ("contact", "x_s"):
         raise ValueError(f"signal must be 'contact' or 'x_s', got {signal!r}")
     out: list[Slide] = []
-    for a, b, y_min in _slide_contacts(d, toe_bend_rad):
+    for a, b, y_min, r_end in _slide_contacts(d, toe_bend_rad):
         if b - a < 3:
             continue
         _contact_signal(d, a, b, y_min)
         ts = d.strike_before(a)
         for g in _join_fragments(d, _fragments(d, a, b)):
-            sl = _slide_of(d, g, ts, y_min)
+            sl = _slide_of(d, _through_rocker(d, g, b, r_end), ts, y_min)
             if sl is not None:
                 out.append(sl)
     out.sort(key=lambda s: s.onset_s)
@@ -692,9 +692,10 @@ class _SlideSetup:
         return float(before[-1]) if before.size else float(self.time[a])
 
 
-def _slide_contacts(d: _SlideSetup, toe_bend_rad: float | None) -> list[tuple[int, int, float]]:
-    """The analysed runs ``[a, b)`` of each contact (x_s defined) with the heel's lowest height in the contact:
-    without the forefoot rocker, where the foot is plantarflexed more than ``toe_bend_rad`` from flat."""
+def _slide_contacts(d: _SlideSetup, toe_bend_rad: float | None) -> list[tuple[int, int, float, int]]:
+    """The analysed runs ``[a, b)`` of each contact (x_s defined) with the heel's lowest height in the contact and
+    the end ``r_end`` of the forefoot-rocker frames right after the run (``b`` without them): the runs are the
+    contact without the forefoot rocker, where the foot is plantarflexed more than ``toe_bend_rad`` from flat."""
     x, hy, phi = d.x, d.hy, d.phi
     contacts = []
     for a0, b0 in _runs(np.isfinite(x)):
@@ -705,11 +706,16 @@ def _slide_contacts(d: _SlideSetup, toe_bend_rad: float | None) -> list[tuple[in
         # the forefoot rocker: plantarflexed more than toe_bend_rad from flat, the foot bends at the toes and is no
         # longer one rigid body on the floor (the contact velocity would show the toes rolling as a slide)
         keep = np.ones(b0 - a0, dtype=bool)
+        rocker = np.zeros(b0 - a0, dtype=bool)
         if toe_bend_rad is not None and np.any(down0 & np.isfinite(phi[seg0])):
             phi_flat = float(np.nanmedian(phi[seg0][down0 & np.isfinite(phi[seg0])]))
             with np.errstate(invalid="ignore"):
-                keep = ~(d.direction * (phi[seg0] - phi_flat) < -toe_bend_rad)
-        contacts += [(a0 + r0, a0 + r1, y_min0) for r0, r1 in _runs(keep)]
+                rocker = d.direction * (phi[seg0] - phi_flat) < -toe_bend_rad
+                keep = ~rocker
+        for r0, r1 in _runs(keep):
+            r_end = r1 + (int(np.argmin(rocker[r1:])) if not rocker[r1:].all() else b0 - a0 - r1) \
+                if r1 < b0 - a0 else r1
+            contacts.append((a0 + r0, a0 + r1, y_min0, a0 + r_end))
     return contacts
 
 
@@ -783,6 +789,42 @@ def _after_reversal(d: _SlideSetup, a: int, on: int, i1: int, sign: float, max_f
             break
         k += 1
     return k
+
+
+def _through_rocker(d: _SlideSetup, g: list[tuple[int, int, int]], b: int,
+                    r_end: int) -> list[tuple[int, int, int]]:
+    """A backward slide under way where the analysed run ``[.., b)`` ends at the forefoot rocker, continued into
+    the rocker frames ``[b, r_end)`` while the evidence of a slide holds, as one more fragment (docs/slips.md).
+
+    A foot that plantarflexes over toes that stick (rolling over its sole, pivoting, or bending at the toes) carries
+    the toe marker, which lies above the contact, forwards or up: ``v_T = -phidot (y_T - y_pivot) >= 0``. The toe
+    marker moving backwards while the foot plantarflexes is therefore a backward slide of the contact under it. The
+    slide goes on, on the same contact coordinate (toe marker), while the toe marker and the contact move backwards
+    faster than ``stop_velocity_m_s`` (a foot dorsiflexing back over stuck toes moves the toe marker backwards, but
+    its contact forwards or not at all); it ends at the first frame that fails, at a
+    marker gap, or ``edge_frames + 1`` frames before the recording's end (its distance then a lower bound). On a foot
+    bending at the toes the rigid-body coordinate overstates the slide by the rotation times the toe joint's height
+    (about 6 mm for 0.4 rad at 1.5 cm). A forward slide is not continued: the rocker's own forward motion is what
+    the rocker rule keeps out. The fragments before are unchanged; ``d.c`` and ``d.v`` are filled over the new one.
+    """
+    k0, sign = g[-1][1], g[-1][2]
+    r_end = min(r_end, d.n - 1 - d.edge_frames)
+    if sign > 0 or r_end <= b or k0 != b - 1 or not (sign * d.v[k0] > d.stop_velocity_m_s):
+        return g
+    seg = slice(k0, r_end)
+    c = d.c[k0] + _contact_coordinate(d, (d.hx, d.tx, d.hy, d.ty, d.phi), seg, np.zeros(r_end - k0, dtype=bool))
+    t = d.time[seg]
+    with np.errstate(invalid="ignore"):
+        v, vt = np.gradient(c, t), np.gradient(d.tx[seg], t)
+        go = ((sign * v > d.stop_velocity_m_s) & (sign * vt > d.stop_velocity_m_s)
+              & np.isfinite(d.tx[seg]) & np.isfinite(d.phi[seg]))
+    n_go = int(np.argmin(go[1:])) if not go[1:].all() else go.size - 1
+    if n_go == 0:
+        return g
+    end = k0 + 1 + n_go if k0 + 1 + n_go < r_end else r_end - 1  # the first frame at rest, or the last one
+    d.c[k0 + 1:end + 1] = c[1:end - k0 + 1]
+    d.v[k0 + 1:end + 1] = v[1:end - k0 + 1]
+    return [*g, (k0, end, int(sign))]
 
 
 def _join_fragments(d: _SlideSetup, frags: list[tuple[int, int, int]]) -> list[list[tuple[int, int, int]]]:
