@@ -96,3 +96,16 @@ def test_drawn_elements_are_those_findobj_finds(synthetic):
                 assert drawn == _drawn_by_findobj(fig), s.key          # the same names in the same order
                 seen.update(drawn)
     assert len(seen) >= 20
+
+
+def test_figure_png_falls_back_to_agg_on_another_matplotlib(monkeypatch):
+    """Without the private text API (a matplotlib release may change it) figure_png draws with Agg's own canvas:
+    the same PNG bytes, and no error."""
+    from slippipe.report import html
+
+    assert _agg.supported()                 # the matplotlib installed here has it (the test above uses it)
+    fast = html.figure_png(_text_figure())
+    assert isinstance(html._canvas(Figure()), _agg.ReportCanvas)
+    monkeypatch.setattr(_agg, "supported", lambda: False)
+    assert type(html._canvas(Figure())) is FigureCanvasAgg
+    assert html.figure_png(_text_figure()) == fast

@@ -21,10 +21,14 @@ import math
 
 import matplotlib as mpl
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg, get_hinting_flag
+from matplotlib.backends.backend_agg import (
+    FigureCanvasAgg,
+    RendererAgg,
+    get_hinting_flag,
+)
 from matplotlib.ft2font import RenderMode
 
-__all__ = ["ReportCanvas", "ReportRenderer", "clear_text_caches"]
+__all__ = ["ReportCanvas", "ReportRenderer", "clear_text_caches", "supported"]
 
 #: Entries kept per cache before it is emptied (a report uses a few thousand).
 _MAX_ENTRIES = 50_000
@@ -32,6 +36,19 @@ _MAX_ENTRIES = 50_000
 _EXTENTS: dict = {}
 _LAYOUTS: dict = {}
 _GLYPHS: dict = {}
+
+
+def supported() -> bool:
+    """Whether this matplotlib has the private text API the renderer uses (matplotlib 3.10 and 3.11 do).
+
+    The renderer calls ``FT2Font._layout``, ``_set_transform`` and ``_render_glyph`` and
+    ``RendererAgg._prepare_font``, which matplotlib may change in any release. When one is missing,
+    :func:`slippipe.report.html.figure_png` draws with Agg's own canvas: the same pixels, slower.
+    """
+    from matplotlib.ft2font import FT2Font
+
+    return (all(hasattr(FT2Font, name) for name in ("_layout", "_set_transform", "_render_glyph"))
+            and hasattr(RendererAgg, "_prepare_font"))
 
 
 def clear_text_caches() -> None:

@@ -28,6 +28,20 @@ def safe_name(trial_id: str) -> str:
     return keep or "trial"
 
 
+def _canvas(fig):
+    """Agg with each text laid out and rasterized once per process (report/_agg.py), or Agg's own canvas on a
+    matplotlib without the private text API that needs (same pixels)."""
+    try:
+        from ._agg import ReportCanvas, supported
+    except ImportError:          # matplotlib < 3.10: no ft2font.RenderMode
+        supported = None
+    if supported is not None and supported():
+        return ReportCanvas(fig)
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    return FigureCanvasAgg(fig)
+
+
 def figure_png(fig) -> bytes:
     """The figure as an 8-bit palette PNG at :data:`PNG_DPI`, drawn once by Agg; its layout is then frozen.
 
@@ -37,9 +51,7 @@ def figure_png(fig) -> bytes:
     """
     from PIL import Image
 
-    from ._agg import ReportCanvas
-
-    canvas = ReportCanvas(fig)          # Agg, each text laid out and rasterized once per process
+    canvas = _canvas(fig)
     dpi = fig.dpi
     fig.dpi = PNG_DPI
     try:
