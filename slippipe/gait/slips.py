@@ -801,7 +801,9 @@ def _through_rocker(d: _SlideSetup, g: list[tuple[int, int, int]], b: int,
     marker moving backwards while the foot plantarflexes is therefore a backward slide of the contact under it. The
     slide goes on, on the same contact coordinate (toe marker), while the toe marker and the contact move backwards
     faster than ``stop_velocity_m_s`` (a foot dorsiflexing back over stuck toes moves the toe marker backwards, but
-    its contact forwards or not at all); it ends at the first frame that fails, at a
+    its contact forwards or not at all), and only when the toe marker's backward speed reaches
+    ``slide_velocity_m_s`` there, as a fragment's must (a public walk's push-off shows 0.05 m/s, the simulated
+    falls 0.4-0.9 m/s); it ends at the first frame that fails, at a
     marker gap, or ``edge_frames + 1`` frames before the recording's end (its distance then a lower bound). On a foot
     bending at the toes the rigid-body coordinate overstates the slide by the rotation times the toe joint's height
     (about 6 mm for 0.4 rad at 1.5 cm). A forward slide is not continued: the rocker's own forward motion is what
@@ -819,8 +821,8 @@ def _through_rocker(d: _SlideSetup, g: list[tuple[int, int, int]], b: int,
         go = ((sign * v > d.stop_velocity_m_s) & (sign * vt > d.stop_velocity_m_s)
               & np.isfinite(d.tx[seg]) & np.isfinite(d.phi[seg]))
     n_go = int(np.argmin(go[1:])) if not go[1:].all() else go.size - 1
-    if n_go == 0:
-        return g
+    if n_go == 0 or not np.nanmax(sign * vt[1:n_go + 1]) >= d.slide_velocity_m_s:
+        return g  # the toe marker's own motion is the evidence: it must reach the sliding speed, as a fragment's
     end = k0 + 1 + n_go if k0 + 1 + n_go < r_end else r_end - 1  # the first frame at rest, or the last one
     d.c[k0 + 1:end + 1] = c[1:end - k0 + 1]
     d.v[k0 + 1:end + 1] = v[1:end - k0 + 1]
