@@ -27,8 +27,8 @@ $(STAMP): pyproject.toml | $(VENV)/bin/python
 install: $(MAIN_STAMP)
 
 ## demo: install the pipeline only, then ingest -> validate -> report on the bundled sample trials in raw/,
-## JOBS trials at a time (default: the machine's cores, at most 4; `make demo JOBS=1` for one process)
-JOBS ?= $(shell n=$$(nproc 2>/dev/null || echo 1); [ $$n -gt 4 ] && n=4; echo $$n)
+## JOBS trials at a time (default 1: on 2 cores, 2 workers were no faster on these 9 trials, measured)
+JOBS ?= 1
 demo: $(MAIN_STAMP)
 	$(BIN)/slippipe ingest raw/ -o processed/ --force --jobs $(JOBS)
 	$(BIN)/slippipe validate processed/ --force --jobs $(JOBS)

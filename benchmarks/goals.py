@@ -207,10 +207,10 @@ def measure_validate(repeat: int, out: dict) -> None:
 def measure_demo(out: dict) -> None:
     """``make demo``'s ingest, validate and report of raw/ into a temporary folder, against 60 s (one run).
 
-    As the Makefile: ``--jobs`` the machine's cores, at most 4.
+    As the Makefile: ``--jobs`` 1 (its ``JOBS``), or the environment's ``JOBS``.
     """
     exe = str(Path(PY).with_name("slippipe"))
-    jobs = str(min(os.cpu_count() or 1, 4))
+    jobs = os.environ.get("JOBS", "1")
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         for cmd in (["ingest", "raw/", "-o", f"{tmp}/processed", "--force"],
