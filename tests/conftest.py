@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import json
 import os
 import shutil
@@ -133,3 +134,11 @@ def copy_samples(samples_ingested, dest: Path, subjects=None) -> Path:
 
     shutil.copytree(src, dest, ignore=ignore)
     return dest
+
+
+def load_tool(name: str):
+    """The module of the script ``tools/NAME.py`` (the tools are scripts, not a package)."""
+    spec = importlib.util.spec_from_file_location(name, ROOT / "tools" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod

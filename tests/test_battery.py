@@ -8,10 +8,10 @@ softer bound), and a rate under its floor (:data:`FLOORS`) or a wrong verdict fa
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import pytest
+from conftest import load_tool
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow
@@ -24,10 +24,7 @@ FLOORS = {"validate_ok": 0.8, "recovery_verdict": 0.5, "truth_verdict": 0.5}
 
 
 def _battery():
-    spec = importlib.util.spec_from_file_location("battery", ROOT / "tools" / "battery.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_tool("battery")
 
 
 @pytest.fixture(scope="module")

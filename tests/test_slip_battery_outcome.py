@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import importlib.util
 import itertools
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import load_tool
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -19,10 +19,7 @@ TRIALS = [("slip-fall", 4102, "tso01", 0.038, 1.95, 95.9), ("slip-recovery", 410
 
 
 def _battery():
-    spec = importlib.util.spec_from_file_location("slip_battery", ROOT / "tools" / "slip_battery.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_tool("slip_battery")
 
 
 @pytest.fixture(scope="module")
