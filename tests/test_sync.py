@@ -248,7 +248,16 @@ def test_events_method(tmp_path):
     par = synthesize_forcelog(bare, offset_s=0.5, drift_ppm=100.0, noise_force_n=0.0, seed=1)
     assert not any((v == 1).any() for v in par.source.values())  # nothing came from a plate
     peak = np.max(np.linalg.norm(par.wrench_ankle["left"][:, :3], axis=1))
-    assert 1.0 < peak / (9.81 * trial.subject.mass_kg) < 1.4  # a walking stance peak
+    # a walking stance peak: the template's 1.2138 BW times a smooth gain of sd 0.04 (4 sd either side)
+    assert 1.2138 * (1 - 4 * 0.04) < peak / (9.81 * trial.subject.mass_kg) < 1.2138 * (1 + 4 * 0.04)
+    # without stance-to-stance variability every stance peaks at the template's maximum |F|, 1.21385 BW
+    # (max over s of the double hump): the foot rotation keeps |F|, and sampling a 0.5-0.7 s stance at
+    # 1 kHz misses the peak by under 1e-4 BW (curvature ~130 BW per unit s^2, half-step 1e-3)
+    flat = synthesize_forcelog(bare, offset_s=0.5, drift_ppm=100.0, noise_force_n=0.0, stance_variability=0.0,
+                               seed=1)
+    for foot in ("left", "right"):
+        pk = np.max(np.linalg.norm(flat.wrench_ankle[foot][:, :3], axis=1)) / (9.81 * trial.subject.mass_kg)
+        assert abs(pk - 1.213850) < 5e-4, (foot, pk)
 
 
 def test_trigger_method(tmp_path):
