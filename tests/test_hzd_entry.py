@@ -7,6 +7,7 @@ The full-order reference is the independent closed loop of ``tests/test_hzd_full
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import h5py
@@ -324,3 +325,54 @@ def test_sample_slip_trial_verdict_and_boundary_checked_by_full_order(tmp_path):
     assert sols[0].t_events[1].size == 1  # below the boundary: thetadot reaches 0 in the slip
     assert sols[1].t_events[1].size == 0  # above: no fall back in the slip phase (it sticks or ends the step)
     assert sols[1].t_events[0].size + sols[1].t_events[2].size == 1
+
+
+# ------------------------------------------------- an entry chain when the normal gait has no fixed point
+def _no_orbit(per):
+    """``per`` as a map that found no fixed point (what the stage gets when every step loses xi2)."""
+    nan = float("nan")
+    return dataclasses.replace(per, exists=False, stable=False, success=False, fixed_point_xi2=nan,
+                               fixed_point_zeta=nan, multiplier=nan, invariant_region_zeta_min=nan,
+                               invariant_region_zeta_max=nan, message="no fixed point (planted)")
+
+
+def _entry_at(gaits, chain, scale, **kw):
+    q, qd = _post_slip_impact(gaits, chain, scale)
+    g_s = gaits.slip
+    return _entry_chain(gaits, (float(g_s.c @ q[:7]), float(g_s.c @ qd[:7]), float(qd[7])), **kw)
+
+
+@pytest.mark.parametrize("scale", [0.5, 0.8, 1.3])
+def test_entry_chain_without_a_fixed_point_decides_only_a_fall_before_the_region(gaits, chain, scale):
+    """The entry does not start from the fixed point: a fall in the slip or a later step is the same failure
+    without the orbit; a chain that reaches the end needs the orbit's region and fails only there."""
+    ref = _entry_at(gaits, chain, scale).evaluate_entry(1.0)
+    res = _entry_at(gaits, chain, scale, periodic=_no_orbit(chain.periodic)).evaluate_entry(1.0)
+    if ref.failure_phase not in ("", "region"):  # 0.5: falls back in the slip; 1.3: the recovery step's friction
+        assert (res.verdict, res.failure_phase, res.failure_event) == (ref.verdict, ref.failure_phase,
+                                                                       ref.failure_event)
+    else:  # 0.8: recovered with the orbit; without it only the region test is missing
+        assert ref.success
+        assert (res.verdict, res.failure_phase, res.failure_event) == ("failure", "region", "unstable_gait")
+        assert res.zeta_final == pytest.approx(ref.zeta_final, rel=1e-12)
+
+
+def test_no_fixed_point_gives_no_recovery_verdict_unless_the_chain_falls_first(gaits, chain, monkeypatch):
+    """The analysis: without the orbit, a chain that reaches the region gives no verdict (the reason says why),
+    a chain that falls in the slip keeps its failure."""
+    import slippipe.hzd.analysis as an
+
+    per = _no_orbit(chain.periodic)
+    got = {}
+    for scale in (0.5, 0.8):
+        ch = _entry_at(gaits, chain, scale, periodic=per)
+        monkeypatch.setattr(an, "recovery_chain", lambda *a, _ch=ch, **k: (_ch, {"grf_note": ""}))
+        probs: list = []
+        _, rec, _, _, _ = an.evaluate_recovery(None, 0, [], gaits.normal, P, HzdParams(sweep="none"), per=per,
+                                               predicted=None, constraints=None, mu_slip_measured=None,
+                                               grf_error_bw=None, problems=probs, double_stances=None, ds_law=None)
+        got[scale] = (None if rec is None else (rec.verdict, rec.failure_phase), probs)
+    assert got[0.5][0] == ("failure", "slip")
+    assert any("before the last test" in p for p in got[0.5][1])
+    assert got[0.8][0] is None
+    assert any("no recovery verdict" in p and "no fixed point (planted)" in p for p in got[0.8][1])

@@ -497,7 +497,7 @@ def evaluate_recovery(phases, i_s, s1, normal, p: BipedParams, params, *, per, p
         chain = None
     except NotApplicable:
         chain = None
-    if chain is not None and not per.exists:
+    if chain is not None and not per.exists and chain.entry is None:
         problems.append(f"hzd: no recovery chain: {per.message}")
     elif chain is not None:
         try:
@@ -507,6 +507,22 @@ def evaluate_recovery(phases, i_s, s1, normal, p: BipedParams, params, *, per, p
                 # the model's slip touchdown is not the chain's (e.g. the trailing foot stays down: S4)
                 problems.append(f"hzd: recovery chain not applicable: {recovery.message}")
                 recovery = None
+            elif not per.exists and recovery.failure_phase == "region":
+                # entered at the recorded S4 toe-off, the chain got through the slip, the recovery step and the
+                # first normal step: only the normal gait's orbit could decide, and it has none
+                problems.append("hzd: no recovery verdict: the chain entered at the recorded toe-off completes the "
+                                f"slip, the recovery step and a normal step (zeta- = {recovery.zeta_final:.6g}), but "
+                                f"the normal gait has no fixed point whose invariant region could decide: {per.message}")
+                predicted = recovery.portrait()
+                recovery = None
+            elif not per.exists:
+                # a fall before the last test: it does not depend on the normal gait's periodic orbit
+                problems.append(f"hzd: recovery verdict {recovery.verdict} in {recovery.failure_phase} "
+                                f"({recovery.failure_event}), before the last test that needs the normal gait's "
+                                f"fixed point (it has none: {per.message})")
+                predicted = recovery.portrait()
+                if not chain.grf_checks:
+                    problems.append("hzd: recovery verdict flagged: " + info["grf_note"])
             else:
                 predicted = recovery.portrait()
                 if not chain.grf_checks:

@@ -407,14 +407,14 @@ class RecoveryChain:
         Returns
         -------
         RecoveryResult
-            ``xi2_minus`` holds the entry's ``xi2s`` (kg*m^2/s).
+            ``xi2_minus`` holds the entry's ``xi2s`` (kg*m^2/s). The entry does not start from the normal
+            gait's fixed point, so the slip, the recovery step and the first normal step run whether or not
+            the normal gait has a stable fixed point; its orbit is needed only at the last test (the region
+            R): without a stable one the chain that got that far fails there (``"region"``,
+            ``"unstable_gait"``), and a fall in an earlier phase is reported as that phase's failure.
         """
         x0 = self.slip_entry_state(scale)
-        phases: list[PhaseRecord] = []
-        if not (self.periodic.exists and self.periodic.stable):
-            return self._fail(phases, PhaseRecord("region", "S1", self.normal.name, "unstable_gait", False,
-                                                  message=self.periodic.message), x0[1], beta_b)
-        return self._from_slip(x0, phases, float(x0[1]), beta_b, dense)
+        return self._from_slip(x0, [], float(x0[1]), beta_b, dense)
 
     def _from_slip(self, x0, phases, xi2_minus, beta_b, dense):
         """Steps 2-6 of the chain from the slip zero-dynamics state ``x0`` just after the slip impact."""
@@ -530,6 +530,10 @@ class RecoveryChain:
             return self._fail(phases, nrec, xi2_minus, beta_b)
         phases.append(nrec)
         xi2_final = float(np.sign(zn.I_minus) * np.sign(gn.delta_theta) * np.sqrt(2 * z_end))
+        if not (self.periodic.exists and self.periodic.stable):  # 7. R needs a stable fixed point
+            phases.append(PhaseRecord("region", "S1", gn.name, "unstable_gait", False, message=self.periodic.message))
+            return RecoveryResult(False, "failure", "region", "unstable_gait", f"region: {self.periodic.message}",
+                                  float(xi2_minus), float(beta_b), xi2_final, float(z_end), tuple(phases))
         zmin = self.periodic.invariant_region_zeta_min
         zmax = self.periodic.invariant_region_zeta_max
         region = f"R (zeta- > {zmin:.6g})" if not np.isfinite(zmax) else f"R ({zmin:.6g} < zeta- < {zmax:.6g})"
