@@ -228,3 +228,21 @@ def test_double_stance_fixed_point_from_the_file_alone(tmp_path, ds_map):
         assert f["hzd"].attrs["verdict"] in VERDICTS
     assert abs(again.fixed_point_xi2 - stored) / abs(stored) < 1e-8
     assert again.multiplier == pytest.approx(per.multiplier, rel=1e-6)
+
+
+def test_impact_map_without_fixed_point_says_where_xi2_goes(demo):
+    """The impact map's 'no fixed point' names the heel strike's and the single stance's share of xi2; the step
+    ratios are rho's own (the slowest completing step, zeta- = V_max / delta^2, and the fast-step limit)."""
+    import re
+
+    _, per = demo
+    lossy = dataclasses.replace(per, delta=0.6, exists=False, stable=False, multiplier=float("nan"))
+    v = periodic_verdict(lossy, recorded_step_time_s=per.step_time)
+    assert v.verdict == "no fixed point" and "the heel strike keeps 60.0 % of xi2" in v.reason
+    fast = float(re.search(r"for fast steps \(step ratio ([0-9.]+)\)", v.reason).group(1))
+    slow = float(re.search(r"V_max = [0-9.e+]+; step ratio ([0-9.]+)\)", v.reason).group(1))
+    z0 = per.V_max / 0.6**2  # zeta- of the slowest step whose single stance passes the barrier
+    assert slow == pytest.approx(np.sqrt(lossy.rho(z0) / z0), abs=6e-4)  # printed to 3 decimals
+    z_big = 1e12  # gravity's work negligible
+    assert fast == pytest.approx(np.sqrt(lossy.rho(z_big) / z_big), abs=6e-4)
+    assert slow < 1 and fast < 1  # every completing step loses xi2: no fixed point, as the map says

@@ -33,7 +33,8 @@ from dataclasses import dataclass
 
 from .poincare import PoincareResult
 
-__all__ = ["VERDICTS", "STEP_TIME_FACTOR", "PeriodicVerdict", "admissibility", "periodic_verdict"]
+__all__ = ["VERDICTS", "STEP_TIME_FACTOR", "PeriodicVerdict", "admissibility", "impact_balance",
+           "periodic_verdict"]
 
 #: Every value of the ``/hzd`` attribute ``verdict``.
 VERDICTS = ("stable", "unstable", "no fixed point", "inadmissible", "not analysable")
@@ -73,6 +74,27 @@ def _finite(x) -> bool:
         return math.isfinite(float(x))
     except (TypeError, ValueError):
         return False
+
+
+def impact_balance(per: PoincareResult) -> str:
+    """Where the impact map's step loses or gains ``xi2``, per phase: a clause for the verdict's sentence.
+
+    The heel strike keeps ``|delta|`` of ``xi2``; the single stance maps ``zeta+`` to ``(zeta+ - V-) / F-``
+    (model.md §4.1), so it keeps ``sqrt((zeta+ - V-) / (F- zeta+))`` of it. Both are given at the slowest step
+    that completes (``zeta+ = V_max``, when the barrier is positive) and for fast steps (``1 / sqrt(F-)``: gravity's
+    work negligible), with the step's ratio ``|xi2-'| / |xi2-|`` at each. "" when the numbers are not finite.
+    """
+    d, F, V, Vmax = (float(x) for x in (per.delta, per.F_minus, per.V_minus, per.V_max))
+    if not all(map(_finite, (d, F, V, Vmax))) or F <= 0 or d == 0:
+        return ""
+    fast = 1.0 / math.sqrt(F)
+    text = (f"; per phase: the heel strike keeps {100 * abs(d):.1f} % of xi2, the single stance "
+            f"{100 * fast:.1f} % for fast steps (step ratio {abs(d) * fast:.3f})")
+    if Vmax > 0 and Vmax > V:
+        slow = math.sqrt((Vmax - V) / (F * Vmax))
+        text += (f" and {100 * slow:.1f} % at the slowest step that passes the barrier (zeta+ = V_max = {Vmax:.4g}; "
+                 f"step ratio {abs(d) * slow:.3f})")
+    return text
 
 
 def admissibility(per: PoincareResult, recorded_step_time_s: float = float("nan")) -> tuple[tuple, list, float]:
@@ -169,8 +191,8 @@ def _verdict(per: PoincareResult | None, *, recorded_step_time_s: float = float(
             return PeriodicVerdict("no fixed point", f"The periodic map ({name}) has no fixed point in the range "
                                    f"searched{trend}{where}, so the fitted gait is not a periodic walk of the model.")
         return PeriodicVerdict("no fixed point", f"The periodic map ({name}) has no fixed point whose step completes "
-                               "(zeta* <= 0 or below the potential barrier), so the fitted gait is not a periodic "
-                               "walk of the model.")
+                               f"(zeta* <= 0 or below the potential barrier){impact_balance(per)}, so the fitted gait "
+                               "is not a periodic walk of the model.")
     violations, clauses, t_ratio = admissibility(per, recorded_step_time_s)
     if violations:
         return PeriodicVerdict("inadmissible", f"The periodic map ({name}) has a fixed point, but the orbit is not "
