@@ -131,6 +131,19 @@ def test_fall_where_the_recording_falls_is_not_a_failure():
     assert rec.status == "failed"  # 21 ms late: beyond the 20 ms
 
 
+def test_fall_at_the_phase_start_is_complete():
+    """The recording falls as the phase starts (sub-b6007, 2026-12-25: S1_06 from 1.570 s, fall at 1.570 s): no
+    part of the phase is left to compare, so its completion is 1, not the 0 of an empty span."""
+    t, q1 = _recorded(t_cross=1.302)
+    sims, rec = _sim(1.301, 1.5, 1.3012, "fall: |q1| = 1.22 rad > 1.2 rad", lambda s: 0.0 * s)
+    judge_falls([sims], t, q1)
+    assert rec.status == FELL and rec.completed_fraction == 1.0
+    # 25 ms of recording before its fall: the share the model covered, as for any fall (here 12/25)
+    sims, rec = _sim(1.277, 1.5, 1.289, "fall: |q1| = 1.22 rad > 1.2 rad", lambda s: 0.0 * s)
+    judge_falls([sims], t, q1)
+    assert rec.status == FELL and rec.completed_fraction == pytest.approx(0.012 / 0.025, rel=1e-6)
+
+
 def test_fall_later_than_the_recording_stays_a_failure():
     """537 ms late (sub-b3009 of the 2026-12-25 battery): a failure that says by how much."""
     t, q1 = _recorded(t_cross=1.401)

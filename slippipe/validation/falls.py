@@ -189,8 +189,11 @@ def judge_falls(sims, time, q1, tol: float = FALL_TIME_TOL_S, t_catch: float = f
                 notes.append(f"{rec.name}: the model falls at {t_mod:.3f} s, the recording at {t_rec:.3f} s "
                              f"({dt * 1e3:+.0f} ms, tolerance {tol * 1e3:.0f} ms): a failure")
                 continue
-            span = max(t_rec - rec.t_start_recorded, 1e-12)
-            rec.completed_fraction = float(min(1.0, (t_mod - rec.t_start) / span))
+            span = t_rec - rec.t_start_recorded
+            # a recording that falls within the tolerance of the phase's start leaves nothing to compare: the
+            # model, falling with it, covered all of it (0/0 gave 0 %, and the trial's completion 0 %)
+            rec.completed_fraction = (1.0 if span <= tol else
+                                      float(min(1.0, max(0.0, t_mod - rec.t_start) / span)))
             rec.end_reason = f"fall (recorded at {t_rec:.3f} s, model at {t_mod:.3f} s: |q1| > {FALL_Q1_RAD} rad)"
             rec.status, rec.failure = FELL, ""
             notes.append(f"{rec.name}: the model falls where the recording falls ({t_mod:.3f} s against "
