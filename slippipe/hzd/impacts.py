@@ -34,6 +34,7 @@ import numpy as np
 
 from .. import model as _m
 from ..model import BipedParams, RELABEL_MATRIX
+from ..model import fast as _fast
 from .gait import H0, Gait, HzdError
 
 __all__ = [
@@ -448,6 +449,24 @@ def check_invariance(
                              joints=joints, trailing=trailing)
 
 
+def _swing_clearances(gait: Gait, p: BipedParams, theta: np.ndarray) -> np.ndarray:
+    """Swing-foot clearance ``g_sw,y(q(theta))`` (m) on a grid of ``theta`` (rad), the gait evaluated once.
+
+    The model's contact kernel without the per-call checks (``slippipe.model.fast``); the grid's
+    configurations come from one vectorised :meth:`Gait.q`, which can differ from the scalar call in the
+    last bit, so callers use the signs of these values to bracket and the scalar height for roots.
+    """
+    qs = gait.q(np.asarray(theta, dtype=float))
+    pa = np.ascontiguousarray(p.array, dtype=float)
+    q = np.zeros(9)
+    zero = np.zeros(9)
+    out = np.empty(qs.shape[0])
+    for i in range(qs.shape[0]):
+        q[:7] = qs[i]
+        out[i] = _fast.contact_terms(q, zero, pa)[0][3]
+    return out
+
+
 def touchdown_end(gait: Gait, p: BipedParams, *, extend: float = 0.3, n: int = 400) -> float | None:
     """Phase variable where the swing foot first reaches the floor moving down, near the gait's end.
 
@@ -481,7 +500,7 @@ def touchdown_end(gait: Gait, p: BipedParams, *, extend: float = 0.3, n: int = 4
     def height(t):
         return float(_m.contact_vectors(_qe(gait.q(t)), p)[1][1])
 
-    h = np.array([height(t) for t in th])
+    h = _swing_clearances(gait, p, th)  # the grid only brackets: the root is found with height() as before
     down = np.nonzero((h[:-1] > 0) & (h[1:] <= 0))[0]
     if down.size == 0:
         return None
@@ -562,7 +581,7 @@ def touchdown_at_end(gait: Gait, p: BipedParams, *, max_clearance: float = TOUCH
     g = shifted(d)
     # the foot comes down at theta- and does not cross the floor before it in the second half of the phase
     th = g.theta_plus + g.delta_theta * np.linspace(0.5, 1.0, 201)[:-1]
-    hs = np.array([height(g, t) for t in th])
+    hs = _swing_clearances(g, p, th)
     if hs[-1] <= 0 or np.any((hs[:-1] > 0) & (hs[1:] <= 0)):
         return None
     return g, d, h0

@@ -33,6 +33,7 @@ from scipy.integrate import solve_ivp
 
 from .. import model as _m
 from ..model import BipedParams
+from ._kernels import model_rows as _model_rows
 from ._tables import UniformCubic
 from .gait import Gait, HzdError
 
@@ -70,32 +71,27 @@ def slip_terms(gait: Gait, p: BipedParams, theta, *, mu: float, slip_sign: float
         (kg*m; ``M xdot_com = Px thetadot + M xdot_s``, ``M ydot_com = Py thetadot``).
     """
     th = np.atleast_1d(np.asarray(theta, dtype=float))
-    qs = gait.q(th)
-    dqs = gait.dq(th)
+    qs = np.ascontiguousarray(gait.q(th), dtype=float)
+    dqs = np.ascontiguousarray(gait.dq(th), dtype=float)
+    # the model's rows on the whole grid in one compiled loop (the kernels of dynamics_vectors and
+    # kinetic_energy_gradient, without their per-call checks); the products stay numpy's
+    D0, D7, D8, G0, f_w, f_wx, f_x = _model_rows(qs, dqs, np.ascontiguousarray(p.array, dtype=float), True)
+    bad = np.abs(f_x) > 1e-9 * np.maximum(1.0, np.abs(f_w))
+    if np.any(bad):
+        raise HzdError("slip_terms: dT/dq1 depends on xdot_s^2 (model changed?); update the slip tables.")
+    ms = mu * slip_sign
+    K7 = D7[:, :7] + ms * D8[:, :7]
     out = {k: np.empty(th.size) for k in _COLS}
-    zero = np.zeros(9)
-    ex = np.zeros(9)
-    ex[7] = 1.0
     for i in range(th.size):
-        q = np.zeros(9)
-        q[:7] = qs[i]
-        w = np.zeros(9)
-        w[:7] = dqs[i]
-        D, _, G = _m.dynamics_vectors(q, zero, p)
-        out["I"][i] = D[0, :7] @ dqs[i]
-        out["D07"][i] = D[0, 7]
-        out["k21"][i] = (D[7, :7] + mu * slip_sign * D[8, :7]) @ dqs[i]
-        out["k22"][i] = D[7, 7] + mu * slip_sign * D[8, 7]
-        f_w = _m.kinetic_energy_gradient(q, w, p)[0]
-        f_wx = _m.kinetic_energy_gradient(q, w + ex, p)[0]
-        f_x = _m.kinetic_energy_gradient(q, ex, p)[0]
-        out["A"][i] = 2.0 * f_w
-        out["Bx"][i] = f_wx - f_w - f_x
-        if abs(f_x) > 1e-9 * max(1.0, abs(f_w)):
-            raise HzdError("slip_terms: dT/dq1 depends on xdot_s^2 (model changed?); update the slip tables.")
-        out["G1"][i] = G[0]
-        out["Px"][i] = D[7, :7] @ dqs[i]
-        out["Py"][i] = D[8, :7] @ dqs[i]
+        out["I"][i] = D0[i, :7] @ dqs[i]
+        out["k21"][i] = K7[i] @ dqs[i]
+        out["Px"][i] = D7[i, :7] @ dqs[i]
+        out["Py"][i] = D8[i, :7] @ dqs[i]
+    out["D07"][:] = D0[:, 7]
+    out["k22"][:] = D7[:, 7] + ms * D8[:, 7]
+    out["A"][:] = 2.0 * f_w
+    out["Bx"][:] = f_wx - f_w - f_x
+    out["G1"][:] = G0
     return out
 
 
