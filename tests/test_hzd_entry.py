@@ -376,3 +376,26 @@ def test_no_fixed_point_gives_no_recovery_verdict_unless_the_chain_falls_first(g
     assert any("before the last test" in p for p in got[0.5][1])
     assert got[0.8][0] is None
     assert any("no recovery verdict" in p and "no fixed point (planted)" in p for p in got[0.8][1])
+
+
+def test_singular_stick_tables_of_the_slip_gait_matter_only_after_the_slip_stops(gaits, chain, monkeypatch):
+    """A slip gait whose non-slip zero dynamics are singular (I(theta) changes sign) still decides a fall back in
+    the slip; a slip that stops needs those tables, and the chain then refuses (HzdError), as before."""
+    import slippipe.hzd.chain as ch_mod
+    from slippipe.hzd import NonslipZeroDynamics
+    from slippipe.hzd.gait import HzdError
+
+    def singular_for_slip(gait, p, n_grid=801):
+        if gait is gaits.slip:
+            raise HzdError(f"gait {gait.name!r}: I(theta) = D_s[0,:] q'(theta) changes sign (planted)")
+        return NonslipZeroDynamics(gait, p, n_grid=n_grid)
+
+    ref_low = _entry_at(gaits, chain, 0.5).evaluate_entry(1.0)
+    ref_mid = _entry_at(gaits, chain, 0.8).evaluate_entry(1.0)
+    assert (ref_low.failure_phase, ref_low.failure_event) == ("slip", "fall_back")
+    assert ref_mid.success and "slip stopped" in ref_mid.phases[0].message
+    monkeypatch.setattr(ch_mod, "NonslipZeroDynamics", singular_for_slip)
+    low = _entry_at(gaits, chain, 0.5).evaluate_entry(1.0)
+    assert (low.verdict, low.failure_phase, low.failure_event) == ("failure", "slip", "fall_back")
+    with pytest.raises(HzdError, match="the slip stops, and the stance after it has no zero dynamics.*planted"):
+        _entry_at(gaits, chain, 0.8).evaluate_entry(1.0)

@@ -98,6 +98,21 @@ class PhaseRecord:
     message: str = ""
 
 
+def _stick_tables(gait: Gait, p: BipedParams, n_grid: int):
+    """Non-slip zero dynamics of a slip gait (used after the slip stops), or the HzdError that refused them."""
+    try:
+        return NonslipZeroDynamics(gait, p, n_grid=n_grid)
+    except HzdError as e:
+        return e
+
+
+def _tables_or_raise(zd):
+    """The tables of :func:`_stick_tables`, or its error raised: the stance after the stop needs them."""
+    if isinstance(zd, HzdError):
+        raise HzdError(f"the slip stops, and the stance after it has no zero dynamics: {zd}")
+    return zd
+
+
 @dataclass(frozen=True)
 class RecoveryResult:
     """Outcome of one slip-recovery chain (python-control style).
@@ -210,7 +225,9 @@ class RecoveryChain:
         self.trailing = trailing
         self.zd_normal = NonslipZeroDynamics(normal, p, n_grid=n_grid)
         self.zd_recovery = NonslipZeroDynamics(recovery, p, n_grid=n_grid)
-        self.zd_slip_stick = NonslipZeroDynamics(slip, p, n_grid=n_grid)
+        # the non-slip tables of a slip gait are needed only after the slip stops: one whose I(theta) changes sign
+        # fails the chain only if it gets there (a fall back or lift-off in the slip is decided without them)
+        self.zd_slip_stick = _stick_tables(slip, p, n_grid)
         self.slip_zd = SlipZeroDynamics(slip, p, mu=self.mu_slip, slip_sign=self.slip_sign, n_grid=n_grid)
         self.continuation = continuation
         self.grf_checks = bool(grf_checks)
@@ -223,7 +240,7 @@ class RecoveryChain:
             if gap > 1e-8:
                 raise HzdError(f"continuation: gait {continuation.name!r} starts {gap:.3g} rad away from the end of "
                                f"{slip.name!r}; the junction must be continuous in position.")
-            self.zd_cont = NonslipZeroDynamics(continuation, p, n_grid=n_grid)
+            self.zd_cont = _stick_tables(continuation, p, n_grid)
             self.cont_slip_zd = SlipZeroDynamics(continuation, p, mu=self.mu_slip, slip_sign=self.slip_sign,
                                                  n_grid=n_grid)
         self.double_stances = {k: v for k, v in (double_stances or {}).items() if v is not None}
@@ -460,6 +477,7 @@ class RecoveryChain:
                     thd_e, xd_e = szd.rates(th_e, xi2s_e, x2s_e)
                     break
                 # stick: S1 on the same constraints from the stick point if the foot stays (static friction)
+                nzd = _tables_or_raise(nzd)
                 th_st = float(res.theta[-1])
                 thd_st = float(res.thetadot[-1])
                 xs_e = float(res.x_s[-1])
@@ -475,6 +493,7 @@ class RecoveryChain:
                 stick_note = f"slip stopped at t = {t_acc:.4f} s, x_s = {xs_e:.4g} m; "
                 theta0 = th_st
             else:  # junction without slip: xi2 (angular momentum about the contact point) is continuous
+                nzd = _tables_or_raise(nzd)
                 theta0, z0 = g.theta_plus, z_end
             st_rec, z_end = self._nonslip_phase(nzd, "slip", theta0, z0, self.mu_slip_static)
             acc["theta"].append(st_rec.theta)
