@@ -22,7 +22,7 @@ ratio                 what / against what                                       
 ingest/py-c3d         ``ingest_batch --jobs 1`` / py-c3d plain read of every    <= 6
                       frame of the same files (``bench_ingest.pyc3d_read_all``,
                       best of 5 reads in each repeat)
-MB trial/C3D          bytes of the trial files / bytes of their C3D files       <= 1.3
+MB trial/C3D          bytes of the trial files written / bytes of their C3D     <= 1.3
 jobs1/jobs2           ``--jobs 1`` time / ``--jobs 2`` time (pool started once)  >= 1.7
 Dask/jobs2            Dask LocalCluster of 2 workers / ``--jobs 2``             <= 1.2
 report/ingest         ``bench_report.py`` (report of the same trials / ingest)  <= 1.5
@@ -94,6 +94,18 @@ def _best_read(files: list[Path], n: int = 5) -> float:
     return best
 
 
+def _written_sizes(results) -> tuple[int, int]:
+    """Bytes of the trial files written (ok and refused trials: a refused walk's file holds its /raw) and of
+    their C3D files, pair by pair: a trial file whose C3D is not counted is not counted either."""
+    size = c3d = 0
+    for r in results:
+        out = Path(r.output) if getattr(r, "output", None) else None
+        if out is not None and out.is_file():
+            size += out.stat().st_size
+            c3d += Path(r.source).stat().st_size
+    return size, c3d
+
+
 def measure_ingest(files: list[Path], repeat: int, parallel: bool, out: dict) -> None:
     """ingest/py-c3d, MB trial/C3D, and with `parallel` jobs1/jobs2 and Dask/jobs2, per repeat interleaved."""
     from bench_ingest import pyc3d_read_all
@@ -109,8 +121,7 @@ def measure_ingest(files: list[Path], repeat: int, parallel: bool, out: dict) ->
             warnings.simplefilter("ignore")
             res = ingest_batch(files, dest, options=IngestOptions(), **kw)
         dt = time.perf_counter() - t0
-        size = sum(p.stat().st_size for p in dest.rglob("*_trial.h5"))
-        c3d = sum(Path(r.source).stat().st_size for r in res if r.status == "ok")
+        size, c3d = _written_sizes(res)
         shutil.rmtree(dest, ignore_errors=True)
         return dt, [size, c3d]
 

@@ -325,3 +325,36 @@ def test_trial_files_use_the_hdf5_1_10_formats_and_compact_attributes(tmp_path):
     with pytest.raises(ValueError, match="NUL"):
         write_trial_file(tmp_path / "n.h5", {"g": Group({"t": Channel(np.asarray(["a\x00"], dtype=object), "1")},
                                                         {})}, root_attrs={})
+
+
+def test_float64_results_are_byte_shuffled_raw_data_bit_shuffled_and_both_read_back_exactly(tmp_path):
+    """Float64 results outside /raw are stored with Blosc byte-shuffle (their mantissas are full: ~13 %
+    tighter than bit-shuffle on the public set's kinetics and joint centres), /raw and other dtypes with
+    bit-shuffle; every value comes back bit for bit (NaN, -0.0) and the content digests are those of the
+    same groups written uncompressed."""
+    import hdf5plugin  # noqa: F401
+
+    from slippipe.io.hdf5 import CODEC, group_digest
+
+    if CODEC != "blosc-zstd":
+        pytest.skip("hdf5plugin not installed: LZF for everything")
+    rng = np.random.default_rng(28)
+    force = np.cumsum(rng.normal(size=(6000, 3)), axis=0) * 3.7      # a smooth signal, full mantissas, N
+    force[100:150] = np.nan
+    force[7, 1] = -0.0
+    single = force.astype(np.float32)
+
+    def groups():
+        return {name: Group({"f": Channel(force, "N"), "s": Channel(single, "N")}, {}) for name in ("raw", "kinetics")}
+
+    path = write_trial_file(tmp_path / "t.h5", groups(), root_attrs={})
+    plain = write_trial_file(tmp_path / "plain.h5", groups(), root_attrs={}, compress=False)
+    with h5py.File(path, "r") as f, h5py.File(plain, "r") as g:
+        shuffle = {k: f[k]._filters["32001"][5] for k in ("raw/f", "raw/s", "kinetics/f", "kinetics/s")}
+        assert shuffle == {"raw/f": 2, "raw/s": 2, "kinetics/f": 1, "kinetics/s": 2}   # 1 byte, 2 bit
+        for k in ("raw/f", "kinetics/f"):
+            assert f[k].dtype == np.float64 and np.array_equal(f[k][()].view(np.int64), force.view(np.int64))
+        assert f["kinetics/f"].id.get_storage_size() < 0.95 * f["raw/f"].id.get_storage_size()
+        assert {k: group_digest(f[k]) for k in f} == {k: group_digest(g[k]) for k in g}
+    back = read_group(path, "kinetics")["f"].data
+    assert np.array_equal(back.view(np.int64), force.view(np.int64))

@@ -18,8 +18,9 @@ Files are written to a temporary file in the same folder and renamed, so a
 crash never leaves a half-written result; an existing file or group is only
 replaced when ``force`` is given, and replacing a trial file keeps every group
 of the old file that the writer does not own. Large numeric datasets are
-compressed losslessly by default: Blosc (zstd, bit-shuffle) through ``hdf5plugin``
-(plain h5py readers ``import hdf5plugin`` first), LZF when it is not installed.
+compressed losslessly by default: Blosc (zstd; bit-shuffle, byte-shuffle for float64 results outside
+``/raw``) through ``hdf5plugin`` (plain h5py readers ``import hdf5plugin`` first), LZF when it is not
+installed.
 
 Speed (issue 28): attributes are written through the low-level API with cached
 HDF5 types; the content digest of each group written is computed from the values
@@ -368,8 +369,9 @@ def _read_attrs(obj) -> dict:
 
 
 def _codec() -> tuple[str, dict]:
-    """The compression of large numeric datasets: Blosc (zstd, bit-shuffle) through ``hdf5plugin``,
-    else LZF + shuffle (part of h5py). Both lossless; see docs/hdf5.md, "Storage"."""
+    """The compression of large numeric datasets: Blosc (zstd, bit-shuffle; :data:`_DERIVED_KWARGS` for
+    float64 results) through ``hdf5plugin``, else LZF + shuffle (part of h5py). All lossless; see
+    docs/hdf5.md, "Storage"."""
     try:
         import hdf5plugin
     except ImportError:  # pragma: no cover - hdf5plugin is a dependency; LZF keeps files readable anyway
@@ -378,17 +380,36 @@ def _codec() -> tuple[str, dict]:
                                                shuffle=hdf5plugin.Blosc.BITSHUFFLE))
 
 
+def _byte_shuffle(kwargs: dict) -> dict:
+    """The Blosc arguments `kwargs` with byte-shuffle instead of bit-shuffle (LZF's are returned as they are)."""
+    if kwargs.get("compression") != 32001:
+        return kwargs
+    opts = list(kwargs["compression_opts"])
+    opts[5] = 1                                          # Blosc's shuffle slot: 1 byte-shuffle, 2 bit-shuffle
+    return dict(kwargs, compression_opts=tuple(opts))
+
+
 #: zstd level of the Blosc codec. On a walk's trial file (raw/sub-btk01) level 1 gives 1736 kB of
 #: datasets, 2 gives 1571 kB (-10 %: marker coordinates 675 -> 500 kB) for ~15 ms more per file,
 #: 3 gives 1546 kB for ~50 ms more (benchmarks/bench_filesize.py; docs/performance.md, "file size").
 BLOSC_CLEVEL = 2
 CODEC, _CODEC_KWARGS = _codec()
+#: The codec of float64 datasets outside ``/raw`` (computed results, full-entropy mantissas): Blosc with
+#: byte-shuffle, which packs them ~13 % tighter than bit-shuffle and writes faster (/kinetics and
+#: /kinematics/joint_centres of the public set: 17.9 -> 15.6 MB); bit-shuffle stays for ``/raw`` (C3D
+#: values: marker coordinates 15 % larger with byte-shuffle) and every other dtype. docs/hdf5.md, "Storage".
+_DERIVED_KWARGS = _byte_shuffle(_CODEC_KWARGS)
 
 
-def _write_array(parent: h5py.Group, name: str, data, *, compress: bool):
-    """Write one dataset; returns it and the values as written (numeric array, or the list of strings)."""
+def _write_array(parent: h5py.Group, name: str, data, *, compress: bool, derived: bool = False):
+    """Write one dataset; returns it and the values as written (numeric array, or the list of strings).
+
+    `derived` (a group other than ``/raw``) selects the codec of float64 arrays (:data:`_DERIVED_KWARGS`).
+    """
     arr = np.asarray(data)
     big = compress and arr.size >= COMPRESS_MIN_SIZE and arr.ndim >= 1
+    if big and derived and arr.dtype == np.float64 and CODEC == "blosc-zstd":
+        return _new_dataset(parent, name, arr, big, _DERIVED_KWARGS), arr
     if arr.dtype.kind in "UOS":
         flat = [v.decode("utf-8") if isinstance(v, bytes) else str(v) for v in arr.ravel()]
         fixed = _fixed_strings(flat) if arr.ndim >= 1 else None
@@ -412,24 +433,27 @@ _DCPLS: dict = {}
 _DSET_TYPES: dict = {}
 
 
-def _dcpl(chunks: tuple | None):
+def _dcpl(chunks: tuple | None, codec: dict | None = None):
     """The creation property list h5py's ``create_dataset`` makes for a numeric dataset: no time stamps, no
-    attribute creation order; with `chunks`, the Blosc filter of :data:`_CODEC_KWARGS` (optional)."""
-    dcpl = _DCPLS.get(chunks)
+    attribute creation order; with `chunks`, the Blosc filter of `codec` (:data:`_CODEC_KWARGS` by default;
+    optional)."""
+    codec = _CODEC_KWARGS if codec is None else codec
+    key = (chunks, None if chunks is None else codec["compression_opts"])
+    dcpl = _DCPLS.get(key)
     if dcpl is None:
         if len(_DCPLS) > 256:
             _DCPLS.clear()
         dcpl = h5py.h5p.create(h5py.h5p.DATASET_CREATE)
         if chunks is not None:
             dcpl.set_chunk(chunks)
-            dcpl.set_filter(_CODEC_KWARGS["compression"], h5py.h5z.FLAG_OPTIONAL, _CODEC_KWARGS["compression_opts"])
+            dcpl.set_filter(codec["compression"], h5py.h5z.FLAG_OPTIONAL, codec["compression_opts"])
         dcpl.set_obj_track_times(False)
         dcpl.set_attr_creation_order(0)
-        _DCPLS[chunks] = dcpl
+        _DCPLS[key] = dcpl
     return dcpl
 
 
-def _new_dataset(parent, name: str, arr: np.ndarray, big: bool) -> _Written:
+def _new_dataset(parent, name: str, arr: np.ndarray, big: bool, codec: dict | None = None) -> _Written:
     """``parent.create_dataset(name, data=arr, **compression if big)`` through the low-level API.
 
     The same HDF5 type, dataspace, layout (h5py's chunk guess), filter and creation properties as h5py
@@ -447,7 +471,7 @@ def _new_dataset(parent, name: str, arr: np.ndarray, big: bool) -> _Written:
             _DSET_SPACES.clear()
         space = _DSET_SPACES[data.shape] = h5py.h5s.create_simple(data.shape)
     chunks = guess_chunk(data.shape, None, data.dtype.itemsize) if big else None
-    dsid = h5py.h5d.create(parent.id, name.encode("utf-8"), tid, space, dcpl=_dcpl(chunks))
+    dsid = h5py.h5d.create(parent.id, name.encode("utf-8"), tid, space, dcpl=_dcpl(chunks, codec))
     dsid.write(h5py.h5s.ALL, h5py.h5s.ALL, data)
     return _Written(dsid)
 
@@ -492,8 +516,8 @@ def _fixed_strings(flat: list[str]) -> np.ndarray | None:
 # A written node's mirror, for its content digest without reading the file back:
 # ("d", h5py dataset, attrs as read, values as written) or ("g", h5py group, attrs as read, {name: mirror}).
 
-def _write_channel(parent: h5py.Group, name: str, ch: Channel, *, compress: bool):
-    ds, values = _write_array(parent, name, ch.data, compress=compress)
+def _write_channel(parent: h5py.Group, name: str, ch: Channel, *, compress: bool, derived: bool = False):
+    ds, values = _write_array(parent, name, ch.data, compress=compress, derived=derived)
     attrs = {"unit": ch.unit, "frame": ch.frame if ch.frame is not None else "none"}
     if ch.components:
         attrs["components"] = ",".join(ch.components)
@@ -521,9 +545,9 @@ def _new_group(parent: h5py.Group, name: str) -> h5py.Group:
     return h5py.Group(h5py.h5g.create(parent.id, name.encode("utf-8"), lcpl=lcpl, gcpl=gcpl))
 
 
-def _write_node(parent: h5py.Group, name: str, node, *, compress: bool):
+def _write_node(parent: h5py.Group, name: str, node, *, compress: bool, derived: bool = False):
     if isinstance(node, Channel):
-        return _write_channel(parent, name, node, compress=compress)
+        return _write_channel(parent, name, node, compress=compress, derived=derived)
     if isinstance(node, Table):
         g = _new_group(parent, name)
         children = {}
@@ -537,7 +561,8 @@ def _write_node(parent: h5py.Group, name: str, node, *, compress: bool):
     if isinstance(node, Group):
         g = _new_group(parent, name)
         decoded = _set_attrs(g, node.attrs, fresh=True)
-        children = {key: _write_node(g, key, child, compress=compress) for key, child in node.items.items()}
+        children = {key: _write_node(g, key, child, compress=compress, derived=derived)
+                    for key, child in node.items.items()}
         return ("g", g, decoded, children)
     raise TypeError(f"cannot write {type(node).__name__} at {name!r}")
 
@@ -550,7 +575,7 @@ def _put(f: h5py.File, name: str, node, *, compress: bool):
     parent = f
     for part in parts[:-1]:
         parent = parent.require_group(part)
-    return _write_node(parent, parts[-1], node, compress=compress)
+    return _write_node(parent, parts[-1], node, compress=compress, derived=parts[0] != "raw")
 
 
 # ------------------------------------------------------------------------------------------------
