@@ -137,10 +137,8 @@ KNOWN_MISSES = {
     ("hzd", "sub-sim03_ses-01_task-skating_run-01"):
         ("skating: no fixed point of the map through S2_02 (strike + double stance keep 84.8 %, single stance "
          "92.2 %; the slides are not modelled in the map) against the truth's stable orbit", lambda f: True),
-    ("hzd", "sub-sim04_ses-01_task-slipfall_run-01"):
-        ("the normal gait is stable (m 0.29, through S2_02) and S1_10 after the fall is not a step (theta does not "
-         "increase), so the chain tries the normal gait as the recovery step, but the slip gait S3_07's "
-         "I(theta) changes sign near theta = 0.2874 rad: no 'fall' verdict", lambda f: True),
+    # (sub-sim04 passes since the slip gait's non-slip tables are built only for a slip that stops: S3_07's
+    # I(theta) changes sign near theta = 0.2874 rad, but the sliding foot's F_n reaches 0 first: "fall")
     # (hzd: until 2026-12-15 the stage's periodic map was the paper's restricted map, the double stance replaced
     # by the heel-strike impact; with the calibrated hip centre sub-sim02's gait before the slip had no admissible
     # fixed point there (zeta* 204 < V_max 1683), so no recovery chain was built. The map through the recorded
