@@ -358,3 +358,33 @@ def test_float64_results_are_byte_shuffled_raw_data_bit_shuffled_and_both_read_b
         assert {k: group_digest(f[k]) for k in f} == {k: group_digest(g[k]) for k in g}
     back = read_group(path, "kinetics")["f"].data
     assert np.array_equal(back.view(np.int64), force.view(np.int64))
+
+
+@pytest.mark.parametrize("fresh", [True, False])
+def test_scalar_attributes_are_what_h5py_writes(tmp_path, fresh):
+    """str, float and int attributes (the fast path of ``_set_attrs``) get h5py's own HDF5 type, shape and
+    bytes, replace an existing value when not fresh, and come back from the return value as
+    ``_read_attrs`` reads them."""
+    from slippipe.io.hdf5 import _read_attrs, _set_attrs
+
+    class Label(str):
+        pass
+
+    values = {"s": "m", "u": "é,ü", "e": "", "f": 0.1, "nan": float("nan"), "neg0": -0.0, "f64": np.float64(2.5),
+              "i": 3, "i64": np.int64(-7), "big": 2 ** 63, "small": -(2 ** 63), "sub": Label("x"), "b": True}
+    with h5py.File(tmp_path / "a.h5", "w") as f:
+        ref, got = f.create_group("ref"), f.create_group("got")
+        for k, v in values.items():
+            ref.attrs[k] = np.bool_(v) if isinstance(v, bool) else str(v) if isinstance(v, str) else v
+            if not fresh:
+                got.attrs[k] = "old value"
+        decoded = _set_attrs(got, values, fresh=fresh)
+    with h5py.File(tmp_path / "a.h5", "r") as f:
+        back = _read_attrs(f["got"])
+        assert list(f["got"].attrs) == list(f["ref"].attrs)
+        for k in values:
+            a, b = f["got"].attrs.get_id(k), f["ref"].attrs.get_id(k)
+            assert a.get_type().equal(b.get_type()) and a.shape == b.shape, k
+            va, vb = f["got"].attrs[k], f["ref"].attrs[k]
+            assert type(va) is type(vb) and np.asarray(va).tobytes() == np.asarray(vb).tobytes(), k
+            assert type(decoded[k]) is type(back[k]) and repr(decoded[k]) == repr(back[k]), k

@@ -168,6 +168,38 @@ def _write_attr(obj, key: str, value, *, fresh: bool) -> None:
         attr.close()
 
 
+#: Exact Python and numpy scalar types written by :func:`_write_scalar` (``bool`` is not among them:
+#: it is stored as ``np.bool_``), with their kind.
+_SCALAR_KINDS = {str: "s", float: "f", int: "i", np.float64: "f", np.int64: "i"}
+_INT64_MIN, _INT64_MAX = -(2 ** 63), 2 ** 63 - 1
+#: (HDF5 file type, memory type, numpy dtype, scalar dataspace) of each kind, made on first use.
+_SCALAR_TYPES: dict = {}
+
+
+def _write_scalar(oid, key: str, value, kind: str, *, fresh: bool):
+    """Write a str, float or int attribute as :func:`_write_attr` does; return its read-back value.
+
+    The same HDF5 type (variable-length UTF-8 string, little-endian float64 or int64), scalar
+    dataspace and bytes as :func:`_write_attr`, with the types looked up once per kind.
+    """
+    types = _SCALAR_TYPES.get(kind)
+    if types is None:
+        dtype = _STR_DTYPE if kind == "s" else np.dtype(np.float64 if kind == "f" else np.int64)
+        htype, mtype = _attr_types(dtype, "str" if kind == "s" else dtype.str)
+        types = _SCALAR_TYPES[kind] = (htype, mtype, dtype, _attr_space(()))
+    htype, mtype, dtype, space = types
+    arr = np.array(value, dtype=dtype)
+    name = key.encode("utf-8")
+    if not fresh and h5py.h5a.exists(oid, name):
+        h5py.h5a.delete(oid, name)
+    attr = h5py.h5a.create(oid, name, htype, space)
+    try:
+        attr.write(arr, mtype=mtype)
+    finally:
+        attr.close()
+    return value if kind == "s" else arr.item()
+
+
 def _as_read(value):
     """What :func:`_read_attrs` gives back for a non-JSON attribute written from `value`."""
     if isinstance(value, str):
@@ -195,11 +227,17 @@ def _set_attrs(obj, attrs: dict, *, fresh: bool = False) -> dict:
         json_keys = set(_decode_json_keys(_attr_or_none(obj, _JSON_KEY)))
         list_keys = set(_decode_json_keys(_attr_or_none(obj, _LIST_KEY)))
     decoded = {}
+    oid = obj.id
     for key, value in attrs.items():
         key = str(key)
         if key in (_JSON_KEY, _LIST_KEY):
             continue
         list_keys.discard(key)
+        scalar = _SCALAR_KINDS.get(type(value))
+        if scalar is not None and (scalar != "i" or _INT64_MIN <= value <= _INT64_MAX):
+            json_keys.discard(key)
+            decoded[key] = _write_scalar(oid, key, value, scalar, fresh=fresh)
+            continue
         if isinstance(value, (list, tuple)) and value and _uniform_numbers(value):
             arr = np.asarray(value)
             _write_attr(obj, key, arr, fresh=fresh)     # plain h5py users get a numeric array
@@ -209,7 +247,7 @@ def _set_attrs(obj, attrs: dict, *, fresh: bool = False) -> dict:
             continue
         if value is None or isinstance(value, (dict, list, tuple)):
             text = json.dumps(_jsonable(value), allow_nan=True)
-            _write_attr(obj, key, text, fresh=fresh)
+            _write_scalar(oid, key, text, "s", fresh=fresh)
             decoded[key] = json.loads(text)
             json_keys.add(key)
             continue
@@ -228,7 +266,7 @@ def _set_attrs(obj, attrs: dict, *, fresh: bool = False) -> dict:
         decoded[key] = _as_read(value)
     for marker, keys in ((_JSON_KEY, json_keys), (_LIST_KEY, list_keys)):
         if keys:
-            _write_attr(obj, marker, json.dumps(sorted(keys)), fresh=fresh)
+            _write_scalar(oid, marker, json.dumps(sorted(keys)), "s", fresh=fresh)
         elif not fresh and marker in obj.attrs:
             del obj.attrs[marker]
     return decoded
