@@ -109,12 +109,11 @@ KNOWN_MISSES = {
          "direction and within 1.5 mm, but 7 of them with the onset 1-2 frames off (slow backward starts late, forward "
          "slides after a reversal early: the 6 Hz marker filter spreads a start over +-40 ms)", lambda f: True),
     ("slide", "sub-sim04_ses-01_task-slipfall_run-01"):
-        ("the truth's slide ends at the simulator's fall event (2.16 s, +11.7 cm) while the foot still slides, and goes "
-         "on as 4 contacts 3-14 ms apart (2.196-2.221 s, not resolved at 100 Hz) and a slide to the harness catch: "
-         "one measured slide of 29.2 cm from 1.93 s", lambda f: True),
-    ("slip", "sub-sim04_ses-01_task-slipfall_run-01"):
-        ("the model slip from 1.93 s runs to 2.39 s (28.9 cm on x_s): the truth's slip record ends at the fall event "
-         "(2.16 s, 11.7 cm) while the foot still slides", lambda f: True),
+        ("the right foot's drag after the harness catch (truth 2.416 s, +51.8 cm to the recording's end) is found "
+         "within 3.5 mm, but its onset is 1.6 frames early (2.40 s): the 6 Hz marker filter spreads its start",
+         lambda f: True),
+    # (the model slip of sub-sim04, 1.93 s, passes since the slide goes on after the harness catch as a drag appended
+    # to it: 31.0 cm on x_s against the truth's 30.8 cm, docs/slips.md "After the harness catch")
     # measured 2026-12-24 on the trials added that day (sub-sim03 skating, sub-sim04 slip-fall):
     ("events", "sub-sim04_ses-01_task-slipfall_run-01"):
         ("the last right strike (2.1955 s, at the fall: the foot meets the floor while the body collapses into the "

@@ -23,7 +23,7 @@ a recovered slip is no fall). The reported slides of 1 cm or more with no truth 
 Fresh subjects and friction (issue 26): ``--set A`` (24 trials, seeds 2001-2024) and ``--set B``
 (13 trials, seeds 3001-3013, disjoint: a detector tuned on A is checked on B) draw each trial's
 height (1.55-1.95 m), mass (45-110 kg) and friction (0.02-0.1; the walks have none) from the set's
-own generator. ``--simulate-only`` writes the trials to ``WORK/raw`` (a trial already there is reused); ``--processed NAME``
+own generator; ``--set C`` (seeds 4101-4106) is six slip-falls chosen by hand. ``--simulate-only`` writes the trials to ``WORK/raw`` (a trial already there is reused); ``--processed NAME``
 ingests (or, with ``--ingested``, re-scores) ``WORK/NAME`` instead of ``WORK/processed``, so one
 simulated battery is scored with two versions of the detector:
 
@@ -64,14 +64,19 @@ def battery(n: int) -> list[tuple[str, int, str, float | None]]:
 #: (101-) and from the committed trials' (1401-1404).
 #: The third number: the scenarios cycle over the first that many trials, and skating (a periodic orbit to find
 #: first: several minutes a trial) is left out of the cycle after them.
-SETS = {"A": (2001, 24, 8), "B": (3001, 10, 10)}
+SETS = {"A": (2001, 24, 8), "B": (3001, 10, 10), "C": (4101, 0, 0)}
 
 
 #: Trials added to a set by hand: set B's three drawn skating trials (mu 0.084, 0.078, 0.035) have no periodic
 #: orbit, so B gets skating trials near the subjects and friction that have one (the committed 1.75 m, 70 kg,
 #: 0.05; set A's 1.72 m, 58.2 kg, 0.058): 1.70 m, 65 kg, 0.05 has an unstable orbit (multiplier 10.4).
 EXTRA = {"B": [("skating", 3011, "setb10", 0.05, 1.70, 65.0), ("skating", 3012, "setb11", 0.06, 1.74, 58.0),
-               ("skating", 3013, "setb12", 0.055, 1.75, 70.0)]}
+               ("skating", 3013, "setb12", 0.055, 1.75, 70.0)],
+         # set C: six slip-falls chosen by hand over 1.55-1.95 m, 45-110 kg and mu 0.02-0.05, the out-of-sample check
+         # of the slides after the harness catch (docs/slips.md)
+         "C": [("slip-fall", 4101, "c4101", 0.03, 1.60, 52.0), ("slip-fall", 4102, "c4102", 0.025, 1.85, 98.0),
+               ("slip-fall", 4103, "c4103", 0.045, 1.70, 75.0), ("slip-fall", 4104, "c4104", 0.02, 1.95, 108.0),
+               ("slip-fall", 4105, "c4105", 0.04, 1.55, 47.0), ("slip-fall", 4106, "c4106", 0.035, 1.78, 64.0)]}
 
 
 def battery_set(name: str) -> list[tuple[str, int, str, float | None, float, float]]:

@@ -30,12 +30,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["TrialOutcome", "find_harness_channel", "harness_outcome", "kinematic_fall", "OUTCOMES",
-           "HARNESS_PATTERN"]
+__all__ = ["HARNESS_PATTERN", "HARNESS_TAUT_SIGMAS", "OUTCOMES", "TrialOutcome", "find_harness_channel",
+           "harness_catch_time", "harness_outcome", "kinematic_fall"]
 
 OUTCOMES = ("no slip", "slip, recovered", "fall")
 #: Analog labels taken for a harness load cell when the lab names none.
 HARNESS_PATTERN = re.compile(r"harness|load[ _-]?cell|catch|tether", re.IGNORECASE)
+#: The rope is taut once the harness load leaves its noise: this many robust standard deviations (1.4826 times the
+#: median absolute deviation of the channel, which reads its unloaded offset most of the time) above the offset.
+HARNESS_TAUT_SIGMAS = 5.0
 
 
 @dataclass(frozen=True)
@@ -131,6 +134,48 @@ def harness_outcome(force_n, body_weight_n: float, *, threshold_bw: float = 0.30
     return TrialOutcome(what, "harness", f"the harness carried at most {peak_bw:.0%} of body weight (fall above "
                         f"{threshold_bw:.0%}); " + ("a slip was detected" if slipped else "no slip was detected"),
                         peak_bw, channel)
+
+
+def harness_catch_time(time_s, force_n, body_weight_n: float, *, threshold_bw: float = 0.30,
+                       min_samples: int = 1, taut_sigmas: float = HARNESS_TAUT_SIGMAS) -> float | None:
+    """When the harness rope became taut before it first caught a fall, s; None without a fall.
+
+    A fall is the criterion of :func:`harness_outcome`: a load above ``threshold_bw`` body weights held for
+    ``min_samples`` samples. The catch starts at the last sample before that load at which the harness was
+    within its noise (``taut_sigmas`` robust standard deviations of the channel above its offset, the
+    median): the time of the next sample.
+
+    Parameters
+    ----------
+    time_s, force_n : array_like, shape (n,)
+        The harness channel's sample times (s) and force (N; tension positive, the sign taken as the larger
+        excursion, as in :func:`harness_outcome`).
+    body_weight_n : float
+        N.
+    threshold_bw : float, default 0.30
+        Fall threshold, body weights (Yang & Pai 2011).
+    min_samples : int, default 1
+        Samples the load must be held (:func:`harness_outcome`).
+    taut_sigmas : float, default :data:`HARNESS_TAUT_SIGMAS`
+        The noise band, robust standard deviations.
+    """
+    t = np.asarray(time_s, dtype=float)
+    f = np.asarray(force_n, dtype=float)
+    ok = np.isfinite(f) & np.isfinite(t)
+    if ok.sum() < 3 or not (np.isfinite(body_weight_n) and body_weight_n > 0):
+        return None
+    t, f = t[ok], f[ok]
+    exc = f - float(np.median(f))
+    if exc.max() < -exc.min():
+        exc = -exc
+    k = int(min(max(min_samples, 1), exc.size))
+    held = np.lib.stride_tricks.sliding_window_view(exc, k).min(axis=1) if k > 1 else exc
+    above = np.flatnonzero(held > threshold_bw * body_weight_n)
+    if not above.size:
+        return None
+    band = taut_sigmas * 1.4826 * float(np.median(np.abs(exc - np.median(exc))))
+    quiet = np.flatnonzero(exc[:above[0] + 1] <= band)
+    return float(t[quiet[-1] + 1]) if quiet.size else float(t[0])
 
 
 def kinematic_fall(time, hip_height_m, trunk_angle_rad=None, *, hip_drop_fraction: float = 0.85,

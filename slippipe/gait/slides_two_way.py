@@ -2,12 +2,24 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from ..trial import SIDES
-from .slips import SlipResult, detect_slides, slip_coordinate
+from .outcome import find_harness_channel, harness_catch_time
+from .slips import (
+    Slide,
+    SlideFragment,
+    SlipResult,
+    _runs,
+    detect_slides,
+    slip_class,
+    slip_coordinate,
+)
 
-__all__ = ["FOOT_MARKER_HEIGHT_M", "MIN_REST_SAMPLES", "REST_SPEED_M_S", "floor_height", "two_way_slides"]
+__all__ = ["FOOT_MARKER_HEIGHT_M", "MIN_REST_SAMPLES", "REST_SPEED_M_S", "TOE_REACH_M", "floor_height",
+           "harness_drags", "trial_catch_time", "two_way_slides"]
 
 
 #: Lowest foot-marker height above the floor taken for a lab whose origin is not on the floor, m (a toe
@@ -20,6 +32,13 @@ FOOT_MARKER_HEIGHT_M = 0.02
 REST_SPEED_M_S = 0.1
 #: Fewest resting samples (heel and toe, both feet) the floor is taken from; with fewer, every sample.
 MIN_REST_SAMPLES = 10
+#: How far the toes reach ahead of the toe marker (on the shoe over the metatarsal heads), m: the ball of the foot
+#: lies at about 73 % of foot length from the heel, so the toes of a 22-28 cm foot reach 6-7.5 cm further. A foot
+#: plantarflexed by an angle a standing on its toes lifts that marker by up to this times sin(a).
+TOE_REACH_M = 0.06
+#: The harness criterion of the outcome stage's defaults (docs/slips.md): a fall is a load above 30 % of body weight
+#: held for 20 ms.
+_CATCH_THRESHOLD_BW, _CATCH_HOLD_S = 0.30, 0.02
 
 
 def floor_height(sag, heel: dict | None = None, toe: dict | None = None) -> float:
@@ -119,6 +138,7 @@ def two_way_slides(trial, time, sag, kinds, x_s, heel, toe, ankle, direction, pa
     out = []
     promoted: list[SlipResult] = []
     floor_y = floor_height(sag, heel, toe)
+    t_catch = trial_catch_time(trial)
     for s in SIDES:
         o = "right" if s == "left" else "left"
         strikes = kinds.get(("foot_strike", s), np.array([]))
@@ -143,6 +163,9 @@ def two_way_slides(trial, time, sag, kinds, x_s, heel, toe, ankle, direction, pa
                               class_thresholds_m=params.slip_classes_m,
                               onset_markers=None if onset is None else onset[s])
         model = [m for m in slips if m.side == s]
+        if t_catch is not None:
+            found = _harness_rows(time, heel[s], toe[s], phi, found, t_catch=t_catch, floor_y=floor_y, side=s,
+                                  direction=direction, strikes=strikes, params=params)
         used: set[int] = set()
         for sd in found:
             hit = next((j for j, m in enumerate(model) if j not in used and sd.direction == "forward"
@@ -167,3 +190,179 @@ def two_way_slides(trial, time, sag, kinds, x_s, heel, toe, ankle, direction, pa
         out += [(None, True, m) for j, m in enumerate(model) if j not in used]
     out.sort(key=lambda r: (r[0].onset_s if r[0] is not None else r[2].t_start))
     return out, promoted
+
+
+# ----------------------------------------------------------------------------------------------
+# After the harness catch: the feet dragging over the floor
+# ----------------------------------------------------------------------------------------------
+def trial_catch_time(trial) -> float | None:
+    """When the harness rope became taut before it caught a fall (:func:`slippipe.gait.outcome.harness_catch_time`,
+    with the outcome stage's default channel and criterion: a label naming a harness, 30 % of body weight held for
+    20 ms), s; None without a harness channel in N, a body mass in the C3D, or a fall."""
+    from .bodymass import GRAVITY_M_S2
+
+    an = getattr(trial, "analog", None)
+    mass = float(getattr(getattr(trial, "subject", None), "mass_kg", np.nan))
+    if an is None or not (np.isfinite(mass) and mass > 0):
+        return None
+    labels, units = list(an.attrs.get("labels", ())), list(an.attrs.get("units", ()))
+    i = find_harness_channel(labels)
+    if i is None or (i < len(units) and units[i] not in ("N", "n", "")):
+        return None
+    data = np.asarray(an.channels["data"].data, dtype=float)
+    hold = max(1, round(_CATCH_HOLD_S * float(an.rate_hz)))
+    return harness_catch_time(np.asarray(an.time, dtype=float), data[:, i], mass * GRAVITY_M_S2,
+                              threshold_bw=_CATCH_THRESHOLD_BW, min_samples=hold)
+
+
+def _standing_before(time: np.ndarray, xy: np.ndarray, t_catch: float) -> float:
+    """A marker's standing height (:func:`_standing_height`) from the frames before the catch (the gait), from all
+    frames when those have fewer than :data:`MIN_REST_SAMPLES` at rest."""
+    pre = time < t_catch
+    _, rest = _heights(time[pre], xy[pre, :2]) if pre.sum() >= 3 else (None, np.zeros(0))
+    return _standing_height(time[pre], xy[pre]) if rest.size >= MIN_REST_SAMPLES else _standing_height(time, xy)
+
+
+def _drag_contact(time, heel, toe, phi, direction: float, lift_m: float, floor_y: float, t_catch: float):
+    """Per frame, whether the foot is on the floor after the catch, which marker carries the contact coordinate
+    (True: the heel), and that coordinate's increments (m) from the frame before (:func:`harness_drags`)."""
+    hy0, ty0 = _standing_before(time, heel, t_catch), _standing_before(time, toe, t_catch)
+    with np.errstate(invalid="ignore"):
+        down = np.asarray(phi[np.abs(heel[:, 1] - hy0) <= lift_m], dtype=float)
+        phi_flat = float(np.nanmedian(down)) if np.isfinite(down).any() else 0.0
+        plantar = np.clip(-direction * (phi - phi_flat), 0.0, np.pi / 2)
+        rel_h, rel_t = heel[:, 1] - hy0, toe[:, 1] - ty0
+        use_heel = rel_h <= lift_m
+        rel = np.where(use_heel, rel_h, rel_t)
+        # a marker more than lift_m under its standing height: the data put the foot through the floor
+        on = (rel_h >= -lift_m) & (rel_t >= -lift_m) & (rel <= lift_m + TOE_REACH_M * np.sin(plantar))
+    # the increment from frame k-1 to k on the marker of frame k-1 (both ends on one marker)
+    u = use_heel[:-1]
+    dx = np.where(u, np.diff(heel[:, 0]), np.diff(toe[:, 0]))
+    ym = np.where(u, heel[1:, 1] + heel[:-1, 1], toe[1:, 1] + toe[:-1, 1]) * 0.5
+    dc = direction * (dx + np.diff(phi) * (ym - floor_y))
+    return on & np.isfinite(rel), use_heel, np.concatenate(([0.0], np.where(np.isfinite(dc), dc, 0.0)))
+
+
+def harness_drags(time, heel, toe, phi, *, t_catch: float, floor_y: float, busy, side: str, direction: float,
+                  strike_time: float, params) -> list[Slide]:
+    """The slides of one foot dragged over the floor after the harness catch (phase ``harness``; docs/slips.md).
+
+    After the catch the rope holds the body and the feet drag over the floor under a few % of body weight: the
+    events take that light foot for a foot in swing. From the catch on, a frame is **on the floor** when the foot's
+    lower marker (the heel while it is within ``heel_lift_m`` of its standing height, else the toe) is at most
+    ``heel_lift_m`` below its standing height (lower, the data have put the foot through the floor; the other
+    marker neither) and at most
+    ``heel_lift_m + TOE_REACH_M sin(a)`` above it, ``a`` the plantarflexion from flat (a foot on its toes lifts the
+    toe marker). A drag is a run of such frames (not ``busy``: frames of the foot's other slides) with the contact
+    coordinate (:func:`slippipe.gait.slips.detect_slides`' formula, that marker; the standing heights are those of
+    the gait before the catch) moving one way faster than
+    ``stop_velocity_m_s`` and reaching ``slide_velocity_m_s``; it starts at the last frame at rest (or the first
+    free frame) and ends at the first frame at rest, off the floor, or the recording's last frame (then its
+    distance is a lower bound, as the truth's). Drags separated by at most ``join_gap_s`` are one slide.
+    """
+    time, heel, toe, phi = (np.asarray(a, dtype=float) for a in (time, heel, toe, phi))
+    n = time.size
+    if n < 3:
+        return []
+    on, use_heel, dc = _drag_contact(time, heel, toe, phi, direction, params.heel_lift_m, floor_y, t_catch)
+    c = np.cumsum(dc)
+    v = np.gradient(c, time)
+    free = on & ~np.asarray(busy, dtype=bool) & (time >= t_catch - 1e-9)
+    frags = []
+    for sign in (1.0, -1.0):
+        for r0, r1 in _runs(free & (sign * v > params.stop_velocity_m_s)):
+            if not np.nanmax(sign * v[r0:r1]) >= params.slide_velocity_m_s:
+                continue
+            k0 = r0 - 1 if r0 > 0 and free[r0 - 1] else r0
+            frags.append((k0, min(r1, n - 1), int(sign)))
+    frags.sort()
+    groups: list[list[tuple[int, int, int]]] = []
+    for f in frags:
+        g = groups[-1] if groups else None
+        if g and g[-1][2] == f[2] and time[f[0]] - time[g[-1][1]] <= params.join_gap_s + 1e-9:
+            g.append(f)
+        else:
+            groups.append([f])
+    hv = direction * np.gradient(heel[:, 0], time)
+    out = []
+    for g in groups:
+        k0, k1, sign = g[0][0], g[-1][1], g[0][2]
+        dist = float(c[k1] - c[k0])
+        if not abs(dist) >= params.slide_report_min_m or np.sign(dist) != sign:
+            continue
+        ip = k0 + int(np.nanargmax(sign * v[k0:k1 + 1]))
+        out.append(Slide(
+            side=side, strike_time=float(strike_time), i_onset=int(k0), i_end=int(k1), onset_s=float(time[k0]),
+            end_s=float(time[k1]), direction="forward" if sign > 0 else "backward", phase="harness",
+            contact="heel" if use_heel[k0] else "toe", distance_m=dist, distance_xs_m=float("nan"),
+            distance_heel_m=float(direction * (heel[k1, 0] - heel[k0, 0])),
+            distance_toe_m=float(direction * (toe[k1, 0] - toe[k0, 0])), duration_s=float(time[k1] - time[k0]),
+            i_peak=int(ip), peak_velocity_s=float(time[ip]), peak_velocity_m_s=float(v[ip]),
+            heel_speed_at_onset_m_s=float(hv[k0]), heel_speed_at_peak_m_s=float(hv[ip]),
+            foot_angle_deg_at_onset=float(np.degrees(phi[k0])), foot_angle_deg_at_peak=float(np.degrees(phi[ip])),
+            slip_class=slip_class(dist, params.slip_classes_m),
+            fragments=tuple(SlideFragment(int(a), int(b), float(time[a]), float(time[b]), float(c[b] - c[a]))
+                            for a, b, _ in g)))
+    return out
+
+
+def _cut_at_catch(sd: Slide, t_catch: float, thresholds, v: np.ndarray, time: np.ndarray, phi: np.ndarray,
+                  hv: np.ndarray) -> Slide | None:
+    """A slide of the two-way detector with its fragments that start after the catch left to the harness drags:
+    None when it starts after the catch, itself when no fragment does, else the slide up to its last fragment
+    before the catch (distance from those fragments; end, duration, class and, when it was in a fragment left
+    out, the peak of the contact velocity ``v`` again)."""
+    if sd.onset_s >= t_catch - 1e-9:
+        return None
+    keep = [f for f in sd.fragments if f.onset_s < t_catch - 1e-9]
+    if len(keep) == len(sd.fragments):
+        return sd
+    last = keep[-1]
+    dist = float(sum(f.distance_m for f in keep))
+    ip = sd.i_peak
+    if ip > last.i_end:
+        sign = 1.0 if sd.direction == "forward" else -1.0
+        ip = sd.i_onset + int(np.nanargmax(sign * v[sd.i_onset:last.i_end + 1]))
+    return dataclasses.replace(sd, i_end=last.i_end, end_s=last.end_s, distance_m=dist,
+                               duration_s=float(last.end_s - sd.onset_s), fragments=tuple(keep),
+                               slip_class=slip_class(dist, thresholds), i_peak=int(ip),
+                               peak_velocity_s=float(time[ip]), peak_velocity_m_s=float(v[ip]),
+                               heel_speed_at_peak_m_s=float(hv[ip]), foot_angle_deg_at_peak=float(np.degrees(phi[ip])))
+
+
+def _harness_rows(time, heel, toe, phi, found: list[Slide], *, t_catch: float, floor_y: float, side: str,
+                  direction: float, strikes, params) -> list[Slide]:
+    """One foot's slides with the harness phase: its slides cut at the catch (:func:`_cut_at_catch`), and its
+    drags after it (:func:`harness_drags`) in the frames those slides leave free."""
+    time, heel, toe, phi = (np.asarray(a, dtype=float) for a in (time, heel, toe, phi))
+    _, _, dc = _drag_contact(time, heel, toe, phi, direction, params.heel_lift_m, floor_y, t_catch)
+    c = np.cumsum(dc)
+    v = np.gradient(c, time)
+    hv = direction * np.gradient(heel[:, 0], time)
+    kept = [k for k in (_cut_at_catch(sd, t_catch, params.slip_classes_m, v, time, phi, hv) for sd in found)
+            if k is not None]
+    busy = np.zeros(time.size, dtype=bool)
+    for sd in kept:
+        busy[sd.i_onset:sd.i_end] = True
+    st = np.asarray(strikes, dtype=float)
+    ts = float(st[st <= t_catch][-1]) if np.any(st <= t_catch) else float(t_catch)
+    drags = harness_drags(time, heel, toe, phi, t_catch=t_catch, floor_y=floor_y, busy=busy, side=side,
+                          direction=direction, strike_time=ts, params=params)
+    out = []
+    for dr in drags:
+        # a drag that goes on from a slide the same way after a stop of at most join_gap_s is more of that slide
+        # (the slide under way at the catch, ended early by the recording's edge rule)
+        j = next((i for i, sd in enumerate(kept) if sd.direction == dr.direction and sd.i_end <= dr.i_onset
+                  and dr.onset_s - sd.end_s <= params.join_gap_s + 1e-9), None)
+        if j is None:
+            out.append(dr)
+            continue
+        sd = kept[j]
+        dist = float(sd.distance_m + (c[dr.i_end] - c[sd.i_end]))
+        kept[j] = dataclasses.replace(sd, i_end=dr.i_end, end_s=dr.end_s, distance_m=dist,
+                                      duration_s=float(dr.end_s - sd.onset_s), fragments=sd.fragments + dr.fragments,
+                                      slip_class=slip_class(dist, params.slip_classes_m),
+                                      distance_heel_m=float(direction * (heel[dr.i_end, 0] - heel[sd.i_onset, 0])),
+                                      distance_toe_m=float(direction * (toe[dr.i_end, 0] - toe[sd.i_onset, 0])))
+    return sorted(kept + out, key=lambda sd: sd.onset_s)
