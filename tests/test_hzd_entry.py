@@ -373,9 +373,29 @@ def test_no_fixed_point_gives_no_recovery_verdict_unless_the_chain_falls_first(g
                                                grf_error_bw=None, problems=probs, double_stances=None, ds_law=None)
         got[scale] = (None if rec is None else (rec.verdict, rec.failure_phase), probs)
     assert got[0.5][0] == ("failure", "slip")
-    assert any("before the last test" in p for p in got[0.5][1])
+    assert any("before the chain uses the normal gait" in p for p in got[0.5][1])
     assert got[0.8][0] is None
     assert any("no recovery verdict" in p and "no fixed point (planted)" in p for p in got[0.8][1])
+
+
+def test_without_an_orbit_only_phases_off_the_normal_gait_decide(gaits, chain):
+    """decided_without_orbit: the slip, and the recovery step onto a recorded recovery gait, decide; the normal
+    touchdown, step and region do not, nor the recovery step where the normal gait stands in for it."""
+    from slippipe.hzd.analysis import decided_without_orbit
+    from slippipe.hzd.chain import RecoveryResult
+
+    def failed(phase):
+        return RecoveryResult(False, "failure", phase, "lift_off", "", -1.0, 0.0, float("nan"), float("nan"), ())
+
+    stand_in = RecoveryChain(gaits.normal, gaits.slip, gaits.normal, P, mu_slip=MU_SLIP, mu_floor=MU_FLOOR,
+                             mu_slip_static=MU_STATIC)
+    for phase, own, with_stand_in in (("slip", True, True), ("recovery_impact", True, False),
+                                      ("recovery", True, False), ("normal_impact", False, False),
+                                      ("normal", False, False), ("region", False, False)):
+        assert decided_without_orbit(failed(phase), chain) is own, phase
+        assert decided_without_orbit(failed(phase), stand_in) is with_stand_in, phase
+    ok = RecoveryResult(True, "success", "", "", "", -1.0, 0.0, -1.0, 0.5, ())
+    assert not decided_without_orbit(ok, chain)
 
 
 def test_singular_stick_tables_of_the_slip_gait_matter_only_after_the_slip_stops(gaits, chain, monkeypatch):

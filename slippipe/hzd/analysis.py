@@ -341,7 +341,8 @@ def analyze(phases, p: BipedParams, params, *, measured=None, problems=None, con
         chain, recovery, predicted, sweep, info = evaluate_recovery(
             phases, s3[0], s1, normal, p, params, per=per, predicted=predicted, constraints=constraints,
             mu_slip_measured=mu_slip_measured, grf_error_bw=grf_error_bw, problems=problems,
-            double_stances=double_stances, ds_law=ds_law)
+            double_stances=double_stances, ds_law=ds_law,
+            orbit_ok=periodic_verdict(per, recorded_step_time_s=t_rec).verdict in ("stable", "unstable"))
     msg = per.message if recovery is None else f"{per.message}; recovery: {recovery.message}"
     if cross_check and params.invariant in ("make", "positions"):
         cross_check_construction(phases, p, params, per=per, recovery=recovery, is_stable=is_stable, info=info,
@@ -477,8 +478,12 @@ def gait_record(phase, p: BipedParams, per, normal, params, *, double_stances, d
 
 
 def evaluate_recovery(phases, i_s, s1, normal, p: BipedParams, params, *, per, predicted, constraints,
-                      mu_slip_measured, grf_error_bw, problems: list, double_stances, ds_law):
+                      mu_slip_measured, grf_error_bw, problems: list, double_stances, ds_law, orbit_ok=None):
     """The recovery chain of the recorded slip (phase ``i_s``), its verdict and the optional sweep.
+
+    ``orbit_ok``: the normal gait's periodic verdict is "stable" or "unstable" (an admissible fixed point; default:
+    the fixed point exists). Without one, a chain entered at the recorded S4 toe-off decides only a failure before it
+    uses the normal gait (:func:`decided_without_orbit`); otherwise it gives no verdict.
 
     Returns
     -------
@@ -488,6 +493,7 @@ def evaluate_recovery(phases, i_s, s1, normal, p: BipedParams, params, *, per, p
     info: dict = {}
     recovery = None
     sweep = None
+    orbit_ok = bool(per.exists) if orbit_ok is None else bool(orbit_ok)
     try:
         chain, info = recovery_chain(phases, i_s, s1, normal, p, params, constraints=constraints,
                                      mu_slip_measured=mu_slip_measured, grf_error_bw=grf_error_bw,
@@ -497,8 +503,9 @@ def evaluate_recovery(phases, i_s, s1, normal, p: BipedParams, params, *, per, p
         chain = None
     except NotApplicable:
         chain = None
-    if chain is not None and not per.exists and chain.entry is None:
-        problems.append(f"hzd: no recovery chain: {per.message}")
+    if chain is not None and not orbit_ok and chain.entry is None:  # it would start from that fixed point
+        problems.append(f"hzd: no recovery chain: the normal gait has no admissible fixed point to start the chain "
+                        f"from: {per.message}")
     elif chain is not None:
         try:
             recovery = chain.evaluate_entry(1.0) if chain.entry is not None else chain.evaluate(per.fixed_point_xi2)
@@ -507,19 +514,20 @@ def evaluate_recovery(phases, i_s, s1, normal, p: BipedParams, params, *, per, p
                 # the model's slip touchdown is not the chain's (e.g. the trailing foot stays down: S4)
                 problems.append(f"hzd: recovery chain not applicable: {recovery.message}")
                 recovery = None
-            elif not per.exists and recovery.failure_phase == "region":
-                # entered at the recorded S4 toe-off, the chain got through the slip, the recovery step and the
-                # first normal step: only the normal gait's orbit could decide, and it has none
-                problems.append("hzd: no recovery verdict: the chain entered at the recorded toe-off completes the "
-                                f"slip, the recovery step and a normal step (zeta- = {recovery.zeta_final:.6g}), but "
-                                f"the normal gait has no fixed point whose invariant region could decide: {per.message}")
+            elif not orbit_ok and not decided_without_orbit(recovery, chain):
+                # entered at the recorded S4 toe-off, the chain reached a phase on the normal gait (its touchdown,
+                # its step, its region): a gait without a fixed point is not a validated walk of the model there
+                problems.append("hzd: no recovery verdict: the recovery chain entered at the recorded toe-off reaches the "
+                                f"normal gait {chain.normal.name!r} ({recovery.failure_phase}: "
+                                f"{recovery.failure_event or 'completed'}), and that gait has no admissible fixed point, "
+                                f"so what it does there does not decide: {per.message}")
                 predicted = recovery.portrait()
                 recovery = None
-            elif not per.exists:
-                # a fall before the last test: it does not depend on the normal gait's periodic orbit
+            elif not orbit_ok:
+                # a fall before the chain uses the normal gait: it does not depend on the normal gait's orbit
                 problems.append(f"hzd: recovery verdict {recovery.verdict} in {recovery.failure_phase} "
-                                f"({recovery.failure_event}), before the last test that needs the normal gait's "
-                                f"fixed point (it has none: {per.message})")
+                                f"({recovery.failure_event}), before the chain uses the normal gait, whose map has no "
+                                f"admissible fixed point ({per.message})")
                 predicted = recovery.portrait()
                 if not chain.grf_checks:
                     problems.append("hzd: recovery verdict flagged: " + info["grf_note"])
@@ -533,6 +541,23 @@ def evaluate_recovery(phases, i_s, s1, normal, p: BipedParams, params, *, per, p
             problems.append(f"hzd: recovery chain not evaluated: {e}")
             recovery = None
     return chain, recovery, predicted, sweep, info
+
+
+def decided_without_orbit(recovery, chain) -> bool:
+    """Whether a chain's failure stands when the normal gait's map has no fixed point.
+
+    Only a failure in a phase that does not use the normal gait: the slip, or the recovery touchdown and step
+    onto a recorded recovery gait. The normal touchdown, the normal step and the region use the normal gait,
+    and so do the recovery touchdown and step where the normal gait stands in for a recovery step the recording
+    lacks; a gait without a fixed point is not a validated walk of the model (a fresh recovered trial's normal
+    step needed F_n = -101 BW on it).
+    """
+    if recovery.success:
+        return False
+    if recovery.failure_phase in ("slip_impact", "slip"):
+        return True
+    stand_in = chain.recovery is chain.normal or chain.recovery.name == chain.normal.name
+    return recovery.failure_phase in ("recovery_impact", "recovery") and not stand_in
 
 
 def cross_check_construction(phases, p: BipedParams, params, *, per, recovery, is_stable, info: dict,
