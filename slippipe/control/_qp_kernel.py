@@ -305,20 +305,6 @@ def project_kernel(q, qd, pa, rows, phi0_st, phi0_sw, g_target, tol, max_iter):
 
 
 @njit(cache=True)
-def _qddot(t, x, pa, offset, rows, Cf, time_param, c, H0, p0, p1, p2, theta_plus, dtheta, kp, kd, wy, wu, damping,
-           states, mu_s, weight, unload_swing, s_tab, F_tab, force_weight):
-    q = np.ascontiguousarray(x[:9])
-    qd = np.ascontiguousarray(x[9:])
-    theta = t + offset if time_param else c @ q[:7]
-    out = qp_law(q, qd, pa, rows, Cf, theta, time_param, c, H0, p0, p1, p2, theta_plus, dtheta, kp, kd, wy, wu,
-                 damping, states, mu_s, weight, unload_swing, s_tab, F_tab, force_weight, False)
-    dx = np.empty(18)
-    dx[:9] = qd
-    dx[9:] = out[1]
-    return dx
-
-
-@njit(cache=True)
 def rk4_qp(t, x, h, qddot0, t_new, pa, prow, phi0_st, phi0_sw, g_target, offset, rows, Cf, time_param, c, H0, p0, p1,
            p2, theta_plus, dtheta, kp, kd, wy, wu, damping, states, mu_s, weight, unload_swing, s_tab, F_tab,
            force_weight):
@@ -328,15 +314,22 @@ def rk4_qp(t, x, h, qddot0, t_new, pa, prow, phi0_st, phi0_sw, g_target, offset,
     Returns the new state (18,), its phase variable at the time ``t_new`` and :func:`qp_law` there (with the
     condition number), the controller's sample of the new state.
     """
-    k1 = np.empty(18)
-    k1[:9] = x[9:]
-    k1[9:] = qddot0
-    a = (pa, offset, rows, Cf, time_param, c, H0, p0, p1, p2, theta_plus, dtheta, kp, kd, wy, wu, damping, states,
-         mu_s, weight, unload_swing, s_tab, F_tab, force_weight)
-    k2 = _qddot(t + h / 2, x + h / 2 * k1, *a)
-    k3 = _qddot(t + h / 2, x + h / 2 * k2, *a)
-    k4 = _qddot(t + h, x + h * k3, *a)
-    xn = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    # the stages call qp_law from this one loop (no helper between): every numba function that calls qp_law
+    # compiles the whole linked module again, which was most of the first compilation's cost
+    ks = np.empty((4, 18))
+    ks[0, :9] = x[9:]
+    ks[0, 9:] = qddot0
+    for j in range(1, 4):
+        tj = t + h if j == 3 else t + h / 2
+        xj = x + h * ks[2] if j == 3 else x + h / 2 * ks[j - 1]
+        qj = np.ascontiguousarray(xj[:9])
+        qdj = np.ascontiguousarray(xj[9:])
+        thj = tj + offset if time_param else c @ qj[:7]
+        oj = qp_law(qj, qdj, pa, rows, Cf, thj, time_param, c, H0, p0, p1, p2, theta_plus, dtheta, kp, kd, wy, wu,
+                    damping, states, mu_s, weight, unload_swing, s_tab, F_tab, force_weight, False)
+        ks[j, :9] = qdj
+        ks[j, 9:] = oj[1]
+    xn = x + h / 6 * (ks[0] + 2 * ks[1] + 2 * ks[2] + ks[3])
     q, qd = project_kernel(np.ascontiguousarray(xn[:9]), np.ascontiguousarray(xn[9:]), pa, prow, phi0_st, phi0_sw,
                            g_target, 1e-11, 20)
     out = np.empty(18)
