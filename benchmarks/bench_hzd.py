@@ -13,6 +13,8 @@ Prints (best of ``repeat`` rounds):
 - the same sweep for a chain entered from a recorded double-stance slip (``entry``: S3 entry
   state scaled), and the slip-stick periodic gait's fixed point (``skating_fixed_point``);
 - the one-off set-up: tables of the three gaits (``RecoveryChain``);
+- the slip tables' model terms of one gait (``slip_terms`` on the 1201-point grid of ``SlipZeroDynamics``, one
+  compiled loop) vs the loop of checked model calls it replaced, and the touchdown search (``touchdown_end``);
 - one closed-loop double stance of the map through the double stance (the ``law="qp"`` controller, RK4 steps
   of 4 ms; the first recorded double stance of raw/sub-sim01's truth), compiled (``compiled_qp=True``, what the
   map uses) vs the numpy path (what validate uses), interleaved.
@@ -28,8 +30,9 @@ import time
 from scipy.integrate import solve_ivp
 
 from slippipe.hzd import RecoveryChain, check_invariance, demo_gaits
+from slippipe.hzd.impacts import touchdown_end
 from slippipe.hzd.skating import skating_fixed_point
-from slippipe.hzd.slip import SlipZeroDynamics
+from slippipe.hzd.slip import SlipZeroDynamics, slip_terms
 from slippipe.hzd.sweep import sweep_chain
 from slippipe.model import from_height_mass
 
@@ -42,6 +45,28 @@ def best(fn, repeat, number=1):
             fn()
         times.append((time.perf_counter() - t0) / number)
     return min(times)
+
+
+def slip_terms_checked(gait, p, th, mu, s):
+    """Baseline: the slip tables' terms by checked model calls at each grid point (before the compiled loop)."""
+    import numpy as np
+
+    from slippipe import model as m
+
+    qs, dqs = gait.q(th), gait.dq(th)
+    out = np.empty((th.size, 5))
+    zero, ex = np.zeros(9), np.zeros(9)
+    ex[7] = 1.0
+    for i in range(th.size):
+        q, w = np.zeros(9), np.zeros(9)
+        q[:7], w[:7] = qs[i], dqs[i]
+        D, _, G = m.dynamics_vectors(q, zero, p)
+        out[i, 0] = D[0, :7] @ dqs[i]
+        out[i, 1] = (D[7, :7] + mu * s * D[8, :7]) @ dqs[i]
+        out[i, 2] = m.kinetic_energy_gradient(q, w, p)[0]
+        out[i, 3] = m.kinetic_energy_gradient(q, w + ex, p)[0]
+        out[i, 4] = m.kinetic_energy_gradient(q, ex, p)[0]
+    return out
 
 
 def double_stance_times(repeat: int):
@@ -147,6 +172,13 @@ def main(argv=None):
     sk = skating_fixed_point(G.normal, p, mu=0.05, mu_static=0.4, guess=guess, szd=kzd)
     t_skate = time.perf_counter() - t0
 
+    gs = G.slip
+    th_tab = szd.grid
+    t_terms = best(lambda: slip_terms(gs, p, th_tab, mu=0.1, slip_sign=1.0), args.repeat)
+    t_terms_checked = best(lambda: slip_terms_checked(gs, p, th_tab, 0.1, 1.0), 1)
+    g_ext = g.restrict(g.theta_minus + 0.05)
+    t_touch = best(lambda: touchdown_end(g_ext, p), args.repeat)
+
     print(f"slippipe.hzd benchmark (demonstration gaits; best of {args.repeat})")
     print(f"  set-up (tables of 3 gaits + periodic map): {t_setup * 1e3:8.1f} ms")
     print(f"  rho once (after tabulation):               {t_rho * 1e6:8.1f} us   goal < 1000 us")
@@ -156,6 +188,9 @@ def main(argv=None):
     print(f"  one slip phase ({res.event}, {res.duration:.3f} s):          {t_slip * 1e3:8.1f} ms    goal < 50 ms")
     print(f"    baseline: same phase on the model every step  {t_slip_direct * 1e3:8.1f} ms  "
           f"(ratio {t_slip_direct / t_slip:.1f}x)")
+    print(f"  slip tables' model terms ({th_tab.size} points):      {t_terms * 1e3:8.1f} ms   "
+          f"(checked calls {t_terms_checked * 1e3:.1f} ms, ratio {t_terms_checked / t_terms:.1f}x)")
+    print(f"  touchdown search (touchdown_end):          {t_touch * 1e3:8.1f} ms")
     print(f"  one recovery chain evaluation:             {t_chain * 1e3:8.1f} ms")
     print(f"  100-point sweep:                           {t_sweep:8.2f} s     goal < 10 s "
           f"({sw.message})")
