@@ -246,3 +246,48 @@ def test_impact_map_without_fixed_point_says_where_xi2_goes(demo):
     z_big = 1e12  # gravity's work negligible
     assert fast == pytest.approx(np.sqrt(lossy.rho(z_big) / z_big), abs=6e-4)
     assert slow < 1 and fast < 1  # every completing step loses xi2: no fixed point, as the map says
+
+
+# --- the maps' cross-check compares verdict words -----------------------------------------------------------
+def _ds_result(*, exists: bool, multiplier: float = float("nan")) -> "PoincareResult":
+    from slippipe.hzd.poincare import PoincareResult
+
+    nan = float("nan")
+    return PoincareResult(delta=nan, F_minus=nan, V_minus=nan, V_max=nan, fixed_point_zeta=nan,
+                          fixed_point_xi2=-50.0 if exists else nan, multiplier=multiplier,
+                          stable=bool(exists and abs(multiplier) < 1), exists=exists,
+                          invariant_region_zeta_min=nan, fixed_point_thetadot=nan, step_time=0.55 if exists else nan,
+                          grf_ok=exists, tau_gain=np.full(6, nan), eta_plus=nan, success=False,
+                          message="" if exists else "no fixed point of the map through the double stance",
+                          model="double stance", min_fn=400.0 if exists else nan,
+                          max_friction_ratio=0.3 if exists else nan, friction_mu=0.8)
+
+
+@pytest.mark.parametrize("mine, other, robust", [
+    (dict(exists=True, multiplier=1.09), dict(exists=False), False),          # unstable vs no fixed point
+    (dict(exists=False), dict(exists=True, multiplier=1.2), False),           # no fixed point vs unstable
+    (dict(exists=True, multiplier=0.4), dict(exists=True, multiplier=0.7), True),   # stable both
+    (dict(exists=False), dict(exists=False), True),                           # no fixed point both
+])
+def test_map_cross_check_flags_a_different_verdict_word(monkeypatch, mine, other, robust):
+    """"unstable" where the re-planned double stance finds no fixed point is not one finding (a fresh 1.70 m,
+    55 kg steady walk: m 1.09 against no fixed point, stored as robust before)."""
+    import slippipe.hzd.analysis as an
+
+    per, alt = _ds_result(**mine), _ds_result(**other)
+    monkeypatch.setattr(an, "double_stance_map", lambda *a, **k: (alt,))
+    info, problems = {}, []
+    t_rec = 0.55
+
+    def is_stable(r):
+        return periodic_verdict(r, recorded_step_time_s=t_rec).verdict == "stable"
+    from types import SimpleNamespace
+
+    params = SimpleNamespace(mu_floor=0.8, map_double_stance="recorded")
+    an.cross_check_maps(None, None, params, per=per, per_impact=per, ds_map=(per,), constraints=None, ds_law=None,
+                        is_stable=is_stable, t_rec=t_rec, info=info, problems=problems)
+    assert info.get("verdict_robust", True) is robust
+    assert bool(problems) is (not robust)
+    if not robust:
+        words = [periodic_verdict(r, recorded_step_time_s=t_rec).verdict for r in (per, alt)]
+        assert all(w in problems[0] for w in words), problems

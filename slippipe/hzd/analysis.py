@@ -588,15 +588,24 @@ def cross_check_maps(phase, p: BipedParams, params, *, per, per_impact, ds_map, 
 
     The double stance's other way of absorbing the heel strike (re-planned through the post-impact state,
     validate's refit, or tracked from it): the map through the double stance must not hinge on it.
+
+    The verdicts are compared word for word (``stable``, ``unstable``, ``inadmissible``, ``no fixed point``):
+    "unstable" where the other map finds no fixed point is not the same finding, and is flagged as well as a
+    disagreement on stability (a fresh 1.70 m steady walk was called "unstable", m 1.09, while the re-planned
+    map had no fixed point).
     """
+
+    def word(r) -> str:
+        return periodic_verdict(r, recorded_step_time_s=t_rec).verdict
+    mine = word(per)
     other_map = per_impact if per is not per_impact else ds_map[0]
     if other_map is not None:
         info["crosscheck_map"] = other_map
         info["crosscheck_map_verdict"] = periodic_verdict(other_map, recorded_step_time_s=t_rec)
-    if other_map is not None and is_stable(other_map) != is_stable(per):
+    if other_map is not None and (is_stable(other_map) != is_stable(per) or word(other_map) != mine):
         info["verdict_robust"] = False
-        problems.append(f"hzd: verdict not robust: the map {per.model!r} gives stable = {is_stable(per)}, the "
-                        f"map {other_map.model!r} gives {info['crosscheck_map_verdict'].verdict} "
+        problems.append(f"hzd: verdict not robust: the map {per.model!r} gives {mine} (stable = {is_stable(per)}), "
+                        f"the map {other_map.model!r} gives {info['crosscheck_map_verdict'].verdict} "
                         f"({info['crosscheck_map_verdict'].reason})")
     law = ds_law if ds_law is not None else DoubleStanceLaw()
     alt_ds = double_stance_map(phase, p, constraints, mu=params.mu_floor, law=law.replace(replan=not law.replan),
@@ -604,11 +613,12 @@ def cross_check_maps(phase, p: BipedParams, params, *, per, per_impact, ds_map, 
     if alt_ds is not None:
         info["crosscheck_replan"] = alt_ds[0]
         info["crosscheck_replan_verdict"] = periodic_verdict(alt_ds[0], recorded_step_time_s=t_rec)
-        if is_stable(alt_ds[0]) != is_stable(ds_map[0]):
+        if is_stable(alt_ds[0]) != is_stable(ds_map[0]) or word(alt_ds[0]) != word(ds_map[0]):
             info["verdict_robust"] = False
             how = "re-planned through the post-impact state" if not law.replan else "tracked from it"
-            problems.append(f"hzd: verdict not robust: with the double stance {how} the map through it gives "
-                            f"stable = {bool(alt_ds[0].stable)} ({alt_ds[0].message}); the double stance's "
+            problems.append(f"hzd: verdict not robust: the map through the double stance gives "
+                            f"{word(ds_map[0])}; with the double stance {how} it gives {word(alt_ds[0])} "
+                            f"(stable = {bool(alt_ds[0].stable)}: {alt_ds[0].message}); the double stance's "
                             "controller decides, not the data")
 
 
