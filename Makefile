@@ -48,7 +48,8 @@ test-variations: $(STAMP)
 		$(BIN)/python -m pytest -m "not slow" -q
 	NUMBA_DISABLE_JIT=1 PYTHONHASHSEED=7 $(BIN)/python -m pytest -m "not slow" -q \
 		tests/test_model_dynamics.py tests/test_model_energy.py tests/test_model_impact.py \
-		tests/test_model_kinematics.py tests/test_model_contact.py tests/test_model_oracle.py tests/test_hybrid.py
+		tests/test_model_kinematics.py tests/test_model_contact.py tests/test_model_oracle.py tests/test_hybrid.py \
+		tests/test_hzd_kernels.py tests/test_qp_kernel.py
 
 ## check-determinism: ingest + validate of the sample trials twice, with other hash seeds: every group's
 ## content digest must be identical (tools/digests.py), over at least 7 trial files
