@@ -8,7 +8,7 @@ from scipy.signal import butter, filtfilt
 
 from slippipe.gait.events import EventParams
 from slippipe.gait.outcome import harness_catch_time
-from slippipe.gait.slides_two_way import harness_drags
+from slippipe.gait.slides_two_way import _harness_rows, harness_drags
 
 RATE = 100.0
 T = np.arange(0.0, 2.0, 1.0 / RATE)
@@ -110,3 +110,46 @@ def test_the_catch_is_when_the_rope_leaves_its_noise():
     assert tc is not None and abs(tc - taut) <= 2.0 / rate   # 5 noise sigmas = 5 N: 0.6 ms of loading
     # 29 % of body weight is no fall: no catch
     assert harness_catch_time(t, np.minimum(f, 4.0 + 0.29 * bw), bw, min_samples=10) is None
+
+
+T_LAND = 0.85   # a foot landing in the collapse (after its foot off at 0.6 s, before the catch)
+
+
+def _landing_foot(stick: bool = False):
+    """Markers of a flat foot that leaves the floor at 0.6 s (its markers 1.8 cm up at 0.7-0.78 s), comes down at
+    0.26 m/s (the collapses' toe markers: 0.2-0.35 m/s) and lands at T_LAND moving forward at 2.5 m/s, then slides
+    on, slowing to 0.5 m/s at the catch and on at 0.5 m/s to the end (``stick``: it stops 0.1 s after landing,
+    before the catch); its x (m) too."""
+    lift = np.interp(T, [0.6, 0.7, 0.78, T_LAND], [0.0, 0.018, 0.018, 0.0])
+    v = np.interp(T, [0.0, 0.5, 0.6, T_LAND, T_CATCH], [0.0, 0.0, 1.0, 2.5, 0.5])
+    if stick:
+        v = np.where(T < T_LAND, v, np.interp(T, [T_LAND, T_LAND + 0.1], [2.5, 0.0]))
+    x = np.concatenate(([0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) / RATE)))
+    heel, toe = _markers(x, lift, seed=3)
+    return heel, toe, x
+
+
+def _rows(heel, toe, strikes=(0.3, 0.92), offs=(0.6,)):
+    return _harness_rows(T, heel, toe, np.zeros(T.size), [], t_catch=T_CATCH, floor_y=0.0, side="left",
+                         direction=1.0, strikes=list(strikes), params=EventParams(), offs=list(offs))
+
+
+def test_a_foot_that_landed_before_the_catch_drags_from_its_landing():
+    # the events' strike (0.92 s) is 70 ms after the landing, as in the collapses; the drag under way at the catch
+    # began at the landing: the marker's descent (0.26 m/s) ends there. Onset within one frame (the 6 Hz filter
+    # rounds the stop of the descent: 0.86 s here); from its onset the distance is the foot's travel, within the
+    # 4 mm of the drag after the catch (+1.7 to +3.0 mm over five noise seeds)
+    heel, toe, x = _landing_foot()
+    (d,) = _rows(heel, toe)
+    assert d.phase == "harness" and d.direction == "forward"
+    assert abs(d.onset_s - T_LAND) <= 1.0 / RATE + 1e-9
+    assert d.distance_m == pytest.approx(x[d.i_end] - x[d.i_onset], abs=0.004)
+    # without the strike after the foot off the foot is not in contact by the events: drags from the catch only
+    (d,) = _rows(heel, toe, strikes=(0.3,))
+    assert d.onset_s >= T_CATCH - 1e-9
+
+
+def test_a_foot_that_landed_and_stuck_before_the_catch_is_left_to_the_catch():
+    # it stopped 0.1 s after landing: no drag is under way at the catch, so the landing opens nothing
+    heel, toe, _ = _landing_foot(stick=True)
+    assert all(d.onset_s >= T_CATCH - 1e-9 for d in _rows(heel, toe))

@@ -23,7 +23,8 @@ a recovered slip is no fall). The reported slides of 1 cm or more with no truth 
 Fresh subjects and friction (issue 26): ``--set A`` (24 trials, seeds 2001-2024) and ``--set B``
 (13 trials, seeds 3001-3013, disjoint: a detector tuned on A is checked on B) draw each trial's
 height (1.55-1.95 m), mass (45-110 kg) and friction (0.02-0.1; the walks have none) from the set's
-own generator; ``--set C`` (seeds 4101-4106) is six slip-falls chosen by hand. ``--simulate-only`` writes the trials to ``WORK/raw`` (a trial already there is reused); ``--processed NAME``
+own generator; ``--set C`` (seeds 4101-4106) and ``--set D`` (4301-4306) are six slip-falls each chosen by hand.
+``--simulate-only`` writes the trials to ``WORK/raw`` (a trial already there is reused); ``--processed NAME``
 ingests (or, with ``--ingested``, re-scores) ``WORK/NAME`` instead of ``WORK/processed``, so one
 simulated battery is scored with two versions of the detector:
 
@@ -64,7 +65,7 @@ def battery(n: int) -> list[tuple[str, int, str, float | None]]:
 #: (101-) and from the committed trials' (1401-1404).
 #: The third number: the scenarios cycle over the first that many trials, and skating (a periodic orbit to find
 #: first: several minutes a trial) is left out of the cycle after them.
-SETS = {"A": (2001, 24, 8), "B": (3001, 10, 10), "C": (4101, 0, 0)}
+SETS = {"A": (2001, 24, 8), "B": (3001, 10, 10), "C": (4101, 0, 0), "D": (4301, 0, 0)}
 
 
 #: Trials added to a set by hand: set B's three drawn skating trials (mu 0.084, 0.078, 0.035) have no periodic
@@ -76,7 +77,12 @@ EXTRA = {"B": [("skating", 3011, "setb10", 0.05, 1.70, 65.0), ("skating", 3012, 
          # of the slides after the harness catch (docs/slips.md)
          "C": [("slip-fall", 4101, "c4101", 0.03, 1.60, 52.0), ("slip-fall", 4102, "c4102", 0.025, 1.85, 98.0),
                ("slip-fall", 4103, "c4103", 0.045, 1.70, 75.0), ("slip-fall", 4104, "c4104", 0.02, 1.95, 108.0),
-               ("slip-fall", 4105, "c4105", 0.04, 1.55, 47.0), ("slip-fall", 4106, "c4106", 0.035, 1.78, 64.0)]}
+               ("slip-fall", 4105, "c4105", 0.04, 1.55, 47.0), ("slip-fall", 4106, "c4106", 0.035, 1.78, 64.0)],
+         # set D: six more slip-falls, simulated after the landing rule of the harness drags was written (the check
+         # of that rule out of sample)
+         "D": [("slip-fall", 4301, "d4301", 0.03, 1.66, 58.0), ("slip-fall", 4302, "d4302", 0.02, 1.88, 95.0),
+               ("slip-fall", 4303, "d4303", 0.045, 1.57, 47.0), ("slip-fall", 4304, "d4304", 0.035, 1.75, 72.0),
+               ("slip-fall", 4305, "d4305", 0.05, 1.93, 108.0), ("slip-fall", 4306, "d4306", 0.025, 1.70, 64.0)]}
 
 
 def battery_set(name: str) -> list[tuple[str, int, str, float | None, float, float]]:
@@ -116,6 +122,7 @@ def score(h5_path: Path, truth: dict, *, frame_s: float) -> list[dict]:
                 if len(fr) > 1:
                     rows += [(side[i], float(a), float(d)) for a, _, d in fr]
         t_end = truth["capture"]["n_frames"] / truth["capture"]["rate_hz"]
+        t_last = t_end - 1.0 / truth["capture"]["rate_hz"]
     # after a fall the joints are only viscous and the body collapses into the harness (the truth file's failure
     # note): no gait; these slides, and a slide under way at the failure, are scored apart. The truth flags them
     # (after_fall, through_fall, after_catch); a truth file written before the flags: the onset after the failure
@@ -132,7 +139,10 @@ def score(h5_path: Path, truth: dict, *, frame_s: float) -> list[dict]:
                "mean_normal_force_bw": s.get("mean_normal_force_bw", np.nan),
                "onset_s": s["onset_s"], "distance_m": s["distance_m"], "peak_velocity_m_s": s["peak_velocity_m_s"],
                "found": False, "direction": False, "distance_ok": False, "onset_1": False, "onset_2": False,
-               "distance_error_m": np.nan, "onset_error_s": np.nan}
+               "distance_error_m": np.nan, "onset_error_s": np.nan,
+               # a slide under way when the simulation ends, up to a frame after the capture's last frame: the truth
+               # counts that part, which no marker sees (s)
+               "unseen_s": max(0.0, s["end_s"] - t_last) if s.get("end_kind") == "end" else 0.0}
         if cands:
             # the nearest in onset; among equally near rows (a slide and its first fragment) the closest in distance
             best = min(cands, key=lambda r: (round(abs(r[1] - s["onset_s"]), 6), abs(r[2] - s["distance_m"])))
@@ -293,6 +303,13 @@ def main(argv=None) -> int:
         extra += unmatched(h5, truth)
     print(f"{len(list(raw.rglob('*_truth.json')))} trials in {work}")
     print(table(records))
+    late = [r for r in records if r["found"] and not r["distance_ok"] and r["unseen_s"] > 0]
+    if late:
+        ms = [1000 * r["unseen_s"] for r in late]
+        print(f"of the distances off by more than 1 cm, {len(late)} are slides under way when the simulation ends, "
+              f"{min(ms):.0f}-{max(ms):.0f} ms after the last frame (the truth counts that part; errors "
+              f"{100 * min(r['distance_error_m'] for r in late):+.1f} to "
+              f"{100 * max(r['distance_error_m'] for r in late):+.1f} cm)")
     print(f"reported slides >= 1 cm with no truth slide of the foot within 0.2 s: {len(extra)}")
     for r in extra:
         print(f"  {r['trial']} ({r['scenario']}) {r['side']} at {r['onset_s']:.2f} s: {100 * r['distance_m']:+.1f} cm")

@@ -165,7 +165,7 @@ def two_way_slides(trial, time, sag, kinds, x_s, heel, toe, ankle, direction, pa
         model = [m for m in slips if m.side == s]
         if t_catch is not None:
             found = _harness_rows(time, heel[s], toe[s], phi, found, t_catch=t_catch, floor_y=floor_y, side=s,
-                                  direction=direction, strikes=strikes, params=params)
+                                  direction=direction, strikes=strikes, params=params, offs=offs)
         used: set[int] = set()
         for sd in found:
             hit = next((j for j, m in enumerate(model) if j not in used and sd.direction == "forward"
@@ -225,7 +225,8 @@ def _standing_before(time: np.ndarray, xy: np.ndarray, t_catch: float) -> float:
 
 def _drag_contact(time, heel, toe, phi, direction: float, lift_m: float, floor_y: float, t_catch: float):
     """Per frame, whether the foot is on the floor after the catch, which marker carries the contact coordinate
-    (True: the heel), and that coordinate's increments (m) from the frame before (:func:`harness_drags`)."""
+    (True: the heel), that coordinate's increments (m) from the frame before, and that marker's height above its
+    standing height (m) (:func:`harness_drags`)."""
     hy0, ty0 = _standing_before(time, heel, t_catch), _standing_before(time, toe, t_catch)
     with np.errstate(invalid="ignore"):
         down = np.asarray(phi[np.abs(heel[:, 1] - hy0) <= lift_m], dtype=float)
@@ -241,11 +242,11 @@ def _drag_contact(time, heel, toe, phi, direction: float, lift_m: float, floor_y
     dx = np.where(u, np.diff(heel[:, 0]), np.diff(toe[:, 0]))
     ym = np.where(u, heel[1:, 1] + heel[:-1, 1], toe[1:, 1] + toe[:-1, 1]) * 0.5
     dc = direction * (dx + np.diff(phi) * (ym - floor_y))
-    return on & np.isfinite(rel), use_heel, np.concatenate(([0.0], np.where(np.isfinite(dc), dc, 0.0)))
+    return on & np.isfinite(rel), use_heel, np.concatenate(([0.0], np.where(np.isfinite(dc), dc, 0.0))), rel
 
 
 def harness_drags(time, heel, toe, phi, *, t_catch: float, floor_y: float, busy, side: str, direction: float,
-                  strike_time: float, params) -> list[Slide]:
+                  strike_time: float, params, t_open: float | None = None) -> list[Slide]:
     """The slides of one foot dragged over the floor after the harness catch (phase ``harness``; docs/slips.md).
 
     After the catch the rope holds the body and the feet drag over the floor under a few % of body weight: the
@@ -260,15 +261,18 @@ def harness_drags(time, heel, toe, phi, *, t_catch: float, floor_y: float, busy,
     ``stop_velocity_m_s`` and reaching ``slide_velocity_m_s``; it starts at the last frame at rest (or the first
     free frame) and ends at the first frame at rest, off the floor, or the recording's last frame (then its
     distance is a lower bound, as the truth's). Drags separated by at most ``join_gap_s`` are one slide.
+
+    ``t_open``: when the drags are looked for from, s (default ``t_catch``; earlier for a foot that landed in the
+    collapse before the catch, :func:`_landing_before_catch`).
     """
     time, heel, toe, phi = (np.asarray(a, dtype=float) for a in (time, heel, toe, phi))
     n = time.size
     if n < 3:
         return []
-    on, use_heel, dc = _drag_contact(time, heel, toe, phi, direction, params.heel_lift_m, floor_y, t_catch)
+    on, use_heel, dc, _ = _drag_contact(time, heel, toe, phi, direction, params.heel_lift_m, floor_y, t_catch)
     c = np.cumsum(dc)
     v = np.gradient(c, time)
-    free = on & ~np.asarray(busy, dtype=bool) & (time >= t_catch - 1e-9)
+    free = on & ~np.asarray(busy, dtype=bool) & (time >= (t_catch if t_open is None else t_open) - 1e-9)
     frags = []
     for sign in (1.0, -1.0):
         for r0, r1 in _runs(free & (sign * v > params.stop_velocity_m_s)):
@@ -331,12 +335,55 @@ def _cut_at_catch(sd: Slide, t_catch: float, thresholds, v: np.ndarray, time: np
                                heel_speed_at_peak_m_s=float(hv[ip]), foot_angle_deg_at_peak=float(np.degrees(phi[ip])))
 
 
+def _landing_before_catch(time: np.ndarray, rel: np.ndarray, on: np.ndarray, busy: np.ndarray, v: np.ndarray,
+                          strikes, offs, t_catch: float, stop_velocity_m_s: float) -> float:
+    """When a foot that landed in the collapse touched the floor (s), or ``t_catch`` (:func:`_harness_rows`).
+
+    A foot whose last strike before the catch comes after its last foot off is in contact at the catch. Its drags
+    are looked for from its landing, not from the catch, when no slide of the other rules starts at or after that
+    strike (the detector does not analyse a foot plantarflexed past its rocker, as a foot landing on its toes in
+    the collapse is), the foot is on the floor (``on``) from the strike to the catch, and its contact coordinate
+    (velocity ``v``, m/s) moves one way faster than ``stop_velocity_m_s`` from the landing to the catch: a drag
+    under way at the catch that began at the landing. A foot that landed and stuck (the committed slip-fall's) is
+    left as it was. The events place that strike -10 to +70 ms from the landing (a foot landing at 2-3 m/s). The
+    landing is where the contact marker's descent from the top of the swing (its highest point from the foot off
+    to the strike) ends: the first frame after that top at which the marker sinks faster than
+    :data:`REST_SPEED_M_S` starts the descent, and the frame before the first one after it at which it sinks
+    slower is the landing (the last frame in the air, as a drag starts at the last frame at rest). ``rel`` is the
+    contact marker's height above its standing height (m).
+    """
+    st, of = np.asarray(strikes, dtype=float), np.asarray(offs, dtype=float)
+    st = st[st < t_catch]
+    if not st.size:
+        return t_catch
+    ts = float(st[-1])
+    prior = of[of < ts]
+    if of[(of >= ts) & (of < t_catch)].size or not prior.size:
+        return t_catch
+    ka, ks, kc = (int(np.searchsorted(time, t)) for t in (float(prior[-1]), ts, t_catch))
+    if not (ka < ks <= kc < time.size) or busy[ks:].any() or not on[ks:kc + 1].all():
+        return t_catch
+    k_top = ka + int(np.argmax(np.where(np.isfinite(rel[ka:ks + 1]), rel[ka:ks + 1], -np.inf)))
+    with np.errstate(invalid="ignore"):
+        sink = np.gradient(rel, time)[k_top:kc + 1] < -REST_SPEED_M_S
+    falling = np.flatnonzero(sink)
+    stopped = np.flatnonzero(~sink[falling[0]:]) if falling.size else np.zeros(0, dtype=int)
+    if not stopped.size:
+        return t_catch
+    k_land = k_top + int(falling[0]) + int(stopped[0]) - 1
+    # the drag under way at the catch began at the landing only if the foot has slid one way since, without a stop
+    w = v[k_land + 1:kc + 1]
+    one_way = w.size and (np.all(w > stop_velocity_m_s) or np.all(w < -stop_velocity_m_s))
+    return float(time[k_land]) if one_way else t_catch
+
+
 def _harness_rows(time, heel, toe, phi, found: list[Slide], *, t_catch: float, floor_y: float, side: str,
-                  direction: float, strikes, params) -> list[Slide]:
+                  direction: float, strikes, params, offs=()) -> list[Slide]:
     """One foot's slides with the harness phase: its slides cut at the catch (:func:`_cut_at_catch`), and its
-    drags after it (:func:`harness_drags`) in the frames those slides leave free."""
+    drags after it, or after its landing in the collapse (:func:`_landing_before_catch`), in the frames those
+    slides leave free (:func:`harness_drags`)."""
     time, heel, toe, phi = (np.asarray(a, dtype=float) for a in (time, heel, toe, phi))
-    _, _, dc = _drag_contact(time, heel, toe, phi, direction, params.heel_lift_m, floor_y, t_catch)
+    on, _, dc, rel = _drag_contact(time, heel, toe, phi, direction, params.heel_lift_m, floor_y, t_catch)
     c = np.cumsum(dc)
     v = np.gradient(c, time)
     hv = direction * np.gradient(heel[:, 0], time)
@@ -347,8 +394,9 @@ def _harness_rows(time, heel, toe, phi, found: list[Slide], *, t_catch: float, f
         busy[sd.i_onset:sd.i_end] = True
     st = np.asarray(strikes, dtype=float)
     ts = float(st[st <= t_catch][-1]) if np.any(st <= t_catch) else float(t_catch)
+    t_open = _landing_before_catch(time, rel, on, busy, v, strikes, offs, t_catch, params.stop_velocity_m_s)
     drags = harness_drags(time, heel, toe, phi, t_catch=t_catch, floor_y=floor_y, busy=busy, side=side,
-                          direction=direction, strike_time=ts, params=params)
+                          direction=direction, strike_time=ts, params=params, t_open=t_open)
     out = []
     for dr in drags:
         # a drag that goes on from a slide the same way after a stop of at most join_gap_s is more of that slide
