@@ -170,7 +170,8 @@ def _truth_slips(log, p, tm, t_lo, t_hi) -> list:
     failure (``after_fall``: the collapse with viscous joints) or after the harness rope became taut
     (``after_catch``). A slide goes on through a contact flicker (:data:`FLICKER_S`; counted in
     ``contact_flickers``) and through the failure (the foot does not know of it: ``through_fall`` and
-    ``distance_at_fall_m``); a slide still under way when a fall's recording ends ends there (``end_kind`` "end").
+    ``distance_at_fall_m``); a slide still under way when a fall's recording ends ends at its last captured frame
+    (``end_kind`` "end").
     ``mean_normal_force_bw``: the foot's mean normal force over the slide, body weights (the feet of a body hanging
     in the harness drag over the floor under a few per cent).
     Without a failure a slide still under way at the end is left out, as before."""
@@ -208,8 +209,11 @@ def _truth_slips(log, p, tm, t_lo, t_hi) -> list:
             for side in sides:
                 skip_start.discard(side)
                 s0 = open_slip.pop(side)
+                # a slide under way when the recording ends ends at the last captured frame: the simulation runs
+                # on 4-8 ms (0.8-1.3 cm of a 1.3-1.9 m/s drag) that no marker frame holds
+                t_end = min(e["time"], t_hi) if e["kind"] == "end" else e["time"]
                 i_a = int(round(s0["time"] * SIM_RATE_HZ))
-                i_b = min(int(round(e["time"] * SIM_RATE_HZ)), len(t_all) - 1)
+                i_b = min(int(round(t_end * SIM_RATE_HZ)), len(t_all) - 1)
                 seg = xs[side][i_a:i_b + 1]
                 seg = seg[np.isfinite(seg)]
                 if seg.size < 2:
@@ -219,7 +223,7 @@ def _truth_slips(log, p, tm, t_lo, t_hi) -> list:
                 stance = [ev for ev in log.events if ev["kind"] == "foot_strike" and ev["side"] == side
                           and ev["time"] <= s0["time"] + 1e-9]
                 mu_here = stance[-1].get("mu") if stance else None
-                slips.append({"side": side, "onset_s": round(tm(s0["time"]), 6), "end_s": round(tm(e["time"]), 6),
+                slips.append({"side": side, "onset_s": round(tm(s0["time"]), 6), "end_s": round(tm(t_end), 6),
                               "end_kind": e["kind"], "distance_m": round(float(dx[-1]), 6),
                               "peak_distance_m": round(float(dx[np.argmax(np.abs(dx))]), 6),
                               "peak_velocity_m_s": round(float(vel[np.argmax(np.abs(vel))]), 5), "mu": mu_here,
