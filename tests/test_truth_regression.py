@@ -109,7 +109,7 @@ KNOWN_MISSES = {
          "direction and within 1.5 mm, but 7 of them with the onset 1-2 frames off (slow backward starts late, forward "
          "slides after a reversal early: the 6 Hz marker filter spreads a start over +-40 ms)", lambda f: True),
     ("slide", "sub-sim04_ses-01_task-slipfall_run-01"):
-        ("the right foot's drag after the harness catch (truth 2.416 s, +51.8 cm to the recording's end) is found "
+        ("the right foot's drag after the harness catch (truth 2.416 s, +51.4 cm to the recording's last frame) is found "
          "within 3.5 mm, but its onset is 1.6 frames early (2.40 s): the 6 Hz marker filter spreads its start",
          lambda f: True),
     # (the model slip of sub-sim04, 1.93 s, passes since the slide goes on after the harness catch as a drag appended
