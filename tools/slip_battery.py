@@ -284,6 +284,7 @@ def main(argv=None) -> int:
                 why = (r.stderr.strip().splitlines() or [f"exit status {r.returncode}"])[-1][:200]
                 print(f"{sc} seed {seed} mu {mu} height {height} mass {mass}: not simulated: {why}", file=sys.stderr)
                 if a.set:
+                    refused.parent.mkdir(parents=True, exist_ok=True)   # the first trial may be the refused one
                     refused.write_text(why + "\n")
     if a.simulate_only:
         return 0
