@@ -389,6 +389,15 @@ def test_walk_has_the_papers_speed_and_double_stance():
     g = _walk_truth()["gait"]
     assert 1.12 <= g["speed_m_s"] <= 1.28, g
     assert 0.25 <= g["double_stance_fraction"] <= 0.31, g
+    # the walker puts its feet where the template's virtual constraints put them and holds each double stance for
+    # the template's time: the speed is the template's step length over the measured step time (0.60025 m /
+    # 0.5041 s = 1.1907 m/s; the 4-decimal rounding of the truth and step times spread by 2 ms allow 0.005), and
+    # every double stance lasts the template's 0.14097 s (to the truth's 1e-6 s rounding)
+    tp = _walk_truth()["template"]
+    steps = [dt for side in g["after_strike"].values() for dt in side["step_time_s"]]
+    assert abs(g["speed_m_s"] - tp["step_length_m"] / np.mean(steps)) < 0.005, (g["speed_m_s"], tp, steps)
+    ds = [dt for side in g["after_strike"].values() for dt in side["double_stance_s"]]
+    assert np.allclose(ds, tp["double_stance_s"], atol=2e-6), (ds, tp["double_stance_s"])
     # the speed from the step lengths agrees with the centre of mass's own progression
     tr = _walk_truth()
     t, com, _, _ = _frames(tr)
