@@ -7,7 +7,9 @@ give the force events of :func:`slippipe.gait.events.compute_events`.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import contextlib
+import contextvars
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,7 +22,8 @@ from .markersets import MarkerSet
 from .treadmill import treadmill_plates
 from ..trial import SIDES, Trial
 
-__all__ = ["PlateContact", "assign_plate_contacts", "belt_corrected_trial", "detect_force_events", "true_runs"]
+__all__ = ["PlateContact", "assign_plate_contacts", "belt_corrected_trial", "belt_correction_memo", "detect_force_events",
+           "true_runs"]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -329,6 +332,49 @@ def belt_corrected_trial(trial: Trial, *, belts: "Sequence[str] | None" = None, 
     belts = list(treadmill_plates(trial.forceplates) if belts is None else belts) if trial.forceplates else []
     if not belts or trial.analog is None:
         return trial, {}
+    memo = _BELT_MEMO.get()
+    if memo is None:
+        return _belt_corrected(trial, belts, threshold_n, markers)
+    # the result depends on `markers` only through the heel and toe positions they resolve to
+    key = (tuple(belts), type(threshold_n), threshold_n)
+    feet = _foot_points(trial, markers)
+    for seen, seen_key, seen_feet, (out, corrections) in memo:
+        if seen is trial and seen_key == key and _same_feet(seen_feet, feet):
+            return out, dict(corrections)
+    out, corrections = _belt_corrected(trial, belts, threshold_n, markers)
+    memo.append((trial, key, feet, (out, dict(corrections))))
+    return out, corrections
+
+
+#: The belt corrections computed inside :func:`belt_correction_memo` (None outside one).
+_BELT_MEMO: contextvars.ContextVar = contextvars.ContextVar("belt_correction_memo", default=None)
+
+
+@contextlib.contextmanager
+def belt_correction_memo() -> Iterator[None]:
+    """Inside this block, :func:`belt_corrected_trial` corrects each trial's belts once.
+
+    The events stage and the kinetics stage (twice: the foot and the shank frames) correct the same
+    trial's belts; inside the block a call with the same trial object, belts and threshold, whose
+    markers give the same heel and toe positions bit for bit, returns the first call's result (the
+    same corrected trial, a copy of its dict). The trial's arrays must not change inside the block.
+    Used around the stages of one trial (:func:`slippipe.runner.ingest.ingest_file`).
+    """
+    token = _BELT_MEMO.set([])
+    try:
+        yield
+    finally:
+        _BELT_MEMO.reset(token)
+
+
+def _same_feet(a: dict, b: dict) -> bool:
+    """Whether two :func:`~slippipe.gait.footline.foot_points` results hold the same bits."""
+    return all(a[s][m].shape == b[s][m].shape and a[s][m].dtype == b[s][m].dtype
+               and a[s][m].tobytes() == b[s][m].tobytes() for s in SIDES for m in ("heel", "toe"))
+
+
+def _belt_corrected(trial: Trial, belts: list, threshold_n: float, markers) -> tuple[Trial, dict]:
+    """:func:`belt_corrected_trial` computed."""
 
     def stances(tr):
         atime, ptime = np.asarray(tr.analog.time, dtype=float), np.asarray(tr.points.time, dtype=float)

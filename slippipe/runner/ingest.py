@@ -11,6 +11,7 @@ from functools import partial
 from pathlib import Path
 
 from ..errors import OutputExistsError, SlippipeError, capture_warnings
+from ..gait.contacts import belt_correction_memo
 from ..stages import INGEST_STAGES, get_stage
 from ..stages.base import StageContext, StageParams
 from ..trial import Group
@@ -164,7 +165,8 @@ def ingest_file(path: str | os.PathLike, out_path: str | os.PathLike, *, trial_i
             _stage_extras(path, trial, entities or {}, options, root, extras, problems)
             ctx = StageContext(_memory_getter(groups), root, lambda: trial, path=out_path, extras=extras)
             ctx.problems = problems
-            run_stages(INGEST_STAGES, ctx, options.params, groups, res)
+            with belt_correction_memo():   # the events and kinetics stages correct the belts once
+                run_stages(INGEST_STAGES, ctx, options.params, groups, res)
             cw.__exit__(None, None, None)
             cw = None
             ctx.problems.extend(p for p in caught if p not in ctx.problems)
