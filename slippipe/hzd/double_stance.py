@@ -87,6 +87,8 @@ PHASE_SHARES = "per phase at |xi2-| ="
 SAMPLE_RATE_HZ = 100.0
 #: Second-derivative weight of the re-plan (Eq. 9); validate's default ``gamma``.
 REPLAN_GAMMA = 3e-5
+#: How the double stance's tracked path starts from the post-impact state (:class:`DoubleStanceLaw` ``entry``).
+ENTRIES = ("recorded", "blend")
 
 
 @dataclass(frozen=True)
@@ -108,12 +110,18 @@ class DoubleStance:
         (and ``DoubleStanceLaw.use_forces``) the double stance runs validate's pinned law: its free internal
         force, the squeeze between the feet, comes from the data. None: the law of the torque weights with
         the trailing load capped by ``m g (1 - s)`` (what validate assumes without measured forces).
+    trailing_load : ndarray, shape (N, 2), optional
+        The trailing foot's normal force over the phase where ``forces`` are not measured: columns ``s`` and
+        ``F_n`` (N), e.g. :func:`slippipe.hzd.trial_model.trailing_load_profile` of the trial's measured double
+        stances. With it (and ``DoubleStanceLaw.trailing_load``) that one force is the law's target and the
+        other three follow from the dynamics; without, the torque weights set the squeeze between the feet.
     """
 
     alpha: np.ndarray
     duration_s: float
     name: str = ""
     forces: np.ndarray | None = None
+    trailing_load: np.ndarray | None = None
 
     def __post_init__(self):
         a = np.array(self.alpha, dtype=float)
@@ -134,6 +142,30 @@ class DoubleStance:
                                f"increasing s, got {f.shape}.")
             f.flags.writeable = False
             object.__setattr__(self, "forces", f)
+        if self.trailing_load is not None:
+            f = np.array(self.trailing_load, dtype=float)
+            if f.ndim != 2 or f.shape[1] != 2 or f.shape[0] < 2 or not np.all(np.isfinite(f)) \
+                    or np.any(np.diff(f[:, 0]) <= 0):
+                raise HzdError(f"double stance {self.name!r}: trailing_load: expected a finite (N >= 2, 2) table "
+                               f"with increasing s, got {f.shape}.")
+            f.flags.writeable = False
+            object.__setattr__(self, "trailing_load", f)
+
+    def load_target(self, law: "DoubleStanceLaw"):
+        """The force table the closed loop pins (N, 5: ``s`` and the four forces, NaN where not pinned), or None.
+
+        The measured forces with ``law.use_forces``; else, with ``law.trailing_load``, the trailing foot's
+        normal force alone: its own measured one (``forces`` column ``F_n_sw``) or ``trailing_load``; else None
+        (the torque weights and the trailing cap).
+        """
+        if self.forces is not None and law.use_forces:
+            return self.forces
+        load = self.trailing_load if self.forces is None else self.forces[:, [0, 4]]
+        if load is None or not law.trailing_load:
+            return None
+        tab = np.full((load.shape[0], 5), np.nan)
+        tab[:, 0], tab[:, 4] = load[:, 0], np.maximum(load[:, 1], 0.0)
+        return tab
 
     @property
     def order(self) -> int:
@@ -162,7 +194,29 @@ class DoubleStance:
         fixed = None if qdot_start is None else {1: q0 + T / M * np.asarray(qdot_start, dtype=float)[:7]}
         fit = fit_eq9(s, bezier_eval(self.alpha, s), order=M, gamma=gamma, weights=trapezoid_weights(s),
                       fix_start=q0, fix_end=True, fixed=fixed)
-        return DoubleStance(fit.alpha, T, name=self.name, forces=self.forces)
+        return DoubleStance(fit.alpha, T, name=self.name, forces=self.forces, trailing_load=self.trailing_load)
+
+    def blended(self, q_start: np.ndarray, qdot_start: np.ndarray) -> "DoubleStance":
+        """The path started at ``(q_start, qdot_start)`` (rad, rad/s) and blended back onto the recorded one.
+
+        ``q(s) = q_rec(s) + (e0 + T s de0) (1 - S(s))`` with ``e0 = q_start - q_rec(0)``, ``de0 = qdot_start -
+        qdot_rec(0)`` and ``S(s) = s^3 (10 - 15 s + 6 s^2)`` (smoothstep): the entry error and its rate decay
+        over the phase, and the exit's position, rate and acceleration are the recorded ones. The simulator's
+        double-stance reference after a touchdown is built the same way (slippipe.simulate.plant). Exact as a
+        Bezier curve of order ``max(M, 6)``.
+        """
+        M, T = self.order, self.duration_s
+        K = max(M, 6)
+        s = 0.5 - 0.5 * np.cos(np.pi * (np.arange(K + 1) + 0.5) / (K + 1))   # Chebyshev nodes in (0, 1)
+        q_rec0, qd_rec0 = self.state(0.0)
+        e0 = np.asarray(q_start, dtype=float)[:7] - q_rec0
+        de0 = np.asarray(qdot_start, dtype=float)[:7] - qd_rec0
+        w = 1.0 - s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
+        target = bezier_eval(self.alpha, s).T + (e0[:, None] + T * s[None, :] * de0[:, None]) * w[None, :]
+        from math import comb
+        B = np.array([[comb(K, j) * x**j * (1.0 - x) ** (K - j) for j in range(K + 1)] for x in s])
+        alpha = np.linalg.solve(B, target.T).T
+        return DoubleStance(alpha, T, name=self.name, forces=self.forces, trailing_load=self.trailing_load)
 
 
 def measured_forces_of(group) -> np.ndarray | None:
@@ -213,6 +267,17 @@ class DoubleStanceLaw:
     use_forces : bool, default True
         Pin the law by ``DoubleStance.forces`` where a double stance has them (validate's ``ds_forces =
         "measured"``).
+    entry : {"recorded", "blend"}, default "recorded"
+        The path the closed loop tracks from the post-impact state: ``"recorded"``, the recorded path (the
+        entry error decays with the output dynamics, ``kp``, ``kd``); ``"blend"``, the recorded path started at
+        the post-impact state and rates and blended back onto it over the phase
+        (:meth:`DoubleStance.blended`; no output error at the entry). Ignored with ``replan``.
+    trailing_load : bool, default False
+        Where the forces are not pinned, pin the trailing foot's normal force alone: to the double stance's
+        own measured one, else to ``DoubleStance.trailing_load`` (:meth:`DoubleStance.load_target`). Off by
+        default: it brings the double stance's ``xi2`` share within about 1 % of the simulator's (median over
+        60 steps of 12 walks, against 4 % with the torque weights), but the map then has multipliers near 0.9
+        and fewer fixed points (docs/hzd.md, sixth pass).
     """
 
     torque_weights: np.ndarray | None = None
@@ -224,8 +289,12 @@ class DoubleStanceLaw:
     replan: bool = False
     force_weight: float = 100.0
     use_forces: bool = True
+    entry: str = "recorded"
+    trailing_load: bool = False
 
     def __post_init__(self):
+        if self.entry not in ENTRIES:
+            raise HzdError(f"entry: expected one of {', '.join(ENTRIES)}, got {self.entry!r}.")
         w = np.full(6, 1e-4) if self.torque_weights is None else np.asarray(self.torque_weights,
                                                                            dtype=float).reshape(-1)
         if w.shape != (6,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
@@ -319,14 +388,15 @@ def double_stance_step(q9_minus: np.ndarray, qd9_minus: np.ndarray, ds: DoubleSt
     law = DoubleStanceLaw() if law is None else law
     imp, tau = _strike(np.asarray(q9_minus, float), np.asarray(qd9_minus, float), p, mu_s=law.mu_s)
     problems = [] if imp.valid else [f"heel strike: {imp.message}"]
-    path = ds.replan(imp.q_plus, imp.qdot_plus) if law.replan else ds
+    path = ds.replan(imp.q_plus, imp.qdot_plus) if law.replan else (
+        ds.blended(imp.q_plus[:7], imp.qdot_plus[:7]) if law.entry == "blend" else ds)
     name = ds.name or "S2"
     vc = VirtualConstraint(H0=np.eye(7), c=DEFAULT_C, alpha=path.alpha, theta_plus=0.0, theta_minus=ds.duration_s,
                            phase=name, mode="S2", parametrization="time", alpha_all=path.alpha)
     spec = PhaseSpec(name=name, kind="S2", mode="S2", t_start=0.0, t_end=ds.duration_s, stance_side="left",
                      constraint=vc, q0=imp.q_plus, qdot0=imp.qdot_plus, law="qp", torque_weights=law.torque_weights,
                      damping=law.damping, unload_swing=True,
-                     force_target=force_target_of(path.forces) if law.use_forces else None,
+                     force_target=force_target_of(path.load_target(law)),
                      force_weight=law.force_weight)
     opts = HybridOptions(gains=Gains(law.kp, law.kd), dt=law.dt, mu_s=law.mu_s, restart=False,
                          compiled_qp=compiled_double_stance())

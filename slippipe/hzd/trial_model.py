@@ -22,7 +22,7 @@ from .gait import Gait, HzdError, bezier_eval
 from .portrait import measured_zero_dynamics
 
 __all__ = ["HzdSkipped", "trial_params", "params_from_model", "gaits_from_model", "recorded_phases",
-           "double_stance_exit", "double_stance_before", "double_stance_for_map", "double_stance_law", "recorded_step_time", "grf_error",
+           "double_stance_exit", "double_stance_before", "trailing_load_profile", "double_stance_for_map", "double_stance_law", "recorded_step_time", "grf_error",
            "measured_slip_friction", "measured_portrait"]
 
 
@@ -142,15 +142,50 @@ def double_stance_before(constraints: Group | None, name: str, problems: list | 
         problems.append(f"hzd: the phase before {name} ({order[k - 1]}) is not a fitted double stance without "
                         "slip; no map through the double stance")
         return None
-    return _double_stance_of(prev, order[k - 1], problems)
+    return _double_stance_of(prev, order[k - 1], problems, trailing_load_profile(constraints))
 
 
-def _double_stance_of(node: Group, name: str, problems: list):
-    """``DoubleStance`` of a fitted S2 group, with its measured forces (``grf_measured``) where validate had them."""
+#: Points in ``s`` of the trailing-load profile (:func:`trailing_load_profile`).
+PROFILE_POINTS = 26
+
+
+def trailing_load_profile(constraints: Group | None) -> np.ndarray | None:
+    """The trailing foot's normal force over a double stance, as the trial's measured double stances carry it.
+
+    Median over the fitted S2 phases with both feet measured (``grf_measured``, validate's pinned ones) of
+    the trailing foot's ``F_n`` (column ``F_n_sw``: the phase's swing label is the trailing foot), resampled
+    at :data:`PROFILE_POINTS` values of the normalized time ``s``. With both feet down the recorded motion
+    leaves one internal force free (the squeeze between the feet); the trailing foot's load sets the moment
+    it exerts about the leading contact, so where a double stance's own forces are not measured the map takes
+    the subject's measured weight transfer instead of the least-torque one (docs/hzd.md, sixth pass).
+
+    Returns
+    -------
+    ndarray, shape (PROFILE_POINTS, 2), or None
+        Columns ``s`` and ``F_n`` (N); None without a measured double stance.
+    """
+    if constraints is None:
+        return None
+    order = [n for n, _ in recorded_phases(constraints)]
+    s = np.linspace(0.0, 1.0, PROFILE_POINTS)
+    rows = []
+    for k in _fitted_s2(constraints, order):
+        tab = measured_forces_of(constraints.items[order[k]])
+        if tab is not None and tab.shape[0] >= 2 and np.all(np.diff(tab[:, 0]) > 0):
+            rows.append(np.interp(s, tab[:, 0], np.maximum(tab[:, 4], 0.0)))
+    if not rows:
+        return None
+    return np.column_stack([s, np.median(np.array(rows), axis=0)])
+
+
+def _double_stance_of(node: Group, name: str, problems: list, trailing_load=None):
+    """``DoubleStance`` of a fitted S2 group, with its measured forces (``grf_measured``) where validate had them
+    and the trailing-load profile ``trailing_load`` (:func:`trailing_load_profile`) otherwise."""
     tr = np.asarray(node.attrs.get("theta_range", (np.nan, np.nan)), dtype=float).reshape(-1)
+    forces = measured_forces_of(node)
     try:
         return DoubleStance(np.asarray(node["alpha_all"].data, dtype=float), float(tr[1] - tr[0]), name=name,
-                            forces=measured_forces_of(node))
+                            forces=forces, trailing_load=trailing_load if forces is None else None)
     except HzdError as e:
         problems.append(f"hzd: double stance {name}: {e}")
         return None
