@@ -28,6 +28,7 @@ from ..io.hdf5 import utc_now
 from ._access import TrialView, jsonable, num, truthy
 from .facts import (KEY_FIGURES, STAGE_GROUPS, available_cof, calibration_info, format_value, key_figures,
                     missing_reasons, participant, rollover_fits, stage_state)
+from .figures import reuse_figures
 from .html import PNG_DPI, atomic_write, safe_name, write_svg
 from .index import build_index
 from .page import trial_page
@@ -96,8 +97,9 @@ def build_trial_report(trial_path, out_dir, *, fmt: str = "html", figures=None, 
             res.figures = _write_pdf(page, view, res, secs, fig_dir=out_dir / name, svg=svg)
         else:
             page = out_dir / f"{name}.html"
-            text, res.figures = trial_page(view, res.trial_id, res.subject, res.row, secs, res.missing,
-                                           fig_dir=out_dir / name, svg=svg)
+            with reuse_figures():      # one figure at a time: each kind redraws the axes of the last page's
+                text, res.figures = trial_page(view, res.trial_id, res.subject, res.row, secs, res.missing,
+                                               fig_dir=out_dir / name, svg=svg)
             atomic_write(page, text)
     res.page, res.status = str(page), "ok"
     res.seconds = time.perf_counter() - t0

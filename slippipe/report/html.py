@@ -13,6 +13,10 @@ __all__ = ["PNG_DPI", "esc", "safe_name", "figure_png", "img_tag", "write_svg", 
 #: Resolution of the embedded PNG of every figure.
 PNG_DPI = 150
 
+#: zlib level of the embedded PNGs: 3 deflates the 81 figures of the sample trials in a third of level 6's time
+#: (0.44 s against 1.3 s) for 19 % more bytes (2.75 against 2.31 MB; docs/performance.md, "report").
+_PNG_COMPRESS_LEVEL = 3
+
 #: Display width of a figure, pixels per inch of the figure (the text shows at the same size on every figure).
 _PX_PER_IN = 130
 
@@ -64,7 +68,7 @@ def figure_png(fig) -> bytes:
     fig.set_layout_engine("none")
     buf = io.BytesIO()
     rgb.quantize(colors=256, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE).save(
-        buf, format="PNG", compress_level=6, dpi=(PNG_DPI, PNG_DPI))
+        buf, format="PNG", compress_level=_PNG_COMPRESS_LEVEL, dpi=(PNG_DPI, PNG_DPI))
     return buf.getvalue()
 
 

@@ -13,8 +13,8 @@ normal and tangential GRF (Figs. 5, 8a-b), RCOF (Fig. 8c), slip distance
 Poincaré map (Figs. 10-11); plus sync diagnostics and a gait-event timeline.
 """
 
-from ._base import (PAPER_FOOT_CENTRE_M, PAPER_FOOT_RADIUS_M, PHASE_STYLE, SIDE_COLOR, STYLE, drawn_elements,
-                    figure_notes, place_labels, shade_phases)
+from ._base import (PAPER_FOOT_CENTRE_M, PAPER_FOOT_RADIUS_M, PHASE_STYLE, SIDE_COLOR, STYLE, clear_figure_pool,
+                    drawn_elements, figure_notes, place_labels, reuse_figures, shade_phases)
 from .dataset import plot_dataset_rcof, plot_dataset_rollover
 from .diagnostics import plot_event_timeline, plot_sync
 from .hzd import plot_phase_portrait_2d, plot_phase_portrait_3d, plot_poincare_map, plot_recovery_sweep
@@ -49,4 +49,6 @@ __all__ = [
     "drawn_elements",
     "figure_notes",
     "place_labels",
+    "reuse_figures",
+    "clear_figure_pool",
 ]

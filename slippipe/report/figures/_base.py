@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import functools
+import threading
 from collections.abc import Sequence
+from contextlib import contextmanager
 
 import matplotlib as mpl
 import numpy as np
@@ -197,6 +199,129 @@ def _figure(width_in: float, height_in: float, *, left: float = 0.62, right: flo
     return fig
 
 
+# ------------------------------------------------------------------------------------------------
+# figure reuse: the axes and their ticks built once per kind and layout, redrawn for each trial
+# ------------------------------------------------------------------------------------------------
+
+#: Figures kept while :func:`reuse_figures` is active, per thread: (kind, size, layout) -> (fig, axes, state).
+_POOL = threading.local()
+#: Largest number of figures kept (a report draws about 15 kinds, a few layouts each).
+_POOL_MAX = 32
+
+
+@contextmanager
+def reuse_figures():
+    """Within the block, a figure kind drawn again with the same size and layout redraws its last Figure.
+
+    Building the axes and their ticks is about a third of a report figure's cost, and every trial page
+    draws the same kinds. Inside the block, a figure function that allows it (``kind`` given to
+    :func:`_figure_axes`) takes the Figure it returned last time for that kind and layout, removes
+    every artist it drew, resets each axes to its state when built (limits, autoscale, titles, labels,
+    locators, aspect, property cycle) and draws the new data into it: the same image as a Figure built
+    afresh (``tests/test_report_reuse.py``). The figures are kept per thread and across blocks.
+
+    A figure returned inside the block is valid until the next call of the same function: render it
+    (and read its captions) first. Outside the block every call builds a new Figure.
+    """
+    depth = getattr(_POOL, "depth", 0)
+    _POOL.depth = depth + 1
+    try:
+        yield
+    finally:
+        _POOL.depth = depth
+
+
+def clear_figure_pool() -> None:
+    """Forget the figures kept for reuse (the next figure of each kind is built afresh)."""
+    _POOL.figures = {}
+
+
+def _axes_state(ax) -> tuple:
+    """What :func:`_reset_axes` restores: each axis' locators, formatters and their default flags."""
+    return tuple((axis, axis.get_major_locator(), axis.get_major_formatter(), axis.get_minor_locator(),
+                  axis.get_minor_formatter(), axis.isDefault_majloc, axis.isDefault_majfmt, axis.isDefault_minloc,
+                  axis.isDefault_minfmt) for axis in (ax.xaxis, ax.yaxis))
+
+
+def _reset_axes(ax, state: tuple) -> None:
+    """Take every artist off a 2-D axes and give it back its state when built; the axis ticks are kept."""
+    from matplotlib.transforms import Bbox
+
+    for artists in (ax.lines, ax.collections, ax.patches, ax.texts, ax.images, ax.tables, ax.artists):
+        for a in list(artists):
+            a.remove()
+    if ax.legend_ is not None:
+        ax.legend_.remove()
+    ax.containers.clear()
+    for loc in ("center", "left", "right"):
+        ax.set_title("", loc=loc)
+    ax.set_xlabel("")
+    ax.set_ylabel("")
+    ax.dataLim.set_points(Bbox.null().get_points())
+    ax.ignore_existing_data_limits = True
+    ax.viewLim.set_points(Bbox.unit().get_points())
+    ax.set_autoscalex_on(True)
+    ax.set_autoscaley_on(True)
+    ax.set_aspect("auto")
+    ax.set_axis_on()
+    ax.set_prop_cycle(None)
+    for axis, majloc, majfmt, minloc, minfmt, *flags in state:
+        if axis.get_major_locator() is not majloc:
+            axis.set_major_locator(majloc)
+        if axis.get_major_formatter() is not majfmt:
+            axis.set_major_formatter(majfmt)
+        if axis.get_minor_locator() is not minloc:
+            axis.set_minor_locator(minloc)
+        if axis.get_minor_formatter() is not minfmt:
+            axis.set_minor_formatter(minfmt)
+        axis.isDefault_majloc, axis.isDefault_majfmt, axis.isDefault_minloc, axis.isDefault_minfmt = flags
+
+
+def _reset_figure(fig: Figure, state: list) -> bool:
+    """Make a kept figure as built (see :func:`_reset_axes`); False when it cannot be (axes added since)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    if len(fig.axes) != len(state) or any(ax.child_axes for ax in fig.axes):
+        return False
+    FigureCanvasBase(fig)                # as a new Figure: no renderer kept from the last PNG
+    for name in ("_slippipe_notes", "_slippipe_instants"):
+        fig.__dict__.pop(name, None)
+    for artists in (fig.texts, fig.legends, fig.lines, fig.patches, fig.images, fig.artists):
+        for a in list(artists):
+            a.remove()
+    if hasattr(fig, "_suptitle"):
+        fig._suptitle = None
+    for ax, st in zip(fig.axes, state):
+        _reset_axes(ax, st)
+    return True
+
+
+def _figure_axes(kind: str | None, width_in: float, height_in: float, margins: dict | None = None, **subplots):
+    """``(fig, fig.subplots(**subplots))`` of a :func:`_figure`; inside :func:`reuse_figures`, the kept one.
+
+    ``kind`` names the figure function (None: never reused); the figure is kept per kind, size,
+    margins and ``subplots`` arguments, so a different layout builds (and keeps) another figure.
+    """
+    margins = margins or {}
+    key = (kind, width_in, height_in, tuple(sorted(margins.items())), tuple(sorted(subplots.items())))
+    pool = getattr(_POOL, "figures", None)
+    if pool is None:
+        pool = _POOL.figures = {}
+    active = kind is not None and getattr(_POOL, "depth", 0) > 0
+    if active and key in pool:
+        fig, axes, state = pool.pop(key)
+        if _reset_figure(fig, state):
+            pool[key] = fig, axes, state          # most recently used last
+            return fig, axes
+    fig = _figure(width_in, height_in, **margins)
+    axes = fig.subplots(**subplots)
+    if active:
+        if len(pool) >= _POOL_MAX:
+            pool.pop(next(iter(pool)))
+        pool[key] = fig, axes, [_axes_state(ax) for ax in fig.axes]
+    return fig, axes
+
+
 def _note(ax, text, *, loc="center"):
     """Write a note into an axes (a missing panel says why)."""
     xy = {"center": (0.5, 0.5), "top": (0.5, 0.95)}[loc]
@@ -273,10 +398,12 @@ def _legend_right(ax, intervals) -> None:
         ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
 
 
-def _time_panel(height_in: float, intervals) -> tuple:
-    """A 7-in wide figure with one time axes (room for the legend on the right), its phases shaded."""
-    fig = _figure(7.0, height_in, left=0.62, right=2.05, top=0.25)
-    ax = fig.subplots()
+def _time_panel(height_in: float, intervals, kind: str | None = None) -> tuple:
+    """A 7-in wide figure with one time axes (room for the legend on the right), its phases shaded.
+
+    ``kind``: the figure function's name, to reuse the figure inside :func:`reuse_figures`.
+    """
+    fig, ax = _figure_axes(kind, 7.0, height_in, dict(left=0.62, right=2.05, top=0.25))
     shade_phases(ax, intervals)
     return fig, ax
 

@@ -7,7 +7,7 @@ from collections.abc import Mapping
 import numpy as np
 from matplotlib.figure import Figure
 
-from ._base import SIDE_COLOR, _el, _figure, _note, _styled, shade_phases
+from ._base import SIDE_COLOR, _el, _figure_axes, _note, _styled, shade_phases
 
 
 # ------------------------------------------------------------------------------------------------
@@ -33,11 +33,14 @@ def plot_sync(info: Mapping, *, matches: Mapping[str, np.ndarray] | None = None,
     -------
     Figure
     """
-    fig = _figure(7.0, 2.8, left=0.62, bottom=0.75, top=0.5, wspace=0.3)
-    ax1, ax2 = fig.subplots(1, 2)
+    xcorr = lag_s is not None and correlation is not None and len(lag_s)
+    peaks = not xcorr and matches is not None and "correlation" in matches and len(matches["correlation"])
+    # one kept figure per kind of panel (a): only the peaks' panel slants its tick labels
+    fig, (ax1, ax2) = _figure_axes(f"sync/{'xcorr' if xcorr else 'peaks' if peaks else 'none'}", 7.0, 2.8,
+                                   dict(left=0.62, bottom=0.75, top=0.5, wspace=0.3), nrows=1, ncols=2)
     off = float(info.get("offset_s", np.nan))
     unc = float(info.get("offset_uncertainty_s", np.nan))
-    if lag_s is not None and correlation is not None and len(lag_s):
+    if xcorr:
         _el(ax1.plot(lag_s, correlation, "-", color="k", lw=1.0), "xcorr")
         if np.isfinite(off):
             ax1.axvline(off, color="#d62728", lw=1.0, label=f"offset {off:+.4f} s")
@@ -45,7 +48,7 @@ def plot_sync(info: Mapping, *, matches: Mapping[str, np.ndarray] | None = None,
         ax1.set_ylabel("correlation (1)")
         ax1.legend(frameon=False)
         ax1.set_title("(a) cross-correlation", loc="left")
-    elif matches is not None and "correlation" in matches and len(matches["correlation"]):
+    elif peaks:
         c = np.asarray(matches["correlation"], float)
         feet = [str(x) for x in matches.get("foot", [""] * len(c))]
         _el(list(ax1.bar(np.arange(len(c)), c, width=0.5, color=[SIDE_COLOR.get(f, "0.4") for f in feet])),
@@ -108,8 +111,8 @@ def plot_event_timeline(events, *, t_range: tuple[float, float] | None = None, i
         for src in sources:
             if ((events["side"] == side) & (events["source"] == src)).any():
                 rows.append((side, src))
-    fig = _figure(7.0, 0.9 + 0.28 * max(len(rows), 2), left=1.15, right=1.55, bottom=0.45, top=0.25)
-    ax = fig.subplots()
+    fig, ax = _figure_axes("event_timeline", 7.0, 0.9 + 0.28 * max(len(rows), 2),
+                           dict(left=1.15, right=1.55, bottom=0.45, top=0.25))
     ax.grid(False)
     shade_phases(ax, intervals)
     kinds_seen = set()

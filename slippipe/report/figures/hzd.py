@@ -7,7 +7,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
-from ._base import _el, _figure, _note, _styled
+from ._base import _el, _figure, _figure_axes, _note, _styled
 
 
 # ------------------------------------------------------------------------------------------------
@@ -55,8 +55,7 @@ def plot_phase_portrait_2d(portraits: Mapping[str, Mapping[str, np.ndarray]], *,
     -------
     Figure
     """
-    fig = _figure(3.6, 3.2, left=0.62, bottom=0.55, top=0.28)
-    ax = fig.subplots()
+    fig, ax = _figure_axes("phase_portrait_2d", 3.6, 3.2, dict(left=0.62, bottom=0.55, top=0.28))
     st = _portrait_handles(portraits)
     for name, p in portraits.items():
         _el(ax.plot(*_impact_breaks(p["theta"], p["xi2"]), label=name, **st.get(name, {})), f"{name}_portrait")
@@ -163,8 +162,7 @@ def plot_poincare_map(*, fixed_point_xi2: float, multiplier: float, zeta_min: fl
     def step(zk):
         return (delta ** 2 * zk - V_minus) / F_minus if exact else zs + m * (zk - zs)
 
-    fig = _figure(3.6, 3.2, left=0.62, bottom=0.55, top=0.28)
-    ax = fig.subplots()
+    fig, ax = _figure_axes("poincare_map", 3.6, 3.2, dict(left=0.62, bottom=0.55, top=0.28))
     _el(ax.plot(z, rho, "-", color="#1f77b4", lw=1.3,
                 label=f"rho (slope {m_map if exact else m:.3g})" + (" from delta, F-, V-" if exact else "")), "map")
     if exact and not (np.isclose(m_map, m, rtol=1e-6) and np.isclose(zs_map, zs, rtol=1e-6)):
@@ -225,8 +223,7 @@ def plot_recovery_sweep(value: np.ndarray, verdict: Sequence[str], zeta_final: n
     value = np.asarray(value, float)
     zf = np.asarray(zeta_final, float)
     ok = np.array([str(v) == "success" for v in verdict])
-    fig = _figure(3.6, 3.0, left=0.62, bottom=0.5, top=0.28)
-    ax = fig.subplots()
+    fig, ax = _figure_axes("recovery_sweep", 3.6, 3.0, dict(left=0.62, bottom=0.5, top=0.28))
     _el(ax.plot(value[ok], zf[ok], "o", color="#1f77b4", ms=3.5, label="recovered"), "recovered")
     fail_y = np.where(np.isfinite(zf[~ok]), zf[~ok], 0.0)
     _el(ax.plot(value[~ok], fail_y, "x", color="#d62728", ms=4, label="failed"), "failed")

@@ -7,8 +7,8 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
-from ._base import (Q_LABELS, SIDE_COLOR, _broken, _el, _figure, _handles_with_phases, _legend_right, _note, _styled,
-                    _time_panel, place_labels, shade_phases)
+from ._base import (Q_LABELS, SIDE_COLOR, _broken, _el, _figure_axes, _handles_with_phases, _legend_right, _note,
+                    _styled, _time_panel, place_labels, shade_phases)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -44,8 +44,9 @@ def plot_joint_angles(time: np.ndarray, q: np.ndarray, *, intervals=(), model_ti
     Figure
     """
     q = np.asarray(q, dtype=float)
-    fig = _figure(7.0, 7.2, left=0.6, bottom=0.45, top=0.25, wspace=0.3, hspace=0.42)
-    axes = fig.subplots(4, 2, sharex=True).ravel()
+    fig, axes = _figure_axes("joint_angles", 7.0, 7.2, dict(left=0.6, bottom=0.45, top=0.25, wspace=0.3, hspace=0.42),
+                             nrows=4, ncols=2, sharex=True)
+    axes = axes.ravel()
     for j in range(7):
         ax = axes[j]
         shade_phases(ax, intervals)
@@ -104,7 +105,7 @@ def plot_slip_distance(stances: Sequence[dict], *, intervals=(), slips: Sequence
     -------
     Figure
     """
-    fig, ax = _time_panel(2.7, intervals)
+    fig, ax = _time_panel(2.7, intervals, "slip_distance")
     labelled = set()
     for st in stances:
         side = st["side"]
@@ -273,8 +274,10 @@ def plot_stick_figures(snapshots: Sequence[dict], *, slip_points: Sequence[tuple
         x0, x1, y0, y1 = -0.5, 0.5, -0.05, 1.9
     width_ax = 7.0 - 0.68 - 0.15
     h_ax = float(np.clip(width_ax * (y1 - y0 + 0.25) / max(x1 - x0, 1e-6), 1.3, 3.6))
-    fig = _figure(7.0, nrow * (h_ax + 0.75) + 0.2, left=0.68, bottom=0.45, top=0.3, hspace=0.75 / (h_ax + 0.05))
-    axes = fig.subplots(nrow, 1, squeeze=False)[:, 0]
+    fig, axes = _figure_axes("stick_figures", 7.0, nrow * (h_ax + 0.75) + 0.2,
+                             dict(left=0.68, bottom=0.45, top=0.3, hspace=0.75 / (h_ax + 0.05)), nrows=nrow, ncols=1,
+                             squeeze=False)
+    axes = axes[:, 0]
     labels: list[list] = [[] for _ in range(nrow)]
     for r, pan in enumerate(panels):
         ax = axes[r]

@@ -8,7 +8,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ._base import (PAPER_FOOT_CENTRE_M, PAPER_FOOT_RADIUS_M, SIDE_COLOR, _add_note, _broken, _circle_xy, _el,
-                    _figure, _legend_right, _note, _styled, _thin, _time_panel, shade_phases)
+                    _figure_axes, _legend_right, _note, _styled, _thin, _time_panel, shade_phases)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -98,8 +98,9 @@ def plot_cop_circle(cop_ankle: Mapping[str, np.ndarray], circles: Mapping[str, M
     Figure
     """
     two = cop_shank is not None
-    fig = _figure(7.0 if two else 3.6, 3.7, bottom=1.35, top=0.3, wspace=0.3)
-    axes = fig.subplots(1, 2 if two else 1, squeeze=False)[0]
+    fig, axes = _figure_axes("cop_circle", 7.0 if two else 3.6, 3.7, dict(bottom=1.35, top=0.3, wspace=0.3), nrows=1,
+                             ncols=2 if two else 1, squeeze=False)
+    axes = axes[0]
     _cop_panel(axes[0], cop_ankle, circles, "ankle", f"(a) COP in the ankle frame [{source}]", max_points)
     if two:
         _cop_panel(axes[1], cop_shank, rollover or {}, "shank", f"(b) rollover shape, shank frame [{source}]",
@@ -181,8 +182,8 @@ def plot_grf(measured: Mapping[str, Mapping[str, tuple[np.ndarray, np.ndarray]]]
     scale, unit = (1.0 / bw, "BW") if bw else (1.0, "N")
     sides = [s for s in ("left", "right") if any(s in m for m in measured.values()) or (model and s in model)]
     sides = sides or ["left", "right"]
-    fig = _figure(7.0, 4.8, left=0.62, bottom=0.95, top=0.25, wspace=0.28, hspace=0.3)
-    axes = fig.subplots(2, len(sides), sharex=True, squeeze=False)
+    fig, axes = _figure_axes("grf", 7.0, 4.8, dict(left=0.62, bottom=0.95, top=0.25, wspace=0.28, hspace=0.3), nrows=2,
+                             ncols=len(sides), sharex=True, squeeze=False)
     letters = iter("abcdefgh")
     for k, side in enumerate(sides):
         only_model = not any(side in m for m in measured.values())
@@ -237,8 +238,8 @@ def plot_plate_forces(time: np.ndarray, plates: Mapping[str, np.ndarray], *,
     """
     bw = float(body_weight_n) if body_weight_n and np.isfinite(body_weight_n) and body_weight_n > 0 else None
     scale, unit = (1.0 / bw, "BW") if bw else (1.0, "N")
-    fig = _figure(7.0, 3.6, left=0.62, right=1.2, bottom=0.45, top=0.25, hspace=0.3)
-    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    fig, (ax1, ax2) = _figure_axes("plate_forces", 7.0, 3.6, dict(left=0.62, right=1.2, bottom=0.45, top=0.25,
+                                                                   hspace=0.3), nrows=2, ncols=1, sharex=True)
     sl = _thin(len(time), 4000)
     for k, (name, f) in enumerate(plates.items()):
         f = np.asarray(f, float)
@@ -288,7 +289,7 @@ def plot_rcof(series: Mapping[str, tuple[np.ndarray, np.ndarray]], *, available_
     -------
     Figure
     """
-    fig, ax = _time_panel(2.9, intervals)
+    fig, ax = _time_panel(2.9, intervals, "rcof")
     any_data = False
     extra = {k: v for k, v in (extra or {}).items() if v[0] is not None and v[1] is not None}
     for side, (t, r) in series.items():

@@ -7,7 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
-from ._base import SIDE_COLOR, _el, _figure, _styled
+from ._base import SIDE_COLOR, _el, _figure_axes, _styled
 
 #: Marker styles of slip start (SS) and peak sliding speed (PSS), Iraqi et al. 2018.
 SS_STYLE = {"marker": "v", "color": "k", "ms": 6, "ls": "none", "zorder": 5}
@@ -76,9 +76,9 @@ def plot_slips(slips: Sequence[dict]) -> Figure:
         SS (triangle) and PSS (star) on the slipping marker's curves, the slide shaded.
     """
     n = max(len(slips), 1)
-    fig = _figure(7.0, 0.35 + 1.55 * n, left=0.62, right=0.15, bottom=0.45, top=0.3, wspace=0.32,
-                  hspace=0.75 / 1.2)
-    axes = fig.subplots(n, 2, squeeze=False)
+    fig, axes = _figure_axes("slips", 7.0, 0.35 + 1.55 * n,
+                             dict(left=0.62, right=0.15, bottom=0.45, top=0.3, wspace=0.32, hspace=0.75 / 1.2),
+                             nrows=n, ncols=2, squeeze=False)
     for k, s in enumerate(slips):
         _slip_row(axes[k, 0], axes[k, 1], s, chr(ord("a") + k))
     for ax in axes[-1]:

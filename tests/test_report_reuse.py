@@ -1,0 +1,109 @@
+"""A report figure redrawn into the Figure of another trial (``figures.reuse_figures``) has the pixels of one built afresh."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from slippipe.report import figures as F
+from slippipe.report._access import TrialView
+from slippipe.report.facts import missing_reasons
+from slippipe.report.html import PNG_DPI, _canvas
+from slippipe.report.sections import trial_sections
+
+from .test_report import write_synthetic
+
+#: The figure kinds that draw into a kept Figure (``kind`` given to ``_figure_axes``); the 3-D portrait does not.
+REUSED = {"cop_circle", "joint_angles", "grf", "plate_forces", "rcof", "slip_distance", "slips", "stick_figures",
+          "hzd_portrait_2d", "poincare", "recovery_sweep", "sync", "events"}
+
+
+def _rgba(fig) -> np.ndarray:
+    """The figure drawn as the page draws it (report canvas at the PNG resolution), as an RGBA array."""
+    canvas = _canvas(fig)
+    dpi, fig.dpi = fig.dpi, PNG_DPI
+    try:
+        canvas.draw()
+        return np.asarray(canvas.buffer_rgba()).copy()
+    finally:
+        fig.dpi = dpi
+
+
+def _figures(path, reuse: bool) -> dict:
+    """Each section's (figure, image, drawn elements, caption) of one trial file."""
+    out = {}
+    with TrialView(path) as view:
+        for s in trial_sections(view, missing_reasons(view)):
+            if s.draw is None:
+                continue
+            if reuse:
+                with F.reuse_figures():
+                    fig = s.draw()
+            else:
+                fig = s.draw()
+            drawn = F.drawn_elements(fig)
+            out[s.key] = fig, _rgba(fig), drawn, s.caption_parts(fig, drawn)
+    return out
+
+
+@pytest.fixture(scope="module")
+def trials(tmp_path_factory):
+    """Two synthetic trials that differ in data and in what is drawn: with the model and HZD, and without."""
+    d = tmp_path_factory.mktemp("reuse")
+    full = d / "sub-syn01_ses-01_task-walk_run-01_desc-slippipe_trial.h5"
+    bare = d / "sub-syn01_ses-01_task-walk_run-02_desc-slippipe_trial.h5"
+    write_synthetic(full, scale=1.3)
+    write_synthetic(bare, model=False, hzd=False, sync="refused")
+    return full, bare
+
+
+@pytest.mark.parametrize("order", ["full_then_bare", "bare_then_full"])
+def test_reused_figure_has_the_pixels_of_a_fresh_one(trials, order):
+    first, second = trials if order == "full_then_bare" else trials[::-1]
+    F.clear_figure_pool()
+    try:
+        fresh = _figures(second, reuse=False)
+        kept = _figures(first, reuse=True)           # fills the pool with the first trial's figures
+        again = _figures(second, reuse=True)         # the second trial drawn into them
+    finally:
+        F.clear_figure_pool()
+    reused = {k for k in again if k in kept and again[k][0] is kept[k][0]}
+    # the reuse happened (else this test compares fresh with fresh): every kind with the same layout in both
+    assert reused >= {"joint_angles", "grf", "rcof", "events"}, sorted(reused)
+    assert reused <= REUSED
+    for key, (fig, img, drawn, caption) in again.items():
+        _, ref, ref_drawn, ref_caption = fresh[key]
+        assert fig is not fresh[key][0]
+        assert img.shape == ref.shape, key
+        # exact: the same artists drawn by the same Agg on a reset axes; a stale artist, limit or tick state of
+        # the first trial moves pixels (measured on the 81 figures of the sample trials: 0 pixels differ)
+        np.testing.assert_array_equal(img, ref, err_msg=f"{key} ({order})")
+        assert drawn == ref_drawn, key
+        assert caption == ref_caption, key
+
+
+def test_figures_outside_the_block_are_new(trials):
+    """Outside ``reuse_figures`` every call builds a Figure (the figure functions stay pure)."""
+    F.clear_figure_pool()
+    a = _figures(trials[0], reuse=False)
+    b = _figures(trials[0], reuse=False)
+    assert all(a[k][0] is not b[k][0] for k in a)
+    F.clear_figure_pool()
+
+
+def test_an_empty_panel_after_a_full_one_is_reset():
+    """Axes limits, ticks and legend of the last trial do not survive into a panel with nothing to draw."""
+    t = np.linspace(3.0, 9.0, 200)
+    full = dict(series={"left": (t, 0.2 * np.sin(t))}, available_cof=0.4, intervals=[("S2", 4.0, 4.3)])
+    empty = dict(series={"left": (t, np.full_like(t, np.nan))})
+    ref = _rgba(F.plot_rcof(**empty))
+    F.clear_figure_pool()
+    try:
+        with F.reuse_figures():
+            first = F.plot_rcof(**full)
+            _rgba(first)
+            second = F.plot_rcof(**empty)
+    finally:
+        F.clear_figure_pool()
+    assert second is first
+    np.testing.assert_array_equal(_rgba(second), ref)
