@@ -1,4 +1,4 @@
-"""Work shared between the ingest stages of one trial: the belt correction computed once (issue 28)."""
+"""Work done once instead of twice in an ingest (issue 28): the belt correction of a trial, the pooled circle fit."""
 
 import dataclasses
 import warnings
@@ -96,3 +96,28 @@ def test_ingest_corrects_a_treadmill_trials_belts_once(tmp_path, monkeypatch):
     assert res.status == "ok", res.error
     assert {"events", "kinetics"} <= set(res.stages)
     assert len(calls) == 1, calls
+
+
+@pytest.mark.parametrize("n_steps", [4, 8])
+def test_step_fit_gives_its_circle_to_the_bootstrap(n_steps, monkeypatch):
+    """fit_circle_steps fits the pooled steps once (the bootstrap starts at that circle, not at a second fit of
+    the same samples), and its intervals are bit for bit those of bootstrap_circle_ci, which makes its own fit:
+    exact enumeration (4 steps) and Monte-Carlo draws (8 steps). With another flat-arc limit the bootstrap
+    fits again (its own limit is the default)."""
+    from test_circlefit import _steps
+
+    from slippipe.methods.circlefit import bootstrap, bootstrap_circle_ci, fit_circle_steps
+
+    steps = _steps(5, n_steps)
+    calls = []
+    core = bootstrap._fit_core
+    monkeypatch.setattr(bootstrap, "_fit_core", lambda p, **kw: calls.append(p.shape[0]) or core(p, **kw))
+    fit = fit_circle_steps(steps, n_boot=200, seed=3)
+    assert calls == [sum(s.shape[0] for s in steps)]
+    ci = bootstrap_circle_ci(steps, n_boot=200, seed=3)
+    assert len(calls) == 2 and ci["exact"] == (n_steps == 4)
+    assert fit.radius_ci_m.tobytes() == ci["radius_ci_m"].tobytes()
+    assert fit.center_ci_m.tobytes() == ci["center_ci_m"].tobytes() and fit.n_boot == ci["n_boot"]
+    assert np.all(np.isfinite(fit.radius_ci_m))
+    fit_circle_steps(steps, n_boot=200, seed=3, flat_arc_rad=0.05)
+    assert len(calls) == 4

@@ -88,6 +88,17 @@ def bootstrap_circle_ci(steps: Sequence[np.ndarray], *, n_boot: int = 200, ci_le
     SlippipeError
         If an option is invalid.
     """
+    return _bootstrap_ci(steps, n_boot=n_boot, ci_level=ci_level, seed=seed, loss=loss, f_scale_m=f_scale_m,
+                         start=start, max_nfev=max_nfev)
+
+
+def _bootstrap_ci(steps, *, n_boot, ci_level, seed, loss, f_scale_m, start, max_nfev, full=None) -> dict:
+    """:func:`bootstrap_circle_ci`; `full`, when given, is the circle (cx, cy, R) of its full-sample fit.
+
+    That fit is ``_fit_core`` on the pooled steps with the same loss, scale, start and `max_nfev`:
+    ``least_squares`` is deterministic, so a caller that has just made it passes its circle instead of
+    having it made twice (:func:`_fit_steps`).
+    """
     f_scale_m, _, _, max_nfev = _check_fit_options(loss, f_scale_m, start, 0.0, 3, max_nfev)
     level = float(ci_level)
     if not 0.0 < level < 1.0:
@@ -97,9 +108,12 @@ def bootstrap_circle_ci(steps: Sequence[np.ndarray], *, n_boot: int = 200, ci_le
     pts = [s for s in _check_steps(steps) if s.shape[0] > 0]
     if len(pts) < 2:
         return _percentile_ci(np.empty((0, 3)), level, len(pts), int(n_boot))
-    full = _fit_core(np.concatenate(pts), loss=loss, f_scale_m=f_scale_m, start=start, max_nfev=max_nfev,
-                     min_arc_rad=0.0, min_samples=3)
-    x0 = None if not full.success else np.array([*full.center_m, full.radius_m])
+    if full is not None:
+        x0 = np.asarray(full, dtype=float)
+    else:
+        fit = _fit_core(np.concatenate(pts), loss=loss, f_scale_m=f_scale_m, start=start, max_nfev=max_nfev,
+                        min_arc_rad=0.0, min_samples=3)
+        x0 = None if not fit.success else np.array([*fit.center_m, fit.radius_m])
     kw = dict(loss=loss, f_scale_m=f_scale_m, start=start, max_nfev=max_nfev)
     if math.comb(2 * len(pts) - 1, len(pts)) <= int(n_boot):
         counts, prob = _all_multisets(len(pts))
@@ -471,8 +485,13 @@ def _fit_steps(steps, *, n_boot, ci_level, seed, loss, f_scale_m, start, min_arc
         what = "flat" if fit.conditioning == "flat" else "poorly conditioned"
         fit = replace(fit, message=fit.message + f"; bootstrap skipped: fit {what}")
     elif fit.success and int(n_boot) > 0:
-        ci = bootstrap_circle_ci(pts, n_boot=n_boot, ci_level=ci_level, seed=seed, loss=loss,
-                                 f_scale_m=f_scale_m, start=start, max_nfev=max_nfev)
+        # the bootstrap's start is this fit's circle: its own fit of the pooled steps differs only in the
+        # limits that classify it (min_arc_rad 0, min_samples 3, flat_arc_rad the default), and a well
+        # conditioned fit is not flat under the default limit either
+        same = float(flat_arc_rad) == FLAT_ARC_RAD
+        ci = _bootstrap_ci(pts, n_boot=n_boot, ci_level=ci_level, seed=seed, loss=loss, f_scale_m=f_scale_m,
+                           start=start, max_nfev=max_nfev,
+                           full=np.array([*fit.center_m, fit.radius_m]) if same else None)
         msg = fit.message + ("; " + ci["message"] if ci["message"] else "")
         fit = replace(fit, radius_ci_m=ci["radius_ci_m"], center_ci_m=ci["center_ci_m"], n_boot=ci["n_boot"],
                       message=msg)
