@@ -156,6 +156,11 @@ class ForcePlate:
         removed; -1: not estimated).
     zero_method : str, default ""
         How the unloaded samples were chosen, or why none were.
+    recipe : mapping or None, default None
+        How the plate was computed from the analog channels (set by the C3D reader:
+        ``channels``, ``geometry``, ``moment_to_n_m``, ``zero_guard_samples``, and ``arrays``, the
+        arrays it produced): the trial file stores it instead of the arrays and rebuilds them on read
+        (``docs/hdf5.md``, ``/raw``). None for a plate made otherwise: its arrays are stored.
     """
 
     name: str
@@ -171,6 +176,7 @@ class ForcePlate:
     zero_offset_n_m: np.ndarray | None = None
     zero_n_unloaded: int = -1
     zero_method: str = ""
+    recipe: Mapping[str, object] | None = field(default=None, compare=False, repr=False)
 
 
 @dataclass(frozen=True)
@@ -268,6 +274,10 @@ class Trial:
     refused_plates : tuple of RefusedPlate, default ()
         Plates declared in the file but refused (impossible geometry); not in
         ``forceplates``, so no stage uses them.
+    archive : mapping, default {}
+        The C3D's own words behind ``points`` and ``analog`` (set by the C3D reader, checked to give
+        them back bit for bit; ``slippipe.io.c3d.archive_words``), which the trial file stores in
+        their place. Empty for a trial made otherwise: its SI arrays are stored.
     """
 
     trial_id: str
@@ -279,6 +289,7 @@ class Trial:
     lab_rotation: np.ndarray
     provenance: Mapping[str, object] = field(default_factory=dict)
     refused_plates: tuple[RefusedPlate, ...] = ()
+    archive: Mapping[str, object] = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def marker_labels(self) -> tuple[str, ...]:

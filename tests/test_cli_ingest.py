@@ -71,21 +71,23 @@ def test_hdf5_schema_and_round_trip(tmp_path):
     h5 = next(tmp_path.rglob("*.h5"))
     trial = read_trial(src)
     with h5py.File(h5, "r") as f:
-        assert f.attrs["format"] == "slippipe-trial" and f.attrs["format_version"] == 2
+        assert f.attrs["format"] == "slippipe-trial" and f.attrs["format_version"] == 3
         assert f.attrs["created"].endswith("Z")
         sources = json.loads(f.attrs["source_files"])
         assert sources[0]["sha256"] == hashlib.sha256(src.read_bytes()).hexdigest()
         assert f.attrs["subject_mass_kg"] == pytest.approx(47.5, abs=0.1)
         assert np.allclose(f.attrs["lab_rotation"], trial.lab_rotation)
-        xyz = f["raw/points/xyz"]
-        assert xyz.attrs["unit"] == "m" and xyz.attrs["frame"] == "lab"
-        assert np.array_equal(xyz[()], trial.points.channels["xyz"].data, equal_nan=True)
+        xyz = f["raw/points/xyz"]      # the C3D's words (format 3); SI in the lab frame through read_group
+        assert xyz.attrs["unit"] == "mm" and xyz.attrs["frame"] == "c3d" and xyz.attrs["to_si"] == 0.001
+        si = read_group(h5, "raw/points/xyz")
+        assert si.unit == "m" and si.frame == "lab"
+        assert np.array_equal(si.data, trial.points.channels["xyz"].data, equal_nan=True)
         assert list(f["raw/points/labels"].asstr()[()]) == list(trial.marker_labels)
         assert f["raw/points/time"].attrs["unit"] == "s"
-        fp = f["raw/forceplates/fp1"]
+        fp = read_group(h5, "raw/forceplates/fp1")       # rebuilt from /raw/analog on read (format 3)
         for name, unit in (("force", "N"), ("moment", "N*m"), ("cop", "m")):
-            assert fp[name].attrs["unit"] == unit and fp[name].attrs["frame"] == "lab"
-        assert np.array_equal(fp["cop"][()], trial.forceplates[0].cop, equal_nan=True)
+            assert fp[name].unit == unit and fp[name].frame == "lab"
+        assert np.array_equal(fp["cop"].data, trial.forceplates[0].cop, equal_nan=True)
         # every dataset carries unit and frame
         missing = []
         f.visititems(lambda n, o: missing.append(n) if isinstance(o, h5py.Dataset) and

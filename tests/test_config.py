@@ -334,8 +334,11 @@ def test_ingest_and_export_tables_drive_the_commands(tmp_path, capsys):
         f.visititems(lambda n, o: compressed.append(n) if isinstance(o, h5py.Dataset) and o.compression else None)
         assert not compressed                                                               # compress = false
         # lab frame: y up
-        plates = [(g["force"][()][:, 1], g["cop"][()]) for g in f["raw/forceplates"].values()]
-        assert all(g["cop"].attrs["fz_min_n"] == 30.0 for g in f["raw/forceplates"].values())
+    from slippipe.io.hdf5 import read_group   # the plates are rebuilt from /raw/analog on read (format 3)
+
+    fps = read_group(h5, "raw/forceplates").items.values()
+    plates = [(g["force"].data[:, 1], g["cop"].data) for g in fps]
+    assert all(g["cop"].attrs["fz_min_n"] == 30.0 for g in fps)
     assert plates
     for fz, cop in plates:
         # the reader's threshold: no COP where |Fz| < 30 N, a COP wherever |Fz| >= 30 N

@@ -24,6 +24,7 @@ from slippipe.export.opensim import (  # noqa: E402
     q_from_opensim,
     segment_angles_from_opensim,
 )
+from slippipe.io.hdf5 import read_group  # noqa: E402
 from slippipe.runner import IngestOptions, ingest_batch  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
@@ -107,7 +108,7 @@ def test_trc_equals_trial_markers(one_sample):
         assert table.getTableMetaDataAsString("Units") == "m"
         sag = _sagittal(h5)
         with h5py.File(h5) as f:
-            xyz = f["raw/points/xyz"][()]
+            xyz = read_group(h5, "raw/points/xyz").data     # SI, lab frame (format 3 stores the C3D's words)
             labels = list(f["raw/points/labels"].asstr()[()])
         np.testing.assert_allclose(t, sag.time, rtol=0, atol=1e-12)
         # OpenSim ground = slippipe's lab axes (x fwd, y up, z right); positions in slippipe's path frame
@@ -128,7 +129,7 @@ def test_lab_frame_option_writes_lab_coordinates(one_sample, tmp_path):
     res = export_trial(h5, tmp_path, to="opensim", frame="lab")
     _, data, _ = _trc_markers(res.files["trc"])
     with h5py.File(h5) as f:
-        xyz = f["raw/points/xyz"][()]
+        xyz = read_group(h5, "raw/points/xyz").data
         labels = list(f["raw/points/labels"].asstr()[()])
     for i, lab in enumerate(labels[:10]):
         np.testing.assert_allclose(data[lab.replace(":", "_").replace(" ", "_")], xyz[:, i], atol=1e-9,
@@ -151,9 +152,8 @@ def test_mot_equals_trial_forces(one_sample):
         sag = _sagittal(h5)
         with h5py.File(h5) as f:
             np.testing.assert_allclose(t, f["raw/analog/time"][()], rtol=0, atol=1e-12)
-            for name in f["raw/forceplates"]:
-                g = f["raw/forceplates"][name]
-                force, cop, moment, centre = g["force"][()], g["cop"][()], g["moment"][()], g["centre"][()]
+            for name, g in read_group(h5, "raw/forceplates").items.items():     # rebuilt on read (format 3)
+                force, cop, moment, centre = g["force"].data, g["cop"].data, g["moment"].data, g["centre"].data
                 # compare at the analog samples that fall on frames, with that frame's map
                 R, b = _affine(sag)
                 k = np.searchsorted(t, sag.time)

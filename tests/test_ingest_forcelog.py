@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from conftest import RAW
 
+from slippipe.io.hdf5 import read_group
 from slippipe.io.paths import find_c3d_files
 from slippipe.runner import IngestOptions, ingest_batch
 
@@ -60,7 +61,7 @@ def test_shoe_force_matches_plate_during_clean_stance(ingested):
     with h5py.File(r.output, "r") as f:
         t = f["raw/points/time"][()]
         at = f["raw/analog/time"][()]
-        plate = f["raw/forceplates/fp2/force"][()][:, 1]
+        plate = read_group(r.output, "raw/forceplates/fp2/force").data[:, 1]   # rebuilt on read (format 3)
         shoe = f["forces/left/force"][()][:, 1]
         mass = f.attrs["subject_mass_kg"]
     p = np.interp(t, at, plate)

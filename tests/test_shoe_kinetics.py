@@ -19,6 +19,7 @@ from slippipe.gait.kinetics import (
     compute_shoe_kinetics,
     compute_stance_kinetics,
 )
+from slippipe.io.hdf5 import read_group
 from slippipe.io.trialfile import join_step_kinetics, open_trial
 from slippipe.stages.kinetics import KineticsStageParams
 from slippipe.trial import Channel, Group
@@ -293,7 +294,7 @@ def test_sample_shoe_peak_rcof_matches_plate(ingested):
                 assert abs(ss["t_peak_rcof"][k] - ks["t_peak_rcof"][j]) < 0.02  # two frames
                 assert abs(ss["mean_rcof"][k] - ks["mean_rcof"][j]) < 0.003
                 # the plate force through the shoe's filter and sampling
-                force = f[f"raw/forceplates/{ks['plate'].asstr()[j]}/force"][()]
+                force = read_group(f.filename, f"raw/forceplates/{ks['plate'].asstr()[j]}/force").data  # format 3
                 sos = signal.butter(8, cutoff, fs=1.0 / np.median(np.diff(at)), output="sos")
                 filt = signal.sosfiltfilt(sos, force, axis=0)
                 g = f[f"kinetics/shoe/{side}"]

@@ -226,7 +226,7 @@ def test_reingest_replaces_a_version_1_file_and_keeps_foreign_groups(ingested, t
                     options=IngestOptions(force=True, params={"kinetics": KineticsStageParams(n_boot=0)}))
     assert r.status == "ok", r.error
     with open_trial(path) as t:
-        assert t.root["format_version"] == 2
+        assert t.root["format_version"] == 3
         assert t.attrs("lab_notes")["who"] == "me" and t.has("kinetics")
 
 

@@ -14,6 +14,8 @@ import pandas as pd
 import pytest
 from conftest import copy_samples
 
+from slippipe.io.hdf5 import read_group
+
 ROOT = Path(__file__).resolve().parents[1]
 BTK = ROOT / "raw" / "sub-btk01"
 
@@ -73,7 +75,7 @@ def test_spatiotemporal_against_events_and_heel_marker_by_hand(processed, summar
         strikes = np.sort(g["strike_time"][()][side == "right"])
         offs = np.sort(g["off_time"][()][side == "right"])
         labels = list(f["raw/points/labels"].asstr()[()])
-        heel = f["raw/points/xyz"][()][:, labels.index("RHEE")]
+        heel = read_group(f.filename, "raw/points/xyz").data[:, labels.index("RHEE")]   # SI, lab (format 3)
         pt = f["raw/points/time"][()]
     stride = np.diff(strikes)                       # by hand: right strike to right strike
     assert row["stride_time_s"] == pytest.approx(stride.mean(), rel=0.02)

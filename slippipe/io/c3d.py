@@ -16,7 +16,8 @@ import numpy as np
 
 from .c3d_format import PROCESSORS, C3DContents, read_c3d
 
-__all__ = ["C3DContents", "read_c3d", "read_trial", "PROCESSORS"]
+__all__ = ["C3DContents", "read_c3d", "read_trial", "PROCESSORS", "words_to_si", "lab_points", "analog_from_words",
+           "analog_si", "plate_from_recipe", "archive_words"]
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -212,6 +213,7 @@ def read_trial(path: str | os.PathLike, *, fz_min_n: float = 20.0, trial_id: str
         analog = _analog_stream(c)
         guard = max(1, int(round(_ZERO_GUARD_S * c.analog_rate_hz)))
         fps = [_force_plate(c, k, t, idx, g, R, fz_min_n, guard, problems) for k, t, idx, g in geoms]
+    archive = archive_words(c, points.channels["xyz"].data, None if analog is None else analog.channels["data"].data)
     provenance = {
         "source_file": str(path),
         "processor": c.processor,
@@ -225,14 +227,115 @@ def read_trial(path: str | os.PathLike, *, fz_min_n: float = 20.0, trial_id: str
         "manufacturer": " ".join((c.get_strings("MANUFACTURER:COMPANY") or []) +
                                  (c.get_strings("MANUFACTURER:SOFTWARE") or [])).strip(),
     }
-    return Trial(tid, points, analog, tuple(fps), _events(c), _subject(c), R, provenance, tuple(refused))
+    return Trial(tid, points, analog, tuple(fps), _events(c), _subject(c), R, provenance, tuple(refused), archive)
+
+
+# ---------------------------------------------------------------------------------------------------
+# The C3D's words and the SI values derived from them: one expression for the reader and the trial file
+# ---------------------------------------------------------------------------------------------------
+
+def words_to_si(words, word_scale: float, to_si: float) -> np.ndarray:
+    """SI values of stored point words: ``float64(words) * word_scale * to_si``, in that order.
+
+    The reader's own expression (``slippipe.io.c3d_format``: integer words times abs(POINT:SCALE),
+    then POINT:UNITS to m), so the result is the reader's float64 bit for bit; NaN words stay NaN.
+
+    Parameters
+    ----------
+    words : ndarray
+        float32 words in the file's units before POINT:SCALE (``/raw/points/xyz`` in the C3D frame, or
+        ``/raw/points/residual``); NaN where invalid.
+    word_scale : float
+        abs(POINT:SCALE) for integer C3Ds (and for residuals), 1.0 for float point words.
+    to_si : float
+        POINT:UNITS to m (0.001 for mm).
+
+    Returns
+    -------
+    ndarray, float64
+    """
+    x = np.asarray(words).astype(np.float64)
+    if word_scale != 1.0:
+        x = x * word_scale
+    return x * to_si
+
+
+def lab_points(points: np.ndarray, R: np.ndarray, n_frames: int) -> np.ndarray:
+    """Markers (frames, markers, 3) rotated from the C3D frame into the lab frame: ``x_lab = R @ x_c3d``."""
+    return np.einsum("ij,fmj->fmi", R, points) if points.size else points.reshape(n_frames, 0, 3)
+
+
+def analog_from_words(words, offsets, scales, gen_scale: float) -> np.ndarray:
+    """``(float64(words) - OFFSET) * (SCALE * GEN_SCALE)``: the reader's analog values (C3D units) bit for bit."""
+    a = np.asarray(words).astype(np.float64, order="C")
+    a -= np.asarray(offsets, dtype=np.float64)
+    a *= np.asarray(scales, dtype=np.float64) * np.float64(gen_scale)
+    return a
+
+
+def analog_si(analog: np.ndarray, to_si) -> np.ndarray:
+    """The analog channels in SI where the unit is known (``to_si`` per channel), float32."""
+    return (analog * np.asarray(to_si, dtype=np.float64)).astype(np.float32)
+
+
+def _analog_si_factors(units) -> tuple[list, np.ndarray]:
+    """SI unit and factor per analog channel (as read, factor 1, where the unit is not known)."""
+    units_si, factors = [], np.ones(len(units))
+    for i, u in enumerate(units):
+        si = _ANALOG_UNIT_TO_SI.get(u.strip().lower().replace(" ", ""))
+        if si:
+            units_si.append(si[0])
+            factors[i] = si[1]
+        else:
+            units_si.append(u.strip() or "unknown")
+    return units_si, factors
+
+
+def _bits_equal(a, b) -> bool:
+    a, b = np.ascontiguousarray(a), np.ascontiguousarray(b)
+    return a.dtype == b.dtype and a.shape == b.shape and np.array_equal(a.view(np.uint8), b.view(np.uint8))
+
+
+def _compact_words(words: np.ndarray) -> np.ndarray:
+    """The analog words in the smallest of int16, uint16, float32 that holds every one exactly (else float64)."""
+    for dt in (np.int16, np.uint16, np.float32):
+        with np.errstate(invalid="ignore", over="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            c = words.astype(dt)
+        if _bits_equal(c.astype(np.float64), words):
+            return c
+    return words
+
+
+def archive_words(c: C3DContents, xyz_lab: np.ndarray, analog_data: np.ndarray | None) -> dict:
+    """The C3D's words that give the trial's points and analog channels back bit for bit (:attr:`Trial.archive`).
+
+    ``points`` (float32 words, C3D frame, file units before POINT:SCALE; residual bytes; their scales and
+    POINT:UNITS) when :func:`words_to_si` of them is the reader's float64; ``analog`` (the samples as
+    int16, uint16 or float32, OFFSET, SCALE, GEN_SCALE, the SI factors) when :func:`analog_from_words` of
+    them is. ``for`` holds the arrays they stand for (the trial file uses the words only for those).
+    """
+    w, out = c.words, {}
+    if "points" in w and _bits_equal(words_to_si(w["points"], w["point_scale"], c.length_scale), c.points) and \
+            _bits_equal(words_to_si(w["residuals"], w["residual_scale"], c.length_scale), c.residuals):
+        out["points"] = {"xyz": w["points"], "xyz_scale": float(w["point_scale"]), "residual": w["residuals"],
+                         "residual_scale": float(w["residual_scale"]), "unit": c.orig_point_unit,
+                         "to_si": float(c.length_scale), "for": xyz_lab}
+    if analog_data is not None and "analog" in w:
+        words = _compact_words(w["analog"])
+        if _bits_equal(analog_from_words(words, w["analog_offsets"], w["analog_scales"], w["analog_gen_scale"]),
+                       c.analog):
+            out["analog"] = {"words": words, "offset": w["analog_offsets"], "scale": w["analog_scales"],
+                             "gen_scale": float(w["analog_gen_scale"]),
+                             "to_si": _analog_si_factors(c.analog_units)[1], "for": analog_data}
+    return out
 
 
 def _points_stream(c: C3DContents, R: np.ndarray):
     """Markers rotated into the lab frame (m), residuals, and the C3D's model outputs (not rotated)."""
     from ..trial import Channel, Stream
 
-    xyz = np.einsum("ij,fmj->fmi", R, c.points) if c.points.size else c.points.reshape(c.n_frames, 0, 3)
+    xyz = lab_points(c.points, R, c.n_frames)
     p_channels = {
         "xyz": Channel(xyz, "m", "lab", ("x", "y", "z"), {"labels": list(c.point_labels), "orig_unit": c.orig_point_unit}),
         "residual": Channel(c.residuals, "m", None, (), {"labels": list(c.point_labels)}),
@@ -248,19 +351,11 @@ def _analog_stream(c: C3DContents):
     """Analog channels in SI where the unit is known (as read otherwise), float32, on the analog clock."""
     from ..trial import Channel, Stream
 
-    units_si, factors = [], np.ones(len(c.analog_units))
-    for i, u in enumerate(c.analog_units):
-        key = u.strip().lower().replace(" ", "")
-        si = _ANALOG_UNIT_TO_SI.get(key)
-        if si:
-            units_si.append(si[0])
-            factors[i] = si[1]
-        else:
-            units_si.append(u.strip() or "unknown")
-    # stored as float32. The samples are 16-bit integers or float32 in the file. A scaled integer sample is
-    # not always float32-exact (38 of the 61 public files with analog data), but rounding moves it by at
-    # most 2^-24 of its value, about 0.002 of one ADC step at full scale, so each integer is recoverable
-    return Stream(c.analog_time, {"data": Channel((c.analog * factors).astype(np.float32), "mixed", None, (),
+    units_si, factors = _analog_si_factors(c.analog_units)
+    # float32, as the analog data always were: a scaled integer sample is not always float32-exact (38 of
+    # the 61 public files with analog data). The trial file stores the C3D's words instead (archive_words),
+    # from which analog_from_words and analog_si give these values back bit for bit.
+    return Stream(c.analog_time, {"data": Channel(analog_si(c.analog, factors), "mixed", None, (),
                                                   {"labels": list(c.analog_labels), "units": units_si,
                                                    "orig_units": list(c.analog_units)})},
                   c.analog_rate_hz, {"labels": list(c.analog_labels), "units": units_si,
@@ -270,22 +365,63 @@ def _analog_stream(c: C3DContents):
 def _force_plate(c: C3DContents, k: int, t: int, idx, g, R: np.ndarray, fz_min_n: float, guard: int,
                  problems: list):
     """One plate: its wrench with the unloaded baseline removed, its COP, all in the lab frame."""
-    from ..methods.forceplates import compute_cop, plate_axes
-    from ..trial import ForcePlate
+    from ..methods.forceplates import PlateGeometry, plate_axes
 
+    # the geometry as plate_from_recipe rebuilds it from the trial file (C-ordered corners and origin; the
+    # type-4 matrix Fortran-ordered, the transpose of the C3D's column-major words, as read), so that the
+    # plate rebuilt on read is this one bit for bit
+    g = PlateGeometry(t, np.ascontiguousarray(g.corners, dtype=float), np.ascontiguousarray(g.origin, dtype=float),
+                      None if g.cal_matrix is None else np.asfortranarray(g.cal_matrix, dtype=float))
     ch = c.analog[:, idx]
     if t == 1:
         factor = c.length_scale
     else:
         factor = _moment_factor(c.analog_units[idx[3]], c.length_scale) if t in (2, 4) else 1.0
-    force_p, moment_p, zero = _zeroed_wrench(ch, g, factor, guard)
-    rot_p, centre = plate_axes(g.corners)
-    cop_p, tz = compute_cop(force_p, moment_p, fz_min_n=fz_min_n)
+    wrench = _plate_wrench(ch, g, factor, guard, fz_min_n)
     if t in (2, 4):
-        factor2 = _check_moment_unit(c, k, ch, g, factor, cop_p, rot_p, fz_min_n, c.analog_units[idx[3]], guard)
+        rot_p, _ = plate_axes(g.corners)
+        factor2 = _check_moment_unit(c, k, ch, g, factor, wrench[3], rot_p, fz_min_n, c.analog_units[idx[3]],
+                                     guard)
         if factor2 != factor:
-            force_p, moment_p, zero = _zeroed_wrench(ch, g, factor2, guard)
-            cop_p, tz = compute_cop(force_p, moment_p, fz_min_n=fz_min_n)
+            factor = factor2
+            wrench = _plate_wrench(ch, g, factor, guard, fz_min_n)
+    recipe = {"channels": np.asarray(idx, dtype=np.int64), "geometry": g, "moment_to_n_m": float(factor),
+              "zero_guard_samples": int(guard)}
+    fp = _plate_in_lab(f"fp{k + 1}", g, R, fz_min_n, wrench, recipe)
+    zero = wrench[2]
+    rot_p, _ = plate_axes(g.corners)
+    if rot_p[:, 2] @ (R.T @ np.array([0.0, 1.0, 0.0])) > 0:
+        problems.append(f"plate {k + 1}: CORNERS order gives an upward z axis; forces may have flipped signs")
+    fy = fp.force[:, 1]
+    if np.nanmin(fy) < -max(2 * fz_min_n, 0.5 * np.nanmax(fy)):
+        problems.append(f"plate {k + 1}: vertical force reaches {np.nanmin(fy):.0f} N downward "
+                        f"(up to {np.nanmax(fy):.0f} N upward); check its channel polarity or CORNERS")
+    zero_lab = fp.zero_offset_n
+    if not zero.found:
+        problems.append(f"plate {k + 1}: {zero.message}")
+    elif np.linalg.norm(zero.force_n) > _ZERO_REPORT_N or np.linalg.norm(zero.moment_n_m) > _ZERO_REPORT_N_M:
+        problems.append(f"plate {k + 1}: unloaded baseline of {np.linalg.norm(zero.force_n):.1f} N removed "
+                        f"(lab x, y, z {zero_lab[0]:.1f}, {zero_lab[1]:.1f}, {zero_lab[2]:.1f} N; moment "
+                        f"{np.linalg.norm(zero.moment_n_m):.2f} N*m), from {zero.n_unloaded} unloaded samples")
+    return fp
+
+
+def _plate_wrench(ch, g, factor: float, guard: int, fz_min_n: float):
+    """Plate-axes force and moment with the baseline removed, the baseline, and the COP and free moment."""
+    from ..methods.forceplates import compute_cop
+
+    force_p, moment_p, zero = _zeroed_wrench(ch, g, factor, guard)
+    cop_p, tz = compute_cop(force_p, moment_p, fz_min_n=fz_min_n)
+    return force_p, moment_p, zero, cop_p, tz
+
+
+def _plate_in_lab(name: str, g, R: np.ndarray, fz_min_n: float, wrench, recipe: dict):
+    """The :class:`~slippipe.trial.ForcePlate` in the lab frame from its plate-axes wrench (:func:`_plate_wrench`)."""
+    from ..methods.forceplates import plate_axes
+    from ..trial import ForcePlate
+
+    force_p, moment_p, zero, cop_p, tz = wrench
+    rot_p, centre = plate_axes(g.corners)
     R_pl = R @ rot_p
     centre_lab = R @ centre
     # Plate channels hold the reaction on the subject in plate axes (Fz < 0 while loaded, z down),
@@ -295,22 +431,51 @@ def _force_plate(c: C3DContents, k: int, t: int, idx, g, R: np.ndarray, fz_min_n
         moment = moment_p @ R_pl.T
     cop = cop_p @ R_pl.T + centre_lab
     corners_lab = g.corners @ R.T
-    if rot_p[:, 2] @ (R.T @ np.array([0.0, 1.0, 0.0])) > 0:
-        problems.append(f"plate {k + 1}: CORNERS order gives an upward z axis; forces may have flipped signs")
-    fy = force[:, 1]
-    if np.nanmin(fy) < -max(2 * fz_min_n, 0.5 * np.nanmax(fy)):
-        problems.append(f"plate {k + 1}: vertical force reaches {np.nanmin(fy):.0f} N downward "
-                        f"(up to {np.nanmax(fy):.0f} N upward); check its channel polarity or CORNERS")
-    zero_lab = R_pl @ zero.force_n
-    zero_m_lab = R_pl @ zero.moment_n_m
-    if not zero.found:
-        problems.append(f"plate {k + 1}: {zero.message}")
-    elif np.linalg.norm(zero.force_n) > _ZERO_REPORT_N or np.linalg.norm(zero.moment_n_m) > _ZERO_REPORT_N_M:
-        problems.append(f"plate {k + 1}: unloaded baseline of {np.linalg.norm(zero.force_n):.1f} N removed "
-                        f"(lab x, y, z {zero_lab[0]:.1f}, {zero_lab[1]:.1f}, {zero_lab[2]:.1f} N; moment "
-                        f"{np.linalg.norm(zero.moment_n_m):.2f} N*m), from {zero.n_unloaded} unloaded samples")
-    return ForcePlate(f"fp{k + 1}", t, force, moment, cop, tz, corners_lab, centre_lab, fz_min_n,
-                      zero_lab, zero_m_lab, zero.n_unloaded, zero.method if zero.found else zero.message)
+    recipe = dict(recipe, arrays=(force, moment, cop, tz))
+    return ForcePlate(name, g.plate_type, force, moment, cop, tz, corners_lab, centre_lab, fz_min_n,
+                      R_pl @ zero.force_n, R_pl @ zero.moment_n_m, zero.n_unloaded,
+                      zero.method if zero.found else zero.message, recipe)
+
+
+def plate_from_recipe(name: str, analog: np.ndarray, plate_type: int, channels, corners, origin, cal_matrix,
+                      moment_to_n_m: float, zero_guard_samples: int, fz_min_n: float, R: np.ndarray):
+    """A force plate rebuilt from the analog channels, as :func:`read_trial` computed it (bit for bit).
+
+    Parameters
+    ----------
+    name : str
+        ``"fp1"`` ...
+    analog : ndarray, shape (n_samples, n_channels)
+        ``(words - OFFSET) * SCALE * GEN_SCALE`` in the C3D's units (:func:`analog_from_words`).
+    plate_type : int
+        FORCE_PLATFORM:TYPE.
+    channels : array of int
+        The plate's 0-based analog columns.
+    corners, origin, cal_matrix : ndarray
+        Geometry in the C3D frame, m (``cal_matrix`` None except for type 4).
+    moment_to_n_m : float
+        The moment channels' factor to N*m that the reader chose.
+    zero_guard_samples : int
+        Samples next to loaded ones left out of the baseline.
+    fz_min_n : float
+        COP threshold, N.
+    R : ndarray, shape (3, 3)
+        ``lab_rotation``.
+
+    Returns
+    -------
+    ForcePlate
+    """
+    from ..methods.forceplates import PlateGeometry
+
+    g = PlateGeometry(int(plate_type), np.ascontiguousarray(corners, dtype=float),
+                      np.ascontiguousarray(origin, dtype=float),
+                      None if cal_matrix is None else np.asfortranarray(cal_matrix, dtype=float))
+    idx = np.asarray(channels, dtype=np.int64)
+    wrench = _plate_wrench(analog[:, idx], g, float(moment_to_n_m), int(zero_guard_samples), float(fz_min_n))
+    return _plate_in_lab(name, g, np.asarray(R, dtype=float), float(fz_min_n), wrench,
+                         {"channels": idx, "geometry": g, "moment_to_n_m": float(moment_to_n_m),
+                          "zero_guard_samples": int(zero_guard_samples)})
 
 
 def _events(c: C3DContents) -> tuple:

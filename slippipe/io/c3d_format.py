@@ -90,6 +90,12 @@ class C3DContents:
         Everything that was odd and how it was handled.
     orig_point_unit : str
         ``POINT:UNITS`` as stored.
+    words : dict
+        The data words behind ``points``, ``residuals`` and ``analog``, for a lossless archive of them:
+        ``points`` (float32, file units before POINT:SCALE, markers only, NaN where invalid),
+        ``point_scale`` (abs(POINT:SCALE) for integer files, 1.0 for float files), ``residuals`` (float32
+        residual bytes, NaN where invalid or unknown), ``residual_scale``; ``analog`` (float64 samples before
+        the offset), ``analog_offsets``, ``analog_scales`` (float64 per channel), ``analog_gen_scale``.
     """
 
     path: Path
@@ -114,6 +120,7 @@ class C3DContents:
     all_point_labels: list = field(default_factory=list)
     sha256: str = ""
     analog_scale_unknown: bool = False
+    words: dict = field(default_factory=dict)
 
     # -- parameter access -------------------------------------------------------------------------
     def get(self, key: str) -> Parameter | None:
@@ -530,6 +537,7 @@ def _decode_points(contents: C3DContents, raw: _Raw, lay: _Layout, values: np.nd
                             "points kept valid with unknown residual")
         xyz = pts[..., :3]
         res_scale = abs(scale)
+        contents.words.update(points=xyz, point_scale=1.0)
     else:
         raw_pts = values[:, : 4 * n_points].reshape(n_frames, n_points, 4)
         xyz = raw_pts[..., :3].astype(np.float64) * abs(scale)
@@ -537,6 +545,8 @@ def _decode_points(contents: C3DContents, raw: _Raw, lay: _Layout, values: np.nd
         invalid = word4 < 0
         res_byte = (word4 & 0xFF).astype(np.float64)
         res_scale = abs(scale)
+        contents.words.update(points=raw_pts[..., :3], point_scale=abs(scale))
+    contents.words.update(residuals=res_byte, residual_scale=res_scale)
     residual = res_byte * res_scale
 
     return xyz, residual, invalid
@@ -584,6 +594,12 @@ def _point_labels_and_outputs(contents: C3DContents, lay: _Layout, xyz, residual
     residual = np.where(invalid, np.nan, residual)
     contents.points = xyz[:, is_marker, :] * length
     contents.residuals = residual[:, is_marker] * length
+    w = contents.words
+    if "points" in w:
+        w["points"] = np.where(invalid[:, is_marker, None], np.float32(np.nan),
+                               np.asarray(w["points"])[:, is_marker, :]).astype(np.float32)
+        w["residuals"] = np.where(invalid[:, is_marker], np.float32(np.nan),
+                                  np.asarray(w["residuals"])[:, is_marker]).astype(np.float32)
     contents.point_labels = [lab for lab, m in zip(labels, is_marker) if m]
     contents.all_point_labels = list(labels)
     for kind in ("angles", "forces", "moments", "powers", "scalars", "reactions"):
@@ -677,6 +693,8 @@ def _decode_analog(contents: C3DContents, raw: _Raw, lay: _Layout, values: np.nd
                 offsets[wrapped] = 32768.0
                 problems.append(f"ANALOG:OFFSET -32768 on {int(wrapped.sum())} channel(s) of a SIGNED file: "
                                 "read as offset-binary with offset +32768")
+        contents.words.update(analog=araw.copy(), analog_offsets=offsets.copy(), analog_scales=scales.copy(),
+                              analog_gen_scale=float(gen))
         araw -= offsets
         araw *= scales * gen
         contents.analog = araw

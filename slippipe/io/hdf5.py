@@ -50,6 +50,7 @@ from ..trial import Channel, Group, Table
 __all__ = [
     "FORMAT",
     "FORMAT_VERSION",
+    "MIN_FORMAT_VERSION",
     "PROVENANCE_ATTRS",
     "write_trial_file",
     "write_groups",
@@ -62,10 +63,16 @@ __all__ = [
 ]
 
 FORMAT = "slippipe-trial"
+#: Version 3: ``/raw`` stores the C3D's own numbers (``/raw/points/xyz`` and ``residual`` as the float32
+#: point words in POINT:UNITS and the C3D frame, ``/raw/analog/words`` with per-channel offset and scale)
+#: and the force plates as what rebuilds them from ``/raw/analog`` on read (docs/hdf5.md, ``/raw``).
 #: Version 2: ``/events`` is one table (C3D events are rows with source "c3d"), the C3D's events are
 #: also under ``/raw/events``, ``/coordinates`` holds q, ``/steps`` is the events stage's alone, every
-#: stage group carries provenance. Version-1 files are refused (re-ingest them with ``--force``).
-FORMAT_VERSION = 2
+#: stage group carries provenance; its ``/raw`` holds SI arrays, and it is read as before. Version-1 files
+#: are refused (re-ingest them with ``--force``).
+FORMAT_VERSION = 3
+#: The oldest ``format_version`` this version reads.
+MIN_FORMAT_VERSION = 2
 #: Attributes that describe how a group was made, not what it holds: excluded from content digests.
 PROVENANCE_ATTRS = ("stage", "stage_version", "slippipe_version", "created", "modified", "stage_params",
                     "inputs", "__json__", "__lists__")
@@ -993,8 +1000,9 @@ def check_format(path: str | os.PathLike) -> dict:
     if version > FORMAT_VERSION:
         raise InputFileError(path, "format_version", f"is {version}, this slippipe reads up to {FORMAT_VERSION}.",
                              "Upgrade slippipe.")
-    if version < FORMAT_VERSION:
-        raise InputFileError(path, "format_version", f"is {version}; this slippipe reads version {FORMAT_VERSION} "
+    if version < MIN_FORMAT_VERSION:
+        raise InputFileError(path, "format_version", f"is {version}; this slippipe reads versions "
+                             f"{MIN_FORMAT_VERSION}-{FORMAT_VERSION} "
                              "(one /events table, /coordinates, stage provenance).",
                              "Re-ingest the trial from its raw files with `slippipe ingest --force`.")
     return attrs
@@ -1039,6 +1047,10 @@ def _read_node(obj):
 def read_group(path: str | os.PathLike, name: str = "/"):
     """Read a group (or dataset) of a trial file back exactly as it was written.
 
+    ``/raw`` and the nodes under ``/raw/points``, ``/raw/analog`` and ``/raw/forceplates`` come back in SI,
+    as the C3D reader gave them (:func:`slippipe.io.trialfile.decode_raw_part`: format 3 stores the C3D's
+    words and the plates' recipes); ``name="/"`` gives the file as stored.
+
     Parameters
     ----------
     path : str or os.PathLike
@@ -1057,8 +1069,19 @@ def read_group(path: str | os.PathLike, name: str = "/"):
     InputFileError
         If the file is not a trial file this version reads, or is damaged.
     """
+    key = name.strip("/")
+    parts = key.split("/")
+    if parts[0] == "raw" and (len(parts) == 1 or parts[1] in ("points", "analog", "forceplates")):
+        from .trialfile import open_trial   # /raw's stored words and plate recipes, decoded to SI
+
+        with open_trial(path) as t:
+            try:
+                return t.group(key)
+            except InputFileError as exc:
+                if exc.problem == "is missing.":
+                    raise KeyError(key) from None
+                raise
     check_format(path)
     with h5py.File(path, "r") as f:
-        key = name.strip("/")
         obj = f if not key else f[key]
         return _read_node(obj)

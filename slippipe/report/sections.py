@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..trial import Group
 from . import figures as F
 from ._access import TrialView, num, truthy
 from .facts import available_cof, hzd_verdict, kinetics_base, no_contact_reason, sides
@@ -162,7 +163,8 @@ def _plate_forces(tr: _Trial) -> Section | None:
     """The plates as recorded, for a trial whose forces could not be assigned to a foot."""
     view = tr.view
     names = view.node("raw/forceplates").items if view.has("raw/forceplates") else {}
-    plates = {k: view.data(f"raw/forceplates/{k}/force") for k in names}
+    # the plates' groups as the reader gives them (format 3 rebuilds force from /raw/analog on read)
+    plates = {k: g["force"].data for k, g in names.items() if isinstance(g, Group) and "force" in g.items}
     plates = {k: v for k, v in plates.items() if v is not None and np.isfinite(v).any()}
     at = view.data("raw/analog/time")
     if not plates or at is None:
