@@ -121,3 +121,41 @@ def test_step_fit_gives_its_circle_to_the_bootstrap(n_steps, monkeypatch):
     assert np.all(np.isfinite(fit.radius_ci_m))
     fit_circle_steps(steps, n_boot=200, seed=3, flat_arc_rad=0.05)
     assert len(calls) == 4
+
+
+def test_ankle_frames_resampled_only_where_the_stances_read_them():
+    """The kinetics resample a side's ankle frame onto the analog clock at its clean stances' samples only: there
+    the numbers of the whole resampling bit for bit, NaN elsewhere (other sides', unclean stances', between)."""
+    from slippipe.frames import Transform
+    from slippipe.gait.kinetics.assemble import StanceSpan
+    from slippipe.gait.kinetics.plates import _frames_on_analog
+
+    rng = np.random.default_rng(7)
+    ftime = np.arange(120) / 100.0
+    atime = np.arange(1210) / 1000.0 - 0.003          # starts before and ends after the frames: NaN there
+    ang = np.cumsum(rng.normal(0.0, 0.02, 120))
+    rot = np.zeros((120, 3, 3))
+    rot[:, 0, 0], rot[:, 0, 1], rot[:, 1, 0], rot[:, 1, 1], rot[:, 2, 2] = (np.cos(ang), -np.sin(ang), np.sin(ang),
+                                                                          np.cos(ang), 1.0)
+    rot[50] = np.nan                                   # a missing frame
+    frames = {s: Transform(f"ankle_{s}", "lab", rot + 0.01 * k, rng.normal(size=(120, 3)))
+              for k, s in enumerate(("left", "right"))}
+
+    def span(side, lo, hi, clean=True):
+        return StanceSpan(side=side, clean=clean, sl=slice(lo, hi), time=atime, force=None, cop=None, t_strike=0.0,
+                          t_off=0.0, ids={})
+    stances = [span("left", 0, 300), span("right", 250, 700), span("left", 450, 620), span("left", 800, 1000, False),
+               span("", 1000, 1100), span("right", 1100, 1210)]
+    whole = _frames_on_analog(frames, ftime, atime)
+    part = _frames_on_analog(frames, ftime, atime, stances)
+    for side in ("left", "right"):
+        need = np.zeros(atime.size, dtype=bool)
+        for st in stances:
+            if st.clean and st.side == side:
+                need[st.sl] = True
+        for key in ("rotation", "translation"):
+            w, p = getattr(whole[side], key), getattr(part[side], key)
+            assert w.shape == p.shape and w[need].tobytes() == p[need].tobytes()
+            assert np.all(np.isnan(p[~need]))
+        assert part[side].src == whole[side].src
+    assert np.isnan(part["left"].rotation[0]).all() and np.isfinite(part["left"].rotation[460]).all()

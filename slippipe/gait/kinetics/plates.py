@@ -37,8 +37,14 @@ def _plate_of(trial: Trial, contact):
     raise SlippipeError(f"{trial.trial_id}: contact on plate {contact.plate!r}, but the trial has plates {names}")
 
 
-def _frames_on_analog(ankle_frames: Mapping[str, Transform], ftime: np.ndarray, atime: np.ndarray) -> dict:
-    """The ankle frames, checked against their clock and resampled onto the analog one."""
+def _frames_on_analog(ankle_frames: Mapping[str, Transform], ftime: np.ndarray, atime: np.ndarray,
+                      stances: Sequence[StanceSpan] | None = None) -> dict:
+    """The ankle frames, checked against their clock and resampled onto the analog one.
+
+    With `stances`, a side's frame is resampled only at the samples of its clean stances, the only ones
+    :func:`stances_to_items` reads, and is NaN elsewhere (each sample is resampled on its own, so those
+    samples get the numbers of the whole resampling).
+    """
     frames = {}
     for side, tf in ankle_frames.items():
         m = _n_frames(tf)
@@ -46,8 +52,26 @@ def _frames_on_analog(ankle_frames: Mapping[str, Transform], ftime: np.ndarray, 
         if m is not None and m != ftime.shape[0]:
             raise ShapeError(f"ankle_frames[{side!r}] has {m} samples but frames_time has {ftime.shape[0]}; "
                              "pass frames_time= with the frames' sample times")
-        frames[side] = resample_transform(tf, time_src=ftime, time_dst=atime) if atime.shape[0] else None
+        if not atime.shape[0]:
+            frames[side] = None
+        elif stances is None:
+            frames[side] = resample_transform(tf, time_src=ftime, time_dst=atime)
+        else:
+            frames[side] = _resampled_at_stances(tf, ftime, atime, [st.sl for st in stances
+                                                                    if st.clean and st.side == side])
     return frames
+
+
+def _resampled_at_stances(tf: Transform, ftime: np.ndarray, atime: np.ndarray, slices: list[slice]) -> Transform:
+    """`tf` resampled onto `atime` at the samples of `slices` only, NaN elsewhere."""
+    need = np.zeros(atime.shape[0], dtype=bool)
+    for sl in slices:
+        need[sl] = True
+    idx = np.flatnonzero(need)
+    part = resample_transform(tf, time_src=ftime, time_dst=atime[idx])
+    rot, tr = np.full((atime.shape[0], 3, 3), np.nan), np.full((atime.shape[0], 3), np.nan)
+    rot[idx], tr[idx] = part.rotation, part.translation
+    return Transform(part.src, part.dst, rot, tr)
 
 
 def _plate_body_weight(trial: Trial, contacts: Sequence, body_mass_kg: float | None) -> tuple[float, str, int]:
@@ -157,10 +181,11 @@ def compute_kinetics(trial: Trial, *, contacts: Sequence, ankle_frames: Mapping[
     else:
         atime = np.asarray(trial.analog.time, dtype=float)
     ftime = np.asarray(trial.points.time if frames_time is None else frames_time, dtype=float)
-    frames = _frames_on_analog(ankle_frames, ftime, atime)
+    stances = _plate_stances(trial, contacts, atime)
+    frames = _frames_on_analog(ankle_frames, ftime, atime, stances)
     bw, bw_source, n_clean = _plate_body_weight(trial, contacts, body_mass_kg)
     fn_min = opts.threshold_bw * bw
-    items = stances_to_items(_plate_stances(trial, contacts, atime), sides=SIDES, clocks={s: atime for s in SIDES},
+    items = stances_to_items(stances, sides=SIDES, clocks={s: atime for s in SIDES},
                              frames=frames, fn_min=fn_min, opts=opts, labels=PLATE_LABELS)
     attrs = stage_attrs(opts, items, params=opts.params(body_mass_kg=body_mass_kg), bw=bw, bw_source=bw_source,
                         fn_min=fn_min, n_contacts=len(contacts), n_clean_contacts=n_clean)
