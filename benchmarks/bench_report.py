@@ -84,6 +84,12 @@ def _report(files: list[Path], out: Path) -> tuple[float, int]:
         clear_text_caches = None
     if clear_text_caches is not None:
         clear_text_caches()
+    try:                            # no kept figures either: the first trial builds each kind, as in a new process
+        from slippipe.report.figures import clear_figure_pool
+    except ImportError:             # older code: every figure built afresh
+        clear_figure_pool = None
+    if clear_figure_pool is not None:
+        clear_figure_pool()
     shutil.rmtree(out, ignore_errors=True)
     t0 = time.perf_counter()
     results = [build_trial_report(f, out) for f in files]
@@ -125,7 +131,7 @@ def main(argv=None) -> int:
         from slippipe.report import build_trial_report
 
         build_trial_report(files[0], tmp / "warm")          # imports and font cache outside the timing
-        # (the report's own text caches are emptied before each timed report: see _report)
+        # (the report's own text caches and kept figures are emptied before each timed report: see _report)
         if args.plant_sleep:
             _plant_sleep(args.plant_sleep)
             print(f"PLANTED: every figure sleeps {args.plant_sleep} s")

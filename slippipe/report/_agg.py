@@ -3,10 +3,12 @@
 Matplotlib's Agg renderer lays out every string (HarfBuzz shaping) and rasterizes every glyph each
 time a text is drawn, and its cache of text extents lives with one renderer, i.e. one figure. A
 report draws the same strings (axis labels, titles, legend entries, tick labels) on every page, so
-:class:`ReportRenderer` keeps three process-wide caches:
+:class:`ReportRenderer` keeps four process-wide caches:
 
 * the extent (width, height, descent) of a string in a font at a resolution;
 * the glyphs of a string in a font at a resolution (its layout);
+* a font's line metrics (ascent, descent, line gap) at a size and resolution, which every text's
+  layout reads from the font file's tables;
 * the bitmap of a glyph in a font, size, resolution and rotation, at a sub-pixel offset (the 1/64
   pixel fraction of its position: FreeType renders a glyph translated by whole pixels to the same
   bitmap, shifted).
@@ -36,6 +38,7 @@ _MAX_ENTRIES = 50_000
 _EXTENTS: dict = {}
 _LAYOUTS: dict = {}
 _GLYPHS: dict = {}
+_HEIGHTS: dict = {}
 
 
 def supported() -> bool:
@@ -53,7 +56,7 @@ def supported() -> bool:
 
 def clear_text_caches() -> None:
     """Empty the text caches (e.g. after the fonts or ``text.hinting`` change)."""
-    for c in (_EXTENTS, _LAYOUTS, _GLYPHS):
+    for c in (_EXTENTS, _LAYOUTS, _GLYPHS, _HEIGHTS):
         c.clear()
 
 
@@ -71,8 +74,30 @@ def _hashable(v):
     return v
 
 
+def _font_height_metrics(prop, dpi: float) -> tuple:
+    """A font's ascent, descent and line gap in pixels, as ``Text._get_layout`` reads them (OS/2, else hhea)."""
+    from matplotlib.font_manager import fontManager, get_font
+
+    font = get_font(fontManager._find_fonts_by_props(prop))
+    for table_name, gap, ascent, descent in (("OS/2", "sTypoLineGap", "sTypoAscender", "sTypoDescender"),
+                                             ("hhea", "lineGap", "ascent", "descent")):
+        table = font.get_sfnt_table(table_name)
+        if table is None:
+            continue
+        scale = 1 / font.get_sfnt_table("head")["unitsPerEm"] * prop.get_size_in_points() * dpi / 72
+        return table[ascent] * scale, -table[descent] * scale, table[gap] * scale
+    return None, None, None
+
+
 class ReportRenderer(RendererAgg):
     """:class:`~matplotlib.backends.backend_agg.RendererAgg` with process-wide text caches (module docstring)."""
+
+    def _get_font_height_metrics(self, prop):
+        """The line metrics ``Text._get_layout`` asks a renderer for (matplotlib >= 3.11), once per font, size and
+        resolution; without this hook it looks up the font and reads two of its tables for every text it lays out."""
+        key = (prop.copy(), self.dpi)
+        hit = _HEIGHTS.get(key)
+        return hit if hit is not None else _put(_HEIGHTS, key, _font_height_metrics(prop, self.dpi))
 
     def get_text_width_height_descent(self, s, prop, ismath):
         if ismath:
