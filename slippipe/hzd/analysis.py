@@ -609,7 +609,7 @@ def cross_check_maps(phase, p: BipedParams, params, *, per, per_impact, ds_map, 
                         f"({info['crosscheck_map_verdict'].reason})")
     law = ds_law if ds_law is not None else DoubleStanceLaw()
     alt_ds = double_stance_map(phase, p, constraints, mu=params.mu_floor, law=law.replace(replan=not law.replan),
-                               problems=[], choice=params.map_double_stance, reuse=ds_map)
+                               problems=[], choice=params.map_double_stance, reuse=ds_map, region=False)
     if alt_ds is not None:
         info["crosscheck_replan"] = alt_ds[0]
         info["crosscheck_replan_verdict"] = periodic_verdict(alt_ds[0], recorded_step_time_s=t_rec)
@@ -676,7 +676,7 @@ def periodic_portrait(zd: NonslipZeroDynamics, per: PoincareResult, n: int = 801
 
 
 def double_stance_map(phase, p: BipedParams, constraints: Group | None, *, mu: float, law=None, problems=None,
-                      choice: str = "recorded", reuse=None):
+                      choice: str = "recorded", reuse=None, region: bool = True):
     """The map through the recorded double stance before a normal gait (:mod:`slippipe.hzd.double_stance`).
 
     ``phase`` is ``(name, mode, Gait)`` as fitted (before any hybrid-invariant construction). The gait is
@@ -692,6 +692,9 @@ def double_stance_map(phase, p: BipedParams, constraints: Group | None, *, mu: f
 
     ``reuse``: a result of this function for the same ``phase`` and ``choice`` (another law): its gait is
     used instead of constructing it again when its double stance is the one chosen here.
+
+    ``region=False``: the map's invariant region is not searched (NaN; :func:`poincare_map_ds`), for a map whose
+    region is not stored (the cross-check's re-planned map).
     """
     problems = [] if problems is None else problems
     name, _, gait = phase
@@ -714,7 +717,8 @@ def double_stance_map(phase, p: BipedParams, constraints: Group | None, *, mu: f
         else:
             g = ended_at_touchdown(gait, p, [])
             g, _ = positions_invariant(g, ds.exit_state[0])
-        per = poincare_map_ds(g, ds, p, mu=mu, law=law, n_bisect=DS_N_BISECT, zd=zero_dynamics_of(g, p))
+        per = poincare_map_ds(g, ds, p, mu=mu, law=law, n_bisect=DS_N_BISECT, zd=zero_dynamics_of(g, p),
+                              region=region)
         return dataclasses.replace(per, double_stance_note=note), g, ds
     except HzdError as e:
         problems.append(f"hzd: the map through the double stance {ds.name} was not computed: {e}")

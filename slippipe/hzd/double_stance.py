@@ -430,9 +430,50 @@ def single_stance_from(zd: NonslipZeroDynamics, step: DoubleStanceStep) -> tuple
     return bool(done), th_e, float(th_end), float(sign * np.sqrt(2.0 * z_end)) if done else float("nan")
 
 
+
+class _LazyGrid:
+    """The map's grid values, each computed on first use (``get(k)``); iterating computes them all."""
+
+    def __init__(self, get, n: int):
+        self._get, self._vals = get, [None] * int(n)
+
+    def __len__(self) -> int:
+        return len(self._vals)
+
+    def __getitem__(self, k: int):
+        if self._vals[k] is None:
+            self._vals[k] = self._get(k)
+        return self._vals[k]
+
+    def __iter__(self):
+        return (self[k] for k in range(len(self)))
+
+
+def _invariant_region(admissible, vals, mags, a_star: float, n_bisect: int) -> tuple[float, float]:
+    """``(zeta_min, zeta_max)`` of the interval of admissible grid points around ``|xi2*| = a_star``, each end
+    refined by ``n_bisect`` bisections between its last admissible and first inadmissible grid point
+    (``admissible(|xi2-|)``; ``0`` / ``inf`` where the grid ends inside the interval). ``vals[k][3]`` says whether
+    grid point ``k`` is admissible; the walk reads only the points up to the first inadmissible one each way."""
+    k = int(np.argmin(np.abs(mags - a_star)))
+    lo, hi = k, k
+    while lo > 0 and vals[lo - 1][3]:
+        lo -= 1
+    while hi < len(mags) - 1 and vals[hi + 1][3]:
+        hi += 1
+
+    def edge(a_ok, a_bad):
+        for _ in range(n_bisect):
+            m = 0.5 * (a_ok + a_bad)
+            a_ok, a_bad = (m, a_bad) if admissible(m) else (a_ok, m)
+        return a_ok
+
+    a_lo = 0.0 if lo == 0 else edge(mags[lo], mags[lo - 1])
+    a_hi = np.inf if hi == len(mags) - 1 else edge(mags[hi], mags[hi + 1])
+    return 0.5 * a_lo**2, 0.5 * a_hi**2
+
 def poincare_map_ds(gait: Gait, ds: DoubleStance, p: BipedParams, *, mu: float,
                     zd: NonslipZeroDynamics | None = None, law: DoubleStanceLaw | None = None,
-                    xi2_range=(0.4, 2.0), n_grid: int = 9, n_bisect: int = 6) -> PoincareResult:
+                    xi2_range=(0.4, 2.0), n_grid: int = 9, n_bisect: int = 6, region: bool = True) -> PoincareResult:
     """Poincaré map of walking through its recorded double stance: ``S1 -> strike -> S2 -> toe-off -> S1``.
 
     Parameters
@@ -457,6 +498,12 @@ def poincare_map_ds(gait: Gait, ds: DoubleStance, p: BipedParams, *, mu: float,
         Points of the geometric grid on ``xi2_range``.
     n_bisect : int, default 6
         Bisection steps at each end of the invariant region (``2^-6`` of a grid cell, about 0.3 %).
+    region : bool, default True
+        Search the invariant region; False leaves ``invariant_region_zeta_min`` / ``_max`` NaN and saves its
+        closed-loop double stances (the cross-check's re-planned map stores no region). Everything else is
+        the same, bit for bit: each closed-loop double stance is computed once per ``xi2-`` and only where the
+        answer needs it (the grid point past the first bracketing cell is not computed unless the region's walk
+        or a map without fixed point reads it).
 
     Returns
     -------
@@ -493,13 +540,16 @@ def poincare_map_ds(gait: Gait, ds: DoubleStance, p: BipedParams, *, mu: float,
         raise HzdError(f"double stance {ds.name!r}: the recorded toe-off has no angular momentum about the "
                        "stance contact")
     mags = xi2_rec * np.geomspace(xi2_range[0], xi2_range[1], int(n_grid))
-    vals = [step(sign * a) for a in mags]
+    vals = _LazyGrid(lambda k: step(sign * mags[k]), len(mags))
     msgs = []
     xi2_star = np.nan
     for k in range(len(mags) - 1):
         x0, x1 = sign * mags[k], sign * mags[k + 1]
-        n0, n1 = vals[k][0], vals[k + 1][0]
-        if np.isfinite(n0) and np.isfinite(n1) and (n0 - x0) * (n1 - x1) <= 0:
+        n0 = vals[k][0]
+        if not np.isfinite(n0):
+            continue
+        n1 = vals[k + 1][0]
+        if np.isfinite(n1) and (n0 - x0) * (n1 - x1) <= 0:
             xi2_star = brentq(lambda x: step(x)[0] - x, x0, x1, xtol=1e-8 * xi2_rec, rtol=1e-10)
             break
     exists = bool(np.isfinite(xi2_star))
@@ -531,24 +581,9 @@ def poincare_map_ds(gait: Gait, ds: DoubleStance, p: BipedParams, *, mu: float,
                         f"{fn_min:.4g} N, max |F_x|/F_n {ratio:.3g} where F_n > 0, vs mu_s {law.mu_s:.3g})")
         if not abs(mult) < 1.0:
             msgs.append(f"the fixed point is unstable (|d xi2-'/d xi2-| = {abs(mult):.4g} >= 1)")
-        ok = [v[3] for v in vals]
-        k = int(np.argmin(np.abs(mags - abs(xi2_star))))
-        lo, hi = k, k
-        while lo > 0 and ok[lo - 1]:
-            lo -= 1
-        while hi < len(ok) - 1 and ok[hi + 1]:
-            hi += 1
-
-        def edge(a_ok, a_bad):
-            for _ in range(int(n_bisect)):
-                m = 0.5 * (a_ok + a_bad)
-                a_ok, a_bad = (m, a_bad) if step(sign * m)[3] else (a_ok, m)
-            return a_ok
-
-        a_lo = 0.0 if lo == 0 else edge(mags[lo], mags[lo - 1])
-        a_hi = np.inf if hi == len(ok) - 1 else edge(mags[hi], mags[hi + 1])
-        zmin, zmax = 0.5 * a_lo**2, 0.5 * a_hi**2
-    else:
+    if exists and region:
+        zmin, zmax = _invariant_region(lambda a: step(sign * a)[3], vals, mags, abs(xi2_star), int(n_bisect))
+    elif not exists:
         done = [v for v in vals if np.isfinite(v[0])]
         trend = ""
         if done:
