@@ -173,3 +173,83 @@ def test_zero_dynamics_rows_are_the_model_functions(ds_path):
         D, _, G = _m.dynamics_vectors(q, np.zeros(9), p)
         assert np.array_equal(D0[i], D[0, :7]) and np.array_equal(D7[i], D[7, :7]) and np.array_equal(D8[i], D[8, :7])
         assert G0[i] == G[0] and dT1[i] == _m.kinetic_energy_gradient(q, qd, p)[0]
+
+
+# ------------------------------------------------------------ the numpy law's shortcuts: the same numbers, bit for bit
+def _contact_constraints_loop(f0, F_u, states, *, mu_s):
+    """The rows as the loop built them before the vectorised path for sticking and free feet."""
+    G, h, labels = [], [], []
+    for i, (state, name) in enumerate(zip(states, ("stance", "swing"))):
+        ix, iy = 2 * i, 2 * i + 1
+        if state == "stick":
+            for sgn, tag in ((1.0, "+"), (-1.0, "-")):
+                G.append(sgn * F_u[ix] - mu_s * F_u[iy])
+                h.append(-(sgn * f0[ix] - mu_s * f0[iy]))
+                labels.append(f"{name} cone {tag}")
+        elif state == "slide":
+            G.append(-F_u[iy])
+            h.append(f0[iy])
+            labels.append(f"{name} F_n")
+    if not G:
+        return np.zeros((0, 6)), np.zeros(0), labels
+    return np.array(G), np.array(h), labels
+
+
+def test_contact_constraints_rows_are_the_loop_bit_for_bit():
+    from slippipe.control.controllers import contact_constraints
+
+    rng = np.random.default_rng(5)
+    for states in [(a, b) for a in ("stick", "slide", "free") for b in ("stick", "slide", "free")]:
+        for _ in range(20):
+            f0, F_u = rng.standard_normal(4) * 300, rng.standard_normal((4, 6)) * 5
+            F_u[rng.integers(4), rng.integers(6)] = 0.0   # signed zeros must survive too
+            got, want = contact_constraints(f0, F_u, states, mu_s=0.8), _contact_constraints_loop(f0, F_u, states,
+                                                                                                  mu_s=0.8)
+            assert got[0].shape == want[0].shape and got[0].tobytes() == want[0].tobytes(), states
+            assert got[1].tobytes() == want[1].tobytes() and got[2] == want[2], states
+
+
+def test_small_active_sets_skip_the_svd_only_where_it_cannot_decide():
+    """1 x 1 and 2 x 2 Schur complements: where the SVD is skipped, the condition is below the solver's 1e12 (the
+    bound |S|_F^2 / |det S| >= cond); it is skipped on ordinary ones, and not on nearly singular or non-finite ones."""
+    from slippipe.control.controllers import _well_conditioned
+
+    rng = np.random.default_rng(9)
+    skipped = 0
+    for k in range(4000):
+        n = 1 + k % 2
+        A = rng.standard_normal((n, n))
+        S = A @ A.T * 10.0 ** rng.uniform(-6, 6)
+        if k % 3 == 0 and n == 2:   # nearly singular: condition 1e6 .. 1e16
+            u = rng.standard_normal(2)
+            S = np.outer(u, u) + 10.0 ** rng.uniform(-16, -6) * np.eye(2)
+        if _well_conditioned(S):
+            skipped += 1
+            assert np.linalg.cond(S) < 1e11, S
+    assert skipped > 2000
+    for S in (np.zeros((1, 1)), np.array([[np.nan]]), np.array([[np.inf]]), np.ones((2, 2)),
+              np.array([[1.0, 0.0], [0.0, 1e-13]]), np.array([[np.inf, 0.0], [0.0, 1.0]]), np.eye(3)):
+        assert not _well_conditioned(S)
+    assert _well_conditioned(np.array([[2.0]])) and _well_conditioned(np.eye(2))
+
+
+def test_solve_qp_is_unchanged_by_the_skipped_svd(monkeypatch):
+    """Random small QPs: the same minimiser and active set, bit for bit, as with the SVD at every active set."""
+    from slippipe.control import controllers as C
+
+    rng = np.random.default_rng(13)
+    cases = []
+    for trial in range(300):
+        n, m = 6, int(rng.integers(1, 6))
+        A = rng.standard_normal((n, n))
+        H = A @ A.T + 0.1 * np.eye(n)
+        G = rng.standard_normal((m, n))
+        if trial % 7 == 3 and m >= 2:  # two nearly parallel rows: an ill-conditioned 2 x 2 active set
+            G[1] = G[0] * (1 + 1e-13)
+        cases.append((H, rng.standard_normal(n) * 10, G, rng.standard_normal(m) * (0.1 if trial % 3 else 5.0),
+                       30 if trial % 4 else 1))
+    fast = [C.solve_qp(H, g, G, h, max_iter=it) for H, g, G, h, it in cases]
+    monkeypatch.setattr(C, "_well_conditioned", lambda S: False)
+    for (H, g, G, h, it), (u, act) in zip(cases, fast):
+        u0, act0 = C.solve_qp(H, g, G, h, max_iter=it)
+        assert u.tobytes() == u0.tobytes() and act == act0

@@ -278,6 +278,12 @@ def contact_constraints(f0, F_u, states, *, mu_s: float):
     labels : list of str
         What each row keeps (``"stance cone +"``, ``"swing F_n"`` ...).
     """
+    plan = _cone_plan(tuple(states))
+    if plan is not None:  # sticking and free feet only: the same rows in one vectorised expression, bit for bit
+        ix, iy, sgn, labels = plan
+        if not labels:
+            return np.zeros((0, 6)), np.zeros(0), []
+        return (sgn[:, None] * F_u[ix] - mu_s * F_u[iy], -(sgn * f0[ix] - mu_s * f0[iy]), list(labels))
     G, h, labels = [], [], []
     for i, (state, name) in enumerate(zip(states, ("stance", "swing"))):
         ix, iy = 2 * i, 2 * i + 1
@@ -293,6 +299,46 @@ def contact_constraints(f0, F_u, states, *, mu_s: float):
     if not G:
         return np.zeros((0, 6)), np.zeros(0), labels
     return np.array(G), np.array(h), labels
+
+
+_CONE_PLANS: dict = {}
+
+
+def _cone_plan(states: tuple):
+    """Rows of :func:`contact_constraints` for feet that stick or are free: ``(ix, iy, sgn, labels)``, or None
+    where a foot slides (the loop builds those rows)."""
+    if states not in _CONE_PLANS:
+        if any(x not in ("stick", "free") for x in states):
+            _CONE_PLANS[states] = None
+        else:
+            ix, iy, sgn, labels = [], [], [], []
+            for i, (state, name) in enumerate(zip(states, ("stance", "swing"))):
+                if state == "stick":
+                    for sg, tag in ((1.0, "+"), (-1.0, "-")):
+                        ix.append(2 * i), iy.append(2 * i + 1), sgn.append(sg), labels.append(f"{name} cone {tag}")
+            _CONE_PLANS[states] = (np.array(ix, dtype=int), np.array(iy, dtype=int), np.array(sgn), tuple(labels))
+    return _CONE_PLANS[states]
+
+
+def _well_conditioned(S) -> bool:
+    """True when the small square ``S`` (1 x 1 or 2 x 2) surely has a 2-norm condition number below 1e10, decided
+    without an SVD; False means "not decided" (the caller computes ``np.linalg.cond``).
+
+    1 x 1: a finite non-zero ``S`` has condition exactly 1. 2 x 2: ``cond = s1 / s2 = s1^2 / |det S| <=
+    |S|_F^2 / |det S|``; where that bound is below 1e10 the rounding of ``det`` (relative error at most a few
+    ``eps |S|_F^2 / |det S|``, below 1e-5 there) cannot move the condition past the solver's 1e12, so the test
+    ``cond > 1e12`` has the answer it has with the SVD: the active-set iterations are unchanged, bit for bit.
+    """
+    n = S.shape[0]
+    if n == 1:
+        v = float(S[0, 0])
+        return math.isfinite(v) and v != 0.0
+    if n == 2:
+        a, b, c, d = float(S[0, 0]), float(S[0, 1]), float(S[1, 0]), float(S[1, 1])
+        det = a * d - b * c
+        fro2 = a * a + b * b + c * c + d * d
+        return math.isfinite(fro2) and math.isfinite(det) and det != 0.0 and fro2 < 1e10 * abs(det)
+    return False
 
 
 def solve_qp(H, g, G, h, *, tol: float = 1e-9, max_iter: int = 30):
@@ -339,7 +385,7 @@ def solve_qp(H, g, G, h, *, tol: float = 1e-9, max_iter: int = 30):
         S = G[act] @ Hi_Gt[:, act]
         rhs = -(h[act] + G[act] @ Hi_g)
         try:
-            if np.linalg.cond(S) > 1e12:
+            if not _well_conditioned(S) and np.linalg.cond(S) > 1e12:
                 return None, None
             lam = np.linalg.solve(S, rhs)
         except np.linalg.LinAlgError:
@@ -609,7 +655,10 @@ class PhaseController:
         """The contact-consistent least-squares law (``law="qp"``)."""
         wy = self.output_weights
         Mw = M * wy[:, None]
-        H = M.T @ Mw + self.damping**2 * np.diag(self.torque_weights)
+        reg = getattr(self, "_regularization", None)
+        if reg is None:  # damping^2 W, the same array at every evaluation
+            reg = self._regularization = self.damping**2 * np.diag(self.torque_weights)
+        H = M.T @ Mw + reg
         g = -(Mw.T @ rhs)
         G, h, labels = contact_constraints(aff.f0, aff.F_u, self._states, mu_s=self.mu_s)
         s = min(max((theta - self.constraint.theta_plus) / self.constraint.dtheta, 0.0), 1.0)
