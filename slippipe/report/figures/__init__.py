@@ -4,7 +4,9 @@ Every function takes arrays in SI units (angles in rad, lengths in m, forces in
 N, time in s), converts to the units shown on the axes (degrees, cm, body
 weights), labels every axis with its unit, and returns a Figure built with the
 object-oriented API (no pyplot state, no backend selection, no file I/O; the
-caller renders it with Agg, see :mod:`slippipe.report.build`).
+caller renders it with Agg, see :mod:`slippipe.report.build`). Inside :func:`reuse_figures` (the
+report's pages) a function may return the Figure it returned last time, cleared and redrawn with the
+new data: render it before the next call of the same function.
 
 The figures follow the paper (Trkov, Chen & Yi 2019): COP path and rolling
 circle in the ankle frame (Fig. 4a), joint angles q1..q7 (Figs. 4, 7, 9),
