@@ -388,3 +388,55 @@ def test_scalar_attributes_are_what_h5py_writes(tmp_path, fresh):
             va, vb = f["got"].attrs[k], f["ref"].attrs[k]
             assert type(va) is type(vb) and np.asarray(va).tobytes() == np.asarray(vb).tobytes(), k
             assert type(decoded[k]) is type(back[k]) and repr(decoded[k]) == repr(back[k]), k
+
+
+@pytest.mark.parametrize("value", ["a\x00b", "\udc80"])
+def test_attributes_the_c_path_refuses_fail_as_h5py_fails(tmp_path, value):
+    """Fresh scalar attributes go through HDF5's C functions; a string with a NUL or one UTF-8 cannot encode
+    goes to h5py's API, which raises what h5py raises."""
+    from slippipe.io import hdf5
+    from slippipe.io.hdf5 import _set_attrs
+
+    assert hdf5._CAPI is not None             # the fast path is the one in use with this h5py
+    with h5py.File(tmp_path / "a.h5", "w") as f:
+        ref, got = f.create_group("ref"), f.create_group("got")
+        with pytest.raises(Exception) as want:
+            ref.attrs["k"] = value
+        with pytest.raises(type(want.value)):
+            _set_attrs(got, {"k": value}, fresh=True)
+
+
+@pytest.mark.parametrize("n", [3, 2000])
+def test_text_datasets_are_what_h5py_create_dataset_makes(tmp_path, n):
+    """Fixed-length UTF-8 columns made through the low-level API: h5py's type, shape, layout, chunks, filter,
+    fill value and creation properties (small ones contiguous, large ones chunked and compressed)."""
+    from slippipe.io.hdf5 import _CODEC_KWARGS, _write_array
+
+    words = np.array([["left", "right", "stance é", ""][i % 4] for i in range(n)], dtype=object)
+    fixed = np.array([w.encode() for w in words], dtype="S9").view(h5py.string_dtype("utf-8", 9))
+    with h5py.File(tmp_path / "a.h5", "w") as f:
+        f.create_dataset("ref", data=fixed, **(dict(_CODEC_KWARGS, chunks=True) if n >= 1024 else {}))
+        _write_array(f, "got", words, compress=True)
+    with h5py.File(tmp_path / "a.h5", "r") as f:
+        ref, got = f["ref"], f["got"]
+        assert got.id.get_type().equal(ref.id.get_type())
+        assert (got.shape, got.chunks, got.compression, got.compression_opts, got.fillvalue) == \
+            (ref.shape, ref.chunks, ref.compression, ref.compression_opts, ref.fillvalue)
+        assert (got.chunks is not None) == (n >= 1024)
+        pa, pb = got.id.get_create_plist(), ref.id.get_create_plist()
+        assert (pa.get_layout(), pa.get_nfilters(), pa.get_obj_track_times(), pa.get_attr_creation_order()) == \
+            (pb.get_layout(), pb.get_nfilters(), pb.get_obj_track_times(), pb.get_attr_creation_order())
+        assert got.asstr()[()].tolist() == list(words)
+
+
+def test_datasets_keep_up_to_64_attributes_in_their_header(tmp_path):
+    """A dataset with more than HDF5's default 8 attributes keeps them compact (no fractal heap), in h5py's
+    name order, with the same values."""
+    attrs = {f"a{i:02d}": float(i) for i in range(12)}
+    write_trial_file(tmp_path / "t.h5", {"g": Group({"x": Channel(np.arange(5.0), "m", None, (), attrs)})},
+                     root_attrs={})
+    with h5py.File(tmp_path / "t.h5", "r") as f:
+        ds = f["g/x"]
+        assert ds.id.get_create_plist().get_attr_phase_change() == (64, 56)
+        assert list(ds.attrs) == sorted(["unit", "frame", *attrs])
+        assert [float(ds.attrs[k]) for k in attrs] == list(attrs.values())

@@ -183,18 +183,87 @@ _INT64_MIN, _INT64_MAX = -(2 ** 63), 2 ** 63 - 1
 _SCALAR_TYPES: dict = {}
 
 
-def _write_scalar(oid, key: str, value, kind: str, *, fresh: bool):
-    """Write a str, float or int attribute as :func:`_write_attr` does; return its read-back value.
+def _load_capi():
+    """HDF5's ``H5Acreate2``, ``H5Awrite`` and ``H5Aclose`` of the library h5py itself uses, or None.
 
-    The same HDF5 type (variable-length UTF-8 string, little-endian float64 or int64), scalar
-    dataspace and bytes as :func:`_write_attr`, with the types looked up once per kind.
+    They are looked up through h5py's own extension module (its HDF5 is among that module's dependencies,
+    so these are the same functions and identifiers h5py calls) and called with the GIL held (``PyDLL``)
+    and h5py's lock taken, as h5py calls them. None (h5py's API is used) when they cannot be found or
+    HDF5 is older than 1.10 (32-bit identifiers).
     """
+    try:
+        import ctypes
+        from h5py import _objects
+
+        if h5py.version.hdf5_version_tuple < (1, 10, 0):
+            return None
+        lib, hid = ctypes.PyDLL(_objects.__file__), ctypes.c_int64
+        create, write, close = lib.H5Acreate2, lib.H5Awrite, lib.H5Aclose
+    except (ImportError, OSError, AttributeError):  # pragma: no cover - another build of h5py
+        return None
+    create.restype, create.argtypes = hid, [hid, ctypes.c_char_p, hid, hid, hid, hid]
+    write.restype, write.argtypes = ctypes.c_int, [hid, hid, ctypes.c_void_p]
+    close.restype, close.argtypes = ctypes.c_int, [hid]
+    return create, write, close, ctypes, _objects.phil
+
+
+#: HDF5's attribute calls for :func:`_write_scalar`'s fresh attributes (None: h5py's API for all).
+_CAPI = _load_capi()
+
+
+def _scalar_types(kind: str):
     types = _SCALAR_TYPES.get(kind)
     if types is None:
         dtype = _STR_DTYPE if kind == "s" else np.dtype(np.float64 if kind == "f" else np.int64)
         htype, mtype = _attr_types(dtype, "str" if kind == "s" else dtype.str)
-        types = _SCALAR_TYPES[kind] = (htype, mtype, dtype, _attr_space(()))
-    htype, mtype, dtype, space = types
+        ctype = None
+        if _CAPI is not None:
+            ct = _CAPI[3]
+            ctype = ct.c_char_p if kind == "s" else ct.c_double if kind == "f" else ct.c_int64
+        # a string's memory type is its file type (a C string pointer): no conversion through Python objects
+        types = _SCALAR_TYPES[kind] = (htype, mtype, dtype, _attr_space(()), ctype,
+                                       htype.id if kind == "s" else mtype.id)
+    return types
+
+
+def _write_fresh_c(oid, key: str, value, kind: str, types) -> bool:
+    """Write a new scalar attribute through HDF5's C functions (:data:`_CAPI`): the same file type,
+    dataspace and bytes as h5py writes. False (nothing written) when h5py must do it: a string with a
+    NUL or that UTF-8 cannot encode, or an HDF5 error (h5py then raises its own error for it)."""
+    htype, _, _, space, ctype, mid = types
+    create, write, close, ctypes, phil = _CAPI
+    try:
+        if kind == "s":
+            if "\x00" in value:
+                return False
+            buf = ctype(value.encode("utf-8"))
+        else:
+            buf = ctype(float(value) if kind == "f" else int(value))
+        name = key.encode("utf-8")
+    except (UnicodeEncodeError, TypeError):
+        return False
+    with phil:
+        aid = create(oid.id, name, htype.id, space.id, 0, 0)
+        if aid < 0:
+            return False
+        ok = write(aid, mid, ctypes.addressof(buf)) >= 0
+        if close(aid) < 0 or not ok:
+            h5py.h5a.delete(oid, name)
+            return False
+    return True
+
+
+def _write_scalar(oid, key: str, value, kind: str, *, fresh: bool):
+    """Write a str, float or int attribute as :func:`_write_attr` does; return its read-back value.
+
+    The same HDF5 type (variable-length UTF-8 string, little-endian float64 or int64), scalar
+    dataspace and bytes as :func:`_write_attr`, with the types looked up once per kind; a new attribute
+    is written through HDF5's C functions (:func:`_write_fresh_c`: a third of h5py's cost per attribute).
+    """
+    types = _scalar_types(kind)
+    if fresh and _CAPI is not None and _write_fresh_c(oid, key, value, kind, types):
+        return value if kind == "s" else float(value) if kind == "f" else int(value)
+    htype, mtype, dtype, space = types[:4]
     arr = np.array(value, dtype=dtype)
     name = key.encode("utf-8")
     if not fresh and h5py.h5a.exists(oid, name):
@@ -463,6 +532,8 @@ def _write_array(parent: h5py.Group, name: str, data, *, compress: bool, derived
                                        dtype=h5py.string_dtype())
         else:
             utf8 = h5py.string_dtype("utf-8", fixed.dtype.itemsize)   # a view: h5py converts no bytes
+            if not big or CODEC == "blosc-zstd":
+                return _new_dataset(parent, name, fixed.view(utf8).reshape(arr.shape), big), (arr.shape, flat)
             ds = parent.create_dataset(name, data=fixed.view(utf8).reshape(arr.shape),
                                        **(dict(_CODEC_KWARGS, chunks=True) if big else {}))
         return ds, (arr.shape, flat)
@@ -481,7 +552,8 @@ _DSET_TYPES: dict = {}
 def _dcpl(chunks: tuple | None, codec: dict | None = None):
     """The creation property list h5py's ``create_dataset`` makes for a numeric dataset: no time stamps, no
     attribute creation order; with `chunks`, the Blosc filter of `codec` (:data:`_CODEC_KWARGS` by default;
-    optional)."""
+    optional). Up to :data:`ATTR_MAX_COMPACT` attributes stay in the object header (h5py's default, 8, moves
+    more to a fractal heap and B-trees: ``/raw/points/xyz`` has 11)."""
     codec = _CODEC_KWARGS if codec is None else codec
     key = (chunks, None if chunks is None else codec["compression_opts"])
     dcpl = _DCPLS.get(key)
@@ -494,6 +566,7 @@ def _dcpl(chunks: tuple | None, codec: dict | None = None):
             dcpl.set_filter(codec["compression"], h5py.h5z.FLAG_OPTIONAL, codec["compression_opts"])
         dcpl.set_obj_track_times(False)
         dcpl.set_attr_creation_order(0)
+        dcpl.set_attr_phase_change(ATTR_MAX_COMPACT, ATTR_MAX_COMPACT - 8)   # as the groups: no dense storage
         _DCPLS[key] = dcpl
     return dcpl
 
@@ -507,9 +580,10 @@ def _new_dataset(parent, name: str, arr: np.ndarray, big: bool, codec: dict | No
     from h5py._hl.filters import guess_chunk
 
     data = np.asarray(arr, order="C")
-    tid = _DSET_TYPES.get(data.dtype.str)
+    tkey = (data.dtype.str, data.dtype.metadata is not None)   # fixed-length UTF-8 text: an S dtype with metadata
+    tid = _DSET_TYPES.get(tkey)
     if tid is None:
-        tid = _DSET_TYPES[data.dtype.str] = h5py.h5t.py_create(data.dtype, logical=1)
+        tid = _DSET_TYPES[tkey] = h5py.h5t.py_create(data.dtype, logical=1)
     space = _DSET_SPACES.get(data.shape)
     if space is None:
         if len(_DSET_SPACES) > 256:
