@@ -440,3 +440,32 @@ def test_datasets_keep_up_to_64_attributes_in_their_header(tmp_path):
         assert ds.id.get_create_plist().get_attr_phase_change() == (64, 56)
         assert list(ds.attrs) == sorted(["unit", "frame", *attrs])
         assert [float(ds.attrs[k]) for k in attrs] == list(attrs.values())
+
+
+def test_groups_keep_up_to_64_links_in_their_header(tmp_path):
+    """Stage groups keep their members compact (HDF5's default moves more than 8 to dense storage): the
+    group's creation properties say so, the members come back in creation order, and the file is smaller
+    than with dense links."""
+    import ctypes
+
+    from slippipe.io import hdf5
+
+    names = [f"m{25 - i:02d}" for i in range(20)]            # creation order is not name order
+    group = {"g": Group({n: Channel(np.arange(3.0) + i, "m") for i, n in enumerate(names)})}
+    write_trial_file(tmp_path / "t.h5", group, root_attrs={})
+    lib = ctypes.PyDLL(h5py._objects.__file__)
+    with h5py.File(tmp_path / "t.h5", "r") as f:
+        assert list(f["g"]) == names
+        assert [float(f["g"][n][0]) for n in names] == list(map(float, range(20)))
+        max_c, min_d = ctypes.c_uint(), ctypes.c_uint()
+        assert lib.H5Pget_link_phase_change(ctypes.c_int64(f["g"].id.get_create_plist().id),
+                                            ctypes.byref(max_c), ctypes.byref(min_d)) >= 0
+        assert (max_c.value, min_d.value) == (64, 56)
+    hdf5._GROUP_PLISTS.clear()
+    capi, hdf5._CAPI = hdf5._CAPI, None                    # dense links, as before
+    try:
+        write_trial_file(tmp_path / "dense.h5", group, root_attrs={})
+    finally:
+        hdf5._CAPI = capi
+        hdf5._GROUP_PLISTS.clear()
+    assert (tmp_path / "t.h5").stat().st_size < (tmp_path / "dense.h5").stat().st_size - 500

@@ -184,7 +184,8 @@ _SCALAR_TYPES: dict = {}
 
 
 def _load_capi():
-    """HDF5's ``H5Acreate2``, ``H5Awrite`` and ``H5Aclose`` of the library h5py itself uses, or None.
+    """HDF5's ``H5Acreate2``, ``H5Awrite``, ``H5Aclose`` and ``H5Pset_link_phase_change`` (which h5py does not
+    wrap) of the library h5py itself uses, or None.
 
     They are looked up through h5py's own extension module (its HDF5 is among that module's dependencies,
     so these are the same functions and identifiers h5py calls) and called with the GIL held (``PyDLL``)
@@ -199,12 +200,14 @@ def _load_capi():
             return None
         lib, hid = ctypes.PyDLL(_objects.__file__), ctypes.c_int64
         create, write, close = lib.H5Acreate2, lib.H5Awrite, lib.H5Aclose
+        link_phase = lib.H5Pset_link_phase_change
     except (ImportError, OSError, AttributeError):  # pragma: no cover - another build of h5py
         return None
     create.restype, create.argtypes = hid, [hid, ctypes.c_char_p, hid, hid, hid, hid]
     write.restype, write.argtypes = ctypes.c_int, [hid, hid, ctypes.c_void_p]
     close.restype, close.argtypes = ctypes.c_int, [hid]
-    return create, write, close, ctypes, _objects.phil
+    link_phase.restype, link_phase.argtypes = ctypes.c_int, [hid, ctypes.c_uint, ctypes.c_uint]
+    return create, write, close, ctypes, _objects.phil, link_phase
 
 
 #: HDF5's attribute calls for :func:`_write_scalar`'s fresh attributes (None: h5py's API for all).
@@ -231,7 +234,7 @@ def _write_fresh_c(oid, key: str, value, kind: str, types) -> bool:
     dataspace and bytes as h5py writes. False (nothing written) when h5py must do it: a string with a
     NUL or that UTF-8 cannot encode, or an HDF5 error (h5py then raises its own error for it)."""
     htype, _, _, space, ctype, mid = types
-    create, write, close, ctypes, phil = _CAPI
+    create, write, close, ctypes, phil = _CAPI[:5]
     try:
         if kind == "s":
             if "\x00" in value:
@@ -652,15 +655,33 @@ ATTR_MAX_COMPACT = 64
 LIBVER = ("v110", "v110")
 
 
+#: Links a group keeps in its object header before HDF5 moves them to dense storage (a fractal heap and two
+#: B-trees, ~1.4 kB per group): HDF5's default is 8; the stage groups have up to 25 members.
+LINK_MAX_COMPACT = 64
+#: The group and link creation property lists of :func:`_new_group`, made once.
+_GROUP_PLISTS: list = []
+
+
+def _group_plists():
+    if not _GROUP_PLISTS:
+        gcpl = h5py.h5p.create(h5py.h5p.GROUP_CREATE)
+        order = h5py.h5p.CRT_ORDER_TRACKED | h5py.h5p.CRT_ORDER_INDEXED
+        gcpl.set_link_creation_order(order)
+        gcpl.set_attr_creation_order(order)
+        gcpl.set_attr_phase_change(ATTR_MAX_COMPACT, ATTR_MAX_COMPACT - 8)
+        if _CAPI is not None:
+            with _CAPI[4]:
+                _CAPI[5](gcpl.id, LINK_MAX_COMPACT, LINK_MAX_COMPACT - 8)
+        lcpl = h5py.h5p.create(h5py.h5p.LINK_CREATE)
+        lcpl.set_char_encoding(h5py.h5t.CSET_UTF8)
+        _GROUP_PLISTS[:] = [gcpl, lcpl]
+    return _GROUP_PLISTS
+
+
 def _new_group(parent: h5py.Group, name: str) -> h5py.Group:
-    """``parent.create_group(name, track_order=True)`` with up to :data:`ATTR_MAX_COMPACT` compact attributes."""
-    gcpl = h5py.h5p.create(h5py.h5p.GROUP_CREATE)
-    order = h5py.h5p.CRT_ORDER_TRACKED | h5py.h5p.CRT_ORDER_INDEXED
-    gcpl.set_link_creation_order(order)
-    gcpl.set_attr_creation_order(order)
-    gcpl.set_attr_phase_change(ATTR_MAX_COMPACT, ATTR_MAX_COMPACT - 8)
-    lcpl = h5py.h5p.create(h5py.h5p.LINK_CREATE)
-    lcpl.set_char_encoding(h5py.h5t.CSET_UTF8)
+    """``parent.create_group(name, track_order=True)`` with up to :data:`ATTR_MAX_COMPACT` compact attributes
+    and :data:`LINK_MAX_COMPACT` compact links."""
+    gcpl, lcpl = _group_plists()
     return h5py.Group(h5py.h5g.create(parent.id, name.encode("utf-8"), lcpl=lcpl, gcpl=gcpl))
 
 
