@@ -22,8 +22,10 @@ compressed losslessly by default: Blosc (zstd; bit-shuffle, byte-shuffle for flo
 ``/raw``) through ``hdf5plugin`` (plain h5py readers ``import hdf5plugin`` first), LZF when it is not
 installed.
 
-Speed (issue 28): attributes are written through the low-level API with cached
-HDF5 types; the content digest of each group written is computed from the values
+Speed (issue 28): new str, float and int attributes are written through HDF5's own C
+functions (the library h5py loaded), other attributes through h5py's low-level API with cached
+HDF5 types; groups and datasets keep up to 64 attributes, groups up to 64 links, in their object
+headers; the content digest of each group written is computed from the values
 in memory while it is written (each array hashed once, nothing read back), and
 :func:`group_digest` answers from it until the file is closed.
 """
