@@ -48,6 +48,7 @@ import numpy as np
 from .._version import __version__
 from ..errors import InputFileError, OutputError, OutputExistsError
 from ..trial import Channel, Group, Table
+from .rawcodec import DECODED_RAW, decode_raw, decode_raw_part
 
 __all__ = [
     "FORMAT",
@@ -1059,6 +1060,31 @@ def write_stage(path: str | os.PathLike, name: str, group: Group, *, force: bool
     return write_groups(path, {name: group}, force=force, compress=compress)
 
 
+
+def _read_raw_decoded(path, parts: list[str]):
+    """``/raw`` or a node under its decoded parts, in SI (:func:`slippipe.io.rawcodec.decode_raw_part`)."""
+    root = check_format(path)
+    rot = np.asarray(root.get("lab_rotation", np.eye(3)), dtype=float)
+    with h5py.File(path, "r") as f:
+        if "raw" not in f or (len(parts) > 1 and f"raw/{parts[1]}" not in f):
+            raise KeyError("/".join(parts[:2]))
+        stored = (lambda k: _read_node(f[f"raw/{k}"]) if f"raw/{k}" in f else None)
+        try:
+            if len(parts) == 1:
+                return decode_raw(_read_node(f["raw"]), root)
+            node = decode_raw_part(parts[1], _read_node(f[f"raw/{parts[1]}"]), stored, rot)
+        except InputFileError as exc:
+            raise InputFileError(path, exc.field, exc.problem, exc.hint) from None
+        except (KeyError, ValueError, TypeError, IndexError) as exc:
+            raise InputFileError(path, f"/raw/{parts[1] if len(parts) > 1 else ''}",
+                                 f"cannot be decoded ({type(exc).__name__}: {exc}).",
+                                 "The file is damaged; re-ingest the trial with --force.") from None
+    for i, part in enumerate(parts[2:], start=2):
+        if not isinstance(node, Group) or part not in node.items:
+            raise KeyError("/".join(parts[:i + 1]))
+        node = node.items[part]
+    return node
+
 def check_format(path: str | os.PathLike) -> dict:
     """Check that a file is a slippipe trial file this version can read.
 
@@ -1145,7 +1171,7 @@ def read_group(path: str | os.PathLike, name: str = "/"):
     """Read a group (or dataset) of a trial file back exactly as it was written.
 
     ``/raw`` and the nodes under ``/raw/points``, ``/raw/analog`` and ``/raw/forceplates`` come back in SI,
-    as the C3D reader gave them (:func:`slippipe.io.trialfile.decode_raw_part`: format 3 stores the C3D's
+    as the C3D reader gave them (:func:`slippipe.io.rawcodec.decode_raw_part`: format 3 stores the C3D's
     words and the plates' recipes); ``name="/"`` gives the file as stored.
 
     Parameters
@@ -1168,16 +1194,8 @@ def read_group(path: str | os.PathLike, name: str = "/"):
     """
     key = name.strip("/")
     parts = key.split("/")
-    if parts[0] == "raw" and (len(parts) == 1 or parts[1] in ("points", "analog", "forceplates")):
-        from .trialfile import open_trial   # /raw's stored words and plate recipes, decoded to SI
-
-        with open_trial(path) as t:
-            try:
-                return t.group(key)
-            except InputFileError as exc:
-                if exc.problem == "is missing.":
-                    raise KeyError(key) from None
-                raise
+    if parts[0] == "raw" and (len(parts) == 1 or parts[1] in DECODED_RAW):
+        return _read_raw_decoded(path, parts)
     check_format(path)
     with h5py.File(path, "r") as f:
         obj = f if not key else f[key]
