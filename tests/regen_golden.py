@@ -61,9 +61,14 @@ def summarize_dataset(ds: h5py.Dataset) -> dict | None:
     """Shape, NaN count and robust statistics of a numeric dataset (None for text)."""
     if ds.dtype.kind not in "fiub":
         return {"shape": list(ds.shape), "kind": "text", "values": [str(v) for v in ds.asstr()[()].ravel()[:50]]}
-    a = np.asarray(ds[()], dtype=float)
+    return summarize_array(ds[()], str(ds.attrs.get("unit", "")))
+
+
+def summarize_array(values, unit: str) -> dict:
+    """Shape, NaN count and robust statistics of a numeric array."""
+    a = np.asarray(values, dtype=float)
     finite = a[np.isfinite(a)]
-    out = {"shape": list(a.shape), "unit": str(ds.attrs.get("unit", "")), "nan": int(a.size - finite.size)}
+    out = {"shape": list(a.shape), "unit": unit, "nan": int(a.size - finite.size)}
     if finite.size:
         flat = a.ravel()
         fin_idx = np.flatnonzero(np.isfinite(flat))
@@ -96,6 +101,28 @@ def summarize_file(path: Path) -> dict:
                     out[f"{g}/{name}"] = summarize_dataset(o)
 
             obj.visititems(visit)
+    out.update(summarize_decoded_raw(path, out))
+    return out
+
+
+def summarize_decoded_raw(path: Path, stored: dict) -> dict:
+    """The numeric arrays of ``/raw`` that readers get but the file does not store as such (format 3 stores
+    the C3D's words and the plates' recipes), keyed ``raw/...@decoded``: the plate forces, COP and moments,
+    the analog channels and the points in SI, so that the golden still checks them."""
+    from slippipe.io.hdf5 import read_group
+    from slippipe.trial import Channel, Group
+
+    out = {}
+
+    def walk(node, prefix):
+        for k, v in node.items.items():
+            key = f"{prefix}/{k}"
+            if isinstance(v, Group):
+                walk(v, key)
+            elif isinstance(v, Channel) and key not in stored and np.asarray(v.data).dtype.kind in "fiub":
+                out[key + "@decoded"] = summarize_array(v.data, str(v.unit))
+
+    walk(read_group(path, "raw"), "raw")
     return out
 
 
