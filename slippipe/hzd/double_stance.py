@@ -134,22 +134,19 @@ class DoubleStance:
         a.flags.writeable = False
         object.__setattr__(self, "alpha", a)
         object.__setattr__(self, "duration_s", T)
-        if self.forces is not None:
-            f = np.array(self.forces, dtype=float)
-            if f.ndim != 2 or f.shape[1] != 5 or f.shape[0] < 2 or not np.all(np.isfinite(f)) \
-                    or np.any(np.diff(f[:, 0]) <= 0):
-                raise HzdError(f"double stance {self.name!r}: forces: expected a finite (N >= 2, 5) table with "
-                               f"increasing s, got {f.shape}.")
-            f.flags.writeable = False
-            object.__setattr__(self, "forces", f)
-        if self.trailing_load is not None:
-            f = np.array(self.trailing_load, dtype=float)
-            if f.ndim != 2 or f.shape[1] != 2 or f.shape[0] < 2 or not np.all(np.isfinite(f)) \
-                    or np.any(np.diff(f[:, 0]) <= 0):
-                raise HzdError(f"double stance {self.name!r}: trailing_load: expected a finite (N >= 2, 2) table "
-                               f"with increasing s, got {f.shape}.")
-            f.flags.writeable = False
-            object.__setattr__(self, "trailing_load", f)
+        for field, n_columns in (("forces", 5), ("trailing_load", 2)):
+            if getattr(self, field) is not None:
+                object.__setattr__(self, field, self._s_table(field, n_columns))
+
+    def _s_table(self, field: str, n_columns: int) -> np.ndarray:
+        """Field `field` as a read-only finite (N >= 2, n_columns) table whose first column ``s`` increases."""
+        f = np.array(getattr(self, field), dtype=float)
+        if f.ndim != 2 or f.shape[1] != n_columns or f.shape[0] < 2 or not np.all(np.isfinite(f)) \
+                or np.any(np.diff(f[:, 0]) <= 0):
+            raise HzdError(f"double stance {self.name!r}: {field}: expected a finite (N >= 2, {n_columns}) table "
+                           f"with increasing s, got {f.shape}.")
+        f.flags.writeable = False
+        return f
 
     def load_target(self, law: "DoubleStanceLaw"):
         """The force table the closed loop pins (N, 5: ``s`` and the four forces, NaN where not pinned), or None.
