@@ -475,8 +475,8 @@ def test_slip_fall_is_a_failed_recovery_recorded_through_the_harness_catch(tmp_p
     assert np.all(rope[t_fr < h["taut_time_s"] - 1e-9] == 0.0) and np.all(rope >= 0.0)
     # the recorded tension is the force that held the body: Newton's law of the centre of mass, m a_y = F_y,left +
     # F_y,right + T - m g, gives the rope's tension from the truth's COM and foot forces alone. Central second
-    # differences at the 100 Hz frames of the spring-damper's smooth peak: measured 0.004 BW off on sub-sim04 and
-    # seed 3; a tension recorded 10 % high (planted: fails) or not applied to the body misses it by >= 0.1 BW
+    # differences at the 100 Hz frames of the spring-damper's smooth peak: measured 0.004 BW off on sub-sim04, 0.0007
+    # on seed 3; a tension recorded 10 % high (planted: fails) or not applied to the body misses it by >= 0.1 BW
     mp = d["model_parameters"]
     mass = mp["hat_mass"] + 2 * (mp["thigh_mass"] + mp["shank_mass"] + mp["foot_mass"])
     com_y = np.array(d["frames"]["com_m"])[:, 1]
