@@ -6,16 +6,50 @@ import os
 import time
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
 from functools import partial
 
 from ..errors import SlippipeError
 from .results import TrialResult
 
 
+#: The thread pools a worker keeps at one thread: the batch is parallel across trials, not inside one.
+_ONE_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+
+
 def _worker_init() -> None:  # pragma: no cover - runs in worker processes
-    """Keep each worker on one thread: the batch is parallel across trials, not inside one."""
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+    """Keep each worker on one thread: the batch is parallel across trials, not inside one.
+
+    Too late for a library loaded before (unpickling this function imports slippipe, hence numpy and its
+    OpenBLAS); :func:`_start_forkserver` gives the workers the variables from their start.
+    """
+    for var in _ONE_THREAD_VARS:
         os.environ.setdefault(var, "1")
+
+
+@contextmanager
+def _one_thread_environ():
+    """The thread variables of :data:`_ONE_THREAD_VARS` set to 1 where unset, for processes started inside."""
+    added = [v for v in _ONE_THREAD_VARS if v not in os.environ]
+    os.environ.update({v: "1" for v in added})
+    try:
+        yield
+    finally:
+        for v in added:
+            os.environ.pop(v, None)
+
+
+def _start_forkserver() -> None:
+    """Start the forkserver (if not running yet) with one thread per library.
+
+    Every worker is forked from it and imports numpy (the forkserver itself imports ``__main__``, which may
+    import numpy): OpenBLAS reads ``OPENBLAS_NUM_THREADS`` when numpy loads it, so a worker started without
+    it runs two BLAS threads, and two workers four on two cores.
+    """
+    from multiprocessing import forkserver
+
+    with _one_thread_environ():
+        forkserver.ensure_running()
 
 
 class InProcessExecutor:
@@ -49,7 +83,10 @@ class ProcessExecutor:
         if self._pool is None:
             import multiprocessing as mp
 
-            ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
+            method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
+            if method == "forkserver":
+                _start_forkserver()
+            ctx = mp.get_context(method)
             self._pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx, initializer=_worker_init)
         return self._pool
 

@@ -16,7 +16,7 @@ from ..stages import INGEST_STAGES, get_stage
 from ..stages.base import StageContext, StageParams
 from ..trial import Group
 from .apply import _record_digests, run_stages
-from .executors import call_batch
+from .executors import call_batch, make_executor
 from .participants import participant_extras, participant_folder, shared_subject_names
 from .results import TrialResult, trial_outcome
 from .sessions import SessionCalibration, _calibration_role, _same_file, session_calibrations
@@ -443,16 +443,24 @@ def ingest_batch(paths: list[Path], out_dir: Path, *, options: IngestOptions = I
     root = input_root(paths, list(inputs) if inputs else None)
     kin = options.params.get("kinematics")
     caught: list[str] = []
-    with capture_warnings(caught):
-        cals = session_calibrations(tps, markerset=resolved_markerset(kin), static=static) \
-            if calibrate else {}
-        shared = shared_subject_names(tps) if options.participant is None else {}
-    if shared:
-        options = _dc.replace(options, shared_subject_names=shared)
-    out_path, earlier = _output_paths(Path(out_dir), tps, cals, root)
-    tasks = [(tp.source, out_path(tp), tp.trial_id, tp.entities, options, cals.get(str(tp.source))) for tp in tps]
-    results = call_batch(_ingest_job, tasks, describe=lambda t: (t[0], t[2]), jobs=jobs, scheduler=scheduler,
-                         executor=executor, on_result=on_result, fail_fast=fail_fast)
+    own = executor is None   # the batch's executor, made here (and closed) unless given: the sessions use it too
+    ex = make_executor(jobs=jobs, scheduler=scheduler) if own else executor
+    try:
+        with capture_warnings(caught):
+            # a parallel executor computes the sessions in its workers (fail-fast runs every task here)
+            cals = session_calibrations(tps, markerset=resolved_markerset(kin), static=static,
+                                        executor=None if fail_fast else ex) if calibrate else {}
+            shared = shared_subject_names(tps) if options.participant is None else {}
+        if shared:
+            options = _dc.replace(options, shared_subject_names=shared)
+        out_path, earlier = _output_paths(Path(out_dir), tps, cals, root)
+        tasks = [(tp.source, out_path(tp), tp.trial_id, tp.entities, options, cals.get(str(tp.source)))
+                 for tp in tps]
+        results = call_batch(_ingest_job, tasks, describe=lambda t: (t[0], t[2]), executor=ex, on_result=on_result,
+                             fail_fast=fail_fast)
+    finally:
+        if own:
+            ex.close()
     if caught:  # warnings of the session search (reading the static trials): the walks' problems
         for r in results:
             if r.source in cals:

@@ -299,7 +299,7 @@ def _compute_session(key, base: Path, folders: list[Path], members, *, markerset
 
 
 def session_calibrations(tps, *, markerset=None, on_problem: Callable[[str], None] | None = None,
-                         static: str | os.PathLike | None = None) -> dict:
+                         static: str | os.PathLike | None = None, executor=None) -> dict:
     """The static calibration of each trial's session.
 
     The session and the folders searched are :func:`session_scope`'s: the trial's folder, its sibling
@@ -313,6 +313,10 @@ def session_calibrations(tps, *, markerset=None, on_problem: Callable[[str], Non
     calibration is applied only to trials of the same C3D subject name. ``static`` (``--static FILE``)
     is every trial's static trial, whatever its subject name.
 
+    With a parallel `executor` (:class:`~slippipe.runner.executors.ProcessExecutor`, Dask), the sessions are
+    computed in its workers, one task each, and their warnings raised again here in the order of the
+    sessions: the same calibrations and warnings as without it.
+
     Returns
     -------
     dict
@@ -324,12 +328,53 @@ def session_calibrations(tps, *, markerset=None, on_problem: Callable[[str], Non
         key, base, folders = session_scope(tp)
         entry = sessions.setdefault(key, [base, folders, []])
         entry[2].append(tp)
+    jobs = [(key, base, folders, members, markerset, static) for key, (base, folders, members) in sessions.items()]
     out = {}
-    for key, (base, folders, members) in sessions.items():
-        sc = _compute_session(key, base, folders, members, markerset=markerset, static_override=static)
+    for (key, base, folders, members, _, _), sc in zip(jobs, _computed_sessions(jobs, executor)):
         for tp in members:
             out[str(tp.source)] = sc
     if static is not None:  # the static trial itself, given or in the batch, is its session's calibration trial
         for sc in list(out.values()):
             out.setdefault(sc.static_path, sc)
+    return out
+
+
+def _session_job(job) -> tuple:
+    """A worker's :func:`_compute_session` of one session: ``(SessionCalibration, its warnings)``."""
+    import warnings
+
+    key, base, folders, members, markerset, static = job
+    with warnings.catch_warnings(record=True) as log:
+        warnings.simplefilter("always")
+        sc = _compute_session(key, base, folders, members, markerset=markerset, static_override=static)
+    return sc, [(w.message, w.category, w.filename, w.lineno) for w in log]
+
+
+def _computed_sessions(jobs: list, executor) -> list:
+    """The SessionCalibration of each job, in order: in this process, or in the workers of a parallel `executor`.
+
+    A session whose task failed (its worker died, an error outside the calibration's own handling) is
+    computed here instead, so that it ends as it would without the executor.
+    """
+    import warnings
+
+    from .executors import InProcessExecutor
+
+    def here(job):
+        key, base, folders, members, markerset, static = job
+        return _compute_session(key, base, folders, members, markerset=markerset, static_override=static)
+
+    if executor is None or isinstance(executor, InProcessExecutor) or len(jobs) < 2:
+        return [here(job) for job in jobs]
+    done = dict(executor.map_unordered(_session_job, jobs))
+    out = []
+    for i, job in enumerate(jobs):
+        r = done.get(i)
+        if isinstance(r, BaseException) or r is None:
+            out.append(here(job))
+            continue
+        sc, caught = r
+        for message, category, filename, lineno in caught:   # raised again here, in the serial order
+            warnings.warn_explicit(message, category, filename, lineno)
+        out.append(sc)
     return out

@@ -7,11 +7,17 @@ import math
 import numpy as np
 from numba import njit
 
+#: numba's numpy error model: a float division is the plain IEEE one, without the zero-divisor check and
+#: branch that the Python model adds to each (~12 % of the kernel's time on the public ingest). No divisor
+#: here can be zero (``d >= 1e-12``, ``f_scale > 0``, ``1 + z >= 1``, ``z > 1`` in huber's branch), so the
+#: numbers are the same bit for bit.
+_JIT = dict(cache=True, error_model="numpy")
+
 #: Codes of the robust losses in the kernel (the names of :data:`slippipe.methods.circlefit.fit._LOSS_RHO`).
 LOSS_CODES = {"linear": 0, "soft_l1": 1, "huber": 2, "cauchy": 3, "arctan": 4}
 
 
-@njit(cache=True)
+@njit(**_JIT)
 def _loss(code: int, z: float):
     """(rho(z), rho'(z), rho''(z)) of scipy's robust loss `code` (the formulas of ``fit._LOSS_*``)."""
     if code == 0:
@@ -29,7 +35,7 @@ def _loss(code: int, z: float):
     return math.atan(z), 1.0 / (1.0 + z * z), -2.0 * z / (1.0 + z * z) ** 2
 
 
-@njit(cache=True)
+@njit(**_JIT)
 def step_derivatives(x, y, offsets, counts, c, code, f_scale):
     """Newton Hessian, Gauss-Newton matrix, minus the gradient and cost / (0.5 f²) of each resample.
 
