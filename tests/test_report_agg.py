@@ -109,3 +109,41 @@ def test_figure_png_falls_back_to_agg_on_another_matplotlib(monkeypatch):
     monkeypatch.setattr(_agg, "supported", lambda: False)
     assert type(html._canvas(Figure())) is FigureCanvasAgg
     assert html.figure_png(_text_figure()) == fast
+
+
+def _ticks_figure(layout=None) -> Figure:
+    """Two axes with default locators (their tick count follows the axes' length) and an offset formatter."""
+    fig = Figure(figsize=(4.0, 3.0), layout=layout)
+    ax1, ax2 = fig.subplots(2, 1)
+    ax1.plot([0, 7.3], [1.0e4, 1.0e4 + 3.0])       # the y labels share an offset
+    ax1.set_xlabel("time (s)")
+    ax1.set_ylabel("force (N)")
+    ax2.plot([-1, 1], [0.0, 2.0])
+    ax2.set_ylabel("a long label (unit)")
+    return fig
+
+
+def test_ticks_are_placed_once_per_draw(monkeypatch):
+    """The report canvas places each axis' ticks once per draw (Agg: twice), with the same image; a figure changed
+    between two draws is drawn as changed, and a figure with a layout engine is left to Agg's way."""
+    from matplotlib.axis import Axis
+
+    calls = []
+    orig = Axis._update_ticks
+    monkeypatch.setattr(Axis, "_update_ticks", lambda self: calls.append(self) or orig(self))
+    fig = _ticks_figure()
+    ref = _rgba(fig, FigureCanvasAgg)
+    n_agg = len(calls)
+    calls.clear()
+    np.testing.assert_array_equal(_rgba(fig, _agg.ReportCanvas), ref)
+    assert len(calls) == 4 and n_agg >= 8            # 4 axes: once each (Agg asks again for the axis labels)
+    for ax in fig.axes:                               # a new view: other ticks, other label positions
+        ax.set_xlim(-20, 95)
+        ax.set_ylim(ax.get_ylim()[0] - 5, ax.get_ylim()[1])
+    ref2 = _rgba(_changed := fig, FigureCanvasAgg)
+    assert not np.array_equal(ref2, ref)
+    np.testing.assert_array_equal(_rgba(_changed, _agg.ReportCanvas), ref2)
+    assert not any("_update_ticks" in axis.__dict__ for ax in fig.axes for axis in (ax.xaxis, ax.yaxis))
+    for layout in ("constrained", "tight"):          # the engine moves the axes after measuring their ticks
+        np.testing.assert_array_equal(_rgba(_ticks_figure(layout), _agg.ReportCanvas),
+                                      _rgba(_ticks_figure(layout), FigureCanvasAgg), err_msg=layout)

@@ -107,3 +107,31 @@ def test_an_empty_panel_after_a_full_one_is_reset():
         F.clear_figure_pool()
     assert second is first
     np.testing.assert_array_equal(_rgba(second), ref)
+
+
+def _events(sources):
+    import pandas as pd
+
+    rows = [(0.5 + 0.9 * k + 0.1 * j, kind, side, src) for j, src in enumerate(sources) for k, (kind, side) in
+            enumerate([("foot_strike", "left"), ("foot_off", "right"), ("foot_strike", "right")])]
+    return pd.DataFrame(rows, columns=["time", "kind", "side", "source"])
+
+
+def test_a_kept_figure_takes_the_height_of_the_new_one():
+    """A kind whose height follows the data (event rows here; the stick figures' panels) redraws its kept figure at
+    the new size and margins: the pixels of a fresh figure, exactly."""
+    tall = dict(events=_events(["force", "shoe", "kinematic"]), t_range=(0.0, 3.5), intervals=[("S2", 1.0, 1.2)])
+    short = dict(events=_events(["force"]), t_range=(0.2, 3.0))
+    for first, second in ((tall, short), (short, tall)):
+        ref = _rgba(F.plot_event_timeline(**second))
+        F.clear_figure_pool()
+        try:
+            with F.reuse_figures():
+                a = F.plot_event_timeline(**first)
+                img_a = _rgba(a)
+                b = F.plot_event_timeline(**second)
+        finally:
+            F.clear_figure_pool()
+        assert b is a                            # reused although the height differs (2.58 against 1.46 in)
+        assert img_a.shape != ref.shape
+        np.testing.assert_array_equal(_rgba(b), ref)

@@ -20,6 +20,7 @@ repeated work is skipped. Mathtext and TeX strings go through Agg unchanged.
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 
 import matplotlib as mpl
 import numpy as np
@@ -30,7 +31,7 @@ from matplotlib.backends.backend_agg import (
 )
 from matplotlib.ft2font import RenderMode
 
-__all__ = ["ReportCanvas", "ReportRenderer", "clear_text_caches", "supported"]
+__all__ = ["ReportCanvas", "ReportRenderer", "clear_text_caches", "supported", "ticks_once"]
 
 #: Entries kept per cache before it is emptied (a report uses a few thousand).
 _MAX_ENTRIES = 50_000
@@ -147,8 +148,70 @@ class ReportRenderer(RendererAgg):
                                            0, gc)
 
 
+def _axes_axis(fig) -> list:
+    """Every axis (x, y and, on a 3-D axes, z) of every axes of a figure, its subfigures' and child axes' included."""
+    out = []
+    stack = list(fig.get_axes())
+    while stack:
+        ax = stack.pop()
+        out += list(getattr(ax, "_axis_map", {}).values())
+        stack += list(getattr(ax, "child_axes", []))
+    return out
+
+
+@contextmanager
+def ticks_once(fig):
+    """Within the block, each axis of ``fig`` places its ticks and measures their labels once.
+
+    Agg's draw of an axis asks for its ticks (locator, formatter, tick positions and labels:
+    ``Axis._update_ticks``) and their labels' boxes (``_get_ticklabel_bboxes``) once to draw them and
+    again to place the axis label beside them (``_update_label_position`` through
+    ``_get_tick_boxes_siblings``); nothing moves the view or the ticks in between. The block answers
+    the repeated questions with the first answer: the same image (``tests/test_report_agg.py``).
+    Meant for one draw of the figure (the view limits must not change inside the block). A figure with a
+    layout engine (constrained, tight) is left alone: the engine measures the ticks, moves the axes, and
+    the ticks placed before the move are not those drawn after it.
+    """
+    from matplotlib.layout_engine import PlaceHolderLayoutEngine
+
+    engine = fig.get_layout_engine()
+    axes_axis = _axes_axis(fig) if engine is None or isinstance(engine, PlaceHolderLayoutEngine) else []
+    patched = []
+    for axis in axes_axis:
+        if "_update_ticks" in axis.__dict__ or "_get_ticklabel_bboxes" in axis.__dict__:
+            continue                              # nested block: the outer one answers
+        ticks_memo: list = []
+        boxes_memo: dict = {}
+
+        def update_ticks(_orig=axis._update_ticks, _memo=ticks_memo):
+            if not _memo:
+                _memo.append(_orig())
+            return _memo[0]
+
+        def ticklabel_bboxes(ticks, renderer, _orig=axis._get_ticklabel_bboxes, _memo=boxes_memo):
+            key = (id(ticks), id(renderer))
+            hit = _memo.get(key)
+            if hit is None or hit[0] is not ticks:
+                hit = _memo[key] = (ticks, _orig(ticks, renderer))
+            return hit[1]
+
+        axis._update_ticks = update_ticks
+        axis._get_ticklabel_bboxes = ticklabel_bboxes
+        patched.append(axis)
+    try:
+        yield
+    finally:
+        for axis in patched:
+            del axis._update_ticks
+            del axis._get_ticklabel_bboxes
+
+
 class ReportCanvas(FigureCanvasAgg):
-    """An Agg canvas drawing with :class:`ReportRenderer`."""
+    """An Agg canvas drawing with :class:`ReportRenderer`, each axis' ticks placed once per draw (:func:`ticks_once`)."""
+
+    def draw(self):
+        with ticks_once(self.figure):
+            super().draw()
 
     def get_renderer(self):
         w, h = self.get_width_height(physical=True)

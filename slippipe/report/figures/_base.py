@@ -194,9 +194,16 @@ def _figure(width_in: float, height_in: float, *, left: float = 0.62, right: flo
             top: float = 0.28, wspace: float = 0.0, hspace: float = 0.0) -> Figure:
     """A Figure with fixed margins in inches (a fixed layout is ~2x faster to draw than a solved one)."""
     fig = Figure(figsize=(width_in, height_in))
+    _layout(fig, width_in, height_in, left=left, right=right, bottom=bottom, top=top, wspace=wspace, hspace=hspace)
+    return fig
+
+
+def _layout(fig: Figure, width_in: float, height_in: float, *, left: float = 0.62, right: float = 0.15,
+            bottom: float = 0.45, top: float = 0.28, wspace: float = 0.0, hspace: float = 0.0) -> None:
+    """Give ``fig`` the size and the margins (inches) of :func:`_figure`; its subplots are moved to their new places."""
+    fig.set_size_inches(width_in, height_in, forward=False)
     fig.subplots_adjust(left=left / width_in, right=1 - right / width_in, bottom=bottom / height_in,
                         top=1 - top / height_in, wspace=wspace, hspace=hspace)
-    return fig
 
 
 # ------------------------------------------------------------------------------------------------
@@ -299,11 +306,13 @@ def _reset_figure(fig: Figure, state: list) -> bool:
 def _figure_axes(kind: str | None, width_in: float, height_in: float, margins: dict | None = None, **subplots):
     """``(fig, fig.subplots(**subplots))`` of a :func:`_figure`; inside :func:`reuse_figures`, the kept one.
 
-    ``kind`` names the figure function (None: never reused); the figure is kept per kind, size,
-    margins and ``subplots`` arguments, so a different layout builds (and keeps) another figure.
+    ``kind`` names the figure function (None: never reused); the figure is kept per kind and ``subplots``
+    arguments, so a different grid builds (and keeps) another figure. A kept figure is given this call's size
+    and margins (:func:`_layout`): figures whose height follows the data (stick figures, event timeline) are
+    reused too.
     """
     margins = margins or {}
-    key = (kind, width_in, height_in, tuple(sorted(margins.items())), tuple(sorted(subplots.items())))
+    key = (kind, tuple(sorted(subplots.items())))
     pool = getattr(_POOL, "figures", None)
     if pool is None:
         pool = _POOL.figures = {}
@@ -311,6 +320,7 @@ def _figure_axes(kind: str | None, width_in: float, height_in: float, margins: d
     if active and key in pool:
         fig, axes, state = pool.pop(key)
         if _reset_figure(fig, state):
+            _layout(fig, width_in, height_in, **margins)
             pool[key] = fig, axes, state          # most recently used last
             return fig, axes
     fig = _figure(width_in, height_in, **margins)
