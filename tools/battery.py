@@ -16,6 +16,13 @@ Usage::
     .venv/bin/python tools/battery.py --n 4 -o /tmp/battery            # a few minutes per trial on a busy machine
     .venv/bin/python tools/battery.py --n 20 --seed0 100 -o /tmp/bat20 --json /tmp/bat20.json
     .venv/bin/python tools/battery.py -o /tmp/bat20 --reuse              # re-validate the trials already there
+    .venv/bin/python tools/battery.py -o /tmp/bat20 --table-only         # the table of the files as they are
+
+``--table-only`` runs nothing: it tabulates the trial files in OUT as they are, e.g. after the hzd stage alone
+was re-run on them with other options
+(``tools/ds_balance.py OUT/processed --rerun-hzd --option "ds_squeeze=trailing load"``).
+Steady walks (truth ``hzd_verdict`` "stable") are counted by their periodic verdict: an admissible, stable fixed
+point ("stable") or not.
 
 Options for another floor or subject go to the simulator through ``--heights``, ``--masses``, ``--mu``
 (cycled over the trials). The subject label of trial ``seed`` is ``b<seed>``.
@@ -123,12 +130,19 @@ def table(rows) -> str:
     s4_with = sum(d["status"] in ("fell", "caught") for d in s4)  # ended with the recording: a fall or the catch
     gave = sum(r["hzd_recovery"] in ("success", "failure") for r in rows)
     right = sum(r["hzd_recovery"] == TRUTH_TO_HZD.get(r["truth"], "?") for r in rows)
+    walks = [r for r in rows if r["truth"] == "stable"]
+    words = sorted({r["hzd_verdict"] for r in walks})
     lines = [f"trials: {n}", f"validate ok: {ok}/{n} ({100 * ok / max(n, 1):.0f} %)",
              f"completion (min over phases): median {np.median(comp) if comp else float('nan'):.2f}, "
              f"min {min(comp) if comp else float('nan'):.2f}",
              f"S4 phases ok: {s4_ok}/{len(s4)}" + (f" (+ {s4_with} fell or caught with the recording)" if s4_with else ""),
              f"HZD recovery verdict given: {gave}/{n} ({100 * gave / max(n, 1):.0f} %); truth's verdict: {right}/{n} "
-             f"({100 * right / max(n, 1):.0f} %)", ""]
+             f"({100 * right / max(n, 1):.0f} %), wrong {gave - right}"]
+    if walks:
+        stable = sum(r["hzd_verdict"] == "stable" for r in walks)
+        counts = ", ".join(f"{w or 'none'} {sum(r['hzd_verdict'] == w for r in walks)}" for w in words)
+        lines.append(f"steady walks (truth: stable): periodic verdict stable {stable}/{len(walks)} ({counts})")
+    lines.append("")
     truths = sorted({r["truth"] for r in rows})
     verdicts = ["success", "failure", ""]
     lines.append("| truth \\ hzd recovery | " + " | ".join(v or "none" for v in verdicts) + " |")
@@ -161,29 +175,35 @@ def table(rows) -> str:
 def rates(rows) -> dict:
     """The done-when rates of issue 25 over a battery."""
     n = max(len(rows), 1)
+    walks = [r for r in rows if r["truth"] == "stable"]
     e = [abs(d["xi2_exit_error"]) for r in rows for d in r["ds"] if np.isfinite(d["xi2_exit_error"])]
     return {"n": len(rows), "validate_ok": sum(r["status"] == "ok" for r in rows) / n,
             "recovery_verdict": sum(r["hzd_recovery"] in ("success", "failure") for r in rows) / n,
             "truth_verdict": sum(r["hzd_recovery"] == TRUTH_TO_HZD.get(r["truth"], "?") for r in rows) / n,
-            "xi2_within_2pct": (sum(v <= 0.02 for v in e) / len(e)) if e else float("nan")}
+            "wrong": sum(r["hzd_recovery"] in ("success", "failure")
+                         and r["hzd_recovery"] != TRUTH_TO_HZD.get(r["truth"], "?") for r in rows),
+            "xi2_within_2pct": (sum(v <= 0.02 for v in e) / len(e)) if e else float("nan"),
+            "walks_stable": (sum(r["hzd_verdict"] == "stable" for r in walks) / len(walks)) if walks else float("nan")}
 
 
-def run_battery(out: Path, plan, *, reuse: bool = False, validate_args=(), log=None, validate_cmd=None) -> list:
-    """Generate (unless ``reuse``), ingest, validate; return the per-trial rows."""
+def run_battery(out: Path, plan, *, reuse: bool = False, validate_args=(), log=None, validate_cmd=None,
+                table_only: bool = False) -> list:
+    """Generate (unless ``reuse``), ingest, validate (none of them with ``table_only``); return the per-trial rows."""
     out = Path(out).resolve()
     raw, proc = out / "raw", out / "processed"
     log = log or open(out / "battery.log", "a")
-    if not reuse:
+    if not reuse and not table_only:
         for subject, scenario, seed, opts in plan:
             if (raw / f"sub-{subject}").exists():
                 continue
             extra = [x for k, v in opts.items() for x in (k, v)]
             _run(SLIPPIPE + ["simulate", scenario, "-o", raw, "--subject", subject, "--seed", seed, *extra], log)
         _run(SLIPPIPE + ["ingest", raw, "-o", proc], log)
-    _run((validate_cmd or SLIPPIPE) + ["validate", proc, "--force", "--no-progress", *validate_args], log, cwd=out)
+    if not table_only:
+        _run((validate_cmd or SLIPPIPE) + ["validate", proc, "--force", "--no-progress", *validate_args], log, cwd=out)
     rows = []
     subjects = [subject for subject, _, _, _ in plan]
-    if reuse and not any((proc / f"sub-{s}").exists() for s in subjects):
+    if (reuse or table_only) and not any((proc / f"sub-{s}").exists() for s in subjects):
         # --reuse without the plan the trials were made with: every trial already in OUT
         subjects = sorted(d.name[4:] for d in proc.glob("sub-*") if d.is_dir())
     for subject in subjects:
@@ -206,6 +226,8 @@ def main(argv=None) -> int:
     ap.add_argument("--mu", default="", help="cycled friction coefficients of the slippery floor")
     ap.add_argument("--reuse", action="store_true", help="validate the trials already in OUT without generating "
                     "(the table: the plan's trials, or every trial in OUT when none of the plan's is there)")
+    ap.add_argument("--table-only", action="store_true", help="run nothing: the table of the trial files in OUT as "
+                    "they are (e.g. after re-running the hzd stage on them with other options)")
     ap.add_argument("--validate-args", default="", help="extra options of slippipe validate (one string)")
     ap.add_argument("--validate-cmd", default="", help="command that runs slippipe for the validate step (e.g. an "
                     "older tree: 'env PYTHONPATH=/tmp/base .venv/bin/python -m slippipe.cli'); default this tree's")
@@ -221,7 +243,7 @@ def main(argv=None) -> int:
                       heights=floats(a.heights), masses=floats(a.masses), mus=floats(a.mu))
     t0 = time.time()
     rows = run_battery(out, plan, reuse=a.reuse, validate_args=a.validate_args.split(),
-                       validate_cmd=a.validate_cmd.split() or None)
+                       validate_cmd=a.validate_cmd.split() or None, table_only=a.table_only)
     print(table(rows))
     r = rates(rows)
     print("\nrates: " + ", ".join(f"{k} {v:.2f}" if isinstance(v, float) and math.isfinite(v) else f"{k} {v}"
