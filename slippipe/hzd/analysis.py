@@ -78,6 +78,14 @@ class AnalysisOptions:
         torque-weight law, or a measured one pinned by both feet's forces
         (:func:`~slippipe.hzd.trial_model.double_stance_for_map`). The default is the one that gave the
         truth's verdict more often on fresh batteries (docs/hzd.md, "Which double stance the map goes through").
+    ds_squeeze : {"torque weights", "trailing load"}, default "torque weights"
+        The free internal force (the squeeze between the feet) of the map's double stance: the torque-weight law
+        with the trailing-load cap, or the trailing foot's normal force pinned to its own measured one, else to
+        the trial's measured weight transfer (``DoubleStanceLaw(trailing_load=True)``,
+        :func:`~slippipe.hzd.trial_model.trailing_load_profile`; the torque weights where the trial has no double
+        stance with both feet measured). The default gave more verdicts on fresh batteries, none wrong; the
+        other keeps the truth's ``xi2`` over a double stance more closely (docs/hzd.md, "The squeeze between the
+        feet and validate's fit, measured").
     """
 
     sweep: str = "none"
@@ -92,6 +100,7 @@ class AnalysisOptions:
     trailing: str = "auto"
     periodic_map: str = "double stance"
     map_double_stance: str = "recorded"
+    ds_squeeze: str = "torque weights"
 
 
 def analyze_trial(model: Group, options, *, coordinates: Group | None = None, slips=None,
@@ -131,7 +140,8 @@ def analyze_trial(model: Group, options, *, coordinates: Group | None = None, sl
     measured = measured_portrait(coordinates, p, notes)
     result = analyze_regular(phases, p, options, measured=measured, constraints=model["constraints"],
                              mu_slip_measured=mu_meas, grf_error_bw=grf_error(model),
-                             ds_law=double_stance_law(dict(model["params"].attrs)),
+                             ds_law=double_stance_law(dict(model["params"].attrs),
+                                                      squeeze=getattr(options, "ds_squeeze", "torque weights")),
                              step_time_of=lambda name: recorded_step_time(model, name))
     return dataclasses.replace(result, problems=tuple(notes) + tuple(result.problems))
 
@@ -701,11 +711,18 @@ def double_stance_map(phase, p: BipedParams, constraints: Group | None, *, mu: f
     law = DoubleStanceLaw() if law is None else law
     if choice == "measured":
         ds, note = double_stance_for_map(constraints, name, gait.q(gait.theta_plus), problems)
-    else:   # the double stance recorded just before the gait, its squeeze set by the torque weights
+    else:   # the double stance recorded just before the gait, its squeeze set by the law (ds_squeeze)
         ds = double_stance_before(constraints, name, problems)
         law = law.replace(use_forces=False)
-        note = "" if ds is None else (f"{ds.name}: recorded just before the gait, torque-weight law "
-                                      "(hzd map_double_stance 'recorded')")
+        if ds is None:
+            note = ""
+        elif ds.load_target(law) is not None:  # ds_squeeze "trailing load"
+            note = (f"{ds.name}: recorded just before the gait, the trailing foot's F_n pinned to "
+                    + ("its own measured one" if ds.forces is not None else "the trial's measured weight transfer")
+                    + " (hzd map_double_stance 'recorded', ds_squeeze 'trailing load')")
+        else:
+            note = (f"{ds.name}: recorded just before the gait, torque-weight law "
+                    "(hzd map_double_stance 'recorded')")
     if ds is None:
         return None
     if ds.forces is not None and not law.use_forces:

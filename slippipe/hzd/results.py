@@ -90,6 +90,10 @@ def gait_group(record: dict) -> Group:
         ds_items = {"alpha_all": Channel(np.asarray(ds.alpha, dtype=float), unit="rad",
                                          attrs={"description": "Bezier control points of q1..q7 in s = (t - t0) / T, "
                                                                "labels of the single stance that follows"})}
+        if ds.trailing_load is not None:  # DoubleStance(..., trailing_load=): pins the law with law_trailing_load
+            ds_items["trailing_load"] = Channel(np.asarray(ds.trailing_load, dtype=float), unit="N",
+                                                attrs={"description": "the trailing foot's normal force the law "
+                                                                      "pins (law_trailing_load): s, F_n (s in 1)"})
         if ds.forces is not None:  # validate's grf_measured: DoubleStance(..., forces=) pins the law
             ds_items["grf_measured"] = Channel(np.asarray(ds.forces, dtype=float), unit="N",
                                                attrs={"description": "both feet's measured forces: s, F_x_st, "
@@ -104,7 +108,7 @@ def gait_group(record: dict) -> Group:
                       "law_kp": float(law.kp), "law_kp_unit": "1/s^2", "law_kd": float(law.kd), "law_kd_unit": "1/s",
                       "law_dt": float(law.dt), "law_dt_unit": "s", "law_mu_s": float(law.mu_s),
                       "law_replan": bool(law.replan), "law_force_weight": float(law.force_weight),
-                      "law_use_forces": bool(law.use_forces)})
+                      "law_use_forces": bool(law.use_forces), "law_trailing_load": bool(law.trailing_load)})
     return Group(items, attrs=attrs)
 
 

@@ -250,9 +250,13 @@ def double_stance_for_map(constraints: Group | None, name: str, q_start=None, pr
     return ds, ("" if ds is None else f"{ds.name}: pinned by both feet's measured forces, {why}")
 
 
-def double_stance_law(params_attrs: dict):
+def double_stance_law(params_attrs: dict, *, squeeze: str = "torque weights"):
     """Validate's double-stance closed loop from ``/model/params`` (``ds_torque_weights``, ``option_*``, with
-    ``option_ds_forces`` and ``option_ds_force_weight`` of the pinned double stance)."""
+    ``option_ds_forces`` and ``option_ds_force_weight`` of the pinned double stance); ``squeeze`` "trailing load"
+    pins the trailing foot's normal force where a double stance's own forces are not pinned
+    (``DoubleStanceLaw(trailing_load=True)``, the hzd option ``ds_squeeze``)."""
+    if squeeze not in ("torque weights", "trailing load"):
+        raise HzdError(f"ds_squeeze: expected 'torque weights' or 'trailing load', got {squeeze!r}.")
     def opt(name, default):
         try:
             v = float(params_attrs.get(f"option_{name}", default))
@@ -266,7 +270,8 @@ def double_stance_law(params_attrs: dict):
     use = str(params_attrs.get("option_ds_forces", "measured")).strip('"') != "off"
     return DoubleStanceLaw(torque_weights=w, damping=opt("ds_damping", 1.0), kp=opt("kp", 400.0),
                            kd=opt("kd", 40.0), dt=opt("dt", 4e-3), mu_s=opt("mu_s", 0.8),
-                           force_weight=opt("ds_force_weight", 100.0), use_forces=use)
+                           force_weight=opt("ds_force_weight", 100.0), use_forces=use,
+                           trailing_load=squeeze == "trailing load")
 
 
 def recorded_step_time(model: Group, phase: str) -> float:

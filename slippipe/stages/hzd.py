@@ -102,6 +102,12 @@ class HzdParams(StageParams):
                                    "'recorded', the one recorded just before the gait with the torque-weight law; "
                                    "'measured', a double stance with both feet's forces measured, pinned by them "
                                    "(docs/hzd.md).", choices=("recorded", "measured"))
+    ds_squeeze: str = param(_DEFAULT.ds_squeeze, help="The squeeze between the feet in the map's double stance: "
+                            "'torque weights', the least-torque law with the trailing-load cap; 'trailing load', the "
+                            "trailing foot's normal force pinned to its own measured one, else to the trial's "
+                            "measured weight transfer (median over its double stances with both feet measured; the "
+                            "torque weights without one). The default gave more verdicts on fresh batteries, none "
+                            "wrong (docs/hzd.md).", choices=("torque weights", "trailing load"))
 
 
 def with_microslip_verdict(result, model: Group, slips):
