@@ -3,7 +3,13 @@
 
 Usage (from the repository root, on validated trial files of simulated walks)::
 
-    .venv/bin/python tools/ds_balance.py PROCESSED_DIR [--raw RAW_DIR] [--all-steps] [--law FIELD=VALUE ...]
+    .venv/bin/python tools/ds_balance.py PROCESSED_DIR [--raw RAW_DIR] [--all-steps] [--law FIELD=VALUE ...] \
+        [--fit refit|validate]
+    .venv/bin/python tools/ds_balance.py PROCESSED_DIR --rerun-hzd [--option FIELD=VALUE ...] [--jobs N]
+
+``--rerun-hzd`` replaces ``/hzd`` of every trial file under PROCESSED_DIR (the hzd stage alone, its defaults
+changed by ``--option``, e.g. ``--option "ds_squeeze=trailing load"``); tabulate the
+files against their truth afterwards with ``tools/battery.py -o DIR --table-only``.
 
 For the step the hzd stage analyses (the first single stance with a double stance recorded before it; every
 recorded step with ``--all-steps``) the map's three parts are run from the RECORDED ``xi2-`` (the measured
@@ -36,6 +42,7 @@ from slippipe import model as _m  # noqa: E402
 from slippipe.hzd.analysis import ended_at_touchdown  # noqa: E402
 from slippipe.hzd.construction import positions_invariant, regular_gaits  # noqa: E402
 from slippipe.hzd.double_stance import _q9, _strike, double_stance_step, single_stance_from  # noqa: E402
+from slippipe.hzd.gait import HzdError  # noqa: E402
 from slippipe.hzd.nonslip import NonslipZeroDynamics  # noqa: E402
 from slippipe.hzd.trial_model import (double_stance_before, double_stance_law, gaits_from_model,  # noqa: E402
                                       measured_portrait, trial_params)
@@ -88,8 +95,8 @@ def map_parts(gait, ds, p, law, xi2m: float):
     return xp / xi2m, st.xi2_exit / xp, (nxt / st.xi2_exit if done else np.nan), nxt, st
 
 
-def trial_rows(path: Path, raw: Path | None, all_steps: bool, law_changes: dict):
-    """One row per analysed step of a trial file."""
+def trial_rows(path: Path, raw: Path | None, all_steps: bool, law_changes: dict, fit: str = "refit"):
+    """One row per analysed step of a trial file; ``fit`` "refit" (the order-9 re-fit) or "validate" (as fitted)."""
     with open_trial(path) as tr:
         model = tr.group("model")
         coords = tr.group("coordinates")
@@ -107,15 +114,21 @@ def trial_rows(path: Path, raw: Path | None, all_steps: bool, law_changes: dict)
         js = sorted(raw.glob(f"{sub}/**/*_truth.json"))
         truth = truth_xi2(json.load(open(js[0]))) if js else None
     rows = []
-    for name, mode, gait in regular_gaits(gaits_from_model(cons), p, []):  # the stage's gaits (order-9 refit)
+    gaits = gaits_from_model(cons)
+    for name, mode, gait in (regular_gaits(gaits, p, []) if fit == "refit" else gaits):
         if mode != "S1" or name not in names:
             continue
         ds = double_stance_before(cons, name, [])
         if ds is None:
             continue
         k = names.index(name)
-        g = ended_at_touchdown(gait, p, [])
-        g, _ = positions_invariant(g, ds.exit_state[0])
+        try:
+            g = ended_at_touchdown(gait, p, [])
+            g, _ = positions_invariant(g, ds.exit_state[0])
+            NonslipZeroDynamics(g, p)
+        except HzdError as e:  # no heel strike to map, or singular zero dynamics: say so in the summary
+            rows.append({"trial": path.name.split("_")[0], "step": name, "ds": ds.name, "error": str(e)})
+            continue
         i_end = int(np.nonzero(tc <= t1s[k] + 1e-9)[0][-1]) - 1  # last frame of the single stance
         xm = float(meas["xi2"][i_end])
         i_next = names.index(name) + 1
@@ -137,22 +150,47 @@ def trial_rows(path: Path, raw: Path | None, all_steps: bool, law_changes: dict)
     return rows
 
 
-def rerun_hzd(processed: Path) -> int:
-    """The hzd stage alone (its defaults, replacing ``/hzd``) on every trial file under ``processed``; prints
-    each trial's periodic verdict, step time against the recorded and recovery verdict."""
+def rerun_hzd(processed: Path, options: dict | None = None, jobs: int = 1) -> int:
+    """The hzd stage alone (its defaults changed by ``options``, replacing ``/hzd``) on every trial file under
+    ``processed``; prints each trial's periodic verdict, step time against the recorded and recovery verdict."""
     import h5py
 
     from slippipe.runner import apply_batch
+    from slippipe.stages.hzd import HzdParams
 
     files = sorted(processed.rglob("*_trial.h5"))
-    for path, r in zip(files, apply_batch(files, ["hzd"], force=True)):
+    params = {"hzd": HzdParams(**(options or {}))}
+    for path, r in zip(files, apply_batch(files, ["hzd"], force=True, params=params, jobs=jobs)):
         with h5py.File(path, "r") as f:
             a = dict(f["hzd"].attrs) if "hzd" in f else {}
+            pinned = bool(f["hzd/gait"].attrs.get("law_trailing_load", False)) if "hzd/gait" in f else False
         name = f"{path.name.split('_')[0]} [{r.status}]"
         print(f"{name}: {a.get('verdict', '-')} (step {float(a.get('periodic_step_time_s', np.nan)):.3f} s, "
               f"recorded {float(a.get('recorded_step_time_s', np.nan)):.3f} s, m {float(a.get('multiplier', np.nan)):.3f}); "
-              f"recovery {a.get('recovery', '-')}", flush=True)
+              f"recovery {a.get('recovery', '-')}; squeeze {'trailing load' if pinned else 'torque weights'}",
+              flush=True)
     return 0
+
+
+def summary(rows: list) -> list[str]:
+    """Map minus truth per part (percentage points of ``xi2`` kept: median (min..max)) and the step ratio."""
+    ok = [r for r in rows if "map" in r]
+    out = []
+    for i, part in enumerate(("strike", "double stance", "single stance")):
+        d = np.array([100 * (r["map"][i] - r["truth"][i]) for r in ok])
+        d = d[np.isfinite(d)]
+        if d.size:
+            out.append(f"map - truth, {part}: {np.median(d):+.1f} ({d.min():+.1f}..{d.max():+.1f}) pp, n {d.size}")
+    sr = np.array([r["step_ratio"] for r in ok])
+    sr = sr[np.isfinite(sr)]
+    if sr.size:
+        out.append(f"step ratio: median {np.median(sr):.3f} ({sr.min():.3f}-{sr.max():.3f}); >= 1 on "
+                   f"{int(np.sum(sr >= 1))}/{sr.size}")
+    bad = [r for r in rows if "error" in r]
+    if bad:
+        out.append(f"{len(bad)} step(s) without zero dynamics: " + "; ".join(
+            f"{r['trial']} {r['step']}: {r['error']}" for r in bad))
+    return out
 
 
 def main(argv=None) -> int:
@@ -163,11 +201,17 @@ def main(argv=None) -> int:
     ap.add_argument("--law", action="append", default=[], metavar="FIELD=VALUE",
                     help="a DoubleStanceLaw field for the map (entry=blend, trailing_load=True, use_forces=True); "
                          "default validate's law with use_forces=False, as the stage's 'recorded' map")
-    ap.add_argument("--rerun-hzd", action="store_true", help="re-run the hzd stage (defaults, --force) on every trial "
-                    "file under PROCESSED instead, with the slippipe of this script's tree, and print the verdicts")
+    ap.add_argument("--fit", choices=("refit", "validate"), default="refit",
+                    help="the single stance's gait: the order-9 re-fit (refit) or validate's fit as stored (validate)")
+    ap.add_argument("--rerun-hzd", action="store_true", help="re-run the hzd stage (its defaults, changed by --option; "
+                    "--force) on every trial file under PROCESSED instead, with the slippipe of this script's tree, "
+                    "and print the verdicts")
+    ap.add_argument("--option", action="append", default=[], metavar="FIELD=VALUE",
+                    help="with --rerun-hzd: an hzd stage parameter (e.g. 'ds_squeeze=trailing load')")
+    ap.add_argument("--jobs", type=int, default=1, help="with --rerun-hzd: parallel worker processes (default 1)")
     a = ap.parse_args(argv)
     if a.rerun_hzd:
-        return rerun_hzd(a.processed)
+        return rerun_hzd(a.processed, dict(item.partition("=")[::2] for item in a.option), jobs=a.jobs)
     raw = a.raw or (a.processed.parent / "raw")
     changes = {}
     for item in a.law:
@@ -175,11 +219,17 @@ def main(argv=None) -> int:
         changes[key] = {"True": True, "False": False}.get(val, val)
     print("| trial | step (S2) | xi2- rec | map strike / ds / ss % | recording % | truth % | map step ratio |")
     print("|---|---|---|---|---|---|---|")
+    every = []
     for path in sorted(a.processed.rglob("*_trial.h5")):
-        for r in trial_rows(path, raw if raw.exists() else None, a.all_steps, changes):
+        for r in trial_rows(path, raw if raw.exists() else None, a.all_steps, changes, a.fit):
+            every.append(r)
+            if "error" in r:
+                continue
             f = lambda v: " / ".join("–" if not np.isfinite(x) else f"{100 * x:.1f}" for x in v)  # noqa: E731
             print(f"| {r['trial']} | {r['step']} ({r['ds']}) | {r['xi2m']:.1f} | {f(r['map'])} | {f(r['rec'])} | "
                   f"{f(r['truth'])} | {r['step_ratio']:.3f}{'' if r['valid'] else ' (invalid)'} |", flush=True)
+    for line in summary(every):
+        print(line)
     return 0
 
 
