@@ -31,7 +31,7 @@ from matplotlib.backends.backend_agg import (
 )
 from matplotlib.ft2font import RenderMode
 
-__all__ = ["ReportCanvas", "ReportRenderer", "clear_text_caches", "supported", "ticks_once"]
+__all__ = ["ReportCanvas", "ReportRenderer", "clear_text_caches", "legends_once", "supported", "ticks_once"]
 
 #: Entries kept per cache before it is emptied (a report uses a few thousand).
 _MAX_ENTRIES = 50_000
@@ -206,11 +206,74 @@ def ticks_once(fig):
             del axis._get_ticklabel_bboxes
 
 
+def _legend_boxes(fig) -> list:
+    """The packers and text areas of every legend of a figure (its axes' and child axes' included).
+
+    A legend in ``mode="expand"`` is left out: its draw sets the width of its box before measuring it.
+    """
+    from matplotlib.offsetbox import OffsetBox, PackerBase, PaddedBox, TextArea
+
+    legends = list(getattr(fig, "legends", []))
+    stack = list(fig.get_axes())
+    while stack:
+        ax = stack.pop()
+        if ax.get_legend() is not None:
+            legends.append(ax.get_legend())
+        stack += list(getattr(ax, "child_axes", []))
+    out = []
+    for lg in legends:
+        if getattr(lg, "_mode", None) == "expand" or getattr(lg, "_legend_box", None) is None:
+            continue
+        boxes = [lg._legend_box]
+        while boxes:
+            b = boxes.pop()
+            if isinstance(b, (PackerBase, PaddedBox, TextArea)):
+                out.append(b)
+            boxes += [c for c in b.get_children() if isinstance(c, OffsetBox)]
+    return out
+
+
+@contextmanager
+def legends_once(fig):
+    """Within the block, each box of the legends of ``fig`` is measured once per renderer.
+
+    Agg's draw of a legend measures its box tree (``VPacker``/``HPacker`` offsets, each entry's text
+    extent: ``_get_bbox_and_child_offsets``, ``TextArea.get_bbox``) once to place the legend and
+    again at each level of the tree it draws (a box draws its children after measuring them, and each
+    child measures its own children again): an entry's text is measured five times. Nothing changes a
+    box's size in between (a legend in ``mode="expand"`` is left alone: its draw resizes its box), so
+    the block answers the repeated questions with the first answer: the same image
+    (``tests/test_report_legend.py``). Meant for one draw of the figure.
+    """
+    from matplotlib.offsetbox import TextArea
+
+    patched = []
+    for box in _legend_boxes(fig):
+        name = "get_bbox" if isinstance(box, TextArea) else "_get_bbox_and_child_offsets"
+        if name in box.__dict__:
+            continue                              # nested block: the outer one answers
+        memo: list = []
+
+        def measured(renderer, _orig=getattr(box, name), _memo=memo):
+            if not _memo or _memo[0] is not renderer:
+                _memo[:] = [renderer, _orig(renderer)]
+            return _memo[1]
+
+        setattr(box, name, measured)
+        patched.append((box, name))
+    try:
+        yield
+    finally:
+        for box, name in patched:
+            delattr(box, name)
+
+
 class ReportCanvas(FigureCanvasAgg):
-    """An Agg canvas drawing with :class:`ReportRenderer`, each axis' ticks placed once per draw (:func:`ticks_once`)."""
+    """An Agg canvas drawing with :class:`ReportRenderer`; per draw, each axis' ticks are placed once
+    (:func:`ticks_once`) and each legend is measured once (:func:`legends_once`)."""
 
     def draw(self):
-        with ticks_once(self.figure):
+        with ticks_once(self.figure), legends_once(self.figure):
             super().draw()
 
     def get_renderer(self):
