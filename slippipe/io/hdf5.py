@@ -27,7 +27,9 @@ functions (the library h5py loaded), other attributes through h5py's low-level A
 HDF5 types; groups and datasets keep up to 64 attributes, groups up to 64 links, in their object
 headers; the content digest of each group written is computed from the values
 in memory while it is written (each array hashed once, nothing read back), and
-:func:`group_digest` answers from it until the file is closed.
+:func:`group_digest` answers from it until the file is closed, and it is stored in the file at commit
+(root attribute ``__digests__``, trusted only while the file's modification time is the one set at commit:
+:func:`stored_digests`, docs/hdf5.md "Staleness").
 """
 
 from __future__ import annotations
@@ -62,6 +64,7 @@ __all__ = [
     "read_root_attrs",
     "check_format",
     "group_digest",
+    "stored_digests",
     "utc_now",
 ]
 
@@ -86,6 +89,10 @@ DIGEST_VERSION = 1
 COMPRESS_MIN_SIZE = 1024
 _JSON_KEY = "__json__"
 _LIST_KEY = "__lists__"
+#: Root attribute of the top-level groups' content digests at commit, with the file's modification time then
+#: (:func:`stored_digests`); not among the attributes read back.
+_DIGESTS_KEY = "__digests__"
+_DIGESTS_NAME = _DIGESTS_KEY.encode()
 _PROCESS_START = time.time()
 
 
@@ -312,7 +319,7 @@ def _set_attrs(obj, attrs: dict, *, fresh: bool = False) -> dict:
     oid = obj.id
     for key, value in attrs.items():
         key = str(key)
-        if key in (_JSON_KEY, _LIST_KEY):
+        if key in (_JSON_KEY, _LIST_KEY, _DIGESTS_KEY):
             continue
         list_keys.discard(key)
         scalar = _SCALAR_KINDS.get(type(value))
@@ -462,6 +469,8 @@ def _read_attrs(obj) -> dict:
         obj = obj["/"]
     raw = {}
     for name in _attr_names(obj.id):
+        if name == _DIGESTS_NAME:
+            continue                # the writer's own record (:func:`stored_digests`), not a value
         key = _decode_name(name)
         try:
             raw[key] = _attr_value(obj, name)
@@ -864,6 +873,105 @@ def _forget_digests(f: h5py.File) -> None:
 
 
 # ------------------------------------------------------------------------------------------------
+# stored digests: a file unchanged since its commit is not hashed again
+# ------------------------------------------------------------------------------------------------
+
+def _seal_time_ns() -> int:
+    """The modification time a file is given at commit: a whole, even second at least 2 s in the past (ns).
+
+    A file system that keeps times in whole seconds, or in two (FAT), stores it exactly; any later write
+    sets the time to "now", which differs from it.
+    """
+    s = int(time.time()) - 2
+    return (s - s % 2) * 1_000_000_000
+
+
+def _digest_record(f: h5py.File) -> dict | None:
+    """The root attribute :data:`_DIGESTS_KEY` of an open file, decoded, or None (absent, another digest
+    version, not readable)."""
+    try:
+        text = _attr_or_none(f, _DIGESTS_KEY)
+        rec = json.loads(text) if isinstance(text, str) else None
+    except (OSError, TypeError, ValueError):
+        return None
+    if not (isinstance(rec, dict) and rec.get("digest_version") == DIGEST_VERSION
+            and isinstance(rec.get("written_ns"), int) and isinstance(rec.get("groups"), dict)):
+        return None
+    return rec
+
+
+def _trusted(rec: dict | None, st: os.stat_result, groups: Iterable[str]) -> dict[str, str]:
+    """The digests of `rec` when the file of status `st` and top-level `groups` is unchanged since they were
+    stored, else ``{}``.
+
+    Unchanged: its modification time is the one set at commit (``written_ns``) and its status changed
+    after that (a write sets both times to "now"; only a change of metadata, the commit's own
+    ``os.utime``, a copy with ``cp -p``, leaves the status time later); and the record lists exactly its
+    groups.
+    """
+    if rec is None or st.st_mtime_ns != rec["written_ns"] or st.st_ctime_ns <= st.st_mtime_ns:
+        return {}
+    known = {str(k): v for k, v in rec["groups"].items() if isinstance(v, str)}
+    return known if set(known) == set(groups) else {}       # a record of other groups is not this file's
+
+
+def stored_digests(f: h5py.File) -> dict[str, str]:
+    """Content digests of the top-level groups of an open trial file, as stored when it was written, if the
+    file has not been modified since; else ``{}`` (then :func:`group_digest` hashes the groups).
+
+    Every write (``slippipe`` or a hand edit with h5py, even opening the file for writing) moves the file's
+    modification time away from the one recorded at commit, so stored digests are only used on a file
+    whose bytes are those written (docs/hdf5.md, "Staleness").
+
+    Parameters
+    ----------
+    f : h5py.File
+        Open for reading (the modification time is read from its open descriptor).
+
+    Returns
+    -------
+    dict of str to str
+        Group name to :func:`group_digest`.
+    """
+    if f.driver != "sec2" or f.mode != "r":
+        return {}
+    rec = _digest_record(f)
+    if rec is None:
+        return {}
+    try:
+        st = os.fstat(f.id.get_vfd_handle())
+    except (OSError, TypeError, ValueError):
+        return {}
+    return _trusted(rec, st, f.keys())
+
+
+def _seal(f: h5py.File) -> int:
+    """Store the digest of every top-level group of a file about to be committed, with its modification time
+    (:func:`_seal_time_ns`, returned: the caller sets it after closing the file). Digests are those known from
+    the writing (:data:`_WRITTEN_DIGESTS`); a group not known is hashed here."""
+    groups = {}
+    for key in f.keys():
+        known = _WRITTEN_DIGESTS.get((f.filename, "/" + key))
+        groups[key] = known if known is not None else group_digest(f[key])
+    written_ns = _seal_time_ns()
+    text = json.dumps({"digest_version": DIGEST_VERSION, "written_ns": written_ns, "groups": groups},
+                      sort_keys=True)
+    _write_scalar(f.id, _DIGESTS_KEY, text, "s", fresh=not h5py.h5a.exists(f.id, _DIGESTS_NAME))
+    return written_ns
+
+
+def _set_mtime(tmp: Path, written_ns: int | None) -> None:
+    """Give the closed temporary file the modification time recorded in it (a file system that refuses
+    leaves it unset: the digests are then not trusted, and the groups are hashed when read)."""
+    if written_ns is None:
+        return
+    try:
+        os.utime(tmp, ns=(written_ns, written_ns))
+    except OSError:
+        pass
+
+
+# ------------------------------------------------------------------------------------------------
 # files
 # ------------------------------------------------------------------------------------------------
 
@@ -974,8 +1082,10 @@ def write_trial_file(path: str | os.PathLike, groups: dict[str, Group], *, root_
                     _carry_over(f, old, groups, keep)
                 if finalize is not None:
                     finalize(f)
+                written_ns = _seal(f)
             finally:
                 _forget_digests(f)
+        _set_mtime(tmp, written_ns)
         _commit(tmp, path)
     except OSError as exc:
         tmp.unlink(missing_ok=True)
@@ -992,8 +1102,11 @@ def _carry_over(f: h5py.File, old: Path, groups: dict, keep) -> None:
     with h5py.File(old, "r") as src:
         carry = [k for k in src.keys() if k not in new_top] if keep is None else \
             [k for k in keep if k in src and k not in new_top]
+        known = stored_digests(src)
         for key in carry:
             src.copy(src[key], f, name=key)
+        if stored_digests(src) == known:     # unchanged while copied: the copies have the stored digests
+            _WRITTEN_DIGESTS.update({(f.filename, "/" + k): known[k] for k in carry if k in known})
 
 
 def write_groups(path: str | os.PathLike, groups: dict[str, Group], *, force: bool = False,
@@ -1034,16 +1147,21 @@ def write_groups(path: str | os.PathLike, groups: dict[str, Group], *, force: bo
         raise OutputExistsError(f"{path}: group /{existing[0]} exists. Use --force to replace it.")
     tmp = _tmp_path(path)
     try:
+        before = os.stat(path)
         shutil.copyfile(path, tmp)
+        after = os.stat(path)
         os.chmod(tmp, 0o666 & ~_umask())
         with h5py.File(tmp, "a", libver=LIBVER) as f:
             try:
+                _known_from_copy(f, before, after)
                 _put_all(f, groups, compress=compress)
                 f.attrs["modified"] = utc_now()
                 if finalize is not None:
                     finalize(f)
+                written_ns = _seal(f)
             finally:
                 _forget_digests(f)
+        _set_mtime(tmp, written_ns)
         _commit(tmp, path)
     except OSError as exc:
         tmp.unlink(missing_ok=True)
@@ -1052,6 +1170,15 @@ def write_groups(path: str | os.PathLike, groups: dict[str, Group], *, force: bo
         tmp.unlink(missing_ok=True)
         raise
     return path
+
+
+def _known_from_copy(f: h5py.File, before: os.stat_result, after: os.stat_result) -> None:
+    """The stored digests of the file `f` was copied from (its status `before` and `after` the copy), as the
+    digests of `f`'s groups, when that file was unchanged since its commit and while it was copied."""
+    same = (before.st_ino, before.st_dev, before.st_size, before.st_mtime_ns, before.st_ctime_ns) == \
+        (after.st_ino, after.st_dev, after.st_size, after.st_mtime_ns, after.st_ctime_ns)
+    known = _trusted(_digest_record(f), before, f.keys()) if same else {}
+    _WRITTEN_DIGESTS.update({(f.filename, "/" + k): d for k, d in known.items() if k in f})
 
 
 def write_stage(path: str | os.PathLike, name: str, group: Group, *, force: bool = False,

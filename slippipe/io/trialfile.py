@@ -23,7 +23,7 @@ import numpy as np
 
 from ..errors import InputFileError
 from ..trial import Channel, Event, ForcePlate, Group, RefusedPlate, Stream, Subject, Table, Trial
-from .hdf5 import DIGEST_VERSION, _read_attrs, _read_node, check_format, group_digest
+from .hdf5 import DIGEST_VERSION, _read_attrs, _read_node, check_format, group_digest, stored_digests
 from .rawcodec import (DECODED_RAW, analog_word_channels, plate_arrays, plate_recipe_channels,
                        point_word_channels, decode_raw, decode_raw_part)
 
@@ -205,7 +205,8 @@ def find_stale(f: h5py.File) -> dict[str, str]:
     A group records the groups it was computed from, with their content
     digests, in its ``inputs`` attribute. It is stale when an input is gone,
     when an input's digest differs from the recorded one, or when an input is
-    itself stale.
+    itself stale. The digests are those stored in the file when it was written, when it has not been
+    modified since (:func:`slippipe.io.hdf5.stored_digests`); otherwise the groups are hashed.
 
     Parameters
     ----------
@@ -216,7 +217,7 @@ def find_stale(f: h5py.File) -> dict[str, str]:
     dict of str to str
         Group name to reason; empty when nothing is stale.
     """
-    digests: dict[str, str] = {}
+    digests: dict[str, str] = stored_digests(f)    # a file unchanged since it was written: digests stored then
 
     def digest(name):
         if name not in digests:
