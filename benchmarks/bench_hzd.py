@@ -16,8 +16,10 @@ Prints (best of ``repeat`` rounds):
 - the slip tables' model terms of one gait (``slip_terms`` on the 1201-point grid of ``SlipZeroDynamics``, one
   compiled loop) vs the loop of checked model calls it replaced, and the touchdown search (``touchdown_end``);
 - one closed-loop double stance of the map through the double stance (the ``law="qp"`` controller, RK4 steps
-  of 4 ms; the first recorded double stance of raw/sub-sim01's truth), compiled (``compiled_qp=True``, what the
-  map uses) vs the numpy path (what validate uses), interleaved.
+  of 4 ms; the first recorded double stance of raw/sub-sim01's truth), interleaved: the map's loop
+  (``hzd.double_stance._closed_loop`` with the compiled law, the default), the same loop with the numpy law (bit for
+  bit the generic loop), the generic :func:`simulate_hybrid` numpy loop (what validate uses) and its opt-in
+  compiled path (``compiled_qp=True``, ``SLIPPIPE_COMPILED_HZD=1``).
 
 Goals (issue 13): rho < 1 ms, one slip phase < 50 ms, 100-point sweep < 10 s.
 """
@@ -70,7 +72,7 @@ def slip_terms_checked(gait, p, th, mu, s):
 
 
 def double_stance_times(repeat: int):
-    """(compiled, numpy) seconds of one closed-loop double stance (best of ``repeat``), or None without raw/."""
+    """Seconds of one closed-loop double stance by each loop (best of ``repeat``, dict), or None without raw/."""
     import json
     from pathlib import Path
 
@@ -99,16 +101,33 @@ def double_stance_times(repeat: int):
     q0[:7], qd0[:7] = vc.h_d(0.0), vc.dh_d(0.0)
     spec = PhaseSpec(name="S2", kind="S2", mode="S2", t_start=0.0, t_end=T, stance_side="left", constraint=vc,
                      q0=q0, qdot0=qd0, law="qp", torque_weights=np.full(6, 1e-4), unload_swing=True)
-    runs = {c: (lambda c=c: simulate_hybrid([spec], p, options=HybridOptions(dt=4e-3, restart=False,
-                                                                             compiled_qp=c))) for c in (True, False)}
-    runs[True]()  # compilation or the numba cache
-    times = {True: [], False: []}
+    from slippipe.hzd import double_stance as dsm
+
+    opts = HybridOptions(dt=4e-3, restart=False)
+
+    def lean(kernel):
+        def run():
+            saved = dsm.KERNEL_LAW
+            dsm.KERNEL_LAW = kernel
+            try:
+                return dsm._closed_loop(spec, p, opts)
+            finally:
+                dsm.KERNEL_LAW = saved
+        return run
+
+    runs = {"compiled_qp": lambda: simulate_hybrid([spec], p, options=HybridOptions(dt=4e-3, restart=False,
+                                                                                  compiled_qp=True)),
+            "generic": lambda: simulate_hybrid([spec], p, options=opts), "lean numpy": lean(False),
+            "lean kernel": lean(True)}
+    for f in runs.values():
+        f()  # compilation or the numba caches
+    times = {k: [] for k in runs}
     for _ in range(repeat):
-        for c in (True, False):
+        for k, f in runs.items():
             t0 = time.perf_counter()
-            runs[c]()
-            times[c].append(time.perf_counter() - t0)
-    return min(times[True]), min(times[False])
+            f()
+            times[k].append(time.perf_counter() - t0)
+    return {k: min(v) for k, v in times.items()}
 
 
 def main(argv=None):
@@ -199,8 +218,10 @@ def main(argv=None):
           f"{sk.n_iter} iterations)")
     ds = double_stance_times(args.repeat)
     if ds is not None:
-        print(f"  one closed-loop double stance, compiled:   {ds[0] * 1e3:8.1f} ms   "
-              f"(numpy path {ds[1] * 1e3:.1f} ms, ratio {ds[1] / ds[0]:.1f}x)")
+        g = ds["generic"]
+        print(f"  one closed-loop double stance, the map's:  {ds['lean kernel'] * 1e3:8.1f} ms   (generic numpy loop "
+              f"{g * 1e3:.1f} ms, ratio {g / ds['lean kernel']:.1f}x; lean numpy loop {ds['lean numpy'] * 1e3:.1f} ms, "
+              f"{g / ds['lean numpy']:.2f}x; generic compiled_qp {ds['compiled_qp'] * 1e3:.1f} ms)")
 
 
 if __name__ == "__main__":

@@ -120,3 +120,37 @@ def test_slip_terms_refuses_a_model_with_xdot_s_squared(gaits, monkeypatch):
     monkeypatch.setattr(slip, "_model_rows", fake)
     with pytest.raises(HzdError, match="depends on xdot_s"):
         slip_terms(gaits.slip, P, np.array([0.1, 0.2]), mu=0.1, slip_sign=1.0)
+
+
+def test_double_stance_kernel_linear_algebra_is_numpys():
+    # the double stance's compiled law (hzd/_kernels.py: plain loops, no LAPACK) against numpy: the LU solve, the
+    # eigenvalue range of the QP's Schur complements and the QP itself (controllers.solve_qp), to rounding
+    from slippipe.control.controllers import solve_qp
+    from slippipe.hzd._kernels import _lu_solve, _qp, _sym_eig_range
+
+    rng = np.random.default_rng(11)
+    A, B = rng.normal(size=(13, 13)), rng.normal(size=(13, 7))
+    X, ok = _lu_solve(A, B)
+    assert ok and np.max(np.abs(X - np.linalg.solve(A, B))) < 1e-12
+    assert not _lu_solve(np.zeros((3, 3)), np.ones((3, 1)))[1]
+    for n in (2, 3, 5):  # condition up to 1e9: the range to 1e-15 of the largest eigenvalue
+        Q = rng.normal(size=(n, n))
+        S = Q @ Q.T + np.diag(np.geomspace(1.0, 1e-9, n))
+        ev = np.linalg.eigvalsh(S)
+        lo, hi = _sym_eig_range(S)
+        assert abs(lo - ev[0]) < 1e-15 * ev[-1] and abs(hi - ev[-1]) < 1e-15 * ev[-1]
+    worst, constrained, infeasible = 0.0, 0, 0
+    for _ in range(400):
+        m = int(rng.integers(0, 6))
+        L = rng.normal(size=(6, 6))
+        H = L @ L.T + 1e-3 * np.eye(6)
+        g, G, h = 10.0 * rng.normal(size=6), rng.normal(size=(m, 6)), rng.normal(size=m)
+        ref, act = solve_qp(H, g, G, h)
+        u, ok = _qp(H, g, G, h)
+        assert ok and np.all(np.isfinite(u)) == np.all(np.isfinite(ref))
+        if np.all(np.isfinite(ref)):
+            worst = max(worst, float(np.max(np.abs(u - ref))) / max(1.0, float(np.max(np.abs(ref)))))
+            constrained += len(act) > 0
+        else:
+            infeasible += 1
+    assert worst < 1e-10 and constrained > 200, (worst, constrained, infeasible)  # measured 3e-12

@@ -19,8 +19,10 @@ time-parametrized path of all seven coordinates
 (``--ds-law qp``: both feet inside their friction cones with ``F_n >= 0``, the
 trailing foot's load capped by ``m g (1 - s)``, validate's torque weights and
 regularization from ``/model/params``) of
-:class:`slippipe.control.controllers.PhaseController`, integrated by
-:func:`slippipe.control.hybrid.simulate_hybrid`. One step of the map is
+:class:`slippipe.control.controllers.PhaseController`, integrated as
+:func:`slippipe.control.hybrid.simulate_hybrid` integrates it (by this module's
+specialised loop, the same numbers up to rounding: ``_closed_loop``, its torque
+law compiled by :func:`slippipe.hzd._kernels.ds_qp_law`). One step of the map is
 
     xi2-  --heel strike, both feet stick (4-row impact, Eq. 6-7)-->  (q+, qdot+)
           --double stance, duration T (closed loop, numerical)-->   (q_e, qdot_e)
@@ -52,6 +54,7 @@ both and flags a verdict that differs (measured 2026-12-15).
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass
 
@@ -61,6 +64,7 @@ from scipy.optimize import brentq
 
 from .. import model as _m
 from ..model import BipedParams
+from ..model import fast as _kf  # the model's compiled kernels, unchecked
 from .gait import Gait, HzdError, bezier_eval
 from .nonslip import NonslipZeroDynamics
 from .poincare import PoincareResult, friction_summary
@@ -71,6 +75,14 @@ from .poincare import PoincareResult, friction_summary
 #: per trial, but the first use on a machine compiles the kernels, about 75 s of CPU, before numba caches them.
 #: Off by default, so that a fresh install's first runs (and a 9-trial demo) are not slower; "1" for large batches.
 COMPILED_ENV = "SLIPPIPE_COMPILED_HZD"
+
+
+#: True: the closed-loop double stance runs through the generic :func:`slippipe.control.hybrid.simulate_hybrid`
+#: instead of this module's specialised loop (the same numbers; for benchmarks and tests of the latter).
+GENERIC_LOOP = False
+#: True: the specialised loop evaluates the torque law compiled (:func:`slippipe.hzd._kernels.ds_qp_law`; the same
+#: numbers up to rounding, several times faster); False: with numpy (bit for bit the generic loop's numbers).
+KERNEL_LAW = True
 
 
 def compiled_double_stance() -> bool:
@@ -379,7 +391,7 @@ def double_stance_step(q9_minus: np.ndarray, qd9_minus: np.ndarray, ds: DoubleSt
     """
     from ..control.constraints import DEFAULT_C, VirtualConstraint
     from ..control.controllers import Gains, force_target_of
-    from ..control.hybrid import HybridOptions, PhaseSpec, simulate_hybrid
+    from ..control.hybrid import HybridOptions, PhaseSpec
     from ..errors import ParameterError
 
     law = DoubleStanceLaw() if law is None else law
@@ -399,20 +411,326 @@ def double_stance_step(q9_minus: np.ndarray, qd9_minus: np.ndarray, ds: DoubleSt
                          compiled_qp=compiled_double_stance())
     nan7 = np.full(7, np.nan)
     try:
-        res = simulate_hybrid([spec], p, options=opts)
+        loop = _generic_loop if (opts.compiled_qp or GENERIC_LOOP) else _closed_loop
+        q_e, qd_e, fn, failure, fraction = loop(spec, p, opts)
     except (ParameterError, np.linalg.LinAlgError) as e:
         problems.append(f"double stance {name!r}: the closed loop did not run: {e}")
         return DoubleStanceStep(False, "; ".join(problems), nan7, nan7, np.nan, np.nan, tau,
                                 np.asarray(imp.impulses), np.full(2, np.nan))
-    rec = res.phases[0]
-    if rec.status != "ok":
-        problems.append(f"double stance {name!r}: {rec.failure or rec.status} (at {rec.completed_fraction:.0%} of it)")
-    q_e, qd_e = res.q[-1], res.qdot[-1]
+    if failure:
+        problems.append(f"double stance {name!r}: {failure} (at {fraction:.0%} of it)")
     return DoubleStanceStep(
         valid=not problems, message="; ".join(problems) if problems else "ok", q_exit=q_e[:7].copy(),
         qdot_exit=qd_e[:7].copy(), xi2_exit=float(_m.mass_matrix(q_e, p)[0, :7] @ qd_e[:7]),
         exit_error=float(np.max(np.abs(q_e[:7] - ds.exit_state[0]))), tau_imp=tau,
-        impulses=np.asarray(imp.impulses), fn_min=np.array([np.min(res.forces[:, 3]), np.min(res.forces[:, 1])]))
+        impulses=np.asarray(imp.impulses), fn_min=np.array([np.min(fn[:, 3]), np.min(fn[:, 1])]))
+
+
+class _LeanQP:
+    """The double stance's ``law="qp"`` controller (both feet sticking, time-parametrized path) without the
+    generic controller's wrappers: the same floating-point operations as
+    :meth:`slippipe.control.controllers.PhaseController.evaluate` (affine dynamics, outputs, the damped
+    least-squares QP), returning only what the closed loop reads: ``(u, qddot, forces, condition)``, the
+    condition None where the contact constraints admit no torques.
+
+    ``max_condition``: the closed loop's largest accepted condition number (``HybridOptions.max_condition``);
+    the condition is only compared with it (:meth:`condition`)."""
+
+    def __init__(self, ctrl, p: BipedParams, max_condition: float):
+        from ..model import INPUT_MATRIX
+
+        self.ctrl, self.pa, self.vc = ctrl, p.array, ctrl.constraint
+        self.rows, self.Cf = ctrl._matrices
+        self.input_matrix = INPUT_MATRIX
+        self.weight = p.total_mass * p.gravity
+        self.reg = ctrl.damping**2 * np.diag(ctrl.torque_weights)
+        self.reg_min = ctrl.damping**2 * float(np.min(ctrl.torque_weights))
+        # trace(H) below this: the bound sqrt(trace / reg_min) on sqrt(cond(H)) is under max_condition / 10
+        self.trace_limit = (0.1 * float(max_condition)) ** 2 * self.reg_min
+
+    def affine(self, q, qd):
+        """``a0, A_u, f0, F_u`` of :func:`slippipe.control.controllers.affine_dynamics` (same operations)."""
+        D, hq, G = _kf.dynamics_terms(q, qd, self.pa)
+        _, E, edq = _kf.contact_terms(q, qd, self.pa, 0.0, 0.0)
+        rows, Cf = self.rows, self.Cf
+        k = rows.shape[0]
+        K = np.zeros((9 + k, 9 + k))
+        K[:9, :9] = D
+        K[:9, 9:] = -E.T @ Cf
+        K[9:, :9] = E[rows]
+        rhs = np.zeros((9 + k, 7))
+        rhs[:9, 0] = -hq - G
+        rhs[9:, 0] = -edq[rows]
+        rhs[:9, 1:] = self.input_matrix
+        sol = np.linalg.solve(K, rhs)
+        forces = Cf @ sol[9:]
+        return sol[:9, 0], sol[:9, 1:], forces[:, 0], forces[:, 1:]
+
+    def condition(self, H) -> float:
+        """``sqrt(cond(H))`` (2-norm), or an upper bound on it where that bound is below a tenth of
+        ``max_condition``. ``H`` is the regularization ``damping^2 W`` plus positive semi-definite terms, so
+        ``lambda_min >= damping^2 min(W)``, ``lambda_max <= trace(H)`` and ``cond <= trace(H) / (damping^2
+        min(W))``: the check ``condition > max_condition`` then has the SVD's answer (a margin of 10 against
+        its rounding), and the SVD, which costs more than the rest of the law, runs only where the bound does
+        not decide."""
+        tr = float(np.trace(H))
+        if np.isfinite(tr) and self.reg_min > 0 and tr < self.trace_limit:
+            return float(np.sqrt(tr / self.reg_min))
+        return float(np.sqrt(np.linalg.cond(H)))
+
+    def project(self, q, qd, pa, phi0_st: float, phi0_sw: float, target, tol: float, max_iter: int = 20):
+        """The state ``(q, qd)`` projected on the contacts (:func:`_project_stick`)."""
+        return _project_stick(q, qd, pa, phi0_st, phi0_sw, target, tol, max_iter)
+
+    def __call__(self, t: float, q, qd, condition: bool):
+        from ..control.controllers import contact_constraints, solve_qp
+
+        c, vc = self.ctrl, self.vc
+        a0, A_u, f0, F_u = self.affine(q, qd)
+        theta = float(t + c.time_offset)
+        h, dh, ddh = vc.h_all(theta)
+        J = vc.H0
+        y = vc.H0 @ q[:7] - h
+        ydot = J @ qd[:7] - dh
+        b = -ddh
+        J9 = c._J9
+        J9[:, :7] = J
+        v = -c.gains.kp * y - c.gains.kd * ydot
+        M = J9 @ A_u
+        rhs = v - J9 @ a0 - b
+        Mw = M * c.output_weights[:, None]
+        H = M.T @ Mw + self.reg
+        g = -(Mw.T @ rhs)
+        G, hh, _ = contact_constraints(f0, F_u, c._states, mu_s=c.mu_s)
+        s = min(max((theta - vc.theta_plus) / vc.dtheta, 0.0), 1.0)
+        pinned = False
+        if c.force_target is not None:
+            target = np.asarray(c.force_target(s), dtype=float)
+            m = np.isfinite(target)
+            if m.any():
+                pinned = True
+                Fw = F_u[m] * (c.force_weight / self.weight)
+                H = H + Fw.T @ Fw
+                g = g + Fw.T @ ((f0[m] - target[m]) * (c.force_weight / self.weight))
+        if c.unload_swing and not pinned and c._states[1] != "free":
+            G = np.vstack([G, F_u[3]])
+            hh = np.append(hh, self.weight * (1.0 - s) - f0[3])
+        u, _ = solve_qp(H, g, G, hh)
+        cond = self.condition(H) if condition else float("nan")  # before the check, as the generic law
+        if not np.all(np.isfinite(u)):
+            return u, np.full(9, np.nan), np.full(4, np.nan), None
+        return u, a0 + A_u @ u, f0 + F_u @ u, cond
+
+
+class _KernelQP(_LeanQP):
+    """:class:`_LeanQP` with the torque law and the projection's linear algebra compiled
+    (:func:`slippipe.hzd._kernels.ds_qp_law` from the model's terms, which the model's kernels compute here): the
+    same numbers as the numpy law up to rounding (the products and solves sum in another order). A state that is
+    not finite, or a solve that meets a singular matrix, takes the numpy law."""
+
+    def __init__(self, ctrl, p: BipedParams, max_condition: float):
+        super().__init__(ctrl, p, max_condition)
+        vc, tgt = ctrl.constraint, ctrl.force_target
+        rows, Cf = ctrl._matrices
+        if tuple(ctrl._states) != ("stick", "stick") or vc.parametrization != "time" \
+                or not np.array_equal(rows, np.arange(4)):
+            raise ValueError("_KernelQP: the compiled law is the double stance's (both feet sticking, a time path)")
+        c0, c1, c2 = vc._power
+        s_tab, F_tab = (np.zeros(0), np.zeros((0, 4))) if tgt is None else tgt.table
+        self.args = (np.ascontiguousarray(Cf, dtype=float), np.ascontiguousarray(vc.H0, dtype=float),
+                     np.ascontiguousarray(c0, dtype=float), np.ascontiguousarray(c1, dtype=float),
+                     np.ascontiguousarray(c2, dtype=float), float(vc.theta_plus), float(vc.dtheta),
+                     float(ctrl.gains.kp), float(ctrl.gains.kd), np.ascontiguousarray(ctrl.output_weights, dtype=float),
+                     np.ascontiguousarray(ctrl.torque_weights, dtype=float), float(ctrl.damping), float(ctrl.mu_s),
+                     float(self.weight), bool(ctrl.unload_swing), np.ascontiguousarray(s_tab, dtype=float),
+                     np.ascontiguousarray(F_tab, dtype=float), float(ctrl.force_weight))
+
+    def __call__(self, t: float, q, qd, condition: bool):
+        from ._kernels import ds_qp_law
+
+        D, hq, Gv = _kf.dhg(q, qd, self.pa)
+        _, E, edq = _kf.contact_terms_kernel(q, qd, self.pa, 0.0, 0.0)
+        status, u, qddot, forces, H, tr = ds_qp_law(D, hq, Gv, E, edq, q, qd, float(t + self.ctrl.time_offset),
+                                                    *self.args)
+        if status == 1:   # not finite, or a singular solve: the numpy law decides
+            return super().__call__(t, q, qd, condition)
+        cond = float("nan")
+        if condition:
+            cond = (math.sqrt(tr / self.reg_min) if math.isfinite(tr) and self.reg_min > 0 and tr < self.trace_limit
+                    else self.condition(H))
+        if status == 2:
+            return u, qddot, forces, None
+        return u, qddot, forces, cond
+
+    def project(self, q, qd, pa, phi0_st: float, phi0_sw: float, target, tol: float, max_iter: int = 20):
+        """:func:`_project_stick` with its linear algebra compiled (:func:`slippipe.hzd._kernels.ds_position_step`,
+        :func:`~slippipe.hzd._kernels.ds_velocity_projection`): the same up to rounding; where a matrix is singular,
+        :func:`_project_stick` itself."""
+        from ._kernels import ds_position_step, ds_velocity_projection
+
+        q0, qd0 = q.copy(), qd.copy()
+        try:
+            g, E, _ = _kf.contact_terms_kernel(q, qd, pa, phi0_st, phi0_sw)
+            fresh = True
+            for _ in range(max_iter):
+                if not fresh:
+                    g, E, _ = _kf.contact_terms_kernel(q, qd, pa, phi0_st, phi0_sw)
+                    fresh = True
+                if ds_position_step(q, g, E, target, tol):
+                    break
+                fresh = False
+            D, _, _ = _kf.dhg(q, qd, pa)
+            if not fresh:
+                _, E, _ = _kf.contact_terms_kernel(q, qd, pa, phi0_st, phi0_sw)
+            return q, ds_velocity_projection(D, E, qd)
+        except ZeroDivisionError:
+            return _project_stick(q0, qd0, pa, phi0_st, phi0_sw, target, tol, max_iter)
+
+
+def _check(x, u, forces, cond, p: BipedParams, opts) -> str:
+    """Why a double-stance sample fails, or ``""``: the checks of the generic closed loop
+    (:meth:`slippipe.control.hybrid._PhaseRun.check`, both feet sticking; same order and messages).
+    ``cond`` None: the torque law found no admissible torques."""
+    from ..control.hybrid import _hip_height
+
+    if cond is None:
+        return "infeasible: no torques keep the contact forces in the friction cone"
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(u))):
+        return "non-finite state or torques (singular decoupling matrix)"
+    if not np.isfinite(cond) or cond > opts.max_condition:
+        return f"singular decoupling matrix (condition {cond:.3g} > {opts.max_condition:.3g})"
+    weight = p.total_mass * p.gravity
+    tol = opts.fn_tol_bw * weight
+    for i, label in enumerate(("stance", "swing")):
+        fx, fn = forces[2 * i], forces[2 * i + 1]
+        if fn < -tol:
+            return f"{label} foot F_n = {fn:.4g} N < 0 (lifts off)"
+        if fn > opts.cone_min_fn_bw * weight and abs(fx) > opts.mu_s * fn + tol:
+            return (f"{label} foot friction cone violated: |F_x|/F_n = {abs(fx) / max(fn, 1e-300):.3g} "
+                    f"> mu_s = {opts.mu_s:.3g}")
+    hip_y = _hip_height(x[:9], p)
+    if abs(x[0]) > 1.2:
+        return f"fall: |q1| = {abs(x[0]):.3g} rad > 1.2 rad"
+    if np.isfinite(hip_y) and hip_y < 0.5 * (p.thigh_length + p.shank_length):
+        return f"fall: hip {hip_y:.3f} m above the floor (< half the leg length)"
+    return ""
+
+
+#: Rows of the contact constraints enforced with both feet sticking (``mode_matrices(("stick", "stick"))``).
+_STICK_ROWS = np.arange(4)
+
+
+def _project_stick(q, qd, pa, phi0_st: float, phi0_sw: float, target, tol: float, max_iter: int = 20):
+    """:func:`slippipe.model.project_to_constraints` with both feet sticking and the full target ``target`` (4,:
+    the x rows' targets and ``0`` for the y rows) given, without the checks of its arguments: the same operations
+    (bit for bit), with the contact terms computed once per configuration (the original evaluates them again at
+    an unchanged ``q``). ``q``, ``qd`` (9,) are overwritten."""
+    rows = _STICK_ROWS
+    g, E, _ = _kf.contact_terms_kernel(q, qd, pa, phi0_st, phi0_sw)
+    fresh = True   # g, E are those of the current q
+    for _ in range(max_iter):
+        if not fresh:
+            g, E, _ = _kf.contact_terms_kernel(q, qd, pa, phi0_st, phi0_sw)
+            fresh = True
+        r = g[rows] - target[rows]
+        if np.max(np.abs(r)) <= tol:
+            break
+        K = E[rows]
+        q -= K.T @ np.linalg.solve(K @ K.T, r)
+        fresh = False
+    D, _, _ = _kf.dhg(q, qd, pa)
+    if not fresh:
+        _, E, _ = _kf.contact_terms_kernel(q, qd, pa, phi0_st, phi0_sw)
+    K = E[rows]
+    DinvKt = np.linalg.solve(D, K.T)
+    qd = qd - DinvKt @ np.linalg.solve(K @ DinvKt, K @ qd)
+    return q, qd
+
+
+def _generic_loop(spec, p: BipedParams, opts):
+    """:func:`_closed_loop` by :func:`slippipe.control.hybrid.simulate_hybrid` (the compiled law with
+    ``opts.compiled_qp``; else the generic numpy closed loop that :func:`_closed_loop` reproduces)."""
+    from ..control.hybrid import simulate_hybrid
+
+    res = simulate_hybrid([spec], p, options=opts)
+    rec = res.phases[0]
+    failure = "" if rec.status == "ok" else (rec.failure or rec.status)
+    return res.q[-1], res.qdot[-1], res.forces, failure, rec.completed_fraction
+
+
+def _closed_loop(spec, p: BipedParams, opts):
+    """The closed-loop double stance ``spec`` (one :class:`slippipe.control.hybrid.PhaseSpec`, both feet sticking,
+    ``law="qp"``, time-parametrized, events switching, no restart): the numbers of
+    :func:`slippipe.control.hybrid.simulate_hybrid` of it (bit for bit with ``KERNEL_LAW = False``, up to rounding
+    with the compiled law) with fewer Python calls per step.
+
+    Returns ``(q_e, qdot_e, forces, failure, completed_fraction)``: the last valid sample (9 + 9), the recorded
+    samples' contact forces (n, 4, N), the failure ("" if none) and the fraction of the phase reached.
+    ``opts``: the :class:`slippipe.control.hybrid.HybridOptions` (gains, step, ``mu_s``, the failure thresholds).
+
+    A double stance that fails with the compiled law is run again with the numpy law, whose failure is then the
+    generic loop's bit for bit: the failing sample is often the end of a diverging step (through a singularity;
+    ``|q1|`` of several rad), whose state, and so which check fails first, the rounding decides.
+    """
+    out = _run_closed_loop(spec, p, opts, KERNEL_LAW)
+    if out[3] and KERNEL_LAW:
+        out = _run_closed_loop(spec, p, opts, False)
+    return out
+
+
+def _run_closed_loop(spec, p: BipedParams, opts, kernel: bool):
+    """:func:`_closed_loop` with the compiled torque law (``kernel``) or the numpy one."""
+    from ..control.controllers import PhaseController
+    from ..model import project_to_constraints
+
+    mode = ("stick", "stick")
+    pa = p.array
+    q, qd = np.asarray(spec.q0, dtype=float).copy(), np.asarray(spec.qdot0, dtype=float).copy()
+    beta = _kf.absolute_angles(q)
+    phi0_st, phi0_sw = float(beta[6]), float(beta[5])
+    q[7:9], qd[7:9] = 0.0, 0.0
+    q, qd = project_to_constraints(q, qd, p, mode=mode, phi0_st=phi0_st, phi0_sw=phi0_sw, g_target=np.full(4, np.nan))
+    t0 = t = float(spec.t_start)
+    ctrl = PhaseController(spec.constraint, p, mode=mode, gains=opts.gains, mu=spec.mu, slip_sign_st=0.0,
+                           slip_sign_sw=0.0, r_u=spec.r_u, time_offset=0.0, torque_weights=spec.torque_weights,
+                           law="qp", output_weights=spec.output_weights, damping=spec.damping, mu_s=opts.mu_s,
+                           unload_swing=spec.unload_swing, force_target=spec.force_target,
+                           force_weight=spec.force_weight)
+    law_of = (_KernelQP if kernel else _LeanQP)(ctrl, p, opts.max_condition)
+    T = spec.duration
+    n_steps = max(1, int(math.ceil((t0 + T - t0) / opts.dt - 1e-9)))
+    h = (t0 + T - t0) / n_steps
+    g_ref, _, _ = _kf.contact_terms(q, qd, pa, phi0_st, phi0_sw)
+    target = np.zeros(4)   # the x rows at their entry values, the y rows on the floor
+    target[0], target[2] = g_ref[0], g_ref[2]
+    x = np.concatenate([q, qd])
+    u, qddot, forces, cond = law_of(t, x[:9], x[9:], True)
+    samples = [forces.copy()]
+    failure = _check(x, u, forces, cond, p, opts)
+
+    def rhs(tt, xx):
+        return np.concatenate([xx[9:], law_of(tt, xx[:9], xx[9:], False)[1]])
+
+    k = 0
+    while not failure and k < n_steps:
+        t_new = t0 + (k + 1) * h
+        k1 = np.concatenate([x[9:], qddot])
+        k2 = rhs(t + h / 2, x + h / 2 * k1)
+        k3 = rhs(t + h / 2, x + h / 2 * k2)
+        k4 = rhs(t + h, x + h * k3)
+        xx = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        qq, qv = law_of.project(xx[:9].copy(), xx[9:].copy(), pa, phi0_st, phi0_sw, target, 1e-11)
+        x_new = np.concatenate([qq, qv])
+        u, qddot, forces, cond = law_of(t_new, x_new[:9], x_new[9:], True)
+        failure = _check(x_new, u, forces, cond, p, opts)
+        if failure:
+            t = t_new
+            break
+        x, t = x_new, t_new
+        k += 1
+        samples.append(forces.copy())
+    fraction = 1.0 if not failure else (min(1.0, (t - t0) / T) if T > 0 else 1.0)
+    return x[:9].copy(), x[9:].copy(), np.array(samples), failure, fraction
 
 
 def single_stance_from(zd: NonslipZeroDynamics, step: DoubleStanceStep) -> tuple[bool, float, float, float]:
