@@ -135,3 +135,40 @@ def test_a_kept_figure_takes_the_height_of_the_new_one():
         assert b is a                            # reused although the height differs (2.58 against 1.46 in)
         assert img_a.shape != ref.shape
         np.testing.assert_array_equal(_rgba(b), ref)
+
+
+def _slip(k: int, contact: str = "heel") -> dict:
+    """One slide of ``plot_slips``: the marker slides ``2 + k`` cm forward from 0.3 s, faster for a later slide."""
+    t = np.linspace(0.0, 1.0 + 0.2 * k, 120)
+    x = 0.02 * (1 + 0.5 * k) / (1 + np.exp(-(t - 0.4) / 0.05))
+    v = np.gradient(x, t)
+    i = int(np.argmax(v))
+    return dict(side="left" if k % 2 else "right", contact=contact, direction="forward", phase="S3", **{"class": "slip"},
+                distance_m=float(x[-1] - x[0]), onset_s=0.3, end_s=0.6, peak_velocity_s=float(t[i]),
+                peak_velocity_m_s=float(v[i]), fragments=[(0.3, 0.45, 0.01), (0.45, 0.6, 0.01)] if k == 1 else [],
+                time=t, heel_x=x, toe_x=0.8 * x, heel_v=v, toe_v=0.8 * v)
+
+
+def test_a_kept_figure_is_regridded_to_another_number_of_rows():
+    """The slips figure (one row per slide) drawn with 3, 1, 2, 4 then 3 slides into one kept Figure: its axes are
+    taken off and put back row by row, and every drawing has the pixels of a fresh figure; a grid of shared axes
+    is not regridded."""
+    runs = [[_slip(0), _slip(1, "toe"), _slip(2)], [_slip(3)], [_slip(1), _slip(0, "toe")],
+            [_slip(k) for k in range(4)], [_slip(2), _slip(1), _slip(0)]]
+    refs = [_rgba(F.plot_slips(slips)) for slips in runs]
+    F.clear_figure_pool()
+    try:
+        with F.reuse_figures():
+            figs = []
+            for slips, ref in zip(runs, refs):
+                fig = F.plot_slips(slips)
+                figs.append(fig)
+                assert len(fig.axes) == 2 * len(slips)
+                np.testing.assert_array_equal(_rgba(fig), ref, err_msg=f"{len(slips)} slides")
+    finally:
+        F.clear_figure_pool()
+    assert all(f is figs[0] for f in figs)
+    from slippipe.report.figures._base import _rows_key
+
+    assert _rows_key(dict(nrows=2, ncols=1, sharex=True, squeeze=False)) is None
+    assert _rows_key(dict(nrows=2, ncols=2)) is None              # squeezed: 1 row is another shape

@@ -207,10 +207,10 @@ def _layout(fig: Figure, width_in: float, height_in: float, *, left: float = 0.6
 
 
 # ------------------------------------------------------------------------------------------------
-# figure reuse: the axes and their ticks built once per kind and layout, redrawn for each trial
+# figure reuse: the axes and their ticks built once per kind and grid, redrawn for each trial
 # ------------------------------------------------------------------------------------------------
 
-#: Figures kept while :func:`reuse_figures` is active, per thread: (kind, size, layout) -> (fig, axes, state).
+#: Figures kept while :func:`reuse_figures` is active, per thread: (kind, grid) -> (fig, axes, state, spare axes).
 _POOL = threading.local()
 #: Largest number of figures kept (a report draws about 15 kinds, a few layouts each).
 _POOL_MAX = 32
@@ -218,14 +218,16 @@ _POOL_MAX = 32
 
 @contextmanager
 def reuse_figures():
-    """Within the block, a figure kind drawn again with the same size and layout redraws its last Figure.
+    """Within the block, a figure kind drawn again with the same grid of axes redraws its last Figure.
 
     Building the axes and their ticks is about a third of a report figure's cost, and every trial page
     draws the same kinds. Inside the block, a figure function that allows it (``kind`` given to
-    :func:`_figure_axes`) takes the Figure it returned last time for that kind and layout, removes
+    :func:`_figure_axes`) takes the Figure it returned last time for that kind and grid, removes
     every artist it drew, resets each axes to its state when built (limits, autoscale, titles, labels,
     locators, aspect, property cycle) and draws the new data into it: the same image as a Figure built
-    afresh (``tests/test_report_reuse.py``). The figures are kept per thread and across blocks.
+    afresh (``tests/test_report_reuse.py``). The kept Figure is given the call's size and margins, and a
+    grid of another number of rows where :func:`_figure_axes` allows it. The figures are kept per thread
+    and across blocks.
 
     A figure returned inside the block is valid until the next call of the same function: render it
     (and read its captions) first. Outside the block every call builds a new Figure.
@@ -303,32 +305,82 @@ def _reset_figure(fig: Figure, state: list) -> bool:
     return True
 
 
+#: ``subplots`` arguments a kept figure can be given another number of rows under (no shared axes, no ratios).
+_REGRID_ARGS = {"nrows", "ncols", "squeeze"}
+
+
+def _rows_key(subplots: dict):
+    """The part of ``subplots`` that a figure with another number of rows shares, or None when it cannot be regridded.
+
+    Only a grid returned unsqueezed (``squeeze=False``: always 2-D, so the caller indexes it the same way whatever
+    the rows) with no other argument is regridded: shared axes (``sharex``) group and hide tick labels by position.
+    """
+    if subplots.get("squeeze", True) is not False or "nrows" not in subplots or set(subplots) - _REGRID_ARGS:
+        return None
+    return tuple(sorted((k, v) for k, v in subplots.items() if k != "nrows"))
+
+
+def _regrid(fig: Figure, state: list, spares: list, nrows: int, ncols: int) -> np.ndarray:
+    """Give a kept (reset) figure an ``nrows`` x ``ncols`` grid; return its axes as :meth:`Figure.subplots` does.
+
+    The axes kept are placed row by row on a new grid; surplus rows are taken off the figure into ``spares``
+    (reset, as built), and missing ones come back from ``spares`` or are built. ``fig.axes`` stays in row-major
+    order (axes are drawn in that order), as in a Figure built afresh. ``state`` follows ``fig.axes``.
+    """
+    from matplotlib.gridspec import GridSpec
+
+    need = nrows * ncols
+    axes = list(fig.axes)
+    while len(axes) > need:                       # the last rows go first: spares stay in row-major order
+        ax = axes.pop()
+        spares.insert(0, (ax, state.pop()))
+        fig.delaxes(ax)
+    gs = GridSpec(nrows, ncols, figure=fig)
+    while len(axes) < need:
+        i = len(axes)
+        if spares:
+            ax, st = spares.pop(0)
+            fig.add_axes(ax)
+        else:
+            ax = fig.add_subplot(gs[i // ncols, i % ncols])
+            st = _axes_state(ax)
+        axes.append(ax)
+        state.append(st)
+    for i, ax in enumerate(axes):
+        ax.set_subplotspec(gs[i // ncols, i % ncols])
+    return np.array(axes, dtype=object).reshape(nrows, ncols)
+
+
 def _figure_axes(kind: str | None, width_in: float, height_in: float, margins: dict | None = None, **subplots):
     """``(fig, fig.subplots(**subplots))`` of a :func:`_figure`; inside :func:`reuse_figures`, the kept one.
 
     ``kind`` names the figure function (None: never reused); the figure is kept per kind and ``subplots``
-    arguments, so a different grid builds (and keeps) another figure. A kept figure is given this call's size
-    and margins (:func:`_layout`): figures whose height follows the data (stick figures, event timeline) are
-    reused too.
+    arguments, so a different grid builds (and keeps) another figure, except a grid of another number of rows
+    returned unsqueezed (``squeeze=False``, no other argument: the slips, one row per slide), which regrids the
+    kept figure (:func:`_regrid`). A kept figure is given this call's size and margins (:func:`_layout`):
+    figures whose height follows the data (stick figures, event timeline, slips) are reused too.
     """
     margins = margins or {}
-    key = (kind, tuple(sorted(subplots.items())))
+    rows = _rows_key(subplots)
+    key = (kind, "rows", rows) if rows is not None else (kind, tuple(sorted(subplots.items())))
     pool = getattr(_POOL, "figures", None)
     if pool is None:
         pool = _POOL.figures = {}
     active = kind is not None and getattr(_POOL, "depth", 0) > 0
     if active and key in pool:
-        fig, axes, state = pool.pop(key)
+        fig, axes, state, spares = pool.pop(key)
         if _reset_figure(fig, state):
+            if rows is not None and axes.shape[0] != subplots["nrows"]:
+                axes = _regrid(fig, state, spares, subplots["nrows"], subplots.get("ncols", 1))
             _layout(fig, width_in, height_in, **margins)
-            pool[key] = fig, axes, state          # most recently used last
+            pool[key] = fig, axes, state, spares          # most recently used last
             return fig, axes
     fig = _figure(width_in, height_in, **margins)
     axes = fig.subplots(**subplots)
     if active:
         if len(pool) >= _POOL_MAX:
             pool.pop(next(iter(pool)))
-        pool[key] = fig, axes, [_axes_state(ax) for ax in fig.axes]
+        pool[key] = fig, axes, [_axes_state(ax) for ax in fig.axes], []
     return fig, axes
 
 
