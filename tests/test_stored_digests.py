@@ -330,3 +330,26 @@ def test_digests_are_not_carried_from_a_file_that_changed_while_it_was_copied(tm
                      finalize=lambda f: _record_digests(f, groups=groups))
     with h5py.File(path2, "r") as f:
         assert stored_digests(f)["raw"] == "0" * 32
+
+
+def test_a_calibration_trial_keeps_trusted_digests_after_its_walks_are_recorded(tmp_path):
+    """The batch writes into the static/hip-range trial which walks used it (``calibration_used_by``) after the
+    trial itself was committed: atomically, with the digests sealed again, so they stay trusted and right."""
+    from pathlib import Path
+
+    from slippipe.runner import ingest_batch
+
+    session = Path(__file__).resolve().parents[1] / "raw" / "sub-sim01"
+    if not session.is_dir():
+        pytest.skip("the sample session raw/sub-sim01 is not in this checkout")
+    results = ingest_batch(sorted(session.rglob("*.c3d")), tmp_path)
+    assert all(r.status == "ok" for r in results), [r.error for r in results]
+    files = sorted(tmp_path.rglob("*_trial.h5"))
+    used = []
+    for path in files:
+        with h5py.File(path, "r") as f:
+            if "calibration_used_by" in f.attrs:
+                used.append(path)
+            stored = stored_digests(f)
+            assert stored and stored == {k: group_digest(f[k]) for k in f.keys()}, path.name
+    assert len(used) == 1 and "hiprom" in used[0].name

@@ -301,9 +301,7 @@ def _record_used_by(results: list[TrialResult], cals: dict, tasks, earlier: Mapp
     Only files of this batch's output (the calibration trial's own, when it was ingested now or before);
     earlier entries of other walks are kept.
     """
-    import h5py
-
-    from ..io.hdf5 import _read_attrs, _set_attrs
+    from ..io.hdf5 import _read_attrs, _set_attrs, write_groups
 
     out_of = {**{k: Path(v) for k, v in earlier.items()}, **{str(Path(t[0]).resolve()): Path(t[1]) for t in tasks}}
     used: dict[str, list] = {}
@@ -328,12 +326,14 @@ def _record_used_by(results: list[TrialResult], cals: dict, tasks, earlier: Mapp
         target = out_of.get(static)
         if target is None or not target.exists():
             continue
-        try:
-            with h5py.File(target, "r+") as f:
-                old = _read_attrs(f).get("calibration_used_by") or []
-                keep = [w for w in old if isinstance(w, dict) and w.get("trial_id") not in {x["trial_id"] for x in walks}]
-                _set_attrs(f, {"calibration_used_by": sorted(keep + walks, key=lambda w: w["trial_id"]),
-                               "calibration_summary": summaries.get(static, {})})
+        def record(f, walks=walks, summary=summaries.get(static, {})):
+            old = _read_attrs(f).get("calibration_used_by") or []
+            keep = [w for w in old if isinstance(w, dict) and w.get("trial_id") not in {x["trial_id"] for x in walks}]
+            _set_attrs(f, {"calibration_used_by": sorted(keep + walks, key=lambda w: w["trial_id"]),
+                           "calibration_summary": summary})
+
+        try:    # atomically (a copy renamed over the file), so that its stored digests stay trusted (docs/hdf5.md)
+            write_groups(target, {}, finalize=record)
         except (OSError, SlippipeError):
             continue
 
