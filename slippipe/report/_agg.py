@@ -15,6 +15,10 @@ report draws the same strings (axis labels, titles, legend entries, tick labels)
 
 The images are identical to Agg's own, pixel for pixel (``tests/test_report_agg.py``): only the
 repeated work is skipped. Mathtext and TeX strings go through Agg unchanged.
+
+Within one draw, :class:`ReportCanvas` also places each axis' ticks once (:func:`ticks_once`) and
+measures each legend once (:func:`legends_once`), where Agg asks again for what it has just computed
+(``tests/test_report_agg.py``, ``tests/test_report_legend.py``).
 """
 
 from __future__ import annotations
