@@ -139,7 +139,9 @@ def test_double_stance_kernel_linear_algebra_is_numpys():
         ev = np.linalg.eigvalsh(S)
         lo, hi = _sym_eig_range(S)
         assert abs(lo - ev[0]) < 1e-15 * ev[-1] and abs(hi - ev[-1]) < 1e-15 * ev[-1]
-    worst, constrained, infeasible = 0.0, 0, 0
+    # the QP: where its active-set iterations settle, solve_qp's minimizer; where they do not (solve_qp then tries
+    # every active set), it says so and the caller takes the numpy law
+    worst, constrained, unsettled = 0.0, 0, 0
     for _ in range(400):
         m = int(rng.integers(0, 6))
         L = rng.normal(size=(6, 6))
@@ -147,10 +149,10 @@ def test_double_stance_kernel_linear_algebra_is_numpys():
         g, G, h = 10.0 * rng.normal(size=6), rng.normal(size=(m, 6)), rng.normal(size=m)
         ref, act = solve_qp(H, g, G, h)
         u, ok = _qp(H, g, G, h)
-        assert ok and np.all(np.isfinite(u)) == np.all(np.isfinite(ref))
-        if np.all(np.isfinite(ref)):
-            worst = max(worst, float(np.max(np.abs(u - ref))) / max(1.0, float(np.max(np.abs(ref)))))
-            constrained += len(act) > 0
-        else:
-            infeasible += 1
-    assert worst < 1e-10 and constrained > 200, (worst, constrained, infeasible)  # measured 3e-12
+        if not ok:
+            unsettled += 1
+            continue
+        assert np.all(np.isfinite(ref))
+        worst = max(worst, float(np.max(np.abs(u - ref))) / max(1.0, float(np.max(np.abs(ref)))))
+        constrained += len(act) > 0
+    assert worst < 1e-10 and constrained > 200 and unsettled < 40, (worst, constrained, unsettled)

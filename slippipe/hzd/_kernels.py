@@ -91,9 +91,10 @@ def zero_dynamics_rows(qs, dqs, pa):
 # Plain loops only: no numpy.linalg, no matrix products, no calls into other modules' kernels. A numba function
 # links and optimises again the code of every compiled function it calls (LAPACK wrappers, the model's kernels, the
 # compiled qp law of slippipe.control._qp_kernel), and the first compilation of the qp law's QP and problem cost
-# about 40 s of CPU (solve_qp_kernel 23 s); these compile in about 17 s (_qp 8 s, ds_qp_law 6 s; measured with the
-# model's kernels cached), once: numba caches them. The same operations as the numpy law
-# (PhaseController.evaluate, controllers.solve_qp), the same numbers up to rounding (tests/test_hzd_ds_loop.py).
+# about 40 s of CPU (solve_qp_kernel 23 s); these compile in about 12 s of CPU (measured with the model's kernels
+# cached), once: numba caches them. The same operations as the numpy law (PhaseController.evaluate,
+# controllers.solve_qp up to its rare fallback, which the numpy law then runs), the same numbers up to rounding
+# (tests/test_hzd_ds_loop.py).
 
 #: Largest accepted condition number of an active set's Schur complement (as in ``controllers.solve_qp``).
 _KKT_MAX_CONDITION = 1e12
@@ -238,9 +239,10 @@ def _max_violation(G, h, u, act, na):
 
 @njit(cache=True)
 def _qp(H, g, G, h, tol=1e-9, max_iter=30):
-    """:func:`slippipe.control.controllers.solve_qp` (``min 1/2 u^T H u + g^T u`` subject to ``G u <= h``, dual active
-    set from the unconstrained minimum, then every active set of up to ``min(4, n, m)`` constraints): ``(u, ok)``,
-    ``u`` NaN where no point is feasible, ``ok`` False where ``H`` is singular."""
+    """:func:`slippipe.control.controllers.solve_qp` (``min 1/2 u^T H u + g^T u`` subject to ``G u <= h``) up to its
+    fallback: the dual active-set iterations from the unconstrained minimum. ``(u, ok)``; ``ok`` False where ``H``
+    is singular or the iterations do not settle (an active set near-singular, ``max_iter`` reached), where
+    ``solve_qp`` would try every active set: the caller then takes the numpy law, whose ``solve_qp`` does."""
     n, m = H.shape[0], G.shape[0]
     B = np.empty((n, 1 + m))
     for c in range(n):
@@ -297,47 +299,7 @@ def _qp(H, g, G, h, tol=1e-9, max_iter=30):
         act[:nt] = trial[:nt]
         na = nt
         u = uu
-    if settled:
-        return u, True
-    # fallback: every active set in itertools.combinations order, the feasible KKT point of least objective
-    best_val = np.inf
-    best_u = np.full(n, np.nan)
-    found = False
-    for size in range(min(4, n, m) + 1):
-        idx = np.arange(size)
-        while True:
-            ok, uu, lam = _kkt(G, h, Hi_g, Hi_Gt, idx, size)
-            feasible = ok
-            if ok:
-                for i in range(lam.size):
-                    if lam[i] < -eps:
-                        feasible = False
-                for j in range(m):
-                    acc = 0.0
-                    for c in range(n):
-                        acc += G[j, c] * uu[c]
-                    if acc - h[j] > eps:
-                        feasible = False
-            if feasible:
-                val = 0.0
-                for c in range(n):
-                    acc = 0.0
-                    for d in range(n):
-                        acc += H[c, d] * uu[d]
-                    val += 0.5 * uu[c] * acc + g[c] * uu[c]
-                if not found or val < best_val:
-                    best_val, best_u, found = val, uu, True
-            i = size - 1
-            while i >= 0 and idx[i] == i + m - size:
-                i -= 1
-            if i < 0:
-                break
-            idx[i] += 1
-            for k in range(i + 1, size):
-                idx[k] = idx[k - 1] + 1
-        if found:
-            return best_u, True
-    return best_u, True
+    return u, settled
 
 
 @njit(cache=True)

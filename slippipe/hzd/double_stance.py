@@ -70,10 +70,11 @@ from .nonslip import NonslipZeroDynamics
 from .poincare import PoincareResult, friction_summary
 
 
-#: Environment variable that turns on the compiled (numba) closed loop of the map through the double stance.
-#: Measured on the validated sample slip (docs/performance.md, "HZD stage"): the stage takes 2-2.5x less time
-#: per trial, but the first use on a machine compiles the kernels, about 75 s of CPU, before numba caches them.
-#: Off by default, so that a fresh install's first runs (and a 9-trial demo) are not slower; "1" for large batches.
+#: Environment variable that runs the map's double stances through :func:`slippipe.control.hybrid.simulate_hybrid`
+#: with its compiled closed loop (``compiled_qp``: the RK4 step and the law in one numba call). Its first use on a
+#: machine compiles the kernels, about 75 s of CPU. Off by default: the default specialised loop (``_closed_loop``)
+#: is as fast (one double stance 8.6 ms against 13.8-15.0 ms, benchmarks/bench_hzd.py, 2026-12-25) and compiles in
+#: about 12 s.
 COMPILED_ENV = "SLIPPIPE_COMPILED_HZD"
 
 
