@@ -588,33 +588,40 @@ class _KernelQP(_LeanQP):
             return _project_stick(q0, qd0, pa, phi0_st, phi0_sw, target, tol, max_iter)
 
 
-def _check(x, u, forces, cond, p: BipedParams, opts) -> str:
-    """Why a double-stance sample fails, or ``""``: the checks of the generic closed loop
-    (:meth:`slippipe.control.hybrid._PhaseRun.check`, both feet sticking; same order and messages).
-    ``cond`` None: the torque law found no admissible torques."""
+def _checker(p: BipedParams, opts):
+    """``check(x, u, forces, cond) -> str``: why a double-stance sample fails, or ``""``: the checks of the generic
+    closed loop (:meth:`slippipe.control.hybrid._PhaseRun.check`, both feet sticking; same order, thresholds and
+    messages), its constants computed once. ``cond`` None: the torque law found no admissible torques."""
     from ..control.hybrid import _hip_height
 
-    if cond is None:
-        return "infeasible: no torques keep the contact forces in the friction cone"
-    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(u))):
-        return "non-finite state or torques (singular decoupling matrix)"
-    if not np.isfinite(cond) or cond > opts.max_condition:
-        return f"singular decoupling matrix (condition {cond:.3g} > {opts.max_condition:.3g})"
     weight = p.total_mass * p.gravity
     tol = opts.fn_tol_bw * weight
-    for i, label in enumerate(("stance", "swing")):
-        fx, fn = forces[2 * i], forces[2 * i + 1]
-        if fn < -tol:
-            return f"{label} foot F_n = {fn:.4g} N < 0 (lifts off)"
-        if fn > opts.cone_min_fn_bw * weight and abs(fx) > opts.mu_s * fn + tol:
-            return (f"{label} foot friction cone violated: |F_x|/F_n = {abs(fx) / max(fn, 1e-300):.3g} "
-                    f"> mu_s = {opts.mu_s:.3g}")
-    hip_y = _hip_height(x[:9], p)
-    if abs(x[0]) > 1.2:
-        return f"fall: |q1| = {abs(x[0]):.3g} rad > 1.2 rad"
-    if np.isfinite(hip_y) and hip_y < 0.5 * (p.thigh_length + p.shank_length):
-        return f"fall: hip {hip_y:.3f} m above the floor (< half the leg length)"
-    return ""
+    cone_fn = opts.cone_min_fn_bw * weight
+    mu_s, max_condition = opts.mu_s, opts.max_condition
+    half_leg = 0.5 * (p.thigh_length + p.shank_length)
+
+    def check(x, u, forces, cond) -> str:
+        if cond is None:
+            return "infeasible: no torques keep the contact forces in the friction cone"
+        if not (np.isfinite(x).all() and np.isfinite(u).all()):
+            return "non-finite state or torques (singular decoupling matrix)"
+        if not math.isfinite(cond) or cond > max_condition:
+            return f"singular decoupling matrix (condition {cond:.3g} > {max_condition:.3g})"
+        for i, label in enumerate(("stance", "swing")):
+            fx, fn = forces[2 * i], forces[2 * i + 1]
+            if fn < -tol:
+                return f"{label} foot F_n = {fn:.4g} N < 0 (lifts off)"
+            if fn > cone_fn and abs(fx) > mu_s * fn + tol:
+                return (f"{label} foot friction cone violated: |F_x|/F_n = {abs(fx) / max(fn, 1e-300):.3g} "
+                        f"> mu_s = {mu_s:.3g}")
+        hip_y = _hip_height(x[:9], p)
+        if abs(x[0]) > 1.2:
+            return f"fall: |q1| = {abs(x[0]):.3g} rad > 1.2 rad"
+        if math.isfinite(hip_y) and hip_y < half_leg:
+            return f"fall: hip {hip_y:.3f} m above the floor (< half the leg length)"
+        return ""
+
+    return check
 
 
 #: Rows of the contact constraints enforced with both feet sticking (``mode_matrices(("stick", "stick"))``).
@@ -707,7 +714,8 @@ def _run_closed_loop(spec, p: BipedParams, opts, kernel: bool):
     x = np.concatenate([q, qd])
     u, qddot, forces, cond = law_of(t, x[:9], x[9:], True)
     samples = [forces.copy()]
-    failure = _check(x, u, forces, cond, p, opts)
+    check = _checker(p, opts)
+    failure = check(x, u, forces, cond)
 
     def rhs(tt, xx):
         return np.concatenate([xx[9:], law_of(tt, xx[:9], xx[9:], False)[1]])
@@ -723,7 +731,7 @@ def _run_closed_loop(spec, p: BipedParams, opts, kernel: bool):
         qq, qv = law_of.project(xx[:9].copy(), xx[9:].copy(), pa, phi0_st, phi0_sw, target, 1e-11)
         x_new = np.concatenate([qq, qv])
         u, qddot, forces, cond = law_of(t_new, x_new[:9], x_new[9:], True)
-        failure = _check(x_new, u, forces, cond, p, opts)
+        failure = check(x_new, u, forces, cond)
         if failure:
             t = t_new
             break
