@@ -15,7 +15,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from ..io.trialfile import open_trial
+from ..io.trialfile import join_step_kinetics, open_trial
 from ..trial import Channel, Group, Table
 
 __all__ = ["TrialView", "open_view", "G", "num", "finite", "truthy", "jsonable"]
@@ -93,7 +93,7 @@ class TrialView:
         """``"dataset"``, ``"table"``, ``"group"``, or ``""`` when the file has no ``key``."""
         kind = self._kinds.get(key)
         if kind is None:
-            h = self._t._f.get(key) if self._t.has(key) else None    # the open h5py file of the stage API's reader
+            h = self._t._f.get(key)          # the open h5py file of the stage API's reader (None when absent)
             if h is None:
                 kind = ""
             elif isinstance(h, h5py.Dataset):
@@ -150,10 +150,29 @@ class TrialView:
 
     @property
     def steps(self):
-        """The steps table joined with the per-step RCOF (see ``TrialFile.steps``), or None."""
+        """The steps table joined with the per-step RCOF (see ``TrialFile.steps``), or None.
+
+        The same join (:func:`slippipe.io.trialfile.join_step_kinetics`) over only the two step tables of
+        ``/kinetics`` (``steps``, ``shoe/steps``), not the whole group (``TrialFile.steps`` reads all of it).
+        """
         if self._steps is None and self._t.has("steps"):
-            self._steps = self._t.steps
+            tab = self.node("steps")
+            if not isinstance(tab, Table) or self._kind("kinetics") not in ("", "group"):
+                self._steps = self._t.steps          # the reader's own path (and its error for a damaged file)
+            else:
+                self._steps = join_step_kinetics(tab.to_pandas(), self._step_kinetics())
         return self._steps
+
+    def _step_kinetics(self) -> Group | None:
+        """``/kinetics`` holding only what :func:`join_step_kinetics` reads (``steps``, ``shoe/steps``); None when absent."""
+        if self._kind("kinetics") != "group":
+            return None
+        items = {}
+        if self.node("kinetics/steps") is not None:
+            items["steps"] = self.node("kinetics/steps")
+        if self.node("kinetics/shoe/steps") is not None:
+            items["shoe"] = Group({"steps": self.node("kinetics/shoe/steps")})
+        return Group(items)
 
     @property
     def phase_intervals(self) -> list[tuple[str, float, float]]:
