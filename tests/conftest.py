@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib.util
 import json
@@ -76,6 +77,21 @@ def read_public_trial(rel: str, tmp_path: Path | None = None):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return c3d_io.read_trial(path)
+
+
+def run_slippipe(*args) -> None:
+    """``python -m slippipe ARGS`` in this process, from the repository's folder: its exit status must be 0.
+
+    For fixtures that need a command's output, not its own behaviour: the same command line, without a new
+    interpreter's start-up and imports (about 1.6 s CPU each). Python warnings are ignored, as they are for a
+    child process (they are not the suite's ``filterwarnings = error``: the command reports its own).
+    """
+    from slippipe.cli import main
+
+    with warnings.catch_warnings(), contextlib.chdir(ROOT):
+        warnings.simplefilter("ignore")
+        rc = main([str(a) for a in args])
+    assert rc == 0, f"slippipe {' '.join(map(str, args))}: exit status {rc}"
 
 
 def ingest_one(c3d: Path, out: Path) -> Path:

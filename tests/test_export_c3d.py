@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
-from conftest import copy_samples
+from conftest import copy_samples, run_slippipe
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "raw/sub-btk01/ses-01/motion/sub-btk01_ses-01_task-walk_run-01_tracksys-vicon_motion.c3d"
@@ -21,8 +19,7 @@ def exported(samples_ingested, tmp_path_factory):
         pytest.skip("raw/sub-btk01 is absent")
     out = tmp_path_factory.mktemp("c3d")
     copy_samples(samples_ingested, out / "p", ["sub-btk01"])          # the session's ingest of raw/
-    subprocess.run([sys.executable, "-m", "slippipe", "export", str(out / "p"), "--to", "c3d", "-o", str(out / "x"),
-                    "--no-progress"], check=True, cwd=ROOT, capture_output=True)
+    run_slippipe("export", out / "p", "--to", "c3d", "-o", out / "x", "--no-progress")
     return next((out / "p").rglob("*_trial.h5")), next((out / "x").glob("*_slippipe.c3d"))
 
 
@@ -89,8 +86,7 @@ def zoo(samples_ingested, tmp_path_factory):
         pytest.skip("raw/sub-zoo01 is absent")
     out = tmp_path_factory.mktemp("zoo")
     copy_samples(samples_ingested, out / "p", ["sub-zoo01"])          # the session's ingest of raw/
-    subprocess.run([sys.executable, "-m", "slippipe", "export", str(out / "p"), "--to", "c3d", "-o", str(out / "x"),
-                    "--no-progress"], check=True, cwd=ROOT, capture_output=True)
+    run_slippipe("export", out / "p", "--to", "c3d", "-o", out / "x", "--no-progress")
     return next((out / "p").rglob("*_trial.h5")), next((out / "x").glob("*_slippipe.c3d"))
 
 

@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import h5py
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import copy_samples
+from conftest import copy_samples, run_slippipe
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -19,8 +17,7 @@ def test_series_rows_are_the_stored_samples(samples_ingested, tmp_path):
     if not (ROOT / "raw" / "sub-btk01").exists():
         pytest.skip("raw/sub-btk01 is absent")
     copy_samples(samples_ingested, tmp_path / "p", ["sub-btk01"])      # the session's ingest of raw/
-    subprocess.run([sys.executable, "-m", "slippipe", "export", str(tmp_path / "p"), "--to", "parquet", "--series",
-                    "-o", str(tmp_path / "x"), "--no-progress"], check=True, cwd=ROOT, capture_output=True)
+    run_slippipe("export", tmp_path / "p", "--to", "parquet", "--series", "-o", tmp_path / "x", "--no-progress")
     s = pd.read_parquet(next((tmp_path / "x").glob("*_series.parquet")))
     trial = next((tmp_path / "p").rglob("*_trial.h5"))
     with h5py.File(trial) as f:

@@ -4,15 +4,13 @@ from __future__ import annotations
 
 import json
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import h5py
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import copy_samples
+from conftest import copy_samples, run_slippipe
 
 from slippipe.io.hdf5 import read_group
 
@@ -180,8 +178,7 @@ def validated(processed, tmp_path_factory):
 
     out = tmp_path_factory.mktemp("v")
     shutil.copytree(processed, out / "p")
-    subprocess.run([sys.executable, "-m", "slippipe", "validate", str(out / "p"), "--no-progress"], check=True,
-                   cwd=ROOT, capture_output=True)
+    run_slippipe("validate", out / "p", "--no-progress")
     res = summarise_dataset([out / "p"], out / "s", page=False, spm_variables="")
     return next((out / "p").rglob("*_trial.h5")), res
 
@@ -332,8 +329,7 @@ def zoo_straight_turn(tmp_path_factory):
     motion.mkdir(parents=True)
     for task, name in ZOO_TRIALS.items():
         shutil.copy(src / name, motion / f"sub-HC002D_ses-01_task-{task}_run-01_tracksys-vicon_motion.c3d")
-    subprocess.run([sys.executable, "-m", "slippipe", "ingest", str(out / "raw"), "-o", str(out / "p"),
-                    "--no-progress"], check=True, cwd=ROOT, capture_output=True)
+    run_slippipe("ingest", out / "raw", "-o", out / "p", "--no-progress")
     res = summarise_dataset([out / "p"], out / "s", condition="task", spm_variables="knee_flexion,grf_normal:stance",
                             page=False)
     return res

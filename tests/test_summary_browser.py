@@ -10,14 +10,12 @@ so the page has SPM figures), with a normative band for the knee.
 from __future__ import annotations
 
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import copy_samples
+from conftest import copy_samples, run_slippipe
 
 from tests.test_report_browser import _driver as report_driver
 
@@ -41,9 +39,8 @@ def page(samples_ingested, tmp_path_factory):
     pct = np.arange(101.0)
     pd.DataFrame({"variable": "knee_flexion", "phase": "cycle", "percent": pct,
                   "mean": 30 + 25 * np.sin(pct / 100 * 2 * np.pi), "sd": 5.0}).to_csv(out / "norms.csv", index=False)
-    subprocess.run([sys.executable, "-m", "slippipe", "summary", str(out / "p"), "-o", str(out / "s"),
-                    "--spm-variables", "knee_flexion,grf_normal:stance", "--normative", str(out / "norms.csv")],
-                   check=True, cwd=ROOT, capture_output=True)
+    run_slippipe("summary", out / "p", "-o", out / "s", "--spm-variables", "knee_flexion,grf_normal:stance",
+                 "--normative", out / "norms.csv")
     return out / "s"
 
 
