@@ -9,6 +9,7 @@ import h5py
 import numpy as np
 import pytest
 
+from slippipe.io import _hdf5_c as capi
 from slippipe.io import hdf5
 from slippipe.io.hdf5 import _read_attrs, read_group, write_trial_file
 from slippipe.trial import Channel, Group, Table
@@ -186,12 +187,12 @@ def test_without_the_c_functions_h5py_reads_everything(tmp_path, monkeypatch):
 
     with monkeypatch.context() as m:
         m.setattr(h5py.version, "hdf5_version_tuple", (1, 8, 22))
-        assert hdf5._load_read_capi() is None
+        assert capi.load_read_capi() is None
     with monkeypatch.context() as m:
         def missing(*args, **kwargs):
             raise OSError("no such library")
         m.setattr(ctypes, "PyDLL", missing)
-        assert hdf5._load_read_capi() is None
+        assert capi.load_read_capi() is None
     path = write_trial_file(tmp_path / "t.h5", _groups(), root_attrs={"trial_id": "t"})
     want = _all_attrs(path)
     calls = []
@@ -215,7 +216,7 @@ def test_without_the_c_functions_h5py_reads_everything(tmp_path, monkeypatch):
 def test_the_c_functions_are_found_and_pass_their_check():
     """On Linux builds the fast reading is on (it would be off, silently, if its load-time check failed)."""
     assert hdf5._RCAPI is not None
-    assert hdf5._checked_read_capi(hdf5._load_read_capi()) is not None
+    assert capi.checked_read_capi(capi.load_read_capi()) is not None
 
 
 @needs_c
@@ -224,9 +225,9 @@ def test_functions_that_read_otherwise_are_not_used(monkeypatch):
     for key, broken in (("Tequal", lambda *a: 0),                       # nothing recognised: nothing read by C
                         ("Aget_name", lambda aid, size, buf: 0),        # names lost
                         ("Aread", lambda *a: -1)):                      # every read fails
-        fns = hdf5._load_read_capi()
+        fns = capi.load_read_capi()
         fns[key] = broken
-        assert hdf5._checked_read_capi(fns) is None, key
-    fns = hdf5._load_read_capi()
+        assert capi.checked_read_capi(fns) is None, key
+    fns = capi.load_read_capi()
     fns["by_order"] = fns["by_name"]                                   # h5py's order not kept
-    assert hdf5._checked_read_capi(fns) is None
+    assert capi.checked_read_capi(fns) is None
