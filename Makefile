@@ -35,18 +35,22 @@ demo: $(MAIN_STAMP)
 	$(BIN)/slippipe report processed/ -o reports/ --force --jobs $(JOBS)
 	@echo "report: $(CURDIR)/reports/index.html"
 
-## test: install, then run the default test suite (slow tests excluded)
+## test: install, then run the default test suite (slow tests excluded) in TEST_JOBS pytest-xdist worker
+## processes (default 2, the CI machine's cores; TEST_JOBS=0: in this process, as `make test-all` runs).
+## --dist loadfile keeps each file's tests in one worker, so a module's fixtures (ingests, orbits) run once
+TEST_JOBS ?= 2
+PYTEST := $(BIN)/python -m pytest -n $(TEST_JOBS) --dist loadfile
 test: $(STAMP)
-	$(BIN)/python -m pytest -m "not slow" -q
+	$(PYTEST) -m "not slow" -q
 
 ## test-variations: the default suite with 1 and 4 BLAS/OpenMP threads and other hash seeds, and the
 ## model tests with numba's JIT off (the same answers on every machine)
 test-variations: $(STAMP)
 	OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 NUMBA_NUM_THREADS=1 PYTHONHASHSEED=0 \
-		$(BIN)/python -m pytest -m "not slow" -q
+		$(PYTEST) -m "not slow" -q
 	OMP_NUM_THREADS=4 OPENBLAS_NUM_THREADS=4 MKL_NUM_THREADS=4 NUMBA_NUM_THREADS=2 PYTHONHASHSEED=4242 \
-		$(BIN)/python -m pytest -m "not slow" -q
-	NUMBA_DISABLE_JIT=1 PYTHONHASHSEED=7 $(BIN)/python -m pytest -m "not slow" -q \
+		$(PYTEST) -m "not slow" -q
+	NUMBA_DISABLE_JIT=1 PYTHONHASHSEED=7 $(PYTEST) -m "not slow" -q \
 		tests/test_model_dynamics.py tests/test_model_energy.py tests/test_model_impact.py \
 		tests/test_model_kinematics.py tests/test_model_contact.py tests/test_model_oracle.py tests/test_hybrid.py \
 		tests/test_hzd_kernels.py tests/test_qp_kernel.py
