@@ -132,5 +132,9 @@ def test_process_workers_run_blas_on_one_thread():
     finally:
         ex.close()
     assert all(isinstance(r, dict) and r for r in seen)
-    assert all(n == 1 for r in seen for n in r.values()), seen
+    # one thread unless the user's environment says how many: executors._one_thread_environ sets only unset
+    # variables (make test-variations runs with OPENBLAS_NUM_THREADS=4), and OpenBLAS reads its own variable
+    # first: then the workers run as this process does
+    expected = _blas_threads() if "OPENBLAS_NUM_THREADS" in before else {k: 1 for k in seen[0]}
+    assert all(r == expected for r in seen), (seen, expected)
     assert dict(os.environ) == before           # the variables were set for the forkserver's start only
