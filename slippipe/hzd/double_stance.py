@@ -438,11 +438,8 @@ class _LeanQP:
     the condition is only compared with it (:meth:`condition`)."""
 
     def __init__(self, ctrl, p: BipedParams, max_condition: float):
-        from ..model import INPUT_MATRIX
-
-        self.ctrl, self.pa, self.vc = ctrl, p.array, ctrl.constraint
+        self.ctrl, self.p, self.pa, self.vc = ctrl, p, p.array, ctrl.constraint
         self.rows, self.Cf = ctrl._matrices
-        self.input_matrix = INPUT_MATRIX
         self.weight = p.total_mass * p.gravity
         self.reg = ctrl.damping**2 * np.diag(ctrl.torque_weights)
         self.reg_min = ctrl.damping**2 * float(np.min(ctrl.torque_weights))
@@ -450,22 +447,11 @@ class _LeanQP:
         self.trace_limit = (0.1 * float(max_condition)) ** 2 * self.reg_min
 
     def affine(self, q, qd):
-        """``a0, A_u, f0, F_u`` of :func:`slippipe.control.controllers.affine_dynamics` (same operations)."""
-        D, hq, G = _kf.dynamics_terms(q, qd, self.pa)
-        _, E, edq = _kf.contact_terms(q, qd, self.pa, 0.0, 0.0)
-        rows, Cf = self.rows, self.Cf
-        k = rows.shape[0]
-        K = np.zeros((9 + k, 9 + k))
-        K[:9, :9] = D
-        K[:9, 9:] = -E.T @ Cf
-        K[9:, :9] = E[rows]
-        rhs = np.zeros((9 + k, 7))
-        rhs[:9, 0] = -hq - G
-        rhs[9:, 0] = -edq[rows]
-        rhs[:9, 1:] = self.input_matrix
-        sol = np.linalg.solve(K, rhs)
-        forces = Cf @ sol[9:]
-        return sol[:9, 0], sol[:9, 1:], forces[:, 0], forces[:, 1:]
+        """``a0, A_u, f0, F_u`` of :func:`slippipe.control.controllers.affine_dynamics` (both feet sticking)."""
+        from ..control.controllers import affine_dynamics
+
+        aff = affine_dynamics(q, qd, self.p, mode=("stick", "stick"), _matrices=(self.rows, self.Cf))
+        return aff.a0, aff.A_u, aff.f0, aff.F_u
 
     def condition(self, H) -> float:
         """``sqrt(cond(H))`` (2-norm), or an upper bound on it where that bound is below a tenth of
