@@ -158,3 +158,22 @@ def load_tool(name: str):
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
+
+
+def truth_runs(truth: Path):
+    """``(p, t, q, runs)`` of a simulated trial's truth JSON: the model's parameters (BipedParams), the frames'
+    times (s) and joint angles q (rad, (n, 9)), and the runs of equal mode and stance side as ``(key, i0, i1)``
+    (``key`` "S2/left"; frames ``i0:i1``)."""
+    import json
+
+    import numpy as np
+
+    from slippipe.model import BipedParams
+
+    d = json.loads(Path(truth).read_text())
+    p = BipedParams.from_dict(d["model_parameters"])
+    f = d["frames"]
+    t, q = np.array(f["time_s"]), np.array(f["q_rad"])
+    key = np.array([f"{m}/{s}" for m, s in zip(f["mode"], f["stance_side"])])
+    cut = np.r_[0, np.nonzero(key[1:] != key[:-1])[0] + 1, key.size]
+    return p, t, q, list(zip(key[cut[:-1]], cut[:-1], cut[1:]))

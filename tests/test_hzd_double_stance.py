@@ -19,10 +19,11 @@ from slippipe.hzd.double_stance import (DoubleStance, DoubleStanceLaw, double_st
                                         single_stance_from)
 from slippipe.hzd.gait import Gait, HzdError
 from slippipe.hzd.nonslip import NonslipZeroDynamics
-from slippipe.model import BipedParams
 from slippipe.hzd import analysis as A
 from slippipe.hzd import construction as C
 from slippipe.stages.hzd import HzdParams
+
+from conftest import truth_runs
 
 TRUTH = (Path(__file__).resolve().parents[1] / "raw" / "sub-sim01" / "ses-01" / "motion"
          / "sub-sim01_ses-01_task-walk_run-01_truth.json")
@@ -32,13 +33,7 @@ pytestmark = pytest.mark.skipif(not TRUTH.exists(), reason="the simulated walk i
 
 def _steps():
     """``(p, [(DoubleStance, Gait, t_ds0, t_ss0, t_ss1)])``: each recorded double stance and the single stance after it."""
-    d = json.loads(TRUTH.read_text())
-    p = BipedParams.from_dict(d["model_parameters"])
-    f = d["frames"]
-    t, q = np.array(f["time_s"]), np.array(f["q_rad"])
-    key = np.array([f"{m}/{s}" for m, s in zip(f["mode"], f["stance_side"])])
-    cut = np.r_[0, np.nonzero(key[1:] != key[:-1])[0] + 1, key.size]
-    runs = list(zip(key[cut[:-1]], cut[:-1], cut[1:]))
+    p, t, q, runs = truth_runs(TRUTH)
     out = []
     for (kp, a0, _), (k, a, b) in zip(runs[:-1], runs[1:]):
         if not (kp.startswith("S2") and k.startswith("S1")) or b - a < 12 or a0 == 0:

@@ -8,7 +8,6 @@ stance at validate's order 12), stored as a ``/model/constraints`` group.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -20,9 +19,10 @@ from slippipe.hzd.double_stance import DoubleStance, DoubleStanceLaw
 from slippipe.hzd.gait import Gait
 from slippipe.hzd.results import gait_group
 from slippipe.hzd.trial_model import double_stance_law, gaits_from_model
-from slippipe.model import BipedParams
 from slippipe.stages.hzd import HzdParams
 from slippipe.trial import Channel, Group
+
+from conftest import truth_runs
 
 TRUTH = (Path(__file__).resolve().parents[1] / "raw" / "sub-sim01" / "ses-01" / "motion"
          / "sub-sim01_ses-01_task-walk_run-01_truth.json")
@@ -31,13 +31,7 @@ TRUTH = (Path(__file__).resolve().parents[1] / "raw" / "sub-sim01" / "ses-01" / 
 def _first_step():
     """``(p, constraints)``: the truth's first double stance (S2_00, order 7 in time) and single stance after it
     (S1_01, order 12 in theta = -q1), as validate stores them."""
-    d = json.loads(TRUTH.read_text())
-    p = BipedParams.from_dict(d["model_parameters"])
-    f = d["frames"]
-    t, q = np.array(f["time_s"]), np.array(f["q_rad"])
-    key = np.array([f"{m}/{s}" for m, s in zip(f["mode"], f["stance_side"])])
-    cut = np.r_[0, np.nonzero(key[1:] != key[:-1])[0] + 1, key.size]
-    runs = list(zip(key[cut[:-1]], cut[:-1], cut[1:]))
+    p, t, q, runs = truth_runs(TRUTH)
     (kp, a0, _), (k, a, b) = next(((r0, r1) for r0, r1 in zip(runs[:-1], runs[1:])
                                    if r0[0].startswith("S2") and r1[0].startswith("S1") and r0[1] > 0))
     s = (t[a0:a + 1] - t[a0]) / (t[a] - t[a0])
