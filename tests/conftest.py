@@ -161,9 +161,9 @@ def load_tool(name: str):
 
 
 def truth_runs(truth: Path):
-    """``(p, t, q, runs)`` of a simulated trial's truth JSON: the model's parameters (BipedParams), the frames'
-    times (s) and joint angles q (rad, (n, 9)), and the runs of equal mode and stance side as ``(key, i0, i1)``
-    (``key`` "S2/left"; frames ``i0:i1``)."""
+    """``(p, t, q, runs, frames)`` of a simulated trial's truth JSON: the model's parameters (BipedParams), the
+    frames' times (s) and joint angles q (rad, (n, 9)), the runs of equal mode and stance side as ``(key, i0, i1)``
+    (``key`` "S2/left"; frames ``i0:i1``), and the JSON's ``frames`` (forces, stance side)."""
     import json
 
     import numpy as np
@@ -176,4 +176,30 @@ def truth_runs(truth: Path):
     t, q = np.array(f["time_s"]), np.array(f["q_rad"])
     key = np.array([f"{m}/{s}" for m, s in zip(f["mode"], f["stance_side"])])
     cut = np.r_[0, np.nonzero(key[1:] != key[:-1])[0] + 1, key.size]
-    return p, t, q, list(zip(key[cut[:-1]], cut[:-1], cut[1:]))
+    return p, t, q, list(zip(key[cut[:-1]], cut[:-1], cut[1:])), f
+
+
+def truth_steps(truth: Path):
+    """``(p, t, frames, steps)``: each recorded double stance of a simulated truth (not the first frames) followed by
+    a single stance of at least 12 frames, as ``(ds, g, a0, a, b)``: the double stance fitted by Eq. 9 at order 7
+    in time over frames ``a0..a`` (its exit sample included), the single stance ``a:b`` as a Gait of order 9 ended
+    at the model's touchdown and started at the double stance's exit (see :func:`truth_runs`)."""
+    from slippipe.control.fit import fit_eq9, trapezoid_weights
+    from slippipe.hzd import construction as C
+    from slippipe.hzd.double_stance import DoubleStance
+    from slippipe.hzd.gait import Gait
+
+    p, t, q, runs, frames = truth_runs(truth)
+    steps = []
+    for (kp, a0, _), (k, a, b) in zip(runs[:-1], runs[1:]):
+        if not (kp.startswith("S2") and k.startswith("S1")) or b - a < 12 or a0 == 0:
+            continue
+        tt = t[a0:a + 1]
+        s = (tt - tt[0]) / (tt[-1] - tt[0])
+        fit = fit_eq9(s, q[a0:a + 1], order=7, gamma=3e-5, weights=trapezoid_weights(s))
+        ds = DoubleStance(fit.alpha, float(tt[-1] - tt[0]), name=f"S2@{tt[0]:.2f}")
+        g = Gait.fit(-q[a:b, 0], q[a:b, 1:7], order=9, name=f"S1@{t[a]:.2f}")
+        g = C.end_at_touchdown(g, p, [])
+        g, _ = C.positions_invariant(g, ds.exit_state[0])
+        steps.append((ds, g, int(a0), int(a), int(b)))
+    return p, t, frames, steps

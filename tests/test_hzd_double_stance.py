@@ -14,7 +14,6 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from slippipe import model as _m
-from slippipe.control.fit import fit_eq9, trapezoid_weights
 from slippipe.hzd.double_stance import (DoubleStance, DoubleStanceLaw, double_stance_step, poincare_map_ds,
                                         single_stance_from)
 from slippipe.hzd.gait import Gait, HzdError
@@ -23,7 +22,7 @@ from slippipe.hzd import analysis as A
 from slippipe.hzd import construction as C
 from slippipe.stages.hzd import HzdParams
 
-from conftest import truth_runs
+from conftest import truth_steps
 
 TRUTH = (Path(__file__).resolve().parents[1] / "raw" / "sub-sim01" / "ses-01" / "motion"
          / "sub-sim01_ses-01_task-walk_run-01_truth.json")
@@ -33,20 +32,8 @@ pytestmark = pytest.mark.skipif(not TRUTH.exists(), reason="the simulated walk i
 
 def _steps():
     """``(p, [(DoubleStance, Gait, t_ds0, t_ss0, t_ss1)])``: each recorded double stance and the single stance after it."""
-    p, t, q, runs = truth_runs(TRUTH)
-    out = []
-    for (kp, a0, _), (k, a, b) in zip(runs[:-1], runs[1:]):
-        if not (kp.startswith("S2") and k.startswith("S1")) or b - a < 12 or a0 == 0:
-            continue
-        tt = t[a0:a + 1]  # the double stance and its exit sample (the first single-stance frame)
-        s = (tt - tt[0]) / (tt[-1] - tt[0])
-        fit = fit_eq9(s, q[a0:a + 1], order=7, gamma=3e-5, weights=trapezoid_weights(s))
-        ds = DoubleStance(fit.alpha, float(tt[-1] - tt[0]), name=f"S2@{tt[0]:.2f}")
-        g = Gait.fit(-q[a:b, 0], q[a:b, 1:7], order=9, name=f"S1@{t[a]:.2f}")
-        g = C.end_at_touchdown(g, p, [])
-        g, _ = C.positions_invariant(g, ds.exit_state[0])
-        out.append((ds, g, float(t[a0]), float(t[a]), float(t[b])))
-    return p, out
+    p, t, _, steps = truth_steps(TRUTH)
+    return p, [(ds, g, float(t[a0]), float(t[a]), float(t[b])) for ds, g, a0, a, b in steps]
 
 
 def _pre_strike(g: Gait, zd: NonslipZeroDynamics, xi2_minus: float):

@@ -14,20 +14,17 @@ fraction are compared too).
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from slippipe import model as _m
-from slippipe.control.fit import fit_eq9, trapezoid_weights
 from slippipe.hzd import double_stance as DSM
 from slippipe.hzd.double_stance import DoubleStance, DoubleStanceLaw, double_stance_step
-from slippipe.hzd.gait import Gait
 from slippipe.hzd.nonslip import NonslipZeroDynamics
-from slippipe.hzd import construction as C
-from slippipe.model import BipedParams
+
+from conftest import truth_steps
 
 TRUTH = (Path(__file__).resolve().parents[1] / "raw" / "sub-sim01" / "ses-01" / "motion"
          / "sub-sim01_ses-01_task-walk_run-01_truth.json")
@@ -51,24 +48,10 @@ TOL_FORCE_BW = 1e-8
 def _double_stances():
     """``(p, [(DoubleStance, Gait, forces table)])``: the walk's recorded double stances, the single stance after
     each (ended at the model's touchdown, started at the double stance's exit) and the truth's forces over it."""
-    d = json.loads(TRUTH.read_text())
-    p = BipedParams.from_dict(d["model_parameters"])
-    f = d["frames"]
-    t, q = np.array(f["time_s"]), np.array(f["q_rad"])
-    key = np.array([f"{m}/{s}" for m, s in zip(f["mode"], f["stance_side"])])
-    cut = np.r_[0, np.nonzero(key[1:] != key[:-1])[0] + 1, key.size]
-    runs = list(zip(key[cut[:-1]], cut[:-1], cut[1:]))
+    p, t, f, steps = truth_steps(TRUTH)
     out = []
-    for (kp, a0, _), (k, a, b) in zip(runs[:-1], runs[1:]):
-        if not (kp.startswith("S2") and k.startswith("S1")) or b - a < 12 or a0 == 0:
-            continue
+    for ds, g, a0, a, b in steps:
         tt = t[a0:a + 1]
-        s = (tt - tt[0]) / (tt[-1] - tt[0])
-        fit = fit_eq9(s, q[a0:a + 1], order=7, gamma=3e-5, weights=trapezoid_weights(s))
-        ds = DoubleStance(fit.alpha, float(tt[-1] - tt[0]), name=f"S2@{tt[0]:.2f}")
-        g = Gait.fit(-q[a:b, 0], q[a:b, 1:7], order=9, name=f"S1@{t[a]:.2f}")
-        g = C.end_at_touchdown(g, p, [])
-        g, _ = C.positions_invariant(g, ds.exit_state[0])
         lead = str(f["stance_side"][a])
         trail = "left" if lead == "right" else "right"
         sq = np.linspace(0.0, 1.0, 21)

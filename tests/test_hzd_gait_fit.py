@@ -31,7 +31,7 @@ TRUTH = (Path(__file__).resolve().parents[1] / "raw" / "sub-sim01" / "ses-01" / 
 def _first_step():
     """``(p, constraints)``: the truth's first double stance (S2_00, order 7 in time) and single stance after it
     (S1_01, order 12 in theta = -q1), as validate stores them."""
-    p, t, q, runs = truth_runs(TRUTH)
+    p, t, q, runs, _ = truth_runs(TRUTH)
     (kp, a0, _), (k, a, b) = next(((r0, r1) for r0, r1 in zip(runs[:-1], runs[1:])
                                    if r0[0].startswith("S2") and r1[0].startswith("S1") and r0[1] > 0))
     s = (t[a0:a + 1] - t[a0]) / (t[a] - t[a0])
