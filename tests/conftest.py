@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import hashlib
 import importlib.util
@@ -17,8 +18,13 @@ from pathlib import Path
 
 import pytest
 
-# tests write only to temporary folders: hypothesis keeps its storage in one, and no example database
-os.environ.setdefault("HYPOTHESIS_STORAGE_DIRECTORY", tempfile.mkdtemp(prefix="slippipe-hypothesis-"))
+# tests write only to temporary folders: hypothesis keeps its storage in one, and no example database. The
+# folder is this process's (each xdist worker has its own) and is removed when it exits: left behind, every
+# run of the suite added one per worker to the temporary folder (387 after a day of runs).
+if "HYPOTHESIS_STORAGE_DIRECTORY" not in os.environ:
+    _HYPOTHESIS_DIR = tempfile.mkdtemp(prefix="slippipe-hypothesis-")
+    os.environ["HYPOTHESIS_STORAGE_DIRECTORY"] = _HYPOTHESIS_DIR
+    atexit.register(shutil.rmtree, _HYPOTHESIS_DIR, ignore_errors=True)
 try:
     from hypothesis import settings
 
