@@ -433,3 +433,67 @@ def test_trigger_drift_on_long_log(tmp_path):
     syn_n = type(syn)(**{**syn.__dict__, "trigger": noisy})
     log_n = _roundtrip(tmp_path, syn_n, "noise_forcelog.csv")
     assert estimate_sync(add_trigger_channel(long_trial, edges), log_n, contacts=long_contacts).method == "xcorr"
+
+
+# ---------------------------------------------------------------------------------------------------
+# slip trials: the perturbed foot offs around a slip are set aside, not held against the log
+# ---------------------------------------------------------------------------------------------------
+
+def test_recovery_step_foot_offs_are_set_aside_and_the_next_stride_is_checked():
+    """The rule of ``kinematic_slips`` / ``_set_aside`` on known events: a left slip at 1.0 s; the right foot
+    strikes at 1.45 s (the recovery step) and leaves at 2.0 s (Zeni's, late) or 1.9 s (the shoe's, early);
+    both are set aside, and so is the slipping foot's own off; the right foot off a stride later (3.05 s) and
+    the strikes after the slide are checked."""
+    from slippipe.shoe.sync_events import _UNPAIRED_S, _recovery_off, _set_aside
+
+    kin = {"left": (np.array([1.0, 2.1]), np.array([1.55, 2.65])),
+           "right": (np.array([0.45, 1.45, 2.55]), np.array([0.95, 2.0, 3.05]))}
+    assert _recovery_off(kin, "left", 1.0) == 2.0
+    assert _recovery_off(kin, "right", 2.55) == math.inf     # no left strike after 2.55 s in the capture
+    slips = [("left", 1.0, 1.2, 2.1, _recovery_off(kin, "left", 1.0))]
+    offs = np.array([0.95, 1.1, 1.9, 2.0, 2.0 + _UNPAIRED_S - 1e-3, 3.05])
+    np.testing.assert_array_equal(_set_aside(slips, "right", "foot_off", offs),
+                                  [False, True, True, True, True, False])
+    np.testing.assert_array_equal(_set_aside(slips, "right", "foot_strike", np.array([1.45, 2.55])), [False, False])
+    np.testing.assert_array_equal(_set_aside(slips, "left", "foot_off", np.array([1.55, 2.65])), [True, False])
+    np.testing.assert_array_equal(_set_aside(slips, "left", "foot_strike", np.array([2.1])), [False])
+
+
+def _simulated_sync(tmp_path, scenario: str, **opts):
+    from slippipe.io.c3d import read_trial
+    from slippipe.simulate import simulate_trial
+
+    sim = simulate_trial(scenario, tmp_path, **opts)
+    trial, log = read_trial(sim.c3d), read_forcelog(sim.forcelog)
+    return trial, log, sim.truth_data["clock"]["offset_s"]
+
+
+@pytest.mark.slow   # about 30 s: two closed loops simulated afresh
+@pytest.mark.parametrize("opts", [
+    # a 2.1 cm slip: the heel marker slides 5.0 cm, and the slipping foot's kinematic off is 119 ms late
+    dict(height_m=1.75, mass_kg=78.0, mu=0.1, seed=9102, subject="b9102"),
+    # an 8 cm slip: the recovery step's right foot off is 47 ms late (Zeni) and 41 ms early (the shoe)
+    dict(height_m=1.85, mass_kg=95.0, mu=0.03, seed=9114, subject="b9114"),
+])
+def test_slip_recovery_log_is_synced_at_its_true_offset(tmp_path, opts):
+    """Two slip recoveries of the 2026-12-25 battery whose own logs were refused by the gait-event check
+    (7 of 20 slip recoveries were synced; now 19): accepted, within 3 ms and 3 sigma of the simulator's clock."""
+    trial, log, truth = _simulated_sync(tmp_path, "slip-recovery", **opts)
+    res = estimate_sync(trial, log)
+    err = res.offset_s - truth
+    assert abs(err) <= 0.003 and abs(err) <= 3 * res.offset_uncertainty_s, (err, res.offset_uncertainty_s)
+    check = res.params["event_check"]
+    assert check["n_events_matched"] == check["n_events_checked"] >= 3
+    assert "set aside at slips" in res.message
+
+
+@pytest.mark.slow   # about 15 s
+def test_short_slip_fall_is_refused_with_the_trigger_hint(tmp_path):
+    """A slip-fall captured for 1.67 s (to the harness catch) leaves one gait event to check: refused (one
+    plate contact and one event are not independent evidence), saying that a capture this short needs a
+    trigger. (The correlation's offset is right, 0.5 ms from the truth: what is missing is the second,
+    independent piece of evidence against a log of another trial.)"""
+    trial, log, truth = _simulated_sync(tmp_path, "slip-fall", height_m=1.65, mass_kg=62.0, mu=0.06, seed=9101,
+                                        subject="b9101")
+    with pytest.raises(SyncError, match=r"capture lasts 1\.6\d s.*needs a sync trigger"):
+        estimate_sync(trial, log)

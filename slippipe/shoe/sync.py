@@ -43,7 +43,8 @@ within ``event_check_tolerance_s`` (after a bounded common bias per kind) and vi
 gait events"). One plate contact plus a correlation is one piece of evidence; a log of another trial of the
 same subject correlates with a plate contact as well as the right log does. With a trigger the check only
 refuses a clear contradiction. Events of a slip's stance are set aside (:func:`kinematic_slips`: after a heel
-slide of 5 cm or more Zeni's foot off is no gait event to check against), and so are shoe events before the
+marker slide of 4 cm or more Zeni's foot off is no gait event to check against, nor either foot off of the
+recovery step), and so are shoe events before the
 first or after the last kinematic event of their foot and kind (extrema cut by the record's ends). A plate
 cross-correlation must also put the shoe's contact onset within ``plate_onset_tolerance_s`` (20 ms) of every
 clean plate contact's (:func:`plate_onsets`). ``/sync`` records ``n_events_matched``, ``n_events_checked``,
@@ -104,6 +105,7 @@ from .feet import foot_points, log_feet
 from .groups import forces_group, raw_forcelog_group
 from .resample import resample_to_mocap
 from .sync_events import (
+    _EVENT_GUARD_S,
     _UNPAIRED_S,
     EventEvidence,
     estimate_events_sync,
@@ -400,10 +402,9 @@ def _check_events(trial, name, res: SyncResult, ev: EventEvidence | None, *, tol
                             "trial; not synced")
     elif not ev.passes(min_events):
         why = "" if ev.n_matched == ev.n_checked else ": the log may belong to another trial"
-        if ev.n_matched == ev.n_checked and len(ev.feet_matched) < 2:
-            why = f": at least {min_events} events on both feet are needed"
-        elif ev.n_matched == ev.n_checked and ev.n_matched < min_events:
-            why = f": at least {min_events} are needed"
+        if ev.n_matched == ev.n_checked and (len(ev.feet_matched) < 2 or ev.n_matched < min_events):
+            why = (f": at least {min_events} events on both feet are needed" if len(ev.feet_matched) < 2 else
+                   f": at least {min_events} are needed") + _short_capture(trial)
         elif ev.n_matched == ev.n_checked:
             why = f": {ev.n_unpaired} events have no counterpart within {1e3 * _UNPAIRED_S:.0f} ms"
         raise SyncError(f"shoe log {name}: its contacts do not match the capture's gait events "
@@ -413,6 +414,17 @@ def _check_events(trial, name, res: SyncResult, ev: EventEvidence | None, *, tol
                         + ", ".join(f"{u[0]} {u[1]} {u[2]} at {u[3]:.3f} s ({1e3 * u[4]:+.0f} ms)"
                                     for u in ev.unmatched[:6]) + ".")
     return [ev.describe()]
+
+
+def _short_capture(trial) -> str:
+    """What a capture too short for the gait-event check can do instead (slip-falls end at the harness catch)."""
+    t = np.asarray(trial.points.time, dtype=float)
+    span = float(t[-1] - t[0]) if t.size > 1 else 0.0
+    if span - 2 * _EVENT_GUARD_S > 1.5:
+        return ""
+    return (f" (the capture lasts {span:.2f} s, and events within {_EVENT_GUARD_S:g} s of its ends are not "
+            "checked: a capture this short, such as a slip-fall ending at the harness catch, needs a sync "
+            "trigger in the log and the C3D, docs/forcelog.md)")
 
 
 def _check_independent(res: SyncResult, events_agree: bool, min_evidence: int) -> str:

@@ -29,7 +29,13 @@ _UNPAIRED_S = 0.15  # s: beyond this from any counterpart an event is missed by 
 _MAX_UNPAIRED = 1  # events without a counterpart allowed in a trial (inside the kinematic events' span) ...
 _MAX_UNPAIRED_FRACTION = 0.05  # ... or this fraction of the matched ones (the detector misses 4 %)
 _EVENT_COVER_S = 0.04  # s: a shoe event next to a log gap (or a gap around a kinematic event) is not checked
-_SLIP_M = 0.05  # m: a heel slide this long is a slip (3 cm rolling "microslips" are normal walking)
+#: m: a heel-marker slide this long is a slip. The heel marker of a foot rolling over a rounded shoe slides
+#: 2.2-3.3 cm in every stance of the simulated walks (98 stances of 20 subjects, 1.55-1.95 m) and up to 3.0 cm
+#: on the public walks (58 stances), 3.5 cm at most in the normal stances of slip trials; the marker slides of
+#: the 2026-12-25 battery's slips of 1.4-2.6 cm are 3.8-5.0 cm (the slide adds to the roll). At 5 cm, the limit
+#: before, the kinematic foot offs after 5 of those slips were checked, 94-121 ms late against the simulator's
+#: truth, and refused the right log (docs/forcelog.md, "Slip trials").
+_SLIP_M = 0.04
 _SLIP_AFTER_S = 0.1  # s: the other foot's events are set aside until this long after a slip's end
 _KINDS = ("foot_strike", "foot_off")
 
@@ -75,14 +81,22 @@ def kinematic_events(trial: Trial, *, markers=None) -> dict[str, tuple[np.ndarra
     return out
 
 
-def kinematic_slips(trial: Trial, kin: dict, *, markers=None) -> list[tuple[str, float, float, float]]:
-    """Heel slides of at least 5 cm in the capture, from the markers alone: (foot, strike, slide end, next strike).
+def kinematic_slips(trial: Trial, kin: dict, *,
+                    markers=None) -> list[tuple[str, float, float, float, float]]:
+    """Heel-marker slides of at least 4 cm in the capture, from the markers alone: (foot, strike, slide end,
+    next strike, recovery foot off).
 
     :func:`slippipe.gait.slips.detect_slips` on the heel low-passed at 6 Hz, in the pelvis's direction of
-    travel, with the stances of ``kin`` (:func:`kinematic_events`). The kinematic foot off after a slip is
-    not a gait event to check a log against (Zeni's toe-off is an extremum against a pelvis that the slip
-    has slowed: 94 ms late in the sample slip trial sub-sim02); 5 cm keeps the 3 cm slides of a heel
-    rolling over a rounded shoe (every stance of the simulated walks) as ordinary stances.
+    travel, with the stances of ``kin`` (:func:`kinematic_events`). The kinematic foot offs after a slip are
+    no gait events to check a log against: Zeni's toe-off is an extremum of the toe against a pelvis that the
+    slip has slowed, 94 ms late in the sample slip trial sub-sim02, 94-121 ms after the slips of the
+    2026-12-25 battery. The perturbation lasts through the recovery step: at the other foot's foot off that
+    ends its first stance after the slip (the recovery foot off, the last element; inf when the capture has
+    none) both detectors move, in 8 of the battery's 20 slip recoveries: the kinematic one 40-49 ms late and
+    the shoe's 29-77 ms early against the simulator's truth (the foot unloads slowly, under the 20 N contact
+    threshold well before it leaves the floor), 41-92 ms apart after the kind's bias, so the right log was
+    refused. 4 cm keeps the 2.2-3.5 cm slides of a heel marker rolling over a rounded shoe as ordinary
+    stances (:data:`_SLIP_M`).
     """
     from ..gait.slips import detect_slips
 
@@ -102,8 +116,20 @@ def kinematic_slips(trial: Trial, kin: dict, *, markers=None) -> list[tuple[str,
             continue
         for s in detect_slips(tm, heel, fs, fo, side=f, direction=direction or 1.0, min_distance_m=_SLIP_M):
             later = np.asarray(fs, dtype=float)[np.asarray(fs, dtype=float) > s.strike_time + 0.05]
-            out.append((f, float(s.strike_time), float(s.t_end), float(later[0]) if later.size else math.inf))
+            out.append((f, float(s.strike_time), float(s.t_end), float(later[0]) if later.size else math.inf,
+                        _recovery_off(kin, f, float(s.strike_time))))
     return out
+
+
+def _recovery_off(kin: dict, f: str, t_strike: float) -> float:
+    """The other foot's first kinematic foot off after its first strike after ``t_strike`` (inf without one)."""
+    other = [g for g in kin if g != f]
+    if not other:
+        return math.inf
+    strikes, offs = (np.asarray(a, dtype=float) for a in kin[other[0]])
+    s1 = strikes[strikes > t_strike]
+    o1 = offs[offs > s1[0]] if s1.size else offs[:0]
+    return float(o1[0]) if o1.size else math.inf
 
 
 @dataclass(frozen=True)
@@ -231,7 +257,7 @@ def event_evidence(trial: Trial, log, res: SyncResult, *, threshold_n: float = 2
     of the same foot and kind (:func:`kinematic_events`), and every kinematic event with a shoe event; the
     counterpart may lie outside the window. Shoe events next to a gap of the log, kinematic events during
     one, and the events of a slip's stance (the slipping foot's off, the other foot's events until 0.1 s
-    after the slide, :func:`kinematic_slips`) are not checked. Kinematic events of a trial carry a common
+    after the slide, and its foot off of the recovery step, :func:`kinematic_slips`) are not checked. Kinematic events of a trial carry a common
     bias per kind (docs/accuracy.md: e.g. HC002D06 strikes -27 ms, offs +22 ms): per kind, the median of
     the nearest-pair differences within ``bias_max_s + tolerance_s``, clipped to ``+-bias_max_s``, is
     removed, and a pair matches when its residual is within ``tolerance_s``. Pairing is one-to-one, nearest
@@ -284,11 +310,13 @@ class _Checked:
 def _set_aside(slips, f: str, k: str, t: np.ndarray) -> np.ndarray:
     """Events of foot ``f`` and kind ``k`` at ``t`` that a slip's stance sets aside (:func:`kinematic_slips`)."""
     out = np.zeros(t.shape, dtype=bool)
-    for sf, t_strike, t_end, t_next in slips:
+    for sf, t_strike, t_end, t_next, t_recovery_off in slips:
         if sf == f and k == "foot_off":
             out |= (t > t_strike) & (t < t_next)
         elif sf != f:
             out |= (t > t_strike) & (t < t_end + _SLIP_AFTER_S)
+            if k == "foot_off":   # the recovery step's foot off, the shoe's as far before it as a counterpart
+                out |= (t > t_strike) & (t <= t_recovery_off + _UNPAIRED_S)
     return out
 
 
