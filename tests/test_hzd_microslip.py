@@ -110,3 +110,43 @@ def test_unchecked_forces_still_fail_a_gross_pull_on_the_floor(fn_bw, event):
     assert (z_end is None) == (fn_bw < -GROSS_FN_BW)
     if event == "step":
         assert "unchecked" in rec.message
+
+
+def _slides_table(rows):
+    """/slips with phase columns: rows of (side, phase, distance_m, class, onset_s)."""
+    side, phase, d, cls, on = (np.array(c) for c in zip(*rows))
+    return Table({"side": side, "phase": phase, "distance_m": d.astype(float), "class": cls,
+                  "onset_s": on.astype(float), "end_s": on.astype(float) + 0.15,
+                  "model_phase": np.zeros(len(rows), bool)},
+                 attrs={"class_thresholds_m": [0.01, 0.03, 0.10], "params": {"min_distance_m": 0.03}})
+
+
+def test_a_fall_that_slides_on_after_the_microslip_gets_no_verdict_and_says_why(normal):
+    """The battery's falls (sub-b9101): a 2.6 cm microslip at the strike, the collapsing stance foot sliding back
+    20.6 cm, then 21.1 cm in the harness. The slide the model-slip rule is about is the one at the strike; the
+    later slides are what the normal gait does not have: no verdict, and each slide named as what it is (before,
+    the largest slide was reported as "under the 3 cm threshold")."""
+    _, per = normal
+    slips = _slides_table([("left", "strike", 0.026, "microslip", 0.51), ("left", "stance", -0.206, "slip", 0.68),
+                           ("left", "harness", 0.211, "slip", 1.01)])
+    problems = []
+    assert microslip_recovery(_result(normal), _model(per.delta * per.fixed_point_xi2), slips, P, problems) is None
+    assert len(problems) == 1
+    msg = problems[0]
+    assert "slid +2.6 cm at the strike (microslip, under the 3 cm" in msg
+    assert "-20.6 cm in stance at 0.68 s" in msg and "+21.1 cm in harness at 1.01 s" in msg
+    # the microslip alone (same trial without the collapse) is decided by the normal gait
+    alone = _slides_table([("left", "strike", 0.026, "microslip", 0.51), ("left", "push-off", -0.04, "slide", 0.7)])
+    rec, _ = microslip_recovery(_result(normal), _model(per.delta * per.fixed_point_xi2), alone, P, [])
+    assert rec.verdict == "success" and "+2.6 cm at the strike" in rec.message
+
+
+def test_a_slide_only_away_from_the_strike_gets_no_verdict(normal):
+    """A backward push-off slide of 4 cm and no slide at the strike: not a slip the model has (forward from the
+    strike), nor one the normal gait can carry."""
+    _, per = normal
+    slips = _slides_table([("right", "push-off", -0.04, "slide", 0.55)])
+    problems = []
+    assert microslip_recovery(_result(normal), _model(per.delta * per.fixed_point_xi2), slips, P, problems) is None
+    assert problems == ["hzd: no recovery verdict: the right foot -4.0 cm in push-off at 0.55 s: the model's slips "
+                        "are forward heel slides from the strike, and its normal gait has no sliding foot"]

@@ -11,7 +11,10 @@ feet down, six joint torques: fully actuated), so the single stance after them i
 stance (validate's ``xi2_end_rec``) starts the normal gait's single stance at the recorded toe-off ``theta``;
 ``success`` when that step reaches the heel strike with ``zeta-`` inside the invariant region of the stable
 fixed point, ``failure`` when it falls back or ends outside it. No verdict (and the reason in the problems) when
-the normal gait has no stable admissible orbit, or the slide did not start in a recorded double stance.
+the normal gait has no stable admissible orbit, the slide did not start in a recorded double stance, no slide is a
+forward one at the strike, or the recording slides on after it by the slip class (10 cm): on the falls of the
+2026-12-25 battery a 1.3-3.0 cm microslip at the strike was followed by the stance foot sliding back 16-24 cm as
+the subject collapsed (the simulated subject's strength gave out), which the normal gait cannot have.
 """
 
 from __future__ import annotations
@@ -49,13 +52,19 @@ def _slides(slips) -> list[dict]:
     t0 = float(np.asarray(slips.attrs.get("class_thresholds_m", [0.01]), dtype=float).reshape(-1)[0])
     model = np.asarray(col.get("model_phase", np.zeros(n, bool)), dtype=bool)
     classes = col.get("class", np.full(n, ""))
+    phases = col.get("phase", np.full(n, "strike"))   # files written before the column held the strike's slides
     out = []
     for i in range(n):
         d = float(col["distance_m"][i])
         if not model[i] and np.isfinite(d) and abs(d) >= t0:
             out.append({"side": str(col["side"][i]), "onset_s": float(col["onset_s"][i]),
-                        "end_s": float(col["end_s"][i]), "distance_m": d, "class": str(classes[i])})
+                        "end_s": float(col["end_s"][i]), "distance_m": d, "class": str(classes[i]),
+                        "phase": str(phases[i])})
     return out
+
+
+def _describe(s: dict) -> str:
+    return f"the {s['side']} foot {100 * s['distance_m']:+.1f} cm in {s['phase']} at {s['onset_s']:.2f} s"
 
 
 def _slid_double_stance(model: Group, onset_s: float):
@@ -100,10 +109,26 @@ def microslip_recovery(result, model: Group, slips, p, problems: list) -> tuple[
     slides = _slides(slips)
     if not slides:
         return None
-    sl = max(slides, key=lambda s: abs(s["distance_m"]))
     limit = float((slips.attrs.get("params") or {}).get("min_distance_m", 0.03))
-    what = (f"the {sl['side']} foot slid {100 * sl['distance_m']:+.1f} cm ({sl['class'] or 'slide'}, under the "
-            f"{100 * limit:g} cm model-slip threshold of the events stage: no S3/S4 phase)")
+    at_strike = [s for s in slides if s["phase"] == "strike" and s["distance_m"] > 0]
+    if not at_strike:
+        problems.append(f"hzd: no recovery verdict: {_describe(max(slides, key=lambda s: abs(s['distance_m'])))}: "
+                        "the model's slips are forward heel slides from the strike, and its normal gait has no "
+                        "sliding foot")
+        return None
+    sl = max(at_strike, key=lambda s: s["distance_m"])
+    what = (f"the {sl['side']} foot slid {100 * sl['distance_m']:+.1f} cm at the strike ({sl['class'] or 'slide'}, "
+            f"under the {100 * limit:g} cm model-slip threshold of the events stage: no S3/S4 phase)")
+    # a slide of the slip class after it (on the battery's falls: the collapsing stance foot sliding back 16-24 cm,
+    # then the slides in the harness) is something the normal gait does not have: it cannot decide the trial
+    t_slip = float(np.asarray(slips.attrs.get("class_thresholds_m", [0.01, 0.03, 0.10]), dtype=float).reshape(-1)[-1])
+    later = [s for s in slides if s is not sl and abs(s["distance_m"]) >= t_slip
+             and s["onset_s"] >= sl["onset_s"] - ONSET_SLACK_S]
+    if later:
+        problems.append(f"hzd: no recovery verdict: {what}; the recording then slides where the model has no phase "
+                        f"for it ({'; '.join(_describe(s) for s in later[:4])}: the model's slips are forward heel "
+                        "slides from the strike), so the normal gait does not decide")
+        return None
     v = result.verdict()
     gait = (result.gait_record or {}).get("analysed")
     per = result.periodic
