@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from slippipe.hzd.demo import demo_gaits
-from slippipe.hzd.microslip import MICROSLIP_CHAIN, microslip_recovery
+from slippipe.hzd.microslip import DS_SLIP_CHAIN, MICROSLIP_CHAIN, microslip_recovery
 from slippipe.hzd.poincare import poincare_map
 from slippipe.hzd.verdict import PeriodicVerdict
 from slippipe.model import from_height_mass
@@ -150,3 +150,25 @@ def test_a_slide_only_away_from_the_strike_gets_no_verdict(normal):
     assert microslip_recovery(_result(normal), _model(per.delta * per.fixed_point_xi2), slips, P, problems) is None
     assert problems == ["hzd: no recovery verdict: the right foot -4.0 cm in push-off at 0.55 s: the model's slips "
                         "are forward heel slides from the strike, and its normal gait has no sliding foot"]
+
+
+def test_a_model_slip_that_stops_in_its_double_stance_is_decided_by_the_normal_gait(normal):
+    """An S4 with no S3 after it (sub-b9126 of the battery: a 5.6 cm slide that stopped before the toe-off): the
+    recovery chain, entered at an S3, does not cover it, and the stage gave no verdict and no reason. The step
+    after it is the normal gait's, from validate's xi2 at the S4's end, as for a microslip; with the stance foot
+    sliding back 23 cm later (sub-b9115, a fall), no verdict, and the reason."""
+    _, per = normal
+    model = _model(per.delta * per.fixed_point_xi2, kinds=("S2", "S1", "S4", "S1"))
+    slip = ("left", "strike", 0.056, "slide", 0.51)
+    table = _slides_table([slip])
+    table.columns["model_phase"][:] = True
+    rec, chain = microslip_recovery(_result(normal), model, table, P, [])
+    assert rec.verdict == "success" and chain.startswith(DS_SLIP_CHAIN) and "S4_02" in chain
+    assert "a model slip that stopped within its double stance (S4, no S3 after it)" in rec.message
+    collapse = _slides_table([slip, ("left", "push-off", -0.231, "slip", 0.62)])
+    collapse.columns["model_phase"][0] = True
+    problems = []
+    assert microslip_recovery(_result(normal), model, collapse, P, problems) is None
+    assert len(problems) == 1 and "-23.1 cm in push-off at 0.62 s" in problems[0]
+    # with an S3 after the S4 the recovery chain decides: not this rule
+    assert microslip_recovery(_result(normal), _model(-100.0, kinds=("S2", "S1", "S4", "S3")), table, P, []) is None
