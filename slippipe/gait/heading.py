@@ -38,8 +38,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ShapeError
-from scipy.signal import butter, sosfiltfilt
-
 from ..methods.filtering import design_cutoff_hz
 
 __all__ = [
@@ -212,6 +210,8 @@ def smooth_heading(heading: np.ndarray, *, cutoff_hz: float, fs_hz: float) -> np
     x = np.asarray(heading, dtype=float)
     if x.size < 4:
         return x.copy()
+    from scipy.signal import butter, sosfiltfilt   # imported on first use (~0.5 s; not at CLI start-up)
+
     sos = butter(2, design_cutoff_hz(cutoff_hz, fs_hz=fs_hz, order=4, n_passes=2), fs=fs_hz, output="sos")
     return sosfiltfilt(sos, x, padtype="odd", padlen=int(min(x.size - 1, round(3.0 * fs_hz))))
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.signal import find_peaks
 
 from ..errors import ShapeError
 from .contacts import true_runs
@@ -92,6 +91,8 @@ def detect_kinematic_events(
         if np.sum(ok) >= 2:
             idx = np.flatnonzero(ok)
             direction = 1.0 if px[idx[-1]] >= px[idx[0]] else -1.0
+    from scipy.signal import find_peaks   # imported on first use (~0.5 s; not at CLI start-up)
+
     dist = max(1, int(round(min_separation_s / dt)))
     out = []
     for sig, sign in ((heel[:, 0] - px, 1.0), (toe[:, 0] - px, -1.0)):

@@ -68,12 +68,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.interpolate import CubicSpline
-from scipy.signal import butter, sosfilt_zi, sosfiltfilt
-
-try:  # the compiled kernel of scipy.signal.sosfilt: the residual search calls it thousands of times
-    from scipy.signal._sosfilt import _sosfilt as _sosfilt_kernel
-except ImportError:  # pragma: no cover - another scipy layout: the public function (same numbers, slower)
-    _sosfilt_kernel = None
 
 from ..errors import ShapeError, SlippipeError
 from ..trial import Table
@@ -279,11 +273,27 @@ def _sos(cutoff_hz: float, fs_hz: float, order: int, n_passes: int) -> np.ndarra
 @functools.lru_cache(maxsize=512)
 def _sos_cached(cutoff_hz: float, fs_hz: float, order: int, n_passes: int) -> np.ndarray:
     fd = design_cutoff_hz(cutoff_hz, fs_hz=fs_hz, order=order, n_passes=n_passes)
+    from scipy.signal import butter   # scipy.signal is imported on first use (~0.5 s; not at CLI start-up)
+
     return butter(order // 2, fd, btype="low", fs=fs_hz, output="sos")
+
+
+@functools.cache
+def _sosfilt_kernel():
+    """The compiled kernel of ``scipy.signal.sosfilt`` (the residual search calls it thousands of times), or
+    None when this scipy has another layout (then the public function: the same numbers, slower).
+    Imported on first use, like the rest of scipy.signal."""
+    try:
+        from scipy.signal._sosfilt import _sosfilt
+    except ImportError:  # pragma: no cover - another scipy layout
+        return None
+    return _sosfilt
 
 
 @functools.lru_cache(maxsize=512)
 def _zi_cached(sos_bytes: bytes, n_sections: int) -> np.ndarray:
+    from scipy.signal import sosfilt_zi
+
     return sosfilt_zi(np.frombuffer(sos_bytes, dtype=float).reshape(n_sections, 6))
 
 
@@ -295,11 +305,16 @@ def _filtfilt(sos: np.ndarray, x: np.ndarray) -> np.ndarray:
     re-solving ``sosfilt_zi`` and re-validating the arguments on every call, which is most of the cost
     for the short signals of the residual search.
     """
-    if _sosfilt_kernel is None or x.dtype != np.float64 or x.ndim not in (1, 2):
+    kernel = _sosfilt_kernel()
+    if kernel is None or x.dtype != np.float64 or x.ndim not in (1, 2):
+        from scipy.signal import sosfiltfilt
+
         return sosfiltfilt(sos, x, axis=0)
     sos = np.ascontiguousarray(sos, dtype=float)
     edge = _padlen(sos)
     if x.shape[0] <= edge:
+        from scipy.signal import sosfiltfilt
+
         return sosfiltfilt(sos, x, axis=0)   # raises scipy's error
     zi = _zi_cached(sos.tobytes(), sos.shape[0])                       # (n_sections, 2)
     xt = x.reshape(x.shape[0], -1).T                                   # (k, n): signals along the last axis
@@ -310,10 +325,10 @@ def _filtfilt(sos: np.ndarray, x: np.ndarray) -> np.ndarray:
         ext = xt
     y = np.array(ext, dtype=float, order="C")
     z = np.ascontiguousarray(zi[None, :, :] * y[:, :1, None])          # zi * x_0, per signal
-    _sosfilt_kernel(sos, y, z)
+    kernel(sos, y, z)
     y = np.array(y[:, ::-1], order="C")
     z = np.ascontiguousarray(zi[None, :, :] * y[:, :1, None])          # zi * y_0 of the reversed signal
-    _sosfilt_kernel(sos, y, z)
+    kernel(sos, y, z)
     y = y[:, ::-1]
     if edge > 0:
         y = y[:, edge:-edge]
