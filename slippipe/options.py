@@ -4,17 +4,41 @@
 option, lists the allowed values and suggests the closest (house style §3: validate first, "Did
 you mean ...?"). :mod:`slippipe.stages.base` re-exports both functions for the stages; a science
 module (``slippipe.hzd.sweep``) imports them from here, never from a stage.
+
+:data:`HZD_DEFAULTS` holds the defaults of the hzd analysis's options as plain data: the analysis's
+:class:`slippipe.hzd.AnalysisOptions` and the hzd stage's ``HzdParams`` both take them from here, so the
+command line shows them (``--help``, ``slippipe config``) without importing :mod:`slippipe.hzd`, whose
+import (numba, scipy.integrate) takes most of a second.
 """
 
 from __future__ import annotations
 
 import difflib
 from collections.abc import Sequence
+from types import MappingProxyType
 from typing import Any
 
 from .errors import ParameterError
 
-__all__ = ["check_option", "suggest"]
+__all__ = ["check_option", "suggest", "HZD_DEFAULTS"]
+
+#: Defaults of the hzd analysis's options, field name -> value (read-only). The single declaration of
+#: them: :class:`slippipe.hzd.AnalysisOptions` and ``slippipe.stages.hzd.HzdParams`` use these values.
+HZD_DEFAULTS = MappingProxyType({
+    "sweep": "none",
+    "range": "auto",
+    "n": 100,
+    "mu_slip": 0.1,
+    "mu_slip_static": 0.25,
+    "mu_floor": 0.8,
+    "invariant": "make",
+    "mu_slip_source": "measured",
+    "grf_tolerance_bw": 0.05,
+    "trailing": "auto",
+    "periodic_map": "double stance",
+    "map_double_stance": "recorded",
+    "ds_squeeze": "torque weights",
+})
 
 
 def suggest(value: str, allowed: Sequence[str]) -> str:

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..model import RELABEL_MATRIX, BipedParams
-from ..options import check_option
+from ..options import HZD_DEFAULTS, check_option
 from ..trial import Group
 from .construction import (HZD_GAMMA, SMOOTHING_GAMMAS, constraint_change, end_at_touchdown, make_invariant,
                            positions_invariant, regular_gaits)
@@ -51,6 +51,9 @@ DS_N_BISECT = 4
 @dataclass(frozen=True)
 class AnalysisOptions:
     """Options of the analysis (the hzd stage's ``HzdParams`` has the same fields, defaults and help texts).
+
+    The defaults are :data:`slippipe.options.HZD_DEFAULTS` (declared there so that the command line can
+    show them without importing this package).
 
     Attributes
     ----------
@@ -88,19 +91,19 @@ class AnalysisOptions:
         feet and validate's fit, measured").
     """
 
-    sweep: str = "none"
-    range: str = "auto"
-    n: int = 100
-    mu_slip: float = 0.1
-    mu_slip_static: float = 0.25
-    mu_floor: float = 0.8
-    invariant: str = "make"
-    mu_slip_source: str = "measured"
-    grf_tolerance_bw: float = 0.05
-    trailing: str = "auto"
-    periodic_map: str = "double stance"
-    map_double_stance: str = "recorded"
-    ds_squeeze: str = "torque weights"
+    sweep: str = HZD_DEFAULTS["sweep"]
+    range: str = HZD_DEFAULTS["range"]
+    n: int = HZD_DEFAULTS["n"]
+    mu_slip: float = HZD_DEFAULTS["mu_slip"]
+    mu_slip_static: float = HZD_DEFAULTS["mu_slip_static"]
+    mu_floor: float = HZD_DEFAULTS["mu_floor"]
+    invariant: str = HZD_DEFAULTS["invariant"]
+    mu_slip_source: str = HZD_DEFAULTS["mu_slip_source"]
+    grf_tolerance_bw: float = HZD_DEFAULTS["grf_tolerance_bw"]
+    trailing: str = HZD_DEFAULTS["trailing"]
+    periodic_map: str = HZD_DEFAULTS["periodic_map"]
+    map_double_stance: str = HZD_DEFAULTS["map_double_stance"]
+    ds_squeeze: str = HZD_DEFAULTS["ds_squeeze"]
 
 
 def analyze_trial(model: Group, options, *, coordinates: Group | None = None, slips=None,

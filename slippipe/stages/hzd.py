@@ -43,17 +43,18 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from types import SimpleNamespace
 
-from ..hzd import SWEEP_KINDS, AnalysisOptions, HzdError, HzdSkipped, analyze_trial, trial_params
-from ..hzd.microslip import microslip_recovery
+from ..options import HZD_DEFAULTS
 from ..trial import Group
 from .base import Stage, StageContext, StageParams, StageSkipped, check_option, param
 
 __all__ = ["HzdStage", "HzdParams"]
 
-#: The analysis's defaults (slippipe.hzd.AnalysisOptions): the parameters below declare its options for the
-#: command line, the configuration file and the help texts.
-_DEFAULT = AnalysisOptions()
+#: The analysis's defaults (those of slippipe.hzd.AnalysisOptions, declared in slippipe.options so that the
+#: command line shows them without importing slippipe.hzd): the parameters below declare its options for the
+#: command line, the configuration file and the help texts. slippipe.hzd is imported when the stage runs.
+_DEFAULT = SimpleNamespace(**HZD_DEFAULTS)
 
 
 @dataclass(frozen=True)
@@ -113,6 +114,9 @@ class HzdParams(StageParams):
 def with_microslip_verdict(result, model: Group, slips):
     """``result`` with the recovery verdict of a trial whose slides are all under the model-slip threshold
     (:func:`slippipe.hzd.microslip.microslip_recovery`: the normal gait decides), when it has one."""
+    from ..hzd import trial_params
+    from ..hzd.microslip import microslip_recovery
+
     problems = list(result.problems)
     got = microslip_recovery(result, model, slips, trial_params(model), problems)
     if got is None:
@@ -135,6 +139,8 @@ class HzdStage(Stage):
 
     def run(self, ctx: StageContext, params: HzdParams) -> dict[str, Group]:
         """Compute ``/hzd`` from ``/model`` (and ``/coordinates`` for the measured portrait)."""
+        from ..hzd import SWEEP_KINDS, HzdError, HzdSkipped, analyze_trial, trial_params
+
         check_option("sweep", params.sweep, ("none",) + SWEEP_KINDS)
         model = ctx.group("model")
         try:
