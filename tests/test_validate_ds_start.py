@@ -187,6 +187,49 @@ def test_failure_after_the_catch_needs_the_model_with_the_recording():
     assert rec.status == "failed" and "0.58 rad from the recording's" in rec.failure
 
 
+def test_unmodelled_slide_is_the_first_slip_class_slide_outside_the_model_slips():
+    """sub-b9101 of the 2026-12-25 battery: a 2.6 cm microslip at the strike, the collapsing stance foot sliding
+    back 20.5 cm from 1.04 s, a harness slide without a contact coordinate (NaN); a model slip of 12 cm is not one."""
+    from slippipe.validation.falls import unmodelled_slide
+
+    slides = ({"side": "left", "t_start": 0.87, "t_end": 1.03, "distance_m": 0.026},
+              {"side": "left", "t_start": 1.04, "t_end": 1.36, "distance_m": -0.205},
+              {"side": "left", "t_start": 1.37, "t_end": 1.66, "distance_m": float("nan")},
+              {"side": "right", "t_start": 0.4, "t_end": 0.6, "distance_m": 0.12})
+    t, what = unmodelled_slide(slides, ({"side": "right", "t_start": 0.4},))
+    assert t == 1.04 and what.startswith("the recorded left foot slides -20.5 cm backward from 1.040 s")
+    assert np.isnan(unmodelled_slide(slides[:1], ())[0])
+
+
+def test_failure_after_an_unmodelled_slide_ends_the_comparison_there():
+    """The model with the recording (0.005 rad) where the recorded foot starts sliding back: the comparison ends
+    there (status unmodelled, complete); 0.3 rad off there: a failure that says so; the earlier of that slide and
+    the harness catch is the cut; a phase that starts after the slide is not compared."""
+    from slippipe.validation.falls import UNMODELLED
+
+    t = np.arange(1.0, 2.0, 0.01)
+    q1 = 0.2 + 2.0 * (t - 1.0)
+    slide = (1.04, "the recorded left foot slides -20.5 cm backward from 1.040 s, outside the model's slip phases")
+    near, rec = _sim(1.0, 1.42, 1.56, "fall: |q1| = 1.21 rad > 1.2 rad", lambda s: 0.2 + 2.0 * (s - 1.0) - 0.005)
+    notes = judge_falls([near], t, q1, t_catch=1.27, slide=slide)
+    assert rec.status == UNMODELLED and rec.completed_fraction == 1.0 and rec.failure == ""
+    assert "the slide at 1.040 s" in rec.end_reason and "comparison ends there" in notes[0]
+    far, rec = _sim(1.0, 1.42, 1.56, "fall: |q1| = 1.21 rad > 1.2 rad", lambda s: 0.2 + 2.0 * (s - 1.0) - 0.3)
+    judge_falls([far], t, q1, t_catch=1.27, slide=slide)
+    assert rec.status == "failed" and "at the slide at 1.040 s" in rec.failure and "0.30 rad" in rec.failure
+    # the catch first: it is the cut (the model with the recording there)
+    early, rec = _sim(1.0, 1.42, 1.56, "fall: |q1| = 1.21 rad > 1.2 rad", lambda s: 0.2 + 2.0 * (s - 1.0) - 0.005)
+    judge_falls([early], t, q1, t_catch=1.02, slide=slide)
+    assert rec.status == CAUGHT
+    after, rec = _sim(1.1, 1.42, 1.3, "stance foot F_n = -50 N < 0 (lifts off)", lambda s: 0.0 * s)
+    judge_falls([after], t, q1, slide=slide)
+    assert rec.status == UNMODELLED and np.isnan(rec.completed_fraction) and "not compared" in rec.end_reason
+    # without the slide the same phase stays failed
+    plain, rec = _sim(1.0, 1.42, 1.56, "fall: |q1| = 1.21 rad > 1.2 rad", lambda s: 0.2 + 2.0 * (s - 1.0) - 0.005)
+    judge_falls([plain], t, q1)
+    assert rec.status == "failed"
+
+
 # --- a sliding double stance is not pinned -----------------------------------------------------------------
 def test_sliding_double_stance_is_named():
     """A 2.9 cm microslip over the S2 (sub-b3000 S2_02 of the 2026-12-25 battery) names the foot; 0.5 cm or a

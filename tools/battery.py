@@ -98,6 +98,7 @@ def summarize_trial(h5: Path, truth: Path | None) -> dict:
     row["failure"] = str(met.get("failure", ""))
     ph = model["phases"]
     col = {k: np.asarray(ph[k].data) for k in ph.items}
+    row["ended_with_recording"] = sorted({str(x) for x in col["status"]} & {"fell", "caught", "unmodelled"})
     for k in range(col["name"].size):
         kind = str(col["kind"][k])
         if kind not in ("S2", "S4"):
@@ -127,15 +128,20 @@ def table(rows) -> str:
     comp = [r["completed_fraction"] for r in rows if np.isfinite(r["completed_fraction"])]
     s4 = [d for r in rows for d in r["s4"]]
     s4_ok = sum(d["status"] == "ok" for d in s4)
-    s4_with = sum(d["status"] in ("fell", "caught") for d in s4)  # ended with the recording: a fall or the catch
+    s4_with = sum(d["status"] in ("fell", "caught", "unmodelled") for d in s4)  # ended with the recording: a fall,
+    # the catch or a slide the model does not have
+    cut = {w: sum(r["status"] == "ok" and w in r.get("ended_with_recording", ()) for r in rows)
+           for w in ("fell", "caught", "unmodelled")}
     gave = sum(r["hzd_recovery"] in ("success", "failure") for r in rows)
     right = sum(r["hzd_recovery"] == TRUTH_TO_HZD.get(r["truth"], "?") for r in rows)
     walks = [r for r in rows if r["truth"] == "stable"]
     words = sorted({r["hzd_verdict"] for r in walks})
-    lines = [f"trials: {n}", f"validate ok: {ok}/{n} ({100 * ok / max(n, 1):.0f} %)",
+    lines = [f"trials: {n}", f"validate ok: {ok}/{n} ({100 * ok / max(n, 1):.0f} %); of them, a phase's comparison "
+             f"ended with the recording's fall on {cut['fell']}, at the harness catch on {cut['caught']}, at a slide "
+             f"the model does not have on {cut['unmodelled']}",
              f"completion (min over phases): median {np.median(comp) if comp else float('nan'):.2f}, "
              f"min {min(comp) if comp else float('nan'):.2f}",
-             f"S4 phases ok: {s4_ok}/{len(s4)}" + (f" (+ {s4_with} fell or caught with the recording)" if s4_with else ""),
+             f"S4 phases ok: {s4_ok}/{len(s4)}" + (f" (+ {s4_with} fell, caught or at an unmodelled slide with the recording)" if s4_with else ""),
              f"HZD recovery verdict given: {gave}/{n} ({100 * gave / max(n, 1):.0f} %); truth's verdict: {right}/{n} "
              f"({100 * right / max(n, 1):.0f} %), wrong {gave - right}"]
     if walks:

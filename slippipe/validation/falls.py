@@ -1,4 +1,5 @@
-"""Falls and harness catches: a model phase that falls where the recording falls, or reaches the catch with it."""
+"""Falls, harness catches and unmodelled slides: a model phase that falls where the recording falls, or reaches the
+catch, or the start of a slide the model does not have, with it."""
 
 from __future__ import annotations
 
@@ -29,8 +30,19 @@ CATCH_THRESHOLD_BW = 0.05
 #: 4-5.5 rad/s of a fall).
 CATCH_Q1_TOL_RAD = 0.1
 
+#: Status of a phase whose comparison ends where the recording starts a slide the model does not have (a foot in
+#: contact sliding :data:`UNMODELLED_SLIDE_M` or more outside the model's slip phases, while the model's foot
+#: sticks), the model being with the recording there (q1 within :data:`CATCH_Q1_TOL_RAD`).
+UNMODELLED = "unmodelled"
+
+#: A slide of the slip class (10 cm, Leamon & Li 1990; ``/slips`` class thresholds) that is not a model slip (S3/S4)
+#: ends the comparison. On the 2026-12-25 battery the falls after a microslip: the collapsing stance foot slides
+#: back 16-24 cm, the model's foot sticks, and the model's q1 was within 0.001-0.007 rad of the recording's at the
+#: slide's start in all 10 slip-falls that failed validate (docs/validate.md, "Falls").
+UNMODELLED_SLIDE_M = 0.10
+
 #: Phase statuses that are not failures.
-NOT_FAILED = ("ok", FELL, CAUGHT)
+NOT_FAILED = ("ok", FELL, CAUGHT, UNMODELLED)
 
 
 def harness_catch_time(harness, body_weight_n: float, threshold_bw: float = CATCH_THRESHOLD_BW) -> float:
@@ -73,28 +85,72 @@ def _model_q1_at(sim, rec, t_query: float) -> float:
     return float(np.interp(t_query, tt, np.asarray(sim.q)[rows, 0]))
 
 
-def _judge_catch(sim, rec, time, q1, t_catch: float) -> str | None:
-    """The catch's verdict on a failed phase: a note when its comparison ends at the catch, else None."""
-    if not np.isfinite(t_catch) or t_catch > rec.t_end_recorded:
+def unmodelled_slide(slides, slips, min_distance_m: float = UNMODELLED_SLIDE_M) -> tuple[float, str]:
+    """The first slide of ``min_distance_m`` or more that is not a model slip: ``(start, description)``.
+
+    Parameters
+    ----------
+    slides : sequence of dict
+        Every ``/slips`` row (``side``, ``t_start``, ``t_end``, ``distance_m``; the contact coordinate's distance,
+        NaN where it is not known, e.g. after the harness catch).
+    slips : sequence of dict
+        The model's slips (S3/S4) among them (``side``, ``t_start``).
+    min_distance_m : float
+
+    Returns
+    -------
+    (float, str)
+        Its start (s) and what it is; ``(nan, "")`` without one.
+    """
+    model = {(str(s["side"]), round(float(s["t_start"]), 6)) for s in slips}
+    best = None
+    for s in slides:
+        d = float(s["distance_m"])
+        if (str(s["side"]), round(float(s["t_start"]), 6)) in model or not abs(d) >= min_distance_m:
+            continue
+        if best is None or float(s["t_start"]) < float(best["t_start"]):
+            best = s
+    if best is None:
+        return float("nan"), ""
+    d, t0 = float(best["distance_m"]), float(best["t_start"])
+    return t0, (f"the recorded {best['side']} foot slides {100 * d:+.1f} cm {'forward' if d > 0 else 'backward'} "
+                f"from {t0:.3f} s, outside the model's slip phases (its foot sticks)")
+
+
+def _judge_cut(sim, rec, time, q1, t_cut: float, what: str, status: str, why: str) -> str | None:
+    """The verdict of a cut of the comparison (the harness catch, an unmodelled slide) on a failed phase: a note
+    when its comparison ends at ``t_cut``, else None. ``what`` names the cut, ``why`` what the model lacks."""
+    if not np.isfinite(t_cut) or t_cut > rec.t_end_recorded:
         return None
-    if rec.t_start_recorded >= t_catch - 1e-9:
-        rec.end_reason = f"after the harness catch at {t_catch:.3f} s (the model has no harness): not compared"
-        rec.status, rec.failure, rec.completed_fraction = CAUGHT, "", float("nan")
-        return f"{rec.name}: starts after the harness catch at {t_catch:.3f} s: not compared"
-    if not float(rec.failure_time) >= t_catch:
+    if rec.t_start_recorded >= t_cut - 1e-9:
+        rec.end_reason = f"after {what} ({why}): not compared"
+        rec.status, rec.failure, rec.completed_fraction = status, "", float("nan")
+        return f"{rec.name}: starts after {what}: not compared"
+    if not float(rec.failure_time) >= t_cut:
         return None
-    q_mod = _model_q1_at(sim, rec, t_catch)
-    q_rec = float(np.interp(t_catch, np.asarray(time, dtype=float), q1))
+    q_mod = _model_q1_at(sim, rec, t_cut)
+    q_rec = float(np.interp(t_cut, np.asarray(time, dtype=float), q1))
     gap = abs(q_mod - q_rec)
     if not gap <= CATCH_Q1_TOL_RAD:
-        rec.failure += (f" (at the harness catch, {t_catch:.3f} s, the model's q1 is {gap:.2f} rad from the "
-                        f"recording's, tolerance {CATCH_Q1_TOL_RAD} rad)")
-        return f"{rec.name}: at the harness catch ({t_catch:.3f} s) the model's q1 is {gap:.2f} rad off: a failure"
-    rec.end_reason = (f"harness catch at {t_catch:.3f} s (model q1 {gap:.3f} rad from the recording's there); the "
-                      f"model failed after it: {rec.failure}")
-    rec.status, rec.failure, rec.completed_fraction = CAUGHT, "", 1.0
-    return (f"{rec.name}: the model reaches the harness catch at {t_catch:.3f} s with the recording (q1 {gap:.3f} rad "
-            "apart): the phase's comparison ends there")
+        rec.failure += (f" (at {what}, the model's q1 is {gap:.2f} rad from the recording's, tolerance "
+                        f"{CATCH_Q1_TOL_RAD} rad)")
+        return f"{rec.name}: at {what} the model's q1 is {gap:.2f} rad off: a failure"
+    rec.end_reason = (f"{what} (model q1 {gap:.3f} rad from the recording's there; {why}); the model failed after it: "
+                      f"{rec.failure}")
+    rec.status, rec.failure, rec.completed_fraction = status, "", 1.0
+    return (f"{rec.name}: the model reaches {what} with the recording (q1 {gap:.3f} rad apart): the phase's "
+            "comparison ends there")
+
+
+def _judge_ends(sim, rec, time, q1, t_catch: float, slide: tuple[float, str]) -> str | None:
+    """The earliest cut that ends a failed phase's comparison: the harness catch, or an unmodelled slide."""
+    cuts = [(t_catch, f"the harness catch at {t_catch:.3f} s", CAUGHT, "the model has no harness"),
+            (slide[0], f"the slide at {slide[0]:.3f} s ({slide[1]})", UNMODELLED, "the model has no phase for it")]
+    for t_cut, what, status, why in sorted((c for c in cuts if np.isfinite(c[0])), key=lambda c: c[0]):
+        note = _judge_cut(sim, rec, time, q1, t_cut, what, status, why)
+        if note:
+            return note
+    return None
 
 
 def recorded_fall_time(time, q1, t0: float, t1: float, limit: float = FALL_Q1_RAD) -> float:
@@ -130,7 +186,8 @@ def recorded_fall_time(time, q1, t0: float, t1: float, limit: float = FALL_Q1_RA
     return float(t[j - 1] + (limit - a[j - 1]) / (a[j] - a[j - 1]) * (t[j] - t[j - 1]))
 
 
-def judge_falls(sims, time, q1, tol: float = FALL_TIME_TOL_S, t_catch: float = float("nan")) -> list[str]:
+def judge_falls(sims, time, q1, tol: float = FALL_TIME_TOL_S, t_catch: float = float("nan"),
+                slide: tuple[float, str] = (float("nan"), "")) -> list[str]:
     """Mark each model fall (``|q1|`` guard) that the recording shows at the same time; say why for the others.
 
     A phase whose model hits the ``|q1| > 1.2 rad`` guard within ``tol`` of the recording's own crossing in
@@ -140,7 +197,9 @@ def judge_falls(sims, time, q1, tol: float = FALL_TIME_TOL_S, t_catch: float = f
     in a phase whose recording does not fall, stays a failure, with the recording's q1 in its message, unless
     the harness caught the recorded body first (``t_catch``): a failed phase that starts after the catch is not
     compared (status :data:`CAUGHT`), and one that fails after the catch ends its comparison there when the
-    model's q1 is within :data:`CATCH_Q1_TOL_RAD` of the recording's at the catch.
+    model's q1 is within :data:`CATCH_Q1_TOL_RAD` of the recording's at the catch. An unmodelled slide
+    (:func:`unmodelled_slide`, ``slide``) cuts the comparison the same way (status :data:`UNMODELLED`); the
+    earlier of the two cuts applies.
 
     Parameters
     ----------
@@ -152,6 +211,8 @@ def judge_falls(sims, time, q1, tol: float = FALL_TIME_TOL_S, t_catch: float = f
         Largest ``|t_model - t_recorded|`` of an agreeing fall, s.
     t_catch : float
         The harness catch (:func:`harness_catch_time`), s; NaN without one.
+    slide : (float, str)
+        The first unmodelled slide (:func:`unmodelled_slide`); NaN without one.
 
     Returns
     -------
@@ -165,14 +226,14 @@ def judge_falls(sims, time, q1, tol: float = FALL_TIME_TOL_S, t_catch: float = f
             if rec.status in NOT_FAILED:
                 continue
             if not str(rec.failure).startswith("fall: |q1|"):
-                note = _judge_catch(sim, rec, time, q1, t_catch)
+                note = _judge_ends(sim, rec, time, q1, t_catch, slide)
                 if note:
                     notes.append(note)
                 continue
             t_rec = recorded_fall_time(time, q1, rec.t_start_recorded, rec.t_end_recorded)
             t_mod = float(rec.failure_time)
             if not (np.isfinite(t_rec) and abs(t_mod - t_rec) <= tol):
-                note = _judge_catch(sim, rec, time, q1, t_catch)
+                note = _judge_ends(sim, rec, time, q1, t_catch, slide)
                 if note:
                     notes.append(note)
                     continue

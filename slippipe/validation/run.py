@@ -23,7 +23,7 @@ from slippipe.validation.metrics import (N_NORMALIZED, force_metrics, q_metrics,
 from slippipe.validation.subject import SubjectModel
 from slippipe.validation.compare import _NO_PEAK, _frame_average, phase_force_peaks, slip_distance_series
 from slippipe.validation.ds_forces import _NO_XI2, ds_momentum_balance
-from slippipe.validation.falls import CAUGHT, FELL, NOT_FAILED, harness_catch_time, judge_falls
+from slippipe.validation.falls import CAUGHT, FELL, NOT_FAILED, UNMODELLED, harness_catch_time, judge_falls, unmodelled_slide
 from slippipe.validation.phases import (FN_LIMIT_BW, FN_PEAK_RATIO_MAX, MIN_PHASE_SAMPLES, RCOF_FN_MIN_BW, TrialData,
                                         ValidateOptions, _derivatives, _outputs, build_phases, inverse_dynamics_grf,
                                         surface_velocity, touchdown_end_point)
@@ -103,7 +103,10 @@ def _step_simulate(state) -> None:
     # a model fall (|q1| guard) where the recording falls too is the model agreeing with it, not a failure
     # (and a failure after the harness caught the recorded body: the model has no harness)
     state.t_catch = harness_catch_time(data.harness, weight)
-    state.fall_notes = judge_falls(sims, data.time, np.asarray(data.q, dtype=float)[:, 0], t_catch=state.t_catch)
+    # (and a failure after the recording starts a slide the model does not have: its foot sticks)
+    state.slide = unmodelled_slide(data.slides, data.slips)
+    state.fall_notes = judge_falls(sims, data.time, np.asarray(data.q, dtype=float)[:, 0], t_catch=state.t_catch,
+                                   slide=state.slide)
     state.chains, state.deriv, state.fits, state.p = chains, deriv, fits, p
     state.phases, state.problems, state.r_src, state.r_u = phases, problems, r_src, r_u
     state.sims, state.w_u, state.weight = sims, w_u, weight
@@ -166,7 +169,7 @@ def _step_predicted_series(state) -> None:
             seg += 1
         dur_sim = max(rec.t_end - rec.t_start, 1e-12)
         frac = 1.0 if rec.status == "ok" else rec.completed_fraction
-        if rec.status in (FELL, CAUGHT):  # the model's clock is the recording's up to the fall (both start together)
+        if rec.status in (FELL, CAUGHT, UNMODELLED):  # the model's clock is the recording's up to the fall (both start together)
             frac = dur_sim / max(rec.t_end_recorded - rec.t_start_recorded, 1e-12)
         t_rec[m] = rec.t_start_recorded + (predicted["time"][m] - rec.t_start) / dur_sim * frac * (
             rec.t_end_recorded - rec.t_start_recorded)
@@ -477,8 +480,9 @@ def _step_momentum_balance(state) -> None:
     balance = {}
     for ph in phases:
         rows = phase_rows.get(ph.name)
-        # not across the harness catch: the recorded exit is then held by a force the model does not have
-        caught = ph.t0 < state.t_catch < ph.t1
+        # not across the harness catch (the recorded exit is then held by a force the model does not have) nor an
+        # unmodelled slide
+        caught = ph.t0 < state.t_catch < ph.t1 or ph.t0 < state.slide[0] < ph.t1
         if ph.kind in DS_KINDS and rows is not None and rows.size >= 2 and records[ph.name].status == "ok" \
                 and not caught:
             balance[ph.name] = ds_momentum_balance(ph, data, deriv[ph.name][0], t_rec[rows], predicted["q"][rows],
@@ -525,7 +529,7 @@ def _step_metrics(state) -> Validation:
     sims, slip_err, slip_rows, subject = state.sims, state.slip_err, state.slip_rows, state.subject
     table, w_u = state.table, state.w_u
     ss = [r for r in table if r["kind"] in SS_KINDS]
-    completed = min((r["completed_fraction"] for r in table if r["status"] != CAUGHT or
+    completed = min((r["completed_fraction"] for r in table if r["status"] not in (CAUGHT, UNMODELLED) or
                      np.isfinite(r["completed_fraction"])), default=float("nan"))
     ss_ok = float(np.mean([r["completed_fraction"] >= 0.9 for r in ss])) if ss else float("nan")
     dr = [r["duration_ratio"] for r in ss if np.isfinite(r["duration_ratio"])]
@@ -549,6 +553,8 @@ def _step_metrics(state) -> Validation:
         "status": "ok" if not failures else "failed", "failure": "; ".join(failures),
         "falls": "; ".join(state.fall_notes), "n_phases_fell": sum(r["status"] == FELL for r in table),
         "n_phases_caught": sum(r["status"] == CAUGHT for r in table), "harness_catch_time": state.t_catch,
+        "n_phases_unmodelled": sum(r["status"] == UNMODELLED for r in table),
+        "unmodelled_slide_time": state.slide[0], "unmodelled_slide": state.slide[1],
         "n_phases": len(table), "r_u": list(map(float, r_u)), "r_u_source": r_src,
         "ds_torque_weights": list(map(float, w_u)),
         "q_fit_rmse_deg": float(np.degrees(np.mean([np.mean(c["rmse_rad"]) for c in constraints.values()]))),
