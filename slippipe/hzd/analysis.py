@@ -527,6 +527,12 @@ def evaluate_recovery(phases, i_s, s1, normal, p: BipedParams, params, *, per, p
                 # the model's slip touchdown is not the chain's (e.g. the trailing foot stays down: S4)
                 problems.append(f"hzd: recovery chain not applicable: {recovery.message}")
                 recovery = None
+            elif recovery.failure_event == "double_stance_touchdown":
+                # a touchdown whose trailing foot stays down begins a double stance the chain has no phase for
+                problems.append(f"hzd: recovery chain not applicable: {recovery.message} (the trailing foot stays "
+                                "down: the touchdown begins a double stance, which the chain models only where one "
+                                "is recorded)")
+                recovery = None
             elif not orbit_ok and not decided_without_orbit(recovery, chain):
                 # entered at the recorded S4 toe-off, the chain reached a phase on the normal gait (its touchdown,
                 # its step, its region): a gait without a fixed point is not a validated walk of the model there

@@ -54,14 +54,23 @@ __all__ = ["PhaseRecord", "RecoveryResult", "RecoveryChain", "FAILURE_EVENTS", "
 
 #: Phase names of the chain, in order.
 PHASES = ("slip_impact", "slip", "recovery_impact", "recovery", "normal_impact", "normal", "region")
+
+
+def _trailing_stays(message: str) -> bool:
+    """Whether an invalid touchdown failed only because the trailing foot would be pushed into the floor: the
+    swing foot lands (it does not move up), and the impact with the trailing foot leaving the floor (Eq. 32-33)
+    is not the touchdown; it stays down, and a double stance begins, which the chain has no phase for unless a
+    double stance is recorded there (event ``double_stance_touchdown``: the chain does not decide)."""
+    return "trailing foot would move into the floor" in message and "moves up" not in message
+
 #: With the force checks off (``grf_checks=False``: validate's model F_n error on the recorded motion above
 #: ``grf_tolerance_bw``, 0.05 BW) a single stance that needs ``F_n`` below minus this many body weights still fails
 #: (``lift_off``): 20 times the tolerance, not an error of the fits' second derivatives. Measured 2026-12-25 on a
 #: fresh slip-fall (1.55 m, 45 kg, mu 0.03) whose recovery step needs F_n = -2.1e5 N (-470 BW) and was "recovered".
 GROSS_FN_BW = 1.0
 #: Events that can end a chain in failure.
-FAILURE_EVENTS = ("fall_back", "lift_off", "friction", "invalid_impact", "reverse_slip", "timeout",
-                  "singular", "solver_failure", "outside_region", "unstable_gait")
+FAILURE_EVENTS = ("fall_back", "lift_off", "friction", "invalid_impact", "double_stance_touchdown", "reverse_slip",
+                  "timeout", "singular", "solver_failure", "outside_region", "unstable_gait")
 
 
 @dataclass(frozen=True)
@@ -307,8 +316,9 @@ class RecoveryChain:
 
     def _impact(self, name, q9, qd9, gait_to, *, mu, leading):
         imp = impact_on_surface(q9, qd9, gait_to, self.params, mu=mu, leading=leading, trailing=self.trailing)
-        rec = PhaseRecord(name, "impact", gait_to.name, "ok" if imp.valid else "invalid_impact", imp.valid,
-                          message=imp.message)
+        event = "ok" if imp.valid else ("double_stance_touchdown" if _trailing_stays(imp.message)
+                                        else "invalid_impact")
+        rec = PhaseRecord(name, "impact", gait_to.name, event, imp.valid, message=imp.message)
         return rec, imp
 
     def _touchdown(self, name, which, q9, qd9, gait_to):
