@@ -184,6 +184,9 @@ def rates(rows) -> dict:
     walks = [r for r in rows if r["truth"] == "stable"]
     e = [abs(d["xi2_exit_error"]) for r in rows for d in r["ds"] if np.isfinite(d["xi2_exit_error"])]
     return {"n": len(rows), "validate_ok": sum(r["status"] == "ok" for r in rows) / n,
+            # ok with every phase compared to its end (no comparison cut at a slide the model does not have)
+            "validate_ok_to_end": sum(r["status"] == "ok" and "unmodelled" not in r.get("ended_with_recording", ())
+                                      for r in rows) / n,
             "recovery_verdict": sum(r["hzd_recovery"] in ("success", "failure") for r in rows) / n,
             "truth_verdict": sum(r["hzd_recovery"] == TRUTH_TO_HZD.get(r["truth"], "?") for r in rows) / n,
             "wrong": sum(r["hzd_recovery"] in ("success", "failure")
