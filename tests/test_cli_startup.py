@@ -81,3 +81,14 @@ def test_signal_modules_import_scipy_signal_on_use():
     # the filters and the kinematic events import scipy.signal (~0.5 s) when they filter, not when imported
     loaded, _ = _loaded("import slippipe.methods.filtering, slippipe.gait.heading, slippipe.gait.kinematic_events")
     assert "scipy.signal" not in loaded, _hint(loaded, "slippipe.gait.heading")
+
+
+def test_config_listing_is_light(tmp_path):
+    # `slippipe config` checks every default (the cutoff through methods.filtering) and imports no science
+    code = ("import contextlib, io, os, sys\nos.chdir(sys.argv[1])\nfrom slippipe.cli import main\nbuf = io.StringIO()\n"
+            "with contextlib.redirect_stdout(buf):\n    rc = main(['config'])\n"
+            "assert rc == 0 and '[hzd]' in buf.getvalue(), (rc, buf.getvalue()[:200])\n"
+            "print('INTERPOLATE:', 'scipy.interpolate' in sys.modules)\n")
+    loaded, proc = _loaded(code, str(tmp_path))
+    assert loaded == [], _hint(loaded)
+    assert "INTERPOLATE: False" in proc.stdout, "slippipe config imported scipy.interpolate"

@@ -67,7 +67,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from ..errors import ShapeError, SlippipeError
 from ..trial import Table
@@ -715,6 +714,8 @@ def fill_gaps(data: np.ndarray, *, max_gap: int = 10, time: np.ndarray | None = 
         raise ShapeError(f"time must be ({n},), got {t.shape}")
     if max_gap < 0:
         raise FilterParameterError(f"max_gap must be >= 0, got {max_gap!r}")
+    from scipy.interpolate import CubicSpline   # imported on first use (~0.4 s; not when a cutoff is checked)
+
     sig = x.reshape(n, -1, x.shape[-1]) if x.ndim == 3 else x.reshape(n, -1, 1)
     filled = np.zeros((n, sig.shape[1]), dtype=bool)
     for i in range(sig.shape[1]):
