@@ -9,14 +9,6 @@ import click
 from .common import _EXIT_HELP, cli
 
 
-def _scenario_help() -> str:
-    try:
-        from ..simulate.scenarios import SCENARIOS
-    except ImportError:
-        return ""
-    return "\n".join(f"  {k:<14} {v}" for k, v in SCENARIOS.items())
-
-
 @cli.command(epilog=_EXIT_HELP)
 @click.argument("scenario", type=click.Choice(["walk", "slip-recovery", "slip-fall", "skating"]))
 @click.option("-o", "--output", "out_dir", type=click.Path(file_okay=False, path_type=Path), required=True,

@@ -20,11 +20,11 @@ Reads the validate stage's ``/model`` (``constraints/<phase>`` with ``alpha``
 - ``/hzd/sweep/{value,verdict,zeta_final}`` when a sweep is asked for.
 
 Fitted constraints are not hybrid invariant. With ``invariant = "positions"``
-(default) each gait gets ``alpha_0``, ``theta+`` from the pre-impact
-configuration and keeps its fitted start slope; the six impulsive joint
-torques of every impact cancel ``eta2+`` (they do not change ``xi2+``).
-``"make"`` also replaces ``alpha_1`` (Westervelt's formula with ankle impulses,
-model.md §3); ``"check"`` uses the fits as they are.
+each gait gets ``alpha_0``, ``theta+`` from the pre-impact configuration and
+keeps its fitted start slope; the six impulsive joint torques of every impact
+cancel ``eta2+`` (they do not change ``xi2+``). ``"make"`` (the default) also
+replaces ``alpha_1`` (Westervelt's formula with ankle impulses, model.md §3);
+``"check"`` uses the fits as they are.
 
 Slip trials are mapped onto their recorded phases: a slip that began in
 double stance (S4 before the S3) enters the chain at the toe-off state of the
