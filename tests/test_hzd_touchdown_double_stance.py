@@ -58,3 +58,9 @@ def test_a_double_stance_touchdown_gives_no_verdict_and_says_why(monkeypatch):
     # any other invalid touchdown stays the chain's failure
     recovery, problems = _evaluate(monkeypatch, "invalid_impact")
     assert recovery.verdict == "failure" and problems == []
+
+
+def test_an_undecided_pull_gives_no_verdict(monkeypatch):
+    """A chain that ends with a pull on the floor between 1 and 2 BW (force checks off): no verdict, the reason kept."""
+    recovery, problems = _evaluate(monkeypatch, "undecided_pull", phase="slip")
+    assert recovery is None and len(problems) == 1 and problems[0].startswith("hzd: no recovery verdict: slip: ")

@@ -533,6 +533,9 @@ def evaluate_recovery(phases, i_s, s1, normal, p: BipedParams, params, *, per, p
                                 "down: the touchdown begins a double stance, which the chain models only where one "
                                 "is recorded)")
                 recovery = None
+            elif recovery.failure_event == "undecided_pull":
+                problems.append(f"hzd: no recovery verdict: {recovery.message}")
+                recovery = None
             elif not orbit_ok and not decided_without_orbit(recovery, chain):
                 # entered at the recorded S4 toe-off, the chain reached a phase on the normal gait (its touchdown,
                 # its step, its region): a gait without a fixed point is not a validated walk of the model there

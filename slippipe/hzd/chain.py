@@ -68,9 +68,17 @@ def _trailing_stays(message: str) -> bool:
 #: (``lift_off``): 20 times the tolerance, not an error of the fits' second derivatives. Measured 2026-12-25 on a
 #: fresh slip-fall (1.55 m, 45 kg, mu 0.03) whose recovery step needs F_n = -2.1e5 N (-470 BW) and was "recovered".
 GROSS_FN_BW = 1.0
+#: ... but a pull between :data:`GROSS_FN_BW` and this many body weights does not decide the verdict either way
+#: (event ``undecided_pull``: no verdict). On the fresh batteries of 2026-12-25 (83 slips) the chain needed pulls
+#: of 1.26 BW at their deepest after the slip of a recovery (seed 9700, which the 1 BW rule called a failure) and
+#: 1.48 BW after that of a fall (seed 9539); the gross ones were far beyond: -109, -470 and -1.9e5 BW, all falls.
+#: Any limit between 1.5 and 109 BW separates those; 2 BW is the lowest round one, a pull of twice the body weight.
+DECISIVE_FN_BW = 2.0
 #: Events that can end a chain in failure.
-FAILURE_EVENTS = ("fall_back", "lift_off", "friction", "invalid_impact", "double_stance_touchdown", "reverse_slip",
-                  "timeout", "singular", "solver_failure", "outside_region", "unstable_gait")
+FAILURE_EVENTS = ("fall_back", "lift_off", "friction", "invalid_impact", "double_stance_touchdown", "undecided_pull",
+                  "reverse_slip", "timeout", "singular", "solver_failure", "outside_region", "unstable_gait")
+#: Events that end a chain without a verdict (the analysis reports the chain as not applicable).
+UNDECIDED_EVENTS = ("double_stance_touchdown", "undecided_pull")
 
 
 @dataclass(frozen=True)
@@ -283,12 +291,19 @@ class RecoveryChain:
         note = ""
         bw = self.params.total_mass * self.params.gravity
         if not self.grf_checks and np.any(fn[:-1] < -GROSS_FN_BW * bw):
-            k = int(np.argmax(fn[:-1] < -GROSS_FN_BW * bw))
-            return PhaseRecord(name, "S1", g.name, "lift_off", False,
+            k = int(np.argmin(fn[:-1]))
+            if fn[k] < -DECISIVE_FN_BW * bw:
+                return PhaseRecord(name, "S1", g.name, "lift_off", False,
+                                   message=f"F_n = {fn[k]:.4g} N ({fn[k] / bw:.3g} body weights) at theta = "
+                                           f"{th[k]:.4f} rad: a pull on the floor beyond {DECISIVE_FN_BW:g} body "
+                                           "weights, far outside the model's F_n error that turned the force checks "
+                                           "off (decided anyway)", **rec), None
+            return PhaseRecord(name, "S1", g.name, "undecided_pull", False,
                                message=f"F_n = {fn[k]:.4g} N ({fn[k] / bw:.3g} body weights) at theta = {th[k]:.4f} "
-                                       f"rad: a pull on the floor beyond {GROSS_FN_BW:g} body weight, far outside the "
-                                       "model's F_n error that turned the force checks off (decided anyway)",
-                               **rec), None
+                                       f"rad: a pull on the floor beyond {GROSS_FN_BW:g} body weight but within "
+                                       f"{DECISIVE_FN_BW:g}, with the force checks off (the model's F_n error): "
+                                       "pulls this size came after falls and after a recovery, so it does not "
+                                       "decide", **rec), None
         if not self.grf_checks:
             bad_n = fn[:-1] <= 0
             bad_x = np.abs(fx) > mu * fn
