@@ -199,8 +199,12 @@ def run_battery(out: Path, plan, *, reuse: bool = False, validate_args=(), log=N
                 table_only: bool = False) -> list:
     """Generate (unless ``reuse``), ingest, validate (none of them with ``table_only``); return the per-trial rows."""
     out = Path(out).resolve()
+    if log is None and not table_only:
+        out.mkdir(parents=True, exist_ok=True)
+        with open(out / "battery.log", "a") as own:   # closed when the battery has run (a ResourceWarning before)
+            return run_battery(out, plan, reuse=reuse, validate_args=validate_args, log=own,
+                               validate_cmd=validate_cmd, table_only=table_only)
     raw, proc = out / "raw", out / "processed"
-    log = log or open(out / "battery.log", "a")
     if not reuse and not table_only:
         for subject, scenario, seed, opts in plan:
             if (raw / f"sub-{subject}").exists():
