@@ -94,12 +94,14 @@ def test_no_verdict_where_the_normal_gait_does_not_decide(normal, case):
         assert problems == []
 
 
-@pytest.mark.parametrize("fn_bw, event", [(-3.0, "lift_off"), (-1.5, "undecided_pull"), (-0.5, "step")])
+@pytest.mark.parametrize("fn_bw, event", [(-20.0, "lift_off"), (-4.5, "undecided_pull"), (-1.5, "undecided_pull"),
+                                           (-0.5, "step")])
 def test_unchecked_forces_still_fail_a_gross_pull_on_the_floor(fn_bw, event):
-    """With the force checks off (grf_checks=False) a single stance needing F_n below -2 BW (chain.DECISIVE_FN_BW)
-    fails; one between -1 and -2 BW (chain.GROSS_FN_BW) ends the chain without a verdict (pulls of 1.26 and 1.48 BW
-    at their deepest came after a recovery and a fall of the fresh batteries); a smaller violation is only noted
-    (the model's F_n error on the recording decides that it cannot be trusted)."""
+    """With the force checks off (grf_checks=False) a single stance needing F_n below -10 BW (chain.DECISIVE_FN_BW)
+    fails; one between -1 BW (chain.GROSS_FN_BW) and -10 BW ends the chain without a verdict (pulls of 1.26 and 4.42
+    BW at their deepest came in two recoveries of the fresh batteries, 1.48 BW in a fall; the falls' gross pulls were
+    109 BW and more); a smaller violation is only noted (the model's F_n error on the recording decides that it
+    cannot be trusted)."""
     from slippipe.hzd.chain import GROSS_FN_BW, RecoveryChain
 
     gaits = demo_gaits(P)

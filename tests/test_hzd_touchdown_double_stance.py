@@ -35,10 +35,10 @@ def test_trailing_foot_into_the_floor_is_a_double_stance_touchdown():
     assert not _trailing_stays("leading impulse outside the friction cone (|dF_x|/dF_n = 0.8931 > mu_s = 0.8)")
 
 
-def _evaluate(monkeypatch, event: str, phase: str = "recovery_impact"):
+def _evaluate(monkeypatch, event: str, phase: str = "recovery_impact",
+              message: str = "trailing foot would move into the floor"):
     """evaluate_recovery on a chain whose evaluation ends with ``event`` (the chain itself stubbed)."""
-    result = RecoveryResult(False, "failure", phase, event, f"{phase}: trailing foot would move into the floor",
-                            -100.0, 0.0, np.nan, np.nan, ())
+    result = RecoveryResult(False, "failure", phase, event, f"{phase}: {message}", -100.0, 0.0, np.nan, np.nan, ())
     chain = SimpleNamespace(entry=None, grf_checks=True, evaluate=lambda xi2: result, normal=SimpleNamespace(name="S1"))
     monkeypatch.setattr(analysis, "recovery_chain", lambda *a, **k: (chain, {}))
     per = SimpleNamespace(exists=True, fixed_point_xi2=-100.0, message="stable")
@@ -64,3 +64,36 @@ def test_an_undecided_pull_gives_no_verdict(monkeypatch):
     """A chain that ends with a pull on the floor between 1 and 2 BW (force checks off): no verdict, the reason kept."""
     recovery, problems = _evaluate(monkeypatch, "undecided_pull", phase="slip")
     assert recovery is None and len(problems) == 1 and problems[0].startswith("hzd: no recovery verdict: slip: ")
+
+
+def test_an_unstable_normal_gait_does_not_decide_the_recovery(monkeypatch):
+    """A chain that reaches the region of an unstable fixed point (seed 9822 of a fresh battery, recovered: |m| =
+    1.048) was a failure. An unstable orbit says that the model's walk before the slip is not a stable walk of the
+    model, which the recorded steady steps were: no verdict, as the microslip rule already asks for a stable orbit."""
+    recovery, problems = _evaluate(monkeypatch, "unstable_gait", phase="region",
+                                   message="the fixed point is unstable (|d xi2-'/d xi2-| = 1.048 >= 1)")
+    assert recovery is None and len(problems) == 1
+    assert problems[0].startswith("hzd: no recovery verdict: the normal gait's orbit is unstable (the fixed point is "
+                                  "unstable (|d xi2-'/d xi2-| = 1.048 >= 1)), so the model's walk before the slip")
+
+
+def test_impulse_checks_are_force_checks(monkeypatch):
+    """With the force checks off (validate's model F_n error above the tolerance) an impact that fails only on its
+    impulses (outside the friction cone, a negative normal impulse) stands, reported, as a stance's F_n does; with them
+    on it fails; a swing foot that moves up fails either way. On the fresh batteries the cone alone had decided four
+    falls at ratios 0.81-0.89 and one recovery at 1.225 (seed 9812, a wrong `failure`), with the checks off."""
+    from slippipe.hzd import chain as ch
+
+    cone = "heel strike: leading impulse outside the friction cone (|dF_x|/dF_n = 1.225 > mu_s = 0.8)"
+    up = ("heel strike: swing contact point moves up (0.4543 m/s): no impact; leading impulse outside the friction "
+          "cone (|dF_x|/dF_n = 1.295 > mu_s = 0.8)")
+    assert ch._impulse_checks_only(cone) and ch._impulse_checks_only("heel strike: leading normal impulse -3.7 N*s < 0")
+    assert not ch._impulse_checks_only(up) and not ch._impulse_checks_only("trailing foot would move into the floor")
+    for message, checks, success, event in [(cone, False, True, "ok"), (cone, True, False, "invalid_impact"),
+                                            (up, False, False, "invalid_impact")]:
+        monkeypatch.setattr(ch, "impact_on_surface", lambda *a, m=message, **k: SimpleNamespace(valid=False, message=m))
+        owner = SimpleNamespace(params=P, trailing="free", grf_checks=checks)
+        rec, _ = ch.RecoveryChain._impact(owner, "recovery_impact", None, None, SimpleNamespace(name="S1"), mu=0.8,
+                                          leading="stick")
+        assert (rec.success, rec.event) == (success, event), message
+        assert not success or rec.message.startswith("unchecked (grf_checks=False): ")

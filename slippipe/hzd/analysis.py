@@ -536,6 +536,16 @@ def evaluate_recovery(phases, i_s, s1, normal, p: BipedParams, params, *, per, p
             elif recovery.failure_event == "undecided_pull":
                 problems.append(f"hzd: no recovery verdict: {recovery.message}")
                 recovery = None
+            elif recovery.failure_event == "unstable_gait":
+                # the region of recovery is that of a stable fixed point; an unstable one says that the model's walk
+                # before the slip is no stable walk of the model, against the recording's steady steps (the microslip
+                # rule asks for a stable orbit too)
+                problems.append(f"hzd: no recovery verdict: the normal gait's orbit is unstable "
+                                f"({recovery.message.split(': ', 1)[-1]}), so the model's walk before the slip is not a "
+                                "stable walk of it, which the recorded steps were: the region of recovery does not "
+                                "decide")
+                predicted = recovery.portrait()
+                recovery = None
             elif not orbit_ok and not decided_without_orbit(recovery, chain):
                 # entered at the recorded S4 toe-off, the chain reached a phase on the normal gait (its touchdown,
                 # its step, its region): a gait without a fixed point is not a validated walk of the model there

@@ -56,6 +56,15 @@ __all__ = ["PhaseRecord", "RecoveryResult", "RecoveryChain", "FAILURE_EVENTS", "
 PHASES = ("slip_impact", "slip", "recovery_impact", "recovery", "normal_impact", "normal", "region")
 
 
+def _impulse_checks_only(message: str) -> bool:
+    """Whether an invalid impact failed only on its impulses (a normal impulse < 0, an impulse outside the friction
+    cone): the impulsive force checks, which the chain's ``grf_checks`` governs as it does a stance's F_n."""
+    parts = [x.strip() for x in message.split(":", 1)[-1].split(";")] if ":" in message.split(";")[0] else \
+        [x.strip() for x in message.split(";")]
+    return bool(parts) and all(("normal impulse" in x and "< 0" in x) or "outside the friction cone" in x
+                               for x in parts)
+
+
 def _trailing_stays(message: str) -> bool:
     """Whether an invalid touchdown failed only because the trailing foot would be pushed into the floor: the
     swing foot lands (it does not move up), and the impact with the trailing foot leaving the floor (Eq. 32-33)
@@ -69,11 +78,12 @@ def _trailing_stays(message: str) -> bool:
 #: fresh slip-fall (1.55 m, 45 kg, mu 0.03) whose recovery step needs F_n = -2.1e5 N (-470 BW) and was "recovered".
 GROSS_FN_BW = 1.0
 #: ... but a pull between :data:`GROSS_FN_BW` and this many body weights does not decide the verdict either way
-#: (event ``undecided_pull``: no verdict). On the fresh batteries of 2026-12-25 (83 slips) the chain needed pulls
-#: of 1.26 BW at their deepest after the slip of a recovery (seed 9700, which the 1 BW rule called a failure) and
-#: 1.48 BW after that of a fall (seed 9539); the gross ones were far beyond: -109, -470 and -1.9e5 BW, all falls.
-#: Any limit between 1.5 and 109 BW separates those; 2 BW is the lowest round one, a pull of twice the body weight.
-DECISIVE_FN_BW = 2.0
+#: (event ``undecided_pull``: no verdict). On the fresh batteries of 2026-12-25 (107 slips) the chain needed pulls,
+#: at their deepest, of 1.26 BW (seed 9700) and 4.42 BW (seed 9812, in the recovery step) in two recoveries, and of
+#: 1.48 BW (seed 9539) in a fall: pulls of that size carry no sign of the outcome. The gross ones were beyond:
+#: -109, -470 and -1.9e5 BW, all falls. The limit is set an order of magnitude above the body weight, between the
+#: two groups (a limit from few cases: a recovery that needs a larger pull would show it).
+DECISIVE_FN_BW = 10.0
 #: Events that can end a chain in failure.
 FAILURE_EVENTS = ("fall_back", "lift_off", "friction", "invalid_impact", "double_stance_touchdown", "undecided_pull",
                   "reverse_slip", "timeout", "singular", "solver_failure", "outside_region", "unstable_gait")
@@ -331,6 +341,12 @@ class RecoveryChain:
 
     def _impact(self, name, q9, qd9, gait_to, *, mu, leading):
         imp = impact_on_surface(q9, qd9, gait_to, self.params, mu=mu, leading=leading, trailing=self.trailing)
+        if not imp.valid and not self.grf_checks and _impulse_checks_only(imp.message):
+            # the impulses' checks are force checks: with the force checks off (the model's F_n error) they are
+            # reported, as a single stance's F_n and friction are, and the touchdown stands
+            rec = PhaseRecord(name, "impact", gait_to.name, "ok", True,
+                              message=f"unchecked (grf_checks=False): {imp.message}")
+            return rec, imp
         event = "ok" if imp.valid else ("double_stance_touchdown" if _trailing_stays(imp.message)
                                         else "invalid_impact")
         rec = PhaseRecord(name, "impact", gait_to.name, event, imp.valid, message=imp.message)
@@ -351,11 +367,21 @@ class RecoveryChain:
         from .double_stance import double_stance_step
 
         st = double_stance_step(q9, qd9, ds, self.params, law=self.ds_law)
-        ok = bool(st.valid and np.all(np.isfinite(st.q_exit)))
+        finite = bool(np.all(np.isfinite(st.q_exit)))
+        ok = bool(st.valid and finite)
+        # the heel strike's impulse checks are force checks (see _impact): with them off they are reported
+        unchecked = (not ok and finite and not self.grf_checks and "double stance '" not in st.message
+                     and _impulse_checks_only(st.message))
+        ok = ok or unchecked
+        if ok:
+            message = (f"heel strike, double stance {ds.name} ({ds.duration_s:.3f} s) and toe-off: xi2 = "
+                       f"{st.xi2_exit:.4g} kg*m^2/s, exit {st.exit_error:.3g} rad from the recorded")
+            if unchecked:
+                message = f"unchecked (grf_checks=False): {st.message}; {message}"
+        else:
+            message = st.message
         rec = PhaseRecord(name, "impact+S2", f"{ds.name}->{gait_to.name}", "ok" if ok else "invalid_impact", ok,
-                          message=(f"heel strike, double stance {ds.name} ({ds.duration_s:.3f} s) and toe-off: "
-                                   f"xi2 = {st.xi2_exit:.4g} kg*m^2/s, exit {st.exit_error:.3g} rad from the "
-                                   "recorded" if ok else st.message))
+                          message=message)
         if not ok:
             return rec, None, None
         return rec, float(gait_to.c @ st.q_exit), st.xi2_exit
