@@ -9,9 +9,12 @@ Workers of a :class:`ProcessExecutor` run numpy's BLAS on one thread.
 from __future__ import annotations
 
 import glob
+import json
 import os
 import pickle
 import shutil
+import subprocess
+import sys
 import warnings
 from pathlib import Path
 
@@ -134,7 +137,15 @@ def test_process_workers_run_blas_on_one_thread():
     assert all(isinstance(r, dict) and r for r in seen)
     # one thread unless the user's environment says how many: executors._one_thread_environ sets only unset
     # variables (make test-variations runs with OPENBLAS_NUM_THREADS=4), and OpenBLAS reads its own variable
-    # first: then the workers run as this process does
-    expected = _blas_threads() if "OPENBLAS_NUM_THREADS" in before else {k: 1 for k in seen[0]}
+    # first: then the workers run as a process started with this environment does. That is measured in a fresh
+    # process, not read from this one: OpenBLAS read the variable when this process loaded it, and another test
+    # of the same pytest worker may have set it since (the count here was 2 where the workers' was 1)
+    if "OPENBLAS_NUM_THREADS" in before:
+        code = (f"import json, sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); "
+                "from test_sessions_parallel import _blas_threads; print(json.dumps(_blas_threads()))")
+        run = subprocess.run([sys.executable, "-c", code], env=before, capture_output=True, text=True, check=True)
+        expected = json.loads(run.stdout.strip().splitlines()[-1])
+    else:
+        expected = {k: 1 for k in seen[0]}
     assert all(r == expected for r in seen), (seen, expected)
     assert dict(os.environ) == before           # the variables were set for the forkserver's start only
