@@ -103,3 +103,16 @@ def test_gamma_candidates_are_tried_in_order():
     assert res.phases[0].status == "ok" and res.phases[0].candidate == 1
     assert res.constraints[0] is good.constraint
     assert res.phases[0].tried.startswith("0:failed")
+
+
+def test_a_diverging_closed_loop_fails_the_phase():
+    """A sample whose joint rate passes HybridOptions.max_rate_rad_s (50 rad/s) fails the phase ("the closed loop
+    diverged"): validate once accepted an S4 whose last step reached 2.8e5 rad/s as its slip stop. The template
+    single stance runs at a few rad/s: it completes with the default and fails with a guard below its own rate."""
+    res = simulate_hybrid([ss_spec()], P, options=HybridOptions(dt=2e-3))
+    top = float(np.max(np.abs(res.qdot[:, :7])))
+    assert res.phases[0].status == "ok" and 0.5 < top < HybridOptions().max_rate_rad_s / 5
+    res = simulate_hybrid([ss_spec()], P, options=HybridOptions(dt=2e-3, max_rate_rad_s=0.5 * top))
+    rec = res.phases[0]
+    assert rec.status == "failed" and rec.failure.startswith("the closed loop diverged: a joint rate of")
+    assert float(rec.failure.split("rate of ")[1].split(" rad/s")[0]) > 0.5 * top

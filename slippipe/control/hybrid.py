@@ -180,6 +180,13 @@ class HybridOptions:
     compiled_qp : bool, default False
         Evaluate the ``law="qp"`` phases with the compiled kernel (``PhaseController(compiled=True)``: the
         same numbers up to rounding, several times faster; the hzd stage's double stance uses it).
+    max_rate_rad_s : float, default 50.0
+        A sample whose joint rate ``|qdot_1..7|`` exceeds this has diverged, and fails the phase ("the closed
+        loop diverged"). Twice the fastest human joint rotation (the knee's ~25 rad/s in the swing of a sprint);
+        over the 1,259 phases validate simulated on five batteries and the sample trials (2026-12-25) the
+        largest rate of a phase was 6.4 rad/s at the median and 10.5 rad/s at the 99th percentile. One S4 phase
+        then reached 2.8e5 rad/s in its last 4 ms step (q6 jumped by 31 rad) and was accepted as a slip stop,
+        with F_n peaks of 8.6e6 body weights in its metrics.
     """
 
     gains: Gains = field(default_factory=Gains)
@@ -194,6 +201,7 @@ class HybridOptions:
     cone_min_fn_bw: float = 0.1
     start_measured: tuple = ()
     compiled_qp: bool = False
+    max_rate_rad_s: float = 50.0
 
     def __post_init__(self):
         if self.switch not in ("events", "guards"):
@@ -436,6 +444,10 @@ class _PhaseRun:
             return r.active
         if not (np.all(np.isfinite(xx)) and np.all(np.isfinite(r.u))):
             return "non-finite state or torques (singular decoupling matrix)"
+        rate = float(np.max(np.abs(xx[9:16])))
+        if rate > opts.max_rate_rad_s:
+            return (f"the closed loop diverged: a joint rate of {rate:.3g} rad/s > {opts.max_rate_rad_s:g} rad/s "
+                    "(no body moves so)")
         if not np.isfinite(r.condition) or r.condition > opts.max_condition:
             return f"singular decoupling matrix (condition {r.condition:.3g} > {opts.max_condition:.3g})"
         tol = opts.fn_tol_bw * self.weight

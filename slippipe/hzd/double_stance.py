@@ -408,8 +408,10 @@ def double_stance_step(q9_minus: np.ndarray, qd9_minus: np.ndarray, ds: DoubleSt
                      damping=law.damping, unload_swing=True,
                      force_target=force_target_of(path.load_target(law)),
                      force_weight=law.force_weight)
+    # no rate guard (HybridOptions.max_rate_rad_s guards validate's closed loop against the recording): the map
+    # runs double stances from states away from the recording, and the lean loop below has none either
     opts = HybridOptions(gains=Gains(law.kp, law.kd), dt=law.dt, mu_s=law.mu_s, restart=False,
-                         compiled_qp=compiled_double_stance())
+                         compiled_qp=compiled_double_stance(), max_rate_rad_s=np.inf)
     nan7 = np.full(7, np.nan)
     try:
         loop = _generic_loop if (opts.compiled_qp or GENERIC_LOOP) else _closed_loop
