@@ -59,10 +59,8 @@ PHASES = ("slip_impact", "slip", "recovery_impact", "recovery", "normal_impact",
 def _impulse_checks_only(message: str) -> bool:
     """Whether an invalid impact failed only on its impulses (a normal impulse < 0, an impulse outside the friction
     cone): the impulsive force checks, which the chain's ``grf_checks`` governs as it does a stance's F_n."""
-    parts = [x.strip() for x in message.split(":", 1)[-1].split(";")] if ":" in message.split(";")[0] else \
-        [x.strip() for x in message.split(";")]
-    return bool(parts) and all(("normal impulse" in x and "< 0" in x) or "outside the friction cone" in x
-                               for x in parts)
+    parts = [x.strip() for x in message.removeprefix("heel strike: ").split(";")]
+    return all(("normal impulse" in x and "< 0" in x) or "outside the friction cone" in x for x in parts)
 
 
 def _trailing_stays(message: str) -> bool:
@@ -87,8 +85,6 @@ DECISIVE_FN_BW = 10.0
 #: Events that can end a chain in failure.
 FAILURE_EVENTS = ("fall_back", "lift_off", "friction", "invalid_impact", "double_stance_touchdown", "undecided_pull",
                   "reverse_slip", "timeout", "singular", "solver_failure", "outside_region", "unstable_gait")
-#: Events that end a chain without a verdict (the analysis reports the chain as not applicable).
-UNDECIDED_EVENTS = ("double_stance_touchdown", "undecided_pull")
 
 
 @dataclass(frozen=True)
